@@ -1,0 +1,411 @@
+"""From a CLF ``V`` and a CBF ``B`` to the Lyapunov-like energy ``W0 = V + lambda B + kappa``.
+
+This is the construction of Section IV (after Romdlony and Jayawardhana's Proposition 3):
+
+* ``B`` equals ``B_in`` on an open set ``X`` and the constant ``-eps_B`` outside it;
+* ``c1 ||x||^2 <= V(x) <= c2 ||x||^2``;
+* ``c3 = max over dX of ||x||^2`` and ``c4 = min over dD of ||x||^2``;
+* ``lambda > (c2 c3 - c1 c4) / eps_B`` and ``kappa = -c1 c4``.
+
+It also checks the CBF conditions and each item of Assumption 1 numerically.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import sympy as sp
+from scipy import optimize
+
+from .symbolic import Split, SplitFunction, project_to_zero_set
+from .systems import Region, UncertainSystem
+
+
+def _fibonacci_directions(n, count):
+    """Quasi-uniform unit vectors in R^n (n = 2 or 3; random-free, so deterministic)."""
+    if n == 1:
+        return np.array([[-1.0], [1.0]])
+    if n == 2:
+        ang = 2 * np.pi * (np.arange(count) + 0.5) / count
+        return np.column_stack([np.cos(ang), np.sin(ang)])
+    if n == 3:
+        i = np.arange(count) + 0.5
+        phi = np.arccos(1 - 2 * i / count)
+        th = np.pi * (1 + 5 ** 0.5) * i
+        return np.column_stack([np.cos(th) * np.sin(phi), np.sin(th) * np.sin(phi), np.cos(phi)])
+    rng = np.random.default_rng(12345)
+    v = rng.normal(size=(count, n))
+    return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+class UnsafeSet:
+    """The open unsafe set ``D = {x in X : d(x) < 0}``.
+
+    ``d`` is the level function the paper writes as ``h(x) - 4`` (Example 1) or ``z(x) - 4``
+    (Example 3).  ``D`` is assumed star-shaped about its deepest point, which
+    :meth:`boundary_points` checks ray by ray.
+    """
+
+    def __init__(self, states, level, region: Region, name="D"):
+        self.states = tuple(states)
+        self.level = sp.sympify(level)
+        self.region = region
+        self.name = name
+        self._fd = sp.lambdify([self.states], self.level, "numpy")
+        self._grad = sp.lambdify([self.states], [sp.diff(self.level, s) for s in self.states], "numpy")
+        self._cache = {}
+
+    def level_value(self, points):
+        """``d`` at points (..., n); ``+inf`` outside ``X`` (where ``d`` has no meaning)."""
+        pts = np.asarray(points, dtype=float)
+        inside = self.region.contains(pts)
+        with np.errstate(all="ignore"):
+            val = np.asarray(self._fd(np.moveaxis(pts, -1, 0)), dtype=float)
+        val = np.broadcast_to(val, inside.shape).copy()
+        val[~inside] = np.inf
+        return val
+
+    def contains(self, points):
+        return self.level_value(points) < 0
+
+    @property
+    def center(self):
+        """The deepest point of ``D``: the minimiser of ``d`` in ``X``."""
+        if "center" not in self._cache:
+            b = self.region.bounds_float() if self.region.is_box else None
+            x0 = b.mean(axis=1) if b is not None else np.zeros(len(self.states))
+            res = optimize.minimize(lambda x: float(self.level_value(x)), x0, method="Nelder-Mead",
+                                    options={"xatol": 1e-12, "fatol": 1e-14, "maxiter": 20000})
+            if not res.fun < 0:
+                raise ValueError(f"{self.name}: the unsafe set is empty (min of d over X is {res.fun})")
+            self._cache["center"] = res.x
+        return self._cache["center"]
+
+    def _exit_radius(self, c, u):
+        """Distance from ``c`` along ``u`` to the boundary of the box ``X``."""
+        b = self.region.bounds_float()
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r_hi = np.where(u > 0, (b[:, 1] - c) / u, np.inf)
+            r_lo = np.where(u < 0, (b[:, 0] - c) / u, np.inf)
+        return float(np.min(np.minimum(r_hi, r_lo)))
+
+    def boundary_points(self, count=2000):
+        """Points of ``dD`` by ray casting from :attr:`center` (bisection on ``d``).
+
+        Raises ``ValueError`` if some ray crosses ``dD`` more than once (``D`` not star-shaped
+        about its center), since the samples would then miss part of the boundary.
+        """
+        key = ("boundary", count)
+        if key in self._cache:
+            return self._cache[key]
+        n = len(self.states)
+        c = self.center
+        U = _fibonacci_directions(n, count)
+        rmax = np.array([self._exit_radius(c, u) if self.region.is_box else 10.0 for u in U]) * (1 - 1e-12)
+        k = 200
+        frac = np.linspace(0, 1, k)
+        R = rmax[:, None] * frac[None, :]                       # (count, k) radii
+        P = c[None, None, :] + R[..., None] * U[:, None, :]      # (count, k, n) points
+        vals = self.level_value(P)
+        vals = np.where(np.isfinite(vals), vals, 1.0)
+        neg = vals < 0
+        changes = np.diff(neg.astype(int), axis=1) != 0
+        nchange = changes.sum(axis=1)
+        if np.any(nchange > 1):
+            bad = int(np.flatnonzero(nchange > 1)[0])
+            raise ValueError(f"{self.name}: not star-shaped about {c.tolist()}; ray {U[bad].tolist()} crosses dD {int(nchange[bad])} times")
+        first = np.argmax(changes, axis=1)
+        lo = R[np.arange(count), first]
+        hi = R[np.arange(count), first + 1]
+        reaches = nchange == 0                                   # D extends to dX along this ray
+        for _ in range(60):                                      # vectorised bisection on d(c + r u)
+            mid = 0.5 * (lo + hi)
+            vm = self.level_value(c[None, :] + mid[:, None] * U)
+            inside = np.isfinite(vm) & (vm < 0)
+            lo = np.where(inside, mid, lo)
+            hi = np.where(inside, hi, mid)
+        r = np.where(reaches, rmax, 0.5 * (lo + hi))
+        pts = c[None, :] + r[:, None] * U
+        out = np.array(pts)
+        self._cache[key] = out
+        return out
+
+    def min_norm_sq(self, count=400):
+        """``c4 = min over dD of ||x||^2``, by SLSQP from the best boundary samples.
+
+        Returns ``(c4, x_star, certificate)``.  The certificate holds the constraint residual
+        ``|d(x*)|``, the Lagrange multiplier ``nu`` of ``2 x* = nu grad d(x*)``, the stationarity
+        residual, and the smallest ``||x||^2`` over all boundary samples, which must not fall
+        below ``c4``.
+        """
+        samples = self.boundary_points(count)
+        sq = np.sum(samples ** 2, axis=1)
+        starts = samples[np.argsort(sq)[:5]]
+        best = None
+        for s in starts:
+            res = optimize.minimize(lambda x: float(x @ x), s, jac=lambda x: 2 * x, method="SLSQP",
+                                    constraints=[{"type": "eq", "fun": lambda x: float(self._fd(x)),
+                                                  "jac": lambda x: np.asarray(self._grad(x), dtype=float)}],
+                                    options={"ftol": 1e-15, "maxiter": 500})
+            if res.success and (best is None or res.fun < best.fun):
+                best = res
+        if best is None:
+            raise RuntimeError(f"{self.name}: the c4 optimisation did not converge")
+        x = best.x
+        gd = np.asarray(self._grad(x), dtype=float)
+        nu = float(2 * x @ gd / (gd @ gd))
+        cert = {
+            "constraint_residual": abs(float(self._fd(x))),
+            "multiplier": nu,
+            "stationarity_residual": float(np.linalg.norm(2 * x - nu * gd)),
+            "inside_X": bool(self.region.contains(x)),
+            "min_over_samples": float(sq.min()),
+            "samples": int(len(samples)),
+        }
+        cert["holds"] = bool(cert["constraint_residual"] < 1e-9 and cert["stationarity_residual"] < 1e-6
+                             and cert["min_over_samples"] >= float(best.fun) - 1e-9 and cert["inside_X"])
+        return float(best.fun), x, cert
+
+
+class ControlBarrierFunction:
+    """``B(x) = B_in(x)`` on ``X`` and ``-eps_B`` elsewhere, with unsafe set ``D = {x in X: d < 0}``."""
+
+    def __init__(self, states, inner, region: Region, eps, unsafe_level):
+        self.states = tuple(states)
+        self.inner = sp.sympify(inner)
+        self.region = region
+        self.eps = sp.sympify(eps)
+        if not float(self.eps) > 0:
+            raise ValueError(f"eps: the CBF must equal a negative constant -eps outside X, got eps = {eps}")
+        self.unsafe = UnsafeSet(states, unsafe_level, region)
+        self.split = Split(self.inner, -self.eps)
+
+    @property
+    def expr(self):
+        return self.split.piecewise(self.region)
+
+    def check_conditions(self, system: UncertainSystem, grid=None, tol=1e-9):
+        """The three CBF conditions of Romdlony and Jayawardhana, on a grid over ``X``.
+
+        (i) ``B > 0`` on ``D``; (ii) ``grad B . g = 0  =>  grad B . f <= 0`` off ``D``;
+        (iii) ``{B <= 0}`` is not empty.  (ii) is tested at grid points where
+        ``||grad B . g||`` is below ``1e-6 * max ||grad B . g||`` and at the exact zeros the
+        caller passes in ``grid``.
+        """
+        pts = _region_grid(self.region, 41 if len(self.states) == 3 else 201) if grid is None else np.asarray(grid)
+        Bf = SplitFunction(self.split, self.states, self.region)
+        gradB = Split(sp.Matrix([self.inner]).jacobian(self.states), sp.zeros(1, len(self.states)))
+        LgB = SplitFunction(gradB.map(lambda M: M * system.g), self.states, self.region)
+        LfB = SplitFunction(gradB.map(lambda M: M * system.f), self.states, self.region)
+        # (i) on points of D away from dD by more than rounding (B = 0 exactly on dD)
+        inD = self.unsafe.level_value(pts) < -1e-9
+        Bv = Bf(pts)
+        i_holds = bool(np.all(Bv[inD] > 0)) if np.any(inD) else True
+        gB = SplitFunction(gradB, self.states, self.region)
+        inX = self.region.contains(pts)
+
+        def scale(p):
+            # grad B is flat near dX (exp(-h)); normalising by ||grad B|| keeps the test meaningful there
+            return np.maximum(np.linalg.norm(gB(p).reshape(len(p), -1), axis=1), 1e-300)
+
+        def lg_hat(p):
+            return LgB(p).reshape(len(p), -1) / scale(p)[:, None]
+        cand = pts[inX & ~inD]
+        vals = np.linalg.norm(lg_hat(cand), axis=1)
+        seeds = cand[np.argsort(vals)[: max(100, len(cand) // 50)]]
+        zeros = project_to_zero_set(lg_hat, None, seeds, tol=1e-9)
+        # where ||grad B|| underflows (exp(-h) below ~1e-280) B is numerically constant: skip
+        zeros = zeros[self.region.contains(zeros) & ~self.unsafe.contains(zeros) & (scale(zeros) > 1e-280)]
+        lf = LfB(zeros).reshape(len(zeros)) / scale(zeros) if len(zeros) else np.array([])
+        worst = float(lf.max()) if len(lf) else None
+        ii_holds = worst is None or worst <= tol
+        B0 = float(Bf(np.zeros(len(self.states))))
+        return {
+            "i_B_positive_on_D": {"holds": i_holds, "min_B_on_D": float(Bv[inD].min()) if np.any(inD) else None},
+            "ii_LgB_zero_implies_LfB_nonpositive": {"holds": bool(ii_holds), "zero_points": int(len(zeros)),
+                                                    "max_LfB_over_norm_gradB": worst},
+            "iii_sublevel_nonempty": {"holds": B0 <= 0, "B_at_origin": B0},
+        }
+
+
+def _region_grid(region: Region, k):
+    b = region.bounds_float()
+    axes = [np.linspace(lo, hi, k)[1:-1] for lo, hi in b]
+    mesh = np.meshgrid(*axes, indexing="ij")
+    return np.stack([m.ravel() for m in mesh], axis=1)
+
+
+def quadratic_form_bounds(V, states):
+    """Tight ``c1, c2`` with ``c1 ||x||^2 <= V <= c2 ||x||^2`` for a quadratic form ``V = x^T P x``."""
+    states = list(states)
+    P = sp.hessian(V, states) / 2
+    if any(sp.simplify(e) for e in sp.Matrix([V]).jacobian(states).subs({s: 0 for s in states})) \
+            or sp.simplify(V.subs({s: 0 for s in states})) != 0 \
+            or sp.simplify(sp.expand(V - (sp.Matrix(states).T * P * sp.Matrix(states))[0])) != 0:
+        raise ValueError("V: c1 and c2 are computed for quadratic forms x^T P x only; pass c1, c2 explicitly")
+    eig = np.linalg.eigvalsh(np.array(P.evalf(), dtype=float))
+    return float(eig.min()), float(eig.max()), P
+
+
+@dataclass
+class EnergyConstants:
+    """The constants of the Section IV construction, with where each extreme is attained."""
+
+    c1: float
+    c2: float
+    c3: float
+    c4: float
+    c3_argmax: np.ndarray
+    c4_argmin: np.ndarray
+    c4_certificate: dict
+    eps: float
+    lam_bound: float
+    kappa: float
+    P: object = None
+    notes: dict = field(default_factory=dict)
+
+
+class EnergyFunction:
+    """``W0 = V + lambda B + kappa`` (Section IV; Assumption 1's function).
+
+    ``lam`` and ``kappa`` default to the construction: ``kappa = -c1 c4`` and ``lam`` is
+    ``lam_margin`` times the lower bound.  Passing them reproduces a paper's printed values.
+    """
+
+    def __init__(self, system: UncertainSystem, V, cbf: ControlBarrierFunction, lam=None, kappa=None,
+                 *, c1=None, c2=None, lam_margin=1.25):
+        self.system = system
+        self.states = system.states
+        self.V = sp.sympify(V)
+        self.cbf = cbf
+        self._c12 = (c1, c2)
+        self._constants = None
+        if lam is None or kappa is None:
+            k = self.constants()
+            lam = k.lam_bound * lam_margin if lam is None else lam
+            kappa = k.kappa if kappa is None else kappa
+        self.lam = sp.sympify(lam)
+        self.kappa = sp.sympify(kappa)
+        if not float(self.lam) > 0:
+            raise ValueError(f"lam: must be positive, got {lam}")
+        self.split = Split(self.V + self.lam * cbf.inner + self.kappa, self.V - self.lam * cbf.eps + self.kappa)
+        self.grad = self.split.map(lambda e: sp.Matrix([e]).jacobian(self.states))
+
+    @property
+    def region(self):
+        return self.cbf.region
+
+    @property
+    def expr(self):
+        return self.split.piecewise(self.region)
+
+    def numeric(self, which="W0"):
+        """A numpy function of points (..., n): ``"W0"`` or ``"grad"``."""
+        split = {"W0": self.split, "grad": self.grad}[which]
+        return SplitFunction(split, self.states, self.region)
+
+    def constants(self):
+        """c1..c4, the lambda bound and kappa (see module docstring)."""
+        if self._constants is None:
+            c1, c2 = self._c12
+            P = None
+            if c1 is None or c2 is None:
+                c1, c2, P = quadratic_form_bounds(self.V, self.states)
+            reg = self.cbf.region
+            if not reg.is_box:
+                raise ValueError("X: c3 is computed for boxes only")
+            verts = reg.vertices()
+            sq = np.sum(verts ** 2, axis=1)
+            c3, c3_arg = float(sq.max()), verts[int(np.argmax(sq))]
+            c4, x4, cert = self.cbf.unsafe.min_norm_sq()
+            eps = float(self.cbf.eps)
+            self._constants = EnergyConstants(c1=c1, c2=c2, c3=c3, c4=c4, c3_argmax=c3_arg, c4_argmin=x4,
+                                              c4_certificate=cert, eps=eps,
+                                              lam_bound=(c2 * c3 - c1 * c4) / eps, kappa=-c1 * c4, P=P)
+        return self._constants
+
+    def max_on_boundary_of_X(self, k=201):
+        """``max W0`` over ``dX`` (outer branch, since ``X`` is open), from dense face grids and vertices."""
+        b = self.region.bounds_float()
+        n = len(b)
+        W = self.numeric("W0")
+        best, arg = -np.inf, None
+        for i in range(n):
+            for side in (0, 1):
+                axes = [np.linspace(lo, hi, k if n == 2 else 61) for lo, hi in b]
+                axes[i] = np.array([b[i, side]])
+                mesh = np.meshgrid(*axes, indexing="ij")
+                pts = np.stack([m.ravel() for m in mesh], axis=1)
+                vals = W(pts)
+                j = int(np.argmax(vals))
+                if vals[j] > best:
+                    best, arg = float(vals[j]), pts[j]
+        return best, arg
+
+    def assumption1(self, trajectory=None, grid=None, exclude_radius=1e-3, gamma=2.0):
+        """Check each item of Assumption 1 with ``D0 = {x in X : W0 > 0}``.
+
+        1. ``W0 > 0`` on ``D0`` holds by definition; what must be checked is ``D subset D0``,
+           i.e. ``W0 > 0`` on ``D``, whose infimum is attained on ``dD``.
+        2. ``U = {W0 <= 0}`` is not empty: ``W0(0) <= 0``.
+        3. ``[R^n \\ (D0 u U)] n [D0] = {}``.  Since ``D0`` is defined inside the open ``X``,
+           this holds exactly when ``W0 < 0`` on ``dX``.
+        4. ``grad W0 . (f + g u_nom) < 0`` off ``D0 u {0}``.  With the Sontag-like ``u_nom``
+           this is ``-sqrt(a^2 + gamma |b|^4) < 0`` wherever ``b != 0``; so it reduces to
+           ``a < 0`` where ``b = 0``.  Checked at the zeros of ``b`` on a grid and, if given,
+           along ``trajectory`` (rows of states).
+        """
+        W = self.numeric("W0")
+        n = len(self.states)
+        items = {}
+        bd = self.cbf.unsafe.boundary_points(2000 if n == 2 else 3000)
+        wb = W(bd)
+        inner = self.cbf.unsafe.center + 0.5 * (bd - self.cbf.unsafe.center)
+        wi = W(inner)
+        items["1"] = {"statement": "D is inside D0 = {x in X: W0 > 0} (W0 > 0 on D)",
+                      "min_W0_on_dD": float(wb.min()), "min_W0_inside_D": float(wi.min()),
+                      "holds": bool(wb.min() >= -1e-9 and wi.min() > 0)}
+        w0 = float(W(np.zeros(n)))
+        items["2"] = {"statement": "U = {W0 <= 0} is not empty", "W0_at_origin": w0, "holds": w0 <= 0}
+        mb, arg = self.max_on_boundary_of_X()
+        items["3"] = {"statement": "W0 < 0 on dX, so [R^n minus (D0 u U)] and [D0] are disjoint",
+                      "max_W0_on_dX": mb, "argmax": arg.tolist(), "holds": mb < 0}
+        a_f = SplitFunction(self.grad.map(lambda G: G * self.system.f), self.states, self.region)
+        b_f = SplitFunction(self.grad.map(lambda G: G * self.system.g), self.states, self.region)
+        pts = grid
+        if pts is None:
+            lim = np.abs(self.region.bounds_float()).max() * 1.5
+            k = 401 if n == 2 else 61
+            axes = [np.linspace(-lim, lim, k)] * n
+            mesh = np.meshgrid(*axes, indexing="ij")
+            pts = np.stack([m.ravel() for m in mesh], axis=1)
+        bv = b_f(pts).reshape(len(pts), -1)
+        seeds = pts[np.argsort(np.linalg.norm(bv, axis=1))[: max(200, len(pts) // 50)]]
+        jb = SplitFunction(self.grad.map(lambda G: (G * self.system.g).T.jacobian(self.states)),
+                           self.states, self.region)
+        zeros = project_to_zero_set(lambda p: b_f(p), lambda p: jb(p), seeds)
+        Wz = W(zeros)
+        inD0 = self.region.contains(zeros) & (Wz > 0)
+        keep = ~inD0 & (np.linalg.norm(zeros, axis=1) > exclude_radius)
+        av = a_f(zeros).reshape(len(zeros))
+        worst = float(av[keep].max()) if np.any(keep) else None
+        item4 = {"statement": "grad W0 . (f + g u_nom) < 0 off D0 u {0}; reduces to a < 0 where b = 0",
+                 "max_a_on_b_zero": worst, "zero_points": int(keep.sum())}
+        traj_max = None
+        if trajectory is not None:
+            traj = np.asarray(trajectory, dtype=float)
+            tb = b_f(traj).reshape(len(traj), -1)
+            ta = a_f(traj).reshape(len(traj))
+            bb = np.sum(tb ** 2, axis=1)
+            wdot = np.where(bb > 0, -np.sqrt(ta ** 2 + gamma * bb ** 2), ta)
+            tw = W(traj)
+            off = ~(self.region.contains(traj) & (tw > 0)) & (np.linalg.norm(traj, axis=1) > exclude_radius)
+            traj_max = float(wdot[off].max()) if np.any(off) else None
+            item4["max_W0dot_along_trajectory"] = traj_max
+        item4["holds_everywhere"] = bool(worst is None or worst < 0)
+        if worst is not None and worst >= 0:
+            item4["counterexample"] = zeros[keep][int(np.argmax(av[keep]))].tolist()
+        # the paper states item 4 along the trajectory x(t, x0) only (after Braun and Kellett)
+        item4["holds"] = bool(traj_max < 0) if traj_max is not None else item4["holds_everywhere"]
+        items["4"] = item4
+        return items

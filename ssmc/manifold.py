@@ -1,0 +1,190 @@
+"""The safe sliding manifold (Section III-A).
+
+* the sliding variable ``sigma = (grad W0 . g)^T`` (an m-vector; the paper writes it as a row),
+* its Jacobian ``d sigma / dx`` and ``g0 = (d sigma / dx) g`` with a non-singularity check,
+* the set ``F`` that must hold the unsafe part of ``{sigma = 0}``: ``F = X`` (Example 3),
+  ``F = D0`` or ``F = {x in X : W0 > -eta}`` with ``eta`` from the points where ``{sigma = 0}``
+  meets ``dX`` (Example 2),
+* the check of Assumption 2: ``S_sf = {x not in F : sigma(x) = 0}`` is connected and holds the
+  origin.
+"""
+from __future__ import annotations
+
+import numpy as np
+import sympy as sp
+from scipy import ndimage
+
+from .energy import EnergyFunction
+from .symbolic import SplitFunction, lambdify_points, project_to_zero_set
+from .systems import check_finite_vector
+
+
+class SafeManifold:
+    """``sigma``, its Jacobian, ``g0`` and the set ``F`` for an :class:`~ssmc.energy.EnergyFunction`.
+
+    Parameters
+    ----------
+    energy : the energy function ``W0``.
+    F : ``"X"`` (``F = X``), ``"D0"`` (``F = {x in X : W0 > 0}``), ``"eta"`` (``F = {x in X :
+        W0 > -eta}`` with ``eta`` computed by :meth:`eta_from_crossings`) or a number ``eta``.
+    """
+
+    def __init__(self, energy: EnergyFunction, F="eta"):
+        self.energy = energy
+        self.system = energy.system
+        self.states = energy.states
+        self.region = energy.region
+        g = self.system.g
+        self.sigma = energy.grad.map(lambda G: (G * g).T)
+        self.jacobian = self.sigma.map(lambda s: s.jacobian(self.states))
+        self.g0 = self.jacobian.map(lambda J: J * g)
+        self._num = {}
+        self._eta_info = None
+        if isinstance(F, str):
+            if F not in ("X", "D0", "eta"):
+                raise ValueError(f"F: expected 'X', 'D0', 'eta' or a number, got {F!r}")
+            self.F_kind = F
+            self.eta = None if F != "eta" else self.eta_from_crossings()["eta"]
+        else:
+            self.F_kind = "eta"
+            self.eta = float(F)
+            if not np.isfinite(self.eta):
+                raise ValueError(f"F: eta must be finite, got {F}")
+
+    # ------------------------------------------------------------------ numeric versions
+    def numeric(self, which):
+        """numpy function of points (..., n) for ``"sigma"``, ``"jacobian"`` or ``"g0"``."""
+        if which not in self._num:
+            self._num[which] = SplitFunction(getattr(self, which), self.states, self.region)
+        return self._num[which]
+
+    def sigma_at(self, x):
+        x = check_finite_vector(x, len(self.states), "x0")
+        return self.numeric("sigma")(x).reshape(-1)
+
+    # ------------------------------------------------------------------ the set F
+    def F_contains(self, points):
+        """Boolean mask of ``points`` (..., n) in ``F``."""
+        pts = np.asarray(points, dtype=float)
+        inX = self.region.contains(pts)
+        if self.F_kind == "X":
+            return inX
+        W = self.energy.numeric("W0")(pts)
+        level = 0.0 if self.F_kind == "D0" else -self.eta
+        return inX & (W > level)
+
+    def eta_from_crossings(self):
+        """The paper's construction of ``eta`` (Example 2).
+
+        Find the points of ``dX`` where the outer sliding variable vanishes, evaluate ``W0``
+        there and take ``eta = -max W0``: every crossing then has ``W0 <= -eta`` and lies on the
+        closure of ``X \\ F``.  Returns a dict with ``eta``, the ``points`` and their ``W0``.
+        """
+        if self._eta_info is not None:
+            return self._eta_info
+        reg = self.region
+        if not reg.is_box:
+            raise ValueError("F: eta is constructed for a box X only")
+        b = reg.bounds_float()
+        n = len(b)
+        sig_out = lambdify_points(self.sigma.outer, self.states)
+        jac_out = lambdify_points(self.jacobian.outer, self.states)
+        found = []
+        for i in range(n):
+            for side in (0, 1):
+                free = [j for j in range(n) if j != i]
+                k = 2001 if n == 2 else 81
+                axes = [np.linspace(b[j, 0], b[j, 1], k) for j in free]
+                mesh = np.meshgrid(*axes, indexing="ij")
+                seeds = np.zeros((mesh[0].size, n))
+                for j, mm in zip(free, mesh):
+                    seeds[:, j] = mm.ravel()
+                seeds[:, i] = b[i, side]
+
+                def fun(p):
+                    return sig_out(p).reshape(len(p), -1)
+
+                def jac(p, i=i):
+                    J = jac_out(p).copy()
+                    J[:, :, i] = 0.0  # stay on the face
+                    return J
+                vals = fun(seeds)
+                near = np.argsort(np.linalg.norm(vals, axis=1))[:50]
+                pts = project_to_zero_set(fun, jac, seeds[near])
+                pts = pts[np.all((pts >= b[:, 0] - 1e-12) & (pts <= b[:, 1] + 1e-12), axis=1)]
+                found.extend(pts.tolist())
+        if not found:
+            raise ValueError("F: {sigma = 0} does not meet dX; take F = 'X' instead")
+        pts = np.unique(np.round(np.array(found), 10), axis=0)
+        W = self.energy.numeric("W0")(pts)
+        order = np.argsort(-W)
+        pts, W = pts[order], W[order]
+        self._eta_info = {"eta": float(-W[0]), "points": pts, "W0": W}
+        return self._eta_info
+
+    # ------------------------------------------------------------------ checks
+    def _grid(self, bounds, k):
+        axes = [np.linspace(lo, hi, k) for lo, hi in bounds]
+        mesh = np.meshgrid(*axes, indexing="ij")
+        return axes, np.stack(mesh, axis=-1)
+
+    def default_bounds(self, scale=1.6):
+        """A box holding ``X`` and the origin, ``scale`` times as large."""
+        b = self.region.bounds_float()
+        lim = np.abs(b).max() * scale
+        return np.array([[-lim, lim]] * len(b))
+
+    def connectivity(self, bounds=None, k=None):
+        """Assumption 2 on a grid: is ``S_sf = {x not in F : sigma = 0}`` connected, with the origin?
+
+        Cells of a ``k^n`` grid where every component of ``sigma`` changes sign, and whose
+        centre is outside ``F``, are labelled into connected components (faces, edges and
+        corners count as adjacent).  Returns the number of components, whether the origin's
+        cell is among them, and each component's cell count.
+        """
+        n = len(self.states)
+        bounds = self.default_bounds() if bounds is None else np.asarray(bounds, dtype=float)
+        k = k or (801 if n == 2 else 121)
+        axes, grid = self._grid(bounds, k)
+        S = self.numeric("sigma")(grid.reshape(-1, n)).reshape(grid.shape[:-1] + (-1,))
+        crossing = np.ones(tuple(s - 1 for s in grid.shape[:-1]), dtype=bool)
+        for c in range(S.shape[-1]):
+            comp = S[..., c]
+            corners = [comp[tuple(slice(o, o + sz - 1) for o, sz in zip(offs, comp.shape))]
+                       for offs in np.ndindex(*(2,) * n)]
+            lo = np.min(corners, axis=0)
+            hi = np.max(corners, axis=0)
+            crossing &= (lo <= 0) & (hi >= 0)
+        centres = np.stack(np.meshgrid(*[(a[:-1] + a[1:]) / 2 for a in axes], indexing="ij"), axis=-1)
+        inF = self.F_contains(centres.reshape(-1, n)).reshape(crossing.shape)
+        cells = crossing & ~inF
+        labels, count = ndimage.label(cells, structure=np.ones((3,) * n))
+        idx = tuple(int(np.clip(np.searchsorted(a, 0.0) - 1, 0, len(a) - 2)) for a in axes)
+        origin_label = int(labels[idx])
+        sizes = ndimage.sum(cells, labels, index=np.arange(1, count + 1)).astype(int).tolist() if count else []
+        return {"components": int(count), "contains_origin": origin_label > 0, "origin_component": origin_label,
+                "sizes": sizes, "connected": count == 1 and origin_label > 0, "grid": k, "bounds": bounds.tolist()}
+
+    def g0_singularity(self, bounds=None, k=None, outside_F=True):
+        """Where ``g0 = (d sigma/dx) g`` is singular (the relative-degree-one requirement).
+
+        Evaluates ``det g0`` on a grid; a cell where it changes sign (or a node where it is
+        zero) marks a singular point.  Returns the smallest ``|det g0|``, the singular cell
+        centres (outside ``F`` if ``outside_F``) and ``holds`` (no singular point found).
+        """
+        n = len(self.states)
+        bounds = self.default_bounds() if bounds is None else np.asarray(bounds, dtype=float)
+        k = k or (401 if n == 2 else 61)
+        axes, grid = self._grid(bounds, k)
+        pts = grid.reshape(-1, n)
+        G = self.numeric("g0")(pts).reshape(len(pts), self.system.m, self.system.m)
+        det = np.linalg.det(G).reshape(grid.shape[:-1])
+        corners = [det[tuple(slice(o, o + sz - 1) for o, sz in zip(offs, det.shape))] for offs in np.ndindex(*(2,) * n)]
+        change = (np.min(corners, axis=0) <= 0) & (np.max(corners, axis=0) >= 0)
+        centres = np.stack(np.meshgrid(*[(a[:-1] + a[1:]) / 2 for a in axes], indexing="ij"), axis=-1).reshape(-1, n)
+        mask = change.reshape(-1)
+        if outside_F:
+            mask &= ~self.F_contains(centres)
+        sing = centres[mask]
+        return {"min_abs_det": float(np.abs(det).min()), "singular_points": sing, "count": int(len(sing)),
+                "holds": len(sing) == 0, "grid": k, "bounds": bounds.tolist()}

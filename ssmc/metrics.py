@@ -1,0 +1,78 @@
+"""Safety metrics: how close a trajectory comes to the unsafe set ``D``.
+
+The *barrier margin* of a state is its signed Euclidean distance to ``dD``: positive outside
+the closure of ``D``, negative (minus the depth) inside.  It is in state units, so it means the
+same thing for both examples and for any CBF scaling.  ``dD`` is sampled by ray casting
+(:meth:`ssmc.energy.UnsafeSet.boundary_points`); the closest sample is then refined by a
+constrained least-distance problem, so the value does not depend on the sampling.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy import optimize
+from scipy.spatial import cKDTree
+
+
+def _samples(unsafe):
+    n = len(unsafe.states)
+    return unsafe.boundary_points(4000 if n == 2 else 20000)
+
+
+def _tree(unsafe):
+    key = "kdtree"
+    if key not in unsafe._cache:
+        unsafe._cache[key] = cKDTree(_samples(unsafe))
+    return unsafe._cache[key]
+
+
+def project_to_boundary(unsafe, point, start):
+    """The point of ``dD`` nearest ``point``, from the sample ``start`` (SLSQP)."""
+    p = np.asarray(point, dtype=float)
+    res = optimize.minimize(lambda y: float((y - p) @ (y - p)), start, jac=lambda y: 2 * (y - p),
+                            method="SLSQP",
+                            constraints=[{"type": "eq", "fun": lambda y: float(unsafe._fd(y)),
+                                          "jac": lambda y: np.asarray(unsafe._grad(y), dtype=float)}],
+                            options={"ftol": 1e-14, "maxiter": 200})
+    y = res.x
+    if res.success and abs(float(unsafe._fd(y))) < 1e-9 and unsafe.region.contains(y):
+        return y
+    return np.asarray(start, dtype=float)
+
+
+def signed_distances(unsafe, points):
+    """Signed distance of each row of ``points`` to ``dD`` (sample-based, not refined)."""
+    pts = np.atleast_2d(np.asarray(points, dtype=float))
+    dist, _ = _tree(unsafe).query(pts)
+    inside = unsafe.contains(pts)
+    return np.where(inside, -dist, dist)
+
+
+def min_margin(unsafe, points):
+    """The smallest barrier margin over ``points`` and the index where it occurs (refined)."""
+    pts = np.atleast_2d(np.asarray(points, dtype=float))
+    d = signed_distances(unsafe, pts)
+    i = int(np.argmin(d))
+    samples = _samples(unsafe)
+    _, j = _tree(unsafe).query(pts[i])
+    y = project_to_boundary(unsafe, pts[i], samples[j])
+    dist = float(np.linalg.norm(pts[i] - y))
+    dist = min(dist, abs(float(d[i])))
+    return (-dist if unsafe.contains(pts[i]) else dist), i
+
+
+def time_inside(unsafe, t, points):
+    """Intervals ``[(t_enter, t_exit), ...]`` during which the trajectory is inside ``D``."""
+    inside = unsafe.contains(np.asarray(points, dtype=float))
+    t = np.asarray(t, dtype=float)
+    out = []
+    k = 0
+    while k < len(inside):
+        if inside[k]:
+            j = k
+            while j + 1 < len(inside) and inside[j + 1]:
+                j += 1
+            out.append((float(t[k]), float(t[j])))
+            k = j + 1
+        else:
+            k += 1
+    return out

@@ -1,0 +1,134 @@
+"""Expressions defined piecewise on a region ``X`` and its complement, and their numeric bridge.
+
+The paper's barrier ``B`` is ``B_in(x)`` inside the open set ``X`` and the constant ``-eps``
+outside it.  Every quantity built on top of it (``W0``, its gradient, ``sigma``, the Jacobian,
+``g0``) is therefore a pair of smooth expressions, one valid in ``X`` and one outside.  A
+:class:`Split` carries that pair; :meth:`Split.piecewise` gives the single sympy ``Piecewise``
+for display, and :class:`SplitFunction` is the numeric version (sympy -> lambdify -> numpy).
+
+Numerically, the inner branch is used for points in ``X`` whose inner value is finite, and the
+outer branch everywhere else.  The CBFs of the paper are flat at ``dX`` (``exp(-h)`` with
+``h -> oo``), so far inside the floating-point range the two branches agree to the last bit; the
+fallback only matters where ``inf * 0`` would otherwise produce ``nan``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import sympy as sp
+
+
+@dataclass(frozen=True)
+class Split:
+    """A (matrix or scalar) expression with one branch inside the region and one outside."""
+
+    inner: sp.Basic
+    outer: sp.Basic
+
+    def map(self, fn):
+        return Split(fn(self.inner), fn(self.outer))
+
+    def piecewise(self, region):
+        """The sympy ``Piecewise`` form (elementwise for matrices)."""
+        cond = region.condition
+        if isinstance(self.inner, sp.MatrixBase):
+            rows, cols = self.inner.shape
+            return sp.Matrix(rows, cols, lambda i, j: sp.Piecewise((self.inner[i, j], cond),
+                                                                   (self.outer[i, j], True)))
+        return sp.Piecewise((self.inner, cond), (self.outer, True))
+
+    def simplify(self):
+        simp = (lambda e: e.applyfunc(sp.simplify)) if isinstance(self.inner, sp.MatrixBase) else sp.simplify
+        return Split(simp(self.inner), simp(self.outer))
+
+
+class SplitFunction:
+    """Numeric evaluation of a :class:`Split` on arrays of points.
+
+    ``fn(points)`` takes ``points`` of shape ``(..., n)`` and returns an array of shape
+    ``(...,) + expr_shape`` (``expr_shape`` is ``()`` for scalars).
+    """
+
+    def __init__(self, split, states, region):
+        self.states = tuple(states)
+        self.region = region
+        self.shape = tuple(split.inner.shape) if isinstance(split.inner, sp.MatrixBase) else ()
+        flat_in = list(split.inner) if self.shape else [split.inner]
+        flat_out = list(split.outer) if self.shape else [split.outer]
+        self._fin = sp.lambdify([self.states], flat_in, "numpy")
+        self._fout = sp.lambdify([self.states], flat_out, "numpy")
+
+    @staticmethod
+    def _eval(fn, cols, count, size):
+        with np.errstate(all="ignore"):
+            vals = fn(cols)
+        out = np.empty((size, count))
+        for k, v in enumerate(vals):
+            out[k] = np.broadcast_to(np.asarray(v, dtype=float), (count,))
+        return out.T
+
+    def __call__(self, points):
+        pts = np.asarray(points, dtype=float)
+        lead = pts.shape[:-1]
+        flat = pts.reshape(-1, pts.shape[-1])
+        count = flat.shape[0]
+        size = int(np.prod(self.shape)) if self.shape else 1
+        cols = tuple(flat.T)
+        res = self._eval(self._fout, cols, count, size)
+        inside = self.region.contains(flat)
+        if np.any(inside):
+            sub = tuple(c[inside] for c in cols)
+            rin = self._eval(self._fin, sub, int(inside.sum()), size)
+            ok = np.all(np.isfinite(rin), axis=1)
+            idx = np.flatnonzero(inside)[ok]
+            res[idx] = rin[ok]
+        return res.reshape(lead + (self.shape if self.shape else ()))
+
+
+def _fd_jacobian(fun, x, h=1e-7):
+    F0 = np.asarray(fun(x), dtype=float).reshape(len(x), -1)
+    J = np.empty((len(x), F0.shape[1], x.shape[1]))
+    for j in range(x.shape[1]):
+        xp = x.copy()
+        step = h * np.maximum(1.0, np.abs(x[:, j]))
+        xp[:, j] += step
+        J[:, :, j] = (np.asarray(fun(xp), dtype=float).reshape(len(x), -1) - F0) / step[:, None]
+    return J
+
+
+def project_to_zero_set(fun, jac, seeds, *, tol=1e-10, iters=30):
+    """Gauss-Newton projection of ``seeds`` (k, n) onto ``{fun = 0}``.
+
+    ``fun(points)`` returns (k, m) values and ``jac(points)`` (k, m, n) Jacobians (``jac=None``:
+    forward differences).  Returns the converged points (``||fun|| < tol`` after at most
+    ``iters`` steps).
+    """
+    if jac is None:
+        def jac(p):
+            return _fd_jacobian(fun, p)
+    x = np.array(seeds, dtype=float, copy=True)
+    for _ in range(iters):
+        F = np.asarray(fun(x), dtype=float).reshape(len(x), -1)
+        J = np.asarray(jac(x), dtype=float).reshape(len(x), F.shape[1], x.shape[1])
+        ok = np.all(np.isfinite(F), axis=1) & np.all(np.isfinite(J), axis=(1, 2))
+        x, F, J = x[ok], F[ok], J[ok]
+        if len(x) == 0:
+            return x
+        step = np.einsum("kij,kj->ki", np.linalg.pinv(J), F)
+        x = x - step
+    F = np.asarray(fun(x), dtype=float).reshape(len(x), -1)
+    return x[np.all(np.isfinite(F), axis=1) & (np.linalg.norm(F, axis=1) < tol)]
+
+
+def lambdify_points(expr, states):
+    """numpy function of points (k, n) -> (k,) + shape for a scalar or matrix expression."""
+    shape = tuple(expr.shape) if isinstance(expr, sp.MatrixBase) else ()
+    flat = list(expr) if shape else [expr]
+    fn = sp.lambdify([tuple(states)], flat, "numpy")
+
+    def call(points):
+        pts = np.asarray(points, dtype=float).reshape(-1, len(states))
+        out = SplitFunction._eval(fn, tuple(pts.T), len(pts), len(flat))
+        return out.reshape((len(pts),) + shape)
+    return call

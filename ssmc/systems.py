@@ -1,0 +1,225 @@
+"""The uncertain control-affine system of the paper, eq. (1), and the regions it lives in.
+
+    x' = f(x) + g(x) ((I + Delta_g(t, x)) u + delta(t, x)),    x(0) = x0,
+
+with the bounds of Section II:
+
+* ``||delta(t, x)|| <= rho(t)``,
+* ``||Delta_g(t, x)|| <= eps < 1`` and ``lambda_min((Delta_g + Delta_g^T)/2) >= mu > -1``.
+
+Everything here is symbolic (sympy).  Numeric code is generated from these expressions in
+:mod:`ssmc.codegen`; nothing downstream re-types a formula.
+"""
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+
+import numpy as np
+import sympy as sp
+
+#: The time symbol shared by every time-varying expression of the package.
+t = sp.Symbol("t", real=True)
+
+
+class SSMCWarning(UserWarning):
+    """A warning about a paper assumption or property that does not hold as stated."""
+
+
+def _matrix(value, shape, name):
+    try:
+        M = sp.Matrix(value)
+    except Exception as exc:  # noqa: BLE001 - re-raise with the argument's name
+        raise ValueError(f"{name}: cannot be read as a matrix ({exc})") from None
+    if shape[1] == 1 and M.shape == (1, shape[0]):
+        M = M.T
+    if M.shape != shape:
+        raise ValueError(f"{name}: expected shape {shape}, got {M.shape}")
+    return M
+
+
+def check_finite_vector(value, n, name):
+    """Return ``value`` as a float array of length ``n`` or raise a ``ValueError`` naming ``name``."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected {n} numbers, got {value!r}") from None
+    if arr.ndim != 1 or arr.shape[0] != n:
+        raise ValueError(f"{name}: expected {n} numbers, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}: every entry must be finite, got {arr.tolist()}")
+    return arr
+
+
+class Region:
+    """An open set ``{x : c_i(x) < 0 for every i}``.
+
+    The paper's sets ``X`` are open boxes; :meth:`box` builds one.  The region is open, so a
+    point on its boundary (such as the paper's initial condition (2, 1) on the edge of
+    ``X = (1, 3) x (-1, 1)``) is *outside* it.
+    """
+
+    def __init__(self, states, constraints, *, bounds=None, name="X"):
+        self.states = tuple(states)
+        self.constraints = tuple(sp.sympify(c) for c in constraints)
+        self.bounds = None if bounds is None else tuple((sp.sympify(lo), sp.sympify(hi)) for lo, hi in bounds)
+        self.name = name
+
+    @classmethod
+    def box(cls, states, bounds, name="X"):
+        """The open box ``(lo_1, hi_1) x ... x (lo_n, hi_n)``."""
+        states = tuple(states)
+        if len(bounds) != len(states):
+            raise ValueError(f"bounds: expected {len(states)} (lo, hi) pairs, got {len(bounds)}")
+        cons = []
+        for s, (lo, hi) in zip(states, bounds):
+            lo, hi = sp.sympify(lo), sp.sympify(hi)
+            if not float(lo) < float(hi):
+                raise ValueError(f"bounds: need lo < hi for {s}, got ({lo}, {hi})")
+            cons += [lo - s, s - hi]
+        return cls(states, cons, bounds=bounds, name=name)
+
+    @property
+    def is_box(self):
+        return self.bounds is not None
+
+    @property
+    def condition(self):
+        """The sympy condition ``x in region`` (strict inequalities)."""
+        return sp.And(*[c < 0 for c in self.constraints])
+
+    def bounds_float(self):
+        if not self.is_box:
+            raise ValueError(f"{self.name} is not a box")
+        return np.array([[float(lo), float(hi)] for lo, hi in self.bounds])
+
+    def contains(self, points):
+        """Boolean mask: which of ``points`` (shape (..., n)) lie in the open region."""
+        pts = np.asarray(points, dtype=float)
+        if getattr(self, "_fn", None) is None:
+            self._fn = sp.lambdify([self.states], list(self.constraints), "numpy")
+        cols = np.moveaxis(pts, -1, 0)
+        vals = [np.broadcast_to(np.asarray(v, dtype=float), pts.shape[:-1]) for v in self._fn(cols)]
+        return np.all(np.array(vals) < 0, axis=0)
+
+    def vertices(self):
+        """The ``2**n`` corners of a box, as an array (2**n, n)."""
+        b = self.bounds_float()
+        return np.array(list(itertools.product(*b)))
+
+    def __repr__(self):
+        if self.is_box:
+            return f"Region.box({self.name} = " + " x ".join(f"({lo}, {hi})" for lo, hi in self.bounds) + ")"
+        return f"Region({self.name}: {self.condition})"
+
+
+@dataclass
+class UncertainSystem:
+    """The uncertain control-affine system of eq. (1) with the bounds of Section II.
+
+    Parameters
+    ----------
+    states : sequence of sympy symbols, the state ``x`` (length ``n``).
+    f : n-vector, the drift; must vanish at the origin.
+    g : n x m matrix, the input matrix.
+    delta : m-vector in ``(t, x)``, the matched disturbance used in simulation (default 0).
+    Delta_g : m x m matrix in ``(t, x)``, the input-gain uncertainty (default 0).
+    rho : number or expression in ``t``, the known bound of ``||delta||``.
+    eps : bound of ``||Delta_g||``; the paper asks ``eps < 1``.
+    mu : lower bound of ``lambda_min((Delta_g + Delta_g^T)/2)``; the paper asks ``mu > -1``.
+    """
+
+    states: tuple
+    f: sp.Matrix
+    g: sp.Matrix
+    delta: sp.Matrix | None = None
+    Delta_g: sp.Matrix | None = None
+    rho: object = 0
+    eps: float = 0.0
+    mu: float = 0.0
+    name: str = "system"
+    notes: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        self.states = tuple(self.states)
+        n = len(self.states)
+        if n == 0:
+            raise ValueError("states: need at least one state symbol")
+        self.f = _matrix(self.f, (n, 1), "f")
+        g = sp.Matrix(self.g)
+        if g.shape[0] != n:
+            raise ValueError(f"g: expected {n} rows, got shape {g.shape}")
+        self.g = g
+        m = g.shape[1]
+        self.delta = sp.zeros(m, 1) if self.delta is None else _matrix(self.delta, (m, 1), "delta")
+        self.Delta_g = sp.zeros(m, m) if self.Delta_g is None else _matrix(self.Delta_g, (m, m), "Delta_g")
+        self.rho = sp.sympify(self.rho)
+        if self.rho.free_symbols - {t}:
+            raise ValueError(f"rho: must depend on t only, got {self.rho}")
+        self.eps = float(self.eps)
+        self.mu = float(self.mu)
+        if not 0.0 <= self.eps < 1.0:
+            raise ValueError(f"eps: the paper needs 0 <= eps < 1, got {self.eps}")
+        if not self.mu > -1.0:
+            raise ValueError(f"mu: the paper needs mu > -1, got {self.mu}")
+        allowed = set(self.states) | {t}
+        for name in ("f", "g"):
+            extra = getattr(self, name).free_symbols - set(self.states)
+            if extra:
+                raise ValueError(f"{name}: unknown symbols {sorted(map(str, extra))}")
+        for name in ("delta", "Delta_g"):
+            extra = getattr(self, name).free_symbols - allowed
+            if extra:
+                raise ValueError(f"{name}: unknown symbols {sorted(map(str, extra))}")
+        f0 = self.f.subs({s: 0 for s in self.states})
+        if any(sp.simplify(v) != 0 for v in f0):
+            raise ValueError(f"f: the paper needs f(0) = 0, got f(0) = {list(f0)}")
+
+    @property
+    def n(self):
+        return len(self.states)
+
+    @property
+    def m(self):
+        return self.g.shape[1]
+
+    def nominal(self):
+        """The same system without uncertainty, eq. (2)."""
+        return UncertainSystem(self.states, self.f, self.g, rho=0, eps=0, mu=0,
+                               name=self.name + " (nominal)", notes=dict(self.notes))
+
+    def with_disturbance(self, delta=None, Delta_g=None, **bounds):
+        """A copy with another disturbance (and optionally other bounds)."""
+        kw = dict(delta=self.delta if delta is None else delta,
+                  Delta_g=self.Delta_g if Delta_g is None else Delta_g,
+                  rho=bounds.get("rho", self.rho), eps=bounds.get("eps", self.eps),
+                  mu=bounds.get("mu", self.mu), name=bounds.get("name", self.name),
+                  notes=dict(self.notes))
+        return UncertainSystem(self.states, self.f, self.g, **kw)
+
+    def check_bounds(self, samples_x, samples_t):
+        """Check the Section II bounds on sample points.
+
+        Returns a dict with the worst ``||delta|| - rho``, the worst ``||Delta_g||`` against
+        ``eps`` and the worst ``lambda_min`` of the symmetric part against ``mu``; each
+        entry has ``holds`` (bool).
+        """
+        X = np.asarray(samples_x, dtype=float)
+        T = np.asarray(samples_t, dtype=float)
+        fd = sp.lambdify([t, self.states], self.delta, "numpy")
+        fD = sp.lambdify([t, self.states], self.Delta_g, "numpy")
+        fr = sp.lambdify([t], self.rho, "numpy")
+        worst_delta, worst_norm, worst_mu = -np.inf, 0.0, np.inf
+        for tt in T:
+            r = float(fr(tt))
+            for xx in X:
+                d = np.asarray(fd(tt, xx), dtype=float).ravel()
+                worst_delta = max(worst_delta, float(np.linalg.norm(d)) - r)
+                Dg = np.asarray(fD(tt, xx), dtype=float).reshape(self.m, self.m)
+                worst_norm = max(worst_norm, float(np.linalg.norm(Dg, 2)))
+                worst_mu = min(worst_mu, float(np.linalg.eigvalsh(0.5 * (Dg + Dg.T)).min()))
+        return {
+            "delta_le_rho": {"worst_excess": worst_delta, "holds": bool(worst_delta <= 1e-12)},
+            "Delta_g_le_eps": {"worst_norm": worst_norm, "eps": self.eps, "holds": bool(worst_norm <= self.eps + 1e-12)},
+            "lambda_min_ge_mu": {"worst_lambda_min": worst_mu, "mu": self.mu, "holds": bool(worst_mu >= self.mu - 1e-12)},
+        }
