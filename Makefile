@@ -1,0 +1,95 @@
+# Build / test entry points for the ssmc book.  Run `make help` for a summary.
+# Everything runs inside .venv (created from the exact pins in requirements.txt);
+# tools are called as .venv/bin/... so no activation is needed.
+
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+# Kernel start-up config (see .ci/ipython_kernel_config.py); part of the environment.
+KERNEL_CFG := $(VENV)/etc/ipython/ipython_kernel_config.py
+ENV_READY  := $(STAMP) $(KERNEL_CFG)
+
+BUILD_DIR := _build
+HTML_DIR  := $(BUILD_DIR)/html
+
+# Strict book build: warnings are errors (-W), nitpicky references (-n),
+# report every warning before failing (--keep-going).  --all re-reads every page,
+# so warnings of unchanged pages are not hidden by Sphinx's incremental build.
+JB_FLAGS ?= --all -W -n --keep-going
+
+# nbval: compare stored notebook outputs with a fresh run in this environment.
+NBVAL_FLAGS ?= --nbval --nbval-current-env \
+               --nbval-sanitize-with tests/nbval_sanitize.cfg \
+               -p xdist -n 2 --dist loadfile
+
+NOTEBOOKS  = $(wildcard book/*.ipynb)
+UNIT_TESTS = $(wildcard tests/test_*.py tests/*_test.py tests/*/test_*.py tests/*/*_test.py)
+
+.PHONY: help venv test unit-test nbval book check-html figures clean distclean
+
+help:
+	@echo "make venv        create $(VENV) and install requirements.txt (re-runs only when pins change)"
+	@echo "make test        unit tests (pytest tests) + nbval on book/*.ipynb"
+	@echo "make book        strict Jupyter Book build into $(HTML_DIR)"
+	@echo "make check-html  headless-Chromium check of the built pages (math, images, errors)"
+	@echo "make figures     regenerate figures/ with the ssmc package"
+	@echo "make clean       remove build artefacts (keeps $(VENV)); distclean also removes $(VENV)"
+
+# ---------------------------------------------------------------------------
+# Environment
+venv: $(ENV_READY)
+
+# Re-install only when the pins or the package metadata change.
+$(STAMP): requirements.txt pyproject.toml
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --upgrade pip
+	$(BIN)/python -m pip install -r requirements.txt
+	@touch $@
+
+$(KERNEL_CFG): .ci/ipython_kernel_config.py $(STAMP)
+	@mkdir -p $(dir $@)
+	cp $< $@
+
+# ---------------------------------------------------------------------------
+# Tests
+test: unit-test nbval
+
+unit-test: $(ENV_READY)
+ifneq ($(strip $(UNIT_TESTS)),)
+	$(BIN)/python -m pytest tests
+else
+	@echo "unit-test: no tests/test_*.py yet -- skipping pytest"
+endif
+
+nbval: $(ENV_READY)
+ifneq ($(strip $(NOTEBOOKS)),)
+	$(BIN)/python -m pytest $(NBVAL_FLAGS) $(NOTEBOOKS)
+else
+	@echo "nbval: no book/*.ipynb yet -- skipping nbval"
+endif
+
+# ---------------------------------------------------------------------------
+# Book
+book: $(ENV_READY)
+	$(BIN)/jupyter-book build . $(JB_FLAGS)
+
+check-html: $(ENV_READY)
+	$(BIN)/python .ci/check_html.py $(HTML_DIR)
+
+# The figure generator lives in the ssmc package (CLI subcommand `figures`);
+# override FIGURES_CMD if its interface differs.
+FIGURES_DIR ?= figures
+FIGURES_CMD ?= $(BIN)/python -m ssmc figures --out $(FIGURES_DIR)
+
+figures: $(ENV_READY)
+	$(FIGURES_CMD)
+
+# ---------------------------------------------------------------------------
+clean:
+	rm -rf $(BUILD_DIR) .pytest_cache .jupyter_cache $(FIGURES_DIR)
+	find . -path ./$(VENV) -prune -o -name __pycache__ -type d -prune -exec rm -rf {} +
+	find . -path ./$(VENV) -prune -o -name .ipynb_checkpoints -type d -prune -exec rm -rf {} +
+
+distclean: clean
+	rm -rf $(VENV)
