@@ -1,0 +1,6 @@
+# Table of contents (sphinx-external-toc format).
+# Chapters live in book/; add new ones under `chapters:` (paths without extension).
+format: jb-book
+root: book/intro
+chapters:
+  - file: book/references
