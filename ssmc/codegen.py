@@ -212,6 +212,7 @@ def run(x0, dt, nsteps, mode, pa, pb, pc, tf, q, gamma, eps, mu, use_dist, bl, b
     s = np.zeros(M)
     xdot = np.zeros(N)
     tmp = np.zeros(M)
+    bvec = np.zeros(M)
     wa = np.zeros((M, M))
     wr = np.zeros(M)
     entered = 0
@@ -244,9 +245,14 @@ def run(x0, dt, nsteps, mode, pa, pb, pc, tf, q, gamma, eps, mu, use_dist, bl, b
         a = 0.0
         for i in range(N):
             a += e[2 + i] * dy[i]
+        # b = grad W0 . g (equal to sigma when the manifold is built from W0, not when from V)
         bb = 0.0
         for j in range(M):
-            bb += e[2 + N + j] * e[2 + N + j]
+            acc = 0.0
+            for i in range(N):
+                acc += e[2 + i] * dy[N + i * M + j]
+            bvec[j] = acc
+            bb += acc * acc
         if bb > 0.0:
             r = math.sqrt(a * a + gamma * bb * bb)
             if a > 0.0:
@@ -254,7 +260,7 @@ def run(x0, dt, nsteps, mode, pa, pb, pc, tf, q, gamma, eps, mu, use_dist, bl, b
             else:
                 num = gamma * bb * bb / (r - a)
             for j in range(M):
-                un[j] = -num / bb * e[2 + N + j]
+                un[j] = -num / bb * bvec[j]
         else:
             for j in range(M):
                 un[j] = 0.0
@@ -415,7 +421,8 @@ def model_key(manifold):
     parts += [sp.srepr(v) for v in (sys_.f, sys_.g, sys_.delta, sys_.Delta_g, sys_.rho, tuple(sys_.states))]
     parts += [sp.srepr(v) for v in (e.split.inner, e.split.outer, e.cbf.split.inner, e.cbf.split.outer,
                                     e.cbf.unsafe.level, tuple(manifold.region.constraints))]
-    parts += [manifold.F_kind, repr(manifold.eta)]
+    parts += [manifold.F_kind, repr(manifold.eta), manifold.sigma_from, sp.srepr(manifold.sigma.inner),
+              sp.srepr(manifold.sigma.outer)]
     return hashlib.sha256("\x00".join(parts).encode()).hexdigest()[:20]
 
 

@@ -119,7 +119,8 @@ def example3(lam=487.5263, kappa=-8.7462, channel="first"):
     cbf = ControlBarrierFunction(states, sp.exp(-z) - sp.exp(-4), X, eps=sp.exp(-4), unsafe_level=z - 4)
     V = (x1 ** 2 + x2 ** 2 + x3 ** 2) / 2
     energy = EnergyFunction(system, V, cbf, lam=lam, kappa=kappa)
-    manifold = SafeManifold(energy, F="X")
+    # Remark 1: {grad V . g = 0} = {x1 = x3 = 0} misses D, so the SSM comes from the CLF alone
+    manifold = SafeManifold(energy, F="X", sigma_from="V")
     x0 = (2.0, 2.5, float(np.pi))
     transients = {x0: TrigTransient.cosine([-2.0, float(np.pi)])}
     return PaperExample("example3", system, energy, manifold, q=2.0, gamma=2.0, initial_conditions=[x0],

@@ -15,7 +15,7 @@ import sympy as sp
 from scipy import ndimage
 
 from .energy import EnergyFunction
-from .symbolic import SplitFunction, lambdify_points, project_to_zero_set
+from .symbolic import Split, SplitFunction, lambdify_points, project_to_zero_set
 from .systems import check_finite_vector
 
 
@@ -27,15 +27,28 @@ class SafeManifold:
     energy : the energy function ``W0``.
     F : ``"X"`` (``F = X``), ``"D0"`` (``F = {x in X : W0 > 0}``), ``"eta"`` (``F = {x in X :
         W0 > -eta}`` with ``eta`` computed by :meth:`eta_from_crossings`) or a number ``eta``.
+    sigma_from : ``"W0"`` -- ``sigma = grad W0 . g`` (Section III-A), or ``"V"`` --
+        ``sigma = grad V . g`` everywhere (Remark 1: when ``{grad V . g = 0}`` avoids ``D`` the
+        SSM is built from the CLF alone).  Outside ``X`` the two coincide, since ``B`` is
+        constant there; they differ only inside ``F = X``, where the paper leaves ``sigma``
+        undefined.  Example 3 uses ``"V"``: the paper writes its sliding variable as
+        ``grad V . g``.  The nominal control always uses ``grad W0``.
     """
 
-    def __init__(self, energy: EnergyFunction, F="eta"):
+    def __init__(self, energy: EnergyFunction, F="eta", sigma_from="W0"):
         self.energy = energy
         self.system = energy.system
         self.states = energy.states
         self.region = energy.region
         g = self.system.g
-        self.sigma = energy.grad.map(lambda G: (G * g).T)
+        if sigma_from not in ("W0", "V"):
+            raise ValueError(f"sigma_from: expected 'W0' or 'V', got {sigma_from!r}")
+        self.sigma_from = sigma_from
+        if sigma_from == "W0":
+            self.sigma = energy.grad.map(lambda G: (G * g).T)
+        else:
+            sV = (sp.Matrix([energy.V]).jacobian(self.states) * g).T
+            self.sigma = Split(sV, sV)
         self.jacobian = self.sigma.map(lambda s: s.jacobian(self.states))
         self.g0 = self.jacobian.map(lambda J: J * g)
         self._num = {}

@@ -44,7 +44,7 @@ class TrigTransient:
     ``ValueError`` is raised if no such time exists within ``4 pi`` (P.3 cannot hold).
     """
 
-    def __init__(self, a, b, c, label=None):
+    def __init__(self, a, b, c, label=None, tf=None):
         self.a = np.atleast_1d(np.asarray(a, dtype=float))
         self.b = np.atleast_1d(np.asarray(b, dtype=float))
         self.c = np.atleast_1d(np.asarray(c, dtype=float))
@@ -54,18 +54,33 @@ class TrigTransient:
             if not np.all(np.isfinite(v)):
                 raise ValueError(f"phi: coefficient {name} must be finite, got {v.tolist()}")
         self.label = label
-        self.tf = self._first_common_zero()
+        self.tf_exact = self._first_common_zero()
+        self.tf = self.tf_exact
+        self.jump_at_tf = 0.0
+        if tf is not None:
+            try:
+                tfv = float(tf)
+            except (TypeError, ValueError):
+                raise ValueError(f"tf: expected a number, got {tf!r}") from None
+            if not (math.isfinite(tfv) and tfv > 0):
+                raise ValueError(f"tf: must be positive and finite, got {tf!r}")
+            self.tf = tfv
+            left = self.a + self.b * math.cos(tfv) + self.c * math.sin(tfv)
+            self.jump_at_tf = float(np.linalg.norm(left))
+            if abs(tfv - self.tf_exact) > 1e-12:
+                warnings.warn(f"tf = {tfv:g} is not the first zero of phi ({self.tf_exact:.10g}); phi jumps by "
+                              f"{self.jump_at_tf:.3g} at tf, so P.3 holds only approximately", SSMCWarning, stacklevel=2)
 
     # -------------------------------------------------------------- constructors
     @classmethod
-    def paper_family(cls, alpha, beta):
+    def paper_family(cls, alpha, beta, tf=None):
         """The scalar family of Example 2, ``alpha + alpha cos t + beta sin t``.
 
         Since ``phi = 2 cos(t/2) (alpha cos(t/2) + beta sin(t/2))`` its zeros are ``t = pi``
         and ``tan(t/2) = -alpha/beta``; ``t_f = 2 atan(-alpha/beta)`` when ``alpha`` and
         ``beta`` have opposite signs, else ``pi``.
         """
-        return cls([alpha], [alpha], [beta], label=f"alpha={alpha:g}, beta={beta:g}")
+        return cls([alpha], [alpha], [beta], label=f"alpha={alpha:g}, beta={beta:g}", tf=tf)
 
     @classmethod
     def cosine(cls, amplitude):
@@ -138,6 +153,8 @@ class TrigTransient:
                           SSMCWarning, stacklevel=2)
         left = self.a + self.b * math.cos(self.tf) + self.c * math.sin(self.tf)
         p3 = bool(np.all(np.abs(left) < 1e-12 * max(1.0, float(np.abs(np.r_[self.a, self.b, self.c]).max()))))
+        # phi must not vanish identically before t_f either: t_f is the *first* common zero
+        p3 = p3 and self.tf <= self.tf_exact + 1e-12
         ts = np.linspace(0, self.tf, 400)
         img = self(ts)
         if samples is None:

@@ -1,0 +1,174 @@
+"""Command line: ``python -m ssmc {check, simulate, figures}``.
+
+Argument handling only; the work is in the package.  Bad input exits with status 2 and one
+line naming what is wrong (never a traceback).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import warnings
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, status 2
+        self.exit(2, f"ssmc: error: {message}\n")
+
+
+def _fmt(v):
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    if isinstance(v, (list, tuple)):
+        return "(" + ", ".join(_fmt(x) for x in v) + ")"
+    return str(v)
+
+
+def cmd_check(args):
+    from . import paper
+
+    rows = paper.check_rows()
+    if args.json:
+        print(json.dumps([r.as_dict() for r in rows], indent=1, default=paper.jsonable))
+        return 0
+    wid = max(len(r.id) for r in rows)
+    wwh = min(28, max(len(r.where) for r in rows))
+    print(f"{'id':<{wid}}  {'where':<{wwh}}  {'paper':>14}  {'computed':>14}  agrees  note")
+    for r in rows:
+        print(f"{r.id:<{wid}}  {r.where[:wwh]:<{wwh}}  {_fmt(r.paper):>14}  {_fmt(r.computed):>14}  "
+              f"{'yes' if r.agrees else 'NO':<6}  {r.note}")
+    n_dis = sum(not r.agrees for r in rows)
+    print(f"\n{len(rows)} numbers checked: {len(rows) - n_dis} agree, {n_dis} disagree")
+    return 0
+
+
+def _finite(name, v):
+    if v is not None and not math.isfinite(v):
+        raise ValueError(f"{name}: must be finite, got {v}")
+
+
+def cmd_simulate(args):
+    from . import examples
+    from .control import NominalController, RobustController, UnitSMC
+    from .simulate import simulate
+    from .transient import TrigTransient
+
+    ex = examples.get(args.example)
+    n = ex.system.n
+    if len(args.x0) != n:
+        raise ValueError(f"--x0: {args.example} has {n} states, got {len(args.x0)} numbers")
+    for name in ("alpha", "beta", "tf", "horizon", "dt"):
+        _finite("--" + name, getattr(args, name))
+    for i, v in enumerate(args.x0):
+        if not math.isfinite(v):
+            raise ValueError(f"--x0: every entry must be finite, got {args.x0}")
+    given = [a for a in ("alpha", "beta", "tf") if getattr(args, a) is not None]
+    if given and ex.system.m != 1:
+        raise ValueError(f"--{given[0]}: the alpha/beta family is for example2 (one input); example3 uses sigma(0) cos t")
+    if given and args.controller != "robust":
+        raise ValueError(f"--{given[0]}: phi is used by the robust controller only")
+    if args.phi_auto and args.controller != "robust":
+        raise ValueError("--phi-auto: phi is used by the robust controller only")
+    x0 = tuple(args.x0)
+    if args.controller == "nominal":
+        ctrl = NominalController(gamma=ex.gamma)
+    elif args.controller == "smc":
+        ctrl = UnitSMC(q=ex.q, gamma=ex.gamma)
+    else:
+        if args.phi_auto:
+            from .design import auto_transient
+
+            phi = auto_transient(ex, x0).phi
+        elif given:
+            if args.alpha is None:
+                raise ValueError("--alpha: required with --beta/--tf")
+            phi = TrigTransient.paper_family(args.alpha, 0.0 if args.beta is None else args.beta, tf=args.tf)
+        else:
+            phi = ex.default_transient(x0)
+        ctrl = RobustController(phi, q=ex.q, gamma=ex.gamma)
+    horizon = ex.horizon if args.horizon is None else args.horizon
+    tr = simulate(ex.manifold, ctrl, x0, horizon, dt=args.dt, disturbance=not args.no_disturbance,
+                  record_every=1)
+    s = tr.summary
+    if args.json:
+        print(json.dumps(s.cli_dict()))
+        return 0
+    print(f"{args.example}  controller={s.controller}  x0={_fmt(list(x0))}  horizon={horizon:g} s  dt={s.dt:g}")
+    if s.tf is not None:
+        print(f"  phi: {ctrl.phi!r}")
+    rows = [("entered unsafe set D", s.entered_unsafe), ("first time in D [s]", s.first_unsafe_time),
+            ("min barrier margin (signed distance to dD)", s.min_barrier_margin),
+            ("  attained at t [s]", s.min_barrier_margin_time), ("reaching time of sigma to phi [s]", s.reach_time),
+            ("final ||x||", s.final_norm), ("max |u|", s.max_abs_u), ("Euler steps", s.steps), ("status", s.status)]
+    for k, v in rows:
+        print(f"  {k:<44} {_fmt(v)}")
+    return 0
+
+
+def cmd_figures(args):
+    from . import figures
+
+    formats = [f.strip() for f in args.format.split(",") if f.strip()]
+    figures.write_figures(args.out, formats=formats, horizon_scale=args.horizon_scale, progress=not args.no_progress)
+    return 0
+
+
+def build_parser():
+    p = _Parser(prog="python -m ssmc", description="Safe sliding mode control: the paper's numbers, runs and figures.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    c = sub.add_parser("check", help="every number the paper states, recomputed")
+    c.add_argument("--json", action="store_true", help="print a JSON list of rows")
+    c.set_defaults(func=cmd_check)
+    s = sub.add_parser("simulate", help="one closed-loop run and its safety summary")
+    s.add_argument("example", help="example2 or example3")
+    s.add_argument("--x0", type=float, nargs="+", required=True, metavar="X", help="initial state")
+    s.add_argument("--controller", default="robust", help="nominal, robust or smc")
+    s.add_argument("--alpha", type=float, help="phi = alpha + alpha cos t + beta sin t (example2)")
+    s.add_argument("--beta", type=float)
+    s.add_argument("--tf", type=float, help="end of the reaching phase (default: the exact first zero of phi)")
+    s.add_argument("--phi-auto", action="store_true", help="choose beta to maximise the reaching-phase margin")
+    s.add_argument("--horizon", type=float, help="final time in seconds")
+    s.add_argument("--dt", type=float, default=1e-4, help="Euler step (default 1e-4, the paper's)")
+    s.add_argument("--no-disturbance", action="store_true", help="simulate the nominal plant")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=cmd_simulate)
+    f = sub.add_parser("figures", help="write fig1..fig7 from the book's code")
+    f.add_argument("--out", required=True, help="output directory")
+    f.add_argument("--format", default="png", help="comma-separated: png,pdf,svg")
+    f.add_argument("--horizon-scale", type=float, default=1.0, help="shorten every simulation (tests)")
+    f.add_argument("--no-progress", action="store_true")
+    f.set_defaults(func=cmd_figures)
+    return p
+
+
+def main(argv=None):
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "controller", None) is not None:
+        from .control import CONTROLLERS
+
+        if args.controller not in CONTROLLERS:
+            parser.error(f"--controller: unknown controller {args.controller!r}; expected one of {', '.join(CONTROLLERS)}")
+    if getattr(args, "example", None) is not None:
+        from .examples import NAMES
+
+        if args.example not in NAMES:
+            parser.error(f"example: unknown example {args.example!r}; expected one of {', '.join(NAMES)}")
+
+    def _show(message, category, filename, lineno, file=None, line=None):
+        print(f"warning: {message}", file=sys.stderr)
+    warnings.showwarning = _show
+    try:
+        return args.func(args)
+    except ValueError as exc:
+        print(f"ssmc: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
