@@ -168,6 +168,9 @@ def main(argv=None):
     except ValueError as exc:
         print(f"ssmc: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # e.g. piped into `head`
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":

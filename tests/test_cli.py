@@ -1,0 +1,90 @@
+"""The command line: output contracts and one-line errors with status 2."""
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+
+
+def run(*args):
+    p = subprocess.run([sys.executable, "-m", "ssmc", *args], capture_output=True, text=True, timeout=300)
+    return p.returncode, p.stdout, p.stderr
+
+
+def test_check_json_contract():
+    rc, out, err = run("check", "--json")
+    assert rc == 0, err
+    rows = json.loads(out)
+    assert len(rows) >= 30
+    for r in rows:
+        assert set(r) == {"id", "where", "paper", "computed", "agrees", "note"}
+        assert isinstance(r["agrees"], bool)
+    assert sum(not r["agrees"] for r in rows) >= 15
+
+
+def test_check_table():
+    rc, out, _ = run("check")
+    assert rc == 0
+    assert "ex2.eta" in out and "numbers checked" in out
+
+
+def test_simulate_json_contract():
+    rc, out, err = run("simulate", "example2", "--x0", "2.5", "1.25", "--controller", "robust", "--horizon", "3", "--json")
+    assert rc == 0, err
+    d = json.loads(out)
+    for key in ("entered_unsafe", "first_unsafe_time", "min_barrier_margin", "reach_time", "final_norm",
+                "max_abs_u", "steps"):
+        assert key in d
+    assert d["entered_unsafe"] is False and d["first_unsafe_time"] is None
+    assert d["steps"] == 30000
+    assert d["min_barrier_margin"] > 0.1
+
+
+def test_simulate_example3_smc_enters_D():
+    rc, out, err = run("simulate", "example3", "--x0", "2", "2.5", repr(math.pi), "--controller", "smc",
+                       "--horizon", "1", "--json")
+    assert rc == 0, err
+    d = json.loads(out)
+    assert d["entered_unsafe"] is True and 0 < d["first_unsafe_time"] < 0.1 and d["min_barrier_margin"] < 0
+
+
+def test_simulate_paper_phi_warns_about_P2():
+    rc, out, err = run("simulate", "example2", "--x0", "3.5", "1.5", "--horizon", "1")
+    assert rc == 0
+    assert "warning: phi(0) = [6.0] differs from sigma(x0) = [6.5]" in err
+    assert "Traceback" not in err
+
+
+def test_simulate_alpha_beta_and_dt():
+    rc, out, err = run("simulate", "example2", "--x0", "3.5", "1.5", "--alpha", "3.25", "--beta", "-1",
+                       "--horizon", "1", "--dt", "2e-4", "--json")
+    assert rc == 0, err
+    assert json.loads(out)["steps"] == 5000
+    assert "warning" not in err  # phi(0) = 6.5 = sigma(0)
+
+
+@pytest.mark.parametrize("args,fragment", [
+    (("simulate", "example2", "--x0", "2", "0"), "x0: [2.0, 0.0] lies inside the unsafe set D"),
+    (("simulate", "example2", "--x0", "2"), "--x0: example2 has 2 states, got 1"),
+    (("simulate", "example3", "--x0", "2", "2"), "--x0: example3 has 3 states, got 2"),
+    (("simulate", "example2", "--x0", "2", "nan"), "--x0: every entry must be finite"),
+    (("simulate", "example2", "--x0", "2", "inf"), "--x0: every entry must be finite"),
+    (("simulate", "example2", "--x0", "3", "1", "--dt", "0"), "dt: must be > 0"),
+    (("simulate", "example2", "--x0", "3", "1", "--dt=-1e-4"), "dt: must be > 0"),
+    (("simulate", "example2", "--x0", "3", "1", "--horizon", "0"), "horizon: must be > 0"),
+    (("simulate", "example2", "--x0", "3", "1", "--dt", "nan"), "--dt: must be finite"),
+    (("simulate", "example9", "--x0", "3", "1"), "unknown example 'example9'"),
+    (("simulate", "example2", "--x0", "3", "1", "--controller", "pid"), "unknown controller 'pid'"),
+    (("simulate", "example3", "--x0", "2", "2.5", "3", "--alpha", "1"), "--alpha: the alpha/beta family is for example2"),
+    (("simulate", "example2", "--x0", "3", "1", "--controller", "nominal", "--beta", "1", "--alpha", "1"), "robust controller only"),
+    (("simulate", "example2", "--x0", "3", "1", "--alpha", "1", "--beta", "1", "--tf=-2"), "tf: must be positive"),
+    (("bogus",), "invalid choice"),
+])
+def test_bad_input_one_line_status_2(args, fragment):
+    rc, out, err = run(*args)
+    assert rc == 2
+    assert "Traceback" not in err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1, err
+    assert fragment in lines[0]
