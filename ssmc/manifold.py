@@ -175,8 +175,38 @@ class SafeManifold:
         idx = tuple(int(np.clip(np.searchsorted(a, 0.0) - 1, 0, len(a) - 2)) for a in axes)
         origin_label = int(labels[idx])
         sizes = ndimage.sum(cells, labels, index=np.arange(1, count + 1)).astype(int).tolist() if count else []
+        flat_c = centres.reshape(-1, n)
+        flat_l = labels.reshape(-1)
+        points = [flat_c[flat_l == lab] for lab in range(1, count + 1)]
         return {"components": int(count), "contains_origin": origin_label > 0, "origin_component": origin_label,
-                "sizes": sizes, "connected": count == 1 and origin_label > 0, "grid": k, "bounds": bounds.tolist()}
+                "sizes": sizes, "connected": count == 1 and origin_label > 0, "grid": k, "bounds": bounds.tolist(),
+                "points": points}
+
+    def on_manifold(self, seeds):
+        """Project ``seeds`` onto ``{sigma = 0}`` (Gauss-Newton); returns the converged points."""
+        sig = self.numeric("sigma")
+        jac = self.numeric("jacobian")
+        return project_to_zero_set(lambda p: sig(p).reshape(len(p), -1), lambda p: jac(p), seeds)
+
+    def spurious_pieces(self, **grid):
+        """The components of ``S_sf`` that do not hold the origin, projected onto ``{sigma = 0}``.
+
+        For each: the points, ``W0`` there and ``a = grad W0 . f`` there (on ``S_sf`` the
+        nominal control vanishes, so ``dW0/dt = a`` -- Section IV claims it is negative).
+        """
+        con = self.connectivity(**grid)
+        W = self.energy.numeric("W0")
+        a_f = SplitFunction(self.energy.grad.map(lambda G: G * self.system.f), self.states, self.region)
+        out = []
+        for lab, pts in enumerate(con["points"], start=1):
+            if lab == con["origin_component"]:
+                continue
+            on = self.on_manifold(pts)
+            on = on[~self.F_contains(on)] if len(on) else on
+            if len(on) == 0:
+                continue
+            out.append({"points": on, "W0": W(on), "a": a_f(on).reshape(len(on)), "cells": len(pts)})
+        return out
 
     def g0_singularity(self, bounds=None, k=None, outside_F=True):
         """Where ``g0 = (d sigma/dx) g`` is singular (the relative-degree-one requirement).

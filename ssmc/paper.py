@@ -105,6 +105,23 @@ def _rows_example2():
                     "allowed (X is open, so x0 is outside X and outside D0), but h is infinite there" if onb else "?"))
     rows.append(Row("ex2.fig4_x0", "Fig. 4 caption: x0", "(3.5, -2.5)", "(3.5, 1.5)", False,
                     "the text simulates x0 = (3.5, 1.5); the caption's (3.5, -2.5) is a typo"))
+    pieces = ex.manifold.spurious_pieces()
+    con_components = 1 + len(pieces)
+    rows.append(Row("ex2.assumption2", "Ex. 2 / Assumption 2: S_sf connected with F = {W0 > -eta}", "connected",
+                    f"{con_components} components", con_components == 1,
+                    "an arc of the closed sigma = 0 curve near (1.09, 0.6-0.86) has W0 < -eta"
+                    + (f" (min W0 = {min(p['W0'].min() for p in pieces):.4f})" if pieces else "")
+                    + ", so it lies outside F; no eta >= 0 of this form fixes it"))
+    amax = max(float(p["a"].max()) for p in pieces) if pieces else None
+    rows.append(Row("ex2.dW0_on_Ssf", "Sec. IV: dW0/dt = grad W0 . f < 0 on S_sf", "< 0", amax,
+                    amax is None or amax < 0, "positive on the isolated arc of S_sf (u_nom = 0 there since b = 0)"))
+    inD = ex.energy.cbf.unsafe.boundary_points(2000)
+    c = ex.energy.cbf.unsafe.center
+    interior = np.concatenate([c + f * (inD - c) for f in np.linspace(0.02, 0.98, 25)])
+    sD = ex.manifold.numeric("sigma")(interior).reshape(-1)
+    rows.append(Row("lemma1.P1_vacuous", "Sec. III-B, P.1 / Lemma 1: the image of phi in Sigma keeps x out of D",
+                    "sigma = phi implies x not in D", f"sigma spans [{sD.min():.3g}, {sD.max():.3g}] on D", False,
+                    "Sigma is all of R (sigma = x1 + 2 x2 outside X), so P.1 holds for any phi and says nothing about D"))
     return rows
 
 
@@ -134,10 +151,25 @@ def _rows_example3():
                     lam > sec4, "Section IV's bound with the printed constants: lambda = 487.5263 is below it"))
     rows.append(Row("ex3.lambda", "Ex. 3: (c2 c3 - c1 c4)/eps with the true c's", 487.5263, k.lam_bound, lam > k.lam_bound,
                     "Section IV's bound with c1 = c2 = 1/2 and the true c4"))
+    origin_pt = np.array([2.0, 2.0, math.pi / 2 - 1 / math.sqrt(2)])
+    lev = float(ex.energy.cbf.unsafe.level_value(origin_pt))
+    rows.append(Row("ex3.c4_origin", "Ex. 3: where 8.74 comes from", 8.74, float(origin_pt @ origin_pt),
+                    abs(8.74 - float(origin_pt @ origin_pt)) < 0.01 and abs(lev) < 1e-9,
+                    "to 3 digits, ||x||^2 at the point of dD straight below D's centre, (2, 2, pi/2 - 1/sqrt 2); "
+                    "not the minimum"))
+    lam_origin = 8.7462 / eps + 10
+    rows.append(Row("ex3.lambda_origin", "Ex. 3: where 487.5263 comes from", 487.5263, lam_origin,
+                    _agree(487.5263, lam_origin, 4), "the printed (typo) bound 8.7462 e^4 plus a margin of 10"))
     a1 = ex.energy.assumption1()
     rows.append(Row("ex3.D_in_D0", "Ex. 3 / Assumption 1.1: D inside D0 with the paper's lambda, kappa", "holds",
                     a1["1"]["min_W0_on_dD"], bool(a1["1"]["holds"]),
                     "min of W0 over dD; negative means part of D lies outside D0 = {W0 > 0}"))
+    fixed = examples.example3(lam=k.lam_bound + 10, kappa=k.kappa)
+    f1 = fixed.energy.assumption1()
+    rows.append(Row("ex3.corrected_pair", "Ex. 3: lambda = bound + 10, kappa = -c1 c4 with the true constants",
+                    None, [k.lam_bound + 10, k.kappa], bool(f1["1"]["holds"] and f1["3"]["holds"]),
+                    f"Assumption 1.1 (min W0 on dD {f1['1']['min_W0_on_dD']:.3g}) and 1.3 (max W0 on dX "
+                    f"{f1['3']['max_W0_on_dX']:.3g}) hold; the book also offers this corrected pair"))
     s0 = ex.manifold.sigma_at((2.0, 2.5, math.pi))
     phi = ex.default_transient((2.0, 2.5, math.pi))
     rows.append(Row("ex3.sigma0", "Ex. 3: sigma(0) = phi(0)", [-2.0, math.pi], _num(s0), _agree([-2.0, math.pi], s0, 9),
@@ -203,9 +235,30 @@ def _rows_general():
     rows.append(Row("fig7.caption", "Fig. 7 caption", "(red), (blue) and eq. (16) without a colour", "green for eq. (16)", False,
                     "the text says eq. (16) is drawn in green"))
     rows.append(Row("fig3.caption_W", "Fig. 3 caption: D0 = {x in X : W(x) > 0}", "W", "W0", False, "W is W0"))
+    rows.append(Row("sec4.X_compact", "Sec. IV: X 'a compact and connected set'", "compact", "open box", False,
+                    "X = (1,3) x (-1,1) is open (and must be: x0 = (2, 1) on dX is used as a start)"))
+    rows.append(Row("lemma1.sigma_bar_order", "Sec. III-B: sigma_bar_sf = sigma_bar - phi g0", "phi(t) g0(x)",
+                    "phi(t) g0(x) as a row times a matrix", True, "consistent as printed in the definition; the proof "
+                    "of Lemma 1 writes g0 phi, which only makes sense as phi g0"))
+    rows.append(Row("def1.closure", "Definition 1 vs Lemma 1", "x(t) not in [D] (closure)", "x(t) not in D",
+                    False, "Lemma 1 and Theorem 1 conclude x not in D; Definition 1 asks for the closure"))
+    rows.append(Row("thm1.missing_term", "Theorem 1 proof: dW0/dt", "two terms", "three terms", False,
+                    "a term sigma g0^-1 sigma_dot^T is dropped; it vanishes for t >= t_f, so the conclusion stands"))
+    rows.append(Row("ex3.gradV_zero_notation", "Ex. 3: {grad V . g = 0} = {x1 = x3 = 0} n D = {}", "= {}",
+                    "{x1 = x3 = 0} (the x2-axis)", False, "the set is the x2-axis; its intersection with D is empty"))
+    tr = simulate(ex.manifold, RobustController(ex.default_transient(x0), q=ex.q), x0, 2.0)
+    enteredF = tr.summary.entered_F_time
+    rows.append(Row("ex3.reaching_in_F", "Ex. 3 / Lemma 1: the reaching phase stays outside F = X",
+                    "x(t) outside F for t < t_f", "enters X at t = %.4g s" % enteredF if enteredF is not None else "stays outside X",
+                    enteredF is None, "the robust trajectory clips X during the reaching phase (far from D)"))
     return rows
 
 
+_ROWS = []
+
+
 def check_rows():
-    """All rows, Example 2 first, then Example 3, then formulas and captions."""
-    return _rows_example2() + _rows_example3() + _rows_general()
+    """All rows, Example 2 first, then Example 3, then formulas and captions (computed once per process)."""
+    if not _ROWS:
+        _ROWS.extend(_rows_example2() + _rows_example3() + _rows_general())
+    return [Row(**r.as_dict()) for r in _ROWS]
