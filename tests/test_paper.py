@@ -65,21 +65,6 @@ def test_numbers_that_hold(rows, rid):
     ("sec4.X_compact", "open"), ("def1.closure", "closure"), ("ex3.reaching_in_F", "clips X"),
 ])
 
-
-def test_where_the_example3_numbers_come_from(rows):
-    # 487.5263 is the printed (typo) bound plus 10; 8.74 is ||x||^2 at the dD point below D's centre
-    assert rows["ex3.lambda_origin"].agrees
-    assert rows["ex3.lambda_origin"].computed == pytest.approx(8.7462 * math.exp(4) + 10, abs=1e-9)
-    assert rows["ex3.c4_origin"].agrees
-    assert rows["ex3.c4_origin"].computed == pytest.approx(8 + (math.pi / 2 - 1 / math.sqrt(2)) ** 2)
-    # and a corrected (lambda, kappa) satisfies Assumption 1 items 1 and 3
-    assert rows["ex3.corrected_pair"].agrees
-
-
-def test_spurious_arc_of_the_manifold(rows):
-    # the isolated arc of S_sf: grad W0 . f is positive there, against Sec. IV's claim
-    assert rows["ex2.dW0_on_Ssf"].computed > 5
-    assert rows["ex2.assumption2"].computed.startswith(("2 ", "3 "))
 def test_numbers_that_do_not_hold(rows, rid, why):
     r = rows[rid]
     assert not r.agrees, r
@@ -116,3 +101,19 @@ def test_json_serialisable():
     data = json.loads(text)
     assert all(isinstance(d["agrees"], bool) for d in data)
     assert np.isfinite([d["computed"] for d in data if isinstance(d["computed"], float)]).all()
+
+
+def test_where_the_example3_numbers_come_from(rows):
+    # 487.5263 is the printed (typo) bound plus 10; 8.74 is ||x||^2 at the dD point below D's centre
+    assert rows["ex3.lambda_origin"].agrees
+    assert rows["ex3.lambda_origin"].computed == pytest.approx(8.7462 * math.exp(4) + 10, abs=1e-9)
+    assert rows["ex3.c4_origin"].agrees
+    assert rows["ex3.c4_origin"].computed == pytest.approx(8 + (math.pi / 2 - 1 / math.sqrt(2)) ** 2)
+    # and a corrected (lambda, kappa) satisfies Assumption 1 items 1 and 3
+    assert rows["ex3.corrected_pair"].agrees
+
+
+def test_spurious_arc_of_the_manifold(rows):
+    # the isolated arc of S_sf: grad W0 . f is positive there, against Sec. IV's claim
+    assert rows["ex2.dW0_on_Ssf"].computed > 5
+    assert rows["ex2.assumption2"].computed.startswith(("2 ", "3 "))
