@@ -1,0 +1,370 @@
+"""Bad input: every ValueError names the argument at fault.  And the SSMCWarnings."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from ssmc import examples
+from ssmc.control import NominalController, RobustController, UnitSMC
+from ssmc.energy import ControlBarrierFunction, EnergyFunction
+from ssmc.manifold import SafeManifold
+from ssmc.simulate import simulate, validate_step, validate_x0
+from ssmc.systems import Region, SSMCWarning, UncertainSystem, check_finite_vector
+from ssmc.transient import TrigTransient
+
+x, y = sp.symbols("x y", real=True)
+
+
+@pytest.fixture(scope="module")
+def robust2(ex2):
+    return RobustController(ex2.transients[(2.0, 1.0)], ex2.q)
+
+
+# ============================================================================= x0
+def test_x0_inside_D(ex2, robust2):
+    with pytest.raises(ValueError, match=r"^x0: .*inside the unsafe set D"):
+        simulate(ex2.manifold, robust2, (2.0, 0.0), 1.0)
+    with pytest.raises(ValueError, match=r"^x0: .*inside the unsafe set D"):
+        simulate(ex2.manifold, robust2, (2.0 - math.sqrt(2 / 3) + 1e-6, 0.0), 1.0)
+
+
+def test_x0_inside_D_example3(ex3):
+    ctrl = RobustController(ex3.transients[(2.0, 2.5, math.pi)], ex3.q)
+    with pytest.raises(ValueError, match=r"^x0: .*inside the unsafe set D"):
+        simulate(ex3.manifold, ctrl, (2.0, 2.0, math.pi / 2), 1.0)
+
+
+def _exact_point_on_dD(ex2):
+    """A float point with d(x) == 0.0 exactly (bisection in x2 along several x1)."""
+    un = ex2.energy.cbf.unsafe
+
+    def d(p):
+        return float(un.level_value(np.array(p)))
+    for x1 in np.linspace(2.0, 2.5, 400):
+        lo, hi = 0.0, 0.999
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            if mid in (lo, hi):
+                break
+            v = d([x1, mid])
+            if v == 0.0:
+                return np.array([x1, mid])
+            lo, hi = (mid, hi) if v < 0 else (lo, mid)
+        for c in (lo, hi):
+            if d([x1, c]) == 0.0:
+                return np.array([x1, c])
+    return None
+
+
+def test_x0_on_boundary_of_D(ex2, robust2):
+    p = _exact_point_on_dD(ex2)
+    assert p is not None, "no float point with d(x) == 0 found"
+    assert float(ex2.energy.cbf.unsafe.level_value(p)) == 0.0
+    with pytest.raises(ValueError, match=r"^x0: .*on the boundary of the unsafe set D"):
+        validate_x0(ex2.manifold, p)
+    with pytest.raises(ValueError, match=r"^x0: .*on the boundary of the unsafe set D"):
+        simulate(ex2.manifold, robust2, p, 1.0)
+
+
+def test_x0_just_outside_D_is_accepted(ex2):
+    p = np.array([2 - math.sqrt(2 / 3) - 1e-6, 0.0])
+    np.testing.assert_array_equal(validate_x0(ex2.manifold, p), p)
+
+
+@pytest.mark.parametrize("bad", [(1.0,), (1.0, 2.0, 3.0), [[1.0, 2.0]], (), "ab", None, ("a", 1.0)])
+def test_x0_wrong_length_or_type(ex2, robust2, bad):
+    with pytest.raises(ValueError, match=r"^x0: expected 2 numbers"):
+        simulate(ex2.manifold, robust2, bad, 1.0)
+
+
+@pytest.mark.parametrize("bad", [(math.nan, 1.0), (math.inf, 1.0), (1.0, -math.inf)])
+def test_x0_non_finite(ex2, robust2, bad):
+    with pytest.raises(ValueError, match=r"^x0: every entry must be finite"):
+        simulate(ex2.manifold, robust2, bad, 1.0)
+
+
+def test_x0_wrong_length_example3(ex3):
+    with pytest.raises(ValueError, match=r"^x0: expected 3 numbers"):
+        simulate(ex3.manifold, NominalController(), (2.0, 2.5), 1.0)
+    with pytest.raises(ValueError, match=r"^x0: expected 3 numbers"):
+        ex3.manifold.sigma_at((1.0, 2.0))
+
+
+def test_check_finite_vector_names_argument():
+    with pytest.raises(ValueError, match=r"^point: "):
+        check_finite_vector([1, math.nan], 2, "point")
+    np.testing.assert_array_equal(check_finite_vector([1, 2], 2, "point"), [1.0, 2.0])
+
+
+# ============================================================================= dt, horizon, options
+@pytest.mark.parametrize("dt", [0.0, -1e-4])
+def test_dt_not_positive(ex2, robust2, dt):
+    with pytest.raises(ValueError, match=r"^dt: must be > 0"):
+        simulate(ex2.manifold, robust2, (2.0, 1.0), 1.0, dt=dt)
+
+
+@pytest.mark.parametrize("dt", [math.nan, math.inf, -math.inf])
+def test_dt_not_finite(ex2, robust2, dt):
+    with pytest.raises(ValueError, match=r"^dt: must be finite"):
+        simulate(ex2.manifold, robust2, (2.0, 1.0), 1.0, dt=dt)
+
+
+def test_dt_not_a_number(ex2, robust2):
+    with pytest.raises(ValueError, match=r"^dt: expected a number"):
+        simulate(ex2.manifold, robust2, (2.0, 1.0), 1.0, dt="small")
+
+
+@pytest.mark.parametrize("horizon", [0.0, -1.0])
+def test_horizon_not_positive(ex2, robust2, horizon):
+    with pytest.raises(ValueError, match=r"^horizon: must be > 0"):
+        simulate(ex2.manifold, robust2, (2.0, 1.0), horizon)
+
+
+@pytest.mark.parametrize("horizon", [math.nan, math.inf])
+def test_horizon_not_finite(ex2, robust2, horizon):
+    with pytest.raises(ValueError, match=r"^horizon: must be finite"):
+        simulate(ex2.manifold, robust2, (2.0, 1.0), horizon)
+
+
+def test_dt_larger_than_horizon():
+    with pytest.raises(ValueError, match=r"^dt: must not exceed the horizon"):
+        validate_step(1.0, 0.1)
+    assert validate_step(1e-4, 15.0) == (1e-4, 150000)
+
+
+@pytest.mark.parametrize("rec", [0, -3, "x"])
+def test_record_every_invalid(ex2, robust2, rec):
+    with pytest.raises(ValueError, match=r"^record_every: "):
+        simulate(ex2.manifold, robust2, (2.0, 1.0), 0.01, record_every=rec)
+
+
+def test_backend_unknown(ex2, robust2):
+    with pytest.raises(ValueError, match=r"^backend: "):
+        simulate(ex2.manifold, robust2, (2.0, 1.0), 0.01, backend="cuda")
+
+
+def test_manifold_wrong_type(ex2, robust2):
+    with pytest.raises(ValueError, match=r"^manifold: expected a SafeManifold"):
+        simulate(ex2.energy, robust2, (2.0, 1.0), 1.0)
+
+
+# ============================================================================= examples, controllers, phi
+def test_unknown_example_name():
+    with pytest.raises(ValueError, match=r"^example: unknown example 'nope'"):
+        examples.get("nope")
+
+
+def test_unknown_example3_channel():
+    with pytest.raises(ValueError, match=r"^channel: "):
+        examples.example3(channel="third")
+
+
+@pytest.mark.parametrize("ctrl", ["robust", None, 3.0, object()])
+def test_controller_wrong_type(ex2, ctrl):
+    with pytest.raises(ValueError, match=r"^controller: expected NominalController, RobustController or UnitSMC"):
+        simulate(ex2.manifold, ctrl, (2.0, 1.0), 1.0)
+
+
+def test_phi_wrong_number_of_components(ex2, ex3):
+    two = TrigTransient.cosine([1.0, 2.0])
+    with pytest.raises(ValueError, match=r"^phi: has 2 components, the system has m = 1"):
+        simulate(ex2.manifold, RobustController(two, 0.5), (2.0, 1.0), 1.0)
+    with pytest.raises(ValueError, match=r"^phi: has 2 components"):
+        two.check(ex2.manifold, (2.0, 1.0))
+    one = TrigTransient.paper_family(1.0, 0.0)
+    with pytest.raises(ValueError, match=r"^phi: has 1 components, the system has m = 2"):
+        simulate(ex3.manifold, RobustController(one, 2.0), (2.0, 2.5, math.pi), 1.0)
+
+
+def test_phi_wrong_type():
+    with pytest.raises(ValueError, match=r"^phi: expected a TrigTransient"):
+        RobustController(lambda t: 0.0, 0.5)
+
+
+def test_trig_transient_no_common_zero():
+    # 1 + cos t vanishes at pi, 3pi; cos t at pi/2, 3pi/2, ...: no common zero
+    with pytest.raises(ValueError, match=r"^phi: the components have no common zero"):
+        TrigTransient([1.0, 0.0], [1.0, 1.0], [0.0, 0.0])
+    # |a| > sqrt(b^2 + c^2): never zero
+    with pytest.raises(ValueError, match=r"^phi: the components have no common zero"):
+        TrigTransient([3.0], [1.0], [1.0])
+
+
+def test_trig_transient_identically_zero():
+    with pytest.raises(ValueError, match=r"^phi: identically zero"):
+        TrigTransient([0.0], [0.0], [0.0])
+
+
+def test_trig_transient_bad_coefficients():
+    with pytest.raises(ValueError, match=r"^phi: coefficient a must be finite"):
+        TrigTransient([math.nan], [1.0], [0.0])
+    with pytest.raises(ValueError, match=r"^phi: coefficient c must be finite"):
+        TrigTransient([0.0], [1.0], [math.inf])
+    with pytest.raises(ValueError, match=r"^phi: a, b, c must be vectors of one length"):
+        TrigTransient([0.0, 1.0], [1.0], [0.0])
+
+
+@pytest.mark.parametrize("q", [-0.5, 0.0, math.nan, math.inf, "big"])
+def test_q_invalid(ex2, q):
+    phi = ex2.transients[(2.0, 1.0)]
+    with pytest.raises(ValueError, match=r"^q: "):
+        RobustController(phi, q)
+    with pytest.raises(ValueError, match=r"^q: "):
+        UnitSMC(q)
+
+
+@pytest.mark.parametrize("gamma", [-2.0, 0.0, math.nan])
+def test_gamma_invalid(ex2, gamma):
+    with pytest.raises(ValueError, match=r"^gamma: "):
+        NominalController(gamma=gamma)
+    with pytest.raises(ValueError, match=r"^gamma: "):
+        RobustController(ex2.transients[(2.0, 1.0)], 0.5, gamma=gamma)
+
+
+def test_boundary_layer_negative(ex2):
+    with pytest.raises(ValueError, match=r"^boundary_layer: "):
+        RobustController(ex2.transients[(2.0, 1.0)], 0.5, boundary_layer=-1e-3)
+    with pytest.raises(ValueError, match=r"^boundary_layer: "):
+        UnitSMC(0.5, boundary_layer=-1.0)
+
+
+def test_controllers_accept_valid_values(ex2):
+    c = RobustController(ex2.transients[(2.0, 1.0)], "0.5", gamma=3, boundary_layer=0)
+    assert (c.q, c.gamma, c.boundary_layer) == (0.5, 3.0, 0.0)
+    assert UnitSMC(2).q == 2.0 and NominalController().gamma == 2.0
+
+
+# ============================================================================= the system, regions, energy
+def _sys(**kw):
+    base = dict(states=(x, y), f=[y, -x], g=[[0], [1]])
+    base.update(kw)
+    return UncertainSystem(**base)
+
+
+def test_system_f_not_zero_at_origin():
+    with pytest.raises(ValueError, match=r"^f: the paper needs f\(0\) = 0"):
+        _sys(f=[y + 1, -x])
+    with pytest.raises(ValueError, match=r"^f: the paper needs f\(0\) = 0"):
+        _sys(f=[sp.cos(x), -x])
+
+
+@pytest.mark.parametrize("eps", [1.0, 1.5, -0.1])
+def test_system_eps_out_of_range(eps):
+    with pytest.raises(ValueError, match=r"^eps: the paper needs 0 <= eps < 1"):
+        _sys(eps=eps)
+
+
+@pytest.mark.parametrize("mu", [-1.0, -2.0])
+def test_system_mu_out_of_range(mu):
+    with pytest.raises(ValueError, match=r"^mu: the paper needs mu > -1"):
+        _sys(mu=mu)
+
+
+def test_system_wrong_shapes():
+    with pytest.raises(ValueError, match=r"^g: expected 2 rows"):
+        _sys(g=[[0], [1], [0]])
+    with pytest.raises(ValueError, match=r"^f: expected shape"):
+        _sys(f=[y, -x, 0])
+    with pytest.raises(ValueError, match=r"^delta: expected shape \(1, 1\)"):
+        _sys(delta=[1, 2])
+    with pytest.raises(ValueError, match=r"^Delta_g: expected shape \(1, 1\)"):
+        _sys(Delta_g=[[0, 0], [0, 0]])
+    with pytest.raises(ValueError, match=r"^delta: expected shape \(2, 1\)"):
+        _sys(g=[[1, 0], [0, 1]], delta=[1])
+
+
+def test_system_unknown_symbols():
+    z = sp.Symbol("z")
+    with pytest.raises(ValueError, match=r"^f: unknown symbols"):
+        _sys(f=[z * y, -x])
+    with pytest.raises(ValueError, match=r"^delta: unknown symbols"):
+        _sys(delta=[z])
+    with pytest.raises(ValueError, match=r"^rho: must depend on t only"):
+        _sys(rho=x)
+
+
+def test_system_no_states():
+    with pytest.raises(ValueError, match=r"^states: "):
+        UncertainSystem((), f=[], g=[])
+
+
+def test_system_valid_and_nominal():
+    s = _sys(delta=[sp.sin(sp.Symbol("t", real=True))], rho=1, eps=0.5, mu=-0.5)
+    assert (s.n, s.m, s.eps, s.mu) == (2, 1, 0.5, -0.5)
+    nom = s.nominal()
+    assert nom.delta == sp.zeros(1, 1) and nom.eps == 0.0 and nom.rho == 0
+
+
+@pytest.mark.parametrize("bounds", [[(3, 1), (-1, 1)], [(1, 3), (1, 1)], [(1, 3), (2, -2)]])
+def test_region_box_lo_not_below_hi(bounds):
+    with pytest.raises(ValueError, match=r"^bounds: need lo < hi"):
+        Region.box((x, y), bounds)
+
+
+def test_region_box_wrong_count():
+    with pytest.raises(ValueError, match=r"^bounds: expected 2 \(lo, hi\) pairs"):
+        Region.box((x, y), [(1, 3)])
+
+
+def test_cbf_eps_not_positive():
+    X = Region.box((x, y), [(1, 3), (-1, 1)])
+    with pytest.raises(ValueError, match=r"^eps: the CBF must equal a negative constant"):
+        ControlBarrierFunction((x, y), sp.exp(-x), X, eps=0, unsafe_level=x - 2)
+
+
+def test_energy_lam_not_positive():
+    X = Region.box((x, y), [(1, 3), (-1, 1)])
+    cbf = ControlBarrierFunction((x, y), sp.exp(-x), X, eps=sp.exp(-4), unsafe_level=(x - 2) ** 2 + y ** 2 - 0.25)
+    with pytest.raises(ValueError, match=r"^lam: must be positive"):
+        EnergyFunction(_sys(), x ** 2 + y ** 2, cbf, lam=-1, kappa=0)
+
+
+def test_manifold_F_invalid(ex2):
+    with pytest.raises(ValueError, match=r"^F: expected 'X', 'D0', 'eta' or a number"):
+        SafeManifold(ex2.energy, F="Y")
+    with pytest.raises(ValueError, match=r"^F: eta must be finite"):
+        SafeManifold(ex2.energy, F=math.nan)
+
+
+# ============================================================================= warnings
+def test_warning_phi0_differs_from_sigma0_in_simulate(ex2):
+    ctrl = RobustController(ex2.transients[(3.5, 1.5)], ex2.q)
+    with pytest.warns(SSMCWarning, match=r"phi\(0\) = \[6\.0\] differs from sigma\(x0\) = \[6\.5\]"):
+        tr = simulate(ex2.manifold, ctrl, (3.5, 1.5), 0.01)
+    assert tr.summary.status == "ok"
+
+
+def test_warning_recorded_by_cached_run(sim):
+    tr = sim("example2", "robust", (3.5, 1.5))
+    msgs = [w for w in tr.caught_warnings if issubclass(w.category, SSMCWarning)]
+    assert len(msgs) == 1 and "differs from sigma(x0)" in str(msgs[0].message)
+    assert [w for w in sim("example2", "robust", (2.0, 1.0)).caught_warnings
+            if issubclass(w.category, SSMCWarning)] == []
+
+
+def test_no_warning_when_phi0_equals_sigma0(ex2, recwarn):
+    ctrl = RobustController(ex2.transients[(2.5, 1.25)], ex2.q)
+    simulate(ex2.manifold, ctrl, (2.5, 1.25), 0.01)
+    assert not [w for w in recwarn if issubclass(w.category, SSMCWarning)]
+
+
+def test_warning_x0_in_D0(ex2):
+    """Just outside D but where W0 > 0 (inside D0): Lemma 1 assumes x0 outside D0."""
+    p = (2 + math.sqrt(2 / 3) + 0.01, 0.0)
+    assert float(ex2.energy.numeric("W0")(np.array(p))) > 0
+    with pytest.warns(SSMCWarning, match=r"lies in D0"):
+        simulate(ex2.manifold, NominalController(), p, 0.001)
+
+
+@pytest.mark.parametrize("tf", [0.0, -1.0, math.nan, math.inf, "soon"])
+def test_typed_tf_invalid(tf):
+    with pytest.raises(ValueError, match=r"^tf: "):
+        TrigTransient.paper_family(2, 2, tf=tf)
+
+
+def test_manifold_sigma_from_invalid(ex2):
+    with pytest.raises(ValueError, match=r"^sigma_from: expected 'W0' or 'V'"):
+        SafeManifold(ex2.energy, F="X", sigma_from="B")
