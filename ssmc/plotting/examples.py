@@ -1,0 +1,413 @@
+"""Figures 4-7 of the paper (Examples 2 and 3) and the book's extra figures for those chapters.
+
+Every function takes results computed by :mod:`ssmc.studies` and returns a
+:class:`matplotlib.figure.Figure`; nothing here simulates.  The book chapters and
+``python -m ssmc figures`` call the same functions with the same data.
+
+Long signals are drawn through :func:`draw_signal`: the samples are grouped in consecutive
+bins and each bin is drawn as its min-max band plus its mean.  For a smooth signal the band is
+thinner than the line; for a chattering one (the unit control switches every Euler step) it
+shows the range the control sweeps, and the mean is the local average (the equivalent control
+in sliding mode).  Plotting every one of ~10^5 samples would give the same picture, much more
+slowly and with much larger vector files.
+"""
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
+
+from . import COLORS, LABELS, LINESTYLES
+
+#: Line styles for the three initial conditions of Example 2 (colour encodes the controller).
+IC_STYLES = ("-", "--", ":")
+
+
+# --------------------------------------------------------------------------- helpers
+def draw_signal(ax, t, y, color, label=None, bins=1500, lw=None, alpha=0.3, **kw):
+    """Plot ``y(t)`` as per-bin mean with a min-max band (see module docstring)."""
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    n = len(t)
+    if n <= 2 * bins:
+        return ax.plot(t, y, color=color, label=label, lw=lw, **kw)
+    edges = np.linspace(0, n, bins + 1).astype(int)
+    idx = edges[:-1]
+    lo = np.minimum.reduceat(y, idx)
+    hi = np.maximum.reduceat(y, idx)
+    cnt = np.diff(edges)
+    mean = np.add.reduceat(y, idx) / cnt
+    tm = np.add.reduceat(t, idx) / cnt
+    ax.fill_between(tm, lo, hi, color=color, alpha=alpha, lw=0)
+    return ax.plot(tm, mean, color=color, label=label, lw=lw, **kw)
+
+
+def _stride(n, target):
+    return max(1, int(np.ceil(n / target)))
+
+
+def _path(x, target=20000):
+    """Decimate a path to about ``target`` points, keeping the last one."""
+    s = _stride(len(x), target)
+    idx = np.r_[np.arange(0, len(x), s), len(x) - 1]
+    return x[idx]
+
+
+def draw_unsafe_2d(ax, ex, k=801, label=r"$\mathcal{D}$"):
+    """Fill ``D`` (yellow) and draw ``dX`` (dashed) for a 2-D example."""
+    unsafe = ex.energy.cbf.unsafe
+    b = ex.energy.region.bounds_float()
+    g1 = np.linspace(b[0, 0], b[0, 1], k)
+    g2 = np.linspace(b[1, 0], b[1, 1], k)
+    G1, G2 = np.meshgrid(g1, g2, indexing="xy")
+    lev = unsafe.level_value(np.stack([G1, G2], axis=-1))
+    lev = np.where(np.isfinite(lev), lev, 1e3)
+    ax.contourf(G1, G2, lev, levels=[-1e9, 0.0], colors=[COLORS["D"]], zorder=1)
+    ax.contour(G1, G2, lev, levels=[0.0], colors=[COLORS["D_edge"]], linewidths=0.8, zorder=1)
+    ax.plot([b[0, 0], b[0, 1], b[0, 1], b[0, 0], b[0, 0]], [b[1, 0], b[1, 0], b[1, 1], b[1, 1], b[1, 0]],
+            ls=LINESTYLES["X"], color=COLORS["X"], lw=0.9, zorder=2)
+    return [Patch(facecolor=COLORS["D"], edgecolor=COLORS["D_edge"], label=label),
+            Line2D([], [], ls=LINESTYLES["X"], color=COLORS["X"], lw=0.9, label=r"$\partial\mathcal{X}$")]
+
+
+def draw_safe_manifold_2d(ax, ex, xlim, ylim, k=1201):
+    """The safe sliding manifold ``S_sf = {x not in F : sigma(x) = 0}`` (black line)."""
+    m = ex.manifold
+    g1 = np.linspace(xlim[0], xlim[1], k)
+    g2 = np.linspace(ylim[0], ylim[1], k)
+    G1, G2 = np.meshgrid(g1, g2, indexing="xy")
+    P = np.stack([G1, G2], axis=-1)
+    S = m.numeric("sigma")(P).reshape(G1.shape + (-1,))[..., 0]
+    S = np.where(m.F_contains(P), np.nan, S)
+    ax.contour(G1, G2, S, levels=[0.0], colors=[COLORS["manifold"]], linewidths=1.0, zorder=2)
+    return Line2D([], [], color=COLORS["manifold"], lw=1.0, label=r"$\mathcal{S}_{\mathrm{sf}}$")
+
+
+# --------------------------------------------------------------------------- Figure 4 / 6
+def _time_panels(fig, robust, nominal, *, sigma_names, u_names, tf):
+    axs = fig.subplots(2, 2, sharex=True)
+    tr_r, tr_n = robust.trajectory, nominal.trajectory
+    (a, b), (c, d) = axs
+    draw_signal(a, tr_r.t, tr_r.norm, COLORS["robust"], r"$u_{nom}+u_{rob}$")
+    draw_signal(a, tr_n.t, tr_n.norm, COLORS["nominal"], r"$u_{nom}$")
+    a.set_ylabel(LABELS["norm"])
+    a.set_title(r"(a) $\|x(t, x_0)\|$")
+    a.legend(loc="upper right")
+    draw_signal(b, tr_r.t, tr_r.W0, COLORS["robust"], r"$u_{nom}+u_{rob}$")
+    draw_signal(b, tr_n.t, tr_n.W0, COLORS["nominal"], r"$u_{nom}$")
+    b.set_ylabel(LABELS["W0"])
+    b.set_title(r"(b) $t \mapsto W_0(x(t))$")
+    for ax in (b, c, d):
+        ax.axvline(tf, color="0.4", lw=0.8, ls=":", zorder=0)
+    b.annotate(r"$t_f$", (tf, 0.02), xycoords=("data", "axes fraction"), ha="left", fontsize=8, color="0.3")
+    m = tr_r.sigma.shape[1]
+    shades = [COLORS["robust"], "#5dade2"]
+    for j in range(m):
+        draw_signal(c, tr_r.t, tr_r.sigma[:, j], shades[j % 2], sigma_names[j])
+        c.plot(tr_r.t[:: _stride(len(tr_r.t), 4000)], tr_r.phi[:: _stride(len(tr_r.t), 4000), j],
+               color=COLORS["phi"], ls=LINESTYLES["phi"], lw=1.2, label=sigma_names[j].replace(r"\sigma", r"\phi"))
+    c.set_ylabel(r"$\sigma(t)$, $\phi(t)$")
+    c.set_title(r"(c) sliding variable and planned transient")
+    c.legend(loc="upper right", ncol=2 if m > 1 else 1)
+    if m == 1:
+        draw_signal(d, tr_r.t, tr_r.u[:, 0], COLORS["robust"], u_names[0])
+        d.set_ylabel(LABELS["u"])
+        d.set_title(r"(d) $u = u_{nom} + u_{rob}$ (band: range, line: local mean)")
+        dax = [d]
+    else:  # one strip per input, stacked in the place of panel (d)
+        spec = d.get_subplotspec()
+        d.remove()
+        sub = spec.subgridspec(m, 1, hspace=0.08)
+        dax = []
+        for j in range(m):
+            dj = fig.add_subplot(sub[j, 0], sharex=a)
+            draw_signal(dj, tr_r.t, tr_r.u[:, j], shades[j % 2], u_names[j])
+            dj.set_ylabel(u_names[j])
+            dj.axvline(tf, color="0.4", lw=0.8, ls=":", zorder=0)
+            if j < m - 1:
+                dj.tick_params(labelbottom=False)
+            dax.append(dj)
+        dax[0].set_title(r"(d) $u = u_{nom} + u_{rob}$ (band: range, line: local mean)")
+    s0 = tr_r.sigma[0]
+    for j in range(m):
+        c.plot([tr_r.t[0]], [s0[j]], marker="o", ms=3.5, color=shades[j % 2], zorder=5)
+    for ax in [c] + dax[-1:]:
+        ax.set_xlabel(LABELS["t"])
+    return axs
+
+
+def fig4(ex, robust, nominal):
+    """Figure 4: Example 2 from ``x0`` = (3.5, 1.5): (a) ||x||, (b) W0, (c) sigma and phi, (d) u."""
+    fig = Figure(figsize=(7.6, 5.6))
+    _time_panels(fig, robust, nominal, sigma_names=[r"$\sigma$"], u_names=[r"$u$"], tf=robust.summary.tf)
+    return fig
+
+
+def fig6(ex, robust, nominal):
+    """Figure 6: Example 3 from ``x0`` = (2, 2.5, pi): as Figure 4, with two components of sigma and u."""
+    fig = Figure(figsize=(7.6, 5.6))
+    _time_panels(fig, robust, nominal, sigma_names=[r"$\sigma_1$", r"$\sigma_2$"], u_names=[r"$u_1$", r"$u_2$"],
+                 tf=robust.summary.tf)
+    return fig
+
+
+# --------------------------------------------------------------------------- Figure 5
+def phase_plane(ax, ex, runs, color, xlim, ylim, title=None):
+    handles = draw_unsafe_2d(ax, ex)
+    handles.append(draw_safe_manifold_2d(ax, ex, xlim, ylim))
+    for r, ls in zip(runs, IC_STYLES):
+        p = _path(r.trajectory.x)
+        ax.plot(p[:, 0], p[:, 1], color=color, ls=ls, lw=1.2, zorder=3)
+        ax.plot(*r.x0, marker="o", ms=4, color=color, zorder=4)
+        handles.append(Line2D([], [], color=color, ls=ls, label=r"$x_0=$" + _fmt_x0(r.x0)))
+    ax.set_xlim(xlim)
+    ax.set_ylim(ylim)
+    ax.set_xlabel(LABELS["x1"])
+    ax.set_ylabel(LABELS["x2"])
+    if title:
+        ax.set_title(title)
+    ax.legend(handles=handles, loc="lower left", fontsize=7)
+
+
+def _fmt_x0(x0):
+    return "(" + ", ".join(f"{v:g}" for v in x0) + ")"
+
+
+def fig5(ex, robust_runs, nominal_runs, xlim=(-1.0, 4.0), ylim=(-2.0, 2.0)):
+    """Figure 5: phase planes, robust (left) and nominal (right), for each initial condition."""
+    fig = Figure(figsize=(8.4, 3.9))
+    ax1, ax2 = fig.subplots(1, 2, sharey=True)
+    phase_plane(ax1, ex, robust_runs, COLORS["robust"], xlim, ylim, r"$u = u_{nom} + u_{rob}$")
+    phase_plane(ax2, ex, nominal_runs, COLORS["nominal"], xlim, ylim, r"$u = u_{nom}$ (Euler, $dt = 10^{-4}$)")
+    return fig
+
+
+# --------------------------------------------------------------------------- Example 2: the nominal law
+ZERO_SET_STYLE = {
+    "attracting": dict(color=COLORS["nominal"], lw=2.0, ls="-"),
+    "repelling": dict(color=COLORS["nominal"], lw=1.2, ls=(0, (3, 2))),
+    "regular": dict(color="black", lw=0.9, ls="-"),
+}
+ZERO_SET_LABEL = {
+    "attracting": r"$b = 0$, $a > 0$, $\nabla b\cdot g > 0$ (attracting)",
+    "repelling": r"$b = 0$, $a > 0$, $\nabla b\cdot g < 0$ (repelling)",
+    "regular": r"$b = 0$, $a \leq 0$",
+}
+
+
+def draw_zero_set(ax, curves, alpha=1.0, labels=True):
+    """Draw :func:`ssmc.studies.zero_set_curves` split by :func:`ssmc.studies.classify_zero_set`."""
+    from ..studies import classify_zero_set, split_runs
+
+    seen = set()
+    for c in curves:
+        for lab, segs in split_runs(c["points"], classify_zero_set(c)).items():
+            seen.add(lab)
+            for seg in segs:
+                ax.plot(seg[:, 0], seg[:, 1], zorder=3, alpha=alpha, **ZERO_SET_STYLE[lab])
+    return [Line2D([], [], label=ZERO_SET_LABEL[k], **ZERO_SET_STYLE[k])
+            for k in ("attracting", "repelling", "regular") if k in seen] if labels else []
+
+
+def fig_nominal_map(ex, nmap, curves, euler_runs, filippov, xlim=(0.9, 3.1), ylim=(-1.1, 1.1)):
+    """Where ``u_nom`` is unbounded, and what the Euler runs make of it.
+
+    Left: ``log10 |u_nom|`` on a grid with ``{b = 0}`` split by the sign of ``a`` and of
+    ``grad b . g``.  Right: the nominal run from the Filippov reference's ``x0`` -- Euler runs
+    at the given steps and the Filippov reference (:func:`ssmc.studies.nominal_filippov`).
+    """
+    fig = Figure(figsize=(8.8, 4.0))
+    ax1, ax2 = fig.subplots(1, 2, sharey=True)
+    X1, X2 = np.meshgrid(nmap["x1"], nmap["x2"], indexing="xy")
+    L = np.log10(np.maximum(nmap["abs_u"], 1e-3))
+    im = ax1.pcolormesh(X1, X2, L, shading="auto", cmap="Greys", vmin=-1, vmax=4, zorder=0, rasterized=True)
+    fig.colorbar(im, ax=ax1, label=r"$\log_{10}|u_{nom}(x)|$")
+    hd = draw_unsafe_2d(ax1, ex)
+    hd += draw_zero_set(ax1, curves)
+    ax1.legend(handles=hd, loc="lower left", fontsize=6.5)
+    ax1.set_title(r"$|u_{nom}|$ and the set $b = \nabla W_0\cdot g = 0$")
+    draw_unsafe_2d(ax2, ex)
+    draw_zero_set(ax2, curves, alpha=0.45, labels=False)
+    handles = []
+    styles = ("-", "--", ":", "-.")
+    for r, ls in zip(euler_runs, styles):
+        p = _path(r.trajectory.x, 40000)
+        ax2.plot(p[:, 0], p[:, 1], color=COLORS["nominal"], lw=0.6, ls=ls, zorder=3)
+        handles.append(Line2D([], [], color=COLORS["nominal"], lw=0.8, ls=ls, label=f"Euler, dt = {r.dt:g}"))
+    ax2.plot(filippov.x[:, 0], filippov.x[:, 1], color="black", lw=1.6, zorder=4)
+    handles.append(Line2D([], [], color="black", lw=1.6, label="Filippov reference"))
+    ax2.plot(*filippov.x0, marker="o", ms=4, color="black", zorder=5)
+    ax2.legend(handles=handles, loc="lower left", fontsize=7)
+    ax2.set_title(r"nominal run from $x_0 = $" + _fmt_x0(filippov.x0))
+    for a_ in (ax1, ax2):
+        a_.set_xlim(xlim)
+        a_.set_ylim(ylim)
+        a_.set_xlabel(LABELS["x1"])
+    ax1.set_ylabel(LABELS["x2"])
+    return fig
+
+
+def fig_nominal_time(ex, euler_runs, filippov, tmax=1.5, W0_lim=(-20.0, 10.0), u_lim=(1e-3, 1e6)):
+    """``W0(x(t))`` and ``|u_nom(t)|`` of the nominal run: Euler runs against the Filippov reference.
+
+    The axes are clipped to ``W0_lim`` and ``u_lim`` so that the Filippov reference stays
+    readable; the Euler spikes go beyond (the chapter states their extent).
+    """
+    fig = Figure(figsize=(8.4, 3.2))
+    ax1, ax2 = fig.subplots(1, 2, sharex=True)
+    styles = ("-", "--", ":", "-.")
+    for r, ls in zip(euler_runs, styles):
+        tr = r.trajectory
+        k = tr.t <= tmax
+        draw_signal(ax1, tr.t[k], tr.W0[k], COLORS["nominal"], f"Euler, dt = {r.dt:g}", ls=ls, lw=0.8)
+        draw_signal(ax2, tr.t[k], np.abs(tr.u_nom[k, 0]), COLORS["nominal"], f"Euler, dt = {r.dt:g}", ls=ls, lw=0.8)
+    k = filippov.t <= tmax
+    ax1.plot(filippov.t[k], filippov.W0[k], color="black", lw=1.6, label="Filippov reference")
+    for lo, hi in filippov.sliding_intervals:
+        if lo < tmax:
+            for a_ in (ax1, ax2):
+                a_.axvspan(lo, min(hi, tmax), color=COLORS["nominal"], alpha=0.08, lw=0)
+    ax1.set_ylim(W0_lim)
+    ax2.set_ylim(u_lim)
+    ax1.set_ylabel(LABELS["W0"])
+    ax1.set_title(r"$W_0(x(t))$ (shaded: Filippov solution sliding on $b = 0$)")
+    ax1.legend(loc="upper left", fontsize=7)
+    ax2.set_yscale("log")
+    ax2.set_ylabel(r"$|u_{nom}(t)|$")
+    ax2.set_title(r"$|u_{nom}|$ of the Euler runs")
+    ax2.legend(loc="upper right", fontsize=7)
+    for a_ in (ax1, ax2):
+        a_.set_xlabel(LABELS["t"])
+        a_.set_xlim(0, tmax)
+    return fig
+
+
+# --------------------------------------------------------------------------- Figure 7
+def _draw_D_surface(ax, surf, alpha=0.35):
+    X, Y, Z = surf
+    ax.plot_surface(X, Y, Z, color=COLORS["D"], alpha=alpha, linewidth=0.2, edgecolor=COLORS["D_edge"],
+                    shade=False, rstride=1, cstride=1)
+
+
+def _box_edges(ax, b, **kw):
+    import itertools
+
+    for i in range(3):
+        others = [j for j in range(3) if j != i]
+        for v in itertools.product(*[b[j] for j in others]):
+            p = np.zeros((2, 3))
+            p[:, i] = b[i]
+            for j, vv in zip(others, v):
+                p[:, j] = vv
+            ax.plot(p[:, 0], p[:, 1], p[:, 2], **kw)
+
+
+def fig7(ex, runs, surf, projections, zoom=None):
+    """Figure 7: 3-D trajectories (nominal red, robust blue, SMC without phi green) with ``D``.
+
+    Top: the whole trajectories and a zoom on ``D``; bottom: the projections on the
+    coordinate planes with the shadow of ``D`` (the set of points whose line along the missing
+    axis meets ``D``).  ``runs`` maps ``"nominal"``, ``"robust"``, ``"smc"`` to
+    :class:`~ssmc.studies.Run`; ``surf`` is :func:`ssmc.studies.surface_grid`;
+    ``projections`` is :func:`ssmc.studies.projection_shadows`.
+    """
+    fig = Figure(figsize=(10.0, 7.4))
+    gs = fig.add_gridspec(2, 6, height_ratios=[1.25, 1.0])
+    ax3 = fig.add_subplot(gs[0, 0:3], projection="3d")
+    axz = fig.add_subplot(gs[0, 3:6], projection="3d")
+    axp = [fig.add_subplot(gs[1, 2 * i:2 * i + 2]) for i in range(3)]
+    order = (("nominal", r"$u_{nom}$"), ("robust", r"$u_{nom}+u_{rob}$"),
+             ("smc", r"$u_{nom} - k\,\bar\sigma^T/\|\bar\sigma\|$ (no $\phi$)"))
+    from ..studies import split_runs
+
+    b = ex.energy.region.bounds_float()
+    unsafe = ex.energy.cbf.unsafe
+    if zoom is None:
+        zoom = np.array([[b[0, 0] - 0.3, b[0, 1] + 0.3], [b[1, 0] - 0.3, b[1, 1] + 0.5], [b[2, 0] - 0.2, b[2, 1] + 0.9]])
+    for ax in (ax3, axz):
+        _draw_D_surface(ax, surf)
+        _box_edges(ax, b, color=COLORS["X"], ls=LINESTYLES["X"], lw=0.6)
+    handles = [Patch(facecolor=COLORS["D"], edgecolor=COLORS["D_edge"], label=r"$\partial\mathcal{D}$ ($z = 4$)"),
+               Line2D([], [], ls=LINESTYLES["X"], color=COLORS["X"], lw=0.6, label=r"$\partial\mathcal{X}$")]
+    for kind, lab in order:
+        r = runs[kind]
+        p = _path(r.trajectory.x, 6000)
+        col = COLORS[kind]
+        ax3.plot(p[:, 0], p[:, 1], p[:, 2], color=col, lw=1.2)
+        inz = np.all((p >= zoom[:, 0]) & (p <= zoom[:, 1]), axis=1)
+        pz = np.where(inz[:, None], p, np.nan)
+        axz.plot(pz[:, 0], pz[:, 1], pz[:, 2], color=col, lw=1.4)
+        inside = unsafe.contains(r.trajectory.x)
+        pieces = split_runs(r.trajectory.x, inside).get(True, []) if np.any(inside) else []
+        pieces = [q[1:] if len(q) > 1 else q for q in pieces]  # drop the shared vertex outside D
+        for q in pieces:
+            for ax in (ax3, axz):
+                ax.plot(q[:, 0], q[:, 1], q[:, 2], color="black", lw=2.4)
+        for k_, axp_ in enumerate(axp):
+            i, j = ((0, 1), (0, 2), (1, 2))[k_]
+            axp_.plot(p[:, i], p[:, j], color=col, lw=1.1, zorder=3)
+            for q in pieces:
+                axp_.plot(q[:, i], q[:, j], color="black", lw=2.4, zorder=4)
+        handles.append(Line2D([], [], color=col, lw=1.4, label=lab))
+    if any(np.any(unsafe.contains(runs[k].trajectory.x)) for k, _ in order):
+        handles.append(Line2D([], [], color="black", lw=2.4, label=r"inside $\mathcal{D}$"))
+    x0 = np.asarray(runs["robust"].x0)
+    for ax in (ax3, axz):
+        ax.scatter(*x0, color="black", s=12, depthshade=False)
+        ax.set_xlabel(LABELS["x1"])
+        ax.set_ylabel(LABELS["x2"])
+        ax.set_zlabel(LABELS["x3"])
+        ax.view_init(elev=22, azim=-58)
+    ax3.set_title("trajectories in $(x_1, x_2, x_3)$")
+    axz.set_xlim(zoom[0])
+    axz.set_ylim(zoom[1])
+    axz.set_zlim(zoom[2])
+    axz.set_title(r"zoom on $\mathcal{D}$")
+    names = (LABELS["x1"], LABELS["x2"], LABELS["x3"])
+    for k_, axp_ in enumerate(axp):
+        i, j = ((0, 1), (0, 2), (1, 2))[k_]
+        G, H, L = projections[(i, j)]
+        axp_.contourf(G, H, L, levels=[-1e9, 0.0], colors=[COLORS["D"]], zorder=1)
+        axp_.contour(G, H, L, levels=[0.0], colors=[COLORS["D_edge"]], linewidths=0.8, zorder=1)
+        axp_.plot([b[i, 0], b[i, 1], b[i, 1], b[i, 0], b[i, 0]], [b[j, 0], b[j, 0], b[j, 1], b[j, 1], b[j, 0]],
+                  ls=LINESTYLES["X"], color=COLORS["X"], lw=0.8, zorder=2)
+        axp_.plot(x0[i], x0[j], marker="o", ms=3.5, color="black", zorder=5)
+        axp_.set_xlabel(names[i])
+        axp_.set_ylabel(names[j])
+        axp_.set_title(f"projection on $({names[i].strip('$')}, {names[j].strip('$')})$")
+    fig.legend(handles=handles, loc="upper center", ncol=len(handles), fontsize=8, bbox_to_anchor=(0.5, 1.0))
+    fig.get_layout_engine().set(rect=(0, 0, 1, 0.96))
+    return fig
+
+
+# --------------------------------------------------------------------------- Example 3: channels
+def fig_channels(study, kinds=("robust", "smc", "nominal")):
+    """Barrier margin along the runs of Example 3 for each disturbance channel."""
+    from .. import metrics
+
+    fig = Figure(figsize=(8.4, 3.0))
+    chans = list(study)
+    axs = fig.subplots(1, len(chans), sharey=True)
+    axs = np.atleast_1d(axs)
+    styles = {"robust": "-", "smc": "-", "nominal": "-"}
+    for ax, ch in zip(axs, chans):
+        for kind in kinds:
+            r = study[ch][kind]
+            tr = r.trajectory
+            s = _stride(len(tr.t), 8000)
+            unsafe = None
+            from .. import examples
+
+            unsafe = examples.get("example3", channel=ch).energy.cbf.unsafe
+            d = metrics.signed_distances(unsafe, tr.x[::s])
+            ax.plot(tr.t[::s], d, color=COLORS[kind], ls=styles[kind], lw=1.2, label=kind)
+        ax.axhline(0.0, color=COLORS["D_edge"], lw=1.0)
+        ax.axhspan(-1.0, 0.0, color=COLORS["D"], alpha=0.4, lw=0)
+        ax.set_xlim(0, 2.0)
+        ax.set_ylim(-0.3, 1.2)
+        ax.set_title(f"channel: {ch}")
+        ax.set_xlabel(LABELS["t"])
+    axs[0].set_ylabel(r"signed distance to $\partial\mathcal{D}$")
+    axs[0].legend(loc="upper right", fontsize=7)
+    return fig
