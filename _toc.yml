@@ -3,4 +3,5 @@
 format: jb-book
 root: book/intro
 chapters:
+  - file: book/06_example2
   - file: book/references
