@@ -4,4 +4,5 @@ format: jb-book
 root: book/intro
 chapters:
   - file: book/06_example2
+  - file: book/07_example3
   - file: book/references
