@@ -5,4 +5,5 @@ root: book/intro
 chapters:
   - file: book/06_example2
   - file: book/07_example3
+  - file: book/08_errata
   - file: book/references
