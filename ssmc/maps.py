@@ -1,0 +1,110 @@
+"""Safety and convergence maps: which initial conditions end safe and converged, per controller.
+
+A map is a grid of initial conditions around ``D``.  Every cell is one closed-loop simulation
+(:func:`ssmc.batch.simulate_batch`), repeated at half the step; a cell whose verdict changes
+when ``dt`` is halved is marked, because its verdict is a property of the discretisation, not
+of the controller.  Cells in the closure of ``D`` are left out.
+
+For safe SMC the transient is designed per cell (:func:`batch_design`): the paper's family
+``alpha (1 + cos t) + beta sin t`` with ``alpha = sigma(x0)/2`` and ``beta = -r alpha`` for a
+few ratios ``r``, keeping the ``r`` whose first ``pi`` seconds stay deepest outside ``D``
+(largest minimum of the unsafe-set level ``d``); ties (never inside ``X``) go to the smallest
+``|r|``.  It is the batch counterpart of :func:`ssmc.design.auto_transient`.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import batch
+from .control import NominalController, RobustController, UnitSMC
+from .design import family
+
+KINDS = ("nominal", "robust", "smc")
+
+
+@dataclass
+class SafetyMap:
+    kind: str
+    axes: list
+    points: np.ndarray          # (k*k, n) rows, C order over the axes
+    excluded: np.ndarray        # in the closure of D
+    verdict: np.ndarray         # batch.VERDICTS codes at dt; -1 where excluded
+    verdict_half: np.ndarray    # the same at dt/2
+    result: object              # BatchResult at dt (rows of the included cells)
+    result_half: object
+    dt: float
+    horizon: float
+    ratio: np.ndarray = None    # chosen r per included cell (robust only)
+    notes: dict = field(default_factory=dict)
+
+    @property
+    def shape(self):
+        return tuple(len(a) for a in self.axes)
+
+    def grid(self, values):
+        return np.asarray(values).reshape(self.shape)
+
+    @property
+    def consistent(self):
+        """True where the verdict at ``dt/2`` equals the one at ``dt`` (or the cell is excluded)."""
+        return self.verdict == self.verdict_half
+
+    def counts(self):
+        inc = ~self.excluded
+        return {name: int(np.sum(self.verdict[inc] == code)) for code, name in enumerate(batch.VERDICTS)} | \
+            {"changes at dt/2": int(np.sum(~self.consistent[inc])), "cells": int(inc.sum())}
+
+
+def batch_design(example, X0, ratios=(-1.0, -0.3, 0.0, 0.3, 1.0), dt=None):
+    """Per-row ``phi`` for the robust controller (see module docstring); returns (phis, r)."""
+    dt = example.dt if dt is None else dt
+    X0 = np.asarray(X0, dtype=float)
+    S = example.manifold.numeric("sigma")(X0).reshape(len(X0), -1)
+    best_level = np.full(len(X0), -np.inf)
+    best_r = np.full(len(X0), np.nan)
+    best_phi = [None] * len(X0)
+    for r in sorted(ratios, key=abs):  # smallest |r| first, so ties keep it
+        phis = [None if np.allclose(s, 0) else family(s, -r * s / 2) for s in S]
+        ctrl = RobustController(next(p for p in phis if p is not None), q=example.q, gamma=example.gamma)
+        res = batch.quiet(batch.simulate_batch, example.manifold, ctrl, X0, math.pi, dt, phis=phis,
+                          stop_on_unsafe=True, conv_tol=0.0)
+        level = np.where(res.entered_unsafe, -np.inf, res.min_level)
+        better = level > best_level
+        best_level = np.where(better, level, best_level)
+        best_r = np.where(better, r, best_r)
+        for i in np.flatnonzero(better):
+            best_phi[i] = phis[i]
+    return best_phi, best_r
+
+
+def safety_map(example, kind, bounds, k, horizon=10.0, dt=None, *, conv_tol=0.1, ratios=(-1.0, -0.3, 0.0, 0.3, 1.0)):
+    """The map of ``kind`` (``"nominal"``, ``"robust"`` or ``"smc"``) on a ``k x k`` grid over ``bounds``."""
+    if kind not in KINDS:
+        raise ValueError(f"kind: expected one of {KINDS}, got {kind!r}")
+    dt = example.dt if dt is None else float(dt)
+    pts, axes = batch.grid(bounds, k)
+    excluded = example.energy.cbf.unsafe.level_value(pts) <= 0
+    inc = pts[~excluded]
+    ratio = None
+    phis = None
+    if kind == "nominal":
+        ctrl = NominalController(gamma=example.gamma)
+    elif kind == "smc":
+        ctrl = UnitSMC(q=example.q, gamma=example.gamma)
+    else:
+        phis, ratio = batch_design(example, inc, ratios, dt)
+        ctrl = RobustController(next(p for p in phis if p is not None), q=example.q, gamma=example.gamma)
+    runs = {}
+    for h in (dt, dt / 2):
+        runs[h] = batch.quiet(batch.simulate_batch, example.manifold, ctrl, inc, horizon, h, phis=phis,
+                              stop_on_unsafe=True, conv_tol=conv_tol)
+    v = np.full(len(pts), -1)
+    vh = np.full(len(pts), -1)
+    v[~excluded] = runs[dt].verdict()
+    vh[~excluded] = runs[dt / 2].verdict()
+    return SafetyMap(kind=kind, axes=axes, points=pts, excluded=excluded, verdict=v, verdict_half=vh,
+                     result=runs[dt], result_half=runs[dt / 2], dt=dt, horizon=float(horizon), ratio=ratio,
+                     notes={"conv_tol": conv_tol, "ratios": tuple(ratios)})
