@@ -1,0 +1,122 @@
+"""Batch simulation (same loop, in parallel) and the automatic phi design."""
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+from ssmc import batch, codegen, examples
+from ssmc.control import NominalController, RobustController, UnitSMC
+from ssmc.design import DesignError, auto_transient
+from ssmc.simulate import simulate
+from ssmc.systems import SSMCWarning
+
+
+@pytest.fixture(scope="module")
+def ex2():
+    return examples.get("example2")
+
+
+@pytest.fixture(scope="module")
+def ex3():
+    return examples.get("example3")
+
+
+def _quiet(fn, *a, **k):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SSMCWarning)
+        return fn(*a, **k)
+
+
+def test_batch_equals_single_runs_bit_for_bit(ex2):
+    X0 = np.array(ex2.initial_conditions)
+    phis = [ex2.default_transient(x) for x in X0]
+    ctrl = RobustController(phis[0], q=ex2.q)
+    res = batch.simulate_batch(ex2.manifold, ctrl, X0, 3.0, phis=phis, stop_on_unsafe=False, conv_tol=0.0)
+    for i, (x, p) in enumerate(zip(X0, phis)):
+        tr = _quiet(simulate, ex2.manifold, RobustController(p, q=ex2.q), x, 3.0)
+        assert np.array_equal(res.final_x[i], tr.x[-1])
+        assert res.final_norm[i] == tr.summary.final_norm
+        assert res.steps[i] == tr.summary.steps == 30000
+        assert res.entered_unsafe[i] == tr.summary.entered_unsafe
+        assert res.reach_time[i] == pytest.approx(tr.summary.reach_time, abs=0)
+
+
+@pytest.mark.parametrize("ctrl", [NominalController(), UnitSMC(q=0.5)])
+def test_batch_other_controllers_match(ex2, ctrl):
+    X0 = np.array([[2.0, 1.0], [3.5, 1.5], [-2.0, 1.0]])
+    res = batch.simulate_batch(ex2.manifold, ctrl, X0, 2.0, stop_on_unsafe=False, conv_tol=0.0)
+    for i, x in enumerate(X0):
+        s = simulate(ex2.manifold, ctrl, x, 2.0).summary
+        assert res.entered_unsafe[i] == s.entered_unsafe
+        assert res.final_norm[i] == s.final_norm
+    # the nominal controller from (2, 1), on dX, enters D
+    if isinstance(ctrl, NominalController):
+        assert res.entered_unsafe[0]
+
+
+def test_batch_early_stop_and_verdicts(ex3):
+    x0 = np.array([ex3.initial_conditions[0]])
+    res = batch.simulate_batch(ex3.manifold, UnitSMC(q=ex3.q), x0, 5.0, stop_on_unsafe=True)
+    assert res.entered_unsafe[0] and res.status[0] == codegen.STATUS_UNSAFE_STOP
+    assert res.first_unsafe_time[0] == pytest.approx(0.0304, abs=2e-3)
+    assert res.steps[0] < 1000 and res.verdict()[0] == 1
+    phi = ex3.default_transient(x0[0])
+    res = batch.simulate_batch(ex3.manifold, RobustController(phi, q=ex3.q), x0, 10.0, conv_tol=0.05)
+    assert not res.entered_unsafe[0] and res.status[0] == codegen.STATUS_CONVERGED
+    assert res.final_norm[0] < 0.05 and res.verdict()[0] == 0
+
+
+def test_batch_is_deterministic(ex2):
+    pts, _ = batch.grid([(-1, 5), (-2.5, 2.5)], 7)
+    pts = pts[ex2.energy.cbf.unsafe.level_value(pts) > 0]
+    phis = batch.default_transients(ex2, pts)
+    ctrl = RobustController(next(p for p in phis if p is not None), q=ex2.q)
+    a = batch.simulate_batch(ex2.manifold, ctrl, pts, 1.0, phis=phis)
+    b = batch.simulate_batch(ex2.manifold, ctrl, pts, 1.0, phis=phis)
+    for f in ("entered_unsafe", "final_x", "steps", "status", "min_level"):
+        assert np.array_equal(getattr(a, f), getattr(b, f))
+
+
+@pytest.mark.parametrize("kw,fragment", [
+    (dict(X0=np.zeros((2, 3))), "X0: expected shape"),
+    (dict(X0=np.array([[2.0, 0.0]])), "X0: row 0"),
+    (dict(X0=np.array([[np.nan, 1.0]])), "X0[0]"),
+    (dict(X0=np.array([[3.0, 1.0]]), dt=0.0), "dt: must be > 0"),
+    (dict(X0=np.array([[3.0, 1.0]]), phis=[]), "phis: expected 1"),
+])
+def test_batch_bad_input(ex2, kw, fragment):
+    phi = ex2.default_transient((2.0, 1.0))
+    args = dict(manifold=ex2.manifold, controller=RobustController(phi, q=0.5), horizon=1.0)
+    args.update(kw)
+    with pytest.raises(ValueError, match=fragment.replace("[", r"\[").replace("]", r"\]")):
+        batch.simulate_batch(**args)
+
+
+@pytest.mark.parametrize("x0", [(3.5, 1.5), (2.0, 1.0), (2.5, 1.25), (1.4589, 0.8098), (2.8098, 0.5411)])
+def test_auto_phi_is_safe_in_its_reaching_phase(ex2, x0):
+    d = auto_transient(ex2, x0, scan=11)
+    assert d.margin > 0
+    # P.2 holds by construction, t_f is the exact first zero, and the simulated reaching phase avoids D
+    assert d.phi(0.0)[0] == pytest.approx(ex2.manifold.sigma_at(x0)[0], abs=1e-12)
+    tr = _quiet(simulate, ex2.manifold, RobustController(d.phi, q=ex2.q), x0, d.tf)
+    assert not tr.summary.entered_unsafe
+    assert tr.summary.min_barrier_margin == pytest.approx(d.margin, abs=1e-9)
+
+
+def test_auto_phi_beats_or_matches_the_paper(ex2):
+    for x0 in ex2.initial_conditions:
+        d = auto_transient(ex2, x0, scan=11)
+        assert d.paper_margin is not None and d.margin >= d.paper_margin - 1e-9
+
+
+def test_auto_phi_refuses_when_no_beta_is_safe(ex2):
+    # just above the top of D, a narrow family of transients cannot keep the reaching phase out of D
+    with pytest.raises(DesignError, match="no beta in"):
+        auto_transient(ex2, (2.1669, 0.8391), beta_range=(-0.5, 0.5), scan=3)
+
+
+def test_auto_phi_vector_family(ex3):
+    d = auto_transient(ex3, ex3.initial_conditions[0], beta_range=(-4, 4), scan=5)
+    assert d.margin > 0 and len(d.beta) == 2
+    assert d.tf == pytest.approx(math.pi) or d.tf < math.pi
