@@ -3,6 +3,11 @@
 format: jb-book
 root: book/intro
 chapters:
+  - file: book/01_introduction
+  - file: book/02_problem
+  - file: book/03_energy
+  - file: book/04_manifold
+  - file: book/05_robust
   - file: book/06_example2
   - file: book/07_example3
   - file: book/08_errata

@@ -100,6 +100,22 @@ def _line_chord(unsafe, c, samples=20001):
             "deepest": pts[j], "min_level": float(lev[j])}
 
 
+def piercing_pole_range(unsafe, count=4000):
+    """Poles ``p`` for which the line ``x2 = p x1`` (2-D, through the origin) crosses ``D``.
+
+    A line through the origin meets ``D`` iff its slope lies between the smallest and largest
+    slope ``x2/x1`` over ``dD`` (``D`` lies in ``x1 > 0``).  The classical design of
+    :func:`linear_sliding_manifold` with one pole ``p`` gives exactly the line ``x2 = p x1``, so
+    this is the range of poles whose manifold pierces ``D``; only ``p < 0`` is a stable design.
+    Returns ``(slope_min, slope_max)``.
+    """
+    pts = unsafe.boundary_points(count)
+    if np.any(pts[:, 0] <= 0):
+        raise ValueError("D: expected D in the half-plane x1 > 0")
+    slopes = pts[:, 1] / pts[:, 0]
+    return float(slopes.min()), float(slopes.max())
+
+
 def linear_sliding_manifold(example, poles, method="place"):
     """A classical linear sliding manifold for a single-input system in regular form.
 
@@ -142,6 +158,37 @@ def linear_sliding_manifold(example, poles, method="place"):
     chord = _line_chord(example.energy.cbf.unsafe, c) if n == 2 else {}
     return LinearManifoldDesign(poles=poles, K=K, c=c, A=A, B=B, reduced_eigenvalues=np.sort(reduced.real),
                                 V=sp.expand(V), manifold=manifold, chord=chord)
+
+
+#: The defaults of Figure 1: the sliding pole of the classical design and the two initial states.
+FIGURE1_DEFAULTS = {"pole": -0.25, "x0_classical": (3.5, 1.5), "x0_safe": (2.0, 1.0), "horizon": 15.0}
+
+
+def figure1_runs(example=None, pole=None, x0_classical=None, x0_safe=None, horizon=None, record_every=10):
+    """The three simulations of Figure 1 (Example 2's system, the paper's ``q``).
+
+    (a) unit SMC on the classical linear manifold placed at ``pole`` from ``x0_classical``;
+    (b) SMC without ``phi`` and the robust controller with the example's ``phi``, both on the
+    safe manifold, from ``x0_safe``.  Defaults: :data:`FIGURE1_DEFAULTS`.  Returns a dict with
+    the design, the three trajectories and the parameters used.
+    """
+    from . import examples
+    from .control import RobustController, UnitSMC
+    from .simulate import simulate
+
+    ex = examples.get("example2") if example is None else example
+    d = FIGURE1_DEFAULTS
+    pole = d["pole"] if pole is None else pole
+    xa = d["x0_classical"] if x0_classical is None else tuple(x0_classical)
+    xb = d["x0_safe"] if x0_safe is None else tuple(x0_safe)
+    hz = d["horizon"] if horizon is None else horizon
+    design = linear_sliding_manifold(ex, [pole])
+    classical = simulate(design.manifold, UnitSMC(ex.q, gamma=ex.gamma), xa, hz, record_every=record_every)
+    smc = simulate(ex.manifold, UnitSMC(ex.q, gamma=ex.gamma), xb, hz, record_every=record_every)
+    phi = ex.default_transient(xb)
+    robust = simulate(ex.manifold, RobustController(phi, ex.q, gamma=ex.gamma), xb, hz, record_every=record_every)
+    return {"design": design, "classical": classical, "smc": smc, "robust": robust, "phi": phi,
+            "pole": pole, "x0_classical": xa, "x0_safe": xb, "horizon": hz}
 
 
 # --------------------------------------------------------------------------- branches of {sigma = 0}
@@ -316,6 +363,78 @@ def F_visits(manifold: SafeManifold, trajectory, tf=None):
     return visits
 
 
+def run_rows(items, unsafe):
+    """One dict per ``(label, trajectory)``: what a run did with respect to ``D``.
+
+    Keys: ``label``, ``x0``, ``entered`` (D), ``first_unsafe_time``, ``time_in_D`` (total, from
+    the recorded samples), ``min_margin`` (signed distance to ``dD``; minus the depth inside),
+    ``reach_time``, ``final_state``, ``final_norm``.
+    """
+    rows = []
+    for label, tr in items:
+        s = tr.summary
+        intervals = metrics.time_inside(unsafe, tr.t, tr.x)
+        dt_rec = float(tr.t[1] - tr.t[0]) if len(tr.t) > 1 else 0.0
+        rows.append({"label": label, "x0": tuple(s.x0), "entered": s.entered_unsafe,
+                     "first_unsafe_time": s.first_unsafe_time,
+                     "time_in_D": float(sum(b - a + dt_rec for a, b in intervals)),
+                     "min_margin": s.min_barrier_margin, "reach_time": s.reach_time,
+                     "final_state": tuple(float(v) for v in tr.x[-1]), "final_norm": s.final_norm})
+    return rows
+
+
+def item4_along(energy, trajectory, exclude_radius=1e-3, gamma=2.0):
+    """Assumption 1, item 4, along a recorded *nominal* run, two ways.
+
+    * ``formula``: :meth:`EnergyFunction.assumption1`'s check, which evaluates
+      ``dW0/dt = -sqrt(a^2 + gamma b^4)`` at the samples (negative wherever ``b != 0``);
+    * ``observed``: the largest increase of ``W0`` between consecutive samples that are both
+      outside ``D0`` and away from the origin, with the time and state where it happens.
+
+    They disagree when the run chatters across ``{b = 0}`` where ``a = grad W0 . f > 0``: ``b`` is
+    then tiny but non-zero at every sample, so the formula says "decreasing" while ``W0`` grows.
+    """
+    x = np.asarray(trajectory.x)
+    t = np.asarray(trajectory.t)
+    W = np.asarray(trajectory.W0)
+    inD0 = energy.region.contains(x) & (W > 0)
+    near0 = np.linalg.norm(x, axis=1) <= exclude_radius
+    ok = ~inD0[:-1] & ~inD0[1:] & ~near0[:-1] & ~near0[1:]
+    d = np.diff(W)
+    d = np.where(ok, d, -np.inf)
+    i = int(np.argmax(d))
+    item = energy.assumption1(trajectory=x, gamma=gamma)["4"]
+    a_f = energy.grad.map(lambda G: G * energy.system.f)
+    from .symbolic import SplitFunction
+
+    a_at = float(SplitFunction(a_f, energy.states, energy.region)(x[i]).reshape(-1)[0])
+    return {"formula_max_W0dot": item.get("max_W0dot_along_trajectory"), "formula_holds": item["holds"],
+            "observed_max_rise": float(d[i]), "observed_t": float(t[i]), "observed_x": x[i],
+            "a_there": a_at, "observed_holds": bool(d[i] <= 0), "entered_D0": bool(inD0.any()),
+            "entered_D": trajectory.summary.entered_unsafe}
+
+
+def F_visits_by_phase(manifold: SafeManifold, trajectory, tf=None):
+    """:func:`F_visits` aggregated per phase: count, total time, deepest point, closest approach to ``dD``.
+
+    Returns one dict per phase that has visits (``"reaching"`` before ``t_f``, ``"sliding"``
+    after), with ``visits``, ``first``/``last`` start times, ``total_time``, ``max_depth``, the
+    state at the deepest visit ``x_at_max`` and ``min_margin`` (smallest signed distance to
+    ``dD`` while in ``F``).
+    """
+    visits = F_visits(manifold, trajectory, tf)
+    out = []
+    for phase in ("reaching", "sliding"):
+        vs = [v for v in visits if v["phase"] == phase]
+        if not vs:
+            continue
+        deep = max(vs, key=lambda v: v["max_depth"])
+        out.append({"phase": phase, "visits": len(vs), "first": vs[0]["t_start"], "last": vs[-1]["t_end"],
+                    "total_time": float(sum(v["duration"] for v in vs)), "max_depth": deep["max_depth"],
+                    "x_at_max": deep["x_at_max"], "min_margin": float(min(v["min_margin"] for v in vs))})
+    return out
+
+
 # --------------------------------------------------------------------------- the transient phi
 def beta_runs(example, x0, betas, alpha=None, q=None):
     """Robust runs over the reaching phase with ``phi = alpha + alpha cos t + beta sin t``.
@@ -392,6 +511,42 @@ def euler_band(manifold: SafeManifold, trajectory, band_factor=4.0):
     return band_factor * trajectory.summary.dt * gnorm * np.asarray(trajectory.gain)
 
 
+def band_ratio(manifold: SafeManifold, trajectory, after=None, band_factor=4.0):
+    """Largest ``||sigma - phi|| / band`` over the recorded samples from ``after`` on.
+
+    ``after`` defaults to the run's ``reach_time``; a value ``<= 1`` means the tracking error
+    never left the Euler band (:func:`euler_band`) once reached.
+    """
+    after = trajectory.summary.reach_time if after is None else after
+    if after is None:
+        return None
+    sel = np.asarray(trajectory.t) >= after
+    band = euler_band(manifold, trajectory, band_factor)
+    return float(np.max(tracking_error(trajectory)[sel] / band[sel]))
+
+
+def phi_rows(example, transients=None):
+    """One dict per ``(x0, phi)``: ``sigma(x0)``, the coefficients, ``t_f`` and properties P.1-P.3.
+
+    ``transients`` defaults to the example's paper transients.  For the paper's scalar family
+    ``alpha + alpha cos t + beta sin t`` the closed-form first zero (:func:`paper_family_tf`) is
+    reported next to the computed ``t_f``, with the ``t_f`` the paper prints (if any).
+    """
+    items = list(example.transients.items()) if transients is None else list(transients)
+    paper_tf = example.notes.get("paper_tf", {})
+    rows = []
+    for x0, phi in items:
+        x0 = tuple(float(v) for v in x0)
+        chk = phi.check(example.manifold, x0, warn=False)
+        scalar = phi.m == 1 and phi.a[0] == phi.b[0]
+        rows.append({"x0": x0, "sigma0": chk["sigma0"], "phi0": chk["phi0"],
+                     "alpha": float(phi.a[0]) if scalar else None, "beta": float(phi.c[0]) if scalar else None,
+                     "tf": phi.tf, "tf_closed": paper_family_tf(float(phi.a[0]), float(phi.c[0])) if scalar else None,
+                     "tf_paper": next((float(v) for k, v in paper_tf.items() if np.allclose(k, x0)), None),
+                     "P1": chk["P1"], "P2": chk["P2"], "P3": chk["P3"], "mismatch": chk["mismatch"]})
+    return rows
+
+
 def W0_monotone_after(trajectory, t0, tol=0.0):
     """Largest increase of ``W0`` between consecutive recorded samples from ``t0`` on."""
     t = np.asarray(trajectory.t)
@@ -403,11 +558,27 @@ def W0_monotone_after(trajectory, t0, tol=0.0):
 
 
 # --------------------------------------------------------------------------- output helpers
-def markdown_table(rows, columns, formats=None):
+def sig(value, digits=6):
+    """``value`` rounded to ``digits`` significant digits (``None`` stays ``None``).
+
+    Glued numbers are stored in the notebook with their full ``repr``; rounding them keeps the
+    stored outputs stable against last-bit changes of the arithmetic.
+    """
+    if value is None:
+        return None
+    v = float(value)
+    if v == 0 or not math.isfinite(v):
+        return v
+    return float(f"{v:.{digits}g}")
+
+
+def markdown_table(rows, columns, formats=None, css_class=None):
     """A Markdown table from ``rows`` (dicts or objects) for ``columns`` [(key, header), ...].
 
     ``formats`` maps a key to a callable or a format spec applied to its values.  ``|`` in
-    cells is escaped.
+    cells is escaped.  With ``css_class`` the table is wrapped in a MyST ``{table}`` directive
+    carrying that class (the book's ``_static/ssmc-tables.css`` gives ``ssmc-checks`` tables
+    fixed column widths, for tables whose natural width exceeds the page).
     """
     formats = formats or {}
 
@@ -426,4 +597,78 @@ def markdown_table(rows, columns, formats=None):
     head = "| " + " | ".join(h for _, h in columns) + " |"
     sep = "|" + "|".join("---" for _ in columns) + "|"
     body = ["| " + " | ".join(fmt(k, get(r, k)) for k, _ in columns) + " |" for r in rows]
-    return "\n".join([head, sep] + body)
+    table = "\n".join([head, sep] + body)
+    if css_class is None:
+        return table
+    return "```{table}\n:class: " + str(css_class) + "\n\n" + table + "\n```"
+
+
+def format_value(v, digits=6):
+    """A compact text form of a check-table value: numbers to ``digits`` significant digits."""
+    if v is None:
+        return "(not printed)"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, (int, float, np.floating, np.integer)):
+        return f"{float(v):.{digits}g}"
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return "(" + ", ".join(format_value(x, digits) for x in v) + ")"
+    return str(v)
+
+
+def check_table(rows, digits=6):
+    """A Markdown table of :func:`ssmc.paper.check_rows` rows (or a subset).
+
+    Four narrow columns and a wide last one (``where. note``), so the table fits a book page.
+    """
+    out = [{"id": f"`{r.id}`", "paper": format_value(r.paper, digits), "computed": format_value(r.computed, digits),
+            "agrees": format_value(bool(r.agrees)), "about": f"{r.where}. {r.note}"} for r in rows]
+    return markdown_table(out, [("id", "id"), ("paper", "paper"), ("computed", "computed"), ("agrees", "agrees"),
+                                ("about", "where, and why")], css_class="ssmc-checks")
+
+
+#: The paper's seven figures: what each shows, the book chapter that rebuilds it and the rows of
+#: :func:`ssmc.paper.check_rows` that concern it.
+PAPER_FIGURES = (
+    {"number": 1, "label": "fig:sssd", "chapter": "02_problem", "checks": (),
+     "shows": "trajectories converging to a classical manifold that pierces D, and to a manifold that avoids D"},
+    {"number": 2, "label": "fig:sets", "chapter": "04_manifold", "checks": ("remark3.inclusion",),
+     "shows": "the inclusions of F, D0 and D"},
+    {"number": 3, "label": "fig:unsafe_set", "chapter": "04_manifold", "checks": ("fig3.caption_W", "ex2.assumption2"),
+     "shows": "dX, D and {grad W0 . e2 = 0}; zoom with X minus F and dD0"},
+    {"number": 4, "label": "fig:example1_time", "chapter": "06_example2", "checks": ("ex2.fig4_x0", "ex2.alpha[3.5,1.5]"),
+     "shows": "Example 2 from (3.5, 1.5): norm of x, W0, sigma and u against time"},
+    {"number": 5, "label": "fig:example1_states", "chapter": "06_example2", "checks": (),
+     "shows": "Example 2 in the phase plane: robust (left) and nominal (right) controller"},
+    {"number": 6, "label": "fig:ex_ong_time", "chapter": "07_example3", "checks": ("ex3.delta_channel", "ex3.D_in_D0"),
+     "shows": "Example 3: norm of x, W0, sigma and u against time"},
+    {"number": 7, "label": "fig:ex_ong_states", "chapter": "07_example3",
+     "checks": ("fig7.caption", "eq16.sign", "ex3.smc_crosses_D", "ex3.robust_safe"),
+     "shows": "Example 3 in (x1, x2, x3): nominal, robust and SMC without phi"},
+)
+
+
+def figure_rows(check_rows, available=None):
+    """The status of each paper figure, from the check table.
+
+    ``available`` is the set of book documents that exist (e.g. read from ``_toc.yml``); a
+    figure whose chapter is missing is reported as not rebuilt yet.  ``status`` lists the ids of
+    the related check rows that do not agree with the paper, or says that all of them agree.
+    """
+    by_id = {r.id: r for r in check_rows}
+    out = []
+    for f in PAPER_FIGURES:
+        rel = [by_id[i] for i in f["checks"] if i in by_id]
+        bad = [r.id for r in rel if not r.agrees]
+        built = available is None or f["chapter"] in available
+        if not built:
+            status = "not rebuilt yet"
+        elif bad:
+            status = "rebuilt; differs from the paper, see " + ", ".join(f"`{i}`" for i in bad)
+        elif rel:
+            status = "rebuilt; the related checks agree (" + ", ".join(f"`{r.id}`" for r in rel) + ")"
+        else:
+            status = "rebuilt"
+        out.append({"number": f["number"], "label": f["label"], "shows": f["shows"], "chapter": f["chapter"],
+                    "built": built, "status": status})
+    return out

@@ -136,3 +136,48 @@ def test_markdown_table():
     md = analysis.markdown_table([{"a": 1.23456, "b": "x|y"}, {"a": None, "b": "z"}], [("a", "A"), ("b", "B")],
                                  {"a": ".2f"})
     assert md.splitlines() == ["| A | B |", "|---|---|", "| 1.23 | x\\|y |", "|  | z |"]
+
+
+def test_piercing_pole_range_brackets_the_design(ex):
+    lo, hi = analysis.piercing_pole_range(ex.energy.cbf.unsafe)
+    assert lo < -0.25 < 0 < hi and lo == pytest.approx(-hi, rel=1e-6)     # D is symmetric in x2
+    assert analysis.linear_sliding_manifold(ex, [0.5 * lo]).chord["pierces"]
+    assert not analysis.linear_sliding_manifold(ex, [1.05 * lo]).chord["pierces"]
+
+
+def test_run_rows_and_item4_along(ex):
+    from ssmc.control import NominalController
+
+    tr = simulate(ex.manifold, NominalController(), (2.0, 1.0), 0.2)
+    (row,) = analysis.run_rows([("nominal", tr)], ex.energy.cbf.unsafe)
+    assert row["entered"] and row["time_in_D"] > 0 and row["min_margin"] < 0
+    r = analysis.item4_along(ex.energy, tr)
+    # the identity says "decreasing" at every sample, W0 itself jumps where a > 0
+    assert r["formula_holds"] and not r["observed_holds"] and r["a_there"] > 0 and r["entered_D0"]
+
+
+def test_phi_rows_and_band_ratio(ex):
+    rows = analysis.phi_rows(ex)
+    by_x0 = {r["x0"]: r for r in rows}
+    assert not by_x0[(3.5, 1.5)]["P2"] and by_x0[(3.5, 1.5)]["mismatch"] == pytest.approx(0.5)
+    assert by_x0[(2.0, 1.0)]["P2"] and by_x0[(2.0, 1.0)]["tf"] == pytest.approx(math.pi)
+    assert all(r["tf"] == pytest.approx(r["tf_closed"]) for r in rows)
+    tr = simulate(ex.manifold, RobustController(ex.default_transient((2.0, 1.0)), ex.q), (2.0, 1.0), 2.0,
+                  record_every=10)
+    assert 0 < analysis.band_ratio(ex.manifold, tr) <= 1.0
+
+
+def test_check_and_figure_tables():
+    from ssmc.paper import Row
+
+    rows = [Row("a.x", "Sec. 1", 1.0, 1.00001, True, "fine"), Row("fig3.caption_W", "Fig. 3", "W", "W0", False, "typo")]
+    md = analysis.check_table(rows).splitlines()
+    assert md[0] == "```{table}" and md[-1] == "```" and ":class: ssmc-checks" in md
+    head = md.index("| id | paper | computed | agrees | where, and why |")
+    assert "`a.x`" in md[head + 2] and "| no |" in md[head + 3]
+    figs = analysis.figure_rows(rows, available={"02_problem", "04_manifold"})
+    assert [f["number"] for f in figs] == list(range(1, 8))
+    assert figs[2]["built"] and "fig3.caption_W" in figs[2]["status"]
+    assert figs[3]["status"] == "not rebuilt yet"
+    assert analysis.format_value(None) == "(not printed)" and analysis.format_value([1, 2.5]) == "(1, 2.5)"
+    assert analysis.sig(1.23456789, 3) == 1.23 and analysis.sig(None) is None

@@ -172,8 +172,11 @@ def test_time_figures(ex):
     band = analysis.euler_band(ex.manifold, tr)
     fig = theory.lemma1_figure([(x0, tr)], bands=[band])
     assert theory.find(fig, "sigma") and theory.find(fig, "phi") and theory.find(fig, "euler_band")
-    assert len(theory.find(fig, "tf")) == 3
-    assert fig.axes[2].get_xlabel() == r"$t$ [s]"
+    assert theory.find(fig, "gain")
+    assert len(theory.find(fig, "tf")) == 4
+    assert fig.axes[3].get_xlabel() == r"$t$ [s]"
+    fig = theory.lemma1_figure([(x0, tr)], gain=False)
+    assert len(fig.axes) == 3 and not theory.find(fig, "gain")
     info = analysis.unknown_initial_condition(ex, x0, ex.default_transient(x0), tr)
     fig = theory.unknown_ic_figure(tr, info)
     assert theory.find(fig, "T_paper") and theory.find(fig, "T_comparison")
@@ -190,3 +193,11 @@ def test_saved_figure_bytes_are_deterministic(ex, tmp_path, fmt):
         paths.append(p)
     assert paths[0].read_bytes() == paths[1].read_bytes()
     assert paths[0].stat().st_size > 1000
+
+
+def test_fig1_default_builds_from_the_default_runs(ex):
+    runs = analysis.figure1_runs(ex, horizon=1.0, record_every=100)
+    assert runs["design"].c[0] == pytest.approx(-analysis.FIGURE1_DEFAULTS["pole"])
+    assert runs["x0_safe"] == analysis.FIGURE1_DEFAULTS["x0_safe"]
+    fig = theory.fig1(ex, horizon=1.0, record_every=100)
+    assert len(fig.axes) == 2 and theory.find(fig, "trajectory:robust")

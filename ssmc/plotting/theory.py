@@ -311,7 +311,7 @@ def figure1(example, design, classical, smc, robust, bounds=((-0.5, 4.0), (-2.0,
     ``design`` is an :class:`ssmc.analysis.LinearManifoldDesign`; ``classical``, ``smc`` and
     ``robust`` are trajectories.
     """
-    fig, (a, b) = new_figure(1, 2, figsize=(10.0, 4.6))
+    fig, (a, b) = new_figure(1, 2, figsize=(8.6, 4.4))
     h = scene(a, example, bounds, k)
     draw_line(a, design.c, bounds)
     h.append(Line2D([], [], color=COLORS["classical"], lw=1.6,
@@ -331,12 +331,27 @@ def figure1(example, design, classical, smc, robust, bounds=((-0.5, 4.0), (-2.0,
     return fig
 
 
+def fig1(example=None, **kw):
+    """Figure 1 with its default simulations (:func:`ssmc.analysis.figure1_runs`)."""
+    from .. import analysis
+
+    runs = analysis.figure1_runs(example, **kw)
+    ex = _example2() if example is None else example
+    return figure1(ex, runs["design"], runs["classical"], runs["smc"], runs["robust"])
+
+
+def _example2():
+    from .. import examples
+
+    return examples.get("example2")
+
+
 # --------------------------------------------------------------------------- Figure 2
 def figure2(example, bounds=None, k=700):
     """Figure 2: the inclusions ``X ⊃ F ⊇ D0 ⊇ D``, drawn from the sets of Example 2."""
     reg = example.energy.region.bounds_float()
     bounds = reg + np.array([[-0.15, 0.15], [-0.15, 0.15]]) if bounds is None else np.asarray(bounds, dtype=float)
-    fig, ax = new_figure(1, 1, figsize=(5.6, 5.0))
+    fig, ax = new_figure(1, 1, figsize=(5.0, 4.8))
     _set_limits(ax, bounds)
     draw_X_minus_F(ax, example.manifold, bounds, k)
     draw_F(ax, example.manifold, bounds, k)
@@ -354,7 +369,7 @@ def figure2(example, bounds=None, k=700):
 def figure3(example, bounds=((-3.0, 4.0), (-2.5, 2.5)), k=700):
     """Figure 3: left, ``dX``, ``D`` and ``{grad W0 . e2 = 0}``; right, the zoom on ``X`` with
     ``X \\ F`` green and ``dD0`` red."""
-    fig, (a, b) = new_figure(1, 2, figsize=(10.5, 4.8))
+    fig, (a, b) = new_figure(1, 2, figsize=(8.8, 4.4))
     h = scene(a, example, bounds, k, manifold_part="all")
     h[-1] = handle("manifold", label=r"$\{\nabla W_0 \cdot e_2 = 0\}$")
     legend_below(a, h, ncol=3)
@@ -370,7 +385,7 @@ def figure3(example, bounds=((-3.0, 4.0), (-2.5, 2.5)), k=700):
 # --------------------------------------------------------------------------- chapter 3: U, D0, D
 def sets_figure(example, bounds=((-7.0, 7.0), (-7.0, 7.0)), k=700):
     """The sets of Assumption 1 for a 2-D example: (a) ``U`` in the plane, (b) zoom on ``X``."""
-    fig, (a, b) = new_figure(1, 2, figsize=(10.0, 4.8))
+    fig, (a, b) = new_figure(1, 2, figsize=(8.6, 4.4))
     reg = example.energy.region.bounds_float()
     zoom = reg + np.array([[-0.1, 0.1], [-0.1, 0.1]])
     for ax, bb in ((a, bounds), (b, zoom)):
@@ -399,7 +414,7 @@ def corner_figure(example, connectivity, arcs, trajectory, zoom_b=((1.975, 2.012
     """
     from matplotlib.collections import PatchCollection
 
-    fig, (a, b) = new_figure(1, 2, figsize=(10.5, 5.0))
+    fig, (a, b) = new_figure(1, 2, figsize=(8.8, 4.6))
     za = np.array([[1.0, 1.3], [0.45, 1.0]])
     scene(a, example, za, k, manifold_part="split", X_minus_F=True)
     a.set_aspect("auto")
@@ -439,7 +454,7 @@ def corner_figure(example, connectivity, arcs, trajectory, zoom_b=((1.975, 2.012
 
 def g0_figure(example, singular, bounds=((0.95, 1.5), (-1.05, 1.05)), k=700):
     """Where ``g0 = d sigma/dx . g`` vanishes near ``X \\ F``, with the singular grid cells outside ``F``."""
-    fig, ax = new_figure(1, 1, figsize=(5.6, 5.2))
+    fig, ax = new_figure(1, 1, figsize=(5.2, 5.0))
     h = scene(ax, example, bounds, k, manifold_part="split", X_minus_F=True)
     ax.set_aspect("auto")
     draw_g0_zero(ax, example.manifold, bounds, k)
@@ -466,21 +481,22 @@ def _mark_tf(ax, tf, label=True):
     return ln
 
 
-def lemma1_figure(runs, nominal=None, bands=None):
+def lemma1_figure(runs, nominal=None, bands=None, gain=True):
     """Lemma 1 and Theorem 1 for several initial states (one column each).
 
     Rows: ``sigma`` (blue) and ``phi`` (grey dashed); ``|sigma - phi|`` (log scale); ``W0``
-    (robust blue, nominal red when given).  ``t_f`` is the vertical dashed line.
-    ``runs`` is a list of ``(x0, trajectory)``; ``nominal`` a list of trajectories or ``None``;
-    ``bands`` a list of Euler bands (:func:`ssmc.analysis.euler_band`), drawn grey in the
-    middle row.
+    (robust blue, nominal red when given); and, if ``gain``, the gain ``k(t)`` of Lemma 1.
+    ``t_f`` is the vertical dashed line.  ``runs`` is a list of ``(x0, trajectory)``;
+    ``nominal`` a list of trajectories or ``None``; ``bands`` a list of Euler bands
+    (:func:`ssmc.analysis.euler_band`), drawn grey in the second row.
     """
     ncol = len(runs)
-    fig, axes = new_figure(3, ncol, figsize=(3.6 * ncol, 7.6), sharex="col")
-    axes = np.atleast_2d(axes).reshape(3, ncol)
+    nrow = 4 if gain else 3
+    fig, axes = new_figure(nrow, ncol, figsize=(2.9 * ncol, 2.2 * nrow), sharex="col")
+    axes = np.asarray(axes).reshape(nrow, ncol)
     for j, (x0, tr) in enumerate(runs):
         tf = tr.summary.tf
-        a, b, c = axes[:, j]
+        a, b, c = axes[:3, j]
         (ls,) = a.plot(tr.t, tr.sigma[:, 0], color=COLORS["robust"], label=r"$\sigma(t)$")
         _tag(ls, "sigma")
         (lp,) = a.plot(tr.t, tr.phi[:, 0], color=COLORS["phi"], ls=LINESTYLES["phi"], label=r"$\phi(t)$")
@@ -497,13 +513,21 @@ def lemma1_figure(runs, nominal=None, bands=None):
         if nominal is not None:
             (ln,) = c.plot(nominal[j].t, nominal[j].W0, color=COLORS["nominal"], label="nominal")
             _tag(ln, "W0:nominal")
-        for ax in (a, b, c):
+        col = [a, b, c]
+        if gain:
+            d = axes[3, j]
+            (lk,) = d.plot(tr.t, tr.gain, color=COLORS["robust"], lw=0.9)
+            _tag(lk, "gain")
+            col.append(d)
+        for ax in col:
             _mark_tf(ax, tf)
-        c.set_xlabel(LABELS["t"])
+        col[-1].set_xlabel(LABELS["t"])
         if j == 0:
             a.set_ylabel(LABELS["sigma"])
             b.set_ylabel(r"$|\sigma(t) - \phi(t)|$")
             c.set_ylabel(LABELS["W0"])
+            if gain:
+                col[-1].set_ylabel(r"$k(t, x(t))$")
             a.legend(loc="upper right")
             c.legend(loc="upper right")
             if bands is not None:
@@ -518,7 +542,7 @@ def beta_figure(example, scans, runs, bounds=((0.5, 4.0), (-2.0, 2.0)), k=500):
     ``scans``: list of ``(x0, design)`` with ``design`` an :class:`ssmc.design.TransientDesign`;
     ``runs``: list of ``(beta, trajectory)``.
     """
-    fig, (a, b) = new_figure(1, 2, figsize=(10.5, 4.6))
+    fig, (a, b) = new_figure(1, 2, figsize=(8.8, 4.2))
     styles = ["-", "--", ":", "-."]
     for i, (x0, d) in enumerate(scans):
         (ln,) = a.plot(d.scanned[:, 0], d.scanned[:, 1], color=COLORS["robust"], ls=styles[i % 4], marker=".",
@@ -549,7 +573,7 @@ def unknown_ic_figure(trajectory, info, t_max=1.0):
     """The remark on ``phi(0) != sigma(0)``: ``sigma`` and ``phi`` over ``[0, t_max]`` and
     ``|sigma - phi|`` (log scale), with the bound ``T`` (as printed and from the comparison
     lemma) and the observed reaching time."""
-    fig, (a, b) = new_figure(1, 2, figsize=(10.0, 3.8))
+    fig, (a, b) = new_figure(1, 2, figsize=(8.6, 3.4))
     sel = trajectory.t <= t_max
     t = trajectory.t[sel]
     (ls,) = a.plot(t, trajectory.sigma[sel, 0], color=COLORS["robust"], label=r"$\sigma(t)$")
