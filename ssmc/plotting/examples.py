@@ -25,12 +25,17 @@ IC_STYLES = ("-", "--", ":")
 
 
 # --------------------------------------------------------------------------- helpers
-def draw_signal(ax, t, y, color, label=None, bins=1500, lw=None, alpha=0.3, **kw):
-    """Plot ``y(t)`` as per-bin mean with a min-max band (see module docstring)."""
+def draw_signal(ax, t, y, color, label=None, bins=1500, lw=None, alpha=0.3, min_per_bin=50, **kw):
+    """Plot ``y(t)`` as per-bin mean with a min-max band (see module docstring).
+
+    At most ``bins`` bins, each of at least ``min_per_bin`` samples (so that the mean of a
+    signal switching every step is a local average, not an artefact of the bin's parity).
+    """
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float)
     n = len(t)
-    if n <= 2 * bins:
+    bins = min(bins, n // min_per_bin)
+    if bins < 50:
         return ax.plot(t, y, color=color, label=label, lw=lw, **kw)
     edges = np.linspace(0, n, bins + 1).astype(int)
     idx = edges[:-1]
@@ -113,7 +118,7 @@ def _time_panels(fig, robust, nominal, *, sigma_names, u_names, tf):
     if m == 1:
         draw_signal(d, tr_r.t, tr_r.u[:, 0], COLORS["robust"], u_names[0])
         d.set_ylabel(LABELS["u"])
-        d.set_title(r"(d) $u = u_{nom} + u_{rob}$ (band: range, line: local mean)")
+        d.set_title(r"(d) $u = u_{nom} + u_{rob}$")
         dax = [d]
     else:  # one strip per input, stacked in the place of panel (d)
         spec = d.get_subplotspec()
@@ -128,7 +133,7 @@ def _time_panels(fig, robust, nominal, *, sigma_names, u_names, tf):
             if j < m - 1:
                 dj.tick_params(labelbottom=False)
             dax.append(dj)
-        dax[0].set_title(r"(d) $u = u_{nom} + u_{rob}$ (band: range, line: local mean)")
+        dax[0].set_title(r"(d) $u = u_{nom} + u_{rob}$")
     s0 = tr_r.sigma[0]
     for j in range(m):
         c.plot([tr_r.t[0]], [s0[j]], marker="o", ms=3.5, color=shades[j % 2], zorder=5)
