@@ -401,6 +401,18 @@ class EnergyFunction:
             tw = W(traj)
             off = ~(self.region.contains(traj) & (tw > 0)) & (np.linalg.norm(traj, axis=1) > exclude_radius)
             traj_max = float(wdot[off].max()) if np.any(off) else None
+            # A sampled trajectory rarely hits b = 0 exactly, but a discretised (or Filippov) motion
+            # that slides along {b = 0} crosses it every step: there the law gives dW0/dt = a.
+            # So a is also evaluated where b changes sign between consecutive samples (m = 1).
+            if tb.shape[1] == 1 and len(traj) > 1:
+                cross = (np.sign(tb[:-1, 0]) * np.sign(tb[1:, 0]) < 0) & off[:-1] & off[1:]
+                if np.any(cross):
+                    b0, b1 = tb[:-1, 0][cross], tb[1:, 0][cross]
+                    a0, a1 = ta[:-1][cross], ta[1:][cross]
+                    a_cross = a0 + (a1 - a0) * b0 / (b0 - b1)   # a at the interpolated zero of b
+                    item4["crossings_of_b_zero"] = int(cross.sum())
+                    item4["max_a_at_b_crossings"] = float(a_cross.max())
+                    traj_max = max(traj_max if traj_max is not None else -np.inf, float(a_cross.max()))
             item4["max_W0dot_along_trajectory"] = traj_max
         item4["holds_everywhere"] = bool(worst is None or worst < 0)
         if worst is not None and worst >= 0:

@@ -105,6 +105,18 @@ def _rows_example2():
                     "allowed (X is open, so x0 is outside X and outside D0), but h is infinite there" if onb else "?"))
     rows.append(Row("ex2.fig4_x0", "Fig. 4 caption: x0", "(3.5, -2.5)", "(3.5, 1.5)", False,
                     "the text simulates x0 = (3.5, 1.5); the caption's (3.5, -2.5) is a typo"))
+    from .control import NominalController
+    from .simulate import simulate
+
+    bad = []
+    for x0 in ex.initial_conditions:
+        tr = simulate(ex.manifold, NominalController(gamma=ex.gamma), x0, ex.horizon, disturbance=False)
+        it4 = ex.energy.assumption1(trajectory=tr.x)["4"]
+        if not it4["holds"]:
+            bad.append(f"({x0[0]:g}, {x0[1]:g}): max dW0/dt {it4['max_W0dot_along_trajectory']:.3g}")
+    rows.append(Row("ex2.assumption1_item4", "Sec. IV: 'Assumption 1 holds for the initial states tested'",
+                    "item 4 holds along each nominal trajectory", "fails from " + "; ".join(bad) if bad else "holds",
+                    not bad, "the nominal motion slides along {b = 0} where a = grad W0 . f > 0, so W0 rises"))
     pieces = ex.manifold.spurious_pieces()
     con_components = 1 + len(pieces)
     rows.append(Row("ex2.assumption2", "Ex. 2 / Assumption 2: S_sf connected with F = {W0 > -eta}", "connected",

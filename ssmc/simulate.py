@@ -26,7 +26,9 @@ _STATUS = {codegen.STATUS_OK: "ok", codegen.STATUS_NONFINITE: "nonfinite state",
 class Summary:
     """What a run did.
 
-    ``min_barrier_margin`` is the smallest signed distance to ``dD`` (negative inside ``D``);
+    ``min_barrier_margin`` is the smallest signed distance to ``dD`` (negative inside ``D``)
+    over the *recorded* states (every ``margin_sampled_every``-th step; ``entered_unsafe`` is
+    checked at every step regardless, so keep ``record_every=1`` when the margin matters);
     ``reach_time`` the time from which ``||sigma - phi||`` stays inside the band one Euler
     step can cross, ``band_factor * dt * ||g0|| * k`` (``None`` for the nominal controller, or
     if it never settles); ``max_W0_rise_after_tf`` the largest one-step increase of ``W0``
@@ -48,6 +50,7 @@ class Summary:
     max_W0_rise_after_tf: float | None = None
     tf: float | None = None
     x0: list = field(default_factory=list)
+    margin_sampled_every: int = 1
 
     def as_dict(self):
         return asdict(self)
@@ -201,5 +204,5 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
         final_norm=float(st["final_norm"]), max_abs_u=float(st["max_abs_u"]), steps=steps, dt=dt, status=status,
         entered_F_time=(st["first_F_step"] * dt if st["first_F_step"] >= 0 else None),
         max_W0_rise_after_tf=(st["max_W0_increase_after_tf"] if np.isfinite(st["max_W0_increase_after_tf"]) else None),
-        tf=(tf if mode == codegen.MODE_ROBUST else None), x0=x0.tolist())
+        tf=(tf if mode == codegen.MODE_ROBUST else None), x0=x0.tolist(), margin_sampled_every=record_every)
     return Trajectory(tvec, X, U, UN, S, P, W, Bv, K, summary)

@@ -91,7 +91,9 @@ class Region:
     def bounds_float(self):
         if not self.is_box:
             raise ValueError(f"{self.name} is not a box")
-        return np.array([[float(lo), float(hi)] for lo, hi in self.bounds])
+        if getattr(self, "_bf", None) is None:
+            self._bf = np.array([[float(lo), float(hi)] for lo, hi in self.bounds])
+        return self._bf.copy()
 
     def contains(self, points):
         """Boolean mask: which of ``points`` (shape (..., n)) lie in the open region."""

@@ -179,6 +179,20 @@ def test_example2_assumption1_item4_along_nominal_trajectory(ex2, sim):
     assert a["max_W0dot_along_trajectory"] < 0
 
 
+@pytest.mark.parametrize("x0", [(2.0, 1.0), (2.5, 1.25)])
+def test_example2_assumption1_item4_fails_where_the_nominal_motion_slides_on_b_zero(ex2, x0):
+    # the sampled trajectory crosses {b = 0} where a = grad W0 . f > 0 (W0 rises): item 4 fails,
+    # with or without the disturbance, against the paper's "holds for the initial states tested"
+    from ssmc.control import NominalController
+    from ssmc.simulate import simulate
+
+    for dist in (True, False):
+        tr = simulate(ex2.manifold, NominalController(), x0, 15.0, disturbance=dist)
+        a = ex2.energy.assumption1(trajectory=tr.x)["4"]
+        assert a["holds"] is False
+        assert a["crossings_of_b_zero"] > 0 and a["max_a_at_b_crossings"] > 1.0
+
+
 def test_example2_cbf_conditions(ex2):
     c = ex2.energy.cbf.check_conditions(ex2.system)
     assert all(v["holds"] for v in c.values()), c

@@ -62,7 +62,7 @@ def test_numbers_that_hold(rows, rid):
     ("lemma1.norm_ineq", ">="), ("remark2.T", "comparison lemma"), ("eq16.sign", "only -"),
     ("remark3.inclusion", "reversed"), ("lemma1.sigma_dot_bracket", "parenthesis"),
     ("ex2.assumption2", "W0 < -eta"), ("ex2.dW0_on_Ssf", "positive"), ("lemma1.P1_vacuous", "all of R"),
-    ("sec4.X_compact", "open"), ("def1.closure", "closure"), ("ex3.reaching_in_F", "clips X"),
+    ("ex2.assumption1_item4", "slides along"), ("sec4.X_compact", "open"), ("def1.closure", "closure"), ("ex3.reaching_in_F", "clips X"),
 ])
 
 def test_numbers_that_do_not_hold(rows, rid, why):
