@@ -1,0 +1,297 @@
+"""Figures of the robustness chapter and of the own-system chapter.
+
+Every function takes results computed by :mod:`ssmc.robustness` (or runs of
+:func:`ssmc.simulate.simulate`) and returns a :class:`matplotlib.figure.Figure` built without
+``pyplot``; nothing here simulates.  Colours follow :mod:`ssmc.plotting`: robust runs blue
+(several robust runs in shades of blue), nominal red, SMC without ``phi`` green, ``D`` yellow.
+"""
+from __future__ import annotations
+
+import numpy as np
+from matplotlib import colormaps
+from matplotlib.lines import Line2D
+
+from . import COLORS, LABELS, LINESTYLES
+from .theory import (draw_D, draw_manifold, draw_origin, draw_trajectory, draw_X_boundary, handle,
+                     legend_below, new_figure)
+
+
+#: Line colours of the variable-step solvers (not controller colours: all runs are robust).
+SOLVER_COLORS = {"RK45": "#8e44ad", "LSODA": "#d35400", "DOP853": "#16a085", "Radau": "#7f8c8d",
+                 "BDF": "#2c3e50", "RK23": "#b03a2e"}
+
+
+def sci(v):
+    """``v`` as TeX: ``10^{-5}``, ``5 \\cdot 10^{-5}`` or ``0.3``."""
+    v = float(v)
+    if v == 0 or 1e-2 <= abs(v) < 1e3:
+        return f"{v:g}"
+    e = int(np.floor(np.log10(abs(v))))
+    m = v / 10 ** e
+    if abs(m - round(m)) < 1e-9:
+        m = round(m)
+    return (f"10^{{{e}}}" if m == 1 else f"{m:g} \\cdot 10^{{{e}}}")
+
+
+def blues(k, lo=0.35, hi=0.95):
+    """``k`` shades of blue, light to dark (several robust runs in one panel)."""
+    cmap = colormaps["Blues"]
+    return [cmap(v) for v in np.linspace(lo, hi, k)] if k > 1 else [COLORS["robust"]]
+
+
+def _envelope(ax, t, y, color, label=None, bins=1200, **kw):
+    """``y(t)`` as the per-bin maximum (for non-negative error signals on a log axis)."""
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if len(t) > 2 * bins:
+        edges = np.linspace(0, len(t), bins + 1).astype(int)[:-1]
+        t = t[edges]
+        y = np.maximum.reduceat(y, edges)
+    return ax.plot(t, y, color=color, label=label, **kw)
+
+
+def _scene(ax, manifold, bounds, k=500, manifold_label=None):
+    """``D``, ``dX``, ``{sigma = 0}`` outside ``F`` and the origin, within ``bounds``."""
+    b = np.asarray(bounds, dtype=float)
+    ax.set_xlim(*b[0])
+    ax.set_ylim(*b[1])
+    ax.set_aspect("equal", adjustable="box")
+    ax.set_xlabel(LABELS["x1"])
+    ax.set_ylabel(LABELS["x2"])
+    draw_D(ax, manifold.energy.cbf.unsafe, b, k)
+    draw_X_boundary(ax, manifold.region)
+    draw_manifold(ax, manifold, b, k, part="outside_F")
+    draw_origin(ax)
+    return [handle("D"), handle("dX"), handle("ssm", label=manifold_label)]
+
+
+# --------------------------------------------------------------------------- chapter 10
+def disturbance_figure(manifold, runs, labels, bounds=((0.8, 3.6), (-1.4, 1.6)), k=500):
+    """Robust runs from one ``x0`` under several disturbances.
+
+    ``runs``: rows of :func:`ssmc.robustness.run_robust` (with ``trajectory``), ``labels``: their
+    legend entries.  (a) ``||sigma - phi||`` (per-bin maximum, log scale), (b) ``||x(t)||``,
+    (c) the phase plane.
+    """
+    fig, (a, b, c) = new_figure(1, 3, figsize=(12.0, 3.9))
+    cols = blues(len(runs))
+    for r, lab, col in zip(runs, labels, cols):
+        tr = r["trajectory"]
+        err = np.linalg.norm(tr.sigma - tr.phi, axis=1)
+        _envelope(a, tr.t, np.maximum(err, 1e-12), col, lab, lw=1.0)
+        _envelope(b, tr.t, tr.norm, col, lab, lw=1.0)
+        c.plot(tr.x[:, 0], tr.x[:, 1], color=col, lw=0.9, label=lab, zorder=5)
+    tf = runs[0]["trajectory"].summary.tf
+    for ax in (a, b):
+        ax.set_yscale("log")
+        ax.set_xlabel(LABELS["t"])
+        ax.axvline(tf, color="0.4", lw=0.8, ls=":", zorder=0)
+    a.set_ylim(1e-4, None)
+    a.set_ylabel(r"$\|\sigma(t) - \phi(t)\|$ (max per bin)")
+    a.set_title(r"(a) distance to the planned $\phi$")
+    b.set_ylabel(LABELS["norm"])
+    b.set_title(r"(b) $\|x(t)\|$")
+    b.legend(loc="lower left", fontsize=7)
+    handles = _scene(c, manifold, bounds, k)
+    c.plot([runs[0]["trajectory"].x[0, 0]], [runs[0]["trajectory"].x[0, 1]], "o", color="black", ms=3.5, zorder=6)
+    c.set_title(r"(c) the runs in the $(x_1, x_2)$ plane")
+    legend_below(c, handles, ncol=3)
+    return fig
+
+
+def steps_figure(rows, slopes=None, paper_dt=1e-4):
+    """Step-size study on log-log axes.
+
+    ``rows``: :func:`ssmc.robustness.step_study` rows.  Per ``x0``: the largest and the RMS
+    ``||sigma - phi||`` after reaching, and the largest state error against the ideal sliding
+    motion (where available), against ``dt``, with a slope-1 guide through the paper's step.
+    """
+    fig, axs = new_figure(1, 3, figsize=(12.0, 3.8), sharex=True)
+    x0s = []
+    for r in rows:
+        if r["x0"] not in x0s:
+            x0s.append(r["x0"])
+    markers = ("o", "s", "^", "D")
+    styles = ("-", "--", ":", "-.")
+    panels = [("err_max", r"$\max_{t \geq t_r} \|\sigma - \phi\|$", "(a) chattering amplitude"),
+              ("err_rms", r"RMS$_{t \geq t_r} \|\sigma - \phi\|$", "(b) RMS tracking error"),
+              ("state_err", r"$\max_t \|x_{dt}(t) - x_{\mathrm{ref}}(t)\|$", "(c) state error vs ideal sliding")]
+    for ax, (key, ylab, title) in zip(axs, panels):
+        for j, x0 in enumerate(x0s):
+            rs = [r for r in rows if r["x0"] == x0 and r.get(key) is not None]
+            if not rs:
+                continue
+            dts = np.array([r["dt"] for r in rs])
+            ys = np.array([r[key] for r in rs])
+            ax.plot(dts, ys, marker=markers[j % 4], ls=styles[j % 4], ms=4, color=COLORS["robust"],
+                    label=r"$x_0 = $" + "(" + ", ".join(f"{v:g}" for v in x0) + ")")
+            if j == 0:
+                ref = [r[key] for r in rs if r["dt"] == paper_dt]
+                if ref:
+                    guide = ref[0] * dts / paper_dt
+                    ax.plot(dts, guide, color="0.55", lw=0.9, ls=(0, (4, 3)), label=r"slope 1 ($\propto dt$)")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel(r"Euler step $dt$ [s]")
+        ax.set_ylabel(ylab)
+        ax.set_title(title)
+        ax.axvline(paper_dt, color="0.7", lw=0.8, ls=":", zorder=0)
+    axs[0].legend(loc="upper left", fontsize=7)
+    return fig
+
+
+def boundary_layer_figure(rows_by_bl, window=(6.0, 6.02), bin_width=0.5):
+    """The saturated unit control.
+
+    ``rows_by_bl``: ``{bl: row}`` (one ``x0``; rows of :func:`ssmc.robustness.run_robust` with
+    every step recorded).  (a) ``u(t)`` and (b) ``sigma(t)`` over a short ``window`` of the
+    sliding phase; (c) the total variation of ``u`` per second in bins of ``bin_width`` s.
+    """
+    from ..robustness import tv_profile
+
+    fig, (a, b, c) = new_figure(1, 3, figsize=(12.0, 3.8))
+    bls = sorted(rows_by_bl)
+    cols = blues(len(bls), 0.45, 1.0)[::-1]
+    for bl, col in zip(bls, cols):
+        tr = rows_by_bl[bl]["trajectory"]
+        sel = (tr.t >= window[0]) & (tr.t <= window[1])
+        lab = "paper, $b_l = 0$" if bl == 0 else f"$b_l = {bl:g}$"
+        a.plot(tr.t[sel], tr.u[sel, 0], color=col, lw=0.8, label=lab, drawstyle="steps-post")
+        b.plot(tr.t[sel], tr.sigma[sel, 0], color=col, lw=0.8, label=lab, drawstyle="steps-post")
+        mids, tv = tv_profile(tr, bin_width)
+        c.step(mids, tv, where="mid", color=col, lw=1.0, label=lab)
+    for ax in (a, b):
+        ax.set_xlabel(LABELS["t"])
+        ax.set_xlim(*window)
+    a.set_ylabel(LABELS["u"])
+    a.set_title(f"(a) control, $t \\in [{window[0]:g}, {window[1]:g}]$ s")
+    b.set_ylabel(LABELS["sigma"])
+    b.set_title("(b) sliding variable, same window")
+    c.set_yscale("log")
+    c.set_xlabel(LABELS["t"])
+    c.set_ylabel(r"total variation of $u$ per second [1/s]")
+    c.set_title(f"(c) switching activity per {bin_width:g}-s bin")
+    c.legend(loc="upper right", fontsize=7, ncol=2)
+    return fig
+
+
+def variable_step_figure(manifold, study, bounds=((1.5, 3.1), (-0.45, 1.35)), k=500):
+    """Variable-step solvers on the robust loop.
+
+    ``study``: the dict of :func:`ssmc.robustness.variable_step_study`.  (a) the accepted step
+    sizes of the loosest-tolerance run of each method against ``t``; (b) the cumulative number of
+    right-hand-side evaluations against ``t`` for every run, with Euler's (one per step);
+    (c) the accepted points in the ``(x_1, x_2)`` plane with the ideal sliding motion.
+    """
+    fig, (a, b, c) = new_figure(1, 3, figsize=(12.5, 4.3))
+    runs = study["runs"]
+    loosest = {}
+    for r in runs:
+        if r["method"] not in loosest or r["rtol"] > loosest[r["method"]]["rtol"]:
+            loosest[r["method"]] = r
+    for r in runs:
+        col = SOLVER_COLORS.get(r["method"], "0.3")
+        ls = "-" if r is loosest[r["method"]] else ":"
+        lab = f"{r['method']}, rtol = {r['rtol']:g}"
+        if r is loosest[r["method"]] and len(r["h"]):
+            a.plot(r["t"][1:], r["h"], ".", color=col, ms=1.2, alpha=0.5, rasterized=True)
+        b.plot(r["t"], r["nfev_cum"], color=col, ls=ls, lw=1.2, label=lab)
+        if r["status"] == "budget":
+            b.plot([r["t_end"]], [r["nfev_cum"][-1]], "x", color=col, ms=6)
+    for e in study["euler"]:
+        for ax in (a,):
+            ax.axhline(e["dt"], color=COLORS["robust"], lw=1.0, ls="--")
+        tt = np.array([e["dt"], e["t_end"]])
+        b.plot(tt, tt / e["dt"], color=COLORS["robust"], lw=1.0, ls="--")
+        b.annotate(f"Euler, $dt = {sci(e['dt'])}$", (e["t_end"], e["t_end"] / e["dt"]), ha="right", va="bottom",
+                   fontsize=7, color=COLORS["robust"])
+    a.set_yscale("log")
+    a.set_xlabel(LABELS["t"])
+    a.set_ylabel(r"accepted step $h_k$ [s]")
+    a.set_title("(a) accepted steps of the loosest-tolerance runs", fontsize=9)
+    a.legend(handles=[Line2D([], [], ls="", marker="o", ms=4, color=SOLVER_COLORS.get(m, "0.3"), label=m)
+                      for m in loosest] + [Line2D([], [], color=COLORS["robust"], ls="--", label="Euler steps")],
+             loc="lower right", fontsize=7)
+    b.set_yscale("log")
+    b.set_xlabel(LABELS["t"])
+    b.set_ylabel("right-hand-side evaluations up to $t$")
+    b.set_title(r"(b) work (x: evaluation budget exhausted)", fontsize=9)
+    b.legend(loc="lower right", fontsize=7)
+    handles = _scene(c, manifold, bounds, k)
+    ref = study["reference"]
+    tt = np.linspace(0.0, ref.t_end, 400)
+    xr = ref(tt)
+    c.plot(xr[:, 0], xr[:, 1], color="black", lw=2.4, alpha=0.3, zorder=4)
+    handles.append(Line2D([], [], color="black", lw=2.4, alpha=0.3, label=r"ideal sliding, $\sigma = \phi$"))
+    for r in runs:
+        col = SOLVER_COLORS.get(r["method"], "0.3")
+        ls = "-" if r is loosest[r["method"]] else ":"
+        c.plot(r["x"][:, 0], r["x"][:, 1], color=col, lw=0.9, ls=ls, zorder=5)
+        handles.append(Line2D([], [], color=col, lw=0.9, ls=ls, label=f"{r['method']}, rtol = {r['rtol']:g}"))
+    c.plot([xr[0, 0]], [xr[0, 1]], "o", color="black", ms=3.5, zorder=6)
+    c.set_title(r"(c) the accepted points, $t \leq$ " + f"{ref.t_end:g} s", fontsize=9)
+    legend_below(c, handles, ncol=2)
+    return fig
+
+
+# --------------------------------------------------------------------------- chapter 11
+def own_system_phase_figure(manifold, runs, bounds, zoom=None, k=600):
+    """Runs of a 2-D system in the plane.
+
+    ``runs``: list of ``(trajectory, role, label)`` with ``role`` in ``robust``, ``nominal``,
+    ``smc``.  ``zoom``: optional second panel bounds around ``D``.
+    """
+    if zoom is not None:
+        aspect = [np.ptp(np.asarray(bb, dtype=float)[0]) / np.ptp(np.asarray(bb, dtype=float)[1]) for bb in (bounds, zoom)]
+        fig, axs = new_figure(1, 2, figsize=(11.0, 4.8), gridspec_kw={"width_ratios": aspect})
+    else:
+        fig, axs = new_figure(1, 1, figsize=(6.0, 4.8))
+    axs = np.atleast_1d(axs)
+    for ax, bb in zip(axs, [bounds] + ([zoom] if zoom is not None else [])):
+        handles = _scene(ax, manifold, bb, k)
+        for tr, role, lab in runs:
+            draw_trajectory(ax, tr, role, label=lab)
+            handles.append(Line2D([], [], color=COLORS[role], lw=1.4, label=lab))
+        legend_below(ax, handles, ncol=3)
+    axs[0].set_title(r"(a) the $(x_1, x_2)$ plane")
+    if zoom is not None:
+        axs[1].set_title(r"(b) zoom on $\mathcal{X}$")
+    return fig
+
+
+def own_system_time_figure(robust, others=(), tf=None):
+    """(a) ``||x(t)||``, (b) ``sigma`` and ``phi``, (c) ``u`` of the robust run; ``others`` are
+    ``(trajectory, role, label)`` drawn in (a) too."""
+    fig, (a, b, c) = new_figure(1, 3, figsize=(12.0, 3.6))
+    for tr, role, lab in [(robust, "robust", r"$u_{nom} + u_{rob}$")] + list(others):
+        a.plot(tr.t, tr.norm, color=COLORS[role], lw=1.1, label=lab)
+    a.set_yscale("log")
+    a.set_ylabel(LABELS["norm"])
+    a.set_title(r"(a) $\|x(t)\|$")
+    a.legend(loc="lower left", fontsize=7)
+    b.plot(robust.t, robust.sigma[:, 0], color=COLORS["robust"], lw=1.1, label=r"$\sigma(t)$")
+    b.plot(robust.t, robust.phi[:, 0], color=COLORS["phi"], ls=LINESTYLES["phi"], lw=1.1, label=r"$\phi(t)$")
+    b.set_ylabel(r"$\sigma(t)$, $\phi(t)$")
+    b.set_title(r"(b) sliding variable and planned transient")
+    b.legend(loc="upper right", fontsize=7)
+    c.plot(robust.t, robust.u[:, 0], color=COLORS["robust"], lw=0.5)
+    c.set_ylabel(LABELS["u"])
+    c.set_title(r"(c) $u = u_{nom} + u_{rob}$")
+    for ax in (a, b, c):
+        ax.set_xlabel(LABELS["t"])
+        if tf is not None:
+            ax.axvline(tf, color="0.4", lw=0.8, ls=":", zorder=0)
+    return fig
+
+
+def beta_scan_figure(design):
+    """The reaching-phase barrier margin against ``beta`` (:func:`ssmc.design.auto_transient`)."""
+    fig, ax = new_figure(1, 1, figsize=(5.2, 3.4))
+    sc = design.scanned
+    ax.plot(sc[:, 0], sc[:, 1], "o-", color=COLORS["robust"], ms=3)
+    ax.axhline(0.0, color="black", lw=0.8)
+    ax.plot([float(design.beta[0])], [design.margin], "*", color="black", ms=10, label=r"chosen $\beta$")
+    ax.set_xlabel(r"$\beta$ in $\phi(t) = \alpha(1 + \cos t) + \beta \sin t$")
+    ax.set_ylabel(r"min barrier margin on $[0, t_f]$")
+    ax.legend(loc="lower right", fontsize=7)
+    return fig
