@@ -11,4 +11,6 @@ chapters:
   - file: book/06_example2
   - file: book/07_example3
   - file: book/08_errata
+  - file: book/10_robustness
+  - file: book/11_own_system
   - file: book/references

@@ -1,0 +1,119 @@
+"""The own-system chapter (book/11_own_system.ipynb): a double integrator that must go round a box
+obstacle, built through the public API.
+
+The tests run *the code the chapter shows*: the cell tagged ``user-code`` is read from the
+notebook and executed, so the chapter and its pins cannot drift apart.
+"""
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ssmc import robustness as R
+from ssmc.control import NominalController, RobustController, UnitSMC
+from ssmc.simulate import simulate
+
+NOTEBOOK = Path(__file__).resolve().parents[1] / "book" / "11_own_system.ipynb"
+
+
+def user_code():
+    nb = json.loads(NOTEBOOK.read_text())
+    cells = [c for c in nb["cells"] if "user-code" in c.get("metadata", {}).get("tags", [])]
+    assert len(cells) == 1, "the chapter must have exactly one cell tagged user-code"
+    return "".join(cells[0]["source"])
+
+
+@pytest.fixture(scope="module")
+def own():
+    ns = {}
+    out = io.StringIO()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")          # the chapter's code must not warn (strict build)
+        with contextlib.redirect_stdout(out):
+            exec(compile(user_code(), str(NOTEBOOK) + "::user-code", "exec"), ns)
+    ns["printed"] = out.getvalue()
+    return ns
+
+
+def test_user_code_fits_on_one_screen():
+    assert len(user_code().splitlines()) <= 45
+
+
+def test_robust_run_is_safe_and_converges(own):
+    s = own["runs"]["robust"].summary
+    assert not s.entered_unsafe and s.status == "ok"
+    assert s.min_barrier_margin == pytest.approx(0.5269, abs=2e-3)
+    assert s.reach_time == 0.0                   # P.2 holds: sigma starts on phi and stays in the band
+    assert s.entered_F_time is None              # F = X: the reaching path goes round X
+    assert s.final_norm < 1e-3
+    assert s.max_W0_rise_after_tf < 1e-6         # Theorem 1: W0 decreases from t_f on
+    assert float(own["design"].beta[0]) == pytest.approx(7.5)
+    assert own["design"].tf == pytest.approx(np.pi)
+
+
+def test_plain_smc_crosses_D(own):
+    s = own["runs"]["smc"].summary
+    assert s.entered_unsafe
+    assert s.first_unsafe_time == pytest.approx(0.119, abs=5e-3)
+    assert s.min_barrier_margin < -0.5
+    assert s.final_norm < 1e-3                   # it does converge, through D
+
+
+def test_nominal_run_enters_D_and_does_not_reject_delta(own):
+    s = own["runs"]["nominal"].summary
+    assert s.entered_unsafe
+    assert s.final_norm > 0.05
+    hit = R.first_sign_change_of_b(own["problem"], own["runs"]["nominal"])
+    assert hit["a"] > 0 and hit["t"] < s.first_unsafe_time
+
+
+def test_verdicts_hold_at_half_the_step(own):
+    m, x0, q, H = own["manifold"], own["x0"], own["q"], own["horizon"]
+    rob = simulate(m, RobustController(own["design"].phi, q), x0, H, dt=5e-5, record_every=2).summary
+    smc = simulate(m, UnitSMC(q), x0, H, dt=5e-5, record_every=2).summary
+    assert not rob.entered_unsafe and rob.min_barrier_margin == pytest.approx(0.5269, abs=2e-3)
+    assert smc.entered_unsafe and smc.first_unsafe_time == pytest.approx(0.119, abs=5e-3)
+
+
+def test_the_checks_the_chapter_shows(own):
+    energy, manifold, plant = own["energy"], own["manifold"], own["plant"]
+    assert all(item["holds"] for item in own["cbf"].check_conditions(plant).values())
+    a1 = energy.assumption1(trajectory=own["runs"]["robust"].x[::10])
+    assert all(a1[k]["holds"] for k in "1234")
+    assert not a1["4"]["holds_everywhere"]       # only along the trajectory, as the paper states it
+    con = manifold.connectivity()
+    assert con["connected"] and con["components"] == 1
+    sing = manifold.g0_singularity()
+    assert sing["holds"] and sing["min_abs_det"] == pytest.approx(2 * np.sqrt(3), rel=1e-9)
+    k = energy.constants()
+    assert float(energy.lam) == pytest.approx(1.25 * k.lam_bound)
+    assert float(energy.kappa) == pytest.approx(-k.c1 * k.c4)
+
+
+def test_what_the_package_reports_for_bad_choices(own):
+    ns = own
+    weak = ns["EnergyFunction"](ns["plant"], ns["V"], ns["cbf"], lam=0.5 * ns["energy"].constants().lam_bound)
+    assert not weak.assumption1()["3"]["holds"]
+    with pytest.raises(ValueError, match="does not meet dX"):
+        ns["SafeManifold"](ns["energy"], F="eta")
+    with pytest.raises(ValueError, match="inside the unsafe set D"):
+        simulate(ns["manifold"], RobustController(ns["design"].phi, ns["q"]), (3.0, 0.2), ns["horizon"])
+
+
+@pytest.mark.parametrize("kind", ["robust", "smc", "nominal"])
+def test_rhs_euler_steps_equal_simulate(own, kind):
+    m, x0, q = own["manifold"], own["x0"], own["q"]
+    ctrl = {"robust": RobustController(own["design"].phi, q), "smc": UnitSMC(q), "nominal": NominalController()}[kind]
+    dt = 1e-4
+    tr = simulate(m, ctrl, x0, 3 * dt, dt=dt)
+    rhs = R.closed_loop_rhs(m, ctrl)
+    x = np.asarray(x0, dtype=float)
+    for k in range(3):
+        x = x + dt * rhs(k * dt, x)
+        assert np.allclose(x, tr.x[k + 1], rtol=0, atol=1e-12)
