@@ -213,6 +213,14 @@ class Branch:
     def W0_range(self):
         return float(self.W0.min()), float(self.W0.max())
 
+    def length(self, mask=None):
+        """Arc length of the polyline, or of its segments whose two ends both satisfy ``mask``."""
+        seg = np.linalg.norm(np.diff(self.points, axis=0), axis=1)
+        if mask is None:
+            return float(seg.sum())
+        m = np.asarray(mask, dtype=bool)
+        return float(seg[m[:-1] & m[1:]].sum())
+
     def runs(self, mask):
         """Index runs (start, stop inclusive) where ``mask`` holds along the polyline."""
         idx = np.flatnonzero(mask)
@@ -386,13 +394,15 @@ def run_rows(items, unsafe):
 def item4_along(energy, trajectory, exclude_radius=1e-3, gamma=2.0):
     """Assumption 1, item 4, along a recorded *nominal* run, two ways.
 
-    * ``formula``: :meth:`EnergyFunction.assumption1`'s check, which evaluates
-      ``dW0/dt = -sqrt(a^2 + gamma b^4)`` at the samples (negative wherever ``b != 0``);
+    * ``formula``: :meth:`EnergyFunction.assumption1`'s check along the samples (the identity
+      ``dW0/dt = -sqrt(a^2 + gamma b^4)`` where ``b != 0``, and ``a`` where ``b`` changes sign,
+      i.e. where the nominal motion slides on ``{b = 0}``);
     * ``observed``: the largest increase of ``W0`` between consecutive samples that are both
-      outside ``D0`` and away from the origin, with the time and state where it happens.
+      outside ``D0`` and away from the origin, with the time and state where it happens, and
+      ``a = grad W0 . f`` there.
 
-    They disagree when the run chatters across ``{b = 0}`` where ``a = grad W0 . f > 0``: ``b`` is
-    then tiny but non-zero at every sample, so the formula says "decreasing" while ``W0`` grows.
+    A rise with ``a > 0`` at its place is a genuine failure of item 4 (the run chatters across
+    ``{b = 0}`` where ``a > 0``); a tiny rise with ``a < 0`` is a ripple of the Euler step.
     """
     x = np.asarray(trajectory.x)
     t = np.asarray(trajectory.t)
@@ -616,12 +626,14 @@ def format_value(v, digits=6):
     return str(v)
 
 
-def check_table(rows, digits=6):
+def check_table(rows, digits=7):
     """A Markdown table of :func:`ssmc.paper.check_rows` rows (or a subset).
 
     Four narrow columns and a wide last one (``where. note``), so the table fits a book page.
+    The paper's values are shown as printed (up to 10 significant digits), the computed ones to
+    ``digits``.
     """
-    out = [{"id": f"`{r.id}`", "paper": format_value(r.paper, digits), "computed": format_value(r.computed, digits),
+    out = [{"id": f"`{r.id}`", "paper": format_value(r.paper, 10), "computed": format_value(r.computed, digits),
             "agrees": format_value(bool(r.agrees)), "about": f"{r.where}. {r.note}"} for r in rows]
     return markdown_table(out, [("id", "id"), ("paper", "paper"), ("computed", "computed"), ("agrees", "agrees"),
                                 ("about", "where, and why")], css_class="ssmc-checks")
@@ -664,7 +676,7 @@ def figure_rows(check_rows, available=None):
         if not built:
             status = "not rebuilt yet"
         elif bad:
-            status = "rebuilt; differs from the paper, see " + ", ".join(f"`{i}`" for i in bad)
+            status = "rebuilt; related disagreements: " + ", ".join(f"`{i}`" for i in bad)
         elif rel:
             status = "rebuilt; the related checks agree (" + ", ".join(f"`{r.id}`" for r in rel) + ")"
         else:

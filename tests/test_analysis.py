@@ -152,8 +152,9 @@ def test_run_rows_and_item4_along(ex):
     (row,) = analysis.run_rows([("nominal", tr)], ex.energy.cbf.unsafe)
     assert row["entered"] and row["time_in_D"] > 0 and row["min_margin"] < 0
     r = analysis.item4_along(ex.energy, tr)
-    # the identity says "decreasing" at every sample, W0 itself jumps where a > 0
-    assert r["formula_holds"] and not r["observed_holds"] and r["a_there"] > 0 and r["entered_D0"]
+    # W0 jumps where a > 0: the run slides on {b = 0} where item 4 fails; the package check agrees
+    assert not r["observed_holds"] and r["a_there"] > 0 and r["entered_D0"]
+    assert not r["formula_holds"] and r["formula_max_W0dot"] > 0
 
 
 def test_phi_rows_and_band_ratio(ex):
