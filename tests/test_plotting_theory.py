@@ -201,3 +201,15 @@ def test_fig1_default_builds_from_the_default_runs(ex):
     assert runs["x0_safe"] == analysis.FIGURE1_DEFAULTS["x0_safe"]
     fig = theory.fig1(ex, horizon=1.0, record_every=100)
     assert len(fig.axes) == 2 and theory.find(fig, "trajectory:robust")
+
+
+def test_beta_figure(ex):
+    from types import SimpleNamespace
+
+    scan = SimpleNamespace(scanned=np.array([[-1.0, 0.1], [0.0, 0.15], [1.0, 0.2]]), paper_beta=0.0, paper_margin=0.15)
+    runs = analysis.beta_runs(ex, (2.0, 1.0), [2.0])
+    fig = theory.beta_figure(ex, [((2.0, 1.0), scan)], [(b, tr) for b, tr, _ in runs], k=150)
+    a, b = fig.axes[:2]
+    (line,) = theory.find(a, "margin_scan")
+    assert np.allclose(line.get_ydata(), [0.1, 0.15, 0.2])
+    assert theory.find(a, "paper_beta") and theory.find(b, "trajectory:robust") and theory.find(b, "D")

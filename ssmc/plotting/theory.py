@@ -555,7 +555,7 @@ def beta_figure(example, scans, runs, bounds=((0.5, 4.0), (-2.0, 2.0)), k=500):
     a.plot([], [], "*", color="black", ms=9, ls="none", label=r"paper's $\beta$")
     a.set_xlabel(r"$\beta$")
     a.set_ylabel(r"min. distance to $\partial\mathcal{D}$ on $[0, t_f]$")
-    a.legend(loc="lower right")
+    legend_below(a, a.get_legend_handles_labels()[0], ncol=2)
     a.set_title(r"(a) reaching-phase margin against $\beta$")
     scene(b, example, bounds, k, manifold_part="split")
     cmap = [COLORS["robust"], "#5dade2", "#0b2545", "#2e86c1"]
@@ -564,7 +564,7 @@ def beta_figure(example, scans, runs, bounds=((0.5, 4.0), (-2.0, 2.0)), k=500):
         ln = b.plot(tr.x[sel, 0], tr.x[sel, 1], color=cmap[i % 4], ls=styles[i % 4], lw=1.4, zorder=5,
                     label=rf"$\beta = {beta:g}$")[0]
         _tag(ln, "trajectory:robust")
-    b.legend(loc="upper left", fontsize=7)
+    legend_below(b, b.get_legend_handles_labels()[0], ncol=3)
     b.set_title(r"(b) reaching phases $[0, t_f]$ for a few $\beta$")
     return fig
 
