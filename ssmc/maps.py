@@ -21,6 +21,8 @@ import numpy as np
 from . import batch
 from .control import NominalController, RobustController, UnitSMC
 from .design import family
+from .simulate import simulate
+from .transient import TrigTransient
 
 KINDS = ("nominal", "robust", "smc")
 
@@ -52,6 +54,23 @@ class SafetyMap:
         """True where the verdict at ``dt/2`` equals the one at ``dt`` (or the cell is excluded)."""
         return self.verdict == self.verdict_half
 
+    @property
+    def row(self):
+        """Index into the rows of :attr:`result` of every point (-1 where excluded)."""
+        return np.where(self.excluded, -1, np.cumsum(~self.excluded) - 1)
+
+    def full(self, values, fill=np.nan):
+        """Per-row ``values`` (one per included cell, like :attr:`result`) spread over all points."""
+        values = np.asarray(values)
+        out = np.full((len(self.points),) + values.shape[1:], fill,
+                      dtype=np.result_type(values.dtype, np.asarray(fill).dtype))
+        out[~self.excluded] = values
+        return out
+
+    def nearest(self, x):
+        """Index of the grid point nearest ``x``."""
+        return int(np.argmin(np.linalg.norm(self.points - np.asarray(x, dtype=float), axis=1)))
+
     def counts(self):
         inc = ~self.excluded
         return {name: int(np.sum(self.verdict[inc] == code)) for code, name in enumerate(batch.VERDICTS)} | \
@@ -68,7 +87,7 @@ def batch_design(example, X0, ratios=(-1.0, -0.3, 0.0, 0.3, 1.0), dt=None):
     best_phi = [None] * len(X0)
     for r in sorted(ratios, key=abs):  # smallest |r| first, so ties keep it
         phis = [None if np.allclose(s, 0) else family(s, -r * s / 2) for s in S]
-        ctrl = RobustController(next(p for p in phis if p is not None), q=example.q, gamma=example.gamma)
+        ctrl = RobustController(_any_phi(phis, example.system.m), q=example.q, gamma=example.gamma)
         res = batch.quiet(batch.simulate_batch, example.manifold, ctrl, X0, math.pi, dt, phis=phis,
                           stop_on_unsafe=True, conv_tol=0.0)
         level = np.where(res.entered_unsafe, -np.inf, res.min_level)
@@ -78,6 +97,11 @@ def batch_design(example, X0, ratios=(-1.0, -0.3, 0.0, 0.3, 1.0), dt=None):
         for i in np.flatnonzero(better):
             best_phi[i] = phis[i]
     return best_phi, best_r
+
+
+def _any_phi(phis, m):
+    """The controller's own ``phi`` is only a placeholder when per-row ``phis`` are given."""
+    return next((p for p in phis if p is not None), TrigTransient.cosine(np.ones(m)))
 
 
 def safety_map(example, kind, bounds, k, horizon=10.0, dt=None, *, conv_tol=0.1, ratios=(-1.0, -0.3, 0.0, 0.3, 1.0)):
@@ -96,7 +120,7 @@ def safety_map(example, kind, bounds, k, horizon=10.0, dt=None, *, conv_tol=0.1,
         ctrl = UnitSMC(q=example.q, gamma=example.gamma)
     else:
         phis, ratio = batch_design(example, inc, ratios, dt)
-        ctrl = RobustController(next(p for p in phis if p is not None), q=example.q, gamma=example.gamma)
+        ctrl = RobustController(_any_phi(phis, example.system.m), q=example.q, gamma=example.gamma)
     runs = {}
     for h in (dt, dt / 2):
         runs[h] = batch.quiet(batch.simulate_batch, example.manifold, ctrl, inc, horizon, h, phis=phis,
@@ -108,3 +132,35 @@ def safety_map(example, kind, bounds, k, horizon=10.0, dt=None, *, conv_tol=0.1,
     return SafetyMap(kind=kind, axes=axes, points=pts, excluded=excluded, verdict=v, verdict_half=vh,
                      result=runs[dt], result_half=runs[dt / 2], dt=dt, horizon=float(horizon), ratio=ratio,
                      notes={"conv_tol": conv_tol, "ratios": tuple(ratios)})
+
+
+def cell_controller(example, smap, i):
+    """The controller that reproduces cell ``i`` (an index into ``smap.points``) in a single run.
+
+    For safe SMC this is the cell's designed ``phi`` (``r`` from :attr:`SafetyMap.ratio`).  A cell
+    with no safe ratio, or starting on ``{sigma = 0}``, was run without a transient (``phi = 0``):
+    the same loop as :class:`~ssmc.control.UnitSMC`, which is what is returned for it.
+    """
+    if smap.excluded[i]:
+        raise ValueError(f"i: cell {i} at {smap.points[i].tolist()} lies in the closure of D; it was not simulated")
+    if smap.kind == "nominal":
+        return NominalController(gamma=example.gamma)
+    if smap.kind == "smc":
+        return UnitSMC(q=example.q, gamma=example.gamma)
+    r = smap.ratio[smap.row[i]]
+    s = example.manifold.numeric("sigma")(smap.points[i][None, :]).reshape(-1)
+    if not np.isfinite(r) or np.allclose(s, 0):
+        return UnitSMC(q=example.q, gamma=example.gamma)
+    return RobustController(family(s, -r * s / 2), q=example.q, gamma=example.gamma)
+
+
+def cell_run(example, smap, i, dt=None, horizon=None, *, early_stop=True, record_every=1):
+    """:func:`ssmc.simulate.simulate` from cell ``i`` with the cell's controller.
+
+    ``early_stop``: stop on entering ``D`` and below ``conv_tol`` as the map does (then the
+    summary reproduces the map's cell exactly); ``False`` runs the whole horizon.
+    """
+    ctrl = cell_controller(example, smap, i)
+    kw = {"stop_on_unsafe": True, "conv_tol": smap.notes["conv_tol"]} if early_stop else {}
+    return batch.quiet(simulate, example.manifold, ctrl, smap.points[i], smap.horizon if horizon is None else horizon,
+                       dt=smap.dt if dt is None else dt, record_every=record_every, check_phi=False, **kw)
