@@ -1,0 +1,223 @@
+"""Safety and convergence maps (:mod:`ssmc.maps`) and the single runs that explain them.
+
+A map is drawn cell by cell with a small discrete colour scale, one colour per verdict code of
+:data:`ssmc.batch.VERDICTS`:
+
+* light grey: safe and converged,
+* orange: entered ``D``,
+* purple: safe, not converged within the horizon,
+* black: numerical failure (non-finite state or singular ``g0``).
+
+Cells whose verdict changes when the Euler step is halved carry a black ``x``; for safe SMC,
+cells where the batch design found no safe ratio (they were run with ``phi = 0``) carry a small
+open circle.  Cells in the closure of ``D`` are not simulated and left blank under the yellow
+``D``.  Over the cells: ``dX`` dashed, ``dD0`` red, the safe sliding manifold ``S_sf`` black, and
+optionally the paper's initial conditions (white stars).
+
+Like the other figure modules, nothing here simulates, and every function returns a
+pyplot-free :class:`matplotlib.figure.Figure`.
+"""
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.colors import BoundaryNorm, ListedColormap
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
+
+from . import COLORS, LABELS
+from . import theory
+
+#: One colour per verdict code (index = code of :data:`ssmc.batch.VERDICTS`).
+VERDICT_COLORS = ("#e5e7e9", "#e67e22", "#a569bd", "#17202a")
+VERDICT_CMAP = ListedColormap(VERDICT_COLORS, name="ssmc_verdicts")
+VERDICT_NORM = BoundaryNorm(np.arange(-0.5, len(VERDICT_COLORS)), len(VERDICT_COLORS))
+
+#: Panel titles per controller kind.
+TITLES = {
+    "nominal": r"nominal, $u = u_{nom}$",
+    "robust": r"safe SMC, automatic $\phi$",
+    "smc": r"SMC without $\phi$",
+}
+
+_MARK = {"inconsistent": dict(marker="x", color="black", ms=3.2, mew=0.8, ls="none"),
+         "no_design": dict(marker="o", mfc="none", mec="black", ms=2.6, mew=0.6, ls="none"),
+         "start": dict(marker="*", mfc="white", mec="black", ms=9, mew=0.8, ls="none")}
+
+
+def _edges(axis):
+    a = np.asarray(axis, dtype=float)
+    mid = (a[1:] + a[:-1]) / 2
+    return np.r_[a[0] - (a[1] - a[0]) / 2, mid, a[-1] + (a[-1] - a[-2]) / 2]
+
+
+def draw_verdicts(ax, smap):
+    """The cells of ``smap`` coloured by verdict (excluded cells blank)."""
+    V = np.ma.masked_less(smap.grid(smap.verdict).astype(float), 0)
+    e1, e2 = (_edges(a) for a in smap.axes)
+    mesh = ax.pcolormesh(e1, e2, V.T, cmap=VERDICT_CMAP, norm=VERDICT_NORM, shading="flat", zorder=0.2,
+                         edgecolors="white", linewidth=0.15)
+    mesh.set_gid("verdicts")
+    return mesh
+
+
+def mark_cells(ax, smap):
+    """``x`` on the cells whose verdict changes at ``dt/2``; ``o`` on safe-SMC cells without a safe design."""
+    out = []
+    bad = ~smap.consistent & ~smap.excluded
+    (ln,) = ax.plot(smap.points[bad, 0], smap.points[bad, 1], zorder=6, **_MARK["inconsistent"])
+    ln.set_gid("inconsistent")
+    out.append(ln)
+    if smap.ratio is not None:
+        nod = ~np.isfinite(smap.full(smap.ratio, fill=0.0))
+        (lo,) = ax.plot(smap.points[nod, 0], smap.points[nod, 1], zorder=6, **_MARK["no_design"])
+        lo.set_gid("no_design")
+        out.append(lo)
+    return out
+
+
+def draw_F_boundary(ax, manifold, bounds, k=600):
+    """``dF`` inside ``X`` (``F = {x in X : W0 > -eta}``) as a thin green line."""
+    if manifold.F_kind != "eta":
+        return None
+    X1, X2, P = theory.mesh(bounds, k)
+    W = manifold.energy.numeric("W0")(P)
+    Z = np.where(manifold.region.contains(P), W + manifold.eta, -1.0)
+    cs = ax.contour(X1, X2, Z, levels=[0.0], colors=[COLORS["smc"]], linewidths=0.9, zorder=2.4)
+    cs.set_gid("dF")
+    return cs
+
+
+def draw_starts(ax, starts):
+    """The given initial conditions as white stars."""
+    P = np.asarray(starts, dtype=float).reshape(-1, 2)
+    (ln,) = ax.plot(P[:, 0], P[:, 1], zorder=7, **_MARK["start"])
+    ln.set_gid("starts")
+    return ln
+
+
+def draw_map(ax, example, smap, *, bounds=None, starts=None, title=None, k=500, dF=False):
+    """One map with ``D``, ``dX``, ``dD0``, ``S_sf``, the cell marks and ``starts`` (and ``dF``)."""
+    b = np.array([[a[0], a[-1]] for a in smap.axes]) if bounds is None else np.asarray(bounds, dtype=float)
+    pad = np.array([(a[1] - a[0]) / 2 for a in smap.axes])
+    b = b + np.column_stack([-pad, pad]) if bounds is None else b
+    draw_verdicts(ax, smap)
+    theory.draw_D(ax, example.energy.cbf.unsafe, b, k)
+    theory.draw_X_boundary(ax, example.energy.region)
+    theory.draw_D0_boundary(ax, example.energy, b, k)
+    if dF:
+        draw_F_boundary(ax, example.manifold, b, k)
+    theory.draw_manifold(ax, example.manifold, b, k, part="outside_F", linewidths=1.2)
+    mark_cells(ax, smap)
+    if starts is not None:
+        draw_starts(ax, starts)
+    theory.draw_origin(ax)
+    theory._set_limits(ax, b)
+    ax.grid(False)
+    if title:
+        ax.set_title(title)
+    return ax
+
+
+#: Legend labels of the verdict codes (the text of :data:`ssmc.batch.VERDICTS`, with symbols).
+VERDICT_LABELS = ("safe and converged", r"entered $\mathcal{D}$", "safe, not converged", "numerical failure")
+
+
+def legend_handles(maps, starts=True, dF=False):
+    """Verdict patches (the codes that occur in ``maps``), the marks and the sets."""
+    present = set()
+    for m in maps:
+        present |= set(np.unique(m.verdict[~m.excluded]).tolist())
+    h = [Patch(facecolor=VERDICT_COLORS[c], edgecolor="0.6", label=VERDICT_LABELS[c]) for c in sorted(present)]
+    h.append(Line2D([], [], label=r"verdict changes at $dt/2$", **_MARK["inconsistent"]))
+    if any(m.ratio is not None and not np.all(np.isfinite(m.ratio)) for m in maps):
+        h.append(Line2D([], [], label=r"no safe $\phi$ in the batch design", **_MARK["no_design"]))
+    if starts:
+        h.append(Line2D([], [], label="the paper's $x_0$", **_MARK["start"]))
+    h += [theory.handle("D"), theory.handle("dX"), theory.handle("dD0")]
+    if dF:
+        h.append(Line2D([], [], color=COLORS["smc"], lw=0.9, label=r"$\partial\mathcal{F}$ ($W_0 = -\eta$)"))
+    h.append(theory.handle("ssm", label=r"$\mathcal{S}_{\mathrm{sf}}$"))
+    return h
+
+
+def maps_figure(example, maps, starts=None, k=500):
+    """The maps in the order given, two per row, with the legend in the last free panel (or below)."""
+    n = len(maps)
+    ncol = 2 if n > 1 else 1
+    nrow = (n + 1) // ncol if n % ncol else n // ncol
+    spare = nrow * ncol > n
+    fig, axes = theory.new_figure(nrow, ncol, figsize=(4.3 * ncol, 4.2 * nrow), sharey=True)
+    axes = np.atleast_1d(axes).ravel()
+    for ax, m in zip(axes, maps):
+        draw_map(ax, example, m, starts=starts, title=TITLES.get(m.kind, m.kind), k=k)
+    handles = legend_handles(maps, starts is not None)
+    if spare:
+        leg_ax = axes[-1]
+        leg_ax.set_axis_off()
+        leg_ax.legend(handles=handles, loc="center", fontsize=9, frameon=False)
+    else:
+        fig.legend(handles=handles, loc="outside lower center", ncol=4, fontsize=8)
+    for j, ax in enumerate(axes[:n]):
+        if j % ncol:
+            ax.set_ylabel("")
+    return fig
+
+
+def zoom_figure(example, smap, runs=(), starts=None, k=600, dF=True):
+    """A map near ``X`` with single runs drawn over it.
+
+    ``runs``: ``(trajectory, label, linestyle)``; every run is safe SMC, so every line is blue.
+    """
+    fig, ax = theory.new_figure(1, 1, figsize=(6.2, 6.4))
+    draw_map(ax, example, smap, starts=starts, title=TITLES.get(smap.kind, smap.kind), k=k, dF=dF)
+    h = legend_handles([smap], starts is not None, dF=dF)
+    for tr, label, ls in runs:
+        x = np.asarray(tr.x)
+        (ln,) = ax.plot(x[:, 0], x[:, 1], color=COLORS["robust"], ls=ls, lw=1.1, zorder=5)
+        ln.set_gid("run")
+        ax.plot([x[0, 0]], [x[0, 1]], "o", color=COLORS["robust"], ms=3.5, zorder=6)
+        h.append(Line2D([], [], color=COLORS["robust"], ls=ls, lw=1.1, label=label))
+    theory.legend_below(ax, h, ncol=3, bbox_to_anchor=(0.5, -0.1))
+    return fig
+
+
+def runs_figure(example, trap, steps, *, eta=None, trap_bounds=((1.0, 1.45), (-0.1, 1.0)),
+                steps_bounds=((0.9, 3.1), (-1.1, 1.7)), k=600):
+    """Two single-run studies, one per row: phase plane (left) and ``W0(x(t))`` (right).
+
+    ``trap``: ``(trajectory, label)`` pairs of safe-SMC runs that reach ``{sigma = 0}`` off the
+    branch through the origin (drawn with ``{sigma = 0}`` inside ``F`` grey dotted and ``X \\ F``
+    green); ``steps``: ``(trajectory, label)`` pairs of one start at several Euler steps.
+    ``eta``: draw ``W0 = -eta`` (the level that bounds ``F``) in the ``W0`` panels.
+    """
+    fig, axes = theory.new_figure(2, 2, figsize=(8.6, 7.6))
+    styles = ["-", "--", ":", "-."]
+    for row, (runs, bnd) in enumerate(((trap, trap_bounds), (steps, steps_bounds))):
+        a, b = axes[row]
+        h = theory.scene(a, example, bnd, k, manifold_part="split", X_minus_F=(row == 0), dD0=True)
+        a.set_aspect("auto")
+        for j, (tr, label) in enumerate(runs):
+            x = np.asarray(tr.x)
+            ls = styles[j % len(styles)]
+            (ln,) = a.plot(x[:, 0], x[:, 1], color=COLORS["robust"], ls=ls, lw=1.1, zorder=5)
+            ln.set_gid("run")
+            a.plot([x[0, 0]], [x[0, 1]], "o", color=COLORS["robust"], ms=3.5, zorder=6)
+            (lw,) = b.plot(tr.t, tr.W0, color=COLORS["robust"], ls=ls, lw=1.1, label=label)
+            s = tr.summary
+            if s.entered_unsafe:
+                i = min(int(np.searchsorted(tr.t, s.first_unsafe_time - 0.5 * s.dt)), len(tr.t) - 1)
+                a.plot([x[i, 0]], [x[i, 1]], marker="v", color="black", ms=5, zorder=7)
+                b.plot([tr.t[i]], [tr.W0[i]], marker="v", color="black", ms=5, zorder=7)
+            if s.tf:
+                b.axvline(s.tf, color=COLORS["phi"], ls=":", lw=0.9)
+        if eta is not None:
+            b.axhline(-eta, color=COLORS["XminusF"], lw=1.2, ls="-")
+        b.set_xlabel(LABELS["t"])
+        b.set_ylabel(LABELS["W0"])
+        extra = [Line2D([], [], marker="v", color="black", ls="none", ms=5, label=r"first step in $\mathcal{D}$"),
+                 Line2D([], [], color=COLORS["phi"], ls=":", lw=0.9, label=r"$t_f$")]
+        if eta is not None:
+            extra.append(Line2D([], [], color=COLORS["XminusF"], lw=1.2, label=r"$W_0 = -\eta$"))
+        b.legend(handles=b.get_legend_handles_labels()[0] + extra, fontsize=7, loc="best")
+        a.legend(handles=h, fontsize=6.5, loc="upper right")
+    return fig
