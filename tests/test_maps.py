@@ -1,0 +1,169 @@
+"""Safety and convergence maps (ssmc.maps) and the automatic transient (ssmc.design).
+
+* a map is deterministic: two runs give identical verdicts and per-cell results;
+* every cell of a map is the single run of :func:`ssmc.simulate.simulate` from that start with
+  the same controller and ``phi`` (checked at both steps, for the three controllers);
+* the cell bookkeeping (``row``, ``full``, ``nearest``, ``consistent``, ``counts``) is coherent;
+* :func:`ssmc.design.auto_transient` never returns a design whose simulated reaching phase
+  enters ``D``, and raises :class:`ssmc.design.DesignError` when no ``beta`` is safe.
+"""
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from ssmc import batch, design, maps
+from ssmc.control import NominalController, RobustController, UnitSMC
+from ssmc.simulate import simulate
+from ssmc.systems import SSMCWarning
+
+# a small window around D: cells inside X, in D0, outside X, and excluded ones
+SMALL = [(0.9, 3.1), (-1.1, 1.6)]
+
+
+@pytest.fixture(scope="module")
+def small_maps(ex2):
+    return {kind: maps.safety_map(ex2, kind, SMALL, 6, horizon=6.0) for kind in maps.KINDS}
+
+
+def _quiet_simulate(*args, **kw):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SSMCWarning)
+        return simulate(*args, **kw)
+
+
+@pytest.mark.parametrize("kind", maps.KINDS)
+def test_map_is_deterministic(ex2, small_maps, kind):
+    a = small_maps[kind]
+    b = maps.safety_map(ex2, kind, SMALL, 6, horizon=6.0)
+    np.testing.assert_array_equal(a.verdict, b.verdict)
+    np.testing.assert_array_equal(a.verdict_half, b.verdict_half)
+    np.testing.assert_array_equal(a.excluded, b.excluded)
+    for res_a, res_b in ((a.result, b.result), (a.result_half, b.result_half)):
+        np.testing.assert_array_equal(res_a.final_x, res_b.final_x)
+        np.testing.assert_array_equal(res_a.steps, res_b.steps)
+        np.testing.assert_array_equal(res_a.entered_unsafe, res_b.entered_unsafe)
+    if kind == "robust":
+        np.testing.assert_array_equal(a.ratio, b.ratio)
+
+
+def test_small_maps_cover_every_verdict_of_interest(small_maps):
+    """The window is chosen so that the agreement test below sees both verdicts and excluded cells."""
+    for kind in ("nominal", "smc"):
+        m = small_maps[kind]
+        assert m.excluded.any() and not m.excluded.all()
+        assert {0, 1} <= set(m.verdict[~m.excluded].tolist())
+    rob = small_maps["robust"]
+    assert len(set(rob.verdict[~rob.excluded].tolist())) >= 2
+
+
+def _independent_controller(ex, m, i):
+    """The controller of cell ``i``, built here from the public constructors (not maps.cell_controller)."""
+    if m.kind == "nominal":
+        return NominalController(gamma=ex.gamma)
+    if m.kind == "smc":
+        return UnitSMC(ex.q, gamma=ex.gamma)
+    r = m.ratio[m.row[i]]
+    s0 = ex.manifold.sigma_at(m.points[i])
+    if not np.isfinite(r):  # no safe ratio: the batch runs the cell with phi = 0
+        return UnitSMC(ex.q, gamma=ex.gamma)
+    return RobustController(design.family(s0, -r * s0 / 2), ex.q, gamma=ex.gamma)
+
+
+@pytest.mark.parametrize("kind", maps.KINDS)
+def test_map_agrees_with_single_runs(ex2, small_maps, kind):
+    m = small_maps[kind]
+    cells = np.flatnonzero(~m.excluded)
+    assert len(cells) >= 10
+    for i in cells[::2]:
+        ctrl = _independent_controller(ex2, m, i)
+        assert type(ctrl) is type(maps.cell_controller(ex2, m, i))
+        r = m.row[i]
+        for dt, res, v in ((m.dt, m.result, m.verdict), (m.dt / 2, m.result_half, m.verdict_half)):
+            s = _quiet_simulate(ex2.manifold, ctrl, m.points[i], m.horizon, dt=dt, check_phi=False,
+                                stop_on_unsafe=True, conv_tol=m.notes["conv_tol"], record_every=1000).summary
+            where = f"{kind} cell {m.points[i].tolist()} at dt={dt}"
+            assert s.entered_unsafe == bool(res.entered_unsafe[r]), where
+            assert s.final_norm == pytest.approx(res.final_norm[r], rel=1e-9, abs=1e-12), where
+            assert s.steps == res.steps[r], where
+            expected = 1 if s.entered_unsafe else (0 if s.final_norm < m.notes["conv_tol"] else 2)
+            assert v[i] == expected, where
+
+
+def test_cell_run_reproduces_the_map(ex2, small_maps):
+    m = small_maps["robust"]
+    i = int(np.flatnonzero(~m.excluded)[3])
+    for dt, res in ((m.dt, m.result), (m.dt / 2, m.result_half)):
+        s = maps.cell_run(ex2, m, i, dt=dt, record_every=1000).summary
+        assert s.steps == res.steps[m.row[i]]
+        assert s.final_norm == res.final_norm[m.row[i]]
+    with pytest.raises(ValueError, match="closure of D"):
+        maps.cell_controller(ex2, m, int(np.flatnonzero(m.excluded)[0]))
+
+
+def test_map_bookkeeping(ex2, small_maps):
+    m = small_maps["smc"]
+    assert m.shape == (6, 6)
+    assert np.all(m.verdict[m.excluded] == -1) and np.all(m.consistent[m.excluded])
+    inc = np.flatnonzero(~m.excluded)
+    np.testing.assert_array_equal(m.row[inc], np.arange(len(inc)))
+    assert np.all(m.row[m.excluded] == -1)
+    full = m.full(m.result.final_norm)
+    np.testing.assert_array_equal(full[inc], m.result.final_norm)
+    assert np.all(np.isnan(full[m.excluded]))
+    assert m.nearest(m.points[7] + 1e-3) == 7
+    c = m.counts()
+    assert c["cells"] == len(inc) == sum(c[v] for v in batch.VERDICTS)
+    assert c["changes at dt/2"] == int(np.sum(~m.consistent))
+    assert np.all(ex2.energy.cbf.unsafe.level_value(m.points[m.excluded]) <= 0)
+    with pytest.raises(ValueError, match="kind"):
+        maps.safety_map(ex2, "pid", SMALL, 3)
+
+
+def test_map_where_no_cell_has_a_safe_design(ex2):
+    """Every ratio enters D from these starts next to D: the cells run with phi = 0, no crash."""
+    m = maps.safety_map(ex2, "robust", [(1.19, 1.21), (0.59, 0.61)], 2, horizon=1.0)
+    assert np.all(np.isnan(m.ratio))
+    assert np.all(m.verdict == 1)
+    assert all(isinstance(maps.cell_controller(ex2, m, i), UnitSMC) for i in range(4))
+
+
+def _reaching_phase(ex, x0, phi, dt):
+    ctrl = RobustController(phi, ex.q, gamma=ex.gamma)
+    return _quiet_simulate(ex.manifold, ctrl, x0, phi.tf, dt=dt, check_phi=False).summary
+
+
+@pytest.mark.parametrize("x0, scan", [((3.5, 1.5), 41), ((2.0, 1.0), 41), ((2.5, 1.25), 41),
+                                      ((0.5, 2.0), 21), ((4.0, -1.5), 21), ((2.0, -1.2), 21),
+                                      ((1.1, 0.6), 21)])
+def test_auto_transient_reaching_phase_is_safe(ex2, x0, scan):
+    """The returned design is re-simulated from scratch: its reaching phase stays out of D, with the
+    margin it reports.  (1.1, 0.6) lies in F: the reaching phase is safe there although the full
+    run is not (chapter 9), which is all the design promises."""
+    d = design.auto_transient(ex2, x0, scan=scan)
+    assert d.margin > 0
+    assert d.phi(0.0)[0] == pytest.approx(ex2.manifold.sigma_at(x0)[0])      # P.2
+    assert np.allclose(d.phi(d.tf + 1e-9), 0.0)                            # P.3
+    s = _reaching_phase(ex2, x0, d.phi, ex2.dt)
+    assert not s.entered_unsafe
+    assert s.min_barrier_margin == pytest.approx(d.margin, rel=1e-12)
+    if tuple(x0) in ex2.transients:
+        assert d.paper_margin is not None and d.margin >= d.paper_margin - 1e-3
+
+
+@pytest.mark.parametrize("x0, kw", [((1.2, 0.6), {"scan": 21}),
+                                    ((1.1, 0.6), {"scan": 9, "beta_range": (-10.0, -2.0)})])
+def test_auto_transient_raises_when_no_beta_is_safe(ex2, x0, kw):
+    with pytest.raises(design.DesignError, match="no beta in") as err:
+        design.auto_transient(ex2, x0, **kw)
+    assert "keeps the reaching phase out of D" in str(err.value)
+
+
+def test_auto_transient_bad_input(ex2):
+    on_manifold = (-2.0, 1.0)      # x1 + 2 x2 = 0 outside X: sigma(x0) = 0
+    with pytest.raises(design.DesignError, match="already on the manifold"):
+        design.auto_transient(ex2, on_manifold)
+    with pytest.raises(ValueError, match="beta_range"):
+        design.auto_transient(ex2, (3.5, 1.5), beta_range=(1.0, -1.0))
