@@ -353,9 +353,7 @@ def sliding_metrics(manifold, tr, band_factor=4.0):
       same rate over the time spent outside ``X``.
     """
     s = tr.summary
-    err = np.linalg.norm(tr.sigma - tr.phi, axis=1)
-    g0 = manifold.numeric("g0")(tr.x).reshape(len(tr.t), -1)
-    band = band_factor * s.dt * np.linalg.norm(g0, axis=1) * tr.gain
+    err, band = error_and_band(manifold, tr, band_factor)
     inside = np.flatnonzero(err <= band)
     i0 = int(inside[0]) if len(inside) else None
     tf = s.tf if s.tf is not None else 0.0
@@ -378,6 +376,14 @@ def sliding_metrics(manifold, tr, band_factor=4.0):
     t_out = float(np.sum(np.diff(tr.t[k:])[pair]))
     out["u_tv_outside_X"] = float(du[pair].sum() / t_out) if t_out > 0 else None
     return out
+
+
+def error_and_band(manifold, tr, band_factor=4.0):
+    """``||sigma - phi||`` and the Euler band ``band_factor * dt * ||g0|| * k`` at each recorded
+    sample of ``tr``; the sliding mode is lost where the first exceeds the second."""
+    err = np.linalg.norm(tr.sigma - tr.phi, axis=1)
+    g0 = manifold.numeric("g0")(tr.x).reshape(len(tr.t), -1)
+    return err, band_factor * tr.summary.dt * np.linalg.norm(g0, axis=1) * tr.gain
 
 
 def state_error(tr, reference):

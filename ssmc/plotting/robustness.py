@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 from matplotlib import colormaps
+from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+from matplotlib.ticker import MaxNLocator
 
 from . import COLORS, LABELS, LINESTYLES
 from .theory import (draw_D, draw_manifold, draw_origin, draw_trajectory, draw_X_boundary, handle,
@@ -31,6 +33,12 @@ def sci(v):
     if abs(m - round(m)) < 1e-9:
         m = round(m)
     return (f"10^{{{e}}}" if m == 1 else f"{m:g} \\cdot 10^{{{e}}}")
+
+
+def mosaic(layout, figsize, **kw):
+    """A pyplot-free figure and its axes by name (``Figure.subplot_mosaic``)."""
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplot_mosaic(layout, **kw)
 
 
 def blues(k, lo=0.35, hi=0.95):
@@ -73,7 +81,8 @@ def disturbance_figure(manifold, runs, labels, bounds=((0.8, 3.6), (-1.4, 1.6)),
     legend entries.  (a) ``||sigma - phi||`` (per-bin maximum, log scale), (b) ``||x(t)||``,
     (c) the phase plane.
     """
-    fig, (a, b, c) = new_figure(1, 3, figsize=(12.0, 3.9))
+    fig, axd = mosaic([["a", "c"], ["b", "c"]], (9.0, 6.0), width_ratios=[1.15, 1.0])
+    a, b, c = axd["a"], axd["b"], axd["c"]
     cols = blues(len(runs))
     for r, lab, col in zip(runs, labels, cols):
         tr = r["trajectory"]
@@ -99,14 +108,16 @@ def disturbance_figure(manifold, runs, labels, bounds=((0.8, 3.6), (-1.4, 1.6)),
     return fig
 
 
-def steps_figure(rows, slopes=None, paper_dt=1e-4):
+def steps_figure(rows, paper_dt=1e-4):
     """Step-size study on log-log axes.
 
-    ``rows``: :func:`ssmc.robustness.step_study` rows.  Per ``x0``: the largest and the RMS
-    ``||sigma - phi||`` after reaching, and the largest state error against the ideal sliding
-    motion (where available), against ``dt``, with a slope-1 guide through the paper's step.
+    ``rows``: :func:`ssmc.robustness.step_study` rows.  Per ``x0``: (a) the largest and (b) the
+    RMS ``||sigma - phi||`` after reaching, (c) the largest state error against the ideal sliding
+    motion (where available), against ``dt``, with a slope-1 guide through the paper's step;
+    (d) the three errors divided by ``dt`` for the last ``x0`` (flat: first order).
     """
-    fig, axs = new_figure(1, 3, figsize=(12.0, 3.8), sharex=True)
+    fig, axd = mosaic([["a", "b"], ["c", "d"]], (9.0, 6.4), sharex=True)
+    axs = [axd["a"], axd["b"], axd["c"]]
     x0s = []
     for r in rows:
         if r["x0"] not in x0s:
@@ -137,6 +148,20 @@ def steps_figure(rows, slopes=None, paper_dt=1e-4):
         ax.set_title(title)
         ax.axvline(paper_dt, color="0.7", lw=0.8, ls=":", zorder=0)
     axs[0].legend(loc="upper left", fontsize=7)
+    d = axd["d"]
+    for key, ylab, mk in (("err_max", "max", "o"), ("err_rms", "RMS", "s"), ("state_err", "state", "^")):
+        rs = [r for r in rows if r["x0"] == x0s[-1] and r.get(key) is not None]
+        if rs:
+            dts = np.array([r["dt"] for r in rs])
+            d.plot(dts, np.array([r[key] for r in rs]) / dts, marker=mk, ms=4, color=COLORS["robust"],
+                   ls="-", lw=0.9, label=ylab)
+    d.set_xscale("log")
+    d.set_yscale("log")
+    d.set_xlabel(r"Euler step $dt$ [s]")
+    d.set_ylabel(r"error $/\, dt$ [1/s]")
+    d.set_title(r"(d) the same errors divided by $dt$, $x_0 = $" + "(" + ", ".join(f"{v:g}" for v in x0s[-1]) + ")")
+    d.axvline(paper_dt, color="0.7", lw=0.8, ls=":", zorder=0)
+    d.legend(loc="upper left", fontsize=7)
     return fig
 
 
@@ -149,7 +174,8 @@ def boundary_layer_figure(rows_by_bl, window=(6.0, 6.02), bin_width=0.5):
     """
     from ..robustness import tv_profile
 
-    fig, (a, b, c) = new_figure(1, 3, figsize=(12.0, 3.8))
+    fig, axd = mosaic([["a", "b"], ["c", "c"]], (9.0, 6.2))
+    a, b, c = axd["a"], axd["b"], axd["c"]
     bls = sorted(rows_by_bl)
     cols = blues(len(bls), 0.45, 1.0)[::-1]
     for bl, col in zip(bls, cols):
@@ -163,6 +189,7 @@ def boundary_layer_figure(rows_by_bl, window=(6.0, 6.02), bin_width=0.5):
     for ax in (a, b):
         ax.set_xlabel(LABELS["t"])
         ax.set_xlim(*window)
+        ax.xaxis.set_major_locator(MaxNLocator(4))
     a.set_ylabel(LABELS["u"])
     a.set_title(f"(a) control, $t \\in [{window[0]:g}, {window[1]:g}]$ s")
     b.set_ylabel(LABELS["sigma"])
@@ -171,7 +198,7 @@ def boundary_layer_figure(rows_by_bl, window=(6.0, 6.02), bin_width=0.5):
     c.set_xlabel(LABELS["t"])
     c.set_ylabel(r"total variation of $u$ per second [1/s]")
     c.set_title(f"(c) switching activity per {bin_width:g}-s bin")
-    c.legend(loc="upper right", fontsize=7, ncol=2)
+    c.legend(loc="center right", fontsize=7, ncol=2)
     return fig
 
 
@@ -183,7 +210,8 @@ def variable_step_figure(manifold, study, bounds=((1.5, 3.1), (-0.45, 1.35)), k=
     right-hand-side evaluations against ``t`` for every run, with Euler's (one per step);
     (c) the accepted points in the ``(x_1, x_2)`` plane with the ideal sliding motion.
     """
-    fig, (a, b, c) = new_figure(1, 3, figsize=(12.5, 4.3))
+    fig, axd = mosaic([["a", "c"], ["b", "c"]], (9.5, 6.6), width_ratios=[1.2, 1.0])
+    a, b, c = axd["a"], axd["b"], axd["c"]
     runs = study["runs"]
     loosest = {}
     for r in runs:
@@ -243,7 +271,7 @@ def own_system_phase_figure(manifold, runs, bounds, zoom=None, k=600):
     """
     if zoom is not None:
         aspect = [np.ptp(np.asarray(bb, dtype=float)[0]) / np.ptp(np.asarray(bb, dtype=float)[1]) for bb in (bounds, zoom)]
-        fig, axs = new_figure(1, 2, figsize=(11.0, 4.8), gridspec_kw={"width_ratios": aspect})
+        fig, axs = new_figure(1, 2, figsize=(9.5, 4.6), gridspec_kw={"width_ratios": aspect})
     else:
         fig, axs = new_figure(1, 1, figsize=(6.0, 4.8))
     axs = np.atleast_1d(axs)
@@ -262,7 +290,8 @@ def own_system_phase_figure(manifold, runs, bounds, zoom=None, k=600):
 def own_system_time_figure(robust, others=(), tf=None):
     """(a) ``||x(t)||``, (b) ``sigma`` and ``phi``, (c) ``u`` of the robust run; ``others`` are
     ``(trajectory, role, label)`` drawn in (a) too."""
-    fig, (a, b, c) = new_figure(1, 3, figsize=(12.0, 3.6))
+    fig, axd = mosaic([["a", "a"], ["b", "c"]], (9.0, 6.0))
+    a, b, c = axd["a"], axd["b"], axd["c"]
     for tr, role, lab in [(robust, "robust", r"$u_{nom} + u_{rob}$")] + list(others):
         a.plot(tr.t, tr.norm, color=COLORS[role], lw=1.1, label=lab)
     a.set_yscale("log")
