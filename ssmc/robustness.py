@@ -563,16 +563,17 @@ def variable_step_run(manifold, controller, x0, horizon, method="RK45", *, rtol=
 
 
 def variable_step_rows(study):
-    """One table row per run of :func:`variable_step_study` (solvers first, then Euler)."""
+    """One table row per run of :func:`variable_step_study` (solvers first, then Euler):
+    ``solver`` (method and setting), ``reached`` (the time reached, marked ``(budget)`` when the
+    evaluation budget ran out), ``nfev``, ``steps``, ``h_min``, ``state_err``, ``safe``."""
     rows = []
     for r in study["runs"]:
-        rows.append({"method": r["method"], "setting": f"rtol = {r['rtol']:g}", "status": r["status"],
-                     "t_end": r["t_end"], "nfev": r["nfev"], "steps": r["steps"], "h_min": r["h_min"],
-                     "state_err": r.get("state_err"), "safe": r["safe"]})
+        reached = f"{r['t_end']:.4g}" + ("" if r["status"] == "finished" else f" ({r['status']})")
+        rows.append({"solver": f"{r['method']}, rtol {r['rtol']:g}", "reached": reached, "nfev": r["nfev"],
+                     "steps": r["steps"], "h_min": r["h_min"], "state_err": r.get("state_err"), "safe": r["safe"]})
     for e in study["euler"]:
-        rows.append({"method": "Euler", "setting": f"dt = {e['dt']:g}", "status": "finished", "t_end": e["t_end"],
-                     "nfev": e["nfev"], "steps": e["nfev"], "h_min": e["dt"], "state_err": e["state_err"],
-                     "safe": e["safe"]})
+        rows.append({"solver": f"Euler, dt {e['dt']:g}", "reached": f"{e['t_end']:.4g}", "nfev": e["nfev"],
+                     "steps": e["nfev"], "h_min": e["dt"], "state_err": e["state_err"], "safe": e["safe"]})
     return rows
 
 

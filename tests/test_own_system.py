@@ -42,7 +42,8 @@ def own():
 
 
 def test_user_code_fits_on_one_screen():
-    assert len(user_code().splitlines()) <= 45
+    assert len(user_code().splitlines()) <= 50
+    assert max(len(line) for line in user_code().splitlines()) <= 78
 
 
 def test_robust_run_is_safe_and_converges(own):
