@@ -11,6 +11,7 @@ chapters:
   - file: book/06_example2
   - file: book/07_example3
   - file: book/08_errata
+  - file: book/09_maps
   - file: book/10_robustness
   - file: book/11_own_system
   - file: book/references
