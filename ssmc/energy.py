@@ -147,7 +147,10 @@ class UnsafeSet:
                                     constraints=[{"type": "eq", "fun": lambda x: float(self._fd(x)),
                                                   "jac": lambda x: np.asarray(self._grad(x), dtype=float)}],
                                     options={"ftol": 1e-15, "maxiter": 500})
-            if res.success and (best is None or res.fun < best.fun):
+            # SLSQP may stop on its iteration limit at the minimum (ftol is at rounding level);
+            # the KKT certificate below, not the optimiser's flag, decides
+            feasible = np.isfinite(res.fun) and abs(float(self._fd(res.x))) < 1e-9 and self.region.contains(res.x)
+            if feasible and (best is None or res.fun < best.fun):
                 best = res
         if best is None:
             raise RuntimeError(f"{self.name}: the c4 optimisation did not converge")
