@@ -308,9 +308,9 @@ def _step_lines(manifold, subs, ind, *, loop):
     dist = list(range(nf, nf + m + m * m))
     dyn_shared, (dyn_always, dyn_dist) = _scalar_block(_dyn_exprs(sys_), dyn_targets, subs, "d", ind,
                                                         groups=[always, dist])
-    # first what depends on t alone (disturbance, phi): before the state-dependent chain of the
-    # step, and only when used
-    L += dyn_shared
+    # f, g, rho first and in one basic block (LLVM then evaluates sin and cos of one argument
+    # with a single sincos call); then what depends on t alone (disturbance, phi), only when used
+    L += dyn_shared + dyn_always
     a(f"{ind}if use_dist:")
     L += ["    " + line for line in dyn_dist]
     a(f"{ind}if mode == 1 and _t < tf:")
@@ -323,7 +323,6 @@ def _step_lines(manifold, subs, ind, *, loop):
     for j in M:
         a(f"{ind}    _phi{j} = 0.0")
         a(f"{ind}    _dphi{j} = 0.0")
-    L += dyn_always
     # X membership and the energy quantities (inner branch unless outside X or non-finite)
     cons = list(manifold.region.constraints)
     L += _scalar_block(cons, [f"_r{k}" for k in range(len(cons))], subs, "r", ind)
