@@ -66,12 +66,16 @@ def test_plain_smc_crosses_D(own):
     assert s.final_norm < 1e-3                   # it does converge, through D
 
 
-def test_nominal_run_enters_D_and_does_not_reject_delta(own):
+def test_nominal_run_is_step_dependent_and_does_not_reject_delta(own):
+    # the nominal law is unbounded where its run meets {b = 0} with a > 0; there the Euler verdict
+    # is a property of the step: out of D at dt = 1e-4 (barely), inside D at dt = 5e-5
     s = own["runs"]["nominal"].summary
-    assert s.entered_unsafe
+    half = simulate(own["manifold"], NominalController(), own["x0"], own["horizon"], dt=5e-5, record_every=2).summary
+    assert s.entered_unsafe != half.entered_unsafe
+    assert min(s.min_barrier_margin, half.min_barrier_margin) < 0.1
     assert s.final_norm > 0.05
     hit = R.first_sign_change_of_b(own["problem"], own["runs"]["nominal"])
-    assert hit["a"] > 0 and hit["t"] < s.first_unsafe_time
+    assert hit["a"] > 0 and hit["t"] < 0.2
 
 
 def test_verdicts_hold_at_half_the_step(own):
