@@ -60,19 +60,25 @@ def min_margin(unsafe, points):
     return (-dist if unsafe.contains(pts[i]) else dist), i
 
 
-def time_inside(unsafe, t, points):
-    """Intervals ``[(t_enter, t_exit), ...]`` during which the trajectory is inside ``D``."""
-    inside = unsafe.contains(np.asarray(points, dtype=float))
-    t = np.asarray(t, dtype=float)
+def true_runs(mask):
+    """Index pairs ``[(k, j), ...]`` of the maximal runs of ``True`` in ``mask`` (inclusive)."""
+    m = np.asarray(mask, dtype=bool)
     out = []
     k = 0
-    while k < len(inside):
-        if inside[k]:
+    while k < len(m):
+        if m[k]:
             j = k
-            while j + 1 < len(inside) and inside[j + 1]:
+            while j + 1 < len(m) and m[j + 1]:
                 j += 1
-            out.append((float(t[k]), float(t[j])))
+            out.append((k, j))
             k = j + 1
         else:
             k += 1
     return out
+
+
+def time_inside(unsafe, t, points):
+    """Intervals ``[(t_enter, t_exit), ...]`` during which the trajectory is inside ``D``."""
+    inside = unsafe.contains(np.asarray(points, dtype=float))
+    t = np.asarray(t, dtype=float)
+    return [(float(t[k]), float(t[j])) for k, j in true_runs(inside)]

@@ -367,18 +367,10 @@ def nominal_filippov(ex, x0, horizon=None, *, horizon_scale=1.0, max_step=1e-3, 
     margin, i = metrics.min_margin(unsafe, Xs)
     intervals = []
     rise = 0.0
-    k = 0
-    while k < len(SL):
-        if SL[k]:
-            j = k
-            while j + 1 < len(SL) and SL[j + 1]:
-                j += 1
-            lo = max(k - 1, 0)
-            intervals.append((float(T[lo]), float(T[j])))
-            rise = max(rise, float(W[j] - W[lo]))
-            k = j + 1
-        else:
-            k += 1
+    for k, j in metrics.true_runs(SL):
+        lo = max(k - 1, 0)
+        intervals.append((float(T[lo]), float(T[j])))
+        rise = max(rise, float(W[j] - W[lo]))
     return FilippovRun(tuple(float(v) for v in x0), T, Xs, SL, events, W, entered, float(margin), float(T[i]),
                        intervals, rise)
 
