@@ -126,27 +126,22 @@ def bench_python(ex, ctrl, x0, horizon, repeat):
 
 
 def closed_loop_rhs(ex, ctrl, x0):
-    """f(t, x) of the closed loop (numba ``closed_loop`` of the generated module) and a call counter."""
-    from ssmc import codegen
+    """f(t, x) of the closed loop (the generated module's ``closed_loop``, through
+    :class:`ssmc.continuous.ClosedLoop`) and its call counter."""
+    from ssmc.continuous import ClosedLoop
 
-    mod = codegen.load(ex.manifold, "numba")
-    with _RunTimer(mod) as timer:                       # the exact arguments simulate() passes to run()
-        _simulate(ex, ctrl, x0, 10 * ex.dt)
-    (_x0, _dt, _n, mode, pa, pb, pc, tf, q, gamma, eps, mu, use_dist, bl, *_rest) = timer.args
-    xdot = np.zeros(ex.system.n)
-    u = np.zeros(ex.system.m)
-    calls = [0]
+    rhs = ClosedLoop(ex.manifold, ctrl)
+    rhs(0.0, np.asarray(x0, dtype=float))                # compile / load before timing
+    rhs.nfev = 0
 
-    def f(t, x):
-        calls[0] += 1
-        if mod.closed_loop(t, np.ascontiguousarray(x, dtype=float), mode, pa, pb, pc, tf, q, gamma, eps, mu,
-                           use_dist, bl, xdot, u) != 0:
-            raise RuntimeError(f"g0 is singular at t = {t}")
-        return xdot.copy()
+    class _Calls:                                        # calls[0] reads and resets rhs.nfev
+        def __getitem__(self, i):
+            return rhs.nfev
 
-    f(0.0, np.asarray(x0, dtype=float))                # compile / load before timing
-    calls[0] = 0
-    return f, calls
+        def __setitem__(self, i, v):
+            rhs.nfev = v
+
+    return rhs, _Calls()
 
 
 def bench_ivp(ex, ctrl, x0, horizon, x_euler):

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from . import codegen
-from .control import NominalController, RobustController, UnitSMC
+from .control import loop_args
 from .manifold import SafeManifold
 from .simulate import validate_step
 from .systems import SSMCWarning, check_finite_vector
@@ -120,10 +120,11 @@ class BatchResult:
 VERDICTS = ("safe and converged", "entered D", "safe, not converged", "numerical failure")
 
 
-def _phi_arrays(controller, phis, k, m):
+def _phi_arrays(controller, args, phis, k, m):
+    """One row of (a, b, c) and one t_f per initial condition (zeros unless robust)."""
     PA, PB, PC = np.zeros((k, m)), np.zeros((k, m)), np.zeros((k, m))
     TF = np.zeros(k)
-    if not isinstance(controller, RobustController):
+    if args.mode != codegen.MODE_ROBUST:
         return PA, PB, PC, TF
     if phis is None:
         phis = [controller.phi] * k
@@ -160,23 +161,17 @@ def simulate_batch(manifold: SafeManifold, controller, X0, horizon, dt=1e-4, *, 
     if np.any(lev <= 0):
         i = int(np.flatnonzero(lev <= 0)[0])
         raise ValueError(f"X0: row {i} = {X0[i].tolist()} lies in the closure of the unsafe set D")
-    if isinstance(controller, NominalController):
-        mode, q, bl = codegen.MODE_NOMINAL, 1.0, 0.0
-    elif isinstance(controller, RobustController):
-        mode, q, bl = codegen.MODE_ROBUST, controller.q, controller.boundary_layer
-    elif isinstance(controller, UnitSMC):
-        mode, q, bl = codegen.MODE_SMC, controller.q, controller.boundary_layer
-    else:
-        raise ValueError(f"controller: expected NominalController, RobustController or UnitSMC, got {type(controller).__name__}")
+    args = loop_args(controller, m)
+    mode = args.mode
     conv_tol = float(conv_tol)
     k = len(X0)
-    PA, PB, PC, TF = _phi_arrays(controller, phis, k, m)
+    PA, PB, PC, TF = _phi_arrays(controller, args, phis, k, m)
     STATS = np.zeros((k, len(codegen.STATS)))
     XF = np.zeros((k, n))
     run_batch = _driver(manifold)
     sysm = manifold.system
-    run_batch(np.ascontiguousarray(X0), dt, nsteps, mode, PA, PB, PC, TF, q, controller.gamma, sysm.eps, sysm.mu,
-              bool(disturbance), bl, float(band_factor), bool(stop_on_unsafe), conv_tol, STATS, XF)
+    run_batch(np.ascontiguousarray(X0), dt, nsteps, mode, PA, PB, PC, TF, args.q, args.gamma, sysm.eps, sysm.mu,
+              bool(disturbance), args.boundary_layer, float(band_factor), bool(stop_on_unsafe), conv_tol, STATS, XF)
     st = {name: STATS[:, i] for i, name in enumerate(codegen.STATS)}
     steps = st["steps"].astype(np.int64)
     entered = st["entered"] > 0

@@ -18,15 +18,9 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _fmt(v):
-    if v is None:
-        return "-"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, float):
-        return f"{v:.6g}"
-    if isinstance(v, (list, tuple)):
-        return "(" + ", ".join(_fmt(x) for x in v) + ")"
-    return str(v)
+    from .tables import format_value
+
+    return format_value(v, 6, missing="-")
 
 
 def cmd_check(args):
@@ -38,12 +32,14 @@ def cmd_check(args):
         return 0
     wid = max(len(r.id) for r in rows)
     wwh = min(28, max(len(r.where) for r in rows))
-    print(f"{'id':<{wid}}  {'where':<{wwh}}  {'paper':>14}  {'computed':>14}  agrees  note")
+    wk = max(len(k) for k in paper.KINDS)
+    print(f"{'id':<{wid}}  {'where':<{wwh}}  {'kind':<{wk}}  {'paper':>14}  {'computed':>14}  agrees  note")
     for r in rows:
-        print(f"{r.id:<{wid}}  {r.where[:wwh]:<{wwh}}  {_fmt(r.paper):>14}  {_fmt(r.computed):>14}  "
+        print(f"{r.id:<{wid}}  {r.where[:wwh]:<{wwh}}  {r.kind:<{wk}}  {_fmt(r.paper):>14}  {_fmt(r.computed):>14}  "
               f"{'yes' if r.agrees else 'NO':<6}  {r.note}")
-    n_dis = sum(not r.agrees for r in rows)
-    print(f"\n{len(rows)} numbers checked: {len(rows) - n_dis} agree, {n_dis} disagree")
+    counts = paper.counts_by_kind(rows)
+    parts = [f"{k} {c['rows']} ({c['agree']} agree, {c['disagree']} disagree)" for k, c in counts.items()]
+    print(f"\n{len(rows)} rows: " + "; ".join(parts))
     return 0
 
 

@@ -18,34 +18,49 @@ The paper prints ``+k`` in eq. (16) for the controller without ``phi``; that sig
 ``rho_0 = ||g0^{-1} (d sigma/dx)(f + g u_nom)|| + eps ||u_nom|| + rho(t)``, taken at its bound.
 
 The arithmetic is in the generated loop (:mod:`ssmc.codegen`); these classes hold and validate
-the parameters.
+the parameters, and hand them to the loop as :class:`LoopArgs` (:func:`loop_args`).
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
+import numpy as np
+
+from .codegen import MODE_NOMINAL, MODE_ROBUST, MODE_SMC
+from .systems import check_number
 from .transient import TrigTransient
 
 
+class LoopArgs(NamedTuple):
+    """The controller's arguments of the generated ``run`` and ``closed_loop``.
+
+    ``mode``: :data:`ssmc.codegen.MODE_NOMINAL`, ``MODE_ROBUST`` or ``MODE_SMC`` (0, 1, 2);
+    ``q``: the gain margin of Lemma 1 (1.0 for the nominal controller, where it is unused);
+    ``pa``, ``pb``, ``pc`` (length ``m``) and ``tf``: the planned transient ``phi(t) = pa + pb
+    cos t + pc sin t`` for ``t < tf`` (zeros and 0.0 unless robust).
+    """
+
+    mode: int
+    q: float
+    gamma: float
+    boundary_layer: float
+    pa: np.ndarray
+    pb: np.ndarray
+    pc: np.ndarray
+    tf: float
+
+
+def _no_transient(mode, q, gamma, boundary_layer, m):
+    return LoopArgs(mode, float(q), float(gamma), float(boundary_layer), np.zeros(m), np.zeros(m), np.zeros(m), 0.0)
+
+
 def _positive(name, value):
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected a number, got {value!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise ValueError(f"{name}: must be positive and finite, got {value!r}")
-    return v
+    return check_number(name, value, positive=True)
 
 
 def _nonnegative(name, value):
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected a number, got {value!r}") from None
-    if not (math.isfinite(v) and v >= 0):
-        raise ValueError(f"{name}: must be >= 0 and finite, got {value!r}")
-    return v
+    return check_number(name, value, nonnegative=True)
 
 
 @dataclass(frozen=True)
@@ -57,6 +72,10 @@ class NominalController:
 
     def __post_init__(self):
         object.__setattr__(self, "gamma", _positive("gamma", self.gamma))
+
+    def loop_args(self, m):
+        """:class:`LoopArgs` for a system with ``m`` inputs."""
+        return _no_transient(MODE_NOMINAL, 1.0, self.gamma, 0.0, m)
 
 
 @dataclass(frozen=True)
@@ -80,6 +99,13 @@ class RobustController:
         object.__setattr__(self, "gamma", _positive("gamma", self.gamma))
         object.__setattr__(self, "boundary_layer", _nonnegative("boundary_layer", self.boundary_layer))
 
+    def loop_args(self, m):
+        """:class:`LoopArgs` for a system with ``m`` inputs; ``phi`` must have ``m`` components."""
+        if self.phi.m != m:
+            raise ValueError(f"phi: has {self.phi.m} components, the system has m = {m} inputs")
+        pa, pb, pc, tf = self.phi.as_arrays()
+        return LoopArgs(MODE_ROBUST, self.q, self.gamma, self.boundary_layer, pa, pb, pc, tf)
+
 
 @dataclass(frozen=True)
 class UnitSMC:
@@ -95,5 +121,20 @@ class UnitSMC:
         object.__setattr__(self, "gamma", _positive("gamma", self.gamma))
         object.__setattr__(self, "boundary_layer", _nonnegative("boundary_layer", self.boundary_layer))
 
+    def loop_args(self, m):
+        """:class:`LoopArgs` for a system with ``m`` inputs (``phi = 0``)."""
+        return _no_transient(MODE_SMC, self.q, self.gamma, self.boundary_layer, m)
+
 
 CONTROLLERS = ("nominal", "robust", "smc")
+
+#: The controller classes the generated loop implements.
+CONTROLLER_TYPES = (NominalController, RobustController, UnitSMC)
+
+
+def loop_args(controller, m):
+    """``controller.loop_args(m)`` for one of :data:`CONTROLLER_TYPES`; a ValueError otherwise."""
+    if not isinstance(controller, CONTROLLER_TYPES):
+        raise ValueError(f"controller: expected NominalController, RobustController or UnitSMC, "
+                         f"got {type(controller).__name__}")
+    return controller.loop_args(int(m))

@@ -15,7 +15,6 @@ reaching phase out of ``D``, :class:`DesignError` says so; nothing unsafe is ret
 """
 from __future__ import annotations
 
-import math
 import warnings
 from dataclasses import dataclass
 
@@ -69,7 +68,7 @@ def auto_transient(example, x0, *, beta_range=(-10.0, 10.0), scan=41, dt=None, d
     """
     s0 = example.manifold.sigma_at(x0)
     if np.allclose(s0, 0):
-        raise DesignError(f"x0: sigma(x0) = 0, so x0 is already on the manifold; no transient is needed")
+        raise DesignError("x0: sigma(x0) = 0, so x0 is already on the manifold; no transient is needed")
     lo, hi = (float(v) for v in beta_range)
     if not lo < hi:
         raise ValueError(f"beta_range: need lo < hi, got {beta_range}")

@@ -34,8 +34,14 @@ EXAMPLE3_CHANNELS = {
 
 
 @dataclass
-class PaperExample:
-    """A system, its energy function, its safe manifold and the paper's scenario data."""
+class Problem:
+    """A safe-SMC problem: a system, its energy function, its safe manifold and a scenario.
+
+    The container of any problem, the paper's two examples (:func:`example2`,
+    :func:`example3`) as well as a user's own system (the book's chapter 11): ``q`` and
+    ``gamma`` are the controller's parameters, ``initial_conditions`` and ``transients``
+    (``x0 -> phi``) the scenario, ``horizon`` and ``dt`` the default simulation.
+    """
 
     name: str
     system: UncertainSystem
@@ -69,6 +75,10 @@ class PaperExample:
         return TrigTransient.cosine(s0)
 
 
+#: The old name of :class:`Problem`, kept for one release.
+PaperExample = Problem
+
+
 def example2(lam=1000, kappa=-0.7):
     """Examples 1-2: ``f = (x2, -s(x2) - x1)``, ``g = (0, 1)``, ``delta = -5 sin 10t``, ``Delta_g = 0``.
 
@@ -93,7 +103,7 @@ def example2(lam=1000, kappa=-0.7):
         (2.0, 1.0): TrigTransient.paper_family(alpha=2, beta=2),
         (2.5, 1.25): TrigTransient.paper_family(alpha=2.5, beta=0.75),
     }
-    return PaperExample("example2", system, energy, manifold, q=0.5, gamma=2.0, initial_conditions=ics,
+    return Problem("example2", system, energy, manifold, q=0.5, gamma=2.0, initial_conditions=ics,
                         transients=transients, horizon=15.0,
                         notes={"h": h, "s": s, "paper_tf": {(3.5, 1.5): 2.5, (2.0, 1.0): np.pi, (2.5, 1.25): np.pi}})
 
@@ -123,7 +133,7 @@ def example3(lam=487.5263, kappa=-8.7462, channel="first"):
     manifold = SafeManifold(energy, F="X", sigma_from="V")
     x0 = (2.0, 2.5, float(np.pi))
     transients = {x0: TrigTransient.cosine([-2.0, float(np.pi)])}
-    return PaperExample("example3", system, energy, manifold, q=2.0, gamma=2.0, initial_conditions=[x0],
+    return Problem("example3", system, energy, manifold, q=2.0, gamma=2.0, initial_conditions=[x0],
                         transients=transients, horizon=10.0,
                         notes={"z": z, "channel": channel, "paper_tf": {x0: np.pi / 2}})
 

@@ -5,8 +5,8 @@ has panels ((a)-(d) of Figures 4 and 6, left/right of Figures 1, 3, 5 and 7) the
 of that one file, labelled as in the paper, so each file matches one numbered figure of the
 paper and of the book.
 
-* Figures 1-3 come from :mod:`ssmc.plotting.theory`,
-* Figures 4-7 from :mod:`ssmc.plotting.examples`, with the runs of :mod:`ssmc.studies`
+* Figures 1-3 come from :mod:`ssmc.book.plots.construction_figures`,
+* Figures 4-7 from :mod:`ssmc.book.plots.example_figures`, with the runs of :mod:`ssmc.book.example_runs`
   (Example 2 from its three initial conditions, Example 3 with the disturbance in the first
   input channel, the package default).
 
@@ -41,16 +41,17 @@ def _check_args(formats, horizon_scale):
 
 
 def _fig1_horizon(scale):
-    from .analysis import FIGURE1_DEFAULTS
+    from .book.construction import FIGURE1_DEFAULTS
 
     return float(FIGURE1_DEFAULTS["horizon"]) * scale
 
 
 def figure_builders(horizon_scale=1.0):
     """``[(name, build)]`` in order; ``build()`` returns a Figure.  Shared data is computed once."""
-    from . import examples, studies
-    from .plotting import examples as pe
-    from .plotting import theory
+    from . import examples
+    from .book import example_runs as studies
+    from .book.plots import construction_figures as theory
+    from .book.plots import example_figures as pe
 
     import warnings
 

@@ -82,3 +82,22 @@ def time_inside(unsafe, t, points):
     inside = unsafe.contains(np.asarray(points, dtype=float))
     t = np.asarray(t, dtype=float)
     return [(float(t[k]), float(t[j])) for k, j in true_runs(inside)]
+
+
+def tracking_error(trajectory):
+    """``||sigma(t) - phi(t)||`` at each recorded sample of a trajectory."""
+    return np.linalg.norm(np.asarray(trajectory.sigma) - np.asarray(trajectory.phi), axis=1)
+
+
+def euler_band(manifold, trajectory, band_factor=4.0):
+    """The band one Euler step can cross, ``band_factor * dt * ||g0(x)||_F * k(t)``, at each
+    recorded sample.
+
+    This is the band the loop itself uses for ``reach_time`` (:class:`ssmc.simulate.Summary`):
+    with a fixed step the discontinuous control keeps ``||sigma - phi||`` of this order, not at
+    0, and the sliding mode is lost where :func:`tracking_error` exceeds it.  ``||g0||_F`` is
+    the Frobenius norm, as in the loop.
+    """
+    x = np.asarray(trajectory.x)
+    g0 = manifold.numeric("g0")(x).reshape(len(x), -1)
+    return band_factor * trajectory.summary.dt * np.linalg.norm(g0, axis=1) * np.asarray(trajectory.gain)

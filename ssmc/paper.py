@@ -1,11 +1,21 @@
 """Every number the paper states, where it appears, and how it is recomputed (``python -m ssmc check``).
 
 Each :class:`Row` holds the paper's printed value (typed here, since it *is* the paper), the
-value recomputed by the package from the paper's own definitions, whether they agree, and a
-one-line reason.  ``agrees`` compares to the precision the paper prints.  Rows for formulas,
-signs and captions compare symbolic expressions or the statement itself.
+book's value, whether they agree, a one-line reason, and the row's ``kind``, one of
+:data:`KINDS`:
 
-Nothing computed is typed: every ``computed`` value below comes from :mod:`ssmc`.
+``"computed"``
+    ``computed`` comes from running :mod:`ssmc` (numbers, sympy expressions, simulations) and
+    ``agrees`` is the comparison of that value with the paper's, to the precision it prints.
+``"editorial"``
+    a reading of the text -- a sign convention, a caption, an inclusion or inequality stated in
+    words.  Both ``paper`` and ``computed`` are short statements typed here, and so is
+    ``agrees``; nothing is computed, so these rows are counted apart from the computed ones.
+``"not printed"``
+    a value the book computes that the paper never states (``paper`` is None); ``agrees`` is
+    the package's own check of it (e.g. a KKT certificate).
+
+Use :func:`counts_by_kind` rather than counting ``agrees`` over all rows.
 """
 from __future__ import annotations
 
@@ -16,6 +26,10 @@ import numpy as np
 import sympy as sp
 
 
+#: The kinds of :class:`Row`, in the order :func:`counts_by_kind` reports them.
+KINDS = ("computed", "editorial", "not printed")
+
+
 @dataclass
 class Row:
     id: str
@@ -24,6 +38,12 @@ class Row:
     computed: object
     agrees: bool
     note: str
+    #: one of :data:`KINDS`; ``None`` only for rows built outside :func:`check_rows` (e.g. in tests)
+    kind: str | None = None
+
+    def __post_init__(self):
+        if self.kind is not None and self.kind not in KINDS:
+            raise ValueError(f"Row {self.id!r}: kind must be one of {KINDS}, got {self.kind!r}")
 
     def as_dict(self):
         return asdict(self)
@@ -59,17 +79,18 @@ def _rows_example2():
     lam = float(ex.energy.lam)
     rows = []
     rows.append(Row("ex2.c1", "Sec. IV / Ex. 2: c1 ||x||^2 <= V", None, k.c1, True,
-                    "not printed; lambda_min of V's matrix [[1, 1/2], [1/2, 1]]"))
+                    "not printed; lambda_min of V's matrix [[1, 1/2], [1/2, 1]]", kind="not printed"))
     rows.append(Row("ex2.c2", "Sec. IV / Ex. 2: V <= c2 ||x||^2", None, k.c2, True,
-                    "not printed; lambda_max of V's matrix"))
+                    "not printed; lambda_max of V's matrix", kind="not printed"))
     rows.append(Row("ex2.c3", "Sec. IV / Ex. 2: c3 = max_dX ||x||^2", None, k.c3, True,
-                    f"not printed; attained at the corner {tuple(k.c3_argmax.tolist())}"))
+                    f"not printed; attained at the corner {tuple(k.c3_argmax.tolist())}", kind="not printed"))
     rows.append(Row("ex2.c4", "Sec. IV / Ex. 2: c4 = min_dD ||x||^2", None, k.c4, bool(k.c4_certificate["holds"]),
-                    f"not printed; KKT point {tuple(np.round(k.c4_argmin, 6).tolist())}, = (2 - sqrt(2/3))^2"))
+                    f"not printed; KKT point {tuple(np.round(k.c4_argmin, 6).tolist())}, = (2 - sqrt(2/3))^2",
+                    kind="not printed"))
     rows.append(Row("ex2.kappa", "Ex. 1, eq. (7): kappa = -c1 c4", -0.7, k.kappa, _agree(-0.7, k.kappa, 1),
-                    "-c1 c4 rounded to one decimal"))
+                    "-c1 c4 rounded to one decimal", kind="computed"))
     rows.append(Row("ex2.lambda", "Ex. 1, eq. (7): lambda > (c2 c3 - c1 c4)/eps", 1000.0, k.lam_bound,
-                    lam > k.lam_bound, f"the bound is {k.lam_bound:.4f}; lambda = 1000 exceeds it"))
+                    lam > k.lam_bound, f"the bound is {k.lam_bound:.4f}; lambda = 1000 exceeds it", kind="computed"))
     # the closed-form directional derivative of Example 1
     lamS, h = sp.Symbol("lambda"), ex.notes["h"]
     paper_in = x1 + 2 * x2 - 2 * lamS * x2 * sp.exp(-h) / (x2 ** 2 - 1) ** 2
@@ -79,32 +100,37 @@ def _rows_example2():
     diff_out = sp.simplify((x1 + 2 * x2) - ex.manifold.sigma.outer[0])
     rows.append(Row("ex1.grad_e2", "Ex. 1: grad W0 . e2 closed form", "x1+2x2-2 lam x2 e^-h/(x2^2-1)^2",
                     f"difference {diff_in}, outside X {diff_out}", diff_in == 0 and diff_out == 0,
-                    "sympy: the paper's expression equals the derived one in X and outside"))
+                    "sympy: the paper's expression equals the derived one in X and outside", kind="computed"))
     eta = ex.manifold.eta_from_crossings()
     pts = [tuple(np.round(p, 9).tolist()) for p in eta["points"]]
     rows.append(Row("ex2.crossings", "Ex. 2: {x in dX : sigma = 0}", "(2, -1), (1, -1/2)", pts,
-                    sorted(pts) == sorted([(2.0, -1.0), (1.0, -0.5)]), "roots of x1 + 2 x2 on the edges of X"))
+                    sorted(pts) == sorted([(2.0, -1.0), (1.0, -0.5)]), "roots of x1 + 2 x2 on the edges of X",
+                    kind="computed"))
     rows.append(Row("ex2.W0_2m1", "Ex. 2: W0(2, -1)", -16.0156, float(eta["W0"][0]), _agree(-16.0156, eta["W0"][0], 4),
-                    "V(2,-1) - lambda e^-4 + kappa = 3 - 18.3156 - 0.7"))
+                    "V(2,-1) - lambda e^-4 + kappa = 3 - 18.3156 - 0.7", kind="computed"))
     rows.append(Row("ex2.W0_1m05", "Ex. 2: W0(1, -1/2) (not printed)", None, float(eta["W0"][1]), True,
-                    "the other crossing is lower, so eta is set by (2, -1)"))
-    rows.append(Row("ex2.eta", "Ex. 2: eta", 16.0156, eta["eta"], _agree(16.0156, eta["eta"], 4), "eta = -max W0 over the crossings"))
+                    "the other crossing is lower, so eta is set by (2, -1)", kind="not printed"))
+    rows.append(Row("ex2.eta", "Ex. 2: eta", 16.0156, eta["eta"], _agree(16.0156, eta["eta"], 4), "eta = -max W0 over the crossings",
+                    kind="computed"))
     paper_ab = {(3.5, 1.5): (3.0, -1.0, 2.5), (2.0, 1.0): (2.0, 2.0, math.pi), (2.5, 1.25): (2.5, 0.75, math.pi)}
     for x0, (a, b, tfp) in paper_ab.items():
         s0 = float(ex.manifold.sigma_at(x0)[0])
         tag = f"{x0[0]:g},{x0[1]:g}"
         rows.append(Row(f"ex2.alpha[{tag}]", f"Ex. 2: alpha = sigma(0)/2 for x0=({tag})", a, s0 / 2, _agree(a, s0 / 2, 2),
-                        f"sigma(x0) = {s0:g}" + ("" if abs(a - s0 / 2) < 1e-12 else f", so phi(0) = {2 * a:g} != sigma(0): P.2 fails")))
+                        f"sigma(x0) = {s0:g}" + ("" if abs(a - s0 / 2) < 1e-12 else f", so phi(0) = {2 * a:g} != sigma(0): P.2 fails"),
+                        kind="computed"))
         phi = TrigTransient.paper_family(a, b)
         dec = 1 if tfp == 2.5 else 6
         rows.append(Row(f"ex2.tf[{tag}]", f"Ex. 2: t_f for (alpha, beta) = ({a:g}, {b:g})", tfp, phi.tf, _agree(tfp, phi.tf, dec),
-                        "first zero of phi: 2 atan(-alpha/beta)" if b < 0 else "first zero of phi is pi (alpha, beta same sign)"))
+                        "first zero of phi: 2 atan(-alpha/beta)" if b < 0 else "first zero of phi is pi (alpha, beta same sign)",
+                        kind="computed"))
     x0b = (2.0, 1.0)
     onb = not ex.energy.region.contains(np.array(x0b)) and abs(x0b[1] - 1.0) == 0
     rows.append(Row("ex2.x0_on_dX", "Ex. 2: x0 = (2, 1)", "an initial state outside D0", "on dX (x2 = 1)", True,
-                    "allowed (X is open, so x0 is outside X and outside D0), but h is infinite there" if onb else "?"))
+                    "allowed (X is open, so x0 is outside X and outside D0), but h is infinite there" if onb else "?",
+                    kind="editorial"))
     rows.append(Row("ex2.fig4_x0", "Fig. 4 caption: x0", "(3.5, -2.5)", "(3.5, 1.5)", False,
-                    "the text simulates x0 = (3.5, 1.5); the caption's (3.5, -2.5) is a typo"))
+                    "the text simulates x0 = (3.5, 1.5); the caption's (3.5, -2.5) is a typo", kind="editorial"))
     from .control import NominalController
     from .simulate import simulate
 
@@ -116,24 +142,31 @@ def _rows_example2():
             bad.append(f"({x0[0]:g}, {x0[1]:g}): max dW0/dt {it4['max_W0dot_along_trajectory']:.3g}")
     rows.append(Row("ex2.assumption1_item4", "Sec. IV: 'Assumption 1 holds for the initial states tested'",
                     "item 4 holds along each nominal trajectory", "fails from " + "; ".join(bad) if bad else "holds",
-                    not bad, "the nominal motion slides along {b = 0} where a = grad W0 . f > 0, so W0 rises"))
+                    not bad, "the nominal motion slides along {b = 0} where a = grad W0 . f > 0, so W0 rises",
+                    kind="computed"))
     pieces = ex.manifold.spurious_pieces()
     con_components = 1 + len(pieces)
     rows.append(Row("ex2.assumption2", "Ex. 2 / Assumption 2: S_sf connected with F = {W0 > -eta}", "connected",
                     f"{con_components} components", con_components == 1,
                     "an arc of the closed sigma = 0 curve near (1.09, 0.6-0.86) has W0 < -eta"
                     + (f" (min W0 = {min(p['W0'].min() for p in pieces):.4f})" if pieces else "")
-                    + ", so it lies outside F; no eta >= 0 of this form fixes it"))
+                    + ", so it lies outside F; no eta >= 0 of this form fixes it", kind="computed"))
     amax = max(float(p["a"].max()) for p in pieces) if pieces else None
     rows.append(Row("ex2.dW0_on_Ssf", "Sec. IV: dW0/dt = grad W0 . f < 0 on S_sf", "< 0", amax,
-                    amax is None or amax < 0, "positive on the isolated arc of S_sf (u_nom = 0 there since b = 0)"))
+                    amax is None or amax < 0, "positive on the isolated arc of S_sf (u_nom = 0 there since b = 0)",
+                    kind="computed"))
     inD = ex.energy.cbf.unsafe.boundary_points(2000)
     c = ex.energy.cbf.unsafe.center
     interior = np.concatenate([c + f * (inD - c) for f in np.linspace(0.02, 0.98, 25)])
     sD = ex.manifold.numeric("sigma")(interior).reshape(-1)
+    # the values the paper's three phi take during their reaching phases [0, t_f]
+    phis = [ex.default_transient(x0) for x0 in ex.initial_conditions]
+    phi_vals = np.concatenate([np.ravel(p(np.linspace(0.0, p.tf, 201))) for p in phis])
+    phi_inside = bool(sD.min() <= phi_vals.min() and phi_vals.max() <= sD.max())
     rows.append(Row("lemma1.P1_vacuous", "Sec. III-B, P.1 / Lemma 1: the image of phi in Sigma keeps x out of D",
-                    "sigma = phi implies x not in D", f"sigma spans [{sD.min():.3g}, {sD.max():.3g}] on D", False,
-                    "Sigma is all of R (sigma = x1 + 2 x2 outside X), so P.1 holds for any phi and says nothing about D"))
+                    "sigma = phi implies x not in D", f"sigma spans [{sD.min():.3g}, {sD.max():.3g}] on D", not phi_inside,
+                    "Sigma is all of R (sigma = x1 + 2 x2 outside X), so P.1 holds for any phi and says nothing about D",
+                    kind="computed"))
     return rows
 
 
@@ -144,68 +177,79 @@ def _rows_example3():
     x1, x2, x3 = ex.states
     k = ex.energy.constants()
     lam = float(ex.energy.lam)
-    kap = float(ex.energy.kappa)
     eps = k.eps
     rows = []
-    rows.append(Row("ex3.c1", "Ex. 3: c1", 1.0, k.c1, _agree(1.0, k.c1, 0), "V = ||x||^2/2 gives c1 = c2 = 1/2"))
-    rows.append(Row("ex3.c2", "Ex. 3: c2", 2.0, k.c2, _agree(2.0, k.c2, 0), "V = ||x||^2/2 gives c1 = c2 = 1/2"))
+    rows.append(Row("ex3.c1", "Ex. 3: c1", 1.0, k.c1, _agree(1.0, k.c1, 0), "V = ||x||^2/2 gives c1 = c2 = 1/2",
+                    kind="computed"))
+    rows.append(Row("ex3.c2", "Ex. 3: c2", 2.0, k.c2, _agree(2.0, k.c2, 0), "V = ||x||^2/2 gives c1 = c2 = 1/2",
+                    kind="computed"))
     rows.append(Row("ex3.c3", "Ex. 3: c3 = max_dX ||x||^2", 24.6, k.c3, _agree(24.6, k.c3, 1),
-                    f"corner {tuple(np.round(k.c3_argmax, 4).tolist())}: 18 + (pi/2 + 1)^2"))
+                    f"corner {tuple(np.round(k.c3_argmax, 4).tolist())}: 18 + (pi/2 + 1)^2", kind="computed"))
     rows.append(Row("ex3.c4", "Ex. 3: c4 = min_dD ||x||^2", 8.74, k.c4, _agree(8.74, k.c4, 2),
-                    f"KKT point {tuple(np.round(k.c4_argmin, 4).tolist())} on z = 4"))
+                    f"KKT point {tuple(np.round(k.c4_argmin, 4).tolist())} on z = 4", kind="computed"))
     rows.append(Row("ex3.kappa", "Ex. 3: kappa = -c1 c4", -8.7462, k.kappa, _agree(-8.7462, k.kappa, 4),
-                    "with the true c1 = 1/2 and c4; the printed -8.7462 is -c1 c4 with the printed c1 = 1, c4 = 8.7462"))
+                    "with the true c1 = 1/2 and c4; the printed -8.7462 is -c1 c4 with the printed c1 = 1, c4 = 8.7462",
+                    kind="computed"))
     printed = (2.0 * 8.7462 - 1.0 * 8.7462) / eps
     rows.append(Row("ex3.lambda_printed_formula", "Ex. 3: lambda > (c2 c4 - c1 c4)/e^-4 (as printed)", 487.5263, printed,
-                    lam > printed, "the printed formula has c4 where Sec. IV has c3; with the paper's constants it gives this bound"))
+                    lam > printed, "the printed formula has c4 where Sec. IV has c3; with the paper's constants it gives this bound",
+                    kind="computed"))
     sec4 = (2.0 * 24.6 - 1.0 * 8.7462) / eps
     rows.append(Row("ex3.lambda_sec4_paper_consts", "Ex. 3: (c2 c3 - c1 c4)/eps with the paper's c's", 487.5263, sec4,
-                    lam > sec4, "Section IV's bound with the printed constants: lambda = 487.5263 is below it"))
+                    lam > sec4, "Section IV's bound with the printed constants: lambda = 487.5263 is below it",
+                    kind="computed"))
     rows.append(Row("ex3.lambda", "Ex. 3: (c2 c3 - c1 c4)/eps with the true c's", 487.5263, k.lam_bound, lam > k.lam_bound,
-                    "Section IV's bound with c1 = c2 = 1/2 and the true c4"))
+                    "Section IV's bound with c1 = c2 = 1/2 and the true c4", kind="computed"))
     origin_pt = np.array([2.0, 2.0, math.pi / 2 - 1 / math.sqrt(2)])
     lev = float(ex.energy.cbf.unsafe.level_value(origin_pt))
     rows.append(Row("ex3.c4_origin", "Ex. 3: where 8.74 comes from", 8.74, float(origin_pt @ origin_pt),
                     abs(8.74 - float(origin_pt @ origin_pt)) < 0.01 and abs(lev) < 1e-9,
                     "to 3 digits, ||x||^2 at the point of dD straight below D's centre, (2, 2, pi/2 - 1/sqrt 2); "
-                    "not the minimum"))
+                    "not the minimum", kind="computed"))
     lam_origin = 8.7462 / eps + 10
     rows.append(Row("ex3.lambda_origin", "Ex. 3: where 487.5263 comes from", 487.5263, lam_origin,
-                    _agree(487.5263, lam_origin, 4), "the printed (typo) bound 8.7462 e^4 plus a margin of 10"))
+                    _agree(487.5263, lam_origin, 4), "the printed (typo) bound 8.7462 e^4 plus a margin of 10",
+                    kind="computed"))
     a1 = ex.energy.assumption1()
     rows.append(Row("ex3.D_in_D0", "Ex. 3 / Assumption 1.1: D inside D0 with the paper's lambda, kappa", "holds",
                     a1["1"]["min_W0_on_dD"], bool(a1["1"]["holds"]),
-                    "min of W0 over dD; negative means part of D lies outside D0 = {W0 > 0}"))
+                    "min of W0 over dD; negative means part of D lies outside D0 = {W0 > 0}", kind="computed"))
     fixed = examples.example3(lam=k.lam_bound + 10, kappa=k.kappa)
     f1 = fixed.energy.assumption1()
     rows.append(Row("ex3.corrected_pair", "Ex. 3: lambda = bound + 10, kappa = -c1 c4 with the true constants",
                     None, [k.lam_bound + 10, k.kappa], bool(f1["1"]["holds"] and f1["3"]["holds"]),
                     f"Assumption 1.1 (min W0 on dD {f1['1']['min_W0_on_dD']:.3g}) and 1.3 (max W0 on dX "
-                    f"{f1['3']['max_W0_on_dX']:.3g}) hold; the book also offers this corrected pair"))
+                    f"{f1['3']['max_W0_on_dX']:.3g}) hold; the book also offers this corrected pair",
+                    kind="not printed"))
     s0 = ex.manifold.sigma_at((2.0, 2.5, math.pi))
     phi = ex.default_transient((2.0, 2.5, math.pi))
     rows.append(Row("ex3.sigma0", "Ex. 3: sigma(0) = phi(0)", [-2.0, math.pi], _num(s0), _agree([-2.0, math.pi], s0, 9),
-                    "sigma = (x1 cos x3 + x2 sin x3, x3) at (2, 2.5, pi)"))
-    rows.append(Row("ex3.tf", "Ex. 3: t_f", math.pi / 2, phi.tf, _agree(math.pi / 2, phi.tf, 9), "first zero of cos t"))
+                    "sigma = (x1 cos x3 + x2 sin x3, x3) at (2, 2.5, pi)", kind="computed"))
+    rows.append(Row("ex3.tf", "Ex. 3: t_f", math.pi / 2, phi.tf, _agree(math.pi / 2, phi.tf, 9), "first zero of cos t",
+                    kind="computed"))
     # grad B . g, second component: the paper prints +dz/dx3 e^-z
     z = ex.notes["z"]
     gB = sp.Matrix([ex.energy.cbf.inner]).jacobian(ex.states) * ex.system.g
     second = sp.simplify(gB[1] - (-sp.diff(z, x3) * sp.exp(-z)))
     rows.append(Row("ex3.gradB_g_sign", "Ex. 3: grad B . g, second entry", "+dz/dx3 e^-z", "-dz/dx3 e^-z",
-                    False, f"d/dx3 e^-z = -dz/dx3 e^-z (sympy residual {second})"))
+                    False, f"d/dx3 e^-z = -dz/dx3 e^-z (sympy residual {second})", kind="editorial"))
     # the zero set of grad B . g in X
     rows.append(Row("ex3.gradB_g_zero", "Ex. 3: {grad B . g = 0} in X", "{x3 = pi/2}", "{x2 = 2, x3 = pi/2}", False,
-                    "dz/dx3 = 0 forces x3 = pi/2, and then the first entry forces dz/dx2 = 0, i.e. x2 = 2"))
+                    "dz/dx3 = 0 forces x3 = pi/2, and then the first entry forces dz/dx2 = 0, i.e. x2 = 2",
+                    kind="editorial"))
     gV = (sp.Matrix([ex.energy.V]).jacobian(ex.states) * ex.system.g)
     ok = sp.simplify(gV[0] - (sp.cos(x3) * x1 + sp.sin(x3) * x2)) == 0 and sp.simplify(gV[1] - x3) == 0
-    rows.append(Row("ex3.gradV_g", "Ex. 3: grad V . g", "(x1 cos x3 + x2 sin x3, x3)", str(list(gV)), bool(ok), "sympy"))
+    rows.append(Row("ex3.gradV_g", "Ex. 3: grad V . g", "(x1 cos x3 + x2 sin x3, x3)", str(list(gV)), bool(ok), "sympy",
+                    kind="computed"))
     bnd = ex.system.check_bounds(np.array([[0, 0, th] for th in np.linspace(-math.pi, math.pi, 73)]), np.linspace(0, 1, 41))
     rows.append(Row("ex3.mu", "Ex. 3: mu = -0.5", -0.5, bnd["lambda_min_ge_mu"]["worst_lambda_min"],
-                    bool(bnd["lambda_min_ge_mu"]["holds"]), "lambda_min of sym(Delta_g) = min(0.5 cos x3, 0) >= -0.5"))
+                    bool(bnd["lambda_min_ge_mu"]["holds"]), "lambda_min of sym(Delta_g) = min(0.5 cos x3, 0) >= -0.5",
+                    kind="computed"))
     rows.append(Row("ex3.eps", "Ex. 3: eps (not printed)", None, bnd["Delta_g_le_eps"]["worst_norm"], True,
-                    "||Delta_g|| = 0.5 |cos x3| <= 0.5; we take eps = 0.5"))
+                    "||Delta_g|| = 0.5 |cos x3| <= 0.5; we take eps = 0.5", kind="not printed"))
     rows.append(Row("ex3.delta_channel", "Ex. 3: delta(t) = -5 sin 10t for m = 2", "a scalar", "2 entries needed", False,
-                    "the channel is not stated; through both, ||delta|| = 5 sqrt(2) |sin 10t| exceeds rho = 5; we use the first"))
+                    "the channel is not stated; through both, ||delta|| = 5 sqrt(2) |sin 10t| exceeds rho = 5; we use the first",
+                    kind="editorial"))
     return rows
 
 
@@ -216,7 +260,8 @@ def _rows_general():
 
     rows = []
     rows.append(Row("lemma1.norm_ineq", "Lemma 1 proof: ||sigma_bar_sf|| vs sqrt(lambda_min(g0 g0^T)) ||sigma - phi||",
-                    "<=", ">=", False, "||g0^T e|| >= sqrt(lambda_min(g0 g0^T)) ||e||; only >= lets dV/dt <= -q||.|| conclude"))
+                    "<=", ">=", False, "||g0^T e|| >= sqrt(lambda_min(g0 g0^T)) ||e||; only >= lets dV/dt <= -q||.|| conclude",
+                    kind="editorial"))
     # remark on unknown initial conditions: T from dV/dt <= -c sqrt(V), c = q sqrt(2 lambda_min)
     e0, q, lmin = sp.symbols("e0 q lambda_min", positive=True)
     V0 = e0 ** 2 / 2
@@ -224,10 +269,12 @@ def _rows_general():
     T = sp.simplify(2 * sp.sqrt(V0) / c)
     paper_T = e0 / (q * sp.sqrt(2) * sp.sqrt(lmin))
     rows.append(Row("remark2.T", "Remark 2: reaching time T", str(paper_T), str(T), sp.simplify(T - paper_T) == 0,
-                    f"comparison lemma on dV/dt <= -c sqrt(V): T = 2 sqrt(V(0))/c; the paper's T is {sp.simplify(paper_T / T)} of it"))
+                    f"comparison lemma on dV/dt <= -c sqrt(V): T = 2 sqrt(V(0))/c; the paper's T is {sp.simplify(paper_T / T)} of it",
+                    kind="computed"))
     rows.append(Row("eq16.sign", "Ex. 3, eq. (16): SMC without phi", "u_nom + k sigma_bar^T/||sigma_bar||",
                     "u_nom - k sigma_bar^T/||sigma_bar||", False,
-                    "with +, d/dt ||sigma||^2/2 = +k||g0^T sigma|| + ...; only - makes sigma converge (as in eq. (6))"))
+                    "with +, d/dt ||sigma||^2/2 = +k||g0^T sigma|| + ...; only - makes sigma converge (as in eq. (6))",
+                    kind="editorial"))
     ex = examples.get("example3")
     x0 = ex.initial_conditions[0]
     from .control import UnitSMC
@@ -235,34 +282,28 @@ def _rows_general():
     rows.append(Row("ex3.smc_crosses_D", "Ex. 3 / Fig. 7: the green trajectory (eq. (16)) crosses D", "crosses D",
                     f"enters D at t = {tr.summary.first_unsafe_time:.4g} s" if tr.summary.entered_unsafe else "stays out of D",
                     bool(tr.summary.entered_unsafe), "with the minus sign; min signed distance to dD "
-                    f"{tr.summary.min_barrier_margin:.3g}"))
+                    f"{tr.summary.min_barrier_margin:.3g}", kind="computed"))
     tr = simulate(ex.manifold, RobustController(ex.default_transient(x0), q=ex.q), x0, 2.0)
     rows.append(Row("ex3.robust_safe", "Ex. 3 / Fig. 7: the blue trajectory avoids D", "avoids D",
                     "avoids D" if not tr.summary.entered_unsafe else "enters D", not tr.summary.entered_unsafe,
-                    f"min signed distance to dD {tr.summary.min_barrier_margin:.3g}"))
-    rows.append(Row("remark3.inclusion", "Remark 3: 'F = D0 subset D'", "D0 subset D", "D subset D0", False,
-                    "D0 = {W0 > 0} contains D (W0 > 0 on D by construction); the inclusion is reversed"))
-    rows.append(Row("lemma1.sigma_dot_bracket", "Lemma 1 proof: sigma_dot", "g0((I + Delta_g u_rob + ...))",
-                    "g0((I + Delta_g) u_rob + Delta_g u_nom + delta)", False, "misplaced parenthesis"))
-    rows.append(Row("fig7.caption", "Fig. 7 caption", "(red), (blue) and eq. (16) without a colour", "green for eq. (16)", False,
-                    "the text says eq. (16) is drawn in green"))
-    rows.append(Row("fig3.caption_W", "Fig. 3 caption: D0 = {x in X : W(x) > 0}", "W", "W0", False, "W is W0"))
-    rows.append(Row("sec4.X_compact", "Sec. IV: X 'a compact and connected set'", "compact", "open box", False,
-                    "X = (1,3) x (-1,1) is open (and must be: x0 = (2, 1) on dX is used as a start)"))
-    rows.append(Row("lemma1.sigma_bar_order", "Sec. III-B: sigma_bar_sf = sigma_bar - phi g0", "phi(t) g0(x)",
-                    "phi(t) g0(x) as a row times a matrix", True, "consistent as printed in the definition; the proof "
-                    "of Lemma 1 writes g0 phi, which only makes sense as phi g0"))
-    rows.append(Row("def1.closure", "Definition 1 vs Lemma 1", "x(t) not in [D] (closure)", "x(t) not in D",
-                    False, "Lemma 1 and Theorem 1 conclude x not in D; Definition 1 asks for the closure"))
-    rows.append(Row("thm1.missing_term", "Theorem 1 proof: dW0/dt", "two terms", "three terms", False,
-                    "a term sigma g0^-1 sigma_dot^T is dropped; it vanishes for t >= t_f, so the conclusion stands"))
-    rows.append(Row("ex3.gradV_zero_notation", "Ex. 3: {grad V . g = 0} = {x1 = x3 = 0} n D = {}", "= {}",
-                    "{x1 = x3 = 0} (the x2-axis)", False, "the set is the x2-axis; its intersection with D is empty"))
+                    f"min signed distance to dD {tr.summary.min_barrier_margin:.3g}", kind="computed"))
+    rows += [Row(*fields, kind="editorial") for fields in (
+        ('remark3.inclusion', "Remark 3: 'F = D0 subset D'", 'D0 subset D', 'D subset D0', False, 'D0 = {W0 > 0} contains D (W0 > 0 on D by construction); the inclusion is reversed'),
+        ('lemma1.sigma_dot_bracket', 'Lemma 1 proof: sigma_dot', 'g0((I + Delta_g u_rob + ...))', 'g0((I + Delta_g) u_rob + Delta_g u_nom + delta)', False, 'misplaced parenthesis'),
+        ('fig7.caption', 'Fig. 7 caption', '(red), (blue) and eq. (16) without a colour', 'green for eq. (16)', False, 'the text says eq. (16) is drawn in green'),
+        ('fig3.caption_W', 'Fig. 3 caption: D0 = {x in X : W(x) > 0}', 'W', 'W0', False, 'W is W0'),
+        ('sec4.X_compact', "Sec. IV: X 'a compact and connected set'", 'compact', 'open box', False, 'X = (1,3) x (-1,1) is open (and must be: x0 = (2, 1) on dX is used as a start)'),
+        ('lemma1.sigma_bar_order', 'Sec. III-B: sigma_bar_sf = sigma_bar - phi g0', 'phi(t) g0(x)', 'phi(t) g0(x) as a row times a matrix', True, 'consistent as printed in the definition; the proof of Lemma 1 writes g0 phi, which only makes sense as phi g0'),
+        ('def1.closure', 'Definition 1 vs Lemma 1', 'x(t) not in [D] (closure)', 'x(t) not in D', False, 'Lemma 1 and Theorem 1 conclude x not in D; Definition 1 asks for the closure'),
+        ('thm1.missing_term', 'Theorem 1 proof: dW0/dt', 'two terms', 'three terms', False, 'a term sigma g0^-1 sigma_dot^T is dropped; it vanishes for t >= t_f, so the conclusion stands'),
+        ('ex3.gradV_zero_notation', 'Ex. 3: {grad V . g = 0} = {x1 = x3 = 0} n D = {}', '= {}', '{x1 = x3 = 0} (the x2-axis)', False, 'the set is the x2-axis; its intersection with D is empty'),
+    )]
     tr = simulate(ex.manifold, RobustController(ex.default_transient(x0), q=ex.q), x0, 2.0)
     enteredF = tr.summary.entered_F_time
     rows.append(Row("ex3.reaching_in_F", "Ex. 3 / Lemma 1: the reaching phase stays outside F = X",
                     "x(t) outside F for t < t_f", "enters X at t = %.4g s" % enteredF if enteredF is not None else "stays outside X",
-                    enteredF is None, "the robust trajectory clips X during the reaching phase (far from D)"))
+                    enteredF is None, "the robust trajectory clips X during the reaching phase (far from D)",
+                    kind="computed"))
     return rows
 
 
@@ -274,3 +315,17 @@ def check_rows():
     if not _ROWS:
         _ROWS.extend(_rows_example2() + _rows_example3() + _rows_general())
     return [Row(**r.as_dict()) for r in _ROWS]
+
+
+def counts_by_kind(rows=None):
+    """Per kind of :data:`KINDS`: ``{"rows": n, "agree": a, "disagree": d}`` over ``rows``
+    (default :func:`check_rows`).  A row without a kind in :data:`KINDS` raises ``ValueError``."""
+    rows = check_rows() if rows is None else list(rows)
+    out = {k: {"rows": 0, "agree": 0, "disagree": 0} for k in KINDS}
+    for r in rows:
+        if r.kind not in out:
+            raise ValueError(f"Row {r.id!r}: kind {r.kind!r} is not one of {KINDS}")
+        c = out[r.kind]
+        c["rows"] += 1
+        c["agree" if r.agrees else "disagree"] += 1
+    return out

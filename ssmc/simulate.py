@@ -6,16 +6,15 @@ Every step is checked for entry into the unsafe set ``D``, not only the recorded
 """
 from __future__ import annotations
 
-import math
 import warnings
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
 from . import codegen, metrics
-from .control import NominalController, RobustController, UnitSMC
+from .control import loop_args
 from .manifold import SafeManifold
-from .systems import SSMCWarning, check_finite_vector
+from .systems import SSMCWarning, check_finite_vector, check_number
 
 _STATUS = {codegen.STATUS_OK: "ok", codegen.STATUS_NONFINITE: "nonfinite state",
            codegen.STATUS_SINGULAR: "singular g0", codegen.STATUS_CONVERGED: "converged",
@@ -91,14 +90,7 @@ class Trajectory:
 
 def validate_step(dt, horizon):
     for name, v in (("dt", dt), ("horizon", horizon)):
-        try:
-            fv = float(v)
-        except (TypeError, ValueError):
-            raise ValueError(f"{name}: expected a number, got {v!r}") from None
-        if not math.isfinite(fv):
-            raise ValueError(f"{name}: must be finite, got {v!r}")
-        if fv <= 0:
-            raise ValueError(f"{name}: must be > 0, got {v!r}")
+        check_number(name, v, positive=True)
     nsteps = int(round(float(horizon) / float(dt)))
     if nsteps < 1:
         raise ValueError(f"dt: must not exceed the horizon ({dt} > {horizon})")
@@ -147,21 +139,10 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
         raise ValueError(f"record_every: expected a positive integer, got {record_every}")
     m = manifold.system.m
     sysm = manifold.system
-    tf = 0.0
-    pa = pb = pc = np.zeros(m)
-    if isinstance(controller, NominalController):
-        mode, q, bl = codegen.MODE_NOMINAL, 1.0, 0.0
-    elif isinstance(controller, RobustController):
-        mode, q, bl = codegen.MODE_ROBUST, controller.q, controller.boundary_layer
-        if controller.phi.m != m:
-            raise ValueError(f"phi: has {controller.phi.m} components, the system has m = {m} inputs")
-        pa, pb, pc, tf = controller.phi.as_arrays()
-        if check_phi:
-            controller.phi.check(manifold, x0, warn=True)
-    elif isinstance(controller, UnitSMC):
-        mode, q, bl = codegen.MODE_SMC, controller.q, controller.boundary_layer
-    else:
-        raise ValueError(f"controller: expected NominalController, RobustController or UnitSMC, got {type(controller).__name__}")
+    args = loop_args(controller, m)
+    mode, tf = args.mode, args.tf
+    if mode == codegen.MODE_ROBUST and check_phi:
+        controller.phi.check(manifold, x0, warn=True)
     W0x0 = float(manifold.energy.numeric("W0")(x0))
     if manifold.region.contains(x0) and W0x0 > 0:
         warnings.warn(f"x0 = {x0.tolist()} lies in D0 (W0 = {W0x0:.4g} > 0); Lemma 1 assumes x0 outside D0",
@@ -178,8 +159,9 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
     Bv = np.zeros(nrec)
     K = np.zeros(nrec)
     stats = np.zeros(len(codegen.STATS))
-    mod.run(x0, dt, nsteps, mode, pa, pb, pc, tf, q, controller.gamma, sysm.eps, sysm.mu, bool(disturbance), bl,
-            float(band_factor), record_every, bool(stop_on_unsafe), float(conv_tol), X, U, UN, S, P, W, Bv, K, stats)
+    mod.run(x0, dt, nsteps, mode, args.pa, args.pb, args.pc, tf, args.q, args.gamma, sysm.eps, sysm.mu,
+            bool(disturbance), args.boundary_layer, float(band_factor), record_every, bool(stop_on_unsafe),
+            float(conv_tol), X, U, UN, S, P, W, Bv, K, stats)
     st = dict(zip(codegen.STATS, stats.tolist()))
     steps = int(st["steps"])
     keep = steps // record_every + 1

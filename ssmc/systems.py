@@ -12,6 +12,8 @@ Everything here is symbolic (sympy).  Numeric code is generated from these expre
 """
 from __future__ import annotations
 
+import math
+
 import itertools
 from dataclasses import dataclass, field
 
@@ -36,6 +38,27 @@ def _matrix(value, shape, name):
     if M.shape != shape:
         raise ValueError(f"{name}: expected shape {shape}, got {M.shape}")
     return M
+
+
+def check_number(name, value, *, positive=False, nonnegative=False):
+    """``value`` as a finite float, or a ``ValueError`` naming ``name`` and showing the value.
+
+    ``positive`` asks for ``> 0``, ``nonnegative`` for ``>= 0``.  Booleans are refused (``True``
+    is not a gain).
+    """
+    if isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name}: expected a number, got {value!r}")
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected a number, got {value!r}") from None
+    if not math.isfinite(v):
+        raise ValueError(f"{name}: must be finite, got {value!r}")
+    if positive and not v > 0:
+        raise ValueError(f"{name}: must be > 0, got {value!r}")
+    if nonnegative and not v >= 0:
+        raise ValueError(f"{name}: must be >= 0, got {value!r}")
+    return v
 
 
 def check_finite_vector(value, n, name):

@@ -15,7 +15,7 @@ import warnings
 
 import numpy as np
 
-from .systems import SSMCWarning, check_finite_vector
+from .systems import SSMCWarning, check_finite_vector, check_number
 
 
 def _positive_zeros(a, b, c, upto):
@@ -58,12 +58,7 @@ class TrigTransient:
         self.tf = self.tf_exact
         self.jump_at_tf = 0.0
         if tf is not None:
-            try:
-                tfv = float(tf)
-            except (TypeError, ValueError):
-                raise ValueError(f"tf: expected a number, got {tf!r}") from None
-            if not (math.isfinite(tfv) and tfv > 0):
-                raise ValueError(f"tf: must be positive and finite, got {tf!r}")
+            tfv = check_number("tf", tf, positive=True)
             self.tf = tfv
             left = self.a + self.b * math.cos(tfv) + self.c * math.sin(tfv)
             self.jump_at_tf = float(np.linalg.norm(left))

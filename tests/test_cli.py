@@ -18,15 +18,20 @@ def test_check_json_contract():
     rows = json.loads(out)
     assert len(rows) >= 30
     for r in rows:
-        assert set(r) == {"id", "where", "paper", "computed", "agrees", "note"}
+        assert set(r) == {"id", "where", "paper", "computed", "agrees", "note", "kind"}
         assert isinstance(r["agrees"], bool)
-    assert sum(not r["agrees"] for r in rows) >= 15
+        assert r["kind"] in ("computed", "editorial", "not printed")
+    computed = [r for r in rows if r["kind"] == "computed"]
+    assert sum(not r["agrees"] for r in computed) >= 10
+    assert all(r["paper"] is None and r["agrees"] for r in rows if r["kind"] == "not printed")
 
 
 def test_check_table():
     rc, out, _ = run("check")
     assert rc == 0
-    assert "ex2.eta" in out and "numbers checked" in out
+    assert "ex2.eta" in out
+    last = out.strip().splitlines()[-1]
+    assert last.startswith("58 rows: computed ") and "editorial " in last and "not printed " in last
 
 
 def test_simulate_json_contract():
@@ -78,7 +83,7 @@ def test_simulate_alpha_beta_and_dt():
     (("simulate", "example2", "--x0", "3", "1", "--controller", "pid"), "unknown controller 'pid'"),
     (("simulate", "example3", "--x0", "2", "2.5", "3", "--alpha", "1"), "--alpha: the alpha/beta family is for example2"),
     (("simulate", "example2", "--x0", "3", "1", "--controller", "nominal", "--beta", "1", "--alpha", "1"), "robust controller only"),
-    (("simulate", "example2", "--x0", "3", "1", "--alpha", "1", "--beta", "1", "--tf=-2"), "tf: must be positive"),
+    (("simulate", "example2", "--x0", "3", "1", "--alpha", "1", "--beta", "1", "--tf=-2"), "tf: must be > 0"),
     (("bogus",), "invalid choice"),
 ])
 def test_bad_input_one_line_status_2(args, fragment):

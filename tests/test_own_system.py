@@ -15,9 +15,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ssmc import robustness as R
 from ssmc.control import NominalController, RobustController, UnitSMC
 from ssmc.simulate import simulate
+from ssmc import continuous
+from ssmc.book import robustness_studies
 
 NOTEBOOK = Path(__file__).resolve().parents[1] / "book" / "11_own_system.ipynb"
 
@@ -74,7 +75,7 @@ def test_nominal_run_is_step_dependent_and_does_not_reject_delta(own):
     assert s.entered_unsafe != half.entered_unsafe
     assert min(s.min_barrier_margin, half.min_barrier_margin) < 0.1
     assert s.final_norm > 0.05
-    hit = R.first_sign_change_of_b(own["problem"], own["runs"]["nominal"])
+    hit = robustness_studies.first_sign_change_of_b(own["problem"], own["runs"]["nominal"])
     assert hit["a"] > 0 and hit["t"] < 0.2
 
 
@@ -117,7 +118,7 @@ def test_rhs_euler_steps_equal_simulate(own, kind):
     ctrl = {"robust": RobustController(own["design"].phi, q), "smc": UnitSMC(q), "nominal": NominalController()}[kind]
     dt = 1e-4
     tr = simulate(m, ctrl, x0, 3 * dt, dt=dt)
-    rhs = R.closed_loop_rhs(m, ctrl)
+    rhs = continuous.closed_loop_rhs(m, ctrl)
     x = np.asarray(x0, dtype=float)
     for k in range(3):
         x = x + dt * rhs(k * dt, x)

@@ -1,8 +1,16 @@
-"""The `check` table: every paper number recomputed, and each verdict pinned with its reason."""
+"""The `check` table: every paper number recomputed, and each verdict pinned with its reason.
+
+Rows come in three kinds (:data:`ssmc.paper.KINDS`).  Only ``"computed"`` rows count as computed
+findings, and their verdicts are not read from ``agrees``: each computed row's comparison with the
+paper is redone here from its ``paper`` and ``computed`` values (see ``COMPARE``), and ``agrees``
+must match it.  ``"editorial"`` rows are readings of the text, counted apart.
+"""
 import math
+import re
 
 import numpy as np
 import pytest
+import sympy as sp
 
 from ssmc import paper
 
@@ -12,18 +20,299 @@ def rows():
     return {r.id: r for r in paper.check_rows()}
 
 
+# ---------------------------------------------------------------------------------------------
+# the kind of every row, pinned
+
+NOT_PRINTED = {"ex2.c1", "ex2.c2", "ex2.c3", "ex2.c4", "ex2.W0_1m05", "ex3.corrected_pair", "ex3.eps"}
+EDITORIAL = {
+    "ex2.x0_on_dX", "ex2.fig4_x0", "ex3.gradB_g_sign", "ex3.gradB_g_zero", "ex3.delta_channel",
+    "lemma1.norm_ineq", "eq16.sign", "remark3.inclusion", "lemma1.sigma_dot_bracket", "fig7.caption",
+    "fig3.caption_W", "sec4.X_compact", "lemma1.sigma_bar_order", "def1.closure", "thm1.missing_term",
+    "ex3.gradV_zero_notation",
+}
+
+
+# ---------------------------------------------------------------------------------------------
+# how each computed row compares with the paper, redone from its own paper/computed values
+
+def _half_unit(printed):
+    """Half a unit of the last digit of a number as the paper prints it."""
+    decimals = len(printed.split(".")[1]) if "." in printed else 0
+    return 0.5 * 10.0 ** -decimals
+
+
+def printed(text):
+    """The paper prints the decimal fraction ``text``: agreement to half a unit of its last digit."""
+    def cmp(r):
+        assert r.paper == float(text), (r.id, r.paper, text)
+        return abs(float(r.computed) - float(text)) < _half_unit(text)
+    cmp.margin = lambda r: abs(float(r.computed) - float(text)) - _half_unit(text)
+    return cmp
+
+
+def exact(value):
+    """The paper states ``value`` as exact (an integer parameter, pi, a stated identity)."""
+    def cmp(r):
+        assert np.allclose(np.asarray(r.paper, dtype=float), value, rtol=0, atol=1e-15), (r.id, r.paper)
+        return bool(np.allclose(np.asarray(r.computed, dtype=float), value, rtol=0, atol=1e-9))
+    cmp.margin = lambda r: float(np.max(np.abs(np.asarray(r.computed, dtype=float) - value))) - 1e-9
+    return cmp
+
+
+def truncated(text):
+    """``text`` is the computed value cut (not rounded) after the printed digits."""
+    d = len(text.split(".")[1])
+
+    def cmp(r):
+        assert r.paper == float(text)
+        return math.floor(float(r.computed) * 10 ** d + 1e-9) == round(float(text) * 10 ** d)
+    return cmp
+
+
+def exceeds(r):
+    """The paper's lambda must exceed the computed bound."""
+    return float(r.paper) > float(r.computed)
+
+
+def lower_bound(r):
+    """The paper's mu must be below the computed worst lambda_min(sym Delta_g)."""
+    return float(r.computed) >= float(r.paper)
+
+
+def _grad_e2(r):
+    m = re.fullmatch(r"difference (.+), outside X (.+)", r.computed)
+    return sp.sympify(m[1]) == 0 and sp.sympify(m[2]) == 0
+
+
+def _crossings(r):
+    want = sorted(sp.sympify("[" + r.paper + "]"))
+    got = sorted(r.computed)
+    return len(got) == len(want) and bool(np.allclose(np.array(got, float), np.array(want, float), atol=1e-9))
+
+
+def _item4(r):
+    # the claim: dW0/dt < 0 along each nominal trajectory (off D0); the row lists the positive maxima
+    if r.computed == "holds":
+        return True
+    vals = [float(v) for v in re.findall(r"max dW0/dt (\S+?)(?:;|$)", r.computed)]
+    assert r.computed.startswith("fails from ") and vals
+    return all(v < 0 for v in vals)
+
+
+def _connected(r):
+    return int(re.fullmatch(r"(\d+) components", r.computed)[1]) == 1
+
+
+def _negative(r):
+    return r.computed is None or float(r.computed) < 0
+
+
+def _phi_values():
+    """The values the paper's three phi = alpha + alpha cos t + beta sin t take on [0, t_f]."""
+    out = []
+    for a, b in [(3, -1), (2, 2), (2.5, 0.75)]:
+        tf = 2 * math.atan(-a / b) if b < 0 else math.pi
+        t = np.linspace(0, tf, 2001)
+        out.append(a + a * np.cos(t) + b * np.sin(t))
+    return np.concatenate(out)
+
+
+def _P1(r):
+    # 'sigma = phi keeps x out of D' fails as soon as sigma takes on D every value phi takes
+    lo, hi = map(float, re.fullmatch(r"sigma spans \[(\S+), (\S+)\] on D", r.computed).groups())
+    v = _phi_values()
+    return not (lo <= v.min() and v.max() <= hi)
+
+
+def _positive_on_dD(r):
+    return float(r.computed) >= -1e-9
+
+
+def _gradV_g(r):
+    x1, x2, x3 = sp.symbols("x1 x2 x3")
+    assert r.paper == "(x1 cos x3 + x2 sin x3, x3)"
+    want = [x1 * sp.cos(x3) + x2 * sp.sin(x3), x3]
+    got = sp.sympify(r.computed, locals={"x1": x1, "x2": x2, "x3": x3})
+    return len(got) == 2 and all(sp.simplify(g - w) == 0 for g, w in zip(got, want))
+
+
+def _remark2_T(r):
+    loc = {n: sp.Symbol(n, positive=True) for n in ("e0", "q", "lambda_min")}
+    return sp.simplify(sp.sympify(r.paper, locals=loc) - sp.sympify(r.computed, locals=loc)) == 0
+
+
+def _crosses_D(r):
+    return bool(re.fullmatch(r"enters D at t = \S+ s", r.computed))
+
+
+def _avoids_D(r):
+    return r.computed == "avoids D"
+
+
+def _outside_F_before_tf(r):
+    if r.computed == "stays outside X":
+        return True
+    t = float(re.fullmatch(r"enters X at t = (\S+) s", r.computed)[1])
+    return t >= math.pi / 2          # Example 3: t_f = pi/2
+
+
+COMPARE = {
+    "ex2.kappa": printed("-0.7"),
+    "ex2.lambda": exceeds,
+    "ex1.grad_e2": _grad_e2,
+    "ex2.crossings": _crossings,
+    "ex2.W0_2m1": printed("-16.0156"),
+    "ex2.eta": printed("16.0156"),
+    "ex2.alpha[3.5,1.5]": exact(3.0),
+    "ex2.alpha[2,1]": exact(2.0),
+    "ex2.alpha[2.5,1.25]": exact(2.5),
+    "ex2.tf[3.5,1.5]": printed("2.5"),
+    "ex2.tf[2,1]": exact(math.pi),
+    "ex2.tf[2.5,1.25]": exact(math.pi),
+    "ex2.assumption1_item4": _item4,
+    "ex2.assumption2": _connected,
+    "ex2.dW0_on_Ssf": _negative,
+    "lemma1.P1_vacuous": _P1,
+    "ex3.c1": exact(1.0),
+    "ex3.c2": exact(2.0),
+    "ex3.c3": printed("24.6"),
+    "ex3.c4": printed("8.74"),
+    "ex3.kappa": printed("-8.7462"),
+    "ex3.lambda_printed_formula": exceeds,
+    "ex3.lambda_sec4_paper_consts": exceeds,
+    "ex3.lambda": exceeds,
+    "ex3.c4_origin": truncated("8.74"),
+    "ex3.lambda_origin": printed("487.5263"),
+    "ex3.D_in_D0": _positive_on_dD,
+    "ex3.sigma0": exact([-2.0, math.pi]),
+    "ex3.tf": exact(math.pi / 2),
+    "ex3.gradV_g": _gradV_g,
+    "ex3.mu": lower_bound,
+    "remark2.T": _remark2_T,
+    "ex3.smc_crosses_D": _crosses_D,
+    "ex3.robust_safe": _avoids_D,
+    "ex3.reaching_in_F": _outside_F_before_tf,
+}
+
+#: computed rows whose recomputed comparison fails, and the reason their note gives
+COMPUTED_DISAGREE = {
+    "ex2.alpha[3.5,1.5]": "sigma(x0) = 6.5",
+    "ex3.c1": "c1 = c2 = 1/2", "ex3.c2": "c1 = c2 = 1/2",
+    "ex3.c4": "KKT", "ex3.kappa": "true c1",
+    "ex3.lambda": "Section IV", "ex3.lambda_sec4_paper_consts": "below",
+    "ex3.D_in_D0": "outside D0",
+    "remark2.T": "comparison lemma",
+    "ex2.assumption2": "W0 < -eta", "ex2.dW0_on_Ssf": "positive", "lemma1.P1_vacuous": "all of R",
+    "ex2.assumption1_item4": "slides along", "ex3.reaching_in_F": "clips X",
+}
+
+#: editorial rows that disagree with the paper, and the reason their note gives
+EDITORIAL_DISAGREE = {
+    "ex2.fig4_x0": "typo",
+    "ex3.gradB_g_sign": "-dz/dx3", "ex3.gradB_g_zero": "x2 = 2",
+    "ex3.delta_channel": "5 sqrt(2)",
+    "lemma1.norm_ineq": ">=", "eq16.sign": "only -",
+    "remark3.inclusion": "reversed", "lemma1.sigma_dot_bracket": "parenthesis",
+    "fig7.caption": "green", "fig3.caption_W": "W is W0",
+    "sec4.X_compact": "open", "def1.closure": "closure", "thm1.missing_term": "dropped",
+    "ex3.gradV_zero_notation": "x2-axis",
+}
+
+
+def _looks_computed(v):
+    """A value that reads as a computation: a number, an array, or text with a decimal result."""
+    if not isinstance(v, str):
+        return True
+    try:
+        float(v)
+        return True
+    except ValueError:
+        return bool(re.search(r"\d\.\d{2,}|\d[eE][+-]?\d", v))
+
+
+# ---------------------------------------------------------------------------------------------
+
 def test_ids_unique_and_fields_complete():
     rs = paper.check_rows()
     ids = [r.id for r in rs]
     assert len(ids) == len(set(ids))
     for r in rs:
         assert r.where and r.note
-        assert set(r.as_dict()) == {"id", "where", "paper", "computed", "agrees", "note"}
+        assert set(r.as_dict()) == {"id", "where", "paper", "computed", "agrees", "note", "kind"}
+        assert r.as_dict()["kind"] == r.kind
+
+
+def test_every_kind_is_in_KINDS(rows):
+    assert paper.KINDS == ("computed", "editorial", "not printed")
+    assert all(r.kind in paper.KINDS for r in rows.values())
+    assert {r.kind for r in rows.values()} == set(paper.KINDS)
+
+
+def test_the_kind_of_each_row(rows):
+    want = {i: "not printed" if i in NOT_PRINTED else "editorial" if i in EDITORIAL else "computed" for i in rows}
+    assert {i: r.kind for i, r in rows.items()} == want
+    assert set(COMPARE) == {i for i, r in rows.items() if r.kind == "computed"}
+
+
+def test_row_rejects_an_unknown_kind():
+    with pytest.raises(ValueError, match="kind"):
+        paper.Row("a.x", "Sec. 1", 1.0, 1.0, True, "fine", kind="typed")
+
+
+def test_not_printed_rows_and_only_they_have_no_paper_value(rows):
+    for r in rows.values():
+        assert (r.paper is None) == (r.kind == "not printed"), r
+
+
+def test_editorial_rows_claim_nothing_computed(rows):
+    ed = [r for r in rows.values() if r.kind == "editorial"]
+    assert ed
+    for r in ed:
+        assert isinstance(r.paper, str) and isinstance(r.computed, str), r
+        assert not _looks_computed(r.computed), r
+    # the test above can tell: computed rows do carry computed-looking values
+    assert _looks_computed(rows["ex3.smc_crosses_D"].computed) and _looks_computed(rows["ex3.c4"].computed)
+
+
+@pytest.mark.parametrize("rid", sorted(COMPARE))
+def test_computed_verdict_is_the_recomputed_comparison(rows, rid):
+    r = rows[rid]
+    assert r.kind == "computed"
+    assert COMPARE[rid](r) == r.agrees, r
+
+
+def test_counts_by_kind(rows):
+    rs = paper.check_rows()
+    counts = paper.counts_by_kind()
+    assert list(counts) == list(paper.KINDS)
+    assert counts == paper.counts_by_kind(rs)
+    assert sum(c["rows"] for c in counts.values()) == len(rs)
+    for kind, c in counts.items():
+        mine = [r for r in rs if r.kind == kind]
+        assert c["rows"] == len(mine) == c["agree"] + c["disagree"]
+        assert c["agree"] == sum(bool(r.agrees) for r in mine)
+    # the computed counts, redone from the comparisons rather than from agrees
+    comp = [r for r in rs if r.kind == "computed"]
+    assert counts["computed"]["disagree"] == sum(not COMPARE[r.id](r) for r in comp)
+    assert counts["not printed"]["disagree"] == 0
+    # a hand-made table
+    mk = lambda i, ok, kind: paper.Row(i, "w", 1.0, 1.0, ok, "n", kind=kind)
+    small = [mk("a", True, "computed"), mk("b", False, "computed"), mk("c", False, "editorial")]
+    assert paper.counts_by_kind(small) == {"computed": {"rows": 2, "agree": 1, "disagree": 1},
+                                           "editorial": {"rows": 1, "agree": 0, "disagree": 1},
+                                           "not printed": {"rows": 0, "agree": 0, "disagree": 0}}
+    with pytest.raises(ValueError):
+        paper.counts_by_kind([paper.Row("d", "w", 1.0, 1.0, True, "n")])
 
 
 def test_many_inconsistencies_found(rows):
-    # the issue: "well over a dozen" inconsistencies, each with a row
-    assert sum(not r.agrees for r in rows.values()) >= 15
+    # the issue: "well over a dozen" inconsistencies; counted over the computed rows only, and
+    # from the recomputed comparisons, not from agrees
+    found = {i for i, r in rows.items() if r.kind == "computed" and not COMPARE[i](r)}
+    assert found == set(COMPUTED_DISAGREE)
+    assert len(found) > 12
+    # the readings of the text are counted apart
+    assert {i for i, r in rows.items() if r.kind == "editorial" and not r.agrees} == set(EDITORIAL_DISAGREE)
 
 
 @pytest.mark.parametrize("rid,expected", [
@@ -47,27 +336,27 @@ def test_recomputed_values(rows, rid, expected):
     "ex3.gradV_g", "ex3.mu", "ex3.smc_crosses_D", "ex3.robust_safe",
 ])
 def test_numbers_that_hold(rows, rid):
-    assert rows[rid].agrees, rows[rid]
+    r = rows[rid]
+    assert r.kind == "computed" and COMPARE[rid](r), r
 
 
-@pytest.mark.parametrize("rid,why", [
-    ("ex2.alpha[3.5,1.5]", "sigma(x0) = 6.5"),
-    ("ex2.fig4_x0", "typo"),
-    ("ex3.c1", "c1 = c2 = 1/2"), ("ex3.c2", "c1 = c2 = 1/2"),
-    ("ex3.c4", "KKT"), ("ex3.kappa", "true c1"),
-    ("ex3.lambda", "Section IV"), ("ex3.lambda_sec4_paper_consts", "below"),
-    ("ex3.D_in_D0", "outside D0"),
-    ("ex3.gradB_g_sign", "-dz/dx3"), ("ex3.gradB_g_zero", "x2 = 2"),
-    ("ex3.delta_channel", "5 sqrt(2)"),
-    ("lemma1.norm_ineq", ">="), ("remark2.T", "comparison lemma"), ("eq16.sign", "only -"),
-    ("remark3.inclusion", "reversed"), ("lemma1.sigma_dot_bracket", "parenthesis"),
-    ("ex2.assumption2", "W0 < -eta"), ("ex2.dW0_on_Ssf", "positive"), ("lemma1.P1_vacuous", "all of R"),
-    ("ex2.assumption1_item4", "slides along"), ("sec4.X_compact", "open"), ("def1.closure", "closure"), ("ex3.reaching_in_F", "clips X"),
-])
-
+@pytest.mark.parametrize("rid,why", sorted(COMPUTED_DISAGREE.items()))
 def test_numbers_that_do_not_hold(rows, rid, why):
     r = rows[rid]
-    assert not r.agrees, r
+    assert r.kind == "computed"
+    cmp = COMPARE[rid]
+    assert not cmp(r), r
+    if hasattr(cmp, "margin"):       # a number: off by more than the paper's last printed digit
+        assert cmp.margin(r) > 0, r
+    elif cmp is exceeds:             # a bound the paper's lambda does not clear
+        assert float(r.paper) <= float(r.computed), r
+    assert why in r.note
+
+
+@pytest.mark.parametrize("rid,why", sorted(EDITORIAL_DISAGREE.items()))
+def test_readings_that_do_not_hold(rows, rid, why):
+    r = rows[rid]
+    assert r.kind == "editorial" and not r.agrees and r.paper != r.computed, r
     assert why in r.note
 
 
@@ -88,7 +377,7 @@ def test_remark2_T_is_sqrt2_times_the_paper(rows):
 
 def test_example3_lambda_bounds(rows):
     # lambda = 487.5263 clears the bound of the printed formula, but not Section IV's bound
-    assert rows["ex3.lambda_printed_formula"].agrees
+    assert exceeds(rows["ex3.lambda_printed_formula"])
     assert rows["ex3.lambda"].computed == pytest.approx((0.5 * rows["ex3.c3"].computed - 0.5 * rows["ex3.c4"].computed)
                                                          * math.exp(4), rel=1e-12)
     assert 487.5263 < rows["ex3.lambda"].computed
@@ -99,17 +388,20 @@ def test_json_serialisable():
 
     text = json.dumps([r.as_dict() for r in paper.check_rows()], default=paper.jsonable)
     data = json.loads(text)
-    assert all(isinstance(d["agrees"], bool) for d in data)
+    assert all(isinstance(d["agrees"], bool) and d["kind"] in paper.KINDS for d in data)
     assert np.isfinite([d["computed"] for d in data if isinstance(d["computed"], float)]).all()
 
 
 def test_where_the_example3_numbers_come_from(rows):
     # 487.5263 is the printed (typo) bound plus 10; 8.74 is ||x||^2 at the dD point below D's centre
-    assert rows["ex3.lambda_origin"].agrees
+    assert COMPARE["ex3.lambda_origin"](rows["ex3.lambda_origin"])
     assert rows["ex3.lambda_origin"].computed == pytest.approx(8.7462 * math.exp(4) + 10, abs=1e-9)
-    assert rows["ex3.c4_origin"].agrees
+    assert COMPARE["ex3.c4_origin"](rows["ex3.c4_origin"])
     assert rows["ex3.c4_origin"].computed == pytest.approx(8 + (math.pi / 2 - 1 / math.sqrt(2)) ** 2)
-    # and a corrected (lambda, kappa) satisfies Assumption 1 items 1 and 3
+    # and a corrected (lambda, kappa) -- bound + 10 and -c1 c4 -- satisfies Assumption 1 items 1 and 3
+    lam, kap = rows["ex3.corrected_pair"].computed
+    assert lam == pytest.approx(rows["ex3.lambda"].computed + 10, abs=1e-9)
+    assert kap == pytest.approx(-rows["ex3.c1"].computed * rows["ex3.c4"].computed, abs=1e-12)
     assert rows["ex3.corrected_pair"].agrees
 
 

@@ -1,6 +1,6 @@
 """Figures 4-7 of the paper (Examples 2 and 3) and the book's extra figures for those chapters.
 
-Every function takes results computed by :mod:`ssmc.studies` and returns a
+Every function takes results computed by :mod:`ssmc.book.example_runs` and returns a
 :class:`matplotlib.figure.Figure`; nothing here simulates.  The book chapters and
 ``python -m ssmc figures`` call the same functions with the same data.
 
@@ -18,7 +18,8 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
-from . import COLORS, LABELS, LINESTYLES
+from ...plotting import COLORS, LABELS, LINESTYLES
+from ...tables import fmt_x0
 
 #: Line styles for the three initial conditions of Example 2 (colour encodes the controller).
 IC_STYLES = ("-", "--", ":")
@@ -165,7 +166,7 @@ def phase_plane(ax, ex, runs, color, xlim, ylim, title=None):
         p = _path(r.trajectory.x)
         ax.plot(p[:, 0], p[:, 1], color=color, ls=ls, lw=1.2, zorder=3)
         ax.plot(*r.x0, marker="o", ms=4, color=color, zorder=4)
-        handles.append(Line2D([], [], color=color, ls=ls, label=r"$x_0=$" + _fmt_x0(r.x0)))
+        handles.append(Line2D([], [], color=color, ls=ls, label=r"$x_0=$" + fmt_x0(r.x0)))
     ax.set_xlim(xlim)
     ax.set_ylim(ylim)
     ax.set_xlabel(LABELS["x1"])
@@ -173,10 +174,6 @@ def phase_plane(ax, ex, runs, color, xlim, ylim, title=None):
     if title:
         ax.set_title(title)
     ax.legend(handles=handles, loc="lower left", fontsize=7)
-
-
-def _fmt_x0(x0):
-    return "(" + ", ".join(f"{v:g}" for v in x0) + ")"
 
 
 def fig5(ex, robust_runs, nominal_runs, xlim=(-1.0, 4.0), ylim=(-2.0, 2.0)):
@@ -202,8 +199,8 @@ ZERO_SET_LABEL = {
 
 
 def draw_zero_set(ax, curves, alpha=1.0, labels=True):
-    """Draw :func:`ssmc.studies.zero_set_curves` split by :func:`ssmc.studies.classify_zero_set`."""
-    from ..studies import classify_zero_set, split_runs
+    """Draw :func:`ssmc.book.example_runs.zero_set_curves` split by :func:`ssmc.book.example_runs.classify_zero_set`."""
+    from ..example_runs import classify_zero_set, split_runs
 
     seen = set()
     for c in curves:
@@ -220,7 +217,7 @@ def fig_nominal_map(ex, nmap, curves, euler_runs, filippov, xlim=(0.9, 3.1), yli
 
     Left: ``log10 |u_nom|`` on a grid with ``{b = 0}`` split by the sign of ``a`` and of
     ``grad b . g``.  Right: the nominal run from the Filippov reference's ``x0`` -- Euler runs
-    at the given steps and the Filippov reference (:func:`ssmc.studies.nominal_filippov`).
+    at the given steps and the Filippov reference (:func:`ssmc.continuous.nominal_filippov`).
     """
     fig = Figure(figsize=(8.8, 4.0))
     ax1, ax2 = fig.subplots(1, 2, sharey=True)
@@ -244,7 +241,7 @@ def fig_nominal_map(ex, nmap, curves, euler_runs, filippov, xlim=(0.9, 3.1), yli
     handles.append(Line2D([], [], color="black", lw=1.6, label="Filippov reference"))
     ax2.plot(*filippov.x0, marker="o", ms=4, color="black", zorder=5)
     ax2.legend(handles=handles, loc="lower left", fontsize=7)
-    ax2.set_title(r"nominal run from $x_0 = $" + _fmt_x0(filippov.x0))
+    ax2.set_title(r"nominal run from $x_0 = $" + fmt_x0(filippov.x0))
     for a_ in (ax1, ax2):
         a_.set_xlim(xlim)
         a_.set_ylim(ylim)
@@ -314,8 +311,8 @@ def fig7(ex, runs, surf, projections, zoom=None):
     Top: the whole trajectories and a zoom on ``D``; bottom: the projections on the
     coordinate planes with the shadow of ``D`` (the set of points whose line along the missing
     axis meets ``D``).  ``runs`` maps ``"nominal"``, ``"robust"``, ``"smc"`` to
-    :class:`~ssmc.studies.Run`; ``surf`` is :func:`ssmc.studies.surface_grid`;
-    ``projections`` is :func:`ssmc.studies.projection_shadows`.
+    :class:`~ssmc.book.example_runs.Run`; ``surf`` is :func:`ssmc.book.example_runs.surface_grid`;
+    ``projections`` is :func:`ssmc.book.example_runs.projection_shadows`.
     """
     fig = Figure(figsize=(10.0, 7.4))
     gs = fig.add_gridspec(2, 6, height_ratios=[1.25, 1.0])
@@ -324,7 +321,7 @@ def fig7(ex, runs, surf, projections, zoom=None):
     axp = [fig.add_subplot(gs[1, 2 * i:2 * i + 2]) for i in range(3)]
     order = (("nominal", r"$u_{nom}$"), ("robust", r"$u_{nom}+u_{rob}$"),
              ("smc", r"$u_{nom} - k\,\bar\sigma^T/\|\bar\sigma\|$ (no $\phi$)"))
-    from ..studies import split_runs
+    from ..example_runs import split_runs
 
     b = ex.energy.region.bounds_float()
     unsafe = ex.energy.cbf.unsafe
@@ -389,7 +386,7 @@ def fig7(ex, runs, surf, projections, zoom=None):
 # --------------------------------------------------------------------------- Example 3: channels
 def fig_channels(study, kinds=("robust", "smc", "nominal")):
     """Barrier margin along the runs of Example 3 for each disturbance channel."""
-    from .. import metrics
+    from ... import metrics
 
     fig = Figure(figsize=(8.4, 3.0))
     chans = list(study)
@@ -402,7 +399,7 @@ def fig_channels(study, kinds=("robust", "smc", "nominal")):
             tr = r.trajectory
             s = _stride(len(tr.t), 8000)
             unsafe = None
-            from .. import examples
+            from ... import examples
 
             unsafe = examples.get("example3", channel=ch).energy.cbf.unsafe
             d = metrics.signed_distances(unsafe, tr.x[::s])

@@ -20,7 +20,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Rectangle
 
-from . import COLORS, LABELS, LINESTYLES
+from ...plotting import COLORS, LABELS, LINESTYLES
 
 #: Colours used only by these figures (the shared ones are in :data:`ssmc.plotting.COLORS`).
 EXTRA_COLORS = {
@@ -308,7 +308,7 @@ def figure1(example, design, classical, smc, robust, bounds=((-0.5, 4.0), (-2.0,
     slides through ``D``; (b) the safe sliding manifold with SMC without ``phi`` (green) and the
     robust controller with ``phi`` (blue) from one initial state.
 
-    ``design`` is an :class:`ssmc.analysis.LinearManifoldDesign`; ``classical``, ``smc`` and
+    ``design`` is an :class:`ssmc.book.construction.LinearManifoldDesign`; ``classical``, ``smc`` and
     ``robust`` are trajectories.
     """
     fig, (a, b) = new_figure(1, 2, figsize=(8.6, 4.4))
@@ -332,8 +332,8 @@ def figure1(example, design, classical, smc, robust, bounds=((-0.5, 4.0), (-2.0,
 
 
 def fig1(example=None, **kw):
-    """Figure 1 with its default simulations (:func:`ssmc.analysis.figure1_runs`)."""
-    from .. import analysis
+    """Figure 1 with its default simulations (:func:`ssmc.book.construction.figure1_runs`)."""
+    from .. import construction as analysis
 
     runs = analysis.figure1_runs(example, **kw)
     ex = _example2() if example is None else example
@@ -341,7 +341,7 @@ def fig1(example=None, **kw):
 
 
 def _example2():
-    from .. import examples
+    from ... import examples
 
     return examples.get("example2")
 
@@ -488,7 +488,7 @@ def lemma1_figure(runs, nominal=None, bands=None, gain=True):
     (robust blue, nominal red when given); and, if ``gain``, the gain ``k(t)`` of Lemma 1.
     ``t_f`` is the vertical dashed line.  ``runs`` is a list of ``(x0, trajectory)``;
     ``nominal`` a list of trajectories or ``None``; ``bands`` a list of Euler bands
-    (:func:`ssmc.analysis.euler_band`), drawn grey in the second row.
+    (:func:`ssmc.metrics.euler_band`), drawn grey in the second row.
     """
     ncol = len(runs)
     nrow = 4 if gain else 3

@@ -11,10 +11,11 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from ssmc import robustness as R
 from ssmc.control import NominalController, RobustController, UnitSMC
 from ssmc.simulate import simulate
 from ssmc.systems import SSMCWarning, t
+from ssmc import continuous
+from ssmc.book import robustness_studies
 
 EX2_X0S = [(3.5, 1.5), (2.0, 1.0), (2.5, 1.25)]
 EX3_X0 = (2.0, 2.5, math.pi)
@@ -42,10 +43,10 @@ def test_rhs_euler_step_equals_simulate_example2(ex2, x0, disturbance):
     dt = 1e-4
     for ctrl in _controllers(ex2, x0):
         tr = _steps(ex2.manifold, ctrl, x0, dt, disturbance=disturbance)
-        rhs = R.closed_loop_rhs(ex2.manifold, ctrl, disturbance=disturbance)
+        rhs = continuous.closed_loop_rhs(ex2.manifold, ctrl, disturbance=disturbance)
         ev = rhs.evaluate(0.0, x0)
         x1 = np.asarray(x0) + dt * rhs(0.0, x0)
-        assert np.allclose(x1, tr.x[1], rtol=0, atol=1e-12), (type(ctrl).__name__, x1 - tr.x[1])
+        assert np.array_equal(x1, tr.x[1]), (type(ctrl).__name__, x1 - tr.x[1])   # bit for bit
         assert np.allclose(ev["u"], tr.u[0], rtol=1e-12, atol=1e-12)
         assert np.allclose(ev["u_nom"], tr.u_nom[0], rtol=1e-12, atol=1e-12)
         assert ev["gain"] == pytest.approx(tr.gain[0], rel=1e-12, abs=1e-12)
@@ -59,28 +60,28 @@ def test_rhs_euler_step_equals_simulate_example3(ex3):
     dt = 1e-4
     for ctrl in _controllers(ex3, EX3_X0):
         tr = _steps(ex3.manifold, ctrl, EX3_X0, dt)
-        rhs = R.closed_loop_rhs(ex3.manifold, ctrl)
+        rhs = continuous.closed_loop_rhs(ex3.manifold, ctrl)
         x = np.asarray(EX3_X0)
         for k in range(2):
             x = x + dt * rhs(k * dt, x)
-            assert np.allclose(x, tr.x[k + 1], rtol=0, atol=1e-12)
+            assert np.array_equal(x, tr.x[k + 1])   # bit for bit
         assert rhs.nfev == 2
 
 
 def test_rhs_counts_and_validates(ex2):
-    rhs = R.closed_loop_rhs(ex2.manifold, NominalController())
+    rhs = continuous.closed_loop_rhs(ex2.manifold, NominalController())
     for _ in range(3):
         rhs(0.0, (3.5, 1.5))
     assert rhs.nfev == 3
     with pytest.raises(ValueError, match="controller"):
-        R.closed_loop_rhs(ex2.manifold, object())
+        continuous.closed_loop_rhs(ex2.manifold, object())
     with pytest.raises(ValueError, match="manifold"):
-        R.closed_loop_rhs(ex2.energy, NominalController())
+        continuous.closed_loop_rhs(ex2.energy, NominalController())
 
 
 # ============================================================================= rebuilt examples
 def test_rebuild_keeps_the_construction(ex2):
-    mod = R.rebuild(ex2, delta=R.sine_disturbance(8), rho=12)
+    mod = robustness_studies.rebuild(ex2, delta=robustness_studies.sine_disturbance(8), rho=12)
     assert mod.energy.lam == ex2.energy.lam and mod.energy.kappa == ex2.energy.kappa
     assert mod.manifold.F_kind == ex2.manifold.F_kind and mod.manifold.eta == ex2.manifold.eta
     assert mod.manifold.sigma_from == ex2.manifold.sigma_from
@@ -90,19 +91,19 @@ def test_rebuild_keeps_the_construction(ex2):
 
 
 def test_rebuild_with_the_same_uncertainty_reproduces_the_run(ex2, sim):
-    same = R.Case("A = 5", delta=R.sine_disturbance(5)).build(ex2)
-    row = R.run_robust(same, (2.0, 1.0), record_every=1)
+    same = robustness_studies.Case("A = 5", delta=robustness_studies.sine_disturbance(5)).build(ex2)
+    row = robustness_studies.run_robust(same, (2.0, 1.0), record_every=1)
     ref = sim("example2", "robust", (2.0, 1.0))
     assert np.array_equal(row["trajectory"].x, ref.x)
-    assert R.Case("unchanged").build(ex2) is ex2
+    assert robustness_studies.Case("unchanged").build(ex2) is ex2
 
 
 # ============================================================================= the Euler step
 @pytest.fixture(scope="module")
 def step_rows(ex2):
     x0 = (2.0, 1.0)
-    ref = {x0: R.sliding_reference(ex2.manifold, ex2.default_transient(x0), x0, 3.0)}
-    return R.step_study(ex2, [1e-3, 5e-4, 2e-4, 1e-4, 5e-5, 2e-5, 1e-5], [x0], horizon=3.0, references=ref,
+    ref = {x0: continuous.sliding_reference(ex2.manifold, ex2.default_transient(x0), x0, 3.0)}
+    return robustness_studies.euler_step_study(ex2, [1e-3, 5e-4, 2e-4, 1e-4, 5e-5, 2e-5, 1e-5], [x0], horizon=3.0, references=ref,
                         nominal=False)
 
 
@@ -115,7 +116,7 @@ def test_chattering_decreases_with_dt(step_rows):
 def test_chattering_is_first_order_in_dt(step_rows):
     small = [r for r in step_rows if r["dt"] <= 1e-4]
     for key in ("err_max", "err_rms", "state_err"):
-        slope = R.loglog_slope([r["dt"] for r in small], [r[key] for r in small])
+        slope = robustness_studies.loglog_slope([r["dt"] for r in small], [r[key] for r in small])
         assert 0.85 < slope < 1.15, (key, slope)
     at = {r["dt"]: r for r in step_rows}
     assert at[1e-4]["err_rms"] == pytest.approx(2.107e-3, rel=0.02)     # 3 s from (2, 1)
@@ -131,13 +132,13 @@ def test_robust_verdicts_agree_at_dt_and_half(sim, x0):
 
 def test_sliding_reference_needs_P2(ex2):
     with pytest.raises(ValueError, match="P.2"):
-        R.sliding_reference(ex2.manifold, ex2.default_transient((3.5, 1.5)), (3.5, 1.5), 1.0)
+        continuous.sliding_reference(ex2.manifold, ex2.default_transient((3.5, 1.5)), (3.5, 1.5), 1.0)
 
 
 def test_sliding_reference_stays_on_phi(ex2):
     x0 = (2.5, 1.25)
     phi = ex2.default_transient(x0)
-    ref = R.sliding_reference(ex2.manifold, phi, x0, 5.0)
+    ref = continuous.sliding_reference(ex2.manifold, phi, x0, 5.0)
     ts = np.linspace(0, 5.0, 101)
     sig = ex2.manifold.numeric("sigma")(ref(ts)).reshape(len(ts), -1)[:, 0]
     assert np.max(np.abs(sig - phi(ts)[:, 0])) < 1e-7
@@ -146,7 +147,7 @@ def test_sliding_reference_stays_on_phi(ex2):
 # ============================================================================= boundary layer
 def test_boundary_layer_trades_switching_for_tracking(ex2):
     x0 = (2.0, 1.0)
-    rows = R.boundary_layer_study(ex2, [x0], [0.0, 0.1, 1.0])
+    rows = robustness_studies.boundary_layer_study(ex2, [x0], [0.0, 0.1, 1.0])
     plain, thin, thick = (rows[b][0] for b in (0.0, 0.1, 1.0))
     assert plain["safe"] and thin["safe"] and thick["safe"]
     # switching: far fewer control jumps where g0 is small (outside X), smaller largest jump
@@ -156,27 +157,27 @@ def test_boundary_layer_trades_switching_for_tracking(ex2):
     assert plain["err_rms"] < thin["err_rms"] < thick["err_rms"]
     assert plain["final_norm"] < thin["final_norm"] < thick["final_norm"]
     # where the sliding motion runs along the steep part of S_sf the layer is too thin for the step
-    ratio = R.layer_ratio(ex2.manifold, thin["trajectory"], 0.1)
+    ratio = robustness_studies.layer_ratio(ex2.manifold, thin["trajectory"], 0.1)
     inX = ex2.energy.region.contains(thin["trajectory"].x)
     assert ratio[~inX].max() < 2 < ratio.max()
     with pytest.raises(ValueError):
-        R.layer_ratio(ex2.manifold, thin["trajectory"], 0.0)
+        robustness_studies.layer_ratio(ex2.manifold, thin["trajectory"], 0.0)
 
 
 # ============================================================================= beyond the bounds
 def test_excess_fraction():
-    assert R.excess_fraction(5, 5, 0.5) == 0.0
-    assert R.excess_fraction(8, 5, 0.5) == pytest.approx(1 - 2 / math.pi * math.asin(5.5 / 8))
-    assert 0 < R.excess_fraction(8, 5, 0.5) < R.excess_fraction(12, 5, 0.5) < 1
+    assert robustness_studies.excess_fraction(5, 5, 0.5) == 0.0
+    assert robustness_studies.excess_fraction(8, 5, 0.5) == pytest.approx(1 - 2 / math.pi * math.asin(5.5 / 8))
+    assert 0 < robustness_studies.excess_fraction(8, 5, 0.5) < robustness_studies.excess_fraction(12, 5, 0.5) < 1
 
 
 def test_disturbance_beyond_rho_loses_the_sliding_mode(ex2, sim):
     x0 = (2.0, 1.0)
-    out = R.uncertainty_study(ex2, [R.Case("A = 8", delta=R.sine_disturbance(8)),
-                                    R.Case("A = 12, declared", delta=R.sine_disturbance(12), rho=12)], [x0])
+    out = robustness_studies.uncertainty_study(ex2, [robustness_studies.Case("A = 8", delta=robustness_studies.sine_disturbance(8)),
+                                    robustness_studies.Case("A = 12, declared", delta=robustness_studies.sine_disturbance(12), rho=12)], [x0])
     beyond, declared = out["A = 8"][0], out["A = 12, declared"][0]
     paper = sim("example2", "robust", x0).summary
-    assert beyond["frac_out"] > R.excess_fraction(8, 5, 0.5) * 0.9
+    assert beyond["frac_out"] > robustness_studies.excess_fraction(8, 5, 0.5) * 0.9
     assert beyond["final_norm"] > 10 * paper.final_norm
     assert declared["frac_out"] == 0.0 and declared["safe"]
     assert declared["final_norm"] < 2 * paper.final_norm
@@ -185,8 +186,8 @@ def test_disturbance_beyond_rho_loses_the_sliding_mode(ex2, sim):
 def test_undeclared_loss_of_authority_is_unsafe(ex2):
     x0 = (2.0, 1.0)
     loss = [[-sp.Rational(9, 10)]]
-    out = R.uncertainty_study(ex2, [R.Case("undeclared", Delta_g=loss),
-                                    R.Case("declared", Delta_g=loss, eps=0.9, mu=-0.9)], [x0])
+    out = robustness_studies.uncertainty_study(ex2, [robustness_studies.Case("undeclared", Delta_g=loss),
+                                    robustness_studies.Case("declared", Delta_g=loss, eps=0.9, mu=-0.9)], [x0])
     assert not out["undeclared"][0]["safe"]
     assert out["declared"][0]["safe"] and out["declared"][0]["frac_out"] == 0.0
 
@@ -194,16 +195,16 @@ def test_undeclared_loss_of_authority_is_unsafe(ex2):
 # ============================================================================= variable-step solvers
 def test_variable_step_budget_and_rows(ex2):
     x0 = (2.0, 1.0)
-    ctrl = R.robust_controller(ex2, x0)
-    ref = R.sliding_reference(ex2.manifold, ctrl.phi, x0, 0.05)
-    run = R.variable_step_run(ex2.manifold, ctrl, x0, 0.05, "RK45", rtol=1e-6, budget=3000, reference=ref)
+    ctrl = robustness_studies.robust_controller(ex2, x0)
+    ref = continuous.sliding_reference(ex2.manifold, ctrl.phi, x0, 0.05)
+    run = continuous.variable_step_run(ex2.manifold, ctrl, x0, 0.05, "RK45", rtol=1e-6, budget=3000, reference=ref)
     assert run["status"] == "budget" and run["nfev"] >= 3000 and run["t_end"] < 0.05
     assert np.all(np.diff(run["nfev_cum"]) > 0) and run["state_err"] < 1e-3
     with pytest.raises(ValueError, match="method"):
-        R.variable_step_run(ex2.manifold, ctrl, x0, 0.05, "Euler")
+        continuous.variable_step_run(ex2.manifold, ctrl, x0, 0.05, "Euler")
 
 
 def test_first_sign_change_of_b(ex2, sim):
     tr = sim("example2", "nominal", (2.0, 1.0))
-    hit = R.first_sign_change_of_b(ex2, tr)
+    hit = robustness_studies.first_sign_change_of_b(ex2, tr)
     assert hit is not None and hit["a"] > 0 and hit["t"] < 1.0

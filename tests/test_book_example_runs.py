@@ -9,7 +9,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ssmc import examples, studies
+from ssmc import examples
+from ssmc import continuous
+from ssmc.book import example_runs
 
 HALF = 5e-5              # half the paper's Euler step
 FINAL_NORM = 0.05        # "converges": ||x|| at the end of the horizon (observed ~5e-3)
@@ -24,7 +26,7 @@ def ex2():
 @pytest.fixture(scope="module")
 def runs2(ex2):
     """Example 2, robust and nominal from each paper x0 at dt = 1e-4 and 5e-5."""
-    return {(kind, x0, dt): studies.run(ex2, x0, kind, dt=dt)
+    return {(kind, x0, dt): example_runs.run(ex2, x0, kind, dt=dt)
             for kind in ("robust", "nominal") for x0 in EX2_ICS for dt in (1e-4, HALF)}
 
 
@@ -35,9 +37,9 @@ def runs3():
     for ch in ("first", "second", "both"):
         ex = examples.get("example3", channel=ch)
         x0 = ex.initial_conditions[0]
-        for kind in studies.KINDS:
+        for kind in example_runs.KINDS:
             for dt in (1e-4, HALF):
-                out[(ch, kind, dt)] = studies.run(ex, x0, kind, dt=dt)
+                out[(ch, kind, dt)] = example_runs.run(ex, x0, kind, dt=dt)
     return out
 
 
@@ -82,7 +84,7 @@ def test_example3_smc_without_phi_crosses_D(runs3, channel, dt):
     assert s.entered_unsafe and s.first_unsafe_time < 0.1
     assert s.min_barrier_margin < -0.1
     ex = examples.get("example3", channel=channel)
-    iv = studies.summary_row(r, ex.energy.cbf.unsafe)["intervals_in_D"]
+    iv = example_runs.summary_row(r, ex.energy.cbf.unsafe)["intervals_in_D"]
     assert len(iv) >= 1 and iv[-1][1] < 0.2          # it leaves D again, early
     assert s.final_norm < FINAL_NORM
 
@@ -113,7 +115,7 @@ def test_example2_nominal_euler_does_not_converge_in_dt(ex2):
     """Chapter 6, Table 'Euler runs': shrinking the step does not shrink the largest jump
     dt * max|u_nom| of the nominal run from (2, 1) (it stays of order one)."""
     for dt in (1e-4, 1e-6):
-        r = studies.run(ex2, (2.0, 1.0), "nominal", dt=dt, horizon=1.0, record_every=max(1, int(1e-5 / dt)))
+        r = example_runs.run(ex2, (2.0, 1.0), "nominal", dt=dt, horizon=1.0, record_every=max(1, int(1e-5 / dt)))
         assert r.summary.max_abs_u * dt > 0.5
 
 
@@ -123,23 +125,23 @@ def test_example2_nominal_filippov_safe_but_W0_rises(ex2, x0):
     attracting arc of {b = 0, a > 0} with dW0/dt = a > 0, so item 4 of Assumption 1 fails along
     the trajectory, with and without delta; and it stays out of D."""
     for dist in (True, False):
-        fr = studies.nominal_filippov(ex2, x0, 3.0, disturbance=dist)
+        fr = continuous.nominal_filippov(ex2, x0, 3.0, disturbance=dist)
         assert fr.safe and fr.min_margin > 0.05
         assert fr.sliding_intervals and fr.max_W0_rise > 1.0
 
 
 def test_example2_nominal_filippov_first_ic_never_slides(ex2):
     """Chapter 6: from (3.5, 1.5) the nominal solution only crosses {b = 0} where a <= 0."""
-    fr = studies.nominal_filippov(ex2, (3.5, 1.5), 5.0)
+    fr = continuous.nominal_filippov(ex2, (3.5, 1.5), 5.0)
     assert fr.safe and not fr.sliding_intervals
 
 
 def test_example2_regularized_nominal_converges_to_filippov(ex2):
     """Chapter 6: the bounded law b/(b^2 + eps^2) approaches the Filippov reference as eps -> 0."""
-    fr = studies.nominal_filippov(ex2, (2.0, 1.0), 1.0)
+    fr = continuous.nominal_filippov(ex2, (2.0, 1.0), 1.0)
     devs = []
     for eps in (1e-1, 1e-2):
-        tt, xx = studies.nominal_regularized(ex2, (2.0, 1.0), 1.0, eps)
+        tt, xx = continuous.nominal_regularized(ex2, (2.0, 1.0), 1.0, eps)
         ref = np.column_stack([np.interp(tt, fr.t, fr.x[:, i]) for i in range(2)])
         devs.append(np.abs(xx - ref).max())
     assert devs[1] < devs[0] < 1e-2
@@ -157,7 +159,7 @@ def test_example3_nominal_safe(runs3, channel, dt):
 # --------------------------------------------------------------------------- the channel
 def test_example3_channels_and_rho():
     """Chapter 7: reading 'both' breaks ||delta|| <= rho = 5 (it reaches 5 sqrt 2); the other two keep it."""
-    study = studies.channel_study(kinds=())
+    study = example_runs.channel_study(kinds=())
     assert study["both"]["max_delta_norm"] == pytest.approx(5 * np.sqrt(2), rel=1e-6)
     for ch in ("first", "second"):
         assert study[ch]["max_delta_norm"] <= study[ch]["rho"] + 1e-9
@@ -170,7 +172,7 @@ def test_example3_corrected_constants_same_verdicts():
     k = ex.energy.constants()
     exc = examples.get("example3", lam=float(k.lam_bound) + 10.0, kappa=float(k.kappa))
     x0 = exc.initial_conditions[0]
-    assert studies.run(exc, x0, "robust").summary.safe
-    assert studies.run(exc, x0, "nominal").summary.safe
-    assert not studies.run(exc, x0, "smc").summary.safe
+    assert example_runs.run(exc, x0, "robust").summary.safe
+    assert example_runs.run(exc, x0, "nominal").summary.safe
+    assert not example_runs.run(exc, x0, "smc").summary.safe
     assert exc.energy.assumption1()["1"]["holds"] and not ex.energy.assumption1()["1"]["holds"]

@@ -1,22 +1,20 @@
-"""Analyses behind the book's first chapters (problem set-up, ``W0``, the safe manifold, the transient).
+"""The studies behind the chapters on the construction (chapters 2-5).
 
-Everything the notebooks of chapters 1-5 compute beyond one call of the core API lives here,
-so the chapters stay thin:
+What the chapters on the problem, ``W0``, the safe manifold and the transient compute beyond one
+call of the library:
 
 * :func:`linear_sliding_manifold` -- a *classical* linear sliding manifold ``c1 x1 + x2 = 0``
   designed by eigenvalue placement (python-control) on the regular form of the linearisation,
   wrapped as a :class:`~ssmc.manifold.SafeManifold` so that :func:`ssmc.simulate.simulate` runs
-  the unit control on it (Figure 1a);
+  the unit control on it (Figure 1a), and :func:`figure1_runs`;
 * :func:`manifold_branches` and :func:`eta_window` -- the pieces of ``{sigma = 0}`` inside ``X``
   and the range of ``eta`` for which ``F = {W0 > -eta}`` would separate them;
-* :func:`connectivity_cells` -- the grid test of Assumption 2 with the cells of every component,
-  so they can be drawn;
+* :func:`connectivity_cells` -- the grid test of Assumption 2 with the cells of every component;
 * :func:`F_visits` -- when, where and how deep a trajectory enters ``F``;
-* :func:`beta_runs` -- robust reaching phases for a few ``beta`` of the paper's ``phi`` family;
-* :func:`unknown_initial_condition` -- the numbers of the remark on ``phi(0) != sigma(0)``;
-* :func:`markdown_table` -- a plain Markdown table for notebook output.
+* :func:`item4_along` -- Assumption 1, item 4, along a nominal run;
+* :func:`beta_runs`, :func:`phi_rows`, :func:`unknown_initial_condition` -- the transient ``phi``.
 
-Nothing here draws; :mod:`ssmc.plotting.theory` draws what these functions return.
+Nothing here draws; :mod:`ssmc.book.plots.construction_figures` draws what these return.
 """
 from __future__ import annotations
 
@@ -26,10 +24,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import sympy as sp
 
-from . import metrics
-from .energy import EnergyFunction
-from .manifold import SafeManifold
-from .systems import UncertainSystem
+from .. import metrics
+from ..energy import EnergyFunction
+from ..manifold import SafeManifold
+from ..systems import UncertainSystem
 
 #: The weight of the barrier in the "classical" energy of Figure 1a.  The classical design knows
 #: nothing about ``D``; ``EnergyFunction`` needs a positive ``lambda``, so the barrier is kept
@@ -37,7 +35,6 @@ from .systems import UncertainSystem
 CLASSICAL_BARRIER_WEIGHT = 1e-12
 
 
-# --------------------------------------------------------------------------- linear design
 def linearization(system: UncertainSystem):
     """``(A, B)`` of ``x' = f(x) + g(x) u`` at the origin, as float arrays."""
     zero = {s: 0 for s in system.states}
@@ -172,9 +169,9 @@ def figure1_runs(example=None, pole=None, x0_classical=None, x0_safe=None, horiz
     safe manifold, from ``x0_safe``.  Defaults: :data:`FIGURE1_DEFAULTS`.  Returns a dict with
     the design, the three trajectories and the parameters used.
     """
-    from . import examples
-    from .control import RobustController, UnitSMC
-    from .simulate import simulate
+    from .. import examples
+    from ..control import RobustController, UnitSMC
+    from ..simulate import simulate
 
     ex = examples.get("example2") if example is None else example
     d = FIGURE1_DEFAULTS
@@ -191,7 +188,6 @@ def figure1_runs(example=None, pole=None, x0_classical=None, x0_safe=None, horiz
             "pole": pole, "x0_classical": xa, "x0_safe": xb, "horizon": hz}
 
 
-# --------------------------------------------------------------------------- branches of {sigma = 0}
 @dataclass
 class Branch:
     """One curve of ``{sigma = 0}`` inside ``X`` (2-D, scalar ``sigma``), sampled as a polyline.
@@ -327,7 +323,6 @@ def unsafe_branch_outside_F(manifold: SafeManifold, branches=None):
     return arcs
 
 
-# --------------------------------------------------------------------------- Assumption 2, with cells
 def connectivity_cells(manifold: SafeManifold, bounds=None, k=None):
     """:meth:`SafeManifold.connectivity` plus what is needed to draw its cells.
 
@@ -341,7 +336,6 @@ def connectivity_cells(manifold: SafeManifold, bounds=None, k=None):
     return result
 
 
-# --------------------------------------------------------------------------- trajectories and F
 def F_visits(manifold: SafeManifold, trajectory, tf=None):
     """The time intervals a recorded trajectory spends in ``F``.
 
@@ -415,7 +409,7 @@ def item4_along(energy, trajectory, exclude_radius=1e-3, gamma=2.0):
     i = int(np.argmax(d))
     item = energy.assumption1(trajectory=x, gamma=gamma)["4"]
     a_f = energy.grad.map(lambda G: G * energy.system.f)
-    from .symbolic import SplitFunction
+    from ..symbolic import SplitFunction
 
     a_at = float(SplitFunction(a_f, energy.states, energy.region)(x[i]).reshape(-1)[0])
     return {"formula_max_W0dot": item.get("max_W0dot_along_trajectory"), "formula_holds": item["holds"],
@@ -445,7 +439,6 @@ def F_visits_by_phase(manifold: SafeManifold, trajectory, tf=None):
     return out
 
 
-# --------------------------------------------------------------------------- the transient phi
 def beta_runs(example, x0, betas, alpha=None, q=None):
     """Robust runs over the reaching phase with ``phi = alpha + alpha cos t + beta sin t``.
 
@@ -453,9 +446,9 @@ def beta_runs(example, x0, betas, alpha=None, q=None):
     ``[(beta, trajectory, margin_on_[0, t_f])]``.  The scan over ``beta`` itself is
     :func:`ssmc.design.auto_transient` (its ``scanned`` array).
     """
-    from .control import RobustController
-    from .simulate import simulate
-    from .transient import TrigTransient
+    from ..control import RobustController
+    from ..simulate import simulate
+    from ..transient import TrigTransient
 
     s0 = float(example.manifold.sigma_at(x0)[0])
     alpha = s0 / 2 if alpha is None else float(alpha)
@@ -503,36 +496,18 @@ def unknown_initial_condition(example, x0, phi, trajectory):
             "min_margin": trajectory.summary.min_barrier_margin}
 
 
-def tracking_error(trajectory):
-    """``||sigma(t) - phi(t)||`` along a recorded trajectory."""
-    return np.linalg.norm(np.asarray(trajectory.sigma) - np.asarray(trajectory.phi), axis=1)
-
-
-def euler_band(manifold: SafeManifold, trajectory, band_factor=4.0):
-    """The width of the band one Euler step can cross, ``band_factor * dt * ||g0(x)|| * k(t)``.
-
-    This is the band :func:`ssmc.simulate.simulate` uses to define ``reach_time``: with a fixed
-    step the discontinuous control keeps ``||sigma - phi||`` of this order, not at 0.
-    """
-    x = np.asarray(trajectory.x)
-    m = manifold.system.m
-    G = manifold.numeric("g0")(x).reshape(len(x), m, m)
-    gnorm = np.linalg.norm(G, ord=2, axis=(1, 2))
-    return band_factor * trajectory.summary.dt * gnorm * np.asarray(trajectory.gain)
-
-
 def band_ratio(manifold: SafeManifold, trajectory, after=None, band_factor=4.0):
     """Largest ``||sigma - phi|| / band`` over the recorded samples from ``after`` on.
 
     ``after`` defaults to the run's ``reach_time``; a value ``<= 1`` means the tracking error
-    never left the Euler band (:func:`euler_band`) once reached.
+    never left the Euler band (:func:`ssmc.metrics.euler_band`) once reached.
     """
     after = trajectory.summary.reach_time if after is None else after
     if after is None:
         return None
     sel = np.asarray(trajectory.t) >= after
-    band = euler_band(manifold, trajectory, band_factor)
-    return float(np.max(tracking_error(trajectory)[sel] / band[sel]))
+    band = metrics.euler_band(manifold, trajectory, band_factor)
+    return float(np.max(metrics.tracking_error(trajectory)[sel] / band[sel]))
 
 
 def phi_rows(example, transients=None):
@@ -566,121 +541,3 @@ def W0_monotone_after(trajectory, t0, tol=0.0):
         return None
     return float(np.max(np.diff(W[sel])))
 
-
-# --------------------------------------------------------------------------- output helpers
-def sig(value, digits=6):
-    """``value`` rounded to ``digits`` significant digits (``None`` stays ``None``).
-
-    Glued numbers are stored in the notebook with their full ``repr``; rounding them keeps the
-    stored outputs stable against last-bit changes of the arithmetic.
-    """
-    if value is None:
-        return None
-    v = float(value)
-    if v == 0 or not math.isfinite(v):
-        return v
-    return float(f"{v:.{digits}g}")
-
-
-def markdown_table(rows, columns, formats=None, css_class=None):
-    """A Markdown table from ``rows`` (dicts or objects) for ``columns`` [(key, header), ...].
-
-    ``formats`` maps a key to a callable or a format spec applied to its values.  ``|`` in
-    cells is escaped.  With ``css_class`` the table is wrapped in a MyST ``{table}`` directive
-    carrying that class (the book's ``_static/ssmc-tables.css`` gives ``ssmc-checks`` tables
-    fixed column widths, for tables whose natural width exceeds the page).
-    """
-    formats = formats or {}
-
-    def get(r, key):
-        return r[key] if isinstance(r, dict) else getattr(r, key)
-
-    def fmt(key, v):
-        f = formats.get(key)
-        if callable(f):
-            s = f(v)
-        elif f is not None and v is not None:
-            s = format(v, f)
-        else:
-            s = "" if v is None else str(v)
-        return s.replace("|", "\\|").replace("\n", " ")
-    head = "| " + " | ".join(h for _, h in columns) + " |"
-    sep = "|" + "|".join("---" for _ in columns) + "|"
-    body = ["| " + " | ".join(fmt(k, get(r, k)) for k, _ in columns) + " |" for r in rows]
-    table = "\n".join([head, sep] + body)
-    if css_class is None:
-        return table
-    return "```{table}\n:class: " + str(css_class) + "\n\n" + table + "\n```"
-
-
-def format_value(v, digits=6):
-    """A compact text form of a check-table value: numbers to ``digits`` significant digits."""
-    if v is None:
-        return "(not printed)"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, (int, float, np.floating, np.integer)):
-        return f"{float(v):.{digits}g}"
-    if isinstance(v, (list, tuple, np.ndarray)):
-        return "(" + ", ".join(format_value(x, digits) for x in v) + ")"
-    return str(v)
-
-
-def check_table(rows, digits=7):
-    """A Markdown table of :func:`ssmc.paper.check_rows` rows (or a subset).
-
-    Four narrow columns and a wide last one (``where. note``), so the table fits a book page.
-    The paper's values are shown as printed (up to 10 significant digits), the computed ones to
-    ``digits``.
-    """
-    out = [{"id": f"`{r.id}`", "paper": format_value(r.paper, 10), "computed": format_value(r.computed, digits),
-            "agrees": format_value(bool(r.agrees)), "about": f"{r.where}. {r.note}"} for r in rows]
-    return markdown_table(out, [("id", "id"), ("paper", "paper"), ("computed", "computed"), ("agrees", "agrees"),
-                                ("about", "where, and why")], css_class="ssmc-checks")
-
-
-#: The paper's seven figures: what each shows, the book chapter that rebuilds it and the rows of
-#: :func:`ssmc.paper.check_rows` that concern it.
-PAPER_FIGURES = (
-    {"number": 1, "label": "fig:sssd", "chapter": "02_problem", "checks": (),
-     "shows": "trajectories converging to a classical manifold that pierces D, and to a manifold that avoids D"},
-    {"number": 2, "label": "fig:sets", "chapter": "04_manifold", "checks": ("remark3.inclusion",),
-     "shows": "the inclusions of F, D0 and D"},
-    {"number": 3, "label": "fig:unsafe_set", "chapter": "04_manifold", "checks": ("fig3.caption_W", "ex2.assumption2"),
-     "shows": "dX, D and {grad W0 . e2 = 0}; zoom with X minus F and dD0"},
-    {"number": 4, "label": "fig:example1_time", "chapter": "06_example2", "checks": ("ex2.fig4_x0", "ex2.alpha[3.5,1.5]"),
-     "shows": "Example 2 from (3.5, 1.5): norm of x, W0, sigma and u against time"},
-    {"number": 5, "label": "fig:example1_states", "chapter": "06_example2", "checks": (),
-     "shows": "Example 2 in the phase plane: robust (left) and nominal (right) controller"},
-    {"number": 6, "label": "fig:ex_ong_time", "chapter": "07_example3", "checks": ("ex3.delta_channel", "ex3.D_in_D0"),
-     "shows": "Example 3: norm of x, W0, sigma and u against time"},
-    {"number": 7, "label": "fig:ex_ong_states", "chapter": "07_example3",
-     "checks": ("fig7.caption", "eq16.sign", "ex3.smc_crosses_D", "ex3.robust_safe"),
-     "shows": "Example 3 in (x1, x2, x3): nominal, robust and SMC without phi"},
-)
-
-
-def figure_rows(check_rows, available=None):
-    """The status of each paper figure, from the check table.
-
-    ``available`` is the set of book documents that exist (e.g. read from ``_toc.yml``); a
-    figure whose chapter is missing is reported as not rebuilt yet.  ``status`` lists the ids of
-    the related check rows that do not agree with the paper, or says that all of them agree.
-    """
-    by_id = {r.id: r for r in check_rows}
-    out = []
-    for f in PAPER_FIGURES:
-        rel = [by_id[i] for i in f["checks"] if i in by_id]
-        bad = [r.id for r in rel if not r.agrees]
-        built = available is None or f["chapter"] in available
-        if not built:
-            status = "not rebuilt yet"
-        elif bad:
-            status = "rebuilt; related disagreements: " + ", ".join(f"`{i}`" for i in bad)
-        elif rel:
-            status = "rebuilt; the related checks agree (" + ", ".join(f"`{r.id}`" for r in rel) + ")"
-        else:
-            status = "rebuilt"
-        out.append({"number": f["number"], "label": f["label"], "shows": f["shows"], "chapter": f["chapter"],
-                    "built": built, "status": status})
-    return out

@@ -1,6 +1,6 @@
 """Figures of the robustness chapter and of the own-system chapter.
 
-Every function takes results computed by :mod:`ssmc.robustness` (or runs of
+Every function takes results computed by :mod:`ssmc.book.robustness_studies` (or runs of
 :func:`ssmc.simulate.simulate`) and returns a :class:`matplotlib.figure.Figure` built without
 ``pyplot``; nothing here simulates.  Colours follow :mod:`ssmc.plotting`: robust runs blue
 (several robust runs in shades of blue), nominal red, SMC without ``phi`` green, ``D`` yellow.
@@ -13,26 +13,15 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
 
-from . import COLORS, LABELS, LINESTYLES
-from .theory import (draw_D, draw_manifold, draw_origin, draw_trajectory, draw_X_boundary, handle,
+from ...plotting import COLORS, LABELS, LINESTYLES
+from ...tables import fmt_tex
+from .construction_figures import (draw_D, draw_manifold, draw_origin, draw_trajectory, draw_X_boundary, handle,
                      legend_below, new_figure)
 
 
 #: Line colours of the variable-step solvers (not controller colours: all runs are robust).
 SOLVER_COLORS = {"RK45": "#8e44ad", "LSODA": "#d35400", "DOP853": "#16a085", "Radau": "#7f8c8d",
                  "BDF": "#2c3e50", "RK23": "#b03a2e"}
-
-
-def sci(v):
-    """``v`` as TeX: ``10^{-5}``, ``5 \\cdot 10^{-5}`` or ``0.3``."""
-    v = float(v)
-    if v == 0 or 1e-2 <= abs(v) < 1e3:
-        return f"{v:g}"
-    e = int(np.floor(np.log10(abs(v))))
-    m = v / 10 ** e
-    if abs(m - round(m)) < 1e-9:
-        m = round(m)
-    return (f"10^{{{e}}}" if m == 1 else f"{m:g} \\cdot 10^{{{e}}}")
 
 
 def mosaic(layout, figsize, **kw):
@@ -77,7 +66,7 @@ def _scene(ax, manifold, bounds, k=500, manifold_label=None):
 def disturbance_figure(manifold, runs, labels, bounds=((0.8, 3.6), (-1.4, 1.6)), k=500):
     """Robust runs from one ``x0`` under several disturbances.
 
-    ``runs``: rows of :func:`ssmc.robustness.run_robust` (with ``trajectory``), ``labels``: their
+    ``runs``: rows of :func:`ssmc.book.robustness_studies.run_robust` (with ``trajectory``), ``labels``: their
     legend entries.  (a) ``||sigma - phi||`` (per-bin maximum, log scale), (b) ``||x(t)||``,
     (c) the phase plane.
     """
@@ -111,7 +100,7 @@ def disturbance_figure(manifold, runs, labels, bounds=((0.8, 3.6), (-1.4, 1.6)),
 def steps_figure(rows, paper_dt=1e-4):
     """Step-size study on log-log axes.
 
-    ``rows``: :func:`ssmc.robustness.step_study` rows.  Per ``x0``: (a) the largest and (b) the
+    ``rows``: :func:`ssmc.book.robustness_studies.euler_step_study` rows.  Per ``x0``: (a) the largest and (b) the
     RMS ``||sigma - phi||`` after reaching, (c) the largest state error against the ideal sliding
     motion (where available), against ``dt``, with a slope-1 guide through the paper's step;
     (d) the three errors divided by ``dt`` for the last ``x0`` (flat: first order).
@@ -168,11 +157,11 @@ def steps_figure(rows, paper_dt=1e-4):
 def boundary_layer_figure(rows_by_bl, window=(6.0, 6.02), bin_width=0.5):
     """The saturated unit control.
 
-    ``rows_by_bl``: ``{bl: row}`` (one ``x0``; rows of :func:`ssmc.robustness.run_robust` with
+    ``rows_by_bl``: ``{bl: row}`` (one ``x0``; rows of :func:`ssmc.book.robustness_studies.run_robust` with
     every step recorded).  (a) ``u(t)`` and (b) ``sigma(t)`` over a short ``window`` of the
     sliding phase; (c) the total variation of ``u`` per second in bins of ``bin_width`` s.
     """
-    from ..robustness import tv_profile
+    from ..robustness_studies import tv_profile
 
     fig, axd = mosaic([["a", "b"], ["c", "c"]], (9.0, 6.2))
     a, b, c = axd["a"], axd["b"], axd["c"]
@@ -205,7 +194,7 @@ def boundary_layer_figure(rows_by_bl, window=(6.0, 6.02), bin_width=0.5):
 def variable_step_figure(manifold, study, bounds=((1.5, 3.1), (-0.45, 1.35)), k=500):
     """Variable-step solvers on the robust loop.
 
-    ``study``: the dict of :func:`ssmc.robustness.variable_step_study`.  (a) the accepted step
+    ``study``: the dict of :func:`ssmc.book.robustness_studies.variable_step_study`.  (a) the accepted step
     sizes of the loosest-tolerance run of each method against ``t``; (b) the cumulative number of
     right-hand-side evaluations against ``t`` for every run, with Euler's (one per step);
     (c) the accepted points in the ``(x_1, x_2)`` plane with the ideal sliding motion.
@@ -231,7 +220,7 @@ def variable_step_figure(manifold, study, bounds=((1.5, 3.1), (-0.45, 1.35)), k=
             ax.axhline(e["dt"], color=COLORS["robust"], lw=1.0, ls="--")
         tt = np.array([e["dt"], e["t_end"]])
         b.plot(tt, tt / e["dt"], color=COLORS["robust"], lw=1.0, ls="--")
-        b.annotate(f"Euler, $dt = {sci(e['dt'])}$", (e["t_end"], e["t_end"] / e["dt"]), ha="right", va="bottom",
+        b.annotate(f"Euler, $dt = {fmt_tex(e['dt'])}$", (e["t_end"], e["t_end"] / e["dt"]), ha="right", va="bottom",
                    fontsize=7, color=COLORS["robust"])
     a.set_yscale("log")
     a.set_xlabel(LABELS["t"])

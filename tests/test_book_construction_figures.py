@@ -6,12 +6,14 @@ import pytest
 from matplotlib.figure import Figure
 from matplotlib.path import Path
 
-from ssmc import analysis, examples
+from ssmc import examples
 from ssmc.control import RobustController, UnitSMC
 from ssmc.plotting import COLORS, save, use_style
-from ssmc.plotting import theory
 from ssmc.simulate import simulate
 from ssmc.systems import SSMCWarning
+from ssmc import metrics
+from ssmc.book import construction
+from ssmc.book.plots import construction_figures
 
 
 @pytest.fixture(scope="module")
@@ -22,7 +24,7 @@ def ex():
 
 @pytest.fixture(scope="module")
 def design(ex):
-    return analysis.linear_sliding_manifold(ex, [-0.25])
+    return construction.linear_sliding_manifold(ex, [-0.25])
 
 
 @pytest.fixture(scope="module")
@@ -49,8 +51,8 @@ def _near(paths, point, tol):
 
 # --------------------------------------------------------------------------- primitives
 def test_draw_D_fills_the_unsafe_set_yellow(ex):
-    fig, ax = theory.new_figure()
-    fill = theory.draw_D(ax, ex.energy.cbf.unsafe, bounds=[[0.5, 3.5], [-1.5, 1.5]], k=300)
+    fig, ax = construction_figures.new_figure()
+    fill = construction_figures.draw_D(ax, ex.energy.cbf.unsafe, bounds=[[0.5, 3.5], [-1.5, 1.5]], k=300)
     assert fill.get_gid() == "D"
     assert np.allclose(fill.get_facecolor()[0][:3], np.array([int(COLORS["D"][i:i + 2], 16) for i in (1, 3, 5)]) / 255)
     assert _filled_contains(fill, (2.0, 0.0))          # the centre of D
@@ -59,21 +61,21 @@ def test_draw_D_fills_the_unsafe_set_yellow(ex):
 
 
 def test_draw_D_returns_none_where_D_is_not_in_view(ex):
-    fig, ax = theory.new_figure()
-    assert theory.draw_D(ax, ex.energy.cbf.unsafe, bounds=[[-3, -1], [-1, 1]], k=50) is None
+    fig, ax = construction_figures.new_figure()
+    assert construction_figures.draw_D(ax, ex.energy.cbf.unsafe, bounds=[[-3, -1], [-1, 1]], k=50) is None
 
 
 def test_dX_is_a_dashed_black_rectangle(ex):
-    fig, ax = theory.new_figure()
-    rect = theory.draw_X_boundary(ax, ex.energy.region)
+    fig, ax = construction_figures.new_figure()
+    rect = construction_figures.draw_X_boundary(ax, ex.energy.region)
     assert rect.get_gid() == "dX"
     assert rect.get_linestyle() == "--"
     assert (rect.get_x(), rect.get_y(), rect.get_width(), rect.get_height()) == (1.0, -1.0, 2.0, 2.0)
 
 
 def test_manifold_contour_passes_through_the_crossings(ex):
-    fig, ax = theory.new_figure()
-    cs = theory.draw_manifold(ax, ex.manifold, bounds=[[-3, 4], [-2.5, 2.5]], k=500)
+    fig, ax = construction_figures.new_figure()
+    cs = construction_figures.draw_manifold(ax, ex.manifold, bounds=[[-3, 4], [-2.5, 2.5]], k=500)
     paths = _paths(cs)
     for p in ([2.0, -1.0], [1.0, -0.5], [0.0, 0.0], [-2.0, 1.0]):   # on x1 + 2 x2 = 0, or its ends on dX
         assert _near(paths, p, 0.02), p
@@ -82,26 +84,26 @@ def test_manifold_contour_passes_through_the_crossings(ex):
 
 
 def test_manifold_outside_F_drops_the_branch_through_D(ex):
-    fig, ax = theory.new_figure()
-    cs = theory.draw_manifold(ax, ex.manifold, bounds=[[-3, 4], [-2.5, 2.5]], k=500, part="outside_F")
+    fig, ax = construction_figures.new_figure()
+    cs = construction_figures.draw_manifold(ax, ex.manifold, bounds=[[-3, 4], [-2.5, 2.5]], k=500, part="outside_F")
     paths = _paths(cs)
     assert _near(paths, [0.0, 0.0], 0.02)
     assert not _near(paths, [2.0, 0.0074], 0.05)
-    cs_in = theory.draw_manifold(ax, ex.manifold, bounds=[[-3, 4], [-2.5, 2.5]], k=500, part="inside_F")
+    cs_in = construction_figures.draw_manifold(ax, ex.manifold, bounds=[[-3, 4], [-2.5, 2.5]], k=500, part="inside_F")
     assert cs_in.get_gid() == "manifold_in_F"
     assert _near(_paths(cs_in), [2.0, 0.0074], 0.02)
     with pytest.raises(ValueError, match="part"):
-        theory.draw_manifold(ax, ex.manifold, part="some")
+        construction_figures.draw_manifold(ax, ex.manifold, part="some")
 
 
 def test_X_minus_F_and_dD0(ex):
-    fig, ax = theory.new_figure()
+    fig, ax = construction_figures.new_figure()
     b = [[0.95, 3.05], [-1.05, 1.05]]
-    green = theory.draw_X_minus_F(ax, ex.manifold, b, k=400)
+    green = construction_figures.draw_X_minus_F(ax, ex.manifold, b, k=400)
     assert green.get_gid() == "XminusF"
     assert _filled_contains(green, (1.02, 0.0))       # the strip along x1 = 1 is outside F
     assert not _filled_contains(green, (2.0, 0.0))
-    red = theory.draw_D0_boundary(ax, ex.energy, b, k=400)
+    red = construction_figures.draw_D0_boundary(ax, ex.energy, b, k=400)
     assert red.get_gid() == "dD0"
     W = ex.energy.numeric("W0")
     verts = np.concatenate(_paths(red))
@@ -110,26 +112,26 @@ def test_X_minus_F_and_dD0(ex):
 
 # --------------------------------------------------------------------------- the figures
 def test_figure1_has_both_manifolds_and_the_three_trajectories(ex, design, runs):
-    fig = theory.figure1(ex, design, *runs, k=200)
+    fig = construction_figures.figure1(ex, design, *runs, k=200)
     assert isinstance(fig, Figure) and len(fig.axes) == 2
     a, b = fig.axes
-    assert theory.find(a, "D") and theory.find(b, "D")
-    assert theory.find(a, "classical") and not theory.find(a, "manifold")
-    assert theory.find(a, "trajectory:smc")
-    assert theory.find(b, "manifold") and theory.find(b, "manifold_in_F")
-    assert theory.find(b, "trajectory:smc") and theory.find(b, "trajectory:robust")
-    line = theory.find(a, "classical")[0]
+    assert construction_figures.find(a, "D") and construction_figures.find(b, "D")
+    assert construction_figures.find(a, "classical") and not construction_figures.find(a, "manifold")
+    assert construction_figures.find(a, "trajectory:smc")
+    assert construction_figures.find(b, "manifold") and construction_figures.find(b, "manifold_in_F")
+    assert construction_figures.find(b, "trajectory:smc") and construction_figures.find(b, "trajectory:robust")
+    line = construction_figures.find(a, "classical")[0]
     x, y = line.get_data()
     assert np.allclose(y, -design.c[0] * x)
-    assert theory.find(b, "trajectory:robust")[0].get_color() == COLORS["robust"]
+    assert construction_figures.find(b, "trajectory:robust")[0].get_color() == COLORS["robust"]
 
 
 def test_figure2_draws_the_nested_sets(ex):
-    fig = theory.figure2(ex, k=250)
+    fig = construction_figures.figure2(ex, k=250)
     ax = fig.axes[0]
     for gid in ("XminusF", "F", "D0", "dD0", "D", "dX"):
-        assert theory.find(ax, gid), gid
-    F, D0, D = (theory.find(ax, g)[0] for g in ("F", "D0", "D"))
+        assert construction_figures.find(ax, gid), gid
+    F, D0, D = (construction_figures.find(ax, g)[0] for g in ("F", "D0", "D"))
     assert _filled_contains(D, (2.0, 0.0)) and _filled_contains(D0, (2.0, 0.0)) and _filled_contains(F, (2.0, 0.0))
     # a point of D0 outside D, and a point of F outside D0
     assert _filled_contains(D0, (2.0, 0.83)) and not _filled_contains(D, (2.0, 0.83))
@@ -137,49 +139,49 @@ def test_figure2_draws_the_nested_sets(ex):
 
 
 def test_figure3_left_and_zoom(ex):
-    fig = theory.figure3(ex, k=250)
+    fig = construction_figures.figure3(ex, k=250)
     a, b = fig.axes[:2]
-    assert theory.find(a, "D") and theory.find(a, "dX") and theory.find(a, "manifold")
-    assert not theory.find(a, "XminusF")
-    assert theory.find(b, "XminusF") and theory.find(b, "dD0") and theory.find(b, "manifold")
+    assert construction_figures.find(a, "D") and construction_figures.find(a, "dX") and construction_figures.find(a, "manifold")
+    assert not construction_figures.find(a, "XminusF")
+    assert construction_figures.find(b, "XminusF") and construction_figures.find(b, "dD0") and construction_figures.find(b, "manifold")
     assert b.get_xlim() == pytest.approx((0.95, 3.05))
 
 
 def test_sets_and_g0_figures(ex):
-    fig = theory.sets_figure(ex, k=200)
-    assert all(theory.find(ax, "U") and theory.find(ax, "D0") for ax in fig.axes[:2])
+    fig = construction_figures.sets_figure(ex, k=200)
+    assert all(construction_figures.find(ax, "U") and construction_figures.find(ax, "D0") for ax in fig.axes[:2])
     sing = ex.manifold.g0_singularity()
-    fig = theory.g0_figure(ex, sing, k=200)
-    assert theory.find(fig, "g0_zero") and theory.find(fig, "singular_cells")
+    fig = construction_figures.g0_figure(ex, sing, k=200)
+    assert construction_figures.find(fig, "g0_zero") and construction_figures.find(fig, "singular_cells")
 
 
 def test_corner_figure_marks_the_arc_and_the_F_steps(ex):
-    conn = analysis.connectivity_cells(ex.manifold)
-    arcs = analysis.unsafe_branch_outside_F(ex.manifold)
+    conn = construction.connectivity_cells(ex.manifold)
+    arcs = construction.unsafe_branch_outside_F(ex.manifold)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SSMCWarning)
         tr = simulate(ex.manifold, RobustController(ex.default_transient((3.5, 1.5)), ex.q), (3.5, 1.5), 3.2)
-    fig = theory.corner_figure(ex, conn, arcs, tr, k=200)
+    fig = construction_figures.corner_figure(ex, conn, arcs, tr, k=200)
     a, b = fig.axes[:2]
-    assert theory.find(a, "arc_outside_F") and theory.find(a, "extra_component")
-    marks = theory.find(b, "samples_in_F")[0]
+    assert construction_figures.find(a, "arc_outside_F") and construction_figures.find(a, "extra_component")
+    marks = construction_figures.find(b, "samples_in_F")[0]
     assert len(marks.get_xdata()) == int(ex.manifold.F_contains(tr.x).sum()) > 0
 
 
 def test_time_figures(ex):
     x0 = (2.0, 1.0)
     tr = simulate(ex.manifold, RobustController(ex.default_transient(x0), ex.q), x0, 4.0, record_every=20)
-    band = analysis.euler_band(ex.manifold, tr)
-    fig = theory.lemma1_figure([(x0, tr)], bands=[band])
-    assert theory.find(fig, "sigma") and theory.find(fig, "phi") and theory.find(fig, "euler_band")
-    assert theory.find(fig, "gain")
-    assert len(theory.find(fig, "tf")) == 4
+    band = metrics.euler_band(ex.manifold, tr)
+    fig = construction_figures.lemma1_figure([(x0, tr)], bands=[band])
+    assert construction_figures.find(fig, "sigma") and construction_figures.find(fig, "phi") and construction_figures.find(fig, "euler_band")
+    assert construction_figures.find(fig, "gain")
+    assert len(construction_figures.find(fig, "tf")) == 4
     assert fig.axes[3].get_xlabel() == r"$t$ [s]"
-    fig = theory.lemma1_figure([(x0, tr)], gain=False)
-    assert len(fig.axes) == 3 and not theory.find(fig, "gain")
-    info = analysis.unknown_initial_condition(ex, x0, ex.default_transient(x0), tr)
-    fig = theory.unknown_ic_figure(tr, info)
-    assert theory.find(fig, "T_paper") and theory.find(fig, "T_comparison")
+    fig = construction_figures.lemma1_figure([(x0, tr)], gain=False)
+    assert len(fig.axes) == 3 and not construction_figures.find(fig, "gain")
+    info = construction.unknown_initial_condition(ex, x0, ex.default_transient(x0), tr)
+    fig = construction_figures.unknown_ic_figure(tr, info)
+    assert construction_figures.find(fig, "T_paper") and construction_figures.find(fig, "T_comparison")
 
 
 # --------------------------------------------------------------------------- determinism
@@ -187,7 +189,7 @@ def test_time_figures(ex):
 def test_saved_figure_bytes_are_deterministic(ex, tmp_path, fmt):
     paths = []
     for i in range(2):
-        fig = theory.figure3(ex, k=150)
+        fig = construction_figures.figure3(ex, k=150)
         p = tmp_path / f"f{i}.{fmt}"
         save(fig, p)
         paths.append(p)
@@ -196,20 +198,20 @@ def test_saved_figure_bytes_are_deterministic(ex, tmp_path, fmt):
 
 
 def test_fig1_default_builds_from_the_default_runs(ex):
-    runs = analysis.figure1_runs(ex, horizon=1.0, record_every=100)
-    assert runs["design"].c[0] == pytest.approx(-analysis.FIGURE1_DEFAULTS["pole"])
-    assert runs["x0_safe"] == analysis.FIGURE1_DEFAULTS["x0_safe"]
-    fig = theory.fig1(ex, horizon=1.0, record_every=100)
-    assert len(fig.axes) == 2 and theory.find(fig, "trajectory:robust")
+    runs = construction.figure1_runs(ex, horizon=1.0, record_every=100)
+    assert runs["design"].c[0] == pytest.approx(-construction.FIGURE1_DEFAULTS["pole"])
+    assert runs["x0_safe"] == construction.FIGURE1_DEFAULTS["x0_safe"]
+    fig = construction_figures.fig1(ex, horizon=1.0, record_every=100)
+    assert len(fig.axes) == 2 and construction_figures.find(fig, "trajectory:robust")
 
 
 def test_beta_figure(ex):
     from types import SimpleNamespace
 
     scan = SimpleNamespace(scanned=np.array([[-1.0, 0.1], [0.0, 0.15], [1.0, 0.2]]), paper_beta=0.0, paper_margin=0.15)
-    runs = analysis.beta_runs(ex, (2.0, 1.0), [2.0])
-    fig = theory.beta_figure(ex, [((2.0, 1.0), scan)], [(b, tr) for b, tr, _ in runs], k=150)
+    runs = construction.beta_runs(ex, (2.0, 1.0), [2.0])
+    fig = construction_figures.beta_figure(ex, [((2.0, 1.0), scan)], [(b, tr) for b, tr, _ in runs], k=150)
     a, b = fig.axes[:2]
-    (line,) = theory.find(a, "margin_scan")
+    (line,) = construction_figures.find(a, "margin_scan")
     assert np.allclose(line.get_ydata(), [0.1, 0.15, 0.2])
-    assert theory.find(a, "paper_beta") and theory.find(b, "trajectory:robust") and theory.find(b, "D")
+    assert construction_figures.find(a, "paper_beta") and construction_figures.find(b, "trajectory:robust") and construction_figures.find(b, "D")

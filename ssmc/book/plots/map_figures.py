@@ -24,8 +24,8 @@ from matplotlib.colors import BoundaryNorm, ListedColormap
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
-from . import COLORS, LABELS
-from . import theory
+from ...plotting import COLORS, LABELS
+from . import construction_figures as theory
 
 #: One colour per verdict code (index = code of :data:`ssmc.batch.VERDICTS`).
 VERDICT_COLORS = ("#e5e7e9", "#e67e22", "#a569bd", "#17202a")

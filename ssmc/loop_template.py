@@ -1,0 +1,313 @@
+"""The template of the generated closed-loop module (see :mod:`ssmc.codegen`).
+
+:func:`ssmc.codegen.generate_source` copies this file and fills it in for one problem:
+
+* the module docstring is replaced by a "generated, do not edit" line, and the ``jit`` import
+  by the backend's (``numba.njit`` or the identity);
+* the constants ``N``, ``M``, ``E_SIZE``, ``DY_SIZE`` and ``F_LEVEL`` are rewritten with the
+  problem's values (the ones below are placeholders);
+* every marker line ``# @insert NAME`` (or ``pass  # @insert NAME``, where Python needs a
+  statement) is replaced by generated lines at the marker's indentation: the expressions of
+  the symbolic core, printed with common subexpressions eliminated, and every loop over ``N``
+  and ``M`` unrolled into scalar locals (``_x0``, ``_e3``, ``_u1``...);
+* the lines between ``# @begin NAME`` and ``# @end NAME`` in :func:`run` are a block that
+  :func:`closed_loop` reuses at its ``# @insert NAME``, so the vector field is the loop's step
+  by construction (the marker lines themselves are dropped).
+
+This file is also an ordinary module: :func:`sontag_numerator` is the one source of the
+Sontag-like law, called by the generated loop and importable as plain Python
+(``from ssmc.loop_template import sontag_numerator``); imported directly, ``jit`` is the
+identity.  ``run`` and ``closed_loop`` here are templates, not callable.
+
+The text of this file is part of the cache key of the generated modules
+(:func:`ssmc.codegen.model_key`).
+"""
+import math
+
+import numpy as np
+
+# the backend's decorator: the generator rewrites this import (numba.njit for the compiled loop)
+from ssmc.codegen_runtime import jit_python as jit
+
+# placeholders: the generator writes the problem's values
+N = 0
+M = 0
+E_SIZE = 0
+DY_SIZE = 0
+F_LEVEL = -math.inf
+
+# the pieces as separate functions (array in, array out) for callers outside the loop:
+# dyn(_t, x, out), energy_inner(x, out), energy_outer(x, out), in_region(x), unsafe_level(x)
+# @insert functions
+
+
+@jit
+def sontag_numerator(a, bb, gamma):
+    """Numerator of the Sontag-like ``u_nom`` (Section IV) in cancellation-free form.
+
+    With ``a = grad W0 . f``, ``b = grad W0 . g``, ``bb = b b^T > 0`` and ``r = sqrt(a^2 +
+    gamma bb^2)``, the nominal control is ``u_nom = -(a + r) / bb * b``; this returns
+    ``a + r``, written for ``a <= 0`` as ``gamma bb^2 / (r - a)`` (the same number, without
+    the cancellation of ``a + r`` when ``a`` is large and negative).  The caller forms
+    ``u_nom_j = -num / bb * b_j`` (and ``u_nom = 0`` where ``bb = 0``).
+    """
+    r = math.sqrt(a * a + gamma * bb * bb)
+    if a > 0.0:
+        return a + r
+    return gamma * bb * bb / (r - a)
+
+
+@jit
+def exact_reciprocal(v):
+    """``(True, 1/v)`` if ``v`` is a power of two (then ``y / v == y * (1/v)`` exactly for every
+    double ``y``), else ``(False, 0.0)``."""
+    if 1e-300 < abs(v) < 1e300:
+        mant, _ = math.frexp(v)
+        if abs(mant) == 0.5:
+            return True, 1.0 / v
+    return False, 0.0
+
+
+@jit
+def evaluate(x, e):
+    """Fill e with [W0, B, grad W0 (N), sigma (M), J (M*N)]; return whether x is in X."""
+    inX = in_region(x)
+    if inX:
+        energy_inner(x, e)
+        ok = True
+        for i in range(E_SIZE):
+            if not math.isfinite(e[i]):
+                ok = False
+        if ok:
+            return True
+    energy_outer(x, e)
+    return inX
+
+
+@jit
+def solve(A, b, out, a, r):
+    """Solve A out = b (M x M); False if A is singular.  a, r: workspaces (M x M, M).
+
+    M = 1 and M = 2 are closed forms (no work arrays touched); larger M uses Gaussian
+    elimination with partial pivoting.  M is a module constant, so numba keeps one branch.
+    Whether A is singular depends on A alone (the pivots), not on b.
+    """
+    if M == 1:
+        if not abs(A[0, 0]) > 1e-300:
+            return False
+        out[0] = b[0] / A[0, 0]
+        return True
+    if M == 2:
+        det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+        if not abs(det) > 1e-300:
+            return False
+        out[0] = (b[0] * A[1, 1] - A[0, 1] * b[1]) / det
+        out[1] = (A[0, 0] * b[1] - A[1, 0] * b[0]) / det
+        return True
+    for i in range(M):
+        r[i] = b[i]
+        for j in range(M):
+            a[i, j] = A[i, j]
+    for c in range(M):
+        p = c
+        best = abs(a[c, c])
+        for i in range(c + 1, M):
+            if abs(a[i, c]) > best:
+                best = abs(a[i, c])
+                p = i
+        if not best > 1e-300:
+            return False
+        if p != c:
+            for j in range(M):
+                tmp = a[c, j]
+                a[c, j] = a[p, j]
+                a[p, j] = tmp
+            tmp = r[c]
+            r[c] = r[p]
+            r[p] = tmp
+        for i in range(c + 1, M):
+            fct = a[i, c] / a[c, c]
+            for j in range(c, M):
+                a[i, j] -= fct * a[c, j]
+            r[i] -= fct * r[c]
+    for i in range(M - 1, -1, -1):
+        acc = r[i]
+        for j in range(i + 1, M):
+            acc -= a[i, j] * out[j]
+        out[i] = acc / a[i, i]
+    return True
+
+
+@jit
+def run(x0, dt, nsteps, mode, pa, pb, pc, tf, q, gamma, eps, mu, use_dist, bl, band_factor,
+        rec_every, stop_unsafe, conv_tol, X_rec, U_rec, UN_rec, S_rec, P_rec, W_rec, B_rec, K_rec, stats):
+    """Forward Euler on the closed loop; see ssmc.simulate for the meaning of every argument.
+
+    Straight-line scalar code generated by ssmc.codegen: no arrays and no allocation inside
+    the loop, and no calls but sontag_numerator (inlined by the compiler); every step is
+    checked, every rec_every-th one recorded."""
+    x = x0.copy()
+    # @insert load_state
+    # @insert load_phi
+    _pow2, _inv_one_mu = exact_reciprocal(1.0 + mu)
+    # @insert work_arrays
+    # phi stays 0 (and is recorded as 0) for the nominal controller
+    # @insert phi_zero
+    entered = 0
+    first_unsafe = -1
+    first_F = -1
+    last_out = -1
+    max_u = 0.0
+    min_level = math.inf
+    status = 0
+    steps = 0
+    max_rise = -math.inf
+    W_prev = math.nan
+    rec_next = 0
+    ri = 0
+    for k in range(nsteps + 1):
+        _t = k * dt
+        # @begin evaluate
+        # f, g, rho first and in one basic block (LLVM then evaluates sin and cos of one argument
+        # with a single sincos call); then what depends on t alone (disturbance, phi), only when used
+        # @insert dynamics
+        if use_dist:
+            pass  # @insert disturbance
+        if mode == 1 and _t < tf:
+            _cos = math.cos(_t)
+            _sin = math.sin(_t)
+            # @insert phi
+        else:
+            pass  # @insert phi_zero
+        # X membership (_inX) and the energy quantities _e = [W0, B, grad W0, sigma, d sigma/dx]:
+        # the inner branch unless outside X or non-finite
+        # @insert region
+        _outer = True
+        if _inX:
+            # @insert inner_branch
+            if _inner_finite:
+                _outer = False
+        if _outer:
+            pass  # @insert outer_branch
+        # @end evaluate
+        W0 = _e0
+        # safety: the state must stay out of D = {x in X : d(x) < 0}
+        if _inX:
+            # @insert unsafe_level
+            if lev < min_level:
+                min_level = lev
+            if lev < 0.0 and entered == 0:
+                entered = 1
+                first_unsafe = k
+            if first_F < 0 and W0 > F_LEVEL:
+                first_F = k
+        # @begin control
+        # Sontag-like nominal control (Section IV), in a cancellation-free form
+        # a = grad W0 . f; b = grad W0 . g (equal to sigma when the manifold is built from W0,
+        # not when from V); bb = b b^T
+        # @insert sontag_terms
+        if _bb > 0.0:
+            _num = sontag_numerator(_a, _bb, gamma)
+            # @insert u_nom
+        else:
+            pass  # @insert u_nom_zero
+        gain = 0.0
+        _err = 0.0
+        # @insert u_is_u_nom
+        if mode != 0:
+            # g0 = (d sigma/dx) g; s = g0^T (sigma - phi), the transpose of the paper's row vector
+            # sigma_bar_sf; v = (d sigma/dx)(f + g u_nom)
+            # @insert g0_s_v
+            # w = g0^-1 v, z = g0^-1 phi' (the same matrix: one singularity test)
+            # @insert g0_singular
+            if _singular:
+                status = 2
+                steps = k
+                break
+            # @insert g0_solve
+            # ||sigma - phi||^2 and the Euclidean norms ||w||, ||z||, ||u_nom||, ||s||, ||g0||_F^2
+            # @insert norms
+            _rho0 = _qw + eps * _qun + _rho
+            if _pow2:   # 1 + mu = 2^k: dividing and multiplying by 2^-k give the same double
+                gain = (_rho0 + _qz + q) * _inv_one_mu
+            else:
+                gain = (_rho0 + _qz + q) / (1.0 + mu)
+            _err = math.sqrt(_err)
+            _den = _qs if _qs > bl else bl
+            if _den > 0.0:
+                pass  # @insert u_robust
+        # @end control
+        # reaching: sigma - phi inside the band one Euler step can cross
+        if mode != 0 and _err > band_factor * dt * math.sqrt(_ng) * gain:
+            last_out = k
+        # @insert max_u
+        # Theorem 1: W0 decreases from t_f on (the largest one-step rise is recorded)
+        if k > 0 and _t >= tf and W0 - W_prev > max_rise:
+            max_rise = W0 - W_prev
+        W_prev = W0
+        if k == rec_next:   # k % rec_every == 0, without a division per step
+            # @insert record
+            W_rec[ri] = W0
+            B_rec[ri] = _e1
+            K_rec[ri] = gain
+            ri += 1
+            rec_next += rec_every
+        steps = k
+        if k == nsteps:
+            break
+        if stop_unsafe and entered == 1:
+            status = 4
+            break
+        if conv_tol > 0.0:
+            # @insert norm2_x
+            if math.sqrt(_nx) < conv_tol:
+                status = 3
+                break
+        # @begin xdot
+        # x' = f + g ((I + Delta_g) u + delta)
+        if use_dist:
+            pass  # @insert input_disturbed
+        else:
+            pass  # @insert input_nominal
+        # @insert velocity
+        # @end xdot
+        # @insert euler
+        if not _x_finite:
+            status = 1
+            steps = k + 1
+            break
+    # @insert store_state
+    # @insert norm2_x
+    stats[0] = entered
+    stats[1] = first_unsafe
+    stats[2] = last_out
+    stats[3] = max_u
+    stats[4] = min_level
+    stats[5] = steps
+    stats[6] = status
+    stats[7] = first_F
+    stats[8] = math.sqrt(_nx)
+    stats[9] = max_rise
+    return x
+
+
+@jit
+def closed_loop(_t, x, mode, pa, pb, pc, tf, q, gamma, eps, mu, use_dist, bl, xdot, u, u_nom, sigma, phi, aux):
+    """The closed loop of run() at (t, x), for other integrators: one step of run's loop.
+
+    Writes the vector field x' into xdot (N) and u, u_nom, sigma, phi into the arrays of
+    length M; aux[0] = gain, aux[1] = ||sigma - phi|| (both 0 for the nominal controller,
+    mode 0).  Returns 0, or 2 if g0 is singular (then nothing is written)."""
+    # @insert load_state
+    # @insert load_phi
+    _pow2, _inv_one_mu = exact_reciprocal(1.0 + mu)
+    # @insert work_arrays
+    status = 0
+    for k in range(1):   # the body of run()'s loop, once: a singular g0 breaks out with status 2
+        # @insert evaluate
+        # @insert control
+        # @insert xdot
+        # @insert outputs
+        aux[0] = gain
+        aux[1] = _err
+    return status

@@ -1,0 +1,289 @@
+"""Plotting for any safe-SMC problem: one style, fixed colours, and general plots.
+
+Call :func:`use_style` once.  Colours are fixed: robust (``u_nom + u_rob``) blue, nominal red,
+SMC without ``phi`` green, the unsafe set ``D`` yellow; :func:`save` writes byte-reproducible
+files.  The general plots work for any number of states ``n >= 2`` and inputs ``m >= 1``:
+
+* :func:`phase_portrait` -- trajectories in the plane of two coordinates, with ``dX`` and the
+  projection of ``D`` (its section for ``n = 2``, its shadow for ``n >= 3``: the points of the
+  plane whose line along the other coordinates meets ``D``, sampled);
+* :func:`time_series` -- ``||x||``, ``W0`` and, one panel per input, ``sigma`` (with ``phi``)
+  and ``u``.
+
+Each returns a pyplot-free :class:`matplotlib.figure.Figure`, with the legend below the
+panels, outside the data and the axis labels.  The book's own figures, made for the paper's two
+examples, are in :mod:`ssmc.book.plots`.
+"""
+from __future__ import annotations
+
+import matplotlib
+import numpy as np
+
+COLORS = {
+    "robust": "#1f4e9c",     # blue
+    "nominal": "#c0392b",    # red
+    "smc": "#1e8449",        # green
+    "D": "#f4d03f",          # yellow (unsafe set)
+    "D_edge": "#b7950b",
+    "X": "black",            # dX, dashed
+    "D0": "#c0392b",         # dD0, red line (Figure 3)
+    "XminusF": "#7dcea0",    # X \ F, green fill (Figure 3)
+    "manifold": "black",
+    "phi": "#7f8c8d",        # planned transient, grey dashed
+    "classical": "#8e44ad",  # a classical linear sliding manifold (Figure 1a)
+}
+
+LINESTYLES = {"X": "--", "phi": "--", "manifold": "-"}
+
+#: Axis labels with symbols and units (states are dimensionless in the paper; time in seconds).
+LABELS = {
+    "t": r"$t$ [s]",
+    "x1": r"$x_1$",
+    "x2": r"$x_2$",
+    "x3": r"$x_3$",
+    "norm": r"$\|x(t)\|$",
+    "W0": r"$W_0(x(t))$",
+    "sigma": r"$\sigma(t)$",
+    "u": r"$u(t)$",
+}
+
+_RC = {
+    "figure.dpi": 100,
+    "savefig.dpi": 150,
+    "font.size": 10,
+    "axes.titlesize": 10,
+    "axes.labelsize": 10,
+    "legend.fontsize": 8,
+    "axes.grid": True,
+    "grid.alpha": 0.3,
+    "lines.linewidth": 1.4,
+    "figure.constrained_layout.use": True,
+    "svg.hashsalt": "ssmc",          # deterministic SVG ids
+    "svg.fonttype": "path",
+    "pdf.compression": 6,
+    "image.cmap": "viridis",
+}
+
+
+def use_style():
+    """Apply the book's matplotlib style (call once per chapter or script)."""
+    matplotlib.rcParams.update(_RC)
+
+
+#: Metadata that makes saved files byte-for-byte reproducible.
+DETERMINISTIC_METADATA = {
+    "png": {"Software": None},
+    "pdf": {"Creator": None, "Producer": None, "CreationDate": None, "ModDate": None},
+    "svg": {"Date": None, "Creator": None},
+}
+
+
+def save(fig, path, fmt=None):
+    """Save ``fig`` with fixed metadata, so two runs give identical bytes."""
+    import os
+
+    fmt = fmt or os.path.splitext(str(path))[1].lstrip(".").lower()
+    fig.savefig(path, format=fmt, metadata=DETERMINISTIC_METADATA.get(fmt))
+
+
+#: Colours of runs without a controller role (a qualitative palette, colour-blind safe).
+PALETTE = ("#0072b2", "#d55e00", "#009e73", "#cc79a7", "#e69f00", "#56b4e9", "#000000", "#f0e442")
+#: Start markers, one per run (cycled).
+MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
+
+
+def _runs(runs):
+    """``runs`` as ``[(trajectory, label, color, marker)]``: a Trajectory, or ``(trajectory, label)``
+    or ``(trajectory, label, role)`` with ``role`` a key of :data:`COLORS`."""
+    from .simulate import Trajectory
+
+    if isinstance(runs, Trajectory):
+        runs = [runs]
+    out = []
+    for i, r in enumerate(runs):
+        if isinstance(r, Trajectory):
+            r = (r, f"run {i + 1}")
+        if not (isinstance(r, (tuple, list)) and len(r) in (2, 3) and isinstance(r[0], Trajectory)):
+            raise ValueError(f"runs: entry {i} must be a Trajectory or (trajectory, label[, role]), got {r!r:.80}")
+        tr, label = r[0], str(r[1])
+        role = r[2] if len(r) == 3 else None
+        if role is not None and role not in COLORS:
+            raise ValueError(f"runs: entry {i} has role {role!r}; expected one of {', '.join(COLORS)}")
+        color = COLORS[role] if role is not None else PALETTE[i % len(PALETTE)]
+        out.append((tr, label, color, MARKERS[i % len(MARKERS)]))
+    if not out:
+        raise ValueError("runs: no trajectory to plot")
+    return out
+
+
+def _label(i):
+    return rf"$x_{{{i + 1}}}$"
+
+
+def default_pairs(n):
+    """The coordinate pairs :func:`phase_portrait` draws by default: ``(0, 1)`` for ``n = 2``,
+    then the pairs of the first three coordinates."""
+    if n < 2:
+        raise ValueError(f"n: a phase portrait needs at least 2 states, got {n}")
+    return [(0, 1)] if n == 2 else [(0, 1), (0, 2), (1, 2)]
+
+
+def unsafe_projection(unsafe, pair, bounds, k=300, k_other=25):
+    """The level of ``D`` seen in the plane of ``pair`` over ``bounds`` (2 x 2), on a ``k x k`` grid.
+
+    For ``n = 2`` this is ``D``'s level function ``d``; for ``n >= 3`` the minimum of ``d`` over
+    ``k_other`` samples of each other coordinate across ``X`` (at most about ``2e6`` evaluations
+    in all): negative where the line through the grid node along the other coordinates meets
+    ``D``, up to the sampling.  Returns ``(G_i, G_j, L)``.
+    """
+    i, j = pair
+    n = len(unsafe.states)
+    b = np.asarray(bounds, dtype=float)
+    gi = np.linspace(b[0, 0], b[0, 1], k)
+    gj = np.linspace(b[1, 0], b[1, 1], k)
+    Gi, Gj = np.meshgrid(gi, gj, indexing="xy")
+    others = [v for v in range(n) if v not in (i, j)]
+    if not others:
+        P = np.zeros(Gi.shape + (n,))
+        P[..., i], P[..., j] = Gi, Gj
+        L = unsafe.level_value(P)
+    else:
+        xb = unsafe.region.bounds_float()
+        per = max(3, int(round((2e6 / (k * k)) ** (1 / len(others)))))
+        per = min(per, k_other)
+        axes = [np.linspace(xb[v, 0], xb[v, 1], per + 2)[1:-1] for v in others]
+        samples = np.stack([a.ravel() for a in np.meshgrid(*axes, indexing="ij")], axis=1)
+        L = np.full(Gi.shape, np.inf)
+        for s in samples:
+            P = np.zeros(Gi.shape + (n,))
+            P[..., i], P[..., j] = Gi, Gj
+            P[..., others] = s
+            L = np.minimum(L, np.where(np.isfinite(v := unsafe.level_value(P)), v, np.inf))
+    return Gi, Gj, np.where(np.isfinite(L), L, 1e3)
+
+
+def _legend_below(fig, handles, ncol=3):
+    fig.legend(handles=handles, loc="outside lower center", ncol=ncol, fontsize=8, frameon=False)
+
+
+def phase_portrait(manifold, runs, *, pairs=None, bounds=None, k=300, title=None):
+    """Trajectories of any problem in the planes of coordinate pairs.
+
+    Parameters
+    ----------
+    manifold : the :class:`~ssmc.manifold.SafeManifold` the runs used (for ``X`` and ``D``).
+    runs : a :class:`~ssmc.simulate.Trajectory`, or a list of them or of ``(trajectory, label)``
+        / ``(trajectory, label, role)`` (``role``: ``"robust"``, ``"nominal"``, ``"smc"``, ...,
+        the fixed colours of :data:`COLORS`; otherwise :data:`PALETTE`).
+    pairs : coordinate index pairs, one panel each (default :func:`default_pairs`).
+    bounds : ``[(lo, hi)] * n`` plotting box (default: ``X`` and every run, with a margin).
+    k : grid resolution for ``D``'s projection (:func:`unsafe_projection`).
+
+    Every run's start has its own marker; the origin is a black ``+``.  The legend sits below
+    the panels.
+    """
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch, Rectangle
+
+    items = _runs(runs)
+    n = manifold.system.n
+    for tr, label, _, _ in items:
+        if tr.x.shape[1] != n:
+            raise ValueError(f"runs: {label!r} has {tr.x.shape[1]} states, the manifold has n = {n}")
+    pairs = default_pairs(n) if pairs is None else [tuple(int(v) for v in p) for p in pairs]
+    for p in pairs:
+        if len(p) != 2 or p[0] == p[1] or not all(0 <= v < n for v in p):
+            raise ValueError(f"pairs: {p} is not a pair of distinct coordinates in 0..{n - 1}")
+    xb = manifold.region.bounds_float() if manifold.region.is_box() else None
+    if bounds is None:
+        lo = np.min([tr.x.min(axis=0) for tr, *_ in items], axis=0)
+        hi = np.max([tr.x.max(axis=0) for tr, *_ in items], axis=0)
+        if xb is not None:
+            lo, hi = np.minimum(lo, xb[:, 0]), np.maximum(hi, xb[:, 1])
+        lo, hi = np.minimum(lo, 0.0), np.maximum(hi, 0.0)
+        pad = 0.05 * np.maximum(hi - lo, 1e-9)
+        bounds = np.stack([lo - pad, hi + pad], axis=1)
+    bounds = np.asarray(bounds, dtype=float)
+    if bounds.shape != (n, 2) or not np.all(bounds[:, 1] > bounds[:, 0]):
+        raise ValueError(f"bounds: expected {n} increasing (lo, hi) pairs, got {bounds.tolist()}")
+    fig = Figure(figsize=(4.2 * len(pairs) + 0.6, 4.6), layout="constrained")
+    axs = np.atleast_1d(fig.subplots(1, len(pairs), squeeze=False)[0])
+    unsafe = manifold.energy.cbf.unsafe
+    for ax, (i, j) in zip(axs, pairs):
+        bb = bounds[[i, j]]
+        Gi, Gj, L = unsafe_projection(unsafe, (i, j), bb, k=k)
+        if np.any(L < 0):
+            ax.contourf(Gi, Gj, L, levels=[float(L.min()) - 1.0, 0.0], colors=[COLORS["D"]], zorder=1)
+            ax.contour(Gi, Gj, L, levels=[0.0], colors=[COLORS["D_edge"]], linewidths=0.8, zorder=1.1)
+        if xb is not None:
+            ax.add_patch(Rectangle((xb[i, 0], xb[j, 0]), xb[i, 1] - xb[i, 0], xb[j, 1] - xb[j, 0], fill=False,
+                                   edgecolor=COLORS["X"], linestyle=LINESTYLES["X"], linewidth=1.0, zorder=4))
+        for tr, label, color, marker in items:
+            ax.plot(tr.x[:, i], tr.x[:, j], color=color, lw=1.2, zorder=5)
+            ax.plot([tr.x[0, i]], [tr.x[0, j]], marker=marker, color=color, ms=6, ls="none", zorder=6)
+        ax.plot([0], [0], marker="+", color="black", ms=9, ls="none", zorder=6)
+        ax.set_xlim(*bb[0])
+        ax.set_ylim(*bb[1])
+        ax.set_xlabel(_label(i))
+        ax.set_ylabel(_label(j))
+        if n > 2:
+            ax.set_title(f"projection on ({_label(i)}, {_label(j)})", fontsize=9)
+    handles = [Line2D([], [], color=c, marker=mk, lw=1.2, label=lab) for _, lab, c, mk in items]
+    handles.append(Patch(facecolor=COLORS["D"], edgecolor=COLORS["D_edge"],
+                         label=r"$\mathcal{D}$" if n == 2 else r"shadow of $\mathcal{D}$"))
+    if xb is not None:
+        handles.append(Line2D([], [], color=COLORS["X"], ls=LINESTYLES["X"], label=r"$\partial\mathcal{X}$"))
+    handles.append(Line2D([], [], color="black", marker="+", ls="none", label="origin"))
+    _legend_below(fig, handles, ncol=min(4, len(handles)))
+    if title:
+        fig.suptitle(title, fontsize=10)
+    return fig
+
+
+def time_series(runs, *, tf=None, log_norm=True):
+    """``||x(t)||``, ``W0(x(t))`` and, per input ``j``, ``sigma_j`` (with ``phi_j``) and ``u_j``.
+
+    ``runs`` as in :func:`phase_portrait`.  The panels are a grid of two columns: the first row
+    holds ``||x||`` (log scale unless ``log_norm=False``) and ``W0``, then one row per input
+    with ``sigma_j``/``phi_j`` and ``u_j``.  ``tf``: a dotted vertical line (the transient's
+    first zero).  The legend sits below the panels.
+    """
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+
+    items = _runs(runs)
+    ms = {tr.u.shape[1] for tr, *_ in items}
+    if len(ms) != 1:
+        raise ValueError(f"runs: the runs have different numbers of inputs {sorted(ms)}")
+    (m,) = ms
+    fig = Figure(figsize=(9.0, 2.5 * (m + 1) + 0.6), layout="constrained")
+    axs = fig.subplots(m + 1, 2, sharex=True, squeeze=False)
+    for tr, label, color, _ in items:
+        axs[0, 0].plot(tr.t, tr.norm, color=color, lw=1.0)
+        axs[0, 1].plot(tr.t, tr.W0, color=color, lw=1.0)
+        for j in range(m):
+            axs[j + 1, 0].plot(tr.t, tr.sigma[:, j], color=color, lw=1.0)
+            if np.any(tr.phi[:, j] != 0):
+                axs[j + 1, 0].plot(tr.t, tr.phi[:, j], color=color, lw=0.9, ls=LINESTYLES["phi"], alpha=0.8)
+            axs[j + 1, 1].plot(tr.t, tr.u[:, j], color=color, lw=0.5)
+    if log_norm and all(np.all(tr.norm > 0) for tr, *_ in items):
+        axs[0, 0].set_yscale("log")
+    axs[0, 0].set_ylabel(LABELS["norm"])
+    axs[0, 1].set_ylabel(LABELS["W0"])
+    sub = (lambda j: f"_{{{j + 1}}}") if m > 1 else (lambda j: "")
+    for j in range(m):
+        axs[j + 1, 0].set_ylabel(rf"$\sigma{sub(j)}$, $\phi{sub(j)}$")
+        axs[j + 1, 1].set_ylabel(rf"$u{sub(j)}$")
+    for ax in axs[-1]:
+        ax.set_xlabel(LABELS["t"])
+    if tf is not None:
+        for ax in axs.ravel():
+            ax.axvline(tf, color="0.4", lw=0.8, ls=":", zorder=0)
+    handles = [Line2D([], [], color=c, lw=1.2, label=lab) for _, lab, c, _ in items]
+    if any(np.any(tr.phi != 0) for tr, *_ in items):
+        handles.append(Line2D([], [], color="0.3", ls=LINESTYLES["phi"], label=r"$\phi(t)$ (dashed)"))
+    if tf is not None:
+        handles.append(Line2D([], [], color="0.4", ls=":", label=r"$t_f$"))
+    _legend_below(fig, handles, ncol=min(4, len(handles)))
+    return fig
