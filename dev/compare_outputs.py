@@ -48,17 +48,22 @@ def outputs(nb):
     for cell in nb["cells"]:
         if cell["cell_type"] != "code":
             continue
+        stream = {}
         for out in cell.get("outputs", []):
             name = out.get("metadata", {}).get("scrapbook", {}).get("name")
             if out["output_type"] == "stream":
-                other.append(("stream", _clean("".join(out["text"]))))
+                # a kernel flushes printed text on a timer: join a cell's chunks per stream
+                stream[out["name"]] = stream.get(out["name"], "") + "".join(out["text"])
                 continue
             data = out.get("data", {})
-            texts = {k: _clean("".join(v) if isinstance(v, list) else str(v)) for k, v in data.items() if k in TEXT}
+            # glued values are stored under "application/papermill.record/<mime>"
+            texts = {k: _clean("".join(v) if isinstance(v, list) else str(v)) for k, v in data.items()
+                     if k.rsplit("application/papermill.record/", 1)[-1] in TEXT}
             if name is not None:
                 glued[name] = texts
             elif texts:
                 other.append(("display", texts))
+        other += [("stream:" + k, _clean(v)) for k, v in sorted(stream.items())]
     return glued, other
 
 

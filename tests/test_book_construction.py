@@ -1,9 +1,10 @@
-"""The analyses of :mod:`ssmc.analysis` (chapters 1-5 of the book)."""
+"""The studies of :mod:`ssmc.book.construction` (chapters 2-5 of the book)."""
 import math
 import warnings
 
 import numpy as np
 import pytest
+import sympy as sp
 
 from ssmc import examples
 from ssmc.control import RobustController, UnitSMC
@@ -187,3 +188,230 @@ def test_check_and_figure_tables():
     assert figs[3]["status"] == "not rebuilt yet"
     assert tables.format_value(None) == "(not printed)" and tables.format_value([1, 2.5]) == "(1, 2.5)"
     assert tables.sig(1.23456789, 3) == 1.23 and tables.sig(None) is None
+
+
+# --------------------------------------------------------------------------- the chapters' studies
+@pytest.fixture(scope="module")
+def ex3():
+    return examples.get("example3")
+
+
+@pytest.fixture(scope="module")
+def branches(ex):
+    return construction.manifold_branches(ex.manifold, k=801)
+
+
+def test_formats():
+    assert construction.yes_no(True) == "yes" and construction.yes_no(np.bool_(False)) == "no"
+    assert construction.fmt_point([1.09137, -0.5]) == "(1.0914, -0.5000)"
+    assert construction.fmt_point((2, 1), 1) == "(2.0, 1.0)"
+
+
+def test_bounds_study_of_example2(ex):
+    s = construction.bounds_study(ex, period=2 * np.pi / 10)
+    assert s.glued == {"rho": 5.0, "eps": 0, "mu": 0}
+    lines = s.report.splitlines()
+    assert len(lines) == 3 and all("holds=True" in line for line in lines)
+    assert lines[0].startswith("delta_le_rho       holds=True")
+
+
+def test_unsafe_set_numbers(ex):
+    d = construction.unsafe_set_numbers(ex.energy.cbf.unsafe)
+    assert d["D_c1"] == 2.0 and d["D_c2"] == 0.0 and str(d["D_c2"]) == "0.0"      # no -0.0
+    # on x1 = 2, h = 1 + 1/(1 - x2^2) = 4 at |x2| = sqrt(2/3)
+    assert d["D_half"] == pytest.approx(math.sqrt(2 / 3), abs=1e-3)
+
+
+def test_regular_form_gain_and_linear_design(ex):
+    A, _ = construction.linearization(ex.system)
+    for method in ("place", "acker"):
+        K = construction.regular_form_gain(A, [-0.25], method)
+        assert K.shape == (1, 1) and np.linalg.eigvals(A[:1, :1] - A[:1, 1:] @ K) == pytest.approx([-0.25])
+    with pytest.raises(ValueError, match="method"):
+        construction.regular_form_gain(A, [-0.25], "lqr")
+    s = construction.linear_design_study(ex, -0.25)
+    assert s.glued["pole"] == -0.25 and s.glued["K"] == 0.25
+    lo, _ = construction.piercing_pole_range(ex.energy.cbf.unsafe)
+    assert s.glued["slope_lo"] == tables.sig(lo) and lo < -0.25
+    assert s.report.splitlines() == ["A = [[0.0, 1.0], [-1.0, -11.0]]   B = [0.0, 1.0]",
+                                     "K = place(A11, A12, [pole]) = [0.25]"]
+
+
+def test_figure1_study(ex):
+    runs = construction.figure1_runs(ex, horizon=3.0, record_every=20)
+    s = construction.figure1_study(runs, ex.energy.cbf.unsafe)
+    g = s.glued
+    assert g["chord_len"] == tables.sig(runs["design"].chord["length"]) and g["horizon"] == 3.0
+    assert g["chord_in1"] < g["chord_out1"]
+    # (a) reaches the line outside D, then slides into it; (b) without phi dives in; robust stays out
+    assert g["a_reach"] < g["a_enter"] and g["a_depth"] > 0 and g["b_depth"] > 0 and g["c_margin"] > 0
+    body = s.shown[0].data.splitlines()[2:]
+    assert len(body) == 3 and body[0].startswith("| (a) unit SMC, linear manifold | (3.5, 1.5) | yes |")
+    assert body[2].split(" | ")[2] == "no"
+
+
+def test_energy_formulas(ex, ex3):
+    f2 = construction.energy_formulas(ex.energy)
+    assert len(f2) == 2 + 2 * 2
+    assert f2[0].startswith(r"W_0(x)\big|_{\mathcal{X}} = ")
+    assert f2[1].startswith(r"W_0(x)\big|_{\mathbb{R}^2 \setminus \mathcal{X}} = ")
+    assert f2[3].startswith(r"\frac{\partial W_0}{\partial x_1}\big|_{\mathbb{R}^2 \setminus \mathcal{X}} = ")
+    f3 = construction.energy_formulas(ex3.energy, outer_gradient=False)
+    assert len(f3) == 2 + 3 and r"\mathbb{R}^3" in f3[1]
+    assert f3[4].startswith(r"\frac{\partial W_0}{\partial x_3}\big|_{\mathcal{X}} = ")
+
+
+def test_constants_numbers(ex, ex3):
+    from types import SimpleNamespace
+
+    checks = {"ex3.D_in_D0": SimpleNamespace(computed=-1.23456789),
+              "ex3.corrected_pair": SimpleNamespace(computed=(123.456789, -4.0))}
+    g = construction.constants_numbers(ex, ex3, checks)
+    assert g["k2_c1"] == 0.5 and g["k2_c2"] == 1.5 and g["k3_c1"] == g["k3_c2"] == 0.5
+    assert g["k2_c4"] == pytest.approx(g["k2_c4_closed"], rel=1e-5)           # c4 = (2 - sqrt(2/3))^2
+    assert g["k2_kappa"] == pytest.approx(-g["k2_c1"] * g["k2_c4"], rel=1e-5)
+    assert g["k2_lam_bound"] < 1000                                            # the paper's lambda clears it
+    assert g["k3_lam"] == pytest.approx(487.5263) and g["k3_kappa_paper"] == pytest.approx(-8.7462)
+    assert g["k3_minW0_dD"] == -1.23457 and g["k3_fix_lam"] == 123.457
+    assert set(construction.ENERGY_CHECK_IDS) >= {"ex2.c4", "ex3.D_in_D0", "ex3.corrected_pair"}
+
+
+def test_sets_numbers(ex):
+    g = construction.sets_numbers(ex)
+    lam_eps = 1000 * math.exp(-4)
+    assert g["W0_origin"] == pytest.approx(-lam_eps - 0.7, abs=1e-4)           # W0(0) = -lambda eps + kappa
+    assert g["U_level"] == pytest.approx(-g["W0_origin"], abs=1e-4)
+    assert g["W0_dX_max"] < 0 < g["W0_dD_min"]
+
+
+def test_cbf_and_assumption1_tables(ex, ex3):
+    both = [("Example 2", ex), ("Example 3", ex3)]
+    cbf = construction.cbf_conditions_table(both).data.splitlines()
+    assert len(cbf) == 4 and all(r.count("| yes |") == 3 for r in cbf[2:])   # every condition holds
+    rows = construction.assumption1_table(both).data.splitlines()[2:]
+    assert len(rows) == 8
+    verdict = {tuple(c.strip() for c in r.strip("|").split("|")[:3]) for r in rows}
+    assert ("Example 2", "4 (everywhere)", "no") in verdict and ("Example 3", "1", "no") in verdict
+    assert ("Example 2", "1", "yes") in verdict and ("Example 2", "3", "yes") in verdict
+
+
+def test_item4_study(ex):
+    s = construction.item4_study(ex)
+    g = s.glued
+    assert sorted(g) == ["a0", "a1", "a2", "rise0", "rise1", "rise2"]
+    # from (3.5, 1.5) a ripple where a < 0; from (2, 1) and (2.5, 1.25) a jump where a > 0
+    assert g["a0"] < 0 < g["rise0"] < 1e-2
+    assert g["rise1"] > 1 and g["a1"] > 0 and g["rise2"] > 0 and g["a2"] > 0
+    body = s.shown[0].data.splitlines()[2:]
+    assert body[0].startswith("| (3.5, 1.5) | yes |") and body[1].startswith("| (2, 1) | no |")
+
+
+def test_paper_sigma_matches_the_package(ex):
+    inner, outer = construction.paper_sigma(ex)
+    fi = sp.lambdify(ex.states, inner)
+    m = ex.manifold
+    for p in ([1.5, 0.3], [2.2, -0.7], [2.9, 0.95]):
+        assert fi(*p) == pytest.approx(float(m.sigma_at(p)[0]), rel=1e-9)
+    assert sp.simplify(m.sigma.outer[0] - outer) == 0
+
+
+def test_branches_numbers(branches):
+    g = construction.branches_numbers(branches)
+    assert g["n_branches"] == 2 and 0 < g["inD_frac"] < 100
+
+
+def test_eta_study(ex):
+    s = construction.eta_study(ex)
+    g = s.glued
+    assert g["eta"] == tables.sig(ex.manifold.eta) and g["eta"] == pytest.approx(16.0156, abs=1e-4)
+    assert g["V_corner"] == 3.0 and g["W0_c1"] == -g["eta"] and g["W0_c2"] < g["W0_c1"]
+    # on dX the barrier is -eps: W0 = V - lambda eps + kappa
+    assert g["W0_c1"] == pytest.approx(g["V_corner"] - g["lam_eps"] - 0.7, abs=1e-4)
+    lines = s.report.splitlines()
+    assert lines[0].startswith("crossing (2.0000, -1.0000):") and lines[-1].startswith("eta = -max W0")
+
+
+def test_connectivity_report_and_table(ex):
+    con = construction.connectivity_cells(ex.manifold)
+    s = construction.connectivity_report(con)
+    assert s.glued["n_comp"] == con["components"] == 3
+    assert sorted(s.glued) == ["n_comp", "small0_x1", "small0_x2", "small1_x1", "small1_x2"]
+    assert 1.0 < s.glued["small0_x1"] < 1.2 and 0.6 < s.glued["small0_x2"] < 0.9    # left of the closed branch
+    assert len(s.report.splitlines()) == 2 + 3
+    md = construction.connectivity_table([("paper", ex.manifold)]).data.splitlines()
+    assert md[2] == f"| paper | 3 | {con['sizes']} | yes |"
+
+
+def test_eta_window_report(ex, branches):
+    win = construction.eta_window(ex.manifold, branches)
+    arcs = construction.unsafe_branch_outside_F(ex.manifold, branches)
+    s = construction.eta_window_report(win, arcs)
+    g = s.glued
+    assert g["eta_upper"] == pytest.approx(ex.manifold.eta, abs=1e-4) and g["eta_lower"] > g["eta_upper"]
+    assert g["arc_a"] < g["arc_b"] and "an eta doing both exists: False" in s.report
+    assert s.report.count("arc of the unsafe branch outside F") == len(arcs)
+
+
+def test_F_visits_study(ex):
+    s = construction.F_visits_study(ex)
+    g = s.glued
+    assert g["corner_visits"] >= 1 and 3.0 < g["corner_t"] < 3.2 and g["corner_margin"] > 0
+    assert 0 < g["corner_depth"] < 0.01 and 0 < g["slide_X_min"] <= g["slide_X_max"]
+    assert s.data["mX"].F_kind == "X" and list(s.data["runs"]) == ex.initial_conditions
+    first = s.shown[0].data.splitlines()[2]
+    assert first.startswith("| (3.5, 1.5) | F | sliding |")
+
+
+def test_g0_report(ex, branches):
+    sing = ex.manifold.g0_singularity()
+    s = construction.g0_report(sing, branches)
+    g = s.glued
+    assert g["g0_count"] == sing["count"] > 0 and 0 < g["g0_min_safe"] < g["g0_max_safe"]
+    assert 1.0 < g["g0_argmin_x1"] < 1.2 and g["g0_argmin_x2"] < 0            # where the safe branch turns
+    assert s.report.splitlines()[2].startswith("on the safe branch: g0 in [")
+
+
+def test_phi_design_study(ex):
+    s = construction.phi_design_study(ex, (3.5, 1.5), beta=-1.0)
+    designed = s.data["designed"]
+    assert list(designed) == ex.initial_conditions
+    assert designed[(2.0, 1.0)] is ex.transients[(2.0, 1.0)]
+    g = s.glued
+    assert g["alpha_first"] == 3.25                                  # sigma(3.5, 1.5) / 2 = 6.5 / 2
+    assert g["tf_paper_first"] == tables.sig(2 * math.atan(3))         # glued to 6 digits
+    assert g["tf_design_first"] == tables.sig(2 * math.atan(3.25))
+    body = s.shown[0].data.splitlines()[2:]
+    assert len(body) == 4 and body[0].endswith("| yes / no / yes |") and body[1].endswith("| yes / yes / yes |")
+
+
+def test_lemma1_study(ex):
+    designed = construction.designed_transients(ex, (3.5, 1.5), -1.0)
+    s = construction.lemma1_study(ex, designed, horizon=8.0)
+    g = s.glued
+    assert g["max_ratio"] <= 1.0 and g["max_rise"] < 0 and g["min_margin_rob"] > 0
+    assert g["rho_q"] == 5.5 and g["kmax_all"] >= g["rho_q"] and g["kmax_g0"] > 0
+    assert [x0 for x0, _ in s.data["runs"]] == ex.initial_conditions and len(s.data["bands"]) == 3
+    assert r"$\lVert x(8) \rVert$" in s.shown[1].data
+
+
+def test_beta_study_small_scan(ex):
+    s = construction.beta_study(ex, (2.0, 1.0), scan=5)
+    g = s.glued
+    assert sorted(g) == sorted(["worst_all", "b21_worst", "b21_worst_beta", "b21_dist0", "b21_paper_margin",
+                                "b21_best"])
+    assert 0 < g["worst_all"] <= g["b21_worst"] <= g["b21_best"] <= g["b21_dist0"] + 1e-9
+    betas = [b for b, _ in s.data["reaching_runs"]]
+    assert betas == [g["b21_worst_beta"], 0.0, 2.0]
+    assert len(s.shown[0].data.splitlines()) == 2 + 3
+
+
+def test_unknown_ic_study(ex):
+    s = construction.unknown_ic_study(ex, (3.5, 1.5), horizon=1.0)
+    lines = s.report.splitlines()
+    assert lines[0].startswith("SSMCWarning: phi(0) = [6.0] differs from sigma(x0) = [6.5]")
+    assert all(len(line) <= 88 for line in lines)
+    assert any(line.startswith("mismatch        0.5") for line in lines)
+    g = s.glued
+    assert g["uic_mismatch"] == 0.5 and g["uic_g0"] == 2.0 and g["uic_T_comparison"] == 0.5
+    assert g["uic_T_paper"] == pytest.approx(0.5 / math.sqrt(2), abs=1e-4)
+    assert 0 < g["uic_reach_time"] <= g["uic_T_comparison"] and g["uic_min_margin"] > 0

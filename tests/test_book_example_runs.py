@@ -176,3 +176,176 @@ def test_example3_corrected_constants_same_verdicts():
     assert example_runs.run(exc, x0, "nominal").summary.safe
     assert not example_runs.run(exc, x0, "smc").summary.safe
     assert exc.energy.assumption1()["1"]["holds"] and not ex.energy.assumption1()["1"]["holds"]
+
+
+# --------------------------------------------------------------------------- the chapters' studies
+# The functions chapters 6 and 7 call to compute what they glue; the values checked are the ones
+# the chapters print (to the digits they print), or invariants of how they are computed.
+from types import SimpleNamespace
+
+from ssmc.book.example_runs import Run
+
+EX3_X0 = (2.0, 2.5, np.pi)
+
+
+def _fake_run(kind="robust", x0=(1.0, 2.0), warnings=(), dt=1e-3, **arrays):
+    summary = SimpleNamespace(**arrays.pop("summary", {}))
+    return Run("fake", x0, kind, dt, 1.0, SimpleNamespace(summary=summary, **arrays), list(warnings))
+
+
+@pytest.fixture(scope="module")
+def ex3():
+    return examples.get("example3")
+
+
+@pytest.fixture(scope="module")
+def curves2(ex2):
+    """{b = 0} of Example 2 in the chapter's window, at the chapter's resolution."""
+    return example_runs.zero_set_curves(ex2, [(0.9, 3.1), (-1.1, 1.1)], k=801)
+
+
+def test_warning_lines_label_every_message():
+    runs = [_fake_run("robust", (3.5, 1.5), ["P.2 fails", "second"]), _fake_run("nominal", (2, 1))]
+    assert example_runs.warning_lines(runs) == ["robust from (3.5, 1.5): P.2 fails", "robust from (3.5, 1.5): second"]
+    assert example_runs.warning_lines(iter(runs[1:])) == []
+
+
+def test_step_verdict_formats_margin_or_entry_time():
+    safe = _fake_run(summary={"safe": True, "min_barrier_margin": 0.14944, "first_unsafe_time": None})
+    unsafe = _fake_run(summary={"safe": False, "min_barrier_margin": -0.1, "first_unsafe_time": 0.0352})
+    assert example_runs.step_verdict(safe) == "safe, 0.1494"
+    assert example_runs.step_verdict(unsafe) == "unsafe, 0.0352 s"
+
+
+def test_arc_length_and_largest_W0_rise():
+    assert example_runs.arc_length([[0, 0], [3, 4], [3, 5]]) == pytest.approx(6.0)
+    assert example_runs.arc_length([[1, 1]]) == 0.0
+    assert example_runs.largest_W0_rise([3.0, 1.0, 2.5, 0.0, 0.5]) == pytest.approx(1.5)
+    assert example_runs.largest_W0_rise(np.linspace(5, 0, 11)) == 0.0
+
+
+def test_heading_entry_and_planar_speed():
+    t = np.arange(5) * 0.05
+    x = np.array([[0, 0, 3.0], [1, 0, 2.9], [1, 2, 2.5], [1, 3, 2.0], [1, 3, 1.0]], dtype=float)
+    r = _fake_run(t=t, x=x, dt=0.05)
+    assert example_runs.heading_entry(r, 2.57) == (pytest.approx(0.1), 1.0, 2.0)
+    # steps ending before 0.1 s: only 0 -> 1 (speed 20); 1 -> 2 (speed 40) ends at 0.1
+    assert example_runs.planar_speed(r, before=0.1) == pytest.approx(20.0)
+    assert example_runs.planar_speed(r, before=0.11) == pytest.approx(40.0)
+
+
+def test_example2_parameters_are_the_papers(ex2):
+    p = example_runs.example2_parameters(ex2)
+    assert list(p) == ["ex2_lam", "ex2_kappa", "ex2_eta", "ex2_q", "ex2_rho", "ex2_gamma", "ex2_dt", "ex2_horizon"]
+    assert all(type(v) is float for v in p.values())
+    assert (p["ex2_lam"], p["ex2_kappa"], p["ex2_q"], p["ex2_rho"], p["ex2_gamma"]) == (1000.0, -0.7, 0.5, 5.0, 2.0)
+    assert (p["ex2_dt"], p["ex2_horizon"]) == (1e-4, 15.0)
+    assert p["ex2_eta"] == pytest.approx(16.0156, abs=1e-4)
+
+
+def test_example2_transients_p2_fails_at_first_ic(ex2):
+    r = example_runs.example2_transients(ex2)
+    assert (r["ex2_sigma0"], r["ex2_phi0"]) == (6.5, 6.0)        # phi(0) != sigma(x0): P.2 fails
+    table = r["tab_ex2_phi"].data
+    assert "| (3.5, 1.5) | 6.5 | 3 | -1 | 6 | 2.498092 | 2.5 |" in table
+    assert "| (2, 1) | 4 | 2 | 2 | 4 | 3.141593 | 3.142 |" in table
+
+
+def test_isolated_arc_of_S_sf(ex2):
+    """Chapter 6, Figure 5: the short arc of S_sf at the upper left (Assumption 2 fails)."""
+    a = example_runs.isolated_arc(ex2)
+    assert a["ex2_arc_x1lo"] == pytest.approx(1.0914, abs=1e-4) and a["ex2_arc_x1hi"] == pytest.approx(1.0991, abs=1e-4)
+    assert a["ex2_arc_x2lo"] == pytest.approx(0.597, abs=1e-3) and a["ex2_arc_x2hi"] == pytest.approx(0.856, abs=1e-3)
+
+
+def test_example2_item4_and_zero_set_shares(ex2, curves2):
+    r = example_runs.example2_item4(ex2, curves2)
+    assert r["ex2_amax"] == pytest.approx(33.66, abs=0.05)
+    assert (r["ex2_cex1"], r["ex2_cex2"]) == (pytest.approx(1.101, abs=1e-3), pytest.approx(0.405, abs=1e-3))
+    assert round(r["ex2_frac_attr"]) == 29 and round(r["ex2_frac_rep"]) == 23
+    lengths = example_runs.zero_set_lengths(ex2, curves2)
+    assert r["ex2_frac_attr"] == pytest.approx(100 * lengths["attracting"] / sum(lengths.values()))
+
+
+def test_example2_run_studies(ex2, curves2):
+    """Chapter 6: the numbers read off Figures 4 and 5 and the table of the six runs."""
+    runs = example_runs.example2_runs()
+    robust, nominal = runs["robust"], runs["nominal"]
+    assert example_runs.warning_lines(robust + nominal) == [
+        f"robust from (3.5, 1.5): {robust[0].warnings[0]}"] and "P.2 fails" in robust[0].warnings[0]
+    assert example_runs.reaching_numbers(robust[0]) == {"ex2_reach0": pytest.approx(0.009), "ex2_k0": pytest.approx(17.17, abs=0.01)}
+    f4 = example_runs.figure4_numbers(robust[0], nominal[0])
+    assert f4["ex2_tf0"] == pytest.approx(2.4981, abs=1e-4) and f4["ex2_rise0"] < 1e-5
+    assert f4["ex2_spike_t"] == pytest.approx(4.04, abs=0.01) and f4["ex2_spike_k"] == pytest.approx(24.3, abs=0.1)
+    m = example_runs.example2_metrics(ex2, robust, nominal)
+    assert m["ex2_rob_minmargin"] == pytest.approx(0.148, abs=1e-3) and m["ex2_rob_maxfinal"] < 0.01
+    assert m["ex2_rob_Fdur1"] == pytest.approx(0.25, abs=0.01)
+    assert m["ex2_nom1_tin"] == pytest.approx(0.0352) and m["ex2_nom1_umax"] > 1e4
+    assert m["tab_ex2_metrics"].data.count("| robust | yes |") == 3
+    arc = example_runs.example2_robust_vs_arc(robust, curves2)
+    assert arc["ex2_rob_unom"] == pytest.approx(6.123, abs=1e-3) and arc["ex2_rob_arcdist"] == pytest.approx(0.051, abs=1e-3)
+
+
+def test_example2_step_study_short_horizon(ex2):
+    """The step study's verdicts and phrases, on the first 0.2 s (the chapter runs 15 s)."""
+    r = example_runs.example2_step_study(ex2, dts=(1e-4, 5e-5), horizon_scale=0.2 / 15)
+    assert r["ex2_rob_stable"].data == "the same" and r["ex2_nom0_stable"].data == "the same at every step"
+    assert r["ex2_nom_mixed"].data == "$(2.5, 1.25)$"      # (2, 1) is unsafe at both of these steps
+    assert "| (2,1) | nominal | unsafe, 0.0352 s | unsafe, 0.0140 s |" in r["tab_ex2_steps"].data
+    assert r["ex2_nom0_umax"] == pytest.approx(6.123, abs=1e-3) and r["ex2_nom_umax"] > 1e4
+
+
+def test_example2_filippov_and_checks(ex2):
+    f = example_runs.example2_filippov(ex2, horizon=1.0)
+    assert f["ex2_fil_t0"] == pytest.approx(0.0072, abs=1e-4) and f["ex2_fil_t1"] == pytest.approx(0.9441, abs=1e-4)
+    assert f["ex2_fil_rise"] == pytest.approx(4.905, abs=1e-3) and f["ex2_fil_allsafe"].data == "safe"
+    assert f["ex2_fil_x2"] == pytest.approx(0.947, abs=1e-3)
+    devs = [row["dev"] for row in example_runs.regularized_deviations(ex2, (2.0, 1.0), 1.0, (1e-1, 1e-2))]
+    assert devs[1] < devs[0] < 1e-3
+    (row,) = example_runs.euler_jump_rows(ex2, (2.0, 1.0), (1e-4,))
+    assert row["entered"] and row["t_in"] == pytest.approx(0.0352) and row["jump"] == pytest.approx(1.933, abs=1e-3)
+
+
+def test_example3_parameters(ex3):
+    p = example_runs.example3_parameters(ex3, ex3.initial_conditions[0])
+    assert (p["ex3_eps"], p["ex3_mu"], p["ex3_lam"], p["ex3_kappa"]) == (0.5, -0.5, 487.5263, -8.7462)
+    assert p["ex3_s01"] == pytest.approx(-2.0) and p["ex3_s02"] == pytest.approx(np.pi)   # sigma(x0) = phi(0): P.2
+    assert p["ex3_tf"] == pytest.approx(np.pi / 2) and (p["ex3_dt"], p["ex3_horizon"]) == (1e-4, 10.0)
+
+
+@pytest.fixture(scope="module")
+def short3():
+    """Example 3's three runs over their first second (the chapter runs 10 s)."""
+    return example_runs.example3_runs(horizon_scale=0.1)
+
+
+def test_example3_metrics_the_smc_crossing(ex3, short3):
+    """Chapter 7, Figure 7: the SMC run without phi enters D at 0.0304 s, 0.205 deep, while its
+    heading has already fallen into X's range at 0.0233 s; the robust run's heading only at 0.612 s."""
+    m = example_runs.example3_metrics(ex3, short3["robust"], short3["nominal"], short3["smc"])
+    assert m["ex3_smc_tin"] == pytest.approx(0.0304) and m["ex3_smc_dur"] == pytest.approx(0.0105)
+    assert m["ex3_smc_depth"] == pytest.approx(0.2053, abs=1e-4) and m["ex3_rob_margin"] > 0.5
+    assert m["ex3_smc_tX"] == pytest.approx(0.0233) and m["ex3_rob_tX"] == pytest.approx(0.6122)
+    assert m["ex3_smc_speed"] == pytest.approx(165.6, abs=0.1)
+    assert "| SMC without $\\phi$ | no | 0.0304 |" in m["tab_ex3_metrics"].data
+    s = example_runs.example3_step_study(ex3, ex3.initial_conditions[0], short3, horizon_scale=0.1)
+    assert s["ex3_steps_same"].data == "the same" and s["ex3_smc_tin_half"] == pytest.approx(0.0304)
+
+
+def test_example3_channels_verdicts(ex3):
+    study = example_runs.channel_study(horizon_scale=0.05)
+    c = example_runs.example3_channels(ex3, ex3.initial_conditions[0], study, horizon_scale=0.05)
+    assert c["ex3_channels_same"].data == "identical"
+    assert c["ex3_both_dmax"] == pytest.approx(5 * np.sqrt(2))
+    assert (c["ex3_smc_tmin"], c["ex3_smc_tmax"]) == (pytest.approx(0.0296), pytest.approx(0.0304))
+    assert c["ex3_smc_nodist"].data == "enters $\\mathcal{D}$ as well, at $t = 0.0306$ s"
+    assert c["tab_ex3_channels"].data.count("| smc | no |") == 3
+
+
+def test_example3_corrected_constants_study(ex3, short3):
+    c = example_runs.example3_corrected(ex3, ex3.initial_conditions[0], short3, horizon_scale=0.1)
+    assert c["ex3_minW_dD"] < 0                                   # item 1 fails with the printed pair
+    assert c["ex3_lam_c"] == pytest.approx(c["ex3_lam_bound"] + 10.0)
+    assert c["ex3_kappa_c"] == pytest.approx(-2.8146, abs=1e-4) and c["ex3_lam_bound"] == pytest.approx(518.129, abs=1e-3)
+    assert (c["ex3_c_item1"].data, c["ex3_c_item3"].data) == ("holds", "holds")
+    assert "| corrected | smc | no | 0.0302 |" in c["tab_ex3_corrected"].data

@@ -1,4 +1,4 @@
-"""ssmc.robustness: the closed-loop vector field against the generated Euler loop, the rebuilt
+"""ssmc.book.robustness_studies: the closed-loop vector field against the generated Euler loop, the rebuilt
 examples, and the numerical claims of the robustness chapter (chattering proportional to dt,
 step-independent robust verdicts, what a boundary layer buys and costs, uncertainty beyond the
 declared bounds)."""
@@ -145,9 +145,13 @@ def test_sliding_reference_stays_on_phi(ex2):
 
 
 # ============================================================================= boundary layer
-def test_boundary_layer_trades_switching_for_tracking(ex2):
-    x0 = (2.0, 1.0)
-    rows = robustness_studies.boundary_layer_study(ex2, [x0], [0.0, 0.1, 1.0])
+@pytest.fixture(scope="module")
+def bl_study(ex2):
+    return robustness_studies.boundary_layer_study(ex2, [(2.0, 1.0)], [0.0, 0.01, 0.1, 1.0])
+
+
+def test_boundary_layer_trades_switching_for_tracking(ex2, bl_study):
+    rows = bl_study
     plain, thin, thick = (rows[b][0] for b in (0.0, 0.1, 1.0))
     assert plain["safe"] and thin["safe"] and thick["safe"]
     # switching: far fewer control jumps where g0 is small (outside X), smaller largest jump
@@ -208,3 +212,85 @@ def test_first_sign_change_of_b(ex2, sim):
     tr = sim("example2", "nominal", (2.0, 1.0))
     hit = robustness_studies.first_sign_change_of_b(ex2, tr)
     assert hit is not None and hit["a"] > 0 and hit["t"] < 1.0
+
+
+# ============================================================================= chapter 10's named results
+def _fake_rows(**kw):
+    """Two rows of run_robust's shape (the keys worst_case reads), ``kw`` added to both."""
+    base = {"safe": True, "min_margin": 0.2, "err_max": 0.1, "err_rms": 0.01, "err_max_after_tf": 0.1,
+            "frac_out": 0.0, "final_norm": 1e-3, "max_abs_u": 10.0, "u_tv": 1.0, "u_tv_outside_X": None}
+    return [base | kw, base | kw | {"min_margin": 0.1, "err_max": 0.3, "final_norm": 2e-3}]
+
+
+def test_declared_bound_results(ex2):
+    r = robustness_studies.declared_bound_results(ex2, amplitudes=(8, 12))
+    assert list(r) == ["rb_rho", "rb_q", "rb_frac8", "rb_frac12"]
+    assert r["rb_rho"] == 5.0 and r["rb_q"] == 0.5
+    assert r["rb_frac8"] == pytest.approx(51.741626, abs=1e-6)        # the chapter's 52 %
+    assert r["rb_frac12"] == pytest.approx(69.689319, abs=1e-6)       # and 70 %
+
+
+def test_uncertainty_table_and_disturbance_results():
+    labels = ["A = 2", "A = 5", "A = 8", "A = 12", "A = 12, declared"]
+    study = {lab: _fake_rows(err_max=0.1 * (i + 1), frac_out=0.1 * i) for i, lab in enumerate(labels)}
+    r = robustness_studies.disturbance_results(study)
+    assert r["rb_d2_err"] == pytest.approx(0.3) and r["rb_d8_frac"] == pytest.approx(20.0)   # the worst of the two rows
+    assert r["rb_d5_final"] == 2e-3 and r["rb_d12_margin"] == 0.1
+    text = r["tab_rb_dist"].data
+    assert len(text.splitlines()) == 2 + len(labels) and all(lab in text for lab in labels)
+    assert "| 40.0 |" in text                                  # frac_out 0.4 shown in per cent
+    with pytest.raises(ValueError, match="expected 5 cases"):
+        robustness_studies.disturbance_results({lab: study[lab] for lab in labels[:4]})
+
+
+def test_step_table_and_results():
+    x0s = [(3.5, 1.5), (2.0, 1.0)]
+    dts = [1e-3, 1e-4, 1e-5]
+    by_dt = [{"dt": dt, "safe": True, "min_margin": 0.14 + dt, "err_max": 1e3 * dt, "err_rms": 1e2 * dt,
+              "state_err": 80 * dt, "nominal": (True, dt < 5e-4)} for dt in dts]
+    r = robustness_studies.step_results(by_dt, x0s)
+    assert r["rb_slope_rms"] == pytest.approx(1.0) and r["rb_slope_max"] == pytest.approx(1.0)
+    assert r["rb_ratio_1e3"] == pytest.approx(10.0) and r["rb_err_1e5"] == pytest.approx(1e-2)
+    assert r["rb_steps_mlo"] == pytest.approx(0.14001) and r["rb_steps_mhi"] == pytest.approx(0.141)
+    assert r["rb_steps_allsafe"].data == "all safe"
+    assert r["rb_nom0"].data == "safe at every step" and r["rb_nom_flip"].data == "$(2, 1)$"
+    table = robustness_studies.step_table(by_dt, x0s).data
+    assert "nominal from (3.5, 1.5), (2, 1)" in table and "safe, enters $\\mathcal{D}$" in table
+    assert "nominal_text" not in by_dt[0]                      # the rows are not modified
+    assert robustness_studies.nominal_verdicts([True, False]) == "safe, enters $\\mathcal{D}$"
+
+
+def test_ideal_sliding_references_where_P2_holds(ex2):
+    refs = robustness_studies.ideal_sliding_references(ex2, horizon=0.1)
+    assert sorted(refs) == [(2.0, 1.0), (2.5, 1.25)]           # not (3.5, 1.5): phi(0) != sigma(x0)
+    assert np.allclose(refs[(2.0, 1.0)](np.array([0.0]))[0], (2.0, 1.0))
+
+
+def test_boundary_layer_results(ex2, bl_study):
+    r = robustness_studies.boundary_layer_results(ex2, bl_study, x0=(2.0, 1.0))
+    # the layer ratio dt k |g0|^2 / b_l for b_l = 0.1 from (2, 1), as chapter 10 reports it
+    assert r["rb_bl_bad_lo"] == pytest.approx(3.6738) and r["rb_bl_bad_hi"] == pytest.approx(4.522)
+    assert r["rb_bl_ratio_out"] == pytest.approx(0.05687, rel=1e-3)
+    assert r["rb_bl_ratio_out"] < 2 < r["rb_bl_ratio_max"]
+    assert r["rb_bl_g0max"] == pytest.approx(131.508, rel=1e-4)
+    assert r["rb_bl_dist_tv"] == pytest.approx(100 / math.pi)   # TV of 5 sin 10t per second
+    assert r["rb_bl001_tv"] < r["rb_bl0_tv"] / 100 and r["rb_bl0_rms"] < r["rb_bl01_rms"] < r["rb_bl1_rms"]
+    assert r["rb_bl_mlo"] <= r["rb_bl_mhi"]
+    table = robustness_studies.boundary_layer_table(bl_study).data
+    assert len(table.splitlines()) == 2 + 4
+    with pytest.raises(ValueError, match="no run starts"):
+        robustness_studies.boundary_layer_results(ex2, bl_study, x0=(3.5, 1.5))
+
+
+def test_variable_step_results(ex2):
+    vs = robustness_studies.variable_step_study(ex2, (2.0, 1.0), 0.5, [("RK45", 1e-3), ("RK45", 1e-6), ("LSODA", 1e-3),
+                                                                      ("LSODA", 1e-6)], budget=4000)
+    r = robustness_studies.variable_step_results(ex2, vs)
+    # the reaching of D by RK45 at rtol 1e-3 (before the budget matters) and Euler, as chapter 10 reports
+    assert r["rb_vs_rk3_tin"] == pytest.approx(0.206892, abs=1e-6)
+    assert r["rb_vs_rk3_early"] == 1112 and r["rb_vs_rk3_hmax"] == pytest.approx(0.0370423, rel=1e-5)
+    assert r["rb_vs_eu4_nfev"] == 5000 and r["rb_vs_ref_nfev"] == 47
+    assert r["rb_vs_eu5_err"] < r["rb_vs_eu4_err"] / 9
+    assert r["rb_vs_rk3_nfev"] >= 4000 and r["rb_vs_rk6_t"] < 0.5
+    table = robustness_studies.variable_step_table(vs).data
+    assert "(budget)" in table and "Euler, dt 1e-05" in table

@@ -1,8 +1,8 @@
 """The own-system chapter (book/11_own_system.ipynb): a double integrator that must go round a box
 obstacle, built through the public API.
 
-The tests run *the code the chapter shows*: the cell tagged ``user-code`` is read from the
-notebook and executed, so the chapter and its pins cannot drift apart.
+The tests run *the code the chapter shows*: the cell tagged ``user-program`` (the user's complete
+program, the one cell exempt from the 15-line rule) is read from the notebook and executed, so the chapter and its pins cannot drift apart.
 """
 from __future__ import annotations
 
@@ -25,8 +25,8 @@ NOTEBOOK = Path(__file__).resolve().parents[1] / "book" / "11_own_system.ipynb"
 
 def user_code():
     nb = json.loads(NOTEBOOK.read_text())
-    cells = [c for c in nb["cells"] if "user-code" in c.get("metadata", {}).get("tags", [])]
-    assert len(cells) == 1, "the chapter must have exactly one cell tagged user-code"
+    cells = [c for c in nb["cells"] if "user-program" in c.get("metadata", {}).get("tags", [])]
+    assert len(cells) == 1, "the chapter must have exactly one cell tagged user-program"
     return "".join(cells[0]["source"])
 
 
@@ -37,7 +37,7 @@ def own():
     with warnings.catch_warnings():
         warnings.simplefilter("error")          # the chapter's code must not warn (strict build)
         with contextlib.redirect_stdout(out):
-            exec(compile(user_code(), str(NOTEBOOK) + "::user-code", "exec"), ns)
+            exec(compile(user_code(), str(NOTEBOOK) + "::user-program", "exec"), ns)
     ns["printed"] = out.getvalue()
     return ns
 
@@ -123,3 +123,35 @@ def test_rhs_euler_steps_equal_simulate(own, kind):
     for k in range(3):
         x = x + dt * rhs(k * dt, x)
         assert np.allclose(x, tr.x[k + 1], rtol=0, atol=1e-12)
+
+
+# ============================================================================= the chapter's named results
+def test_own_constants_results(own):
+    r = robustness_studies.own_constants_results(own["P"], own["energy"])
+    assert r["own_P11"] == pytest.approx(np.sqrt(3)) and r["own_P12"] == pytest.approx(1.0)   # LQR, Q = I, R = 1
+    assert r["own_line"] == pytest.approx(np.sqrt(3))
+    assert r["own_lam"] == pytest.approx(1.25 * r["own_lam_bound"])
+    assert r["own_kappa"] == pytest.approx(-3.49019, rel=1e-5)
+    text = r["tab_own_constants"].data
+    assert len(text.splitlines()) == 2 + 6 and "| 17 | (4, -1) |" in text    # c3 at a vertex of X
+
+
+def test_own_evidence_results(own):
+    a1 = own["energy"].assumption1(trajectory=own["runs"]["robust"].x[::10])
+    r = robustness_studies.own_evidence_results(a1, own["manifold"].g0_singularity())
+    assert r["own_a_max"] > 0                                   # item 4 fails on {b = 0} off the run
+    assert own["energy"].region.contains(np.array([[r["own_cex1"], r["own_cex2"]]]))[0]
+    assert r["own_wdot"] <= 0 < r["own_minW0_dD"] and r["own_maxW0_dX"] < 0
+    assert r["own_g0det"] == pytest.approx(2 * np.sqrt(3))
+
+
+def test_own_runs_results(own):
+    r = robustness_studies.own_runs_results(own["problem"], own["runs"], own["design"], own["horizon"])
+    assert r["own_beta"] == 7.5 and r["own_tf"] == pytest.approx(np.pi) and r["own_horizon"] == 20.0
+    assert r["own_alpha"] == pytest.approx(own["manifold"].sigma_at(own["x0"])[0] / 2)
+    assert r["own_smc_tin"] == pytest.approx(0.119, abs=5e-3) and r["own_smc_margin"] < -0.5
+    assert r["own_rob_inX"].data == "never enters" and r["own_rob_margin"] == pytest.approx(0.5269, abs=2e-3)
+    assert r["own_nom_verdict"].data.startswith("stays out of")      # at dt = 1e-4, barely
+    assert r["own_nom_b0_a"] > 0 and r["own_nom_umax"] > 1e5 > r["own_rob_unom"]
+    text = r["tab_own_runs"].data
+    assert all(name in text for name in robustness_studies.OWN_CONTROLLER_NAMES.values())

@@ -12,8 +12,12 @@ module                                 what it holds
                                        branches of ``{sigma = 0}``, ``F`` visits, ``phi`` studies
 :mod:`ssmc.book.example_runs`          chapters 6-8: the runs of Examples 2 and 3, the nominal
                                        law's zero set, Example 3's channels and surfaces
+:mod:`ssmc.book.errata`                chapter 8: the entries of every check row, the errata's
+                                       own computations, the complete check table
+:mod:`ssmc.book.map_studies`           chapter 9: safety maps of three controllers, their counts,
+                                       the zoom on ``X``, single runs, transient designs
 :mod:`ssmc.book.robustness_studies`    chapter 10: uncertainty, step, boundary-layer and
-                                       variable-step studies
+                                       variable-step studies; chapter 11's own system
 :mod:`ssmc.book.plots`                 the figures of those chapters
 =====================================  ==========================================================
 """
@@ -47,18 +51,16 @@ def glue_all(results, prefix=""):
     ``prefix + name`` with ``display=False``, as ``myst_nb.glue`` stores it (the prose cites it
     with ``{glue:text}`` / ``{glue:md}`` / ``{glue:}``).  A value to be rendered as Markdown
     (a table, a phrase with math) must be an ``IPython.display.Markdown``; :func:`markdown`
-    wraps a string.  Returns the names glued, in order.
+    wraps a string.  Returns ``None`` (so a cell ending in the call shows nothing, under nbval
+    too, which runs cells without history and ignores a trailing ``;``).
     """
     import dataclasses
 
     from myst_nb import glue
 
     items = dataclasses.asdict(results).items() if dataclasses.is_dataclass(results) else dict(results).items()
-    names = []
     for name, value in items:
         glue(prefix + name, value, display=False)
-        names.append(prefix + name)
-    return names
 
 
 def markdown(text):

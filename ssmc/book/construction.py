@@ -14,6 +14,21 @@ call of the library:
 * :func:`item4_along` -- Assumption 1, item 4, along a nominal run;
 * :func:`beta_runs`, :func:`phi_rows`, :func:`unknown_initial_condition` -- the transient ``phi``.
 
+The chapters' studies, one per section, return a :class:`Study` (what the cell prints, the
+tables it displays and the values the prose cites, for :func:`ssmc.book.glue_all`) or, where a
+section only glues, the dict of glued values:
+
+* chapter 2: :func:`bounds_study`, :func:`unsafe_set_numbers`, :func:`linear_design_study`,
+  :func:`figure1_study`;
+* chapter 3: :func:`energy_formulas`, :func:`constants_numbers` (with :data:`ENERGY_CHECK_IDS`),
+  :func:`sets_numbers`, :func:`cbf_conditions_table`, :func:`assumption1_table`,
+  :func:`item4_study`;
+* chapter 4: :func:`paper_sigma`, :func:`branches_numbers`, :func:`eta_study`,
+  :func:`connectivity_report`, :func:`eta_window_report`, :func:`F_visits_study`,
+  :func:`connectivity_table`, :func:`g0_report`;
+* chapter 5: :func:`designed_transients`, :func:`phi_design_study`, :func:`lemma1_study`,
+  :func:`beta_study`, :func:`unknown_ic_study`.
+
 Nothing here draws; :mod:`ssmc.book.plots.construction_figures` draws what these return.
 """
 from __future__ import annotations
@@ -24,10 +39,12 @@ from dataclasses import dataclass, field
 import numpy as np
 import sympy as sp
 
-from .. import metrics
+from .. import metrics, tables
 from ..energy import EnergyFunction
 from ..manifold import SafeManifold
 from ..systems import UncertainSystem
+from ..transient import TrigTransient
+from . import captured, markdown
 
 #: The weight of the barrier in the "classical" energy of Figure 1a.  The classical design knows
 #: nothing about ``D``; ``EnergyFunction`` needs a positive ``lambda``, so the barrier is kept
@@ -113,6 +130,24 @@ def piercing_pole_range(unsafe, count=4000):
     return float(slopes.min()), float(slopes.max())
 
 
+def regular_form_gain(A, poles, method="place"):
+    """The gain ``K`` that places the eigenvalues of ``A11 - A12 K`` at ``poles``.
+
+    ``A11 = A[:-1, :-1]`` and ``A12 = A[:-1, -1:]`` are the blocks of the regular form (the last
+    state acts as the input of the others); ``method`` is ``"place"`` (``control.place``) or
+    ``"acker"`` (``control.acker``).  Returns ``K`` as a 2-D array.
+    """
+    import control
+
+    A = np.asarray(A, dtype=float)
+    A11, A12 = A[:-1, :-1], A[:-1, -1:]
+    if method == "place":
+        return np.atleast_2d(control.place(A11, A12, poles))
+    if method == "acker":
+        return np.atleast_2d(control.acker(A11, A12, poles))
+    raise ValueError(f"method: expected 'place' or 'acker', got {method!r}")
+
+
 def linear_sliding_manifold(example, poles, method="place"):
     """A classical linear sliding manifold for a single-input system in regular form.
 
@@ -124,8 +159,6 @@ def linear_sliding_manifold(example, poles, method="place"):
     which does not know about ``D`` (the barrier enters with weight
     :data:`CLASSICAL_BARRIER_WEIGHT`).
     """
-    import control
-
     system = example.system
     A, B = linearization(system)
     n, m = B.shape
@@ -139,12 +172,7 @@ def linear_sliding_manifold(example, poles, method="place"):
     if np.any(poles >= 0):
         raise ValueError(f"poles: the sliding dynamics must be stable, got {poles.tolist()}")
     A11, A12 = A[:-1, :-1], A[:-1, -1:]
-    if method == "place":
-        K = np.atleast_2d(control.place(A11, A12, poles))
-    elif method == "acker":
-        K = np.atleast_2d(control.acker(A11, A12, poles))
-    else:
-        raise ValueError(f"method: expected 'place' or 'acker', got {method!r}")
+    K = regular_form_gain(A, poles, method)
     reduced = np.linalg.eigvals(A11 - A12 @ K)
     c = np.r_[K.ravel(), 1.0]
     xs = sp.Matrix(system.states)
@@ -448,7 +476,6 @@ def beta_runs(example, x0, betas, alpha=None, q=None):
     """
     from ..control import RobustController
     from ..simulate import simulate
-    from ..transient import TrigTransient
 
     s0 = float(example.manifold.sigma_at(x0)[0])
     alpha = s0 / 2 if alpha is None else float(alpha)
@@ -541,3 +568,566 @@ def W0_monotone_after(trajectory, t0, tol=0.0):
         return None
     return float(np.max(np.diff(W[sel])))
 
+
+
+# --------------------------------------------------------------------------- the chapters' studies
+@dataclass
+class Study:
+    """What one section of a chapter computes, ready to show and to glue.
+
+    ``glued`` maps every glue name the prose cites to its value, exactly as it is glued (rounded
+    with :func:`ssmc.tables.sig` where the chapter rounds); ``glue_all(study.glued)`` glues them
+    (:func:`ssmc.book.glue_all`).  ``report`` is the text the cell prints (``""`` if none),
+    ``shown`` the objects it displays in order (Markdown tables, Math), and ``data`` the objects
+    that later cells or a figure reuse (trajectories, branches, ...).
+    """
+
+    glued: dict = field(default_factory=dict)
+    report: str = ""
+    shown: tuple = ()
+    data: dict = field(default_factory=dict)
+
+
+def yes_no(v):
+    """``"yes"`` / ``"no"``: the table format of a truth value."""
+    return "yes" if v else "no"
+
+
+def fmt_point(v, digits=4):
+    """A point as ``(1.0914, 0.7358)``, every coordinate with ``digits`` decimals."""
+    return "(" + ", ".join(f"{c:.{digits}f}" for c in v) + ")"
+
+
+def _sigma0(manifold, x0):
+    """``sigma(x0)`` of a scalar sliding variable, as a float."""
+    return float(manifold.sigma_at(x0)[0])
+
+
+# ---- chapter 2: problem and preliminaries
+def bounds_study(example, period, samples=2001):
+    """The bounds (eq-bounds) of the uncertainty over one period of ``t``, at the origin.
+
+    The disturbance of the paper's 2-D system does not depend on the state, so the check of
+    :meth:`~ssmc.systems.UncertainSystem.check_bounds` at one state over ``samples`` times of
+    ``[0, period]`` covers all ``(t, x)``.  ``report``: one line per bound (holds, and its
+    numbers to 4 significant digits); glued: ``rho``, ``eps``, ``mu``.
+    """
+    system = example.system
+    bounds = system.check_bounds(np.zeros((1, len(system.states))), np.linspace(0.0, period, samples))
+    lines = []
+    for name, item in bounds.items():
+        values = ", ".join(f"{k}={v:.4g}" for k, v in item.items() if k != "holds")
+        lines.append(f"{name:18s} holds={item['holds']}  {values}")
+    return Study(glued={"rho": float(system.rho), "eps": system.eps, "mu": system.mu},
+                 report="\n".join(lines), data={"bounds": bounds})
+
+
+def unsafe_set_numbers(unsafe, count=4000):
+    """Where the 2-D unsafe set ``D`` sits: glued ``D_c1``, ``D_c2`` (the minimiser of its level
+    function ``h``, rounded to 6 decimals) and ``D_half`` (the largest ``|x2|`` on ``dD`` over
+    ``count`` boundary points)."""
+    centre = np.round(unsafe.center, 6) + 0.0          # + 0.0 turns a -0.0 into 0.0
+    half = np.abs(unsafe.boundary_points(count)[:, 1]).max()
+    return {"D_c1": tables.sig(centre[0]), "D_c2": tables.sig(centre[1]), "D_half": tables.sig(half)}
+
+
+def linear_design_study(example, pole):
+    """The classical design of Figure 1a: the linearisation and the gain that places ``pole``.
+
+    ``report`` prints ``A``, ``B`` (:func:`linearization`) and ``K`` (:func:`regular_form_gain`);
+    glued: ``pole``, ``K`` and ``slope_lo``, the lower end of :func:`piercing_pole_range` (the
+    stable poles in ``(slope_lo, 0)`` give a line that crosses ``D``).
+    """
+    A, B = linearization(example.system)
+    K = regular_form_gain(A, [pole])
+    slope_lo, slope_hi = piercing_pole_range(example.energy.cbf.unsafe)
+    report = (f"A = {A.tolist()}   B = {B.ravel().tolist()}\n"
+              f"K = place(A11, A12, [pole]) = {K.ravel().tolist()}")
+    return Study(glued={"pole": pole, "K": tables.sig(K[0, 0]), "slope_lo": tables.sig(slope_lo)},
+                 report=report, data={"A": A, "B": B, "K": K, "slope_hi": slope_hi})
+
+
+#: The columns of the table of Figure 1's runs (:func:`figure1_study`).
+RUN_COLUMNS = [("label", "run"), ("x0", "$x_0$"), ("entered", "enters $\\mathcal{D}$"),
+               ("first_unsafe_time", "first time in $\\mathcal{D}$ [s]"),
+               ("time_in_D", "time in $\\mathcal{D}$ [s]"), ("min_margin", "min. margin"),
+               ("reach_time", "reaching time [s]"), ("final_norm", "$\\lVert x(t_{end}) \\rVert$")]
+RUN_FORMATS = {"entered": yes_no, "first_unsafe_time": ".4f", "time_in_D": ".3f", "min_margin": ".4f",
+               "reach_time": ".4f", "final_norm": ".4f", "x0": tables.fmt_x0}
+
+
+def figure1_study(runs, unsafe):
+    """The three runs of Figure 1 (:func:`figure1_runs`) with respect to ``D``.
+
+    ``shown``: the table of :func:`run_rows` (a) unit SMC on the linear manifold, (b) SMC without
+    ``phi`` and robust with ``phi`` on the safe manifold.  Glued: the chord of the linear
+    manifold through ``D`` (``chord_len``, ``chord_in1``, ``chord_out1``), when and how deep
+    runs (a) and (b) enter ``D`` (``a_*``, ``b_*``; depths are minus the minimum margin), where
+    (b) ends, the robust run's margin and final norm (``c_*``) and the ``horizon``.
+    """
+    rows = run_rows([("(a) unit SMC, linear manifold", runs["classical"]),
+                     ("(b) SMC without phi, safe manifold", runs["smc"]),
+                     ("(b) robust with phi, safe manifold", runs["robust"])], unsafe)
+    a, b, c = rows
+    ch = runs["design"].chord
+    glued = {"chord_len": ch["length"], "chord_in1": ch["entry"][0], "chord_out1": ch["exit"][0],
+             "a_reach": a["reach_time"], "a_enter": a["first_unsafe_time"], "a_time": a["time_in_D"],
+             "a_depth": -a["min_margin"], "b_enter": b["first_unsafe_time"], "b_depth": -b["min_margin"],
+             "b_time": b["time_in_D"], "b_end1": b["final_state"][0], "b_end2": b["final_state"][1],
+             "c_margin": c["min_margin"], "c_final": c["final_norm"]}
+    glued = {k: tables.sig(v) for k, v in glued.items()}
+    glued["horizon"] = runs["horizon"]
+    table = markdown(tables.markdown_table(rows, RUN_COLUMNS, RUN_FORMATS))
+    return Study(glued=glued, shown=(table,), data={"rows": rows})
+
+
+# ---- chapter 3: from a CLF and a CBF to W0
+def energy_formulas(energy, outer_gradient=True):
+    """LaTeX of ``W0`` on both pieces (in ``X`` and outside) and of its gradient.
+
+    Returns the equations in the order the chapter shows them: ``W0`` in ``X``, ``W0`` outside,
+    then for each state ``dW0/dx_i`` in ``X`` (and outside, with ``outer_gradient``).
+    """
+    n = len(energy.states)
+    inside, outside = r"\big|_{\mathcal{X}}", r"\big|_{\mathbb{R}^" + str(n) + r" \setminus \mathcal{X}}"
+    out = [r"W_0(x)" + inside + " = " + sp.latex(energy.split.inner),
+           r"W_0(x)" + outside + " = " + sp.latex(energy.split.outer)]
+    for i in range(n):
+        d = rf"\frac{{\partial W_0}}{{\partial x_{i + 1}}}"
+        out.append(d + inside + " = " + sp.latex(energy.grad.inner[i]))
+        if outer_gradient:
+            out.append(d + outside + " = " + sp.latex(energy.grad.outer[i]))
+    return out
+
+
+#: The rows of the reproduction table (:func:`ssmc.paper.check_rows`) on the construction of W0.
+ENERGY_CHECK_IDS = ["ex2.c1", "ex2.c2", "ex2.c3", "ex2.c4", "ex2.kappa", "ex2.lambda",
+                    "ex3.c1", "ex3.c2", "ex3.c3", "ex3.c4", "ex3.c4_origin", "ex3.kappa",
+                    "ex3.lambda_printed_formula", "ex3.lambda_origin", "ex3.lambda_sec4_paper_consts", "ex3.lambda",
+                    "ex3.D_in_D0", "ex3.corrected_pair"]
+
+
+def constants_numbers(ex2, ex3, checks):
+    """The constants of the construction of ``W0`` (the paper's Section IV), recomputed.
+
+    Glued, for Example 2 (``k2_``) and Example 3 (``k3_``): ``c1``-``c4``, the bound on
+    ``lambda`` (``lam_bound``) and ``kappa = -c1 c4`` (:meth:`EnergyFunction.constants`);
+    ``k2_c4_x1`` (where ``c4`` is attained) and ``k2_c4_closed = (2 - sqrt(2/3))^2``; the
+    paper's ``lambda``, ``kappa`` of Example 3 (``k3_lam``, ``k3_kappa_paper``), the minimum of
+    ``W0`` on ``dD`` with them and the corrected ``lambda`` (rows ``ex3.D_in_D0`` and
+    ``ex3.corrected_pair`` of ``checks``, a mapping id -> row).
+    """
+    glued = {}
+    k2, k3 = ex2.energy.constants(), ex3.energy.constants()
+    for name, k in (("k2", k2), ("k3", k3)):
+        for c in ("c1", "c2", "c3", "c4", "lam_bound", "kappa"):
+            glued[f"{name}_{c}"] = tables.sig(getattr(k, c))
+    glued.update({"k2_c4_x1": tables.sig(k2.c4_argmin[0]), "k2_c4_closed": tables.sig((2 - np.sqrt(2 / 3)) ** 2),
+                  "k3_lam": float(ex3.energy.lam), "k3_kappa_paper": float(ex3.energy.kappa),
+                  "k3_minW0_dD": tables.sig(checks["ex3.D_in_D0"].computed),
+                  "k3_fix_lam": tables.sig(checks["ex3.corrected_pair"].computed[0])})
+    return glued
+
+
+def sets_numbers(example):
+    """The numbers behind the sets ``U``, ``D0``, ``D`` of Assumption 1 (items 1-3).
+
+    Glued: ``W0_origin`` (item 2), ``W0_dX_max`` (item 3), ``W0_dD_min`` (item 1), from
+    :meth:`EnergyFunction.assumption1`, and ``U_level = lambda eps - kappa``: outside ``X``,
+    ``U`` is the sublevel set ``V <= U_level``.
+    """
+    e = example.energy
+    items = e.assumption1()
+    return {"W0_origin": tables.sig(items["2"]["W0_at_origin"]), "W0_dX_max": tables.sig(items["3"]["max_W0_on_dX"]),
+            "W0_dD_min": tables.sig(items["1"]["min_W0_on_dD"]),
+            "U_level": tables.sig(float(e.lam * e.cbf.eps - e.kappa))}
+
+
+def cbf_conditions_table(named_examples):
+    """The three conditions of a CBF, one row per ``(name, example)``, as a Markdown table.
+
+    From :meth:`ControlBarrierFunction.check_conditions`: (i) ``B > 0`` on the grid points of
+    ``D``, (ii) ``grad B . f <= 0`` at the zeros of ``grad B . g`` off ``D`` (both divided by
+    ``||grad B||``), (iii) ``B(0) <= 0``.
+    """
+    rows = []
+    for name, ex in named_examples:
+        r = ex.energy.cbf.check_conditions(ex.system)
+        i, ii, iii = r["i_B_positive_on_D"], r["ii_LgB_zero_implies_LfB_nonpositive"], r["iii_sublevel_nonempty"]
+        rows.append({"example": name, "i": i["holds"], "min_B": i["min_B_on_D"], "ii": ii["holds"],
+                     "zeros": ii["zero_points"], "lf": ii["max_LfB_over_norm_gradB"],
+                     "iii": iii["holds"], "B0": iii["B_at_origin"]})
+    return markdown(tables.markdown_table(rows, [
+        ("example", ""), ("i", "(i) holds"), ("min_B", "min $\\mathcal{B}$ on $\\mathcal{D}$ (grid)"),
+        ("ii", "(ii) holds"), ("zeros", "zeros of $\\nabla\\mathcal{B}\\cdot g$ tested"),
+        ("lf", "max $\\nabla\\mathcal{B}\\cdot f/\\|\\nabla\\mathcal{B}\\|$ there"),
+        ("iii", "(iii) holds"), ("B0", "$\\mathcal{B}(0)$")],
+        {"i": yes_no, "ii": yes_no, "iii": yes_no, "min_B": ".3g", "lf": ".3g", "B0": ".6g"}))
+
+
+def assumption1_table(named_examples):
+    """Assumption 1 item by item, one row per item and ``(name, example)``, as a Markdown table.
+
+    Items 1-3 with their evidence (min ``W0`` on ``dD``, ``W0(0)``, max ``W0`` on ``dX``) and
+    item 4 *everywhere*: the largest ``a = grad W0 . f`` on ``{b = 0}`` off ``D0`` and a
+    counterexample where it is positive (:meth:`EnergyFunction.assumption1`).
+    """
+    rows = []
+    for name, ex in named_examples:
+        a1 = ex.energy.assumption1()
+        item4 = a1["4"]
+        where = f" at {tuple(round(v, 4) for v in item4['counterexample'])}" if "counterexample" in item4 else ""
+        evidence = [("1", a1["1"]["holds"], f"min W0 on dD = {a1['1']['min_W0_on_dD']:.4f}"),
+                    ("2", a1["2"]["holds"], f"W0(0) = {a1['2']['W0_at_origin']:.4f}"),
+                    ("3", a1["3"]["holds"], f"max W0 on dX = {a1['3']['max_W0_on_dX']:.4f}"),
+                    ("4 (everywhere)", item4["holds_everywhere"],
+                     f"max a on b = 0, off D0: {item4['max_a_on_b_zero']:.4g}" + where)]
+        rows += [{"example": name, "item": i, "holds": h, "evidence": e} for i, h, e in evidence]
+    return markdown(tables.markdown_table(rows, [("example", ""), ("item", "item"), ("holds", "holds"),
+                                                 ("evidence", "evidence")], {"holds": yes_no}))
+
+
+def item4_study(example):
+    """Assumption 1, item 4, along the nominal runs from the example's initial conditions.
+
+    Each run lasts the example's horizon and is recorded at every Euler step
+    (:func:`ssmc.book.example_runs.run`); :func:`item4_along` reads it two ways.  ``shown``: the
+    table; glued ``rise{i}`` (largest one-step rise of ``W0``) and ``a{i}`` (``a`` there) for the
+    ``i``-th initial condition.
+    """
+    from .example_runs import run
+
+    along = [{"x0": x0, **item4_along(example.energy, run(example, x0, "nominal").trajectory)}
+             for x0 in example.initial_conditions]
+    table = markdown(tables.markdown_table(along, [
+        ("x0", "$x_0$"), ("formula_holds", "item 4 (package check)"),
+        ("observed_max_rise", "largest one-step rise of $W_0$"), ("observed_x", "at $x$"), ("a_there", "$a$ there"),
+        ("entered_D0", "enters $\\mathcal{D}_0$"), ("entered_D", "enters $\\mathcal{D}$")],
+        {"formula_holds": yes_no, "entered_D0": yes_no, "entered_D": yes_no, "formula_max_W0dot": ".3g",
+         "observed_max_rise": ".4g", "observed_t": ".4f", "a_there": ".4g", "observed_x": fmt_point,
+         "x0": tables.fmt_x0}))
+    glued = {}
+    for i, r in enumerate(along):
+        glued[f"rise{i}"] = tables.sig(r["observed_max_rise"])
+        glued[f"a{i}"] = tables.sig(r["a_there"])
+    return Study(glued=glued, shown=(table,), data={"rows": along})
+
+
+# ---- chapter 4: the safe sliding manifold
+def paper_sigma(example):
+    """The sliding variable of Example 2 as the paper prints it: ``(inner, outer)``.
+
+    ``sigma = x1 + 2 x2 - 2 lambda x2 exp(-h) / (x2^2 - 1)^2`` in ``X`` and ``x1 + 2 x2`` outside
+    (the paper's Example 2), with the example's ``h`` and ``lambda``.
+    """
+    x1, x2 = example.states
+    h, lam = example.notes["h"], example.energy.lam
+    return x1 + 2 * x2 - 2 * lam * x2 * sp.exp(-h) / (x2 ** 2 - 1) ** 2, x1 + 2 * x2
+
+
+def branches_numbers(branches):
+    """Glued ``n_branches`` (curves of ``{sigma = 0}`` in ``X``, :func:`manifold_branches`) and
+    ``inD_frac``, the percentage of the unsafe branches' length that lies in ``D``."""
+    unsafe_br = [b for b in branches if b.kind == "unsafe"]
+    inD_frac = sum(b.length(b.in_D) for b in unsafe_br) / sum(b.length() for b in unsafe_br)
+    return {"n_branches": len(branches), "inD_frac": tables.sig(100 * inD_frac, 3)}
+
+
+def eta_study(example, corner=(2, -1)):
+    """``eta`` of ``F = {W0 > -eta}`` from the crossings of the outer line with ``dX``, step by step.
+
+    ``report``: each crossing with ``sigma_outer`` and ``W0`` there, and ``eta = -max W0``
+    (:meth:`SafeManifold.eta_from_crossings`).  Glued: ``eta``, ``W0_c1``, ``W0_c2`` (at the two
+    crossings), ``V_corner`` (``V`` at ``corner``, the crossing on the bottom edge) and
+    ``lam_eps = lambda eps`` (``W0 = V - lambda eps + kappa`` on ``dX``).
+    """
+    m, e = example.manifold, example.energy
+    info = m.eta_from_crossings()
+    lines = [f"crossing {fmt_point(p, 4)}:  sigma_outer = {_sigma0(m, p):+.1e},  W0 = {w:.6f}"
+             for p, w in zip(info["points"], info["W0"])]
+    lines.append(f"eta = -max W0 over the crossings = {info['eta']:.6f}")
+    glued = {"eta": tables.sig(info["eta"]), "W0_c1": tables.sig(info["W0"][0]), "W0_c2": tables.sig(info["W0"][1]),
+             "V_corner": float(e.V.subs(dict(zip(example.states, corner)))),
+             "lam_eps": tables.sig(float(e.lam * e.cbf.eps))}
+    return Study(glued=glued, report="\n".join(lines), data={"info": info})
+
+
+def connectivity_report(con):
+    """What the grid test of Assumption 2 (:func:`connectivity_cells`) found.
+
+    ``report``: the grid, the components with their sizes and the box of each.  Glued:
+    ``n_comp`` and, for the components without the origin, their mean cell
+    (``small{i}_x1`` to 3 and ``small{i}_x2`` to 2 significant digits).
+    """
+    bx = np.asarray(con["bounds"])
+    lines = [f"grid {con['grid']}^2 on [{bx[0, 0]:.1f}, {bx[0, 1]:.1f}]^2, cell {con['cell_size'][0]:.4f}",
+             f"components: {con['components']}, sizes (cells): {con['sizes']}, "
+             f"origin in component {con['origin_component']}"]
+    for i, cells in enumerate(con["cells"], start=1):
+        lo, hi = cells.min(axis=0), cells.max(axis=0)
+        lines.append(f"  component {i}: x1 in [{lo[0]:.3f}, {hi[0]:.3f}], x2 in [{lo[1]:.3f}, {hi[1]:.3f}]")
+    glued = {"n_comp": con["components"]}
+    small = [c.mean(axis=0) for i, c in enumerate(con["cells"], start=1) if i != con["origin_component"]]
+    for i, c in enumerate(small):
+        glued[f"small{i}_x1"] = tables.sig(c[0], 3)
+        glued[f"small{i}_x2"] = tables.sig(c[1], 2)
+    return Study(glued=glued, report="\n".join(lines))
+
+
+def eta_window_report(window, arcs):
+    """Why no level ``eta`` separates the branches: :func:`eta_window` and the arcs of
+    :func:`unsafe_branch_outside_F`, as text.
+
+    Glued: ``eta_lower``, ``eta_upper`` (the window, empty here) and, for the first arc,
+    ``arc_x1`` (its ``x1``) and ``arc_a``, ``arc_b`` (the ``x2`` of its ends).
+    """
+    win = window
+    lines = [f"safe branch:   sup W0 = {win['sup_W0_safe']:.6f} (approached at the corner (2, -1))",
+             f"unsafe branch: min W0 = {-win['eta_lower']:.6f} at {fmt_point(win['argmin_W0_unsafe'])}",
+             f"F = {{W0 > -eta}} contains the unsafe branch iff eta > {win['eta_lower']:.6f}",
+             f"F misses the safe branch iff eta <= {win['eta_upper']:.6f}",
+             f"an eta doing both exists: {win['exists']}"]
+    for a in arcs:
+        lines.append(f"arc of the unsafe branch outside F: {fmt_point(a['start'])} to {fmt_point(a['end'])}")
+        lines.append(f"  length {a['length']:.4f}, min W0 + eta = {a['min_W0_plus_eta']:.4f}, in D: {a['in_D']}")
+    glued = {"eta_lower": tables.sig(win["eta_lower"]), "eta_upper": tables.sig(win["eta_upper"]),
+             "arc_x1": tables.sig(arcs[0]["start"][0], 3), "arc_a": tables.sig(arcs[0]["start"][1], 2),
+             "arc_b": tables.sig(arcs[0]["end"][1], 2)}
+    return Study(glued=glued, report="\n".join(lines))
+
+
+def F_visits_study(example, corner_x0=(3.5, 1.5)):
+    """The visits to ``F`` (and to ``X``) of the robust runs from the example's initial conditions.
+
+    Each run uses the example's transient and horizon and is recorded at every Euler step
+    (:func:`ssmc.book.example_runs.run`; the warning that P.2 fails for the paper's pair at
+    ``(3.5, 1.5)`` is recorded, not shown: chapter 5 prints it).  ``shown``: the table of
+    :func:`F_visits_by_phase` for ``F`` and for ``F = X`` (where ``max_depth`` means nothing).
+    Glued: the visits of the run from ``corner_x0`` at the corner (``corner_*``: number, total
+    time in ms, depth, first time, margin) and the range of the sliding times in ``X``
+    (``slide_X_min``, ``slide_X_max``).  ``data``: ``runs`` (``x0 -> trajectory``), ``mX``
+    (the manifold with ``F = X``) and ``corner_run``.
+    """
+    from .example_runs import run
+
+    m = example.manifold
+    runs = {x0: run(example, x0, "robust").trajectory for x0 in example.initial_conditions}
+    mX = SafeManifold(example.energy, F="X")
+    rows = []
+    for x0, tr in runs.items():
+        rows += [{"x0": x0, "set": "F", **r} for r in F_visits_by_phase(m, tr)]
+        rows += [{"x0": x0, "set": "X", **r, "max_depth": None, "x_at_max": None}
+                 for r in F_visits_by_phase(mX, tr, tf=tr.summary.tf)]
+    table = markdown(tables.markdown_table(rows, [
+        ("x0", "$x_0$"), ("set", "set"), ("phase", "phase"), ("visits", "visits"), ("first", "first entry [s]"),
+        ("total_time", "time inside [s]"), ("max_depth", "max $W_0 + \\eta$ in $\\mathcal{F}$"),
+        ("x_at_max", "at"), ("min_margin", "min. margin meanwhile")],
+        {"x0": tables.fmt_x0, "first": ".4f", "last": ".4f", "total_time": ".4f", "max_depth": ".4g",
+         "x_at_max": fmt_point, "min_margin": ".4f"}))
+    tr1 = runs[tuple(corner_x0)]
+    v1 = F_visits_by_phase(m, tr1)[0]
+    slide_X = [r["total_time"] for r in rows if r["set"] == "X" and r["phase"] == "sliding"]
+    glued = {"corner_visits": v1["visits"], "corner_time": tables.sig(1000 * v1["total_time"]),
+             "corner_depth": tables.sig(v1["max_depth"], 3), "corner_t": tables.sig(v1["first"]),
+             "corner_margin": tables.sig(v1["min_margin"], 3),
+             "slide_X_min": tables.sig(min(slide_X), 3), "slide_X_max": tables.sig(max(slide_X), 3)}
+    return Study(glued=glued, shown=(table,), data={"runs": runs, "mX": mX, "corner_run": tr1, "rows": rows})
+
+
+def connectivity_table(choices):
+    """The grid test of Assumption 2 for several choices of ``F``: one row per ``(name, manifold)``
+    with the number of components, their sizes in cells and whether one holds the origin."""
+    rows = []
+    for name, mm in choices:
+        c = mm.connectivity()
+        rows.append({"F": name, "components": c["components"], "sizes": c["sizes"], "origin": c["contains_origin"]})
+    return markdown(tables.markdown_table(rows, [("F", "choice of $\\mathcal{F}$"), ("components", "components"),
+                                                 ("sizes", "cells per component"), ("origin", "contains the origin")],
+                                          {"origin": yes_no}))
+
+
+def g0_report(singular, branches):
+    """Where ``g0`` is singular (:meth:`SafeManifold.g0_singularity`) and its range on the safe branch.
+
+    ``report``: the grid cells outside ``F`` where ``g0`` changes sign and their box, and the
+    range of ``g0`` along the safe branch of :func:`manifold_branches` with its smallest point.
+    Glued: ``g0_count``, ``g0_min_safe``, ``g0_max_safe``, ``g0_argmin_x1``, ``g0_argmin_x2``.
+    """
+    pts = singular["singular_points"]
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    safe = next(b for b in branches if b.kind == "safe")
+    j = int(np.argmin(safe.g0))
+    report = (f"grid {singular['grid']}^2: {singular['count']} cells outside F where g0 changes sign\n"
+              f"  x1 in [{lo[0]:.3f}, {hi[0]:.3f}], x2 in [{lo[1]:.3f}, {hi[1]:.3f}]\n"
+              f"on the safe branch: g0 in [{safe.g0.min():.4f}, {safe.g0.max():.4f}], "
+              f"smallest at {fmt_point(safe.points[j])}")
+    glued = {"g0_count": singular["count"], "g0_min_safe": tables.sig(safe.g0.min()),
+             "g0_max_safe": tables.sig(safe.g0.max()), "g0_argmin_x1": tables.sig(safe.points[j][0], 3),
+             "g0_argmin_x2": tables.sig(safe.points[j][1], 2)}
+    return Study(glued=glued, report=report)
+
+
+# ---- chapter 5: the robust controller and the transient phi
+def designed_transients(example, x0, beta):
+    """The transients of the chapter: the paper's, except at ``x0`` where ``alpha = sigma(x0)/2``
+    (so that P.2 holds) with the given ``beta``; ``{x0: phi}`` in the order of the example's
+    initial conditions."""
+    x0 = tuple(x0)
+    return {ic: (TrigTransient.paper_family(_sigma0(example.manifold, x0) / 2, float(beta)) if tuple(ic) == x0
+                 else example.transients[ic]) for ic in example.initial_conditions}
+
+
+def phi_design_study(example, x0, beta):
+    """The paper's transients and the redesign at ``x0`` (:func:`designed_transients`).
+
+    ``shown``: the table of :func:`phi_rows` for the paper's ``phi`` at ``x0`` and then each
+    designed one (``sigma(x0)``, ``alpha``, ``beta``, ``t_f`` computed, closed form and printed,
+    P.1 / P.2 / P.3).  Glued: ``tf_paper_first`` (``t_f`` of the paper's ``phi`` at ``x0``),
+    ``tf_design_first`` and ``alpha_first`` (of the redesign).  ``data``: ``designed``.
+    """
+    x0 = tuple(x0)
+    designed = designed_transients(example, x0, beta)
+    rows = phi_rows(example, [(x0, example.transients[x0])] + list(designed.items()))
+    labels = ["paper"] + ["alpha = sigma(0)/2" if tuple(ic) == x0 else "paper" for ic in designed]
+    for r, lab in zip(rows, labels):
+        r["which"] = lab
+        r["P"] = " / ".join("yes" if r[k] else "no" for k in ("P1", "P2", "P3"))
+    columns = [("x0", "$x_0$"), ("which", "$\\phi$"), ("sigma0", "$\\sigma(x_0)$"), ("alpha", "$\\alpha$"),
+               ("beta", "$\\beta$"), ("tf", "$t_f$ computed"), ("tf_closed", "closed form"),
+               ("tf_paper", "paper"), ("P", "P.1 / P.2 / P.3")]
+    formats = {"x0": tables.fmt_x0, "sigma0": lambda v: f"{v[0]:g}", "alpha": "g", "beta": "g", "tf": ".6f",
+               "tf_closed": ".6f", "tf_paper": ".6f"}
+    mine = 1 + list(designed).index(x0)
+    glued = {"tf_paper_first": tables.sig(rows[0]["tf"]), "tf_design_first": tables.sig(rows[mine]["tf"]),
+             "alpha_first": tables.sig(rows[mine]["alpha"])}
+    return Study(glued=glued, shown=(markdown(tables.markdown_table(rows, columns, formats)),),
+                 data={"designed": designed, "rows": rows})
+
+
+def lemma1_study(example, transients, horizon=8.0, record_every=10):
+    """Lemma 1 and Theorem 1 along robust runs with the given transients, against the nominal law.
+
+    For each ``x0 -> phi`` of ``transients``: the robust run and the nominal run over
+    ``horizon`` (recorded every ``record_every`` steps).  ``shown``: the table for Lemma 1
+    (``t_f``, reaching time, largest tracking error over the Euler band after it
+    (:func:`band_ratio`), ``k(0)``, max ``k``) and the one for Theorem 1 (largest one-step change
+    of ``W0`` after ``t_f``, entry into ``D``, margin, final norm, the nominal run's entry).
+    Glued: the extremes over the runs (``max_ratio``, ``max_rise``, ``min_margin_rob``,
+    ``kmax_all``), where the first run's gain peaks (``kmax_t``, ``kmax_x1``, ``kmax_x2``,
+    ``kmax_g0``) and ``rho_q = rho + q``.  ``data``: ``runs`` (``[(x0, trajectory)]``), ``noms``
+    and ``bands`` (:func:`ssmc.metrics.euler_band`), what :func:`~ssmc.book.plots.
+    construction_figures.lemma1_figure` draws.
+    """
+    from ..control import RobustController
+    from ..simulate import simulate
+    from .example_runs import run
+
+    m = example.manifold
+    runs = [(x0, simulate(m, RobustController(phi, example.q, gamma=example.gamma), x0, horizon,
+                          record_every=record_every)) for x0, phi in transients.items()]
+    noms = [run(example, x0, "nominal", horizon=horizon, record_every=record_every).trajectory for x0 in transients]
+    bands = [metrics.euler_band(m, tr) for _, tr in runs]
+    res = []
+    for (x0, tr), nom in zip(runs, noms):
+        s = tr.summary
+        res.append({"x0": x0, "tf": s.tf, "reach": s.reach_time, "ratio": band_ratio(m, tr),
+                    "rise": s.max_W0_rise_after_tf, "k0": float(tr.gain[0]), "kmax": float(tr.gain.max()),
+                    "entered": s.entered_unsafe, "margin": s.min_barrier_margin, "final": s.final_norm,
+                    "nom_entered": nom.summary.entered_unsafe})
+    lemma_cols = [("x0", "$x_0$"), ("tf", "$t_f$ [s]"), ("reach", "reaching time [s]"),
+                  ("ratio", "max error / band after it"), ("k0", "$k(0)$"), ("kmax", "max $k$")]
+    theorem_cols = [("x0", "$x_0$"), ("rise", "max one-step change of $W_0$ after $t_f$"),
+                    ("entered", "robust enters $\\mathcal{D}$"), ("margin", "min. margin"),
+                    ("final", f"$\\lVert x({horizon:g}) \\rVert$"), ("nom_entered", "nominal enters $\\mathcal{D}$")]
+    formats = {"x0": tables.fmt_x0, "tf": ".4f", "reach": ".4f", "ratio": ".3f", "rise": ".2e", "k0": ".4g",
+               "kmax": ".4g", "entered": yes_no, "margin": ".4f", "final": ".2e", "nom_entered": yes_no}
+    tr0 = runs[0][1]
+    i_k = int(np.argmax(tr0.gain))
+    glued = {"max_ratio": tables.sig(max(r["ratio"] for r in res), 3),
+             "max_rise": tables.sig(max(r["rise"] for r in res), 2),
+             "min_margin_rob": tables.sig(min(r["margin"] for r in res), 4),
+             "kmax_all": tables.sig(max(r["kmax"] for r in res), 4),
+             "kmax_t": tables.sig(tr0.t[i_k], 3), "kmax_x1": tables.sig(tr0.x[i_k, 0], 3),
+             "kmax_x2": tables.sig(tr0.x[i_k, 1], 2),
+             "kmax_g0": tables.sig(float(m.numeric("g0")(tr0.x[i_k]).ravel()[0]), 3),
+             "rho_q": float(example.system.rho) + example.q}
+    shown = (markdown(tables.markdown_table(res, lemma_cols, formats)),
+             markdown(tables.markdown_table(res, theorem_cols, formats)))
+    return Study(glued=glued, shown=shown, data={"runs": runs, "noms": noms, "bands": bands, "rows": res})
+
+
+def beta_study(example, x0, prefix="b21", **design_kw):
+    """How ``beta`` changes the clearance of the reaching phase (:func:`ssmc.design.auto_transient`).
+
+    For each initial condition, the scan over ``beta`` with ``alpha = sigma(x0)/2`` (the warning
+    that the paper's pair at ``(3.5, 1.5)`` violates P.2 is recorded, not shown); ``design_kw``
+    go to :func:`~ssmc.design.auto_transient` (the chapter uses its defaults: 41 values of
+    ``beta`` in ``[-10, 10]``).  ``shown``: the
+    table (worst and best margin over the scan and their ``beta``, the distance of ``x0`` to
+    ``dD``, the paper's ``beta`` and margin).  Glued: ``worst_all`` (the smallest margin over all
+    scans) and, for the scan from ``x0``, ``{prefix}_worst``, ``{prefix}_worst_beta``,
+    ``{prefix}_dist0``, ``{prefix}_paper_margin``, ``{prefix}_best``.  ``data``: ``scans``
+    (``[(x0, design)]``), ``beta_runs``, the reaching phases from ``x0`` for the worst
+    ``beta``, ``0`` and the paper's (:func:`beta_runs`), and ``reaching_runs``, the same as
+    ``[(beta, trajectory)]`` for :func:`~ssmc.book.plots.construction_figures.beta_figure`.
+    """
+    from .. import design
+
+    unsafe = example.energy.cbf.unsafe
+    scans = [(ic, captured(design.auto_transient, example, ic, **design_kw)[0]) for ic in example.initial_conditions]
+    rows = []
+    for ic, d in scans:
+        rows.append({"x0": ic, "worst": float(d.scanned[:, 1].min()),
+                     "worst_beta": float(d.scanned[np.argmin(d.scanned[:, 1]), 0]),
+                     "best": d.margin, "best_beta": float(d.beta[0]),
+                     "dist0": float(metrics.min_margin(unsafe, np.array([ic]))[0]),
+                     "paper_beta": d.paper_beta, "paper_margin": d.paper_margin})
+    table = markdown(tables.markdown_table(rows, [
+        ("x0", "$x_0$"), ("worst", "smallest margin over the scan"), ("worst_beta", "at $\\beta$"),
+        ("best", "largest margin"), ("best_beta", "at $\\beta$ (auto design)"),
+        ("dist0", "distance of $x_0$ to $\\partial\\mathcal{D}$"),
+        ("paper_beta", "paper's $\\beta$"), ("paper_margin", "margin with the paper's $\\phi$")],
+        {"x0": tables.fmt_x0, "worst": ".4f", "worst_beta": "g", "best": ".4f", "best_beta": "g", "dist0": ".4f",
+         "paper_beta": "g", "paper_margin": ".4f"}))
+    r = next(r for r in rows if np.allclose(r["x0"], x0))
+    runs = beta_runs(example, tuple(x0), [r["worst_beta"], 0.0, r["paper_beta"]])
+    glued = {"worst_all": tables.sig(min(row["worst"] for row in rows), 3),
+             f"{prefix}_worst": tables.sig(r["worst"], 3), f"{prefix}_worst_beta": r["worst_beta"],
+             f"{prefix}_dist0": tables.sig(r["dist0"], 4), f"{prefix}_paper_margin": tables.sig(r["paper_margin"], 4),
+             f"{prefix}_best": tables.sig(r["best"], 4)}
+    return Study(glued=glued, shown=(table,), data={"scans": scans, "beta_runs": runs, "rows": rows,
+                                                   "reaching_runs": [(b, tr) for b, tr, _ in runs]})
+
+
+#: What :func:`unknown_ic_study` prints of :func:`unknown_initial_condition`, in order.
+UNKNOWN_IC_KEYS = ("sigma0", "phi0", "mismatch", "lambda_min", "T_paper", "T_comparison", "reach_time", "tf",
+                   "entered_unsafe", "min_margin")
+
+
+def unknown_ic_study(example, x0, horizon=4.0):
+    """The remark on ``phi(0) != sigma(0)`` with the paper's transient at ``x0``.
+
+    The robust run over ``horizon`` (:func:`ssmc.book.example_runs.run`) and
+    :func:`unknown_initial_condition`.  ``report``: the package's warning (wrapped at 88
+    columns, printed on purpose) and the numbers of :data:`UNKNOWN_IC_KEYS`.  Glued:
+    ``uic_T_paper``, ``uic_T_comparison``, ``uic_reach_time``, ``uic_min_margin``,
+    ``uic_mismatch``, ``uic_k0`` (the gain at ``t = 0``) and ``uic_g0 = sqrt(lambda_min)``.
+    ``data``: ``trajectory`` and ``info``.
+    """
+    import textwrap
+
+    from ..systems import SSMCWarning
+    from .example_runs import run
+
+    r = run(example, x0, "robust", horizon=horizon)
+    tr = r.trajectory
+    info = unknown_initial_condition(example, x0, example.default_transient(x0), tr)
+    lines = [textwrap.fill(f"{SSMCWarning.__name__}: {msg}", 88) for msg in r.warnings]
+    for key in UNKNOWN_IC_KEYS:
+        v = info[key]
+        lines.append(f"{key:15s} {v if isinstance(v, (list, bool)) else format(v, '.6g')}")
+    glued = {f"uic_{key}": tables.sig(info[key], 4)
+             for key in ("T_paper", "T_comparison", "reach_time", "min_margin", "mismatch")}
+    glued["uic_k0"] = tables.sig(float(tr.gain[0]), 4)
+    glued["uic_g0"] = tables.sig(float(np.sqrt(info["lambda_min"])), 4)
+    return Study(glued=glued, report="\n".join(lines), data={"trajectory": tr, "info": info})

@@ -1,5 +1,16 @@
-"""The paper's seven figures and where the book rebuilds them (chapter 1 and the errata)."""
+"""Chapter 1's overview: the check table's counts, the paper's seven figures and where the book
+rebuilds them.
+
+* :func:`check_counts` -- how many rows of :func:`ssmc.paper.check_rows` agree, in all and per
+  kind;
+* :func:`book_documents` -- the documents of the book's table of contents;
+* :func:`figure_rows`, :func:`figure_table` -- the status of each paper figure, as rows and as
+  the chapter's Markdown table.
+"""
 from __future__ import annotations
+
+from .. import paper
+from ..tables import markdown_table
 
 #: The paper's seven figures: what each shows, the book chapter that rebuilds it and the rows of
 #: :func:`ssmc.paper.check_rows` that concern it.
@@ -47,3 +58,40 @@ def figure_rows(check_rows, available=None):
                     "built": built, "status": status})
     return out
 
+
+
+def check_counts(rows):
+    """The counts chapter 1 cites, over the check rows ``rows``.
+
+    ``n_rows``, ``n_agree`` and ``n_differ`` over all rows, then, for each kind of
+    :data:`ssmc.paper.KINDS` (from :func:`ssmc.paper.counts_by_kind`), ``n_<kind>_rows``,
+    ``n_<kind>_agree`` and ``n_<kind>_disagree`` with the kind's spaces written ``_``
+    (``n_not_printed_rows``).  All values are ints.
+    """
+    rows = list(rows)
+    n_agree = sum(r.agrees for r in rows)
+    out = {"n_rows": len(rows), "n_agree": n_agree, "n_differ": len(rows) - n_agree}
+    for kind, counts in paper.counts_by_kind(rows).items():
+        for what, n in counts.items():
+            out[f"n_{kind.replace(' ', '_')}_{what}"] = n
+    return out
+
+
+def book_documents(toc_path):
+    """The names (without folder and extension) of the root and the chapters listed in the
+    book's ``_toc.yml`` at ``toc_path``."""
+    import yaml
+
+    with open(toc_path) as fh:
+        toc = yaml.safe_load(fh)
+    return {c["file"].split("/")[-1] for c in toc.get("chapters", [])} | {toc["root"].split("/")[-1]}
+
+
+def figure_table(check_rows, available=None):
+    """The Markdown table of chapter 1: each paper figure, what it shows, the chapter that
+    rebuilds it (a ``{doc}`` link, or "(not in the book yet)") and its status (:func:`figure_rows`)."""
+    rows = figure_rows(check_rows, available)
+    for r in rows:
+        r["where"] = f"{{doc}}`{r['chapter']}`" if r["built"] else "(not in the book yet)"
+    return markdown_table(rows, [("number", "Figure"), ("shows", "what it shows"),
+                                 ("where", "rebuilt in"), ("status", "status")])

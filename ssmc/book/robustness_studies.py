@@ -1,10 +1,17 @@
-"""The studies of the robustness and numerics chapter (chapter 10).
+"""The studies of the robustness and numerics chapter (chapter 10) and the numbers of the
+own-system chapter (chapter 11).
 
 * :func:`rebuild` -- the same ``V``, CBF, ``lambda``, ``kappa``, ``F`` and scenario on a modified
   system (another disturbance, another declared bound).
 * :func:`sliding_metrics` -- chattering and tracking numbers of one run.
 * :func:`uncertainty_study`, :func:`euler_step_study`, :func:`boundary_layer_study`,
   :func:`variable_step_study` -- the studies of the chapter, one row (a dict) per run.
+* :func:`declared_bound_results`, :func:`disturbance_results`, :func:`gain_results`,
+  :func:`step_table`, :func:`step_results`, :func:`boundary_layer_table`,
+  :func:`boundary_layer_results`, :func:`variable_step_table`, :func:`variable_step_results` --
+  the named results chapter 10 glues (``ssmc.book.glue_all``), one function per section.
+* :func:`own_constants_results`, :func:`own_evidence_results`, :func:`own_runs_results` -- the
+  named results of chapter 11 (a double integrator round a box obstacle).
 
 The vector field and the reference solutions they use are the library's
 (:mod:`ssmc.continuous`); nothing here plots (:mod:`ssmc.book.plots.robustness_figures`).
@@ -17,14 +24,14 @@ import math
 import numpy as np
 import sympy as sp
 
-from .. import metrics
+from .. import metrics, tables
 from ..simulate import simulate
 from ..continuous import nominal_fields, sliding_reference, state_error, variable_step_run
 from ..control import NominalController, RobustController
 from ..energy import EnergyFunction
 from ..manifold import SafeManifold
 from ..systems import t as t_symbol
-from . import captured
+from . import captured, markdown
 
 def rebuild(ex, *, delta=None, Delta_g=None, name=None, **bounds):
     """``ex`` on a copy of its system with another ``delta`` / ``Delta_g`` / declared bounds.
@@ -301,3 +308,310 @@ def median_sin_out_of_band(manifold, rows):
         out = metrics.tracking_error(tr) > metrics.euler_band(manifold, tr)
         vals.append(np.sin(tr.t[out]))
     return float(np.median(np.concatenate(vals)))
+
+
+# =========================================================================== chapter 10's results
+#: The columns of the uncertainty tables of chapter 10 (``tab_rb_dist``, ``tab_rb_dg``): the worst
+#: case over the initial states of each :class:`Case` (rows of :func:`worst_case`).
+UNCERTAINTY_COLUMNS = [("case", "case", None), ("safe", "all safe", None), ("min_margin", "min margin", ".4f"),
+                       ("err_max", "max $\\lVert\\sigma-\\phi\\rVert$ after reach", ".3g"),
+                       ("frac_pct", "time outside the band [%]", ".1f"),
+                       ("final_norm", "largest final $\\lVert x\\rVert$", ".2e"),
+                       ("max_abs_u", "max $\\lvert u\\rvert$", ".4g")]
+
+
+def declared_bound_results(ex, amplitudes=(8, 12)):
+    """The declared bounds of ``ex`` and, for each amplitude ``A`` of ``delta = -A sin 10t``, the
+    percentage of the time during which Lemma 1's margin ``q + rho - |delta(t)|`` is negative
+    (:func:`excess_fraction`).  Keys ``rb_rho``, ``rb_q``, ``rb_frac<A>``."""
+    out = {"rb_rho": float(ex.system.rho), "rb_q": float(ex.q)}
+    for A in amplitudes:
+        out[f"rb_frac{A}"] = 100 * excess_fraction(A, ex.system.rho, ex.q)
+    return out
+
+
+def worst_by_case(study):
+    """``{label: worst_case(rows)}`` for a ``{label: [row per x0]}`` study (:func:`uncertainty_study`)."""
+    return {label: worst_case(rows) for label, rows in study.items()}
+
+
+def uncertainty_table(worst):
+    """The Markdown table of :data:`UNCERTAINTY_COLUMNS`, one row per case of ``worst``
+    (:func:`worst_by_case`); the fraction of time out of the band in per cent."""
+    rows = [{"case": label, "frac_pct": 100 * w["frac_out"]} | w for label, w in worst.items()]
+    return markdown(tables.markdown_table(rows, UNCERTAINTY_COLUMNS, missing="-"))
+
+
+def _unpack(values, k, what):
+    values = list(values)
+    if len(values) != k:
+        raise ValueError(f"{what}: expected {k} cases, got {len(values)}")
+    return values
+
+
+def disturbance_results(study):
+    """The named results of the matched-disturbance study of chapter 10.
+
+    ``study``: :func:`uncertainty_study` over five cases, in this order: ``A = 2``, ``A = 5`` (the
+    paper), ``A = 8``, ``A = 12`` (all with the declared ``rho = 5``) and ``A = 12`` with
+    ``rho = 12`` declared.  Returns the table ``tab_rb_dist`` and the worst-case numbers the prose
+    cites (``rb_d<A>_*``; ``rb_d12r_*`` for the declared case): within the declared bound Lemma 1
+    keeps ``sigma`` on ``phi``, beyond it the sliding mode is lost.
+    """
+    worst = worst_by_case(study)
+    w2, w5, w8, w12, w12r = _unpack(worst.values(), 5, "study")
+    return {"tab_rb_dist": uncertainty_table(worst),
+            "rb_d2_err": w2["err_max"], "rb_d5_err": w5["err_max"],
+            "rb_d5_final": max(w2["final_norm"], w5["final_norm"]),
+            "rb_d8_frac": 100 * w8["frac_out"], "rb_d8_err": w8["err_max"], "rb_d8_final": w8["final_norm"],
+            "rb_d12_err": w12["err_max"], "rb_d12_final": w12["final_norm"],
+            "rb_d12_margin": min(w8["min_margin"], w12["min_margin"]), "rb_d12_umax": w12["max_abs_u"],
+            "rb_d12r_err": w12r["err_max"], "rb_d12r_final": w12r["final_norm"]}
+
+
+def gain_results(ex, cases, study):
+    """The named results of the input-gain uncertainty study of chapter 10.
+
+    ``cases``: four :class:`Case`, in this order: ``Delta_g = 0.3 sin t`` declared and undeclared,
+    ``Delta_g = -0.9`` undeclared and declared; ``study``: their :func:`uncertainty_study`.
+    Returns the table ``tab_rb_dg`` and the numbers ``rb_g<i>_*`` of case ``i``: for the
+    undeclared ``0.3 sin t`` the median of ``sin t`` where the sliding mode is lost
+    (:func:`median_sin_out_of_band`), for the undeclared loss the number of unsafe runs and the
+    first entry into ``D``, for the declared loss the gain factor ``1/(1 + mu)`` of Lemma 1.
+    """
+    worst = worst_by_case(study)
+    g1, g2, g3, g4 = _unpack(worst.values(), 4, "study")
+    runs = list(study.values())
+    return {"tab_rb_dg": uncertainty_table(worst),
+            "rb_g1_err": g1["err_max"], "rb_g1_umax": g1["max_abs_u"],
+            "rb_g2_err": g2["err_max"], "rb_g2_frac": 100 * g2["frac_out"], "rb_g2_margin": g2["min_margin"],
+            "rb_g2_sin": median_sin_out_of_band(cases[1].build(ex).manifold, runs[1]),
+            "rb_g3_margin": g3["min_margin"], "rb_g3_unsafe": sum(not r["safe"] for r in runs[2]),
+            "rb_g3_first": min(r["trajectory"].summary.first_unsafe_time for r in runs[2]),
+            "rb_g4_margin": g4["min_margin"], "rb_g4_factor": 1.0 / (1.0 + cases[3].mu),
+            "rb_g4_umax": g4["max_abs_u"]}
+
+
+def ideal_sliding_references(ex, x0s=None, horizon=None):
+    """``{x0: sliding_reference(...)}``: the ideal sliding motion of ``ex`` (the formula in the
+    proof of Theorem 1, :func:`ssmc.continuous.sliding_reference`) from each ``x0`` where P.2
+    holds, ``phi(0) = sigma(x0)`` with the example's ``phi``; the others are left out."""
+    x0s = ex.initial_conditions if x0s is None else x0s
+    horizon = ex.horizon if horizon is None else horizon
+    return {x0: sliding_reference(ex.manifold, ex.default_transient(x0), x0, horizon)
+            for x0 in x0s if np.allclose(ex.manifold.sigma_at(x0), ex.default_transient(x0)(0.0))}
+
+
+def nominal_verdicts(flags):
+    """``"safe, enters $\\mathcal{D}$, ..."``: the nominal verdicts (True = safe) as table text."""
+    return ", ".join("safe" if f else "enters $\\mathcal{D}$" for f in flags)
+
+
+def step_table(by_dt, x0s):
+    """The Markdown table of the Euler-step study: one row per step (rows of :func:`by_step`),
+    the robust worst case and the nominal verdict from each ``x0`` in ``x0s`` (in that order)."""
+    rows = [r | {"nominal_text": nominal_verdicts(r["nominal"])} for r in by_dt]
+    return markdown(tables.markdown_table(rows, [
+        ("dt", "$dt$ [s]", "g"), ("safe", "robust: all safe", None), ("min_margin", "min margin", ".4f"),
+        ("err_max", "max $\\lVert\\sigma-\\phi\\rVert$ after reach", ".3g"),
+        ("err_rms", "RMS $\\lVert\\sigma-\\phi\\rVert$", ".3g"),
+        ("state_err", "max state error", ".2e"),
+        ("nominal_text", "nominal from " + ", ".join(tables.fmt_x0(x) for x in x0s), None)], missing="-"))
+
+
+def step_results(by_dt, x0s):
+    """The named results of the Euler-step study (rows of :func:`by_step`, steps ``1e-3`` down
+    to ``1e-5`` s with ``1e-4`` among them).
+
+    The fitted orders in ``dt`` (:func:`loglog_slope`: ``rb_slope_rms`` over all steps,
+    ``rb_slope_max`` and ``rb_slope_state`` for ``dt <= 1e-4``), the errors at ``1e-3``,
+    ``1e-4`` and ``1e-5`` s, the robust verdicts and margins over all steps, and the nominal
+    verdicts: ``rb_nom0`` for the first ``x0``, ``rb_nom_flip`` the initial states whose nominal
+    verdict depends on the step.
+    """
+    small = [r for r in by_dt if r["dt"] <= 1e-4]
+    at = {r["dt"]: r for r in by_dt}
+    nom_first = [r["nominal"][0] for r in by_dt]
+    flips = [tables.fmt_x0(x) for j, x in enumerate(x0s) if len({r["nominal"][j] for r in by_dt}) > 1]
+    return {"rb_slope_rms": loglog_slope([r["dt"] for r in by_dt], [r["err_rms"] for r in by_dt]),
+            "rb_slope_max": loglog_slope([r["dt"] for r in small], [r["err_max"] for r in small]),
+            "rb_slope_state": loglog_slope([r["dt"] for r in small], [r["state_err"] for r in small]),
+            "rb_err_1e4": at[1e-4]["err_max"], "rb_err_1e5": at[1e-5]["err_max"],
+            "rb_err_1e3": at[1e-3]["err_max"], "rb_state_1e4": at[1e-4]["state_err"],
+            "rb_ratio_1e3": at[1e-3]["err_max"] / at[1e-4]["err_max"],
+            "rb_steps_allsafe": markdown("all safe" if all(r["safe"] for r in by_dt) else "not all safe"),
+            "rb_steps_mlo": min(r["min_margin"] for r in by_dt),
+            "rb_steps_mhi": max(r["min_margin"] for r in by_dt),
+            "rb_nom0": markdown("safe at every step" if all(nom_first) else "not safe at every step"),
+            "rb_nom_flip": markdown(" and ".join(f"${f}$" for f in flips) if flips else "none")}
+
+
+def boundary_layer_rows(study):
+    """One row per layer of a :func:`boundary_layer_study`: ``{"bl": bl} | worst_case(rows)``."""
+    return [{"bl": b} | worst_case(rows) for b, rows in study.items()]
+
+
+def boundary_layer_table(study):
+    """The Markdown table of the boundary-layer study (:func:`boundary_layer_rows`)."""
+    return markdown(tables.markdown_table(boundary_layer_rows(study), [
+        ("bl", "$b_l$", "g"), ("safe", "all safe", None), ("min_margin", "min margin", ".4f"),
+        ("err_rms", "RMS $\\lVert\\sigma-\\phi\\rVert$", ".3g"), ("err_max", "max $\\lVert\\sigma-\\phi\\rVert$", ".3g"),
+        ("final_norm", "largest final $\\lVert x\\rVert$", ".2e"), ("u_tv", "TV of $u$ [1/s]", ".3g"),
+        ("u_tv_outside_X", "TV of $u$ outside $\\mathcal{X}$ [1/s]", ".3g")], missing="-"))
+
+
+def row_from(rows, x0):
+    """The row of ``rows`` (one per initial state, with ``x0``) that starts at ``x0``."""
+    for r in rows:
+        if np.allclose(r["x0"], x0):
+            return r
+    raise ValueError(f"x0: no run starts at {tuple(x0)}")
+
+
+def boundary_layer_results(ex, study, x0=(2.0, 1.0), amplitude=5, frequency=10):
+    """The named results of the boundary-layer study of chapter 10.
+
+    ``study``: :func:`boundary_layer_study` with the layers ``0, 0.01, 0.1, 1`` among others.
+    Returns the switching activity (total variation of ``u`` per second outside ``X``, ``rb_bl*_tv``,
+    against the ``2 A omega / pi`` per second of the disturbance ``A sin(omega t)``,
+    ``rb_bl_dist_tv``), the tracking cost (``rb_bl*_rms``, ``rb_bl*_final``), the margins over all
+    layers, and, for ``b_l = 0.1`` from ``x0``, where one Euler step of the linear feedback inside
+    the layer is unstable (:func:`layer_ratio` above 2: ``rb_bl_bad_lo`` to ``rb_bl_bad_hi``),
+    the largest ``|g0|`` there and the ratio everywhere and outside ``X``.
+    """
+    rows = boundary_layer_rows(study)
+    by = {r["bl"]: r for r in rows}
+    b0, b001, b01, b1 = by[0.0], by[0.01], by[0.1], by[1.0]
+    tr = row_from(study[0.1], x0)["trajectory"]
+    ratio = layer_ratio(ex.manifold, tr, 0.1)
+    bad = tr.t[ratio > 2]
+    g0abs = np.abs(ex.manifold.numeric("g0")(tr.x).reshape(-1))
+    return {"rb_bl0_tv": b0["u_tv_outside_X"], "rb_bl001_tv": b001["u_tv_outside_X"],
+            "rb_bl_dist_tv": amplitude * frequency * 2 / np.pi,
+            "rb_bl0_rms": b0["err_rms"], "rb_bl01_rms": b01["err_rms"], "rb_bl1_rms": b1["err_rms"],
+            "rb_bl1_final": b1["final_norm"], "rb_bl0_final": b0["final_norm"],
+            "rb_bl_mlo": min(r["min_margin"] for r in rows), "rb_bl_mhi": max(r["min_margin"] for r in rows),
+            "rb_bl001_tvall": b001["u_tv"],
+            "rb_bl_bad_lo": float(bad.min()), "rb_bl_bad_hi": float(bad.max()),
+            "rb_bl_g0max": float(g0abs.max()), "rb_bl_ratio_max": float(ratio.max()),
+            "rb_bl_ratio_out": float(ratio[~ex.energy.region.contains(tr.x)].max())}
+
+
+def variable_step_table(study):
+    """The Markdown table of :func:`variable_step_study` (rows of :func:`variable_step_rows`)."""
+    return markdown(tables.markdown_table(variable_step_rows(study), [
+        ("solver", "solver", None), ("reached", "reached $t$ [s]", None), ("nfev", "evaluations", ","),
+        ("h_min", "smallest step [s]", ".2e"), ("state_err", "max state error", ".2e"),
+        ("safe", "out of $\\mathcal{D}$", None)], missing="-"))
+
+
+def variable_step_results(ex, study):
+    """The named results of the variable-step study of chapter 10.
+
+    ``study``: :func:`variable_step_study` with RK45 and LSODA at ``rtol = 1e-3`` and ``1e-6`` and
+    Euler at ``1e-4`` and ``1e-5`` s.  Returns evaluations, errors and reached times of each run
+    (``rb_vs_<method><digits>_*``), the evaluations of the high-order solver on the ideal sliding
+    motion (``rb_vs_ref_nfev``) and, for RK45 at ``1e-3``, when it first enters ``D``, its
+    largest step and the evaluations it had spent until then.
+    """
+    run = {(r["method"], r["rtol"]): r for r in study["runs"]}
+    rk3, rk6, ls3, ls6 = (run[k] for k in (("RK45", 1e-3), ("RK45", 1e-6), ("LSODA", 1e-3), ("LSODA", 1e-6)))
+    euler = {e["dt"]: e for e in study["euler"]}
+    eu4, eu5 = euler[1e-4], euler[1e-5]
+    i_in = int(np.flatnonzero(ex.energy.cbf.unsafe.contains(rk3["x"]))[0])
+    return {"rb_vs_ref_nfev": study["reference_nfev"],
+            "rb_vs_rk3_nfev": rk3["nfev"], "rb_vs_rk3_err": rk3["state_err"],
+            "rb_vs_rk3_tin": float(rk3["t"][i_in]), "rb_vs_rk3_hmax": float(rk3["h"][:i_in].max()),
+            "rb_vs_rk3_early": int(rk3["nfev_cum"][i_in]), "rb_vs_ls6_hmin": ls6["h_min"],
+            "rb_vs_ls3_nfev": ls3["nfev"], "rb_vs_ls3_err": ls3["state_err"], "rb_vs_ls3_hmin": ls3["h_min"],
+            "rb_vs_rk6_t": rk6["t_end"], "rb_vs_ls6_t": ls6["t_end"],
+            "rb_vs_eu4_nfev": eu4["nfev"], "rb_vs_eu4_err": eu4["state_err"], "rb_vs_eu5_err": eu5["state_err"]}
+
+
+# =========================================================================== chapter 11's results
+#: The table names of the three controllers of chapter 11, by controller role.
+OWN_CONTROLLER_NAMES = {"robust": "$u_{nom} + u_{rob}$ (safe SMC)", "smc": "SMC without $\\phi$",
+                        "nominal": "$u_{nom}$"}
+
+
+def own_constants_results(P, energy):
+    """The LQR matrix ``P`` (``V = x^T P x``) and the constants of the ``W0`` construction of
+    :class:`~ssmc.energy.EnergyFunction` for the double integrator of chapter 11.
+
+    Returns ``own_P11``, ``own_P12``, ``own_line`` (``P22 / P12``: the LQR line is
+    ``x1 + own_line x2 = 0``), ``own_lam``, ``own_lam_bound``, ``own_kappa`` and the table
+    ``tab_own_constants`` of ``c1`` to ``c4`` (with where ``c3`` and ``c4`` are attained), the
+    bound ``(c2 c3 - c1 c4)/eps`` on ``lambda``, ``lambda`` and ``kappa = -c1 c4``.
+    """
+    k = energy.constants()
+    rows = [
+        {"name": "$c_1$, $c_2$ (eigenvalues of $P$)", "value": f"{k.c1:.6g}, {k.c2:.6g}", "where": "-"},
+        {"name": "$c_3 = \\max_{\\partial\\mathcal{X}} \\lVert x\\rVert^2$", "value": f"{k.c3:.6g}",
+         "where": tables.fmt_x0(k.c3_argmax)},
+        {"name": "$c_4 = \\min_{\\partial\\mathcal{D}} \\lVert x\\rVert^2$", "value": f"{k.c4:.6g}",
+         "where": tables.fmt_x0([round(float(v), 6) + 0.0 for v in k.c4_argmin])},
+        {"name": "bound $(c_2 c_3 - c_1 c_4)/\\epsilon$ on $\\lambda$", "value": f"{k.lam_bound:.6g}", "where": "-"},
+        {"name": "$\\lambda$ (1.25 times the bound)", "value": f"{float(energy.lam):.6g}", "where": "-"},
+        {"name": "$\\kappa = -c_1 c_4$", "value": f"{float(energy.kappa):.6g}", "where": "-"}]
+    return {"own_P11": float(P[0, 0]), "own_P12": float(P[0, 1]), "own_line": float(P[1, 1] / P[0, 1]),
+            "own_lam": float(energy.lam), "own_lam_bound": float(k.lam_bound), "own_kappa": float(energy.kappa),
+            "tab_own_constants": markdown(tables.markdown_table(
+                rows, [("name", "constant", None), ("value", "value", None), ("where", "attained at", None)],
+                missing="-"))}
+
+
+def own_evidence_results(assumption1, singular):
+    """The evidence of the checks of chapter 11: ``assumption1`` from
+    :meth:`~ssmc.energy.EnergyFunction.assumption1` (with the robust run), ``singular`` from
+    :meth:`~ssmc.manifold.SafeManifold.g0_singularity`.
+
+    Returns the largest ``a = grad W0 . f`` on ``{b = 0}`` and a point where it is positive
+    (item 4 fails there, off the trajectory: ``own_a_max``, ``own_cex1``, ``own_cex2``), the
+    largest ``W0'`` along the run (``own_wdot``), ``min W0`` on ``dD`` (item 1), ``max W0`` on
+    ``dX`` (item 3) and ``min |det g0|``.
+    """
+    item4 = assumption1["4"]
+    return {"own_a_max": float(item4["max_a_on_b_zero"]),
+            "own_cex1": float(item4["counterexample"][0]), "own_cex2": float(item4["counterexample"][1]),
+            "own_wdot": float(item4["max_W0dot_along_trajectory"]),
+            "own_minW0_dD": float(assumption1["1"]["min_W0_on_dD"]),
+            "own_maxW0_dX": float(assumption1["3"]["max_W0_on_dX"]),
+            "own_g0det": float(singular["min_abs_det"])}
+
+
+def own_runs_results(problem, runs, design, horizon):
+    """The named results of the runs of chapter 11.
+
+    ``runs``: ``{"robust": ..., "smc": ..., "nominal": ...}`` trajectories of the three
+    controllers; ``design``: the :func:`ssmc.design.auto_transient` result the robust run used.
+    Returns the table ``tab_own_runs`` (verdict, first time in ``D``, smallest margin and when,
+    final ``||x||``, largest ``|u|``), the design (``own_beta``, ``own_alpha``, ``own_tf``,
+    ``own_reach_margin``), the robust and plain-SMC numbers the prose cites, the nominal verdict
+    as a phrase, and where the nominal run first meets ``{b = 0}`` (:func:`first_sign_change_of_b`:
+    with ``a > 0`` there ``u_nom`` is unbounded).
+    """
+    rows = []
+    for kind, run in runs.items():
+        s = run.summary
+        rows.append({"kind": OWN_CONTROLLER_NAMES[kind], "safe": s.safe, "t_in": s.first_unsafe_time,
+                     "margin": s.min_barrier_margin, "margin_t": s.min_barrier_margin_time,
+                     "final": s.final_norm, "umax": s.max_abs_u})
+    table = markdown(tables.markdown_table(rows, [
+        ("kind", "controller", None), ("safe", "safe", None), ("t_in", "first time in $\\mathcal{D}$ [s]", ".4f"),
+        ("margin", "min margin", ".4f"), ("margin_t", "at $t$ [s]", ".3f"),
+        ("final", "final $\\lVert x\\rVert$", ".2e"), ("umax", "max $\\lvert u\\rvert$", ".4g")], missing="-"))
+    rob, smc, nom = (runs[k].summary for k in ("robust", "smc", "nominal"))
+    verdict = (f"enters $\\mathcal{{D}}$ at $t = {nom.first_unsafe_time:.3f}$ s" if nom.entered_unsafe
+               else f"stays out of $\\mathcal{{D}}$, but only by {nom.min_barrier_margin:.3f}")
+    b0 = first_sign_change_of_b(problem, runs["nominal"])
+    return {"tab_own_runs": table,
+            "own_beta": float(design.beta[0]), "own_alpha": float(design.phi.a[0]), "own_tf": float(design.tf),
+            "own_reach_margin": float(design.margin),
+            "own_rob_margin": rob.min_barrier_margin, "own_rob_margin_t": rob.min_barrier_margin_time,
+            "own_rob_final": rob.final_norm, "own_horizon": float(horizon),
+            "own_smc_tin": smc.first_unsafe_time, "own_smc_margin": smc.min_barrier_margin,
+            "own_smc_reach": smc.reach_time,
+            "own_nom_verdict": markdown(verdict), "own_nom_final": nom.final_norm, "own_nom_umax": nom.max_abs_u,
+            "own_nom_b0_t": b0["t"], "own_nom_b0_a": b0["a"],
+            "own_rob_unom": float(abs(runs["robust"].u_nom).max()),
+            "own_rob_inX": markdown("never enters" if rob.entered_F_time is None else "enters")}

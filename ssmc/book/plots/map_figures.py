@@ -221,3 +221,24 @@ def runs_figure(example, trap, steps, *, eta=None, trap_bounds=((1.0, 1.45), (-0
         b.legend(handles=b.get_legend_handles_labels()[0] + extra, fontsize=7, loc="best")
         a.legend(handles=h, fontsize=6.5, loc="upper right")
     return fig
+
+
+#: The Euler steps of the single-run figure, as multiples of the paper's step, in LaTeX.
+_STEP_TEX = {1.0: "10^{-4}", 0.5: "5\\cdot 10^{-5}", 0.25: "2.5\\cdot 10^{-5}"}
+
+
+def step_label(dt, base_dt):
+    """``$dt = ...$`` for the step ``dt``, one of ``base_dt`` (the paper's ``10^-4``), ``/2``, ``/4``."""
+    return r"$dt = " + _STEP_TEX[round(dt / base_dt, 2)] + "$"
+
+
+def single_runs_figure(example, runs, eta=None):
+    """:func:`runs_figure` of the chapter's single runs (a :class:`ssmc.book.map_studies.SingleRuns`):
+    top, from the isolated arc (``phi = 0``) and from the cell beside it (the ``phi`` of
+    ``auto_transient`` and the map's ``phi = 0``); bottom, the step-dependent cell at each step."""
+    return runs_figure(
+        example,
+        [(runs.on_arc[example.dt], r"from the arc, $\phi = 0$"),
+         (runs.trap_auto, r"from the cell, $\phi$ of auto_transient"),
+         (runs.trap_map, r"from the cell, $\phi = 0$ (the map's run)")],
+        [(tr, step_label(dt, example.dt)) for dt, tr in runs.steps.items()], eta=eta)
