@@ -11,6 +11,8 @@ import math
 import sys
 import warnings
 
+from .systems import SSMCError
+
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, status 2
@@ -45,7 +47,7 @@ def cmd_check(args):
 
 def _finite(name, v):
     if v is not None and not math.isfinite(v):
-        raise ValueError(f"{name}: must be finite, got {v}")
+        raise SSMCError(f"{name}: must be finite, got {v}")
 
 
 def cmd_simulate(args):
@@ -57,19 +59,19 @@ def cmd_simulate(args):
     ex = examples.get(args.example)
     n = ex.system.n
     if len(args.x0) != n:
-        raise ValueError(f"--x0: {args.example} has {n} states, got {len(args.x0)} numbers")
+        raise SSMCError(f"--x0: {args.example} has {n} states, got {len(args.x0)} numbers")
     for name in ("alpha", "beta", "tf", "horizon", "dt"):
         _finite("--" + name, getattr(args, name))
     for i, v in enumerate(args.x0):
         if not math.isfinite(v):
-            raise ValueError(f"--x0: every entry must be finite, got {args.x0}")
+            raise SSMCError(f"--x0: every entry must be finite, got {args.x0}")
     given = [a for a in ("alpha", "beta", "tf") if getattr(args, a) is not None]
     if given and ex.system.m != 1:
-        raise ValueError(f"--{given[0]}: the alpha/beta family is for example2 (one input); example3 uses sigma(0) cos t")
+        raise SSMCError(f"--{given[0]}: the alpha/beta family is for example2 (one input); example3 uses sigma(0) cos t")
     if given and args.controller != "robust":
-        raise ValueError(f"--{given[0]}: phi is used by the robust controller only")
+        raise SSMCError(f"--{given[0]}: phi is used by the robust controller only")
     if args.phi_auto and args.controller != "robust":
-        raise ValueError("--phi-auto: phi is used by the robust controller only")
+        raise SSMCError("--phi-auto: phi is used by the robust controller only")
     x0 = tuple(args.x0)
     if args.controller == "nominal":
         ctrl = NominalController(gamma=ex.gamma)
@@ -82,7 +84,7 @@ def cmd_simulate(args):
             phi = auto_transient(ex, x0).phi
         elif given:
             if args.alpha is None:
-                raise ValueError("--alpha: required with --beta/--tf")
+                raise SSMCError("--alpha: required with --beta/--tf")
             phi = TrigTransient.paper_family(args.alpha, 0.0 if args.beta is None else args.beta, tf=args.tf)
         else:
             phi = ex.default_transient(x0)
@@ -97,12 +99,25 @@ def cmd_simulate(args):
     print(f"{args.example}  controller={s.controller}  x0={_fmt(list(x0))}  horizon={horizon:g} s  dt={s.dt:g}")
     if s.tf is not None:
         print(f"  phi: {ctrl.phi!r}")
+    print(f"  verdict: {s.verdict}")
+    print(f"  reason:  {s.reason}")
     rows = [("entered unsafe set D", s.entered_unsafe), ("first time in D [s]", s.first_unsafe_time),
             ("min barrier margin (signed distance to dD)", s.min_barrier_margin),
             ("  attained at t [s]", s.min_barrier_margin_time), ("reaching time of sigma to phi [s]", s.reach_time),
-            ("final ||x||", s.final_norm), ("max |u|", s.max_abs_u), ("Euler steps", s.steps), ("status", s.status)]
+            ("final ||x||", s.final_norm), ("convergence radius", s.convergence_radius), ("max |u|", s.max_abs_u),
+            ("Euler steps", s.steps), ("loop stopped", s.status)]
     for k, v in rows:
         print(f"  {k:<44} {_fmt(v)}")
+    for name, b in s.bounds.items():
+        if b["excess"] > 0:
+            print(f"  bound {name} exceeded by up to {_fmt(b['excess'])} at t = {_fmt(b['t'])} s")
+    hyp = s.hypotheses
+    if hyp:
+        print("  hypotheses of the paper that fail for this design and start:")
+        for h in hyp:
+            print(f"    {h['name']}: {h['statement']} -- {h['evidence']}")
+    else:
+        print("  every hypothesis of the paper checked here holds (P.1-P.3, Assumptions 1-2, g0 non-singular)")
     return 0
 
 

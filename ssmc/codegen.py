@@ -44,18 +44,22 @@ from pathlib import Path
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
-from .systems import t as t_symbol
+from .systems import SSMCError, t as t_symbol
 
 #: Bump when the template changes so stale cached modules are never used.
-TEMPLATE_VERSION = "6"
+TEMPLATE_VERSION = "7"
 
 MODE_NOMINAL, MODE_ROBUST, MODE_SMC = 0, 1, 2
 MODES = {"nominal": MODE_NOMINAL, "robust": MODE_ROBUST, "smc": MODE_SMC}
 
 # stats layout written by the loop
 STATS = ("entered", "first_unsafe_step", "last_outside_band", "max_abs_u", "min_level", "steps",
-         "status", "first_F_step", "final_norm", "max_W0_increase_after_tf")
-STATUS_OK, STATUS_NONFINITE, STATUS_SINGULAR, STATUS_CONVERGED, STATUS_UNSAFE_STOP = 0, 1, 2, 3, 4
+         "status", "first_F_step", "final_norm", "max_W0_increase_after_tf",
+         "max_delta_excess", "delta_excess_step", "max_Delta_g_excess", "Delta_g_excess_step",
+         "max_mu_excess", "mu_excess_step")
+#: Why the loop stopped: at the horizon, a non-finite state, a singular g0, ||x|| < conv_tol
+#: (early stop), entry into D (early stop), or the state left the divergence box.
+STATUS_OK, STATUS_NONFINITE, STATUS_SINGULAR, STATUS_CONVERGED, STATUS_UNSAFE_STOP, STATUS_DIVERGED = 0, 1, 2, 3, 4, 5
 
 
 def cache_dir():
@@ -205,12 +209,12 @@ def _fill(template, constants, snippets):
         name = line.split(" = ", 1)[0]
         if name in constants and line.startswith(name + " = "):
             if name in seen:
-                raise ValueError(f"loop template: {name} is assigned twice")
+                raise SSMCError(f"loop template: {name} is assigned twice")
             lines[i] = f"{name} = {constants[name]}"
             seen.add(name)
     missing = {"jit", *constants} - seen
     if missing:
-        raise ValueError(f"loop template: no line for {', '.join(sorted(missing))}")
+        raise SSMCError(f"loop template: no line for {', '.join(sorted(missing))}")
     # blocks: the lines between "# @begin NAME" and "# @end NAME", dedented
     blocks, stack = {}, []
     for line in lines:
@@ -221,15 +225,15 @@ def _fill(template, constants, snippets):
         if mb:
             name, ind, body = stack.pop()
             if name != mb["name"]:
-                raise ValueError(f"loop template: '# @end {mb['name']}' closes '# @begin {name}'")
+                raise SSMCError(f"loop template: '# @end {mb['name']}' closes '# @begin {name}'")
             blocks[name] = (ind, body)
             continue
         for _, ind, body in stack:
             body.append(line)
     if stack:
-        raise ValueError(f"loop template: '# @begin {stack[-1][0]}' is not closed")
+        raise SSMCError(f"loop template: '# @begin {stack[-1][0]}' is not closed")
     if set(blocks) & set(snippets):
-        raise ValueError(f"loop template: block and snippet names collide: {set(blocks) & set(snippets)}")
+        raise SSMCError(f"loop template: block and snippet names collide: {set(blocks) & set(snippets)}")
     used = set()
 
     def expand(src, shift):
@@ -250,7 +254,7 @@ def _fill(template, constants, snippets):
             elif name in snippets:
                 new = [ind + s for s in snippets[name]]
             else:
-                raise ValueError(f"loop template: no snippet or block named {name!r}")
+                raise SSMCError(f"loop template: no snippet or block named {name!r}")
             used.add(name)
             if not new and mi["pass"]:
                 new = [ind + "pass"]
@@ -260,7 +264,7 @@ def _fill(template, constants, snippets):
     body = expand(lines, 0)
     unused = set(snippets) - used
     if unused:
-        raise ValueError(f"loop template: generated snippets never inserted: {', '.join(sorted(unused))}")
+        raise SSMCError(f"loop template: generated snippets never inserted: {', '.join(sorted(unused))}")
     return "\n".join(_HEADER + body).rstrip("\n") + "\n"
 
 
@@ -315,6 +319,21 @@ def _snippets(manifold, subs):
     S["functions"] = _functions(manifold, subs)
     S["load_state"] = [f"_x{i} = x[{i}]" for i in N]
     S["load_phi"] = [f"_pa{j} = pa[{j}]; _pb{j} = pb[{j}]; _pc{j} = pc[{j}]" for j in M]
+    S["load_box"] = [f"_dlo{i} = div_lo[{i}]; _dhi{i} = div_hi[{i}]" for i in N]
+    S["in_box"] = ["_in_box = " + " and ".join(f"(_dlo{i} < _x{i} < _dhi{i})" for i in N)]
+    # ||delta|| - rho, ||Delta_g||_F - eps (the Frobenius norm bounds the spectral norm; equal for
+    # m = 1) and mu - (a lower bound of lambda_min of the symmetric part: exact for m = 1,
+    # Gershgorin's for m > 1)
+    if m == 1:
+        L = ["_dexc = abs(_dl0) - _rho", "_gexc = abs(_Dg0_0) - eps", "_mexc = mu - _Dg0_0"]
+    else:
+        L = ["_dexc = math.sqrt(" + _sum0(f"_dl{j} * _dl{j}" for j in M) + ") - _rho",
+             "_gexc = math.sqrt(" + _sum0(f"_Dg{j}_{l} * _Dg{j}_{l}" for j in M for l in M) + ") - eps"]
+        for j in M:
+            off = " + ".join(f"abs(0.5 * (_Dg{j}_{l} + _Dg{l}_{j}))" for l in M if l != j)
+            L.append(f"_gl{j} = _Dg{j}_{j} - ({off})")
+        L.append("_mexc = mu - min(" + ", ".join(f"_gl{j}" for j in M) + ")")
+    S["disturbance_bounds"] = L
     S["work_arrays"] = (["_A = np.zeros((M, M))", "_rhs = np.zeros(M)", "_sol = np.zeros(M)",
                          "_wa = np.zeros((M, M))", "_wr = np.zeros(M)"] if m > _CLOSED_FORM_M else [])
     # f, g, rho every step; delta and Delta_g only when the disturbance is on
@@ -438,7 +457,7 @@ def model_key(manifold):
 def load(manifold, backend="numba"):
     """The generated module for ``manifold``; ``backend`` is ``"numba"`` or ``"python"``."""
     if backend not in ("numba", "python"):
-        raise ValueError(f"backend: expected 'numba' or 'python', got {backend!r}")
+        raise SSMCError(f"backend: expected 'numba' or 'python', got {backend!r}")
     digest = model_key(manifold)
     key = (digest, backend)
     if key in _LOADED:

@@ -34,7 +34,7 @@ from .control import loop_args
 from .loop_template import sontag_numerator
 from .manifold import SafeManifold
 from .symbolic import Split, SplitFunction
-from .systems import check_finite_vector
+from .systems import check_finite_vector, SSMCError
 from .systems import t as t_symbol
 
 
@@ -53,7 +53,7 @@ class ClosedLoop:
 
     def __init__(self, manifold, controller, disturbance=True):
         if not isinstance(manifold, SafeManifold):
-            raise ValueError(f"manifold: expected a SafeManifold, got {type(manifold).__name__}")
+            raise SSMCError(f"manifold: expected a SafeManifold, got {type(manifold).__name__}")
         sys_ = manifold.system
         self.manifold = manifold
         self.controller = controller
@@ -74,7 +74,7 @@ class ClosedLoop:
         rc = self._mod.closed_loop(float(t), x, a.mode, a.pa, a.pb, a.pc, a.tf, a.q, a.gamma, self._eps, self._mu,
                                    self.disturbance, a.boundary_layer, xdot, u, un, sigma, phi, aux)
         if rc == 2:
-            raise ValueError(f"g0 is singular at t = {float(t)}, x = {x.tolist()}")
+            raise SSMCError(f"g0 is singular at t = {float(t)}, x = {x.tolist()}")
         return {"xdot": xdot, "u": u, "u_nom": un, "sigma": sigma, "phi": phi, "gain": float(aux[0]),
                 "err": float(aux[1])}
 
@@ -105,7 +105,7 @@ def variable_step_run(manifold, controller, x0, horizon, method="RK45", *, rtol=
     from scipy import integrate
 
     if method not in _SOLVERS:
-        raise ValueError(f"method: expected one of {', '.join(_SOLVERS)}, got {method!r}")
+        raise SSMCError(f"method: expected one of {', '.join(_SOLVERS)}, got {method!r}")
     atol = rtol * 1e-3 if atol is None else atol
     rhs = closed_loop_rhs(manifold, controller, disturbance)
     cls = getattr(integrate, _SOLVERS[method])
@@ -153,7 +153,7 @@ def sliding_reference(manifold, phi, x0, horizon, *, rtol=1e-11, atol=1e-12, met
     x0 = check_finite_vector(x0, manifold.system.n, "x0")
     s0 = manifold.sigma_at(x0)
     if not np.allclose(s0, phi(0.0), rtol=0, atol=1e-9 * max(1.0, float(np.abs(s0).max()))):
-        raise ValueError(f"phi: phi(0) = {phi(0.0).tolist()} differs from sigma(x0) = {s0.tolist()}; "
+        raise SSMCError(f"phi: phi(0) = {phi(0.0).tolist()} differs from sigma(x0) = {s0.tolist()}; "
                          "the ideal sliding motion starts on phi only when P.2 holds")
     mod = codegen.load(manifold, "numba")
     n, m = manifold.system.n, manifold.system.m
@@ -310,7 +310,7 @@ def nominal_filippov(ex, x0, horizon=None, *, horizon_scale=1.0, max_step=1e-3, 
     """
     S = ex.system
     if S.m != 1 or any(v != 0 for v in S.Delta_g):
-        raise ValueError("nominal_filippov: implemented for one input and Delta_g = 0 (Example 2)")
+        raise SSMCError("nominal_filippov: implemented for one input and Delta_g = 0 (Example 2)")
     horizon = (ex.horizon if horizon is None else float(horizon)) * float(horizon_scale)
     a_s, (b_s,), (gb_s,) = _lie_splits(ex)
     n = S.n
@@ -429,7 +429,7 @@ def nominal_regularized(ex, x0, horizon, eps, *, disturbance=True, rtol=1e-8, at
     """
     S = ex.system
     if S.m != 1 or any(v != 0 for v in S.Delta_g):
-        raise ValueError("nominal_regularized: implemented for one input and Delta_g = 0 (Example 2)")
+        raise SSMCError("nominal_regularized: implemented for one input and Delta_g = 0 (Example 2)")
     a_s, (b_s,), _ = _lie_splits(ex)
     ev = _Branches([a_s, b_s], S.states, ex.energy.region)
     ff = sp.lambdify(S.states, list(S.f), "math")

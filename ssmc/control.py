@@ -28,7 +28,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .codegen import MODE_NOMINAL, MODE_ROBUST, MODE_SMC
-from .systems import check_number
+from .systems import check_number, SSMCError
 from .transient import TrigTransient
 
 
@@ -94,7 +94,7 @@ class RobustController:
 
     def __post_init__(self):
         if not isinstance(self.phi, TrigTransient):
-            raise ValueError(f"phi: expected a TrigTransient, got {type(self.phi).__name__}")
+            raise SSMCError(f"phi: expected a TrigTransient, got {type(self.phi).__name__}")
         object.__setattr__(self, "q", _positive("q", self.q))
         object.__setattr__(self, "gamma", _positive("gamma", self.gamma))
         object.__setattr__(self, "boundary_layer", _nonnegative("boundary_layer", self.boundary_layer))
@@ -102,7 +102,7 @@ class RobustController:
     def loop_args(self, m):
         """:class:`LoopArgs` for a system with ``m`` inputs; ``phi`` must have ``m`` components."""
         if self.phi.m != m:
-            raise ValueError(f"phi: has {self.phi.m} components, the system has m = {m} inputs")
+            raise SSMCError(f"phi: has {self.phi.m} components, the system has m = {m} inputs")
         pa, pb, pc, tf = self.phi.as_arrays()
         return LoopArgs(MODE_ROBUST, self.q, self.gamma, self.boundary_layer, pa, pb, pc, tf)
 
@@ -135,6 +135,6 @@ CONTROLLER_TYPES = (NominalController, RobustController, UnitSMC)
 def loop_args(controller, m):
     """``controller.loop_args(m)`` for one of :data:`CONTROLLER_TYPES`; a ValueError otherwise."""
     if not isinstance(controller, CONTROLLER_TYPES):
-        raise ValueError(f"controller: expected NominalController, RobustController or UnitSMC, "
+        raise SSMCError(f"controller: expected NominalController, RobustController or UnitSMC, "
                          f"got {type(controller).__name__}")
     return controller.loop_args(int(m))

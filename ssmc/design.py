@@ -23,12 +23,12 @@ from scipy import optimize
 
 from .control import RobustController
 from .simulate import simulate
-from .systems import SSMCWarning
+from .systems import SSMCError, SSMCWarning
 from .transient import TrigTransient
 
 
-class DesignError(ValueError):
-    """No member of the family gives a safe reaching phase."""
+class DesignError(SSMCError):
+    """No member of the family gives a safe design (an :class:`~ssmc.systems.SSMCError`)."""
 
 
 @dataclass
@@ -40,6 +40,7 @@ class TransientDesign:
     scanned: np.ndarray       # (k, 2): beta (first component) and margin of the scan
     paper_beta: float | None = None
     paper_margin: float | None = None
+    verified: list | None = None   # the Summaries of the whole run at dt and dt/2
 
 
 def family(sigma0, beta):
@@ -59,49 +60,120 @@ def reaching_margin(example, x0, phi, dt=None, disturbance=True):
     return tr.summary.min_barrier_margin
 
 
-def auto_transient(example, x0, *, beta_range=(-10.0, 10.0), scan=41, dt=None, disturbance=True, tol=1e-3):
-    """Choose ``beta`` to maximise the reaching-phase margin from ``x0``.
+def _verify(example, x0, phi, dt, disturbance, horizon):
+    """The whole run with ``phi`` at ``dt`` and ``dt/2``: ``(ok, [summary at dt, at dt/2])``."""
+    ctrl = RobustController(phi, q=example.q, gamma=example.gamma)
+    out = []
+    for h in (dt, dt / 2):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", SSMCWarning)
+            tr = simulate(example.manifold, ctrl, x0, horizon, dt=h, disturbance=disturbance, check_phi=False,
+                          record_every=max(1, int(round(1e-4 / h))))
+        out.append(tr.summary)
+    return all(s.verdict == "safe and converged" for s in out), out
 
-    Returns a :class:`TransientDesign` (with the paper's ``beta`` and its margin when ``x0`` is
-    one of the paper's initial conditions).  Raises :class:`DesignError` if the best margin is
-    not positive.
+
+def auto_transient(example, x0, *, beta_range=(-10.0, 10.0), scan=41, dt=None, disturbance=True, tol=1e-3,
+                   horizon=None, ratio_max=4.0, grid=9):
+    """Choose the transient from ``x0``: safe over the whole run, at ``dt`` and at ``dt/2``.
+
+    Candidates come from the family of the module docstring.  For one input, ``beta`` is
+    scanned over ``beta_range`` (``scan`` points, then a bounded refinement of an isolated
+    maximum), ranked by the reaching-phase margin.  For ``m > 1`` the candidates are
+    ``beta = b alpha / ||alpha||`` (``b`` scanned over ``beta_range``: every component shares
+    its first zero) and, so that the transient can detour round ``D``, ``beta_j = r_j alpha_j``
+    with each ``r_j`` in ``[0, ratio_max]`` on a ``grid^m`` grid: then every component vanishes
+    first at ``t_f = pi`` whatever the ``r_j`` (``alpha_j (1 + cos t) + beta_j sin t =
+    2 cos(t/2) (alpha_j cos(t/2) + beta_j sin(t/2))``), so ``beta`` need not be parallel to
+    ``alpha``.
+
+    A candidate is returned only when the whole run (``horizon``, default the example's) is
+    ``"safe and converged"`` (:mod:`ssmc.verdict`) at ``dt`` *and* at ``dt/2``: the reaching
+    margin alone does not certify what happens after ``t_f``.  Starts inside ``F`` or ``D0``
+    are refused (Lemma 1 assumes ``x0`` outside ``D0``, and from inside ``F`` the reaching phase
+    is not the only risk).  :class:`DesignError` says why when nothing qualifies.
     """
-    s0 = example.manifold.sigma_at(x0)
+    dt = example.dt if dt is None else float(dt)
+    horizon = example.horizon if horizon is None else float(horizon)
+    man = example.manifold
+    x0a = np.asarray(x0, dtype=float)
+    if man.F_contains(x0a):
+        raise DesignError(f"x0: {x0a.tolist()} lies in F (F = {man.F_kind}); the automatic transient is designed "
+                          "for starts outside F, where Lemma 1's reaching phase applies; start outside F")
+    W0 = float(man.energy.numeric("W0")(x0a))
+    if man.region.contains(x0a) and W0 > 0:
+        raise DesignError(f"x0: {x0a.tolist()} lies in D0 (W0 = {W0:.4g} > 0); Lemma 1 assumes x0 outside D0")
+    s0 = man.sigma_at(x0)
     if np.allclose(s0, 0):
         raise DesignError("x0: sigma(x0) = 0, so x0 is already on the manifold; no transient is needed")
     lo, hi = (float(v) for v in beta_range)
     if not lo < hi:
-        raise ValueError(f"beta_range: need lo < hi, got {beta_range}")
+        raise SSMCError(f"beta_range: need lo < hi, got {beta_range}")
+    m = len(s0)
     direction = s0 / 2 / np.linalg.norm(s0 / 2)  # beta = b * alpha/||alpha|| keeps a common zero for m > 1
 
-    def margin_of(b):
-        phi = family(s0, b * direction if len(s0) > 1 else b)
-        return reaching_margin(example, x0, phi, dt, disturbance)
+    def beta_of(b):
+        return b * direction if m > 1 else np.array([b])
 
-    grid = np.linspace(lo, hi, scan)
-    vals = np.array([margin_of(b) for b in grid])
+    def margin_of(beta):
+        return reaching_margin(example, x0, family(s0, beta), dt, disturbance)
+
+    bgrid = np.linspace(lo, hi, scan)
+    vals = np.array([margin_of(beta_of(b)) for b in bgrid])
+    candidates = [(float(v), beta_of(b)) for b, v in zip(bgrid, vals)]
     top = vals.max()
     # a plateau (margin attained at x0 itself, whatever beta) is common: among near-best betas
-    # take the smallest |beta|, the gentlest transient; refine only an isolated maximum
+    # prefer the smallest |beta|, the gentlest transient; refine only an isolated maximum
     near = np.flatnonzero(vals >= top - tol)
-    i = int(near[np.argmin(np.abs(grid[near]))])
-    best_b, best_m = grid[i], vals[i]
+    i = int(near[np.argmin(np.abs(bgrid[near]))])
     if len(near) == 1:
-        a, c = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
-        res = optimize.minimize_scalar(lambda b: -margin_of(b), bounds=(a, c), method="bounded",
+        a, c = bgrid[max(i - 1, 0)], bgrid[min(i + 1, len(bgrid) - 1)]
+        res = optimize.minimize_scalar(lambda b: -margin_of(beta_of(b)), bounds=(a, c), method="bounded",
                                        options={"xatol": tol})
-        if -res.fun > best_m:
-            best_b, best_m = float(res.x), float(-res.fun)
-    if not best_m > 0:
-        raise DesignError(f"phi: no beta in [{lo:g}, {hi:g}] keeps the reaching phase out of D from x0 = "
-                          f"{np.asarray(x0, dtype=float).tolist()} (best margin {best_m:.3g} at beta = {best_b:.4g})")
-    beta = best_b * direction if len(s0) > 1 else np.array([best_b])
-    phi = family(s0, beta)
+        if -res.fun > vals[i]:
+            candidates.append((float(-res.fun), beta_of(float(res.x))))
+    if m > 1:
+        axes = [np.linspace(0.0, ratio_max, grid)] * m
+        for r in np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, m):
+            beta = r * s0 / 2
+            candidates.append((margin_of(beta), beta))
+    preferred = (float(np.abs(beta_of(bgrid[i])).max()), vals[i])
+
+    def rank(c):   # best margin first; within tol of the scan's choice, the gentlest
+        mg, beta = c
+        return (-(round(mg / tol) * tol), float(np.abs(beta).max()))
+    ordered = sorted(candidates, key=rank)
+    ordered.sort(key=lambda c: 0 if (abs(c[0] - preferred[1]) < tol and
+                                     abs(float(np.abs(c[1]).max()) - preferred[0]) < 1e-12) else 1)
+    tried, reasons = 0, []
+    for mg, beta in ordered:
+        if not mg > 0:
+            break
+        tried += 1
+        phi = family(s0, beta)
+        ok, sums = _verify(example, x0, phi, dt, disturbance, horizon)
+        if ok:
+            break
+        reasons.append(f"beta = {np.round(beta, 4).tolist()}: {sums[0].verdict} at dt, {sums[1].verdict} at dt/2")
+        if tried >= 8:
+            break
+    else:
+        ok = False
+    if not ok or not mg > 0:
+        best_m, best_b = max(candidates, key=lambda c: c[0])
+        fam = ("beta parallel to alpha, or beta_j = r_j alpha_j with r_j in [0, %g]" % ratio_max) if m > 1 else \
+            f"beta in [{lo:g}, {hi:g}]"
+        why = (f"best reaching margin {best_m:.3g} at beta = {np.round(best_b, 4).tolist()}" if not best_m > 0 else
+               "the safest reaching phases do not give a safe, converged run: " + "; ".join(reasons[:3]))
+        raise DesignError(f"phi: no transient of the family ({fam}) gives a run that is safe and converged at dt "
+                          f"and dt/2 from x0 = {x0a.tolist()} over {horizon:g} s; {why}. The family is the limit: "
+                          "design phi by hand (P.1-P.3) or change the start")
     pb = pm = None
-    key = tuple(np.round(np.asarray(x0, dtype=float), 12))
+    key = tuple(np.round(x0a, 12))
     for k, p in example.transients.items():
         if np.allclose(k, key) and len(p.c) == 1:
             pb = float(p.c[0])
             pm = reaching_margin(example, x0, p, dt, disturbance)
-    return TransientDesign(phi=phi, beta=np.atleast_1d(beta), margin=float(best_m), tf=phi.tf,
-                           scanned=np.column_stack([grid, vals]), paper_beta=pb, paper_margin=pm)
+    return TransientDesign(phi=phi, beta=np.atleast_1d(beta), margin=float(mg), tf=phi.tf,
+                           scanned=np.column_stack([bgrid, vals]), paper_beta=pb, paper_margin=pm,
+                           verified=sums)

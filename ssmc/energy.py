@@ -17,8 +17,12 @@ import numpy as np
 import sympy as sp
 from scipy import optimize
 
+from . import sampling
+from .smoothness import classical
 from .symbolic import Split, SplitFunction, project_to_zero_set
-from .systems import Region, UncertainSystem
+from .systems import Region, SSMCError, SSMCWarning, UncertainSystem, check_symbols
+
+_ORDER = {0: "value", 1: "first derivative", 2: "second derivative"}
 
 
 def _fibonacci_directions(n, count):
@@ -77,7 +81,7 @@ class UnsafeSet:
             res = optimize.minimize(lambda x: float(self.level_value(x)), x0, method="Nelder-Mead",
                                     options={"xatol": 1e-12, "fatol": 1e-14, "maxiter": 20000})
             if not res.fun < 0:
-                raise ValueError(f"{self.name}: the unsafe set is empty (min of d over X is {res.fun})")
+                raise SSMCError(f"{self.name}: the unsafe set is empty (min of d over X is {res.fun})")
             self._cache["center"] = res.x
         return self._cache["center"]
 
@@ -113,7 +117,7 @@ class UnsafeSet:
         nchange = changes.sum(axis=1)
         if np.any(nchange > 1):
             bad = int(np.flatnonzero(nchange > 1)[0])
-            raise ValueError(f"{self.name}: not star-shaped about {c.tolist()}; ray {U[bad].tolist()} crosses dD {int(nchange[bad])} times")
+            raise SSMCError(f"{self.name}: not star-shaped about {c.tolist()}; ray {U[bad].tolist()} crosses dD {int(nchange[bad])} times")
         first = np.argmax(changes, axis=1)
         lo = R[np.arange(count), first]
         hi = R[np.arange(count), first + 1]
@@ -178,24 +182,123 @@ class ControlBarrierFunction:
         self.inner = sp.sympify(inner)
         self.region = region
         self.eps = sp.sympify(eps)
-        if not float(self.eps) > 0:
-            raise ValueError(f"eps: the CBF must equal a negative constant -eps outside X, got eps = {eps}")
+        if self.eps.free_symbols or not self.eps.is_real or not float(self.eps) > 0:
+            raise SSMCError(f"eps: the CBF must equal a negative constant -eps outside X, got eps = {eps}")
+        if tuple(region.states) != self.states:
+            raise SSMCError(f"region: {region.name} is defined on {list(region.states)}, the CBF on "
+                            f"{list(self.states)}; use the same state symbols")
+        check_symbols("CBF", self.inner, self.states)
+        check_symbols("unsafe_level", unsafe_level, self.states)
+        check_symbols(region.name, sp.Matrix(list(region.constraints)), self.states)
         self.unsafe = UnsafeSet(states, unsafe_level, region)
         self.split = Split(self.inner, -self.eps)
+        self._check_construction()
+
+    def _check_construction(self, budget=None):
+        """The refusals of the construction (Section IV): ``X`` a box whose closure excludes the
+        origin, ``D`` inside ``X``, ``B_in`` C^2 in ``X`` and meeting ``-eps`` with its first two
+        derivatives on ``dX``.  Each failure is an :class:`SSMCError` naming the fault."""
+        import warnings
+
+        from .smoothness import smoothness
+
+        reg = self.region
+        b = reg.require_box("the construction of W0 (c3 and the join of B at dX)")
+        n = len(b)
+        if np.all((b[:, 0] <= 0) & (b[:, 1] >= 0)):
+            raise SSMCError(f"{reg.name}: its closure {reg!r} contains the origin; the construction needs the "
+                            "origin outside [X] (B is constant outside X, so grad W0(0) = 0 only then). "
+                            "Choose X around D and away from the origin")
+        # sample every face of X, moved inside by a small and a tiny inset
+        width = b[:, 1] - b[:, 0]
+        side = sampling.grid_side(41, n - 1, sampling.resolve_budget(budget) // (4 * n)) if n > 1 else 1
+        faces = []
+        for i in range(n):
+            for s_ in (0, 1):
+                axes = [np.linspace(b[j, 0], b[j, 1], side + 2)[1:-1] for j in range(n) if j != i]
+                mesh = np.meshgrid(*axes, indexing="ij") if axes else []
+                P = np.zeros((mesh[0].size if axes else 1, n))
+                others = [j for j in range(n) if j != i]
+                for j, mm in zip(others, mesh):
+                    P[:, j] = mm.ravel()
+                P[:, i] = b[i, s_]
+                inward = np.zeros(n)
+                inward[i] = 1.0 if s_ == 0 else -1.0
+                faces.append((P, inward * width[i]))
+        fd = sp.lambdify([self.states], self.unsafe.level, "numpy")
+
+        def at(fun, inset):
+            vals = []
+            for P, direction in faces:
+                Q = P + inset * direction
+                with np.errstate(all="ignore"):
+                    v = np.asarray(fun(Q.T), dtype=float)
+                vals.append((np.broadcast_to(v, (len(Q),) + v.shape[1:]) if v.ndim <= 1 else v.T, Q))
+            return vals
+        for inset in (1e-3, 1e-6):
+            for v, Q in at(fd, inset):
+                bad = np.isfinite(v) & (v <= 0)
+                if np.any(bad):
+                    q = Q[int(np.argmax(bad))]
+                    raise SSMCError(f"D: not inside {reg.name}: its level d = {float(v[bad][0]):.4g} <= 0 at "
+                                    f"x = {np.round(q, 6).tolist()}, next to d{reg.name}; the part of D outside "
+                                    f"{reg.name} would count as safe. Shrink D or enlarge {reg.name} so that d > 0 "
+                                    f"as d{reg.name} is approached")
+        # B_in must be C^2 inside X ...
+        r = smoothness(self.inner, self.states, b)
+        if r["holds"] is False:
+            raise SSMCError(f"CBF: B_in is not C^2 in {reg.name} (W0 must be two times continuously "
+                            f"differentiable, Assumption 1): its {_ORDER[r['order_failed']]} jumps across "
+                            f"{{{r['where']} = 0}}, e.g. at x = {np.round(r['point'], 6).tolist()}; use a smooth "
+                            "expression")
+        if r["holds"] == "undecided":
+            warnings.warn(f"CBF: could not decide whether B_in is C^2 across {r['kink_sets']}", SSMCWarning,
+                          stacklevel=3)
+        # ... and meet B = -eps with zero first and second derivatives on dX (the join is C^2)
+        grad = [classical(sp.diff(self.inner, x)) for x in self.states]
+        hess = [classical(sp.diff(g, x)) for g in grad for x in self.states]
+        eps = float(self.eps)
+        funs = [("value B_in + eps", sp.lambdify([self.states], self.inner + self.eps, "numpy")),
+                ("gradient", sp.lambdify([self.states], grad, "numpy")),
+                ("Hessian", sp.lambdify([self.states], hess, "numpy"))]
+        self.join = {}
+        for label, fun in funs:
+            worst = []
+            for inset in (1e-4, 1e-6):
+                vals = [np.abs(np.atleast_2d(v.T if v.ndim > 1 else v[:, None])) for v, _ in at(fun, inset)]
+                allv = np.concatenate([np.nan_to_num(np.max(v, axis=1), nan=0.0) for v in vals])
+                pts = np.concatenate([Q for _, Q in at(fun, inset)])
+                worst.append((float(allv.max()), pts[int(np.argmax(allv))]))
+            (big, _), (small, q) = worst
+            self.join[label] = small
+            scale = 1e-9 * max(1.0, eps)
+            if small > scale and small > 0.2 * big:
+                raise SSMCError(f"CBF: B_in does not join B = -eps = {-eps:.6g} smoothly on d{reg.name}: its "
+                                f"{label} is {small:.4g} (not vanishing) at x = {np.round(q, 6).tolist()}, just "
+                                f"inside d{reg.name}; W0 must be C^2 across d{reg.name}. Use a barrier that tends "
+                                f"to -eps with its first two derivatives, e.g. exp(-h) - exp(-c) with h -> oo on "
+                                f"d{reg.name}")
 
     @property
     def expr(self):
         return self.split.piecewise(self.region)
 
-    def check_conditions(self, system: UncertainSystem, grid=None, tol=1e-9):
+    def check_conditions(self, system: UncertainSystem, grid=None, tol=1e-9, budget=None):
         """The three CBF conditions of Romdlony and Jayawardhana, on a grid over ``X``.
 
         (i) ``B > 0`` on ``D``; (ii) ``grad B . g = 0  =>  grad B . f <= 0`` off ``D``;
         (iii) ``{B <= 0}`` is not empty.  (ii) is tested at grid points where
         ``||grad B . g||`` is below ``1e-6 * max ||grad B . g||`` and at the exact zeros the
-        caller passes in ``grid``.
+        caller passes in ``grid``.  Without ``grid`` the points are a grid over ``X`` (201 per
+        axis for n = 2, 41 for n = 3) or, beyond the point budget (:mod:`ssmc.sampling`),
+        quasi-random points; each result says how many points it used.
         """
-        pts = _region_grid(self.region, 41 if len(self.states) == 3 else 201) if grid is None else np.asarray(grid)
+        if grid is None:
+            k = 41 if len(self.states) == 3 else 201
+            pts, info = sampling.points(self.region.require_box("the CBF conditions' sample of X"), k - 2, budget,
+                                        interior=True)
+        else:
+            pts, info = np.asarray(grid), {"kind": "given", "points": len(grid)}
         Bf = SplitFunction(self.split, self.states, self.region)
         gradB = Split(sp.Matrix([self.inner]).jacobian(self.states), sp.zeros(1, len(self.states)))
         LgB = SplitFunction(gradB.map(lambda M: M * system.g), self.states, self.region)
@@ -224,18 +327,12 @@ class ControlBarrierFunction:
         ii_holds = worst is None or worst <= tol
         B0 = float(Bf(np.zeros(len(self.states))))
         return {
-            "i_B_positive_on_D": {"holds": i_holds, "min_B_on_D": float(Bv[inD].min()) if np.any(inD) else None},
+            "i_B_positive_on_D": {"holds": i_holds, "min_B_on_D": float(Bv[inD].min()) if np.any(inD) else None,
+                                  "points": int(np.sum(inD)), "sample": info},
             "ii_LgB_zero_implies_LfB_nonpositive": {"holds": bool(ii_holds), "zero_points": int(len(zeros)),
-                                                    "max_LfB_over_norm_gradB": worst},
+                                                    "max_LfB_over_norm_gradB": worst, "sample": info},
             "iii_sublevel_nonempty": {"holds": B0 <= 0, "B_at_origin": B0},
         }
-
-
-def _region_grid(region: Region, k):
-    b = region.bounds_float()
-    axes = [np.linspace(lo, hi, k)[1:-1] for lo, hi in b]
-    mesh = np.meshgrid(*axes, indexing="ij")
-    return np.stack([m.ravel() for m in mesh], axis=1)
 
 
 def quadratic_form_bounds(V, states):
@@ -245,7 +342,7 @@ def quadratic_form_bounds(V, states):
     if any(sp.simplify(e) for e in sp.Matrix([V]).jacobian(states).subs({s: 0 for s in states})) \
             or sp.simplify(V.subs({s: 0 for s in states})) != 0 \
             or sp.simplify(sp.expand(V - (sp.Matrix(states).T * P * sp.Matrix(states))[0])) != 0:
-        raise ValueError("V: c1 and c2 are computed for quadratic forms x^T P x only; pass c1, c2 explicitly")
+        raise SSMCError("V: c1 and c2 are computed for quadratic forms x^T P x only; pass c1, c2 explicitly")
     eig = np.linalg.eigvalsh(np.array(P.evalf(), dtype=float))
     return float(eig.min()), float(eig.max()), P
 
@@ -281,6 +378,18 @@ class EnergyFunction:
         self.states = system.states
         self.V = sp.sympify(V)
         self.cbf = cbf
+        if tuple(cbf.states) != tuple(system.states):
+            raise SSMCError(f"cbf: defined on {list(cbf.states)}, the system on {list(system.states)}; "
+                            "build both with the same state symbols")
+        check_symbols("V", self.V, self.states)
+        box = np.array([[-1.0, 1.0]] * len(self.states)) * 1.6 * max(1.0, float(np.abs(cbf.region.bounds_float()).max()))
+        from .smoothness import smoothness
+
+        r = smoothness(self.V, self.states, box)
+        if r["holds"] is False:
+            raise SSMCError(f"V: not C^2 (W0 must be two times continuously differentiable, Assumption 1): its "
+                            f"{_ORDER[r['order_failed']]} jumps across {{{r['where']} = 0}}, e.g. at x = "
+                            f"{np.round(r['point'], 6).tolist()}; use a smooth CLF")
         self._c12 = (c1, c2)
         self._constants = None
         if lam is None or kappa is None:
@@ -290,7 +399,7 @@ class EnergyFunction:
         self.lam = sp.sympify(lam)
         self.kappa = sp.sympify(kappa)
         if not float(self.lam) > 0:
-            raise ValueError(f"lam: must be positive, got {lam}")
+            raise SSMCError(f"lam: must be positive, got {lam}")
         self.split = Split(self.V + self.lam * cbf.inner + self.kappa, self.V - self.lam * cbf.eps + self.kappa)
         self.grad = self.split.map(lambda e: sp.Matrix([e]).jacobian(self.states))
 
@@ -315,8 +424,7 @@ class EnergyFunction:
             if c1 is None or c2 is None:
                 c1, c2, P = quadratic_form_bounds(self.V, self.states)
             reg = self.cbf.region
-            if not reg.is_box:
-                raise ValueError("X: c3 is computed for boxes only")
+            reg.require_box("c3 = max ||x||^2 over dX (the lambda bound of Section IV)")
             verts = reg.vertices()
             sq = np.sum(verts ** 2, axis=1)
             c3, c3_arg = float(sq.max()), verts[int(np.argmax(sq))]
@@ -327,15 +435,17 @@ class EnergyFunction:
                                               lam_bound=(c2 * c3 - c1 * c4) / eps, kappa=-c1 * c4, P=P)
         return self._constants
 
-    def max_on_boundary_of_X(self, k=201):
-        """``max W0`` over ``dX`` (outer branch, since ``X`` is open), from dense face grids and vertices."""
-        b = self.region.bounds_float()
+    def max_on_boundary_of_X(self, k=201, budget=None):
+        """``max W0`` over ``dX`` (outer branch, since ``X`` is open), from dense face grids and
+        vertices (each face's grid within its share of the point budget)."""
+        b = self.region.require_box("max W0 on dX (item 3 of Assumption 1)")
         n = len(b)
         W = self.numeric("W0")
         best, arg = -np.inf, None
+        side_k = sampling.grid_side(k if n == 2 else 61, n - 1, sampling.resolve_budget(budget) // (2 * n))
         for i in range(n):
             for side in (0, 1):
-                axes = [np.linspace(lo, hi, k if n == 2 else 61) for lo, hi in b]
+                axes = [np.linspace(lo, hi, side_k) for lo, hi in b]
                 axes[i] = np.array([b[i, side]])
                 mesh = np.meshgrid(*axes, indexing="ij")
                 pts = np.stack([m.ravel() for m in mesh], axis=1)
@@ -345,7 +455,101 @@ class EnergyFunction:
                     best, arg = float(vals[j]), pts[j]
         return best, arg
 
-    def assumption1(self, trajectory=None, grid=None, exclude_radius=1e-3, gamma=2.0):
+    def item4_along(self, trajectory, gamma=2.0, exclude_radius=1e-3):
+        """Assumption 1, item 4, along a trajectory (rows of states), the paper's reading.
+
+        With the Sontag-like ``u_nom``, ``dW0/dt = -sqrt(a^2 + gamma |b|^4)`` wherever
+        ``b != 0``; where ``b`` changes sign between consecutive samples (a motion sliding on
+        ``{b = 0}``) the law gives ``dW0/dt = a``, taken at the interpolated zero of ``b``.
+        Points in ``D0`` or within ``exclude_radius`` of the origin are left out.  Returns
+        ``max_W0dot_along_trajectory`` (``None`` if no point is left), the crossings of
+        ``b = 0`` and ``holds``.
+        """
+        traj = np.asarray(trajectory, dtype=float)
+        a_f = SplitFunction(self.grad.map(lambda G: G * self.system.f), self.states, self.region)
+        b_f = SplitFunction(self.grad.map(lambda G: G * self.system.g), self.states, self.region)
+        W = self.numeric("W0")
+        out = {}
+        tb = b_f(traj).reshape(len(traj), -1)
+        ta = a_f(traj).reshape(len(traj))
+        bb = np.sum(tb ** 2, axis=1)
+        wdot = np.where(bb > 0, -np.sqrt(ta ** 2 + gamma * bb ** 2), ta)
+        tw = W(traj)
+        off = ~(self.region.contains(traj) & (tw > 0)) & (np.linalg.norm(traj, axis=1) > exclude_radius)
+        traj_max = float(wdot[off].max()) if np.any(off) else None
+        # A sampled trajectory rarely hits b = 0 exactly, but a discretised (or Filippov) motion
+        # that slides along {b = 0} crosses it every step: there the law gives dW0/dt = a.
+        # So a is also evaluated where b changes sign between consecutive samples (m = 1).
+        if tb.shape[1] == 1 and len(traj) > 1:
+            cross = (np.sign(tb[:-1, 0]) * np.sign(tb[1:, 0]) < 0) & off[:-1] & off[1:]
+            if np.any(cross):
+                b0, b1 = tb[:-1, 0][cross], tb[1:, 0][cross]
+                a0, a1 = ta[:-1][cross], ta[1:][cross]
+                a_cross = a0 + (a1 - a0) * b0 / (b0 - b1)   # a at the interpolated zero of b
+                out["crossings_of_b_zero"] = int(cross.sum())
+                out["max_a_at_b_crossings"] = float(a_cross.max())
+                traj_max = max(traj_max if traj_max is not None else -np.inf, float(a_cross.max()))
+        out["max_W0dot_along_trajectory"] = traj_max
+        out["holds"] = bool(traj_max < 0) if traj_max is not None else True
+        return out
+
+    def critical_points(self, budget=None, seeds=200, rel_tol=1e-9):
+        """The critical points of ``W0`` (``grad W0 = 0``) in ``X`` outside ``[D]``, other than the
+        origin, each classified by its Hessian.
+
+        Quasi-random points of ``X`` outside ``[D]`` (at most the point budget, see
+        :mod:`ssmc.sampling`; 65536 by default) seed local solves of ``grad W0 = 0``
+        (``scipy.optimize.root`` with the Hessian as Jacobian) from the ``seeds`` points where
+        ``||grad W0||`` is smallest.  A converged point (``||grad W0||`` below ``rel_tol`` times the
+        median over the sample) is a ``"minimum"``, ``"maximum"``, ``"saddle"`` or, with a zero
+        Hessian eigenvalue, ``"degenerate"``.  A spurious local minimum is exactly where the
+        robust and SMC laws can stall (``sigma = grad W0 . g`` vanishes there and ``W0`` cannot
+        decrease), so ``holds`` is False when one exists; saddles are listed but do not fail the
+        check (a bump of ``W0`` over ``D`` forces one).
+        """
+        from scipy import optimize
+        from scipy.stats import qmc
+
+        b = self.region.require_box("the search for critical points of W0 in X")
+        n = len(self.states)
+        count = min(sampling.resolve_budget(budget), 65536)
+        P = qmc.scale(qmc.Sobol(n, scramble=True, seed=11).random(count), b[:, 0], b[:, 1])
+        P = P[self.region.contains(P) & (self.cbf.unsafe.level_value(P) > 0)]
+        gin = sp.lambdify([self.states], list(self.grad.inner), "numpy")
+        hin = sp.lambdify([self.states], [classical(e) for e in sp.hessian(self.split.inner, self.states)], "numpy")
+
+        def grad(x):
+            return np.asarray(gin(x), dtype=float).reshape(n)
+
+        def hess(x):
+            return np.asarray(hin(x), dtype=float).reshape(n, n)
+        G = self.numeric("grad")(P).reshape(len(P), n)
+        norms = np.linalg.norm(G, axis=1)
+        scale = float(np.median(norms[np.isfinite(norms)])) if len(P) else 1.0
+        tol = rel_tol * max(1.0, scale)
+        found = []
+        with np.errstate(all="ignore"):
+            for i in np.argsort(np.where(np.isfinite(norms), norms, np.inf))[:seeds]:
+                res = optimize.root(grad, P[i], jac=hess, method="hybr", options={"xtol": 1e-13})
+                x = res.x
+                if not (np.all(np.isfinite(x)) and self.region.contains(x) and self.cbf.unsafe.level_value(x) > 0):
+                    continue
+                if np.linalg.norm(grad(x)) <= tol and np.linalg.norm(x) > 1e-6 * max(1.0, float(np.abs(b).max())):
+                    found.append(x)
+        pts = np.unique(np.round(np.array(found), 7), axis=0) if found else np.zeros((0, n))
+        out = []
+        for x in pts:
+            ev = np.linalg.eigvalsh(0.5 * (hess(x) + hess(x).T))
+            lim = 1e-9 * max(1.0, float(np.abs(ev).max()))
+            kind = ("degenerate" if np.any(np.abs(ev) <= lim) else "minimum" if np.all(ev > 0)
+                    else "maximum" if np.all(ev < 0) else "saddle")
+            out.append({"x": x.tolist(), "kind": kind, "W0": float(self.numeric("W0")(x)),
+                        "hessian_eigenvalues": ev.tolist()})
+        minima = [c for c in out if c["kind"] in ("minimum", "degenerate")]
+        return {"points": out, "minima": len(minima), "saddles": sum(c["kind"] == "saddle" for c in out),
+                "holds": not minima, "samples": int(len(P)), "seeds": int(min(seeds, len(P)))}
+
+    def assumption1(self, trajectory=None, grid=None, exclude_radius=1e-3, gamma=2.0, budget=None):
         """Check each item of Assumption 1 with ``D0 = {x in X : W0 > 0}``.
 
         1. ``W0 > 0`` on ``D0`` holds by definition; what must be checked is ``D subset D0``,
@@ -377,11 +581,10 @@ class EnergyFunction:
         b_f = SplitFunction(self.grad.map(lambda G: G * self.system.g), self.states, self.region)
         pts = grid
         if pts is None:
-            lim = np.abs(self.region.bounds_float()).max() * 1.5
-            k = 401 if n == 2 else 61
-            axes = [np.linspace(-lim, lim, k)] * n
-            mesh = np.meshgrid(*axes, indexing="ij")
-            pts = np.stack([m.ravel() for m in mesh], axis=1)
+            lim = np.abs(self.region.require_box("the sample of item 4 of Assumption 1")).max() * 1.5
+            pts, info = sampling.points(np.array([[-lim, lim]] * n), 401 if n == 2 else 61, budget)
+        else:
+            info = {"kind": "given", "points": len(pts)}
         bv = b_f(pts).reshape(len(pts), -1)
         seeds = pts[np.argsort(np.linalg.norm(bv, axis=1))[: max(200, len(pts) // 50)]]
         jb = SplitFunction(self.grad.map(lambda G: (G * self.system.g).T.jacobian(self.states)),
@@ -393,30 +596,12 @@ class EnergyFunction:
         av = a_f(zeros).reshape(len(zeros))
         worst = float(av[keep].max()) if np.any(keep) else None
         item4 = {"statement": "grad W0 . (f + g u_nom) < 0 off D0 u {0}; reduces to a < 0 where b = 0",
-                 "max_a_on_b_zero": worst, "zero_points": int(keep.sum())}
+                 "max_a_on_b_zero": worst, "zero_points": int(keep.sum()), "sample": info}
         traj_max = None
         if trajectory is not None:
-            traj = np.asarray(trajectory, dtype=float)
-            tb = b_f(traj).reshape(len(traj), -1)
-            ta = a_f(traj).reshape(len(traj))
-            bb = np.sum(tb ** 2, axis=1)
-            wdot = np.where(bb > 0, -np.sqrt(ta ** 2 + gamma * bb ** 2), ta)
-            tw = W(traj)
-            off = ~(self.region.contains(traj) & (tw > 0)) & (np.linalg.norm(traj, axis=1) > exclude_radius)
-            traj_max = float(wdot[off].max()) if np.any(off) else None
-            # A sampled trajectory rarely hits b = 0 exactly, but a discretised (or Filippov) motion
-            # that slides along {b = 0} crosses it every step: there the law gives dW0/dt = a.
-            # So a is also evaluated where b changes sign between consecutive samples (m = 1).
-            if tb.shape[1] == 1 and len(traj) > 1:
-                cross = (np.sign(tb[:-1, 0]) * np.sign(tb[1:, 0]) < 0) & off[:-1] & off[1:]
-                if np.any(cross):
-                    b0, b1 = tb[:-1, 0][cross], tb[1:, 0][cross]
-                    a0, a1 = ta[:-1][cross], ta[1:][cross]
-                    a_cross = a0 + (a1 - a0) * b0 / (b0 - b1)   # a at the interpolated zero of b
-                    item4["crossings_of_b_zero"] = int(cross.sum())
-                    item4["max_a_at_b_crossings"] = float(a_cross.max())
-                    traj_max = max(traj_max if traj_max is not None else -np.inf, float(a_cross.max()))
-            item4["max_W0dot_along_trajectory"] = traj_max
+            along = self.item4_along(trajectory, gamma=gamma, exclude_radius=exclude_radius)
+            traj_max = along["max_W0dot_along_trajectory"]
+            item4.update({k: v for k, v in along.items() if k != "holds"})
         item4["holds_everywhere"] = bool(worst is None or worst < 0)
         if worst is not None and worst >= 0:
             item4["counterexample"] = zeros[keep][int(np.argmax(av[keep]))].tolist()

@@ -17,7 +17,7 @@ import sympy as sp
 
 from .energy import ControlBarrierFunction, EnergyFunction
 from .manifold import SafeManifold
-from .systems import Region, UncertainSystem, t
+from .systems import Region, SSMCError, t, UncertainSystem
 from .transient import TrigTransient
 
 x1, x2, x3 = sp.symbols("x1 x2 x3", real=True)
@@ -58,6 +58,13 @@ class Problem:
     @property
     def states(self):
         return self.system.states
+
+    def check(self, budget=None):
+        """Every check of the design and of the scenario's transients, as a table
+        (:func:`ssmc.checks.check_design`): name, holds, evidence, where it fails."""
+        from .checks import check_design
+
+        return check_design(self.manifold, self.transients, budget=budget)
 
     def default_transient(self, x0):
         """The paper's phi for a paper initial condition; else the family's default design.
@@ -117,7 +124,7 @@ def example3(lam=487.5263, kappa=-8.7462, channel="first"):
     ``lambda = 487.5263``, ``kappa = -8.7462``, ``F = X``, ``q = 2``, ``rho = 5``, ``gamma = 2``.
     """
     if channel not in EXAMPLE3_CHANNELS:
-        raise ValueError(f"channel: expected one of {sorted(EXAMPLE3_CHANNELS)}, got {channel!r}")
+        raise SSMCError(f"channel: expected one of {sorted(EXAMPLE3_CHANNELS)}, got {channel!r}")
     states = (x1, x2, x3)
     c = EXAMPLE3_CHANNELS[channel]
     d = -5 * sp.sin(10 * t)
@@ -145,7 +152,7 @@ def get(name, **kwargs):
     """The example called ``name`` (one of :data:`NAMES`), built once per argument set."""
     builders = {"example2": example2, "example3": example3}
     if name not in builders:
-        raise ValueError(f"example: unknown example {name!r}; expected one of {', '.join(NAMES)}")
+        raise SSMCError(f"example: unknown example {name!r}; expected one of {', '.join(NAMES)}")
     key = (name, tuple(sorted(kwargs.items())))
     if key not in _CACHE:
         _CACHE[key] = builders[name](**kwargs)

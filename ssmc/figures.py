@@ -20,6 +20,8 @@ import math
 import os
 import sys
 
+from .systems import SSMCError
+
 FORMATS = ("png", "pdf", "svg")
 NAMES = tuple(f"fig{i}" for i in range(1, 8))
 
@@ -27,16 +29,16 @@ NAMES = tuple(f"fig{i}" for i in range(1, 8))
 def _check_args(formats, horizon_scale):
     formats = [str(f).strip().lower() for f in formats]
     if not formats:
-        raise ValueError("--format: give at least one of " + ", ".join(FORMATS))
+        raise SSMCError("--format: give at least one of " + ", ".join(FORMATS))
     for f in formats:
         if f not in FORMATS:
-            raise ValueError(f"--format: unknown format {f!r}; expected one of {', '.join(FORMATS)}")
+            raise SSMCError(f"--format: unknown format {f!r}; expected one of {', '.join(FORMATS)}")
     try:
         s = float(horizon_scale)
     except (TypeError, ValueError):
-        raise ValueError(f"--horizon-scale: expected a number, got {horizon_scale!r}") from None
+        raise SSMCError(f"--horizon-scale: expected a number, got {horizon_scale!r}") from None
     if not (math.isfinite(s) and 0 < s <= 1):
-        raise ValueError(f"--horizon-scale: must be in (0, 1], got {horizon_scale!r}")
+        raise SSMCError(f"--horizon-scale: must be in (0, 1], got {horizon_scale!r}")
     return list(dict.fromkeys(formats)), s
 
 

@@ -14,9 +14,11 @@ import numpy as np
 import sympy as sp
 from scipy import ndimage
 
+from . import sampling
+from .smoothness import classical
 from .energy import EnergyFunction
 from .symbolic import Split, SplitFunction, lambdify_points, project_to_zero_set
-from .systems import check_finite_vector
+from .systems import check_finite_vector, SSMCError
 
 
 class SafeManifold:
@@ -42,27 +44,28 @@ class SafeManifold:
         self.region = energy.region
         g = self.system.g
         if sigma_from not in ("W0", "V"):
-            raise ValueError(f"sigma_from: expected 'W0' or 'V', got {sigma_from!r}")
+            raise SSMCError(f"sigma_from: expected 'W0' or 'V', got {sigma_from!r}")
         self.sigma_from = sigma_from
         if sigma_from == "W0":
             self.sigma = energy.grad.map(lambda G: (G * g).T)
         else:
             sV = (sp.Matrix([energy.V]).jacobian(self.states) * g).T
             self.sigma = Split(sV, sV)
-        self.jacobian = self.sigma.map(lambda s: s.jacobian(self.states))
+        # classical derivatives: off its kink sets a C^2 W0 has no DiracDelta terms (|x|^3 -> 6|x|)
+        self.jacobian = self.sigma.map(lambda s: s.jacobian(self.states).applyfunc(classical))
         self.g0 = self.jacobian.map(lambda J: J * g)
         self._num = {}
         self._eta_info = None
         if isinstance(F, str):
             if F not in ("X", "D0", "eta"):
-                raise ValueError(f"F: expected 'X', 'D0', 'eta' or a number, got {F!r}")
+                raise SSMCError(f"F: expected 'X', 'D0', 'eta' or a number, got {F!r}")
             self.F_kind = F
             self.eta = None if F != "eta" else self.eta_from_crossings()["eta"]
         else:
             self.F_kind = "eta"
             self.eta = float(F)
             if not np.isfinite(self.eta):
-                raise ValueError(f"F: eta must be finite, got {F}")
+                raise SSMCError(f"F: eta must be finite, got {F}")
 
     # ------------------------------------------------------------------ numeric versions
     def numeric(self, which):
@@ -96,9 +99,7 @@ class SafeManifold:
         if self._eta_info is not None:
             return self._eta_info
         reg = self.region
-        if not reg.is_box:
-            raise ValueError("F: eta is constructed for a box X only")
-        b = reg.bounds_float()
+        b = reg.require_box("F = 'eta' (eta from the crossings of {sigma = 0} with dX)")
         n = len(b)
         sig_out = lambdify_points(self.sigma.outer, self.states)
         jac_out = lambdify_points(self.jacobian.outer, self.states)
@@ -106,7 +107,7 @@ class SafeManifold:
         for i in range(n):
             for side in (0, 1):
                 free = [j for j in range(n) if j != i]
-                k = 2001 if n == 2 else 81
+                k = sampling.grid_side(2001 if n == 2 else 81, n - 1, sampling.POINT_BUDGET // (2 * n))
                 axes = [np.linspace(b[j, 0], b[j, 1], k) for j in free]
                 mesh = np.meshgrid(*axes, indexing="ij")
                 seeds = np.zeros((mesh[0].size, n))
@@ -127,7 +128,7 @@ class SafeManifold:
                 pts = pts[np.all((pts >= b[:, 0] - 1e-12) & (pts <= b[:, 1] + 1e-12), axis=1)]
                 found.extend(pts.tolist())
         if not found:
-            raise ValueError("F: {sigma = 0} does not meet dX; take F = 'X' instead")
+            raise SSMCError("F: {sigma = 0} does not meet dX; take F = 'X' instead")
         pts = np.unique(np.round(np.array(found), 10), axis=0)
         W = self.energy.numeric("W0")(pts)
         order = np.argsort(-W)
@@ -143,30 +144,35 @@ class SafeManifold:
 
     def default_bounds(self, scale=1.6):
         """A box holding ``X`` and the origin, ``scale`` times as large."""
-        b = self.region.bounds_float()
+        b = self.region.require_box("the default sample box of the checks")
         lim = np.abs(b).max() * scale
         return np.array([[-lim, lim]] * len(b))
 
-    def connectivity(self, bounds=None, k=None):
+    def connectivity(self, bounds=None, k=None, budget=None):
         """Assumption 2 on a grid: is ``S_sf = {x not in F : sigma = 0}`` connected, with the origin?
 
         Cells of a ``k^n`` grid where every component of ``sigma`` changes sign, and whose
         centre is outside ``F``, are labelled into connected components (faces, edges and
         corners count as adjacent).  Returns the number of components, whether the origin's
-        cell is among them, and each component's cell count.
+        cell is among them, each component's cell count, and ``verdict``: ``"holds"``,
+        ``"fails"`` or ``"inconclusive"``.
+
+        The default grid is 801 per axis for n = 2 and 121 otherwise; beyond the point budget
+        (:mod:`ssmc.sampling`) the finest grid within it is used, and its cells are then too
+        coarse to decide either way: the verdict is ``"inconclusive"`` (never ``"holds"``) and
+        ``connected`` is ``None``.
         """
         n = len(self.states)
         bounds = self.default_bounds() if bounds is None else np.asarray(bounds, dtype=float)
-        k = k or (801 if n == 2 else 121)
+        wanted = k or (801 if n == 2 else 121)
+        k = sampling.grid_side(wanted, n, budget)
+        coarse = k < wanted
         axes, grid = self._grid(bounds, k)
         S = self.numeric("sigma")(grid.reshape(-1, n)).reshape(grid.shape[:-1] + (-1,))
-        crossing = np.ones(tuple(s - 1 for s in grid.shape[:-1]), dtype=bool)
+        del grid
+        crossing = np.ones(tuple(len(a) - 1 for a in axes), dtype=bool)
         for c in range(S.shape[-1]):
-            comp = S[..., c]
-            corners = [comp[tuple(slice(o, o + sz - 1) for o, sz in zip(offs, comp.shape))]
-                       for offs in np.ndindex(*(2,) * n)]
-            lo = np.min(corners, axis=0)
-            hi = np.max(corners, axis=0)
+            lo, hi = _cell_range(S[..., c], n)
             crossing &= (lo <= 0) & (hi >= 0)
         centres = np.stack(np.meshgrid(*[(a[:-1] + a[1:]) / 2 for a in axes], indexing="ij"), axis=-1)
         inF = self.F_contains(centres.reshape(-1, n)).reshape(crossing.shape)
@@ -178,9 +184,11 @@ class SafeManifold:
         flat_c = centres.reshape(-1, n)
         flat_l = labels.reshape(-1)
         points = [flat_c[flat_l == lab] for lab in range(1, count + 1)]
+        connected = count == 1 and origin_label > 0
+        verdict = "inconclusive" if coarse else ("holds" if connected else "fails")
         return {"components": int(count), "contains_origin": origin_label > 0, "origin_component": origin_label,
-                "sizes": sizes, "connected": count == 1 and origin_label > 0, "grid": k, "bounds": bounds.tolist(),
-                "points": points}
+                "sizes": sizes, "connected": None if coarse else connected, "verdict": verdict, "grid": k,
+                "grid_wanted": wanted, "points_used": int(k ** n), "bounds": bounds.tolist(), "points": points}
 
     def on_manifold(self, seeds):
         """Project ``seeds`` onto ``{sigma = 0}`` (Gauss-Newton); returns the converged points."""
@@ -208,26 +216,72 @@ class SafeManifold:
             out.append({"points": on, "W0": W(on), "a": a_f(on).reshape(len(on)), "cells": len(pts)})
         return out
 
-    def g0_singularity(self, bounds=None, k=None, outside_F=True):
+    def g0_singularity(self, bounds=None, k=None, outside_F=True, budget=None, rel_tol=1e-8):
         """Where ``g0 = (d sigma/dx) g`` is singular (the relative-degree-one requirement).
 
-        Evaluates ``det g0`` on a grid; a cell where it changes sign (or a node where it is
-        zero) marks a singular point.  Returns the smallest ``|det g0|``, the singular cell
-        centres (outside ``F`` if ``outside_F``) and ``holds`` (no singular point found).
+        ``det g0`` is evaluated on a grid (401 per axis for n = 2, 61 otherwise; quasi-random
+        points beyond the point budget).  Zeros of any multiplicity are looked for: a sign
+        change between neighbouring samples marks one, and so does a local minimum of
+        ``|det g0|``, refined by a local minimiser (Nelder-Mead) from the lowest samples; a
+        point is singular when ``|det g0|`` falls below ``rel_tol`` times the median of
+        ``|det g0|`` over the sample (scale-aware).  Returns the smallest ``|det g0|`` over the
+        sample, the centres of the sign-change cells (``singular_points``, outside ``F`` if
+        ``outside_F``) and their ``count``, the zeros the minimiser found (``refined_zeros``),
+        ``holds`` (neither kind found) and the sample used.
         """
-        n = len(self.states)
+        from scipy import optimize
+
+        n, m = len(self.states), self.system.m
         bounds = self.default_bounds() if bounds is None else np.asarray(bounds, dtype=float)
         k = k or (401 if n == 2 else 61)
-        axes, grid = self._grid(bounds, k)
-        pts = grid.reshape(-1, n)
-        G = self.numeric("g0")(pts).reshape(len(pts), self.system.m, self.system.m)
-        det = np.linalg.det(G).reshape(grid.shape[:-1])
-        corners = [det[tuple(slice(o, o + sz - 1) for o, sz in zip(offs, det.shape))] for offs in np.ndindex(*(2,) * n)]
-        change = (np.min(corners, axis=0) <= 0) & (np.max(corners, axis=0) >= 0)
-        centres = np.stack(np.meshgrid(*[(a[:-1] + a[1:]) / 2 for a in axes], indexing="ij"), axis=-1).reshape(-1, n)
-        mask = change.reshape(-1)
-        if outside_F:
-            mask &= ~self.F_contains(centres)
-        sing = centres[mask]
-        return {"min_abs_det": float(np.abs(det).min()), "singular_points": sing, "count": int(len(sing)),
-                "holds": len(sing) == 0, "grid": k, "bounds": bounds.tolist()}
+        pts, info = sampling.points(bounds, k, budget)
+        G = self.numeric("g0")
+
+        def det(p):
+            return np.linalg.det(G(p).reshape(len(p), m, m))
+        d = det(pts)
+        finite = np.isfinite(d)
+        scale = float(np.median(np.abs(d[finite]))) if np.any(finite) else 1.0
+        tol = rel_tol * max(scale, 1e-300)
+        keep = ~self.F_contains(pts) if outside_F else np.ones(len(pts), bool)
+        sing = []
+        if info["kind"] == "grid":
+            shape = (k,) * n
+            lo, hi = _cell_range(d.reshape(shape), n)
+            change = ((lo <= 0) & (hi >= 0)).reshape(-1)
+            axes = [np.linspace(a, b, k) for a, b in bounds]
+            centres = np.stack(np.meshgrid(*[(a[:-1] + a[1:]) / 2 for a in axes], indexing="ij"), axis=-1).reshape(-1, n)
+            mask = change & (~self.F_contains(centres) if outside_F else True)
+            sing += list(centres[mask])
+        # zeros without a sign change (even multiplicity): refine the lowest samples
+        order = np.argsort(np.where(finite & keep, np.abs(d), np.inf))[:20]
+        fd = lambda x: float(abs(det(np.asarray(x)[None, :])[0]))  # noqa: E731
+        refined = []
+        for i in order:
+            if not np.isfinite(d[i]):
+                continue
+            res = optimize.minimize(fd, pts[i], method="Nelder-Mead",
+                                    options={"xatol": 1e-12, "fatol": tol * 1e-3, "maxiter": 4000})
+            x = res.x
+            inside = np.all((x >= bounds[:, 0]) & (x <= bounds[:, 1]))
+            if inside and res.fun <= tol and (not outside_F or not self.F_contains(x)):
+                refined.append(x)
+        sing = np.array(sing) if sing else np.zeros((0, n))
+        refined = np.unique(np.round(np.array(refined), 6), axis=0) if refined else np.zeros((0, n))
+        dmin = float(np.min(np.abs(d[finite]))) if np.any(finite) else None
+        return {"min_abs_det": dmin, "singular_points": sing, "count": int(len(sing)),
+                "refined_zeros": refined, "min_abs_det_refined": min((fd(x) for x in refined), default=None),
+                "holds": len(sing) == 0 and len(refined) == 0,
+                "grid": k if info["kind"] == "grid" else None, "sample": info, "median_abs_det": scale,
+                "bounds": bounds.tolist()}
+
+
+def _cell_range(values, n):
+    """Per-cell minimum and maximum of a grid function over the cell's ``2^n`` corners
+    (accumulated corner by corner, so memory stays at two cell arrays)."""
+    lo = hi = None
+    for offs in np.ndindex(*(2,) * n):
+        corner = values[tuple(slice(o, o + sz - 1) for o, sz in zip(offs, values.shape))]
+        lo = corner.copy() if lo is None else np.minimum(lo, corner, out=lo)
+        hi = corner.copy() if hi is None else np.maximum(hi, corner, out=hi)
+    return lo, hi

@@ -23,6 +23,7 @@ from .control import NominalController, RobustController, UnitSMC
 from .design import family
 from .simulate import simulate
 from .transient import TrigTransient
+from .systems import SSMCError
 
 KINDS = ("nominal", "robust", "smc")
 
@@ -104,10 +105,14 @@ def _any_phi(phis, m):
     return next((p for p in phis if p is not None), TrigTransient.cosine(np.ones(m)))
 
 
-def safety_map(example, kind, bounds, k, horizon=10.0, dt=None, *, conv_tol=0.1, ratios=(-1.0, -0.3, 0.0, 0.3, 1.0)):
-    """The map of ``kind`` (``"nominal"``, ``"robust"`` or ``"smc"``) on a ``k x k`` grid over ``bounds``."""
+def safety_map(example, kind, bounds, k, horizon=10.0, dt=None, *, conv_tol=None, ratios=(-1.0, -0.3, 0.0, 0.3, 1.0)):
+    """The map of ``kind`` (``"nominal"``, ``"robust"`` or ``"smc"``) on a ``k x k`` grid over ``bounds``.
+
+    Every cell is run at ``dt`` and ``dt/2`` and gets the verdict of :mod:`ssmc.verdict`;
+    ``conv_tol`` (default: the convergence radius) stops a run once ``||x||`` falls below it.
+    """
     if kind not in KINDS:
-        raise ValueError(f"kind: expected one of {KINDS}, got {kind!r}")
+        raise SSMCError(f"kind: expected one of {KINDS}, got {kind!r}")
     dt = example.dt if dt is None else float(dt)
     pts, axes = batch.grid(bounds, k)
     excluded = example.energy.cbf.unsafe.level_value(pts) <= 0
@@ -131,7 +136,7 @@ def safety_map(example, kind, bounds, k, horizon=10.0, dt=None, *, conv_tol=0.1,
     vh[~excluded] = runs[dt / 2].verdict()
     return SafetyMap(kind=kind, axes=axes, points=pts, excluded=excluded, verdict=v, verdict_half=vh,
                      result=runs[dt], result_half=runs[dt / 2], dt=dt, horizon=float(horizon), ratio=ratio,
-                     notes={"conv_tol": conv_tol, "ratios": tuple(ratios)})
+                     notes={"conv_tol": runs[dt].conv_tol, "ratios": tuple(ratios)})
 
 
 def cell_controller(example, smap, i):
@@ -142,7 +147,7 @@ def cell_controller(example, smap, i):
     the same loop as :class:`~ssmc.control.UnitSMC`, which is what is returned for it.
     """
     if smap.excluded[i]:
-        raise ValueError(f"i: cell {i} at {smap.points[i].tolist()} lies in the closure of D; it was not simulated")
+        raise SSMCError(f"i: cell {i} at {smap.points[i].tolist()} lies in the closure of D; it was not simulated")
     if smap.kind == "nominal":
         return NominalController(gamma=example.gamma)
     if smap.kind == "smc":

@@ -25,6 +25,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import sympy as sp
 
+from .systems import SSMCError
+
 
 #: The kinds of :class:`Row`, in the order :func:`counts_by_kind` reports them.
 KINDS = ("computed", "editorial", "not printed")
@@ -43,7 +45,7 @@ class Row:
 
     def __post_init__(self):
         if self.kind is not None and self.kind not in KINDS:
-            raise ValueError(f"Row {self.id!r}: kind must be one of {KINDS}, got {self.kind!r}")
+            raise SSMCError(f"Row {self.id!r}: kind must be one of {KINDS}, got {self.kind!r}")
 
     def as_dict(self):
         return asdict(self)
@@ -324,7 +326,7 @@ def counts_by_kind(rows=None):
     out = {k: {"rows": 0, "agree": 0, "disagree": 0} for k in KINDS}
     for r in rows:
         if r.kind not in out:
-            raise ValueError(f"Row {r.id!r}: kind {r.kind!r} is not one of {KINDS}")
+            raise SSMCError(f"Row {r.id!r}: kind {r.kind!r} is not one of {KINDS}")
         c = out[r.kind]
         c["rows"] += 1
         c["agree" if r.agrees else "disagree"] += 1

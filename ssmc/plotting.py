@@ -19,6 +19,8 @@ from __future__ import annotations
 import matplotlib
 import numpy as np
 
+from .systems import SSMCError
+
 COLORS = {
     "robust": "#1f4e9c",     # blue
     "nominal": "#c0392b",    # red
@@ -104,15 +106,15 @@ def _runs(runs):
         if isinstance(r, Trajectory):
             r = (r, f"run {i + 1}")
         if not (isinstance(r, (tuple, list)) and len(r) in (2, 3) and isinstance(r[0], Trajectory)):
-            raise ValueError(f"runs: entry {i} must be a Trajectory or (trajectory, label[, role]), got {r!r:.80}")
+            raise SSMCError(f"runs: entry {i} must be a Trajectory or (trajectory, label[, role]), got {r!r:.80}")
         tr, label = r[0], str(r[1])
         role = r[2] if len(r) == 3 else None
         if role is not None and role not in COLORS:
-            raise ValueError(f"runs: entry {i} has role {role!r}; expected one of {', '.join(COLORS)}")
+            raise SSMCError(f"runs: entry {i} has role {role!r}; expected one of {', '.join(COLORS)}")
         color = COLORS[role] if role is not None else PALETTE[i % len(PALETTE)]
         out.append((tr, label, color, MARKERS[i % len(MARKERS)]))
     if not out:
-        raise ValueError("runs: no trajectory to plot")
+        raise SSMCError("runs: no trajectory to plot")
     return out
 
 
@@ -124,7 +126,7 @@ def default_pairs(n):
     """The coordinate pairs :func:`phase_portrait` draws by default: ``(0, 1)`` for ``n = 2``,
     then the pairs of the first three coordinates."""
     if n < 2:
-        raise ValueError(f"n: a phase portrait needs at least 2 states, got {n}")
+        raise SSMCError(f"n: a phase portrait needs at least 2 states, got {n}")
     return [(0, 1)] if n == 2 else [(0, 1), (0, 2), (1, 2)]
 
 
@@ -190,12 +192,12 @@ def phase_portrait(manifold, runs, *, pairs=None, bounds=None, k=300, title=None
     n = manifold.system.n
     for tr, label, _, _ in items:
         if tr.x.shape[1] != n:
-            raise ValueError(f"runs: {label!r} has {tr.x.shape[1]} states, the manifold has n = {n}")
+            raise SSMCError(f"runs: {label!r} has {tr.x.shape[1]} states, the manifold has n = {n}")
     pairs = default_pairs(n) if pairs is None else [tuple(int(v) for v in p) for p in pairs]
     for p in pairs:
         if len(p) != 2 or p[0] == p[1] or not all(0 <= v < n for v in p):
-            raise ValueError(f"pairs: {p} is not a pair of distinct coordinates in 0..{n - 1}")
-    xb = manifold.region.bounds_float() if manifold.region.is_box() else None
+            raise SSMCError(f"pairs: {p} is not a pair of distinct coordinates in 0..{n - 1}")
+    xb = manifold.region.bounds_float() if manifold.region.is_box else None
     if bounds is None:
         lo = np.min([tr.x.min(axis=0) for tr, *_ in items], axis=0)
         hi = np.max([tr.x.max(axis=0) for tr, *_ in items], axis=0)
@@ -206,7 +208,7 @@ def phase_portrait(manifold, runs, *, pairs=None, bounds=None, k=300, title=None
         bounds = np.stack([lo - pad, hi + pad], axis=1)
     bounds = np.asarray(bounds, dtype=float)
     if bounds.shape != (n, 2) or not np.all(bounds[:, 1] > bounds[:, 0]):
-        raise ValueError(f"bounds: expected {n} increasing (lo, hi) pairs, got {bounds.tolist()}")
+        raise SSMCError(f"bounds: expected {n} increasing (lo, hi) pairs, got {bounds.tolist()}")
     fig = Figure(figsize=(4.2 * len(pairs) + 0.6, 4.6), layout="constrained")
     axs = np.atleast_1d(fig.subplots(1, len(pairs), squeeze=False)[0])
     unsafe = manifold.energy.cbf.unsafe
@@ -255,7 +257,7 @@ def time_series(runs, *, tf=None, log_norm=True):
     items = _runs(runs)
     ms = {tr.u.shape[1] for tr, *_ in items}
     if len(ms) != 1:
-        raise ValueError(f"runs: the runs have different numbers of inputs {sorted(ms)}")
+        raise SSMCError(f"runs: the runs have different numbers of inputs {sorted(ms)}")
     (m,) = ms
     fig = Figure(figsize=(9.0, 2.5 * (m + 1) + 0.6), layout="constrained")
     axs = fig.subplots(m + 1, 2, sharex=True, squeeze=False)

@@ -11,19 +11,28 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from . import codegen, metrics
+from . import codegen, metrics, verdict
 from .control import loop_args
+from .hypotheses import failed_hypotheses
 from .manifold import SafeManifold
-from .systems import SSMCWarning, check_finite_vector, check_number
+from .systems import check_finite_vector, check_number, SSMCError, SSMCWarning
 
-_STATUS = {codegen.STATUS_OK: "ok", codegen.STATUS_NONFINITE: "nonfinite state",
-           codegen.STATUS_SINGULAR: "singular g0", codegen.STATUS_CONVERGED: "converged",
-           codegen.STATUS_UNSAFE_STOP: "stopped in D"}
+#: The loop's stop reasons (``Summary.status``).
+STATUS_NAMES = {codegen.STATUS_OK: "horizon reached", codegen.STATUS_NONFINITE: "nonfinite state",
+                codegen.STATUS_SINGULAR: "singular g0", codegen.STATUS_CONVERGED: "converged (early stop)",
+                codegen.STATUS_UNSAFE_STOP: "stopped in D", codegen.STATUS_DIVERGED: "escaped (diverged)"}
 
 
 @dataclass
 class Summary:
-    """What a run did.
+    """What a run did, and the verdict on it.
+
+    ``verdict`` is one of :data:`ssmc.verdict.VERDICTS` (``"safe and converged"``,
+    ``"safe, not converged"``, ``"entered D"``, ``"diverged"``, ``"numerical failure"``) and
+    ``reason`` says why in words; ``converged`` is the rule of :mod:`ssmc.verdict` (the run ended
+    within ``convergence_radius`` of the origin); ``safe`` keeps the paper's meaning
+    (Definition 1: never in ``[D]``, checked at every step).  ``status`` is why the loop stopped
+    (:data:`STATUS_NAMES`).
 
     ``min_barrier_margin`` is the smallest signed distance to ``dD`` (negative inside ``D``)
     over the *recorded* states (every ``margin_sampled_every``-th step; ``entered_unsafe`` is
@@ -32,6 +41,13 @@ class Summary:
     step can cross, ``band_factor * dt * ||g0|| * k`` (``None`` for the nominal controller, or
     if it never settles); ``max_W0_rise_after_tf`` the largest one-step increase of ``W0``
     from ``t_f`` on (Theorem 1 says it decreases).
+
+    ``bounds`` holds, with the disturbance on, the largest excess along the run of
+    ``||delta||`` over ``rho``, of ``||Delta_g||`` over ``eps`` and of ``mu`` over
+    ``lambda_min`` of the symmetric part of ``Delta_g`` (Section II; positive: violated), each
+    with its time.  ``hypotheses`` lists the paper's hypotheses that fail for this design and
+    start, with their evidence (:func:`ssmc.hypotheses.failed_hypotheses`); it is computed on
+    first access.
     """
 
     controller: str
@@ -50,9 +66,24 @@ class Summary:
     tf: float | None = None
     x0: list = field(default_factory=list)
     margin_sampled_every: int = 1
+    verdict: str = ""
+    reason: str = ""
+    converged: bool = False
+    convergence_radius: float | None = None
+    final_state: list = field(default_factory=list)
+    bounds: dict = field(default_factory=dict)
+    _hypotheses: object = field(default=None, repr=False, compare=False)
+
+    @property
+    def hypotheses(self):
+        if callable(self._hypotheses):
+            self._hypotheses = self._hypotheses()
+        return [] if self._hypotheses is None else self._hypotheses
 
     def as_dict(self):
-        return asdict(self)
+        d = {k: v for k, v in asdict(self).items() if k != "_hypotheses"}
+        d["hypotheses"] = self.hypotheses
+        return d
 
     @property
     def safe(self):
@@ -61,8 +92,9 @@ class Summary:
     def cli_dict(self):
         """The keys the command line's ``--json`` promises."""
         d = self.as_dict()
-        return {k: d[k] for k in ("entered_unsafe", "first_unsafe_time", "min_barrier_margin", "reach_time",
-                                  "final_norm", "max_abs_u", "steps")} | {"status": self.status}
+        keys = ("verdict", "reason", "converged", "entered_unsafe", "first_unsafe_time", "min_barrier_margin",
+                "reach_time", "final_norm", "max_abs_u", "steps", "status", "bounds", "hypotheses")
+        return {k: d[k] for k in keys}
 
 
 @dataclass
@@ -93,9 +125,9 @@ def validate_step(dt, horizon):
         check_number(name, v, positive=True)
     nsteps = int(round(float(horizon) / float(dt)))
     if nsteps < 1:
-        raise ValueError(f"dt: must not exceed the horizon ({dt} > {horizon})")
+        raise SSMCError(f"dt: must not exceed the horizon ({dt} > {horizon})")
     if nsteps > 2_000_000_000:
-        raise ValueError(f"dt: {dt} gives {nsteps} steps over {horizon} s; too many")
+        raise SSMCError(f"dt: {dt} gives {nsteps} steps over {horizon} s; too many")
     return float(dt), nsteps
 
 
@@ -105,7 +137,7 @@ def validate_x0(manifold: SafeManifold, x0):
     lev = float(unsafe.level_value(x0))
     if lev <= 0:
         where = "inside" if lev < 0 else "on the boundary of"
-        raise ValueError(f"x0: {x0.tolist()} lies {where} the unsafe set D (d(x0) = {lev:.6g}); a safe start needs x0 outside [D]")
+        raise SSMCError(f"x0: {x0.tolist()} lies {where} the unsafe set D (d(x0) = {lev:.6g}); a safe start needs x0 outside [D]")
     return x0
 
 
@@ -128,15 +160,15 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
     stop_on_unsafe, conv_tol : stop early on entering ``D`` or once ``||x|| < conv_tol``.
     """
     if not isinstance(manifold, SafeManifold):
-        raise ValueError(f"manifold: expected a SafeManifold, got {type(manifold).__name__}")
+        raise SSMCError(f"manifold: expected a SafeManifold, got {type(manifold).__name__}")
     dt, nsteps = validate_step(dt, horizon)
     x0 = validate_x0(manifold, x0)
     try:
         record_every = int(record_every)
     except (TypeError, ValueError):
-        raise ValueError(f"record_every: expected a positive integer, got {record_every!r}") from None
+        raise SSMCError(f"record_every: expected a positive integer, got {record_every!r}") from None
     if record_every < 1:
-        raise ValueError(f"record_every: expected a positive integer, got {record_every}")
+        raise SSMCError(f"record_every: expected a positive integer, got {record_every}")
     m = manifold.system.m
     sysm = manifold.system
     args = loop_args(controller, m)
@@ -159,26 +191,39 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
     Bv = np.zeros(nrec)
     K = np.zeros(nrec)
     stats = np.zeros(len(codegen.STATS))
-    mod.run(x0, dt, nsteps, mode, args.pa, args.pb, args.pc, tf, args.q, args.gamma, sysm.eps, sysm.mu,
+    radius = verdict.convergence_radius(manifold.region)
+    div_box = verdict.divergence_box(manifold.region, x0)
+    div_lo, div_hi = verdict.divergence_box(manifold.region, x0, verdict.ESCAPE_FACTOR)
+    x_end = mod.run(x0, dt, nsteps, mode, args.pa, args.pb, args.pc, tf, args.q, args.gamma, sysm.eps, sysm.mu,
             bool(disturbance), args.boundary_layer, float(band_factor), record_every, bool(stop_on_unsafe),
-            float(conv_tol), X, U, UN, S, P, W, Bv, K, stats)
+            float(conv_tol), div_lo, div_hi, X, U, UN, S, P, W, Bv, K, stats)
     st = dict(zip(codegen.STATS, stats.tolist()))
     steps = int(st["steps"])
     keep = steps // record_every + 1
-    status = _STATUS[int(st["status"])]
-    if status in ("nonfinite state", "singular g0"):
+    code = int(st["status"])
+    status = STATUS_NAMES[code]
+    if code in (codegen.STATUS_NONFINITE, codegen.STATUS_SINGULAR, codegen.STATUS_DIVERGED):
         keep = max(1, (steps - 1) // record_every + 1)
         warnings.warn(f"simulation stopped at t = {steps * dt:.6g}: {status}", SSMCWarning, stacklevel=2)
     tvec = np.arange(keep) * record_every * dt
     X, U, UN, S, P, W, Bv, K = (a[:keep] for a in (X, U, UN, S, P, W, Bv, K))
     margin, imin = metrics.min_margin(manifold.energy.cbf.unsafe, X)
     last_out = int(st["last_outside_band"])
-    if mode == codegen.MODE_NOMINAL:
-        reach = None
+    if mode == codegen.MODE_NOMINAL or code in (codegen.STATUS_NONFINITE, codegen.STATUS_SINGULAR,
+                                                 codegen.STATUS_DIVERGED):
+        reach = None   # no reaching time for the nominal law, nor for a run that failed
     elif last_out >= steps:
         reach = None
     else:
         reach = (last_out + 1) * dt
+    final = x_end
+    v = verdict.classify(code, bool(st["entered"]), st["final_norm"], radius, verdict.outside(div_box, final))
+    bounds = _bound_report(st, dt, disturbance) if disturbance else {}
+    for key, b in bounds.items():
+        if b["excess"] > 0:
+            warnings.warn(f"{key}: exceeded along the run by up to {b['excess']:.4g} (at t = {b['t']:.6g} s); "
+                          "the paper's bound of Section II fails, so Lemma 1's guarantee does not apply",
+                          SSMCWarning, stacklevel=2)
     summary = Summary(
         controller=controller.name, entered_unsafe=bool(st["entered"]),
         first_unsafe_time=(st["first_unsafe_step"] * dt if st["entered"] else None),
@@ -186,5 +231,54 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
         final_norm=float(st["final_norm"]), max_abs_u=float(st["max_abs_u"]), steps=steps, dt=dt, status=status,
         entered_F_time=(st["first_F_step"] * dt if st["first_F_step"] >= 0 else None),
         max_W0_rise_after_tf=(st["max_W0_increase_after_tf"] if np.isfinite(st["max_W0_increase_after_tf"]) else None),
-        tf=(tf if mode == codegen.MODE_ROBUST else None), x0=x0.tolist(), margin_sampled_every=record_every)
-    return Trajectory(tvec, X, U, UN, S, P, W, Bv, K, summary)
+        tf=(tf if mode == codegen.MODE_ROBUST else None), x0=x0.tolist(), margin_sampled_every=record_every,
+        verdict=verdict.VERDICTS[v], converged=(v == verdict.SAFE_CONVERGED), convergence_radius=radius,
+        final_state=final.tolist(), bounds=bounds)
+    tr = Trajectory(tvec, X, U, UN, S, P, W, Bv, K, summary)
+    summary.reason = _reason(v, summary, code, final, radius, tr)
+    summary._hypotheses = lambda: failed_hypotheses(manifold, controller, x0, tr)
+    return tr
+
+
+_BOUNDS = (("||delta|| <= rho", "max_delta_excess", "delta_excess_step"),
+           ("||Delta_g|| <= eps", "max_Delta_g_excess", "Delta_g_excess_step"),
+           ("lambda_min(sym Delta_g) >= mu", "max_mu_excess", "mu_excess_step"))
+
+
+def _bound_report(st, dt, disturbance):
+    out = {}
+    for name, key, step in _BOUNDS:
+        if st[step] >= 0:
+            out[name] = {"excess": float(st[key]), "t": float(st[step] * dt)}
+    return out
+
+
+def _fmt_x(x):
+    return "(" + ", ".join(f"{v:.4g}" for v in x) + ")"
+
+
+def _reason(v, s, code, final, radius, tr):
+    """The verdict in words."""
+    if v == verdict.ENTERED_D:
+        return f"entered D at t = {s.first_unsafe_time:.6g} s (deepest: {-s.min_barrier_margin:.4g} inside dD)"
+    if v == verdict.NUMERICAL_FAILURE:
+        what = "the state became non-finite" if code == codegen.STATUS_NONFINITE else \
+            "g0 became singular (the unit control needs its inverse)"
+        return f"{what} at t = {s.steps * s.dt:.6g} s, near x = {_fmt_x(tr.x[-1])}"
+    if v == verdict.DIVERGED:
+        if code == codegen.STATUS_DIVERGED:
+            return (f"the state escaped ({verdict.ESCAPE_FACTOR:g} times the box around X, x0 and 0) at "
+                    f"t = {s.steps * s.dt:.6g} s, ||x|| = {s.final_norm:.4g}")
+        return (f"the run ended outside the divergence box ({verdict.DIVERGENCE_FACTOR:g} times the box around "
+                f"X, x0 and 0) at t = {s.steps * s.dt:.6g} s, ||x|| = {s.final_norm:.4g}")
+    where = f"||x|| = {s.final_norm:.4g} at t = {s.steps * s.dt:.6g} s"
+    if v == verdict.SAFE_CONVERGED:
+        return f"stayed out of [D] and ended within the convergence radius {radius:.4g} of the origin ({where})"
+    n = len(tr.t)
+    tail = tr.x[n - max(2, n // 10):]
+    moved = float(np.max(np.linalg.norm(tail - tail[-1], axis=1)))
+    span = float(tr.t[-1] - tr.t[n - max(2, n // 10)])
+    stall = (f"; it moved by only {moved:.3g} over its last {span:.3g} s: stalled at x = {_fmt_x(final)}"
+             if moved < 0.1 * radius else f"; still moving at x = {_fmt_x(final)}")
+    return (f"stayed out of [D] but did not reach the convergence radius {radius:.4g} of the origin "
+            f"({where}){stall}")

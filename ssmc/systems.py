@@ -24,6 +24,14 @@ import sympy as sp
 t = sp.Symbol("t", real=True)
 
 
+class SSMCError(ValueError):
+    """A refused input: the base of every bad-input error the package raises.
+
+    The message names the object, the fault and what to do instead.  It is a ``ValueError``,
+    so code that catches ``ValueError`` keeps working.
+    """
+
+
 class SSMCWarning(UserWarning):
     """A warning about a paper assumption or property that does not hold as stated."""
 
@@ -32,11 +40,11 @@ def _matrix(value, shape, name):
     try:
         M = sp.Matrix(value)
     except Exception as exc:  # noqa: BLE001 - re-raise with the argument's name
-        raise ValueError(f"{name}: cannot be read as a matrix ({exc})") from None
+        raise SSMCError(f"{name}: cannot be read as a matrix ({exc})") from None
     if shape[1] == 1 and M.shape == (1, shape[0]):
         M = M.T
     if M.shape != shape:
-        raise ValueError(f"{name}: expected shape {shape}, got {M.shape}")
+        raise SSMCError(f"{name}: expected shape {shape}, got {M.shape}")
     return M
 
 
@@ -47,18 +55,40 @@ def check_number(name, value, *, positive=False, nonnegative=False):
     is not a gain).
     """
     if isinstance(value, (bool, np.bool_)):
-        raise ValueError(f"{name}: expected a number, got {value!r}")
+        raise SSMCError(f"{name}: expected a number, got {value!r}")
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected a number, got {value!r}") from None
+        raise SSMCError(f"{name}: expected a number, got {value!r}") from None
     if not math.isfinite(v):
-        raise ValueError(f"{name}: must be finite, got {value!r}")
+        raise SSMCError(f"{name}: must be finite, got {value!r}")
     if positive and not v > 0:
-        raise ValueError(f"{name}: must be > 0, got {value!r}")
+        raise SSMCError(f"{name}: must be > 0, got {value!r}")
     if nonnegative and not v >= 0:
-        raise ValueError(f"{name}: must be >= 0, got {value!r}")
+        raise SSMCError(f"{name}: must be >= 0, got {value!r}")
     return v
+
+
+def check_symbols(name, expr, allowed, what="the states"):
+    """Refuse symbols of ``expr`` other than ``allowed``, naming them (and saying so when a
+    symbol only shares its name with an allowed one: sympy tells ``Symbol('x1')`` and
+    ``Symbol('x1', real=True)`` apart)."""
+    expr = sp.sympify(expr) if not isinstance(expr, sp.MatrixBase) else expr
+    extra = sorted(expr.free_symbols - set(allowed), key=str)
+    if not extra:
+        return
+    names = {str(a): a for a in allowed}
+    clash = [e for e in extra if str(e) in names]
+    if clash:
+        e = clash[0]
+        mine, state = e.assumptions0, names[str(e)].assumptions0
+        diff = sorted(k for k in set(mine) | set(state) if mine.get(k) != state.get(k) and k in ("real", "positive",
+                                                                                                 "integer", "finite"))
+        told = ", ".join(f"{k}={state.get(k)} for the state, {mine.get(k)} here" for k in diff) or "other assumptions"
+        raise SSMCError(f"{name}: the symbol {e} is not the state {e}: same name, other assumptions ({told}); "
+                        f"build every expression with the same state symbols, e.g. sympy.symbols('{e}', real=True)")
+    raise SSMCError(f"{name}: unknown symbols {[str(e) for e in extra]}; only {what} "
+                    f"{[str(a) for a in allowed]} may appear (substitute numbers for parameters)")
 
 
 def check_finite_vector(value, n, name):
@@ -66,11 +96,11 @@ def check_finite_vector(value, n, name):
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected {n} numbers, got {value!r}") from None
+        raise SSMCError(f"{name}: expected {n} numbers, got {value!r}") from None
     if arr.ndim != 1 or arr.shape[0] != n:
-        raise ValueError(f"{name}: expected {n} numbers, got shape {arr.shape}")
+        raise SSMCError(f"{name}: expected {n} numbers, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name}: every entry must be finite, got {arr.tolist()}")
+        raise SSMCError(f"{name}: every entry must be finite, got {arr.tolist()}")
     return arr
 
 
@@ -93,12 +123,12 @@ class Region:
         """The open box ``(lo_1, hi_1) x ... x (lo_n, hi_n)``."""
         states = tuple(states)
         if len(bounds) != len(states):
-            raise ValueError(f"bounds: expected {len(states)} (lo, hi) pairs, got {len(bounds)}")
+            raise SSMCError(f"bounds: expected {len(states)} (lo, hi) pairs, got {len(bounds)}")
         cons = []
         for s, (lo, hi) in zip(states, bounds):
             lo, hi = sp.sympify(lo), sp.sympify(hi)
             if not float(lo) < float(hi):
-                raise ValueError(f"bounds: need lo < hi for {s}, got ({lo}, {hi})")
+                raise SSMCError(f"bounds: need lo < hi for {s}, got ({lo}, {hi})")
             cons += [lo - s, s - hi]
         return cls(states, cons, bounds=bounds, name=name)
 
@@ -111,9 +141,18 @@ class Region:
         """The sympy condition ``x in region`` (strict inequalities)."""
         return sp.And(*[c < 0 for c in self.constraints])
 
+    def require_box(self, purpose):
+        """The bounds (n x 2 floats) of a box region, or an :class:`SSMCError` saying that
+        ``purpose`` needs ``X`` to be a box."""
+        if not self.is_box:
+            raise SSMCError(f"{self.name}: {purpose} needs {self.name} to be a box; {self!r} is not one. "
+                            f"Build it with Region.box(states, [(lo, hi), ...])")
+        return self.bounds_float()
+
     def bounds_float(self):
         if not self.is_box:
-            raise ValueError(f"{self.name} is not a box")
+            raise SSMCError(f"{self.name}: the step that called bounds_float() needs {self.name} to be a box; "
+                            f"{self!r} is not one. Build it with Region.box(states, [(lo, hi), ...])")
         if getattr(self, "_bf", None) is None:
             self._bf = np.array([[float(lo), float(hi)] for lo, hi in self.bounds])
         return self._bf.copy()
@@ -169,36 +208,53 @@ class UncertainSystem:
         self.states = tuple(self.states)
         n = len(self.states)
         if n == 0:
-            raise ValueError("states: need at least one state symbol")
+            raise SSMCError("states: need at least one state symbol")
         self.f = _matrix(self.f, (n, 1), "f")
         g = sp.Matrix(self.g)
         if g.shape[0] != n:
-            raise ValueError(f"g: expected {n} rows, got shape {g.shape}")
+            raise SSMCError(f"g: expected {n} rows, got shape {g.shape}")
         self.g = g
         m = g.shape[1]
         self.delta = sp.zeros(m, 1) if self.delta is None else _matrix(self.delta, (m, 1), "delta")
         self.Delta_g = sp.zeros(m, m) if self.Delta_g is None else _matrix(self.Delta_g, (m, m), "Delta_g")
         self.rho = sp.sympify(self.rho)
         if self.rho.free_symbols - {t}:
-            raise ValueError(f"rho: must depend on t only, got {self.rho}")
+            raise SSMCError(f"rho: must depend on t only, got {self.rho}")
         self.eps = float(self.eps)
         self.mu = float(self.mu)
         if not 0.0 <= self.eps < 1.0:
-            raise ValueError(f"eps: the paper needs 0 <= eps < 1, got {self.eps}")
+            raise SSMCError(f"eps: the paper needs 0 <= eps < 1, got {self.eps}")
         if not self.mu > -1.0:
-            raise ValueError(f"mu: the paper needs mu > -1, got {self.mu}")
+            raise SSMCError(f"mu: the paper needs mu > -1, got {self.mu}")
         allowed = set(self.states) | {t}
         for name in ("f", "g"):
-            extra = getattr(self, name).free_symbols - set(self.states)
-            if extra:
-                raise ValueError(f"{name}: unknown symbols {sorted(map(str, extra))}")
+            check_symbols(name, getattr(self, name), self.states)
         for name in ("delta", "Delta_g"):
-            extra = getattr(self, name).free_symbols - allowed
-            if extra:
-                raise ValueError(f"{name}: unknown symbols {sorted(map(str, extra))}")
+            check_symbols(name, getattr(self, name), tuple(self.states) + (t,), "the states and t")
+        self._check_lipschitz()
         f0 = self.f.subs({s: 0 for s in self.states})
         if any(sp.simplify(v) != 0 for v in f0):
-            raise ValueError(f"f: the paper needs f(0) = 0, got f(0) = {list(f0)}")
+            raise SSMCError(f"f: the paper needs f(0) = 0, got f(0) = {list(f0)}")
+
+    def _check_lipschitz(self, half_width=10.0):
+        """Refuse an ``f`` or ``g`` that is not locally Lipschitz (Section II), judged from its
+        derivatives on the box ``[-half_width, half_width]^n`` (:mod:`ssmc.smoothness`)."""
+        import warnings
+
+        from .smoothness import smoothness
+
+        box = np.array([[-half_width, half_width]] * len(self.states))
+        for name in ("f", "g"):
+            expr = list(getattr(self, name))
+            r = smoothness(expr, self.states, box, order=0, lipschitz=True)
+            if r["holds"] is False:
+                what = "jumps" if r["order_failed"] == 0 else "has an unbounded derivative"
+                raise SSMCError(f"{name}: not locally Lipschitz, as the paper requires (Section II): it {what} "
+                                f"across {{{r['where']} = 0}}, e.g. at x = {np.round(r['point'], 6).tolist()}; "
+                                "use a Lipschitz expression (e.g. a saturation tanh(k s) instead of sign(s))")
+            if r["holds"] == "undecided":
+                warnings.warn(f"{name}: could not decide whether it is locally Lipschitz across "
+                              f"{r['kink_sets']}", SSMCWarning, stacklevel=3)
 
     @property
     def n(self):

@@ -15,6 +15,8 @@ import math
 
 import numpy as np
 
+from .systems import SSMCError
+
 def sig(value, digits=6):
     """``value`` rounded to ``digits`` significant digits (``None`` stays ``None``).
 
@@ -48,7 +50,7 @@ def markdown_table(rows, columns, formats=None, *, missing="", css_class=None):
         elif len(col) == 2:
             (key, header), fmt = col, None
         else:
-            raise ValueError(f"columns: expected (key, header) or (key, header, fmt), got {col!r}")
+            raise SSMCError(f"columns: expected (key, header) or (key, header, fmt), got {col!r}")
         cols.append((key, header, fmt if fmt is not None else formats.get(key)))
 
     def get(r, key):

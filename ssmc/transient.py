@@ -15,7 +15,7 @@ import warnings
 
 import numpy as np
 
-from .systems import SSMCWarning, check_finite_vector, check_number
+from .systems import check_finite_vector, check_number, SSMCError, SSMCWarning
 
 
 def _positive_zeros(a, b, c, upto):
@@ -49,10 +49,10 @@ class TrigTransient:
         self.b = np.atleast_1d(np.asarray(b, dtype=float))
         self.c = np.atleast_1d(np.asarray(c, dtype=float))
         if not (self.a.shape == self.b.shape == self.c.shape) or self.a.ndim != 1:
-            raise ValueError(f"phi: a, b, c must be vectors of one length, got {self.a.shape}, {self.b.shape}, {self.c.shape}")
+            raise SSMCError(f"phi: a, b, c must be vectors of one length, got {self.a.shape}, {self.b.shape}, {self.c.shape}")
         for name, v in (("a", self.a), ("b", self.b), ("c", self.c)):
             if not np.all(np.isfinite(v)):
-                raise ValueError(f"phi: coefficient {name} must be finite, got {v.tolist()}")
+                raise SSMCError(f"phi: coefficient {name} must be finite, got {v.tolist()}")
         self.label = label
         self.tf_exact = self._first_common_zero()
         self.tf = self.tf_exact
@@ -99,9 +99,9 @@ class TrigTransient:
             else:
                 common = [z for z in common if any(abs(z - w) < 1e-9 for w in zs)]
         if common is None:
-            raise ValueError("phi: identically zero; use the controller without phi instead")
+            raise SSMCError("phi: identically zero; use the controller without phi instead")
         if not common:
-            raise ValueError(f"phi: the components have no common zero in (0, 4 pi]; P.3 cannot hold for a={self.a.tolist()}, b={self.b.tolist()}, c={self.c.tolist()}")
+            raise SSMCError(f"phi: the components have no common zero in (0, 4 pi]; P.3 cannot hold for a={self.a.tolist()}, b={self.b.tolist()}, c={self.c.tolist()}")
         return float(common[0])
 
     def __call__(self, t):
@@ -137,7 +137,7 @@ class TrigTransient:
         """
         x0 = check_finite_vector(x0, len(manifold.states), "x0")
         if len(self.a) != manifold.system.m:
-            raise ValueError(f"phi: has {len(self.a)} components, the system has m = {manifold.system.m} inputs")
+            raise SSMCError(f"phi: has {len(self.a)} components, the system has m = {manifold.system.m} inputs")
         s0 = manifold.sigma_at(x0)
         p0 = self(0.0)
         mismatch = float(np.linalg.norm(s0 - p0))

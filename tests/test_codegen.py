@@ -191,7 +191,7 @@ def test_euler_steps_of_closed_loop_reproduce_run(ex2, ex3, three, name, kind):
     ctrl = _controllers(phi, q)[kind]
     steps = 300
     tr = _quiet_sim(man, ctrl, x0, steps * dt, dt=dt, check_phi=False)
-    assert tr.summary.status == "ok" and len(tr.t) == steps + 1
+    assert tr.summary.status == "horizon reached" and len(tr.t) == steps + 1
     mod = codegen.load(man, "numba")
     la = loop_args(ctrl, man.system.m)
     x = np.asarray(x0, dtype=float)
@@ -217,7 +217,7 @@ def test_three_inputs_numba_and_python_agree_bitwise(three, disturbance):
     for ctrl in _controllers(three["phi"], three["q"]).values():
         runs = [_quiet_sim(man, ctrl, x0, 0.3, dt=1e-3, record_every=3, disturbance=disturbance, backend=be)
                 for be in ("numba", "python")]
-        assert runs[0].summary.status == "ok"
+        assert runs[0].summary.status == "horizon reached"
         assert runs[0].summary.as_dict() == runs[1].summary.as_dict()
         for f in ("t", "x", "u", "u_nom", "sigma", "phi", "W0", "B", "gain"):
             a, b = getattr(runs[0], f), getattr(runs[1], f)

@@ -334,7 +334,7 @@ def test_warning_phi0_differs_from_sigma0_in_simulate(ex2):
     ctrl = RobustController(ex2.transients[(3.5, 1.5)], ex2.q)
     with pytest.warns(SSMCWarning, match=r"phi\(0\) = \[6\.0\] differs from sigma\(x0\) = \[6\.5\]"):
         tr = simulate(ex2.manifold, ctrl, (3.5, 1.5), 0.01)
-    assert tr.summary.status == "ok"
+    assert tr.summary.status == "horizon reached"
 
 
 def test_warning_recorded_by_cached_run(sim):

@@ -49,7 +49,7 @@ def test_user_code_fits_on_one_screen():
 
 def test_robust_run_is_safe_and_converges(own):
     s = own["runs"]["robust"].summary
-    assert not s.entered_unsafe and s.status == "ok"
+    assert not s.entered_unsafe and s.status == "horizon reached"
     assert s.min_barrier_margin == pytest.approx(0.5269, abs=2e-3)
     assert s.reach_time == 0.0                   # P.2 holds: sigma starts on phi and stays in the band
     assert s.entered_F_time is None              # F = X: the reaching path goes round X

@@ -164,7 +164,7 @@ def test_robust_runs_are_safe_and_converge_at_two_steps(sim, exs, name, x0):
     for dt in (1e-4, 5e-5):
         tr = sim(name, "robust", x0, dt=dt)
         s = tr.summary
-        assert s.status == "ok"
+        assert s.status == "horizon reached"
         assert s.entered_unsafe is False and s.first_unsafe_time is None and s.safe
         assert not np.any(exs[name].energy.cbf.unsafe.contains(tr.x))
         assert s.min_barrier_margin > 0.1

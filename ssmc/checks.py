@@ -1,0 +1,157 @@
+"""Every check of a design, in one table: what holds, on what evidence, and where it fails.
+
+:func:`check_design` (and :meth:`ssmc.examples.Problem.check`) runs, for one safe manifold:
+
+* the CBF conditions (i)-(iii) of Romdlony and Jayawardhana;
+* Assumption 1, items 1-4 (item 4 at the zeros of ``b = grad W0 . g`` on a sample; the paper
+  states it along the nominal solution, which :func:`ssmc.simulate.simulate` checks per run);
+* Assumption 2 (``S_sf`` connected, with the origin);
+* ``g0`` non-singular outside ``F``;
+* the critical points of ``W0`` in ``X`` outside ``[D]`` (a spurious local minimum fails: the
+  robust law can stall there);
+* the disturbance bounds of Section II on a sample of ``X`` and of one period of time;
+* P.1-P.3 for every initial condition with a planned transient.
+
+What a construction cannot survive (the origin in ``[X]``, ``D`` not inside ``X``, a barrier or
+CLF that is not C^2, an ``f`` or ``g`` that is not Lipschitz, foreign symbols) is refused when the
+objects are built; these checks are what remains to be *verified*.  Every row says how many
+points it looked at.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .tables import fmt_number, markdown_table
+
+
+@dataclass(frozen=True)
+class CheckRow:
+    """One check: its name, whether it holds (True, False or ``"inconclusive"``), the evidence,
+    and where it fails (points or a phrase; empty when it holds)."""
+
+    name: str
+    holds: object
+    evidence: str
+    where: str = ""
+
+    def as_dict(self):
+        return {"name": self.name, "holds": self.holds, "evidence": self.evidence, "where": self.where}
+
+
+class CheckTable(list):
+    """A list of :class:`CheckRow` with a Markdown and a plain-text form."""
+
+    @property
+    def failed(self):
+        return [r for r in self if r.holds is not True]
+
+    def markdown(self):
+        rows = [{"name": r.name, "holds": {True: "yes", False: "**no**"}.get(r.holds, str(r.holds)),
+                 "evidence": r.evidence, "where": r.where or "-"} for r in self]
+        return markdown_table(rows, [("name", "check"), ("holds", "holds"), ("evidence", "evidence"),
+                                     ("where", "where it fails")])
+
+    def __str__(self):
+        w = max(len(r.name) for r in self) if self else 0
+        out = []
+        for r in self:
+            mark = {True: "holds", False: "FAILS"}.get(r.holds, str(r.holds).upper())
+            out.append(f"{r.name:<{w}}  {mark:<12}  {r.evidence}" + (f"  [where: {r.where}]" if r.where else ""))
+        return "\n".join(out)
+
+    def _repr_markdown_(self):
+        return self.markdown()
+
+
+def _pts(points, k=3):
+    P = np.atleast_2d(np.asarray(points, dtype=float))
+    if P.size == 0:
+        return ""
+    shown = ", ".join("(" + ", ".join(f"{v:.4g}" for v in p) + ")" for p in P[:k])
+    return shown + (f" and {len(P) - k} more" if len(P) > k else "")
+
+
+def check_design(manifold, transients=None, *, budget=None):
+    """Every check of ``manifold`` (and of ``transients``, a dict ``x0 -> phi``) as a
+    :class:`CheckTable`; ``budget`` bounds the points of each sampled check."""
+    from . import sampling
+
+    energy, system = manifold.energy, manifold.system
+    rows = CheckTable()
+    cbf = energy.cbf.check_conditions(system, budget=budget)
+    c = cbf["i_B_positive_on_D"]
+    rows.append(CheckRow("CBF (i): B > 0 on D", bool(c["holds"]),
+                         f"min B on D = {fmt_number(c['min_B_on_D'], 4) if c['min_B_on_D'] is not None else '-'} "
+                         f"over {c['points']} points of D ({sampling.describe(c['sample'])} of X)"))
+    c = cbf["ii_LgB_zero_implies_LfB_nonpositive"]
+    rows.append(CheckRow("CBF (ii): grad B . g = 0 => grad B . f <= 0", bool(c["holds"]),
+                         f"max grad B . f / ||grad B|| = {fmt_number(c['max_LfB_over_norm_gradB'], 4) if c['max_LfB_over_norm_gradB'] is not None else '-'} "
+                         f"at {c['zero_points']} zeros of grad B . g"))
+    c = cbf["iii_sublevel_nonempty"]
+    rows.append(CheckRow("CBF (iii): {B <= 0} is not empty", bool(c["holds"]), f"B(0) = {fmt_number(c['B_at_origin'], 4)}"))
+    a1 = energy.assumption1(budget=budget)
+    i = a1["1"]
+    rows.append(CheckRow("Assumption 1, item 1: W0 > 0 on D0 (D inside D0)", bool(i["holds"]),
+                         f"min W0 on dD = {fmt_number(i['min_W0_on_dD'], 4)}, inside D {fmt_number(i['min_W0_inside_D'], 4)}",
+                         "" if i["holds"] else "on dD, where W0 <= 0"))
+    i = a1["2"]
+    rows.append(CheckRow("Assumption 1, item 2: U = {W0 <= 0} not empty", bool(i["holds"]),
+                         f"W0(0) = {fmt_number(i['W0_at_origin'], 4)}"))
+    i = a1["3"]
+    rows.append(CheckRow("Assumption 1, item 3: W0 < 0 on dX", bool(i["holds"]),
+                         f"max W0 on dX = {fmt_number(i['max_W0_on_dX'], 4)}", "" if i["holds"] else _pts(i["argmax"])))
+    i = a1["4"]
+    rows.append(CheckRow("Assumption 1, item 4 (sampled): a < 0 where b = 0, off D0", bool(i["holds_everywhere"]),
+                         f"max a = grad W0 . f at {i['zero_points']} zeros of b = grad W0 . g "
+                         f"({sampling.describe(i['sample'])}) = {fmt_number(i['max_a_on_b_zero'], 4) if i['max_a_on_b_zero'] is not None else '-'}; "
+                         "the paper reads it along the nominal run",
+                         _pts(i["counterexample"]) if "counterexample" in i else ""))
+    con = manifold.connectivity(budget=budget)
+    holds = {"holds": True, "fails": False}.get(con["verdict"], "inconclusive")
+    ev = (f"{con['components']} component(s) on a {con['grid']}^{len(manifold.states)} grid "
+          f"({con['points_used']} points); origin {'in' if con['contains_origin'] else 'not in'} S_sf")
+    if holds == "inconclusive":
+        ev += f"; cells too coarse to decide (the check wants a {con['grid_wanted']}-grid)"
+    where = ""
+    if holds is not True and con["components"] > 1:
+        spurious = [p for lab, p in enumerate(con["points"], 1) if lab != con["origin_component"]]
+        where = "pieces near " + _pts([p.mean(axis=0) for p in spurious])
+    rows.append(CheckRow("Assumption 2: S_sf connected, with the origin", holds, ev, where))
+    g0 = manifold.g0_singularity(budget=budget)
+    pts = np.concatenate([np.atleast_2d(g0["singular_points"]).reshape(-1, len(manifold.states)),
+                          np.atleast_2d(g0["refined_zeros"]).reshape(-1, len(manifold.states))])
+    rows.append(CheckRow("g0 non-singular outside F", bool(g0["holds"]),
+                         f"{g0['count']} sign-change cell(s), {len(g0['refined_zeros'])} zero(s) of |det g0| refined; "
+                         f"min |det g0| = {fmt_number(g0['min_abs_det'], 4)} ({sampling.describe(g0['sample'])})",
+                         _pts(pts)))
+    cp = energy.critical_points(budget=budget)
+    kinds = ", ".join(f"{p['kind']} at {_pts(p['x'])}" for p in cp["points"]) or "none"
+    rows.append(CheckRow("no spurious local minimum of W0 in X \\ [D]", bool(cp["holds"]),
+                         f"critical points other than 0: {kinds} ({cp['samples']} seeds sampled)",
+                         _pts([p["x"] for p in cp["points"] if p["kind"] in ("minimum", "degenerate")])))
+    b = manifold.region.bounds_float()
+    from scipy.stats import qmc
+
+    X = qmc.scale(qmc.Sobol(len(b), scramble=True, seed=3).random(64), b[:, 0], b[:, 1])
+    T = np.linspace(0.0, 2 * np.pi, 64)
+    cb = system.check_bounds(X, T)
+    rows.append(CheckRow("Section II: ||delta|| <= rho", bool(cb["delta_le_rho"]["holds"]),
+                         f"max ||delta|| - rho = {fmt_number(cb['delta_le_rho']['worst_excess'], 4)} on 64 x 64 "
+                         "samples of X x [0, 2 pi]"))
+    rows.append(CheckRow("Section II: ||Delta_g|| <= eps < 1, lambda_min >= mu",
+                         bool(cb["Delta_g_le_eps"]["holds"] and cb["lambda_min_ge_mu"]["holds"]),
+                         f"max ||Delta_g|| = {fmt_number(cb['Delta_g_le_eps']['worst_norm'], 4)} (eps = "
+                         f"{fmt_number(system.eps, 4)}), min lambda_min = "
+                         f"{fmt_number(cb['lambda_min_ge_mu']['worst_lambda_min'], 4)} (mu = {fmt_number(system.mu, 4)})"))
+    for x0, phi in (transients or {}).items():
+        chk = phi.check(manifold, x0, warn=False)
+        x0s = _pts(x0)
+        for p, text in (("P1", "image of phi inside Sigma"), ("P2", "phi(0) = sigma(x0)"), ("P3", "phi = 0 from t_f")):
+            ev = {"P1": f"sigma outside F spans {np.round(chk['sigma_range_outside_F'][0], 4).tolist()} .. "
+                        f"{np.round(chk['sigma_range_outside_F'][1], 4).tolist()} (40000 samples)",
+                  "P2": f"mismatch {fmt_number(chk['mismatch'], 4)}",
+                  "P3": f"t_f = {fmt_number(chk['tf'], 6)}"}[p]
+            rows.append(CheckRow(f"P.{p[1]} from x0 = {x0s}: {text}", bool(chk[p]), ev))
+    return rows

@@ -1,0 +1,109 @@
+"""Which of the paper's hypotheses fail for a design and a start.
+
+The paper's results hold under hypotheses that a design may break (the paper's own examples
+break some: P.2 at ``x0 = (3.5, 1.5)``, Assumption 2 in Example 2, item 1 of Assumption 1 in
+Example 3).  A run's verdict says what the run did; :func:`failed_hypotheses` says, next to it,
+which hypotheses failed and on what evidence:
+
+* **P.1-P.3** of the transient ``phi`` (robust controller only; :meth:`TrigTransient.check`);
+* **Assumption 1**, items 1-3 (the design) and item 4: along the run itself when the run is the
+  nominal closed loop (the paper states item 4 along the nominal solution ``x(t, x0)``),
+  otherwise at the zeros of ``b = grad W0 . g`` on a grid;
+* **Assumption 2**: ``S_sf`` connected and holding the origin (grid test);
+* **g0 non-singular** (the relative-degree-one requirement the paper assumes "from now on").
+
+The design-level checks are computed once per manifold and cached on it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import codegen
+from .tables import fmt_number
+
+
+@dataclass(frozen=True)
+class Hypothesis:
+    """One hypothesis of the paper, whether it holds here, and the evidence."""
+
+    name: str
+    statement: str
+    holds: bool
+    evidence: str
+
+    def as_dict(self):
+        return {"name": self.name, "statement": self.statement, "holds": self.holds, "evidence": self.evidence}
+
+
+def _g(v):
+    return "-" if v is None else fmt_number(v, 4)
+
+
+def design_hypotheses(manifold):
+    """Assumption 1 (items 1-3 and item 4 on a grid), Assumption 2 and the non-singularity of
+    ``g0`` for ``manifold``: a list of :class:`Hypothesis`, cached on the manifold."""
+    cache = manifold.__dict__.setdefault("_hypotheses", {})
+    if "design" in cache:
+        return cache["design"]
+    a1 = manifold.energy.assumption1()
+    out = []
+    i1 = a1["1"]
+    out.append(Hypothesis("Assumption 1, item 1", "W0 > 0 on D0, with D inside D0", bool(i1["holds"]),
+                          f"min W0 on dD = {_g(i1['min_W0_on_dD'])}"))
+    i2 = a1["2"]
+    out.append(Hypothesis("Assumption 1, item 2", "U = {W0 <= 0} is not empty", bool(i2["holds"]),
+                          f"W0(0) = {_g(i2['W0_at_origin'])}"))
+    i3 = a1["3"]
+    out.append(Hypothesis("Assumption 1, item 3", "[R^n minus (D0 u U)] and [D0] are disjoint (W0 < 0 on dX)",
+                          bool(i3["holds"]), f"max W0 on dX = {_g(i3['max_W0_on_dX'])} at {np.round(i3['argmax'], 4).tolist()}"))
+    i4 = a1["4"]
+    ev = f"max a = grad W0 . f over {i4['zero_points']} zeros of b = grad W0 . g off D0 = {_g(i4['max_a_on_b_zero'])}"
+    if "counterexample" in i4:
+        ev += f", e.g. at {np.round(i4['counterexample'], 4).tolist()}"
+    out.append(Hypothesis("Assumption 1, item 4 (grid)", "grad W0 . (f + g u_nom) < 0 off D0 u {0}",
+                          bool(i4["holds_everywhere"]), ev + " (on a grid; the paper states it along the nominal run)"))
+    con = manifold.connectivity()
+    ev = (f"{con['components']} component(s) of S_sf on a {con['grid']}^{len(manifold.states)} grid, "
+          f"origin {'in' if con['contains_origin'] else 'not in'} S_sf")
+    out.append(Hypothesis("Assumption 2", "S_sf is connected and contains the origin", bool(con["connected"]), ev))
+    g0 = manifold.g0_singularity()
+    ev = f"{g0['count']} singular point(s) outside F; min |det g0| = {_g(g0['min_abs_det'])} on a {g0['grid']}-grid"
+    out.append(Hypothesis("g0 non-singular", "g0 = (d sigma/dx) g is non-singular (relative degree one)",
+                          bool(g0["holds"]), ev))
+    cache["design"] = out
+    return out
+
+
+def run_hypotheses(manifold, controller, x0, trajectory=None):
+    """P.1-P.3 (robust controller) and item 4 along a nominal run: a list of :class:`Hypothesis`."""
+    out = []
+    args = controller.loop_args(manifold.system.m)
+    if args.mode == codegen.MODE_ROBUST:
+        chk = controller.phi.check(manifold, x0, warn=False)
+        lo, hi = chk["sigma_range_outside_F"]
+        out.append(Hypothesis("P.1", "the image of phi lies in Sigma = {sigma(x) : x outside F}", bool(chk["P1"]),
+                              f"sigma outside F spans {np.round(lo, 4).tolist()} .. {np.round(hi, 4).tolist()} "
+                              "(sampled)"))
+        out.append(Hypothesis("P.2", "phi(0) = sigma(x0)", bool(chk["P2"]),
+                              f"phi(0) = {np.round(chk['phi0'], 6).tolist()}, sigma(x0) = "
+                              f"{np.round(chk['sigma0'], 6).tolist()}, mismatch {_g(chk['mismatch'])}"))
+        out.append(Hypothesis("P.3", "phi(t) = 0 for t >= t_f", bool(chk["P3"]), f"t_f = {_g(chk['tf'])}"))
+    if args.mode == codegen.MODE_NOMINAL and trajectory is not None and len(trajectory.x) > 1:
+        i4 = manifold.energy.item4_along(trajectory.x, gamma=controller.gamma)
+        worst = i4["max_W0dot_along_trajectory"]
+        out.append(Hypothesis("Assumption 1, item 4", "grad W0 . (f + g u_nom) < 0 along x(t, x0), off D0 u {0}",
+                              bool(i4["holds"]), f"max dW0/dt along the recorded run = {_g(worst)}"))
+    return out
+
+
+def failed_hypotheses(manifold, controller, x0, trajectory=None):
+    """The hypotheses that fail for this design and start, as dicts (name, statement, holds,
+    evidence).  Along a nominal run, item 4 is read along the run (the paper's way) and the grid
+    reading is dropped."""
+    design = design_hypotheses(manifold)
+    run = run_hypotheses(manifold, controller, x0, trajectory)
+    if any(h.name == "Assumption 1, item 4" for h in run):
+        design = [h for h in design if h.name != "Assumption 1, item 4 (grid)"]
+    return [h.as_dict() for h in design + run if not h.holds]

@@ -1,0 +1,81 @@
+"""Sample sets for the numerical checks, sized by a point budget so that they scale with ``n``.
+
+Every sampled check (the CBF conditions, Assumption 1, Assumption 2, the singularity of ``g0``,
+the crossings of ``{sigma = 0}`` with ``dX``) chooses its resolution from a budget of points,
+:data:`POINT_BUDGET` by default (settable per call, or globally with :func:`set_point_budget`):
+
+* where the check's own grid fits the budget -- as for both paper examples -- that grid is used
+  unchanged, so no number the book prints moves;
+* beyond it, a pointwise check uses quasi-random points (a scrambled Sobol sequence from
+  ``scipy.stats.qmc`` with a fixed seed: deterministic) as many as the budget allows, and a
+  check that needs a grid (connectivity) uses the finest grid within the budget.
+
+Each check reports how many points it used.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.stats import qmc
+
+from .systems import SSMCError, check_number
+
+#: Default number of points a sampled check may evaluate.
+POINT_BUDGET = 2_000_000
+_SEED = 20240601
+
+
+def set_point_budget(budget):
+    """Set the default :data:`POINT_BUDGET` (an integer of at least 1000); returns the old one."""
+    global POINT_BUDGET
+    old = POINT_BUDGET
+    POINT_BUDGET = resolve_budget(budget)
+    return old
+
+
+def resolve_budget(budget=None):
+    """``budget`` as an int (``None``: the default), refusing what is not a count >= 1000."""
+    if budget is None:
+        return POINT_BUDGET
+    v = check_number("budget", budget, positive=True)
+    if v != int(v) or v < 1000:
+        raise SSMCError(f"budget: expected a whole number of points >= 1000, got {budget!r}")
+    return int(v)
+
+
+def grid_side(k, n, budget=None):
+    """The grid side to use: ``k`` if ``k**n`` fits the budget, else the largest that does."""
+    budget = resolve_budget(budget)
+    if k ** n <= budget:
+        return int(k)
+    return max(2, int(math.floor(budget ** (1.0 / n) + 1e-9)))
+
+
+def points(bounds, k, budget=None, *, interior=False):
+    """Sample points of the box ``bounds`` (n x 2): the ``k^n`` grid if it fits the budget, else
+    quasi-random points.  ``interior`` drops the grid's outer layer (for open sets).
+
+    Returns ``(points, info)``; ``info`` says which (``"grid"`` or ``"sobol"``), the count and
+    the grid side.
+    """
+    b = np.asarray(bounds, dtype=float)
+    n = len(b)
+    budget = resolve_budget(budget)
+    kk = k + 2 if interior else k
+    if kk ** n <= budget:
+        axes = [np.linspace(lo, hi, kk)[1:-1] if interior else np.linspace(lo, hi, kk) for lo, hi in b]
+        mesh = np.meshgrid(*axes, indexing="ij")
+        pts = np.stack([m.ravel() for m in mesh], axis=1)
+        return pts, {"kind": "grid", "points": int(len(pts)), "side": int(k)}
+    m = 2 ** int(math.floor(math.log2(budget)))
+    s = qmc.Sobol(n, scramble=True, seed=_SEED).random(m)
+    pts = qmc.scale(s, b[:, 0], b[:, 1])
+    return pts, {"kind": "sobol", "points": int(len(pts)), "side": None}
+
+
+def describe(info):
+    """``"801^2 grid (641601 points)"`` or ``"1048576 quasi-random points"``."""
+    if info["kind"] == "grid":
+        return f"a grid of {info['points']} points"
+    return f"{info['points']} quasi-random points"

@@ -1,0 +1,95 @@
+"""What a run did, in one word: the verdict, shared by :mod:`ssmc.simulate`, :mod:`ssmc.batch`
+and :mod:`ssmc.maps`, so that a map cell and its single run agree.
+
+=========================  =====================================================================
+verdict                    rule (checked in this order)
+=========================  =====================================================================
+``"entered D"``            the state was in ``D`` at some step (Definition 1 is broken)
+``"numerical failure"``    a non-finite state, or ``g0`` singular where the law needs its inverse
+``"diverged"``             the run ended outside the divergence box, or escaped far beyond it
+``"safe and converged"``   the run ended within the convergence radius of the origin
+``"safe, not converged"``  it stayed out of ``[D]`` but ended farther out, e.g. stalled at a
+                           spurious critical point of ``W0`` or still on its way
+=========================  =====================================================================
+
+**Convergence** is one scale-aware rule: the run ends with ``||x|| <= r`` where
+``r = CONVERGENCE_FRACTION * dist(0, [X])`` (:func:`convergence_radius`).  ``X`` excludes the
+origin, so ``r > 0``; it scales with the problem's geometry (0.1 for Example 2, where
+``dist(0, X) = 1``).  An early stop at ``||x|| < conv_tol`` ends the run there, so it is
+converged whenever ``conv_tol <= r``.
+
+**Divergence**: the divergence box is the bounding box of ``X``, the start and the origin,
+``DIVERGENCE_FACTOR`` times as large about its centre.  A run that *ends* outside it diverged.
+A state may leave it for a while and come back (one Euler step of the unbounded nominal law
+near ``{b = 0}`` can jump tens of units, and the next brings it back), so the loop stops only
+when the state leaves the far larger escape box, ``ESCAPE_FACTOR`` times the same bounding box:
+then it has diverged, and going on would only overflow.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import codegen
+from .systems import SSMCError
+
+#: The convergence radius as a fraction of the distance from the origin to ``X``.
+CONVERGENCE_FRACTION = 0.1
+#: The divergence box: the bounding box of ``X``, ``x0`` and 0, scaled by this factor.
+DIVERGENCE_FACTOR = 10.0
+#: The escape box, where the loop stops a run as diverged: the same box scaled by this factor.
+ESCAPE_FACTOR = 1000.0
+
+#: The verdicts, by code (the codes of :meth:`ssmc.batch.BatchResult.verdict`).
+VERDICTS = ("safe and converged", "entered D", "safe, not converged", "numerical failure", "diverged")
+SAFE_CONVERGED, ENTERED_D, NOT_CONVERGED, NUMERICAL_FAILURE, DIVERGED = range(5)
+
+
+def _box(region, purpose):
+    if not region.is_box:
+        raise SSMCError(f"{region.name}: {purpose} needs X to be a box (Region.box); got {region!r}")
+    return region.bounds_float()
+
+
+def convergence_radius(region):
+    """``CONVERGENCE_FRACTION * dist(0, [X])`` for a box ``X`` (see module docstring)."""
+    b = _box(region, "the convergence radius (a fraction of dist(0, X))")
+    nearest = np.clip(0.0, b[:, 0], b[:, 1])
+    d = float(np.linalg.norm(nearest))
+    if not d > 0:
+        raise SSMCError(f"{region.name}: its closure contains the origin, so no convergence radius can be "
+                        "tied to dist(0, X); the construction needs X to exclude the origin")
+    return CONVERGENCE_FRACTION * d
+
+
+def divergence_box(region, x0, factor=DIVERGENCE_FACTOR):
+    """``(lo, hi)``: the bounding box of ``X``, ``x0`` and the origin, ``factor`` times as large
+    about its centre (each half-width at least half the largest, so a flat box is not
+    degenerate).  ``factor=ESCAPE_FACTOR`` gives the escape box."""
+    b = _box(region, "the divergence box (around X and x0)")
+    x0 = np.asarray(x0, dtype=float)
+    lo = np.minimum(np.minimum(b[:, 0], x0), 0.0)
+    hi = np.maximum(np.maximum(b[:, 1], x0), 0.0)
+    c = 0.5 * (lo + hi)
+    h = np.maximum(0.5 * (hi - lo), 0.5 * float(np.max(hi - lo)))
+    return c - factor * h, c + factor * h
+
+
+def outside(box, x):
+    """Whether the states ``x`` (..., n) lie outside the box ``(lo, hi)``."""
+    lo, hi = box
+    x = np.asarray(x, dtype=float)
+    return ~np.all((x > lo) & (x < hi), axis=-1)
+
+
+def classify(status, entered, final_norm, radius, ended_outside=False):
+    """The verdict code (index into :data:`VERDICTS`) of one run, or of arrays of runs.
+
+    ``ended_outside``: the final state lies outside the divergence box (:func:`outside`)."""
+    status = np.asarray(status)
+    entered = np.asarray(entered, dtype=bool)
+    final_norm = np.asarray(final_norm, dtype=float)
+    v = np.where(final_norm <= radius, SAFE_CONVERGED, NOT_CONVERGED)
+    v = np.where((status == codegen.STATUS_DIVERGED) | np.asarray(ended_outside, dtype=bool), DIVERGED, v)
+    v = np.where((status == codegen.STATUS_NONFINITE) | (status == codegen.STATUS_SINGULAR), NUMERICAL_FAILURE, v)
+    v = np.where(entered, ENTERED_D, v)
+    return v if v.ndim else int(v)
