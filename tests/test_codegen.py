@@ -38,9 +38,9 @@ def three():
                             Delta_g=[[sp.sin(t) / 10, 0, 0], [0, 0, sp.cos(t) / 20], [0, 0, 0]],
                             rho=1 + sp.sin(t) ** 2 / 2, eps=0.12, mu=-0.1)
     X = Region.box(S, [(1, 3), (-1, 1), (-1, 1)])
-    r2 = (x1 - 2) ** 2 + x2 ** 2 + x3 ** 2
-    cbf = ControlBarrierFunction(S, sp.Rational(1, 4) - r2, X, eps=sp.Rational(3, 4),
-                                 unsafe_level=r2 - sp.Rational(1, 4))
+    h = 1 / (1 - (x1 - 2) ** 2) + 1 / (1 - x2 ** 2) + 1 / (1 - x3 ** 2)   # -> oo on dX: a C^2 join
+    cbf = ControlBarrierFunction(S, sp.exp(-h) - sp.exp(-sp.Rational(7, 2)), X, eps=sp.exp(-sp.Rational(7, 2)),
+                                 unsafe_level=h - sp.Rational(7, 2))
     energy = EnergyFunction(plant, x1 ** 2 + x2 ** 2 + x3 ** 2, cbf, lam=10, kappa=-1)
     manifold = SafeManifold(energy, F="X")
     x0 = (3.5, 0.5, 0.8)
@@ -212,16 +212,22 @@ def test_three_inputs_uses_the_general_path(three):
 
 
 @pytest.mark.parametrize("disturbance", [True, False])
-def test_three_inputs_numba_and_python_agree_bitwise(three, disturbance):
+def test_three_inputs_numba_and_python_agree(three, disturbance):
+    """The same generated source, compiled and interpreted.  This barrier's derivatives hold
+    negative integer powers, which numba evaluates by repeated multiplication and CPython by
+    pow(): the two may differ in the last bit, so the runs agree to rounding here (the paper's
+    examples agree bit for bit: tests/test_simulate.py)."""
     man, x0 = three["manifold"], three["x0"]
     for ctrl in _controllers(three["phi"], three["q"]).values():
         runs = [_quiet_sim(man, ctrl, x0, 0.3, dt=1e-3, record_every=3, disturbance=disturbance, backend=be)
                 for be in ("numba", "python")]
         assert runs[0].summary.status == "horizon reached"
-        assert runs[0].summary.as_dict() == runs[1].summary.as_dict()
+        assert runs[0].summary.verdict == runs[1].summary.verdict
+        assert runs[0].summary.steps == runs[1].summary.steps
         for f in ("t", "x", "u", "u_nom", "sigma", "phi", "W0", "B", "gain"):
             a, b = getattr(runs[0], f), getattr(runs[1], f)
-            assert a.shape == b.shape and a.tobytes() == b.tobytes(), (ctrl.name, f)
+            assert a.shape == b.shape
+            np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12, err_msg=f"{ctrl.name}: {f}")
 
 
 class _Reference:

@@ -317,7 +317,8 @@ def test_cbf_eps_not_positive():
 
 def test_energy_lam_not_positive():
     X = Region.box((x, y), [(1, 3), (-1, 1)])
-    cbf = ControlBarrierFunction((x, y), sp.exp(-x), X, eps=sp.exp(-4), unsafe_level=(x - 2) ** 2 + y ** 2 - 0.25)
+    h = 1 / (1 - (x - 2) ** 2) + 1 / (1 - y ** 2)
+    cbf = ControlBarrierFunction((x, y), sp.exp(-h) - sp.exp(-4), X, eps=sp.exp(-4), unsafe_level=h - 4)
     with pytest.raises(ValueError, match=r"^lam: must be positive"):
         EnergyFunction(_sys(), x ** 2 + y ** 2, cbf, lam=-1, kappa=0)
 

@@ -136,12 +136,10 @@ def _reaching_phase(ex, x0, phi, dt):
 
 
 @pytest.mark.parametrize("x0, scan", [((3.5, 1.5), 41), ((2.0, 1.0), 41), ((2.5, 1.25), 41),
-                                      ((0.5, 2.0), 21), ((4.0, -1.5), 21), ((2.0, -1.2), 21),
-                                      ((1.1, 0.6), 21)])
+                                      ((0.5, 2.0), 21), ((4.0, -1.5), 21), ((2.0, -1.2), 21)])
 def test_auto_transient_reaching_phase_is_safe(ex2, x0, scan):
     """The returned design is re-simulated from scratch: its reaching phase stays out of D, with the
-    margin it reports.  (1.1, 0.6) lies in F: the reaching phase is safe there although the full
-    run is not (chapter 9), which is all the design promises."""
+    margin it reports, and the whole run is safe and converged at dt and dt/2."""
     d = design.auto_transient(ex2, x0, scan=scan)
     assert d.margin > 0
     assert d.phi(0.0)[0] == pytest.approx(ex2.manifold.sigma_at(x0)[0])      # P.2
@@ -149,16 +147,25 @@ def test_auto_transient_reaching_phase_is_safe(ex2, x0, scan):
     s = _reaching_phase(ex2, x0, d.phi, ex2.dt)
     assert not s.entered_unsafe
     assert s.min_barrier_margin == pytest.approx(d.margin, rel=1e-12)
+    assert [v.verdict for v in d.verified] == ["safe and converged"] * 2
     if tuple(x0) in ex2.transients:
         assert d.paper_margin is not None and d.margin >= d.paper_margin - 1e-3
 
 
-@pytest.mark.parametrize("x0, kw", [((1.2, 0.6), {"scan": 21}),
-                                    ((1.1, 0.6), {"scan": 9, "beta_range": (-10.0, -2.0)})])
-def test_auto_transient_raises_when_no_beta_is_safe(ex2, x0, kw):
-    with pytest.raises(design.DesignError, match="no beta in") as err:
-        design.auto_transient(ex2, x0, **kw)
-    assert "keeps the reaching phase out of D" in str(err.value)
+@pytest.mark.parametrize("x0", [(1.2, 0.6), (1.1, 0.6), (1.4589, 0.8098), (2.1669, 0.8391)])
+def test_auto_transient_refuses_starts_in_F(ex2, x0):
+    # the first edition returned a beta from (1.1, 0.6) whose run later entered D (chapter 9)
+    assert ex2.manifold.F_contains(np.asarray(x0))
+    with pytest.raises(design.DesignError, match=r"lies in F \(F = eta\)"):
+        design.auto_transient(ex2, x0, scan=5)
+
+
+def test_auto_transient_raises_when_no_run_is_safe_and_converged(ex2):
+    # a horizon too short to converge: every candidate's reaching phase is safe, no whole run qualifies
+    with pytest.raises(design.DesignError, match="gives a run that is safe and converged at dt and dt/2") as err:
+        design.auto_transient(ex2, (3.5, 1.5), scan=5, horizon=1.0)
+    assert "the safest reaching phases do not give a safe, converged run" in str(err.value)
+    assert "safe, not converged at dt" in str(err.value)
 
 
 def test_auto_transient_bad_input(ex2):

@@ -424,7 +424,7 @@ def test_stop_on_unsafe(sim):
 def test_conv_tol_stops_when_converged(sim):
     tr = sim("example2", "robust", (2.0, 1.0), conv_tol=0.1)
     s = tr.summary
-    assert s.status == "converged"
+    assert s.status == "converged (early stop)" and s.verdict == "safe and converged"
     assert s.final_norm < 0.1
     assert s.steps < 150000
     full = sim("example2", "robust", (2.0, 1.0))
@@ -450,8 +450,10 @@ def test_summary_fields(sim, ex2):
     assert s.x0 == [3.5, 1.5]
     assert s.dt == 1e-4 and s.steps == 150000 and len(tr) == 150001
     assert s.max_abs_u == pytest.approx(np.abs(tr.u).max(), rel=1e-12)
-    assert set(s.cli_dict()) == {"entered_unsafe", "first_unsafe_time", "min_barrier_margin", "reach_time",
-                                 "final_norm", "max_abs_u", "steps", "status"}
+    assert set(s.cli_dict()) == {"verdict", "reason", "converged", "entered_unsafe", "first_unsafe_time",
+                                 "min_barrier_margin", "reach_time", "final_norm", "max_abs_u", "steps", "status",
+                                 "bounds", "hypotheses"}
+    assert s.verdict == "safe and converged" and s.converged
     assert s.as_dict()["min_barrier_margin"] == s.min_barrier_margin
     np.testing.assert_allclose(tr.norm, np.linalg.norm(tr.x, axis=1))
     nom = sim("example2", "nominal", (3.5, 1.5))

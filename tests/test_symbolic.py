@@ -226,7 +226,7 @@ def test_region_non_box_has_no_bounds():
     R = Region((x, y), [x ** 2 + y ** 2 - 1])
     assert not R.is_box
     np.testing.assert_array_equal(R.contains(np.array([[0, 0], [1, 0], [0.5, 0.5]])), [True, False, True])
-    with pytest.raises(ValueError, match="not a box"):
+    with pytest.raises(ValueError, match="needs X to be a box"):
         R.bounds_float()
 
 

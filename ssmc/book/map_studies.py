@@ -94,7 +94,7 @@ def overview_counts(ex, smaps):
     out = {"tab_maps_counts": markdown(tables.markdown_table(rows, [
         ("kind", "", None), ("cells", "cells", "d"), (batch.VERDICTS[0], "safe, conv.", "d"),
         (batch.VERDICTS[1], "in $\\mathcal{D}$", "d"), (batch.VERDICTS[2], "safe, not conv.", "d"),
-        (batch.VERDICTS[3], "failure", "d"), ("changes", "changes at $dt/2$", "d"),
+        (batch.VERDICTS[3], "failure", "d"), (batch.VERDICTS[4], "diverged", "d"), ("changes", "changes at $dt/2$", "d"),
         ("both", "in $\\mathcal{D}$ at both", "d")], missing="-"))}
     out["maps_tol"] = float(smaps["robust"].notes["conv_tol"])
     out["maps_ratios"] = markdown(", ".join(f"${r:g}$" for r in smaps["robust"].notes["ratios"]))

@@ -6,7 +6,8 @@ A map is drawn cell by cell with a small discrete colour scale, one colour per v
 * light grey: safe and converged,
 * orange: entered ``D``,
 * purple: safe, not converged within the horizon,
-* black: numerical failure (non-finite state or singular ``g0``).
+* black: numerical failure (non-finite state or singular ``g0``),
+* dark red: diverged (:mod:`ssmc.verdict`).
 
 Cells whose verdict changes when the Euler step is halved carry a black ``x``; for safe SMC,
 cells where the batch design found no safe ratio (they were run with ``phi = 0``) carry a small
@@ -28,7 +29,7 @@ from ...plotting import COLORS, LABELS
 from . import construction_figures as theory
 
 #: One colour per verdict code (index = code of :data:`ssmc.batch.VERDICTS`).
-VERDICT_COLORS = ("#e5e7e9", "#e67e22", "#a569bd", "#17202a")
+VERDICT_COLORS = ("#e5e7e9", "#e67e22", "#a569bd", "#17202a", "#922b21")
 VERDICT_CMAP = ListedColormap(VERDICT_COLORS, name="ssmc_verdicts")
 VERDICT_NORM = BoundaryNorm(np.arange(-0.5, len(VERDICT_COLORS)), len(VERDICT_COLORS))
 
@@ -119,7 +120,8 @@ def draw_map(ax, example, smap, *, bounds=None, starts=None, title=None, k=500, 
 
 
 #: Legend labels of the verdict codes (the text of :data:`ssmc.batch.VERDICTS`, with symbols).
-VERDICT_LABELS = ("safe and converged", r"entered $\mathcal{D}$", "safe, not converged", "numerical failure")
+VERDICT_LABELS = ("safe and converged", r"entered $\mathcal{D}$", "safe, not converged", "numerical failure",
+                  "diverged")
 
 
 def legend_handles(maps, starts=True, dF=False):
