@@ -142,7 +142,8 @@ def build_parser():
     s.add_argument("--alpha", type=float, help="phi = alpha + alpha cos t + beta sin t (example2)")
     s.add_argument("--beta", type=float)
     s.add_argument("--tf", type=float, help="end of the reaching phase (default: the exact first zero of phi)")
-    s.add_argument("--phi-auto", action="store_true", help="choose beta to maximise the reaching-phase margin")
+    s.add_argument("--phi-auto", action="store_true",
+                   help="choose phi automatically: safe and converged at dt and dt/2 (refused from inside F or D0)")
     s.add_argument("--horizon", type=float, help="final time in seconds")
     s.add_argument("--dt", type=float, default=1e-4, help="Euler step (default 1e-4, the paper's)")
     s.add_argument("--no-disturbance", action="store_true", help="simulate the nominal plant")

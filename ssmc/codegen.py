@@ -57,6 +57,13 @@ STATS = ("entered", "first_unsafe_step", "last_outside_band", "max_abs_u", "min_
          "status", "first_F_step", "final_norm", "max_W0_increase_after_tf",
          "max_delta_excess", "delta_excess_step", "max_Delta_g_excess", "Delta_g_excess_step",
          "max_mu_excess", "mu_excess_step")
+#: The local of run() that each entry of STATS is read from.
+_STATS_LOCALS = {"entered": "entered", "first_unsafe_step": "first_unsafe", "last_outside_band": "last_out",
+                 "max_abs_u": "max_u", "min_level": "min_level", "steps": "steps", "status": "status",
+                 "first_F_step": "first_F", "final_norm": "math.sqrt(_nx)", "max_W0_increase_after_tf": "max_rise",
+                 "max_delta_excess": "max_dexc", "delta_excess_step": "dexc_step",
+                 "max_Delta_g_excess": "max_gexc", "Delta_g_excess_step": "gexc_step",
+                 "max_mu_excess": "max_mexc", "mu_excess_step": "mexc_step"}
 #: Why the loop stopped: at the horizon, a non-finite state, a singular g0, ||x|| < conv_tol
 #: (early stop), entry into D (early stop), or the state left the divergence box.
 STATUS_OK, STATUS_NONFINITE, STATUS_SINGULAR, STATUS_CONVERGED, STATUS_UNSAFE_STOP, STATUS_DIVERGED = 0, 1, 2, 3, 4, 5
@@ -417,6 +424,7 @@ def _snippets(manifold, subs):
     S["euler"] = [f"_x{i} = _x{i} + dt * _xd{i}" for i in N] + \
         ["_x_finite = " + " and ".join(f"math.isfinite(_x{i})" for i in N)]
     S["store_state"] = [f"x[{i}] = _x{i}" for i in N]
+    S["stats"] = [f"stats[{i}] = {_STATS_LOCALS[name]}" for i, name in enumerate(STATS)]
     S["outputs"] = ([f"xdot[{i}] = _xd{i}" for i in N] + [f"u[{j}] = _u{j}" for j in M]
                     + [f"u_nom[{j}] = _un{j}" for j in M] + [f"sigma[{j}] = {Sg[j]}" for j in M]
                     + [f"phi[{j}] = _phi{j}" for j in M])

@@ -60,6 +60,43 @@ def reaching_margin(example, x0, phi, dt=None, disturbance=True):
     return tr.summary.min_barrier_margin
 
 
+def reaching_design(example, x0, *, beta_range=(-10.0, 10.0), scan=41, dt=None, disturbance=True, tol=1e-3):
+    """The member of the paper's family (one input) with the best reaching-phase margin from
+    ``x0``: a scan of ``beta`` and a bounded refinement of an isolated maximum.
+
+    This certifies the reaching phase ``[0, t_f]`` only, and from a start inside ``F`` the run
+    after ``t_f`` may still enter ``D`` (the book's chapter 9 shows one).  It is the first
+    step of :func:`auto_transient`, which also refuses such starts and verifies the whole run;
+    use that.  Returns a :class:`TransientDesign` (``verified`` is ``None``).
+    """
+    dt = example.dt if dt is None else float(dt)
+    s0 = example.manifold.sigma_at(x0)
+    if len(s0) != 1:
+        raise SSMCError(f"x0: reaching_design scans the one-input family; the system has m = {len(s0)}")
+    if np.allclose(s0, 0):
+        raise DesignError("x0: sigma(x0) = 0, so x0 is already on the manifold; no transient is needed")
+    lo, hi = (float(v) for v in beta_range)
+    if not lo < hi:
+        raise SSMCError(f"beta_range: need lo < hi, got {beta_range}")
+
+    def margin_of(b):
+        return reaching_margin(example, x0, family(s0, b), dt, disturbance)
+    grid = np.linspace(lo, hi, scan)
+    vals = np.array([margin_of(b) for b in grid])
+    near = np.flatnonzero(vals >= vals.max() - tol)
+    i = int(near[np.argmin(np.abs(grid[near]))])
+    best_b, best_m = grid[i], vals[i]
+    if len(near) == 1:
+        a, c = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
+        res = optimize.minimize_scalar(lambda b: -margin_of(b), bounds=(a, c), method="bounded",
+                                       options={"xatol": tol})
+        if -res.fun > best_m:
+            best_b, best_m = float(res.x), float(-res.fun)
+    phi = family(s0, best_b)
+    return TransientDesign(phi=phi, beta=np.array([best_b]), margin=float(best_m), tf=phi.tf,
+                           scanned=np.column_stack([grid, vals]))
+
+
 def _verify(example, x0, phi, dt, disturbance, horizon):
     """The whole run with ``phi`` at ``dt`` and ``dt/2``: ``(ok, [summary at dt, at dt/2])``."""
     ctrl = RobustController(phi, q=example.q, gamma=example.gamma)
@@ -97,12 +134,12 @@ def auto_transient(example, x0, *, beta_range=(-10.0, 10.0), scan=41, dt=None, d
     horizon = example.horizon if horizon is None else float(horizon)
     man = example.manifold
     x0a = np.asarray(x0, dtype=float)
-    if man.F_contains(x0a):
-        raise DesignError(f"x0: {x0a.tolist()} lies in F (F = {man.F_kind}); the automatic transient is designed "
-                          "for starts outside F, where Lemma 1's reaching phase applies; start outside F")
     W0 = float(man.energy.numeric("W0")(x0a))
     if man.region.contains(x0a) and W0 > 0:
         raise DesignError(f"x0: {x0a.tolist()} lies in D0 (W0 = {W0:.4g} > 0); Lemma 1 assumes x0 outside D0")
+    if man.F_contains(x0a):
+        raise DesignError(f"x0: {x0a.tolist()} lies in F (F = {man.F_kind}); the automatic transient is designed "
+                          "for starts outside F, where Lemma 1's reaching phase applies; start outside F")
     s0 = man.sigma_at(x0)
     if np.allclose(s0, 0):
         raise DesignError("x0: sigma(x0) = 0, so x0 is already on the manifold; no transient is needed")

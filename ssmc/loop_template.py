@@ -305,22 +305,8 @@ def run(x0, dt, nsteps, mode, pa, pb, pc, tf, q, gamma, eps, mu, use_dist, bl, b
             break
     # @insert store_state
     # @insert norm2_x
-    stats[0] = entered
-    stats[1] = first_unsafe
-    stats[2] = last_out
-    stats[3] = max_u
-    stats[4] = min_level
-    stats[5] = steps
-    stats[6] = status
-    stats[7] = first_F
-    stats[8] = math.sqrt(_nx)
-    stats[9] = max_rise
-    stats[10] = max_dexc
-    stats[11] = dexc_step
-    stats[12] = max_gexc
-    stats[13] = gexc_step
-    stats[14] = max_mexc
-    stats[15] = mexc_step
+    # the loop's findings, in the order of ssmc.codegen.STATS
+    # @insert stats
     return x
 
 

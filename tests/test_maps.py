@@ -156,7 +156,7 @@ def test_auto_transient_reaching_phase_is_safe(ex2, x0, scan):
 def test_auto_transient_refuses_starts_in_F(ex2, x0):
     # the first edition returned a beta from (1.1, 0.6) whose run later entered D (chapter 9)
     assert ex2.manifold.F_contains(np.asarray(x0))
-    with pytest.raises(design.DesignError, match=r"lies in F \(F = eta\)"):
+    with pytest.raises(design.DesignError, match=r"lies in (F \(F = eta\)|D0 \(W0 = )"):
         design.auto_transient(ex2, x0, scan=5)
 
 

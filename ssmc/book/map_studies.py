@@ -231,7 +231,7 @@ class SingleRuns:
 
     ``on_arc``: from ``x_arc`` on the lower part of the arc (``sigma(x0) = 0``, so ``phi = 0``),
     per step ``dt``, ``dt/2``.  ``trap_auto`` / ``trap_map``: from the zoom-map cell ``x_trap``
-    beside the arc with the ``phi`` of ``d_trap`` (:func:`ssmc.design.auto_transient`) and with
+    beside the arc with the ``phi`` of ``d_trap`` (:func:`ssmc.design.reaching_design`: :func:`ssmc.design.auto_transient` refuses this start in ``F``, ``trap_refusal``) and with
     the map's own ``phi = 0``.  ``steps``: the step-dependent overview cell ``i_step`` (``x_step``)
     at ``dt``, ``dt/2``, ``dt/4``.
     """
@@ -240,6 +240,7 @@ class SingleRuns:
     on_arc: dict
     x_trap: np.ndarray
     d_trap: object
+    trap_refusal: object
     trap_auto: object
     trap_map: object
     i_step: int
@@ -258,7 +259,14 @@ def single_runs(ex, arc, rob, zmap, trap=(1.1, 0.6), horizon=3.0, step_horizon=4
     # (ii) the map's cell next to the arc, with the phi of design.auto_transient and with the map's phi = 0
     i_trap = zmap.nearest(trap)
     x_trap = zmap.points[i_trap]
-    d_trap = design.auto_transient(ex, x_trap)
+    # auto_transient refuses a start in F; the best reaching phase of the family (the first
+    # edition's design) shows why
+    try:
+        design.auto_transient(ex, x_trap)
+        refusal = None
+    except design.DesignError as err:
+        refusal = str(err)
+    d_trap = design.reaching_design(ex, x_trap)
     trap_auto = batch.quiet(simulate, ex.manifold, RobustController(d_trap.phi, ex.q, gamma=ex.gamma), x_trap,
                             horizon, record_every=10)
     trap_map = maps.cell_run(ex, zmap, i_trap, horizon=horizon, early_stop=False, record_every=10)
@@ -268,7 +276,8 @@ def single_runs(ex, arc, rob, zmap, trap=(1.1, 0.6), horizon=3.0, step_horizon=4
     steps = {dt: maps.cell_run(ex, rob, i_step, dt=dt, horizon=step_horizon, early_stop=False,
                                record_every=max(1, round(ex.dt / dt)))
              for dt in (ex.dt, ex.dt / 2, ex.dt / 4)}
-    return SingleRuns(x_arc=x_arc, on_arc=on_arc, x_trap=x_trap, d_trap=d_trap, trap_auto=trap_auto,
+    return SingleRuns(x_arc=x_arc, on_arc=on_arc, x_trap=x_trap, d_trap=d_trap, trap_refusal=refusal,
+                      trap_auto=trap_auto,
                       trap_map=trap_map, i_step=i_step, x_step=rob.points[i_step], steps=steps)
 
 
@@ -292,6 +301,8 @@ def single_run_numbers(ex, runs, rob):
            "maps_trap_x1": float(x_trap[0]), "maps_trap_x2": float(x_trap[1]), "maps_trap_W0": float(W0(x_trap)),
            "maps_trap_beta": float(d_trap.beta[0]), "maps_trap_margin": float(d_trap.margin),
            "maps_trap_tf": float(d_trap.tf)}
+    if runs.trap_refusal is None or "lies in F" not in runs.trap_refusal:
+        raise AssertionError(f"auto_transient should refuse the start {x_trap.tolist()} in F: {runs.trap_refusal}")
     k_tf = int(np.searchsorted(runs.trap_auto.t, d_trap.tf))
     out["maps_trap_sigma_tf"] = float(runs.trap_auto.sigma[k_tf, 0])
     out["maps_trap_tD"] = float(runs.trap_auto.summary.first_unsafe_time)
