@@ -255,7 +255,8 @@ def test_budget_validation():
     assert info["kind"] == "sobol" and len(pts) == 8192 and np.all((pts >= 0) & (pts <= 1))
 
 
-def test_four_states_build_and_check_in_seconds():
+def four_state_manifold():
+    """A 4-state double integrator (two inputs) round a box-shaped obstacle."""
     xs = sp.symbols("y1:5", real=True)
     c = (2.5, 0.0, 0.0, 0.0)
     X = Region.box(xs, [(1, 4), (-1.5, 1.5), (-1.5, 1.5), (-1.5, 1.5)])
@@ -263,16 +264,38 @@ def test_four_states_build_and_check_in_seconds():
     cbf = ControlBarrierFunction(xs, sp.exp(-h) - sp.exp(-8), X, eps=sp.exp(-8), unsafe_level=h - 8)
     sys_ = UncertainSystem(xs, f=[xs[1], 0, xs[3], 0], g=[[0, 0], [1, 0], [0, 0], [0, 1]],
                            delta=[sp.sin(t) / 2, 0], rho=1)
-    t0 = time.perf_counter()
-    man = SafeManifold(EnergyFunction(sys_, sum(x ** 2 for x in xs) + xs[0] * xs[1] + xs[2] * xs[3], cbf), F="X")
-    tab = checks.check_design(man)
-    elapsed = time.perf_counter() - t0
-    assert elapsed < 60, elapsed            # seconds, not minutes (the old checks took 32 s and 11.7 GiB)
-    con = next(r for r in tab if r.name.startswith("Assumption 2"))
-    assert con.holds == "inconclusive"      # 37^4 cells within the budget: too coarse to decide
-    assert all("points" in r.evidence or "samples" in r.evidence or "B(0)" in r.evidence or "W0(0)" in r.evidence
-               or "max W0" in r.evidence or "min W0" in r.evidence or "max ||" in r.evidence or "zeros" in r.evidence
-               for r in tab)
+    return SafeManifold(EnergyFunction(sys_, sum(x ** 2 for x in xs) + xs[0] * xs[1] + xs[2] * xs[3], cbf), F="X")
+
+
+_FOUR_STATES = """
+import json, resource, sys, time
+sys.path.insert(0, sys.argv[1])
+t0 = time.perf_counter()
+from test_verdicts import four_state_manifold
+from ssmc import checks
+tab = checks.check_design(four_state_manifold())
+print(json.dumps({"seconds": time.perf_counter() - t0, "maxrss_kb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+                  "rows": [r.as_dict() for r in tab]}))
+"""
+
+
+def test_four_states_build_and_check_in_seconds_and_bounded_memory():
+    # the first edition needed 11.7 GiB (CBF conditions), 1.6 GiB (connectivity) and 32 s
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    out = subprocess.run([sys.executable, "-c", _FOUR_STATES, str(Path(__file__).parent)], capture_output=True,
+                         text=True, timeout=600, check=True)
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    assert res["seconds"] < 60, res["seconds"]              # whole process, imports included
+    assert res["maxrss_kb"] < 2 * 1024 * 1024, res["maxrss_kb"]
+    rows = {r["name"]: r for r in res["rows"]}
+    con = rows["Assumption 2: S_sf connected, with the origin"]
+    assert con["holds"] == "inconclusive"                   # 37^4 cells within the budget: too coarse
+    assert "quasi-random points" in rows["CBF (i): B > 0 on D"]["evidence"]      # beyond the 201^4 grid
+    assert all(r["evidence"] for r in res["rows"])
 
 
 # ----------------------------------------------------------------------------- automatic phi

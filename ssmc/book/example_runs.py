@@ -286,6 +286,17 @@ def classify_zero_set(curve):
 
 
 # --------------------------------------------------------------------------- shared helpers
+def channel_warnings(study, width=100):
+    """The warnings of :func:`channel_study`'s runs, ``"<channel>, <run>: <message>"`` wrapped to
+    ``width`` (the "both" channel exceeds rho on purpose, and the chapter prints them)."""
+    import textwrap
+
+    from ..tables import fmt_x0
+
+    return [textwrap.fill(f"{ch}, {r.kind} from {fmt_x0(r.x0)}: {w}", width, subsequent_indent="    ")
+            for ch, res in study.items() for r in res.values() if isinstance(r, Run) for w in r.warnings]
+
+
 def warning_lines(runs):
     """The recorded warnings of ``runs`` (an iterable of :class:`Run`), one line each, as
     ``"<label>: <message>"`` (the chapters print them: a warning on stderr fails the strict build)."""

@@ -615,3 +615,25 @@ def own_runs_results(problem, runs, design, horizon):
             "own_nom_b0_t": b0["t"], "own_nom_b0_a": b0["a"],
             "own_rob_unom": float(abs(runs["robust"].u_nom).max()),
             "own_rob_inX": markdown("never enters" if rob.entered_F_time is None else "enters")}
+
+
+def bound_warnings(study, width=100):
+    """The Section II bound warnings that ``simulate`` issued in an :func:`uncertainty_study`,
+    one per case and bound (the first run that raised it), wrapped to ``width``: the chapter
+    exceeds the declared bounds on purpose and prints the warnings deliberately (a warning on
+    stderr fails the strict build)."""
+    import textwrap
+
+    from ..tables import fmt_x0
+
+    out = []
+    for label, rows in study.items():
+        seen = set()
+        for r in rows:
+            for w in r["warnings"]:
+                bound = w.split(":", 1)[0]
+                if "exceeded along the run" in w and bound not in seen:
+                    seen.add(bound)
+                    out.append(textwrap.fill(f"{label}, from x0 = {fmt_x0(r['x0'])}: {w}", width,
+                                             subsequent_indent="    "))
+    return out
