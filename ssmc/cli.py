@@ -8,15 +8,49 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
 import warnings
 
 from .systems import SSMCError
 
 
+#: What argparse takes for a (negative) number after an option, not for an option: -1, -.5,
+#: -1e-4, -inf, -nan (its default knows only -1 and -.5, so "--dt -1e-4" missed the validator).
+_NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*([eE][-+]?\d+)?|\.\d+([eE][-+]?\d+)?|inf|infinity|nan)$", re.I)
+
+
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _NEGATIVE_NUMBER
+
     def error(self, message):  # one line, status 2
         self.exit(2, f"ssmc: error: {message}\n")
+
+
+def _strict(v):
+    """``v`` with every non-finite float replaced by ``None`` (JSON has no NaN or Infinity)."""
+    import numpy as np
+
+    if isinstance(v, dict):
+        return {k: _strict(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_strict(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return _strict(v.tolist())
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    if isinstance(v, (float, np.floating)):
+        return float(v) if math.isfinite(v) else None
+    if isinstance(v, np.integer):
+        return int(v)
+    return v
+
+
+def _dumps(obj, **kw):
+    """Strict JSON: a non-finite number becomes null (the verdict and reason say why)."""
+    return json.dumps(_strict(obj), allow_nan=False, **kw)
 
 
 def _fmt(v):
@@ -30,7 +64,7 @@ def cmd_check(args):
 
     rows = paper.check_rows()
     if args.json:
-        print(json.dumps([r.as_dict() for r in rows], indent=1, default=paper.jsonable))
+        print(_dumps([r.as_dict() for r in rows], indent=1, default=paper.jsonable))
         return 0
     wid = max(len(r.id) for r in rows)
     wwh = min(28, max(len(r.where) for r in rows))
@@ -72,6 +106,8 @@ def cmd_simulate(args):
         raise SSMCError(f"--{given[0]}: phi is used by the robust controller only")
     if args.phi_auto and args.controller != "robust":
         raise SSMCError("--phi-auto: phi is used by the robust controller only")
+    if args.phi_auto and given:
+        raise SSMCError(f"--phi-auto: chooses phi itself; drop --{given[0]} (or drop --phi-auto to give phi by hand)")
     x0 = tuple(args.x0)
     if args.controller == "nominal":
         ctrl = NominalController(gamma=ex.gamma)
@@ -94,7 +130,7 @@ def cmd_simulate(args):
                   record_every=1)
     s = tr.summary
     if args.json:
-        print(json.dumps(s.cli_dict()))
+        print(_dumps(s.cli_dict()))
         return 0
     print(f"{args.example}  controller={s.controller}  x0={_fmt(list(x0))}  horizon={horizon:g} s  dt={s.dt:g}")
     if s.tf is not None:

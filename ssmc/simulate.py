@@ -127,7 +127,7 @@ def validate_step(dt, horizon):
     if nsteps < 1:
         raise SSMCError(f"dt: must not exceed the horizon ({dt} > {horizon})")
     if nsteps > 2_000_000_000:
-        raise SSMCError(f"dt: {dt} gives {nsteps} steps over {horizon} s; too many")
+        raise SSMCError(f"dt: {float(dt):.4g} gives {nsteps:.3g} steps over {float(horizon):.4g} s; at most 2e9")
     return float(dt), nsteps
 
 

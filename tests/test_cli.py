@@ -84,6 +84,10 @@ def test_simulate_alpha_beta_and_dt():
     (("simulate", "example3", "--x0", "2", "2.5", "3", "--alpha", "1"), "--alpha: the alpha/beta family is for example2"),
     (("simulate", "example2", "--x0", "3", "1", "--controller", "nominal", "--beta", "1", "--alpha", "1"), "robust controller only"),
     (("simulate", "example2", "--x0", "3", "1", "--alpha", "1", "--beta", "1", "--tf=-2"), "tf: must be > 0"),
+    (("simulate", "example2", "--x0", "3", "1", "--dt", "-1e-4"), "dt: must be > 0, got -0.0001"),
+    (("simulate", "example2", "--x0", "-inf", "1"), "--x0: every entry must be finite, got [-inf, 1.0]"),
+    (("simulate", "example2", "--x0", "3", "1", "--dt", "1e-300"), "dt: 1e-300 gives 1.5e+301 steps over 15 s"),
+    (("simulate", "example2", "--x0", "3.5", "1.5", "--phi-auto", "--alpha", "100"), "--phi-auto: chooses phi itself"),
     (("bogus",), "invalid choice"),
 ])
 def test_bad_input_one_line_status_2(args, fragment):
@@ -93,3 +97,22 @@ def test_bad_input_one_line_status_2(args, fragment):
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert len(lines) == 1, err
     assert fragment in lines[0]
+
+
+def _strict_loads(text):
+    def refuse(const):
+        raise ValueError(f"not JSON: {const}")
+    return json.loads(text, parse_constant=refuse)
+
+
+def test_simulate_json_is_strict_and_carries_the_verdict():
+    # Euler divergence at dt = 1: the state becomes huge; JSON has no NaN/Infinity, the verdict says why
+    rc, out, _ = run("simulate", "example2", "--x0", "3.5", "1.5", "--dt", "1", "--horizon", "250",
+                     "--controller", "smc", "--json")
+    assert rc == 0
+    d = _strict_loads(out)
+    assert d["verdict"] == "diverged" and d["reach_time"] is None and "escaped" in d["reason"]
+    rc, out, _ = run("simulate", "example2", "--x0", "3.5", "1.5", "--horizon", "3", "--json")
+    d = _strict_loads(out)
+    assert d["verdict"] in ("safe and converged", "safe, not converged") and d["entered_unsafe"] is False
+    assert {h["name"] for h in d["hypotheses"]} >= {"P.2", "Assumption 2"}
