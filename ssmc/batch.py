@@ -165,6 +165,7 @@ def simulate_batch(manifold: SafeManifold, controller, X0, horizon, dt=1e-4, *, 
         raise SSMCError(f"X0: row {i} = {X0[i].tolist()} lies in the closure of the unsafe set D")
     args = loop_args(controller, m)
     mode = args.mode
+    band_factor = check_number("band_factor", band_factor, positive=True)
     radius = verdict.convergence_radius(manifold.region)
     conv_tol = radius if conv_tol is None else check_number("conv_tol", conv_tol, nonnegative=True)
     k = len(X0)

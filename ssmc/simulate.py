@@ -15,7 +15,7 @@ from . import codegen, metrics, verdict
 from .control import loop_args
 from .hypotheses import failed_hypotheses
 from .manifold import SafeManifold
-from .systems import check_finite_vector, check_number, SSMCError, SSMCWarning
+from .systems import check_count, check_finite_vector, check_number, SSMCError, SSMCWarning
 
 #: The loop's stop reasons (``Summary.status``).
 STATUS_NAMES = {codegen.STATUS_OK: "horizon reached", codegen.STATUS_NONFINITE: "nonfinite state",
@@ -163,12 +163,9 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
         raise SSMCError(f"manifold: expected a SafeManifold, got {type(manifold).__name__}")
     dt, nsteps = validate_step(dt, horizon)
     x0 = validate_x0(manifold, x0)
-    try:
-        record_every = int(record_every)
-    except (TypeError, ValueError):
-        raise SSMCError(f"record_every: expected a positive integer, got {record_every!r}") from None
-    if record_every < 1:
-        raise SSMCError(f"record_every: expected a positive integer, got {record_every}")
+    record_every = check_count("record_every", record_every)
+    band_factor = check_number("band_factor", band_factor, positive=True)
+    conv_tol = check_number("conv_tol", conv_tol, nonnegative=True)
     m = manifold.system.m
     sysm = manifold.system
     args = loop_args(controller, m)

@@ -69,6 +69,22 @@ def check_number(name, value, *, positive=False, nonnegative=False):
     return v
 
 
+def check_count(name, value, *, low=1, high=2 ** 62):
+    """``value`` as an int in ``[low, high]``, or an :class:`SSMCError` showing the value: a float
+    with a fraction (``2.7``) or a boolean is refused, not truncated."""
+    if isinstance(value, (bool, np.bool_)):
+        raise SSMCError(f"{name}: expected a whole number, got {value!r}")
+    try:
+        v = float(value)
+    except (TypeError, ValueError, OverflowError):
+        raise SSMCError(f"{name}: expected a whole number, got {value!r}") from None
+    if not math.isfinite(v) or v != math.floor(v):
+        raise SSMCError(f"{name}: expected a whole number, got {value!r}")
+    if not low <= v <= high:
+        raise SSMCError(f"{name}: must be between {low} and {high:.3g}, got {value!r}")
+    return int(v)
+
+
 def check_symbols(name, expr, allowed, what="the states"):
     """Refuse symbols of ``expr`` other than ``allowed``, naming them (and saying so when a
     symbol only shares its name with an allowed one: sympy tells ``Symbol('x1')`` and

@@ -75,6 +75,7 @@ class TrigTransient:
         and ``tan(t/2) = -alpha/beta``; ``t_f = 2 atan(-alpha/beta)`` when ``alpha`` and
         ``beta`` have opposite signs, else ``pi``.
         """
+        alpha, beta = check_number("alpha", alpha), check_number("beta", beta)
         return cls([alpha], [alpha], [beta], label=f"alpha={alpha:g}, beta={beta:g}", tf=tf)
 
     @classmethod

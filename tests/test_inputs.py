@@ -12,7 +12,7 @@ from ssmc.control import NominalController, RobustController, UnitSMC
 from ssmc.energy import ControlBarrierFunction, EnergyFunction
 from ssmc.manifold import SafeManifold
 from ssmc.simulate import simulate, validate_step, validate_x0
-from ssmc.systems import Region, SSMCWarning, UncertainSystem, check_finite_vector
+from ssmc.systems import Region, SSMCError, SSMCWarning, UncertainSystem, check_finite_vector
 from ssmc.transient import TrigTransient
 
 x, y = sp.symbols("x y", real=True)
@@ -369,3 +369,27 @@ def test_typed_tf_invalid(tf):
 def test_manifold_sigma_from_invalid(ex2):
     with pytest.raises(ValueError, match=r"^sigma_from: expected 'W0' or 'V'"):
         SafeManifold(ex2.energy, F="X", sigma_from="B")
+
+
+@pytest.mark.parametrize("kw, message", [
+    ({"record_every": 0.5}, r"^record_every: expected a whole number, got 0.5"),
+    ({"record_every": 2.7}, r"^record_every: expected a whole number, got 2.7"),
+    ({"record_every": 0}, r"^record_every: must be between 1 and"),
+    ({"record_every": 2 ** 63}, r"^record_every: must be between 1 and 4.61e\+18, got 9223372036854775808"),
+    ({"record_every": True}, r"^record_every: expected a whole number, got True"),
+    ({"band_factor": float("nan")}, r"^band_factor: must be finite, got nan"),
+    ({"conv_tol": float("nan")}, r"^conv_tol: must be finite, got nan"),
+    ({"conv_tol": -1.0}, r"^conv_tol: must be >= 0, got -1.0"),
+])
+def test_simulate_validates_every_argument(ex2, kw, message):
+    ctrl = RobustController(ex2.default_transient((2.0, 1.0)), ex2.q)
+    with pytest.raises(SSMCError, match=message):
+        simulate(ex2.manifold, ctrl, (2.0, 1.0), 0.01, **kw)
+
+
+def test_paper_family_validates_its_numbers():
+    assert TrigTransient.paper_family("3", -1).a[0] == 3.0      # a number in a string is a number
+    with pytest.raises(SSMCError, match=r"^alpha: expected a number, got 'x'"):
+        TrigTransient.paper_family("x", -1)
+    with pytest.raises(SSMCError, match=r"^beta: must be finite, got nan"):
+        TrigTransient.paper_family(1.0, float("nan"))
