@@ -69,11 +69,63 @@ _STATS_LOCALS = {"entered": "entered", "first_unsafe_step": "first_unsafe", "las
 STATUS_OK, STATUS_NONFINITE, STATUS_SINGULAR, STATUS_CONVERGED, STATUS_UNSAFE_STOP, STATUS_DIVERGED = 0, 1, 2, 3, 4, 5
 
 
+_FALLBACK = {}
+
+
+def _notice(message):
+    """One line on stderr (the cache's repairs and fallbacks; never a traceback)."""
+    print(f"ssmc: {message}", file=sys.stderr)
+
+
 def cache_dir():
-    """Where generated modules live: ``$SSMC_CACHE_DIR`` or ``~/.cache/ssmc``."""
+    """Where generated modules live: ``$SSMC_CACHE_DIR`` or ``~/.cache/ssmc``, created if it is
+    missing (also when it vanished during a run).  If it cannot be created or written (a
+    read-only place, a file in its way, a HOME that cannot be written), a private temporary
+    directory is used instead, with a one-line notice."""
     d = os.environ.get("SSMC_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache", "ssmc")
-    Path(d).mkdir(parents=True, exist_ok=True)
-    return d
+    if d in _FALLBACK:
+        return _FALLBACK[d]
+    try:
+        Path(d).mkdir(parents=True, exist_ok=True)
+        probe = Path(d) / f".probe{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+        return d
+    except OSError as exc:
+        import tempfile
+
+        alt = tempfile.mkdtemp(prefix="ssmc-cache-")
+        _notice(f"cache directory {d} is not usable ({exc.strerror or exc}); using {alt} for this process")
+        _FALLBACK[d] = alt
+        return alt
+
+
+_HASH_LINE = "# ssmc-source-sha256: "
+
+
+def _sealed(body):
+    """``body`` with a first line carrying the hash of the rest (verified before every import)."""
+    return _HASH_LINE + hashlib.sha256(body.encode()).hexdigest() + "\n" + body
+
+
+def _verified(path):
+    """Whether the module file at ``path`` is complete: its first line's hash matches the rest."""
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError):
+        return False
+    head, _, body = text.partition("\n")
+    return head.startswith(_HASH_LINE) and head[len(_HASH_LINE):] == hashlib.sha256(body.encode()).hexdigest()
+
+
+def _drop_numba_cache(path):
+    """Remove numba's cached compilations of the module at ``path`` (they belong to its source)."""
+    cache = path.parent / "__pycache__"
+    for f in cache.glob(path.stem + ".*"):
+        try:
+            f.unlink()
+        except OSError:
+            pass
 
 
 class _Printer(PythonCodePrinter):
@@ -473,13 +525,25 @@ def load(manifold, backend="numba"):
     d = Path(cache_dir())
     fname = f"ssmc_model_{digest}_{backend}"
     path = d / f"{fname}.py"
-    if not path.exists():
-        header = "from ssmc.codegen_runtime import jit_numba as jit\n" if backend == "numba" else \
-            "from ssmc.codegen_runtime import jit_python as jit\n"
+    header = "from ssmc.codegen_runtime import jit_numba as jit\n" if backend == "numba" else \
+        "from ssmc.codegen_runtime import jit_python as jit\n"
+
+    def write():
         body = generate_source(manifold).replace("from ssmc.codegen_runtime import jit\n", header)
+        _drop_numba_cache(path)
         tmp = path.with_suffix(f".tmp{os.getpid()}")
-        tmp.write_text(body)
+        tmp.write_text(_sealed(body))
         os.replace(tmp, path)
-    mod = _import(path, fname)
+    if not path.exists():
+        write()
+    elif not _verified(path):
+        _notice(f"cached module {path.name} failed verification (damaged or incomplete); regenerated")
+        write()
+    try:
+        mod = _import(path, fname)
+    except Exception as exc:   # a module that verifies but does not import: regenerate once
+        _notice(f"cached module {path.name} did not import ({type(exc).__name__}); regenerated")
+        write()
+        mod = _import(path, fname)
     _LOADED[key] = mod
     return mod

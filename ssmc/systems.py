@@ -242,7 +242,6 @@ class UncertainSystem:
             raise SSMCError(f"eps: the paper needs 0 <= eps < 1, got {self.eps}")
         if not self.mu > -1.0:
             raise SSMCError(f"mu: the paper needs mu > -1, got {self.mu}")
-        allowed = set(self.states) | {t}
         for name in ("f", "g"):
             check_symbols(name, getattr(self, name), self.states)
         for name in ("delta", "Delta_g"):

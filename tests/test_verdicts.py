@@ -3,14 +3,13 @@ the verdicts of runs that stall, diverge or break a bound, and the checks that s
 from __future__ import annotations
 
 import math
-import time
 import warnings
 
 import numpy as np
 import pytest
 import sympy as sp
 
-from ssmc import batch, checks, examples, sampling, verdict
+from ssmc import batch, examples, sampling, verdict
 from ssmc.control import NominalController, RobustController, UnitSMC
 from ssmc.design import DesignError, auto_transient
 from ssmc.energy import ControlBarrierFunction, EnergyFunction
