@@ -177,9 +177,9 @@ def simulate_batch(manifold: SafeManifold, controller, X0, horizon, dt=1e-4, *, 
     XF = np.zeros((k, n))
     run_batch = _driver(manifold)
     sysm = manifold.system
-    run_batch(np.ascontiguousarray(X0), dt, nsteps, mode, PA, PB, PC, TF, args.q, args.gamma, sysm.eps, sysm.mu,
+    codegen.call_compiled(run_batch, np.ascontiguousarray(X0), dt, nsteps, mode, PA, PB, PC, TF, args.q, args.gamma, sysm.eps, sysm.mu,
               bool(disturbance), args.boundary_layer, float(band_factor), bool(stop_on_unsafe), conv_tol, DLO, DHI,
-              STATS, XF)
+              STATS, XF, also=(codegen.load(manifold, "numba").__file__,))
     st = {name: STATS[:, i] for i, name in enumerate(codegen.STATS)}
     steps = st["steps"].astype(np.int64)
     entered = st["entered"] > 0

@@ -160,6 +160,16 @@ def cmd_simulate(args):
 def cmd_figures(args):
     from . import figures
 
+    import os
+
+    out = os.path.abspath(args.out)
+    try:   # before any computation: a directory we can write into
+        os.makedirs(out, exist_ok=True)
+        probe = os.path.join(out, f".ssmc-probe{os.getpid()}")
+        open(probe, "w").close()
+        os.remove(probe)
+    except OSError as exc:
+        raise SSMCError(f"--out: cannot write figures into {args.out} ({exc.strerror or exc})") from None
     formats = [f.strip() for f in args.format.split(",") if f.strip()]
     figures.write_figures(args.out, formats=formats, horizon_scale=args.horizon_scale, progress=not args.no_progress)
     return 0

@@ -118,6 +118,25 @@ def _verified(path):
     return head.startswith(_HASH_LINE) and head[len(_HASH_LINE):] == hashlib.sha256(body.encode()).hexdigest()
 
 
+def call_compiled(fn, *args, also=()):
+    """Call ``fn``, a function of a generated module; if it is compiled and its first call fails
+    while numba loads its on-disk cache (a damaged ``.nbi``/``.nbc`` file), drop numba's cached
+    compilations of its module (and of the modules in ``also``) and call it again, once, with a
+    one-line notice.  A failure that repeats is a real error and is raised."""
+    try:
+        return fn(*args)
+    except Exception as exc:
+        if not hasattr(fn, "py_func"):     # interpreted: nothing cached to drop
+            raise
+        import inspect
+
+        paths = [Path(inspect.getsourcefile(fn.py_func))] + [Path(p) for p in also]
+        _notice(f"numba's cache of {paths[0].name} did not load ({type(exc).__name__}: {exc}); recompiled")
+        for p in paths:
+            _drop_numba_cache(p)
+        return fn(*args)
+
+
 def _drop_numba_cache(path):
     """Remove numba's cached compilations of the module at ``path`` (they belong to its source)."""
     cache = path.parent / "__pycache__"

@@ -182,7 +182,7 @@ def auto_transient(example, x0, *, beta_range=(-10.0, 10.0), scan=41, dt=None, d
     ordered = sorted(candidates, key=rank)
     ordered.sort(key=lambda c: 0 if (abs(c[0] - preferred[1]) < tol and
                                      abs(float(np.abs(c[1]).max()) - preferred[0]) < 1e-12) else 1)
-    tried, reasons = 0, []
+    tried, reasons, ok, sums = 0, [], False, None
     for mg, beta in ordered:
         if not mg > 0:
             break
@@ -194,9 +194,7 @@ def auto_transient(example, x0, *, beta_range=(-10.0, 10.0), scan=41, dt=None, d
         reasons.append(f"beta = {np.round(beta, 4).tolist()}: {sums[0].verdict} at dt, {sums[1].verdict} at dt/2")
         if tried >= 8:
             break
-    else:
-        ok = False
-    if not ok or not mg > 0:
+    if not ok:
         best_m, best_b = max(candidates, key=lambda c: c[0])
         fam = ("beta parallel to alpha, or beta_j = r_j alpha_j with r_j in [0, %g]" % ratio_max) if m > 1 else \
             f"beta in [{lo:g}, {hi:g}]"

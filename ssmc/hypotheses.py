@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import codegen
+from . import codegen, sampling
 from .tables import fmt_number
 
 
@@ -67,9 +67,12 @@ def design_hypotheses(manifold):
     con = manifold.connectivity()
     ev = (f"{con['components']} component(s) of S_sf on a {con['grid']}^{len(manifold.states)} grid, "
           f"origin {'in' if con['contains_origin'] else 'not in'} S_sf")
-    out.append(Hypothesis("Assumption 2", "S_sf is connected and contains the origin", bool(con["connected"]), ev))
+    if con["verdict"] == "inconclusive":
+        ev += "; inconclusive: the grid within the point budget is too coarse to decide"
+    out.append(Hypothesis("Assumption 2", "S_sf is connected and contains the origin", con["verdict"] == "holds", ev))
     g0 = manifold.g0_singularity()
-    ev = f"{g0['count']} singular point(s) outside F; min |det g0| = {_g(g0['min_abs_det'])} on a {g0['grid']}-grid"
+    ev = (f"{g0['count']} sign-change cell(s) and {len(g0['refined_zeros'])} refined zero(s) of det g0 outside F; "
+          f"min |det g0| = {_g(g0['min_abs_det'])} over {sampling.describe(g0['sample'])}")
     out.append(Hypothesis("g0 non-singular", "g0 = (d sigma/dx) g is non-singular (relative degree one)",
                           bool(g0["holds"]), ev))
     cache["design"] = out

@@ -191,7 +191,7 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
     radius = verdict.convergence_radius(manifold.region)
     div_box = verdict.divergence_box(manifold.region, x0)
     div_lo, div_hi = verdict.divergence_box(manifold.region, x0, verdict.ESCAPE_FACTOR)
-    x_end = mod.run(x0, dt, nsteps, mode, args.pa, args.pb, args.pc, tf, args.q, args.gamma, sysm.eps, sysm.mu,
+    x_end = codegen.call_compiled(mod.run, x0, dt, nsteps, mode, args.pa, args.pb, args.pc, tf, args.q, args.gamma, sysm.eps, sysm.mu,
             bool(disturbance), args.boundary_layer, float(band_factor), record_every, bool(stop_on_unsafe),
             float(conv_tol), div_lo, div_hi, X, U, UN, S, P, W, Bv, K, stats)
     st = dict(zip(codegen.STATS, stats.tolist()))
@@ -215,7 +215,7 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
         reach = (last_out + 1) * dt
     final = x_end
     v = verdict.classify(code, bool(st["entered"]), st["final_norm"], radius, verdict.outside(div_box, final))
-    bounds = _bound_report(st, dt, disturbance) if disturbance else {}
+    bounds = _bound_report(st, dt) if disturbance else {}
     for key, b in bounds.items():
         if b["excess"] > 0:
             warnings.warn(f"{key}: exceeded along the run by up to {b['excess']:.4g} (at t = {b['t']:.6g} s); "
@@ -242,7 +242,7 @@ _BOUNDS = (("||delta|| <= rho", "max_delta_excess", "delta_excess_step"),
            ("lambda_min(sym Delta_g) >= mu", "max_mu_excess", "mu_excess_step"))
 
 
-def _bound_report(st, dt, disturbance):
+def _bound_report(st, dt):
     out = {}
     for name, key, step in _BOUNDS:
         if st[step] >= 0:

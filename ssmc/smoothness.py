@@ -90,12 +90,11 @@ def _on_set(phi, states, box, samples=2048, seed=7):
         P = P[(v < 1e-9 * scale) & np.all((P > box[:, 0]) & (P < box[:, 1]), axis=1)]
     if not len(P):
         return P, P, changes
+    P = np.unique(np.round(P, 9), axis=0)[:256]
     G = fgrad(P)
     norm = np.linalg.norm(G, axis=1)
     ok = norm > 0
-    P, G = P[ok], G[ok] / norm[ok, None]
-    P = np.unique(np.round(P, 9), axis=0)[:256] if len(P) else P
-    return P, fgrad(P) / np.maximum(np.linalg.norm(fgrad(P), axis=1, keepdims=True), 1e-300), changes
+    return P[ok], G[ok] / norm[ok, None], changes
 
 
 def smoothness(expr, states, box, order=2, lipschitz=False):
@@ -127,33 +126,33 @@ def smoothness(expr, states, box, order=2, lipschitz=False):
         if not len(P):
             undecided = undecided or changes
             continue
-        for h_big in (1e-3 * width,):
-            h_small = h_big * 1e-2
+        h_big = 1e-3 * width
+        h_small = h_big * 1e-2
 
-            def jump(q, h):
-                a = fun[q](P + h * N)
-                b = fun[q](P - h * N)
-                return np.nanmax(np.abs(a - b), axis=1)
-            for q in range(order + 1):
-                jb, js = jump(q, h_big), jump(q, h_small)
-                scale = 1.0 + np.nanmax(np.abs(fun[q](P + h_small * N)), axis=1)
-                bad = js > np.maximum(0.2 * jb, 1e-9 * scale)
-                bad &= js > 1e-7 * scale
-                if np.any(bad):
-                    i = int(np.argmax(np.where(bad, js, -np.inf)))
-                    return result | {"holds": False, "where": str(k), "point": P[i].tolist(), "order_failed": q,
-                                     "jump": float(js[i])}
-            if lipschitz:
-                db = np.nanmax(np.abs(fun[1](P + h_big * N)), axis=1)
-                ds = np.nanmax(np.abs(fun[1](P + h_small * N)), axis=1)
-                db2 = np.nanmax(np.abs(fun[1](P - h_big * N)), axis=1)
-                ds2 = np.nanmax(np.abs(fun[1](P - h_small * N)), axis=1)
-                grow = np.maximum(ds / np.maximum(db, 1e-300), ds2 / np.maximum(db2, 1e-300))
-                bad = (grow > 3.0) & (np.maximum(ds, ds2) > 1e-6)
-                if np.any(bad):
-                    i = int(np.argmax(np.where(bad, grow, -np.inf)))
-                    return result | {"holds": False, "where": str(k), "point": P[i].tolist(),
-                                     "order_failed": "lipschitz", "jump": float(grow[i])}
+        def jump(q, h):
+            a = fun[q](P + h * N)
+            b = fun[q](P - h * N)
+            return np.nanmax(np.abs(a - b), axis=1)
+        for q in range(order + 1):
+            jb, js = jump(q, h_big), jump(q, h_small)
+            scale = 1.0 + np.nanmax(np.abs(fun[q](P + h_small * N)), axis=1)
+            bad = js > np.maximum(0.2 * jb, 1e-9 * scale)
+            bad &= js > 1e-7 * scale
+            if np.any(bad):
+                i = int(np.argmax(np.where(bad, js, -np.inf)))
+                return result | {"holds": False, "where": str(k), "point": P[i].tolist(), "order_failed": q,
+                                 "jump": float(js[i])}
+        if lipschitz:
+            db = np.nanmax(np.abs(fun[1](P + h_big * N)), axis=1)
+            ds = np.nanmax(np.abs(fun[1](P + h_small * N)), axis=1)
+            db2 = np.nanmax(np.abs(fun[1](P - h_big * N)), axis=1)
+            ds2 = np.nanmax(np.abs(fun[1](P - h_small * N)), axis=1)
+            grow = np.maximum(ds / np.maximum(db, 1e-300), ds2 / np.maximum(db2, 1e-300))
+            bad = (grow > 3.0) & (np.maximum(ds, ds2) > 1e-6)
+            if np.any(bad):
+                i = int(np.argmax(np.where(bad, grow, -np.inf)))
+                return result | {"holds": False, "where": str(k), "point": P[i].tolist(),
+                                 "order_failed": "lipschitz", "jump": float(grow[i])}
     if undecided:
         result["holds"] = "undecided"
     return result

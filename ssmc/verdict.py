@@ -44,15 +44,9 @@ VERDICTS = ("safe and converged", "entered D", "safe, not converged", "numerical
 SAFE_CONVERGED, ENTERED_D, NOT_CONVERGED, NUMERICAL_FAILURE, DIVERGED = range(5)
 
 
-def _box(region, purpose):
-    if not region.is_box:
-        raise SSMCError(f"{region.name}: {purpose} needs X to be a box (Region.box); got {region!r}")
-    return region.bounds_float()
-
-
 def convergence_radius(region):
     """``CONVERGENCE_FRACTION * dist(0, [X])`` for a box ``X`` (see module docstring)."""
-    b = _box(region, "the convergence radius (a fraction of dist(0, X))")
+    b = region.require_box("the convergence radius (a fraction of dist(0, X))")
     nearest = np.clip(0.0, b[:, 0], b[:, 1])
     d = float(np.linalg.norm(nearest))
     if not d > 0:
@@ -65,7 +59,7 @@ def divergence_box(region, x0, factor=DIVERGENCE_FACTOR):
     """``(lo, hi)``: the bounding box of ``X``, ``x0`` and the origin, ``factor`` times as large
     about its centre (each half-width at least half the largest, so a flat box is not
     degenerate).  ``factor=ESCAPE_FACTOR`` gives the escape box."""
-    b = _box(region, "the divergence box (around X and x0)")
+    b = region.require_box("the divergence box (around X and x0)")
     x0 = np.asarray(x0, dtype=float)
     lo = np.minimum(np.minimum(b[:, 0], x0), 0.0)
     hi = np.maximum(np.maximum(b[:, 1], x0), 0.0)

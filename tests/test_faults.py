@@ -107,3 +107,19 @@ def test_cli_with_an_unusable_cache_and_home(tmp_path):
                         "--json"], capture_output=True, text=True, timeout=600, env=env)
     assert p.returncode == 0, p.stderr
     assert "Traceback" not in p.stderr and "is not usable" in p.stderr
+
+
+def test_damaged_numba_cache_files_are_recompiled(tmp_path):
+    # garbage index (.nbi) and empty data (.nbc) files: one line, then the same result as a clean run
+    env = dict(os.environ, SSMC_CACHE_DIR=str(tmp_path))
+    cmd = [sys.executable, "-m", "ssmc", "simulate", "example2", "--x0", "3.5", "1.5", "--horizon", "0.2", "--json"]
+    clean = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env, check=True).stdout
+    for pattern, content in (("*.nbi", b"garbage\n"), ("*.nbc", b"")):
+        files = sorted((tmp_path / "__pycache__").glob(pattern))
+        assert files
+        for f in files:
+            f.write_bytes(content)
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
+        assert p.returncode == 0 and p.stdout == clean, p.stderr
+        notes = [ln for ln in p.stderr.splitlines() if ln.startswith("ssmc:")]
+        assert len(notes) == 1 and "did not load" in notes[0] and "recompiled" in notes[0], p.stderr

@@ -307,3 +307,12 @@ def test_auto_transient_is_safe_over_the_whole_run_at_two_steps():
     d = auto_transient(examples.get("example2"), (2.0, 1.0))
     assert [s.verdict for s in d.verified] == ["safe and converged"] * 2
     assert [s.dt for s in d.verified] == [1e-4, 5e-5]
+
+
+def test_auto_transient_refuses_when_every_reaching_phase_enters_D(monkeypatch):
+    # every candidate's reaching phase enters D (margin < 0): a DesignError, not a crash
+    from ssmc import design
+
+    monkeypatch.setattr(design, "reaching_margin", lambda *a, **k: -0.25)
+    with pytest.raises(DesignError, match=r"best reaching margin -0.25 at beta = "):
+        design.auto_transient(examples.get("example2"), (3.5, 1.5), scan=3)
