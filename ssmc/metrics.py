@@ -54,6 +54,8 @@ def min_margin(unsafe, points):
     i = int(np.argmin(d))
     samples = _samples(unsafe)
     _, j = _tree(unsafe).query(pts[i])
+    if not np.isfinite(d[i]) or j >= len(samples):   # so far away that the distance overflows
+        return float(d[i]), i
     y = project_to_boundary(unsafe, pts[i], samples[j])
     dist = float(np.linalg.norm(pts[i] - y))
     dist = min(dist, abs(float(d[i])))

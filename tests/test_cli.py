@@ -117,3 +117,10 @@ def test_simulate_json_is_strict_and_carries_the_verdict():
     d = _strict_loads(out)
     assert d["verdict"] in ("safe and converged", "safe, not converged") and d["entered_unsafe"] is False
     assert {h["name"] for h in d["hypotheses"]} >= {"P.2", "Assumption 2"}
+
+
+def test_an_overflowing_start_ends_in_one_verdict_not_a_traceback():
+    rc, out, err = run("simulate", "example2", "--x0", "1e155", "1e155", "--controller", "smc", "--horizon", "1", "--json")
+    assert rc == 0 and "Traceback" not in err
+    d = _strict_loads(out)
+    assert d["verdict"] in ("diverged", "numerical failure", "safe, not converged")
