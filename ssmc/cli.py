@@ -163,13 +163,15 @@ def cmd_figures(args):
     import os
 
     out = os.path.abspath(args.out)
-    try:   # before any computation: a directory we can write into
-        os.makedirs(out, exist_ok=True)
-        probe = os.path.join(out, f".ssmc-probe{os.getpid()}")
-        open(probe, "w").close()
-        os.remove(probe)
-    except OSError as exc:
-        raise SSMCError(f"--out: cannot write figures into {args.out} ({exc.strerror or exc})") from None
+    # before any computation, and without creating anything: the directory (or its nearest
+    # existing parent) must be a writable directory
+    probe = out
+    while not os.path.exists(probe):
+        probe = os.path.dirname(probe)
+    if not os.path.isdir(probe):
+        raise SSMCError(f"--out: cannot write figures into {args.out} ({probe} is not a directory)")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise SSMCError(f"--out: cannot write figures into {args.out} ({probe} is not writable)")
     formats = [f.strip() for f in args.format.split(",") if f.strip()]
     figures.write_figures(args.out, formats=formats, horizon_scale=args.horizon_scale, progress=not args.no_progress)
     return 0
@@ -225,6 +227,9 @@ def main(argv=None):
         return args.func(args)
     except ValueError as exc:
         print(f"ssmc: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:   # the environment refused (a file to write, a directory to make): one line
+        print(f"ssmc: error: {exc.strerror or exc}: {exc.filename or ''}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # e.g. piped into `head`
         sys.stderr.close()

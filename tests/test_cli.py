@@ -88,7 +88,7 @@ def test_simulate_alpha_beta_and_dt():
     (("simulate", "example2", "--x0", "-inf", "1"), "--x0: every entry must be finite, got [-inf, 1.0]"),
     (("simulate", "example2", "--x0", "3", "1", "--dt", "1e-300"), "dt: 1e-300 gives 1.5e+301 steps over 15 s"),
     (("simulate", "example2", "--x0", "3.5", "1.5", "--phi-auto", "--alpha", "100"), "--phi-auto: chooses phi itself"),
-    (("figures", "--out", "/proc/ssmc-figures"), "--out: cannot write figures into /proc/ssmc-figures"),
+    (("figures", "--out", "/etc/passwd/figs"), "--out: cannot write figures into /etc/passwd/figs (/etc/passwd is not a directory)"),
     (("bogus",), "invalid choice"),
 ])
 def test_bad_input_one_line_status_2(args, fragment):
