@@ -79,6 +79,23 @@ def cmd_check(args):
     return 0
 
 
+_BYTES = re.compile(r"^\s*(\d+(?:\.\d*)?(?:[eE][-+]?\d+)?)\s*([KMGT]i?B?|B)?\s*$", re.I)
+
+
+def parse_bytes(text):
+    """``'2GiB'``, ``'512M'``, ``'1.5 GiB'`` or ``'1000000'`` as a number of bytes (K, M, G, T
+    are powers of 1024, with or without ``iB``)."""
+    mm = _BYTES.match(str(text))
+    if not mm:
+        raise SSMCError(f"--max-memory: expected a size such as 2GiB, 512MiB or 1000000 (bytes), got {text!r}")
+    value = float(mm.group(1))
+    unit = (mm.group(2) or "B").upper()[0]
+    b = value * {"B": 1, "K": 2 ** 10, "M": 2 ** 20, "G": 2 ** 30, "T": 2 ** 40}[unit]
+    if not 1 <= b < 2 ** 62:
+        raise SSMCError(f"--max-memory: must be between 1 byte and 4 EiB, got {text!r}")
+    return int(b)
+
+
 def _finite(name, v):
     if v is not None and not math.isfinite(v):
         raise SSMCError(f"{name}: must be finite, got {v}")
@@ -126,8 +143,9 @@ def cmd_simulate(args):
             phi = ex.default_transient(x0)
         ctrl = RobustController(phi, q=ex.q, gamma=ex.gamma)
     horizon = ex.horizon if args.horizon is None else args.horizon
+    max_memory = parse_bytes(args.max_memory)
     tr = simulate(ex.manifold, ctrl, x0, horizon, dt=args.dt, disturbance=not args.no_disturbance,
-                  record_every=1)
+                  record_every=1, max_memory=max_memory)
     s = tr.summary
     if args.json:
         print(_dumps(s.cli_dict()))
@@ -139,11 +157,14 @@ def cmd_simulate(args):
     print(f"  reason:  {s.reason}")
     rows = [("entered unsafe set D", s.entered_unsafe), ("first time in D [s]", s.first_unsafe_time),
             ("min barrier margin (signed distance to dD)", s.min_barrier_margin),
+            ("  over recorded steps, every", s.margin_sampled_every),
             ("  attained at t [s]", s.min_barrier_margin_time), ("reaching time of sigma to phi [s]", s.reach_time),
             ("final ||x||", s.final_norm), ("convergence radius", s.convergence_radius), ("max |u|", s.max_abs_u),
             ("Euler steps", s.steps), ("loop stopped", s.status)]
     for k, v in rows:
         print(f"  {k:<44} {_fmt(v)}")
+    for note in s.notes:
+        print(f"  note: {note}")
     for name, b in s.bounds.items():
         if b["excess"] > 0:
             print(f"  bound {name} exceeded by up to {_fmt(b['excess'])} at t = {_fmt(b['t'])} s")
@@ -195,6 +216,8 @@ def build_parser():
     s.add_argument("--horizon", type=float, help="final time in seconds")
     s.add_argument("--dt", type=float, default=1e-4, help="Euler step (default 1e-4, the paper's)")
     s.add_argument("--no-disturbance", action="store_true", help="simulate the nominal plant")
+    s.add_argument("--max-memory", default="2GiB", metavar="SIZE",
+                   help="memory budget of the time series (default 2GiB); a longer run records every k-th step")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_simulate)
     f = sub.add_parser("figures", help="write fig1..fig7 from the book's code")
@@ -228,12 +251,15 @@ def main(argv=None):
     except ValueError as exc:
         print(f"ssmc: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # e.g. piped into `head` (an OSError too, so caught first)
+        import os
+
+        devnull = os.open(os.devnull, os.O_WRONLY)   # nothing left to flush at exit
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
     except OSError as exc:   # the environment refused (a file to write, a directory to make): one line
         print(f"ssmc: error: {exc.strerror or exc}: {exc.filename or ''}", file=sys.stderr)
         return 2
-    except BrokenPipeError:  # e.g. piped into `head`
-        sys.stderr.close()
-        return 0
 
 
 if __name__ == "__main__":

@@ -463,13 +463,33 @@ class EnergyFunction:
         ``{b = 0}``) the law gives ``dW0/dt = a``, taken at the interpolated zero of ``b``.
         Points in ``D0`` or within ``exclude_radius`` of the origin are left out.  Returns
         ``max_W0dot_along_trajectory`` (``None`` if no point is left), the crossings of
-        ``b = 0`` and ``holds``.
+        ``b = 0`` and ``holds``.  The rows are taken :data:`ssmc.metrics.CHUNK` at a time
+        (consecutive chunks share one row, so every pair of samples is seen once).
         """
+        from .metrics import CHUNK
+
         traj = np.asarray(trajectory, dtype=float)
         a_f = SplitFunction(self.grad.map(lambda G: G * self.system.f), self.states, self.region)
         b_f = SplitFunction(self.grad.map(lambda G: G * self.system.g), self.states, self.region)
         W = self.numeric("W0")
         out = {}
+        traj_max, crossings, a_cross_max = None, 0, -np.inf
+        for lo in range(0, max(1, len(traj) - 1), CHUNK):
+            tm, nc, ac = self._item4_chunk(traj[lo:lo + CHUNK + 1], a_f, b_f, W, gamma, exclude_radius)
+            if tm is not None:
+                traj_max = tm if traj_max is None else max(traj_max, tm)
+            crossings += nc
+            a_cross_max = max(a_cross_max, ac)
+        if crossings:
+            out["crossings_of_b_zero"] = crossings
+            out["max_a_at_b_crossings"] = float(a_cross_max)
+            traj_max = max(traj_max if traj_max is not None else -np.inf, float(a_cross_max))
+        out["max_W0dot_along_trajectory"] = traj_max
+        out["holds"] = bool(traj_max < 0) if traj_max is not None else True
+        return out
+
+    def _item4_chunk(self, traj, a_f, b_f, W, gamma, exclude_radius):
+        """(max dW0/dt off D0 and the origin, crossings of b = 0, max a at them) on rows ``traj``."""
         tb = b_f(traj).reshape(len(traj), -1)
         ta = a_f(traj).reshape(len(traj))
         bb = np.sum(tb ** 2, axis=1)
@@ -486,12 +506,8 @@ class EnergyFunction:
                 b0, b1 = tb[:-1, 0][cross], tb[1:, 0][cross]
                 a0, a1 = ta[:-1][cross], ta[1:][cross]
                 a_cross = a0 + (a1 - a0) * b0 / (b0 - b1)   # a at the interpolated zero of b
-                out["crossings_of_b_zero"] = int(cross.sum())
-                out["max_a_at_b_crossings"] = float(a_cross.max())
-                traj_max = max(traj_max if traj_max is not None else -np.inf, float(a_cross.max()))
-        out["max_W0dot_along_trajectory"] = traj_max
-        out["holds"] = bool(traj_max < 0) if traj_max is not None else True
-        return out
+                return traj_max, int(cross.sum()), float(a_cross.max())
+        return traj_max, 0, -np.inf
 
     def critical_points(self, budget=None, seeds=200, rel_tol=1e-9):
         """The critical points of ``W0`` (``grad W0 = 0``) in ``X`` outside ``[D]``, other than the

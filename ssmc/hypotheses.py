@@ -92,7 +92,10 @@ def run_hypotheses(manifold, controller, x0, trajectory=None):
         out.append(Hypothesis("P.2", "phi(0) = sigma(x0)", bool(chk["P2"]),
                               f"phi(0) = {np.round(chk['phi0'], 6).tolist()}, sigma(x0) = "
                               f"{np.round(chk['sigma0'], 6).tolist()}, mismatch {_g(chk['mismatch'])}"))
-        out.append(Hypothesis("P.3", "phi(t) = 0 for t >= t_f", bool(chk["P3"]), f"t_f = {_g(chk['tf'])}"))
+        out.append(Hypothesis("P.3", "phi(t) = 0 for t >= t_f", bool(chk["P3"]),
+                              f"t_f = {_g(chk['tf'])}" + ("" if chk["P3"] else
+                                                          f", the first zero of phi is {_g(controller.phi.tf_exact)}; "
+                                                          f"phi jumps by {_g(controller.phi.jump_at_tf)} at t_f")))
     if args.mode == codegen.MODE_NOMINAL and trajectory is not None and len(trajectory.x) > 1:
         i4 = manifold.energy.item4_along(trajectory.x, gamma=controller.gamma)
         worst = i4["max_W0dot_along_trajectory"]

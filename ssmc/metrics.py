@@ -47,18 +47,31 @@ def signed_distances(unsafe, points):
     return np.where(inside, -dist, dist)
 
 
+#: Rows per chunk where a summary evaluates functions over a whole time series, so that its
+#: working memory is bounded by a constant, not proportional to the run (see
+#: :func:`ssmc.simulate.plan_records`).
+CHUNK = 65536
+
+
 def min_margin(unsafe, points):
-    """The smallest barrier margin over ``points`` and the index where it occurs (refined)."""
+    """The smallest barrier margin over ``points`` and the index where it occurs (refined).
+
+    The rows are taken :data:`CHUNK` at a time, so the working memory does not grow with the
+    number of rows."""
     pts = np.atleast_2d(np.asarray(points, dtype=float))
-    d = signed_distances(unsafe, pts)
-    i = int(np.argmin(d))
+    best, i = np.inf, 0
+    for lo in range(0, len(pts), CHUNK):
+        d = signed_distances(unsafe, pts[lo:lo + CHUNK])
+        j = int(np.argmin(d))
+        if d[j] < best or lo == 0:
+            best, i = float(d[j]), lo + j
     samples = _samples(unsafe)
     _, j = _tree(unsafe).query(pts[i])
-    if not np.isfinite(d[i]) or j >= len(samples):   # so far away that the distance overflows
-        return float(d[i]), i
+    if not np.isfinite(best) or j >= len(samples):   # so far away that the distance overflows
+        return best, i
     y = project_to_boundary(unsafe, pts[i], samples[j])
     dist = float(np.linalg.norm(pts[i] - y))
-    dist = min(dist, abs(float(d[i])))
+    dist = min(dist, abs(best))
     return (-dist if unsafe.contains(pts[i]) else dist), i
 
 

@@ -47,7 +47,8 @@ class Summary:
     ``lambda_min`` of the symmetric part of ``Delta_g`` (Section II; positive: violated), each
     with its time.  ``hypotheses`` lists the paper's hypotheses that fail for this design and
     start, with their evidence (:func:`ssmc.hypotheses.failed_hypotheses`); it is computed on
-    first access.
+    first access.  ``notes`` says what the run did differently from what was asked (recording
+    thinned by the memory budget).
     """
 
     controller: str
@@ -72,6 +73,7 @@ class Summary:
     convergence_radius: float | None = None
     final_state: list = field(default_factory=list)
     bounds: dict = field(default_factory=dict)
+    notes: list = field(default_factory=list)
     _hypotheses: object = field(default=None, repr=False, compare=False)
 
     @property
@@ -93,7 +95,8 @@ class Summary:
         """The keys the command line's ``--json`` promises."""
         d = self.as_dict()
         keys = ("verdict", "reason", "converged", "entered_unsafe", "first_unsafe_time", "min_barrier_margin",
-                "reach_time", "final_norm", "max_abs_u", "steps", "status", "bounds", "hypotheses")
+                "reach_time", "final_norm", "max_abs_u", "steps", "status", "margin_sampled_every", "bounds",
+                "hypotheses", "notes")
         return {k: d[k] for k in keys}
 
 
@@ -131,6 +134,70 @@ def validate_step(dt, horizon):
     return float(dt), nsteps
 
 
+#: The default memory budget of one run (bytes): a fixed number, so that what is recorded does
+#: not depend on the machine.  See :func:`plan_records`.
+DEFAULT_MAX_MEMORY = 2 * 2 ** 30
+
+#: A budget must hold at least this many recorded states (the summary reads the start, the end
+#: and the last tenth of the run).
+MIN_RECORDS = 20
+
+
+def record_bytes(n, m):
+    """Bytes of one recorded step: the state (``n``), ``u``, ``u_nom``, ``sigma`` and ``phi``
+    (``m`` each), ``W0``, ``B`` and the gain, as float64."""
+    return 8 * (n + 4 * m + 3)
+
+
+def summary_bytes(n, m, rows):
+    """An upper bound of the summary's working memory over ``rows`` recorded steps: the margin
+    and the item-4 reading evaluate functions :data:`ssmc.metrics.CHUNK` rows at a time.
+    Measured with ``tracemalloc``: about 14 float64 temporaries per row for Example 2 (n = 2)
+    and 19 for Example 3 (n = 3); the bound allows ``16 n + 8 m + 32``
+    (``tests/test_faults.py`` checks it)."""
+    return min(rows, metrics.CHUNK + 1) * 8 * (16 * n + 8 * m + 32)
+
+
+def fmt_bytes(b):
+    """``b`` bytes in words: ``'512 B'``, ``'3.2 MiB'``, ``'134 GiB'``."""
+    for unit, size in (("GiB", 2 ** 30), ("MiB", 2 ** 20), ("KiB", 2 ** 10)):
+        if b >= size:
+            return f"{b / size:.3g} {unit}"
+    return f"{int(b)} B"
+
+
+def plan_records(nsteps, record_every, n, m, max_memory=DEFAULT_MAX_MEMORY):
+    """How often a run of ``nsteps`` steps can record within ``max_memory`` bytes.
+
+    Returns ``(k, rows, note)``: record every ``k``-th step (``k >= record_every``), ``rows``
+    recorded states, and ``None`` or, when the budget forced a larger ``k``, one sentence
+    saying so.  The estimate is :func:`record_bytes` per row plus :func:`summary_bytes`; the
+    interpreter and the compiled code come on top.  Raises :class:`SSMCError` (with the
+    numbers) when the budget cannot hold :data:`MIN_RECORDS` rows and the summary.
+    """
+    per = record_bytes(n, m)
+    rows = nsteps // record_every + 1
+    need = rows * per + summary_bytes(n, m, rows)
+    if need <= max_memory:
+        return record_every, rows, None
+    full = metrics.CHUNK + 1
+    w = summary_bytes(n, m, 1)                   # per row, up to `full` rows
+    fit = max_memory // (per + w)
+    if fit > full:
+        fit = (max_memory - full * w) // per
+    if fit < MIN_RECORDS + 1:       # (then at least MIN_RECORDS rows, whatever the rounding of k)
+        least = (MIN_RECORDS + 1) * (per + w)
+        raise SSMCError(f"max_memory: {fmt_bytes(max_memory)} cannot hold this run's summary ({MIN_RECORDS} recorded "
+                        f"steps of {per} bytes and {w} bytes of working memory each); give at least "
+                        f"{fmt_bytes(least)} ({least} bytes)")
+    k = max(record_every, -(-nsteps // (int(fit) - 1)))
+    rows = nsteps // k + 1
+    note = (f"recording one step in {k:,}: all {nsteps + 1:,} steps would take {fmt_bytes(need)}, over the memory "
+            f"budget of {fmt_bytes(max_memory)} (max_memory); entry into D and the verdict are still checked at "
+            f"every step, but the barrier margin and the item-4 reading come from the recorded steps")
+    return k, rows, note
+
+
 def validate_x0(manifold: SafeManifold, x0):
     x0 = check_finite_vector(x0, manifold.system.n, "x0")
     unsafe = manifold.energy.cbf.unsafe
@@ -142,7 +209,8 @@ def validate_x0(manifold: SafeManifold, x0):
 
 
 def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, disturbance=True, record_every=1,
-             backend="numba", band_factor=4.0, stop_on_unsafe=False, conv_tol=0.0, check_phi=True):
+             backend="numba", band_factor=4.0, stop_on_unsafe=False, conv_tol=0.0, check_phi=True,
+             max_memory=DEFAULT_MAX_MEMORY):
     """Integrate the closed loop from ``x0`` for ``horizon`` seconds.
 
     Parameters
@@ -158,16 +226,23 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
     backend : ``"numba"`` (compiled) or ``"python"`` (the same loop, interpreted).
     band_factor : width of the reaching band in units of one Euler step's reach.
     stop_on_unsafe, conv_tol : stop early on entering ``D`` or once ``||x|| < conv_tol``.
+    max_memory : bytes the time series and the summary may take (default
+        :data:`DEFAULT_MAX_MEMORY`, 2 GiB).  A run that would take more records every k-th
+        step instead, with a warning and a note in ``Summary.notes`` (:func:`plan_records`);
+        a budget too small for the summary is refused.
     """
     if not isinstance(manifold, SafeManifold):
         raise SSMCError(f"manifold: expected a SafeManifold, got {type(manifold).__name__}")
     dt, nsteps = validate_step(dt, horizon)
     x0 = validate_x0(manifold, x0)
     record_every = check_count("record_every", record_every)
+    max_memory = check_count("max_memory", max_memory)
     band_factor = check_number("band_factor", band_factor, positive=True)
     conv_tol = check_number("conv_tol", conv_tol, nonnegative=True)
     m = manifold.system.m
     sysm = manifold.system
+    n = sysm.n
+    record_every, nrec, record_note = plan_records(nsteps, record_every, n, m, max_memory)
     args = loop_args(controller, m)
     mode, tf = args.mode, args.tf
     if mode == codegen.MODE_ROBUST and check_phi:
@@ -176,9 +251,9 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
     if manifold.region.contains(x0) and W0x0 > 0:
         warnings.warn(f"x0 = {x0.tolist()} lies in D0 (W0 = {W0x0:.4g} > 0); Lemma 1 assumes x0 outside D0",
                       SSMCWarning, stacklevel=2)
+    if record_note:
+        warnings.warn(record_note, SSMCWarning, stacklevel=2)
     mod = codegen.load(manifold, backend)
-    nrec = nsteps // record_every + 1
-    n = sysm.n
     X = np.zeros((nrec, n))
     U = np.zeros((nrec, m))
     UN = np.zeros((nrec, m))
@@ -198,6 +273,10 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
     steps = int(st["steps"])
     keep = steps // record_every + 1
     code = int(st["status"])
+    if code not in STATUS_NAMES or not 0 <= steps <= nsteps or (code == codegen.STATUS_OK and steps != nsteps):
+        raise SSMCError(f"simulate: the loop of {getattr(mod, '__file__', mod.__name__)} reported {steps} steps "
+                        f"and status {code} for a run of {nsteps} steps; the module is not the one generated "
+                        f"for this problem: delete it (or the cache directory {codegen.cache_dir()}) and run again")
     status = STATUS_NAMES[code]
     if code in (codegen.STATUS_NONFINITE, codegen.STATUS_SINGULAR, codegen.STATUS_DIVERGED):
         keep = max(1, (steps - 1) // record_every + 1)
@@ -230,7 +309,7 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
         max_W0_rise_after_tf=(st["max_W0_increase_after_tf"] if np.isfinite(st["max_W0_increase_after_tf"]) else None),
         tf=(tf if mode == codegen.MODE_ROBUST else None), x0=x0.tolist(), margin_sampled_every=record_every,
         verdict=verdict.VERDICTS[v], converged=(v == verdict.SAFE_CONVERGED), convergence_radius=radius,
-        final_state=final.tolist(), bounds=bounds)
+        final_state=final.tolist(), bounds=bounds, notes=[record_note] if record_note else [])
     tr = Trajectory(tvec, X, U, UN, S, P, W, Bv, K, summary)
     summary.reason = _reason(v, summary, code, final, radius, tr)
     summary._hypotheses = lambda: failed_hypotheses(manifold, controller, x0, tr)

@@ -64,7 +64,8 @@ class TrigTransient:
             self.jump_at_tf = float(np.linalg.norm(left))
             if abs(tfv - self.tf_exact) > 1e-12:
                 warnings.warn(f"tf = {tfv:g} is not the first zero of phi ({self.tf_exact:.10g}); phi jumps by "
-                              f"{self.jump_at_tf:.3g} at tf, so P.3 holds only approximately", SSMCWarning, stacklevel=2)
+                              f"{self.jump_at_tf:.3g} at tf, so P.3 fails (phi is not continuous at t_f)",
+                              SSMCWarning, stacklevel=2)
 
     # -------------------------------------------------------------- constructors
     @classmethod
@@ -131,10 +132,11 @@ class TrigTransient:
         * P.2: ``phi(0) = sigma(x0)``; when it fails a :class:`~ssmc.systems.SSMCWarning` is
           issued (the remark on unknown initial conditions applies: ``sigma`` meets ``phi``
           only after a time ``T``).
-        * P.3: ``phi(t) = 0`` for ``t >= t_f`` and ``phi`` continuous at ``t_f``.
+        * P.3: ``phi(t) = 0`` for ``t >= t_f`` and ``phi`` continuous at ``t_f`` (a ``t_f``
+          given by hand that is not a zero of ``phi`` is warned about when the transient is made).
         * P.1: the image of ``phi`` on ``[0, t_f]`` lies in ``Sigma = {sigma(x) : x not in F}``,
           tested against ``sigma`` on sample points outside ``F`` (a box of samples; with a
-          coarse sampling this is a necessary check, not a proof).
+          coarse sampling this is a necessary check, not a proof); a failure is warned about.
         """
         x0 = check_finite_vector(x0, len(manifold.states), "x0")
         if len(self.a) != manifold.system.m:
@@ -162,5 +164,10 @@ class TrigTransient:
         S = manifold.numeric("sigma")(out).reshape(len(out), -1)
         lo, hi = S.min(axis=0), S.max(axis=0)
         p1 = bool(np.all((img.min(axis=0) >= lo) & (img.max(axis=0) <= hi)))
+        if not p1 and warn:
+            warnings.warn(f"phi spans {np.round(img.min(axis=0), 4).tolist()} .. {np.round(img.max(axis=0), 4).tolist()} "
+                          f"on [0, t_f], outside the range {np.round(lo, 4).tolist()} .. {np.round(hi, 4).tolist()} "
+                          "of sigma off F (sampled): P.1 fails, so sigma can follow phi only inside F, if at all",
+                          SSMCWarning, stacklevel=2)
         return {"P1": p1, "P2": bool(p2), "P3": p3, "tf": self.tf, "phi0": p0.tolist(), "sigma0": s0.tolist(),
                 "mismatch": mismatch, "sigma_range_outside_F": [lo.tolist(), hi.tolist()]}

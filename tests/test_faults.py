@@ -14,7 +14,7 @@ import pytest
 from ssmc import codegen, examples
 from ssmc.control import RobustController
 from ssmc.simulate import simulate
-from ssmc.systems import SSMCWarning
+from ssmc.systems import SSMCError, SSMCWarning
 
 
 @pytest.fixture()
@@ -123,3 +123,167 @@ def test_damaged_numba_cache_files_are_recompiled(tmp_path):
         assert p.returncode == 0 and p.stdout == clean, p.stderr
         notes = [ln for ln in p.stderr.splitlines() if ln.startswith("ssmc:")]
         assert len(notes) == 1 and "did not load" in notes[0] and "recompiled" in notes[0], p.stderr
+
+
+def test_every_truncation_at_a_line_boundary_fails_verification(private_cache):
+    # the runs above repair a dozen cuts; here every cut at a line boundary is refused before import
+    _run(examples.get("example2"))
+    path = _module(private_cache)
+    text = path.read_bytes()
+    ends = np.cumsum([len(line) for line in text.splitlines(keepends=True)])[:-1]
+    assert len(ends) > 100
+    for c in ends:
+        path.write_bytes(text[:c])
+        assert not codegen._verified(path), c
+    path.write_bytes(text)
+    assert codegen._verified(path)
+
+
+def test_a_cache_directory_deleted_during_a_run_is_recreated(private_cache, capfd):
+    import shutil
+
+    ex = examples.get("example2")
+    clean = _run(ex)
+    # deleted after the module was imported (the process goes on), then after a run (the next load)
+    shutil.rmtree(private_cache)
+    again = _run(ex)
+    codegen._LOADED.clear()
+    sys.modules.pop(_module_name(ex), None)
+    shutil.rmtree(private_cache, ignore_errors=True)   # (still gone: nothing needed it since)
+    third = _run(ex)
+    assert _same(clean, again) and _same(clean, third)
+    assert private_cache.is_dir() and _module(private_cache).exists()
+    assert "Traceback" not in capfd.readouterr().err
+
+
+def _module_name(ex):
+    return f"ssmc_model_{codegen.model_key(ex.manifold)}_python"
+
+
+def test_the_compiled_loop_survives_a_deleted_cache_directory(tmp_path):
+    # numba: the module is imported, its directory deleted before the first (compiling) call
+    code = ("import shutil, sys, warnings, json; warnings.simplefilter('ignore')\n"
+            "from ssmc import codegen, examples, batch\n"
+            "from ssmc.control import RobustController, UnitSMC\n"
+            "from ssmc.simulate import simulate\n"
+            "ex = examples.get('example2')\n"
+            "codegen.load(ex.manifold, 'numba')\n"
+            "if sys.argv[1] == 'delete': shutil.rmtree(sys.argv[2])\n"
+            "s = simulate(ex.manifold, RobustController(ex.default_transient((3.5, 1.5)), ex.q), (3.5, 1.5), 0.2).summary\n"
+            "if sys.argv[1] == 'delete': shutil.rmtree(sys.argv[2])\n"
+            "b = batch.simulate_batch(ex.manifold, UnitSMC(ex.q), [[3.5, 1.5], [3.0, 1.0]], 0.2)\n"
+            "print(json.dumps([s.final_state, b.final_x.tolist(), b.steps.tolist()]))\n")
+    out = {}
+    for mode in ("keep", "delete"):
+        env = dict(os.environ, SSMC_CACHE_DIR=str(tmp_path / mode))
+        p = subprocess.run([sys.executable, "-c", code, mode, str(tmp_path / mode)], capture_output=True, text=True,
+                           timeout=900, env=env)
+        assert p.returncode == 0 and "Traceback" not in p.stderr, p.stderr
+        out[mode] = p.stdout
+    assert out["keep"] == out["delete"]
+
+
+def test_three_processes_on_an_empty_cache_agree_byte_for_byte(tmp_path):
+    env = dict(os.environ, SSMC_CACHE_DIR=str(tmp_path / "cache"))
+    cmd = [sys.executable, "-m", "ssmc", "simulate", "example2", "--x0", "3.5", "1.5", "--horizon", "0.3", "--json"]
+    procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+             for _ in range(3)]
+    outs = [p.communicate(timeout=900) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0, 0], [e for _, e in outs]
+    assert outs[0][0] and outs[0][0] == outs[1][0] == outs[2][0]
+    assert not any("Traceback" in e or "ssmc:" in e for _, e in outs), [e for _, e in outs]
+    assert len(list((tmp_path / "cache").glob("ssmc_model_*_numba.py"))) == 1
+
+
+# ----------------------------------------------------------------------------- the memory budget
+def test_the_record_plan_honours_the_budget():
+    from ssmc.simulate import MIN_RECORDS, plan_records, record_bytes, summary_bytes
+
+    n, m = 2, 1
+    assert plan_records(1000, 1, n, m, 2 ** 31) == (1, 1001, None)
+    per = record_bytes(n, m)
+    budget = 10 ** 6
+    k, rows, note = plan_records(10 ** 6, 1, n, m, budget)
+    assert rows == 10 ** 6 // k + 1 and rows * per + summary_bytes(n, m, rows) <= budget
+    assert plan_records(10 ** 6, k - 1, n, m, budget)[0] == k          # the smallest k that fits
+    assert "recording one step in" in note and "977 KiB" in note and "checked at every step" in note
+    # a coarser record_every asked for is kept
+    assert plan_records(10 ** 6, 10 * k, n, m, budget)[:2] == (10 * k, 10 ** 6 // (10 * k) + 1)
+    with pytest.raises(SSMCError, match=r"max_memory: 1000 B cannot hold .* give at least"):
+        plan_records(10 ** 6, 1, n, m, 1000)
+    least = (MIN_RECORDS + 1) * (per + summary_bytes(n, m, 1))
+    assert plan_records(10 ** 6, 1, n, m, least)[1] >= MIN_RECORDS
+
+
+def _peak(fn):
+    import tracemalloc
+
+    tracemalloc.start()
+    try:
+        tracemalloc.reset_peak()
+        base = tracemalloc.get_traced_memory()[0]
+        fn()
+        return tracemalloc.get_traced_memory()[1] - base
+    finally:
+        tracemalloc.stop()
+
+
+@pytest.mark.parametrize("kind", ["robust", "nominal"])
+def test_a_thinned_run_keeps_its_verdict_within_the_budget(kind):
+    from ssmc.control import NominalController
+
+    ex = examples.get("example2")
+    x0 = (2.0, 1.0)
+    ctrl = RobustController(ex.default_transient(x0), ex.q) if kind == "robust" else NominalController(ex.gamma)
+
+    def go(horizon, **kw):
+        with warnings.catch_warnings(record=True) as w:
+            warnings.simplefilter("always", SSMCWarning)
+            tr = simulate(ex.manifold, ctrl, x0, horizon, **kw)
+            tr.summary.hypotheses
+        return tr, [str(x.message) for x in w if "recording one step in" in str(x.message)]
+
+    full, notes = go(20.0)
+    assert notes == [] and full.summary.notes == [] and full.summary.margin_sampled_every == 1
+    budget = 2 ** 20
+    fixed = _peak(lambda: go(1e-3, max_memory=budget))          # what does not grow with the run
+    peak = _peak(lambda: go(20.0, max_memory=budget))
+    thin, notes = go(20.0, max_memory=budget)
+    assert peak - fixed <= budget, (peak, fixed)
+    s, f = thin.summary, full.summary
+    assert len(notes) == 1 and s.notes == notes and s.margin_sampled_every > 1
+    assert len(thin.t) <= 2 ** 20 // 72
+    # the loop still checks every step: the same verdict, steps, final state and entry into D
+    for key in ("verdict", "steps", "final_state", "entered_unsafe", "first_unsafe_time", "status", "reach_time"):
+        assert getattr(s, key) == getattr(f, key), key
+    assert s.min_barrier_margin >= f.min_barrier_margin - 1e-12
+    np.testing.assert_array_equal(thin.x, full.x[::s.margin_sampled_every])
+
+
+def test_the_cli_refuses_a_budget_too_small_in_one_line():
+    for size, msg in (("10KiB", "cannot hold this run's summary"), ("lots", "expected a size such as 2GiB"),
+                      ("0", "must be between 1 byte")):
+        p = subprocess.run([sys.executable, "-m", "ssmc", "simulate", "example2", "--x0", "3.5", "1.5",
+                            "--max-memory", size], capture_output=True, text=True, timeout=600)
+        assert p.returncode == 2 and p.stdout == "", p.stderr
+        assert p.stderr.count("\n") == 1 and msg in p.stderr, p.stderr
+
+
+def test_matplotlib_gets_a_private_config_dir_when_home_is_a_file(tmp_path):
+    blocker = tmp_path / "home"
+    blocker.write_text("x")
+    env = {k: v for k, v in os.environ.items() if k not in ("MPLCONFIGDIR", "XDG_CONFIG_HOME")}
+    env["HOME"] = str(blocker)
+    p = subprocess.run([sys.executable, "-c", "import ssmc, matplotlib; print(matplotlib.get_configdir())"],
+                       capture_output=True, text=True, timeout=300, env=env)
+    assert p.returncode == 0
+    assert p.stderr.count("\n") == 1 and "matplotlib's config directory" in p.stderr, p.stderr
+    assert "ssmc-matplotlib-" in p.stdout and os.path.isdir(p.stdout.strip())
+
+
+def test_a_closed_pipe_ends_quietly():
+    p = subprocess.Popen([sys.executable, "-m", "ssmc", "check"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p.stdout.readline()
+    p.stdout.close()
+    err = p.stderr.read().decode()
+    assert p.wait(timeout=600) == 0 and "Traceback" not in err and "Exception" not in err, err

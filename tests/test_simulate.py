@@ -452,7 +452,7 @@ def test_summary_fields(sim, ex2):
     assert s.max_abs_u == pytest.approx(np.abs(tr.u).max(), rel=1e-12)
     assert set(s.cli_dict()) == {"verdict", "reason", "converged", "entered_unsafe", "first_unsafe_time",
                                  "min_barrier_margin", "reach_time", "final_norm", "max_abs_u", "steps", "status",
-                                 "bounds", "hypotheses"}
+                                 "margin_sampled_every", "bounds", "hypotheses", "notes"}
     assert s.verdict == "safe and converged" and s.converged
     assert s.as_dict()["min_barrier_margin"] == s.min_barrier_margin
     np.testing.assert_allclose(tr.norm, np.linalg.norm(tr.x, axis=1))

@@ -132,9 +132,14 @@ def test_check_p1_detects_image_outside_sigma_range(ex2):
     """P.1 needs phi's image inside Sigma; a huge amplitude leaves the sampled range of sigma."""
     x0 = (2.0, 1.0)
     phi = TrigTransient([0.0], [4.0], [1e6])       # phi(0) = 4 = sigma(x0), then swings to ~1e6
-    r = phi.check(ex2.manifold, x0, samples=np.random.default_rng(0).uniform(-5, 5, size=(5000, 2)))
+    with pytest.warns(SSMCWarning, match=r"phi spans \[.*\] on \[0, t_f\], outside the range .* P.1 fails") as w:
+        r = phi.check(ex2.manifold, x0, samples=np.random.default_rng(0).uniform(-5, 5, size=(5000, 2)))
+    assert len(w) == 1                              # P.2 holds: only P.1 is warned about
     assert r["P2"] is True
     assert r["P1"] is False
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert phi.check(ex2.manifold, x0, warn=False, samples=np.zeros((10, 2)) + 3)["P1"] is False
 
 
 def test_default_transient(ex2, ex3):
@@ -157,7 +162,7 @@ def test_repr_mentions_tf():
 
 # ----------------------------------------------------------------------------- a typed t_f (the paper's 2.5)
 def test_typed_tf_warns_and_records_jump(ex2):
-    with pytest.warns(SSMCWarning, match=r"tf = 2.5 is not the first zero of phi"):
+    with pytest.warns(SSMCWarning, match=r"tf = 2.5 is not the first zero of phi .* so P.3 fails"):
         phi = TrigTransient.paper_family(3, -1, tf=2.5)
     assert phi.tf == 2.5
     assert phi.tf_exact == pytest.approx(2 * math.atan(3), rel=1e-14)
