@@ -8,11 +8,16 @@ once they enter ``D`` (optional) or once ``||x||`` falls below ``conv_tol``.
 
 The parallel driver is generated next to the model's module (its file name carries the
 model's hash), so numba can cache it on disk like the loop itself.
+
+A batch is prepared once (:func:`prepare`: the checks and the per-row arrays, a
+:class:`BatchJob`), run (:func:`execute`, on the local cores or, split into chunks of rows, on
+the workers of a ``dask.distributed`` client: :mod:`ssmc.cluster`) and assembled
+(:func:`assemble`); both paths share these three steps, so their results cannot drift apart.
 """
 from __future__ import annotations
 
+import hashlib
 import importlib
-import os
 import sys
 import warnings
 from dataclasses import dataclass
@@ -23,7 +28,7 @@ import numpy as np
 from . import codegen, verdict
 from .control import loop_args
 from .manifold import SafeManifold
-from .simulate import validate_step
+from .simulate import step_time, validate_step
 from .systems import check_finite_vector, check_number, SSMCError, SSMCWarning
 from .transient import TrigTransient
 
@@ -34,7 +39,7 @@ from {model} import run, N, M
 
 
 @njit(cache=True, parallel=True)
-def run_batch(X0, dt, nsteps, mode, PA, PB, PC, TF, q, gamma, eps, mu, use_dist, bl, band_factor,
+def run_batch(X0, dt, nsteps, dt_last, mode, PA, PB, PC, TF, q, gamma, eps, mu, use_dist, bl, band_factor,
               stop_unsafe, conv_tol, DLO, DHI, STATS, XF):
     for r in prange(X0.shape[0]):
         X_rec = np.zeros((1, N))
@@ -46,7 +51,7 @@ def run_batch(X0, dt, nsteps, mode, PA, PB, PC, TF, q, gamma, eps, mu, use_dist,
         B_rec = np.zeros(1)
         K_rec = np.zeros(1)
         st = np.zeros(STATS.shape[1])
-        xf = run(X0[r], dt, nsteps, mode, PA[r], PB[r], PC[r], TF[r], q, gamma, eps, mu, use_dist, bl,
+        xf = run(X0[r], dt, nsteps, dt_last, mode, PA[r], PB[r], PC[r], TF[r], q, gamma, eps, mu, use_dist, bl,
                  band_factor, nsteps + 1, stop_unsafe, conv_tol, DLO[r], DHI[r], X_rec, U_rec, UN_rec, S_rec, P_rec,
                  W_rec, B_rec, K_rec, st)
         for j in range(STATS.shape[1]):
@@ -59,20 +64,40 @@ _DRIVERS = {}
 
 
 def _driver(manifold):
-    model = codegen.load(manifold, "numba")
+    return driver_for(codegen.load(manifold, "numba"))
+
+
+def driver_for(model):
+    """The compiled parallel driver ``run_batch`` of the generated (numba) module ``model``.
+
+    The driver is a module of its own next to the model's, named by the model's hash and the
+    hash of :data:`_DRIVER` (a changed template never meets an old file), and sealed and
+    verified before import like the model (:func:`ssmc.codegen.load`): a damaged file is
+    regenerated with one line on stderr.
+    """
     name = model.__name__
     if name in _DRIVERS:
         return _DRIVERS[name]
     d = codegen.cache_dir()
     if d not in sys.path:
         sys.path.insert(0, d)
-    dname = name.replace("ssmc_model_", "ssmc_batch_")
+    tag = hashlib.sha256(_DRIVER.encode()).hexdigest()[:8]
+    dname = name.replace("ssmc_model_", "ssmc_batch_") + f"_{tag}"
     path = Path(d) / f"{dname}.py"
+    body = _DRIVER.format(model=name)
     if not path.exists():
-        tmp = path.with_suffix(f".tmp{os.getpid()}")
-        tmp.write_text(_DRIVER.format(model=name))
-        os.replace(tmp, path)
-    mod = importlib.import_module(dname)
+        codegen._write_sealed(path, body)
+    elif not codegen._verified(path):
+        codegen._notice(f"cached driver {path.name} failed verification (damaged or incomplete); regenerated")
+        codegen._write_sealed(path, body)
+    try:
+        mod = importlib.import_module(dname)
+    except Exception as exc:   # verifies but does not import: regenerate once
+        codegen._notice(f"cached driver {path.name} did not import ({type(exc).__name__}); regenerated")
+        sys.modules.pop(dname, None)
+        codegen._write_sealed(path, body)
+        importlib.invalidate_caches()
+        mod = importlib.import_module(dname)
     _DRIVERS[name] = mod.run_batch
     return mod.run_batch
 
@@ -139,18 +164,59 @@ def _phi_arrays(controller, args, phis, k, m):
     return PA, PB, PC, TF
 
 
-def simulate_batch(manifold: SafeManifold, controller, X0, horizon, dt=1e-4, *, phis=None, disturbance=True,
-                   stop_on_unsafe=True, conv_tol=None, band_factor=4.0):
-    """Run the closed loop from every row of ``X0`` (shape (k, n)); see :class:`BatchResult`.
+#: The per-row arrays of a :class:`BatchJob`, in the order the driver takes them.
+ROW_ARRAYS = ("X0", "PA", "PB", "PC", "TF", "DLO", "DHI")
 
-    ``phis``: one :class:`~ssmc.transient.TrigTransient` per row for the robust controller
-    (default: ``controller.phi`` for every row; ``None`` for a row that starts on the manifold).
-    Rows inside the closure of ``D`` are refused.  ``conv_tol``: stop a run once ``||x||`` falls
-    below it (default: the convergence radius of :mod:`ssmc.verdict`; 0: never).
+
+@dataclass(frozen=True)
+class BatchJob:
+    """A batch ready to run: the checked inputs of :func:`simulate_batch` as the driver takes them.
+
+    Made by :func:`prepare`; run by :func:`execute` (locally) or :mod:`ssmc.cluster` (in chunks
+    of rows, on Dask workers); turned into a :class:`BatchResult` by :func:`assemble`.
+
+    Attributes
+    ----------
+    manifold : SafeManifold
+        The problem (its generated module runs the rows).
+    rows : dict of str to numpy.ndarray
+        The per-row arrays of :data:`ROW_ARRAYS`, each with one row per initial condition:
+        ``X0`` (k, n), the transient's ``PA``, ``PB``, ``PC`` (k, m) and ``TF`` (k,), the
+        divergence box ``DLO``, ``DHI`` (k, n).
+    scalars : tuple
+        The driver's other arguments, the same for every row: ``dt, nsteps, dt_last, mode, q, gamma,
+        eps, mu, disturbance, boundary_layer, band_factor, stop_on_unsafe, conv_tol``.
+    horizon, conv_tol, radius : float
+        The final time, the early-stop radius and the convergence radius of :mod:`ssmc.verdict`.
     """
+
+    manifold: SafeManifold
+    rows: dict
+    scalars: tuple
+    horizon: float
+    conv_tol: float
+    radius: float
+
+    @property
+    def k(self):
+        """The number of rows (initial conditions)."""
+        return len(self.rows["X0"])
+
+    @property
+    def dt(self):
+        return self.scalars[0]
+
+    @property
+    def mode(self):
+        return self.scalars[3]
+
+
+def prepare(manifold: SafeManifold, controller, X0, horizon, dt=1e-4, *, phis=None, disturbance=True,
+            stop_on_unsafe=True, conv_tol=None, band_factor=4.0):
+    """Check the inputs of :func:`simulate_batch` and build its :class:`BatchJob` (nothing runs)."""
     if not isinstance(manifold, SafeManifold):
         raise SSMCError(f"manifold: expected a SafeManifold, got {type(manifold).__name__}")
-    dt, nsteps = validate_step(dt, horizon)
+    dt, nsteps, dt_last = validate_step(dt, horizon)
     X0 = np.asarray(X0, dtype=float)
     n, m = manifold.system.n, manifold.system.m
     if X0.ndim != 2 or X0.shape[1] != n:
@@ -164,7 +230,6 @@ def simulate_batch(manifold: SafeManifold, controller, X0, horizon, dt=1e-4, *, 
         i = int(np.flatnonzero(lev <= 0)[0])
         raise SSMCError(f"X0: row {i} = {X0[i].tolist()} lies in the closure of the unsafe set D")
     args = loop_args(controller, m)
-    mode = args.mode
     band_factor = check_number("band_factor", band_factor, positive=True)
     radius = verdict.convergence_radius(manifold.region)
     conv_tol = radius if conv_tol is None else check_number("conv_tol", conv_tol, nonnegative=True)
@@ -173,25 +238,128 @@ def simulate_batch(manifold: SafeManifold, controller, X0, horizon, dt=1e-4, *, 
     for i, x in enumerate(X0):
         DLO[i], DHI[i] = verdict.divergence_box(manifold.region, x, verdict.ESCAPE_FACTOR)
     PA, PB, PC, TF = _phi_arrays(controller, args, phis, k, m)
-    STATS = np.zeros((k, len(codegen.STATS)))
-    XF = np.zeros((k, n))
-    run_batch = _driver(manifold)
     sysm = manifold.system
-    codegen.call_compiled(run_batch, np.ascontiguousarray(X0), dt, nsteps, mode, PA, PB, PC, TF, args.q, args.gamma, sysm.eps, sysm.mu,
-              bool(disturbance), args.boundary_layer, float(band_factor), bool(stop_on_unsafe), conv_tol, DLO, DHI,
-              STATS, XF, also=(codegen.load(manifold, "numba").__file__,))
+    scalars = (dt, nsteps, dt_last, args.mode, args.q, args.gamma, sysm.eps, sysm.mu, bool(disturbance), args.boundary_layer,
+               float(band_factor), bool(stop_on_unsafe), conv_tol)
+    rows = dict(X0=np.ascontiguousarray(X0.copy()), PA=PA, PB=PB, PC=PC, TF=TF, DLO=DLO, DHI=DHI)
+    return BatchJob(manifold=manifold, rows=rows, scalars=scalars, horizon=float(horizon), conv_tol=conv_tol,
+                    radius=radius)
+
+
+def execute(run_batch, scalars, rows, also=()):
+    """Run the compiled driver ``run_batch`` on ``rows`` (a dict of :data:`ROW_ARRAYS`, any number
+    of rows); returns the arrays ``STATS`` (rows x ``len(codegen.STATS)``) and ``XF`` (rows x n).
+
+    The one call of the driver, for the whole batch (:func:`simulate_batch`) and for each chunk
+    of it on a Dask worker (:mod:`ssmc.cluster`).  ``also``: the generated module's file, whose
+    numba cache is dropped with the driver's if loading it fails
+    (:func:`ssmc.codegen.call_compiled`).
+    """
+    X0, PA, PB, PC, TF, DLO, DHI = (rows[name] for name in ROW_ARRAYS)
+    dt, nsteps, dt_last, mode, q, gamma, eps, mu, use_dist, bl, band_factor, stop_unsafe, conv_tol = scalars
+    STATS = np.zeros((len(X0), len(codegen.STATS)))
+    XF = np.zeros((len(X0), X0.shape[1]))
+    codegen.call_compiled(run_batch, X0, dt, nsteps, dt_last, mode, PA, PB, PC, TF, q, gamma, eps, mu, use_dist, bl,
+                          band_factor, stop_unsafe, conv_tol, DLO, DHI, STATS, XF, also=also)
+    return STATS, XF
+
+
+def run_local(job):
+    """:func:`execute` of the whole ``job`` on this machine's cores; returns ``(STATS, XF)``."""
+    return execute(_driver(job.manifold), job.scalars, job.rows,
+                   also=(codegen.load(job.manifold, "numba").__file__,))
+
+
+def assemble(job, STATS, XF):
+    """The :class:`BatchResult` of ``job`` from the driver's ``STATS`` and ``XF`` (all rows, in order)."""
+    X0 = job.rows["X0"]
+    dt, mode, region = job.dt, job.mode, job.manifold.region
     st = {name: STATS[:, i] for i, name in enumerate(codegen.STATS)}
     steps = st["steps"].astype(np.int64)
     entered = st["entered"] > 0
     last_out = st["last_outside_band"]
-    reach = np.where((mode != codegen.MODE_NOMINAL) & (last_out < steps), (last_out + 1) * dt, np.nan)
+    nsteps, dt_last = job.scalars[1], job.scalars[2]
+    t_end = step_time(nsteps, dt, nsteps, dt_last)
+
+    def at(k):   # step_time, for arrays of steps
+        return np.where(k < nsteps, k * dt, t_end) if dt_last != dt else k * dt
+    reach = np.where((mode != codegen.MODE_NOMINAL) & (last_out < steps), at(last_out + 1), np.nan)
     return BatchResult(x0=X0.copy(), entered_unsafe=entered,
-                       first_unsafe_time=np.where(entered, st["first_unsafe_step"] * dt, np.nan),
+                       first_unsafe_time=np.where(entered, at(st["first_unsafe_step"]), np.nan),
                        min_level=st["min_level"], final_norm=st["final_norm"], final_x=XF, steps=steps,
-                       status=st["status"].astype(int), reach_time=reach, dt=dt, horizon=float(horizon),
-                       conv_tol=conv_tol, convergence_radius=radius,
-                       ended_outside=np.array([bool(verdict.outside(verdict.divergence_box(manifold.region, x), xf))
+                       status=st["status"].astype(int), reach_time=reach, dt=dt, horizon=job.horizon,
+                       conv_tol=job.conv_tol, convergence_radius=job.radius,
+                       ended_outside=np.array([bool(verdict.outside(verdict.divergence_box(region, x), xf))
                                                for x, xf in zip(X0, XF)]))
+
+
+def run_jobs(jobs, *, client=None, chunks=None, progress=None, stage="batch"):
+    """Run prepared :class:`BatchJob` s and return their :class:`BatchResult` s, in order.
+
+    Parameters
+    ----------
+    jobs : list of BatchJob
+        From :func:`prepare`.
+    client : distributed.Client, optional
+        Run on its workers, every job split into chunks of rows, all chunks submitted at once
+        (:func:`ssmc.cluster.run_jobs`); without one, every job runs here (:func:`run_local`).
+        The results are the same bit for bit.
+    chunks : int, optional
+        Rows per chunk (Dask only; default: :func:`ssmc.cluster.default_chunk_rows`).
+    progress : callable or bool, optional
+        ``progress(stage, done, total)`` after every completed chunk (locally a job is one
+        chunk); ``True`` prints one line per chunk on stderr (:func:`ssmc.cluster.print_progress`).
+    stage : str
+        The name passed to ``progress``.
+    """
+    jobs = list(jobs)
+    if client is not None:
+        from . import cluster
+
+        outs = cluster.run_jobs(client, jobs, chunks=chunks, progress=progress, stage=stage)
+    else:
+        if chunks is not None:
+            raise SSMCError("chunks: splits a batch over the workers of a Dask client; pass client= as well, "
+                            "or drop chunks for a local run")
+        report = _progress_callback(progress)
+        outs = []
+        for i, job in enumerate(jobs):
+            outs.append(run_local(job))
+            if report is not None:
+                report(stage, i + 1, len(jobs))
+    return [assemble(job, STATS, XF) for job, (STATS, XF) in zip(jobs, outs)]
+
+
+def _progress_callback(progress):
+    """``progress`` as a callable (or ``None``): ``True`` prints, ``False``/``None`` is quiet."""
+    if progress is None or progress is False:
+        return None
+    if progress is True:
+        from .cluster import print_progress
+
+        return print_progress
+    if not callable(progress):
+        raise SSMCError(f"progress: expected a callable progress(stage, done, total), True or None, "
+                        f"got {type(progress).__name__}")
+    return progress
+
+
+def simulate_batch(manifold: SafeManifold, controller, X0, horizon, dt=1e-4, *, phis=None, disturbance=True,
+                   stop_on_unsafe=True, conv_tol=None, band_factor=4.0, client=None, chunks=None, progress=None):
+    """Run the closed loop from every row of ``X0`` (shape (k, n)); see :class:`BatchResult`.
+
+    ``phis``: one :class:`~ssmc.transient.TrigTransient` per row for the robust controller
+    (default: ``controller.phi`` for every row; ``None`` for a row that starts on the manifold).
+    Rows inside the closure of ``D`` are refused.  ``conv_tol``: stop a run once ``||x||`` falls
+    below it (default: the convergence radius of :mod:`ssmc.verdict`; 0: never).
+
+    ``client``: a ``dask.distributed`` client; the rows are then split into chunks of
+    ``chunks`` rows run on its workers (:mod:`ssmc.cluster`), with the same result bit for bit.
+    ``progress``: see :func:`run_jobs`.
+    """
+    job = prepare(manifold, controller, X0, horizon, dt, phis=phis, disturbance=disturbance,
+                  stop_on_unsafe=stop_on_unsafe, conv_tol=conv_tol, band_factor=band_factor)
+    return run_jobs([job], client=client, chunks=chunks, progress=progress)[0]
 
 
 def default_transients(example, X0, beta=0.0):

@@ -1,4 +1,4 @@
-"""Command line: ``python -m ssmc {check, simulate, figures}``.
+"""Command line: ``python -m ssmc {check, simulate, figures, map}``.
 
 Argument handling only; the work is in the package.  Bad input exits with status 2 and one
 line naming what is wrong (never a traceback).
@@ -226,6 +226,9 @@ def build_parser():
     f.add_argument("--horizon-scale", type=float, default=1.0, help="shorten every simulation (tests)")
     f.add_argument("--no-progress", action="store_true")
     f.set_defaults(func=cmd_figures)
+    from . import cli_map
+
+    cli_map.add_parser(sub)
     return p
 
 

@@ -47,7 +47,7 @@ from sympy.printing.pycode import PythonCodePrinter
 from .systems import SSMCError, t as t_symbol
 
 #: Bump when the template changes so stale cached modules are never used.
-TEMPLATE_VERSION = "7"
+TEMPLATE_VERSION = "8"
 
 MODE_NOMINAL, MODE_ROBUST, MODE_SMC = 0, 1, 2
 MODES = {"nominal": MODE_NOMINAL, "robust": MODE_ROBUST, "smc": MODE_SMC}
@@ -492,7 +492,7 @@ def _snippets(manifold, subs):
                             for j in M]
     S["input_nominal"] = [f"_tmp{j} = _u{j}" for j in M]
     S["velocity"] = [f"_xd{i} = " + " + ".join([f"_f{i}"] + [f"_g{i}_{j} * _tmp{j}" for j in M]) for i in N]
-    S["euler"] = [f"_x{i} = _x{i} + dt * _xd{i}" for i in N] + \
+    S["euler"] = [f"_x{i} = _x{i} + _h * _xd{i}" for i in N] + \
         ["_x_finite = " + " and ".join(f"math.isfinite(_x{i})" for i in N)]
     S["store_state"] = [f"x[{i}] = _x{i}" for i in N]
     S["stats"] = [f"stats[{i}] = {_STATS_LOCALS[name]}" for i, name in enumerate(STATS)]
@@ -533,6 +533,30 @@ def model_key(manifold):
     return hashlib.sha256("\x00".join(parts).encode()).hexdigest()[:20]
 
 
+def _module_name(digest, backend):
+    return f"ssmc_model_{digest}_{backend}"
+
+
+#: The name of a generated module file: ``ssmc_model_<model_key>_<backend>``.
+_MODULE_NAME = re.compile(r"^ssmc_model_(?P<digest>[0-9a-f]{20})_(?P<backend>numba|python)$")
+
+
+def _write_sealed(path, body):
+    """Write ``body`` sealed (:func:`_sealed`) to ``path`` atomically, dropping numba's cache of
+    the old file first (a process reading ``path`` sees the old file or the new, never a part)."""
+    _drop_numba_cache(path)
+    path.parent.mkdir(parents=True, exist_ok=True)   # it may have vanished since cache_dir()
+    tmp = path.with_suffix(f".tmp{os.getpid()}")
+    tmp.write_text(_sealed(body))
+    os.replace(tmp, path)
+
+
+def _backend_body(manifold, backend):
+    header = "from ssmc.codegen_runtime import jit_numba as jit\n" if backend == "numba" else \
+        "from ssmc.codegen_runtime import jit_python as jit\n"
+    return generate_source(manifold).replace("from ssmc.codegen_runtime import jit\n", header)
+
+
 def load(manifold, backend="numba"):
     """The generated module for ``manifold``; ``backend`` is ``"numba"`` or ``"python"``."""
     if backend not in ("numba", "python"):
@@ -542,17 +566,11 @@ def load(manifold, backend="numba"):
     if key in _LOADED:
         return _LOADED[key]
     d = Path(cache_dir())
-    fname = f"ssmc_model_{digest}_{backend}"
+    fname = _module_name(digest, backend)
     path = d / f"{fname}.py"
-    header = "from ssmc.codegen_runtime import jit_numba as jit\n" if backend == "numba" else \
-        "from ssmc.codegen_runtime import jit_python as jit\n"
 
     def write():
-        body = generate_source(manifold).replace("from ssmc.codegen_runtime import jit\n", header)
-        _drop_numba_cache(path)
-        tmp = path.with_suffix(f".tmp{os.getpid()}")
-        tmp.write_text(_sealed(body))
-        os.replace(tmp, path)
+        _write_sealed(path, _backend_body(manifold, backend))
     if not path.exists():
         write()
     elif not _verified(path):
@@ -564,5 +582,69 @@ def load(manifold, backend="numba"):
         _notice(f"cached module {path.name} did not import ({type(exc).__name__}); regenerated")
         write()
         mod = _import(path, fname)
+    _LOADED[key] = mod
+    return mod
+
+
+def module_text(manifold, backend="numba"):
+    """The generated module of ``manifold`` as text, to be run where the model is not built.
+
+    Parameters
+    ----------
+    manifold : SafeManifold
+        The problem whose loop is wanted.
+    backend : {"numba", "python"}
+        As in :func:`load`.
+
+    Returns
+    -------
+    name : str
+        The module's name, ``ssmc_model_<model_key>_<backend>`` (the hash of everything it
+        depends on, :func:`model_key`).
+    text : str
+        The file's text, sealed: its first line carries the hash of the rest
+        (:func:`install` checks it before writing or importing anything).
+    """
+    mod = load(manifold, backend)
+    path = Path(mod.__file__)
+    if _verified(path):
+        return mod.__name__, path.read_text()
+    # damaged after it was imported: the module itself is sound, send a fresh copy
+    return mod.__name__, _sealed(_backend_body(manifold, backend))
+
+
+def install(name, text):
+    """Import the generated module ``name`` from its sealed ``text`` (:func:`module_text`).
+
+    The counterpart of :func:`load` on a machine that has the package but not the model (a
+    Dask worker): ``text`` is written atomically into this process's :func:`cache_dir` unless
+    the file there already holds exactly ``text`` (so numba's on-disk cache of it is reused),
+    then imported.  The module is cached per process like :func:`load`'s.
+
+    Raises
+    ------
+    SSMCError
+        If ``name`` is not a generated module's name or ``text`` does not verify against its
+        own seal (a truncated or altered transfer).
+    """
+    mt = _MODULE_NAME.match(name) if isinstance(name, str) else None
+    if mt is None:
+        raise SSMCError(f"name: {name!r} is not a generated module's name (ssmc_model_<20 hex digits>_numba|python); "
+                        "pass the name returned by codegen.module_text")
+    head, _, body = text.partition("\n") if isinstance(text, str) else ("", "", "")
+    if not (head.startswith(_HASH_LINE) and head[len(_HASH_LINE):] == hashlib.sha256(body.encode()).hexdigest()):
+        raise SSMCError(f"text: the source of {name} does not match its seal (damaged or incomplete in transfer); "
+                        "send the text returned by codegen.module_text unchanged")
+    key = (mt["digest"], mt["backend"])
+    if key in _LOADED:
+        return _LOADED[key]
+    path = Path(cache_dir()) / f"{name}.py"
+    try:
+        same = path.read_text() == text
+    except (OSError, UnicodeDecodeError):
+        same = False
+    if not same:
+        _write_sealed(path, body)
+    mod = _import(path, name)
     _LOADED[key] = mod
     return mod

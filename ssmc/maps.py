@@ -10,6 +10,10 @@ For safe SMC the transient is designed per cell (:func:`batch_design`): the pape
 few ratios ``r``, keeping the ``r`` whose first ``pi`` seconds stay deepest outside ``D``
 (largest minimum of the unsafe-set level ``d``); ties (never inside ``X``) go to the smallest
 ``|r|``.  It is the batch counterpart of :func:`ssmc.design.auto_transient`.
+
+With a ``dask.distributed`` client (``client=``), every batch of a map (the design's ratios,
+then the two steps) is split into chunks of cells and run on the workers
+(:mod:`ssmc.cluster`); the map is the same bit for bit.
 """
 from __future__ import annotations
 
@@ -78,19 +82,28 @@ class SafetyMap:
             {"changes at dt/2": int(np.sum(~self.consistent[inc])), "cells": int(inc.sum())}
 
 
-def batch_design(example, X0, ratios=(-1.0, -0.3, 0.0, 0.3, 1.0), dt=None):
-    """Per-row ``phi`` for the robust controller (see module docstring); returns (phis, r)."""
+def batch_design(example, X0, ratios=(-1.0, -0.3, 0.0, 0.3, 1.0), dt=None, *, client=None, progress=None):
+    """Per-row ``phi`` for the robust controller (see module docstring); returns (phis, r).
+
+    The runs of all ratios are independent; with ``client`` they run together on its workers
+    (:func:`ssmc.batch.run_jobs`), and are compared in the same order as locally.
+    """
     dt = example.dt if dt is None else dt
     X0 = np.asarray(X0, dtype=float)
     S = example.manifold.numeric("sigma")(X0).reshape(len(X0), -1)
+    order = sorted(ratios, key=abs)  # smallest |r| first, so ties keep it
+    designs, jobs = [], []
+    for r in order:
+        phis = [None if np.allclose(s, 0) else family(s, -r * s / 2) for s in S]
+        ctrl = RobustController(_any_phi(phis, example.system.m), q=example.q, gamma=example.gamma)
+        designs.append(phis)
+        jobs.append(batch.quiet(batch.prepare, example.manifold, ctrl, X0, math.pi, dt, phis=phis,
+                                stop_on_unsafe=True, conv_tol=0.0))
+    results = batch.quiet(batch.run_jobs, jobs, client=client, progress=progress, stage="design")
     best_level = np.full(len(X0), -np.inf)
     best_r = np.full(len(X0), np.nan)
     best_phi = [None] * len(X0)
-    for r in sorted(ratios, key=abs):  # smallest |r| first, so ties keep it
-        phis = [None if np.allclose(s, 0) else family(s, -r * s / 2) for s in S]
-        ctrl = RobustController(_any_phi(phis, example.system.m), q=example.q, gamma=example.gamma)
-        res = batch.quiet(batch.simulate_batch, example.manifold, ctrl, X0, math.pi, dt, phis=phis,
-                          stop_on_unsafe=True, conv_tol=0.0)
+    for r, phis, res in zip(order, designs, results):
         level = np.where(res.entered_unsafe, -np.inf, res.min_level)
         better = level > best_level
         best_level = np.where(better, level, best_level)
@@ -105,14 +118,24 @@ def _any_phi(phis, m):
     return next((p for p in phis if p is not None), TrigTransient.cosine(np.ones(m)))
 
 
-def safety_map(example, kind, bounds, k, horizon=10.0, dt=None, *, conv_tol=None, ratios=(-1.0, -0.3, 0.0, 0.3, 1.0)):
+def safety_map(example, kind, bounds, k, horizon=10.0, dt=None, *, conv_tol=None, ratios=(-1.0, -0.3, 0.0, 0.3, 1.0),
+               client=None, progress=None):
     """The map of ``kind`` (``"nominal"``, ``"robust"`` or ``"smc"``) on a ``k x k`` grid over ``bounds``.
 
     Every cell is run at ``dt`` and ``dt/2`` and gets the verdict of :mod:`ssmc.verdict`;
     ``conv_tol`` (default: the convergence radius) stops a run once ``||x||`` falls below it.
+
+    ``client``: a ``dask.distributed`` client; the cells are then run in chunks on its workers
+    (:mod:`ssmc.cluster`), with the same map bit for bit.  ``progress``: ``progress(stage,
+    done, total)`` after every completed chunk (``stage`` is ``"design"`` or ``"map"``), or
+    ``True`` for one line per chunk on stderr; quiet by default.
     """
     if kind not in KINDS:
         raise SSMCError(f"kind: expected one of {KINDS}, got {kind!r}")
+    if client is not None:
+        from .cluster import check_client
+
+        check_client(client)
     dt = example.dt if dt is None else float(dt)
     pts, axes = batch.grid(bounds, k)
     excluded = example.energy.cbf.unsafe.level_value(pts) <= 0
@@ -124,12 +147,12 @@ def safety_map(example, kind, bounds, k, horizon=10.0, dt=None, *, conv_tol=None
     elif kind == "smc":
         ctrl = UnitSMC(q=example.q, gamma=example.gamma)
     else:
-        phis, ratio = batch_design(example, inc, ratios, dt)
+        phis, ratio = batch_design(example, inc, ratios, dt, client=client, progress=progress)
         ctrl = RobustController(_any_phi(phis, example.system.m), q=example.q, gamma=example.gamma)
-    runs = {}
-    for h in (dt, dt / 2):
-        runs[h] = batch.quiet(batch.simulate_batch, example.manifold, ctrl, inc, horizon, h, phis=phis,
-                              stop_on_unsafe=True, conv_tol=conv_tol)
+    steps = (dt, dt / 2)
+    jobs = [batch.quiet(batch.prepare, example.manifold, ctrl, inc, horizon, h, phis=phis, stop_on_unsafe=True,
+                        conv_tol=conv_tol) for h in steps]
+    runs = dict(zip(steps, batch.quiet(batch.run_jobs, jobs, client=client, progress=progress, stage="map")))
     v = np.full(len(pts), -1)
     vh = np.full(len(pts), -1)
     v[~excluded] = runs[dt].verdict()

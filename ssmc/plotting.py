@@ -8,7 +8,9 @@ files.  The general plots work for any number of states ``n >= 2`` and inputs ``
   projection of ``D`` (its section for ``n = 2``, its shadow for ``n >= 3``: the points of the
   plane whose line along the other coordinates meets ``D``, sampled);
 * :func:`time_series` -- ``||x||``, ``W0`` and, one panel per input, ``sigma`` (with ``phi``)
-  and ``u``.
+  and ``u``;
+* :func:`plot_map` -- a safety map (:class:`ssmc.maps.SafetyMap`), one colour per verdict
+  (:data:`VERDICT_COLORS`), in the plane of two coordinates.
 
 Each returns a pyplot-free :class:`matplotlib.figure.Figure`, with the legend below the
 panels, outside the data and the axis labels.  The book's own figures, made for the paper's two
@@ -288,4 +290,125 @@ def time_series(runs, *, tf=None, log_norm=True):
     if tf is not None:
         handles.append(Line2D([], [], color="0.4", ls=":", label=r"$t_f$"))
     _legend_below(fig, handles, ncol=min(4, len(handles)))
+    return fig
+
+
+#: One colour per verdict code (index = code of :data:`ssmc.verdict.VERDICTS`): safe and
+#: converged light grey, entered ``D`` orange, safe not converged purple, numerical failure
+#: black, diverged dark red.
+VERDICT_COLORS = ("#e5e7e9", "#e67e22", "#a569bd", "#17202a", "#922b21")
+#: Legend labels of the verdict codes (the text of :data:`ssmc.verdict.VERDICTS`, with symbols).
+VERDICT_LABELS = ("safe and converged", r"entered $\mathcal{D}$", "safe, not converged", "numerical failure",
+                  "diverged")
+
+
+def _cell_edges(axis):
+    a = np.asarray(axis, dtype=float)
+    if len(a) < 2:
+        raise SSMCError(f"smap: every axis needs at least 2 points to draw cells, got {len(a)}")
+    mid = (a[1:] + a[:-1]) / 2
+    return np.r_[a[0] - (a[1] - a[0]) / 2, mid, a[-1] + (a[-1] - a[-2]) / 2]
+
+
+def _projected_verdicts(smap, pair):
+    """Per cell of the plane of ``pair``: the most frequent verdict among the included starts
+    along the other coordinates (ties: the smaller code; -1 if none is included), whether they
+    differ, and whether any changes at ``dt/2``."""
+    i, j = pair
+    n = len(smap.axes)
+    others = [a for a in range(n) if a not in (i, j)]
+    V = np.moveaxis(smap.grid(smap.verdict), [i, j] + others, range(n)).reshape(len(smap.axes[i]),
+                                                                                len(smap.axes[j]), -1)
+    C = np.moveaxis(smap.grid(~smap.consistent & ~smap.excluded), [i, j] + others,
+                    range(n)).reshape(V.shape)
+    codes = np.arange(len(VERDICT_COLORS))
+    counts = (V[..., None] == codes).sum(axis=2)
+    top = np.where(counts.sum(axis=2) > 0, np.argmax(counts, axis=2), -1)
+    mixed = (counts > 0).sum(axis=2) > 1
+    return top, mixed, C.any(axis=2)
+
+
+def plot_map(manifold, smap, *, pair=(0, 1), title=None, k=300):
+    """A safety map's verdicts, cell by cell, with ``D`` and ``dX``.
+
+    Parameters
+    ----------
+    manifold : SafeManifold
+        The problem the map was computed for (for ``X`` and ``D``).
+    smap : ssmc.maps.SafetyMap
+        From :func:`ssmc.maps.safety_map`.
+    pair : tuple of int
+        The two coordinates of the plane.  For ``n = 2`` every cell is one start; for
+        ``n >= 3`` a cell of the plane stands for the starts along the other coordinates and
+        shows their most frequent verdict, with a dot where they differ (and ``D``'s shadow,
+        :func:`unsafe_projection`).
+    title : str, optional
+    k : int
+        Grid resolution for ``D``'s projection.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Cells coloured by :data:`VERDICT_COLORS` (cells in the closure of ``D`` blank), an
+        ``x`` where the verdict changes at ``dt/2``, ``dX`` dashed, ``D`` yellow, the origin a
+        black ``+``; the legend sits below the panel.
+    """
+    from matplotlib.colors import BoundaryNorm, ListedColormap
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch, Rectangle
+
+    n = manifold.system.n
+    if len(smap.axes) != n:
+        raise SSMCError(f"smap: has {len(smap.axes)} axes, the manifold has n = {n} states; "
+                        "pass the manifold the map was computed for")
+    pair = tuple(int(v) for v in pair)
+    if len(pair) != 2 or pair[0] == pair[1] or not all(0 <= v < n for v in pair):
+        raise SSMCError(f"pair: {pair} is not a pair of distinct coordinates in 0..{n - 1}")
+    i, j = pair
+    top, mixed, changed = _projected_verdicts(smap, pair)
+    e1, e2 = _cell_edges(smap.axes[i]), _cell_edges(smap.axes[j])
+    bounds = np.array([[e1[0], e1[-1]], [e2[0], e2[-1]]])
+    fig = Figure(figsize=(5.4, 5.6), layout="constrained")
+    ax = fig.subplots()
+    cmap = ListedColormap(VERDICT_COLORS, name="ssmc_verdicts")
+    norm = BoundaryNorm(np.arange(-0.5, len(VERDICT_COLORS)), len(VERDICT_COLORS))
+    mesh = ax.pcolormesh(e1, e2, np.ma.masked_less(top.astype(float), 0).T, cmap=cmap, norm=norm, shading="flat",
+                         edgecolors="white", linewidth=0.15, zorder=0.2)
+    mesh.set_gid("verdicts")
+    Gi, Gj, L = unsafe_projection(manifold.energy.cbf.unsafe, pair, bounds, k=k)
+    if np.any(L < 0):
+        ax.contourf(Gi, Gj, L, levels=[float(L.min()) - 1.0, 0.0], colors=[COLORS["D"]], zorder=1)
+        ax.contour(Gi, Gj, L, levels=[0.0], colors=[COLORS["D_edge"]], linewidths=0.8, zorder=1.1)
+    xb = manifold.region.bounds_float() if manifold.region.is_box else None
+    if xb is not None:
+        ax.add_patch(Rectangle((xb[i, 0], xb[j, 0]), xb[i, 1] - xb[i, 0], xb[j, 1] - xb[j, 0], fill=False,
+                               edgecolor=COLORS["X"], linestyle=LINESTYLES["X"], linewidth=1.0, zorder=4))
+    A1, A2 = np.meshgrid(smap.axes[i], smap.axes[j], indexing="ij")
+    ax.plot(A1[changed], A2[changed], marker="x", color="black", ms=3.2, mew=0.8, ls="none", zorder=6, gid="changed")
+    if n > 2:
+        ax.plot(A1[mixed], A2[mixed], marker=".", color="black", ms=3.0, ls="none", zorder=6, gid="mixed")
+    origin = bool(np.all(bounds[:, 0] <= 0) and np.all(bounds[:, 1] >= 0))
+    if origin:
+        ax.plot([0], [0], marker="+", color="black", ms=9, ls="none", zorder=6)
+    ax.set_xlim(*bounds[0])
+    ax.set_ylim(*bounds[1])
+    ax.set_xlabel(_label(i))
+    ax.set_ylabel(_label(j))
+    ax.grid(False)
+    if title:
+        ax.set_title(title)
+    present = sorted(set(top[top >= 0].tolist()))
+    handles = [Patch(facecolor=VERDICT_COLORS[c], edgecolor="0.6", label=VERDICT_LABELS[c]) for c in present]
+    handles.append(Line2D([], [], marker="x", color="black", ms=4, mew=0.8, ls="none", label=r"verdict changes at $dt/2$"))
+    if n > 2:
+        handles.append(Line2D([], [], marker=".", color="black", ms=4, ls="none",
+                              label="verdicts differ along the other coordinates"))
+    handles.append(Patch(facecolor=COLORS["D"], edgecolor=COLORS["D_edge"],
+                         label=r"$\mathcal{D}$" if n == 2 else r"shadow of $\mathcal{D}$"))
+    if xb is not None:
+        handles.append(Line2D([], [], color=COLORS["X"], ls=LINESTYLES["X"], label=r"$\partial\mathcal{X}$"))
+    if origin:
+        handles.append(Line2D([], [], color="black", marker="+", ls="none", label="origin"))
+    _legend_below(fig, handles, ncol=2)
     return fig

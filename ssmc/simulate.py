@@ -6,6 +6,7 @@ Every step is checked for entry into the unsafe set ``D``, not only the recorded
 """
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import asdict, dataclass, field
 
@@ -74,6 +75,7 @@ class Summary:
     final_state: list = field(default_factory=list)
     bounds: dict = field(default_factory=dict)
     notes: list = field(default_factory=list)
+    final_time: float | None = None
     _hypotheses: object = field(default=None, repr=False, compare=False)
 
     @property
@@ -123,15 +125,41 @@ class Trajectory:
         return np.linalg.norm(self.x, axis=1)
 
 
+#: At most this many Euler steps per run.
+MAX_STEPS = 2_000_000_000
+
+
 def validate_step(dt, horizon):
-    for name, v in (("dt", dt), ("horizon", horizon)):
-        check_number(name, v, positive=True)
-    nsteps = int(round(float(horizon) / float(dt)))
-    if nsteps < 1:
-        raise SSMCError(f"dt: must not exceed the horizon ({dt} > {horizon})")
-    if nsteps > 2_000_000_000:
-        raise SSMCError(f"dt: {float(dt):.4g} gives {nsteps:.3g} steps over {float(horizon):.4g} s; at most 2e9")
-    return float(dt), nsteps
+    """``(dt, nsteps, dt_last)`` for a run that ends exactly at ``horizon``.
+
+    A horizon that is a whole number of steps (to 1e-9 relative) takes ``nsteps`` steps of
+    ``dt`` (``dt_last = dt``); otherwise the last of ``nsteps = ceil(horizon / dt)`` steps is
+    shortened to ``dt_last = horizon - (nsteps - 1) dt``.  ``dt > horizon`` is refused.
+    """
+    dt = check_number("dt", dt, positive=True)
+    horizon = check_number("horizon", horizon, positive=True)
+    if dt > horizon:
+        raise SSMCError(f"dt: {dt:g} exceeds the horizon {horizon:g} s; a run needs dt <= horizon")
+    r = horizon / dt
+    if r > MAX_STEPS:
+        raise SSMCError(f"dt: {dt:.4g} gives {r:.3g} steps over {horizon:.4g} s; at most {MAX_STEPS:.0e} "
+                        f"(take dt >= {horizon / MAX_STEPS:.3g})")
+    n = round(r)
+    if n >= 1 and abs(r - n) <= 1e-9 * r:
+        return dt, int(n), dt
+    n = math.ceil(r)
+    dt_last = horizon - (n - 1) * dt
+    if not dt_last > 0.0:          # rounding put the horizon on the last whole step after all
+        return dt, int(n - 1), dt
+    return dt, int(n), dt_last
+
+
+def step_time(k, dt, nsteps, dt_last):
+    """The time of step ``k`` of a run of ``nsteps`` steps whose last one has length ``dt_last``
+    (the loop's own formula, so the numbers agree bit for bit)."""
+    if k < nsteps or dt_last == dt:
+        return k * dt
+    return (nsteps - 1) * dt + dt_last
 
 
 #: The default memory budget of one run (bytes): a fixed number, so that what is recorded does
@@ -144,9 +172,9 @@ MIN_RECORDS = 20
 
 
 def record_bytes(n, m):
-    """Bytes of one recorded step: the state (``n``), ``u``, ``u_nom``, ``sigma`` and ``phi``
-    (``m`` each), ``W0``, ``B`` and the gain, as float64."""
-    return 8 * (n + 4 * m + 3)
+    """Bytes of one recorded step: the time, the state (``n``), ``u``, ``u_nom``, ``sigma`` and
+    ``phi`` (``m`` each), ``W0``, ``B`` and the gain, as float64."""
+    return 8 * (n + 4 * m + 4)
 
 
 def summary_bytes(n, m, rows):
@@ -233,7 +261,7 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
     """
     if not isinstance(manifold, SafeManifold):
         raise SSMCError(f"manifold: expected a SafeManifold, got {type(manifold).__name__}")
-    dt, nsteps = validate_step(dt, horizon)
+    dt, nsteps, dt_last = validate_step(dt, horizon)
     x0 = validate_x0(manifold, x0)
     record_every = check_count("record_every", record_every)
     max_memory = check_count("max_memory", max_memory)
@@ -266,7 +294,7 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
     radius = verdict.convergence_radius(manifold.region)
     div_box = verdict.divergence_box(manifold.region, x0)
     div_lo, div_hi = verdict.divergence_box(manifold.region, x0, verdict.ESCAPE_FACTOR)
-    x_end = codegen.call_compiled(mod.run, x0, dt, nsteps, mode, args.pa, args.pb, args.pc, tf, args.q, args.gamma, sysm.eps, sysm.mu,
+    x_end = codegen.call_compiled(mod.run, x0, dt, nsteps, dt_last, mode, args.pa, args.pb, args.pc, tf, args.q, args.gamma, sysm.eps, sysm.mu,
             bool(disturbance), args.boundary_layer, float(band_factor), record_every, bool(stop_on_unsafe),
             float(conv_tol), div_lo, div_hi, X, U, UN, S, P, W, Bv, K, stats)
     st = dict(zip(codegen.STATS, stats.tolist()))
@@ -280,8 +308,13 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
     status = STATUS_NAMES[code]
     if code in (codegen.STATUS_NONFINITE, codegen.STATUS_SINGULAR, codegen.STATUS_DIVERGED):
         keep = max(1, (steps - 1) // record_every + 1)
-        warnings.warn(f"simulation stopped at t = {steps * dt:.6g}: {status}", SSMCWarning, stacklevel=2)
-    tvec = np.arange(keep) * record_every * dt
+        warnings.warn(f"simulation stopped at t = {step_time(steps, dt, nsteps, dt_last):.6g}: {status}",
+                      SSMCWarning, stacklevel=2)
+    tvec = np.arange(keep, dtype=float)   # (k * record_every) * dt, as before, in one array
+    tvec *= record_every
+    tvec *= dt
+    if keep and (keep - 1) * record_every == nsteps:
+        tvec[-1] = step_time(nsteps, dt, nsteps, dt_last)
     X, U, UN, S, P, W, Bv, K = (a[:keep] for a in (X, U, UN, S, P, W, Bv, K))
     margin, imin = metrics.min_margin(manifold.energy.cbf.unsafe, X)
     last_out = int(st["last_outside_band"])
@@ -291,10 +324,11 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
     elif last_out >= steps:
         reach = None
     else:
-        reach = (last_out + 1) * dt
+        reach = step_time(last_out + 1, dt, nsteps, dt_last)
     final = x_end
     v = verdict.classify(code, bool(st["entered"]), st["final_norm"], radius, verdict.outside(div_box, final))
-    bounds = _bound_report(st, dt) if disturbance else {}
+    at = lambda k: step_time(int(k), dt, nsteps, dt_last)   # noqa: E731
+    bounds = _bound_report(st, at) if disturbance else {}
     for key, b in bounds.items():
         if b["excess"] > 0:
             warnings.warn(f"{key}: exceeded along the run by up to {b['excess']:.4g} (at t = {b['t']:.6g} s); "
@@ -302,10 +336,10 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
                           SSMCWarning, stacklevel=2)
     summary = Summary(
         controller=controller.name, entered_unsafe=bool(st["entered"]),
-        first_unsafe_time=(st["first_unsafe_step"] * dt if st["entered"] else None),
+        first_unsafe_time=(at(st["first_unsafe_step"]) if st["entered"] else None),
         min_barrier_margin=float(margin), min_barrier_margin_time=float(tvec[imin]), reach_time=reach,
         final_norm=float(st["final_norm"]), max_abs_u=float(st["max_abs_u"]), steps=steps, dt=dt, status=status,
-        entered_F_time=(st["first_F_step"] * dt if st["first_F_step"] >= 0 else None),
+        entered_F_time=(at(st["first_F_step"]) if st["first_F_step"] >= 0 else None), final_time=at(steps),
         max_W0_rise_after_tf=(st["max_W0_increase_after_tf"] if np.isfinite(st["max_W0_increase_after_tf"]) else None),
         tf=(tf if mode == codegen.MODE_ROBUST else None), x0=x0.tolist(), margin_sampled_every=record_every,
         verdict=verdict.VERDICTS[v], converged=(v == verdict.SAFE_CONVERGED), convergence_radius=radius,
@@ -321,11 +355,11 @@ _BOUNDS = (("||delta|| <= rho", "max_delta_excess", "delta_excess_step"),
            ("lambda_min(sym Delta_g) >= mu", "max_mu_excess", "mu_excess_step"))
 
 
-def _bound_report(st, dt):
+def _bound_report(st, at):
     out = {}
     for name, key, step in _BOUNDS:
         if st[step] >= 0:
-            out[name] = {"excess": float(st[key]), "t": float(st[step] * dt)}
+            out[name] = {"excess": float(st[key]), "t": float(at(st[step]))}
     return out
 
 
@@ -340,19 +374,20 @@ def _reason(v, s, code, final, radius, tr):
     if v == verdict.NUMERICAL_FAILURE:
         what = "the state became non-finite" if code == codegen.STATUS_NONFINITE else \
             "g0 became singular (the unit control needs its inverse)"
-        return f"{what} at t = {s.steps * s.dt:.6g} s, near x = {_fmt_x(tr.x[-1])}"
+        return f"{what} at t = {s.final_time:.6g} s, near x = {_fmt_x(tr.x[-1])}"
     if v == verdict.DIVERGED:
         if code == codegen.STATUS_DIVERGED:
             return (f"the state escaped ({verdict.ESCAPE_FACTOR:g} times the box around X, x0 and 0) at "
-                    f"t = {s.steps * s.dt:.6g} s, ||x|| = {s.final_norm:.4g}")
+                    f"t = {s.final_time:.6g} s, ||x|| = {s.final_norm:.4g}")
         return (f"the run ended outside the divergence box ({verdict.DIVERGENCE_FACTOR:g} times the box around "
-                f"X, x0 and 0) at t = {s.steps * s.dt:.6g} s, ||x|| = {s.final_norm:.4g}")
-    where = f"||x|| = {s.final_norm:.4g} at t = {s.steps * s.dt:.6g} s"
+                f"X, x0 and 0) at t = {s.final_time:.6g} s, ||x|| = {s.final_norm:.4g}")
+    where = f"||x|| = {s.final_norm:.4g} at t = {s.final_time:.6g} s"
     if v == verdict.SAFE_CONVERGED:
         return f"stayed out of [D] and ended within the convergence radius {radius:.4g} of the origin ({where})"
     n = len(tr.t)
     tail = tr.x[n - max(2, n // 10):]
-    moved = float(np.max(np.linalg.norm(tail - tail[-1], axis=1)))
+    moved = max(float(np.max(np.linalg.norm(tail[lo:lo + metrics.CHUNK] - tail[-1], axis=1)))
+                for lo in range(0, len(tail), metrics.CHUNK))
     span = float(tr.t[-1] - tr.t[n - max(2, n // 10)])
     stall = (f"; it moved by only {moved:.3g} over its last {span:.3g} s: stalled at x = {_fmt_x(final)}"
              if moved < 0.1 * radius else f"; still moving at x = {_fmt_x(final)}")

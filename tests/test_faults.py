@@ -252,7 +252,7 @@ def test_a_thinned_run_keeps_its_verdict_within_the_budget(kind):
     assert peak - fixed <= budget, (peak, fixed)
     s, f = thin.summary, full.summary
     assert len(notes) == 1 and s.notes == notes and s.margin_sampled_every > 1
-    assert len(thin.t) <= 2 ** 20 // 72
+    assert len(thin.t) <= 2 ** 20 // 80
     # the loop still checks every step: the same verdict, steps, final state and entry into D
     for key in ("verdict", "steps", "final_state", "entered_unsafe", "first_unsafe_time", "status", "reach_time"):
         assert getattr(s, key) == getattr(f, key), key
@@ -287,3 +287,41 @@ def test_a_closed_pipe_ends_quietly():
     p.stdout.close()
     err = p.stderr.read().decode()
     assert p.wait(timeout=600) == 0 and "Traceback" not in err and "Exception" not in err, err
+
+
+def test_check_works_without_any_writable_cache(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    env = {k: v for k, v in os.environ.items() if k != "MPLCONFIGDIR"}
+    env.update(SSMC_CACHE_DIR=str(blocker / "cache"), HOME=str(blocker / "home"))
+    p = subprocess.run([sys.executable, "-m", "ssmc", "check", "--json"], capture_output=True, text=True,
+                       timeout=600, env=env)
+    assert p.returncode == 0 and "Traceback" not in p.stderr, p.stderr
+    import json
+
+    rows = json.loads(p.stdout, parse_constant=lambda c: (_ for _ in ()).throw(ValueError(c)))
+    assert len(rows) > 50 and all("id" in r for r in rows)
+    notes = [ln for ln in p.stderr.splitlines() if ln.startswith("ssmc:")]
+    assert all("not usable" in ln or "not writable" in ln for ln in notes) and len(notes) <= 2, p.stderr
+
+
+def test_a_damaged_batch_driver_is_regenerated(private_cache, capfd):
+    from ssmc import batch
+    from ssmc.control import UnitSMC
+
+    ex = examples.get("example2")
+    X0 = [[3.5, 1.5], [3.0, 1.0]]
+    batch._DRIVERS.clear()                 # (another test of this process may have built it elsewhere)
+    clean = batch.simulate_batch(ex.manifold, UnitSMC(ex.q), X0, 0.05)
+    (path,) = sorted(private_cache.glob("ssmc_batch_*.py"))
+    text = path.read_bytes()
+    capfd.readouterr()
+    for label, content in (("truncated", text[: len(text) // 2]), ("empty", b""), ("garbage", b"\x00(" * 50)):
+        path.write_bytes(content)
+        batch._DRIVERS.clear()
+        sys.modules.pop(path.stem, None)
+        again = batch.simulate_batch(ex.manifold, UnitSMC(ex.q), X0, 0.05)
+        assert np.array_equal(again.final_x, clean.final_x) and np.array_equal(again.steps, clean.steps), label
+        err = capfd.readouterr().err
+        assert err.count("\n") == 1 and "cached driver" in err and "regenerated" in err, (label, err)
+    assert path.read_bytes() == text

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -12,6 +13,7 @@ from ssmc.control import NominalController, RobustController, UnitSMC
 from ssmc.energy import ControlBarrierFunction, EnergyFunction
 from ssmc.manifold import SafeManifold
 from ssmc.simulate import simulate, validate_step, validate_x0
+from ssmc.systems import SSMCWarning
 from ssmc.systems import Region, SSMCError, SSMCWarning, UncertainSystem, check_finite_vector
 from ssmc.transient import TrigTransient
 
@@ -130,9 +132,52 @@ def test_horizon_not_finite(ex2, robust2, horizon):
 
 
 def test_dt_larger_than_horizon():
-    with pytest.raises(ValueError, match=r"^dt: must not exceed the horizon"):
+    with pytest.raises(ValueError, match=r"^dt: 1 exceeds the horizon 0.1 s; a run needs dt <= horizon$"):
         validate_step(1.0, 0.1)
-    assert validate_step(1e-4, 15.0) == (1e-4, 150000)
+    assert validate_step(1e-4, 15.0) == (1e-4, 150000, 1e-4)
+    assert validate_step(0.3, 0.3) == (0.3, 1, 0.3)
+
+
+def test_the_horizon_is_honoured_exactly(ex2, robust2):
+    from ssmc.continuous import ClosedLoop
+    from ssmc.simulate import step_time
+
+    dt, n, last = validate_step(0.3, 1.0)
+    assert (dt, n) == (0.3, 4) and last == 1.0 - 3 * 0.3 and 0 < last < dt
+    assert step_time(4, dt, n, last) == 3 * 0.3 + last and abs(step_time(4, dt, n, last) - 1.0) < 1e-15
+    x0 = (2.0, 1.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SSMCWarning)
+        tr = simulate(ex2.manifold, robust2, x0, 1.0, dt=0.01 * 0.3)   # 333.33 steps: the last is 1/3 of one
+        whole = simulate(ex2.manifold, robust2, x0, 333 * 0.003, dt=0.003)
+    s = tr.summary
+    assert s.steps == 334 and len(tr.t) == 335 and abs(tr.t[-1] - 1.0) < 1e-15 and s.final_time == tr.t[-1]
+    # the first 333 steps are the whole run's, bit for bit; the last is one Euler step of length dt_last
+    np.testing.assert_array_equal(tr.x[:334], whole.x)
+    xdot = ClosedLoop(ex2.manifold, robust2)(whole.t[-1], whole.x[-1])
+    _, _, h = validate_step(0.003, 1.0)
+    np.testing.assert_array_equal(tr.x[-1], whole.x[-1] + h * xdot)
+    # a batch ends at the same state
+    from ssmc import batch
+
+    b = batch.simulate_batch(ex2.manifold, robust2, [x0], 1.0, 0.003, stop_on_unsafe=False, conv_tol=0.0)
+    np.testing.assert_array_equal(b.final_x[0], tr.x[-1])
+    assert int(b.steps[0]) == 334
+
+
+def test_the_cli_honours_the_horizon():
+    import json
+    import subprocess
+    import sys
+
+    base = [sys.executable, "-m", "ssmc", "simulate", "example2", "--x0", "3.5", "1.5"]
+    p = subprocess.run(base + ["--dt", "20", "--horizon", "15"], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 2 and p.stderr == "ssmc: error: dt: 20 exceeds the horizon 15 s; a run needs dt <= horizon\n"
+    p = subprocess.run(base + ["--dt", "0.3", "--horizon", "1", "--controller", "nominal", "--json"],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    s = json.loads(p.stdout)
+    assert s["steps"] == 4 and s["status"] == "horizon reached" and "at t = 1 s" in s["reason"], s
 
 
 @pytest.mark.parametrize("rec", [0, -3, "x"])

@@ -1,7 +1,7 @@
 """The package's layout: two houses (the library and the book's own code) and the door on top.
 
 * the library (every module of ``ssmc`` outside ``ssmc.book``, except the application modules
-  ``cli``, ``figures`` and ``__main__``) never imports ``ssmc.book`` or the application;
+  ``cli``, ``cli_map``, ``figures`` and ``__main__``) never imports ``ssmc.book`` or the application;
 * nothing but the application imports the application;
 * the Sontag-like nominal law is written once in the package source;
 * there is one closed loop: no hand-written copy of it;
@@ -17,7 +17,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PKG = ROOT / "ssmc"
-APP = {"ssmc.cli", "ssmc.figures", "ssmc.__main__"}
+APP = {"ssmc.cli", "ssmc.cli_map", "ssmc.figures", "ssmc.__main__"}
 
 
 def _modules():

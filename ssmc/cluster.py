@@ -1,0 +1,233 @@
+"""Batches and maps on a ``dask.distributed`` cluster: chunks of rows, run where the workers are.
+
+:func:`ssmc.batch.simulate_batch` and :func:`ssmc.maps.safety_map` take ``client=``; with one,
+they come here.  Each prepared batch (:class:`ssmc.batch.BatchJob`) is split into chunks of
+rows (initial conditions with their transient parameters and divergence boxes), and each chunk
+is one task.  The task carries the generated module's sealed source text and its name (the
+model's hash, :func:`ssmc.codegen.module_text`), never the sympy model: the worker writes the
+text into its own cache directory (atomically, verified against its seal:
+:func:`ssmc.codegen.install`), builds the parallel driver next to it
+(:func:`ssmc.batch.driver_for`), and runs the chunk's rows through the same call as the local
+path (:func:`ssmc.batch.execute`).  Every row is independent and deterministic, so gathering
+the chunks in order gives the local result bit for bit (same machine, same pins).
+
+Dask is imported here, lazily: the package runs without it unless a client is passed.
+
+* :func:`connect` -- a client of an existing scheduler (short timeout, one-line error) or of a
+  new :class:`distributed.LocalCluster` (:func:`local_cluster`);
+* :func:`run_jobs` -- submit every chunk of every job, report progress as chunks complete,
+  gather in order;
+* :func:`chunk_bounds`, :func:`default_chunk_rows` -- the split;
+* :func:`print_progress` -- the default report, one line per completed chunk on stderr.
+"""
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import sys
+import threading
+
+import numpy as np
+
+from .systems import SSMCError
+
+#: Seconds to wait for a scheduler before giving up (:func:`connect`).
+CONNECT_TIMEOUT = 5.0
+
+#: Chunks per worker thread when the chunk size is not given: enough to balance rows of unequal
+#: cost (early stops), few enough that the per-task cost stays small.
+CHUNKS_PER_THREAD = 4
+
+#: One compiled driver call at a time per worker process: numba's parallel layers are not all
+#: safe for concurrent launches from several threads, and each call already uses the cores.
+_WORKER_LOCK = threading.Lock()
+
+
+def _distributed():
+    try:
+        import distributed
+    except ImportError as exc:   # pragma: no cover - the pins install it
+        raise SSMCError(f"client: running on Dask needs the packages dask and distributed ({exc}); "
+                        "install them (requirements.txt pins them) or run without a client") from None
+    return distributed
+
+
+def print_progress(stage, done, total):
+    """The default progress report: ``ssmc: <stage>: chunk <done>/<total> done`` on stderr."""
+    print(f"ssmc: {stage}: chunk {done}/{total} done", file=sys.stderr, flush=True)
+
+
+def check_client(client):
+    """``client`` if it is a running ``distributed.Client``; an :class:`SSMCError` otherwise."""
+    distributed = _distributed()
+    if not isinstance(client, distributed.Client):
+        raise SSMCError(f"client: expected a distributed.Client, got {type(client).__name__}; "
+                        "create one with ssmc.cluster.connect(...) or distributed.Client(address)")
+    if client.status != "running":
+        raise SSMCError(f"client: the Dask client is {client.status}, not running; connect again")
+    return client
+
+
+def local_cluster(n_workers, threads_per_worker=1):
+    """A :class:`distributed.LocalCluster` of ``n_workers`` processes for the compiled loop.
+
+    Each worker gets ``NUMBA_NUM_THREADS = max(1, cores // n_workers)`` (the driver's
+    ``prange`` would otherwise start a thread per core in every worker) and the environment of
+    this process (so the same ``SSMC_CACHE_DIR``); the scheduler's HTTP server takes a free
+    port (two clusters on one machine do not collide).
+    """
+    distributed = _distributed()
+    n = _count("workers", n_workers)
+    threads = _count("threads_per_worker", threads_per_worker)
+    numba_threads = max(1, (os.cpu_count() or 1) // n)
+    return distributed.LocalCluster(n_workers=n, threads_per_worker=threads, processes=True,
+                                    dashboard_address=":0", env={"NUMBA_NUM_THREADS": str(numba_threads)})
+
+
+def _count(name, v):
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+        raise SSMCError(f"{name}: expected a whole number >= 1, got {v!r}")
+    return int(v)
+
+
+@contextlib.contextmanager
+def connect(scheduler=None, workers=None, timeout=CONNECT_TIMEOUT, *, names=("scheduler", "workers")):
+    """A ``distributed.Client`` for the duration of a ``with`` block, or ``None``.
+
+    Parameters
+    ----------
+    scheduler : str, optional
+        Address of a running scheduler (``tcp://host:8786``).  An unreachable one is an
+        :class:`SSMCError` after at most ``timeout`` seconds, naming the address.
+    workers : int, optional
+        Start a :func:`local_cluster` of this many worker processes (closed on exit).
+    timeout : float
+        Seconds to wait for the scheduler.
+    names : tuple of str
+        What the errors call ``scheduler`` and ``workers`` (the CLI passes its options).
+
+    With neither, yields ``None``: the caller runs locally.
+    """
+    sname, wname = names
+    if scheduler is not None and workers is not None:
+        raise SSMCError(f"{sname}, {wname}: give one (connect to a scheduler, or start local workers), not both")
+    if scheduler is None and workers is None:
+        yield None
+        return
+    distributed = _distributed()
+    if workers is not None:
+        n = _count(wname, workers)
+        try:
+            lc = local_cluster(n)
+        except Exception as exc:
+            raise SSMCError(f"{wname}: could not start a local Dask cluster of {n} workers ({_first_line(exc)}); "
+                            "run without it, or start a scheduler and workers by hand") from None
+        with lc, distributed.Client(lc) as client:
+            yield client
+        return
+    if not isinstance(scheduler, str) or not scheduler.strip():
+        raise SSMCError(f"{sname}: expected an address such as tcp://host:8786, got {scheduler!r}")
+    try:
+        client = distributed.Client(scheduler, timeout=f"{float(timeout)}s")
+    except Exception as exc:   # refused, timed out, malformed: one line naming the address
+        detail = _first_line(exc)
+        if "timed out" not in detail.lower():
+            detail += f"; connect timeout {float(timeout):g} s"
+        raise SSMCError(f"{sname}: cannot connect to {scheduler} ({detail}); check the address and that a "
+                        "Dask scheduler runs there, or use local workers") from None
+    with client:
+        yield client
+
+
+def _first_line(exc):
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+def default_chunk_rows(k, threads):
+    """Rows per chunk for ``k`` rows on ``threads`` worker threads: about
+    :data:`CHUNKS_PER_THREAD` chunks per thread, at least one row each."""
+    return max(1, math.ceil(k / (CHUNKS_PER_THREAD * max(1, threads))))
+
+
+def chunk_bounds(k, rows):
+    """``[(start, stop), ...]`` splitting ``range(k)`` into consecutive chunks of ``rows`` rows
+    (the last may be shorter)."""
+    return [(a, min(a + rows, k)) for a in range(0, k, rows)]
+
+
+def _run_chunk(model_name, model_text, scalars, rows):
+    """The worker task: install the shipped module, build its driver, run ``rows``.
+
+    Returns ``(STATS, XF)`` of the chunk (:func:`ssmc.batch.execute`).  The arrays are copied
+    first: what arrives may be read-only buffers, and the compiled driver is typed on
+    writeable C-contiguous arrays (the local path's), so the same machine code runs.
+    """
+    from . import batch, codegen
+
+    rows = {name: np.array(a, dtype=float, order="C", copy=True) for name, a in rows.items()}
+    with _WORKER_LOCK:
+        model = codegen.install(model_name, model_text)
+        run_batch = batch.driver_for(model)
+        return batch.execute(run_batch, scalars, rows, also=(model.__file__,))
+
+
+def run_jobs(client, jobs, *, chunks=None, progress=None, stage="batch"):
+    """Run prepared :class:`ssmc.batch.BatchJob` s on ``client``'s workers; ``[(STATS, XF), ...]``.
+
+    Every job is split into chunks of ``chunks`` rows (default :func:`default_chunk_rows` over
+    all the cluster's threads); all chunks of all jobs are submitted at once, and
+    ``progress(stage, done, total)`` is called as each completes (``True``:
+    :func:`print_progress`).  The chunks are gathered back in row order.
+    """
+    from . import batch, codegen
+
+    distributed = _distributed()
+    check_client(client)
+    report = batch._progress_callback(progress)
+    jobs = list(jobs)
+    if not jobs:
+        return []
+    threads = sum(client.nthreads().values())
+    if threads == 0:
+        raise SSMCError(f"client: the scheduler at {client.scheduler.address} has no workers; start some "
+                        "(dask worker ADDRESS) or use a LocalCluster")
+    if chunks is not None:
+        chunks = _count("chunks", chunks)
+    texts = {}
+    plan = []      # (job index, start, stop, future)
+    total_rows = sum(job.k for job in jobs)
+    for j, job in enumerate(jobs):
+        key = id(job.manifold)
+        if key not in texts:
+            texts[key] = codegen.module_text(job.manifold, "numba")
+        name, text = texts[key]
+        size = chunks or default_chunk_rows(total_rows, threads)
+        for a, b in chunk_bounds(job.k, size):
+            rows = {nm: job.rows[nm][a:b] for nm in batch.ROW_ARRAYS}
+            fut = client.submit(_run_chunk, name, text, job.scalars, rows, pure=False)
+            plan.append((j, a, b, fut))
+    total = len(plan)
+    futures = [f for *_, f in plan]
+    try:
+        done = 0
+        for _ in distributed.as_completed(futures):
+            done += 1
+            if report is not None:
+                report(stage, done, total)
+        results = client.gather(futures)
+    except (SSMCError, KeyboardInterrupt):
+        client.cancel(futures)
+        raise
+    except (OSError, distributed.client.FutureCancelledError, distributed.KilledWorker) as exc:
+        client.cancel(futures)
+        raise SSMCError(f"client: the Dask cluster at {client.scheduler.address} failed during the run "
+                        f"({type(exc).__name__}: {exc}); check its workers and run again") from None
+    outs = []
+    for j, job in enumerate(jobs):
+        parts = [res for (jj, _, _, _), res in zip(plan, results) if jj == j]
+        STATS = np.concatenate([p[0] for p in parts], axis=0)
+        XF = np.concatenate([p[1] for p in parts], axis=0)
+        outs.append((STATS, XF))
+    return outs
