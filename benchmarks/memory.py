@@ -36,7 +36,7 @@ def measure(horizon, max_memory="2GiB"):
            "peak_rss_MiB": round(int(rss.group(1)) / 1024, 1) if rss else None}
     if p.returncode == 0:
         s = json.loads(p.stdout)
-        row.update(steps=s["steps"], verdict=s["verdict"], recorded_every=s["margin_sampled_every"],
+        row.update(steps=s["steps"], verdict=s["verdict"], recorded_every=s["recorded_every"],
                    note=(s["notes"][0] if s["notes"] else None))
     else:
         row["error"] = [ln for ln in p.stderr.splitlines() if ln.startswith("ssmc:")][:1]

@@ -17,6 +17,12 @@ controller with the paper's phi, disturbance on, dt = 1e-4) this measures, in on
   state at the same time.  Their speed is quoted as "Euler-equivalent steps per second"
   (``(horizon / dt) / wall time``), so it compares directly with the package's figure.
 
+* **end to end**: ``cli_steps_per_s``, the whole-process differential of the command line
+  (the same run at ``--horizon 110`` and ``--horizon 10``, medians of interleaved runs), and
+  ``simulate_steps_per_s``, steps over the whole in-process ``simulate()`` call (full
+  recording and the summary); ``--json`` gives both at the top level next to the loop's own
+  rate, ``loop_steps_per_s``.
+
 The machine's core count and load are printed: the numbers only mean something next to them.
 This is a measurement, not a test: nothing is asserted.
 """
@@ -71,10 +77,11 @@ class _RunTimer:
         self.times, self.args = [], None
 
     def __call__(self, *args):
-        self.args = args
         t = time.perf_counter()
         out = self.inner(*args)
-        self.times.append(time.perf_counter() - t)
+        if args[1] == 0 and (self.args is None or args[3] >= self.args[3]):   # the run itself (k0 = 0), not a
+            self.args = args                                                   # stretch repeated for the margin
+            self.times.append(time.perf_counter() - t)
         return out
 
     def __enter__(self):
@@ -212,6 +219,37 @@ def bench_startup(repeat=3):
             "breakdown_median_s": {k: statistics.median(d[k] for d in parts) for k in parts[0]}}
 
 
+#: The issue's measurement of the whole process: the same run at two horizons; the difference
+#: of the medians is what one million Euler steps cost end to end (summary included).
+CLI_DIFF = ["simulate", "example2", "--x0", "3.0", "1.5", "--controller", "robust", "--alpha", "3", "--beta", "-1",
+            "--tf", "2.5"]
+CLI_HORIZONS = (10.0, 110.0)
+
+
+def bench_cli_differential(repeat=5):
+    """``cli_steps_per_s``: (steps at 110 s - steps at 10 s) / (median wall at 110 s - at 10 s),
+    whole processes, interleaved, warm caches."""
+    import subprocess
+
+    walls = {h: [] for h in CLI_HORIZONS}
+    steps = {}
+    for h in CLI_HORIZONS:                     # warm the caches
+        subprocess.run([sys.executable, "-m", "ssmc", *CLI_DIFF, "--horizon", f"{h:g}"], capture_output=True)
+    for _ in range(repeat):
+        for h in CLI_HORIZONS:
+            cmd = [sys.executable, "-m", "ssmc", *CLI_DIFF, "--horizon", f"{h:g}", "--json"]
+            t = time.perf_counter()
+            p = subprocess.run(cmd, capture_output=True, text=True, check=True)
+            walls[h].append(time.perf_counter() - t)
+            steps[h] = json.loads(p.stdout)["steps"]
+    lo, hi = CLI_HORIZONS
+    dt = statistics.median(walls[hi]) - statistics.median(walls[lo])
+    return {"cli_command": " ".join(["python", "-m", "ssmc", *CLI_DIFF, "--horizon", "H"]),
+            "cli_wall_median_s": {f"{h:g}": statistics.median(w) for h, w in walls.items()},
+            "cli_steps": {f"{h:g}": steps[h] for h in CLI_HORIZONS},
+            "cli_steps_per_s": (steps[hi] - steps[lo]) / dt if dt > 0 else None}
+
+
 def run(names, repeat, python_horizon, ivp_horizon):
     from ssmc import examples
     from ssmc.control import RobustController
@@ -237,6 +275,7 @@ def run(names, repeat, python_horizon, ivp_horizon):
              "package_norecord_steps_per_s": pk["norec"]["steps"] / pk["norec"]["run_median_s"],
              "package_run_median_s": pk["rec"]["run_median_s"],
              "simulate_call_median_s": pk["rec"]["simulate_median_s"],
+             "simulate_steps_per_s": pk["rec"]["steps"] / pk["rec"]["simulate_median_s"],
              "simulate_call_norecord_median_s": pk["norec"]["simulate_median_s"],
              "python_loop_horizon_s": python_horizon, "python_loop_steps": py["steps"],
              "python_loop_steps_per_s": py_sps,
@@ -270,12 +309,16 @@ def main(argv=None):
     t0 = time.perf_counter()
     res = run(names, max(1, args.repeat), args.python_horizon, args.ivp_horizon)
     startup = None if args.no_startup else bench_startup()
-    keys = ("package_steps_per_s", "package_best_steps_per_s", "package_norecord_steps_per_s", "python_loop_steps_per_s",
+    diff = None if args.no_startup else bench_cli_differential()
+    keys = ("simulate_steps_per_s", "package_steps_per_s", "package_best_steps_per_s", "package_norecord_steps_per_s", "python_loop_steps_per_s",
             "rk45_euler_equivalent_steps_per_s", "lsoda_euler_equivalent_steps_per_s")
     if args.json:
         # top level: the slowest example (the figure that must meet a target for *either* one)
         out = {"machine": mach, **{k: min(r[k] for r in res.values()) for k in keys},
-               "examples": res, "startup": startup, "benchmark_wall_s": time.perf_counter() - t0}
+               "cli_steps_per_s": diff and diff["cli_steps_per_s"],
+               "loop_steps_per_s": min(r["package_steps_per_s"] for r in res.values()),
+               "cli_differential": diff, "examples": res, "startup": startup,
+               "benchmark_wall_s": time.perf_counter() - t0}
         print(json.dumps(out, indent=1))
         return 0
     print(f"machine: {mach['cores']} cores ({mach['usable_cores']} usable), {mach['cpu']}, "
@@ -307,6 +350,10 @@ def main(argv=None):
               f"(bare python start {startup['python_bare_start_s']:.2f} s); where it goes (median, in process):")
         for k, v in startup["breakdown_median_s"].items():
             print(f"    {k:<38} {v:6.2f} s")
+    if diff:
+        print(f"\nwhole process, end to end: {diff['cli_command']} at H = 10 and 110 s")
+        print(f"  median wall {diff['cli_wall_median_s']}; {diff['cli_steps_per_s'] / 1e6:.2f} M steps/s "
+              "(differential, summary included)")
     print(f"\n(benchmark took {time.perf_counter() - t0:.0f} s; the machine may be shared: repeat when quiet)")
     return 0
 

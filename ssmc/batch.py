@@ -39,7 +39,7 @@ from {model} import run, N, M
 
 
 @njit(cache=True, parallel=True)
-def run_batch(X0, dt, nsteps, dt_last, mode, PA, PB, PC, TF, q, gamma, eps, mu, use_dist, bl, band_factor,
+def run_batch(X0, dt, nsteps, dt_last, mode, PA, PB, PC, TF, q, gamma, eps, mu, dist_scale, bl, band_factor,
               stop_unsafe, conv_tol, DLO, DHI, STATS, XF):
     for r in prange(X0.shape[0]):
         X_rec = np.zeros((1, N))
@@ -50,10 +50,11 @@ def run_batch(X0, dt, nsteps, dt_last, mode, PA, PB, PC, TF, q, gamma, eps, mu, 
         W_rec = np.zeros(1)
         B_rec = np.zeros(1)
         K_rec = np.zeros(1)
+        L_rec = np.zeros(1)
         st = np.zeros(STATS.shape[1])
-        xf = run(X0[r], dt, nsteps, dt_last, mode, PA[r], PB[r], PC[r], TF[r], q, gamma, eps, mu, use_dist, bl,
+        xf = run(X0[r], 0, dt, nsteps, dt_last, mode, PA[r], PB[r], PC[r], TF[r], q, gamma, eps, mu, dist_scale, bl,
                  band_factor, nsteps + 1, stop_unsafe, conv_tol, DLO[r], DHI[r], X_rec, U_rec, UN_rec, S_rec, P_rec,
-                 W_rec, B_rec, K_rec, st)
+                 W_rec, B_rec, K_rec, L_rec, st)
         for j in range(STATS.shape[1]):
             STATS[r, j] = st[j]
         for i in range(N):
@@ -185,7 +186,7 @@ class BatchJob:
         divergence box ``DLO``, ``DHI`` (k, n).
     scalars : tuple
         The driver's other arguments, the same for every row: ``dt, nsteps, dt_last, mode, q, gamma,
-        eps, mu, disturbance, boundary_layer, band_factor, stop_on_unsafe, conv_tol``.
+        eps, mu, disturbance scale (0: off), boundary_layer, band_factor, stop_on_unsafe, conv_tol``.
     horizon, conv_tol, radius : float
         The final time, the early-stop radius and the convergence radius of :mod:`ssmc.verdict`.
     """
@@ -212,7 +213,7 @@ class BatchJob:
 
 
 def prepare(manifold: SafeManifold, controller, X0, horizon, dt=1e-4, *, phis=None, disturbance=True,
-            stop_on_unsafe=True, conv_tol=None, band_factor=4.0):
+            stop_on_unsafe=True, conv_tol=None, band_factor=4.0, disturbance_scale=1.0):
     """Check the inputs of :func:`simulate_batch` and build its :class:`BatchJob` (nothing runs)."""
     if not isinstance(manifold, SafeManifold):
         raise SSMCError(f"manifold: expected a SafeManifold, got {type(manifold).__name__}")
@@ -239,7 +240,8 @@ def prepare(manifold: SafeManifold, controller, X0, horizon, dt=1e-4, *, phis=No
         DLO[i], DHI[i] = verdict.divergence_box(manifold.region, x, verdict.ESCAPE_FACTOR)
     PA, PB, PC, TF = _phi_arrays(controller, args, phis, k, m)
     sysm = manifold.system
-    scalars = (dt, nsteps, dt_last, args.mode, args.q, args.gamma, sysm.eps, sysm.mu, bool(disturbance), args.boundary_layer,
+    scale = check_number("disturbance_scale", disturbance_scale, nonnegative=True) if disturbance else 0.0
+    scalars = (dt, nsteps, dt_last, args.mode, args.q, args.gamma, sysm.eps, sysm.mu, scale, args.boundary_layer,
                float(band_factor), bool(stop_on_unsafe), conv_tol)
     rows = dict(X0=np.ascontiguousarray(X0.copy()), PA=PA, PB=PB, PC=PC, TF=TF, DLO=DLO, DHI=DHI)
     return BatchJob(manifold=manifold, rows=rows, scalars=scalars, horizon=float(horizon), conv_tol=conv_tol,
@@ -256,10 +258,10 @@ def execute(run_batch, scalars, rows, also=()):
     (:func:`ssmc.codegen.call_compiled`).
     """
     X0, PA, PB, PC, TF, DLO, DHI = (rows[name] for name in ROW_ARRAYS)
-    dt, nsteps, dt_last, mode, q, gamma, eps, mu, use_dist, bl, band_factor, stop_unsafe, conv_tol = scalars
+    dt, nsteps, dt_last, mode, q, gamma, eps, mu, dist_scale, bl, band_factor, stop_unsafe, conv_tol = scalars
     STATS = np.zeros((len(X0), len(codegen.STATS)))
     XF = np.zeros((len(X0), X0.shape[1]))
-    codegen.call_compiled(run_batch, X0, dt, nsteps, dt_last, mode, PA, PB, PC, TF, q, gamma, eps, mu, use_dist, bl,
+    codegen.call_compiled(run_batch, X0, dt, nsteps, dt_last, mode, PA, PB, PC, TF, q, gamma, eps, mu, dist_scale, bl,
                           band_factor, stop_unsafe, conv_tol, DLO, DHI, STATS, XF, also=also)
     return STATS, XF
 
@@ -345,7 +347,8 @@ def _progress_callback(progress):
 
 
 def simulate_batch(manifold: SafeManifold, controller, X0, horizon, dt=1e-4, *, phis=None, disturbance=True,
-                   stop_on_unsafe=True, conv_tol=None, band_factor=4.0, client=None, chunks=None, progress=None):
+                   stop_on_unsafe=True, conv_tol=None, band_factor=4.0, client=None, chunks=None, progress=None,
+                   disturbance_scale=1.0):
     """Run the closed loop from every row of ``X0`` (shape (k, n)); see :class:`BatchResult`.
 
     ``phis``: one :class:`~ssmc.transient.TrigTransient` per row for the robust controller
@@ -355,10 +358,12 @@ def simulate_batch(manifold: SafeManifold, controller, X0, horizon, dt=1e-4, *, 
 
     ``client``: a ``dask.distributed`` client; the rows are then split into chunks of
     ``chunks`` rows run on its workers (:mod:`ssmc.cluster`), with the same result bit for bit.
-    ``progress``: see :func:`run_jobs`.
+    ``progress``: see :func:`run_jobs`.  ``disturbance_scale`` multiplies ``delta``
+    (:func:`ssmc.simulate.simulate`).
     """
     job = prepare(manifold, controller, X0, horizon, dt, phis=phis, disturbance=disturbance,
-                  stop_on_unsafe=stop_on_unsafe, conv_tol=conv_tol, band_factor=band_factor)
+                  stop_on_unsafe=stop_on_unsafe, conv_tol=conv_tol, band_factor=band_factor,
+                  disturbance_scale=disturbance_scale)
     return run_jobs([job], client=client, chunks=chunks, progress=progress)[0]
 
 

@@ -96,6 +96,10 @@ def parse_bytes(text):
     return int(b)
 
 
+#: Recording of ``simulate`` for the robust and plain-SMC controllers (see cmd_simulate).
+CLI_RECORD_EVERY = 200
+
+
 def _finite(name, v):
     if v is not None and not math.isfinite(v):
         raise SSMCError(f"{name}: must be finite, got {v}")
@@ -144,8 +148,12 @@ def cmd_simulate(args):
         ctrl = RobustController(phi, q=ex.q, gamma=ex.gamma)
     horizon = ex.horizon if args.horizon is None else args.horizon
     max_memory = parse_bytes(args.max_memory)
+    # the command line prints the summary, not the time series: it records only what the summary
+    # reads (the margin is taken over every step regardless); the item-4 reading along a nominal run
+    # needs every step
+    rec = 1 if args.controller == "nominal" else CLI_RECORD_EVERY
     tr = simulate(ex.manifold, ctrl, x0, horizon, dt=args.dt, disturbance=not args.no_disturbance,
-                  record_every=1, max_memory=max_memory)
+                  record_every=rec, max_memory=max_memory)
     s = tr.summary
     if args.json:
         print(_dumps(s.cli_dict()))
@@ -157,7 +165,8 @@ def cmd_simulate(args):
     print(f"  reason:  {s.reason}")
     rows = [("entered unsafe set D", s.entered_unsafe), ("first time in D [s]", s.first_unsafe_time),
             ("min barrier margin (signed distance to dD)", s.min_barrier_margin),
-            ("  over recorded steps, every", s.margin_sampled_every),
+            ("  taken over", "every step" if s.margin_sampled_every == 1 else
+             f"the recorded steps (one in {s.margin_sampled_every})"),
             ("  attained at t [s]", s.min_barrier_margin_time), ("reaching time of sigma to phi [s]", s.reach_time),
             ("final ||x||", s.final_norm), ("convergence radius", s.convergence_radius), ("max |u|", s.max_abs_u),
             ("Euler steps", s.steps), ("loop stopped", s.status)]

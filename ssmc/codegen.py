@@ -47,7 +47,7 @@ from sympy.printing.pycode import PythonCodePrinter
 from .systems import SSMCError, t as t_symbol
 
 #: Bump when the template changes so stale cached modules are never used.
-TEMPLATE_VERSION = "8"
+TEMPLATE_VERSION = "10"
 
 MODE_NOMINAL, MODE_ROBUST, MODE_SMC = 0, 1, 2
 MODES = {"nominal": MODE_NOMINAL, "robust": MODE_ROBUST, "smc": MODE_SMC}
@@ -56,14 +56,14 @@ MODES = {"nominal": MODE_NOMINAL, "robust": MODE_ROBUST, "smc": MODE_SMC}
 STATS = ("entered", "first_unsafe_step", "last_outside_band", "max_abs_u", "min_level", "steps",
          "status", "first_F_step", "final_norm", "max_W0_increase_after_tf",
          "max_delta_excess", "delta_excess_step", "max_Delta_g_excess", "Delta_g_excess_step",
-         "max_mu_excess", "mu_excess_step")
+         "max_mu_excess", "mu_excess_step", "path_since_record")
 #: The local of run() that each entry of STATS is read from.
 _STATS_LOCALS = {"entered": "entered", "first_unsafe_step": "first_unsafe", "last_outside_band": "last_out",
                  "max_abs_u": "max_u", "min_level": "min_level", "steps": "steps", "status": "status",
                  "first_F_step": "first_F", "final_norm": "math.sqrt(_nx)", "max_W0_increase_after_tf": "max_rise",
                  "max_delta_excess": "max_dexc", "delta_excess_step": "dexc_step",
                  "max_Delta_g_excess": "max_gexc", "Delta_g_excess_step": "gexc_step",
-                 "max_mu_excess": "max_mexc", "mu_excess_step": "mexc_step"}
+                 "max_mu_excess": "max_mexc", "mu_excess_step": "mexc_step", "path_since_record": "_path"}
 #: Why the loop stopped: at the horizon, a non-finite state, a singular g0, ||x|| < conv_tol
 #: (early stop), entry into D (early stop), or the state left the divergence box.
 STATUS_OK, STATUS_NONFINITE, STATUS_SINGULAR, STATUS_CONVERGED, STATUS_UNSAFE_STOP, STATUS_DIVERGED = 0, 1, 2, 3, 4, 5
@@ -427,6 +427,8 @@ def _snippets(manifold, subs):
                                                         groups=[always, dist])
     S["dynamics"] = dyn_shared + dyn_always
     S["disturbance"] = dyn_dist
+    # the disturbance scale (1.0: delta as given, and the same doubles: x * 1.0 == x)
+    S["disturbance_scale"] = [f"_dl{j} = _dl{j} * dist_scale" for j in M]
     S["phi"] = [line for j in M for line in (f"_phi{j} = _pa{j} + _pb{j} * _cos + _pc{j} * _sin",
                                              f"_dphi{j} = -_pb{j} * _sin + _pc{j} * _cos")]
     S["phi_zero"] = [line for j in M for line in (f"_phi{j} = 0.0", f"_dphi{j} = 0.0")]
@@ -494,6 +496,7 @@ def _snippets(manifold, subs):
     S["velocity"] = [f"_xd{i} = " + " + ".join([f"_f{i}"] + [f"_g{i}_{j} * _tmp{j}" for j in M]) for i in N]
     S["euler"] = [f"_x{i} = _x{i} + _h * _xd{i}" for i in N] + \
         ["_x_finite = " + " and ".join(f"math.isfinite(_x{i})" for i in N)]
+    S["path"] = ["_path += _h * math.sqrt(" + _sum0(f"_xd{i} * _xd{i}" for i in N) + ")"]
     S["store_state"] = [f"x[{i}] = _x{i}" for i in N]
     S["stats"] = [f"stats[{i}] = {_STATS_LOCALS[name]}" for i, name in enumerate(STATS)]
     S["outputs"] = ([f"xdot[{i}] = _xd{i}" for i in N] + [f"u[{j}] = _u{j}" for j in M]

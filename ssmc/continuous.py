@@ -72,7 +72,7 @@ class ClosedLoop:
         x = np.ascontiguousarray(x, dtype=float)
         xdot, u, un, sigma, phi, aux = (np.zeros_like(v) for v in self._out)
         rc = self._mod.closed_loop(float(t), x, a.mode, a.pa, a.pb, a.pc, a.tf, a.q, a.gamma, self._eps, self._mu,
-                                   self.disturbance, a.boundary_layer, xdot, u, un, sigma, phi, aux)
+                                   1.0 if self.disturbance else 0.0, a.boundary_layer, xdot, u, un, sigma, phi, aux)
         if rc == 2:
             raise SSMCError(f"g0 is singular at t = {float(t)}, x = {x.tolist()}")
         return {"xdot": xdot, "u": u, "u_nom": un, "sigma": sigma, "phi": phi, "gain": float(aux[0]),

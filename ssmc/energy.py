@@ -412,9 +412,12 @@ class EnergyFunction:
         return self.split.piecewise(self.region)
 
     def numeric(self, which="W0"):
-        """A numpy function of points (..., n): ``"W0"`` or ``"grad"``."""
+        """A numpy function of points (..., n): ``"W0"`` or ``"grad"`` (built once, then cached)."""
         split = {"W0": self.split, "grad": self.grad}[which]
-        return SplitFunction(split, self.states, self.region)
+        cache = self.__dict__.setdefault("_numeric", {})
+        if which not in cache:
+            cache[which] = SplitFunction(split, self.states, self.region)
+        return cache[which]
 
     def constants(self):
         """c1..c4, the lambda bound and kappa (see module docstring)."""

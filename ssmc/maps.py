@@ -28,6 +28,7 @@ from .design import family
 from .simulate import simulate
 from .transient import TrigTransient
 from .systems import SSMCError
+from .verdict import SAFE_CONVERGED
 
 KINDS = ("nominal", "robust", "smc")
 
@@ -82,23 +83,50 @@ class SafetyMap:
             {"changes at dt/2": int(np.sum(~self.consistent[inc])), "cells": int(inc.sum())}
 
 
-def batch_design(example, X0, ratios=(-1.0, -0.3, 0.0, 0.3, 1.0), dt=None, *, client=None, progress=None):
+#: Parameters of a map that are runtime arguments of the compiled loop (a sweep over them
+#: reuses one compiled module); ``lam`` and ``rho`` are compiled into it.
+RUNTIME_PARAMS = ("q", "gamma", "boundary_layer", "disturbance_scale")
+COMPILED_PARAMS = ("lam", "rho")
+
+
+def _params(example, params):
+    """``params`` checked, over the example's defaults: q, gamma, boundary_layer, disturbance_scale."""
+    out = {"q": example.q, "gamma": example.gamma, "boundary_layer": 0.0, "disturbance_scale": 1.0}
+    for key, value in (params or {}).items():
+        if key not in RUNTIME_PARAMS:
+            raise SSMCError(f"params: {key!r} is not a runtime parameter of the loop; expected one of "
+                            f"{', '.join(RUNTIME_PARAMS)}")
+        out[key] = value
+    return out
+
+
+def _controller(kind, p, phi=None):
+    if kind == "nominal":
+        return NominalController(gamma=p["gamma"])
+    if kind == "smc":
+        return UnitSMC(q=p["q"], gamma=p["gamma"], boundary_layer=p["boundary_layer"])
+    return RobustController(phi, q=p["q"], gamma=p["gamma"], boundary_layer=p["boundary_layer"])
+
+
+def batch_design(example, X0, ratios=(-1.0, -0.3, 0.0, 0.3, 1.0), dt=None, *, client=None, progress=None,
+                 params=None):
     """Per-row ``phi`` for the robust controller (see module docstring); returns (phis, r).
 
     The runs of all ratios are independent; with ``client`` they run together on its workers
     (:func:`ssmc.batch.run_jobs`), and are compared in the same order as locally.
     """
     dt = example.dt if dt is None else dt
+    p = _params(example, params)
     X0 = np.asarray(X0, dtype=float)
     S = example.manifold.numeric("sigma")(X0).reshape(len(X0), -1)
     order = sorted(ratios, key=abs)  # smallest |r| first, so ties keep it
     designs, jobs = [], []
     for r in order:
         phis = [None if np.allclose(s, 0) else family(s, -r * s / 2) for s in S]
-        ctrl = RobustController(_any_phi(phis, example.system.m), q=example.q, gamma=example.gamma)
+        ctrl = _controller("robust", p, _any_phi(phis, example.system.m))
         designs.append(phis)
         jobs.append(batch.quiet(batch.prepare, example.manifold, ctrl, X0, math.pi, dt, phis=phis,
-                                stop_on_unsafe=True, conv_tol=0.0))
+                                stop_on_unsafe=True, conv_tol=0.0, disturbance_scale=p["disturbance_scale"]))
     results = batch.quiet(batch.run_jobs, jobs, client=client, progress=progress, stage="design")
     best_level = np.full(len(X0), -np.inf)
     best_r = np.full(len(X0), np.nan)
@@ -119,7 +147,7 @@ def _any_phi(phis, m):
 
 
 def safety_map(example, kind, bounds, k, horizon=10.0, dt=None, *, conv_tol=None, ratios=(-1.0, -0.3, 0.0, 0.3, 1.0),
-               client=None, progress=None):
+               client=None, progress=None, params=None):
     """The map of ``kind`` (``"nominal"``, ``"robust"`` or ``"smc"``) on a ``k x k`` grid over ``bounds``.
 
     Every cell is run at ``dt`` and ``dt/2`` and gets the verdict of :mod:`ssmc.verdict`;
@@ -129,6 +157,10 @@ def safety_map(example, kind, bounds, k, horizon=10.0, dt=None, *, conv_tol=None
     (:mod:`ssmc.cluster`), with the same map bit for bit.  ``progress``: ``progress(stage,
     done, total)`` after every completed chunk (``stage`` is ``"design"`` or ``"map"``), or
     ``True`` for one line per chunk on stderr; quiet by default.
+
+    ``params``: values of :data:`RUNTIME_PARAMS` other than the example's (``q``, ``gamma``,
+    a ``boundary_layer`` of the unit control, a ``disturbance_scale`` multiplying ``delta``);
+    by default the example's ``q`` and ``gamma``, no boundary layer and scale 1.
     """
     if kind not in KINDS:
         raise SSMCError(f"kind: expected one of {KINDS}, got {kind!r}")
@@ -142,16 +174,13 @@ def safety_map(example, kind, bounds, k, horizon=10.0, dt=None, *, conv_tol=None
     inc = pts[~excluded]
     ratio = None
     phis = None
-    if kind == "nominal":
-        ctrl = NominalController(gamma=example.gamma)
-    elif kind == "smc":
-        ctrl = UnitSMC(q=example.q, gamma=example.gamma)
-    else:
-        phis, ratio = batch_design(example, inc, ratios, dt, client=client, progress=progress)
-        ctrl = RobustController(_any_phi(phis, example.system.m), q=example.q, gamma=example.gamma)
+    p = _params(example, params)
+    if kind == "robust":
+        phis, ratio = batch_design(example, inc, ratios, dt, client=client, progress=progress, params=p)
+    ctrl = _controller(kind, p, None if phis is None else _any_phi(phis, example.system.m))
     steps = (dt, dt / 2)
     jobs = [batch.quiet(batch.prepare, example.manifold, ctrl, inc, horizon, h, phis=phis, stop_on_unsafe=True,
-                        conv_tol=conv_tol) for h in steps]
+                        conv_tol=conv_tol, disturbance_scale=p["disturbance_scale"]) for h in steps]
     runs = dict(zip(steps, batch.quiet(batch.run_jobs, jobs, client=client, progress=progress, stage="map")))
     v = np.full(len(pts), -1)
     vh = np.full(len(pts), -1)
@@ -159,7 +188,7 @@ def safety_map(example, kind, bounds, k, horizon=10.0, dt=None, *, conv_tol=None
     vh[~excluded] = runs[dt / 2].verdict()
     return SafetyMap(kind=kind, axes=axes, points=pts, excluded=excluded, verdict=v, verdict_half=vh,
                      result=runs[dt], result_half=runs[dt / 2], dt=dt, horizon=float(horizon), ratio=ratio,
-                     notes={"conv_tol": runs[dt].conv_tol, "ratios": tuple(ratios)})
+                     notes={"conv_tol": runs[dt].conv_tol, "ratios": tuple(ratios), "params": p})
 
 
 def cell_controller(example, smap, i):
@@ -171,15 +200,14 @@ def cell_controller(example, smap, i):
     """
     if smap.excluded[i]:
         raise SSMCError(f"i: cell {i} at {smap.points[i].tolist()} lies in the closure of D; it was not simulated")
-    if smap.kind == "nominal":
-        return NominalController(gamma=example.gamma)
-    if smap.kind == "smc":
-        return UnitSMC(q=example.q, gamma=example.gamma)
+    p = _params(example, smap.notes.get("params"))
+    if smap.kind in ("nominal", "smc"):
+        return _controller(smap.kind, p)
     r = smap.ratio[smap.row[i]]
     s = example.manifold.numeric("sigma")(smap.points[i][None, :]).reshape(-1)
     if not np.isfinite(r) or np.allclose(s, 0):
-        return UnitSMC(q=example.q, gamma=example.gamma)
-    return RobustController(family(s, -r * s / 2), q=example.q, gamma=example.gamma)
+        return _controller("smc", p)
+    return _controller("robust", p, family(s, -r * s / 2))
 
 
 def cell_run(example, smap, i, dt=None, horizon=None, *, early_stop=True, record_every=1):
@@ -190,5 +218,83 @@ def cell_run(example, smap, i, dt=None, horizon=None, *, early_stop=True, record
     """
     ctrl = cell_controller(example, smap, i)
     kw = {"stop_on_unsafe": True, "conv_tol": smap.notes["conv_tol"]} if early_stop else {}
+    kw["disturbance_scale"] = _params(example, smap.notes.get("params"))["disturbance_scale"]
     return batch.quiet(simulate, example.manifold, ctrl, smap.points[i], smap.horizon if horizon is None else horizon,
                        dt=smap.dt if dt is None else dt, record_every=record_every, check_phi=False, **kw)
+
+
+@dataclass
+class Sweep:
+    """Safety maps over the values of one parameter (:func:`sweep`).
+
+    ``maps[i]`` is the :class:`SafetyMap` at ``values[i]``; ``safe_fraction[i]`` the fraction of
+    its cells (outside the closure of ``D``) that end safe and converged at ``dt``;
+    ``consistent_fraction[i]`` the fraction whose verdict is the same at ``dt/2``;
+    ``compiled`` says whether each value needed a module of its own.
+    """
+
+    param: str
+    values: list
+    maps: list
+    compiled: bool
+
+    @property
+    def safe_fraction(self):
+        return np.array([float(np.mean(m.verdict[~m.excluded] == SAFE_CONVERGED)) for m in self.maps])
+
+    @property
+    def consistent_fraction(self):
+        return np.array([float(np.mean(m.consistent[~m.excluded])) for m in self.maps])
+
+    def table(self):
+        """Rows ``(value, safe fraction, consistent fraction, verdict counts)``."""
+        return [(v, f, c, m.counts()) for v, f, c, m in zip(self.values, self.safe_fraction,
+                                                              self.consistent_fraction, self.maps)]
+
+
+def sweep(example, kind, param, values, bounds, k, horizon=10.0, dt=None, *, conv_tol=None, client=None,
+          progress=None, factory=None):
+    """The safety map of ``kind`` over a ``k x k`` grid for every value of one parameter.
+
+    Parameters
+    ----------
+    example : Problem
+        The problem at its default parameters.
+    kind : {"nominal", "robust", "smc"}
+    param : str
+        One of :data:`RUNTIME_PARAMS` (``q``, ``gamma``, ``boundary_layer``,
+        ``disturbance_scale``): runtime arguments of the compiled loop, so every value runs on
+        the same module.  Or one of :data:`COMPILED_PARAMS` (``lam``, ``rho``): these are
+        compiled into the generated module, so ``factory(value)`` must build the problem at
+        that value, and each value compiles a module of its own (a warning says so).
+    values : sequence of float
+    bounds, k, horizon, dt, conv_tol, client, progress
+        As in :func:`safety_map`.
+
+    Returns
+    -------
+    Sweep
+    """
+    from .systems import SSMCWarning, check_number
+
+    if param not in RUNTIME_PARAMS + COMPILED_PARAMS:
+        raise SSMCError(f"param: expected one of {', '.join(RUNTIME_PARAMS + COMPILED_PARAMS)}, got {param!r}")
+    values = [check_number(f"values[{i}]", v) for i, v in enumerate(values)]
+    if not values:
+        raise SSMCError("values: no values to sweep")
+    compiled = param in COMPILED_PARAMS
+    if compiled and factory is None:
+        raise SSMCError(f"factory: {param} is compiled into the generated module; pass factory(value) -> Problem "
+                        f"(e.g. lambda v: examples.example2({param}=v))")
+    if compiled:
+        import warnings
+
+        warnings.warn(f"sweep over {param}: {param} is compiled into the generated module, so each of the "
+                      f"{len(values)} values builds and compiles a module of its own", SSMCWarning, stacklevel=2)
+    maps = []
+    for v in values:
+        ex = factory(v) if compiled else example
+        params = None if compiled else {param: v}
+        maps.append(safety_map(ex, kind, bounds, k, horizon, dt, conv_tol=conv_tol, client=client,
+                               progress=progress, params=params))
+    return Sweep(param=param, values=values, maps=maps, compiled=compiled)

@@ -116,3 +116,16 @@ def euler_band(manifold, trajectory, band_factor=4.0):
     x = np.asarray(trajectory.x)
     g0 = manifold.numeric("g0")(x).reshape(len(x), -1)
     return band_factor * trajectory.summary.dt * np.linalg.norm(g0, axis=1) * np.asarray(trajectory.gain)
+
+
+
+def sample_gap(unsafe):
+    """The largest distance from a boundary sample to its nearest neighbour among the samples:
+    a sampled distance to ``dD`` exceeds the refined one by about this much at most (dense
+    samples of a smooth boundary), the slack :func:`ssmc.simulate.simulate` allows when it
+    rules out stretches of a run by their sampled distances."""
+    key = "sample_gap"
+    if key not in unsafe._cache:
+        d, _ = _tree(unsafe).query(_samples(unsafe), k=2)
+        unsafe._cache[key] = float(d[:, 1].max())
+    return unsafe._cache[key]

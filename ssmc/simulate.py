@@ -36,8 +36,11 @@ class Summary:
     (:data:`STATUS_NAMES`).
 
     ``min_barrier_margin`` is the smallest signed distance to ``dD`` (negative inside ``D``)
-    over the *recorded* states (every ``margin_sampled_every``-th step; ``entered_unsafe`` is
-    checked at every step regardless, so keep ``record_every=1`` when the margin matters);
+    over *every* step of the run, whatever ``record_every`` is (stretches between recorded
+    steps that could hold the minimum are repeated bit for bit at every step, see
+    :func:`_margin_every_step`; ``margin_sampled_every`` is 1, or ``record_every`` for a run
+    that failed, whose margin is over its recorded steps); ``recorded_every`` is the spacing
+    of the returned time series;
     ``reach_time`` the time from which ``||sigma - phi||`` stays inside the band one Euler
     step can cross, ``band_factor * dt * ||g0|| * k`` (``None`` for the nominal controller, or
     if it never settles); ``max_W0_rise_after_tf`` the largest one-step increase of ``W0``
@@ -68,6 +71,7 @@ class Summary:
     tf: float | None = None
     x0: list = field(default_factory=list)
     margin_sampled_every: int = 1
+    recorded_every: int = 1
     verdict: str = ""
     reason: str = ""
     converged: bool = False
@@ -97,7 +101,7 @@ class Summary:
         """The keys the command line's ``--json`` promises."""
         d = self.as_dict()
         keys = ("verdict", "reason", "converged", "entered_unsafe", "first_unsafe_time", "min_barrier_margin",
-                "reach_time", "final_norm", "max_abs_u", "steps", "status", "margin_sampled_every", "bounds",
+                "reach_time", "final_norm", "max_abs_u", "steps", "status", "margin_sampled_every", "recorded_every", "bounds",
                 "hypotheses", "notes")
         return {k: d[k] for k in keys}
 
@@ -173,8 +177,9 @@ MIN_RECORDS = 20
 
 def record_bytes(n, m):
     """Bytes of one recorded step: the time, the state (``n``), ``u``, ``u_nom``, ``sigma`` and
-    ``phi`` (``m`` each), ``W0``, ``B`` and the gain, as float64."""
-    return 8 * (n + 4 * m + 4)
+    ``phi`` (``m`` each), ``W0``, ``B``, the gain and the path length since the last record, as
+    float64."""
+    return 8 * (n + 4 * m + 5)
 
 
 def summary_bytes(n, m, rows):
@@ -221,8 +226,8 @@ def plan_records(nsteps, record_every, n, m, max_memory=DEFAULT_MAX_MEMORY):
     k = max(record_every, -(-nsteps // (int(fit) - 1)))
     rows = nsteps // k + 1
     note = (f"recording one step in {k:,}: all {nsteps + 1:,} steps would take {fmt_bytes(need)}, over the memory "
-            f"budget of {fmt_bytes(max_memory)} (max_memory); entry into D and the verdict are still checked at "
-            f"every step, but the barrier margin and the item-4 reading come from the recorded steps")
+            f"budget of {fmt_bytes(max_memory)} (max_memory); entry into D, the verdict and the barrier margin are "
+            f"still taken over every step, the item-4 reading along a nominal run comes from the recorded steps")
     return k, rows, note
 
 
@@ -238,7 +243,7 @@ def validate_x0(manifold: SafeManifold, x0):
 
 def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, disturbance=True, record_every=1,
              backend="numba", band_factor=4.0, stop_on_unsafe=False, conv_tol=0.0, check_phi=True,
-             max_memory=DEFAULT_MAX_MEMORY):
+             max_memory=DEFAULT_MAX_MEMORY, disturbance_scale=1.0):
     """Integrate the closed loop from ``x0`` for ``horizon`` seconds.
 
     Parameters
@@ -249,6 +254,8 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
     x0 : the initial state; it must lie outside the closure of ``D``.
     horizon, dt : final time and Euler step (both > 0).
     disturbance : apply the system's ``delta`` and ``Delta_g`` (False: the nominal plant).
+    disturbance_scale : multiplies ``delta`` (not ``Delta_g``); 1.0, the default, is the
+        system as given, bit for bit.  A runtime argument of the loop: sweeps do not recompile.
     record_every : keep every k-th step in the returned time series (safety is checked at
         every step regardless).
     backend : ``"numba"`` (compiled) or ``"python"`` (the same loop, interpreted).
@@ -267,6 +274,7 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
     max_memory = check_count("max_memory", max_memory)
     band_factor = check_number("band_factor", band_factor, positive=True)
     conv_tol = check_number("conv_tol", conv_tol, nonnegative=True)
+    scale = check_number("disturbance_scale", disturbance_scale, nonnegative=True) if disturbance else 0.0
     m = manifold.system.m
     sysm = manifold.system
     n = sysm.n
@@ -290,13 +298,15 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
     W = np.zeros(nrec)
     Bv = np.zeros(nrec)
     K = np.zeros(nrec)
+    Lp = np.zeros(nrec)
     stats = np.zeros(len(codegen.STATS))
     radius = verdict.convergence_radius(manifold.region)
     div_box = verdict.divergence_box(manifold.region, x0)
     div_lo, div_hi = verdict.divergence_box(manifold.region, x0, verdict.ESCAPE_FACTOR)
-    x_end = codegen.call_compiled(mod.run, x0, dt, nsteps, dt_last, mode, args.pa, args.pb, args.pc, tf, args.q, args.gamma, sysm.eps, sysm.mu,
-            bool(disturbance), args.boundary_layer, float(band_factor), record_every, bool(stop_on_unsafe),
-            float(conv_tol), div_lo, div_hi, X, U, UN, S, P, W, Bv, K, stats)
+    loop = (mode, args.pa, args.pb, args.pc, tf, args.q, args.gamma, sysm.eps, sysm.mu, scale, args.boundary_layer,
+            float(band_factor))
+    x_end = codegen.call_compiled(mod.run, x0, 0, dt, nsteps, dt_last, *loop, record_every, bool(stop_on_unsafe),
+                                  float(conv_tol), div_lo, div_hi, X, U, UN, S, P, W, Bv, K, Lp, stats)
     st = dict(zip(codegen.STATS, stats.tolist()))
     steps = int(st["steps"])
     keep = steps // record_every + 1
@@ -315,8 +325,25 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
     tvec *= dt
     if keep and (keep - 1) * record_every == nsteps:
         tvec[-1] = step_time(nsteps, dt, nsteps, dt_last)
-    X, U, UN, S, P, W, Bv, K = (a[:keep] for a in (X, U, UN, S, P, W, Bv, K))
-    margin, imin = metrics.min_margin(manifold.energy.cbf.unsafe, X)
+    X, U, UN, S, P, W, Bv, K, Lp = (a[:keep] for a in (X, U, UN, S, P, W, Bv, K, Lp))
+    unsafe = manifold.energy.cbf.unsafe
+    if record_every == 1 or code in (codegen.STATUS_NONFINITE, codegen.STATUS_SINGULAR, codegen.STATUS_DIVERGED):
+        # every step is recorded (or the run failed and its last state is not finite)
+        margin, imin = metrics.min_margin(unsafe, X)
+        margin_time, margin_steps = float(tvec[imin]), ("every step" if record_every == 1 else "recorded steps")
+    else:
+        def segment(k_start, x_start, count, rec):
+            """Repeat steps k_start .. k_start + count of this run (bit for bit), recording every rec-th."""
+            rows = count // rec + 1
+            arrays = [np.zeros((rows, n))] + [np.zeros((rows, m)) for _ in range(4)] + [np.zeros(rows) for _ in range(4)]
+            st2 = np.zeros(len(codegen.STATS))
+            last = dt_last if k_start + count == nsteps else dt
+            xe = mod.run(np.array(x_start), k_start, dt, count, last, *loop, rec, False, 0.0, div_lo, div_hi,
+                         *arrays, st2)
+            return arrays[0], arrays[-1], xe, float(st2[codegen.STATS.index("path_since_record")])
+
+        margin, kmin = _margin_every_step(unsafe, X, Lp, record_every, steps, x_end, st["path_since_record"], segment)
+        margin_time, margin_steps = step_time(kmin, dt, nsteps, dt_last), "every step"
     last_out = int(st["last_outside_band"])
     if mode == codegen.MODE_NOMINAL or code in (codegen.STATUS_NONFINITE, codegen.STATUS_SINGULAR,
                                                  codegen.STATUS_DIVERGED):
@@ -328,7 +355,7 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
     final = x_end
     v = verdict.classify(code, bool(st["entered"]), st["final_norm"], radius, verdict.outside(div_box, final))
     at = lambda k: step_time(int(k), dt, nsteps, dt_last)   # noqa: E731
-    bounds = _bound_report(st, at) if disturbance else {}
+    bounds = _bound_report(st, at) if scale else {}
     for key, b in bounds.items():
         if b["excess"] > 0:
             warnings.warn(f"{key}: exceeded along the run by up to {b['excess']:.4g} (at t = {b['t']:.6g} s); "
@@ -337,11 +364,12 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
     summary = Summary(
         controller=controller.name, entered_unsafe=bool(st["entered"]),
         first_unsafe_time=(at(st["first_unsafe_step"]) if st["entered"] else None),
-        min_barrier_margin=float(margin), min_barrier_margin_time=float(tvec[imin]), reach_time=reach,
+        min_barrier_margin=float(margin), min_barrier_margin_time=float(margin_time), reach_time=reach,
         final_norm=float(st["final_norm"]), max_abs_u=float(st["max_abs_u"]), steps=steps, dt=dt, status=status,
         entered_F_time=(at(st["first_F_step"]) if st["first_F_step"] >= 0 else None), final_time=at(steps),
         max_W0_rise_after_tf=(st["max_W0_increase_after_tf"] if np.isfinite(st["max_W0_increase_after_tf"]) else None),
-        tf=(tf if mode == codegen.MODE_ROBUST else None), x0=x0.tolist(), margin_sampled_every=record_every,
+        tf=(tf if mode == codegen.MODE_ROBUST else None), x0=x0.tolist(),
+        margin_sampled_every=(1 if margin_steps == "every step" else record_every), recorded_every=record_every,
         verdict=verdict.VERDICTS[v], converged=(v == verdict.SAFE_CONVERGED), convergence_radius=radius,
         final_state=final.tolist(), bounds=bounds, notes=[record_note] if record_note else [])
     tr = Trajectory(tvec, X, U, UN, S, P, W, Bv, K, summary)
@@ -349,6 +377,77 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
     summary._hypotheses = lambda: failed_hypotheses(manifold, controller, x0, tr)
     return tr
 
+
+
+#: A stretch of a run that could hold the minimum is repeated recording every step if it has
+#: at most ``_FINE`` steps, else split into ``_SPLIT`` recorded pieces (and those refined again).
+_FINE, _SPLIT = 4096, 64
+
+
+def _margin_every_step(unsafe, X, L, rec, steps, x_end, path_tail, segment):
+    """The smallest barrier margin over *every* step of a run recorded every ``rec``-th step,
+    and the step where it occurs.
+
+    The signed distance to ``dD`` is 1-Lipschitz, so along a stretch of the run between two
+    known states ``a`` and ``b`` whose path has length ``P`` (``L``, measured by the loop at
+    every step) no state is closer than ``(sd(a) + sd(b) - P) / 2``.  Stretches whose bound is
+    below the smallest margin found so far (with the slack of :func:`ssmc.metrics.sample_gap`
+    for the sampled distances) are repeated bit for bit by ``segment`` (the same loop from the
+    stretch's first state) at a finer recording, until every step of the stretches that remain
+    is recorded; the minimum over those states is then taken as by :func:`ssmc.metrics.min_margin`.
+    The repeat of each stretch must end at the state the run recorded there (checked).
+    """
+    ks = list(range(0, len(X) * rec, rec))
+    xs = [x for x in X]
+    P = list(L[1:])
+    if ks[-1] != steps:                     # the final state, after the last record
+        ks.append(steps)
+        xs.append(np.asarray(x_end, dtype=float))
+        P.append(path_tail)
+    slack = 2 * metrics.sample_gap(unsafe) + 1e-9
+    sd = metrics.signed_distances(unsafe, np.array(xs))
+    i = int(np.argmin(sd))
+    best = [float(sd[i]), ks[i], xs[i]]
+
+    def refine(ks, xs, sd, P, spacing):
+        lb = [(sd[j] + sd[j + 1] - P[j]) / 2 for j in range(len(ks) - 1)]
+        runs, j = [], 0
+        while j < len(lb):                  # maximal runs of consecutive stretches that may hold it
+            if lb[j] < best[0] + slack and ks[j + 1] - ks[j] > 1:
+                e = j
+                while e + 1 < len(lb) and lb[e + 1] < best[0] + slack:
+                    e += 1
+                runs.append((min(lb[j:e + 1]), j, e))
+                j = e + 1
+            else:
+                j += 1
+        for low, a, e in sorted(runs):      # the most promising first: the best falls sooner
+            if low >= best[0] + slack:
+                continue
+            ka, kb = ks[a], ks[e + 1]
+            count = kb - ka
+            r = 1 if count <= _FINE else max(1, spacing // _SPLIT)   # finer at every level: it ends
+            Xs, Ls, xe, tail = segment(ka, xs[a], count, r)
+            if not np.array_equal(xe, xs[e + 1]):
+                raise SSMCError(f"simulate: repeating steps {ka}..{kb} did not reproduce the recorded state "
+                                f"({xe.tolist()} != {np.asarray(xs[e + 1]).tolist()}); the loop is not "
+                                "deterministic here")
+            sub_k = [ka + r * q for q in range(len(Xs))]
+            sub_x, sub_p = [x for x in Xs], list(Ls[1:])
+            if sub_k[-1] != kb:
+                sub_k.append(kb)
+                sub_x.append(xs[e + 1])
+                sub_p.append(tail)
+            ssd = metrics.signed_distances(unsafe, np.array(sub_x))
+            q = int(np.argmin(ssd))
+            if ssd[q] < best[0]:
+                best[:] = [float(ssd[q]), sub_k[q], sub_x[q]]
+            if r > 1:
+                refine(sub_k, sub_x, ssd, sub_p, r)
+
+    refine(ks, xs, sd, P, rec)
+    margin, _ = metrics.min_margin(unsafe, np.asarray(best[2])[None, :])
+    return margin, best[1]
 
 _BOUNDS = (("||delta|| <= rho", "max_delta_excess", "delta_excess_step"),
            ("||Delta_g|| <= eps", "max_Delta_g_excess", "Delta_g_excess_step"),

@@ -137,3 +137,21 @@ def test_step_label():
     assert map_figures.step_label(1e-4, 1e-4) == "$dt = 10^{-4}$"
     assert map_figures.step_label(5e-5, 1e-4) == "$dt = 5\\cdot 10^{-5}$"
     assert map_figures.step_label(2.5e-5, 1e-4) == "$dt = 2.5\\cdot 10^{-5}$"
+
+
+def test_the_disturbance_sweep_section(ex2):
+    from ssmc.book.plots import map_figures
+
+    sweeps = map_studies.disturbance_sweep(ex2, [(-1.0, 5.0), (-2.0, 4.0)], 4, 1.0, scales=(0.0, 1.0, 3.0))
+    nums = map_studies.sweep_numbers(ex2, sweeps)
+    assert nums["maps_sw_rho_scale"] == pytest.approx(1.0, rel=1e-12)     # rho = 5 = max |5 sin 10t|
+    assert nums["maps_sw_k"] == 4 and nums["maps_sw_max"] == 3.0
+    rob = sweeps["robust"]
+    assert nums["maps_sw_rob_safe1"] == pytest.approx(100 * rob.safe_fraction[1])
+    assert nums["maps_sw_rob_inDmax"] == rob.maps[2].counts()["entered D"]
+    assert nums["maps_sw_cells"] == int(np.sum(~rob.maps[0].excluded))
+    fig = map_figures.sweep_figure(sweeps, rho_scale=nums["maps_sw_rho_scale"])
+    top, bottom = fig.axes
+    assert len(top.lines) == 3 and len(bottom.lines) == 3           # two controllers and the rho line each
+    assert len(fig.legends) == 1 and top.get_legend() is None        # the legend is the figure's, below the axes
+    np.testing.assert_allclose(top.lines[0].get_ydata(), 100 * rob.safe_fraction)

@@ -124,3 +124,24 @@ def test_an_overflowing_start_ends_in_one_verdict_not_a_traceback():
     assert rc == 0 and "Traceback" not in err
     d = _strict_loads(out)
     assert d["verdict"] in ("diverged", "numerical failure", "safe, not converged")
+
+
+def test_the_cli_records_sparsely_but_its_margin_is_over_every_step(ex2):
+    import warnings
+
+    from ssmc.control import RobustController
+    from ssmc.simulate import simulate
+    from ssmc.systems import SSMCWarning
+
+    rc, out, err = run("simulate", "example2", "--x0", "3.5", "1.5", "--horizon", "4", "--json")
+    assert rc == 0, err
+    s = json.loads(out)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SSMCWarning)
+        full = simulate(ex2.manifold, RobustController(ex2.default_transient((3.5, 1.5)), ex2.q, gamma=ex2.gamma),
+                        (3.5, 1.5), 4.0).summary
+    assert s["recorded_every"] == 200 and s["margin_sampled_every"] == 1
+    assert s["min_barrier_margin"] == full.min_barrier_margin and s["steps"] == full.steps
+    rc, out, err = run("simulate", "example2", "--x0", "3.5", "1.5", "--horizon", "1", "--controller", "nominal",
+                       "--json")
+    assert rc == 0 and json.loads(out)["recorded_every"] == 1    # item 4 is read along every step

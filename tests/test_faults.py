@@ -206,7 +206,7 @@ def test_the_record_plan_honours_the_budget():
     k, rows, note = plan_records(10 ** 6, 1, n, m, budget)
     assert rows == 10 ** 6 // k + 1 and rows * per + summary_bytes(n, m, rows) <= budget
     assert plan_records(10 ** 6, k - 1, n, m, budget)[0] == k          # the smallest k that fits
-    assert "recording one step in" in note and "977 KiB" in note and "checked at every step" in note
+    assert "recording one step in" in note and "977 KiB" in note and "taken over every step" in note
     # a coarser record_every asked for is kept
     assert plan_records(10 ** 6, 10 * k, n, m, budget)[:2] == (10 * k, 10 ** 6 // (10 * k) + 1)
     with pytest.raises(SSMCError, match=r"max_memory: 1000 B cannot hold .* give at least"):
@@ -244,20 +244,21 @@ def test_a_thinned_run_keeps_its_verdict_within_the_budget(kind):
         return tr, [str(x.message) for x in w if "recording one step in" in str(x.message)]
 
     full, notes = go(20.0)
-    assert notes == [] and full.summary.notes == [] and full.summary.margin_sampled_every == 1
+    assert notes == [] and full.summary.notes == [] and full.summary.recorded_every == 1
     budget = 2 ** 20
     fixed = _peak(lambda: go(1e-3, max_memory=budget))          # what does not grow with the run
     peak = _peak(lambda: go(20.0, max_memory=budget))
     thin, notes = go(20.0, max_memory=budget)
     assert peak - fixed <= budget, (peak, fixed)
     s, f = thin.summary, full.summary
-    assert len(notes) == 1 and s.notes == notes and s.margin_sampled_every > 1
-    assert len(thin.t) <= 2 ** 20 // 80
+    assert len(notes) == 1 and s.notes == notes and s.recorded_every > 1 and s.margin_sampled_every == 1
+    assert len(thin.t) <= 2 ** 20 // 88
     # the loop still checks every step: the same verdict, steps, final state and entry into D
     for key in ("verdict", "steps", "final_state", "entered_unsafe", "first_unsafe_time", "status", "reach_time"):
         assert getattr(s, key) == getattr(f, key), key
-    assert s.min_barrier_margin >= f.min_barrier_margin - 1e-12
-    np.testing.assert_array_equal(thin.x, full.x[::s.margin_sampled_every])
+    # the margin is still over every step: the same number at the same time
+    assert (s.min_barrier_margin, s.min_barrier_margin_time) == (f.min_barrier_margin, f.min_barrier_margin_time)
+    np.testing.assert_array_equal(thin.x, full.x[::s.recorded_every])
 
 
 def test_the_cli_refuses_a_budget_too_small_in_one_line():

@@ -174,3 +174,68 @@ def test_auto_transient_bad_input(ex2):
         design.auto_transient(ex2, on_manifold)
     with pytest.raises(ValueError, match="beta_range"):
         design.auto_transient(ex2, (3.5, 1.5), beta_range=(1.0, -1.0))
+
+
+# ----------------------------------------------------------------------------- parameter sweeps
+SWEEP_BOUNDS = [(-1.0, 5.0), (-2.0, 4.0)]
+
+
+def test_a_runtime_sweep_reuses_one_module_and_its_scale_one_is_the_default_map(ex2):
+    from ssmc import codegen
+
+    base = maps.safety_map(ex2, "smc", SWEEP_BOUNDS, 5, horizon=1.0)
+    before = set(codegen._LOADED)
+    sw = maps.sweep(ex2, "smc", "disturbance_scale", [0.0, 1.0, 4.0], SWEEP_BOUNDS, 5, horizon=1.0)
+    assert set(codegen._LOADED) == before                       # no module generated or loaded
+    one = sw.maps[1]
+    assert np.array_equal(one.verdict, base.verdict) and np.array_equal(one.verdict_half, base.verdict_half)
+    for f in ("final_x", "steps", "min_level", "status"):
+        assert np.array_equal(getattr(one.result, f), getattr(base.result, f)), f
+    # scale 0 is the nominal plant, bit for bit
+    inc = base.points[~base.excluded]
+    off = batch.quiet(batch.simulate_batch, ex2.manifold, UnitSMC(ex2.q, gamma=ex2.gamma), inc, 1.0,
+                      disturbance=False)
+    assert np.array_equal(sw.maps[0].result.final_x, off.final_x)
+    # a larger disturbance changes the runs
+    assert not np.array_equal(sw.maps[2].result.final_x, base.result.final_x)
+    assert sw.safe_fraction.shape == (3,) and np.all((0 <= sw.safe_fraction) & (sw.safe_fraction <= 1))
+    assert [row[0] for row in sw.table()] == [0.0, 1.0, 4.0]
+
+
+def test_a_q_sweep_matches_maps_built_with_that_gain(ex2):
+    sw = maps.sweep(ex2, "robust", "q", [ex2.q, 2.0], SWEEP_BOUNDS, 4, horizon=1.0)
+    base = maps.safety_map(ex2, "robust", SWEEP_BOUNDS, 4, horizon=1.0)
+    assert np.array_equal(sw.maps[0].result.final_x, base.result.final_x)
+    # the cell controller of the q = 2 map carries q = 2, and reproduces its cell
+    smap = sw.maps[1]
+    i = int(np.flatnonzero(~smap.excluded)[0])
+    assert maps.cell_controller(ex2, smap, i).q == 2.0
+    s = maps.cell_run(ex2, smap, i).summary
+    assert s.steps == int(smap.result.steps[smap.row[i]])
+
+
+def test_sweep_refusals(ex2):
+    with pytest.raises(maps.SSMCError, match=r"^param: expected one of q, gamma, boundary_layer"):
+        maps.sweep(ex2, "smc", "kappa", [1.0], SWEEP_BOUNDS, 3)
+    with pytest.raises(maps.SSMCError, match=r"^factory: lam is compiled into the generated module"):
+        maps.sweep(ex2, "smc", "lam", [1000.0], SWEEP_BOUNDS, 3)
+    with pytest.raises(maps.SSMCError, match=r"^values: no values"):
+        maps.sweep(ex2, "smc", "q", [], SWEEP_BOUNDS, 3)
+    with pytest.raises(maps.SSMCError, match=r"^values\[1\]: must be finite"):
+        maps.sweep(ex2, "smc", "q", [1.0, float("nan")], SWEEP_BOUNDS, 3)
+    with pytest.raises(maps.SSMCError, match=r"^disturbance_scale: must be >= 0"):
+        maps.safety_map(ex2, "smc", SWEEP_BOUNDS, 3, params={"disturbance_scale": -1.0})
+    with pytest.raises(maps.SSMCError, match=r"^params: 'rho' is not a runtime parameter"):
+        maps.safety_map(ex2, "smc", SWEEP_BOUNDS, 3, params={"rho": 1.0})
+
+
+def test_a_compiled_sweep_says_it_compiles_one_module_per_value(ex2):
+    from ssmc import examples
+
+    with pytest.warns(SSMCWarning, match=r"lam is compiled into the generated module, so each of the 1 values"):
+        sw = maps.sweep(ex2, "nominal", "lam", [1000.0], SWEEP_BOUNDS, 3, horizon=0.2,
+                        factory=lambda v: examples.example2(lam=v))
+    # the problem the factory builds (lam = 1000.0, a float: not the same expressions as the
+    # example's integer 1000, so not the same module)
+    base = maps.safety_map(examples.example2(lam=1000.0), "nominal", SWEEP_BOUNDS, 3, horizon=0.2)
+    assert sw.compiled and np.array_equal(sw.maps[0].result.final_x, base.result.final_x)

@@ -8,6 +8,8 @@ from __future__ import annotations
 import math
 import warnings
 
+from ssmc.systems import SSMCWarning
+
 import numpy as np
 import pytest
 import sympy as sp
@@ -452,7 +454,8 @@ def test_summary_fields(sim, ex2):
     assert s.max_abs_u == pytest.approx(np.abs(tr.u).max(), rel=1e-12)
     assert set(s.cli_dict()) == {"verdict", "reason", "converged", "entered_unsafe", "first_unsafe_time",
                                  "min_barrier_margin", "reach_time", "final_norm", "max_abs_u", "steps", "status",
-                                 "margin_sampled_every", "bounds", "hypotheses", "notes"}
+                                 "margin_sampled_every", "recorded_every", "bounds", "hypotheses",
+                                 "notes"}
     assert s.verdict == "safe and converged" and s.converged
     assert s.as_dict()["min_barrier_margin"] == s.min_barrier_margin
     np.testing.assert_allclose(tr.norm, np.linalg.norm(tr.x, axis=1))
@@ -489,3 +492,22 @@ def test_metrics_time_inside(ex2):
     pts = np.array([[0, 0], [2, 0], [2, 0.1], [0, 0], [2, 0], [0, 0]], dtype=float)
     assert metrics.time_inside(D, t, pts) == [(0.1, 0.2), (0.4, 0.4)]
     assert metrics.time_inside(D, t, np.zeros((6, 2))) == []
+
+
+@pytest.mark.parametrize("x0, kind", [((3.5, 1.5), "robust"), ((2.0, 1.0), "nominal"), ((3.0, 1.0), "smc"),
+                                      ((2.5, 1.25), "nominal")])
+def test_the_margin_is_over_every_step_whatever_is_recorded(ex2, x0, kind):
+    from ssmc.control import NominalController, RobustController, UnitSMC
+
+    ctrl = {"robust": RobustController(ex2.default_transient(x0), ex2.q), "nominal": NominalController(ex2.gamma),
+            "smc": UnitSMC(ex2.q)}[kind]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SSMCWarning)
+        full = simulate(ex2.manifold, ctrl, x0, 4.0).summary
+        kmin = round(full.min_barrier_margin_time / ex2.dt)
+        for rec in (13, 1000, 40000):
+            assert kmin % rec != 0                   # the closest step is not a recorded one
+            s = simulate(ex2.manifold, ctrl, x0, 4.0, record_every=rec).summary
+            assert (s.min_barrier_margin, s.min_barrier_margin_time) == (full.min_barrier_margin,
+                                                                          full.min_barrier_margin_time), rec
+            assert s.margin_sampled_every == 1 and s.recorded_every == rec

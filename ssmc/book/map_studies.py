@@ -21,6 +21,8 @@ themselves come from :mod:`ssmc.maps` and the figures from :mod:`ssmc.book.plots
 * :func:`perturbation_study` -- a step-dependent start of the zoom map moved by ``+-eps``.
 * :func:`design_study` -- the paper's ``(alpha, beta)``, :func:`ssmc.design.auto_transient` and
   the batch design for the paper's three initial conditions (``tab_maps_designs``).
+* :func:`disturbance_sweep`, :func:`sweep_numbers` -- safe SMC and SMC without ``phi`` over a
+  grid of disturbance scales (:func:`ssmc.maps.sweep`).
 
 Nothing here plots.
 """
@@ -385,4 +387,41 @@ def design_study(ex, horizon):
     out["maps_des_allsafe"] = markdown("safe" if all(r["safe"] for r in rows) else "not all safe")
     out["maps_des_minmargin"] = min(r["min_margin"] for r in rows)
     out["maps_des_maxfinal"] = max(r["final"] for r in rows)
+    return out
+
+
+#: The disturbance scales of the sweep section (1 is the paper's delta = -5 sin 10t).
+SWEEP_SCALES = (0.0, 1.0, 2.0, 4.0, 8.0)
+
+
+def disturbance_sweep(ex, bounds, k, horizon, scales=SWEEP_SCALES):
+    """Safe SMC and SMC without ``phi`` over a ``k x k`` grid at every disturbance scale
+    (:func:`ssmc.maps.sweep`; one compiled module for all); returns ``{kind: Sweep}``."""
+    return {kind: maps.sweep(ex, kind, "disturbance_scale", scales, bounds, k, horizon) for kind in ("robust", "smc")}
+
+
+def sweep_numbers(ex, sweeps):
+    """What the sweep section glues: the grid, the scale at which ``||delta|| = rho``, and per
+    controller the safe-and-converged fraction at scale 0, 1 and the largest scale, the number of
+    cells entering ``D`` there, and the fraction of cells whose verdict holds at ``dt/2``."""
+    rob = sweeps["robust"]
+    scales = np.asarray(rob.values)
+    import sympy as sp
+
+    from ..systems import t as time_symbol
+
+    fd = sp.lambdify([time_symbol, ex.system.states], ex.system.delta, "numpy")
+    zero = np.zeros(ex.system.n)
+    amp = max(float(np.linalg.norm(np.asarray(fd(tt, zero), dtype=float))) for tt in np.linspace(0, 2 * np.pi, 4001))
+    out = {"maps_sw_k": rob.maps[0].shape[0], "maps_sw_cells": int(np.sum(~rob.maps[0].excluded)),
+           "maps_sw_rho_scale": float(ex.system.rho) / amp, "maps_sw_max": float(scales.max()),
+           "maps_sw_values": markdown(", ".join(f"{v:g}" for v in scales))}
+    for kind, sw in sweeps.items():
+        f, c = sw.safe_fraction, sw.consistent_fraction
+        tag = "rob" if kind == "robust" else "smc"
+        for label, i in (("0", int(np.argmin(scales))), ("1", int(np.flatnonzero(scales == 1.0)[0])),
+                         ("max", int(np.argmax(scales)))):
+            out[f"maps_sw_{tag}_safe{label}"] = 100 * float(f[i])
+            out[f"maps_sw_{tag}_inD{label}"] = sw.maps[i].counts()["entered D"]
+        out[f"maps_sw_{tag}_consistent_min"] = 100 * float(c.min())
     return out

@@ -244,3 +244,32 @@ def single_runs_figure(example, runs, eta=None):
          (runs.trap_auto, r"from the cell, $\phi$ of auto_transient"),
          (runs.trap_map, r"from the cell, $\phi = 0$ (the map's run)")],
         [(tr, step_label(dt, example.dt)) for dt, tr in runs.steps.items()], eta=eta)
+
+
+def sweep_figure(sweeps, rho_scale=None):
+    """Safe-and-converged fraction of the map cells against the swept parameter, one line per
+    controller (``{kind: Sweep}``), with the cells entering ``D`` below; a dotted line marks
+    where ``||delta|| = rho`` (``rho_scale``).  The legend sits below the axes."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(7.0, 4.6), layout="constrained")
+    ax, bx = fig.subplots(2, 1, sharex=True, height_ratios=(2, 1))
+    style = {"robust": dict(color=COLORS["robust"], marker="o"), "smc": dict(color=COLORS["smc"], marker="s")}
+    for kind, sw in sweeps.items():
+        x = np.asarray(sw.values)
+        cells = np.array([np.sum(~m.excluded) for m in sw.maps])
+        ax.plot(x, 100 * sw.safe_fraction, label=TITLES[kind], lw=1.4, ms=5, **style[kind])
+        bx.plot(x, [100 * m.counts()["entered D"] / c for m, c in zip(sw.maps, cells)], lw=1.4, ms=5,
+                **style[kind])
+    for a in (ax, bx):
+        if rho_scale is not None:
+            a.axvline(rho_scale, color="0.35", ls=":", lw=1.0)
+        a.grid(alpha=0.3)
+    if rho_scale is not None:
+        ax.annotate(r"$\|\delta\| = \rho$", (rho_scale, 0.03), xycoords=("data", "axes fraction"),
+                    xytext=(4, 0), textcoords="offset points", fontsize=8, color="0.35")
+    ax.set_ylabel("safe and converged [%]")
+    bx.set_ylabel(r"entered $\mathcal{D}$ [%]")
+    bx.set_xlabel(r"disturbance scale $s$ ($\delta \to s\,\delta$)")
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncols=2, frameon=False)
+    return fig
