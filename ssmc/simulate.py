@@ -327,10 +327,30 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
         tvec[-1] = step_time(nsteps, dt, nsteps, dt_last)
     X, U, UN, S, P, W, Bv, K, Lp = (a[:keep] for a in (X, U, UN, S, P, W, Bv, K, Lp))
     unsafe = manifold.energy.cbf.unsafe
-    if record_every == 1 or code in (codegen.STATUS_NONFINITE, codegen.STATUS_SINGULAR, codegen.STATUS_DIVERGED):
-        # every step is recorded (or the run failed and its last state is not finite)
+    failed = code in (codegen.STATUS_NONFINITE, codegen.STATUS_SINGULAR, codegen.STATUS_DIVERGED)
+    if failed or (record_every == 1 and len(X) <= _FINE):
+        # a short run recorded at every step (or one that failed, whose last state is not
+        # finite): every recorded state
         margin, imin = metrics.min_margin(unsafe, X)
         margin_time, margin_steps = float(tvec[imin]), ("every step" if record_every == 1 else "recorded steps")
+    elif record_every == 1:
+        # every step recorded: the same stretches, looked up in the records instead of repeated
+        # (the path from the recorded states themselves); the same number as min_margin over all
+        path = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(X, axis=0), axis=1))])
+        A = _FINE // 16
+
+        def recorded(k_start, x_start, count, rec):
+            rows = X[k_start:k_start + count + 1:rec]
+            P_rows = np.diff(path[k_start:k_start + count + 1:rec], prepend=0.0)
+            last = k_start + (len(rows) - 1) * rec
+            return rows, P_rows, X[k_start + count], float(path[k_start + count] - path[last])
+
+        anchors = X[::A]
+        P_anchor = np.diff(path[::A], prepend=0.0)
+        last = (len(anchors) - 1) * A
+        margin, kmin = _margin_every_step(unsafe, anchors, P_anchor, A, len(X) - 1, X[-1],
+                                          float(path[len(X) - 1] - path[last]), recorded)
+        margin_time, margin_steps = float(tvec[kmin]), "every step"
     else:
         def segment(k_start, x_start, count, rec):
             """Repeat steps k_start .. k_start + count of this run (bit for bit), recording every rec-th."""
