@@ -19,9 +19,23 @@ HTML_DIR  := $(BUILD_DIR)/html
 JB_FLAGS ?= --all -W -n --keep-going
 
 # nbval: compare stored notebook outputs with a fresh run in this environment.
+# tests/nbval_strict.py also compares glue names and plain images, and fails cells nbval
+# would not compare (unexecuted, NBVAL_SKIP / NBVAL_IGNORE_OUTPUT): the book shows them.
 NBVAL_FLAGS ?= --nbval --nbval-current-env \
-               --nbval-sanitize-with tests/nbval_sanitize.cfg \
+               --nbval-sanitize-with tests/nbval_sanitize.cfg -p tests.nbval_strict \
                -p xdist -n 2 --dist loadfile
+
+# Unit tests on both cores.  loadgroup: the tests sharing a module-scoped fixture run on one
+# worker (tests/conftest.py groups them), the rest are spread one by one.
+# UNIT_FLAGS= runs them in one process.
+UNIT_FLAGS ?= -p xdist -n 2 --dist loadgroup
+
+# The book renders the outputs stored in the notebooks (execute_notebooks: off), so it is
+# built only from notebooks nbval has verified: `make nbval` writes $(NBVAL_STAMP) when it
+# passes (a hash of the notebooks, ssmc/, requirements.txt, the sanitizer, ...), and
+# `make book` runs nbval first when that stamp is missing or stale.  See .ci/verify_stamp.py.
+NBVAL_STAMP := $(BUILD_DIR)/.nbval-verified
+VERIFY      := $(BIN)/python .ci/verify_stamp.py --salt "$(NBVAL_FLAGS)"
 
 NOTEBOOKS  = $(wildcard book/*.ipynb)
 UNIT_TESTS = $(wildcard tests/test_*.py tests/*_test.py tests/*/test_*.py tests/*/*_test.py)
@@ -30,8 +44,9 @@ UNIT_TESTS = $(wildcard tests/test_*.py tests/*_test.py tests/*/test_*.py tests/
 
 help:
 	@echo "make venv        create $(VENV) and install requirements.txt (re-runs only when pins change)"
-	@echo "make test        unit tests (pytest tests) + nbval on book/*.ipynb"
-	@echo "make book        strict Jupyter Book build into $(HTML_DIR)"
+	@echo "make test        unit tests (pytest tests) + nbval on book/*.ipynb (writes $(NBVAL_STAMP))"
+	@echo "make book        strict Jupyter Book build into $(HTML_DIR) from the stored outputs;"
+	@echo "                 runs nbval first unless $(NBVAL_STAMP) matches the current files"
 	@echo "make check-html  headless-Chromium check of the built pages (math, images, errors)"
 	@echo "make figures     regenerate figures/ with the ssmc package"
 	@echo "make clean       remove build artefacts (keeps $(VENV)); distclean also removes $(VENV)"
@@ -57,21 +72,27 @@ test: unit-test nbval
 
 unit-test: $(ENV_READY)
 ifneq ($(strip $(UNIT_TESTS)),)
-	$(BIN)/python -m pytest tests
+	$(BIN)/python -m pytest $(UNIT_FLAGS) tests
 else
 	@echo "unit-test: no tests/test_*.py yet -- skipping pytest"
 endif
 
+# Writes $(NBVAL_STAMP) only if nbval passed (and no input changed while it ran).
 nbval: $(ENV_READY)
 ifneq ($(strip $(NOTEBOOKS)),)
-	$(BIN)/python -m pytest $(NBVAL_FLAGS) $(NOTEBOOKS)
+	@$(VERIFY) run -- $(BIN)/python -m pytest $(NBVAL_FLAGS) $(NOTEBOOKS)
 else
 	@echo "nbval: no book/*.ipynb yet -- skipping nbval"
 endif
 
 # ---------------------------------------------------------------------------
 # Book
+# Says in one line whether the stamp was current or nbval ran first; never renders
+# unverified outputs (refuses at once if nbval already failed on exactly these files).
 book: $(ENV_READY)
+ifneq ($(strip $(NOTEBOOKS)),)
+	@$(VERIFY) ensure -- $(BIN)/python -m pytest $(NBVAL_FLAGS) $(NOTEBOOKS)
+endif
 	$(BIN)/jupyter-book build . $(JB_FLAGS)
 
 check-html: $(ENV_READY)

@@ -27,13 +27,18 @@ exclude_patterns:
 only_build_toc_files: true
 
 #######################################################################################
-# Execution: every notebook is re-executed on every build; any error fails the build.
+# Execution: the build renders the outputs STORED in the notebooks and executes nothing.
+# Those outputs are proved current by nbval (a fresh run compared with them); `make book`
+# builds only when nbval passed on exactly the current notebooks, ssmc/ and pins
+# (stamp _build/.nbval-verified, see .ci/verify_stamp.py), and runs nbval first otherwise.
+# Building with `jupyter-book build .` directly skips that check.
 execute:
-  execute_notebooks: force
+  execute_notebooks: "off"
+  stderr_output: warn       # a stored stderr output is shown AND logged as a warning (-W makes it fatal)
+  # Used only if execution is switched back on (execute_notebooks: force):
   timeout: 600              # seconds per cell
   allow_errors: false       # an exception in a cell is an error ...
   raise_on_error: true      # ... that aborts the build (even without -W)
-  stderr_output: warn       # stderr output is shown AND logged as a warning (-W makes it fatal)
   run_in_temp: false        # cwd = the notebook's folder (book/)
   show_tb: true             # print the failing cell's traceback in the build log
 

@@ -18,7 +18,8 @@ controller with the paper's phi, disturbance on, dt = 1e-4) this measures, in on
   (``(horizon / dt) / wall time``), so it compares directly with the package's figure.
 
 * **end to end**: ``cli_steps_per_s``, the whole-process differential of the command line
-  (the same run at ``--horizon 110`` and ``--horizon 10``, medians of interleaved runs), and
+  (the same run at ``--horizon 110`` and ``--horizon 10``, medians of 11 interleaved runs;
+  also from the fastest of each, less sensitive to a busy machine's start-up jitter), and
   ``simulate_steps_per_s``, steps over the whole in-process ``simulate()`` call (full
   recording and the summary); ``--json`` gives both at the top level next to the loop's own
   rate, ``loop_steps_per_s``.
@@ -226,7 +227,7 @@ CLI_DIFF = ["simulate", "example2", "--x0", "3.0", "1.5", "--controller", "robus
 CLI_HORIZONS = (10.0, 110.0)
 
 
-def bench_cli_differential(repeat=5):
+def bench_cli_differential(repeat=11):
     """``cli_steps_per_s``: (steps at 110 s - steps at 10 s) / (median wall at 110 s - at 10 s),
     whole processes, interleaved, warm caches."""
     import subprocess
@@ -244,10 +245,13 @@ def bench_cli_differential(repeat=5):
             steps[h] = json.loads(p.stdout)["steps"]
     lo, hi = CLI_HORIZONS
     dt = statistics.median(walls[hi]) - statistics.median(walls[lo])
+    dt_min = min(walls[hi]) - min(walls[lo])
     return {"cli_command": " ".join(["python", "-m", "ssmc", *CLI_DIFF, "--horizon", "H"]),
             "cli_wall_median_s": {f"{h:g}": statistics.median(w) for h, w in walls.items()},
+            "cli_wall_min_s": {f"{h:g}": min(w) for h, w in walls.items()},
             "cli_steps": {f"{h:g}": steps[h] for h in CLI_HORIZONS},
-            "cli_steps_per_s": (steps[hi] - steps[lo]) / dt if dt > 0 else None}
+            "cli_steps_per_s": (steps[hi] - steps[lo]) / dt if dt > 0 else None,
+            "cli_steps_per_s_from_fastest": (steps[hi] - steps[lo]) / dt_min if dt_min > 0 else None}
 
 
 def run(names, repeat, python_horizon, ivp_horizon):

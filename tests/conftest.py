@@ -7,9 +7,16 @@ Everything expensive is built once per session:
   runs once per distinct argument set and is then served from a cache.  Warnings emitted by
   the run (e.g. the SSMCWarning for ``x0 = (3.5, 1.5)``) are kept in ``tr.caught_warnings`` and
   not re-emitted, so tests that are about warnings call :func:`ssmc.simulate.simulate` directly.
+
+Under pytest-xdist (``make unit-test`` runs ``-n 2 --dist loadgroup``) a module-scoped fixture
+would be built once on *each* worker that runs a test of its module.  So the tests of a file
+that defines a module- (or class-) scoped fixture run together on one worker; the tests of the
+other files are spread one by one, which keeps both workers busy (``pytest_xdist_make_scheduler``
+below).
 """
 from __future__ import annotations
 
+import re
 import warnings
 
 import numpy as np
@@ -72,3 +79,37 @@ def rng_points():
         return rng.uniform(b[:, 0], b[:, 1], size=(count, len(b)))
 
     return make
+
+
+# --------------------------------------------------------------------------- xdist scheduling
+_MODULE_FIXTURE = re.compile(r"@pytest\.fixture\([^)]*scope\s*=\s*[\"'](module|class|package)[\"']")
+_shares = {}
+
+
+def _shares_a_module_fixture(path):
+    if path not in _shares:
+        try:
+            _shares[path] = bool(_MODULE_FIXTURE.search(path.read_text(encoding="utf8")))
+        except OSError:
+            _shares[path] = False
+    return _shares[path]
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_xdist_make_scheduler(config, log):
+    """With ``--dist loadgroup``: every test file that defines a module- (or class-) scoped
+    fixture is one unit of work, so the fixture is built on one worker only (pytest-xdist
+    3.8's own ``xdist_group`` marks have no effect under pytest 9: it sets an attribute
+    pytest 9 no longer reads); the tests of the other files are spread one by one."""
+    if config.getvalue("dist") != "loadgroup":
+        return None
+    from xdist.scheduler import LoadGroupScheduling
+
+    class ModuleFixtureScheduling(LoadGroupScheduling):
+        def _split_scope(self, nodeid):
+            if nodeid.rfind("@") > nodeid.rfind("]"):      # an explicit xdist_group
+                return super()._split_scope(nodeid)
+            path = nodeid.split("::", 1)[0]
+            return path if _shares_a_module_fixture(config.rootpath / path) else nodeid
+
+    return ModuleFixtureScheduling(config, log)

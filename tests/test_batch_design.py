@@ -93,9 +93,23 @@ def test_batch_bad_input(ex2, kw, fragment):
         batch.simulate_batch(**args)
 
 
+@pytest.fixture(scope="module")
+def auto2(ex2):
+    """``auto2(x0)``: ``auto_transient(ex2, x0, scan=11)``, computed once per start."""
+    cache = {}
+
+    def design(x0):
+        key = tuple(float(v) for v in x0)
+        if key not in cache:
+            cache[key] = auto_transient(ex2, x0, scan=11)
+        return cache[key]
+
+    return design
+
+
 @pytest.mark.parametrize("x0", [(3.5, 1.5), (2.0, 1.0), (2.5, 1.25)])
-def test_auto_phi_is_safe_in_its_reaching_phase(ex2, x0):
-    d = auto_transient(ex2, x0, scan=11)
+def test_auto_phi_is_safe_in_its_reaching_phase(ex2, auto2, x0):
+    d = auto2(x0)
     assert d.margin > 0
     # P.2 holds by construction, t_f is the exact first zero, and the simulated reaching phase avoids D
     assert d.phi(0.0)[0] == pytest.approx(ex2.manifold.sigma_at(x0)[0], abs=1e-12)
@@ -104,9 +118,9 @@ def test_auto_phi_is_safe_in_its_reaching_phase(ex2, x0):
     assert tr.summary.min_barrier_margin == pytest.approx(d.margin, abs=1e-9)
 
 
-def test_auto_phi_beats_or_matches_the_paper(ex2):
+def test_auto_phi_beats_or_matches_the_paper(ex2, auto2):
     for x0 in ex2.initial_conditions:
-        d = auto_transient(ex2, x0, scan=11)
+        d = auto2(x0)
         assert d.paper_margin is not None and d.margin >= d.paper_margin - 1e-9
 
 
@@ -118,6 +132,8 @@ def test_auto_phi_refuses_when_no_beta_is_safe(ex2):
 
 
 def test_auto_phi_vector_family(ex3):
-    d = auto_transient(ex3, ex3.initial_conditions[0], beta_range=(-4, 4), scan=5)
+    # grid=3: the detour candidates r_j in {0, 2, 4} (default 9 x 9); the design returned is the
+    # same as with the default grid (beta = (-1.074, 1.687), margin 0.9007), at a third of the cost
+    d = auto_transient(ex3, ex3.initial_conditions[0], beta_range=(-4, 4), scan=5, grid=3)
     assert d.margin > 0 and len(d.beta) == 2
     assert d.tf == pytest.approx(math.pi) or d.tf < math.pi

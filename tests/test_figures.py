@@ -69,16 +69,36 @@ def test_progress_bar_on_stderr_only_when_asked(two_runs):
     assert len(lines) == len(set(lines))                # each warning once
 
 
-@pytest.mark.parametrize("args, message", [
+BAD_ARGUMENTS = [
     (["--format", "png,tiff"], "--format"),
     (["--horizon-scale", "0"], "--horizon-scale"),
     (["--horizon-scale", "nan"], "--horizon-scale"),
-])
-def test_bad_arguments_exit_2_with_one_line(tmp_path, args, message):
+]
+
+
+def test_bad_arguments_exit_2_with_one_line(tmp_path):
+    """Through the interpreter (``python -m ssmc``): the exit status a shell sees."""
+    args, message = BAD_ARGUMENTS[0]
     cmd = [sys.executable, "-m", "ssmc", "figures", "--out", str(tmp_path / "x"), *args]
     p = subprocess.run(cmd, capture_output=True, timeout=120)
     assert p.returncode == 2
     err = p.stderr.decode().strip()
+    assert len(err.splitlines()) == 1 and message in err and "Traceback" not in err
+    assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize("args, message", BAD_ARGUMENTS)
+def test_bad_arguments_status_2_with_one_line_in_process(tmp_path, capsys, args, message):
+    """The same refusals through ``ssmc.cli.main`` (what ``python -m ssmc`` exits with)."""
+    from ssmc import cli
+
+    try:
+        rc = cli.main(["figures", "--out", str(tmp_path / "x"), *args])
+    except SystemExit as exc:        # argparse's own refusals
+        rc = exc.code
+    out, err = capsys.readouterr()
+    assert rc == 2 and out == ""
+    err = err.strip()
     assert len(err.splitlines()) == 1 and message in err and "Traceback" not in err
     assert not (tmp_path / "x").exists()
 

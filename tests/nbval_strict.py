@@ -1,0 +1,78 @@
+"""pytest plugin for nbval on the book: check everything the book renders from stored outputs.
+
+Loaded by ``make nbval`` with ``-p tests.nbval_strict``.  The book is built with
+``execute_notebooks: off`` (it renders the outputs stored in book/*.ipynb), and
+``make book`` trusts those outputs only after nbval passed (see .ci/verify_stamp.py).
+nbval 0.11 on its own leaves three holes through which a stale stored output could reach
+the book; this plugin closes them:
+
+* it ignores output metadata, i.e. the *name* under which ``glue`` stored a value
+  (``metadata.scrapbook.name``): a renamed glue key would keep rendering the old value.
+  Here the ordered list of glue names of each cell must match the fresh run's;
+* it ignores plain ``image/png`` / ``image/jpeg`` outputs (unless run with nbdime).  Here
+  they are compared byte for byte, like the glued images nbval already compares
+  (``application/papermill.record/image/png``);
+* it runs but does not compare a cell stored without an execution count, and it does not
+  compare cells marked ``NBVAL_IGNORE_OUTPUT`` / ``NBVAL_SKIP`` (or the matching tags).
+  Here such a cell fails: every stored output the book shows must have been checked.
+"""
+from __future__ import annotations
+
+from nbval.plugin import IPyNbCell, NbCellError
+
+IMAGE_KEYS = ("image/png", "image/jpeg")
+
+
+def glue_names(outputs) -> list[str]:
+    """The glue (scrapbook) names of ``outputs``, in order."""
+    names = []
+    for out in outputs:
+        meta = out.get("metadata") or {}
+        if isinstance(meta, dict) and isinstance(meta.get("scrapbook"), dict):
+            names.append(str(meta["scrapbook"].get("name")))
+    return names
+
+
+def unverifiable(cell, options) -> str | None:
+    """Why nbval would not check this stored cell's outputs, or None."""
+    if options.get("skip"):
+        return "is marked NBVAL_SKIP / nbval-skip"
+    if not options.get("check", True):
+        return "is marked NBVAL_IGNORE_OUTPUT / nbval-ignore-output"
+    if cell.get("execution_count") is None and cell.get("source", "").strip():
+        return "is stored unexecuted (no execution count), so nbval would not compare its outputs"
+    return None
+
+
+# nbval's own methods (kept on the class, so importing this module twice cannot wrap twice)
+_orig_compare = IPyNbCell.__dict__.get("_nbval_compare_outputs", IPyNbCell.compare_outputs)
+_orig_runtest = IPyNbCell.__dict__.get("_nbval_runtest", IPyNbCell.runtest)
+
+
+def _compare_outputs(self, test, ref, skip_compare=None):
+    skip = tuple(k for k in (skip_compare or self.parent.skip_compare) if k not in IMAGE_KEYS)
+    if not _orig_compare(self, test, ref, skip):
+        return False
+    fresh, stored = glue_names(test), glue_names(ref)
+    if fresh != stored:
+        self.comparison_traceback.append(
+            "glue names differ (the book would render the stored values under stale names):\n"
+            f"  stored: {stored}\n  fresh:  {fresh}")
+        return False
+    return True
+
+
+def _runtest(self):
+    why = unverifiable(self.cell, self.options)
+    if why is not None:
+        raise NbCellError(self.cell_num, f"{self.fspath.basename} cell {self.cell_num} {why}; the book "
+                          "renders stored outputs (execute_notebooks: off), so every code cell must be "
+                          "executed and compared by nbval", self.cell.source)
+    return _orig_runtest(self)
+
+
+def pytest_configure(config):
+    IPyNbCell._nbval_compare_outputs = _orig_compare
+    IPyNbCell._nbval_runtest = _orig_runtest
+    IPyNbCell.compare_outputs = _compare_outputs
+    IPyNbCell.runtest = _runtest
