@@ -182,13 +182,18 @@ def record_bytes(n, m):
     return 8 * (n + 4 * m + 5)
 
 
+def _row_bytes(n, m):
+    return 8 * (16 * n + 8 * m + 32)
+
+
 def summary_bytes(n, m, rows):
     """An upper bound of the summary's working memory over ``rows`` recorded steps: the margin
     and the item-4 reading evaluate functions :data:`ssmc.metrics.CHUNK` rows at a time.
     Measured with ``tracemalloc``: about 14 float64 temporaries per row for Example 2 (n = 2)
     and 19 for Example 3 (n = 3); the bound allows ``16 n + 8 m + 32``
-    (``tests/test_faults.py`` checks it)."""
-    return min(rows, metrics.CHUNK + 1) * 8 * (16 * n + 8 * m + 32)
+    (``tests/test_faults.py`` checks it).  Plus one repeated stretch of the margin search
+    (:func:`_margin_every_step`): at most ``_FINE + 1`` recorded steps."""
+    return min(rows, metrics.CHUNK + 1) * _row_bytes(n, m) + (_FINE + 1) * record_bytes(n, m)
 
 
 def fmt_bytes(b):
@@ -204,26 +209,35 @@ def plan_records(nsteps, record_every, n, m, max_memory=DEFAULT_MAX_MEMORY):
 
     Returns ``(k, rows, note)``: record every ``k``-th step (``k >= record_every``), ``rows``
     recorded states, and ``None`` or, when the budget forced a larger ``k``, one sentence
-    saying so.  The estimate is :func:`record_bytes` per row plus :func:`summary_bytes`; the
+    saying so.  The estimate is :func:`record_bytes` and :data:`SEARCH_BYTES` per row plus
+    :func:`summary_bytes`; the
     interpreter and the compiled code come on top.  Raises :class:`SSMCError` (with the
     numbers) when the budget cannot hold :data:`MIN_RECORDS` rows and the summary.
     """
-    per = record_bytes(n, m)
+    per = record_bytes(n, m) + SEARCH_BYTES
     rows = nsteps // record_every + 1
     need = rows * per + summary_bytes(n, m, rows)
     if need <= max_memory:
         return record_every, rows, None
     full = metrics.CHUNK + 1
-    w = summary_bytes(n, m, 1)                   # per row, up to `full` rows
-    fit = max_memory // (per + w)
+    w = _row_bytes(n, m)                         # per row, up to `full` rows
+    fixed = (_FINE + 1) * per                    # one repeated stretch of the margin search
+    avail = max_memory - fixed
+    fit = max(0, avail) // (per + w)
     if fit > full:
-        fit = (max_memory - full * w) // per
+        fit = (avail - full * w) // per
     if fit < MIN_RECORDS + 1:       # (then at least MIN_RECORDS rows, whatever the rounding of k)
-        least = (MIN_RECORDS + 1) * (per + w)
+        least = fixed + (MIN_RECORDS + 1) * (per + w)
         raise SSMCError(f"max_memory: {fmt_bytes(max_memory)} cannot hold this run's summary ({MIN_RECORDS} recorded "
-                        f"steps of {per} bytes and {w} bytes of working memory each); give at least "
-                        f"{fmt_bytes(least)} ({least} bytes)")
+                        f"steps of {per} bytes and {w} bytes of working memory each, and {fmt_bytes(fixed)} for "
+                        f"the margin's repeated stretches); give at least {fmt_bytes(least)} ({least} bytes)")
     k = max(record_every, -(-nsteps // (int(fit) - 1)))
+
+    def fits(kk):
+        r = nsteps // kk + 1
+        return r * per + summary_bytes(n, m, r) <= max_memory
+    while k > record_every and fits(k - 1):      # the smallest k that fits (the estimate above is safe)
+        k -= 1
     rows = nsteps // k + 1
     note = (f"recording one step in {k:,}: all {nsteps + 1:,} steps would take {fmt_bytes(need)}, over the memory "
             f"budget of {fmt_bytes(max_memory)} (max_memory); entry into D, the verdict and the barrier margin are "
@@ -404,6 +418,14 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
 _FINE, _SPLIT = 4096, 64
 
 
+def _signed_distances(unsafe, pts):
+    """:func:`ssmc.metrics.signed_distances` of many rows, :data:`ssmc.metrics.CHUNK` at a time."""
+    out = np.empty(len(pts))
+    for lo in range(0, len(pts), metrics.CHUNK):
+        out[lo:lo + metrics.CHUNK] = metrics.signed_distances(unsafe, pts[lo:lo + metrics.CHUNK])
+    return out
+
+
 def _margin_every_step(unsafe, X, L, rec, steps, x_end, path_tail, segment):
     """The smallest barrier margin over *every* step of a run recorded every ``rec``-th step,
     and the step where it occurs.
@@ -415,59 +437,69 @@ def _margin_every_step(unsafe, X, L, rec, steps, x_end, path_tail, segment):
     for the sampled distances) are repeated bit for bit by ``segment`` (the same loop from the
     stretch's first state) at a finer recording, until every step of the stretches that remain
     is recorded; the minimum over those states is then taken as by :func:`ssmc.metrics.min_margin`.
-    The repeat of each stretch must end at the state the run recorded there (checked).
+    The repeat of each stretch must end at the state the run recorded there (checked).  The
+    search keeps about 40 bytes per recorded step (:data:`SEARCH_BYTES`) and one repeat of at
+    most ``_FINE + 1`` recorded steps at a time.
     """
-    ks = list(range(0, len(X) * rec, rec))
-    xs = [x for x in X]
-    P = list(L[1:])
+    x_end = np.asarray(x_end, dtype=float)
+    ks = np.arange(len(X), dtype=np.int64) * rec
+    sd = _signed_distances(unsafe, X)
+    P = np.asarray(L[1:], dtype=float)
     if ks[-1] != steps:                     # the final state, after the last record
-        ks.append(steps)
-        xs.append(np.asarray(x_end, dtype=float))
-        P.append(path_tail)
+        ks = np.append(ks, steps)
+        sd = np.append(sd, _signed_distances(unsafe, x_end[None, :]))
+        P = np.append(P, path_tail)
     slack = 2 * metrics.sample_gap(unsafe) + 1e-9
-    sd = metrics.signed_distances(unsafe, np.array(xs))
     i = int(np.argmin(sd))
-    best = [float(sd[i]), ks[i], xs[i]]
+    top = lambda j: X[j] if j < len(X) else x_end   # noqa: E731
+    best = [float(sd[i]), int(ks[i]), np.array(top(i))]
 
-    def refine(ks, xs, sd, P, spacing):
-        lb = [(sd[j] + sd[j + 1] - P[j]) / 2 for j in range(len(ks) - 1)]
-        runs, j = [], 0
-        while j < len(lb):                  # maximal runs of consecutive stretches that may hold it
-            if lb[j] < best[0] + slack and ks[j + 1] - ks[j] > 1:
-                e = j
-                while e + 1 < len(lb) and lb[e + 1] < best[0] + slack:
-                    e += 1
-                runs.append((min(lb[j:e + 1]), j, e))
-                j = e + 1
-            else:
-                j += 1
+    def refine(ks, state, sd, P):
+        lb = (sd[:-1] + sd[1:] - P) / 2
+        cand = np.flatnonzero((lb < best[0] + slack) & (np.diff(ks) > 1))
+        runs, c = [], 0
+        while c < len(cand):                # runs of at most _SPLIT consecutive stretches
+            a = e = int(cand[c])
+            c += 1
+            while c < len(cand) and cand[c] == e + 1 and e + 1 - a < _SPLIT:
+                e = int(cand[c])
+                c += 1
+            runs.append((float(lb[a:e + 1].min()), a, e))
         for low, a, e in sorted(runs):      # the most promising first: the best falls sooner
             if low >= best[0] + slack:
                 continue
-            ka, kb = ks[a], ks[e + 1]
+            ka, kb = int(ks[a]), int(ks[e + 1])
             count = kb - ka
-            r = 1 if count <= _FINE else max(1, spacing // _SPLIT)   # finer at every level: it ends
-            Xs, Ls, xe, tail = segment(ka, xs[a], count, r)
-            if not np.array_equal(xe, xs[e + 1]):
+            # at most _FINE + 1 rows per repeat (the memory budget counts one), and finer at every
+            # level (a run of at most _SPLIT stretches of s steps has count <= _SPLIT s, so
+            # r <= ceil(s / _SPLIT) < s): it ends
+            r = max(1, -(-count // _FINE))
+            xb = state(e + 1)
+            Xs, Ls, xe, tail = segment(ka, state(a), count, r)
+            if not np.array_equal(xe, xb):
                 raise SSMCError(f"simulate: repeating steps {ka}..{kb} did not reproduce the recorded state "
-                                f"({xe.tolist()} != {np.asarray(xs[e + 1]).tolist()}); the loop is not "
-                                "deterministic here")
-            sub_k = [ka + r * q for q in range(len(Xs))]
-            sub_x, sub_p = [x for x in Xs], list(Ls[1:])
+                                f"({xe.tolist()} != {np.asarray(xb).tolist()}); the loop is not deterministic here")
+            sub_k = ka + r * np.arange(len(Xs), dtype=np.int64)
+            sub_x, sub_p = Xs, np.asarray(Ls[1:], dtype=float)
             if sub_k[-1] != kb:
-                sub_k.append(kb)
-                sub_x.append(xs[e + 1])
-                sub_p.append(tail)
-            ssd = metrics.signed_distances(unsafe, np.array(sub_x))
+                sub_k = np.append(sub_k, kb)
+                sub_x = np.vstack([Xs, xb])
+                sub_p = np.append(sub_p, tail)
+            ssd = _signed_distances(unsafe, sub_x)
             q = int(np.argmin(ssd))
             if ssd[q] < best[0]:
-                best[:] = [float(ssd[q]), sub_k[q], sub_x[q]]
+                best[:] = [float(ssd[q]), int(sub_k[q]), np.array(sub_x[q])]
             if r > 1:
-                refine(sub_k, sub_x, ssd, sub_p, r)
+                refine(sub_k, lambda j, sx=sub_x: sx[j], ssd, sub_p)
 
-    refine(ks, xs, sd, P, rec)
-    margin, _ = metrics.min_margin(unsafe, np.asarray(best[2])[None, :])
+    refine(ks, top, sd, P)
+    margin, _ = metrics.min_margin(unsafe, best[2][None, :])
     return margin, best[1]
+
+
+#: Bytes per recorded step of the margin search (:func:`_margin_every_step`): the signed
+#: distance, the step index, the path length and the bound of each stretch, and a flag.
+SEARCH_BYTES = 40
 
 _BOUNDS = (("||delta|| <= rho", "max_delta_excess", "delta_excess_step"),
            ("||Delta_g|| <= eps", "max_Delta_g_excess", "Delta_g_excess_step"),

@@ -197,7 +197,8 @@ def test_three_processes_on_an_empty_cache_agree_byte_for_byte(tmp_path):
 
 # ----------------------------------------------------------------------------- the memory budget
 def test_the_record_plan_honours_the_budget():
-    from ssmc.simulate import MIN_RECORDS, plan_records, record_bytes, summary_bytes
+    from ssmc.simulate import (_FINE, MIN_RECORDS, SEARCH_BYTES, _row_bytes, plan_records, record_bytes,
+                               summary_bytes)
 
     n, m = 2, 1
     assert plan_records(1000, 1, n, m, 2 ** 31) == (1, 1001, None)
@@ -211,7 +212,8 @@ def test_the_record_plan_honours_the_budget():
     assert plan_records(10 ** 6, 10 * k, n, m, budget)[:2] == (10 * k, 10 ** 6 // (10 * k) + 1)
     with pytest.raises(SSMCError, match=r"max_memory: 1000 B cannot hold .* give at least"):
         plan_records(10 ** 6, 1, n, m, 1000)
-    least = (MIN_RECORDS + 1) * (per + summary_bytes(n, m, 1))
+    plan = per + SEARCH_BYTES                  # a recorded step and the margin search's share of it
+    least = (_FINE + 1) * plan + (MIN_RECORDS + 1) * (plan + _row_bytes(n, m))
     assert plan_records(10 ** 6, 1, n, m, least)[1] >= MIN_RECORDS
 
 
@@ -228,13 +230,16 @@ def _peak(fn):
         tracemalloc.stop()
 
 
-@pytest.mark.parametrize("kind", ["robust", "nominal"])
+@pytest.mark.parametrize("kind", ["robust", "nominal", "smc near D"])
 def test_a_thinned_run_keeps_its_verdict_within_the_budget(kind):
-    from ssmc.control import NominalController
+    from ssmc.control import NominalController, UnitSMC
 
     ex = examples.get("example2")
-    x0 = (2.0, 1.0)
-    ctrl = RobustController(ex.default_transient(x0), ex.q) if kind == "robust" else NominalController(ex.gamma)
+    # "smc near D" slides just inside D for seconds: many stretches of the margin search are
+    # repeated, and each repeat must stay within the budget too
+    x0 = (1.2, 0.7) if kind == "smc near D" else (2.0, 1.0)
+    ctrl = {"robust": RobustController(ex.default_transient(x0), ex.q), "nominal": NominalController(ex.gamma),
+            "smc near D": UnitSMC(ex.q)}[kind]
 
     def go(horizon, **kw):
         with warnings.catch_warnings(record=True) as w:
