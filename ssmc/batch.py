@@ -281,10 +281,9 @@ def assemble(job, STATS, XF):
     entered = st["entered"] > 0
     last_out = st["last_outside_band"]
     nsteps, dt_last = job.scalars[1], job.scalars[2]
-    t_end = step_time(nsteps, dt, nsteps, dt_last)
 
-    def at(k):   # step_time, for arrays of steps
-        return np.where(k < nsteps, k * dt, t_end) if dt_last != dt else k * dt
+    def at(k):
+        return step_time(k, dt, nsteps, dt_last)
     reach = np.where((mode != codegen.MODE_NOMINAL) & (last_out < steps), at(last_out + 1), np.nan)
     return BatchResult(x0=X0.copy(), entered_unsafe=entered,
                        first_unsafe_time=np.where(entered, at(st["first_unsafe_step"]), np.nan),

@@ -40,11 +40,15 @@ def project_to_boundary(unsafe, point, start):
 
 
 def signed_distances(unsafe, points):
-    """Signed distance of each row of ``points`` to ``dD`` (sample-based, not refined)."""
+    """Signed distance of each row of ``points`` to ``dD`` (sample-based, not refined), taken
+    :data:`CHUNK` rows at a time so that the working memory does not grow with the rows."""
     pts = np.atleast_2d(np.asarray(points, dtype=float))
-    dist, _ = _tree(unsafe).query(pts)
-    inside = unsafe.contains(pts)
-    return np.where(inside, -dist, dist)
+    out = np.empty(len(pts))
+    for lo in range(0, len(pts), CHUNK):
+        part = pts[lo:lo + CHUNK]
+        dist, _ = _tree(unsafe).query(part)
+        out[lo:lo + CHUNK] = np.where(unsafe.contains(part), -dist, dist)
+    return out
 
 
 #: Rows per chunk where a summary evaluates functions over a whole time series, so that its

@@ -159,8 +159,10 @@ def validate_step(dt, horizon):
 
 
 def step_time(k, dt, nsteps, dt_last):
-    """The time of step ``k`` of a run of ``nsteps`` steps whose last one has length ``dt_last``
-    (the loop's own formula, so the numbers agree bit for bit)."""
+    """The time of step ``k`` (an int, or an array of steps) of a run of ``nsteps`` steps whose
+    last one has length ``dt_last`` (the loop's own formula, so the numbers agree bit for bit)."""
+    if np.ndim(k):
+        return k * dt if dt_last == dt else np.where(k < nsteps, k * dt, (nsteps - 1) * dt + dt_last)
     if k < nsteps or dt_last == dt:
         return k * dt
     return (nsteps - 1) * dt + dt_last
@@ -418,14 +420,6 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
 _FINE, _SPLIT = 4096, 64
 
 
-def _signed_distances(unsafe, pts):
-    """:func:`ssmc.metrics.signed_distances` of many rows, :data:`ssmc.metrics.CHUNK` at a time."""
-    out = np.empty(len(pts))
-    for lo in range(0, len(pts), metrics.CHUNK):
-        out[lo:lo + metrics.CHUNK] = metrics.signed_distances(unsafe, pts[lo:lo + metrics.CHUNK])
-    return out
-
-
 def _margin_every_step(unsafe, X, L, rec, steps, x_end, path_tail, segment):
     """The smallest barrier margin over *every* step of a run recorded every ``rec``-th step,
     and the step where it occurs.
@@ -443,11 +437,11 @@ def _margin_every_step(unsafe, X, L, rec, steps, x_end, path_tail, segment):
     """
     x_end = np.asarray(x_end, dtype=float)
     ks = np.arange(len(X), dtype=np.int64) * rec
-    sd = _signed_distances(unsafe, X)
+    sd = metrics.signed_distances(unsafe, X)
     P = np.asarray(L[1:], dtype=float)
     if ks[-1] != steps:                     # the final state, after the last record
         ks = np.append(ks, steps)
-        sd = np.append(sd, _signed_distances(unsafe, x_end[None, :]))
+        sd = np.append(sd, metrics.signed_distances(unsafe, x_end[None, :]))
         P = np.append(P, path_tail)
     slack = 2 * metrics.sample_gap(unsafe) + 1e-9
     i = int(np.argmin(sd))
@@ -485,7 +479,7 @@ def _margin_every_step(unsafe, X, L, rec, steps, x_end, path_tail, segment):
                 sub_k = np.append(sub_k, kb)
                 sub_x = np.vstack([Xs, xb])
                 sub_p = np.append(sub_p, tail)
-            ssd = _signed_distances(unsafe, sub_x)
+            ssd = metrics.signed_distances(unsafe, sub_x)
             q = int(np.argmin(ssd))
             if ssd[q] < best[0]:
                 best[:] = [float(ssd[q]), int(sub_k[q]), np.array(sub_x[q])]
