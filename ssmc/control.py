@@ -4,14 +4,14 @@
   ``u_nom = -(a + sqrt(a^2 + gamma |b|^4)) / (b b^T) b^T`` with ``a = grad W0 . f`` and
   ``b = grad W0 . g`` (``u_nom = 0`` where ``b = 0``).
 * :class:`RobustController` -- ``u = u_nom + u_rob`` with the unit vector
-  ``u_rob = -k(t, x) s / ||s||``, ``s = g0^T (sigma - phi(t))`` (Section III-B, eq. (6)).
+  ``u_rob = -k(t, x) s / ||s||``, ``s = g0^T (sigma - phi(t))`` (Section III-B, eq. (7)).
 * :class:`UnitSMC` -- the same unit control with ``phi = 0``: plain SMC without a planned
-  transient, the paper's third controller of Example 3 (eq. (16)).
+  transient, the paper's third controller of Example 3 (eq. (14)).
 
 **Sign.**  With ``s = g0^T (sigma - phi)`` the paper's Lemma 1 computes
 ``d/dt (||sigma - phi||^2 / 2) = (sigma - phi)^T g0 ((I + Delta_g) u_rob + delta_0) - ...``, and
 only the *minus* sign in ``u_rob = -k s/||s||`` makes the first term ``-k ||s|| (1 + ...)``.
-The paper prints ``+k`` in eq. (16) for the controller without ``phi``; that sign drives
+The paper prints ``+k`` in eq. (14) for the controller without ``phi``; that sign drives
 ``sigma`` away from zero, so here all unit controls use the minus sign (see the errata).
 
 **Gain (Lemma 1).**  ``k = (rho_0 + ||g0^{-1} phi'|| + q) / (1 + mu)`` with

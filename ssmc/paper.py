@@ -32,6 +32,35 @@ from .systems import SSMCError
 KINDS = ("computed", "editorial", "not printed")
 
 
+#: The paper's numbered equations, as its LaTeX source numbers them: label -> (number, content).
+#: The source has 14 numbered displays (13 ``equation`` and one ``multline``, eq. (3)); three
+#: have no label and are keyed ``"unlabelled:<content>"``.  Cite them through :func:`eq`.
+EQUATIONS = {
+    "ec:sys": (1, "the uncertain system x' = f + g (I + Delta_g) u + g delta"),
+    "ec:sys_nom": (2, "the nominal system x' = f + g u"),
+    "ec:time_derivative": (3, "dW0/dt along eq. (1) with u = u_nom, bounded by the residual term"),
+    "eq:nomprob": (4, "the redesigned input u = u_nom + u_rob"),
+    "ec:unsafe_set_ex": (5, "Example 1's unsafe set D"),
+    "ec:function_W_ex": (6, "Example 1's W0 = V + lambda B + kappa"),
+    "ec:robust_control": (7, "the robust unit-vector law u_rob"),
+    "ec:sigma_sys": (8, "the sliding-variable dynamics sigma_dot"),
+    "ec:delta0": (9, "the lumped disturbance delta_0"),
+    "unlabelled:rho0": (10, "the bound ||delta_0|| <= rho_0(t)"),
+    "unlabelled:reaching_time": (11, "Remark 2's reaching time T"),
+    "ec:nominal_control": (12, "the nominal law u_nom of Section IV"),
+    "unlabelled:unicycle": (13, "Example 3's f and g (the unicycle with drift)"),
+    "ec:robust_SMC": (14, "the robust SMC law without phi"),
+}
+
+
+def eq(label):
+    """``"eq. (n)"`` for the paper's equation ``label`` (a key of :data:`EQUATIONS`)."""
+    try:
+        return f"eq. ({EQUATIONS[label][0]})"
+    except KeyError:
+        raise SSMCError(f"unknown equation label {label!r}; the paper's labels are {sorted(EQUATIONS)}") from None
+
+
 @dataclass
 class Row:
     id: str
@@ -89,9 +118,9 @@ def _rows_example2():
     rows.append(Row("ex2.c4", "Sec. IV / Ex. 2: c4 = min_dD ||x||^2", None, k.c4, bool(k.c4_certificate["holds"]),
                     f"not printed; KKT point {tuple(np.round(k.c4_argmin, 6).tolist())}, = (2 - sqrt(2/3))^2",
                     kind="not printed"))
-    rows.append(Row("ex2.kappa", "Ex. 1, eq. (7): kappa = -c1 c4", -0.7, k.kappa, _agree(-0.7, k.kappa, 1),
+    rows.append(Row("ex2.kappa", "Ex. 1, eq. (6): kappa = -c1 c4", -0.7, k.kappa, _agree(-0.7, k.kappa, 1),
                     "-c1 c4 rounded to one decimal", kind="computed"))
-    rows.append(Row("ex2.lambda", "Ex. 1, eq. (7): lambda > (c2 c3 - c1 c4)/eps", 1000.0, k.lam_bound,
+    rows.append(Row("ex2.lambda", "Ex. 1, eq. (6): lambda > (c2 c3 - c1 c4)/eps", 1000.0, k.lam_bound,
                     lam > k.lam_bound, f"the bound is {k.lam_bound:.4f}; lambda = 1000 exceeds it", kind="computed"))
     # the closed-form directional derivative of Example 1
     lamS, h = sp.Symbol("lambda"), ex.notes["h"]
@@ -273,15 +302,15 @@ def _rows_general():
     rows.append(Row("remark2.T", "Remark 2: reaching time T", str(paper_T), str(T), sp.simplify(T - paper_T) == 0,
                     f"comparison lemma on dV/dt <= -c sqrt(V): T = 2 sqrt(V(0))/c; the paper's T is {sp.simplify(paper_T / T)} of it",
                     kind="computed"))
-    rows.append(Row("eq16.sign", "Ex. 3, eq. (16): SMC without phi", "u_nom + k sigma_bar^T/||sigma_bar||",
+    rows.append(Row("eq14.sign", "Ex. 3, eq. (14): SMC without phi", "u_nom + k sigma_bar^T/||sigma_bar||",
                     "u_nom - k sigma_bar^T/||sigma_bar||", False,
-                    "with +, d/dt ||sigma||^2/2 = +k||g0^T sigma|| + ...; only - makes sigma converge (as in eq. (6))",
+                    "with +, d/dt ||sigma||^2/2 = +k||g0^T sigma|| + ...; only - makes sigma converge (as in eq. (7))",
                     kind="editorial"))
     ex = examples.get("example3")
     x0 = ex.initial_conditions[0]
     from .control import UnitSMC
     tr = simulate(ex.manifold, UnitSMC(q=ex.q), x0, 2.0)
-    rows.append(Row("ex3.smc_crosses_D", "Ex. 3 / Fig. 7: the green trajectory (eq. (16)) crosses D", "crosses D",
+    rows.append(Row("ex3.smc_crosses_D", "Ex. 3 / Fig. 7: the green trajectory (eq. (14)) crosses D", "crosses D",
                     f"enters D at t = {tr.summary.first_unsafe_time:.4g} s" if tr.summary.entered_unsafe else "stays out of D",
                     bool(tr.summary.entered_unsafe), "with the minus sign; min signed distance to dD "
                     f"{tr.summary.min_barrier_margin:.3g}", kind="computed"))
@@ -292,7 +321,7 @@ def _rows_general():
     rows += [Row(*fields, kind="editorial") for fields in (
         ('remark3.inclusion', "Remark 3: 'F = D0 subset D'", 'D0 subset D', 'D subset D0', False, 'D0 = {W0 > 0} contains D (W0 > 0 on D by construction); the inclusion is reversed'),
         ('lemma1.sigma_dot_bracket', 'Lemma 1 proof: sigma_dot', 'g0((I + Delta_g u_rob + ...))', 'g0((I + Delta_g) u_rob + Delta_g u_nom + delta)', False, 'misplaced parenthesis'),
-        ('fig7.caption', 'Fig. 7 caption', '(red), (blue) and eq. (16) without a colour', 'green for eq. (16)', False, 'the text says eq. (16) is drawn in green'),
+        ('fig7.caption', 'Fig. 7 caption', '(red), (blue) and eq. (14) without a colour', 'green for eq. (14)', False, 'the text says eq. (14) is drawn in green'),
         ('fig3.caption_W', 'Fig. 3 caption: D0 = {x in X : W(x) > 0}', 'W', 'W0', False, 'W is W0'),
         ('sec4.X_compact', "Sec. IV: X 'a compact and connected set'", 'compact', 'open box', False, 'X = (1,3) x (-1,1) is open (and must be: x0 = (2, 1) on dX is used as a start)'),
         ('lemma1.sigma_bar_order', 'Sec. III-B: sigma_bar_sf = sigma_bar - phi g0', 'phi(t) g0(x)', 'phi(t) g0(x) as a row times a matrix', True, 'consistent as printed in the definition; the proof of Lemma 1 writes g0 phi, which only makes sense as phi g0'),

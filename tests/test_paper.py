@@ -26,7 +26,7 @@ def rows():
 NOT_PRINTED = {"ex2.c1", "ex2.c2", "ex2.c3", "ex2.c4", "ex2.W0_1m05", "ex3.corrected_pair", "ex3.eps"}
 EDITORIAL = {
     "ex2.x0_on_dX", "ex2.fig4_x0", "ex3.gradB_g_sign", "ex3.gradB_g_zero", "ex3.delta_channel",
-    "lemma1.norm_ineq", "eq16.sign", "remark3.inclusion", "lemma1.sigma_dot_bracket", "fig7.caption",
+    "lemma1.norm_ineq", "eq14.sign", "remark3.inclusion", "lemma1.sigma_dot_bracket", "fig7.caption",
     "fig3.caption_W", "sec4.X_compact", "lemma1.sigma_bar_order", "def1.closure", "thm1.missing_term",
     "ex3.gradV_zero_notation",
 }
@@ -211,7 +211,7 @@ EDITORIAL_DISAGREE = {
     "ex2.fig4_x0": "typo",
     "ex3.gradB_g_sign": "-dz/dx3", "ex3.gradB_g_zero": "x2 = 2",
     "ex3.delta_channel": "5 sqrt(2)",
-    "lemma1.norm_ineq": ">=", "eq16.sign": "only -",
+    "lemma1.norm_ineq": ">=", "eq14.sign": "only -",
     "remark3.inclusion": "reversed", "lemma1.sigma_dot_bracket": "parenthesis",
     "fig7.caption": "green", "fig3.caption_W": "W is W0",
     "sec4.X_compact": "open", "def1.closure": "closure", "thm1.missing_term": "dropped",

@@ -543,7 +543,7 @@ def test_lemma1_sigma_dot_bracket_and_theorem1_decomposition(rows):
     assert rows["thm1.missing_term"].computed == "three terms"
 
 
-def test_eq16_plus_sign_diverges(rows):
+def test_eq14_plus_sign_diverges(rows):
     # scalar sigma' = g0 u + d with u = s k sign(sigma g0): only s = -1 drives sigma to 0
     def run(sign, k=2.0, g0=2.0, dt=1e-4, steps=20000):
         s = 1.0
@@ -551,4 +551,4 @@ def test_eq16_plus_sign_diverges(rows):
             s += dt * (g0 * sign * k * np.sign(s * g0) + 0.5 * math.sin(10 * i * dt))
         return s
     assert run(+1) > 8 and abs(run(-1)) < 1e-3
-    assert rows["eq16.sign"].computed.startswith("u_nom - k")
+    assert rows["eq14.sign"].computed.startswith("u_nom - k")

@@ -28,7 +28,7 @@ PAPER_FIGURES = (
     {"number": 6, "label": "fig:ex_ong_time", "chapter": "07_example3", "checks": ("ex3.delta_channel", "ex3.D_in_D0"),
      "shows": "Example 3: norm of x, W0, sigma and u against time"},
     {"number": 7, "label": "fig:ex_ong_states", "chapter": "07_example3",
-     "checks": ("fig7.caption", "eq16.sign", "ex3.smc_crosses_D", "ex3.robust_safe"),
+     "checks": ("fig7.caption", "eq14.sign", "ex3.smc_crosses_D", "ex3.robust_safe"),
      "shows": "Example 3 in (x1, x2, x3): nominal, robust and SMC without phi"},
 )
 
