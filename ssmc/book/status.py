@@ -1,0 +1,94 @@
+"""The status page: what the book was built with, and how its stored outputs are verified.
+
+* :func:`pinned_packages` -- the exact pins of ``requirements.txt`` and, for each, whether the
+  running environment has that version;
+* :func:`pins_table` -- the same as the page's Markdown table;
+* :func:`key_versions` -- the versions of the packages the book's results depend on most;
+* :func:`nbval_flags` -- the flags ``make nbval`` passes to pytest, read from the ``Makefile``
+  (the page quotes them rather than retyping them).
+
+Everything is read from the repository's own files, so the page cannot drift from them; nbval
+compares the page's stored outputs with a fresh run like any chapter's.
+"""
+from __future__ import annotations
+
+import re
+from importlib import metadata
+from pathlib import Path
+
+from ..systems import SSMCError
+from ..tables import markdown_table
+
+ROOT = Path(__file__).resolve().parents[2]
+_PIN = re.compile(r"^([A-Za-z0-9_.\-]+)(?:\[[^\]]*\])?==([^\s;#]+)")
+
+
+def _canonical(name):
+    return re.sub(r"[-_.]+", "-", name).lower()
+
+
+def pinned_packages(requirements=None):
+    """``[(name, pinned version, installed version or None)]`` for every ``name==version`` line
+    of ``requirements`` (default: the repository's ``requirements.txt``), in file order.
+
+    A line that is neither a pin, a comment, blank nor ``-e .`` is refused (:class:`SSMCError`):
+    the book promises exact pins."""
+    path = Path(requirements) if requirements is not None else ROOT / "requirements.txt"
+    out = []
+    for no, raw in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+        line = raw.split("#", 1)[0].strip()
+        if not line or line == "-e .":
+            continue
+        m = _PIN.match(line)
+        if not m:
+            raise SSMCError(f"{path.name}:{no}: {raw.strip()!r} is not an exact pin (name==version); "
+                            "pin it with == so the book can be rebuilt as it was")
+        try:
+            installed = metadata.version(m[1])
+        except metadata.PackageNotFoundError:
+            installed = None
+        out.append((m[1], m[2], installed))
+    return out
+
+
+def pins_table(pins=None, columns=2):
+    """The pins as a Markdown table of ``columns`` (package, version) pairs per row, and the
+    list of packages whose installed version differs from its pin (empty when the environment
+    is exactly the pinned one)."""
+    pins = pinned_packages() if pins is None else pins
+    differ = [f"{n} (pinned {p}, installed {i or 'none'})" for n, p, i in pins
+              if i is None or _canonical(i) != _canonical(p)]
+    rows = []
+    for k in range(0, len(pins), columns):
+        row = {}
+        for j, (name, pin, _) in enumerate(pins[k:k + columns]):
+            row[f"p{j}"], row[f"v{j}"] = f"`{name}`", pin
+        rows.append(row)
+    cols = [c for j in range(columns) for c in ((f"p{j}", "package"), (f"v{j}", "version"))]
+    return markdown_table(rows, cols), differ
+
+
+def nbval_flags(makefile=None):
+    """The value of ``NBVAL_FLAGS`` in the ``Makefile`` (continuation lines joined)."""
+    path = Path(makefile) if makefile is not None else ROOT / "Makefile"
+    text = path.read_text(encoding="utf-8").replace("\\\n", " ")
+    m = re.search(r"^NBVAL_FLAGS\s*\?=\s*(.+)$", text, re.M)
+    if not m:
+        raise SSMCError(f"{path.name}: no NBVAL_FLAGS line; the status page quotes it")
+    return " ".join(m[1].split())
+
+
+#: The packages whose versions a reader most needs to reproduce the numbers and the pages.
+KEY_PACKAGES = ("numpy", "scipy", "sympy", "numba", "llvmlite", "matplotlib", "contourpy", "dask", "distributed",
+                "jupyter-book", "sphinx", "myst-nb", "nbval")
+
+
+def key_versions(pins=None):
+    """``"numpy 2.x.y, scipy ..."``: the pinned versions of :data:`KEY_PACKAGES`, in that order
+    (a key package missing from the pins is refused)."""
+    pins = pinned_packages() if pins is None else pins
+    by = {_canonical(n): v for n, v, _ in pins}
+    missing = [k for k in KEY_PACKAGES if _canonical(k) not in by]
+    if missing:
+        raise SSMCError(f"requirements.txt pins none of {missing}; the status page lists them")
+    return ", ".join(f"{k} {by[_canonical(k)]}" for k in KEY_PACKAGES)
