@@ -108,16 +108,12 @@ def check_design(manifold, transients=None, *, budget=None):
                          f"({sampling.describe(i['sample'])}) = {fmt_number(i['max_a_on_b_zero'], 4) if i['max_a_on_b_zero'] is not None else '-'}; "
                          "the paper reads it along the nominal run",
                          _pts(i["counterexample"]) if "counterexample" in i else ""))
-    con = manifold.connectivity(budget=budget)
+    con = manifold.components(budget=budget)
     holds = {"holds": True, "fails": False}.get(con["verdict"], "inconclusive")
-    ev = (f"{con['components']} component(s) on a {con['grid']}^{len(manifold.states)} grid "
-          f"({con['points_used']} points); origin {'in' if con['contains_origin'] else 'not in'} S_sf")
-    if holds == "inconclusive":
-        ev += f"; cells too coarse to decide (the check wants a {con['grid_wanted']}-grid)"
+    ev = con["evidence"]
     where = ""
     if holds is not True and con["components"] > 1:
-        spurious = [p for lab, p in enumerate(con["points"], 1) if lab != con["origin_component"]]
-        where = "pieces near " + _pts([p.mean(axis=0) for p in spurious])
+        where = "pieces near " + _pts(con["where"])
     rows.append(CheckRow("Assumption 2: S_sf connected, with the origin", holds, ev, where))
     g0 = manifold.g0_singularity(budget=budget)
     pts = np.concatenate([np.atleast_2d(g0["singular_points"]).reshape(-1, len(manifold.states)),

@@ -568,6 +568,60 @@ class EnergyFunction:
         return {"points": out, "minima": len(minima), "saddles": sum(c["kind"] == "saddle" for c in out),
                 "holds": not minima, "samples": int(len(P)), "seeds": int(min(seeds, len(P)))}
 
+    def min_W0_on_dD_closed_form(self):
+        """The closed form of ``min W0`` over ``dD`` from the certified constants, or ``None``.
+
+        On ``dD`` the barrier vanishes (``B = 0``, checked at the certified minimiser of ``c4``), so
+        ``W0 = V + kappa >= c1 ||x||^2 + kappa >= c1 c4 + kappa``.  Returns ``{"value": c1 c4 + kappa,
+        "exact": ...}``: ``exact`` when ``V = c1 ||x||^2`` (``c1 = c2`` for a quadratic form), so the
+        bound is attained at the minimiser of ``c4``; otherwise ``value`` is a lower bound only.
+        ``None`` when the KKT certificate of ``c4`` fails or ``B`` does not vanish on ``dD``.
+        """
+        k = self.constants()
+        if not k.c4_certificate.get("holds"):
+            return None
+        B_star = float(SplitFunction(self.cbf.split, self.states, self.region)(k.c4_argmin))
+        if not abs(B_star) <= 1e-9 * max(1.0, float(self.cbf.eps)):
+            return None
+        n = len(self.states)
+        exact = k.P is not None and bool(np.allclose(np.array(k.P.evalf(), dtype=float), k.c1 * np.eye(n),
+                                                     rtol=0, atol=1e-14))
+        return {"value": float(k.c1 * k.c4 + float(self.kappa)), "exact": exact, "B_at_c4_argmin": B_star,
+                "argmin": k.c4_argmin.tolist()}
+
+    def item1_min_on_dD(self, boundary, W_boundary, min_inside):
+        """Item 1 of Assumption 1 from the boundary samples ``boundary`` (their ``W0`` values
+        ``W_boundary``) and the closed form :meth:`min_W0_on_dD_closed_form`.
+
+        ``min_W0_on_dD`` is the closed form when it is exact (``min_W0_on_dD_source`` says
+        ``"closed form"``), else the sampled minimum (``"samples"``); both are reported
+        (``min_W0_on_dD_closed_form``, ``min_W0_on_dD_sampled``) with their gap.  A sample below
+        the closed form (beyond rounding) means the construction is wrong: refused.  With only a
+        lower bound, a positive bound certifies item 1 by itself.
+        """
+        sampled = float(np.min(W_boundary))
+        cf = self.min_W0_on_dD_closed_form()
+        out = {"statement": "D is inside D0 = {x in X: W0 > 0} (W0 > 0 on D)",
+               "min_W0_on_dD_sampled": sampled, "boundary_samples": int(len(boundary)),
+               "min_W0_on_dD_closed_form": None if cf is None else cf["value"],
+               "closed_form_exact": bool(cf is not None and cf["exact"])}
+        used, source = sampled, "samples"
+        if cf is not None:
+            tol = 1e-9 * max(1.0, abs(cf["value"]))
+            if sampled < cf["value"] - tol:
+                raise SSMCError(f"Assumption 1.1: a sample of dD has W0 = {sampled:.12g}, below the closed-form "
+                                f"bound c1 c4 + kappa = {cf['value']:.12g}; c4 or the samples of dD are wrong")
+            out["sample_minus_closed_form"] = sampled - cf["value"]
+            if cf["exact"]:
+                used, source = cf["value"], "closed form"
+        out["min_W0_on_dD"] = used
+        out["min_W0_on_dD_source"] = source
+        out["min_W0_inside_D"] = min_inside
+        certified = cf is not None and cf["value"] > 0
+        out["holds"] = bool((used >= -1e-9 or certified) and min_inside > 0)
+        out["zero_margin"] = bool(cf is not None and cf["exact"] and cf["value"] == 0.0)
+        return out
+
     def assumption1(self, trajectory=None, grid=None, exclude_radius=1e-3, gamma=2.0, budget=None):
         """Check each item of Assumption 1 with ``D0 = {x in X : W0 > 0}``.
 
@@ -588,9 +642,7 @@ class EnergyFunction:
         wb = W(bd)
         inner = self.cbf.unsafe.center + 0.5 * (bd - self.cbf.unsafe.center)
         wi = W(inner)
-        items["1"] = {"statement": "D is inside D0 = {x in X: W0 > 0} (W0 > 0 on D)",
-                      "min_W0_on_dD": float(wb.min()), "min_W0_inside_D": float(wi.min()),
-                      "holds": bool(wb.min() >= -1e-9 and wi.min() > 0)}
+        items["1"] = self.item1_min_on_dD(bd, wb, float(wi.min()))
         w0 = float(W(np.zeros(n)))
         items["2"] = {"statement": "U = {W0 <= 0} is not empty", "W0_at_origin": w0, "holds": w0 <= 0}
         mb, arg = self.max_on_boundary_of_X()

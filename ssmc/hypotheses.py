@@ -64,9 +64,8 @@ def design_hypotheses(manifold):
         ev += f", e.g. at {np.round(i4['counterexample'], 4).tolist()}"
     out.append(Hypothesis("Assumption 1, item 4 (grid)", "grad W0 . (f + g u_nom) < 0 off D0 u {0}",
                           bool(i4["holds_everywhere"]), ev + " (on a grid; the paper states it along the nominal run)"))
-    con = manifold.connectivity()
-    ev = (f"{con['components']} component(s) of S_sf on a {con['grid']}^{len(manifold.states)} grid, "
-          f"origin {'in' if con['contains_origin'] else 'not in'} S_sf")
+    con = manifold.components()
+    ev = con["evidence"]
     if con["verdict"] == "inconclusive":
         ev += "; inconclusive: the grid within the point budget is too coarse to decide"
     out.append(Hypothesis("Assumption 2", "S_sf is connected and contains the origin", con["verdict"] == "holds", ev))

@@ -33,7 +33,7 @@ KINDS = ("computed", "editorial", "not printed")
 
 
 #: The paper's numbered equations, as its LaTeX source numbers them: label -> (number, content).
-#: The source has 14 numbered displays (13 ``equation`` and one ``multline``, eq. (3)); three
+#: The source has 14 numbered displays (13 ``equation`` and one ``multline``, eq. (3), the time derivative of W0); three
 #: have no label and are keyed ``"unlabelled:<content>"``.  Cite them through :func:`eq`.
 EQUATIONS = {
     "ec:sys": (1, "the uncertain system x' = f + g (I + Delta_g) u + g delta"),
@@ -51,6 +51,9 @@ EQUATIONS = {
     "unlabelled:unicycle": (13, "Example 3's f and g (the unicycle with drift)"),
     "ec:robust_SMC": (14, "the robust SMC law without phi"),
 }
+
+#: number -> content, the inverse view of :data:`EQUATIONS`
+EQUATIONS_BY_NUMBER = {n: content for n, content in EQUATIONS.values()}
 
 
 def eq(label):
@@ -151,10 +154,16 @@ def _rows_example2():
                         f"sigma(x0) = {s0:g}" + ("" if abs(a - s0 / 2) < 1e-12 else f", so phi(0) = {2 * a:g} != sigma(0): P.2 fails"),
                         kind="computed"))
         phi = TrigTransient.paper_family(a, b)
-        dec = 1 if tfp == 2.5 else 6
-        rows.append(Row(f"ex2.tf[{tag}]", f"Ex. 2: t_f for (alpha, beta) = ({a:g}, {b:g})", tfp, phi.tf, _agree(tfp, phi.tf, dec),
-                        "first zero of phi: 2 atan(-alpha/beta)" if b < 0 else "first zero of phi is pi (alpha, beta same sign)",
-                        kind="computed"))
+        if b < 0:
+            # the printed t_f is rounded: phi, cut to zero there (P.3), jumps by its value at t_f
+            jump = float(a + a * math.cos(tfp) + b * math.sin(tfp))
+            rows.append(Row(f"ex2.tf[{tag}]", f"Ex. 2: t_f for (alpha, beta) = ({a:g}, {b:g})", tfp, phi.tf, False,
+                            f"first zero of phi: 2 atan(-alpha/beta) = {phi.tf:.6f}; the printed t_f = {tfp:g} is "
+                            f"not a zero of phi: phi(t_f) = {jump:.2g}, so phi set to 0 from t_f on jumps by "
+                            f"{abs(jump):.2g} there and P.3 (phi continuous, zero from t_f) fails", kind="computed"))
+        else:
+            rows.append(Row(f"ex2.tf[{tag}]", f"Ex. 2: t_f for (alpha, beta) = ({a:g}, {b:g})", tfp, phi.tf,
+                            _agree(tfp, phi.tf, 6), "first zero of phi is pi (alpha, beta same sign)", kind="computed"))
     x0b = (2.0, 1.0)
     onb = not ex.energy.region.contains(np.array(x0b)) and abs(x0b[1] - 1.0) == 0
     rows.append(Row("ex2.x0_on_dX", "Ex. 2: x0 = (2, 1)", "an initial state outside D0", "on dX (x2 = 1)", True,
@@ -175,17 +184,29 @@ def _rows_example2():
                     "item 4 holds along each nominal trajectory", "fails from " + "; ".join(bad) if bad else "holds",
                     not bad, "the nominal motion slides along {b = 0} where a = grad W0 . f > 0, so W0 rises",
                     kind="computed"))
-    pieces = ex.manifold.spurious_pieces()
-    con_components = 1 + len(pieces)
+    arcs = ex.manifold.zero_set_arcs()
+    iso = ex.manifold.spurious_arcs()
+    ends = "; ".join(f"from {tuple(np.round(p['start'], 4).tolist())} to {tuple(np.round(p['end'], 4).tolist())}"
+                     for p in iso)
     rows.append(Row("ex2.assumption2", "Ex. 2 / Assumption 2: S_sf connected with F = {W0 > -eta}", "connected",
-                    f"{con_components} components", con_components == 1,
-                    "an arc of the closed sigma = 0 curve near (1.09, 0.6-0.86) has W0 < -eta"
-                    + (f" (min W0 = {min(p['W0'].min() for p in pieces):.4f})" if pieces else "")
+                    f"{len(arcs)} components", len(arcs) == 1 and arcs[0]["contains_origin"],
+                    "the traced curve sigma = 0 outside F: the origin's component and one isolated arc of the closed "
+                    f"branch, {ends}, where W0 < -eta"
+                    + (f" (min W0 = {min(float(p['W0'].min()) for p in iso):.4f})" if iso else "")
                     + ", so it lies outside F; no eta >= 0 of this form fixes it", kind="computed"))
-    amax = max(float(p["a"].max()) for p in pieces) if pieces else None
+    amax = max(p["a_max"]["value"] for p in iso) if iso else None
     rows.append(Row("ex2.dW0_on_Ssf", "Sec. IV: dW0/dt = grad W0 . f < 0 on S_sf", "< 0", amax,
-                    amax is None or amax < 0, "positive on the isolated arc of S_sf (u_nom = 0 there since b = 0)",
+                    amax is None or amax < 0, "positive on the isolated arc of S_sf (u_nom = 0 there since b = 0); "
+                    "the maximum along the traced arc"
+                    + (f", at {tuple(np.round(iso[0]['a_max']['point'], 4).tolist())}" if iso else ""),
                     kind="computed"))
+    sing = ex.manifold.g0_singularity()
+    sp_ = np.asarray(sing["singular_points"])
+    where = (f"singular on a curve in X \\ F: {sing['count']} grid cells with x1 in [{sp_[:, 0].min():.3f}, "
+             f"{sp_[:, 0].max():.3f}], x2 in [{sp_[:, 1].min():.3f}, {sp_[:, 1].max():.3f}]") if len(sp_) else "non-singular"
+    rows.append(Row("ex2.g0_singular", "Sec. III-A: 'from now on' g0 is non-singular", "g0 non-singular", where,
+                    bool(sing["holds"]), "det g0 = d sigma/dx2 changes sign outside F (SafeManifold.g0_singularity, "
+                    f"a {sing['grid']}-point grid per axis); the gain k contains g0^-1", kind="computed"))
     inD = ex.energy.cbf.unsafe.boundary_points(2000)
     c = ex.energy.cbf.unsafe.center
     interior = np.concatenate([c + f * (inD - c) for f in np.linspace(0.02, 0.98, 25)])
@@ -226,9 +247,11 @@ def _rows_example3():
                     lam > printed, "the printed formula has c4 where Sec. IV has c3; with the paper's constants it gives this bound",
                     kind="computed"))
     sec4 = (2.0 * 24.6 - 1.0 * 8.7462) / eps
+    sec4_874 = (2.0 * 24.6 - 1.0 * 8.74) / eps
     rows.append(Row("ex3.lambda_sec4_paper_consts", "Ex. 3: (c2 c3 - c1 c4)/eps with the paper's c's", 487.5263, sec4,
-                    lam > sec4, "Section IV's bound with the printed constants: lambda = 487.5263 is below it",
-                    kind="computed"))
+                    lam > sec4, f"Section IV's bound with the printed constants: lambda = 487.5263 is below it. "
+                    f"Used: c4 = 8.7462 (= -kappa/c1, the value the printed kappa uses), {sec4:.1f}; with the "
+                    f"printed c4 = 8.74 it is {sec4_874:.1f}", kind="computed"))
     rows.append(Row("ex3.lambda", "Ex. 3: (c2 c3 - c1 c4)/eps with the true c's", 487.5263, k.lam_bound, lam > k.lam_bound,
                     "Section IV's bound with c1 = c2 = 1/2 and the true c4", kind="computed"))
     origin_pt = np.array([2.0, 2.0, math.pi / 2 - 1 / math.sqrt(2)])
@@ -242,15 +265,22 @@ def _rows_example3():
                     _agree(487.5263, lam_origin, 4), "the printed (typo) bound 8.7462 e^4 plus a margin of 10",
                     kind="computed"))
     a1 = ex.energy.assumption1()
+    i1 = a1["1"]
     rows.append(Row("ex3.D_in_D0", "Ex. 3 / Assumption 1.1: D inside D0 with the paper's lambda, kappa", "holds",
-                    a1["1"]["min_W0_on_dD"], bool(a1["1"]["holds"]),
-                    "min of W0 over dD; negative means part of D lies outside D0 = {W0 > 0}", kind="computed"))
+                    i1["min_W0_on_dD"], bool(i1["holds"]),
+                    f"min of W0 over dD, used from the closed form c1 c4 + kappa = {i1['min_W0_on_dD_closed_form']:.5f} "
+                    f"(B = 0 on dD, V = c1 ||x||^2); the {i1['boundary_samples']} boundary samples give "
+                    f"{i1['min_W0_on_dD_sampled']:.5f} (not below it); negative means part of D lies outside "
+                    "D0 = {W0 > 0}", kind="computed"))
     fixed = examples.example3(lam=k.lam_bound + 10, kappa=k.kappa)
     f1 = fixed.energy.assumption1()
+    c1_ = f1["1"]
     rows.append(Row("ex3.corrected_pair", "Ex. 3: lambda = bound + 10, kappa = -c1 c4 with the true constants",
                     None, [k.lam_bound + 10, k.kappa], bool(f1["1"]["holds"] and f1["3"]["holds"]),
-                    f"Assumption 1.1 (min W0 on dD {f1['1']['min_W0_on_dD']:.3g}) and 1.3 (max W0 on dX "
-                    f"{f1['3']['max_W0_on_dX']:.3g}) hold; the book also offers this corrected pair",
+                    f"Assumption 1.1 holds with zero margin on the closure of D: min W0 on dD = c1 c4 + kappa = "
+                    f"{c1_['min_W0_on_dD']:.3g} by construction (closed form; the samples give "
+                    f"{c1_['min_W0_on_dD_sampled']:.3g}), W0 = 0 at the point of dD nearest the origin; 1.3 holds "
+                    f"(max W0 on dX {f1['3']['max_W0_on_dX']:.3g}); the book also offers this corrected pair",
                     kind="not printed"))
     s0 = ex.manifold.sigma_at((2.0, 2.5, math.pi))
     phi = ex.default_transient((2.0, 2.5, math.pi))
@@ -304,7 +334,7 @@ def _rows_general():
                     kind="computed"))
     rows.append(Row("eq14.sign", "Ex. 3, eq. (14): SMC without phi", "u_nom + k sigma_bar^T/||sigma_bar||",
                     "u_nom - k sigma_bar^T/||sigma_bar||", False,
-                    "with +, d/dt ||sigma||^2/2 = +k||g0^T sigma|| + ...; only - makes sigma converge (as in eq. (7))",
+                    "with +, d/dt ||sigma||^2/2 = +k||g0^T sigma|| + ...; only - makes sigma converge (as in the robust law u_rob, eq. (7))",
                     kind="editorial"))
     ex = examples.get("example3")
     x0 = ex.initial_conditions[0]
@@ -321,7 +351,7 @@ def _rows_general():
     rows += [Row(*fields, kind="editorial") for fields in (
         ('remark3.inclusion', "Remark 3: 'F = D0 subset D'", 'D0 subset D', 'D subset D0', False, 'D0 = {W0 > 0} contains D (W0 > 0 on D by construction); the inclusion is reversed'),
         ('lemma1.sigma_dot_bracket', 'Lemma 1 proof: sigma_dot', 'g0((I + Delta_g u_rob + ...))', 'g0((I + Delta_g) u_rob + Delta_g u_nom + delta)', False, 'misplaced parenthesis'),
-        ('fig7.caption', 'Fig. 7 caption', '(red), (blue) and eq. (14) without a colour', 'green for eq. (14)', False, 'the text says eq. (14) is drawn in green'),
+        ('fig7.caption', 'Fig. 7 caption', '(red), (blue) and the SMC law without phi, eq. (14), without a colour', 'green for the SMC law without phi, eq. (14)', False, 'the text says the SMC law without phi, eq. (14), is drawn in green'),
         ('fig3.caption_W', 'Fig. 3 caption: D0 = {x in X : W(x) > 0}', 'W', 'W0', False, 'W is W0'),
         ('sec4.X_compact', "Sec. IV: X 'a compact and connected set'", 'compact', 'open box', False, 'X = (1,3) x (-1,1) is open (and must be: x0 = (2, 1) on dX is used as a start)'),
         ('lemma1.sigma_bar_order', 'Sec. III-B: sigma_bar_sf = sigma_bar - phi g0', 'phi(t) g0(x)', 'phi(t) g0(x) as a row times a matrix', True, 'consistent as printed in the definition; the proof of Lemma 1 writes g0 phi, which only makes sense as phi g0'),

@@ -265,6 +265,7 @@ def test_constants_numbers(ex, ex3):
     from types import SimpleNamespace
 
     checks = {"ex3.D_in_D0": SimpleNamespace(computed=-1.23456789),
+              "ex3.lambda_sec4_paper_consts": SimpleNamespace(computed=2208.70264),
               "ex3.corrected_pair": SimpleNamespace(computed=(123.456789, -4.0))}
     g = construction.constants_numbers(ex, ex3, checks)
     assert g["k2_c1"] == 0.5 and g["k2_c2"] == 1.5 and g["k3_c1"] == g["k3_c2"] == 0.5
@@ -273,6 +274,11 @@ def test_constants_numbers(ex, ex3):
     assert g["k2_lam_bound"] < 1000                                            # the paper's lambda clears it
     assert g["k3_lam"] == pytest.approx(487.5263) and g["k3_kappa_paper"] == pytest.approx(-8.7462)
     assert g["k3_minW0_dD"] == -1.23457 and g["k3_fix_lam"] == 123.457
+    # Section IV's bound with the printed constants, with c4 = 8.7462 (the row's) and the printed 8.74
+    assert g["k3_lam_sec4"] == 2208.7 and g["k3_lam_sec4_874"] == pytest.approx((49.2 - 8.74) * math.exp(4), rel=1e-5)
+    assert round(g["k3_lam_sec4_874"], 1) == 2209.0
+    # min W0 on dD with the paper's pair: the boundary samples lie above the closed form, and close
+    assert g["k3_dD_samples"] == 3000 and g["k3_minW0_dD_sampled"] == -5.92815
     assert set(construction.ENERGY_CHECK_IDS) >= {"ex2.c4", "ex3.D_in_D0", "ex3.corrected_pair"}
 
 
@@ -282,6 +288,8 @@ def test_sets_numbers(ex):
     assert g["W0_origin"] == pytest.approx(-lam_eps - 0.7, abs=1e-4)           # W0(0) = -lambda eps + kappa
     assert g["U_level"] == pytest.approx(-g["W0_origin"], abs=1e-4)
     assert g["W0_dX_max"] < 0 < g["W0_dD_min"]
+    # Example 2 has c1 < c2: the closed form c1 c4 + kappa is a lower bound only, below the samples
+    assert g["W0_dD_source"] == "samples" and 0 < g["W0_dD_bound"] < g["W0_dD_min"]
 
 
 def test_cbf_and_assumption1_tables(ex, ex3):
@@ -360,6 +368,9 @@ def test_F_visits_study(ex):
     assert s.data["mX"].F_kind == "X" and list(s.data["runs"]) == ex.initial_conditions
     first = s.shown[0].data.splitlines()[2]
     assert first.startswith("| (3.5, 1.5) | F | sliding |")
+    # the count of visits at the corner is a chattering artefact: it changes with the step
+    assert g["corner_dt"] == ex.dt and g["corner_visits_half"] >= 1
+    assert (g["corner_visits"], g["corner_time"]) != (g["corner_visits_half"], g["corner_time_half"])
 
 
 def test_g0_report(ex, branches):
@@ -380,6 +391,9 @@ def test_phi_design_study(ex):
     assert g["alpha_first"] == 3.25                                  # sigma(3.5, 1.5) / 2 = 6.5 / 2
     assert g["tf_paper_first"] == tables.sig(2 * math.atan(3))         # glued to 6 digits
     assert g["tf_design_first"] == tables.sig(2 * math.atan(3.25))
+    # the printed t_f = 2.5 is not a zero of the paper's phi = 3 + 3 cos t - sin t: P.3 fails
+    assert g["tf_printed_first"] == 2.5
+    assert g["tf_printed_jump"] == tables.sig(abs(3 + 3 * math.cos(2.5) - math.sin(2.5)), 2) == 0.0019
     body = s.shown[0].data.splitlines()[2:]
     assert len(body) == 4 and body[0].endswith("| yes / no / yes |") and body[1].endswith("| yes / yes / yes |")
 
@@ -392,6 +406,9 @@ def test_lemma1_study(ex):
     assert g["rho_q"] == 5.5 and g["kmax_all"] >= g["rho_q"] and g["kmax_g0"] > 0
     assert [x0 for x0, _ in s.data["runs"]] == ex.initial_conditions and len(s.data["bands"]) == 3
     assert r"$\lVert x(8) \rVert$" in s.shown[1].data
+    # chapter 5's run is not chapter 6's: there the paper's alpha = 3 over 15 s, where W0 rises after t_f
+    assert g["lemma_horizon"] == 8.0 and g["paper_alpha"] == 3.0 and g["paper_horizon"] == 15.0
+    assert g["first_rise"] < 0 < g["paper_rise"] and g["paper_rise"] == pytest.approx(1.1e-6, abs=1e-7)
 
 
 def test_beta_study_small_scan(ex):
@@ -415,3 +432,38 @@ def test_unknown_ic_study(ex):
     assert g["uic_mismatch"] == 0.5 and g["uic_g0"] == 2.0 and g["uic_T_comparison"] == 0.5
     assert g["uic_T_paper"] == pytest.approx(0.5 / math.sqrt(2), abs=1e-4)
     assert 0 < g["uic_reach_time"] <= g["uic_T_comparison"] and g["uic_min_margin"] > 0
+
+
+def test_components_study(ex):
+    con = construction.connectivity_cells(ex.manifold)
+    s = construction.components_study(ex.manifold, con)
+    g = s.glued
+    assert (g["n_comp"], g["n_cells_comp"]) == (2, 3)          # traced vs grid cells
+    assert (g["arc_x1a"], g["arc_x2a"], g["arc_x1b"], g["arc_x2b"]) == (1.0939, 0.5969, 1.0992, 0.8566)
+    assert g["arc_amax"] == 28.4506 and g["arc_amax_x2"] == 0.5969   # at the lower end
+    assert s.report.splitlines()[0] == "traced curve sigma = 0 outside F: 2 components"
+
+
+def test_check_verdicts():
+    from types import SimpleNamespace
+
+    checks = {"a": SimpleNamespace(paper=None, computed=1.0, agrees=True),
+              "b": SimpleNamespace(paper=8.74, computed=5.62926335, agrees=False)}
+    md = construction.check_verdicts(checks, ["a", "b"]).data.splitlines()
+    assert md[2] == "| `a` | not printed | 1 | agrees |"
+    assert md[3] == "| `b` | 8.74 | 5.62926 | **disagrees** |"
+
+
+def test_kind_summary():
+    from ssmc import paper
+    from ssmc.book import overview
+
+    rows = paper.check_rows()
+    out = overview.kind_summary(rows)
+    counts = paper.counts_by_kind(rows)
+    for kind, c in counts.items():
+        for what in ("rows", "agree", "disagree"):
+            assert out[f"n_{kind.replace(' ', '_')}_{what}"] == c[what]
+    assert "n_agree" not in out and "n_rows" not in out          # never one pooled count
+    table = out["tab_kinds"].data
+    assert table.count("{doc}`the errata chapter <08_errata>`") == 3

@@ -215,3 +215,29 @@ def test_beta_figure(ex):
     (line,) = construction_figures.find(a, "margin_scan")
     assert np.allclose(line.get_ydata(), [0.1, 0.15, 0.2])
     assert construction_figures.find(a, "paper_beta") and construction_figures.find(b, "trajectory:robust") and construction_figures.find(b, "D")
+
+
+def test_beta_figure_curves_are_told_apart(ex):
+    """Each curve has its own colour and marker (one qualitative palette), not shades of blue,
+    and the legends sit below the axes, over no data."""
+    from types import SimpleNamespace
+
+    import matplotlib
+    from matplotlib.colors import to_rgba
+
+    scans = [((x, 1.0), SimpleNamespace(scanned=np.array([[-1.0, 0.1 + i], [1.0, 0.2 + i]]), paper_beta=None,
+                                        paper_margin=None)) for i, x in enumerate((2.0, 2.5, 3.5))]
+    runs = construction.beta_runs(ex, (2.0, 1.0), [-1.0, 0.0, 2.0])
+    fig = construction_figures.beta_figure(ex, scans, [(b, tr) for b, tr, _ in runs], k=150)
+    a, b = fig.axes[:2]
+    tab10 = {to_rgba(matplotlib.colormaps["tab10"](j)) for j in range(10)}
+    for ax, tag in ((a, "margin_scan"), (b, "trajectory:robust")):
+        lines = construction_figures.find(ax, tag)
+        assert len(lines) == 3
+        colours = [to_rgba(ln.get_color()) for ln in lines]
+        assert len(set(colours)) == 3 and set(colours) <= tab10
+        assert len({ln.get_marker() for ln in lines}) == 3
+        leg = ax.get_legend()
+        fig.canvas.draw()
+        box, axbox = leg.get_window_extent(), ax.get_window_extent()
+        assert box.y1 <= axbox.y0 + 1           # below the axes

@@ -31,7 +31,7 @@ def test_check_table():
     assert rc == 0
     assert "ex2.eta" in out
     last = out.strip().splitlines()[-1]
-    assert last.startswith("58 rows: computed ") and "editorial " in last and "not printed " in last
+    assert last.startswith("59 rows: computed ") and "editorial " in last and "not printed " in last
 
 
 def test_simulate_json_contract():

@@ -358,3 +358,30 @@ def test_unsafe_set_empty_is_reported():
     D = UnsafeSet((x, y), x ** 2 + 1, X)
     with pytest.raises(ValueError, match="empty"):
         _ = D.center
+
+
+def test_min_W0_on_dD_closed_form_against_the_samples(ex2, ex3):
+    """Item 1 of Assumption 1: min W0 on dD = c1 c4 + kappa when V = c1 ||x||^2 (Example 3), a
+    lower bound otherwise (Example 2); the boundary samples are never below it."""
+    k3 = ex3.energy.constants()
+    i3 = ex3.energy.assumption1()["1"]
+    assert i3["min_W0_on_dD_closed_form"] == 0.5 * k3.c4 + float(ex3.energy.kappa)
+    assert i3["closed_form_exact"] and i3["min_W0_on_dD_source"] == "closed form"
+    assert i3["min_W0_on_dD"] == i3["min_W0_on_dD_closed_form"]
+    assert 0 <= i3["sample_minus_closed_form"] < 0.01
+    k2 = ex2.energy.constants()
+    i2 = ex2.energy.assumption1()["1"]
+    assert i2["min_W0_on_dD_closed_form"] == pytest.approx(k2.c1 * k2.c4 - 0.7, abs=1e-15)
+    assert not i2["closed_form_exact"] and i2["min_W0_on_dD_source"] == "samples"
+    assert i2["min_W0_on_dD"] == i2["min_W0_on_dD_sampled"] > i2["min_W0_on_dD_closed_form"] > 0
+
+
+def test_min_W0_on_dD_refuses_a_sample_below_the_closed_form(ex3):
+    import numpy as np
+
+    from ssmc.systems import SSMCError
+
+    bd = ex3.energy.cbf.unsafe.boundary_points(3000)
+    wb = ex3.energy.numeric("W0")(bd)
+    with pytest.raises(SSMCError, match="below the closed-form"):
+        ex3.energy.item1_min_on_dD(bd, np.append(wb, wb.min() - 1.0), 1.0)

@@ -99,6 +99,18 @@ def _item4(r):
     return all(v < 0 for v in vals)
 
 
+def _tf_is_a_zero_of_phi(r):
+    # P.3: phi is continuous and zero from t_f on, so the printed t_f must be a zero of the
+    # printed phi = 3 + 3 cos t - sin t; it is not, phi(2.5) = -0.0019 (and the first zero is 2 atan 3)
+    assert r.paper == 2.5
+    assert float(r.computed) == pytest.approx(2 * math.atan(3), abs=1e-12)
+    return abs(3 + 3 * math.cos(r.paper) - math.sin(r.paper)) < 1e-9
+
+
+def _g0_nonsingular(r):
+    return r.computed == "non-singular"
+
+
 def _connected(r):
     return int(re.fullmatch(r"(\d+) components", r.computed)[1]) == 1
 
@@ -166,12 +178,13 @@ COMPARE = {
     "ex2.alpha[3.5,1.5]": exact(3.0),
     "ex2.alpha[2,1]": exact(2.0),
     "ex2.alpha[2.5,1.25]": exact(2.5),
-    "ex2.tf[3.5,1.5]": printed("2.5"),
+    "ex2.tf[3.5,1.5]": _tf_is_a_zero_of_phi,
     "ex2.tf[2,1]": exact(math.pi),
     "ex2.tf[2.5,1.25]": exact(math.pi),
     "ex2.assumption1_item4": _item4,
     "ex2.assumption2": _connected,
     "ex2.dW0_on_Ssf": _negative,
+    "ex2.g0_singular": _g0_nonsingular,
     "lemma1.P1_vacuous": _P1,
     "ex3.c1": exact(1.0),
     "ex3.c2": exact(2.0),
@@ -204,6 +217,7 @@ COMPUTED_DISAGREE = {
     "remark2.T": "comparison lemma",
     "ex2.assumption2": "W0 < -eta", "ex2.dW0_on_Ssf": "positive", "lemma1.P1_vacuous": "all of R",
     "ex2.assumption1_item4": "slides along", "ex3.reaching_in_F": "clips X",
+    "ex2.tf[3.5,1.5]": "jumps by 0.0019", "ex2.g0_singular": "changes sign outside F",
 }
 
 #: editorial rows that disagree with the paper, and the reason their note gives
@@ -332,7 +346,7 @@ def test_recomputed_values(rows, rid, expected):
 
 @pytest.mark.parametrize("rid", [
     "ex2.kappa", "ex2.lambda", "ex1.grad_e2", "ex2.crossings", "ex2.W0_2m1", "ex2.eta",
-    "ex2.tf[3.5,1.5]", "ex2.alpha[2,1]", "ex2.alpha[2.5,1.25]", "ex3.c3", "ex3.sigma0", "ex3.tf",
+    "ex2.alpha[2,1]", "ex2.alpha[2.5,1.25]", "ex3.c3", "ex3.sigma0", "ex3.tf",
     "ex3.gradV_g", "ex3.mu", "ex3.smc_crosses_D", "ex3.robust_safe",
 ])
 def test_numbers_that_hold(rows, rid):
@@ -407,5 +421,69 @@ def test_where_the_example3_numbers_come_from(rows):
 
 def test_spurious_arc_of_the_manifold(rows):
     # the isolated arc of S_sf: grad W0 . f is positive there, against Sec. IV's claim
-    assert rows["ex2.dW0_on_Ssf"].computed > 5
-    assert rows["ex2.assumption2"].computed.startswith(("2 ", "3 "))
+    assert rows["ex2.dW0_on_Ssf"].computed == pytest.approx(28.4506, abs=1e-4)
+    assert rows["ex2.assumption2"].computed == "2 components"
+    assert "(1.0939, 0.5969) to (1.0992, 0.8566)" in rows["ex2.assumption2"].note
+
+
+def test_tf_of_the_first_x0_is_an_erratum(rows):
+    r = rows["ex2.tf[3.5,1.5]"]
+    assert r.agrees is False and r.kind == "computed"
+    assert abs(3 + 3 * math.cos(2.5) - math.sin(2.5)) == pytest.approx(0.0019, abs=5e-5)
+    assert "jumps by 0.0019" in r.note and "P.3" in r.note
+
+
+def test_g0_singular_row(rows):
+    r = rows["ex2.g0_singular"]
+    assert (r.kind, r.paper, r.agrees) == ("computed", "g0 non-singular", False)
+    m = re.search(r"(\d+) grid cells with x1 in \[(\S+), (\S+)\], x2 in \[(\S+), (\S+)\]", r.computed)
+    assert int(m[1]) > 0
+    lo, hi = float(m[2]), float(m[3])
+    assert 1.0 < lo < hi < 1.2                    # near the left edge of X, in X minus F
+    # an independent look: d sigma/dx2 changes sign along x2 = 0 between x1 = lo and hi
+    from ssmc import examples
+
+    ex = examples.get("example2")
+    g0 = ex.manifold.numeric("g0")
+    x1 = np.linspace(1.001, 1.3, 3001)
+    v = g0(np.column_stack([x1, np.zeros_like(x1)])).reshape(-1)
+    flips = x1[np.flatnonzero(np.sign(v[:-1]) != np.sign(v[1:]))]
+    assert len(flips) and np.all((flips > lo - 0.01) & (flips < hi + 0.01))
+    assert not np.any(ex.manifold.F_contains(np.column_stack([flips, np.zeros_like(flips)])))
+
+
+def test_lambda_sec4_gives_both_c4(rows):
+    r = rows["ex3.lambda_sec4_paper_consts"]
+    assert r.computed == pytest.approx((2 * 24.6 - 8.7462) * math.exp(4), rel=1e-12)
+    assert f"{(2 * 24.6 - 8.7462) * math.exp(4):.1f}" == "2208.7" and "2208.7" in r.note
+    assert f"{(2 * 24.6 - 8.74) * math.exp(4):.1f}" in r.note and "Used: c4 = 8.7462" in r.note
+
+
+def test_min_W0_on_dD_is_the_closed_form(rows):
+    from ssmc import examples
+
+    ex = examples.get("example3")
+    k = ex.energy.constants()
+    i1 = ex.energy.assumption1()["1"]
+    closed = 0.5 * k.c4 - 8.7462
+    assert rows["ex3.D_in_D0"].computed == closed == i1["min_W0_on_dD"]
+    assert i1["min_W0_on_dD_source"] == "closed form" and i1["closed_form_exact"]
+    assert round(closed, 5) == -5.93157
+    # the 3000 boundary samples lie above it, and close
+    assert closed <= i1["min_W0_on_dD_sampled"] <= closed + 0.01
+    assert round(i1["min_W0_on_dD_sampled"], 5) == -5.92815
+    assert "-5.93157" in rows["ex3.D_in_D0"].note and "-5.92815" in rows["ex3.D_in_D0"].note
+
+
+def test_corrected_pair_has_zero_margin(rows):
+    from ssmc import examples
+
+    k = examples.get("example3").energy.constants()
+    lam, kap = rows["ex3.corrected_pair"].computed
+    exc = examples.get("example3", lam=lam, kappa=kap)
+    i1 = exc.energy.assumption1()["1"]
+    assert i1["min_W0_on_dD"] == 0.0 and i1["zero_margin"] and i1["holds"]
+    assert 0 < i1["min_W0_on_dD_sampled"] < 0.01            # the samples miss the minimiser
+    W = exc.energy.numeric("W0")
+    assert float(W(k.c4_argmin)) == pytest.approx(0.0, abs=1e-9)   # W0 = 0 on dD: zero margin
+    assert "zero margin" in rows["ex3.corrected_pair"].note and "= 0 by construction" in rows["ex3.corrected_pair"].note

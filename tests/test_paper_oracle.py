@@ -249,8 +249,11 @@ def test_ex2_spurious_arc_of_S_sf(rows, e2):
     assert ar.min() > 7 and ar.max() < 29                        # positive all along the arc
     # 3. the rows: S_sf is not connected, dW0/dt on the arc is positive
     n = int(re.fullmatch(r"(\d+) components", rows["ex2.assumption2"].computed)[1])
-    assert n >= 2                          # exactly 2 (the origin's and this arc); ssmc's grid splits the thin arc
-    assert ar.min() - 1e-6 <= rows["ex2.dW0_on_Ssf"].computed <= ar.max() + 1e-6
+    assert n == 2                          # the origin's component and this arc
+    ends = re.search(r"from \((\S+), (\S+)\) to \((\S+), (\S+)\)", rows["ex2.assumption2"].note)
+    assert float(ends[2]) == pytest.approx(lo, abs=2e-4) and float(ends[4]) == pytest.approx(hi, abs=2e-4)
+    # the row maximises along the arc: not below any sample of it, and close to the best one
+    assert ar.max() - 1e-9 <= rows["ex2.dW0_on_Ssf"].computed <= ar.max() + 0.05
     note_min = float(re.search(r"min W0 = (\S+)\)", rows["ex2.assumption2"].note)[1])
     assert Wr.min() - 1e-4 <= note_min <= Wr.min() + 2e-3
     # 4. every point of the package's spurious pieces lies on this arc

@@ -722,24 +722,43 @@ def constants_numbers(ex2, ex3, checks):
     for name, k in (("k2", k2), ("k3", k3)):
         for c in ("c1", "c2", "c3", "c4", "lam_bound", "kappa"):
             glued[f"{name}_{c}"] = tables.sig(getattr(k, c))
+    i1 = ex3.energy.assumption1()["1"]
+    eps = k3.eps
     glued.update({"k2_c4_x1": tables.sig(k2.c4_argmin[0]), "k2_c4_closed": tables.sig((2 - np.sqrt(2 / 3)) ** 2),
                   "k3_lam": float(ex3.energy.lam), "k3_kappa_paper": float(ex3.energy.kappa),
                   "k3_minW0_dD": tables.sig(checks["ex3.D_in_D0"].computed),
+                  "k3_minW0_dD_sampled": tables.sig(i1["min_W0_on_dD_sampled"]),
+                  "k3_dD_samples": int(i1["boundary_samples"]),
+                  "k3_lam_sec4": tables.sig(checks["ex3.lambda_sec4_paper_consts"].computed),
+                  "k3_lam_sec4_874": tables.sig((2.0 * 24.6 - 1.0 * 8.74) / eps),
                   "k3_fix_lam": tables.sig(checks["ex3.corrected_pair"].computed[0])})
     return glued
+
+
+def check_verdicts(checks, ids):
+    """A short Markdown table of the check rows ``ids`` (``checks``: id -> row): id, the paper's
+    value, the computed one and the verdict (the notes are in the errata chapter's full table)."""
+    rows = [{"id": f"`{i}`", "paper": tables.format_value(checks[i].paper, 10, "not printed"),
+             "computed": tables.format_value(checks[i].computed, 6),
+             "verdict": "agrees" if checks[i].agrees else "**disagrees**"} for i in ids]
+    return markdown(tables.markdown_table(rows, [("id", "row"), ("paper", "paper"), ("computed", "computed"),
+                                                 ("verdict", "verdict")]))
 
 
 def sets_numbers(example):
     """The numbers behind the sets ``U``, ``D0``, ``D`` of Assumption 1 (items 1-3).
 
-    Glued: ``W0_origin`` (item 2), ``W0_dX_max`` (item 3), ``W0_dD_min`` (item 1), from
-    :meth:`EnergyFunction.assumption1`, and ``U_level = lambda eps - kappa``: outside ``X``,
+    Glued: ``W0_origin`` (item 2), ``W0_dX_max`` (item 3), ``W0_dD_min`` (item 1; sampled or
+    closed form, ``W0_dD_source`` says which) and ``W0_dD_bound`` (the closed-form bound
+    ``c1 c4 + kappa``), from :meth:`EnergyFunction.assumption1`, and ``U_level = lambda eps - kappa``: outside ``X``,
     ``U`` is the sublevel set ``V <= U_level``.
     """
     e = example.energy
     items = e.assumption1()
     return {"W0_origin": tables.sig(items["2"]["W0_at_origin"]), "W0_dX_max": tables.sig(items["3"]["max_W0_on_dX"]),
             "W0_dD_min": tables.sig(items["1"]["min_W0_on_dD"]),
+            "W0_dD_source": items["1"]["min_W0_on_dD_source"],
+            "W0_dD_bound": tables.sig(items["1"]["min_W0_on_dD_closed_form"]),
             "U_level": tables.sig(float(e.lam * e.cbf.eps - e.kappa))}
 
 
@@ -777,7 +796,12 @@ def assumption1_table(named_examples):
         a1 = ex.energy.assumption1()
         item4 = a1["4"]
         where = f" at {tuple(round(v, 4) for v in item4['counterexample'])}" if "counterexample" in item4 else ""
-        evidence = [("1", a1["1"]["holds"], f"min W0 on dD = {a1['1']['min_W0_on_dD']:.4f}"),
+        i1 = a1["1"]
+        src = (f" (closed form c1 c4 + kappa; samples {i1['min_W0_on_dD_sampled']:.4f})"
+               if i1["min_W0_on_dD_source"] == "closed form" else
+               f" (samples; closed-form bound {i1['min_W0_on_dD_closed_form']:.4g})"
+               if i1["min_W0_on_dD_closed_form"] is not None else " (samples)")
+        evidence = [("1", i1["holds"], f"min W0 on dD = {i1['min_W0_on_dD']:.4f}" + src),
                     ("2", a1["2"]["holds"], f"W0(0) = {a1['2']['W0_at_origin']:.4f}"),
                     ("3", a1["3"]["holds"], f"max W0 on dX = {a1['3']['max_W0_on_dX']:.4f}"),
                     ("4 (everywhere)", item4["holds_everywhere"],
@@ -874,6 +898,31 @@ def connectivity_report(con):
     return Study(glued=glued, report="\n".join(lines))
 
 
+def components_study(manifold, con):
+    """Assumption 2 from the traced curve (:meth:`SafeManifold.zero_set_arcs`), against the grid
+    test ``con`` (:func:`connectivity_cells`).
+
+    ``report``: each traced component (ends, length, whether it holds the origin) and the grid
+    test's count.  Glued: ``n_comp`` (traced), ``n_cells_comp`` (grid components), the ends of the
+    isolated arc (``arc_x1a``, ``arc_x2a``, ``arc_x1b``, ``arc_x2b``, lower end first) and the
+    maximum of ``a = grad W0 . f`` on it with the ``x2`` where it is attained (``arc_amax``,
+    ``arc_amax_x2``; :meth:`SafeManifold.spurious_arcs`, the value of row ``ex2.dW0_on_Ssf``).
+    """
+    arcs = manifold.zero_set_arcs()
+    lines = [f"traced curve sigma = 0 outside F: {len(arcs)} components"]
+    for a in arcs:
+        lines.append(f"  {'origin' if a['contains_origin'] else 'isolated'}: {fmt_point(a['start'])} to "
+                     f"{fmt_point(a['end'])}, ends {'/'.join(a['ends'])}, length {a['length']:.4f}")
+    lines.append(f"grid-cell test ({con['grid']}^2 cells): {con['components']} components")
+    (iso,) = [a for a in manifold.spurious_arcs() if a["in_X"]]
+    lo, hi = sorted([iso["start"], iso["end"]], key=lambda p: p[1])
+    glued = {"n_comp": len(arcs), "n_cells_comp": con["components"],
+             "arc_x1a": tables.sig(lo[0], 5), "arc_x2a": tables.sig(lo[1], 4),
+             "arc_x1b": tables.sig(hi[0], 5), "arc_x2b": tables.sig(hi[1], 4),
+             "arc_amax": tables.sig(iso["a_max"]["value"], 6), "arc_amax_x2": tables.sig(iso["a_max"]["point"][1], 4)}
+    return Study(glued=glued, report="\n".join(lines), data={"arcs": arcs, "isolated": iso})
+
+
 def eta_window_report(window, arcs):
     """Why no level ``eta`` separates the branches: :func:`eta_window` and the arcs of
     :func:`unsafe_branch_outside_F`, as text.
@@ -887,9 +936,10 @@ def eta_window_report(window, arcs):
              f"F = {{W0 > -eta}} contains the unsafe branch iff eta > {win['eta_lower']:.6f}",
              f"F misses the safe branch iff eta <= {win['eta_upper']:.6f}",
              f"an eta doing both exists: {win['exists']}"]
+    # the arcs' ends are printed from the traced S_sf (components_study), not from these polylines
     for a in arcs:
-        lines.append(f"arc of the unsafe branch outside F: {fmt_point(a['start'])} to {fmt_point(a['end'])}")
-        lines.append(f"  length {a['length']:.4f}, min W0 + eta = {a['min_W0_plus_eta']:.4f}, in D: {a['in_D']}")
+        lines.append(f"arc of the unsafe branch outside F: min W0 + eta = {a['min_W0_plus_eta']:.4f}, "
+                     f"in D: {a['in_D']}")
     glued = {"eta_lower": tables.sig(win["eta_lower"]), "eta_upper": tables.sig(win["eta_upper"]),
              "arc_x1": tables.sig(arcs[0]["start"][0], 3), "arc_a": tables.sig(arcs[0]["start"][1], 2),
              "arc_b": tables.sig(arcs[0]["end"][1], 2)}
@@ -904,7 +954,8 @@ def F_visits_study(example, corner_x0=(3.5, 1.5)):
     ``(3.5, 1.5)`` is recorded, not shown: chapter 5 prints it).  ``shown``: the table of
     :func:`F_visits_by_phase` for ``F`` and for ``F = X`` (where ``max_depth`` means nothing).
     Glued: the visits of the run from ``corner_x0`` at the corner (``corner_*``: number, total
-    time in ms, depth, first time, margin) and the range of the sliding times in ``X``
+    time in ms, depth, first time, margin; ``corner_visits_half``, ``corner_time_half``: the same
+    run at half the step ``corner_dt``) and the range of the sliding times in ``X``
     (``slide_X_min``, ``slide_X_max``).  ``data``: ``runs`` (``x0 -> trajectory``), ``mX``
     (the manifold with ``F = X``) and ``corner_run``.
     """
@@ -926,8 +977,13 @@ def F_visits_study(example, corner_x0=(3.5, 1.5)):
          "x_at_max": fmt_point, "min_margin": ".4f"}))
     tr1 = runs[tuple(corner_x0)]
     v1 = F_visits_by_phase(m, tr1)[0]
+    # the count of visits is a chattering artefact: it changes with the Euler step
+    half = run(example, tuple(corner_x0), "robust", dt=example.dt / 2).trajectory
+    v_half = F_visits_by_phase(m, half)[0]
     slide_X = [r["total_time"] for r in rows if r["set"] == "X" and r["phase"] == "sliding"]
     glued = {"corner_visits": v1["visits"], "corner_time": tables.sig(1000 * v1["total_time"]),
+             "corner_visits_half": v_half["visits"], "corner_time_half": tables.sig(1000 * v_half["total_time"]),
+             "corner_dt": example.dt,
              "corner_depth": tables.sig(v1["max_depth"], 3), "corner_t": tables.sig(v1["first"]),
              "corner_margin": tables.sig(v1["min_margin"], 3),
              "slide_X_min": tables.sig(min(slide_X), 3), "slide_X_max": tables.sig(max(slide_X), 3)}
@@ -983,6 +1039,8 @@ def phi_design_study(example, x0, beta):
     ``shown``: the table of :func:`phi_rows` for the paper's ``phi`` at ``x0`` and then each
     designed one (``sigma(x0)``, ``alpha``, ``beta``, ``t_f`` computed, closed form and printed,
     P.1 / P.2 / P.3).  Glued: ``tf_paper_first`` (``t_f`` of the paper's ``phi`` at ``x0``),
+    ``tf_printed_first`` and ``tf_printed_jump`` (the printed ``t_f`` and ``|phi|`` there: the jump
+    of ``phi`` cut to zero at the printed ``t_f``, so P.3 fails),
     ``tf_design_first`` and ``alpha_first`` (of the redesign).  ``data``: ``designed``.
     """
     x0 = tuple(x0)
@@ -998,8 +1056,12 @@ def phi_design_study(example, x0, beta):
     formats = {"x0": tables.fmt_x0, "sigma0": lambda v: f"{v[0]:g}", "alpha": "g", "beta": "g", "tf": ".6f",
                "tf_closed": ".6f", "tf_paper": ".6f"}
     mine = 1 + list(designed).index(x0)
+    printed_tf = float(example.notes["paper_tf"][x0])
+    ph = example.transients[x0]
+    jump = float(np.linalg.norm(ph.a + ph.b * np.cos(printed_tf) + ph.c * np.sin(printed_tf)))
     glued = {"tf_paper_first": tables.sig(rows[0]["tf"]), "tf_design_first": tables.sig(rows[mine]["tf"]),
-             "alpha_first": tables.sig(rows[mine]["alpha"])}
+             "alpha_first": tables.sig(rows[mine]["alpha"]), "tf_printed_first": printed_tf,
+             "tf_printed_jump": tables.sig(jump, 2)}
     return Study(glued=glued, shown=(markdown(tables.markdown_table(rows, columns, formats)),),
                  data={"designed": designed, "rows": rows})
 
@@ -1014,7 +1076,10 @@ def lemma1_study(example, transients, horizon=8.0, record_every=10):
     of ``W0`` after ``t_f``, entry into ``D``, margin, final norm, the nominal run's entry).
     Glued: the extremes over the runs (``max_ratio``, ``max_rise``, ``min_margin_rob``,
     ``kmax_all``), where the first run's gain peaks (``kmax_t``, ``kmax_x1``, ``kmax_x2``,
-    ``kmax_g0``) and ``rho_q = rho + q``.  ``data``: ``runs`` (``[(x0, trajectory)]``), ``noms``
+    ``kmax_g0``), ``rho_q = rho + q`` and ``lemma_horizon``; for the paper's own run from the first
+    ``x0`` over the example's horizon (chapter 6's run): ``paper_alpha``, ``paper_horizon`` and
+    ``paper_rise``, its largest one-step change of ``W0`` after ``t_f`` (``first_rise``: the same
+    for this chapter's run).  ``data``: ``runs`` (``[(x0, trajectory)]``), ``noms``
     and ``bands`` (:func:`ssmc.metrics.euler_band`), what :func:`~ssmc.book.plots.
     construction_figures.lemma1_figure` draws.
     """
@@ -1050,7 +1115,14 @@ def lemma1_study(example, transients, horizon=8.0, record_every=10):
              "kmax_t": tables.sig(tr0.t[i_k], 3), "kmax_x1": tables.sig(tr0.x[i_k, 0], 3),
              "kmax_x2": tables.sig(tr0.x[i_k, 1], 2),
              "kmax_g0": tables.sig(float(m.numeric("g0")(tr0.x[i_k]).ravel()[0]), 3),
-             "rho_q": float(example.system.rho) + example.q}
+             "rho_q": float(example.system.rho) + example.q, "lemma_horizon": float(horizon)}
+    # chapter 6 runs the paper's phi from the first x0 over the example's horizon: W0 after t_f there
+    x_first = next(iter(transients))
+    paper_run = run(example, x_first, "robust").trajectory
+    glued.update({"paper_alpha": float(example.transients[x_first].a[0]) if hasattr(example.transients[x_first], "a")
+                  else None, "paper_horizon": float(example.horizon),
+                  "paper_rise": tables.sig(paper_run.summary.max_W0_rise_after_tf, 2),
+                  "first_rise": tables.sig(res[0]["rise"], 2)})
     shown = (markdown(tables.markdown_table(res, lemma_cols, formats)),
              markdown(tables.markdown_table(res, theorem_cols, formats)))
     return Study(glued=glued, shown=shown, data={"runs": runs, "noms": noms, "bands": bands, "rows": res})

@@ -78,13 +78,25 @@ def check_counts(rows):
 
 
 def book_documents(toc_path):
-    """The names (without folder and extension) of the root and the chapters listed in the
-    book's ``_toc.yml`` at ``toc_path``."""
+    """The names (without folder and extension) of the root and every document listed in the
+    book's ``_toc.yml`` at ``toc_path`` (chapters at the top level or in ``parts``, and their
+    ``sections``)."""
     import yaml
 
     with open(toc_path) as fh:
         toc = yaml.safe_load(fh)
-    return {c["file"].split("/")[-1] for c in toc.get("chapters", [])} | {toc["root"].split("/")[-1]}
+    names = {toc["root"].split("/")[-1]}
+
+    def walk(entries):
+        for e in entries or ():
+            if "file" in e:
+                names.add(e["file"].split("/")[-1])
+            walk(e.get("chapters"))
+            walk(e.get("sections"))
+
+    walk(toc.get("parts"))
+    walk(toc.get("chapters"))
+    return names
 
 
 def figure_table(check_rows, available=None):
@@ -95,3 +107,32 @@ def figure_table(check_rows, available=None):
         r["where"] = f"{{doc}}`{r['chapter']}`" if r["built"] else "(not in the book yet)"
     return markdown_table(rows, [("number", "Figure"), ("shows", "what it shows"),
                                  ("where", "rebuilt in"), ("status", "status")])
+
+
+#: What each kind of check row is, for chapter 1's summary.
+KIND_TEXT = {
+    "computed": "numbers, formulas and simulations recomputed by the package",
+    "editorial": "readings of the text (a caption, a sign, an inclusion stated in words)",
+    "not printed": "values the paper never prints (agreement is the package's own check)",
+}
+
+
+def kind_summary(rows, errata_doc="08_errata"):
+    """Chapter 1's summary of the check table, per kind of :data:`ssmc.paper.KINDS` (never one
+    pooled count): the glued counts ``n_<kind>_rows``, ``n_<kind>_agree``, ``n_<kind>_disagree``
+    (:func:`ssmc.paper.counts_by_kind`) and ``tab_kinds``, a Markdown table with a ``{doc}`` link
+    to the errata chapter ``errata_doc``, where the full table is."""
+    from . import markdown
+
+    counts = paper.counts_by_kind(list(rows))
+    out, table = {}, []
+    for kind, c in counts.items():
+        key = kind.replace(" ", "_")
+        for what, n in c.items():
+            out[f"n_{key}_{what}"] = n
+        table.append({"kind": kind, "what": KIND_TEXT[kind], "rows": c["rows"], "agree": c["agree"],
+                      "disagree": c["disagree"], "where": f"{{doc}}`the errata chapter <{errata_doc}>`"})
+    out["tab_kinds"] = markdown(markdown_table(table, [("kind", "kind"), ("what", "what the rows are"),
+                                                       ("rows", "rows"), ("agree", "agree"),
+                                                       ("disagree", "disagree"), ("where", "full table")]))
+    return out

@@ -15,6 +15,7 @@ SMC without ``phi`` green.
 """
 from __future__ import annotations
 
+import matplotlib
 import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
@@ -543,13 +544,17 @@ def beta_figure(example, scans, runs, bounds=((0.5, 4.0), (-2.0, 2.0)), k=500):
     ``runs``: list of ``(beta, trajectory)``.
     """
     fig, (a, b) = new_figure(1, 2, figsize=(8.8, 4.2))
+    # one qualitative palette (tab10) for both panels, colour and marker together, skipping the
+    # colours the book reserves (nominal red, SMC green, D yellow)
+    palette = [matplotlib.colormaps["tab10"](j) for j in (0, 1, 4, 5, 6, 9)]
+    markers = ["o", "s", "^", "D", "v", "P"]
     styles = ["-", "--", ":", "-."]
     for i, (x0, d) in enumerate(scans):
-        (ln,) = a.plot(d.scanned[:, 0], d.scanned[:, 1], color=COLORS["robust"], ls=styles[i % 4], marker=".",
-                       label=rf"$x_0 = ({x0[0]:g}, {x0[1]:g})$")
+        (ln,) = a.plot(d.scanned[:, 0], d.scanned[:, 1], color=palette[i % 6], ls=styles[i % 4],
+                       marker=markers[i % 6], ms=4, lw=1.2, label=rf"$x_0 = ({x0[0]:g}, {x0[1]:g})$")
         _tag(ln, "margin_scan")
         if d.paper_beta is not None:
-            (pm,) = a.plot([d.paper_beta], [d.paper_margin], "*", color="black", ms=9, zorder=5)
+            (pm,) = a.plot([d.paper_beta], [d.paper_margin], "*", color="black", ms=10, zorder=5)
             _tag(pm, "paper_beta")
     a.axhline(0.0, color=COLORS["D_edge"], lw=1.0)
     a.plot([], [], "*", color="black", ms=9, ls="none", label=r"paper's $\beta$")
@@ -558,11 +563,11 @@ def beta_figure(example, scans, runs, bounds=((0.5, 4.0), (-2.0, 2.0)), k=500):
     legend_below(a, a.get_legend_handles_labels()[0], ncol=2)
     a.set_title(r"(a) reaching-phase margin against $\beta$")
     scene(b, example, bounds, k, manifold_part="split")
-    cmap = [COLORS["robust"], "#5dade2", "#0b2545", "#2e86c1"]
     for i, (beta, tr) in enumerate(runs):
         sel = tr.t <= tr.summary.tf
-        ln = b.plot(tr.x[sel, 0], tr.x[sel, 1], color=cmap[i % 4], ls=styles[i % 4], lw=1.4, zorder=5,
-                    label=rf"$\beta = {beta:g}$")[0]
+        n_sel = int(sel.sum())
+        ln = b.plot(tr.x[sel, 0], tr.x[sel, 1], color=palette[i % 6], ls=styles[i % 4], lw=1.4, zorder=5,
+                    marker=markers[i % 6], ms=5, markevery=max(1, n_sel // 8), label=rf"$\beta = {beta:g}$")[0]
         _tag(ln, "trajectory:robust")
     legend_below(b, b.get_legend_handles_labels()[0], ncol=3)
     b.set_title(r"(b) reaching phases $[0, t_f]$ for a few $\beta$")
