@@ -254,7 +254,7 @@ def test_example2_transients_p2_fails_at_first_ic(ex2):
 def test_isolated_arc_of_S_sf(ex2):
     """Chapter 6, Figure 5: the short arc of S_sf at the upper left (Assumption 2 fails)."""
     a = example_runs.isolated_arc(ex2)
-    assert a["ex2_arc_x1lo"] == pytest.approx(1.0914, abs=1e-4) and a["ex2_arc_x1hi"] == pytest.approx(1.0991, abs=1e-4)
+    assert a["ex2_arc_x1lo"] == pytest.approx(1.0914, abs=1e-4) and a["ex2_arc_x1hi"] == pytest.approx(1.0992, abs=1e-4)
     assert a["ex2_arc_x2lo"] == pytest.approx(0.597, abs=1e-3) and a["ex2_arc_x2hi"] == pytest.approx(0.856, abs=1e-3)
 
 
@@ -275,20 +275,29 @@ def test_example2_run_studies(ex2, curves2):
         f"robust from (3.5, 1.5): {robust[0].warnings[0]}"] and "P.2 fails" in robust[0].warnings[0]
     assert example_runs.reaching_numbers(robust[0]) == {"ex2_reach0": pytest.approx(0.009), "ex2_k0": pytest.approx(17.17, abs=0.01)}
     f4 = example_runs.figure4_numbers(robust[0], nominal[0])
-    assert f4["ex2_tf0"] == pytest.approx(2.4981, abs=1e-4) and f4["ex2_rise0"] < 1e-5
+    assert f4["ex2_tf0"] == pytest.approx(2.4981, abs=1e-4)
+    # over 15 s W0 is not monotone after t_f: it decreases at every step until about 8.56 s,
+    # then rises by about 1.1e-6 near the origin (chapter 5's 8 s run never sees this)
+    assert f4["ex2_tf0"] + 5.0 < f4["ex2_mono_until"] < 9.0
+    assert 1e-7 < f4["ex2_W0rise"] < 1e-5 and f4["ex2_W0rise_t"] > f4["ex2_mono_until"]
     assert f4["ex2_spike_t"] == pytest.approx(4.04, abs=0.01) and f4["ex2_spike_k"] == pytest.approx(24.3, abs=0.1)
-    m = example_runs.example2_metrics(ex2, robust, nominal)
+    steps = example_runs.example2_step_runs(ex2, dts=(1e-4, 5e-5), horizon_scale=0.2 / 15)
+    m = example_runs.example2_metrics(ex2, robust, nominal, steps)
     assert m["ex2_rob_minmargin"] == pytest.approx(0.148, abs=1e-3) and m["ex2_rob_maxfinal"] < 0.01
     assert m["ex2_rob_Fdur1"] == pytest.approx(0.25, abs=0.01)
     assert m["ex2_nom1_tin"] == pytest.approx(0.0352) and m["ex2_nom1_umax"] > 1e4
-    assert m["tab_ex2_metrics"].data.count("| robust | yes |") == 3
+    assert m["tab_ex2_metrics"].data.count("| robust | yes | yes at all 2 steps |") == 3
+    # a step-dependent verdict is never shown alone: (2.5, 1.25) is safe at 1e-4 only
+    assert "| (2.5,1.25) | nominal | yes | yes only at dt = 0.0001 (1 of 2) |" in m["tab_ex2_metrics"].data
+    assert m["ex2_nom1_steps"].data == "unsafe at all 2 steps tried"
     arc = example_runs.example2_robust_vs_arc(robust, curves2)
     assert arc["ex2_rob_unom"] == pytest.approx(6.123, abs=1e-3) and arc["ex2_rob_arcdist"] == pytest.approx(0.051, abs=1e-3)
 
 
 def test_example2_step_study_short_horizon(ex2):
     """The step study's verdicts and phrases, on the first 0.2 s (the chapter runs 15 s)."""
-    r = example_runs.example2_step_study(ex2, dts=(1e-4, 5e-5), horizon_scale=0.2 / 15)
+    steps = example_runs.example2_step_runs(ex2, dts=(1e-4, 5e-5), horizon_scale=0.2 / 15)
+    r = example_runs.example2_step_study(ex2, steps)
     assert r["ex2_rob_stable"].data == "the same" and r["ex2_nom0_stable"].data == "the same at every step"
     assert r["ex2_nom_mixed"].data == "$(2.5, 1.25)$"      # (2, 1) is unsafe at both of these steps
     assert "| (2,1) | nominal | unsafe, 0.0352 s | unsafe, 0.0140 s |" in r["tab_ex2_steps"].data
@@ -339,7 +348,8 @@ def test_example3_channels_verdicts(ex3):
     assert c["ex3_both_dmax"] == pytest.approx(5 * np.sqrt(2))
     assert (c["ex3_smc_tmin"], c["ex3_smc_tmax"]) == (pytest.approx(0.0296), pytest.approx(0.0304))
     assert c["ex3_smc_nodist"].data == "enters $\\mathcal{D}$ as well, at $t = 0.0306$ s"
-    assert c["tab_ex3_channels"].data.count("| smc | no |") == 3
+    assert c["tab_ex3_channels"].data.count("| smc | no | no |") == 3          # at dt and at dt/2
+    assert c["ex3_channels_half_same"].data == "the same"
 
 
 def test_example3_corrected_constants_study(ex3, short3):
@@ -349,3 +359,25 @@ def test_example3_corrected_constants_study(ex3, short3):
     assert c["ex3_kappa_c"] == pytest.approx(-2.8146, abs=1e-4) and c["ex3_lam_bound"] == pytest.approx(518.129, abs=1e-3)
     assert (c["ex3_c_item1"].data, c["ex3_c_item3"].data) == ("holds", "holds")
     assert "| corrected | smc | no | 0.0302 |" in c["tab_ex3_corrected"].data
+
+
+def test_W0_after_tf_reads_monotone_stretch_and_rise():
+    t = np.arange(8) * 1.0
+    W = np.array([5.0, 6.0, 4.0, 3.0, 2.0, 2.5, 1.0, 1.2])
+    w = example_runs.W0_after_tf(t, W, tf=2.0)           # from t = 2: 4, 3, 2, 2.5, 1, 1.2
+    assert w == {"mono_until": 4.0, "rise": pytest.approx(0.5), "rise_t": 5.0}
+    w = example_runs.W0_after_tf(t, np.linspace(3, 0, 8), tf=1.0)
+    assert w == {"mono_until": 7.0, "rise": 0.0, "rise_t": None}
+
+
+def test_step_dependence_phrases():
+    def runs(*verdicts):
+        return [_fake_run(dt=dt, summary={"safe": v}) for dt, v in zip((2e-4, 1e-4, 5e-5), verdicts)]
+    assert example_runs.step_dependence(runs(True, True, True)) == "yes at all 3 steps"
+    assert example_runs.step_dependence(runs(False, False, False)) == "no at all 3 steps"
+    assert example_runs.step_dependence(runs(False, True, False)) == "yes only at dt = 0.0001 (1 of 3)"
+    assert example_runs.step_dependence(runs(True, False, True)) == "yes only at dt = 0.0002, 5e-05 (2 of 3)"
+    assert example_runs.step_dependence_phrase(runs(False, False, False)) == "unsafe at all 3 steps tried"
+    assert example_runs.step_dependence_phrase(runs(True, True, True)) == "safe at all 3 steps tried"
+    assert (example_runs.step_dependence_phrase(runs(False, False, True))
+            == "safe only at $dt$ = 5e-05 s (1 of the 3 steps tried)")

@@ -7,7 +7,11 @@ book and the file the command writes come from one code path.
 
 * :func:`run` -- one closed-loop run of a paper example (robust, nominal or SMC without
   ``phi``), with the package's :class:`~ssmc.systems.SSMCWarning` captured, not printed.
-* :func:`step_study` -- the same run at several Euler steps (does the verdict depend on ``dt``?).
+* :func:`step_study` -- the same run at several Euler steps (does the verdict depend on ``dt``?);
+  :func:`step_dependence` / :func:`step_dependence_phrase` say a verdict together with its
+  dependence on the step, the only way the chapters quote a step-dependent verdict.
+* :func:`W0_after_tf` -- how ``W0`` behaves after ``t_f`` over the recorded steps (monotone up to
+  when, and by how much it rises later), never claimed beyond the interval checked.
 * :func:`nominal_map`, :func:`zero_set_curves` -- where the nominal law is unbounded.
 * :func:`channel_study` -- Example 3 with the scalar disturbance in each input channel.
 * :func:`surface_grid`, :func:`projection_shadows` -- ``dD`` of Example 3 for 3-D figures.
@@ -15,7 +19,7 @@ book and the file the command writes come from one code path.
 The chapters' studies return their named results (``{glue name: value}``, glued by
 :func:`ssmc.book.glue_all`): chapter 6 (Example 2) :func:`example2_parameters`,
 :func:`example2_transients`, :func:`reaching_numbers`, :func:`figure4_numbers`,
-:func:`isolated_arc`, :func:`example2_metrics`, :func:`example2_step_study`,
+:func:`isolated_arc`, :func:`example2_step_runs`, :func:`example2_metrics`, :func:`example2_step_study`,
 :func:`example2_item4`, :func:`example2_filippov`, :func:`example2_regularized`,
 :func:`example2_euler`, :func:`example2_robust_vs_arc`; chapter 7 (Example 3)
 :func:`example3_parameters`, :func:`figure6_numbers`, :func:`example3_metrics`,
@@ -345,7 +349,8 @@ def example2_transients(ex):
     For each initial condition: ``sigma(x0)``, the paper's ``(alpha, beta)``, ``phi(0) = 2 alpha``,
     the exact first zero ``t_f`` and the ``t_f`` the paper prints (table ``tab_ex2_phi``), and,
     for the first one, ``sigma(x0)`` and ``phi(0)`` (``ex2_sigma0``, ``ex2_phi0``): they differ,
-    so property P.2 fails there.
+    so property P.2 fails there; the design rule ``alpha = sigma(x0)/2`` would give
+    ``ex2_alpha_p2`` (chapter 5's transient from that state).
     """
     rows = []
     for x0 in ex.initial_conditions:
@@ -353,7 +358,7 @@ def example2_transients(ex):
         rows.append({"x0": fmt_x0(x0), "sigma0": float(ex.manifold.sigma_at(x0)[0]),
                      "alpha": float(phi.a[0]), "beta": float(phi.c[0]), "phi0": float(phi(0.0)[0]),
                      "tf": phi.tf, "paper_tf": float(ex.notes["paper_tf"][tuple(x0)])})
-    return {"ex2_sigma0": rows[0]["sigma0"], "ex2_phi0": rows[0]["phi0"],
+    return {"ex2_sigma0": rows[0]["sigma0"], "ex2_phi0": rows[0]["phi0"], "ex2_alpha_p2": rows[0]["sigma0"] / 2,
             "tab_ex2_phi": _md_table(rows, [
                 ("x0", "$x_0$", None), ("sigma0", r"$\sigma(x_0)$", "g"), ("alpha", r"$\alpha$", "g"),
                 ("beta", r"$\beta$", "g"), ("phi0", r"$\phi(0) = 2\alpha$", "g"),
@@ -370,45 +375,68 @@ def reaching_numbers(r):
 def figure4_numbers(robust, nominal):
     """What chapter 6 reads off Figure 4 (the first initial condition).
 
-    From the robust run: ``t_f`` (``ex2_tf0``), the largest one-step rise of ``W0`` after
-    ``t_f`` (Theorem 1 says ``W0`` decreases; ``ex2_rise0``), the final ``||x||``
-    (``ex2_final0``) and the narrow peak of ``u`` more than 0.5 s after ``t_f``: its time, its
-    ``x1`` and the gain there (``ex2_spike_t``, ``ex2_spike_x1``, ``ex2_spike_k``).  From the
-    nominal run: the largest ``||x||`` after 10 s, the amplitude of the oscillation forced by
-    ``delta`` (``ex2_nomamp``).
+    From the robust run: ``t_f`` (``ex2_tf0``); how ``W0`` behaves after ``t_f`` (Theorem 1
+    says it decreases), by :func:`W0_after_tf`: the time up to which it decreases at every
+    recorded step (``ex2_mono_until``), the largest rise above its running minimum over the
+    rest of the horizon and when it ends (``ex2_W0rise``, ``ex2_W0rise_t``); the final
+    ``||x||`` (``ex2_final0``) and the narrow peak of ``u`` more than 0.5 s after ``t_f``: its
+    time, its ``x1`` and the gain there (``ex2_spike_t``, ``ex2_spike_x1``, ``ex2_spike_k``).
+    From the nominal run: the largest ``||x||`` after 10 s, the amplitude of the oscillation
+    forced by ``delta`` (``ex2_nomamp``).
     """
     tr, s = robust.trajectory, robust.summary
     late = nominal.trajectory.t > 10.0
     after = np.flatnonzero(tr.t > s.tf + 0.5)
     i = after[np.argmax(np.abs(tr.u[after, 0]))]
-    return {"ex2_tf0": float(s.tf), "ex2_rise0": float(s.max_W0_rise_after_tf), "ex2_final0": float(s.final_norm),
+    w = W0_after_tf(tr.t, tr.W0, s.tf)
+    return {"ex2_tf0": float(s.tf), "ex2_mono_until": w["mono_until"], "ex2_W0rise": w["rise"],
+            "ex2_W0rise_t": w["rise_t"], "ex2_final0": float(s.final_norm),
             "ex2_nomamp": float(nominal.trajectory.norm[late].max()),
             "ex2_spike_t": float(tr.t[i]), "ex2_spike_x1": float(tr.x[i, 0]), "ex2_spike_k": float(tr.gain[i])}
 
 
-def isolated_arc(ex, bounds=((1.0, 3.0), (0.0, 1.0)), k=1601):
-    """The isolated arc of ``S_sf`` of Example 2: the points of ``{sigma = 0}`` (here
-    ``{b = 0}``, found on a ``k x k`` grid over ``bounds``) in ``X`` and outside ``F``, and its
-    extent (``ex2_arc_x1lo`` ... ``ex2_arc_x2hi``).  Its existence means ``S_sf`` is not
-    connected: Assumption 2 fails."""
-    arc = np.concatenate([c["points"] for c in zero_set_curves(ex, [tuple(b) for b in bounds], k=k)])
-    arc = arc[ex.energy.region.contains(arc) & ~ex.manifold.F_contains(arc)]
-    return {"ex2_arc_x1lo": float(arc[:, 0].min()), "ex2_arc_x1hi": float(arc[:, 0].max()),
-            "ex2_arc_x2lo": float(arc[:, 1].min()), "ex2_arc_x2hi": float(arc[:, 1].max())}
+def W0_after_tf(t, W0, tf):
+    """How ``W0`` behaves on the recorded steps from ``tf`` on: ``mono_until``, the time up to
+    which it decreases at every step (the end of the record if it never rises), ``rise``, its
+    largest rise above its running minimum from ``tf`` on (0 if it never rises), and ``rise_t``,
+    the time where that rise is largest (``None`` if it never rises)."""
+    t, W = np.asarray(t, dtype=float), np.asarray(W0, dtype=float)
+    k = t >= tf
+    tt, WW = t[k], W[k]
+    up = np.flatnonzero(np.diff(WW) > 0)
+    r = WW - np.minimum.accumulate(WW)
+    return {"mono_until": float(tt[up[0]] if len(up) else tt[-1]), "rise": float(r.max()),
+            "rise_t": float(tt[np.argmax(r)]) if r.max() > 0 else None}
 
 
-def example2_metrics(ex, robust, nominal):
+def isolated_arc(ex, bounds=None, k=801):
+    """The isolated arc of ``S_sf`` of Example 2, from the traced curve
+    (:meth:`ssmc.manifold.SafeManifold.spurious_arcs`, the same call as the check rows
+    ``ex2.assumption2`` and ``ex2.dW0_on_Ssf``): its extent (``ex2_arc_x1lo`` ... ``ex2_arc_x2hi``)
+    and the maximum of ``a = grad W0 . f`` along it (``ex2_arc_amax``).  Its existence means
+    ``S_sf`` is not connected: Assumption 2 fails."""
+    (arc,) = [a for a in ex.manifold.spurious_arcs(bounds=bounds, k=k) if a["in_X"]]
+    (x1lo, x1hi), (x2lo, x2hi) = arc["extent"]
+    return {"ex2_arc_x1lo": float(x1lo), "ex2_arc_x1hi": float(x1hi), "ex2_arc_x2lo": float(x2lo),
+            "ex2_arc_x2hi": float(x2hi), "ex2_arc_amax": float(arc["a_max"]["value"])}
+
+
+def example2_metrics(ex, robust, nominal, step_runs):
     """Table ``tab_ex2_metrics`` of the six runs of Figures 4 and 5, and what the prose quotes.
 
-    Each row is :func:`summary_row` with the first time in ``F`` (``F_time``) and the time spent
-    in ``F`` (``F_dur``, every step counted; inside ``F`` Lemma 1's hypothesis fails).  Also the
-    smallest margin, longest reaching time and largest final ``||x||`` of the robust runs, the
-    time in ``F`` of the robust run from the second initial condition, and the entry time into
-    ``D`` and largest ``|u|`` of the nominal run from it (``ex2_rob_*``, ``ex2_nom1_*``).
+    Each row is :func:`summary_row` with the first time in ``F`` (``F_time``), the time spent in
+    ``F`` (``F_dur``, every step counted; inside ``F`` Lemma 1's hypothesis fails) and, since a
+    verdict is a result only with its dependence on the step, :func:`step_dependence` of the
+    same run at the steps of ``step_runs`` (:func:`example2_step_runs`).  Also the smallest
+    margin, longest reaching time and largest final ``||x||`` of the robust runs, the time in
+    ``F`` of the robust run from the second initial condition, and the entry time into ``D``,
+    largest ``|u|`` and step dependence of the nominal run from it (``ex2_rob_*``,
+    ``ex2_nom1_*``).
     """
     rows = []
     for r in list(robust) + list(nominal):
         row = summary_row(r)
+        row["steps"] = step_dependence(step_runs[(r.kind, r.x0)])
         row["x0s"] = fmt_x0(r.x0, compact=True)
         row["F_time"] = r.summary.entered_F_time
         inF = ex.manifold.F_contains(r.trajectory.x)
@@ -417,6 +445,7 @@ def example2_metrics(ex, robust, nominal):
     rob_rows, nom_rows = rows[:len(robust)], rows[len(robust):]
     table = _md_table(rows, [
         ("x0s", "$x_0$", None), ("controller", "controller", None), ("safe", "safe", None),
+        ("steps", "safe at the steps tried", None),
         ("first_unsafe_time", "in $\\mathcal{D}$ at [s]", ".4f"), ("min_margin", "min margin", ".4f"),
         ("reach_time", "reach [s]", ".4f"), ("F_time", "in $\\mathcal{F}$ at [s]", ".4f"),
         ("final_norm", "final $\\lVert x\\rVert$", ".1e"), ("max_abs_u", "max $\\lvert u\\rvert$", ".4g")])
@@ -426,7 +455,8 @@ def example2_metrics(ex, robust, nominal):
             "ex2_rob_maxfinal": max(r["final_norm"] for r in rob_rows),
             "ex2_rob_Fdur1": rob_rows[1]["F_dur"],
             "ex2_nom1_tin": nom_rows[1]["first_unsafe_time"],
-            "ex2_nom1_umax": nom_rows[1]["max_abs_u"]}
+            "ex2_nom1_umax": nom_rows[1]["max_abs_u"],
+            "ex2_nom1_steps": markdown(step_dependence_phrase(step_runs[(nominal[1].kind, nominal[1].x0)]))}
 
 
 def step_verdict(r):
@@ -440,11 +470,47 @@ def step_verdict(r):
 EX2_NOMINAL_STEPS = (2e-4, 1e-4, 5e-5, 2.5e-5, 1.25e-5)
 
 
-def example2_step_study(ex, dts=EX2_NOMINAL_STEPS, robust_dts=(1e-4, 5e-5), *, horizon_scale=1.0):
+def step_dependence(runs):
+    """A verdict with its dependence on the step, for the same run at several steps (``runs``,
+    :class:`Run`): ``"yes at all n steps"``, ``"no at all n steps"``, or the steps where it is
+    safe, e.g. ``"yes only at dt = 0.0001 (1 of 5)"``."""
+    safe = [r.dt for r in runs if r.summary.safe]
+    n = len(runs)
+    if len(safe) == n:
+        return f"yes at all {n} steps"
+    if not safe:
+        return f"no at all {n} steps"
+    return f"yes only at dt = {', '.join(f'{dt:g}' for dt in safe)} ({len(safe)} of {n})"
+
+
+def step_dependence_phrase(runs):
+    """:func:`step_dependence` for the prose: ``"safe at all n steps tried"``, ``"unsafe at all n
+    steps tried"`` or ``"safe only at dt = ... (k of the n steps tried)"``."""
+    safe = [r.dt for r in runs if r.summary.safe]
+    n = len(runs)
+    if len(safe) == n:
+        return f"safe at all {n} steps tried"
+    if not safe:
+        return f"unsafe at all {n} steps tried"
+    return f"safe only at $dt$ = {', '.join(f'{dt:g}' for dt in safe)} s ({len(safe)} of the {n} steps tried)"
+
+
+def example2_step_runs(ex, dts=EX2_NOMINAL_STEPS, robust_dts=(1e-4, 5e-5), *, horizon_scale=1.0):
+    """The runs of Example 2's step study: ``{(kind, x0): [Run at each step]}``, the robust law
+    at ``robust_dts`` and the nominal one at ``dts`` (:func:`step_study`, the chapter's horizon
+    times ``horizon_scale``), from each initial condition."""
+    out = {}
+    for x0 in ex.initial_conditions:
+        key = tuple(float(v) for v in x0)          # as :attr:`Run.x0`
+        out[("robust", key)] = step_study(ex, x0, "robust", list(robust_dts), horizon_scale=horizon_scale)
+        out[("nominal", key)] = step_study(ex, x0, "nominal", list(dts), horizon_scale=horizon_scale)
+    return out
+
+
+def example2_step_study(ex, step_runs):
     """Does a verdict of Example 2 depend on the Euler step?
 
-    Reruns the robust law from each initial condition at ``robust_dts`` and the nominal one at
-    ``dts`` (:func:`step_study`, the chapter's horizon times ``horizon_scale``), and returns table ``tab_ex2_steps``
+    From the runs of :func:`example2_step_runs` (``step_runs``), returns table ``tab_ex2_steps``
     (:func:`step_verdict` at each step, range of the largest ``|u|``) with the phrases and
     numbers of the prose: whether the robust verdicts are all "safe" at both steps and how much
     their margins move (``ex2_rob_stable``, ``ex2_rob_dmargin``); the same for the nominal run
@@ -452,11 +518,8 @@ def example2_step_study(ex, dts=EX2_NOMINAL_STEPS, robust_dts=(1e-4, 5e-5), *, h
     other nominal runs (``ex2_nom_umin``, ``ex2_nom_umax``) and the initial conditions whose
     nominal verdict changes with the step (``ex2_nom_mixed``).
     """
-    ics = ex.initial_conditions
-    step_runs = {}
-    for x0 in ics:
-        step_runs[("robust", x0)] = step_study(ex, x0, "robust", list(robust_dts), horizon_scale=horizon_scale)
-        step_runs[("nominal", x0)] = step_study(ex, x0, "nominal", list(dts), horizon_scale=horizon_scale)
+    ics = [tuple(float(v) for v in x0) for x0 in ex.initial_conditions]
+    dts = sorted({r.dt for rs in step_runs.values() for r in rs}, reverse=True)
     step_rows = []
     for (kind, x0), rs in step_runs.items():
         row = {"x0s": fmt_x0(x0, compact=True), "controller": kind}
@@ -650,11 +713,15 @@ def largest_W0_rise(W0):
 
 def figure6_numbers(ex, robust, nominal):
     """What chapter 7 reads off Figure 6: the robust run's largest one-step rise of ``W0``
-    after ``t_f`` (``ex3_rise``; Theorem 1 says ``W0`` decreases) and final ``||x||``
-    (``ex3_final``); the nominal run's largest ``||x||`` over the second half of the horizon
+    after ``t_f`` (``ex3_rise``; Theorem 1 says ``W0`` decreases), :func:`W0_after_tf` (the time
+    up to which ``W0`` decreases at every step, ``ex3_mono_until``, and its largest rise above its
+    running minimum after ``t_f``, ``ex3_W0rise``) and final ``||x||`` (``ex3_final``); the nominal run's largest ``||x||`` over the second half of the horizon
     (``ex3_nomamp``) and the largest rise of its ``W0`` (``ex3_nomrise``, :func:`largest_W0_rise`)."""
     late = nominal.trajectory.t > 0.5 * ex.horizon
+    tr = robust.trajectory
+    w = W0_after_tf(tr.t, tr.W0, robust.summary.tf)
     return {"ex3_rise": float(robust.summary.max_W0_rise_after_tf), "ex3_final": float(robust.summary.final_norm),
+            "ex3_mono_until": w["mono_until"], "ex3_W0rise": w["rise"],
             "ex3_nomamp": float(nominal.trajectory.norm[late].max()),
             "ex3_nomrise": largest_W0_rise(nominal.trajectory.W0)}
 
@@ -740,15 +807,23 @@ def example3_channels(ex, x0, study, *, horizon_scale=1.0):
     (``ex3_smc_tmin``, ``_tmax``, ``_dmin``, ``_dmax``), the robust margins of the readings
     "first" and "second" (``ex3_rob_m1``, ``_m2``), and what the SMC run does without any
     disturbance (``ex3_smc_nodist``: the crossing comes from the reaching path, not from
-    ``delta``; that run over the chapter's horizon times ``horizon_scale``).
+    ``delta``; that run over the chapter's horizon times ``horizon_scale``).  Each run is
+    repeated at half its step (column "safe at dt/2"; ``ex3_channels_half_same`` says whether
+    every verdict is the same there), since a verdict is a result only with its dependence on
+    the step.
     """
     from .. import examples
 
     crows = []
+    half_same = True
     for ch, res in study.items():
-        unsafe = examples.get("example3", channel=ch).energy.cbf.unsafe
+        exc = examples.get("example3", channel=ch)
+        unsafe = exc.energy.cbf.unsafe
+        half = [run(exc, res[k].x0, k, dt=res[k].dt / 2, horizon=res[k].horizon) for k in KINDS]
+        half_same &= all(h.summary.safe == res[k].summary.safe for h, k in zip(half, KINDS))
         crows += _labelled_rows([res[k] for k in KINDS], unsafe, channel=[ch] * len(KINDS),
-                                controller=list(KINDS), dmax=[res["max_delta_norm"]] * len(KINDS))
+                                controller=list(KINDS), dmax=[res["max_delta_norm"]] * len(KINDS),
+                                safe_half=[h.summary.safe for h in half])
     verd = {ch: tuple(study[ch][k].summary.safe for k in KINDS) for ch in study}
     smc_t = [study[ch]["smc"].summary.first_unsafe_time for ch in study]
     depth = [-study[ch]["smc"].summary.min_barrier_margin for ch in study]
@@ -756,9 +831,11 @@ def example3_channels(ex, x0, study, *, horizon_scale=1.0):
     nd = run(ex, x0, "smc", horizon_scale=horizon_scale, disturbance=False).summary
     return {"tab_ex3_channels": _md_table(crows, [
                 ("channel", "channel", None), ("dmax", "max $\\lVert\\delta\\rVert$", ".4f"), ("controller", "controller", None),
-                ("safe", "safe", None), ("first_unsafe_time", "in $\\mathcal{D}$ at [s]", ".4f"),
+                ("safe", "safe", None), ("safe_half", "safe at $dt/2$", None),
+                ("first_unsafe_time", "in $\\mathcal{D}$ at [s]", ".4f"),
                 ("time_in_D", "time in $\\mathcal{D}$ [s]", ".4f"), ("min_margin", "min margin", ".4f"),
                 ("final_norm", "final $\\lVert x\\rVert$", ".1e")]),
+            "ex3_channels_half_same": _phrase(half_same, "the same", "not all the same"),
             "ex3_both_dmax": study["both"]["max_delta_norm"],
             "ex3_channels_same": _phrase(len(set(verd.values())) == 1, "identical", "not identical"),
             "ex3_smc_tmin": float(min(smc_t)), "ex3_smc_tmax": float(max(smc_t)),
@@ -777,7 +854,9 @@ def example3_corrected(ex, x0, runs, margin=10.0, *, horizon_scale=1.0):
     corrected ``kappa``, the bound and ``lambda`` (``ex3_kappa_c``, ``ex3_lam_bound``,
     ``ex3_lam_c``), table ``tab_ex3_corrected`` (the three controllers with either pair; the
     paper's runs are ``runs``) and whether items 1 and 3 of Assumption 1 hold with the
-    corrected pair (``ex3_c_item1``, ``ex3_c_item3``).  The corrected runs use the chapter's
+    corrected pair (``ex3_c_item1``, ``ex3_c_item3``); item 1 holds with zero margin on the closure
+    of ``D`` (``ex3_c_item1_margin`` says so; ``ex3_c_minW_dD`` = c1 c4 + kappa = 0 from the closed
+    form, ``ex3_c_minW_dD_sampled`` from the boundary samples).  The corrected runs use the chapter's
     horizon times ``horizon_scale``.
     """
     from .. import examples
@@ -797,6 +876,14 @@ def example3_corrected(ex, x0, runs, margin=10.0, *, horizon_scale=1.0):
         ("first_unsafe_time", "in $\\mathcal{D}$ at [s]", ".4f"), ("min_margin", "min margin", ".4f"),
         ("final_norm", "final $\\lVert x\\rVert$", ".1e")])
     a1c = exc.energy.assumption1()
-    out["ex3_c_item1"] = _phrase(a1c["1"]["holds"], "holds", "fails")
+    i1 = a1c["1"]
+    # min W0 on dD = c1 c4 + kappa = 0 by construction (closed form); the samples of dD miss the minimiser
+    out["ex3_c_minW_dD"] = float(i1["min_W0_on_dD"])
+    out["ex3_c_minW_dD_sampled"] = float(i1["min_W0_on_dD_sampled"])
+    out["ex3_c_item1"] = _phrase(i1["holds"], "holds", "fails")
+    out["ex3_c_item1_margin"] = _phrase(
+        i1["holds"] and i1.get("zero_margin"),
+        "holds with zero margin on the closure of $\\mathcal{D}$: $\\min_{\\partial\\mathcal{D}} W_0 = "
+        "c_1 c_4 + \\kappa = 0$ by construction", "holds" if i1["holds"] else "fails")
     out["ex3_c_item3"] = _phrase(a1c["3"]["holds"], "holds", "fails")
     return out

@@ -77,17 +77,54 @@ def draw_unsafe_2d(ax, ex, k=801, label=r"$\mathcal{D}$"):
             Line2D([], [], ls=LINESTYLES["X"], color=COLORS["X"], lw=0.9, label=r"$\partial\mathcal{X}$")]
 
 
-def draw_safe_manifold_2d(ax, ex, xlim, ylim, k=1201):
-    """The safe sliding manifold ``S_sf = {x not in F : sigma(x) = 0}`` (black line)."""
+def draw_safe_manifold_2d(ax, ex, xlim, ylim, k=1201, whole=False):
+    """The safe sliding manifold ``S_sf = {x not in F : sigma(x) = 0}`` (black line).
+
+    With ``whole=True`` the rest of ``{sigma = 0}`` (its points in ``F``, the closed branch
+    around ``D``) is drawn too, thin grey, under ``S_sf``; the handles of both are returned.
+    """
     m = ex.manifold
     g1 = np.linspace(xlim[0], xlim[1], k)
     g2 = np.linspace(ylim[0], ylim[1], k)
     G1, G2 = np.meshgrid(g1, g2, indexing="xy")
     P = np.stack([G1, G2], axis=-1)
-    S = m.numeric("sigma")(P).reshape(G1.shape + (-1,))[..., 0]
-    S = np.where(m.F_contains(P), np.nan, S)
-    ax.contour(G1, G2, S, levels=[0.0], colors=[COLORS["manifold"]], linewidths=1.0, zorder=2)
-    return Line2D([], [], color=COLORS["manifold"], lw=1.0, label=r"$\mathcal{S}_{\mathrm{sf}}$")
+    S_all = m.numeric("sigma")(P).reshape(G1.shape + (-1,))[..., 0]
+    S = np.where(m.F_contains(P), np.nan, S_all)
+    handles = []
+    if whole:
+        ax.contour(G1, G2, S_all, levels=[0.0], colors=[SIGMA_IN_F["color"]], linewidths=SIGMA_IN_F["lw"],
+                   linestyles=[SIGMA_IN_F["ls"]], zorder=2)
+        handles.append(Line2D([], [], label=r"$\{\sigma = 0\} \cap \mathcal{F}$", **SIGMA_IN_F))
+    ax.contour(G1, G2, S, levels=[0.0], colors=[COLORS["manifold"]], linewidths=1.0, zorder=2.1)
+    handles.insert(0, Line2D([], [], color=COLORS["manifold"], lw=1.0, label=r"$\mathcal{S}_{\mathrm{sf}}$"))
+    return handles if whole else handles[0]
+
+
+#: How the part of ``{sigma = 0}`` inside ``F`` (not in ``S_sf``) is drawn.
+SIGMA_IN_F = dict(color="0.45", lw=0.9, ls=(0, (1.5, 1.5)))
+
+
+def data_limits(paths, boxes=(), margin=0.05):
+    """Axis limits ``(xlim, ylim)`` that hold every point of ``paths`` (N x 2 arrays) and of
+    ``boxes`` (``[(lo, hi), (lo, hi)]``), widened by ``margin`` times the span on each side."""
+    pts = [np.asarray(p, dtype=float)[:, :2] for p in paths]
+    pts += [np.array([[b[0][0], b[1][0]], [b[0][1], b[1][1]]], dtype=float) for b in boxes]
+    P = np.concatenate(pts)
+    lo, hi = P.min(axis=0), P.max(axis=0)
+    pad = margin * np.maximum(hi - lo, 1e-9)
+    return (float(lo[0] - pad[0]), float(hi[0] + pad[0])), (float(lo[1] - pad[1]), float(hi[1] + pad[1]))
+
+
+def _tf_mark(axs, tf):
+    """``t_f`` as a dotted vertical line on ``axs`` and a tick label on the top edge of the
+    first-row panels (``axs[0]``), above the data and below the title."""
+    for row_i, row in enumerate(axs):
+        for ax in row:
+            ax.axvline(tf, color="0.4", lw=0.8, ls=":", zorder=0)
+            if row_i == 0:
+                top = ax.secondary_xaxis("top")
+                top.set_xticks([tf], [r"$t_f$"])
+                top.tick_params(length=3, pad=1, labelsize=8, colors="0.3")
 
 
 # --------------------------------------------------------------------------- Figure 4 / 6
@@ -95,6 +132,7 @@ def _time_panels(fig, robust, nominal, *, sigma_names, u_names, tf):
     axs = fig.subplots(2, 2, sharex=True)
     tr_r, tr_n = robust.trajectory, nominal.trajectory
     (a, b), (c, d) = axs
+    m_inputs = tr_r.sigma.shape[1]
     draw_signal(a, tr_r.t, tr_r.norm, COLORS["robust"], r"$u_{nom}+u_{rob}$")
     draw_signal(a, tr_n.t, tr_n.norm, COLORS["nominal"], r"$u_{nom}$")
     a.set_ylabel(LABELS["norm"])
@@ -104,9 +142,7 @@ def _time_panels(fig, robust, nominal, *, sigma_names, u_names, tf):
     draw_signal(b, tr_n.t, tr_n.W0, COLORS["nominal"], r"$u_{nom}$")
     b.set_ylabel(LABELS["W0"])
     b.set_title(r"(b) $t \mapsto W_0(x(t))$")
-    for ax in (b, c, d):
-        ax.axvline(tf, color="0.4", lw=0.8, ls=":", zorder=0)
-    b.annotate(r"$t_f$", (tf, 0.02), xycoords=("data", "axes fraction"), ha="left", fontsize=8, color="0.3")
+    _tf_mark([[a, b], [c] + ([d] if m_inputs == 1 else [])], tf)
     m = tr_r.sigma.shape[1]
     shades = [COLORS["robust"], "#5dade2"]
     for j in range(m):
@@ -159,29 +195,46 @@ def fig6(ex, robust, nominal):
 
 
 # --------------------------------------------------------------------------- Figure 5
+#: Start markers of the three initial conditions of Example 2 (with :data:`IC_STYLES`).
+IC_MARKERS = ("o", "s", "^")
+
+
 def phase_plane(ax, ex, runs, color, xlim, ylim, title=None):
+    """One panel of Figure 5: ``D``, ``dX``, the whole of ``{sigma = 0}`` (``S_sf`` black, its
+    part in ``F`` grey) and every path of ``runs``, each start with its own marker.  Returns the
+    legend handles (the figure places the legend outside the panels)."""
     handles = draw_unsafe_2d(ax, ex)
-    handles.append(draw_safe_manifold_2d(ax, ex, xlim, ylim))
-    for r, ls in zip(runs, IC_STYLES):
+    handles += draw_safe_manifold_2d(ax, ex, xlim, ylim, whole=True)
+    for r, ls, mk in zip(runs, IC_STYLES, IC_MARKERS):
         p = _path(r.trajectory.x)
         ax.plot(p[:, 0], p[:, 1], color=color, ls=ls, lw=1.2, zorder=3)
-        ax.plot(*r.x0, marker="o", ms=4, color=color, zorder=4)
-        handles.append(Line2D([], [], color=color, ls=ls, label=r"$x_0=$" + fmt_x0(r.x0)))
+        ax.plot(*r.x0, marker=mk, ms=7, color=color, mec="white", mew=0.7, ls="none", zorder=4)
     ax.set_xlim(xlim)
     ax.set_ylim(ylim)
     ax.set_xlabel(LABELS["x1"])
     ax.set_ylabel(LABELS["x2"])
     if title:
         ax.set_title(title)
-    ax.legend(handles=handles, loc="lower left", fontsize=7)
+    return handles
 
 
-def fig5(ex, robust_runs, nominal_runs, xlim=(-1.0, 4.0), ylim=(-2.0, 2.0)):
-    """Figure 5: phase planes, robust (left) and nominal (right), for each initial condition."""
-    fig = Figure(figsize=(8.4, 3.9))
+def fig5(ex, robust_runs, nominal_runs, xlim=None, ylim=None, margin=0.04):
+    """Figure 5: phase planes, robust (left) and nominal (right), for each initial condition.
+
+    The limits (shared by both panels) default to the smallest box holding every path and
+    ``X``, widened by ``margin`` of its span: no path is clipped.
+    """
+    if xlim is None or ylim is None:
+        box = [tuple(v) for v in ex.energy.region.bounds_float()]
+        lx, ly = data_limits([r.trajectory.x for r in list(robust_runs) + list(nominal_runs)], [box], margin)
+        xlim, ylim = xlim or lx, ylim or ly
+    fig = Figure(figsize=(8.4, 4.6), layout="constrained")
     ax1, ax2 = fig.subplots(1, 2, sharey=True)
-    phase_plane(ax1, ex, robust_runs, COLORS["robust"], xlim, ylim, r"$u = u_{nom} + u_{rob}$")
+    handles = phase_plane(ax1, ex, robust_runs, COLORS["robust"], xlim, ylim, r"$u = u_{nom} + u_{rob}$")
     phase_plane(ax2, ex, nominal_runs, COLORS["nominal"], xlim, ylim, r"$u = u_{nom}$ (Euler, $dt = 10^{-4}$)")
+    for r, ls, mk in zip(robust_runs, IC_STYLES, IC_MARKERS):
+        handles.append(Line2D([], [], color="0.3", ls=ls, marker=mk, ms=6, label=r"$x_0=$" + fmt_x0(r.x0)))
+    fig.legend(handles=handles, loc="outside lower center", ncol=4, fontsize=8, frameon=False)
     return fig
 
 
@@ -216,37 +269,37 @@ def fig_nominal_map(ex, nmap, curves, euler_runs, filippov, xlim=(0.9, 3.1), yli
     """Where ``u_nom`` is unbounded, and what the Euler runs make of it.
 
     Left: ``log10 |u_nom|`` on a grid with ``{b = 0}`` split by the sign of ``a`` and of
-    ``grad b . g``.  Right: the nominal run from the Filippov reference's ``x0`` -- Euler runs
-    at the given steps and the Filippov reference (:func:`ssmc.continuous.nominal_filippov`).
+    ``grad b . g``, its colour bar underneath.  Right: the nominal run from the Filippov
+    reference's ``x0`` -- Euler runs at the given steps and the Filippov reference
+    (:func:`ssmc.continuous.nominal_filippov`).  One legend, below both panels.
     """
-    fig = Figure(figsize=(8.8, 4.0))
+    fig = Figure(figsize=(8.8, 5.4), layout="constrained")
     ax1, ax2 = fig.subplots(1, 2, sharey=True)
     X1, X2 = np.meshgrid(nmap["x1"], nmap["x2"], indexing="xy")
     L = np.log10(np.maximum(nmap["abs_u"], 1e-3))
     im = ax1.pcolormesh(X1, X2, L, shading="auto", cmap="Greys", vmin=-1, vmax=4, zorder=0, rasterized=True)
-    fig.colorbar(im, ax=ax1, label=r"$\log_{10}|u_{nom}(x)|$")
+    fig.colorbar(im, ax=ax1, location="bottom", shrink=0.8, aspect=30, pad=0.02,
+                 label=r"$\log_{10}|u_{nom}(x)|$")
     hd = draw_unsafe_2d(ax1, ex)
     hd += draw_zero_set(ax1, curves)
-    ax1.legend(handles=hd, loc="lower left", fontsize=6.5)
     ax1.set_title(r"$|u_{nom}|$ and the set $b = \nabla W_0\cdot g = 0$")
     draw_unsafe_2d(ax2, ex)
     draw_zero_set(ax2, curves, alpha=0.45, labels=False)
-    handles = []
     styles = ("-", "--", ":", "-.")
     for r, ls in zip(euler_runs, styles):
         p = _path(r.trajectory.x, 40000)
         ax2.plot(p[:, 0], p[:, 1], color=COLORS["nominal"], lw=0.6, ls=ls, zorder=3)
-        handles.append(Line2D([], [], color=COLORS["nominal"], lw=0.8, ls=ls, label=f"Euler, dt = {r.dt:g}"))
+        hd.append(Line2D([], [], color=COLORS["nominal"], lw=0.8, ls=ls, label=f"Euler, dt = {r.dt:g} (right)"))
     ax2.plot(filippov.x[:, 0], filippov.x[:, 1], color="black", lw=1.6, zorder=4)
-    handles.append(Line2D([], [], color="black", lw=1.6, label="Filippov reference"))
+    hd.append(Line2D([], [], color="black", lw=1.6, label="Filippov reference (right)"))
     ax2.plot(*filippov.x0, marker="o", ms=4, color="black", zorder=5)
-    ax2.legend(handles=handles, loc="lower left", fontsize=7)
     ax2.set_title(r"nominal run from $x_0 = $" + fmt_x0(filippov.x0))
     for a_ in (ax1, ax2):
         a_.set_xlim(xlim)
         a_.set_ylim(ylim)
         a_.set_xlabel(LABELS["x1"])
-    ax1.set_ylabel(LABELS["x2"])
+        a_.set_ylabel(LABELS["x2"])
+    fig.legend(handles=hd, loc="outside lower center", ncol=3, fontsize=7.5, frameon=False)
     return fig
 
 
@@ -254,34 +307,40 @@ def fig_nominal_time(ex, euler_runs, filippov, tmax=1.5, W0_lim=(-20.0, 10.0), u
     """``W0(x(t))`` and ``|u_nom(t)|`` of the nominal run: Euler runs against the Filippov reference.
 
     The axes are clipped to ``W0_lim`` and ``u_lim`` so that the Filippov reference stays
-    readable; the Euler spikes go beyond (the chapter states their extent).
+    readable; the Euler spikes go beyond (the chapter states their extent).  The legend sits
+    below the panels.
     """
-    fig = Figure(figsize=(8.4, 3.2))
+    from matplotlib.patches import Patch as _Patch
+
+    fig = Figure(figsize=(8.4, 3.6), layout="constrained")
     ax1, ax2 = fig.subplots(1, 2, sharex=True)
     styles = ("-", "--", ":", "-.")
+    handles = []
     for r, ls in zip(euler_runs, styles):
         tr = r.trajectory
         k = tr.t <= tmax
-        draw_signal(ax1, tr.t[k], tr.W0[k], COLORS["nominal"], f"Euler, dt = {r.dt:g}", ls=ls, lw=0.8)
-        draw_signal(ax2, tr.t[k], np.abs(tr.u_nom[k, 0]), COLORS["nominal"], f"Euler, dt = {r.dt:g}", ls=ls, lw=0.8)
+        draw_signal(ax1, tr.t[k], tr.W0[k], COLORS["nominal"], ls=ls, lw=0.8)
+        draw_signal(ax2, tr.t[k], np.abs(tr.u_nom[k, 0]), COLORS["nominal"], ls=ls, lw=0.8)
+        handles.append(Line2D([], [], color=COLORS["nominal"], ls=ls, lw=0.8, label=f"Euler, dt = {r.dt:g}"))
     k = filippov.t <= tmax
-    ax1.plot(filippov.t[k], filippov.W0[k], color="black", lw=1.6, label="Filippov reference")
+    ax1.plot(filippov.t[k], filippov.W0[k], color="black", lw=1.6)
+    handles.append(Line2D([], [], color="black", lw=1.6, label="Filippov reference"))
     for lo, hi in filippov.sliding_intervals:
         if lo < tmax:
             for a_ in (ax1, ax2):
                 a_.axvspan(lo, min(hi, tmax), color=COLORS["nominal"], alpha=0.08, lw=0)
+    handles.append(_Patch(facecolor=COLORS["nominal"], alpha=0.15, label=r"Filippov solution sliding on $b = 0$"))
     ax1.set_ylim(W0_lim)
     ax2.set_ylim(u_lim)
     ax1.set_ylabel(LABELS["W0"])
-    ax1.set_title(r"$W_0(x(t))$ (shaded: Filippov solution sliding on $b = 0$)")
-    ax1.legend(loc="upper left", fontsize=7)
+    ax1.set_title(r"$W_0(x(t))$")
     ax2.set_yscale("log")
     ax2.set_ylabel(r"$|u_{nom}(t)|$")
     ax2.set_title(r"$|u_{nom}|$ of the Euler runs")
-    ax2.legend(loc="upper right", fontsize=7)
     for a_ in (ax1, ax2):
         a_.set_xlabel(LABELS["t"])
         a_.set_xlim(0, tmax)
+    fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize=8, frameon=False)
     return fig
 
 
@@ -305,17 +364,23 @@ def _box_edges(ax, b, **kw):
             ax.plot(p[:, 0], p[:, 1], p[:, 2], **kw)
 
 
+#: Scale of the 3-D boxes of Figure 7 inside their axes, and the height of their titles (axes
+#: fraction): the box fills the panel, and the title sits just above it.
+ZOOM_3D = 1.1
+TITLE_Y_3D = 0.93
+
+
 def fig7(ex, runs, surf, projections, zoom=None):
     """Figure 7: 3-D trajectories (nominal red, robust blue, SMC without phi green) with ``D``.
 
-    Top: the whole trajectories and a zoom on ``D``; bottom: the projections on the
+    Top: the whole trajectories and a zoom on ``X`` (with ``D`` inside it); bottom: the projections on the
     coordinate planes with the shadow of ``D`` (the set of points whose line along the missing
     axis meets ``D``).  ``runs`` maps ``"nominal"``, ``"robust"``, ``"smc"`` to
     :class:`~ssmc.book.example_runs.Run`; ``surf`` is :func:`ssmc.book.example_runs.surface_grid`;
     ``projections`` is :func:`ssmc.book.example_runs.projection_shadows`.
     """
-    fig = Figure(figsize=(10.0, 7.4))
-    gs = fig.add_gridspec(2, 6, height_ratios=[1.25, 1.0])
+    fig = Figure(figsize=(10.0, 7.8), layout="constrained")
+    gs = fig.add_gridspec(2, 6, height_ratios=[1.5, 1.0])
     ax3 = fig.add_subplot(gs[0, 0:3], projection="3d")
     axz = fig.add_subplot(gs[0, 3:6], projection="3d")
     axp = [fig.add_subplot(gs[1, 2 * i:2 * i + 2]) for i in range(3)]
@@ -361,11 +426,13 @@ def fig7(ex, runs, surf, projections, zoom=None):
         ax.set_ylabel(LABELS["x2"])
         ax.set_zlabel(LABELS["x3"])
         ax.view_init(elev=22, azim=-58)
-    ax3.set_title("trajectories in $(x_1, x_2, x_3)$")
+        ax.set_box_aspect(None, zoom=ZOOM_3D)
+    # a 3-D axes leaves a wide margin around its box: the title goes just above the box
+    ax3.set_title("trajectories in $(x_1, x_2, x_3)$", y=TITLE_Y_3D)
     axz.set_xlim(zoom[0])
     axz.set_ylim(zoom[1])
     axz.set_zlim(zoom[2])
-    axz.set_title(r"zoom on $\mathcal{D}$")
+    axz.set_title(r"zoom on $\mathcal{X}$ (dashed box)", y=TITLE_Y_3D)
     names = (LABELS["x1"], LABELS["x2"], LABELS["x3"])
     for k_, axp_ in enumerate(axp):
         i, j = ((0, 1), (0, 2), (1, 2))[k_]
@@ -378,8 +445,9 @@ def fig7(ex, runs, surf, projections, zoom=None):
         axp_.set_xlabel(names[i])
         axp_.set_ylabel(names[j])
         axp_.set_title(f"projection on $({names[i].strip('$')}, {names[j].strip('$')})$")
-    fig.legend(handles=handles, loc="upper center", ncol=len(handles), fontsize=8, bbox_to_anchor=(0.5, 1.0))
-    fig.get_layout_engine().set(rect=(0, 0, 1, 0.96))
+    fig.legend(handles=handles, loc="outside upper center", ncol=len(handles), fontsize=8, frameon=False)
+    # the layout does not see the 3-D axis labels: keep room for the right panel's x3 label
+    fig.get_layout_engine().set(rect=(0.0, 0.0, 0.965, 1.0))
     return fig
 
 
@@ -388,7 +456,7 @@ def fig_channels(study, kinds=("robust", "smc", "nominal")):
     """Barrier margin along the runs of Example 3 for each disturbance channel."""
     from ... import metrics
 
-    fig = Figure(figsize=(8.4, 3.0))
+    fig = Figure(figsize=(8.4, 3.4), layout="constrained")
     chans = list(study)
     axs = fig.subplots(1, len(chans), sharey=True)
     axs = np.atleast_1d(axs)
@@ -403,7 +471,7 @@ def fig_channels(study, kinds=("robust", "smc", "nominal")):
 
             unsafe = examples.get("example3", channel=ch).energy.cbf.unsafe
             d = metrics.signed_distances(unsafe, tr.x[::s])
-            ax.plot(tr.t[::s], d, color=COLORS[kind], ls=styles[kind], lw=1.2, label=kind)
+            ax.plot(tr.t[::s], d, color=COLORS[kind], ls=styles[kind], lw=1.2)
         ax.axhline(0.0, color=COLORS["D_edge"], lw=1.0)
         ax.axhspan(-1.0, 0.0, color=COLORS["D"], alpha=0.4, lw=0)
         ax.set_xlim(0, 2.0)
@@ -411,5 +479,7 @@ def fig_channels(study, kinds=("robust", "smc", "nominal")):
         ax.set_title(f"channel: {ch}")
         ax.set_xlabel(LABELS["t"])
     axs[0].set_ylabel(r"signed distance to $\partial\mathcal{D}$")
-    axs[0].legend(loc="upper right", fontsize=7)
+    names = {"robust": r"robust ($u_{nom}+u_{rob}$)", "smc": r"SMC without $\phi$", "nominal": r"nominal ($u_{nom}$)"}
+    fig.legend(handles=[Line2D([], [], color=COLORS[k], lw=1.2, label=names.get(k, k)) for k in kinds],
+               loc="outside lower center", ncol=len(kinds), fontsize=8, frameon=False)
     return fig
