@@ -35,10 +35,14 @@ def test_show_and_glue_key():
 
 
 def test_check_entries():
-    out = errata.check_entries(_rows())
-    assert set(out) == {f"{p}_{k}" for k in ("a_x_1_2_", "b_y", "c_z") for p in "pcna"} | {
-        "n_rows", "n_agree", "n_disagree"}
-    assert (out["n_rows"], out["n_agree"], out["n_disagree"]) == (3, 2, 1)
+    out = errata.check_entries(_rows() + [Row("d.w", "Sec. 4", 1.0, 2.0, False, "off", "computed")])
+    per_kind = {f"n_{kind.replace(' ', '_')}_{c}" for kind in paper.KINDS for c in ("rows", "agree", "disagree")}
+    assert set(out) == {f"{p}_{k}" for k in ("a_x_1_2_", "b_y", "c_z", "d_w") for p in "pcna"} | {"n_rows"} | per_kind
+    assert "n_agree" not in out and "n_disagree" not in out      # no count pooled over the kinds
+    assert out["n_rows"] == 4
+    assert (out["n_computed_rows"], out["n_computed_agree"], out["n_computed_disagree"]) == (2, 1, 1)
+    assert (out["n_editorial_rows"], out["n_editorial_agree"], out["n_editorial_disagree"]) == (1, 0, 1)
+    assert (out["n_not_printed_rows"], out["n_not_printed_agree"], out["n_not_printed_disagree"]) == (1, 1, 0)
     assert out["p_a_x_1_2_"].data == "`not printed`" and out["c_a_x_1_2_"].data == "`0.5`"
     assert out["n_a_x_1_2_"].data == r"not \*printed\*"
     assert out["p_b_y"].data == "`(1, 2.5)`"
@@ -54,12 +58,12 @@ def test_check_table_text():
     assert errata.complete_table(_rows())["tab_check"].data == "\n".join(lines)
 
 
-def test_eq16_toy_sign():
-    """eq. (16) as printed drives sigma away from zero; the minus sign holds it at zero."""
-    plus, minus = errata.eq16_toy(+1), errata.eq16_toy(-1)
+def test_eq14_toy_sign():
+    """eq. (14) as printed drives sigma away from zero; the minus sign holds it at zero."""
+    plus, minus = errata.eq14_toy(+1), errata.eq14_toy(-1)
     assert plus == pytest.approx(9.0296, abs=1e-3)          # ~ 1 + 2 s * g0 k, minus the sine's mean
     assert abs(minus) < 1e-3                                # chattering within one step's reach
-    assert errata.eq16_toy(+1, steps=0) == 1.0
+    assert errata.eq14_toy(+1, steps=0) == 1.0
 
 
 def test_lemma1_norm_inequality():
@@ -111,10 +115,71 @@ def test_example3_D0_and_cbf(ex3):
     assert out["e_gBf"] != 0
 
 
-def test_eq16_sign_and_sigma(ex3):
-    out = errata.eq16_sign_and_sigma(ex3)            # the run enters X after 0.5 s
+def test_eq14_sign_and_sigma(ex3):
+    out = errata.eq14_sign_and_sigma(ex3)            # the run enters X after 0.5 s
     assert out["e_toy_plus"] > 1 and abs(out["e_toy_minus"]) < 1e-3
     assert 0 <= out["e_sig_diff"] < 0.01
+
+
+def test_g0_singular(ex2):
+    """g0 = d sigma/dx2 of Example 2 changes sign on a curve down the left side of X, outside F."""
+    out = errata.g0_singular(ex2, [Row("ex2.g0_singular", "Sec. III-A", "x", "y", False, "", "computed")])
+    assert out["e_g0_cells"] > 10 and out["e_g0_grid"] == 401
+    assert 1.0 < out["e_g0_x1lo"] < out["e_g0_x1hi"] < 1.2          # inside X = (1, 3) x (-1, 1), left side
+    assert -1.0 < out["e_g0_x2lo"] < 0 < out["e_g0_x2hi"] < 1.0
+    assert 0 < out["e_g0_mindet"] < 1e-3 and out["e_g0_inv"] == pytest.approx(1 / out["e_g0_mindet"])
+    assert out["e_g0_row"].data == "**disagrees**"
+    assert errata.g0_singular(ex2)["e_g0_row"].data == "not in the table"
+    # each reported cell is singular: det g0 takes both signs at its four corners, outside F
+    sing = ex2.manifold.g0_singularity()
+    pts = np.asarray(sing["singular_points"])
+    assert not ex2.manifold.F_contains(pts).any()
+    (a, b), _ = sing["bounds"]
+    h = (b - a) / (sing["grid"] - 1) / 2
+    G0 = ex2.manifold.numeric("g0")
+    corners = np.stack([G0(pts + [sx * h, sy * h]).reshape(-1) for sx in (-1, 1) for sy in (-1, 1)])
+    assert np.all((corners.min(axis=0) <= 0) & (corners.max(axis=0) >= 0))
+
+
+def test_signed_smc_run_minus_is_the_generated_loop(ex2):
+    """sign = -1 is UnitSMC's Euler step, bit for bit; sign = +1 leaves the origin."""
+    from ssmc.control import UnitSMC
+    from ssmc.simulate import simulate
+    x0 = (3.5, 1.5)
+    t, x, status = errata.signed_smc_run(ex2, x0, -1, 0.05)
+    ref = simulate(ex2.manifold, UnitSMC(q=ex2.q, gamma=ex2.gamma), x0, 0.05)
+    assert status == "horizon" and len(t) == len(ref.t)
+    assert np.array_equal(x, ref.x)
+    tp, xp, _ = errata.signed_smc_run(ex2, x0, +1, 0.05)
+    assert np.linalg.norm(xp[-1]) > np.linalg.norm(x[-1])        # +k pushes sigma away from zero
+    with pytest.raises(Exception, match="sign"):
+        errata.signed_smc_run(ex2, x0, 0, 0.05)
+
+
+def test_signed_smc_study(ex2, ex3):
+    glued, curves = errata.signed_smc_study(ex2, ex3, horizon=3.0)
+    assert len(curves) == 2 * (len(ex2.initial_conditions) + len(ex3.initial_conditions))
+    # with +k ||x|| reaches tens within seconds on both examples
+    assert glued["e_pk2_lo"] > 10 and glued["e_pk3"] > 50
+    assert 0 < glued["e_pk3_t"] < glued["e_pk2_t"] < 3.0
+    # with -k the safe runs converge towards the origin; the others enter D
+    assert glued["e_mk_safe_hi"] < 1.5 and glued["e_mk_unsafe"] >= 1
+    for (name, x0, sign), (t, nx, t_in) in curves.items():
+        if sign > 0:
+            assert nx[-1] > 5 * nx[0]
+        assert t_in is None or 0 <= t_in <= 3.0
+
+
+def test_signed_smc_figure(ex2, ex3):
+    from ssmc.book.plots import errata_figures
+    _, curves = errata.signed_smc_study(ex2, ex3, horizon=0.5)
+    fig = errata_figures.signed_smc_figure(curves, {"example2": "Example 2", "example3": "Example 3"})
+    axes = fig.axes
+    assert len(axes) == 2 and all(ax.get_yscale() == "log" for ax in axes)
+    assert [ax.get_title() for ax in axes] == ["Example 2", "Example 3"]
+    styles = [ln.get_linestyle() for ax in axes for ln in ax.get_lines() if len(ln.get_xdata()) > 1]
+    assert styles.count("-") == styles.count("--") == len(ex2.initial_conditions) + len(ex3.initial_conditions)
+    assert not any(ax.get_legend() for ax in axes) and len(fig.legends) == 1   # the legend is under the panels
 
 
 def test_implementation_choices(ex2, ex3):
@@ -144,3 +209,15 @@ def test_book_documents_and_figure_table():
     assert lines[0] == "| Figure | what it shows | rebuilt in | status |" and len(lines) == 2 + 7
     assert lines[2].endswith("| {doc}`02_problem` | rebuilt |")
     assert "| (not in the book yet) | not rebuilt yet |" in lines[3]
+
+
+def test_signed_smc_verdicts_at_two_steps(ex2, ex3):
+    """+k leaves the origin at both steps and never enters D; with -k, the runs from (2, 1) and
+    Example 3's enter D at both steps, the one from (2.5, 1.25) only at half the step (a jump of
+    u_nom), so the chapter states that count with both steps."""
+    g, _ = errata.signed_smc_study(ex2, ex3, horizon=2.0, check_dt=5e-5)
+    assert g["e_pk_unsafe"] == g["e_pk_unsafe_2"] == 0
+    assert g["e_pk2_lo_2"] > 10 and g["e_pk3_2"] > 50 and g["e_pk_t_2"] < 2.0
+    assert g["e_mk_both"].data == "$(2, 1)$, $(2, 2.5, 3.142)$"
+    assert g["e_mk_flip"].data == "$(2.5, 1.25)$"
+    assert (g["e_mk_unsafe"], g["e_mk_unsafe_2"]) == (2, 3) and g["e_check_dt"] == 5e-5

@@ -155,3 +155,39 @@ def test_the_disturbance_sweep_section(ex2):
     assert len(top.lines) == 3 and len(bottom.lines) == 3           # two controllers and the rho line each
     assert len(fig.legends) == 1 and top.get_legend() is None        # the legend is the figure's, below the axes
     np.testing.assert_allclose(top.lines[0].get_ydata(), 100 * rob.safe_fraction)
+
+
+def test_runs_figure_legends_stay_off_the_data(ex2):
+    """Every panel's legend of the single-runs figure lies below its axes, not over the runs."""
+    from ssmc.control import UnitSMC
+    from ssmc.simulate import simulate
+
+    tr = simulate(ex2.manifold, UnitSMC(ex2.q), (1.1, 0.6), 0.3, record_every=10)
+    steps = [(simulate(ex2.manifold, UnitSMC(ex2.q), (2.0, 1.0), 0.3, dt=dt), map_figures.step_label(dt, ex2.dt))
+             for dt in (1e-4, 5e-5)]
+    fig = map_figures.runs_figure(ex2, [(tr, "from the arc")], steps, eta=ex2.manifold.eta, k=150)
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    r = canvas.get_renderer()
+    axes = fig.axes
+    assert len(axes) == 4
+    for ax in axes:
+        leg = ax.get_legend()
+        assert leg is not None
+        box, lb = ax.get_window_extent(r), leg.get_window_extent(r)
+        assert lb.y1 <= box.y0 + 1e-6                                 # entirely below the panel
+        assert not any(lb.overlaps(other.get_window_extent(r)) for other in axes)
+
+
+def test_arc_maximum_is_the_errata_value(ex2):
+    """Chapters 8 and 9 state one value for the largest grad W0 . f on the isolated arc: chapter 9's
+    ``maps_arc_amax`` is the check row ``ex2.dW0_on_Ssf`` that chapter 8 quotes."""
+    from ssmc import paper
+
+    row = next(r for r in paper.check_rows() if r.id == "ex2.dW0_on_Ssf")
+    arc = map_studies.isolated_arc(ex2)
+    nums = map_studies.arc_numbers(ex2, arc)
+    assert nums["maps_arc_amax"] == pytest.approx(row.computed, rel=1e-12)
+    assert nums["maps_arc_amax"] == pytest.approx(28.45, abs=0.01) and not row.agrees

@@ -294,3 +294,80 @@ def test_variable_step_results(ex2):
     assert r["rb_vs_rk3_nfev"] >= 4000 and r["rb_vs_rk6_t"] < 0.5
     table = robustness_studies.variable_step_table(vs).data
     assert "(budget)" in table and "Euler, dt 1e-05" in table
+
+
+def test_boundary_layer_figure_tells_the_layers_apart(bl_study):
+    """One qualitative colour and one marker per layer, and a legend under the panels (not on data)."""
+    from ssmc.book.plots import robustness_figures
+
+    fig = robustness_figures.boundary_layer_figure({b: rows[0] for b, rows in bl_study.items()})
+    for ax in fig.axes:
+        lines = [ln for ln in ax.get_lines() if len(ln.get_xdata()) > 1]
+        assert len(lines) == len(bl_study)
+        assert len({ln.get_color() for ln in lines}) == len(lines)     # distinct colours
+        assert len({ln.get_marker() for ln in lines}) == len(lines)    # distinct markers
+        assert {ln.get_color() for ln in lines} <= set(robustness_figures.LAYER_COLORS)
+        assert ax.get_legend() is None
+    assert len(fig.legends) == 1 and len(fig.legends[0].get_texts()) == len(bl_study)
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    r = canvas.get_renderer()
+    leg = fig.legends[0].get_window_extent(r)
+    assert not any(leg.overlaps(ax.get_window_extent(r)) for ax in fig.axes)
+
+
+def test_uncertainty_verdicts_at_half_the_step(ex2):
+    """Chapter 10's tables state 'all safe' per case at the paper's step; that verdict is the same at
+    half the step.  The *number* of unsafe runs under the undeclared loss Delta_g = -0.9 is not
+    (the chapter states it with both steps)."""
+    import sympy as sp
+
+    cases = [robustness_studies.Case("A = 12", delta=robustness_studies.sine_disturbance(12)),
+             robustness_studies.Case("loss", Delta_g=[[-sp.Rational(9, 10)]])]
+    full = robustness_studies.unsafe_counts(robustness_studies.uncertainty_study(ex2, cases))
+    half = robustness_studies.unsafe_counts(robustness_studies.uncertainty_study(ex2, cases, dt=5e-5))
+    assert full["A = 12"] == half["A = 12"] == 0
+    assert full["loss"] > 0 and half["loss"] > 0 and full["loss"] != half["loss"]
+
+
+def test_variable_step_figure_legends_cover_no_data(ex2):
+    """Every legend of the variable-step figure lies outside all three panels (so over no data)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from ssmc.book.plots import robustness_figures
+
+    vs = robustness_studies.variable_step_study(ex2, (2.0, 1.0), 0.5, [("RK45", 1e-3), ("LSODA", 1e-3)], budget=20000)
+    fig = robustness_figures.variable_step_figure(ex2.manifold, vs)
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    r = canvas.get_renderer()
+    legends = [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]
+    assert len(legends) == 3
+    for leg in legends:
+        box = leg.get_window_extent(r)
+        assert not any(box.overlaps(ax.get_window_extent(r)) for ax in fig.axes)
+
+
+def test_disturbance_figure_tells_the_runs_apart(ex2):
+    """One qualitative colour and one marker per amplitude, legends under the panels."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from ssmc.book.plots import robustness_figures
+
+    cases = [robustness_studies.Case(f"A = {a}", delta=robustness_studies.sine_disturbance(a)) for a in (2, 8, 12)]
+    study = robustness_studies.uncertainty_study(ex2, cases, [(2.0, 1.0)], horizon=1.0)
+    fig = robustness_figures.disturbance_figure(ex2.manifold, [study[c.label][0] for c in cases],
+                                                [c.label for c in cases])
+    for ax in fig.axes:
+        runs = [ln for ln in ax.get_lines() if ln.get_label() in {c.label for c in cases}]
+        assert len(runs) == 3
+        assert len({ln.get_color() for ln in runs}) == 3 and len({ln.get_marker() for ln in runs}) == 3
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    r = canvas.get_renderer()
+    legends = [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]
+    assert len(legends) == 2
+    for leg in legends:
+        assert not any(leg.get_window_extent(r).overlaps(ax.get_window_extent(r)) for ax in fig.axes)

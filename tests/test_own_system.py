@@ -71,7 +71,8 @@ def test_nominal_run_is_step_dependent_and_does_not_reject_delta(own):
     # the nominal law is unbounded where its run meets {b = 0} with a > 0; there the Euler verdict
     # is a property of the step: out of D at dt = 1e-4 (barely), inside D at dt = 5e-5
     s = own["runs"]["nominal"].summary
-    half = simulate(own["manifold"], NominalController(), own["x0"], own["horizon"], dt=5e-5, record_every=2).summary
+    half = own["half"]["nominal"].summary          # the user program's run at dt = 5e-5
+    assert own["half"]["nominal"].t[1] == pytest.approx(2 * 5e-5)   # recorded every second step
     assert s.entered_unsafe != half.entered_unsafe
     assert min(s.min_barrier_margin, half.min_barrier_margin) < 0.1
     assert s.final_norm > 0.05
@@ -90,9 +91,14 @@ def test_verdicts_hold_at_half_the_step(own):
 def test_the_checks_the_chapter_shows(own):
     energy, manifold, plant = own["energy"], own["manifold"], own["plant"]
     assert all(item["holds"] for item in own["cbf"].check_conditions(plant).values())
-    a1 = energy.assumption1(trajectory=own["runs"]["robust"].x[::10])
-    assert all(a1[k]["holds"] for k in "1234")
-    assert not a1["4"]["holds_everywhere"]       # only along the trajectory, as the paper states it
+    # item 4 the paper's way, along the nominal solution from x0: it fails (the run meets b = 0 with a > 0)
+    a1 = energy.assumption1(trajectory=own["runs"]["nominal"].x)
+    assert all(a1[k]["holds"] for k in "123") and not a1["4"]["holds"]
+    assert a1["4"]["max_W0dot_along_trajectory"] > 0 and a1["4"]["crossings_of_b_zero"] > 0
+    assert not a1["4"]["holds_everywhere"]
+    # the extra reading along the robust run holds
+    along_robust = energy.item4_along(own["runs"]["robust"].x[::10])
+    assert along_robust["holds"] and along_robust["max_W0dot_along_trajectory"] <= 0
     con = manifold.connectivity()
     assert con["connected"] and con["components"] == 1
     sing = manifold.g0_singularity()
@@ -137,21 +143,36 @@ def test_own_constants_results(own):
 
 
 def test_own_evidence_results(own):
-    a1 = own["energy"].assumption1(trajectory=own["runs"]["robust"].x[::10])
-    r = robustness_studies.own_evidence_results(a1, own["manifold"].g0_singularity())
-    assert r["own_a_max"] > 0                                   # item 4 fails on {b = 0} off the run
+    a1 = own["energy"].assumption1(trajectory=own["runs"]["nominal"].x)
+    along_robust = own["energy"].item4_along(own["runs"]["robust"].x[::10])
+    r = robustness_studies.own_evidence_results(a1, own["manifold"].g0_singularity(), along_robust)
+    assert r["own_a_max"] > 0                                   # item 4 fails on {b = 0}
     assert own["energy"].region.contains(np.array([[r["own_cex1"], r["own_cex2"]]]))[0]
-    assert r["own_wdot"] <= 0 < r["own_minW0_dD"] and r["own_maxW0_dX"] < 0
+    assert r["own_item4_nom"].data == "fails" and r["own_wdot"] > 0 and r["own_nom_crossings"] > 0
+    assert r["own_item4_rob"].data == "holds" and r["own_wdot_rob"] <= 0
+    assert r["own_minW0_dD"] > 0 and r["own_maxW0_dX"] < 0
     assert r["own_g0det"] == pytest.approx(2 * np.sqrt(3))
+    assert "own_wdot_rob" not in robustness_studies.own_evidence_results(a1, own["manifold"].g0_singularity())
 
 
 def test_own_runs_results(own):
-    r = robustness_studies.own_runs_results(own["problem"], own["runs"], own["design"], own["horizon"])
+    r = robustness_studies.own_runs_results(own["problem"], own["runs"], own["design"], own["horizon"], own["half"])
     assert r["own_beta"] == 7.5 and r["own_tf"] == pytest.approx(np.pi) and r["own_horizon"] == 20.0
     assert r["own_alpha"] == pytest.approx(own["manifold"].sigma_at(own["x0"])[0] / 2)
     assert r["own_smc_tin"] == pytest.approx(0.119, abs=5e-3) and r["own_smc_margin"] < -0.5
     assert r["own_rob_inX"].data == "never enters" and r["own_rob_margin"] == pytest.approx(0.5269, abs=2e-3)
-    assert r["own_nom_verdict"].data.startswith("stays out of")      # at dt = 1e-4, barely
+    assert r["own_smc_depth"] == pytest.approx(-r["own_smc_margin"]) and r["own_smc_depth"] > 0.5   # a depth is positive
+    # the nominal verdict depends on the step: it is stated with both steps, never alone
+    assert r["own_nom_verdict_changes"] is True
+    v = r["own_nom_verdict"].data
+    assert v.startswith("stays out of") and "$dt = 10^{-4}$" in v and "enters $\\mathcal{D}$ at $dt/2$" in v
     assert r["own_nom_b0_a"] > 0 and r["own_nom_umax"] > 1e5 > r["own_rob_unom"]
+    assert r["own_nom_b0_t"] == pytest.approx(0.0666, abs=5e-4)      # where item 4 fails along the nominal run
+    assert r["own_smc_tin2"] == pytest.approx(r["own_smc_tin"], abs=5e-3)
     text = r["tab_own_runs"].data
     assert all(name in text for name in robustness_studies.OWN_CONTROLLER_NAMES.values())
+    assert "at $dt$ / $dt/2$" in text
+    rows = {line.split(" | ")[0].lstrip("| "): line.split(" | ")[1] for line in text.splitlines()[2:]}
+    assert rows == {"$u_{nom} + u_{rob}$ (safe SMC)": "no / no", "SMC without $\\phi$": "yes / yes", "$u_{nom}$": "no / yes"}
+    single = robustness_studies.own_runs_results(own["problem"], own["runs"], own["design"], own["horizon"])
+    assert "own_smc_tin2" not in single and "dt/2" not in single["own_nom_verdict"].data

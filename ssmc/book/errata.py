@@ -2,15 +2,19 @@
 one section of the chapter glues (``glue name -> value``, for :func:`ssmc.book.glue_all`).
 
 * :func:`check_entries` -- the paper's value, the recomputed value, the note and the verdict of
-  every row of :func:`ssmc.paper.check_rows`, and the row counts;
+  every row of :func:`ssmc.paper.check_rows`, and the row counts per kind;
 * :func:`figure4_and_first_transient` -- Example 2's first run: the caption's ``x0``, the
   printed ``alpha``, the reaching time of Remark 2 and ``t_f = 2.5``;
 * :func:`nominal_item4_and_step` -- item 4 of Assumption 1 along the nominal Filippov
   solutions, and the step dependence of the nominal Euler runs;
 * :func:`reaching_paths_in_F` -- the robust reaching phases of Example 2 inside ``F``;
 * :func:`example3_D0_and_cbf` -- ``D`` against ``D0 = {W0 > 0}`` and ``grad B . f`` (Example 3);
-* :func:`eq16_sign_and_sigma` -- the sign of eq. (16) on a scalar toy and ``sigma`` from ``V``
+* :func:`g0_singular` -- where ``g0`` of Example 2 is singular outside ``F`` (the paper assumes
+  it is not);
+* :func:`eq14_sign_and_sigma` -- the sign of eq. (14) on a scalar toy and ``sigma`` from ``V``
   against ``W0`` along Example 3's robust run;
+* :func:`signed_smc_study` -- the controller without ``phi`` with the printed ``+k`` and with
+  ``-k`` on both examples (:func:`signed_smc_run`);
 * :func:`lemma1_checks` -- the norm inequality and the bracket of ``sigma_dot`` in the proof of
   Lemma 1;
 * :func:`implementation_choices` -- the numbers of the remark on implementation choices;
@@ -29,7 +33,10 @@ import numpy as np
 import sympy as sp
 
 from .. import continuous
+from ..control import NominalController, UnitSMC
+from ..paper import KINDS, counts_by_kind
 from ..simulate import simulate
+from ..systems import SSMCError
 from ..tables import format_value, markdown_table
 from ..transient import TrigTransient
 from . import captured, example_runs, markdown
@@ -55,12 +62,14 @@ def glue_key(rid):
 
 
 def check_entries(rows):
-    """The four entries of each check row and the row counts.
+    """The four entries of each check row and the row counts per kind.
 
     For a row with key ``k`` (:func:`glue_key`): ``p_k`` the paper's value and ``c_k`` the
     recomputed one (Markdown code, :func:`show`), ``n_k`` the note (``*`` escaped) and ``a_k``
-    ``agrees`` or ``**disagrees**``.  Then ``n_rows``, ``n_agree`` and ``n_disagree`` over all
-    rows (ints).
+    ``agrees`` or ``**disagrees**``.  Then ``n_rows`` (all rows) and, per kind of
+    :data:`ssmc.paper.KINDS` (``not printed`` as ``not_printed``), ``n_<kind>_rows``,
+    ``n_<kind>_agree`` and ``n_<kind>_disagree`` (ints, :func:`ssmc.paper.counts_by_kind`).
+    There is deliberately no count of agreements over all kinds.
     """
     out = {}
     for r in rows:
@@ -69,8 +78,10 @@ def check_entries(rows):
         out[f"c_{k}"] = markdown(f"`{show(r.computed)}`")
         out[f"n_{k}"] = markdown(r.note.replace("*", r"\*"))
         out[f"a_{k}"] = markdown("agrees" if r.agrees else "**disagrees**")
-    n_dis = sum(not r.agrees for r in rows)
-    out.update(n_rows=len(rows), n_agree=len(rows) - n_dis, n_disagree=n_dis)
+    out["n_rows"] = len(rows)
+    for kind, c in counts_by_kind(rows).items():
+        name = kind.replace(" ", "_")
+        out.update({f"n_{name}_rows": c["rows"], f"n_{name}_agree": c["agree"], f"n_{name}_disagree": c["disagree"]})
     return out
 
 
@@ -177,10 +188,10 @@ def example3_D0_and_cbf(ex3, k=81):
             "e_gBf": float(gradB_f.subs({x1: 2, x2: 2.5, x3: sp.pi / 2}))}
 
 
-def eq16_toy(sign, steps=20000, dt=1e-4, k=2.0, g0=2.0):
+def eq14_toy(sign, steps=20000, dt=1e-4, k=2.0, g0=2.0):
     """``sigma`` after ``steps`` Euler steps of the scalar toy of the controller without
-    ``phi``, eq. (16): ``sigma_dot = g0 u + 0.5 sin(10 t)`` with ``u = sign k sign(sigma g0)``
-    and ``sigma(0) = 1``.  ``sign = +1`` is the paper's eq. (16), which drives ``sigma`` away
+    ``phi``, eq. (14): ``sigma_dot = g0 u + 0.5 sin(10 t)`` with ``u = sign k sign(sigma g0)``
+    and ``sigma(0) = 1``.  ``sign = +1`` is the paper's eq. (14), which drives ``sigma`` away
     from zero; ``sign = -1`` (the package's :class:`~ssmc.control.UnitSMC`) drives it to zero.
     """
     s = 1.0
@@ -189,10 +200,10 @@ def eq16_toy(sign, steps=20000, dt=1e-4, k=2.0, g0=2.0):
     return float(s)
 
 
-def eq16_sign_and_sigma(ex3, horizon=2.0):
-    """The sign of eq. (16) and the manifold used inside ``X`` (Example 3).
+def eq14_sign_and_sigma(ex3, horizon=2.0):
+    """The sign of eq. (14) and the manifold used inside ``X`` (Example 3).
 
-    ``e_toy_plus``/``e_toy_minus``: :func:`eq16_toy` with the paper's and with the opposite
+    ``e_toy_plus``/``e_toy_minus``: :func:`eq14_toy` with the paper's and with the opposite
     sign; ``e_sig_diff``: the largest difference, along the robust run (``horizon`` s) where it
     is inside ``X``, between ``sigma = grad V . g`` (Remark 1, used by the book) and
     ``grad W0 . g``.
@@ -204,8 +215,141 @@ def eq16_sign_and_sigma(ex3, horizon=2.0):
     g = sp.lambdify(ex3.states, ex3.system.g, "numpy")
     G = np.stack([np.asarray(g(*p), dtype=float) for p in x_in])
     sigW = np.einsum("kij,kjl->kl", gW, G)
-    return {"e_toy_plus": eq16_toy(+1), "e_toy_minus": eq16_toy(-1),
+    return {"e_toy_plus": eq14_toy(+1), "e_toy_minus": eq14_toy(-1),
             "e_sig_diff": float(np.abs(sigW - sigV).max())}
+
+
+def g0_singular(ex2, rows=None):
+    """Where ``g0 = (d sigma/dx) g`` of Example 2 is singular outside ``F``
+    (:meth:`ssmc.manifold.SafeManifold.g0_singularity` on its default grid).
+
+    The paper assumes ``g0`` non-singular "from now on" (Section III-B): ``s = g0^T (sigma - phi)``
+    of ``u_rob`` and the gain's ``g0^-1`` need ``g0 g0^T`` invertible.  ``e_g0_cells``: the grid
+    cells outside ``F`` where ``det g0`` changes sign; ``e_g0_x1lo``/``e_g0_x1hi`` and
+    ``e_g0_x2lo``/``e_g0_x2hi``: their box; ``e_g0_grid``: the grid side; ``e_g0_mindet``: the
+    smallest ``|det g0|`` the refinement finds, and ``e_g0_inv``: its reciprocal (the factor
+    ``g0^-1`` of the gain there); ``e_g0_row``: the verdict of the check row ``ex2.g0_singular``
+    when ``rows`` has it (Markdown), else ``not in the table``.
+    """
+    sing = ex2.manifold.g0_singularity()
+    pts = np.asarray(sing["singular_points"], dtype=float)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    mindet = float(sing["min_abs_det_refined"])
+    row = next((r for r in (rows or []) if r.id == "ex2.g0_singular"), None)
+    verdict = "not in the table" if row is None else ("agrees" if row.agrees else "**disagrees**")
+    return {"e_g0_cells": int(sing["count"]), "e_g0_grid": int(sing["grid"]),
+            "e_g0_x1lo": float(lo[0]), "e_g0_x1hi": float(hi[0]),
+            "e_g0_x2lo": float(lo[1]), "e_g0_x2hi": float(hi[1]),
+            "e_g0_mindet": mindet, "e_g0_inv": 1.0 / mindet, "e_g0_row": markdown(verdict)}
+
+
+def signed_smc_run(ex, x0, sign, horizon, *, dt=None, stop=1e3):
+    """Forward Euler on the controller without ``phi`` (eq. (14)) with ``u_nom + sign k s/||s||``,
+    ``s = g0^T sigma``, from ``x0`` over ``horizon`` s.
+
+    ``sign = -1`` is :class:`~ssmc.control.UnitSMC` (its Euler step is the generated loop's,
+    bit for bit); ``sign = +1`` is the paper's printed eq. (14).  The closed loop is affine in
+    ``u``, so the ``+k`` field is ``2 F_nom - F_smc`` with ``F_nom`` and ``F_smc`` the generated
+    vector fields (:class:`ssmc.continuous.ClosedLoop`) of the nominal law and of ``UnitSMC``
+    (same ``u_nom``, same disturbance).  The run stops at the horizon, at a singular ``g0`` or
+    when ``||x|| > stop``.  Returns ``(t, x, status)`` with ``status`` one of ``"horizon"``,
+    ``"g0 singular"``, ``"diverged"``.
+    """
+    if sign not in (-1, 1):
+        raise SSMCError(f"sign: expected +1 or -1, got {sign!r}")
+    dt = ex.dt if dt is None else float(dt)
+    smc = continuous.ClosedLoop(ex.manifold, UnitSMC(q=ex.q, gamma=ex.gamma))
+    nom = continuous.ClosedLoop(ex.manifold, NominalController(gamma=ex.gamma))
+    x = np.array(x0, dtype=float)
+    ts, xs, status = [0.0], [x.copy()], "horizon"
+    for i in range(int(round(horizon / dt))):
+        t = i * dt
+        try:
+            F = smc(t, x)
+        except SSMCError:
+            status = "g0 singular"
+            break
+        x = x + dt * (F if sign < 0 else 2.0 * nom(t, x) - F)
+        ts.append((i + 1) * dt)
+        xs.append(x.copy())
+        if not np.all(np.isfinite(x)) or np.linalg.norm(x) > stop:
+            status = "diverged"
+            break
+    return np.array(ts), np.array(xs), status
+
+
+def _signed_runs(ex2, ex3, horizon, dt):
+    """``{(example name, x0, sign): (t, x)}`` of :func:`signed_smc_run` from the paper's initial conditions."""
+    out = {}
+    for ex in (ex2, ex3):
+        for x0 in ex.initial_conditions:
+            for sign in (1, -1):
+                t, x, status = signed_smc_run(ex, x0, sign, horizon, dt=dt)
+                if status != "horizon":
+                    raise SSMCError(f"{ex.name} from {x0} with sign {sign}: run stopped ({status})")
+                out[(ex.name, tuple(x0), sign)] = (t, x)
+    return out
+
+
+def _fmt_x0s(x0s):
+    return markdown(", ".join("$(" + ", ".join(f"{v:.4g}" for v in x0) + ")$" for x0 in x0s) or "none")
+
+
+def signed_smc_study(ex2, ex3, horizon=5.0, level=10.0, dt=None, check_dt=None):
+    """Both examples under eq. (14) with the printed ``+k`` and with ``-k``, from the paper's
+    initial conditions (Example 2's three, Example 3's one), over ``horizon`` s at the step ``dt``
+    (default the examples' ``1e-4``; :func:`signed_smc_run`, a run is not stopped in ``D``).
+
+    Returns ``(glued, curves)``.  ``curves``: ``{(example name, x0, sign): (t, ||x(t)||, t_D)}``
+    (every 50th step; ``t_D`` the first time in ``D`` or ``None``).  Glued: ``e_pk2_lo``/
+    ``e_pk2_hi`` the range of ``||x(horizon)||`` over Example 2's ``+k`` runs and ``e_pk3``
+    Example 3's; ``e_pk2_t``/``e_pk3_t`` the latest time at which a ``+k`` run of each example
+    passes ``||x|| = level`` (``e_pk_level``); ``e_pk_unsafe``/``e_mk_unsafe``: how many ``+k``
+    and ``-k`` runs enter ``D``; ``e_mk_safe_hi``: the largest ``||x(horizon)||`` of the ``-k``
+    runs that stay out of ``D``; ``e_pk_T``: the horizon.
+
+    With ``check_dt`` every run is repeated at that step, and a verdict is stated with both:
+    ``e_pk_unsafe_2``/``e_mk_unsafe_2`` the counts there, ``e_mk_both`` the ``-k`` starts (Markdown)
+    that enter ``D`` at both steps, ``e_mk_flip`` those that enter at one step only, ``e_pk3_2``,
+    ``e_pk2_lo_2``/``e_pk2_hi_2`` and ``e_pk_t_2`` (latest crossing of ``level``, both examples) at
+    ``check_dt``, and ``e_check_dt`` the step.
+    """
+    exs = {ex2.name: ex2, ex3.name: ex3}
+
+    def numbers(runs, suffix=""):
+        final, cross, unsafe, safe_final = {}, [], {1: [], -1: []}, []
+        for (name, x0, sign), (t, x) in runs.items():
+            ex = exs[name]
+            nx = np.linalg.norm(x, axis=1)
+            if ex.energy.cbf.unsafe.contains(x).any():
+                unsafe[sign].append(x0)
+            elif sign < 0:
+                safe_final.append(float(nx[-1]))
+            final.setdefault((ex is ex2, sign), []).append(float(nx[-1]))
+            if sign > 0:
+                cross.append((ex is ex2, float(t[np.argmax(nx > level)]) if nx.max() > level else math.inf))
+        g = {f"e_pk2_lo{suffix}": min(final[True, 1]), f"e_pk2_hi{suffix}": max(final[True, 1]),
+             f"e_pk3{suffix}": final[False, 1][0], f"e_pk_unsafe{suffix}": len(unsafe[1]),
+             f"e_mk_unsafe{suffix}": len(unsafe[-1])}
+        return g, cross, unsafe, safe_final
+
+    runs = _signed_runs(ex2, ex3, horizon, dt)
+    glued, cross, unsafe, safe_final = numbers(runs)
+    glued.update(e_pk_T=float(horizon), e_pk_level=float(level), e_mk_safe_hi=max(safe_final),
+                 e_pk2_t=max(c for is2, c in cross if is2), e_pk3_t=max(c for is2, c in cross if not is2))
+    curves = {}
+    for (name, x0, sign), (t, x) in runs.items():
+        inD = exs[name].energy.cbf.unsafe.contains(x)
+        curves[(name, x0, sign)] = (t[::50], np.linalg.norm(x, axis=1)[::50],
+                                       float(t[np.argmax(inD)]) if inD.any() else None)
+    if check_dt is not None:
+        g2, cross2, unsafe2, _ = numbers(_signed_runs(ex2, ex3, horizon, check_dt), "_2")
+        glued.update(g2)
+        both = [x0 for x0 in unsafe[-1] if x0 in unsafe2[-1]]
+        flip = [x0 for x0 in unsafe[-1] + unsafe2[-1] if x0 not in both]
+        glued.update(e_mk_both=_fmt_x0s(both), e_mk_flip=_fmt_x0s(list(dict.fromkeys(flip))),
+                     e_pk_t_2=max(c for _, c in cross2), e_check_dt=float(check_dt))
+    return glued, curves
 
 
 def norm_inequality_trials(n_trials=20000, seed=0, tol=1e-12):

@@ -15,7 +15,7 @@ themselves come from :mod:`ssmc.maps` and the figures from :mod:`ssmc.book.plots
 * :func:`zoom_numbers` -- the finer safe-SMC map of ``X``: where its failures start (``F``,
   ``D0``), how fast they enter ``D``, which cells have no safe design.
 * :func:`isolated_arc`, :func:`arc_numbers` -- the isolated arc of ``S_sf`` outside ``F``
-  (where ``a > 0``).
+  (where ``a > 0``); :func:`dW0_on_arc` -- the largest ``a`` on it, as the check table has it.
 * :func:`single_runs`, :func:`single_run_numbers` -- single runs from the arc, from the cell
   beside it and from the step-dependent cell of the overview map.
 * :func:`perturbation_study` -- a step-dependent start of the zoom map moved by ``+-eps``.
@@ -213,16 +213,19 @@ def isolated_arc(ex, bounds=((1.0, 1.3), (0.3, 1.0)), k=801):
 
 
 def arc_numbers(ex, arc):
-    """The extent of the isolated ``arc``, the range of ``a = grad W0 . f`` (the rate of ``W0``
-    of a sliding motion on it) and of ``W0`` along it, and ``x2`` where ``g0`` changes sign (the
-    vertical tangent, where the relative degree is lost)."""
-    W0 = ex.energy.numeric("W0")
-    a_arc = continuous.nominal_fields(ex, arc)["a"]
+    """The extent of the isolated arc, the range of ``a = grad W0 . f`` (the rate of ``W0`` of a
+    sliding motion on it) and of ``W0`` along it, from the traced arc of
+    :meth:`ssmc.manifold.SafeManifold.spurious_arcs` (the same call as the check row
+    ``ex2.dW0_on_Ssf``: extremes by a maximiser along the arc, not samples), and ``x2`` where
+    ``g0`` changes sign along the sampled ``arc`` (the vertical tangent, where the relative
+    degree is lost)."""
     g0_arc = ex.manifold.numeric("g0")(arc).reshape(-1)
     out = {"maps_arc_g0x2": float(arc[np.flatnonzero(np.diff(np.sign(g0_arc)))[0], 1])}
-    for name, v in (("x1lo", arc[:, 0].min()), ("x1hi", arc[:, 0].max()), ("x2lo", arc[:, 1].min()),
-                    ("x2hi", arc[:, 1].max()), ("amin", a_arc.min()), ("amax", a_arc.max()),
-                    ("W0lo", W0(arc).min()), ("W0hi", W0(arc).max())):
+    (traced,) = [a for a in ex.manifold.spurious_arcs() if a["in_X"]]
+    (x1lo, x1hi), (x2lo, x2hi) = traced["extent"]
+    for name, v in (("x1lo", x1lo), ("x1hi", x1hi), ("x2lo", x2lo), ("x2hi", x2hi),
+                    ("amin", traced["a_min"]["value"]), ("amax", traced["a_max"]["value"]),
+                    ("W0lo", traced["W0"].min()), ("W0hi", traced["W0"].max())):
         out[f"maps_arc_{name}"] = float(v)
     return out
 

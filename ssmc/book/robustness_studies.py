@@ -6,7 +6,7 @@ own-system chapter (chapter 11).
 * :func:`sliding_metrics` -- chattering and tracking numbers of one run.
 * :func:`uncertainty_study`, :func:`euler_step_study`, :func:`boundary_layer_study`,
   :func:`variable_step_study` -- the studies of the chapter, one row (a dict) per run.
-* :func:`declared_bound_results`, :func:`disturbance_results`, :func:`gain_results`,
+* :func:`declared_bound_results`, :func:`disturbance_results`, :func:`gain_results`, :func:`unsafe_counts`,
   :func:`step_table`, :func:`step_results`, :func:`boundary_layer_table`,
   :func:`boundary_layer_results`, :func:`variable_step_table`, :func:`variable_step_results` --
   the named results chapter 10 glues (``ssmc.book.glue_all``), one function per section.
@@ -392,6 +392,13 @@ def gain_results(ex, cases, study):
             "rb_g4_umax": g4["max_abs_u"]}
 
 
+def unsafe_counts(study):
+    """``{case label: number of runs that enter D}`` of an :func:`uncertainty_study` (to set a
+    count at one step beside the same count at another: a count that changes with the step is
+    stated with both)."""
+    return {label: int(sum(not r["safe"] for r in rows)) for label, rows in study.items()}
+
+
 def ideal_sliding_references(ex, x0s=None, horizon=None):
     """``{x0: sliding_reference(...)}``: the ideal sliding motion of ``ex`` (the formula in the
     proof of Theorem 1, :func:`ssmc.continuous.sliding_reference`) from each ``x0`` where P.2
@@ -560,61 +567,91 @@ def own_constants_results(P, energy):
                 missing="-"))}
 
 
-def own_evidence_results(assumption1, singular):
+def own_evidence_results(assumption1, singular, robust_item4=None):
     """The evidence of the checks of chapter 11: ``assumption1`` from
-    :meth:`~ssmc.energy.EnergyFunction.assumption1` (with the robust run), ``singular`` from
-    :meth:`~ssmc.manifold.SafeManifold.g0_singularity`.
+    :meth:`~ssmc.energy.EnergyFunction.assumption1` with the *nominal* run (item 4 read along the
+    nominal solution, the paper's way), ``singular`` from
+    :meth:`~ssmc.manifold.SafeManifold.g0_singularity` and ``robust_item4`` (optional) from
+    :meth:`~ssmc.energy.EnergyFunction.item4_along` on the robust run, an extra reading.
 
     Returns the largest ``a = grad W0 . f`` on ``{b = 0}`` and a point where it is positive
-    (item 4 fails there, off the trajectory: ``own_a_max``, ``own_cex1``, ``own_cex2``), the
-    largest ``W0'`` along the run (``own_wdot``), ``min W0`` on ``dD`` (item 1), ``max W0`` on
-    ``dX`` (item 3) and ``min |det g0|``.
+    (item 4 fails there on the grid: ``own_a_max``, ``own_cex1``, ``own_cex2``); along the nominal
+    run the largest ``W0'`` (``own_wdot``, positive where item 4 fails), the number of crossings
+    of ``b = 0`` (``own_nom_crossings``) and whether item 4 holds (``own_item4_nom``, Markdown
+    ``holds``/``fails``); with ``robust_item4`` the same along the robust run (``own_wdot_rob``,
+    ``own_item4_rob``); ``min W0`` on ``dD`` (item 1), ``max W0`` on ``dX`` (item 3) and
+    ``min |det g0|``.
     """
     item4 = assumption1["4"]
-    return {"own_a_max": float(item4["max_a_on_b_zero"]),
-            "own_cex1": float(item4["counterexample"][0]), "own_cex2": float(item4["counterexample"][1]),
-            "own_wdot": float(item4["max_W0dot_along_trajectory"]),
-            "own_minW0_dD": float(assumption1["1"]["min_W0_on_dD"]),
-            "own_maxW0_dX": float(assumption1["3"]["max_W0_on_dX"]),
-            "own_g0det": float(singular["min_abs_det"])}
+    out = {"own_a_max": float(item4["max_a_on_b_zero"]),
+           "own_cex1": float(item4["counterexample"][0]), "own_cex2": float(item4["counterexample"][1]),
+           "own_wdot": float(item4["max_W0dot_along_trajectory"]),
+           "own_nom_crossings": int(item4.get("crossings_of_b_zero", 0)),
+           "own_item4_nom": markdown("holds" if item4["holds"] else "fails"),
+           "own_minW0_dD": float(assumption1["1"]["min_W0_on_dD"]),
+           "own_maxW0_dX": float(assumption1["3"]["max_W0_on_dX"]),
+           "own_g0det": float(singular["min_abs_det"])}
+    if robust_item4 is not None:
+        out["own_wdot_rob"] = float(robust_item4["max_W0dot_along_trajectory"])
+        out["own_item4_rob"] = markdown("holds" if robust_item4["holds"] else "fails")
+    return out
 
 
-def own_runs_results(problem, runs, design, horizon):
+def own_runs_results(problem, runs, design, horizon, half=None):
     """The named results of the runs of chapter 11.
 
     ``runs``: ``{"robust": ..., "smc": ..., "nominal": ...}`` trajectories of the three
-    controllers; ``design``: the :func:`ssmc.design.auto_transient` result the robust run used.
-    Returns the table ``tab_own_runs`` (verdict, first time in ``D``, smallest margin and when,
-    final ``||x||``, largest ``|u|``), the design (``own_beta``, ``own_alpha``, ``own_tf``,
-    ``own_reach_margin``), the robust and plain-SMC numbers the prose cites, the nominal verdict
-    as a phrase, and where the nominal run first meets ``{b = 0}`` (:func:`first_sign_change_of_b`:
+    controllers at the paper's step; ``half``: the same at half the step (optional);
+    ``design``: the :func:`ssmc.design.auto_transient` result the robust run used.
+    Returns the table ``tab_own_runs`` (whether the run enters ``D`` -- at both steps when
+    ``half`` is given, so that a verdict that depends on the step is never shown alone --, first
+    time in ``D``, smallest margin and when, final ``||x||``, largest ``|u|``), the design
+    (``own_beta``, ``own_alpha``, ``own_tf``, ``own_reach_margin``), the robust and plain-SMC
+    numbers the prose cites (``own_smc_depth``: how deep the plain-SMC run goes into ``D``, a
+    positive distance), the nominal verdict as a phrase (with both steps when ``half`` is
+    given), and where the nominal run first meets ``{b = 0}`` (:func:`first_sign_change_of_b`:
     with ``a > 0`` there ``u_nom`` is unbounded).
     """
+    yn = lambda v: "yes" if v else "no"  # noqa: E731
     rows = []
     for kind, run in runs.items():
         s = run.summary
-        rows.append({"kind": OWN_CONTROLLER_NAMES[kind], "safe": s.safe, "t_in": s.first_unsafe_time,
+        enters = yn(s.entered_unsafe) if half is None else \
+            f"{yn(s.entered_unsafe)} / {yn(half[kind].summary.entered_unsafe)}"
+        rows.append({"kind": OWN_CONTROLLER_NAMES[kind], "enters": enters, "t_in": s.first_unsafe_time,
                      "margin": s.min_barrier_margin, "margin_t": s.min_barrier_margin_time,
                      "final": s.final_norm, "umax": s.max_abs_u})
+    head = "enters $\\mathcal{D}$" + ("" if half is None else " at $dt$ / $dt/2$")
     table = markdown(tables.markdown_table(rows, [
-        ("kind", "controller", None), ("safe", "safe", None), ("t_in", "first time in $\\mathcal{D}$ [s]", ".4f"),
+        ("kind", "controller", None), ("enters", head, None), ("t_in", "first time in $\\mathcal{D}$ [s]", ".4f"),
         ("margin", "min margin", ".4f"), ("margin_t", "at $t$ [s]", ".3f"),
         ("final", "final $\\lVert x\\rVert$", ".2e"), ("umax", "max $\\lvert u\\rvert$", ".4g")], missing="-"))
     rob, smc, nom = (runs[k].summary for k in ("robust", "smc", "nominal"))
-    verdict = (f"enters $\\mathcal{{D}}$ at $t = {nom.first_unsafe_time:.3f}$ s" if nom.entered_unsafe
-               else f"stays out of $\\mathcal{{D}}$, but only by {nom.min_barrier_margin:.3f}")
+
+    def phrase(s, step):
+        return (f"enters $\\mathcal{{D}}$ at {step} (at $t = {s.first_unsafe_time:.3f}$ s)" if s.entered_unsafe
+                else f"stays out of $\\mathcal{{D}}$ at {step} (by {s.min_barrier_margin:.3f})")
+    verdict = phrase(nom, "$dt = 10^{-4}$")
+    if half is not None:
+        verdict += " and " + phrase(half["nominal"].summary, "$dt/2$")
     b0 = first_sign_change_of_b(problem, runs["nominal"])
-    return {"tab_own_runs": table,
-            "own_beta": float(design.beta[0]), "own_alpha": float(design.phi.a[0]), "own_tf": float(design.tf),
-            "own_reach_margin": float(design.margin),
-            "own_rob_margin": rob.min_barrier_margin, "own_rob_margin_t": rob.min_barrier_margin_time,
-            "own_rob_final": rob.final_norm, "own_horizon": float(horizon),
-            "own_smc_tin": smc.first_unsafe_time, "own_smc_margin": smc.min_barrier_margin,
-            "own_smc_reach": smc.reach_time,
-            "own_nom_verdict": markdown(verdict), "own_nom_final": nom.final_norm, "own_nom_umax": nom.max_abs_u,
-            "own_nom_b0_t": b0["t"], "own_nom_b0_a": b0["a"],
-            "own_rob_unom": float(abs(runs["robust"].u_nom).max()),
-            "own_rob_inX": markdown("never enters" if rob.entered_F_time is None else "enters")}
+    out = {"tab_own_runs": table,
+           "own_beta": float(design.beta[0]), "own_alpha": float(design.phi.a[0]), "own_tf": float(design.tf),
+           "own_reach_margin": float(design.margin),
+           "own_rob_margin": rob.min_barrier_margin, "own_rob_margin_t": rob.min_barrier_margin_time,
+           "own_rob_final": rob.final_norm, "own_horizon": float(horizon),
+           "own_smc_tin": smc.first_unsafe_time, "own_smc_margin": smc.min_barrier_margin,
+           "own_smc_depth": -float(smc.min_barrier_margin), "own_smc_reach": smc.reach_time,
+           "own_nom_verdict": markdown(verdict), "own_nom_final": nom.final_norm, "own_nom_umax": nom.max_abs_u,
+           "own_nom_b0_t": b0["t"], "own_nom_b0_a": b0["a"],
+           "own_rob_unom": float(abs(runs["robust"].u_nom).max()),
+           "own_rob_inX": markdown("never enters" if rob.entered_F_time is None else "enters")}
+    if half is not None:
+        out["own_smc_tin2"] = half["smc"].summary.first_unsafe_time
+        out["own_rob_margin2"] = half["robust"].summary.min_barrier_margin
+        out["own_smc_depth2"] = -float(half["smc"].summary.min_barrier_margin)
+        out["own_nom_verdict_changes"] = bool(nom.entered_unsafe != half["nominal"].summary.entered_unsafe)
+    return out
 
 
 def bound_warnings(study, width=100):

@@ -190,9 +190,11 @@ def runs_figure(example, trap, steps, *, eta=None, trap_bounds=((1.0, 1.45), (-0
     ``trap``: ``(trajectory, label)`` pairs of safe-SMC runs that reach ``{sigma = 0}`` off the
     branch through the origin (drawn with ``{sigma = 0}`` inside ``F`` grey dotted and ``X \\ F``
     green); ``steps``: ``(trajectory, label)`` pairs of one start at several Euler steps.
-    ``eta``: draw ``W0 = -eta`` (the level that bounds ``F``) in the ``W0`` panels.
+    ``eta``: draw ``W0 = -eta`` (the level that bounds ``F``) in the ``W0`` panels.  Each
+    panel's legend sits under it.
     """
-    fig, axes = theory.new_figure(2, 2, figsize=(8.6, 7.6))
+    fig, axes = theory.new_figure(2, 2, figsize=(8.6, 10.2))
+    fig.set_layout_engine("constrained")       # room for the legends under the panels
     styles = ["-", "--", ":", "-."]
     for row, (runs, bnd) in enumerate(((trap, trap_bounds), (steps, steps_bounds))):
         a, b = axes[row]
@@ -220,8 +222,10 @@ def runs_figure(example, trap, steps, *, eta=None, trap_bounds=((1.0, 1.45), (-0
                  Line2D([], [], color=COLORS["phi"], ls=":", lw=0.9, label=r"$t_f$")]
         if eta is not None:
             extra.append(Line2D([], [], color=COLORS["XminusF"], lw=1.2, label=r"$W_0 = -\eta$"))
-        b.legend(handles=b.get_legend_handles_labels()[0] + extra, fontsize=7, loc="best")
-        a.legend(handles=h, fontsize=6.5, loc="upper right")
+        # legends under their panels, never over the runs
+        theory.legend_below(b, b.get_legend_handles_labels()[0] + extra, ncol=2, fontsize=7,
+                            bbox_to_anchor=(0.5, -0.13))
+        theory.legend_below(a, h, ncol=2, fontsize=7, bbox_to_anchor=(0.5, -0.13))
     return fig
 
 

@@ -36,6 +36,11 @@ def blues(k, lo=0.35, hi=0.95):
     return [cmap(v) for v in np.linspace(lo, hi, k)] if k > 1 else [COLORS["robust"]]
 
 
+#: The boundary-layer figure's lines: one qualitative palette (tab10) and one marker per layer.
+LAYER_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b")
+LAYER_MARKERS = ("o", "s", "^", "D", "v", "P")
+
+
 def _envelope(ax, t, y, color, label=None, bins=1200, **kw):
     """``y(t)`` as the per-bin maximum (for non-negative error signals on a log axis)."""
     t = np.asarray(t, dtype=float)
@@ -68,17 +73,23 @@ def disturbance_figure(manifold, runs, labels, bounds=((0.8, 3.6), (-1.4, 1.6)),
 
     ``runs``: rows of :func:`ssmc.book.robustness_studies.run_robust` (with ``trajectory``), ``labels``: their
     legend entries.  (a) ``||sigma - phi||`` (per-bin maximum, log scale), (b) ``||x(t)||``,
-    (c) the phase plane.
+    (c) the phase plane; one colour (:data:`LAYER_COLORS`) and one marker per run, legends under
+    the panels.
     """
-    fig, axd = mosaic([["a", "c"], ["b", "c"]], (9.0, 6.0), width_ratios=[1.15, 1.0])
+    fig, axd = mosaic([["a", "c"], ["b", "c"]], (9.0, 6.6), width_ratios=[1.15, 1.0])
+    fig.set_layout_engine("constrained")       # room for the legends under the panels
     a, b, c = axd["a"], axd["b"], axd["c"]
-    cols = blues(len(runs))
-    for r, lab, col in zip(runs, labels, cols):
+    handles_runs = []
+    for j, (r, lab) in enumerate(zip(runs, labels)):
+        col, mk = LAYER_COLORS[j % len(LAYER_COLORS)], LAYER_MARKERS[j % len(LAYER_MARKERS)]
+        style = dict(marker=mk, ms=4, mfc="white", mew=0.9)
         tr = r["trajectory"]
         err = np.linalg.norm(tr.sigma - tr.phi, axis=1)
-        _envelope(a, tr.t, np.maximum(err, 1e-12), col, lab, lw=1.0)
-        _envelope(b, tr.t, tr.norm, col, lab, lw=1.0)
-        c.plot(tr.x[:, 0], tr.x[:, 1], color=col, lw=0.9, label=lab, zorder=5)
+        _envelope(a, tr.t, np.maximum(err, 1e-12), col, lab, lw=1.0, markevery=(15 * j, 120), **style)
+        _envelope(b, tr.t, tr.norm, col, lab, lw=1.0, markevery=(15 * j, 120), **style)
+        c.plot(tr.x[:, 0], tr.x[:, 1], color=col, lw=0.9, label=lab, zorder=5 + j,
+               markevery=(j * len(tr.t) // (12 * len(runs)), max(1, len(tr.t) // 12)), **style)
+        handles_runs.append(Line2D([], [], color=col, lw=1.0, label=lab, **style))
     tf = runs[0]["trajectory"].summary.tf
     for ax in (a, b):
         ax.set_yscale("log")
@@ -89,9 +100,9 @@ def disturbance_figure(manifold, runs, labels, bounds=((0.8, 3.6), (-1.4, 1.6)),
     a.set_title(r"(a) distance to the planned $\phi$")
     b.set_ylabel(LABELS["norm"])
     b.set_title(r"(b) $\|x(t)\|$")
-    b.legend(loc="lower left", fontsize=7)
+    legend_below(b, handles_runs, ncol=len(handles_runs), fontsize=7, bbox_to_anchor=(0.5, -0.2))
     handles = _scene(c, manifold, bounds, k)
-    c.plot([runs[0]["trajectory"].x[0, 0]], [runs[0]["trajectory"].x[0, 1]], "o", color="black", ms=3.5, zorder=6)
+    c.plot([runs[0]["trajectory"].x[0, 0]], [runs[0]["trajectory"].x[0, 1]], "o", color="black", ms=3.5, zorder=9)
     c.set_title(r"(c) the runs in the $(x_1, x_2)$ plane")
     legend_below(c, handles, ncol=3)
     return fig
@@ -159,22 +170,29 @@ def boundary_layer_figure(rows_by_bl, window=(6.0, 6.02), bin_width=0.5):
 
     ``rows_by_bl``: ``{bl: row}`` (one ``x0``; rows of :func:`ssmc.book.robustness_studies.run_robust` with
     every step recorded).  (a) ``u(t)`` and (b) ``sigma(t)`` over a short ``window`` of the
-    sliding phase; (c) the total variation of ``u`` per second in bins of ``bin_width`` s.
+    sliding phase; (c) the total variation of ``u`` per second in bins of ``bin_width`` s.  One
+    colour (:data:`LAYER_COLORS`) and one marker (:data:`LAYER_MARKERS`) per layer; the legend
+    sits under the panels.
     """
     from ..robustness_studies import tv_profile
 
-    fig, axd = mosaic([["a", "b"], ["c", "c"]], (9.0, 6.2))
+    fig, axd = mosaic([["a", "b"], ["c", "c"]], (9.0, 6.8))
+    fig.set_layout_engine("constrained")       # room for the legend under the panels
     a, b, c = axd["a"], axd["b"], axd["c"]
     bls = sorted(rows_by_bl)
-    cols = blues(len(bls), 0.45, 1.0)[::-1]
-    for bl, col in zip(bls, cols):
+    handles = []
+    for j, bl in enumerate(bls):
+        col, mk = LAYER_COLORS[j % len(LAYER_COLORS)], LAYER_MARKERS[j % len(LAYER_MARKERS)]
         tr = rows_by_bl[bl]["trajectory"]
         sel = (tr.t >= window[0]) & (tr.t <= window[1])
         lab = "paper, $b_l = 0$" if bl == 0 else f"$b_l = {bl:g}$"
-        a.plot(tr.t[sel], tr.u[sel, 0], color=col, lw=0.8, label=lab, drawstyle="steps-post")
-        b.plot(tr.t[sel], tr.sigma[sel, 0], color=col, lw=0.8, label=lab, drawstyle="steps-post")
+        every = max(1, int(sel.sum()) // 8)
+        style = dict(color=col, lw=0.9, marker=mk, ms=4.5, mfc="white", mew=1.0)
+        a.plot(tr.t[sel], tr.u[sel, 0], drawstyle="steps-post", markevery=(j * every // len(bls), every), **style)
+        b.plot(tr.t[sel], tr.sigma[sel, 0], drawstyle="steps-post", markevery=(j * every // len(bls), every), **style)
         mids, tv = tv_profile(tr, bin_width)
-        c.step(mids, tv, where="mid", color=col, lw=1.0, label=lab)
+        c.plot(mids, tv, drawstyle="steps-mid", markevery=(j % 3, 3), **style)
+        handles.append(Line2D([], [], label=lab, **style))
     for ax in (a, b):
         ax.set_xlabel(LABELS["t"])
         ax.set_xlim(*window)
@@ -187,7 +205,7 @@ def boundary_layer_figure(rows_by_bl, window=(6.0, 6.02), bin_width=0.5):
     c.set_xlabel(LABELS["t"])
     c.set_ylabel(r"total variation of $u$ per second [1/s]")
     c.set_title(f"(c) switching activity per {bin_width:g}-s bin")
-    c.legend(loc="center right", fontsize=7, ncol=2)
+    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=8, frameon=False)
     return fig
 
 
@@ -199,7 +217,8 @@ def variable_step_figure(manifold, study, bounds=((1.5, 3.1), (-0.45, 1.35)), k=
     right-hand-side evaluations against ``t`` for every run, with Euler's (one per step);
     (c) the accepted points in the ``(x_1, x_2)`` plane with the ideal sliding motion.
     """
-    fig, axd = mosaic([["a", "c"], ["b", "c"]], (9.5, 6.6), width_ratios=[1.2, 1.0])
+    fig, axd = mosaic([["a", "c"], ["b", "c"]], (9.5, 7.6), width_ratios=[1.2, 1.0])
+    fig.set_layout_engine("constrained")       # room for the legends under the panels
     a, b, c = axd["a"], axd["b"], axd["c"]
     runs = study["runs"]
     loosest = {}
@@ -226,14 +245,15 @@ def variable_step_figure(manifold, study, bounds=((1.5, 3.1), (-0.45, 1.35)), k=
     a.set_xlabel(LABELS["t"])
     a.set_ylabel(r"accepted step $h_k$ [s]")
     a.set_title("(a) accepted steps of the loosest-tolerance runs", fontsize=9)
-    a.legend(handles=[Line2D([], [], ls="", marker="o", ms=4, color=SOLVER_COLORS.get(m, "0.3"), label=m)
-                      for m in loosest] + [Line2D([], [], color=COLORS["robust"], ls="--", label="Euler steps")],
-             loc="lower right", fontsize=7)
+    # legends under their panels, never over the data
+    legend_below(a, [Line2D([], [], ls="", marker="o", ms=4, color=SOLVER_COLORS.get(m, "0.3"), label=m)
+                     for m in loosest] + [Line2D([], [], color=COLORS["robust"], ls="--", label="Euler steps")],
+                 ncol=3, fontsize=7, bbox_to_anchor=(0.5, -0.2))
     b.set_yscale("log")
     b.set_xlabel(LABELS["t"])
     b.set_ylabel("right-hand-side evaluations up to $t$")
     b.set_title(r"(b) work (x: evaluation budget exhausted)", fontsize=9)
-    b.legend(loc="lower right", fontsize=7)
+    legend_below(b, b.get_legend_handles_labels()[0], ncol=2, fontsize=7, bbox_to_anchor=(0.5, -0.2))
     handles = _scene(c, manifold, bounds, k)
     ref = study["reference"]
     tt = np.linspace(0.0, ref.t_end, 400)

@@ -1,0 +1,55 @@
+"""The figures of the errata chapter (chapter 8).
+
+* :func:`signed_smc_figure` -- ``||x(t)||`` of the controller without ``phi`` (eq. (14)) with the
+  printed ``+k`` and with ``-k``, Example 2 and Example 3 side by side.
+
+Like the other figure modules, nothing here simulates, and every function returns a
+pyplot-free :class:`matplotlib.figure.Figure`.
+"""
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.lines import Line2D
+
+from ...plotting import LABELS
+from . import construction_figures as theory
+
+#: One colour per initial condition (tab10, a qualitative palette).
+_TAB10 = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728")
+_SIGN_STYLE = {1: "-", -1: "--"}
+
+
+def _fmt(x0):
+    return "(" + ", ".join(f"{v:.4g}" for v in x0) + ")"
+
+
+def signed_smc_figure(curves, titles=None):
+    """``curves``: ``{(example name, x0, sign): (t, ||x||, t_D)}`` as returned by
+    :func:`ssmc.book.errata.signed_smc_study`.  One panel per example (log ``||x||`` against
+    ``t``); colour per initial condition, solid ``+k`` (as printed), dashed ``-k``, a black triangle at the first step in ``D``.  The legend
+    sits under the panels."""
+    names = list(dict.fromkeys(k[0] for k in curves))
+    titles = titles or {}
+    fig, axes = theory.new_figure(1, len(names), figsize=(4.6 * len(names), 4.2), sharey=True)
+    fig.set_layout_engine("constrained")       # room for the legend under the panels
+    axes = list(axes) if len(names) > 1 else [axes]
+    handles, n = [], 0
+    for ax, name in zip(axes, names):
+        x0s = list(dict.fromkeys(k[1] for k in curves if k[0] == name))
+        for x0 in x0s:
+            j, n = n, n + 1
+            for sign in (1, -1):
+                t, nx, t_in = curves[(name, x0, sign)]
+                ax.semilogy(t, nx, color=_TAB10[j % len(_TAB10)], ls=_SIGN_STYLE[sign], lw=1.3)
+                if t_in is not None:
+                    ax.plot([t_in], [np.interp(t_in, t, nx)], marker="v", color="black", ms=6, ls="none", zorder=5)
+            handles.append(Line2D([], [], color=_TAB10[j % len(_TAB10)], lw=1.3,
+                                  label=f"{titles.get(name, name)}, $x_0 = {_fmt(x0)}$"))
+        ax.set_title(titles.get(name, name))
+        ax.set_xlabel(LABELS["t"])
+    axes[0].set_ylabel(LABELS["norm"])
+    handles += [Line2D([], [], color="black", ls="-", label=r"$+k$ (as printed)"),
+                Line2D([], [], color="black", ls="--", label=r"$-k$ (this book)"),
+                Line2D([], [], color="black", marker="v", ls="none", ms=6, label=r"first step in $\mathcal{D}$")]
+    fig.legend(handles=handles, loc="outside lower center", ncols=3, fontsize=8, frameon=False)
+    return fig
