@@ -32,14 +32,14 @@ TOPICS = {
     4: r"u_nom \+ u_rob|u_\{nom\}\s*\+\s*u_\{rob\}|redesign|u = u",
     5: r"unsafe|\bD\b|mathcal\{D\}|\\mathcal D",
     6: r"W0|W_0|W_\{0\}|kappa|\\kappa|κ|lambda|\\lambda|λ|energy",
-    7: r"u_rob|u_\{rob\}|u_\{\\rm rob\}|robust|unit.vector|RobustController|gain",
+    7: r"u_rob|u_\{rob\}|u_\{\\rm rob\}|robust|unit.vector|RobustController|gain|-k\b|−k\b|rho_0|\\rho_0|sigma_bar|\\bar\{?\\sigma",
     8: r"sigma|\\sigma|σ|sliding",
     9: r"delta_0|\\delta_0|δ_0|lumped",
     10: r"rho_0|\\rho_0|ρ_0",
     11: r"reaching time|\bT\b|Remark 2",
     12: r"nominal|u_nom|u_\{nom\}|u_\{\\rm nom\}|Sontag",
     13: r"unicycle|Example 3|drift",
-    14: r"SMC|without (?:the transient )?(?:phi|φ|\\phi|\$\\phi\$)|UnitSMC|\+k|sliding mode",
+    14: r"SMC|without (?:the )?transient|without (?:phi|φ|\\phi|\$\\phi\$)|UnitSMC|\+k|sliding mode",
 }
 WINDOW = 300
 

@@ -18,7 +18,9 @@ module                                 what it holds
                                        the zoom on ``X``, single runs, transient designs
 :mod:`ssmc.book.robustness_studies`    chapter 10: uncertainty, step, boundary-layer and
                                        variable-step studies; chapter 11's own system
-:mod:`ssmc.book.plots`                 the figures of those chapters
+:mod:`ssmc.book.status`                the status page: pinned versions, how outputs are verified
+:mod:`ssmc.book.plots`                 the figures of those chapters (chapter 8's in
+                                       ``errata_figures``)
 =====================================  ==========================================================
 """
 from __future__ import annotations
