@@ -42,3 +42,13 @@ def test_nbval_flags_are_the_makefiles(tmp_path):
     mk.write_text("X = 1\n")
     with pytest.raises(SSMCError, match="no NBVAL_FLAGS"):
         status.nbval_flags(mk)
+
+
+def test_python_floor_is_the_strictest_pin_and_pyproject_keeps_it(tmp_path):
+    floor, who, own = status.python_floor()
+    assert tuple(map(int, floor.split("."))) >= (3, 11) and who
+    assert own == f">={floor}"                     # pyproject promises exactly what the pins need
+    loose = tmp_path / "pyproject.toml"
+    loose.write_text('[project]\nrequires-python = ">=3.10"\n')
+    with pytest.raises(SSMCError, match=r"promises less than the pins need \(>=" + floor.replace(".", r"\.")):
+        status.python_floor(pyproject=loose)

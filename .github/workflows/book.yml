@@ -4,7 +4,8 @@
 # commands: `make test`, i.e. the unit tests and strict nbval, then `make book`, the strict
 # offline build of the verified outputs, then the headless-Chromium check of every page), in a
 # Debian container, so that .ci/run's apt-get step (Chromium) works as it does on the project's
-# machines.  Nothing in the build fetches a URL: the HTML in _build/html works from file:// and
+# machines.  The image is the official Python image on Debian bookworm: bookworm's own python3
+# is 3.11.2, older than the 3.11.5 the pins need (book/status.ipynb lists the package that sets it).  Nothing in the build fetches a URL: the HTML in _build/html works from file:// and
 # from any static server.  On a push to main, the `deploy` job publishes _build/html to GitHub
 # Pages with the official Pages actions (Settings -> Pages -> Source: "GitHub Actions").
 name: book
@@ -26,15 +27,16 @@ jobs:
   build:
     runs-on: ubuntu-latest
     container:
-      image: debian:bookworm
+      image: python:3.11-bookworm
     env:
       CI: "true"
       DEBIAN_FRONTEND: noninteractive
     steps:
-      - name: Tools the Makefile needs (Debian's python3, venv, make, git)
+      - name: Tools the Makefile needs (make, git, a C compiler; Python comes with the image)
         run: |
           apt-get update
-          apt-get install -y --no-install-recommends python3 python3-venv python3-dev make git ca-certificates gcc
+          apt-get install -y --no-install-recommends make git ca-certificates gcc
+          python3 --version
       - uses: actions/checkout@v4
       - name: Test, verify the stored outputs, build and check the book (.ci/run)
         run: bash .ci/run

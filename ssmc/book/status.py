@@ -4,6 +4,8 @@
   running environment has that version;
 * :func:`pins_table` -- the same as the page's Markdown table;
 * :func:`key_versions` -- the versions of the packages the book's results depend on most;
+* :func:`python_floor` -- the oldest Python the pins install on (their highest
+  ``Requires-Python`` lower bound) and the package's own ``requires-python``;
 * :func:`nbval_flags` -- the flags ``make nbval`` passes to pytest, read from the ``Makefile``
   (the page quotes them rather than retyping them).
 
@@ -92,3 +94,35 @@ def key_versions(pins=None):
     if missing:
         raise SSMCError(f"requirements.txt pins none of {missing}; the status page lists them")
     return ", ".join(f"{k} {by[_canonical(k)]}" for k in KEY_PACKAGES)
+
+
+def _lower_bound(spec):
+    """The ``>=`` lower bound of a ``Requires-Python`` specifier as a tuple (None if it has none)."""
+    m = re.search(r">=\s*(\d+(?:\.\d+)*)", spec or "")
+    return tuple(int(p) for p in m[1].split(".")) if m else None
+
+
+def python_floor(pins=None, pyproject=None):
+    """``(version, packages)``: the highest ``Requires-Python`` lower bound among the installed
+    pinned packages (``"3.11.5"``) and the packages that set it -- the oldest Python on which
+    ``pip install -r requirements.txt`` succeeds -- and ``requires_python``, the package's own
+    bound from ``pyproject.toml``, which must not promise less (refused otherwise)."""
+    pins = pinned_packages() if pins is None else pins
+    best, who = (0,), []
+    for name, _, installed in pins:
+        if installed is None:
+            continue
+        b = _lower_bound(metadata.metadata(name).get("Requires-Python"))
+        if b is None:
+            continue
+        if b > best:
+            best, who = b, [name]
+        elif b == best:
+            who.append(name)
+    text = Path(pyproject or ROOT / "pyproject.toml").read_text(encoding="utf-8")
+    m = re.search(r'^requires-python\s*=\s*"([^"]+)"', text, re.M)
+    own = m[1] if m else None
+    if _lower_bound(own) is None or _lower_bound(own) < best:
+        raise SSMCError(f"pyproject.toml: requires-python = {own!r} promises less than the pins need "
+                        f"(>={'.'.join(map(str, best))}, for {', '.join(who)}); raise it")
+    return ".".join(map(str, best)), who, own
