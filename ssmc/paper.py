@@ -248,7 +248,9 @@ def _rows_example3():
                     kind="computed"))
     sec4 = (2.0 * 24.6 - 1.0 * 8.7462) / eps
     sec4_874 = (2.0 * 24.6 - 1.0 * 8.74) / eps
-    rows.append(Row("ex3.lambda_sec4_paper_consts", "Ex. 3: (c2 c3 - c1 c4)/eps with the paper's c's", 487.5263, sec4,
+    rows.append(Row("ex3.lambda_sec4_paper_consts",
+                    "Ex. 3: (c2 c3 - c1 c4)/eps with the paper's c1, c2, c3 and c4 = 8.7462 (the value kappa implies)",
+                    487.5263, sec4,
                     lam > sec4, f"Section IV's bound with the printed constants: lambda = 487.5263 is below it. "
                     f"Used: c4 = 8.7462 (= -kappa/c1, the value the printed kappa uses), {sec4:.1f}; with the "
                     f"printed c4 = 8.74 it is {sec4_874:.1f}", kind="computed"))
@@ -361,9 +363,11 @@ def _rows_general():
     )]
     tr = simulate(ex.manifold, RobustController(ex.default_transient(x0), q=ex.q), x0, 2.0)
     enteredF = tr.summary.entered_F_time
-    rows.append(Row("ex3.reaching_in_F", "Ex. 3 / Lemma 1: the reaching phase stays outside F = X",
-                    "x(t) outside F for t < t_f", "enters X at t = %.4g s" % enteredF if enteredF is not None else "stays outside X",
-                    enteredF is None, "the robust trajectory clips X during the reaching phase (far from D)",
+    rows.append(Row("ex3.reaching_in_F", "Ex. 3 / Lemma 1 proof: where its inequalities hold (F_r = F = X)",
+                    "the lemma states no condition on x(t); its proof argues only for x outside F_r",
+                    "enters X at t = %.4g s" % enteredF if enteredF is not None else "stays outside X",
+                    enteredF is None, "the book's extra condition (chapter 6, Remark 6.1: x(t) outside F_r for "
+                    "t < t_f) fails: the robust trajectory clips X during the reaching phase (far from D)",
                     kind="computed"))
     return rows
 

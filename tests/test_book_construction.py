@@ -266,15 +266,20 @@ def test_constants_numbers(ex, ex3):
 
     checks = {"ex3.D_in_D0": SimpleNamespace(computed=-1.23456789),
               "ex3.lambda_sec4_paper_consts": SimpleNamespace(computed=2208.70264),
-              "ex3.corrected_pair": SimpleNamespace(computed=(123.456789, -4.0))}
+              "ex3.corrected_pair": SimpleNamespace(computed=(528.1290838282491, -4.0)),
+              "ex3.lambda": SimpleNamespace(computed=518.1290838282491)}
     g = construction.constants_numbers(ex, ex3, checks)
     assert g["k2_c1"] == 0.5 and g["k2_c2"] == 1.5 and g["k3_c1"] == g["k3_c2"] == 0.5
     assert g["k2_c4"] == pytest.approx(g["k2_c4_closed"], rel=1e-5)           # c4 = (2 - sqrt(2/3))^2
     assert g["k2_kappa"] == pytest.approx(-g["k2_c1"] * g["k2_c4"], rel=1e-5)
     assert g["k2_lam_bound"] < 1000                                            # the paper's lambda clears it
     assert g["k3_lam"] == pytest.approx(487.5263) and g["k3_kappa_paper"] == pytest.approx(-8.7462)
-    assert g["k3_minW0_dD"] == -1.23457 and g["k3_fix_lam"] == 123.457
+    assert g["k3_minW0_dD"] == -1.23457
+    # the corrected lambda, like its bound, to 10 digits: 528.1291 with .4f, as chapter 7 prints it
+    assert g["k3_fix_lam"] == 528.1290838 and f"{g['k3_fix_lam']:.4f}" == "528.1291"
     # Section IV's bound with the printed constants, with c4 = 8.7462 (the row's) and the printed 8.74
+    # lambda's bound is the check row's, to 10 digits: 518.1291 with .4f, as chapter 7 prints it
+    assert g["k3_lam_bound"] == 518.1290838 and f"{g['k3_lam_bound']:.4f}" == "518.1291"
     assert g["k3_lam_sec4"] == 2208.7 and g["k3_lam_sec4_874"] == pytest.approx((49.2 - 8.74) * math.exp(4), rel=1e-5)
     assert round(g["k3_lam_sec4_874"], 1) == 2209.0
     # min W0 on dD with the paper's pair: the boundary samples lie above the closed form, and close
@@ -312,6 +317,8 @@ def test_item4_study(ex):
     assert g["rise1"] > 1 and g["a1"] > 0 and g["rise2"] > 0 and g["a2"] > 0
     body = s.shown[0].data.splitlines()[2:]
     assert body[0].startswith("| (3.5, 1.5) | yes |") and body[1].startswith("| (2, 1) | no |")
+    # whether a nominal run enters D0 or D changes with the Euler step (chapter 6): not in this table
+    assert "enters" not in s.shown[0].data and len(s.shown[0].data.splitlines()[0].split("|")) == 2 + 5
 
 
 def test_paper_sigma_matches_the_package(ex):
@@ -347,7 +354,10 @@ def test_connectivity_report_and_table(ex):
     assert 1.0 < s.glued["small0_x1"] < 1.2 and 0.6 < s.glued["small0_x2"] < 0.9    # left of the closed branch
     assert len(s.report.splitlines()) == 2 + 3
     md = construction.connectivity_table([("paper", ex.manifold)]).data.splitlines()
-    assert md[2] == f"| paper | 3 | {con['sizes']} | yes |"
+    # the traced curve has 2 components, the grid test 3: its cells split the thin arc
+    assert "components (traced)" in md[0] and "components (grid cells)" in md[0]
+    assert ex.manifold.components()["components"] == 2
+    assert md[2] == f"| paper | 2 | 3 | {con['sizes']} | yes |"
 
 
 def test_eta_window_report(ex, branches):
@@ -365,6 +375,8 @@ def test_F_visits_study(ex):
     g = s.glued
     assert g["corner_visits"] >= 1 and 3.0 < g["corner_t"] < 3.2 and g["corner_margin"] > 0
     assert 0 < g["corner_depth"] < 0.01 and 0 < g["slide_X_min"] <= g["slide_X_max"]
+    # the sliding times through X differ in the 4th digit: 4 significant digits tell them apart
+    assert f"{g['slide_X_min']:.4g}" != f"{g['slide_X_max']:.4g}" and 1.10 < g["slide_X_min"] < g["slide_X_max"] < 1.11
     assert s.data["mX"].F_kind == "X" and list(s.data["runs"]) == ex.initial_conditions
     first = s.shown[0].data.splitlines()[2]
     assert first.startswith("| (3.5, 1.5) | F | sliding |")
@@ -406,6 +418,8 @@ def test_lemma1_study(ex):
     assert g["rho_q"] == 5.5 and g["kmax_all"] >= g["rho_q"] and g["kmax_g0"] > 0
     assert [x0 for x0, _ in s.data["runs"]] == ex.initial_conditions and len(s.data["bands"]) == 3
     assert r"$\lVert x(8) \rVert$" in s.shown[1].data
+    # the nominal runs' entry into D depends on the Euler step (chapter 6): not in the table
+    assert "nominal" not in s.shown[1].data and "robust enters" in s.shown[1].data
     # chapter 5's run is not chapter 6's: there the paper's alpha = 3 over 15 s, where W0 rises after t_f
     assert g["lemma_horizon"] == 8.0 and g["paper_alpha"] == 3.0 and g["paper_horizon"] == 15.0
     assert g["first_rise"] < 0 < g["paper_rise"] and g["paper_rise"] == pytest.approx(1.1e-6, abs=1e-7)

@@ -241,3 +241,7 @@ def test_beta_figure_curves_are_told_apart(ex):
         fig.canvas.draw()
         box, axbox = leg.get_window_extent(), ax.get_window_extent()
         assert box.y1 <= axbox.y0 + 1           # below the axes
+    # x0 in (a) and beta in (b) share no colour and no marker
+    la, lb = construction_figures.find(a, "margin_scan"), construction_figures.find(b, "trajectory:robust")
+    assert not {to_rgba(ln.get_color()) for ln in la} & {to_rgba(ln.get_color()) for ln in lb}
+    assert not {ln.get_marker() for ln in la} & {ln.get_marker() for ln in lb}

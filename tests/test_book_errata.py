@@ -51,10 +51,16 @@ def test_check_entries():
 
 def test_check_table_text():
     lines = errata.check_table_text(_rows()).splitlines()
-    assert lines[:2] == ["| id | where | paper | computed | verdict |", "|---|---|---|---|---|"]
-    assert lines[2] == r"| `a.x[1,2]` | Sec. 1: \|x\| <= 1 | `not printed` | `0.5` | agrees |"
-    assert lines[3] == "| `b.y` | Sec. 2 | `(1, 2.5)` | `(1, 2.5)` | agrees |"
-    assert lines[4] == "| `c.z` | Fig. 3 | `W` | `W0` | **disagrees** |"
+    assert lines[:2] == ["| id | kind | where | paper | computed | verdict |", "|---|---|---|---|---|---|"]
+    # a value the paper does not print is the package's own check: it passes or fails
+    assert lines[2] == r"| `a.x[1,2]` | not printed | Sec. 1: \|x\| <= 1 | `not printed` | `0.5` | passes |"
+    assert lines[3] == "| `b.y` | computed | Sec. 2 | `(1, 2.5)` | `(1, 2.5)` | agrees |"
+    assert lines[4] == "| `c.z` | editorial | Fig. 3 | `W` | `W0` | **disagrees** |"
+    failing = Row("d.w", "Sec. 4", None, 2.0, False, "off", "not printed")
+    assert errata.check_table_text([failing]).splitlines()[2].endswith("| **fails** |")
+    # the kind column lets a reader recount the per-kind numbers the chapter opens with
+    kinds = [ln.split(" | ")[1] for ln in lines[2:]]
+    assert kinds == [r.kind for r in _rows()]
     assert errata.complete_table(_rows())["tab_check"].data == "\n".join(lines)
 
 
@@ -100,6 +106,31 @@ def test_nominal_item4_and_step(ex2):
     assert out["e_fil_safe"].data == "safe" and out["e_fild_safe"].data == "safe"
     verdicts = [out[f"e_eu{i}"].data for i in "1234"]
     assert verdicts[2] == "safe" and all(v.startswith("enters $\\mathcal{D}$") for v in verdicts[:2] + verdicts[3:])
+
+
+def test_nominal_step_dependence(ex2):
+    from ssmc.book import example_runs
+    steps = example_runs.example2_step_runs(ex2)
+    out = errata.nominal_step_dependence(steps)
+    runs21 = steps[("nominal", errata.X0_SECOND)]
+    assert out["e_steps_n"] == len(runs21) == len(example_runs.EX2_NOMINAL_STEPS)
+    assert out["e_steps_lo"] == min(example_runs.EX2_NOMINAL_STEPS) and out["e_steps_hi"] == max(example_runs.EX2_NOMINAL_STEPS)
+    # from (2, 1) the verdict depends on the step (safe at some, unsafe at 1e-4 and 5e-5)
+    safe = {r.dt for r in runs21 if r.summary.safe}
+    assert 1e-4 not in safe and 5e-5 not in safe and safe
+    assert out["e_steps21"].data.startswith("safe only at $dt$")
+    assert out["e_steps21"].data == example_runs.step_dependence_phrase(runs21)
+
+
+def test_lambda_sec4_bounds(ex2, ex3):
+    rows = [r for r in paper.check_rows() if r.id.startswith("ex3.")]
+    out = errata.lambda_sec4_bounds(ex2, ex3, rows)
+    assert out["e_c4_printed"] == 8.74 and out["e_c4_kappa"] == pytest.approx(8.7462)
+    # (c2 c3 - c1 c4)/eps with the printed constants (c2 c3 = 2 * 24.6, c1 = 1) and eps = e^-4
+    for c4, key in ((out["e_c4_kappa"], "e_lam_sec4"), (out["e_c4_printed"], "e_lam_sec4_874")):
+        assert out[key] == pytest.approx((2.0 * 24.6 - 1.0 * c4) / math.exp(-4), rel=1e-5)
+    assert out["e_lam_sec4"] < out["e_lam_sec4_874"]     # a smaller c4 gives a larger bound
+    assert round(out["e_lam_sec4"], 1) == 2208.7 and round(out["e_lam_sec4_874"], 1) == 2209.0
 
 
 def test_reaching_paths_in_F(ex2):
@@ -180,6 +211,12 @@ def test_signed_smc_figure(ex2, ex3):
     styles = [ln.get_linestyle() for ax in axes for ln in ax.get_lines() if len(ln.get_xdata()) > 1]
     assert styles.count("-") == styles.count("--") == len(ex2.initial_conditions) + len(ex3.initial_conditions)
     assert not any(ax.get_legend() for ax in axes) and len(fig.legends) == 1   # the legend is under the panels
+    # one colour per initial condition, none of them the red the book reserves for the nominal law
+    from matplotlib.colors import to_hex
+    from ssmc.plotting import COLORS
+    colours = {to_hex(ln.get_color()) for ax in axes for ln in ax.get_lines() if len(ln.get_xdata()) > 1}
+    assert len(colours) == len(ex2.initial_conditions) + len(ex3.initial_conditions)
+    assert to_hex(COLORS["nominal"]) not in colours and "#d62728" not in colours
 
 
 def test_implementation_choices(ex2, ex3):

@@ -357,6 +357,12 @@ def test_example3_corrected_constants_study(ex3, short3):
     assert c["ex3_minW_dD"] < 0                                   # item 1 fails with the printed pair
     assert c["ex3_lam_c"] == pytest.approx(c["ex3_lam_bound"] + 10.0)
     assert c["ex3_kappa_c"] == pytest.approx(-2.8146, abs=1e-4) and c["ex3_lam_bound"] == pytest.approx(518.129, abs=1e-3)
+    # one source with chapter 3: the check rows' floats themselves, printed to 4 decimals
+    from ssmc import paper
+    rows = {r.id: r for r in paper.check_rows()}
+    assert c["ex3_lam_bound"] == rows["ex3.lambda"].computed and c["ex3_kappa_c"] == rows["ex3.kappa"].computed
+    assert c["ex3_lam_c"] == rows["ex3.corrected_pair"].computed[0]
+    assert (f"{c['ex3_lam_bound']:.4f}", f"{c['ex3_lam_c']:.4f}") == ("518.1291", "528.1291")
     assert (c["ex3_c_item1"].data, c["ex3_c_item3"].data) == ("holds", "holds")
     assert "| corrected | smc | no | 0.0302 |" in c["tab_ex3_corrected"].data
 

@@ -191,3 +191,19 @@ def test_arc_maximum_is_the_errata_value(ex2):
     nums = map_studies.arc_numbers(ex2, arc)
     assert nums["maps_arc_amax"] == pytest.approx(row.computed, rel=1e-12)
     assert nums["maps_arc_amax"] == pytest.approx(28.45, abs=0.01) and not row.agrees
+
+
+def test_single_runs_figure_names_the_design_that_supplies_phi(ex2):
+    """``auto_transient`` refuses the trap cell (it starts in ``F``); the legend names the design
+    that supplies its ``phi``, ``design.reaching_design``, as chapter 9 and ``map_studies`` say."""
+    from types import SimpleNamespace
+
+    from ssmc.control import UnitSMC
+    from ssmc.simulate import simulate
+
+    tr = simulate(ex2.manifold, UnitSMC(ex2.q), (2.0, 1.0), 0.05, record_every=10)
+    runs = SimpleNamespace(on_arc={ex2.dt: tr}, trap_auto=tr, trap_map=tr, steps={ex2.dt: tr, ex2.dt / 2: tr})
+    fig = map_figures.single_runs_figure(ex2, runs, eta=ex2.manifold.eta)
+    labels = [t.get_text() for ax in fig.axes if ax.get_legend() for t in ax.get_legend().get_texts()]
+    assert any("reaching_design" in lb for lb in labels)
+    assert not any("auto_transient" in lb for lb in labels)

@@ -273,6 +273,12 @@ def test_boundary_layer_results(ex2, bl_study):
     assert r["rb_bl_ratio_out"] == pytest.approx(0.05687, rel=1e-3)
     assert r["rb_bl_ratio_out"] < 2 < r["rb_bl_ratio_max"]
     assert r["rb_bl_g0max"] == pytest.approx(131.508, rel=1e-4)
+    # the largest |g0| is met off S_sf (sigma != 0), inside X, not on the safe manifold of chapter 4
+    x = np.array([r["rb_bl_g0max_x1"], r["rb_bl_g0max_x2"]])
+    assert bool(ex2.energy.region.contains(x[None])[0]) and not bool(ex2.manifold.F_contains(x[None])[0])
+    assert abs(r["rb_bl_g0max_sigma"]) > 0.05
+    assert abs(ex2.manifold.numeric("g0")(x).reshape(-1)[0]) == pytest.approx(r["rb_bl_g0max"], rel=1e-4)
+    assert r["rb_bl_bad_lo"] <= r["rb_bl_g0max_t"] <= r["rb_bl_bad_hi"]
     assert r["rb_bl_dist_tv"] == pytest.approx(100 / math.pi)   # TV of 5 sin 10t per second
     assert r["rb_bl001_tv"] < r["rb_bl0_tv"] / 100 and r["rb_bl0_rms"] < r["rb_bl01_rms"] < r["rb_bl1_rms"]
     assert r["rb_bl_mlo"] <= r["rb_bl_mhi"]
@@ -332,28 +338,30 @@ def test_uncertainty_verdicts_at_half_the_step(ex2):
     assert full["loss"] > 0 and half["loss"] > 0 and full["loss"] != half["loss"]
 
 
-def test_variable_step_figure_legends_cover_no_data(ex2):
-    """Every legend of the variable-step figure lies outside all three panels (so over no data)."""
+def _assert_legends_off_the_axes(fig, count):
+    """``fig`` has ``count`` legends, and none overlaps any of its axes (so none covers data)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-    from ssmc.book.plots import robustness_figures
-
-    vs = robustness_studies.variable_step_study(ex2, (2.0, 1.0), 0.5, [("RK45", 1e-3), ("LSODA", 1e-3)], budget=20000)
-    fig = robustness_figures.variable_step_figure(ex2.manifold, vs)
     canvas = FigureCanvasAgg(fig)
     canvas.draw()
     r = canvas.get_renderer()
     legends = [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]
-    assert len(legends) == 3
+    assert len(legends) == count
     for leg in legends:
-        box = leg.get_window_extent(r)
-        assert not any(box.overlaps(ax.get_window_extent(r)) for ax in fig.axes)
+        assert not any(leg.get_window_extent(r).overlaps(ax.get_window_extent(r)) for ax in fig.axes)
+
+
+def test_variable_step_figure_legends_cover_no_data(ex2):
+    """Every legend of the variable-step figure lies outside all three panels (so over no data)."""
+    from ssmc.book.plots import robustness_figures
+
+    vs = robustness_studies.variable_step_study(ex2, (2.0, 1.0), 0.5, [("RK45", 1e-3), ("LSODA", 1e-3)], budget=20000)
+    fig = robustness_figures.variable_step_figure(ex2.manifold, vs)
+    _assert_legends_off_the_axes(fig, 3)
 
 
 def test_disturbance_figure_tells_the_runs_apart(ex2):
     """One qualitative colour and one marker per amplitude, legends under the panels."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
     from ssmc.book.plots import robustness_figures
 
     cases = [robustness_studies.Case(f"A = {a}", delta=robustness_studies.sine_disturbance(a)) for a in (2, 8, 12)]
@@ -364,10 +372,14 @@ def test_disturbance_figure_tells_the_runs_apart(ex2):
         runs = [ln for ln in ax.get_lines() if ln.get_label() in {c.label for c in cases}]
         assert len(runs) == 3
         assert len({ln.get_color() for ln in runs}) == 3 and len({ln.get_marker() for ln in runs}) == 3
-    canvas = FigureCanvasAgg(fig)
-    canvas.draw()
-    r = canvas.get_renderer()
-    legends = [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]
-    assert len(legends) == 2
-    for leg in legends:
-        assert not any(leg.get_window_extent(r).overlaps(ax.get_window_extent(r)) for ax in fig.axes)
+    _assert_legends_off_the_axes(fig, 2)
+
+
+def test_count_phrases_agree_with_the_count():
+    assert [robustness_studies.runs_enter_phrase(k, 3) for k in range(4)] == [
+        "none of the three runs enters", "one of the three runs enters", "two of the three runs enter",
+        "all three runs enter"]
+    assert robustness_studies.runs_enter_phrase(2, 2) == "both runs enter"
+    assert robustness_studies.count_words(3, 3) == "all three" and robustness_studies.count_words(0, 3) == "none"
+    with pytest.raises(ValueError):
+        robustness_studies.count_words(4, 3)

@@ -454,6 +454,8 @@ def test_g0_singular_row(rows):
 
 def test_lambda_sec4_gives_both_c4(rows):
     r = rows["ex3.lambda_sec4_paper_consts"]
+    # the row says which c4 its value uses: 8.7462 (kappa's), not the printed 8.74
+    assert "c4 = 8.7462" in r.where and "kappa" in r.where
     assert r.computed == pytest.approx((2 * 24.6 - 8.7462) * math.exp(4), rel=1e-12)
     assert f"{(2 * 24.6 - 8.7462) * math.exp(4):.1f}" == "2208.7" and "2208.7" in r.note
     assert f"{(2 * 24.6 - 8.74) * math.exp(4):.1f}" in r.note and "Used: c4 = 8.7462" in r.note
@@ -487,3 +489,14 @@ def test_corrected_pair_has_zero_margin(rows):
     W = exc.energy.numeric("W0")
     assert float(W(k.c4_argmin)) == pytest.approx(0.0, abs=1e-9)   # W0 = 0 on dD: zero margin
     assert "zero margin" in rows["ex3.corrected_pair"].note and "= 0 by construction" in rows["ex3.corrected_pair"].note
+
+
+def test_reaching_in_F_does_not_put_a_hypothesis_in_the_paper(rows):
+    # Lemma 1 states no condition on x(t); only its proof's inequalities are for x outside F_r
+    r = rows["ex3.reaching_in_F"]
+    assert r.paper == "the lemma states no condition on x(t); its proof argues only for x outside F_r"
+    assert "outside F for t < t_f" not in r.paper
+    # the condition is the book's (chapter 6, Remark 6.1), and this run breaks it before t_f
+    assert "Remark 6.1" in r.note and "fails" in r.note and not r.agrees
+    t = float(re.fullmatch(r"enters X at t = (\S+) s", r.computed)[1])
+    assert 0 < t < math.pi / 2

@@ -715,7 +715,8 @@ def constants_numbers(ex2, ex3, checks):
     ``k2_c4_x1`` (where ``c4`` is attained) and ``k2_c4_closed = (2 - sqrt(2/3))^2``; the
     paper's ``lambda``, ``kappa`` of Example 3 (``k3_lam``, ``k3_kappa_paper``), the minimum of
     ``W0`` on ``dD`` with them and the corrected ``lambda`` (rows ``ex3.D_in_D0`` and
-    ``ex3.corrected_pair`` of ``checks``, a mapping id -> row).
+    ``ex3.corrected_pair`` of ``checks``, a mapping id -> row).  ``k3_lam_bound`` is the
+    ``computed`` of row ``ex3.lambda`` (to 10 significant digits), the value chapter 7 quotes.
     """
     glued = {}
     k2, k3 = ex2.energy.constants(), ex3.energy.constants()
@@ -730,8 +731,10 @@ def constants_numbers(ex2, ex3, checks):
                   "k3_minW0_dD_sampled": tables.sig(i1["min_W0_on_dD_sampled"]),
                   "k3_dD_samples": int(i1["boundary_samples"]),
                   "k3_lam_sec4": tables.sig(checks["ex3.lambda_sec4_paper_consts"].computed),
+                  # the single source chapter 7 uses too: the check row, 10 significant digits
+                  "k3_lam_bound": tables.sig(checks["ex3.lambda"].computed, 10),
                   "k3_lam_sec4_874": tables.sig((2.0 * 24.6 - 1.0 * 8.74) / eps),
-                  "k3_fix_lam": tables.sig(checks["ex3.corrected_pair"].computed[0])})
+                  "k3_fix_lam": tables.sig(checks["ex3.corrected_pair"].computed[0], 10)})
     return glued
 
 
@@ -816,7 +819,8 @@ def item4_study(example):
 
     Each run lasts the example's horizon and is recorded at every Euler step
     (:func:`ssmc.book.example_runs.run`); :func:`item4_along` reads it two ways.  ``shown``: the
-    table; glued ``rise{i}`` (largest one-step rise of ``W0``) and ``a{i}`` (``a`` there) for the
+    table (without whether the run enters ``D0`` or ``D``: for two of these runs that changes
+    with the Euler step, chapter 6's step study); glued ``rise{i}`` (largest one-step rise of ``W0``) and ``a{i}`` (``a`` there) for the
     ``i``-th initial condition.
     """
     from .example_runs import run
@@ -825,9 +829,8 @@ def item4_study(example):
              for x0 in example.initial_conditions]
     table = markdown(tables.markdown_table(along, [
         ("x0", "$x_0$"), ("formula_holds", "item 4 (package check)"),
-        ("observed_max_rise", "largest one-step rise of $W_0$"), ("observed_x", "at $x$"), ("a_there", "$a$ there"),
-        ("entered_D0", "enters $\\mathcal{D}_0$"), ("entered_D", "enters $\\mathcal{D}$")],
-        {"formula_holds": yes_no, "entered_D0": yes_no, "entered_D": yes_no, "formula_max_W0dot": ".3g",
+        ("observed_max_rise", "largest one-step rise of $W_0$"), ("observed_x", "at $x$"), ("a_there", "$a$ there")],
+        {"formula_holds": yes_no, "formula_max_W0dot": ".3g",
          "observed_max_rise": ".4g", "observed_t": ".4f", "a_there": ".4g", "observed_x": fmt_point,
          "x0": tables.fmt_x0}))
     glued = {}
@@ -986,19 +989,23 @@ def F_visits_study(example, corner_x0=(3.5, 1.5)):
              "corner_dt": example.dt,
              "corner_depth": tables.sig(v1["max_depth"], 3), "corner_t": tables.sig(v1["first"]),
              "corner_margin": tables.sig(v1["min_margin"], 3),
-             "slide_X_min": tables.sig(min(slide_X), 3), "slide_X_max": tables.sig(max(slide_X), 3)}
+             "slide_X_min": tables.sig(min(slide_X), 4), "slide_X_max": tables.sig(max(slide_X), 4)}
     return Study(glued=glued, shown=(table,), data={"runs": runs, "mX": mX, "corner_run": tr1, "rows": rows})
 
 
 def connectivity_table(choices):
-    """The grid test of Assumption 2 for several choices of ``F``: one row per ``(name, manifold)``
-    with the number of components, their sizes in cells and whether one holds the origin."""
+    """Assumption 2 for several choices of ``F``: one row per ``(name, manifold)`` with the number
+    of components of the traced curve (:meth:`SafeManifold.components`) and of the grid test
+    (:meth:`SafeManifold.connectivity`, whose cells can split a thin arc), the grid
+    components' sizes in cells and whether one holds the origin."""
     rows = []
     for name, mm in choices:
         c = mm.connectivity()
-        rows.append({"F": name, "components": c["components"], "sizes": c["sizes"], "origin": c["contains_origin"]})
-    return markdown(tables.markdown_table(rows, [("F", "choice of $\\mathcal{F}$"), ("components", "components"),
-                                                 ("sizes", "cells per component"), ("origin", "contains the origin")],
+        rows.append({"F": name, "traced": mm.components()["components"], "components": c["components"],
+                     "sizes": c["sizes"], "origin": c["contains_origin"]})
+    return markdown(tables.markdown_table(rows, [("F", "choice of $\\mathcal{F}$"), ("traced", "components (traced)"),
+                                                 ("components", "components (grid cells)"),
+                                                 ("sizes", "cells per grid component"), ("origin", "contains the origin")],
                                           {"origin": yes_no}))
 
 
@@ -1073,7 +1080,8 @@ def lemma1_study(example, transients, horizon=8.0, record_every=10):
     ``horizon`` (recorded every ``record_every`` steps).  ``shown``: the table for Lemma 1
     (``t_f``, reaching time, largest tracking error over the Euler band after it
     (:func:`band_ratio`), ``k(0)``, max ``k``) and the one for Theorem 1 (largest one-step change
-    of ``W0`` after ``t_f``, entry into ``D``, margin, final norm, the nominal run's entry).
+    of ``W0`` after ``t_f``, entry into ``D``, margin, final norm; not whether the nominal run
+    enters ``D``, which changes with the Euler step, chapter 6's step study).
     Glued: the extremes over the runs (``max_ratio``, ``max_rise``, ``min_margin_rob``,
     ``kmax_all``), where the first run's gain peaks (``kmax_t``, ``kmax_x1``, ``kmax_x2``,
     ``kmax_g0``), ``rho_q = rho + q`` and ``lemma_horizon``; for the paper's own run from the first
@@ -1103,7 +1111,7 @@ def lemma1_study(example, transients, horizon=8.0, record_every=10):
                   ("ratio", "max error / band after it"), ("k0", "$k(0)$"), ("kmax", "max $k$")]
     theorem_cols = [("x0", "$x_0$"), ("rise", "max one-step change of $W_0$ after $t_f$"),
                     ("entered", "robust enters $\\mathcal{D}$"), ("margin", "min. margin"),
-                    ("final", f"$\\lVert x({horizon:g}) \\rVert$"), ("nom_entered", "nominal enters $\\mathcal{D}$")]
+                    ("final", f"$\\lVert x({horizon:g}) \\rVert$")]
     formats = {"x0": tables.fmt_x0, "tf": ".4f", "reach": ".4f", "ratio": ".3f", "rise": ".2e", "k0": ".4g",
                "kmax": ".4g", "entered": yes_no, "margin": ".4f", "final": ".2e", "nom_entered": yes_no}
     tr0 = runs[0][1]

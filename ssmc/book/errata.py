@@ -8,6 +8,8 @@ one section of the chapter glues (``glue name -> value``, for :func:`ssmc.book.g
 * :func:`nominal_item4_and_step` -- item 4 of Assumption 1 along the nominal Filippov
   solutions, and the step dependence of the nominal Euler runs;
 * :func:`reaching_paths_in_F` -- the robust reaching phases of Example 2 inside ``F``;
+* :func:`lambda_sec4_bounds` -- Section IV's bound on ``lambda`` of Example 3 with the printed
+  constants, with ``c4`` as ``kappa`` implies it and as printed;
 * :func:`example3_D0_and_cbf` -- ``D`` against ``D0 = {W0 > 0}`` and ``grad B . f`` (Example 3);
 * :func:`g0_singular` -- where ``g0`` of Example 2 is singular outside ``F`` (the paper assumes
   it is not);
@@ -18,7 +20,7 @@ one section of the chapter glues (``glue name -> value``, for :func:`ssmc.book.g
 * :func:`lemma1_checks` -- the norm inequality and the bracket of ``sigma_dot`` in the proof of
   Lemma 1;
 * :func:`implementation_choices` -- the numbers of the remark on implementation choices;
-* :func:`complete_table` -- every check row as one Markdown table.
+* :func:`complete_table` -- every check row as one Markdown table, with its kind.
 
 The values (types and rounding included) are exactly those the chapter glues, so the prose can
 cite them by name.
@@ -39,7 +41,7 @@ from ..simulate import simulate
 from ..systems import SSMCError
 from ..tables import format_value, markdown_table
 from ..transient import TrigTransient
-from . import captured, example_runs, markdown
+from . import captured, construction, example_runs, markdown
 
 #: Example 2's initial conditions as the paper prints them (the first run, and the two whose
 #: nominal closed loop slides).
@@ -149,6 +151,19 @@ def nominal_item4_and_step(ex2, horizon=3.0):
     return out
 
 
+def nominal_step_dependence(step_runs):
+    """The verdicts of the nominal Euler runs from ``(2, 1)`` and ``(2.5, 1.25)`` over all the
+    steps of chapter 6's step study (``step_runs``: :func:`ssmc.book.example_runs.example2_step_runs`),
+    as :func:`ssmc.book.example_runs.step_dependence_phrase`: ``e_steps21``, ``e_steps22``
+    (Markdown); ``e_steps_n`` the number of steps, ``e_steps_lo``/``e_steps_hi`` the smallest and
+    the largest."""
+    runs21, runs22 = step_runs[("nominal", X0_SECOND)], step_runs[("nominal", X0_THIRD)]
+    dts = [r.dt for r in runs21]
+    return {"e_steps21": markdown(example_runs.step_dependence_phrase(runs21)),
+            "e_steps22": markdown(example_runs.step_dependence_phrase(runs22)),
+            "e_steps_n": len(dts), "e_steps_lo": float(min(dts)), "e_steps_hi": float(max(dts))}
+
+
 def reaching_paths_in_F(ex2):
     """Example 2's robust runs from ``(2, 1)`` and ``(2.5, 1.25)`` against Lemma 1's argument,
     which needs the reaching phase outside ``F``.
@@ -166,6 +181,18 @@ def reaching_paths_in_F(ex2):
         out[f"e_m{name}"] = float(r.summary.min_barrier_margin)
     out["e_sig21"] = float(ex2.manifold.sigma_at(X0_SECOND)[0])
     return out
+
+
+def lambda_sec4_bounds(ex2, ex3, rows):
+    """Section IV's bound on ``lambda`` of Example 3, ``(c2 c3 - c1 c4)/eps``, with the printed
+    constants, as chapter 3 glues it (:func:`ssmc.book.construction.constants_numbers`, on the
+    check rows ``rows``): ``e_lam_sec4`` with ``c4 = -kappa/c1`` (the value the printed ``kappa``
+    implies, ``e_c4_kappa``), ``e_lam_sec4_874`` with the printed ``c4`` (``e_c4_printed``)."""
+    by_id = {r.id: r for r in rows}
+    k = construction.constants_numbers(ex2, ex3, by_id)
+    return {"e_lam_sec4": k["k3_lam_sec4"], "e_lam_sec4_874": k["k3_lam_sec4_874"],
+            "e_c4_kappa": float(-by_id["ex3.kappa"].paper / by_id["ex3.c1"].paper),
+            "e_c4_printed": float(by_id["ex3.c4"].paper)}
 
 
 def example3_D0_and_cbf(ex3, k=81):
@@ -414,13 +441,24 @@ def implementation_choices(ex2, ex3):
     return out
 
 
+def verdict_text(row):
+    """The verdict of a check row as the complete table shows it: ``agrees`` / ``**disagrees**``
+    for a value the paper prints (computed or editorial), ``passes`` / ``**fails**`` for one it
+    does not print, where the row is the package's own check."""
+    if row.kind == "not printed":
+        return "passes" if row.agrees else "**fails**"
+    return "agrees" if row.agrees else "**disagrees**"
+
+
 def check_table_text(rows):
-    """Every check row as a Markdown table: id, where, the paper's and the recomputed value
-    (:func:`show`, as code) and the verdict (``agrees`` / ``**disagrees**``)."""
+    """Every check row as a Markdown table: id, kind (:data:`ssmc.paper.KINDS`), where, the
+    paper's and the recomputed value (:func:`show`, as code) and the verdict (:func:`verdict_text`)."""
     code = lambda v: f"`{show(v)}`"  # noqa: E731
-    return markdown_table(rows, [("id", "id", lambda v: f"`{v}`"), ("where", "where", show),
-                                 ("paper", "paper", code), ("computed", "computed", code),
-                                 ("agrees", "verdict", lambda a: "agrees" if a else "**disagrees**")],
+    table = [{"id": r.id, "kind": r.kind, "where": r.where, "paper": r.paper, "computed": r.computed,
+              "verdict": verdict_text(r)} for r in rows]
+    return markdown_table(table, [("id", "id", lambda v: f"`{v}`"), ("kind", "kind", show), ("where", "where", show),
+                                  ("paper", "paper", code), ("computed", "computed", code),
+                                  ("verdict", "verdict", str)],
                           missing="`not printed`")
 
 

@@ -425,7 +425,8 @@ def example2_metrics(ex, robust, nominal, step_runs):
     """Table ``tab_ex2_metrics`` of the six runs of Figures 4 and 5, and what the prose quotes.
 
     Each row is :func:`summary_row` with the first time in ``F`` (``F_time``), the time spent in
-    ``F`` (``F_dur``, every step counted; inside ``F`` Lemma 1's hypothesis fails) and, since a
+    ``F`` (``F_dur``, every step counted; inside ``F`` the condition of the book's remark
+    ``ex2-lemma1-Fr`` fails, a condition the paper's Lemma 1 does not state) and, since a
     verdict is a result only with its dependence on the step, :func:`step_dependence` of the
     same run at the steps of ``step_runs`` (:func:`example2_step_runs`).  Also the smallest
     margin, longest reaching time and largest final ``||x||`` of the robust runs, the time in
@@ -470,29 +471,27 @@ def step_verdict(r):
 EX2_NOMINAL_STEPS = (2e-4, 1e-4, 5e-5, 2.5e-5, 1.25e-5)
 
 
+def _step_verdict(runs, all_safe, none_safe, some_safe):
+    """The shared rule of :func:`step_dependence` and :func:`step_dependence_phrase`: the steps at
+    which the runs are safe, put into one of three templates (``{n}``, ``{k}``, ``{dts}``)."""
+    safe = [r.dt for r in runs if r.summary.safe]
+    n = len(runs)
+    template = all_safe if len(safe) == n else none_safe if not safe else some_safe
+    return template.format(n=n, k=len(safe), dts=", ".join(f"{dt:g}" for dt in safe))
+
+
 def step_dependence(runs):
     """A verdict with its dependence on the step, for the same run at several steps (``runs``,
     :class:`Run`): ``"yes at all n steps"``, ``"no at all n steps"``, or the steps where it is
     safe, e.g. ``"yes only at dt = 0.0001 (1 of 5)"``."""
-    safe = [r.dt for r in runs if r.summary.safe]
-    n = len(runs)
-    if len(safe) == n:
-        return f"yes at all {n} steps"
-    if not safe:
-        return f"no at all {n} steps"
-    return f"yes only at dt = {', '.join(f'{dt:g}' for dt in safe)} ({len(safe)} of {n})"
+    return _step_verdict(runs, "yes at all {n} steps", "no at all {n} steps", "yes only at dt = {dts} ({k} of {n})")
 
 
 def step_dependence_phrase(runs):
     """:func:`step_dependence` for the prose: ``"safe at all n steps tried"``, ``"unsafe at all n
     steps tried"`` or ``"safe only at dt = ... (k of the n steps tried)"``."""
-    safe = [r.dt for r in runs if r.summary.safe]
-    n = len(runs)
-    if len(safe) == n:
-        return f"safe at all {n} steps tried"
-    if not safe:
-        return f"unsafe at all {n} steps tried"
-    return f"safe only at $dt$ = {', '.join(f'{dt:g}' for dt in safe)} s ({len(safe)} of the {n} steps tried)"
+    return _step_verdict(runs, "safe at all {n} steps tried", "unsafe at all {n} steps tried",
+                         "safe only at $dt$ = {dts} s ({k} of the {n} steps tried)")
 
 
 def example2_step_runs(ex, dts=EX2_NOMINAL_STEPS, robust_dts=(1e-4, 5e-5), *, horizon_scale=1.0):
@@ -848,8 +847,10 @@ def example3_channels(ex, x0, study, *, horizon_scale=1.0):
 def example3_corrected(ex, x0, runs, margin=10.0, *, horizon_scale=1.0):
     """Example 3 with the constants of the paper's own construction instead of the printed ones.
 
-    ``kappa = -c1 c4`` and ``lambda`` = the bound ``(c2 c3 - c1 c4)/eps_B`` plus ``margin``
-    (:meth:`~ssmc.energy.EnergyFunction.constants`).  Returns the smallest ``W0`` on ``dD``
+    ``kappa = -c1 c4`` and ``lambda`` = the bound ``(c2 c3 - c1 c4)/eps_B`` plus ``margin``,
+    taken from the check rows ``ex3.kappa`` and ``ex3.lambda`` of :func:`ssmc.paper.check_rows`
+    (the floats chapter 3 prints too, so both chapters print one number; the rows are those of the
+    paper's Example 3, whatever the channel of ``ex``).  Returns the smallest ``W0`` on ``dD``
     with the paper's pair (negative: item 1 of Assumption 1 fails; ``ex3_minW_dD``), the
     corrected ``kappa``, the bound and ``lambda`` (``ex3_kappa_c``, ``ex3_lam_bound``,
     ``ex3_lam_c``), table ``tab_ex3_corrected`` (the three controllers with either pair; the
@@ -859,13 +860,14 @@ def example3_corrected(ex, x0, runs, margin=10.0, *, horizon_scale=1.0):
     form, ``ex3_c_minW_dD_sampled`` from the boundary samples).  The corrected runs use the chapter's
     horizon times ``horizon_scale``.
     """
-    from .. import examples
+    from .. import examples, paper
 
-    k3 = ex.energy.constants()
-    lam_c = float(k3.lam_bound) + margin
+    checks = {r.id: r for r in paper.check_rows()}
+    lam_bound, kappa_c = float(checks["ex3.lambda"].computed), float(checks["ex3.kappa"].computed)
+    lam_c = lam_bound + margin          # margin 10: the row ex3.corrected_pair
     out = {"ex3_minW_dD": float(ex.energy.assumption1()["1"]["min_W0_on_dD"]),
-           "ex3_kappa_c": float(k3.kappa), "ex3_lam_bound": float(k3.lam_bound), "ex3_lam_c": lam_c}
-    exc = examples.get("example3", lam=lam_c, kappa=float(k3.kappa))
+           "ex3_kappa_c": kappa_c, "ex3_lam_bound": lam_bound, "ex3_lam_c": lam_c}
+    exc = examples.get("example3", lam=lam_c, kappa=kappa_c)
     corr = {k: run(exc, x0, k, horizon_scale=horizon_scale) for k in KINDS}
     crow = []
     for label, rs, e in (("paper", runs, ex), ("corrected", corr, exc)):

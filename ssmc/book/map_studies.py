@@ -261,11 +261,11 @@ def single_runs(ex, arc, rob, zmap, trap=(1.1, 0.6), horizon=3.0, step_horizon=4
     x_arc = arc[len(arc) // 4]
     on_arc = {dt: batch.quiet(simulate, ex.manifold, UnitSMC(ex.q, gamma=ex.gamma), x_arc, horizon, dt=dt,
                               record_every=10) for dt in (ex.dt, ex.dt / 2)}
-    # (ii) the map's cell next to the arc, with the phi of design.auto_transient and with the map's phi = 0
+    # (ii) the map's cell next to the arc, with the phi of design.reaching_design and with the map's phi = 0
     i_trap = zmap.nearest(trap)
     x_trap = zmap.points[i_trap]
-    # auto_transient refuses a start in F; the best reaching phase of the family (the first
-    # edition's design) shows why
+    # auto_transient refuses a start in F; the best reaching phase of the family
+    # (design.reaching_design) shows why
     try:
         design.auto_transient(ex, x_trap)
         refusal = None

@@ -387,9 +387,36 @@ def gain_results(ex, cases, study):
             "rb_g2_err": g2["err_max"], "rb_g2_frac": 100 * g2["frac_out"], "rb_g2_margin": g2["min_margin"],
             "rb_g2_sin": median_sin_out_of_band(cases[1].build(ex).manifold, runs[1]),
             "rb_g3_margin": g3["min_margin"], "rb_g3_unsafe": sum(not r["safe"] for r in runs[2]),
+            "rb_g3_unsafe_phrase": markdown(runs_enter_phrase(sum(not r["safe"] for r in runs[2]), len(runs[2]))),
             "rb_g3_first": min(r["trajectory"].summary.first_unsafe_time for r in runs[2]),
             "rb_g4_margin": g4["min_margin"], "rb_g4_factor": 1.0 / (1.0 + cases[3].mu),
             "rb_g4_umax": g4["max_abs_u"]}
+
+
+_NUMBER_WORDS = ("no", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten")
+
+
+def count_words(k, n):
+    """``k`` of ``n`` in words for the prose: ``"all three"`` (``"both"`` for two), ``"none"``,
+    or ``"two of the three"``; numbers past ten as digits."""
+    word = lambda v: _NUMBER_WORDS[v] if 0 <= v < len(_NUMBER_WORDS) else str(v)  # noqa: E731
+    if not 0 <= k <= n:
+        raise ValueError(f"count_words: need 0 <= k <= n, got k = {k}, n = {n}")
+    if k == n:
+        return "both" if n == 2 else f"all {word(n)}"
+    return "none" if k == 0 else f"{word(k)} of the {word(n)}"
+
+
+def runs_enter_phrase(k, n):
+    """``k`` of ``n`` runs entering ``D``, subject and verb agreeing: ``"all three runs enter"``,
+    ``"one of the three runs enters"``, ``"none of the three runs enters"`` (``"neither run
+    enters"`` of two, ``"the run enters"`` / ``"the run does not enter"`` of one)."""
+    words = count_words(k, n)
+    if n == 1:
+        return "the run enters" if k else "the run does not enter"
+    if k == 0:
+        return "neither run enters" if n == 2 else f"none of the {count_words(n, n).split()[-1]} runs enters"
+    return f"{words} runs {'enters' if k == 1 else 'enter'}"
 
 
 def unsafe_counts(study):
@@ -484,7 +511,10 @@ def boundary_layer_results(ex, study, x0=(2.0, 1.0), amplitude=5, frequency=10):
     ``rb_bl_dist_tv``), the tracking cost (``rb_bl*_rms``, ``rb_bl*_final``), the margins over all
     layers, and, for ``b_l = 0.1`` from ``x0``, where one Euler step of the linear feedback inside
     the layer is unstable (:func:`layer_ratio` above 2: ``rb_bl_bad_lo`` to ``rb_bl_bad_hi``),
-    the largest ``|g0|`` there and the ratio everywhere and outside ``X``.
+    the largest ``|g0|`` there and the ratio everywhere and outside ``X``.  Where that largest
+    ``|g0|`` is reached: ``rb_bl_g0max_t``, ``rb_bl_g0max_x1``/``rb_bl_g0max_x2`` and
+    ``rb_bl_g0max_sigma``, ``sigma`` there (the state is then off ``S_sf``, where ``sigma = 0``:
+    the range of ``g0`` on ``S_sf`` itself is chapter 4's).
     """
     rows = boundary_layer_rows(study)
     by = {r["bl"]: r for r in rows}
@@ -493,6 +523,7 @@ def boundary_layer_results(ex, study, x0=(2.0, 1.0), amplitude=5, frequency=10):
     ratio = layer_ratio(ex.manifold, tr, 0.1)
     bad = tr.t[ratio > 2]
     g0abs = np.abs(ex.manifold.numeric("g0")(tr.x).reshape(-1))
+    i = int(np.argmax(g0abs))
     return {"rb_bl0_tv": b0["u_tv_outside_X"], "rb_bl001_tv": b001["u_tv_outside_X"],
             "rb_bl_dist_tv": amplitude * frequency * 2 / np.pi,
             "rb_bl0_rms": b0["err_rms"], "rb_bl01_rms": b01["err_rms"], "rb_bl1_rms": b1["err_rms"],
@@ -501,6 +532,8 @@ def boundary_layer_results(ex, study, x0=(2.0, 1.0), amplitude=5, frequency=10):
             "rb_bl001_tvall": b001["u_tv"],
             "rb_bl_bad_lo": float(bad.min()), "rb_bl_bad_hi": float(bad.max()),
             "rb_bl_g0max": float(g0abs.max()), "rb_bl_ratio_max": float(ratio.max()),
+            "rb_bl_g0max_t": tables.sig(tr.t[i]), "rb_bl_g0max_x1": tables.sig(tr.x[i][0]),
+            "rb_bl_g0max_x2": tables.sig(tr.x[i][1]), "rb_bl_g0max_sigma": tables.sig(ex.manifold.sigma_at(tr.x[i])[0]),
             "rb_bl_ratio_out": float(ratio[~ex.energy.region.contains(tr.x)].max())}
 
 

@@ -544,14 +544,15 @@ def beta_figure(example, scans, runs, bounds=((0.5, 4.0), (-2.0, 2.0)), k=500):
     ``runs``: list of ``(beta, trajectory)``.
     """
     fig, (a, b) = new_figure(1, 2, figsize=(8.8, 4.2))
-    # one qualitative palette (tab10) for both panels, colour and marker together, skipping the
-    # colours the book reserves (nominal red, SMC green, D yellow)
-    palette = [matplotlib.colormaps["tab10"](j) for j in (0, 1, 4, 5, 6, 9)]
-    markers = ["o", "s", "^", "D", "v", "P"]
-    styles = ["-", "--", ":", "-."]
+    # one qualitative palette (tab10), skipping the colours the book reserves (nominal red, SMC
+    # green, D yellow), split in two disjoint halves: colour and marker mean x0 in (a), beta in (b)
+    tab10 = matplotlib.colormaps["tab10"]
+    pal_a, pal_b = [tab10(j) for j in (0, 1, 4)], [tab10(j) for j in (5, 6, 9)]
+    mk_a, mk_b = ["o", "s", "^"], ["x", "+", "v"]
+    styles, styles_b = ["-", "--", ":", "-."], ["--", "-.", "-"]      # (b): none dotted, as {sigma = 0} in F
     for i, (x0, d) in enumerate(scans):
-        (ln,) = a.plot(d.scanned[:, 0], d.scanned[:, 1], color=palette[i % 6], ls=styles[i % 4],
-                       marker=markers[i % 6], ms=4, lw=1.2, label=rf"$x_0 = ({x0[0]:g}, {x0[1]:g})$")
+        (ln,) = a.plot(d.scanned[:, 0], d.scanned[:, 1], color=pal_a[i % 3], ls=styles[i % 4],
+                       marker=mk_a[i % 3], ms=4, lw=1.2, label=rf"$x_0 = ({x0[0]:g}, {x0[1]:g})$")
         _tag(ln, "margin_scan")
         if d.paper_beta is not None:
             (pm,) = a.plot([d.paper_beta], [d.paper_margin], "*", color="black", ms=10, zorder=5)
@@ -566,8 +567,8 @@ def beta_figure(example, scans, runs, bounds=((0.5, 4.0), (-2.0, 2.0)), k=500):
     for i, (beta, tr) in enumerate(runs):
         sel = tr.t <= tr.summary.tf
         n_sel = int(sel.sum())
-        ln = b.plot(tr.x[sel, 0], tr.x[sel, 1], color=palette[i % 6], ls=styles[i % 4], lw=1.4, zorder=5,
-                    marker=markers[i % 6], ms=5, markevery=max(1, n_sel // 8), label=rf"$\beta = {beta:g}$")[0]
+        ln = b.plot(tr.x[sel, 0], tr.x[sel, 1], color=pal_b[i % 3], ls=styles_b[i % 3], lw=1.4, zorder=5,
+                    marker=mk_b[i % 3], ms=6, mew=1.4, markevery=max(1, n_sel // 8), label=rf"$\beta = {beta:g}$")[0]
         _tag(ln, "trajectory:robust")
     legend_below(b, b.get_legend_handles_labels()[0], ncol=3)
     b.set_title(r"(b) reaching phases $[0, t_f]$ for a few $\beta$")

@@ -14,8 +14,9 @@ from matplotlib.lines import Line2D
 from ...plotting import LABELS
 from . import construction_figures as theory
 
-#: One colour per initial condition (tab10, a qualitative palette).
-_TAB10 = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728")
+#: One colour per initial condition (tab10, a qualitative palette), without its red: the book
+#: reserves red for the nominal law (:data:`ssmc.plotting.COLORS`).
+_TAB10 = ("#1f77b4", "#ff7f0e", "#2ca02c", "#8c564b")
 _SIGN_STYLE = {1: "-", -1: "--"}
 
 

@@ -241,11 +241,12 @@ def step_label(dt, base_dt):
 def single_runs_figure(example, runs, eta=None):
     """:func:`runs_figure` of the chapter's single runs (a :class:`ssmc.book.map_studies.SingleRuns`):
     top, from the isolated arc (``phi = 0``) and from the cell beside it (the ``phi`` of
-    ``auto_transient`` and the map's ``phi = 0``); bottom, the step-dependent cell at each step."""
+    :func:`ssmc.design.reaching_design`, since ``auto_transient`` refuses this start in ``F``, and
+    the map's ``phi = 0``); bottom, the step-dependent cell at each step."""
     return runs_figure(
         example,
         [(runs.on_arc[example.dt], r"from the arc, $\phi = 0$"),
-         (runs.trap_auto, r"from the cell, $\phi$ of auto_transient"),
+         (runs.trap_auto, r"from the cell, $\phi$ of reaching_design"),
          (runs.trap_map, r"from the cell, $\phi = 0$ (the map's run)")],
         [(tr, step_label(dt, example.dt)) for dt, tr in runs.steps.items()], eta=eta)
 
