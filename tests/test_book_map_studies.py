@@ -17,6 +17,8 @@ from ssmc import batch, maps
 from ssmc.book import map_studies
 from ssmc.book.plots import map_figures
 
+from figure_checks import draw
+
 SMALL = [(0.9, 3.1), (-1.1, 1.6)]
 ZOOM = [(0.9, 3.1), (-1.1, 1.1)]
 KZ = 23
@@ -166,11 +168,7 @@ def test_runs_figure_legends_stay_off_the_data(ex2):
     steps = [(simulate(ex2.manifold, UnitSMC(ex2.q), (2.0, 1.0), 0.3, dt=dt), map_figures.step_label(dt, ex2.dt))
              for dt in (1e-4, 5e-5)]
     fig = map_figures.runs_figure(ex2, [(tr, "from the arc")], steps, eta=ex2.manifold.eta, k=150)
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
-    canvas = FigureCanvasAgg(fig)
-    canvas.draw()
-    r = canvas.get_renderer()
+    r = draw(fig)
     axes = fig.axes
     assert len(axes) == 4
     for ax in axes:

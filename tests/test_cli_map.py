@@ -15,6 +15,8 @@ import pytest
 
 from ssmc import maps, plotting
 
+from figure_checks import assert_figure_legends_clear
+
 LAUNCH = """
 import argparse, sys
 from ssmc import cli, cli_map
@@ -115,17 +117,6 @@ def test_text_output_names_the_counts():
         assert name in out
 
 
-def _legend_clear_of_axes(fig):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
-    canvas = FigureCanvasAgg(fig)
-    canvas.draw()
-    r = canvas.get_renderer()
-    leg = fig.legends[0].get_window_extent(r)
-    for ax in fig.axes:
-        assert not leg.overlaps(ax.get_tightbbox(r)), "the legend overlaps the axes"
-
-
 @pytest.mark.parametrize("name, k", [("example2", 5), ("example3", 3)])
 def test_plot_map_any_n(name, k):
     import warnings
@@ -140,7 +131,7 @@ def test_plot_map_any_n(name, k):
         warnings.simplefilter("ignore", SSMCWarning)
         smap = maps.safety_map(ex, "smc", bounds, k, horizon=0.2)
     fig = plotting.plot_map(ex.manifold, smap)
-    _legend_clear_of_axes(fig)
+    assert_figure_legends_clear(fig)
     labels = [t.get_text() for t in fig.legends[0].get_texts()]
     present = set(smap.verdict[~smap.excluded].tolist())
     shown = {c for c, lab in enumerate(plotting.VERDICT_LABELS) if lab in labels}

@@ -17,6 +17,8 @@ from ssmc.systems import SSMCWarning, t
 from ssmc import continuous
 from ssmc.book import robustness_studies
 
+from figure_checks import assert_axes_legends_clear, draw
+
 EX2_X0S = [(3.5, 1.5), (2.0, 1.0), (2.5, 1.25)]
 EX3_X0 = (2.0, 2.5, math.pi)
 
@@ -315,11 +317,7 @@ def test_boundary_layer_figure_tells_the_layers_apart(bl_study):
         assert {ln.get_color() for ln in lines} <= set(robustness_figures.LAYER_COLORS)
         assert ax.get_legend() is None
     assert len(fig.legends) == 1 and len(fig.legends[0].get_texts()) == len(bl_study)
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
-    canvas = FigureCanvasAgg(fig)
-    canvas.draw()
-    r = canvas.get_renderer()
+    r = draw(fig)
     leg = fig.legends[0].get_window_extent(r)
     assert not any(leg.overlaps(ax.get_window_extent(r)) for ax in fig.axes)
 
@@ -338,26 +336,13 @@ def test_uncertainty_verdicts_at_half_the_step(ex2):
     assert full["loss"] > 0 and half["loss"] > 0 and full["loss"] != half["loss"]
 
 
-def _assert_legends_off_the_axes(fig, count):
-    """``fig`` has ``count`` legends, and none overlaps any of its axes (so none covers data)."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
-    canvas = FigureCanvasAgg(fig)
-    canvas.draw()
-    r = canvas.get_renderer()
-    legends = [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]
-    assert len(legends) == count
-    for leg in legends:
-        assert not any(leg.get_window_extent(r).overlaps(ax.get_window_extent(r)) for ax in fig.axes)
-
-
 def test_variable_step_figure_legends_cover_no_data(ex2):
     """Every legend of the variable-step figure lies outside all three panels (so over no data)."""
     from ssmc.book.plots import robustness_figures
 
     vs = robustness_studies.variable_step_study(ex2, (2.0, 1.0), 0.5, [("RK45", 1e-3), ("LSODA", 1e-3)], budget=20000)
     fig = robustness_figures.variable_step_figure(ex2.manifold, vs)
-    _assert_legends_off_the_axes(fig, 3)
+    assert_axes_legends_clear(fig, 3)
 
 
 def test_disturbance_figure_tells_the_runs_apart(ex2):
@@ -372,7 +357,7 @@ def test_disturbance_figure_tells_the_runs_apart(ex2):
         runs = [ln for ln in ax.get_lines() if ln.get_label() in {c.label for c in cases}]
         assert len(runs) == 3
         assert len({ln.get_color() for ln in runs}) == 3 and len({ln.get_marker() for ln in runs}) == 3
-    _assert_legends_off_the_axes(fig, 2)
+    assert_axes_legends_clear(fig, 2)
 
 
 def test_count_phrases_agree_with_the_count():

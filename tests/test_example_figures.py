@@ -8,12 +8,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 
 from ssmc import continuous, examples
 from ssmc.book import example_runs
 from ssmc.book.plots import example_figures
 from ssmc.plotting import use_style
+
+from figure_checks import assert_figure_legends_clear, draw
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -36,20 +37,6 @@ def runs3():
     return example_runs.example3_runs(horizon_scale=0.1)
 
 
-def _draw(fig):
-    canvas = FigureCanvasAgg(fig)
-    canvas.draw()
-    return canvas.get_renderer()
-
-
-def _legend_clear_of_axes(fig, r):
-    assert fig.legends, "the figure legend is missing"
-    for leg in fig.legends:
-        box = leg.get_window_extent(r)
-        for ax in fig.axes:
-            assert not box.overlaps(ax.get_tightbbox(r)), "a legend overlaps an axes (data or labels)"
-
-
 def test_data_limits_hold_every_point_with_a_margin():
     xlim, ylim = example_figures.data_limits([np.array([[0.0, -1.0], [4.0, 1.0]])], [[(1, 3), (-2, 0)]], 0.1)
     assert xlim == pytest.approx((-0.4, 4.4)) and ylim == pytest.approx((-2.3, 1.3))
@@ -57,7 +44,7 @@ def test_data_limits_hold_every_point_with_a_margin():
 
 def test_fig5_draws_every_path_whole_with_a_marker_per_start(ex2, runs2):
     fig = example_figures.fig5(ex2, runs2["robust"], runs2["nominal"])
-    r = _draw(fig)
+    r = draw(fig)
     axs = fig.axes[:2]
     for ax, kind in zip(axs, ("robust", "nominal")):
         (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
@@ -72,7 +59,7 @@ def test_fig5_draws_every_path_whole_with_a_marker_per_start(ex2, runs2):
     labels = [t.get_text() for t in fig.legends[0].get_texts()]
     assert r"$\{\sigma = 0\} \cap \mathcal{F}$" in labels and r"$\mathcal{S}_{\mathrm{sf}}$" in labels
     assert sum(lab.startswith("$x_0=$") for lab in labels) == 3
-    _legend_clear_of_axes(fig, r)
+    assert_figure_legends_clear(fig, r)
 
 
 @pytest.mark.parametrize("which", ["fig4", "fig6"])
@@ -83,7 +70,7 @@ def test_tf_is_labelled_above_the_plot_area(ex2, runs2, runs3, which):
     else:
         fig = example_figures.fig6(examples.get("example3"), runs3["robust"], runs3["nominal"])
         tf = runs3["robust"].summary.tf
-    r = _draw(fig)
+    r = draw(fig)
     found = 0
     for ax in fig.axes:
         for sec in [c for c in ax.get_children() if hasattr(c, "get_xticklabels") and c is not ax]:
@@ -104,7 +91,7 @@ def test_nominal_map_colour_bar_and_legend_overlap_nothing(ex2):
     eul = [example_runs.run(ex2, x0, "nominal", dt=dt, horizon=0.1) for dt in (1e-4, 5e-5)]
     fil = continuous.nominal_filippov(ex2, x0, 0.1)
     fig = example_figures.fig_nominal_map(ex2, nmap, curves, eul, fil)
-    r = _draw(fig)
+    r = draw(fig)
     panels = [ax for ax in fig.axes if ax.get_label() != "<colorbar>"]
     (cbar,) = [ax for ax in fig.axes if ax.get_label() == "<colorbar>"]
     assert len(panels) == 2
@@ -112,11 +99,11 @@ def test_nominal_map_colour_bar_and_legend_overlap_nothing(ex2):
     for ax in panels:
         assert not cb.overlaps(ax.get_tightbbox(r)), "the colour bar overlaps a panel or its labels"
     assert not [ax for ax in panels if ax.get_legend() is not None]      # no legend inside a panel
-    _legend_clear_of_axes(fig, r)
+    assert_figure_legends_clear(fig, r)
     fig = example_figures.fig_nominal_time(ex2, eul, fil, tmax=0.1)
-    r = _draw(fig)
+    r = draw(fig)
     assert not [ax for ax in fig.axes if ax.get_legend() is not None]
-    _legend_clear_of_axes(fig, r)
+    assert_figure_legends_clear(fig, r)
 
 
 def test_fig7_titles_match_panels_and_3d_panels_are_large(runs3):
@@ -125,7 +112,7 @@ def test_fig7_titles_match_panels_and_3d_panels_are_large(runs3):
     surf = example_runs.surface_grid(unsafe, n_theta=12, n_phi=8, bisections=30)
     shadows = example_runs.projection_shadows(unsafe, k=41, k_other=11)
     fig = example_figures.fig7(ex3, runs3, surf, shadows)
-    r = _draw(fig)
+    r = draw(fig)
     ax3, axz = fig.axes[:2]
     assert axz.get_title() == r"zoom on $\mathcal{X}$ (dashed box)"
     # the zoom shows X: its limits hold X's box
@@ -141,12 +128,12 @@ def test_fig7_titles_match_panels_and_3d_panels_are_large(runs3):
         # the title sits inside the panel's own box, just above the 3-D drawing
         t = ax.title.get_window_extent(r)
         assert e.y0 < t.y0 and t.y1 <= e.y1 + 1
-    _legend_clear_of_axes(fig, r)
+    assert_figure_legends_clear(fig, r)
 
 
 def test_channel_figure_legend_off_the_data(runs3):
     study = example_runs.channel_study(horizon_scale=0.02)
     fig = example_figures.fig_channels(study)
-    r = _draw(fig)
+    r = draw(fig)
     assert not [ax for ax in fig.axes if ax.get_legend() is not None]
-    _legend_clear_of_axes(fig, r)
+    assert_figure_legends_clear(fig, r)

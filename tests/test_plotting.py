@@ -10,6 +10,8 @@ from ssmc.control import NominalController, RobustController, UnitSMC
 from ssmc.simulate import simulate
 from ssmc.systems import SSMCError, SSMCWarning
 
+from figure_checks import assert_figure_legends_clear
+
 
 def _runs(ex, x0, horizon=1.0):
     with warnings.catch_warnings():
@@ -19,24 +21,12 @@ def _runs(ex, x0, horizon=1.0):
                                 (NominalController(), "nominal"), (UnitSMC(ex.q), "smc"))]
 
 
-def _no_overlap(fig):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
-    canvas = FigureCanvasAgg(fig)
-    canvas.draw()
-    r = canvas.get_renderer()
-    leg = fig.legends[0].get_window_extent(r)
-    for ax in fig.axes:
-        box = ax.get_tightbbox(r)
-        assert not leg.overlaps(box), "the legend overlaps an axes (data or labels)"
-
-
 @pytest.mark.parametrize("name, panels", [("example2", 1), ("example3", 3)])
 def test_phase_portrait_any_n(name, panels):
     ex = examples.get(name)
     fig = plotting.phase_portrait(ex.manifold, _runs(ex, ex.initial_conditions[0]))
     assert len(fig.axes) == panels
-    _no_overlap(fig)
+    assert_figure_legends_clear(fig)
     labels = [t.get_text() for t in fig.legends[0].get_texts()]
     assert labels[:3] == ["robust", "nominal", "smc"] and "origin" in labels
 
@@ -46,7 +36,7 @@ def test_time_series_one_panel_row_per_input(name, m):
     ex = examples.get(name)
     fig = plotting.time_series(_runs(ex, ex.initial_conditions[0]), tf=1.0)
     assert len(fig.axes) == 2 * (m + 1)
-    _no_overlap(fig)
+    assert_figure_legends_clear(fig)
 
 
 def test_plots_refuse_bad_runs():
