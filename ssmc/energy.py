@@ -568,20 +568,26 @@ class EnergyFunction:
         return {"points": out, "minima": len(minima), "saddles": sum(c["kind"] == "saddle" for c in out),
                 "holds": not minima, "samples": int(len(P)), "seeds": int(min(seeds, len(P)))}
 
-    def min_W0_on_dD_closed_form(self):
+    def min_W0_on_dD_closed_form(self, boundary=None):
         """The closed form of ``min W0`` over ``dD`` from the certified constants, or ``None``.
 
-        On ``dD`` the barrier vanishes (``B = 0``, checked at the certified minimiser of ``c4``), so
-        ``W0 = V + kappa >= c1 ||x||^2 + kappa >= c1 c4 + kappa``.  Returns ``{"value": c1 c4 + kappa,
-        "exact": ...}``: ``exact`` when ``V = c1 ||x||^2`` (``c1 = c2`` for a quadratic form), so the
-        bound is attained at the minimiser of ``c4``; otherwise ``value`` is a lower bound only.
-        ``None`` when the KKT certificate of ``c4`` fails or ``B`` does not vanish on ``dD``.
+        Where the barrier is not negative on ``dD`` (``B >= 0``; the paper's barriers vanish
+        there), ``W0 = V + lambda B + kappa >= c1 ||x||^2 + kappa >= c1 c4 + kappa``.  Returns
+        ``{"value": c1 c4 + kappa, "exact": ...}``: ``exact`` when ``V = c1 ||x||^2`` (``c1 = c2``
+        for a quadratic form) and ``B = 0`` at the certified minimiser of ``c4``, so the bound is
+        attained there; otherwise ``value`` is a lower bound only.  ``None`` when the KKT
+        certificate of ``c4`` fails, or ``B`` is negative at the minimiser or at a point of
+        ``boundary`` (samples of ``dD``), where the bound does not hold.
         """
         k = self.constants()
         if not k.c4_certificate.get("holds"):
             return None
-        B_star = float(SplitFunction(self.cbf.split, self.states, self.region)(k.c4_argmin))
-        if not abs(B_star) <= 1e-9 * max(1.0, float(self.cbf.eps)):
+        B = SplitFunction(self.cbf.split, self.states, self.region)
+        tol = 1e-9 * max(1.0, float(self.cbf.eps))
+        B_star = float(B(k.c4_argmin))
+        if not abs(B_star) <= tol:
+            return None
+        if boundary is not None and len(boundary) and not float(np.min(B(np.asarray(boundary, dtype=float)))) >= -tol:
             return None
         n = len(self.states)
         exact = k.P is not None and bool(np.allclose(np.array(k.P.evalf(), dtype=float), k.c1 * np.eye(n),
@@ -597,10 +603,11 @@ class EnergyFunction:
         ``"closed form"``), else the sampled minimum (``"samples"``); both are reported
         (``min_W0_on_dD_closed_form``, ``min_W0_on_dD_sampled``) with their gap.  A sample below
         the closed form (beyond rounding) means the construction is wrong: refused.  With only a
-        lower bound, a positive bound certifies item 1 by itself.
+        lower bound, a positive bound certifies item 1 by itself.  Where ``B < 0`` at a sample
+        of ``dD`` the bound does not hold and only the samples count.
         """
         sampled = float(np.min(W_boundary))
-        cf = self.min_W0_on_dD_closed_form()
+        cf = self.min_W0_on_dD_closed_form(boundary)
         out = {"statement": "D is inside D0 = {x in X: W0 > 0} (W0 > 0 on D)",
                "min_W0_on_dD_sampled": sampled, "boundary_samples": int(len(boundary)),
                "min_W0_on_dD_closed_form": None if cf is None else cf["value"],

@@ -385,3 +385,20 @@ def test_min_W0_on_dD_refuses_a_sample_below_the_closed_form(ex3):
     wb = ex3.energy.numeric("W0")(bd)
     with pytest.raises(SSMCError, match="below the closed-form"):
         ex3.energy.item1_min_on_dD(bd, np.append(wb, wb.min() - 1.0), 1.0)
+
+
+def test_min_W0_on_dD_closed_form_needs_B_not_negative_on_the_samples(ex3):
+    """The bound c1 c4 + kappa rests on B >= 0 on dD; "boundary" points where B < 0 (here points of
+    X outside D, where W0 is far below the bound) make it inapplicable, not a refusal."""
+    import numpy as np
+
+    X = ex3.energy.region.bounds_float()
+    pts = X[:, 0] + (X[:, 1] - X[:, 0]) * np.array([[0.05, 0.05, 0.05], [0.95, 0.1, 0.9]])
+    assert (ex3.energy.cbf.unsafe.level_value(pts) > 0).all()        # outside D, so B < 0 there
+    w = ex3.energy.numeric("W0")(pts)
+    cf = ex3.energy.min_W0_on_dD_closed_form()["value"]
+    assert w.min() < cf                                              # below the bound: it does not hold
+    assert ex3.energy.min_W0_on_dD_closed_form(pts) is None
+    out = ex3.energy.item1_min_on_dD(pts, w, 1.0)
+    assert out["min_W0_on_dD_closed_form"] is None and out["min_W0_on_dD_source"] == "samples"
+    assert out["min_W0_on_dD"] == w.min()
