@@ -114,6 +114,8 @@ def main(argv=None):
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--repeat", type=int, default=15)
     a = ap.parse_args(argv)
+    if a.repeat < 1:
+        ap.error(f"--repeat must be at least 1, got {a.repeat}")
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     import simulate as bench            # benchmarks/simulate.py: the timer that captures run()'s arguments
     from ssmc import codegen, examples

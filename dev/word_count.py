@@ -46,8 +46,10 @@ def _read(path, rev):
 def _files(rev):
     if rev is None:
         return sorted(str(p.relative_to(ROOT)) for p in (ROOT / "book").glob("*") if p.suffix in (".ipynb", ".md"))
-    out = subprocess.run(["git", "ls-tree", "--name-only", rev, "book/"], cwd=ROOT, capture_output=True, text=True,
-                         check=True)
+    out = subprocess.run(["git", "ls-tree", "--name-only", rev, "book/"], cwd=ROOT, capture_output=True, text=True)
+    if out.returncode:
+        print(f"word_count.py: --git {rev}: not a revision of this repository ({out.stderr.strip()})", file=sys.stderr)
+        raise SystemExit(2)
     return sorted(f for f in out.stdout.split() if f.endswith((".ipynb", ".md")))
 
 
