@@ -37,14 +37,28 @@ UNIT_FLAGS ?= -p xdist -n 2 --dist loadgroup
 NBVAL_STAMP := $(BUILD_DIR)/.nbval-verified
 VERIFY      := $(BIN)/python .ci/verify_stamp.py --salt "$(NBVAL_FLAGS)"
 
+# A second floating-point environment on this same machine, for `make test-portable`: glibc's
+# libm (CPython's math, numba-compiled code) without its AVX2/FMA paths, and numpy's own SIMD
+# kernels without their X86_V3 group (numpy 2.4's name; `AVX2 FMA3` would be ignored).
+# OPENBLAS_CORETYPE and everything else are inherited unchanged.  .ci/fp_probe.py first checks
+# that it really changes last bits here (it does nothing without glibc, e.g. on macOS).
+PORTABLE_ENV ?= GLIBC_TUNABLES=glibc.cpu.hwcaps=-AVX2,-FMA,-AVX NPY_DISABLE_CPU_FEATURES=X86_V3
+FP_PROBE     := $(BIN)/python .ci/fp_probe.py --env "$(PORTABLE_ENV)"
+# What `make unit-test-portable` runs (default: the whole unit suite).
+PORTABLE_UNIT_ARGS ?= tests
+
 NOTEBOOKS  = $(wildcard book/*.ipynb)
 UNIT_TESTS = $(wildcard tests/test_*.py tests/*_test.py tests/*/test_*.py tests/*/*_test.py)
 
-.PHONY: help venv test unit-test nbval book check-html figures clean distclean
+.PHONY: help venv test unit-test nbval test-portable unit-test-portable book check-html figures \
+        clean distclean
 
 help:
 	@echo "make venv        create $(VENV) and install requirements.txt (re-runs only when pins change)"
 	@echo "make test        unit tests (pytest tests) + nbval on book/*.ipynb (writes $(NBVAL_STAMP))"
+	@echo "make test-portable  nbval again in a second floating-point environment (PORTABLE_ENV),"
+	@echo "                 after .ci/fp_probe.py checks that it differs here; no stamp is written"
+	@echo "make unit-test-portable  the unit tests in that environment (not part of CI)"
 	@echo "make book        strict Jupyter Book build into $(HTML_DIR) from the stored outputs;"
 	@echo "                 runs nbval first unless $(NBVAL_STAMP) matches the current files"
 	@echo "make check-html  headless-Chromium check of the built pages (math, images, errors)"
@@ -84,6 +98,23 @@ ifneq ($(strip $(NOTEBOOKS)),)
 else
 	@echo "nbval: no book/*.ipynb yet -- skipping nbval"
 endif
+
+# nbval (the same flags) in the second floating-point environment.  It calls pytest directly,
+# not through .ci/verify_stamp.py: it neither writes nor removes $(NBVAL_STAMP) (or the
+# failure record), so `make book` is unaffected by it.  The probe fails first, in one line,
+# if the environment changes nothing here.
+test-portable: $(ENV_READY)
+	@$(FP_PROBE)
+ifneq ($(strip $(NOTEBOOKS)),)
+	env $(PORTABLE_ENV) $(BIN)/python -m pytest $(NBVAL_FLAGS) $(NOTEBOOKS)
+else
+	@echo "test-portable: no book/*.ipynb yet -- skipping nbval"
+endif
+
+# The unit suite in the same environment (not run by .ci/run).
+unit-test-portable: $(ENV_READY)
+	@$(FP_PROBE)
+	env $(PORTABLE_ENV) $(BIN)/python -m pytest $(UNIT_FLAGS) $(PORTABLE_UNIT_ARGS)
 
 # ---------------------------------------------------------------------------
 # Book
