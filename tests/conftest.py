@@ -81,6 +81,31 @@ def rng_points():
     return make
 
 
+@pytest.fixture()
+def cli_main(capsys):
+    """``cli_main(*argv)`` -> ``(exit status, stdout, stderr)`` of ``ssmc.cli.main(argv)`` run in this
+    process, its streams captured: what ``python -m ssmc ARGV`` exits with and prints, without the
+    cost of a new interpreter (imports, the sympy build of an example, loading the compiled loop).
+    argparse's own refusals leave ``parse_args`` through ``SystemExit``; its code is the status.
+    What ``main`` changes in the process is undone after each call: its one-line warning printer
+    (``warnings.showwarning``) and the book's matplotlib style (``map --out``).  The tests of
+    ``tests/test_cli.py`` and ``tests/test_cli_map.py`` keep one real ``python -m ssmc`` per command."""
+    from ssmc import cli     # (before matplotlib: ssmc chooses matplotlib's config directory)
+    import matplotlib
+
+    def run(*argv):
+        capsys.readouterr()                          # what an earlier call printed is not this one's
+        with warnings.catch_warnings(), matplotlib.rc_context():
+            try:
+                rc = cli.main([str(a) for a in argv])
+            except SystemExit as exc:
+                rc = exc.code
+        out, err = capsys.readouterr()
+        return rc, out, err
+
+    return run
+
+
 # --------------------------------------------------------------------------- xdist scheduling
 _MODULE_FIXTURE = re.compile(r"@pytest\.fixture\([^)]*scope\s*=\s*[\"'](module|class|package)[\"']")
 _shares = {}

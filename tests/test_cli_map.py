@@ -1,8 +1,9 @@
 """``python -m ssmc map``: refusals are one line with status 2, the JSON is strict, the figure is drawn.
 
-The command lives in :mod:`ssmc.cli_map`; the launcher below registers it on the parser of
-:mod:`ssmc.cli` the way ``cli.build_parser`` does (and leaves it alone once it is registered
-there), then runs ``cli.main``.
+The command lives in :mod:`ssmc.cli_map`, registered on the parser of :mod:`ssmc.cli` by
+``cli.build_parser``.  One test runs the real entry point, ``python -m ssmc map`` in a new
+interpreter (:func:`run`); the others call ``ssmc.cli.main(["map", ...])`` in this process
+(the ``cli_main`` fixture of ``conftest.py``): the same exit status, stdout and stderr.
 """
 from __future__ import annotations
 
@@ -17,25 +18,12 @@ from ssmc import maps, plotting
 
 from figure_checks import assert_figure_legends_clear
 
-LAUNCH = """
-import argparse, sys
-from ssmc import cli, cli_map
-_build = cli.build_parser
-def build():
-    p = _build()
-    sub = next(a for a in p._actions if isinstance(a, argparse._SubParsersAction))
-    if "map" not in sub.choices:
-        cli_map.add_parser(sub)
-    return p
-cli.build_parser = build
-sys.exit(cli.main(sys.argv[1:]))
-"""
-
 SMALL = ["--bounds", "0.9", "3.1", "-1.1", "1.6"]
 
 
-def run(*args, timeout=300):
-    p = subprocess.run([sys.executable, "-c", LAUNCH, "map", *args], capture_output=True, text=True, timeout=timeout)
+def run(*args):
+    """``python -m ssmc map ARGS`` in a new interpreter: (exit status, stdout, stderr)."""
+    p = subprocess.run([sys.executable, "-m", "ssmc", "map", *args], capture_output=True, text=True)
     return p.returncode, p.stdout, p.stderr
 
 
@@ -65,8 +53,8 @@ def _strict_json(s):
     (["example2", "--controller", "smc", "--grid", "4", "--scheduler", "tcp://127.0.0.1:1"],
      "--scheduler: cannot connect to tcp://127.0.0.1:1"),
 ])
-def test_refusals_are_one_line_with_status_2(args, fragment):
-    rc, out, err = run(*args)
+def test_refusals_are_one_line_with_status_2(cli_main, args, fragment):
+    rc, out, err = cli_main("map", *args)
     assert rc == 2, (out, err)
     assert out == ""
     lines = err.strip().splitlines()
@@ -75,7 +63,7 @@ def test_refusals_are_one_line_with_status_2(args, fragment):
     assert "Traceback" not in err
 
 
-def test_json_is_strict_and_complete():
+def test_json_is_strict_and_complete():      # a real process
     rc, out, err = run("example2", "--controller", "robust", "--grid", "4", "--horizon", "1", *SMALL, "--json")
     assert rc == 0, err
     d = _strict_json(out)
@@ -92,12 +80,12 @@ def test_json_is_strict_and_complete():
     assert "ssmc: design: chunk 5/5 done" in err and "ssmc: map: chunk 2/2 done" in err
 
 
-def test_cli_on_local_workers_gives_the_local_map(tmp_path):
-    args = ["example2", "--controller", "smc", "--grid", "5", "--horizon", "1", *SMALL, "--json"]
-    rc, out, err = run(*args)
+def test_cli_on_local_workers_gives_the_local_map(cli_main, tmp_path):
+    args = ["map", "example2", "--controller", "smc", "--grid", "5", "--horizon", "1", *SMALL, "--json"]
+    rc, out, err = cli_main(*args)
     assert rc == 0, err
     out_png = tmp_path / "map.png"
-    rc2, out2, err2 = run(*args, "--workers", "2", "--out", str(out_png))
+    rc2, out2, err2 = cli_main(*args, "--workers", "2", "--out", str(out_png))
     assert rc2 == 0, err2
     local, dist = _strict_json(out), _strict_json(out2)
     assert dist["backend"]["kind"] == "dask" and dist["backend"]["workers"] == 2
@@ -107,8 +95,8 @@ def test_cli_on_local_workers_gives_the_local_map(tmp_path):
     assert out_png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_text_output_names_the_counts():
-    rc, out, err = run("example2", "--controller", "nominal", "--grid", "3", "--horizon", "0.5", *SMALL,
+def test_text_output_names_the_counts(cli_main):
+    rc, out, err = cli_main("map", "example2", "--controller", "nominal", "--grid", "3", "--horizon", "0.5", *SMALL,
                        "--no-progress")
     assert rc == 0, err
     assert err == ""

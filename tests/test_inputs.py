@@ -165,18 +165,15 @@ def test_the_horizon_is_honoured_exactly(ex2, robust2):
     assert int(b.steps[0]) == 334
 
 
-def test_the_cli_honours_the_horizon():
+def test_the_cli_honours_the_horizon(cli_main):
     import json
-    import subprocess
-    import sys
 
-    base = [sys.executable, "-m", "ssmc", "simulate", "example2", "--x0", "3.5", "1.5"]
-    p = subprocess.run(base + ["--dt", "20", "--horizon", "15"], capture_output=True, text=True, timeout=300)
-    assert p.returncode == 2 and p.stderr == "ssmc: error: dt: 20 exceeds the horizon 15 s; a run needs dt <= horizon\n"
-    p = subprocess.run(base + ["--dt", "0.3", "--horizon", "1", "--controller", "nominal", "--json"],
-                       capture_output=True, text=True, timeout=300)
-    assert p.returncode == 0, p.stderr
-    s = json.loads(p.stdout)
+    base = ["simulate", "example2", "--x0", "3.5", "1.5"]
+    rc, out, err = cli_main(*base, "--dt", "20", "--horizon", "15")
+    assert rc == 2 and out == "" and err == "ssmc: error: dt: 20 exceeds the horizon 15 s; a run needs dt <= horizon\n"
+    rc, out, err = cli_main(*base, "--dt", "0.3", "--horizon", "1", "--controller", "nominal", "--json")
+    assert rc == 0, err
+    s = json.loads(out)
     assert s["steps"] == 4 and s["status"] == "horizon reached" and "at t = 1 s" in s["reason"], s
 
 

@@ -267,29 +267,30 @@ def four_state_manifold():
 
 
 _FOUR_STATES = """
-import json, resource, sys, time
+import json, resource, sys
 sys.path.insert(0, sys.argv[1])
-t0 = time.perf_counter()
 from test_verdicts import four_state_manifold
 from ssmc import checks
 tab = checks.check_design(four_state_manifold())
-print(json.dumps({"seconds": time.perf_counter() - t0, "maxrss_kb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
-                  "rows": [r.as_dict() for r in tab]}))
+# the peak resident set size of this whole process: ru_maxrss is in KiB on Linux, in bytes on macOS
+rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * (1 if sys.platform == "darwin" else 1024)
+print(json.dumps({"maxrss_bytes": rss, "rows": [r.as_dict() for r in tab]}))
 """
 
 
-def test_four_states_build_and_check_in_seconds_and_bounded_memory():
-    # the first edition needed 11.7 GiB (CBF conditions), 1.6 GiB (connectivity) and 32 s
+def test_four_states_build_and_check_with_bounded_memory():
+    # the first edition needed 11.7 GiB (CBF conditions) and 1.6 GiB (connectivity); the sampling
+    # budget bounds it now.  A process of its own (imports included): its peak is not the test run's.
+    # How long it takes depends on the machine and its load: benchmarks/four_states.py measures it.
     import json
     import subprocess
     import sys
     from pathlib import Path
 
     out = subprocess.run([sys.executable, "-c", _FOUR_STATES, str(Path(__file__).parent)], capture_output=True,
-                         text=True, timeout=600, check=True)
+                         text=True, check=True)
     res = json.loads(out.stdout.strip().splitlines()[-1])
-    assert res["seconds"] < 60, res["seconds"]              # whole process, imports included
-    assert res["maxrss_kb"] < 2 * 1024 * 1024, res["maxrss_kb"]
+    assert 0 < res["maxrss_bytes"] < 2 * 2 ** 30, res["maxrss_bytes"]
     rows = {r["name"]: r for r in res["rows"]}
     con = rows["Assumption 2: S_sf connected, with the origin"]
     assert con["holds"] == "inconclusive"                   # 37^4 cells within the budget: too coarse
