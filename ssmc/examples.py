@@ -112,7 +112,9 @@ def example2(lam=1000, kappa=-0.7):
     }
     return Problem("example2", system, energy, manifold, q=0.5, gamma=2.0, initial_conditions=ics,
                         transients=transients, horizon=15.0,
-                        notes={"h": h, "s": s, "paper_tf": {(3.5, 1.5): 2.5, (2.0, 1.0): np.pi, (2.5, 1.25): np.pi}})
+                        notes={"h": h, "s": s, "paper_tf": {(3.5, 1.5): 2.5, (2.0, 1.0): np.pi, (2.5, 1.25): np.pi},
+                               # ... as the paper prints them
+                               "paper_tf_text": {(3.5, 1.5): "2.5", (2.0, 1.0): "π", (2.5, 1.25): "π"}})
 
 
 def example3(lam=487.5263, kappa=-8.7462, channel="first"):
@@ -142,7 +144,7 @@ def example3(lam=487.5263, kappa=-8.7462, channel="first"):
     transients = {x0: TrigTransient.cosine([-2.0, float(np.pi)])}
     return Problem("example3", system, energy, manifold, q=2.0, gamma=2.0, initial_conditions=[x0],
                         transients=transients, horizon=10.0,
-                        notes={"z": z, "channel": channel, "paper_tf": {x0: np.pi / 2}})
+                        notes={"z": z, "channel": channel, "paper_tf": {x0: np.pi / 2}, "paper_tf_text": {x0: "π/2"}})
 
 
 _CACHE = {}

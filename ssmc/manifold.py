@@ -7,7 +7,8 @@
   meets ``dX`` (Example 2),
 * the check of Assumption 2: ``S_sf = {x not in F : sigma(x) = 0}`` is connected and holds the
   origin -- for a 2-D single-input system by tracing the curve (:meth:`SafeManifold.zero_set_arcs`,
-  one polyline per component, with :meth:`SafeManifold.maximise_on_arc` to walk an arc), otherwise
+  one polyline per component, with :meth:`SafeManifold.maximise_on_arc` and
+  :meth:`SafeManifold.minimise_on_arc` to walk an arc), otherwise
   on grid cells (:meth:`SafeManifold.connectivity`); :meth:`SafeManifold.components` picks one.
 """
 from __future__ import annotations
@@ -470,6 +471,19 @@ class SafeManifold:
                 best_v, best_x = float(-res.fun), at(res.x)
         return {"value": best_v, "point": best_x, "max_sampled": float(np.nanmax(vals)),
                 "argmax_sampled": P[i].copy()}
+
+    def minimise_on_arc(self, arc, fun):
+        """The minimum of ``fun`` (numpy function of points (N, 2) -> (N,)) along a traced ``arc``
+        (a dict of :meth:`zero_set_arcs` or an (N, 2) polyline on ``{sigma = 0}``, e.g. the points
+        of a branch): :meth:`maximise_on_arc` on ``-fun``, so the same bounded scalar minimiser
+        (``scipy.optimize.minimize_scalar``, bounded) on the arc-length parameter either side of
+        the best vertex, each candidate projected back onto ``{sigma = 0}``.  Returns ``value``,
+        ``point``, ``min_sampled`` (the best vertex value; ``value <= min_sampled``) and
+        ``argmin_sampled``.
+        """
+        hi = self.maximise_on_arc(arc, lambda P: -np.asarray(fun(P), dtype=float))
+        return {"value": -hi["value"], "point": hi["point"], "min_sampled": -hi["max_sampled"],
+                "argmin_sampled": hi["argmax_sampled"]}
 
     def g0_singularity(self, bounds=None, k=None, outside_F=True, budget=None, rel_tol=1e-8):
         """Where ``g0 = (d sigma/dx) g`` is singular (the relative-degree-one requirement).

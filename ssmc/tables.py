@@ -99,10 +99,13 @@ def fmt_x0(x0, compact=False):
 
 
 def fmt_number(v, digits=6):
-    """A number for a message: ``digits`` significant digits, ``inf``/``nan`` spelled out."""
+    """A number for a message: ``digits`` significant digits, ``inf``/``nan`` spelled out, and
+    zero without a sign (``-0.0`` is a last-bit accident of the arithmetic, not a result)."""
     v = float(v)
     if not math.isfinite(v):
         return str(v)
+    if v == 0:
+        return "0"
     return f"{v:.{digits}g}"
 
 
@@ -122,11 +125,16 @@ def check_table(rows, digits=7):
     """A Markdown table of :func:`ssmc.paper.check_rows` rows (or a subset).
 
     Five narrow columns and a wide last one (``where. note``), so the table fits a book page.
-    ``kind`` says what a row is: ``computed`` (recomputed by the package), ``editorial`` (a
-    reading of the text) or ``not printed`` (a value the paper never states).  The paper's values
-    are shown as printed (up to 10 significant digits), the computed ones to ``digits``.
+    ``kind`` says what a row is (:data:`ssmc.paper.KINDS`): ``computed`` (recomputed by the
+    package), ``reconstruction`` (how a wrong printed number arises; "agrees" there means the
+    reconstruction reproduces it), ``editorial`` (a reading of the text) or ``not printed`` (a
+    value the paper never states).  The paper's values are shown as printed
+    (:func:`ssmc.paper.paper_shown`: the row's ``paper_text``, e.g. ``487.5263`` or ``π/2``, else
+    up to 10 significant digits), the computed ones to ``digits``.
     """
-    out = [{"id": f"`{r.id}`", "kind": r.kind, "paper": format_value(r.paper, 10),
+    from .paper import paper_shown
+
+    out = [{"id": f"`{r.id}`", "kind": r.kind, "paper": paper_shown(r, 10, missing="(not printed)"),
             "computed": format_value(r.computed, digits), "agrees": format_value(bool(r.agrees)),
             "about": f"{r.where}. {r.note}"} for r in rows]
     return markdown_table(out, [("id", "id"), ("kind", "kind"), ("paper", "paper"), ("computed", "computed"),

@@ -146,7 +146,9 @@ class TrigTransient:
         mismatch = float(np.linalg.norm(s0 - p0))
         p2 = mismatch <= 1e-9 * max(1.0, float(np.linalg.norm(s0)))
         if not p2 and warn:
-            warnings.warn(f"phi(0) = {p0.tolist()} differs from sigma(x0) = {s0.tolist()} by {mismatch:.4g}: "
+            # 10 significant digits: the message reads the same on every machine (last bits differ)
+            vec = lambda v: str([float(f"{c:.10g}") for c in v])  # noqa: E731
+            warnings.warn(f"phi(0) = {vec(p0)} differs from sigma(x0) = {vec(s0)} by {mismatch:.4g}: "
                           "P.2 fails, so sigma reaches phi only after a time T (remark on unknown initial conditions)",
                           SSMCWarning, stacklevel=2)
         left = self.a + self.b * math.cos(self.tf) + self.c * math.sin(self.tf)

@@ -1,4 +1,12 @@
-"""The command line: output contracts and one-line errors with status 2."""
+"""The command line: output contracts and one-line errors with status 2.
+
+One test per command runs the real entry point, ``python -m ssmc`` in a new interpreter
+(:func:`run`): ``check --json`` and ``simulate`` with its warning on stderr (``figures`` in
+``tests/test_figures.py``, ``map`` in ``tests/test_cli_map.py``, refusals through a process in
+``tests/test_faults.py``).  The others call ``ssmc.cli.main(argv)`` in this process (the
+``cli_main`` fixture of ``conftest.py``): the same exit status, stdout and stderr, without a new
+interpreter's imports and sympy build each time.
+"""
 import json
 import math
 import subprocess
@@ -8,34 +16,54 @@ import pytest
 
 
 def run(*args):
-    p = subprocess.run([sys.executable, "-m", "ssmc", *args], capture_output=True, text=True, timeout=300)
+    """``python -m ssmc ARGS`` in a new interpreter: (exit status, stdout, stderr)."""
+    p = subprocess.run([sys.executable, "-m", "ssmc", *args], capture_output=True, text=True)
     return p.returncode, p.stdout, p.stderr
 
 
-def test_check_json_contract():
+def test_check_json_contract():       # a real process
+    from ssmc.paper import KINDS
+
     rc, out, err = run("check", "--json")
     assert rc == 0, err
     rows = json.loads(out)
     assert len(rows) >= 30
     for r in rows:
-        assert set(r) == {"id", "where", "paper", "computed", "agrees", "note", "kind"}
+        assert set(r) == {"id", "where", "paper", "paper_text", "computed", "agrees", "note", "kind"}
         assert isinstance(r["agrees"], bool)
-        assert r["kind"] in ("computed", "editorial", "not printed")
+        assert r["kind"] in KINDS
+        assert r["paper_text"] is None or (isinstance(r["paper_text"], str) and r["paper"] is not None)
     computed = [r for r in rows if r["kind"] == "computed"]
     assert sum(not r["agrees"] for r in computed) >= 10
     assert all(r["paper"] is None and r["agrees"] for r in rows if r["kind"] == "not printed")
 
 
-def test_check_table():
-    rc, out, _ = run("check")
-    assert rc == 0
+def test_check_table(cli_main):
+    from ssmc import paper
+
+    rc, out, err = cli_main("check")
+    assert rc == 0 and err == "", err
+    rows = paper.check_rows()                  # (computed once per process: the table's own rows)
+    lines = out.strip().splitlines()
+    assert len(rows) >= 59 and len(lines) == 1 + len(rows) + 2      # header, one line per row, blank, counts
+    assert [ln.split()[0] for ln in lines[1:1 + len(rows)]] == [r.id for r in rows]
     assert "ex2.eta" in out
-    last = out.strip().splitlines()[-1]
-    assert last.startswith("59 rows: computed ") and "editorial " in last and "not printed " in last
+    counts = paper.counts_by_kind(rows)
+    assert lines[0].split()[:2] == ["id", "where"] and lines[-1].startswith(f"{len(rows)} rows: ")
+    for k, c in counts.items():                # every kind with its true counts
+        assert f"{k} {c['rows']} ({c['agree']} agree, {c['disagree']} disagree)" in lines[-1]
+    assert counts["computed"]["disagree"] >= 10 and counts["editorial"]["rows"] and counts["not printed"]["rows"]
+    # the paper's values as printed, and each row's verdict in its own words
+    by_id = {ln.split()[0]: ln for ln in lines[1:1 + len(rows)]}
+    assert " 487.5263 " in by_id["ex3.lambda"] and " π/2 " in by_id["ex3.tf"]
+    for r in rows:
+        word = paper.verdict(r)
+        assert f"  {word if r.agrees else word.upper()}  " in by_id[r.id], r.id
 
 
-def test_simulate_json_contract():
-    rc, out, err = run("simulate", "example2", "--x0", "2.5", "1.25", "--controller", "robust", "--horizon", "3", "--json")
+def test_simulate_json_contract(cli_main):
+    rc, out, err = cli_main("simulate", "example2", "--x0", "2.5", "1.25", "--controller", "robust", "--horizon", "3",
+                            "--json")
     assert rc == 0, err
     d = json.loads(out)
     for key in ("entered_unsafe", "first_unsafe_time", "min_barrier_margin", "reach_time", "final_norm",
@@ -46,23 +74,23 @@ def test_simulate_json_contract():
     assert d["min_barrier_margin"] > 0.1
 
 
-def test_simulate_example3_smc_enters_D():
-    rc, out, err = run("simulate", "example3", "--x0", "2", "2.5", repr(math.pi), "--controller", "smc",
+def test_simulate_example3_smc_enters_D(cli_main):
+    rc, out, err = cli_main("simulate", "example3", "--x0", "2", "2.5", repr(math.pi), "--controller", "smc",
                        "--horizon", "1", "--json")
     assert rc == 0, err
     d = json.loads(out)
     assert d["entered_unsafe"] is True and 0 < d["first_unsafe_time"] < 0.1 and d["min_barrier_margin"] < 0
 
 
-def test_simulate_paper_phi_warns_about_P2():
+def test_simulate_paper_phi_warns_about_P2():      # a real process: its own warning filters and stderr
     rc, out, err = run("simulate", "example2", "--x0", "3.5", "1.5", "--horizon", "1")
     assert rc == 0
     assert "warning: phi(0) = [6.0] differs from sigma(x0) = [6.5]" in err
     assert "Traceback" not in err
 
 
-def test_simulate_alpha_beta_and_dt():
-    rc, out, err = run("simulate", "example2", "--x0", "3.5", "1.5", "--alpha", "3.25", "--beta", "-1",
+def test_simulate_alpha_beta_and_dt(cli_main):
+    rc, out, err = cli_main("simulate", "example2", "--x0", "3.5", "1.5", "--alpha", "3.25", "--beta", "-1",
                        "--horizon", "1", "--dt", "2e-4", "--json")
     assert rc == 0, err
     assert json.loads(out)["steps"] == 5000
@@ -91,12 +119,13 @@ def test_simulate_alpha_beta_and_dt():
     (("figures", "--out", "/etc/passwd/figs"), "--out: cannot write figures into /etc/passwd/figs (/etc/passwd is not a directory)"),
     (("bogus",), "invalid choice"),
 ])
-def test_bad_input_one_line_status_2(args, fragment):
-    rc, out, err = run(*args)
-    assert rc == 2
+def test_bad_input_one_line_status_2(cli_main, args, fragment):
+    rc, out, err = cli_main(*args)
+    assert rc == 2, (out, err)
+    assert out == ""
     assert "Traceback" not in err
     lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert len(lines) == 1, err
+    assert len(lines) == 1 and lines[0].startswith("ssmc: error: "), err
     assert fragment in lines[0]
 
 
@@ -106,34 +135,36 @@ def _strict_loads(text):
     return json.loads(text, parse_constant=refuse)
 
 
-def test_simulate_json_is_strict_and_carries_the_verdict():
+def test_simulate_json_is_strict_and_carries_the_verdict(cli_main):
     # Euler divergence at dt = 1: the state becomes huge; JSON has no NaN/Infinity, the verdict says why
-    rc, out, _ = run("simulate", "example2", "--x0", "3.5", "1.5", "--dt", "1", "--horizon", "250",
+    rc, out, _ = cli_main("simulate", "example2", "--x0", "3.5", "1.5", "--dt", "1", "--horizon", "250",
                      "--controller", "smc", "--json")
     assert rc == 0
     d = _strict_loads(out)
     assert d["verdict"] == "diverged" and d["reach_time"] is None and "escaped" in d["reason"]
-    rc, out, _ = run("simulate", "example2", "--x0", "3.5", "1.5", "--horizon", "3", "--json")
+    rc, out, _ = cli_main("simulate", "example2", "--x0", "3.5", "1.5", "--horizon", "3", "--json")
+    assert rc == 0
     d = _strict_loads(out)
     assert d["verdict"] in ("safe and converged", "safe, not converged") and d["entered_unsafe"] is False
     assert {h["name"] for h in d["hypotheses"]} >= {"P.2", "Assumption 2"}
 
 
-def test_an_overflowing_start_ends_in_one_verdict_not_a_traceback():
-    rc, out, err = run("simulate", "example2", "--x0", "1e155", "1e155", "--controller", "smc", "--horizon", "1", "--json")
+def test_an_overflowing_start_ends_in_one_verdict_not_a_traceback(cli_main):
+    rc, out, err = cli_main("simulate", "example2", "--x0", "1e155", "1e155", "--controller", "smc", "--horizon", "1",
+                            "--json")
     assert rc == 0 and "Traceback" not in err
     d = _strict_loads(out)
     assert d["verdict"] in ("diverged", "numerical failure", "safe, not converged")
 
 
-def test_the_cli_records_sparsely_but_its_margin_is_over_every_step(ex2):
+def test_the_cli_records_sparsely_but_its_margin_is_over_every_step(ex2, cli_main):
     import warnings
 
     from ssmc.control import RobustController
     from ssmc.simulate import simulate
     from ssmc.systems import SSMCWarning
 
-    rc, out, err = run("simulate", "example2", "--x0", "3.5", "1.5", "--horizon", "4", "--json")
+    rc, out, err = cli_main("simulate", "example2", "--x0", "3.5", "1.5", "--horizon", "4", "--json")
     assert rc == 0, err
     s = json.loads(out)
     with warnings.catch_warnings():
@@ -142,6 +173,6 @@ def test_the_cli_records_sparsely_but_its_margin_is_over_every_step(ex2):
                         (3.5, 1.5), 4.0).summary
     assert s["recorded_every"] == 200 and s["margin_sampled_every"] == 1
     assert s["min_barrier_margin"] == full.min_barrier_margin and s["steps"] == full.steps
-    rc, out, err = run("simulate", "example2", "--x0", "3.5", "1.5", "--horizon", "1", "--controller", "nominal",
+    rc, out, err = cli_main("simulate", "example2", "--x0", "3.5", "1.5", "--horizon", "1", "--controller", "nominal",
                        "--json")
     assert rc == 0 and json.loads(out)["recorded_every"] == 1    # item 4 is read along every step

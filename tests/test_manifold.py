@@ -186,6 +186,25 @@ def test_example2_assumption2_with_F_equal_X_gives_two_rays(ex2):
     assert c["components"] == 2 and c["contains_origin"] is True and c["connected"] is False
 
 
+def test_minimise_on_arc_closed_form(ex2):
+    """On the origin's arc of S_sf, outside X the line x1 = -2 x2: the nearest point to
+    p = (-1, 3) is its projection (-2, 1), at squared distance 5; the bounded minimiser finds it
+    between the vertices, and never above the best vertex."""
+    M = ex2.manifold
+    arc = next(a for a in M.zero_set_arcs() if a["contains_origin"])
+    p = np.array([-1.0, 3.0])
+    d = np.array([-2.0, 1.0]) / math.sqrt(5)
+    assert np.allclose((p @ d) * d, [-2.0, 1.0])                          # the projection
+    res = M.minimise_on_arc(arc, lambda P: np.sum((np.asarray(P) - p) ** 2, axis=1))
+    assert res["value"] == pytest.approx(5.0, abs=1e-10)
+    assert np.allclose(res["point"], [-2.0, 1.0], atol=1e-6)
+    assert res["value"] <= res["min_sampled"] + 1e-15
+    assert abs(float(M.sigma_at(res["point"])[0])) < 1e-12                  # on {sigma = 0}
+    # it is the maximum of -fun, and the arc may be given as a bare polyline
+    hi = M.maximise_on_arc(arc["points"], lambda P: -np.sum((np.asarray(P) - p) ** 2, axis=1))
+    assert hi["value"] == pytest.approx(-res["value"], abs=1e-12)
+
+
 # ============================================================================= Example 3
 def test_example3_outer_g0_closed_form(ex3):
     x1, x2, x3 = ex3.states

@@ -1,12 +1,16 @@
 """The `check` table: every paper number recomputed, and each verdict pinned with its reason.
 
-Rows come in three kinds (:data:`ssmc.paper.KINDS`).  Only ``"computed"`` rows count as computed
+Rows come in four kinds (:data:`ssmc.paper.KINDS`).  Only ``"computed"`` rows count as computed
 findings, and their verdicts are not read from ``agrees``: each computed row's comparison with the
 paper is redone here from its ``paper`` and ``computed`` values (see ``COMPARE``), and ``agrees``
-must match it.  ``"editorial"`` rows are readings of the text, counted apart.
+must match it.  ``"reconstruction"`` rows recompute how a wrong printed number arises; whether
+they reproduce it is redone too (``RECONSTRUCT``), and they are counted apart, never as
+agreements.  ``"editorial"`` rows are readings of the text, counted apart.  A slip (``SLIPS``)
+never agrees.
 """
 import math
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,7 +27,10 @@ def rows():
 # ---------------------------------------------------------------------------------------------
 # the kind of every row, pinned
 
-NOT_PRINTED = {"ex2.c1", "ex2.c2", "ex2.c3", "ex2.c4", "ex2.W0_1m05", "ex3.corrected_pair", "ex3.eps"}
+NOT_PRINTED = {"ex2.c1", "ex2.c2", "ex2.c3", "ex2.c4", "ex2.W0_1m05", "ex2.W0_x0", "ex3.corrected_pair", "ex3.eps"}
+RECONSTRUCTION = {"ex3.c4_origin", "ex3.lambda_origin", "ex3.lambda_printed_formula"}
+#: the rows chapter 8 lists as slips: a slip never agrees, even where the intended value is right
+SLIPS = {"ex2.crossings", "ex2.x0_on_dX", "lemma1.sigma_bar_order", "ex2.kappa"}
 EDITORIAL = {
     "ex2.x0_on_dX", "ex2.fig4_x0", "ex3.gradB_g_sign", "ex3.gradB_g_zero", "ex3.delta_channel",
     "lemma1.norm_ineq", "eq14.sign", "remark3.inclusion", "lemma1.sigma_dot_bracket", "fig7.caption",
@@ -84,10 +91,19 @@ def _grad_e2(r):
     return sp.sympify(m[1]) == 0 and sp.sympify(m[2]) == 0
 
 
+def _printed_points(r):
+    """The points of the printed set {x : x = (2, -1), x = (1, -1/2)}."""
+    return [tuple(float(sp.sympify(v)) for v in m.split(","))
+            for m in re.findall(r"x = \(([^)]*)\)", r.paper)]
+
+
 def _crossings(r):
-    want = sorted(sp.sympify("[" + r.paper + "]"))
+    # read as printed, the set asks x to equal every listed point at once: empty for two points
+    pts = _printed_points(r)
+    literal = [p for p in pts if all(np.allclose(p, q) for q in pts)]
     got = sorted(r.computed)
-    return len(got) == len(want) and bool(np.allclose(np.array(got, float), np.array(want, float), atol=1e-9))
+    return len(got) == len(literal) and bool(np.allclose(np.array(got, float).reshape(-1, 2),
+                                                         np.array(sorted(literal), float).reshape(-1, 2), atol=1e-9))
 
 
 def _item4(r):
@@ -169,7 +185,8 @@ def _outside_F_before_tf(r):
 
 
 COMPARE = {
-    "ex2.kappa": printed("-0.7"),
+    # Section IV states kappa = -c1 c4 as an identity; the printed -0.7 is compared with it exactly
+    "ex2.kappa": exact(-0.7),
     "ex2.lambda": exceeds,
     "ex1.grad_e2": _grad_e2,
     "ex2.crossings": _crossings,
@@ -191,11 +208,8 @@ COMPARE = {
     "ex3.c3": printed("24.6"),
     "ex3.c4": printed("8.74"),
     "ex3.kappa": printed("-8.7462"),
-    "ex3.lambda_printed_formula": exceeds,
     "ex3.lambda_sec4_paper_consts": exceeds,
     "ex3.lambda": exceeds,
-    "ex3.c4_origin": truncated("8.74"),
-    "ex3.lambda_origin": printed("487.5263"),
     "ex3.D_in_D0": _positive_on_dD,
     "ex3.sigma0": exact([-2.0, math.pi]),
     "ex3.tf": exact(math.pi / 2),
@@ -207,8 +221,16 @@ COMPARE = {
     "ex3.reaching_in_F": _outside_F_before_tf,
 }
 
+#: whether each reconstruction reproduces the printed (wrong) number, redone
+RECONSTRUCT = {
+    "ex3.lambda_printed_formula": exceeds,   # the printed inequality, with the printed constants
+    "ex3.c4_origin": truncated("8.74"),
+    "ex3.lambda_origin": printed("487.5263"),
+}
+
 #: computed rows whose recomputed comparison fails, and the reason their note gives
 COMPUTED_DISAGREE = {
+    "ex2.kappa": "rounded to one decimal", "ex2.crossings": "empty",
     "ex2.alpha[3.5,1.5]": "sigma(x0) = 6.5",
     "ex3.c1": "c1 = c2 = 1/2", "ex3.c2": "c1 = c2 = 1/2",
     "ex3.c4": "KKT", "ex3.kappa": "true c1",
@@ -230,6 +252,7 @@ EDITORIAL_DISAGREE = {
     "fig7.caption": "green", "fig3.caption_W": "W is W0",
     "sec4.X_compact": "open", "def1.closure": "closure", "thm1.missing_term": "dropped",
     "ex3.gradV_zero_notation": "x2-axis",
+    "ex2.x0_on_dX": "edge of the box", "lemma1.sigma_bar_order": "not defined for m > 1",
 }
 
 
@@ -252,20 +275,22 @@ def test_ids_unique_and_fields_complete():
     assert len(ids) == len(set(ids))
     for r in rs:
         assert r.where and r.note
-        assert set(r.as_dict()) == {"id", "where", "paper", "computed", "agrees", "note", "kind"}
+        assert set(r.as_dict()) == {"id", "where", "paper", "computed", "agrees", "note", "kind", "paper_text"}
         assert r.as_dict()["kind"] == r.kind
 
 
 def test_every_kind_is_in_KINDS(rows):
-    assert paper.KINDS == ("computed", "editorial", "not printed")
+    assert paper.KINDS == ("computed", "reconstruction", "editorial", "not printed")
     assert all(r.kind in paper.KINDS for r in rows.values())
     assert {r.kind for r in rows.values()} == set(paper.KINDS)
 
 
 def test_the_kind_of_each_row(rows):
-    want = {i: "not printed" if i in NOT_PRINTED else "editorial" if i in EDITORIAL else "computed" for i in rows}
+    want = {i: "not printed" if i in NOT_PRINTED else "editorial" if i in EDITORIAL else
+            "reconstruction" if i in RECONSTRUCTION else "computed" for i in rows}
     assert {i: r.kind for i, r in rows.items()} == want
     assert set(COMPARE) == {i for i, r in rows.items() if r.kind == "computed"}
+    assert set(RECONSTRUCT) == {i for i, r in rows.items() if r.kind == "reconstruction"}
 
 
 def test_row_rejects_an_unknown_kind():
@@ -295,6 +320,42 @@ def test_computed_verdict_is_the_recomputed_comparison(rows, rid):
     assert COMPARE[rid](r) == r.agrees, r
 
 
+@pytest.mark.parametrize("rid", sorted(RECONSTRUCT))
+def test_reconstruction_verdict_is_recomputed(rows, rid):
+    r = rows[rid]
+    assert r.kind == "reconstruction" and r.note.startswith("a reconstruction")
+    assert RECONSTRUCT[rid](r) == r.agrees, r
+    assert r.agrees                      # each reproduces the printed number ...
+    assert paper.verdict(r) == "reproduces"
+
+
+def test_reconstructions_reproduce_wrong_numbers_and_are_not_agreements(rows):
+    # ... and the number each reproduces is wrong: 8.74 is not c4, 487.5263 is below Section IV's bound
+    assert not COMPARE["ex3.c4"](rows["ex3.c4"]) and not rows["ex3.lambda"].agrees
+    counts = paper.counts_by_kind()
+    assert counts["reconstruction"] == {"rows": 3, "agree": 3, "disagree": 0}
+    comp = [r for r in paper.check_rows() if r.kind == "computed"]
+    assert counts["computed"]["agree"] == sum(COMPARE[r.id](r) for r in comp)
+    assert not RECONSTRUCTION & {r.id for r in comp}
+
+
+@pytest.mark.parametrize("rid", sorted(SLIPS))
+def test_a_slip_never_agrees(rows, rid):
+    r = rows[rid]
+    assert r.agrees is False and r.note.startswith("a slip"), r
+    assert paper.verdict(r) == "disagrees"
+
+
+def test_the_slips_intended_values_are_right(rows):
+    # ex2.crossings: the intended set, "x = (2, -1) or x = (1, -1/2)", is the recomputed one
+    assert sorted(_printed_points(rows["ex2.crossings"])) == sorted(rows["ex2.crossings"].computed) \
+        == [(1.0, -0.5), (2.0, -1.0)]
+    # ex2.kappa: -c1 c4 = -(2 - sqrt(2/3))^2 / 2 rounds to the printed -0.7 but is not it
+    k = -0.5 * (2 - math.sqrt(2 / 3)) ** 2
+    assert round(k, 1) == -0.7 and abs(k + 0.7) > 1e-4
+    assert rows["ex2.kappa"].computed == pytest.approx(k, rel=1e-12)
+
+
 def test_counts_by_kind(rows):
     rs = paper.check_rows()
     counts = paper.counts_by_kind()
@@ -311,8 +372,10 @@ def test_counts_by_kind(rows):
     assert counts["not printed"]["disagree"] == 0
     # a hand-made table
     mk = lambda i, ok, kind: paper.Row(i, "w", 1.0, 1.0, ok, "n", kind=kind)
-    small = [mk("a", True, "computed"), mk("b", False, "computed"), mk("c", False, "editorial")]
+    small = [mk("a", True, "computed"), mk("b", False, "computed"), mk("c", False, "editorial"),
+             mk("d", True, "reconstruction")]
     assert paper.counts_by_kind(small) == {"computed": {"rows": 2, "agree": 1, "disagree": 1},
+                                           "reconstruction": {"rows": 1, "agree": 1, "disagree": 0},
                                            "editorial": {"rows": 1, "agree": 0, "disagree": 1},
                                            "not printed": {"rows": 0, "agree": 0, "disagree": 0}}
     with pytest.raises(ValueError):
@@ -324,6 +387,7 @@ def test_many_inconsistencies_found(rows):
     # from the recomputed comparisons, not from agrees
     found = {i for i, r in rows.items() if r.kind == "computed" and not COMPARE[i](r)}
     assert found == set(COMPUTED_DISAGREE)
+    assert SLIPS <= set(COMPUTED_DISAGREE) | set(EDITORIAL_DISAGREE)
     assert len(found) > 12
     # the readings of the text are counted apart
     assert {i for i, r in rows.items() if r.kind == "editorial" and not r.agrees} == set(EDITORIAL_DISAGREE)
@@ -345,7 +409,7 @@ def test_recomputed_values(rows, rid, expected):
 
 
 @pytest.mark.parametrize("rid", [
-    "ex2.kappa", "ex2.lambda", "ex1.grad_e2", "ex2.crossings", "ex2.W0_2m1", "ex2.eta",
+    "ex2.lambda", "ex1.grad_e2", "ex2.W0_2m1", "ex2.eta",
     "ex2.alpha[2,1]", "ex2.alpha[2.5,1.25]", "ex3.c3", "ex3.sigma0", "ex3.tf",
     "ex3.gradV_g", "ex3.mu", "ex3.smc_crosses_D", "ex3.robust_safe",
 ])
@@ -408,9 +472,9 @@ def test_json_serialisable():
 
 def test_where_the_example3_numbers_come_from(rows):
     # 487.5263 is the printed (typo) bound plus 10; 8.74 is ||x||^2 at the dD point below D's centre
-    assert COMPARE["ex3.lambda_origin"](rows["ex3.lambda_origin"])
+    assert RECONSTRUCT["ex3.lambda_origin"](rows["ex3.lambda_origin"])
     assert rows["ex3.lambda_origin"].computed == pytest.approx(8.7462 * math.exp(4) + 10, abs=1e-9)
-    assert COMPARE["ex3.c4_origin"](rows["ex3.c4_origin"])
+    assert RECONSTRUCT["ex3.c4_origin"](rows["ex3.c4_origin"])
     assert rows["ex3.c4_origin"].computed == pytest.approx(8 + (math.pi / 2 - 1 / math.sqrt(2)) ** 2)
     # and a corrected (lambda, kappa) -- bound + 10 and -c1 c4 -- satisfies Assumption 1 items 1 and 3
     lam, kap = rows["ex3.corrected_pair"].computed
@@ -500,3 +564,85 @@ def test_reaching_in_F_does_not_put_a_hypothesis_in_the_paper(rows):
     assert "Remark 6.1" in r.note and "fails" in r.note and not r.agrees
     t = float(re.fullmatch(r"enters X at t = (\S+) s", r.computed)[1])
     assert 0 < t < math.pi / 2
+
+
+# ---------------------------------------------------------------------------------------------
+# the paper's printed text, and where the rows say a statement is
+
+#: the paper's LaTeX source, beside the repository (as tests/test_equation_numbers.py reads it)
+_SRC = Path(__file__).resolve().parents[2] / "shared" / "paper" / "safe-sliding-mode-control.tex"
+TEX = _SRC.read_text(encoding="utf-8") if _SRC.exists() else None
+
+
+def _is_number(v):
+    vals = v if isinstance(v, (list, tuple)) else [v]
+    return all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in vals)
+
+
+def _value_of_text(text):
+    """The value of a printed text: ``"487.5263"``, ``"π/2"``, ``"(-2, π)"``."""
+    expr = sp.sympify(text.replace("π", "pi").replace("(", "[").replace(")", "]"))
+    return [float(e) for e in expr] if isinstance(expr, (list, tuple)) else float(expr)
+
+
+def test_numeric_paper_values_carry_the_printed_text(rows):
+    numeric = [r for r in rows.values() if r.paper is not None and _is_number(r.paper)]
+    assert len(numeric) > 20
+    for r in numeric:
+        assert r.paper_text is not None, r.id
+        assert np.allclose(_value_of_text(r.paper_text), r.paper, rtol=0, atol=1e-15), (r.id, r.paper_text)
+    # statements are their own text; an unprinted value has none
+    assert all(r.paper_text is None for r in rows.values() if r.paper is None or isinstance(r.paper, str))
+
+
+def test_printed_text_as_the_paper_prints_it(rows):
+    assert {rows[i].paper_text for i in ("ex3.lambda", "ex3.lambda_origin", "ex3.lambda_printed_formula",
+                                         "ex3.lambda_sec4_paper_consts")} == {"487.5263"}
+    assert rows["ex2.tf[2,1]"].paper_text == rows["ex2.tf[2.5,1.25]"].paper_text == "π"
+    assert rows["ex3.tf"].paper_text == "π/2" and rows["ex2.tf[3.5,1.5]"].paper_text == "2.5"
+    assert paper.paper_shown(rows["ex3.lambda"]) == "487.5263" and paper.paper_shown(rows["ex3.tf"]) == "π/2"
+    assert paper.paper_shown(rows["ex2.c1"]) == "not printed"
+    with pytest.raises(ValueError):
+        paper.Row("a.x", "w", None, 1.0, True, "n", kind="not printed", paper_text="1")
+
+
+@pytest.mark.skipif(TEX is None, reason="the paper's LaTeX source is not beside the repository")
+def test_printed_text_is_in_the_papers_source(rows):
+    tex = TEX.replace(" ", "")
+    for r in rows.values():
+        if r.paper_text is None:
+            continue
+        for tok in re.findall(r"-?\d+(?:\.\d+)?|π(?:/2)?", r.paper_text):
+            t = tok.replace("π", "\\pi")
+            assert t in tex, (r.id, tok)
+    for t in ("t_f=\\pi$", "t_f=\\pi/2$", "\\lambda=487.5263", "\\kappa=-0.7$", "\\kappa=-c_1c_4=-8.7462"):
+        assert t in tex, t
+
+
+@pytest.mark.skipif(TEX is None, reason="the paper's LaTeX source is not beside the repository")
+def test_locators_name_the_section_the_text_is_in(rows):
+    sec3b = TEX.index("\\subsection{Robust stabilization and safety}")
+    sec4 = TEX.index("\\section{Numerical examples}")
+    # 'from now on g0 is non-singular' opens Section III-B
+    assert sec3b < TEX.index("From now on we assume that the matrix $g_0") < sec3b + 200
+    assert "III-B" in rows["ex2.g0_singular"].where and "III-A" not in rows["ex2.g0_singular"].where
+    # the kappa rule and the lambda bound are Section IV's opening text, not eq. (6) of Example 1
+    rule = TEX.index("$\\kappa=-c_1c_4$", sec4)
+    assert sec4 < TEX.index("\\lambda>\\dfrac{c_2c_3-c_1c_4}{\\epsilon}", sec4) < rule < TEX.index("\\begin{example}", sec4)
+    assert "\\kappa=-c_1c_4" not in TEX[:sec4].replace(" ", "")
+    for rid in ("ex2.kappa", "ex2.lambda"):
+        assert "Sec. IV, opening" in rows[rid].where and "eq. (6): " not in rows[rid].where, rows[rid].where
+    # Example 1 prints the values right after eq. (6)
+    w = TEX.index("\\label{ec:function_W_ex}")
+    assert TEX.index("with $\\lambda=1000$ and $\\kappa=-0.7$", w) - w < 300
+
+
+def test_W0_at_the_main_runs_start(rows):
+    r = rows["ex2.W0_x0"]
+    # outside X, W0 = V - lambda e^-4 + kappa with V = x1^2 + x1 x2 + x2^2
+    w0 = 3.5 ** 2 + 3.5 * 1.5 + 1.5 ** 2 - 1000 * math.exp(-4) - 0.7
+    assert r.kind == "not printed" and r.paper is None and r.computed == pytest.approx(w0, abs=1e-12)
+    assert w0 == pytest.approx(0.734361, abs=1e-6) and w0 > 0
+    # item 3 holds (W0 < 0 on dX: 13 - 1000 e^-4 - 0.7 at the corner (3, 1)), so the check passes
+    assert 13 - 1000 * math.exp(-4) - 0.7 < 0 and r.agrees
+    assert "outside U" in r.note and "meets D" in r.note and "item 3" in r.note

@@ -281,6 +281,27 @@ def test_ex2_corner_branch_lies_outside_F_and_eta_is_the_largest_choice(e2):
     assert not examples.get("example2").manifold.F_contains(br).any()
 
 
+def test_ex2_fig4_start_is_outside_U_and_its_sublevel_set_meets_D(rows, e2):
+    # x0 = (3.5, 1.5) is outside X: W0 = V - lambda e^-4 + kappa = 19.75 - 18.3156 - 0.7 > 0
+    w0 = float(e2["Wout"](3.5, 1.5))
+    assert w0 == pytest.approx(19.75 - 1000 * EPS - 0.7, abs=1e-12) and w0 > 0
+    assert rows["ex2.W0_x0"].computed == pytest.approx(w0, abs=1e-12)
+    # on dD the barrier term vanishes: W0 = V + kappa; its minimum over dD, on the closed form of dD
+    v = np.linspace(-math.sqrt(2 / 3) + 1e-9, math.sqrt(2 / 3) - 1e-9, 200001)
+    u = np.sqrt(1 - 1 / (4 - 1 / (1 - v ** 2)))
+    bd = np.r_[np.c_[2 - u, v], np.c_[2 + u, v]]
+    Wd = bd[:, 0] ** 2 + bd[:, 0] * bd[:, 1] + bd[:, 1] ** 2 - 0.7
+    i = int(np.argmin(Wd))
+    assert Wd[i] == pytest.approx(0.406746, abs=1e-6) and Wd[i] < w0
+    # a point of the open D just inside the minimiser, with W0 still below W0(x0): {W0 <= W0(x0)} meets D
+    p = bd[i] + 1e-4 * (np.array([2.0, 0.0]) - bd[i])
+    assert 1 / (1 - (p[0] - 2) ** 2) + 1 / (1 - p[1] ** 2) < 4 and float(e2["W"](*p)) < w0
+    # the row's sampled minimum is an upper bound of the true one, below W0(x0) as well
+    assert f"{Wd[i]:.4f}" in rows["ex2.W0_x0"].note
+    # item 3: W0 < 0 on dX (max at the corner (3, 1)), which separates R^n \ (D0 u U) from [D0]
+    assert 13 - 1000 * EPS - 0.7 < 0 and rows["ex2.W0_x0"].agrees
+
+
 def test_ex2_P1_says_nothing_about_D(rows, e2):
     # sigma takes on D every value the paper's phi take (0 .. 6), so sigma = phi does not keep x out of D
     g1, g2 = np.meshgrid(np.linspace(1.0005, 2.9995, 1201), np.linspace(-0.9995, 0.9995, 1201))
