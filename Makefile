@@ -106,7 +106,7 @@ endif
 test-portable: $(ENV_READY)
 	@$(FP_PROBE)
 ifneq ($(strip $(NOTEBOOKS)),)
-	env $(PORTABLE_ENV) $(BIN)/python -m pytest $(NBVAL_FLAGS) $(NOTEBOOKS)
+	env $(PORTABLE_ENV) SSMC_NBVAL_PORTABLE=1 $(BIN)/python -m pytest $(NBVAL_FLAGS) $(NOTEBOOKS)
 else
 	@echo "test-portable: no book/*.ipynb yet -- skipping nbval"
 endif

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import codegen, verdict
+from . import codegen, digits, verdict
 from .control import loop_args
 from .manifold import SafeManifold
 from .simulate import step_time, validate_step
@@ -230,6 +230,7 @@ def prepare(manifold: SafeManifold, controller, X0, horizon, dt=1e-4, *, phis=No
     if np.any(lev <= 0):
         i = int(np.flatnonzero(lev <= 0)[0])
         raise SSMCError(f"X0: row {i} = {X0[i].tolist()} lies in the closure of the unsafe set D")
+    X0 = digits.perturbed(X0)   # the identity unless a digits study perturbs the inputs (ssmc.digits)
     args = loop_args(controller, m)
     band_factor = check_number("band_factor", band_factor, positive=True)
     radius = verdict.convergence_radius(manifold.region)

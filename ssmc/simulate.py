@@ -12,7 +12,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from . import codegen, metrics, verdict
+from . import codegen, digits, metrics, verdict
 from .control import loop_args
 from .hypotheses import failed_hypotheses
 from .manifold import SafeManifold
@@ -285,7 +285,8 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
     if not isinstance(manifold, SafeManifold):
         raise SSMCError(f"manifold: expected a SafeManifold, got {type(manifold).__name__}")
     dt, nsteps, dt_last = validate_step(dt, horizon)
-    x0 = validate_x0(manifold, x0)
+    # the identity unless a digits study perturbs the inputs (ssmc.digits)
+    x0 = digits.perturbed(validate_x0(manifold, x0))
     record_every = check_count("record_every", record_every)
     max_memory = check_count("max_memory", max_memory)
     band_factor = check_number("band_factor", band_factor, positive=True)
@@ -427,10 +428,12 @@ def _margin_every_step(unsafe, X, L, rec, steps, x_end, path_tail, segment):
     The signed distance to ``dD`` is 1-Lipschitz, so along a stretch of the run between two
     known states ``a`` and ``b`` whose path has length ``P`` (``L``, measured by the loop at
     every step) no state is closer than ``(sd(a) + sd(b) - P) / 2``.  Stretches whose bound is
-    below the smallest margin found so far (with the slack of :func:`ssmc.metrics.sample_gap`
+    below the smallest exact margin found so far (with the slack of :func:`ssmc.metrics.sample_gap`
     for the sampled distances) are repeated bit for bit by ``segment`` (the same loop from the
     stretch's first state) at a finer recording, until every step of the stretches that remain
-    is recorded; the minimum over those states is then taken as by :func:`ssmc.metrics.min_margin`.
+    is recorded.  The states of every level are measured exactly by :func:`ssmc.metrics.min_margin`
+    (not only the one nearest the samples, which need not be the nearest to ``dD``), and the
+    smallest exact margin is kept (the earliest step on a tie).
     The repeat of each stretch must end at the state the run recorded there (checked).  The
     search keeps about 40 bytes per recorded step (:data:`SEARCH_BYTES`) and one repeat of at
     most ``_FINE + 1`` recorded steps at a time.
@@ -444,9 +447,15 @@ def _margin_every_step(unsafe, X, L, rec, steps, x_end, path_tail, segment):
         sd = np.append(sd, metrics.signed_distances(unsafe, x_end[None, :]))
         P = np.append(P, path_tail)
     slack = 2 * metrics.sample_gap(unsafe) + 1e-9
-    i = int(np.argmin(sd))
     top = lambda j: X[j] if j < len(X) else x_end   # noqa: E731
-    best = [float(sd[i]), int(ks[i]), np.array(top(i))]
+    # best: the smallest exact (refined) margin so far, its step and state.  The bounds below
+    # come from sampled distances, which exceed the exact ones by sample_gap at most: slack
+    v, i = metrics.min_margin(unsafe, X)
+    best = [float(v), int(ks[i]), np.array(X[i])]
+    if len(ks) > len(X):
+        v = metrics.min_margin(unsafe, x_end[None, :])[0]
+        if v < best[0]:
+            best = [float(v), int(ks[-1]), np.array(x_end)]
 
     def refine(ks, state, sd, P):
         lb = (sd[:-1] + sd[1:] - P) / 2
@@ -480,15 +489,17 @@ def _margin_every_step(unsafe, X, L, rec, steps, x_end, path_tail, segment):
                 sub_x = np.vstack([Xs, xb])
                 sub_p = np.append(sub_p, tail)
             ssd = metrics.signed_distances(unsafe, sub_x)
-            q = int(np.argmin(ssd))
-            if ssd[q] < best[0]:
-                best[:] = [float(ssd[q]), int(sub_k[q]), np.array(sub_x[q])]
+            near = np.flatnonzero(metrics.margin_bounds(unsafe, ssd)[0] <= best[0])   # could be below best
+            if len(near):
+                v, q = metrics.min_margin(unsafe, sub_x[near])
+                q = int(near[q])
+                if v < best[0] or (v == best[0] and sub_k[q] < best[1]):
+                    best[:] = [float(v), int(sub_k[q]), np.array(sub_x[q])]
             if r > 1:
                 refine(sub_k, lambda j, sx=sub_x: sx[j], ssd, sub_p)
 
     refine(ks, top, sd, P)
-    margin, _ = metrics.min_margin(unsafe, best[2][None, :])
-    return margin, best[1]
+    return best[0], best[1]
 
 
 #: Bytes per recorded step of the margin search (:func:`_margin_every_step`): the signed

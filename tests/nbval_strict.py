@@ -18,9 +18,43 @@ the book; this plugin closes them:
 """
 from __future__ import annotations
 
+import copy
+import os
+
 from nbval.plugin import IPyNbCell, NbCellError
 
 IMAGE_KEYS = ("image/png", "image/jpeg")
+
+#: Glued figures that are not compared byte for byte under ``make test-portable`` (the second
+#: floating-point environment, ``SSMC_NBVAL_PORTABLE=1``): each draws a chattering trajectory
+#: whose pixels follow the last bits of libm.  On one machine (``make test``) they are compared
+#: byte for byte like every other image; their glued numbers are compared everywhere.  The
+#: README lists them with these reasons.
+PORTABLE_IMAGE_EXCLUSIONS = {
+    "fig1": "chapter 2, Figure 1: the SMC-without-phi run chatters along dD and enters D at a time "
+            "that depends on the last bits",
+    "fig_ex3_time": "chapter 7, Figure 6: Example 3's runs slide from t = 0.05 s on; the chattering "
+                    "iterates differ at the chattering scale (1e-3) between environments",
+    "fig_ex3_space": "chapter 7, Figure 7: the same runs in space",
+    "fig_ex3_channels": "chapter 7: the same runs, per input channel",
+}
+
+
+def portable_mode():
+    """True under ``make test-portable``."""
+    return os.environ.get("SSMC_NBVAL_PORTABLE") == "1"
+
+
+def _without_excluded_images(outputs):
+    out = []
+    for o in outputs:
+        meta = o.get("metadata") or {}
+        name = meta.get("scrapbook", {}).get("name") if isinstance(meta, dict) else None
+        if name in PORTABLE_IMAGE_EXCLUSIONS and isinstance(o.get("data"), dict):
+            o = copy.deepcopy(o)
+            o["data"] = {k: v for k, v in o["data"].items() if not k.endswith(IMAGE_KEYS)}
+        out.append(o)
+    return out
 
 
 def glue_names(outputs) -> list[str]:
@@ -51,6 +85,8 @@ _orig_runtest = IPyNbCell.__dict__.get("_nbval_runtest", IPyNbCell.runtest)
 
 def _compare_outputs(self, test, ref, skip_compare=None):
     skip = tuple(k for k in (skip_compare or self.parent.skip_compare) if k not in IMAGE_KEYS)
+    if portable_mode():
+        test, ref = _without_excluded_images(test), _without_excluded_images(ref)
     if not _orig_compare(self, test, ref, skip):
         return False
     fresh, stored = glue_names(test), glue_names(ref)

@@ -25,9 +25,16 @@ module                                 what it holds
 """
 from __future__ import annotations
 
+import json
+import math
+import os
 import warnings
+from pathlib import Path
 
-from ..systems import SSMCWarning
+import numpy as np
+
+from .. import digits
+from ..systems import SSMCError, SSMCWarning
 
 
 def captured(fn, *args, **kwargs):
@@ -46,15 +53,259 @@ def captured(fn, *args, **kwargs):
     return result, msgs
 
 
+#: The committed result of the digits study (``dev/digits_study.py``): for every glued key, the
+#: range of its value over the perturbed runs in both floating-point environments and the text
+#: it prints as (:mod:`ssmc.digits`).
+DIGITS_FILE = Path(__file__).with_name("digits.json")
+#: Set by the digits study: every glued value is also appended to this file, one JSON line each.
+RECORD_ENV = "SSMC_DIGITS_RECORD"
+_digits_cache = {}
+
+
+def digits_table():
+    """The entries of :data:`DIGITS_FILE` (``{key: entry}``; empty if the file is missing)."""
+    key = str(DIGITS_FILE)
+    if key not in _digits_cache:
+        try:
+            _digits_cache[key] = json.loads(DIGITS_FILE.read_text(encoding="utf-8"))["keys"]
+        except FileNotFoundError:
+            _digits_cache[key] = {}
+    return _digits_cache[key]
+
+
+def _table_markdown(text):
+    """A rendered :class:`Table`: Markdown whose every cell went through :func:`portable_value`
+    (so the study judges its cells, not the whole text)."""
+    from IPython.display import Markdown
+
+    class TableMarkdown(Markdown):
+        pass
+
+    return TableMarkdown(text)
+
+
+def value_kind(value):
+    """How the digits study treats a glued value: ``"float"``, ``"int"``, ``"text"`` (a verdict,
+    a word), ``"markdown"`` (a table or a phrase), or ``"other"`` (a figure, ``None``)."""
+    from IPython.display import Markdown
+
+    if isinstance(value, (bool, np.bool_)):
+        return "text"
+    if isinstance(value, (int, np.integer)):
+        return "int"
+    if isinstance(value, (float, np.floating)):
+        return "float"
+    if isinstance(value, str):
+        return "text"
+    if isinstance(value, Markdown):
+        return "table" if type(value).__name__ == "TableMarkdown" else "markdown"
+    return "other"
+
+
+def _record(key, kind, value):
+    path = os.environ.get(RECORD_ENV)
+    if not path:
+        return False
+    from IPython.display import Markdown
+
+    raw = (float(value) if kind == "float" else int(value) if kind == "int" else
+           value.data if isinstance(value, Markdown) else str(value) if kind == "text" else None)
+    if kind == "table":   # its cells are recorded one by one; the text only to skip it in displays
+        raw = None
+    if kind == "float" and not math.isfinite(raw):
+        raw = repr(raw)
+    with open(path, "a", encoding="utf-8") as fh:
+        fh.write(json.dumps({"key": key, "kind": kind, "value": raw}) + "\n")
+    return True
+
+
+def portable_value(key, value):
+    """What is glued under ``key`` for ``value``: the digits the study chose (a string), by the
+    one rule of :func:`ssmc.digits.shown`, for a number; the value itself for a verdict, a word or
+    a table that was the same in every perturbed run; the phrase of
+    :func:`ssmc.digits.sensitive_text` for a verdict that was not.
+
+    Raises :class:`~ssmc.systems.SSMCError` for a number with no entry in :data:`DIGITS_FILE`
+    (the study has not seen it) or whose text here differs from the study's.
+    """
+    kind = value_kind(value)
+    recording = _record(key, kind, value)
+    entry = digits_table().get(key)
+    if kind in ("float", "int"):
+        if entry is None:
+            if recording:
+                return digits.shown(value, integer=(kind == "int"))
+            raise SSMCError(f"glue {key!r}: no entry in {DIGITS_FILE.name}; run dev/digits_study.py to choose "
+                            "its digits")
+        spread = digits.Spread(entry["lo"], entry["hi"], entry["runs"]) if entry.get("lo") is not None else None
+        text = digits.shown(value, spread, integer=(entry["kind"] == "int"))
+        if not recording and text != entry["text"]:
+            raise SSMCError(f"glue {key!r}: prints {text!r} here but {entry['text']!r} in the digits study; "
+                            "rerun dev/digits_study.py")
+        return text
+    if kind == "text" and entry is not None and len(entry.get("values", ())) > 1:
+        return digits.sensitive_text(entry["values"])
+    if kind == "markdown" and entry is not None and len(entry.get("values", ())) > 1:
+        # a phrase (a verdict in words) that the study saw in more than one form
+        return markdown(digits.sensitive_text(entry["values"]))
+    return value
+
+
+class Template(str):
+    """A format applied to the *shown* text of a value (after :func:`portable_value`), e.g.
+    ``Template("`{}`")`` prints it as code: a table column's format, or :class:`Shown`'s."""
+
+
+class Shown:
+    """A glued value printed inside a Markdown template: ``Shown(487.52631, "`{}`")`` glues the
+    Markdown `` `487.5263` `` with the number's digits chosen by the study."""
+
+    def __init__(self, value, template="{}"):
+        self.value, self.template = value, Template(template)
+
+    @property
+    def data(self):
+        """The Markdown with a number at :data:`ssmc.digits.MAX_DIGITS` significant digits (no
+        study consulted), like :attr:`Table.data`; the book glues the study's digits."""
+        v = self.value
+        if isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_)):
+            v = digits.format_sig(v, digits.MAX_DIGITS)
+        return self.template.format(v)
+
+
+class Table:
+    """A Markdown table of a chapter whose every cell is shown by the digits rule.
+
+    Built like :func:`ssmc.tables.markdown_table` (``rows``, ``columns`` as ``(key, header)`` or
+    ``(key, header, fmt)``, ``formats``, ``missing``, ``css_class``), but rendered only where it
+    is glued (:func:`glue_all`) or displayed (with ``key=``): a number in a cell is shown by
+    :func:`portable_value` under the key ``<table key>[<row>].<column>`` (a column's numeric
+    format spec is not used: the digits study decides), a callable format is applied first and
+    its text treated as a verdict (printed as is if the same in every run, else as sensitive).
+    """
+
+    def __init__(self, rows, columns, formats=None, *, missing="", css_class=None, key=None):
+        formats = dict(formats or {})
+        self.columns = []
+        for col in columns:
+            if len(col) not in (2, 3):
+                raise SSMCError(f"columns: expected (key, header) or (key, header, fmt), got {col!r}")
+            k, h = col[0], col[1]
+            f = col[2] if len(col) == 3 and col[2] is not None else formats.get(k)
+            self.columns.append((k, h, f))
+        self.rows = list(rows)
+        self.missing, self.css_class, self.key = missing, css_class, key
+
+    def cells(self, key):
+        """The rows as ``{column: shown text or None}``, each cell through :func:`portable_value`."""
+        out = []
+        for i, r in enumerate(self.rows):
+            row = {}
+            for k, _, f in self.columns:
+                v = r.get(k) if isinstance(r, dict) else getattr(r, k)
+                if v is None:
+                    row[k] = None
+                    continue
+                if callable(f) and not isinstance(f, Template):
+                    v = f(v)
+                elif isinstance(v, (bool, np.bool_)):
+                    v = "yes" if v else "no"
+                elif isinstance(v, (int, float, np.integer, np.floating)):
+                    pass                      # the digits rule, below
+                elif f and not isinstance(f, Template):
+                    v = format(v, f)
+                row[k] = portable_value(f"{key}[{i}].{k}", v)
+                if isinstance(f, Template):
+                    row[k] = f.format(row[k].data if hasattr(row[k], "data") else row[k])
+            out.append(row)
+        return out
+
+    def render(self, key):
+        """The table as ``IPython.display.Markdown``, its cells shown under ``key``."""
+        from ..tables import markdown_table
+
+        return _table_markdown(markdown_table(self.cells(key), [(k, h) for k, h, _ in self.columns],
+                                              missing=self.missing, css_class=self.css_class))
+
+    @property
+    def data(self):
+        """The table's Markdown with every number at :data:`ssmc.digits.MAX_DIGITS` significant
+        digits (no study consulted): what one run supports, for tests and interactive use; the
+        book glues :meth:`render`."""
+        from ..tables import markdown_table
+
+        rows = []
+        for r in self.rows:
+            row = {}
+            for k, _, f in self.columns:
+                v = r.get(k) if isinstance(r, dict) else getattr(r, k)
+                tmpl = f if isinstance(f, Template) else None
+                f = None if tmpl else f
+                row[k] = (None if v is None else f(v) if callable(f) else ("yes" if v else "no")
+                          if isinstance(v, (bool, np.bool_)) else digits.format_sig(v, digits.MAX_DIGITS)
+                          if isinstance(v, (int, float, np.integer, np.floating)) else format(v, f) if f else v)
+                if tmpl and row[k] is not None:
+                    row[k] = tmpl.format(row[k])
+            rows.append(row)
+        return markdown_table(rows, [(k, h) for k, h, _ in self.columns], missing=self.missing,
+                              css_class=self.css_class)
+
+    def __repr__(self):
+        return f"Table({self.key!r}, {len(self.rows)} rows)"
+
+    def _repr_markdown_(self):
+        if self.key is None:
+            raise SSMCError("Table: a displayed table needs key= (its cells are shown under that key)")
+        text = self.render(self.key).data
+        path = os.environ.get(RECORD_ENV)
+        if path:   # tell the study that this display is a table (judged by its cells)
+            import hashlib
+
+            with open(path, "a", encoding="utf-8") as fh:
+                fh.write(json.dumps({"key": f"{self.key}#display", "kind": "table-display",
+                                     "value": hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]}) + "\n")
+        return text
+
+
+def sensitive_cells(key, verdicts):
+    """The cells of a map whose verdict is sensitive: a boolean mask, ``True`` where the digits
+    study saw more than one verdict under 1e-12 perturbations of the initial states (in either
+    floating-point environment).
+
+    ``verdicts`` is this run's per-cell verdict array (integers, any shape; recorded under
+    ``key`` while the study runs).  Raises :class:`~ssmc.systems.SSMCError` when the study has
+    not seen ``key`` or saw another number of cells.
+    """
+    v = np.asarray(verdicts)
+    path = os.environ.get(RECORD_ENV)
+    if path:
+        with open(path, "a", encoding="utf-8") as fh:
+            fh.write(json.dumps({"key": key, "kind": "cells", "value": v.ravel().astype(int).tolist()}) + "\n")
+    entry = digits_table().get(key)
+    if entry is None:
+        if path:
+            return np.zeros(v.shape, dtype=bool)
+        raise SSMCError(f"sensitive_cells {key!r}: no entry in {DIGITS_FILE.name}; run dev/digits_study.py")
+    if entry["cells"] != v.size:
+        raise SSMCError(f"sensitive_cells {key!r}: the study saw {entry['cells']} cells, this map has {v.size}; "
+                        "rerun dev/digits_study.py")
+    mask = np.zeros(v.size, dtype=bool)
+    mask[np.asarray(entry["sensitive"], dtype=int)] = True
+    return mask.reshape(v.shape)
+
+
 def glue_all(results, prefix=""):
     """Glue every named result of a chapter's study, in one call.
 
     ``results`` is a mapping (or a dataclass) ``name -> value``; each value is glued under
     ``prefix + name`` with ``display=False``, as ``myst_nb.glue`` stores it (the prose cites it
-    with ``{glue:text}`` / ``{glue:md}`` / ``{glue:}``).  A value to be rendered as Markdown
-    (a table, a phrase with math) must be an ``IPython.display.Markdown``; :func:`markdown`
-    wraps a string.  Returns ``None`` (so a cell ending in the call shows nothing, under nbval
-    too, which runs cells without history and ignores a trailing ``;``).
+    with ``{glue:text}`` / ``{glue:md}`` / ``{glue:}``, never with a numeric format spec).  A
+    number is glued as the text it prints as (:func:`portable_value`: the digits that survive a
+    relative 1e-12 perturbation of the inputs in both floating-point environments), never as a
+    float.  A value to be rendered as Markdown (a table, a phrase with math) must be an
+    ``IPython.display.Markdown``; :func:`markdown` wraps a string.  Returns ``None`` (so a cell
+    ending in the call shows nothing, under nbval too, which runs cells without history and
+    ignores a trailing ``;``).
     """
     import dataclasses
 
@@ -62,7 +313,15 @@ def glue_all(results, prefix=""):
 
     items = dataclasses.asdict(results).items() if dataclasses.is_dataclass(results) else dict(results).items()
     for name, value in items:
-        glue(prefix + name, value, display=False)
+        key = prefix + name
+        if isinstance(value, Table):
+            value = value.render(key)
+        if isinstance(value, Shown):
+            text = portable_value(key, value.value)
+            value = markdown(value.template.format(text.data if hasattr(text, "data") else text))
+        else:
+            value = portable_value(key, value)
+        glue(key, value, display=False)
 
 
 def markdown(text):

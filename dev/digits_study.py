@@ -1,0 +1,278 @@
+"""The digits study: which digits of every number the book prints hold on any machine.
+
+Executes the notebooks several times: once unperturbed and ``--seeds`` times with every numeric
+input perturbed by a relative 1e-12 (:mod:`ssmc.digits`, ``SSMC_PERTURB_SEED``), in the machine's
+default floating-point environment and in a second one (``SECOND_ENV``: glibc's libm and numpy's
+SIMD kernels on other code paths, as on another CPU).  Every glued value is recorded
+(``SSMC_DIGITS_RECORD``); for each key the study keeps the range of the values over all runs
+and the text the rule of :func:`ssmc.digits.shown` prints for it, and writes them to
+``ssmc/book/digits.json``, which the chapters read when they glue.
+
+A verdict or word that differs between runs is recorded with its values (the chapter then
+prints "sensitive: both X and Y occur ..."); a table or phrase (Markdown) that differs is
+reported, and the study exits 1: its producer must print fewer digits or say what is robust.
+
+    python dev/digits_study.py                    # all notebooks, 8 seeds, both environments
+    python dev/digits_study.py --notebooks book/06_example2.ipynb --seeds 4
+    python dev/digits_study.py --report-only      # aggregate the records of the last run again
+
+Expensive: (1 + seeds) x 2 executions of every notebook, two at a time.  It is not part of CI;
+CI checks the rule with fresh perturbations (tests/test_portable_digits.py).
+"""
+from __future__ import annotations
+
+import argparse
+import concurrent.futures as cf
+import glob
+import hashlib
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+#: The second floating-point environment (see the README, "Reproducible on your machine").
+SECOND_ENV = {"GLIBC_TUNABLES": "glibc.cpu.hwcaps=-AVX2,-FMA,-AVX", "NPY_DISABLE_CPU_FEATURES": "X86_V3"}
+ENVS = {"default": {}, "second": SECOND_ENV}
+OUT = ROOT / "ssmc" / "book" / "digits.json"
+
+
+def execute(notebooks, record, seed, env_name, log):
+    """Execute ``notebooks`` in one fresh kernel each, recording glued values to ``record``."""
+    import nbformat
+    from nbclient import NotebookClient
+
+    for nbpath in notebooks:
+        nb = nbformat.read(nbpath, as_version=4)
+        t0 = time.time()
+        client = NotebookClient(nb, timeout=3600, kernel_name="python3",
+                                resources={"metadata": {"path": str(Path(nbpath).parent)}})
+        client.execute()
+        # every text a cell shows (printed or displayed), to find displays that vary between runs
+        texts = {}
+        for i, cell in enumerate(nb.cells):
+            for j, o in enumerate(cell.get("outputs", [])):
+                if o.get("metadata", {}).get("scrapbook"):
+                    continue   # glued values are recorded by the glue itself
+                t = o.get("text") if o.get("output_type") == "stream" else \
+                    (o.get("data", {}).get("text/markdown") or o.get("data", {}).get("text/plain"))
+                if t:
+                    texts[f"{Path(nbpath).name}#cell{i}.{j}"] = t if isinstance(t, str) else "".join(t)
+        with open(Path(record).with_suffix(".texts.jsonl"), "a", encoding="utf-8") as fh:
+            for k, t in texts.items():
+                fh.write(json.dumps({"key": k, "value": t}) + "\n")
+        if seed == "base":  # kept, to compare the two environments' outputs (dev/compare_outputs.py)
+            out = Path(record).parent / f"executed-{env_name}"
+            out.mkdir(exist_ok=True)
+            nbformat.write(nb, str(out / Path(nbpath).name))
+        print(f"{env_name} seed={seed} {Path(nbpath).name}: {time.time() - t0:.0f} s", file=log, flush=True)
+
+
+def run_config(env_name, seed, notebooks, workdir):
+    """One configuration in its own process (its environment must be set before Python starts)."""
+    record = workdir / f"rec-{env_name}-{'base' if seed is None else seed}.jsonl"
+    record.unlink(missing_ok=True)
+    record.with_suffix(".texts.jsonl").unlink(missing_ok=True)
+    env = dict(os.environ)
+    env.pop("SSMC_PERTURB_SEED", None)
+    env.update(ENVS[env_name])
+    env["SSMC_DIGITS_RECORD"] = str(record)
+    env["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env.get("PATH", "")
+    if seed is not None:
+        env["SSMC_PERTURB_SEED"] = str(seed)
+    cmd = [sys.executable, __file__, "--execute", "--env", env_name, "--seed", "base" if seed is None else str(seed),
+           "--notebooks", *notebooks]
+    with open(workdir / "log.txt", "a") as log:
+        rc = subprocess.call(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)
+    return env_name, seed, rc, record
+
+
+def _hash(text):
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
+
+
+def aggregate(records):
+    """``{key: entry}`` from the record files, and the list of unstable Markdown keys."""
+    from ssmc import digits
+
+    values = {}
+    kinds = {}
+    for cfg, path in records:
+        if not path.exists():
+            continue
+        for line in path.read_text(encoding="utf-8").splitlines():
+            r = json.loads(line)
+            values.setdefault(r["key"], []).append((cfg, r["value"]))
+            kinds.setdefault(r["key"], set()).add(r["kind"])
+    entries, unstable = {}, []
+    for key in sorted(values):
+        vals = values[key]
+        ks = set(kinds[key])
+        if "markdown" in ks and all(str(v).lstrip().startswith(("|", "```{table}")) for _, v in vals):
+            ks = (ks - {"markdown"}) | {"table"}   # a table (recorded before tables had their own kind)
+        kind = (sorted(ks)[0] if len(ks) == 1 else "float" if ks <= {"int", "float"} else
+                "table" if "table" in ks else "mixed")
+        base = next((v for cfg, v in vals if cfg == ("default", None)), vals[0][1])
+        if kind in ("float", "int"):
+            nums = [float(v) if not isinstance(v, str) else float(v) for _, v in vals]
+            sp = digits.spread_of(nums)
+            if sp is None:  # a non-finite value somewhere
+                texts = sorted({repr(v) for v in nums})
+                entries[key] = {"kind": kind, "lo": None, "hi": None, "runs": len(nums),
+                                "text": digits.format_sig(float(base), digits.MAX_DIGITS) if len(texts) == 1
+                                else digits.sensitive_text(texts), "values": texts}
+                continue
+            integer = kind == "int"
+            text = digits.shown(float(base), sp, integer=integer)
+            entries[key] = {"kind": kind, "lo": sp.lo, "hi": sp.hi, "runs": sp.runs,
+                            "digits": digits.portable_digits(sp) if not (integer and sp.lo == sp.hi) else None,
+                            "text": text}
+        elif kind == "text":
+            distinct = sorted({str(v) for _, v in vals})
+            entries[key] = {"kind": "text", "values": distinct, "runs": len(vals),
+                            "text": distinct[0] if len(distinct) == 1 else digits.sensitive_text(distinct)}
+        elif kind in ("table", "table-display"):
+            entries[key] = {"kind": kind, "runs": len(vals)}      # judged by its cells
+        elif kind == "markdown":
+            hashes = sorted({_hash(v) for _, v in vals})
+            entries[key] = {"kind": "markdown", "variants": len(hashes), "runs": len(vals),
+                            "sha256": _hash(base)}
+            short = all(len(v) <= 300 and "\n" not in v for _, v in vals)
+            if len(hashes) > 1 and short:
+                # a phrase (a verdict in words): the chapter prints it as sensitive
+                entries[key]["values"] = sorted({v for _, v in vals})
+            elif len(hashes) > 1:
+                variants = {}
+                for cfg, v in vals:
+                    variants.setdefault(_hash(v), (cfg, v))
+                unstable.append((key, list(variants.values())))
+        elif kind == "cells":
+            import numpy as np
+
+            sizes = {len(v) for _, v in vals}
+            if len(sizes) != 1:
+                raise SystemExit(f"digits_study: {key}: maps of different sizes {sorted(sizes)} between runs")
+            A = np.array([v for _, v in vals])
+            base_cells = np.array(next((v for cfg, v in vals if cfg == ("default", None)), vals[0][1]))
+            sens = np.flatnonzero(np.any(A != A[0], axis=0))
+            entries[key] = {"kind": "cells", "cells": int(A.shape[1]), "runs": len(vals),
+                            "sensitive": sens.tolist(),
+                            "verdicts": {str(int(i)): sorted({int(x) for x in A[:, i]}) for i in sens},
+                            # the unperturbed run's verdict of each sensitive cell: where it is counted
+                            "base": {str(int(i)): int(base_cells[i]) for i in sens}}
+        else:
+            entries[key] = {"kind": kind, "runs": len(vals)}
+    return entries, unstable
+
+
+def unstable_texts(workdir):
+    """The printed or displayed outputs (not glued) that differ between the runs; a displayed
+    :class:`ssmc.book.Table` is judged by its cells, not here."""
+    tables = set()
+    for path in sorted(workdir.glob("rec-*.jsonl")):
+        if path.name.endswith(".texts.jsonl"):
+            continue
+        for line in path.read_text(encoding="utf-8").splitlines():
+            r = json.loads(line)
+            if r["kind"] == "table-display":
+                tables.add(r["value"])
+    seen = {}
+    for path in sorted(workdir.glob("rec-*.texts.jsonl")):
+        cfg = tuple(path.name.split(".")[0].split("-")[1:])
+        for line in path.read_text(encoding="utf-8").splitlines():
+            r = json.loads(line)
+            if _hash(r["value"]) in tables or r["value"].lstrip().startswith("| "):
+                continue   # a displayed table: its cells are judged one by one
+            seen.setdefault(r["key"], {}).setdefault(_hash(r["value"]), (cfg, r["value"]))
+    return [(k, list(v.values())) for k, v in sorted(seen.items()) if len(v) > 1]
+
+
+def first_difference(a, b):
+    la, lb = a.splitlines(), b.splitlines()
+    for x, y in zip(la, lb):
+        if x != y:
+            return x, y
+    return (la[len(lb)] if len(la) > len(lb) else "", lb[len(la)] if len(lb) > len(la) else "")
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--notebooks", nargs="*", default=None, help="default: book/*.ipynb")
+    p.add_argument("--seeds", type=int, default=8, help="perturbed runs per environment (default 8)")
+    p.add_argument("--first-seed", type=int, default=1)
+    p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--envs", nargs="*", default=list(ENVS), choices=list(ENVS))
+    p.add_argument("--workdir", default=str(ROOT / "_build" / "digits-study"))
+    p.add_argument("--report-only", action="store_true")
+    p.add_argument("--no-base", action="store_true", help="run only the perturbed seeds (more seeds for a "
+                   "work directory that has the unperturbed runs already)")
+    p.add_argument("--execute", action="store_true", help=argparse.SUPPRESS)
+    p.add_argument("--env", help=argparse.SUPPRESS)
+    p.add_argument("--seed", help=argparse.SUPPRESS)
+    a = p.parse_args(argv)
+    notebooks = a.notebooks or sorted(glob.glob(str(ROOT / "book" / "*.ipynb")))
+    if a.execute:
+        execute(notebooks, os.environ["SSMC_DIGITS_RECORD"], a.seed, a.env, sys.stdout)
+        return 0
+    if a.seeds < 1 or a.jobs < 1:
+        print("digits_study: --seeds and --jobs must be at least 1", file=sys.stderr)
+        return 2
+    workdir = Path(a.workdir).resolve()
+    workdir.mkdir(parents=True, exist_ok=True)
+    configs = [(e, s) for e in a.envs
+               for s in ([] if a.no_base else [None]) + list(range(a.first_seed, a.first_seed + a.seeds))]
+    records = [((e, s), workdir / f"rec-{e}-{'base' if s is None else s}.jsonl") for e, s in configs]
+    t0 = time.time()
+    if not a.report_only:
+        (workdir / "log.txt").unlink(missing_ok=True)
+        failed = []
+        with cf.ThreadPoolExecutor(a.jobs) as pool:
+            for env_name, seed, rc, _ in pool.map(lambda c: run_config(c[0], c[1], notebooks, workdir), configs):
+                print(f"  {env_name:7s} seed {seed}: {'ok' if rc == 0 else f'FAILED (exit {rc})'}", flush=True)
+                if rc:
+                    failed.append((env_name, seed))
+        if failed:
+            print(f"digits_study: {len(failed)} configuration(s) failed; see {workdir / 'log.txt'}", file=sys.stderr)
+            return 1
+    # every record file of the work directory: seeds added by a later call (--first-seed) count too
+    records = [((p.stem.split("-")[1], None if p.stem.split("-")[2] == "base" else int(p.stem.split("-")[2])), p)
+               for p in sorted(workdir.glob("rec-*.jsonl")) if not p.name.endswith(".texts.jsonl")]
+    from ssmc import digits as digits_mod
+
+    entries, unstable = aggregate(records)
+    unstable += unstable_texts(workdir)
+    old = json.loads(OUT.read_text(encoding="utf-8"))["keys"] if OUT.exists() else {}
+    merged = dict(old)
+    merged.update(entries)
+    meta = {"rule": "ssmc.digits.shown: REL 1e-12, widened by 10x the range and by REL|v|, at most "
+                    "MAX_DIGITS significant digits",
+            "environments": {k: v for k, v in ENVS.items() if k in {c[0] for c, _ in records}},
+            "seeds_per_environment": min(sum(1 for c, _ in records if c[0] == e and c[1] is not None)
+                                         for e in {c[0] for c, _ in records}),
+            "seeds": sorted({c[1] for c, _ in records if c[1] is not None}),
+            "notebooks": [Path(n).name for n in notebooks],
+            "minutes": round((time.time() - t0) / 60, 1)}
+    OUT.write_text(json.dumps({"study": meta, "keys": merged}, indent=1, sort_keys=True, ensure_ascii=False) + "\n",
+                   encoding="utf-8")
+    changed = [k for k in entries if k in old and old[k].get("text") != entries[k].get("text")]
+    sens = [k for k, e in entries.items() if e.get("kind") in ("text", "markdown") and len(e.get("values", ())) > 1]
+    ranges = [k for k, e in entries.items() if str(e.get("text", "")).startswith("between")]
+    print(f"digits_study: {len(entries)} keys from {len(records)} runs; {len(changed)} texts changed; "
+          f"{len(sens)} sensitive verdicts; {len(ranges)} printed as ranges; {len(unstable)} unstable tables")
+    for k in changed:
+        print(f"  changed {k}: {old[k].get('text')!r} -> {entries[k].get('text')!r}")
+    for k in sens + ranges:
+        print(f"  {k}: {entries[k].get('text') or digits_mod.sensitive_text(entries[k]['values'])}")
+    for key, variants in unstable:
+        (c1, v1), (c2, v2) = variants[0], variants[1]
+        x, y = first_difference(v1, v2)
+        print(f"  UNSTABLE {key}: {len(variants)} variants; {c1}: {x[:160]!r}\n{'':{len(key) + 13}}{c2}: {y[:160]!r}")
+    return 1 if unstable else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,255 @@
+"""Portable digits: print only what holds on every machine.
+
+Last bits differ between machines (the C library's ``libm``, with or without FMA; numpy's SIMD
+kernels; OpenBLAS), and a chattering run or the nominal law near ``b = 0`` amplifies them.  A
+number is therefore printed with the digits that survive a relative ``1e-12`` perturbation of
+its inputs, never with a float's ``repr``.  This module holds the one rule that decides them,
+:func:`shown`, and the perturbation that measures the spread, :func:`perturbed`.
+
+The rule
+--------
+Let ``[lo, hi]`` be the range of a number over several perturbed runs (in more than one
+floating-point environment), widened on each side by ``10 (hi - lo)`` and by at least
+``1e-12 |v|``.  The number prints with the largest count of significant digits, at most
+:data:`MAX_DIGITS`, at which every point of the widened range prints the same.  If fewer than
+2 digits hold, the range the runs gave is printed, rounded outward at the leading digit of its
+width (``"between 0.147 and 0.150"``).
+
+* an integer that is the same in every run prints exactly; one that varies (steps to an event,
+  crossings of a chattering run) follows the float rule, as ``"about 1.3·10⁵"``;
+* a verdict or any other text prints only if it is the same in every run; otherwise
+  ``"sensitive: both X and Y occur under 1e-12 perturbations"``.
+
+:data:`MAX_DIGITS` is a presentation limit, the same for every number of the book; the rule
+may only lower it.
+
+The perturbation
+----------------
+:func:`perturbed` is the identity, unless a perturbation is active: inside
+``with perturbation(seed):`` or in a process started with ``SSMC_PERTURB_SEED=<seed>``.  Then
+each call multiplies its argument by ``1 + 1e-12 u``, ``u`` uniform in ``[-1, 1]`` from a
+generator seeded by ``seed`` (so a perturbed run is reproducible on one machine).  The package
+calls it on the inputs of every computation: the initial state of a run (:func:`ssmc.simulate.
+simulate`, batches, maps, the continuous-time solvers) and the start points of the optimisers
+behind the design numbers.
+"""
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from .systems import SSMCError
+
+__all__ = ["REL", "MAX_DIGITS", "WIDEN", "Spread", "spread_of", "portable_digits", "shown",
+           "format_sig", "perturbed", "perturbation", "active_seed", "sensitive_text"]
+
+#: The relative size of the perturbation of every numeric input.
+REL = 1e-12
+#: The most significant digits any number prints with (a presentation limit: the check table's
+#: recomputed values need 7, as the paper prints lambda = 487.5263).
+MAX_DIGITS = 7
+#: How far the observed range is widened on each side, in multiples of its width.
+WIDEN = 10.0
+
+_SUPER = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+
+# --------------------------------------------------------------------------- formatting
+def format_sig(v, digits):
+    """``v`` to ``digits`` significant digits, trailing zeros dropped (never padded).
+
+    Plain decimals from ``1e-4`` up to ``1e6`` where every written digit is significant (so
+    ``1000`` at 4 digits); otherwise ``m·10ᵉ`` with a Unicode superscript exponent
+    (``132668`` at 2 digits is ``1.3·10⁵``, ``2.5·10⁻⁶``).  ``inf``/``nan`` are spelled out.
+    """
+    v = float(v)
+    if not math.isfinite(v):
+        return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")
+    if v == 0:
+        return "0"
+    digits = max(1, int(digits))
+    s = f"{v:.{digits - 1}e}"          # d.ddd e±XX: exactly `digits` significant digits
+    mant, exp = s.split("e")
+    e = int(exp)
+    if -4 <= e < max(digits, 1) and e < 6:
+        # the same rounding, written positionally (every digit written is significant)
+        decimals = max(0, digits - 1 - e)
+        out = f"{float(s):.{decimals}f}"
+        if "." in out:
+            out = out.rstrip("0").rstrip(".")
+        return out
+    if "." in mant:
+        mant = mant.rstrip("0").rstrip(".")
+    return f"{mant}·10{str(e).translate(_SUPER)}"
+
+
+@dataclass(frozen=True)
+class Spread:
+    """The range of a number over perturbed runs: ``lo <= hi``, from ``runs`` runs."""
+
+    lo: float
+    hi: float
+    runs: int = 1
+
+    def widened(self, value=None):
+        """``[lo, hi]`` widened by ``WIDEN (hi - lo)`` and by at least ``REL |v|`` per side."""
+        v = self.hi if value is None else float(value)
+        scale = max(abs(self.lo), abs(self.hi), abs(v))
+        pad = max(WIDEN * (self.hi - self.lo), REL * scale)
+        return self.lo - pad, self.hi + pad
+
+
+def spread_of(values):
+    """The :class:`Spread` of a sequence of numbers (all finite), or ``None`` if any is not."""
+    vals = [float(v) for v in values]
+    if not vals or not all(math.isfinite(v) for v in vals):
+        return None
+    return Spread(min(vals), max(vals), len(vals))
+
+
+def portable_digits(spread, max_digits=MAX_DIGITS):
+    """The largest count of significant digits ``d <= max_digits`` at which both ends of the
+    widened ``spread`` print the same (rounding to ``d`` significant digits is monotone on a
+    range of one sign, so then every point between them prints the same); 0 if not even one
+    digit holds or the range changes sign."""
+    lo, hi = spread.widened()
+    if lo == 0 and hi == 0:
+        return max_digits
+    if lo < 0 < hi or (lo == 0) != (hi == 0):
+        return 0
+    for d in range(max_digits, 0, -1):
+        if format_sig(lo, d) == format_sig(hi, d):
+            return d
+    return 0
+
+
+def _outward(lo, hi):
+    """``[lo, hi]`` rounded outward at the leading digit of its width, as two texts
+    (``[0.1478, 0.1499]`` -> ``("0.147", "0.150")``), in exact decimal arithmetic on the binary
+    values, so the printed ends enclose them."""
+    from decimal import ROUND_CEILING, ROUND_FLOOR, Decimal
+
+    width = hi - lo
+    mag = width if width > 0 else max(abs(lo), abs(hi))
+    if mag == 0:
+        return "0", "0"
+    e = math.floor(math.log10(mag))
+    q = Decimal(1).scaleb(e)
+    ends = (Decimal(lo).quantize(q, rounding=ROUND_FLOOR), Decimal(hi).quantize(q, rounding=ROUND_CEILING))
+    if -6 <= e <= 6:
+        return tuple(f"{x:f}" if x != 0 else "0" for x in ends)
+    top = max(abs(x) for x in ends)
+    sig = max(1, math.floor(math.log10(top)) - e + 1)
+    return tuple(format_sig(float(x), sig) for x in ends)
+
+
+def shown(value, spread=None, *, integer=False, max_digits=MAX_DIGITS):
+    """The text a number prints as, by the rule of this module.
+
+    Parameters
+    ----------
+    value : the number computed in this run.
+    spread : its :class:`Spread` over the perturbed runs (``None``: only this run, widened by
+        ``REL |value|``).
+    integer : the number is an integer; if the spread has zero width it prints exactly.
+
+    Raises :class:`~ssmc.systems.SSMCError` if ``value`` lies outside the widened spread: the
+    digits chosen for it do not cover this machine's result.
+    """
+    v = float(value)
+    if spread is None:
+        spread = Spread(v, v, 1) if math.isfinite(v) else None
+    if spread is None or not math.isfinite(v):
+        return format_sig(v, max_digits)
+    lo, hi = spread.widened(v)
+    if not (lo <= v <= hi):
+        raise SSMCError(f"digits: the value {v!r} lies outside the range [{spread.lo!r}, {spread.hi!r}] "
+                        f"(widened to [{lo!r}, {hi!r}]) that chose its digits; rerun the digits study "
+                        "(dev/digits_study.py) or report the machine")
+    if integer and spread.lo == spread.hi:
+        return str(int(round(v)))
+    d = portable_digits(spread, max_digits)
+    prefix = "about " if integer else ""
+    if d >= 2:
+        return prefix + format_sig(v, d)
+    # fewer than two digits hold: the range the runs gave, rounded outward
+    a, b = _outward(spread.lo, spread.hi)
+    return f"between {a} and {b}"
+
+
+def sensitive_text(values):
+    """``"sensitive: both X and Y occur under 1e-12 perturbations"`` for a verdict (text) that
+    differs between runs (``values``: the texts seen; with more than two distinct ones, how many:
+    ``"sensitive: 5 different results occur ..."``)."""
+    vals = sorted({str(v) for v in values})
+    if len(vals) < 2:
+        raise SSMCError("sensitive_text: needs at least two different values")
+    if len(vals) == 2:
+        return f"sensitive: both {vals[0]} and {vals[1]} occur under 1e-12 perturbations"
+    return f"sensitive: {len(vals)} different results occur under 1e-12 perturbations"
+
+
+# --------------------------------------------------------------------------- perturbation
+_state = {"seed": None, "rng": None, "calls": 0}
+
+
+def _env_seed():
+    s = os.environ.get("SSMC_PERTURB_SEED", "").strip()
+    if not s:
+        return None
+    try:
+        return int(s)
+    except ValueError:
+        raise SSMCError(f"SSMC_PERTURB_SEED: expected an integer seed, got {s!r}") from None
+
+
+def active_seed():
+    """The seed of the active perturbation, or ``None``."""
+    if _state["seed"] is None and _state["rng"] is None:
+        seed = _env_seed()
+        if seed is not None:
+            _state["seed"], _state["rng"] = seed, np.random.default_rng(seed)
+    return _state["seed"]
+
+
+def perturbed(x):
+    """``x`` times ``1 + REL u`` elementwise (``u`` uniform in ``[-1, 1]``) when a perturbation
+    is active (:func:`perturbation`, ``SSMC_PERTURB_SEED``), else ``x`` unchanged.
+
+    Returns a float (for a scalar) or a new float array; with no perturbation, the argument
+    converted the same way, so callers see one type either way.
+    """
+    scalar = np.ndim(x) == 0
+    arr = np.array(x, dtype=float)
+    if active_seed() is not None:
+        u = _state["rng"].uniform(-1.0, 1.0, size=arr.shape)
+        arr = arr * (1.0 + REL * u)
+        _state["calls"] += 1
+    return float(arr) if scalar else arr
+
+
+@contextlib.contextmanager
+def perturbation(seed):
+    """Within the block, :func:`perturbed` perturbs its arguments with a generator seeded by
+    ``seed`` (an int); ``None`` switches perturbation off.  Nested blocks restore the outer
+    state on exit."""
+    if seed is not None and not isinstance(seed, (int, np.integer)):
+        raise SSMCError(f"perturbation: expected an integer seed or None, got {seed!r}")
+    saved = dict(_state)
+    if seed is None:
+        _state.update(seed=None, rng=None)
+        os_seed = os.environ.pop("SSMC_PERTURB_SEED", None)
+    else:
+        _state.update(seed=int(seed), rng=np.random.default_rng(int(seed)), calls=0)
+        os_seed = None
+    try:
+        yield
+    finally:
+        _state.clear()
+        _state.update(saved)
+        if os_seed is not None:
+            os.environ["SSMC_PERTURB_SEED"] = os_seed

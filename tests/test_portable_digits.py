@@ -1,0 +1,174 @@
+"""The digits rule of :mod:`ssmc.digits`, and the book's use of it.
+
+* the rule: digits that survive the widened range, never padded; integers exact only when they
+  do not vary; ranges when fewer than 2 digits hold; verdicts that vary are "sensitive";
+* the perturbation: relative 1e-12, reproducible per seed, the identity when off;
+* the book: no ``{glue:text}`` role carries a numeric format spec (the glued text is the shown
+  text), and every glued number has its entry in ``ssmc/book/digits.json``.
+"""
+from __future__ import annotations
+
+import glob
+import json
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ssmc import digits
+from ssmc.digits import Spread, format_sig, portable_digits, shown
+from ssmc.systems import SSMCError
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+# --------------------------------------------------------------------------- the rule
+@pytest.mark.parametrize("v, d, text", [
+    (2.4980915053, 6, "2.49809"),      # chapter 5's t_f: rounded, not padded (was "2.498090")
+    (2.5, 6, "2.5"),                   # trailing zeros are never printed
+    (1.1835034, 6, "1.1835"),          # 2 - sqrt(2/3): "1.18350" would pad a zero
+    (132668, 2, "1.3·10⁵"),            # no insignificant zeros: "130000" would claim 6 digits
+    (132668, 6, "132668"),
+    (1000.0, 6, "1000"),
+    (2.3e-6, 3, "2.3·10⁻⁶"),
+    (0.000123456, 3, "0.000123"),
+    (-0.5540594, 4, "-0.5541"),
+    (0.0, 6, "0"),
+])
+def test_format_sig(v, d, text):
+    assert format_sig(v, d) == text
+
+
+def test_format_sig_nonfinite():
+    assert [format_sig(x, 4) for x in (math.inf, -math.inf, math.nan)] == ["inf", "-inf", "nan"]
+
+
+def test_every_point_of_the_widened_range_prints_the_same():
+    rng = np.random.default_rng(7)
+    for _ in range(300):
+        v = float(rng.uniform(-1, 1) * 10.0 ** rng.integers(-6, 7))
+        width = abs(v) * 10.0 ** rng.uniform(-13, -1)
+        sp = Spread(v - width * rng.uniform(), v + width * rng.uniform(), 9)
+        d = portable_digits(sp)
+        lo, hi = sp.widened()
+        if d == 0:
+            continue
+        texts = {format_sig(x, d) for x in np.linspace(lo, hi, 41)}
+        assert len(texts) == 1, (sp, d, texts)
+        # and it is the largest such count (below the presentation limit)
+        if d < digits.MAX_DIGITS:
+            assert format_sig(lo, d + 1) != format_sig(hi, d + 1)
+
+
+def test_widening_is_ten_times_the_range_and_at_least_rel():
+    lo, hi = Spread(1.0, 1.0 + 1e-6).widened()
+    assert lo == pytest.approx(1.0 - 1e-5, rel=0, abs=1e-15)
+    assert hi == pytest.approx(1.0 + 1e-6 + 1e-5, rel=0, abs=1e-15)
+    lo, hi = Spread(3.0, 3.0).widened()
+    assert hi - lo == pytest.approx(2 * 3e-12, rel=1e-9)
+
+
+def test_a_sensitive_number_prints_as_an_outward_range():
+    # the Filippov margin of the issue: 0.1316876754 and 0.1316866882 under 1e-12 perturbations
+    sp = Spread(0.1316866882, 0.1316876754, 8)
+    # widened by 10 x 9.9e-7 on each side: [0.1316768, 0.1316976] holds 4 digits
+    assert shown(0.1316870000, sp) == "0.1317"
+    # fewer than two digits hold: the range the runs gave, rounded outward at its width's digit
+    sp = Spread(0.14784, 0.14993, 8)
+    assert shown(0.148, sp) == "between 0.147 and 0.150"
+    for lo, hi in [(0.0117, 0.02), (-0.7279, -0.7191), (1.0, 3.0), (3.1e-9, 3.6e-9), (-2.3e4, 2.5e5)]:
+        text = shown(lo, Spread(lo, hi, 8))
+        a, b = (float(x.replace("·10", "e").translate(str.maketrans("⁻⁰¹²³⁴⁵⁶⁷⁸⁹", "-0123456789")))
+                for x in text[len("between "):].split(" and "))
+        assert a <= lo and b >= hi and (b - a) <= 3 * (hi - lo) + 1e-300, (lo, hi, text)
+
+
+def test_integers_exact_only_when_they_do_not_vary():
+    assert shown(150000, Spread(150000, 150000, 17), integer=True) == "150000"
+    varying = shown(132668, Spread(131876, 132668, 17), integer=True)
+    assert varying.startswith("about ") or varying.startswith("between "), varying
+    assert "132668" not in varying
+
+
+def test_a_value_outside_its_study_range_is_refused():
+    with pytest.raises(SSMCError, match="outside the range"):
+        shown(0.2, Spread(0.1, 0.1000001, 8))
+
+
+def test_sensitive_text():
+    assert digits.sensitive_text(["unsafe", "safe"]) == "sensitive: both safe and unsafe occur under 1e-12 perturbations"
+    with pytest.raises(SSMCError):
+        digits.sensitive_text(["safe", "safe"])
+
+
+# --------------------------------------------------------------------------- the perturbation
+def test_perturbation_is_relative_1e12_reproducible_and_off_by_default():
+    x = np.array([3.5, 1.5, -2.0, 0.0])
+    assert np.array_equal(digits.perturbed(x), x)
+    with digits.perturbation(5):
+        a = digits.perturbed(x)
+        a2 = digits.perturbed(x)
+    with digits.perturbation(5):
+        b = digits.perturbed(x)
+    assert np.array_equal(a, b)                       # the same seed, the same perturbation
+    assert not np.array_equal(a, a2)                  # each call draws afresh
+    rel = np.abs(a - x) / np.where(x == 0, 1.0, np.abs(x))
+    assert np.all(rel <= digits.REL * (1 + 1e-3)) and np.any(a != x)
+    assert a[3] == 0.0                                # zero stays zero (a relative perturbation)
+    assert np.array_equal(digits.perturbed(x), x)     # off again after the block
+
+
+def test_perturbation_refuses_a_bad_seed(monkeypatch):
+    with pytest.raises(SSMCError, match="seed"):
+        with digits.perturbation("one"):
+            pass
+
+
+# --------------------------------------------------------------------------- the book
+NOTEBOOKS = sorted(glob.glob(str(ROOT / "book" / "*.ipynb")))
+
+
+def _markdown(nb):
+    return "".join("".join(c["source"]) for c in nb["cells"] if c["cell_type"] == "markdown")
+
+
+def test_no_glue_text_role_has_a_format_spec():
+    """A glued number is glued as the text the page shows: a format spec in the role would make
+    myst-nb parse it back into a float and reformat (and pad) it."""
+    bad = []
+    for path in NOTEBOOKS:
+        md = _markdown(json.load(open(path, encoding="utf-8")))
+        bad += [f"{Path(path).name}: {m}" for m in re.findall(r"\{glue:text\}`[^`]*:[^`]*`", md)]
+    assert not bad, bad
+
+
+def _glued_numbers(nb):
+    """The keys of the glued outputs stored in a notebook whose stored value is a Python number."""
+    out = []
+    for c in nb["cells"]:
+        for o in c.get("outputs", []):
+            meta = o.get("metadata", {}).get("scrapbook")
+            if meta:
+                text = o.get("data", {}).get("application/papermill.record/text/plain", "")
+                if re.fullmatch(r"-?[0-9.e+-]+|nan|inf|-inf", text):
+                    out.append(meta["name"])
+    return out
+
+
+def test_no_notebook_glues_a_float():
+    """Stored glued values are strings (the shown text), never a float's repr."""
+    bad = {Path(p).name: _glued_numbers(json.load(open(p, encoding="utf-8"))) for p in NOTEBOOKS}
+    assert not any(bad.values()), {k: v for k, v in bad.items() if v}
+
+
+def test_every_portable_image_exclusion_is_listed_in_the_readme_with_its_reason():
+    from tests.nbval_strict import PORTABLE_IMAGE_EXCLUSIONS
+
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = readme.split("**Figures not compared byte for byte in the second environment**", 1)[1]
+    section = section.split("\n\n", 2)[1]       # the list
+    for name in PORTABLE_IMAGE_EXCLUSIONS:
+        assert f"`{name}`" in section, name
+    assert section.count("`fig") == len(PORTABLE_IMAGE_EXCLUSIONS)
