@@ -177,11 +177,16 @@ def test_check_and_figure_tables():
     from ssmc.paper import Row
 
     rows = [Row("a.x", "Sec. 1", 1.0, 1.00001, True, "fine", "computed"),
-            Row("fig3.caption_W", "Fig. 3", "W", "W0", False, "typo", "editorial")]
+            Row("fig3.caption_W", "Fig. 3", "W", "W0", False, "typo", "editorial"),
+            Row("t.f", "Ex. 3", math.pi / 2, math.pi / 2, True, "fine", "computed", paper_text="π/2"),
+            Row("l.x", "Ex. 3", 487.5263, 487.5263398, True, "fine", "reconstruction", paper_text="487.5263")]
     md = tables.check_table(rows).splitlines()
     assert md[0] == "```{table}" and md[-1] == "```" and ":class: ssmc-checks" in md
     head = md.index("| id | kind | paper | computed | agrees | where, and why |")
     assert "`a.x` | computed |" in md[head + 2] and "| editorial |" in md[head + 3] and "| no |" in md[head + 3]
+    # the paper's column is the printed text: pi/2 as the paper prints it, 487.5263 to its last digit
+    assert md[head + 4].startswith("| `t.f` | computed | π/2 | 1.570796 |")
+    assert md[head + 5].startswith("| `l.x` | reconstruction | 487.5263 | 487.5263 |")
     figs = overview.figure_rows(rows, available={"02_problem", "04_manifold"})
     assert [f["number"] for f in figs] == list(range(1, 8))
     assert figs[2]["built"] and "fig3.caption_W" in figs[2]["status"]
@@ -232,7 +237,7 @@ def test_regular_form_gain_and_linear_design(ex):
     s = construction.linear_design_study(ex, -0.25)
     assert s.glued["pole"] == -0.25 and s.glued["K"] == 0.25
     lo, _ = construction.piercing_pole_range(ex.energy.cbf.unsafe)
-    assert s.glued["slope_lo"] == tables.sig(lo) and lo < -0.25
+    assert s.glued["slope_lo"] == lo and lo < -0.25
     assert s.report.splitlines() == ["A = [[0.0, 1.0], [-1.0, -11.0]]   B = [0.0, 1.0]",
                                      "K = place(A11, A12, [pole]) = [0.25]"]
 
@@ -241,7 +246,7 @@ def test_figure1_study(ex):
     runs = construction.figure1_runs(ex, horizon=3.0, record_every=20)
     s = construction.figure1_study(runs, ex.energy.cbf.unsafe)
     g = s.glued
-    assert g["chord_len"] == tables.sig(runs["design"].chord["length"]) and g["horizon"] == 3.0
+    assert g["chord_len"] == runs["design"].chord["length"] and g["horizon"] == 3.0
     assert g["chord_in1"] < g["chord_out1"]
     # (a) reaches the line outside D, then slides into it; (b) without phi dives in; robust stays out
     assert g["a_reach"] < g["a_enter"] and g["a_depth"] > 0 and g["b_depth"] > 0 and g["c_margin"] > 0
@@ -274,16 +279,16 @@ def test_constants_numbers(ex, ex3):
     assert g["k2_kappa"] == pytest.approx(-g["k2_c1"] * g["k2_c4"], rel=1e-5)
     assert g["k2_lam_bound"] < 1000                                            # the paper's lambda clears it
     assert g["k3_lam"] == pytest.approx(487.5263) and g["k3_kappa_paper"] == pytest.approx(-8.7462)
-    assert g["k3_minW0_dD"] == -1.23457
+    assert g["k3_minW0_dD"] == -1.23456789           # as computed: the digits rule prints it
     # the corrected lambda, like its bound, to 10 digits: 528.1291 with .4f, as chapter 7 prints it
-    assert g["k3_fix_lam"] == 528.1290838 and f"{g['k3_fix_lam']:.4f}" == "528.1291"
+    assert g["k3_fix_lam"] == 528.1290838282491 and f"{g['k3_fix_lam']:.4f}" == "528.1291"
     # Section IV's bound with the printed constants, with c4 = 8.7462 (the row's) and the printed 8.74
     # lambda's bound is the check row's, to 10 digits: 518.1291 with .4f, as chapter 7 prints it
-    assert g["k3_lam_bound"] == 518.1290838 and f"{g['k3_lam_bound']:.4f}" == "518.1291"
-    assert g["k3_lam_sec4"] == 2208.7 and g["k3_lam_sec4_874"] == pytest.approx((49.2 - 8.74) * math.exp(4), rel=1e-5)
+    assert g["k3_lam_bound"] == 518.1290838282491 and f"{g['k3_lam_bound']:.4f}" == "518.1291"
+    assert g["k3_lam_sec4"] == 2208.70264 and g["k3_lam_sec4_874"] == pytest.approx((49.2 - 8.74) * math.exp(4), rel=1e-5)
     assert round(g["k3_lam_sec4_874"], 1) == 2209.0
     # min W0 on dD with the paper's pair: the boundary samples lie above the closed form, and close
-    assert g["k3_dD_samples"] == 3000 and g["k3_minW0_dD_sampled"] == -5.92815
+    assert g["k3_dD_samples"] == 3000 and g["k3_minW0_dD_sampled"] == pytest.approx(-5.92815, abs=1e-5)
     assert set(construction.ENERGY_CHECK_IDS) >= {"ex2.c4", "ex3.D_in_D0", "ex3.corrected_pair"}
 
 
@@ -295,6 +300,12 @@ def test_sets_numbers(ex):
     assert g["W0_dX_max"] < 0 < g["W0_dD_min"]
     # Example 2 has c1 < c2: the closed form c1 c4 + kappa is a lower bound only, below the samples
     assert g["W0_dD_source"] == "samples" and 0 < g["W0_dD_bound"] < g["W0_dD_min"]
+    # Figure 4's start (3.5, 1.5), outside X: W0 = 19.75 - lambda e^-4 + kappa > 0, outside U
+    w0 = 3.5 ** 2 + 3.5 * 1.5 + 1.5 ** 2 - lam_eps - 0.7
+    assert g["x0U_W0"] == pytest.approx(w0, abs=1e-12) and w0 > 0
+    # {W0 <= W0(x0)} meets D: the sampled minimum on dD (an upper bound of the true one, 0.406746)
+    # and a point of D next to it are below W0(x0)
+    assert 0.406746 - 1e-6 <= g["x0U_dD_min"] < g["x0U_inD_W0"] < w0 and g["x0U_dD_samples"] == 2000
 
 
 def test_cbf_and_assumption1_tables(ex, ex3):
@@ -338,7 +349,7 @@ def test_branches_numbers(branches):
 def test_eta_study(ex):
     s = construction.eta_study(ex)
     g = s.glued
-    assert g["eta"] == tables.sig(ex.manifold.eta) and g["eta"] == pytest.approx(16.0156, abs=1e-4)
+    assert g["eta"] == ex.manifold.eta and g["eta"] == pytest.approx(16.0156, abs=1e-4)
     assert g["V_corner"] == 3.0 and g["W0_c1"] == -g["eta"] and g["W0_c2"] < g["W0_c1"]
     # on dX the barrier is -eps: W0 = V - lambda eps + kappa
     assert g["W0_c1"] == pytest.approx(g["V_corner"] - g["lam_eps"] - 0.7, abs=1e-4)
@@ -385,13 +396,48 @@ def test_F_visits_study(ex):
     assert (g["corner_visits"], g["corner_time"]) != (g["corner_visits_half"], g["corner_time_half"])
 
 
+def _g0_min_on_the_safe_branch():
+    """The smallest g0 = d sigma/dx2 = d^2 W0/dx2^2 on the safe branch of Example 2, recomputed with
+    plain sympy/scipy: the branch in the corner x1 < -2 x2 of X is a graph x1(x2) for x2 in
+    (-1, -1/2) (Brent on the paper's closed form of sigma), and g0 along it is minimised in x2
+    with a bounded scalar search around the best of 2001 samples."""
+    from scipy.optimize import brentq, minimize_scalar
+
+    x1, x2 = sp.symbols("x1 x2", real=True)
+    h = 1 / (1 - (x1 - 2) ** 2) + 1 / (1 - x2 ** 2)
+    sig = x1 + 2 * x2 - 2 * 1000 * x2 * sp.exp(-h) / (x2 ** 2 - 1) ** 2
+    S, G = sp.lambdify((x1, x2), sig), sp.lambdify((x1, x2), sp.diff(sig, x2))
+
+    def x1_of(v):
+        return brentq(lambda a: S(a, v), 1 + 1e-12, -2 * v - 1e-12, xtol=1e-15)
+    vs = np.linspace(-0.99999, -0.50001, 2001)
+    vs = vs[[S(1 + 1e-12, v) < 0 < S(-2 * v - 1e-12, v) for v in vs]]     # where the branch crosses x2 = v
+    assert len(vs) > 1000
+    gs = np.array([G(x1_of(v), v) for v in vs])
+    i = int(np.argmin(gs))
+    res = minimize_scalar(lambda v: G(x1_of(v), v), bounds=(vs[i - 1], vs[i + 1]), method="bounded",
+                          options={"xatol": 1e-13})
+    return float(res.fun), (x1_of(res.x), float(res.x)), float(gs[i])
+
+
 def test_g0_report(ex, branches):
     sing = ex.manifold.g0_singularity()
     s = construction.g0_report(sing, branches)
     g = s.glued
     assert g["g0_count"] == sing["count"] > 0 and 0 < g["g0_min_safe"] < g["g0_max_safe"]
     assert 1.0 < g["g0_argmin_x1"] < 1.2 and g["g0_argmin_x2"] < 0            # where the safe branch turns
-    assert s.report.splitlines()[2].startswith("on the safe branch: g0 in [")
+    assert s.report.splitlines()[2].startswith("on the safe branch (minimised and maximised along the traced "
+                                               "branch): g0 in [")
+    # the minimum is a minimisation along the branch, not a vertex of the polyline: it agrees with an
+    # independent minimisation along the branch as a graph x1(x2), and lies below the vertices' best
+    gmin, (a, b), sampled = _g0_min_on_the_safe_branch()
+    assert gmin == pytest.approx(1.46371, abs=5e-6) and (round(a, 5), round(b, 5)) == (1.06605, -0.67845)
+    assert g["g0_min_safe"] == pytest.approx(gmin, abs=1e-9)
+    assert (g["g0_argmin_x1"], g["g0_argmin_x2"]) == pytest.approx((a, b), abs=1e-6)
+    assert g["g0_min_safe"] < g["g0_min_sampled"] and sampled >= gmin
+    # the maximum, too, is at least the vertices' best
+    assert g["g0_max_safe"] >= float(branches[0].g0.max()) and branches[0].kind == "safe"
+    assert s.data["min"]["value"] == g["g0_min_safe"] and s.data["max"]["value"] == g["g0_max_safe"]
 
 
 def test_phi_design_study(ex):
@@ -401,11 +447,13 @@ def test_phi_design_study(ex):
     assert designed[(2.0, 1.0)] is ex.transients[(2.0, 1.0)]
     g = s.glued
     assert g["alpha_first"] == 3.25                                  # sigma(3.5, 1.5) / 2 = 6.5 / 2
-    assert g["tf_paper_first"] == tables.sig(2 * math.atan(3))         # glued to 6 digits
-    assert g["tf_design_first"] == tables.sig(2 * math.atan(3.25))
+    # the closed forms 2 atan(-alpha/beta), to rounding (the digits rule prints them)
+    assert g["tf_paper_first"] == pytest.approx(2 * math.atan(3), rel=1e-13)
+    assert g["tf_design_first"] == pytest.approx(2 * math.atan(3.25), rel=1e-13)
     # the printed t_f = 2.5 is not a zero of the paper's phi = 3 + 3 cos t - sin t: P.3 fails
     assert g["tf_printed_first"] == 2.5
-    assert g["tf_printed_jump"] == tables.sig(abs(3 + 3 * math.cos(2.5) - math.sin(2.5)), 2) == 0.0019
+    assert g["tf_printed_jump"] == pytest.approx(abs(3 + 3 * math.cos(2.5) - math.sin(2.5)), rel=1e-12)
+    assert f"{g['tf_printed_jump']:.2g}" == "0.0019"
     body = s.shown[0].data.splitlines()[2:]
     assert len(body) == 4 and body[0].endswith("| yes / no / yes |") and body[1].endswith("| yes / yes / yes |")
 
@@ -453,19 +501,22 @@ def test_components_study(ex):
     s = construction.components_study(ex.manifold, con)
     g = s.glued
     assert (g["n_comp"], g["n_cells_comp"]) == (2, 3)          # traced vs grid cells
-    assert (g["arc_x1a"], g["arc_x2a"], g["arc_x1b"], g["arc_x2b"]) == (1.0939, 0.5969, 1.0992, 0.8566)
-    assert g["arc_amax"] == 28.4506 and g["arc_amax_x2"] == 0.5969   # at the lower end
+    assert (g["arc_x1a"], g["arc_x2a"], g["arc_x1b"], g["arc_x2b"]) == pytest.approx((1.0939, 0.5969, 1.0992, 0.8566), abs=1e-4)
+    assert g["arc_amax"] == pytest.approx(28.4506, abs=1e-4) and g["arc_amax_x2"] == pytest.approx(0.5969, abs=1e-4)   # at the lower end
     assert s.report.splitlines()[0] == "traced curve sigma = 0 outside F: 2 components"
 
 
 def test_check_verdicts():
     from types import SimpleNamespace
 
-    checks = {"a": SimpleNamespace(paper=None, computed=1.0, agrees=True),
-              "b": SimpleNamespace(paper=8.74, computed=5.62926335, agrees=False)}
-    md = construction.check_verdicts(checks, ["a", "b"]).data.splitlines()
-    assert md[2] == "| `a` | not printed | 1 | agrees |"
-    assert md[3] == "| `b` | 8.74 | 5.62926 | **disagrees** |"
+    checks = {"a": SimpleNamespace(paper=None, paper_text=None, computed=1.0, agrees=True, kind="not printed"),
+              "b": SimpleNamespace(paper=8.74, paper_text="8.74", computed=5.62926335, agrees=False, kind="computed"),
+              "c": SimpleNamespace(paper=487.5263, paper_text="487.5263", computed=487.52631, agrees=True,
+                                   kind="reconstruction")}
+    md = construction.check_verdicts(checks, ["a", "b", "c"]).data.splitlines()
+    assert md[2] == "| `a` | not printed | 1 | passes |"
+    assert md[3] == "| `b` | 8.74 | 5.629263 | **disagrees** |"
+    assert md[4] == "| `c` | 487.5263 | 487.5263 | reproduces |"     # a reconstruction never "agrees"
 
 
 def test_kind_summary():
@@ -480,4 +531,5 @@ def test_kind_summary():
             assert out[f"n_{kind.replace(' ', '_')}_{what}"] == c[what]
     assert "n_agree" not in out and "n_rows" not in out          # never one pooled count
     table = out["tab_kinds"].data
-    assert table.count("{doc}`the errata chapter <08_errata>`") == 3
+    assert table.count("{doc}`the errata chapter <08_errata>`") == len(paper.KINDS) == 4
+    assert "| reconstruction |" in table and "reproduces the printed number" in table

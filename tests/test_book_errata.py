@@ -47,17 +47,36 @@ def test_check_entries():
     assert out["n_a_x_1_2_"].data == r"not \*printed\*"
     assert out["p_b_y"].data == "`(1, 2.5)`"
     assert out["a_b_y"].data == "agrees" and out["a_c_z"].data == "**disagrees**"
+    assert out["a_a_x_1_2_"].data == "passes"
+
+
+def test_check_entries_print_the_papers_text_and_count_reconstructions_apart():
+    rows = [Row("l.a", "Ex. 3", 487.5263, 2208.7, False, "below", "computed", paper_text="487.5263"),
+            Row("t.f", "Ex. 3", math.pi / 2, math.pi / 2, True, "zero of cos", "computed", paper_text="π/2"),
+            Row("r.o", "Ex. 3", 487.5263, 487.52634, True, "typo + 10", "reconstruction", paper_text="487.5263"),
+            Row("r.n", "Ex. 3", 8.74, 8.75, False, "rounded up", "reconstruction", paper_text="8.74")]
+    out = errata.check_entries(rows)
+    # as printed, not to six significant digits (487.526) or as a float (1.5708)
+    assert out["p_l_a"].data == "`487.5263`" and out["p_t_f"].data == "`π/2`"
+    assert out["c_t_f"].data == "`1.570796`"
+    # a reconstruction reproduces (or not) a wrong number: its own verdict, its own count
+    assert out["a_r_o"].data == "reproduces" and out["a_r_n"].data == "**does not reproduce**"
+    assert (out["n_reconstruction_rows"], out["n_reconstruction_agree"], out["n_reconstruction_disagree"]) == (2, 1, 1)
+    assert (out["n_computed_rows"], out["n_computed_agree"], out["n_computed_disagree"]) == (2, 1, 1)
+    lines = errata.check_table_text(rows).data.splitlines()
+    assert lines[2] == "| `l.a` | computed | Ex. 3 | `487.5263` | `2208.7` | **disagrees** |"
+    assert lines[4] == "| `r.o` | reconstruction | Ex. 3 | `487.5263` | `487.5263` | reproduces |"
 
 
 def test_check_table_text():
-    lines = errata.check_table_text(_rows()).splitlines()
+    lines = errata.check_table_text(_rows()).data.splitlines()
     assert lines[:2] == ["| id | kind | where | paper | computed | verdict |", "|---|---|---|---|---|---|"]
     # a value the paper does not print is the package's own check: it passes or fails
     assert lines[2] == r"| `a.x[1,2]` | not printed | Sec. 1: \|x\| <= 1 | `not printed` | `0.5` | passes |"
     assert lines[3] == "| `b.y` | computed | Sec. 2 | `(1, 2.5)` | `(1, 2.5)` | agrees |"
     assert lines[4] == "| `c.z` | editorial | Fig. 3 | `W` | `W0` | **disagrees** |"
     failing = Row("d.w", "Sec. 4", None, 2.0, False, "off", "not printed")
-    assert errata.check_table_text([failing]).splitlines()[2].endswith("| **fails** |")
+    assert errata.check_table_text([failing]).data.splitlines()[2].endswith("| **fails** |")
     # the kind column lets a reader recount the per-kind numbers the chapter opens with
     kinds = [ln.split(" | ")[1] for ln in lines[2:]]
     assert kinds == [r.kind for r in _rows()]
@@ -231,10 +250,13 @@ def test_implementation_choices(ex2, ex3):
 
 def test_check_counts():
     out = overview.check_counts(_rows())
-    assert (out["n_rows"], out["n_agree"], out["n_differ"]) == (3, 2, 1)
-    for kind, (n, a, d) in {"computed": (1, 1, 0), "editorial": (1, 0, 1), "not_printed": (1, 1, 0)}.items():
+    assert out["n_rows"] == 3
+    # never one count of agreements over all kinds: a package check or a reconstruction is not one
+    assert "n_agree" not in out and "n_differ" not in out
+    for kind, (n, a, d) in {"computed": (1, 1, 0), "reconstruction": (0, 0, 0), "editorial": (1, 0, 1),
+                            "not_printed": (1, 1, 0)}.items():
         assert (out[f"n_{kind}_rows"], out[f"n_{kind}_agree"], out[f"n_{kind}_disagree"]) == (n, a, d)
-    assert len(out) == 3 + 3 * len(paper.KINDS) and all(isinstance(v, int) for v in out.values())
+    assert len(out) == 1 + 3 * len(paper.KINDS) and all(isinstance(v, int) for v in out.values())
     with pytest.raises(ValueError):
         overview.check_counts([Row("d", "Sec. 4", 1.0, 1.0, True, "no kind")])
 

@@ -44,7 +44,7 @@ from ..energy import EnergyFunction
 from ..manifold import SafeManifold
 from ..systems import UncertainSystem
 from ..transient import TrigTransient
-from . import captured, markdown
+from . import Table, captured, markdown
 
 #: The weight of the barrier in the "classical" energy of Figure 1a.  The classical design knows
 #: nothing about ``D``; ``EnergyFunction`` needs a positive ``lambda``, so the barrier is kept
@@ -222,7 +222,9 @@ class Branch:
 
     ``kind`` is ``"safe"`` for the curve that meets ``dX`` at the crossings of
     :meth:`~ssmc.manifold.SafeManifold.eta_from_crossings` (it continues the outer line through
-    the origin) and ``"unsafe"`` for the others (they never leave ``X``).
+    the origin) and ``"unsafe"`` for the others (they never leave ``X``).  ``manifold`` is the
+    :class:`~ssmc.manifold.SafeManifold` it was traced on (for a minimisation along the branch,
+    :meth:`~ssmc.manifold.SafeManifold.minimise_on_arc`).
     """
 
     points: np.ndarray
@@ -232,6 +234,7 @@ class Branch:
     in_D: np.ndarray
     in_F: np.ndarray
     g0: np.ndarray
+    manifold: object = field(default=None, repr=False, compare=False)
 
     @property
     def W0_range(self):
@@ -285,7 +288,7 @@ def manifold_branches(manifold: SafeManifold, k=2001, inset=5e-4):
         near = [np.min(np.linalg.norm(crossings - e, axis=1)) < tol if len(crossings) else False for e in ends]
         kind = "safe" if (not closed and any(near)) else "unsafe"
         out.append(Branch(points=pts, kind=kind, closed=closed, W0=W(pts), in_D=unsafe.contains(pts),
-                          in_F=manifold.F_contains(pts), g0=G(pts).reshape(len(pts))))
+                          in_F=manifold.F_contains(pts), g0=G(pts).reshape(len(pts)), manifold=manifold))
     out.sort(key=lambda br: (br.kind != "safe", -len(br.points)))
     return out
 
@@ -545,7 +548,7 @@ def phi_rows(example, transients=None):
     reported next to the computed ``t_f``, with the ``t_f`` the paper prints (if any).
     """
     items = list(example.transients.items()) if transients is None else list(transients)
-    paper_tf = example.notes.get("paper_tf", {})
+    paper_tf = example.notes.get("paper_tf_text", {})   # as the paper prints it: "2.5", "π"
     rows = []
     for x0, phi in items:
         x0 = tuple(float(v) for v in x0)
@@ -554,7 +557,7 @@ def phi_rows(example, transients=None):
         rows.append({"x0": x0, "sigma0": chk["sigma0"], "phi0": chk["phi0"],
                      "alpha": float(phi.a[0]) if scalar else None, "beta": float(phi.c[0]) if scalar else None,
                      "tf": phi.tf, "tf_closed": paper_family_tf(float(phi.a[0]), float(phi.c[0])) if scalar else None,
-                     "tf_paper": next((float(v) for k, v in paper_tf.items() if np.allclose(k, x0)), None),
+                     "tf_paper": next((v for k, v in paper_tf.items() if np.allclose(k, x0)), None),
                      "P1": chk["P1"], "P2": chk["P2"], "P3": chk["P3"], "mismatch": chk["mismatch"]})
     return rows
 
@@ -628,7 +631,7 @@ def unsafe_set_numbers(unsafe, count=4000):
     ``count`` boundary points)."""
     centre = np.round(unsafe.center, 6) + 0.0          # + 0.0 turns a -0.0 into 0.0
     half = np.abs(unsafe.boundary_points(count)[:, 1]).max()
-    return {"D_c1": tables.sig(centre[0]), "D_c2": tables.sig(centre[1]), "D_half": tables.sig(half)}
+    return {"D_c1": centre[0], "D_c2": centre[1], "D_half": half}
 
 
 def linear_design_study(example, pole):
@@ -643,7 +646,7 @@ def linear_design_study(example, pole):
     slope_lo, slope_hi = piercing_pole_range(example.energy.cbf.unsafe)
     report = (f"A = {A.tolist()}   B = {B.ravel().tolist()}\n"
               f"K = place(A11, A12, [pole]) = {K.ravel().tolist()}")
-    return Study(glued={"pole": pole, "K": tables.sig(K[0, 0]), "slope_lo": tables.sig(slope_lo)},
+    return Study(glued={"pole": pole, "K": K[0, 0], "slope_lo": slope_lo},
                  report=report, data={"A": A, "B": B, "K": K, "slope_hi": slope_hi})
 
 
@@ -674,10 +677,11 @@ def figure1_study(runs, unsafe):
              "a_reach": a["reach_time"], "a_enter": a["first_unsafe_time"], "a_time": a["time_in_D"],
              "a_depth": -a["min_margin"], "b_enter": b["first_unsafe_time"], "b_depth": -b["min_margin"],
              "b_time": b["time_in_D"], "b_end1": b["final_state"][0], "b_end2": b["final_state"][1],
+             "b_entered": "yes" if b["entered"] else "no",
              "c_margin": c["min_margin"], "c_final": c["final_norm"]}
-    glued = {k: tables.sig(v) for k, v in glued.items()}
+    glued = {k: v for k, v in glued.items()}
     glued["horizon"] = runs["horizon"]
-    table = markdown(tables.markdown_table(rows, RUN_COLUMNS, RUN_FORMATS))
+    table = Table(rows, RUN_COLUMNS, RUN_FORMATS, key="shown_figure1_runs")
     return Study(glued=glued, shown=(table,), data={"rows": rows})
 
 
@@ -722,30 +726,39 @@ def constants_numbers(ex2, ex3, checks):
     k2, k3 = ex2.energy.constants(), ex3.energy.constants()
     for name, k in (("k2", k2), ("k3", k3)):
         for c in ("c1", "c2", "c3", "c4", "lam_bound", "kappa"):
-            glued[f"{name}_{c}"] = tables.sig(getattr(k, c))
+            glued[f"{name}_{c}"] = getattr(k, c)
     i1 = ex3.energy.assumption1()["1"]
     eps = k3.eps
-    glued.update({"k2_c4_x1": tables.sig(k2.c4_argmin[0]), "k2_c4_closed": tables.sig((2 - np.sqrt(2 / 3)) ** 2),
+    glued.update({"k2_c4_x1": k2.c4_argmin[0], "k2_c4_closed": (2 - np.sqrt(2 / 3)) ** 2,
                   "k3_lam": float(ex3.energy.lam), "k3_kappa_paper": float(ex3.energy.kappa),
-                  "k3_minW0_dD": tables.sig(checks["ex3.D_in_D0"].computed),
-                  "k3_minW0_dD_sampled": tables.sig(i1["min_W0_on_dD_sampled"]),
+                  "k3_minW0_dD": checks["ex3.D_in_D0"].computed,
+                  "k3_minW0_dD_sampled": i1["min_W0_on_dD_sampled"],
                   "k3_dD_samples": int(i1["boundary_samples"]),
-                  "k3_lam_sec4": tables.sig(checks["ex3.lambda_sec4_paper_consts"].computed),
+                  "k3_lam_sec4": checks["ex3.lambda_sec4_paper_consts"].computed,
                   # the single source chapter 7 uses too: the check row, 10 significant digits
-                  "k3_lam_bound": tables.sig(checks["ex3.lambda"].computed, 10),
-                  "k3_lam_sec4_874": tables.sig((2.0 * 24.6 - 1.0 * 8.74) / eps),
-                  "k3_fix_lam": tables.sig(checks["ex3.corrected_pair"].computed[0], 10)})
+                  "k3_lam_bound": checks["ex3.lambda"].computed,
+                  "k3_lam_sec4_874": (2.0 * 24.6 - 1.0 * 8.74) / eps,
+                  "k3_fix_lam": checks["ex3.corrected_pair"].computed[0]})
     return glued
 
 
 def check_verdicts(checks, ids):
-    """A short Markdown table of the check rows ``ids`` (``checks``: id -> row): id, the paper's
-    value, the computed one and the verdict (the notes are in the errata chapter's full table)."""
-    rows = [{"id": f"`{i}`", "paper": tables.format_value(checks[i].paper, 10, "not printed"),
-             "computed": tables.format_value(checks[i].computed, 6),
-             "verdict": "agrees" if checks[i].agrees else "**disagrees**"} for i in ids]
-    return markdown(tables.markdown_table(rows, [("id", "row"), ("paper", "paper"), ("computed", "computed"),
-                                                 ("verdict", "verdict")]))
+    """A short table of the check rows ``ids`` (``checks``: id -> row): id, the paper's value as
+    printed (:func:`ssmc.paper.paper_shown`), the computed one (a number's digits chosen by the
+    digits study) and the verdict in words (:func:`ssmc.paper.verdict`: a reconstruction
+    "reproduces", never "agrees"; the negative word in bold)."""
+    from .. import paper
+
+    def computed(v):
+        if isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_)):
+            return v
+        return tables.format_value(v, 7)
+
+    rows = [{"id": f"`{i}`", "paper": paper.paper_shown(checks[i], 10, "not printed"),
+             "computed": computed(checks[i].computed),
+             "verdict": paper.verdict(checks[i]) if checks[i].agrees else f"**{paper.verdict(checks[i])}**"}
+            for i in ids]
+    return Table(rows, [("id", "row"), ("paper", "paper"), ("computed", "computed"), ("verdict", "verdict")])
 
 
 def sets_numbers(example):
@@ -754,15 +767,33 @@ def sets_numbers(example):
     Glued: ``W0_origin`` (item 2), ``W0_dX_max`` (item 3), ``W0_dD_min`` (item 1; sampled or
     closed form, ``W0_dD_source`` says which) and ``W0_dD_bound`` (the closed-form bound
     ``c1 c4 + kappa``), from :meth:`EnergyFunction.assumption1`, and ``U_level = lambda eps - kappa``: outside ``X``,
-    ``U`` is the sublevel set ``V <= U_level``.
+    ``U`` is the sublevel set ``V <= U_level``; and the numbers of :func:`start_outside_U_numbers`.
     """
     e = example.energy
     items = e.assumption1()
-    return {"W0_origin": tables.sig(items["2"]["W0_at_origin"]), "W0_dX_max": tables.sig(items["3"]["max_W0_on_dX"]),
-            "W0_dD_min": tables.sig(items["1"]["min_W0_on_dD"]),
+    return {"W0_origin": items["2"]["W0_at_origin"], "W0_dX_max": items["3"]["max_W0_on_dX"],
+            "W0_dD_min": items["1"]["min_W0_on_dD"],
             "W0_dD_source": items["1"]["min_W0_on_dD_source"],
-            "W0_dD_bound": tables.sig(items["1"]["min_W0_on_dD_closed_form"]),
-            "U_level": tables.sig(float(e.lam * e.cbf.eps - e.kappa))}
+            "W0_dD_bound": items["1"]["min_W0_on_dD_closed_form"],
+            "U_level": float(e.lam * e.cbf.eps - e.kappa), **start_outside_U_numbers(example)}
+
+
+def start_outside_U_numbers(example):
+    """Figure 4's start ``x0 = (3.5, 1.5)`` (the example's first initial condition) against the
+    sets of Assumption 1: the numbers of the check row ``ex2.W0_x0``
+    (:func:`ssmc.paper.start_outside_U`, the one computation behind both).
+
+    Glued: ``x0U_W0 = W0(x0)`` (positive: ``x0`` is outside ``U``); ``x0U_dD_min``, the smallest
+    ``W0`` over ``x0U_dD_samples`` points of ``dD``, and ``x0U_inD_W0``, ``W0`` at a point of ``D``
+    next to that minimiser (both below ``W0(x0)``: ``{W0 <= W0(x0)}`` meets ``D``).  Item 3,
+    ``W0 < 0`` on ``dX`` (``W0_dX_max`` of :func:`sets_numbers`), is what separates ``x0``'s set
+    ``R^n \\ (D0 u U)`` from ``[D0]``.
+    """
+    from .. import paper
+
+    s = paper.start_outside_U(example)
+    return {"x0U_W0": s["W0_x0"], "x0U_dD_min": s["dD_min"], "x0U_dD_samples": s["dD_samples"],
+            "x0U_inD_W0": s["inD_W0"]}
 
 
 def cbf_conditions_table(named_examples):
@@ -779,12 +810,12 @@ def cbf_conditions_table(named_examples):
         rows.append({"example": name, "i": i["holds"], "min_B": i["min_B_on_D"], "ii": ii["holds"],
                      "zeros": ii["zero_points"], "lf": ii["max_LfB_over_norm_gradB"],
                      "iii": iii["holds"], "B0": iii["B_at_origin"]})
-    return markdown(tables.markdown_table(rows, [
+    return Table(rows, [
         ("example", ""), ("i", "(i) holds"), ("min_B", "min $\\mathcal{B}$ on $\\mathcal{D}$ (grid)"),
         ("ii", "(ii) holds"), ("zeros", "zeros of $\\nabla\\mathcal{B}\\cdot g$ tested"),
         ("lf", "max $\\nabla\\mathcal{B}\\cdot f/\\|\\nabla\\mathcal{B}\\|$ there"),
         ("iii", "(iii) holds"), ("B0", "$\\mathcal{B}(0)$")],
-        {"i": yes_no, "ii": yes_no, "iii": yes_no, "min_B": ".3g", "lf": ".3g", "B0": ".6g"}))
+        {"i": yes_no, "ii": yes_no, "iii": yes_no, "min_B": ".3g", "lf": ".3g", "B0": ".6g"})
 
 
 def assumption1_table(named_examples):
@@ -810,8 +841,8 @@ def assumption1_table(named_examples):
                     ("4 (everywhere)", item4["holds_everywhere"],
                      f"max a on b = 0, off D0: {item4['max_a_on_b_zero']:.4g}" + where)]
         rows += [{"example": name, "item": i, "holds": h, "evidence": e} for i, h, e in evidence]
-    return markdown(tables.markdown_table(rows, [("example", ""), ("item", "item"), ("holds", "holds"),
-                                                 ("evidence", "evidence")], {"holds": yes_no}))
+    return Table(rows, [("example", ""), ("item", "item"), ("holds", "holds"),
+                                                 ("evidence", "evidence")], {"holds": yes_no})
 
 
 def item4_study(example):
@@ -827,16 +858,16 @@ def item4_study(example):
 
     along = [{"x0": x0, **item4_along(example.energy, run(example, x0, "nominal").trajectory)}
              for x0 in example.initial_conditions]
-    table = markdown(tables.markdown_table(along, [
+    table = Table(along, [
         ("x0", "$x_0$"), ("formula_holds", "item 4 (package check)"),
         ("observed_max_rise", "largest one-step rise of $W_0$"), ("observed_x", "at $x$"), ("a_there", "$a$ there")],
         {"formula_holds": yes_no, "formula_max_W0dot": ".3g",
          "observed_max_rise": ".4g", "observed_t": ".4f", "a_there": ".4g", "observed_x": fmt_point,
-         "x0": tables.fmt_x0}))
+         "x0": tables.fmt_x0}, key="shown_item4_along")
     glued = {}
     for i, r in enumerate(along):
-        glued[f"rise{i}"] = tables.sig(r["observed_max_rise"])
-        glued[f"a{i}"] = tables.sig(r["a_there"])
+        glued[f"rise{i}"] = r["observed_max_rise"]
+        glued[f"a{i}"] = r["a_there"]
     return Study(glued=glued, shown=(table,), data={"rows": along})
 
 
@@ -857,7 +888,7 @@ def branches_numbers(branches):
     ``inD_frac``, the percentage of the unsafe branches' length that lies in ``D``."""
     unsafe_br = [b for b in branches if b.kind == "unsafe"]
     inD_frac = sum(b.length(b.in_D) for b in unsafe_br) / sum(b.length() for b in unsafe_br)
-    return {"n_branches": len(branches), "inD_frac": tables.sig(100 * inD_frac, 3)}
+    return {"n_branches": len(branches), "inD_frac": 100 * inD_frac}
 
 
 def eta_study(example, corner=(2, -1)):
@@ -873,9 +904,9 @@ def eta_study(example, corner=(2, -1)):
     lines = [f"crossing {fmt_point(p, 4)}:  sigma_outer = {_sigma0(m, p):+.1e},  W0 = {w:.6f}"
              for p, w in zip(info["points"], info["W0"])]
     lines.append(f"eta = -max W0 over the crossings = {info['eta']:.6f}")
-    glued = {"eta": tables.sig(info["eta"]), "W0_c1": tables.sig(info["W0"][0]), "W0_c2": tables.sig(info["W0"][1]),
+    glued = {"eta": info["eta"], "W0_c1": info["W0"][0], "W0_c2": info["W0"][1],
              "V_corner": float(e.V.subs(dict(zip(example.states, corner)))),
-             "lam_eps": tables.sig(float(e.lam * e.cbf.eps))}
+             "lam_eps": float(e.lam * e.cbf.eps)}
     return Study(glued=glued, report="\n".join(lines), data={"info": info})
 
 
@@ -896,8 +927,8 @@ def connectivity_report(con):
     glued = {"n_comp": con["components"]}
     small = [c.mean(axis=0) for i, c in enumerate(con["cells"], start=1) if i != con["origin_component"]]
     for i, c in enumerate(small):
-        glued[f"small{i}_x1"] = tables.sig(c[0], 3)
-        glued[f"small{i}_x2"] = tables.sig(c[1], 2)
+        glued[f"small{i}_x1"] = c[0]
+        glued[f"small{i}_x2"] = c[1]
     return Study(glued=glued, report="\n".join(lines))
 
 
@@ -920,9 +951,9 @@ def components_study(manifold, con):
     (iso,) = [a for a in manifold.spurious_arcs() if a["in_X"]]
     lo, hi = sorted([iso["start"], iso["end"]], key=lambda p: p[1])
     glued = {"n_comp": len(arcs), "n_cells_comp": con["components"],
-             "arc_x1a": tables.sig(lo[0], 5), "arc_x2a": tables.sig(lo[1], 4),
-             "arc_x1b": tables.sig(hi[0], 5), "arc_x2b": tables.sig(hi[1], 4),
-             "arc_amax": tables.sig(iso["a_max"]["value"], 6), "arc_amax_x2": tables.sig(iso["a_max"]["point"][1], 4)}
+             "arc_x1a": lo[0], "arc_x2a": lo[1],
+             "arc_x1b": hi[0], "arc_x2b": hi[1],
+             "arc_amax": iso["a_max"]["value"], "arc_amax_x2": iso["a_max"]["point"][1]}
     return Study(glued=glued, report="\n".join(lines), data={"arcs": arcs, "isolated": iso})
 
 
@@ -943,9 +974,9 @@ def eta_window_report(window, arcs):
     for a in arcs:
         lines.append(f"arc of the unsafe branch outside F: min W0 + eta = {a['min_W0_plus_eta']:.4f}, "
                      f"in D: {a['in_D']}")
-    glued = {"eta_lower": tables.sig(win["eta_lower"]), "eta_upper": tables.sig(win["eta_upper"]),
-             "arc_x1": tables.sig(arcs[0]["start"][0], 3), "arc_a": tables.sig(arcs[0]["start"][1], 2),
-             "arc_b": tables.sig(arcs[0]["end"][1], 2)}
+    glued = {"eta_lower": win["eta_lower"], "eta_upper": win["eta_upper"],
+             "arc_x1": arcs[0]["start"][0], "arc_a": arcs[0]["start"][1],
+             "arc_b": arcs[0]["end"][1]}
     return Study(glued=glued, report="\n".join(lines))
 
 
@@ -972,24 +1003,24 @@ def F_visits_study(example, corner_x0=(3.5, 1.5)):
         rows += [{"x0": x0, "set": "F", **r} for r in F_visits_by_phase(m, tr)]
         rows += [{"x0": x0, "set": "X", **r, "max_depth": None, "x_at_max": None}
                  for r in F_visits_by_phase(mX, tr, tf=tr.summary.tf)]
-    table = markdown(tables.markdown_table(rows, [
+    table = Table(rows, [
         ("x0", "$x_0$"), ("set", "set"), ("phase", "phase"), ("visits", "visits"), ("first", "first entry [s]"),
         ("total_time", "time inside [s]"), ("max_depth", "max $W_0 + \\eta$ in $\\mathcal{F}$"),
         ("x_at_max", "at"), ("min_margin", "min. margin meanwhile")],
         {"x0": tables.fmt_x0, "first": ".4f", "last": ".4f", "total_time": ".4f", "max_depth": ".4g",
-         "x_at_max": fmt_point, "min_margin": ".4f"}))
+         "x_at_max": fmt_point, "min_margin": ".4f"}, key="shown_F_visits")
     tr1 = runs[tuple(corner_x0)]
     v1 = F_visits_by_phase(m, tr1)[0]
     # the count of visits is a chattering artefact: it changes with the Euler step
     half = run(example, tuple(corner_x0), "robust", dt=example.dt / 2).trajectory
     v_half = F_visits_by_phase(m, half)[0]
     slide_X = [r["total_time"] for r in rows if r["set"] == "X" and r["phase"] == "sliding"]
-    glued = {"corner_visits": v1["visits"], "corner_time": tables.sig(1000 * v1["total_time"]),
-             "corner_visits_half": v_half["visits"], "corner_time_half": tables.sig(1000 * v_half["total_time"]),
+    glued = {"corner_visits": v1["visits"], "corner_time": 1000 * v1["total_time"],
+             "corner_visits_half": v_half["visits"], "corner_time_half": 1000 * v_half["total_time"],
              "corner_dt": example.dt,
-             "corner_depth": tables.sig(v1["max_depth"], 3), "corner_t": tables.sig(v1["first"]),
-             "corner_margin": tables.sig(v1["min_margin"], 3),
-             "slide_X_min": tables.sig(min(slide_X), 4), "slide_X_max": tables.sig(max(slide_X), 4)}
+             "corner_depth": v1["max_depth"], "corner_t": v1["first"],
+             "corner_margin": v1["min_margin"],
+             "slide_X_min": min(slide_X), "slide_X_max": max(slide_X)}
     return Study(glued=glued, shown=(table,), data={"runs": runs, "mX": mX, "corner_run": tr1, "rows": rows})
 
 
@@ -1003,31 +1034,45 @@ def connectivity_table(choices):
         c = mm.connectivity()
         rows.append({"F": name, "traced": mm.components()["components"], "components": c["components"],
                      "sizes": c["sizes"], "origin": c["contains_origin"]})
-    return markdown(tables.markdown_table(rows, [("F", "choice of $\\mathcal{F}$"), ("traced", "components (traced)"),
+    return Table(rows, [("F", "choice of $\\mathcal{F}$"), ("traced", "components (traced)"),
                                                  ("components", "components (grid cells)"),
                                                  ("sizes", "cells per grid component"), ("origin", "contains the origin")],
-                                          {"origin": yes_no}))
+                                          {"origin": yes_no})
 
 
-def g0_report(singular, branches):
+def g0_report(singular, branches, manifold=None):
     """Where ``g0`` is singular (:meth:`SafeManifold.g0_singularity`) and its range on the safe branch.
 
     ``report``: the grid cells outside ``F`` where ``g0`` changes sign and their box, and the
-    range of ``g0`` along the safe branch of :func:`manifold_branches` with its smallest point.
-    Glued: ``g0_count``, ``g0_min_safe``, ``g0_max_safe``, ``g0_argmin_x1``, ``g0_argmin_x2``.
+    range of ``g0`` along the safe branch of :func:`manifold_branches`: its minimum and maximum
+    are optimised along the traced branch (:meth:`SafeManifold.minimise_on_arc` and
+    :meth:`~SafeManifold.maximise_on_arc` on ``manifold``, default the branch's own: a bounded
+    scalar search in arc length next to the best vertex, each point projected onto
+    ``{sigma = 0}``), not read off the polyline's vertices, which lie only near the curve.
+    Glued: ``g0_count``, ``g0_min_safe``, ``g0_max_safe``, ``g0_argmin_x1``, ``g0_argmin_x2``
+    (the minimiser) and ``g0_min_sampled`` (the smallest vertex value, for comparison).
     """
     pts = singular["singular_points"]
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     safe = next(b for b in branches if b.kind == "safe")
-    j = int(np.argmin(safe.g0))
+    m = safe.manifold if manifold is None else manifold
+    if m is None:
+        raise ValueError("g0_report: the safe branch carries no manifold; pass manifold=")
+    G = m.numeric("g0")
+
+    def g0(P):
+        return G(np.asarray(P, dtype=float)).reshape(len(P))
+    lo_g0 = m.minimise_on_arc(safe.points, g0)
+    hi_g0 = m.maximise_on_arc(safe.points, g0)
     report = (f"grid {singular['grid']}^2: {singular['count']} cells outside F where g0 changes sign\n"
               f"  x1 in [{lo[0]:.3f}, {hi[0]:.3f}], x2 in [{lo[1]:.3f}, {hi[1]:.3f}]\n"
-              f"on the safe branch: g0 in [{safe.g0.min():.4f}, {safe.g0.max():.4f}], "
-              f"smallest at {fmt_point(safe.points[j])}")
-    glued = {"g0_count": singular["count"], "g0_min_safe": tables.sig(safe.g0.min()),
-             "g0_max_safe": tables.sig(safe.g0.max()), "g0_argmin_x1": tables.sig(safe.points[j][0], 3),
-             "g0_argmin_x2": tables.sig(safe.points[j][1], 2)}
-    return Study(glued=glued, report=report)
+              f"on the safe branch (minimised and maximised along the traced branch): g0 in "
+              f"[{lo_g0['value']:.5f}, {hi_g0['value']:.4f}], smallest at {fmt_point(lo_g0['point'], 5)} "
+              f"(the polyline's vertices give {lo_g0['min_sampled']:.5f})")
+    glued = {"g0_count": singular["count"], "g0_min_safe": float(lo_g0["value"]),
+             "g0_max_safe": float(hi_g0["value"]), "g0_argmin_x1": float(lo_g0["point"][0]),
+             "g0_argmin_x2": float(lo_g0["point"][1]), "g0_min_sampled": float(lo_g0["min_sampled"])}
+    return Study(glued=glued, report=report, data={"min": lo_g0, "max": hi_g0})
 
 
 # ---- chapter 5: the robust controller and the transient phi
@@ -1061,15 +1106,15 @@ def phi_design_study(example, x0, beta):
                ("beta", "$\\beta$"), ("tf", "$t_f$ computed"), ("tf_closed", "closed form"),
                ("tf_paper", "paper"), ("P", "P.1 / P.2 / P.3")]
     formats = {"x0": tables.fmt_x0, "sigma0": lambda v: f"{v[0]:g}", "alpha": "g", "beta": "g", "tf": ".6f",
-               "tf_closed": ".6f", "tf_paper": ".6f"}
+               "tf_closed": ".6f"}
     mine = 1 + list(designed).index(x0)
     printed_tf = float(example.notes["paper_tf"][x0])
     ph = example.transients[x0]
     jump = float(np.linalg.norm(ph.a + ph.b * np.cos(printed_tf) + ph.c * np.sin(printed_tf)))
-    glued = {"tf_paper_first": tables.sig(rows[0]["tf"]), "tf_design_first": tables.sig(rows[mine]["tf"]),
-             "alpha_first": tables.sig(rows[mine]["alpha"]), "tf_printed_first": printed_tf,
-             "tf_printed_jump": tables.sig(jump, 2)}
-    return Study(glued=glued, shown=(markdown(tables.markdown_table(rows, columns, formats)),),
+    glued = {"tf_paper_first": rows[0]["tf"], "tf_design_first": rows[mine]["tf"],
+             "alpha_first": rows[mine]["alpha"], "tf_printed_first": printed_tf,
+             "tf_printed_jump": jump}
+    return Study(glued=glued, shown=(Table(rows, columns, formats, key="shown_phi_design"),),
                  data={"designed": designed, "rows": rows})
 
 
@@ -1116,23 +1161,23 @@ def lemma1_study(example, transients, horizon=8.0, record_every=10):
                "kmax": ".4g", "entered": yes_no, "margin": ".4f", "final": ".2e", "nom_entered": yes_no}
     tr0 = runs[0][1]
     i_k = int(np.argmax(tr0.gain))
-    glued = {"max_ratio": tables.sig(max(r["ratio"] for r in res), 3),
-             "max_rise": tables.sig(max(r["rise"] for r in res), 2),
-             "min_margin_rob": tables.sig(min(r["margin"] for r in res), 4),
-             "kmax_all": tables.sig(max(r["kmax"] for r in res), 4),
-             "kmax_t": tables.sig(tr0.t[i_k], 3), "kmax_x1": tables.sig(tr0.x[i_k, 0], 3),
-             "kmax_x2": tables.sig(tr0.x[i_k, 1], 2),
-             "kmax_g0": tables.sig(float(m.numeric("g0")(tr0.x[i_k]).ravel()[0]), 3),
+    glued = {"max_ratio": max(r["ratio"] for r in res),
+             "max_rise": max(r["rise"] for r in res),
+             "min_margin_rob": min(r["margin"] for r in res),
+             "kmax_all": max(r["kmax"] for r in res),
+             "kmax_t": tr0.t[i_k], "kmax_x1": tr0.x[i_k, 0],
+             "kmax_x2": tr0.x[i_k, 1],
+             "kmax_g0": float(m.numeric("g0")(tr0.x[i_k]).ravel()[0]),
              "rho_q": float(example.system.rho) + example.q, "lemma_horizon": float(horizon)}
     # chapter 6 runs the paper's phi from the first x0 over the example's horizon: W0 after t_f there
     x_first = next(iter(transients))
     paper_run = run(example, x_first, "robust").trajectory
     glued.update({"paper_alpha": float(example.transients[x_first].a[0]) if hasattr(example.transients[x_first], "a")
                   else None, "paper_horizon": float(example.horizon),
-                  "paper_rise": tables.sig(paper_run.summary.max_W0_rise_after_tf, 2),
-                  "first_rise": tables.sig(res[0]["rise"], 2)})
-    shown = (markdown(tables.markdown_table(res, lemma_cols, formats)),
-             markdown(tables.markdown_table(res, theorem_cols, formats)))
+                  "paper_rise": paper_run.summary.max_W0_rise_after_tf,
+                  "first_rise": res[0]["rise"]})
+    shown = (Table(res, lemma_cols, formats, key="shown_lemma1_runs"),
+             Table(res, theorem_cols, formats, key="shown_theorem1_runs"))
     return Study(glued=glued, shown=shown, data={"runs": runs, "noms": noms, "bands": bands, "rows": res})
 
 
@@ -1162,19 +1207,19 @@ def beta_study(example, x0, prefix="b21", **design_kw):
                      "best": d.margin, "best_beta": float(d.beta[0]),
                      "dist0": float(metrics.min_margin(unsafe, np.array([ic]))[0]),
                      "paper_beta": d.paper_beta, "paper_margin": d.paper_margin})
-    table = markdown(tables.markdown_table(rows, [
+    table = Table(rows, [
         ("x0", "$x_0$"), ("worst", "smallest margin over the scan"), ("worst_beta", "at $\\beta$"),
         ("best", "largest margin"), ("best_beta", "at $\\beta$ (auto design)"),
         ("dist0", "distance of $x_0$ to $\\partial\\mathcal{D}$"),
         ("paper_beta", "paper's $\\beta$"), ("paper_margin", "margin with the paper's $\\phi$")],
         {"x0": tables.fmt_x0, "worst": ".4f", "worst_beta": "g", "best": ".4f", "best_beta": "g", "dist0": ".4f",
-         "paper_beta": "g", "paper_margin": ".4f"}))
+         "paper_beta": "g", "paper_margin": ".4f"}, key="shown_beta_scan")
     r = next(r for r in rows if np.allclose(r["x0"], x0))
     runs = beta_runs(example, tuple(x0), [r["worst_beta"], 0.0, r["paper_beta"]])
-    glued = {"worst_all": tables.sig(min(row["worst"] for row in rows), 3),
-             f"{prefix}_worst": tables.sig(r["worst"], 3), f"{prefix}_worst_beta": r["worst_beta"],
-             f"{prefix}_dist0": tables.sig(r["dist0"], 4), f"{prefix}_paper_margin": tables.sig(r["paper_margin"], 4),
-             f"{prefix}_best": tables.sig(r["best"], 4)}
+    glued = {"worst_all": min(row["worst"] for row in rows),
+             f"{prefix}_worst": r["worst"], f"{prefix}_worst_beta": r["worst_beta"],
+             f"{prefix}_dist0": r["dist0"], f"{prefix}_paper_margin": r["paper_margin"],
+             f"{prefix}_best": r["best"]}
     return Study(glued=glued, shown=(table,), data={"scans": scans, "beta_runs": runs, "rows": rows,
                                                    "reaching_runs": [(b, tr) for b, tr, _ in runs]})
 
@@ -1206,8 +1251,8 @@ def unknown_ic_study(example, x0, horizon=4.0):
     for key in UNKNOWN_IC_KEYS:
         v = info[key]
         lines.append(f"{key:15s} {v if isinstance(v, (list, bool)) else format(v, '.6g')}")
-    glued = {f"uic_{key}": tables.sig(info[key], 4)
+    glued = {f"uic_{key}": info[key]
              for key in ("T_paper", "T_comparison", "reach_time", "min_margin", "mismatch")}
-    glued["uic_k0"] = tables.sig(float(tr.gain[0]), 4)
-    glued["uic_g0"] = tables.sig(float(np.sqrt(info["lambda_min"])), 4)
+    glued["uic_k0"] = float(tr.gain[0])
+    glued["uic_g0"] = float(np.sqrt(info["lambda_min"]))
     return Study(glued=glued, report="\n".join(lines), data={"trajectory": tr, "info": info})

@@ -1,8 +1,8 @@
 """The computations of the errata chapter (chapter 8): each function returns the named results
 one section of the chapter glues (``glue name -> value``, for :func:`ssmc.book.glue_all`).
 
-* :func:`check_entries` -- the paper's value, the recomputed value, the note and the verdict of
-  every row of :func:`ssmc.paper.check_rows`, and the row counts per kind;
+* :func:`check_entries` -- the paper's value as printed, the recomputed value, the note and the
+  verdict of every row of :func:`ssmc.paper.check_rows`, and the row counts per kind;
 * :func:`figure4_and_first_transient` -- Example 2's first run: the caption's ``x0``, the
   printed ``alpha``, the reaching time of Remark 2 and ``t_f = 2.5``;
 * :func:`nominal_item4_and_step` -- item 4 of Assumption 1 along the nominal Filippov
@@ -36,12 +36,12 @@ import sympy as sp
 
 from .. import continuous
 from ..control import NominalController, UnitSMC
-from ..paper import KINDS, counts_by_kind
+from ..paper import KINDS, counts_by_kind, paper_shown, verdict
 from ..simulate import simulate
 from ..systems import SSMCError
 from ..tables import format_value, markdown_table
 from ..transient import TrigTransient
-from . import captured, construction, example_runs, markdown
+from . import Shown, Table, Template, captured, construction, example_runs, markdown
 
 #: Example 2's initial conditions as the paper prints them (the first run, and the two whose
 #: nominal closed loop slides).
@@ -63,12 +63,20 @@ def glue_key(rid):
     return re.sub(r"\W", "_", rid)
 
 
+def paper_text(row):
+    """The paper's value of a check row as the chapter prints it: its printed text
+    (:func:`ssmc.paper.paper_shown`: ``487.5263``, ``π/2``), else :func:`show`."""
+    return paper_shown(row, 6, missing="not printed")
+
+
 def check_entries(rows):
     """The four entries of each check row and the row counts per kind.
 
-    For a row with key ``k`` (:func:`glue_key`): ``p_k`` the paper's value and ``c_k`` the
-    recomputed one (Markdown code, :func:`show`), ``n_k`` the note (``*`` escaped) and ``a_k``
-    ``agrees`` or ``**disagrees**``.  Then ``n_rows`` (all rows) and, per kind of
+    For a row with key ``k`` (:func:`glue_key`): ``p_k`` the paper's value as printed
+    (:func:`paper_text`) and ``c_k`` the recomputed one (:func:`show`), both Markdown code, ``n_k``
+    the note (``*`` escaped) and ``a_k`` the verdict (:func:`verdict_text`: ``agrees`` or
+    ``**disagrees**``, ``reproduces`` or ``**does not reproduce**`` for a reconstruction, ``passes``
+    or ``**fails**`` for a value the paper does not print).  Then ``n_rows`` (all rows) and, per kind of
     :data:`ssmc.paper.KINDS` (``not printed`` as ``not_printed``), ``n_<kind>_rows``,
     ``n_<kind>_agree`` and ``n_<kind>_disagree`` (ints, :func:`ssmc.paper.counts_by_kind`).
     There is deliberately no count of agreements over all kinds.
@@ -76,10 +84,10 @@ def check_entries(rows):
     out = {}
     for r in rows:
         k = glue_key(r.id)
-        out[f"p_{k}"] = markdown(f"`{show(r.paper)}`")
-        out[f"c_{k}"] = markdown(f"`{show(r.computed)}`")
+        out[f"p_{k}"] = markdown(f"`{paper_text(r)}`")
+        out[f"c_{k}"] = Shown(_number_or_text(r.computed), "`{}`")
         out[f"n_{k}"] = markdown(r.note.replace("*", r"\*"))
-        out[f"a_{k}"] = markdown("agrees" if r.agrees else "**disagrees**")
+        out[f"a_{k}"] = markdown(verdict_text(r))
     out["n_rows"] = len(rows)
     for kind, c in counts_by_kind(rows).items():
         name = kind.replace(" ", "_")
@@ -263,11 +271,11 @@ def g0_singular(ex2, rows=None):
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     mindet = float(sing["min_abs_det_refined"])
     row = next((r for r in (rows or []) if r.id == "ex2.g0_singular"), None)
-    verdict = "not in the table" if row is None else ("agrees" if row.agrees else "**disagrees**")
+    word = "not in the table" if row is None else verdict_text(row)
     return {"e_g0_cells": int(sing["count"]), "e_g0_grid": int(sing["grid"]),
             "e_g0_x1lo": float(lo[0]), "e_g0_x1hi": float(hi[0]),
             "e_g0_x2lo": float(lo[1]), "e_g0_x2hi": float(hi[1]),
-            "e_g0_mindet": mindet, "e_g0_inv": 1.0 / mindet, "e_g0_row": markdown(verdict)}
+            "e_g0_mindet": mindet, "e_g0_inv": 1.0 / mindet, "e_g0_row": markdown(word)}
 
 
 def signed_smc_run(ex, x0, sign, horizon, *, dt=None, stop=1e3):
@@ -442,26 +450,36 @@ def implementation_choices(ex2, ex3):
 
 
 def verdict_text(row):
-    """The verdict of a check row as the complete table shows it: ``agrees`` / ``**disagrees**``
-    for a value the paper prints (computed or editorial), ``passes`` / ``**fails**`` for one it
-    does not print, where the row is the package's own check."""
-    if row.kind == "not printed":
-        return "passes" if row.agrees else "**fails**"
-    return "agrees" if row.agrees else "**disagrees**"
+    """The verdict of a check row as the complete table shows it (:func:`ssmc.paper.verdict`),
+    the negative one in bold: ``agrees`` / ``**disagrees**`` for a value the paper prints
+    (computed or editorial), ``reproduces`` / ``**does not reproduce**`` for a reconstruction of
+    a wrong printed number (not an agreement), ``passes`` / ``**fails**`` for one it does not
+    print, where the row is the package's own check."""
+    word = verdict(row)
+    return word if row.agrees else f"**{word}**"
+
+
+def _number_or_text(v):
+    """A scalar number as it is (its digits chosen by the digits study), anything else as the
+    text of :func:`show`."""
+    if isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_)):
+        return v
+    return show(v)
 
 
 def check_table_text(rows):
     """Every check row as a Markdown table: id, kind (:data:`ssmc.paper.KINDS`), where, the
-    paper's and the recomputed value (:func:`show`, as code) and the verdict (:func:`verdict_text`)."""
-    code = lambda v: f"`{show(v)}`"  # noqa: E731
-    table = [{"id": r.id, "kind": r.kind, "where": r.where, "paper": r.paper, "computed": r.computed,
-              "verdict": verdict_text(r)} for r in rows]
-    return markdown_table(table, [("id", "id", lambda v: f"`{v}`"), ("kind", "kind", show), ("where", "where", show),
-                                  ("paper", "paper", code), ("computed", "computed", code),
-                                  ("verdict", "verdict", str)],
-                          missing="`not printed`")
+    paper's value as printed (:func:`paper_text`) and the recomputed one (:func:`show`), as code,
+    and the verdict (:func:`verdict_text`)."""
+    code = lambda v: f"`{v}`"  # noqa: E731
+    table = [{"id": r.id, "kind": r.kind, "where": r.where, "paper": None if r.paper is None else paper_text(r),
+              "computed": _number_or_text(r.computed), "verdict": verdict_text(r)} for r in rows]
+    return Table(table, [("id", "id", lambda v: f"`{v}`"), ("kind", "kind", show), ("where", "where", show),
+                         ("paper", "paper", code), ("computed", "computed", Template("`{}`")),
+                         ("verdict", "verdict", str)],
+                 missing="`not printed`")
 
 
 def complete_table(rows):
     """``tab_check``: :func:`check_table_text` as Markdown, for the chapter's last table."""
-    return {"tab_check": markdown(check_table_text(rows))}
+    return {"tab_check": check_table_text(rows)}

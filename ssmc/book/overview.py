@@ -1,8 +1,9 @@
 """Chapter 1's overview: the check table's counts, the paper's seven figures and where the book
 rebuilds them.
 
-* :func:`check_counts` -- how many rows of :func:`ssmc.paper.check_rows` agree, in all and per
-  kind;
+* :func:`check_counts` -- how many rows of :func:`ssmc.paper.check_rows` there are and how many
+  agree, per kind (never pooled: a reconstruction of a wrong number or a package check of an
+  unprinted value is not an agreement with the paper);
 * :func:`book_documents` -- the documents of the book's table of contents;
 * :func:`figure_rows`, :func:`figure_table` -- the status of each paper figure, as rows and as
   the chapter's Markdown table.
@@ -11,6 +12,7 @@ from __future__ import annotations
 
 from .. import paper
 from ..tables import markdown_table
+from . import Table
 
 #: The paper's seven figures: what each shows, the book chapter that rebuilds it and the rows of
 #: :func:`ssmc.paper.check_rows` that concern it.
@@ -61,16 +63,16 @@ def figure_rows(check_rows, available=None):
 
 
 def check_counts(rows):
-    """The counts chapter 1 cites, over the check rows ``rows``.
+    """The counts of the check rows ``rows``.
 
-    ``n_rows``, ``n_agree`` and ``n_differ`` over all rows, then, for each kind of
-    :data:`ssmc.paper.KINDS` (from :func:`ssmc.paper.counts_by_kind`), ``n_<kind>_rows``,
-    ``n_<kind>_agree`` and ``n_<kind>_disagree`` with the kind's spaces written ``_``
-    (``n_not_printed_rows``).  All values are ints.
+    ``n_rows`` over all rows, then, for each kind of :data:`ssmc.paper.KINDS` (from
+    :func:`ssmc.paper.counts_by_kind`), ``n_<kind>_rows``, ``n_<kind>_agree`` and
+    ``n_<kind>_disagree`` with the kind's spaces written ``_`` (``n_not_printed_rows``).  There is
+    no count of agreements over all kinds: ``agree`` means a different thing per kind
+    (:data:`ssmc.paper.VERDICT_WORDS`).  All values are ints.
     """
     rows = list(rows)
-    n_agree = sum(r.agrees for r in rows)
-    out = {"n_rows": len(rows), "n_agree": n_agree, "n_differ": len(rows) - n_agree}
+    out = {"n_rows": len(rows)}
     for kind, counts in paper.counts_by_kind(rows).items():
         for what, n in counts.items():
             out[f"n_{kind.replace(' ', '_')}_{what}"] = n
@@ -111,9 +113,12 @@ def figure_table(check_rows, available=None):
 
 #: What each kind of check row is, for chapter 1's summary.
 KIND_TEXT = {
-    "computed": "numbers, formulas and simulations recomputed by the package",
-    "editorial": "readings of the text (a caption, a sign, an inclusion stated in words)",
-    "not printed": "values the paper never prints (agreement is the package's own check)",
+    "computed": "numbers, formulas and simulations recomputed by the package (a slip never agrees)",
+    "reconstruction": "how a wrong printed number arises, recomputed from a formula or point the paper did "
+                      "not mean (agree: the reconstruction reproduces the printed number; not an agreement "
+                      "with the paper's definitions)",
+    "editorial": "readings of the text (a caption, a sign, an inclusion stated in words; a slip never agrees)",
+    "not printed": "values the paper never prints (agree: the package's own check passes)",
 }
 
 
@@ -132,7 +137,7 @@ def kind_summary(rows, errata_doc="08_errata"):
             out[f"n_{key}_{what}"] = n
         table.append({"kind": kind, "what": KIND_TEXT[kind], "rows": c["rows"], "agree": c["agree"],
                       "disagree": c["disagree"], "where": f"{{doc}}`the errata chapter <{errata_doc}>`"})
-    out["tab_kinds"] = markdown(markdown_table(table, [("kind", "kind"), ("what", "what the rows are"),
+    out["tab_kinds"] = Table(table, [("kind", "kind"), ("what", "what the rows are"),
                                                        ("rows", "rows"), ("agree", "agree"),
-                                                       ("disagree", "disagree"), ("where", "full table")]))
+                                                       ("disagree", "disagree"), ("where", "full table")])
     return out

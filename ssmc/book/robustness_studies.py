@@ -31,7 +31,7 @@ from ..control import NominalController, RobustController
 from ..energy import EnergyFunction
 from ..manifold import SafeManifold
 from ..systems import t as t_symbol
-from . import captured, markdown
+from . import Table, captured, markdown
 
 def rebuild(ex, *, delta=None, Delta_g=None, name=None, **bounds):
     """``ex`` on a copy of its system with another ``delta`` / ``Delta_g`` / declared bounds.
@@ -339,7 +339,7 @@ def uncertainty_table(worst):
     """The Markdown table of :data:`UNCERTAINTY_COLUMNS`, one row per case of ``worst``
     (:func:`worst_by_case`); the fraction of time out of the band in per cent."""
     rows = [{"case": label, "frac_pct": 100 * w["frac_out"]} | w for label, w in worst.items()]
-    return markdown(tables.markdown_table(rows, UNCERTAINTY_COLUMNS, missing="-"))
+    return Table(rows, UNCERTAINTY_COLUMNS, missing="-")
 
 
 def _unpack(values, k, what):
@@ -388,7 +388,9 @@ def gain_results(ex, cases, study):
             "rb_g2_sin": median_sin_out_of_band(cases[1].build(ex).manifold, runs[1]),
             "rb_g3_margin": g3["min_margin"], "rb_g3_unsafe": sum(not r["safe"] for r in runs[2]),
             "rb_g3_unsafe_phrase": markdown(runs_enter_phrase(sum(not r["safe"] for r in runs[2]), len(runs[2]))),
-            "rb_g3_first": min(r["trajectory"].summary.first_unsafe_time for r in runs[2]),
+            # the earliest entry among the runs that enter D (how many do is step- and perturbation-sensitive)
+            "rb_g3_first": min((r["trajectory"].summary.first_unsafe_time for r in runs[2]
+                                if r["trajectory"].summary.first_unsafe_time is not None), default=math.nan),
             "rb_g4_margin": g4["min_margin"], "rb_g4_factor": 1.0 / (1.0 + cases[3].mu),
             "rb_g4_umax": g4["max_abs_u"]}
 
@@ -445,12 +447,12 @@ def step_table(by_dt, x0s):
     """The Markdown table of the Euler-step study: one row per step (rows of :func:`by_step`),
     the robust worst case and the nominal verdict from each ``x0`` in ``x0s`` (in that order)."""
     rows = [r | {"nominal_text": nominal_verdicts(r["nominal"])} for r in by_dt]
-    return markdown(tables.markdown_table(rows, [
+    return Table(rows, [
         ("dt", "$dt$ [s]", "g"), ("safe", "robust: all safe", None), ("min_margin", "min margin", ".4f"),
         ("err_max", "max $\\lVert\\sigma-\\phi\\rVert$ after reach", ".3g"),
         ("err_rms", "RMS $\\lVert\\sigma-\\phi\\rVert$", ".3g"),
         ("state_err", "max state error", ".2e"),
-        ("nominal_text", "nominal from " + ", ".join(tables.fmt_x0(x) for x in x0s), None)], missing="-"))
+        ("nominal_text", "nominal from " + ", ".join(tables.fmt_x0(x) for x in x0s), None)], missing="-")
 
 
 def step_results(by_dt, x0s):
@@ -487,11 +489,11 @@ def boundary_layer_rows(study):
 
 def boundary_layer_table(study):
     """The Markdown table of the boundary-layer study (:func:`boundary_layer_rows`)."""
-    return markdown(tables.markdown_table(boundary_layer_rows(study), [
+    return Table(boundary_layer_rows(study), [
         ("bl", "$b_l$", "g"), ("safe", "all safe", None), ("min_margin", "min margin", ".4f"),
         ("err_rms", "RMS $\\lVert\\sigma-\\phi\\rVert$", ".3g"), ("err_max", "max $\\lVert\\sigma-\\phi\\rVert$", ".3g"),
         ("final_norm", "largest final $\\lVert x\\rVert$", ".2e"), ("u_tv", "TV of $u$ [1/s]", ".3g"),
-        ("u_tv_outside_X", "TV of $u$ outside $\\mathcal{X}$ [1/s]", ".3g")], missing="-"))
+        ("u_tv_outside_X", "TV of $u$ outside $\\mathcal{X}$ [1/s]", ".3g")], missing="-")
 
 
 def row_from(rows, x0):
@@ -532,17 +534,17 @@ def boundary_layer_results(ex, study, x0=(2.0, 1.0), amplitude=5, frequency=10):
             "rb_bl001_tvall": b001["u_tv"],
             "rb_bl_bad_lo": float(bad.min()), "rb_bl_bad_hi": float(bad.max()),
             "rb_bl_g0max": float(g0abs.max()), "rb_bl_ratio_max": float(ratio.max()),
-            "rb_bl_g0max_t": tables.sig(tr.t[i]), "rb_bl_g0max_x1": tables.sig(tr.x[i][0]),
-            "rb_bl_g0max_x2": tables.sig(tr.x[i][1]), "rb_bl_g0max_sigma": tables.sig(ex.manifold.sigma_at(tr.x[i])[0]),
+            "rb_bl_g0max_t": tr.t[i], "rb_bl_g0max_x1": tr.x[i][0],
+            "rb_bl_g0max_x2": tr.x[i][1], "rb_bl_g0max_sigma": ex.manifold.sigma_at(tr.x[i])[0],
             "rb_bl_ratio_out": float(ratio[~ex.energy.region.contains(tr.x)].max())}
 
 
 def variable_step_table(study):
     """The Markdown table of :func:`variable_step_study` (rows of :func:`variable_step_rows`)."""
-    return markdown(tables.markdown_table(variable_step_rows(study), [
+    return Table(variable_step_rows(study), [
         ("solver", "solver", None), ("reached", "reached $t$ [s]", None), ("nfev", "evaluations", ","),
         ("h_min", "smallest step [s]", ".2e"), ("state_err", "max state error", ".2e"),
-        ("safe", "out of $\\mathcal{D}$", None)], missing="-"))
+        ("safe", "out of $\\mathcal{D}$", None)], missing="-")
 
 
 def variable_step_results(ex, study):
@@ -595,9 +597,9 @@ def own_constants_results(P, energy):
         {"name": "$\\kappa = -c_1 c_4$", "value": f"{float(energy.kappa):.6g}", "where": "-"}]
     return {"own_P11": float(P[0, 0]), "own_P12": float(P[0, 1]), "own_line": float(P[1, 1] / P[0, 1]),
             "own_lam": float(energy.lam), "own_lam_bound": float(k.lam_bound), "own_kappa": float(energy.kappa),
-            "tab_own_constants": markdown(tables.markdown_table(
+            "tab_own_constants": Table(
                 rows, [("name", "constant", None), ("value", "value", None), ("where", "attained at", None)],
-                missing="-"))}
+                missing="-")}
 
 
 def own_evidence_results(assumption1, singular, robust_item4=None):
@@ -655,10 +657,10 @@ def own_runs_results(problem, runs, design, horizon, half=None):
                      "margin": s.min_barrier_margin, "margin_t": s.min_barrier_margin_time,
                      "final": s.final_norm, "umax": s.max_abs_u})
     head = "enters $\\mathcal{D}$" + ("" if half is None else " at $dt$ / $dt/2$")
-    table = markdown(tables.markdown_table(rows, [
+    table = Table(rows, [
         ("kind", "controller", None), ("enters", head, None), ("t_in", "first time in $\\mathcal{D}$ [s]", ".4f"),
         ("margin", "min margin", ".4f"), ("margin_t", "at $t$ [s]", ".3f"),
-        ("final", "final $\\lVert x\\rVert$", ".2e"), ("umax", "max $\\lvert u\\rvert$", ".4g")], missing="-"))
+        ("final", "final $\\lVert x\\rVert$", ".2e"), ("umax", "max $\\lvert u\\rvert$", ".4g")], missing="-")
     rob, smc, nom = (runs[k].summary for k in ("robust", "smc", "nominal"))
 
     def phrase(s, step):

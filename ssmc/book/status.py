@@ -14,6 +14,7 @@ compares the page's stored outputs with a fresh run like any chapter's.
 """
 from __future__ import annotations
 
+import json
 import re
 from importlib import metadata
 from pathlib import Path
@@ -126,3 +127,34 @@ def python_floor(pins=None, pyproject=None):
         raise SSMCError(f"pyproject.toml: requires-python = {own!r} promises less than the pins need "
                         f"(>={'.'.join(map(str, best))}, for {', '.join(who)}); raise it")
     return ".".join(map(str, best)), who, own
+
+
+def digits_study(path=None):
+    """What the status page says of the digits study (``ssmc/book/digits.json``): the
+    environments and seeds it ran, how many glued keys it chose digits for, and how many of them
+    print as a range, as "about", or as a sensitive verdict, and how many map cells are
+    sensitive.  The counts are exact (counts of a committed file), returned as text: they
+    describe the study's result, so they are not themselves chosen by it."""
+    from . import DIGITS_FILE
+
+    doc = json.loads(Path(path or DIGITS_FILE).read_text(encoding="utf-8"))
+    meta, keys = doc["study"], doc["keys"]
+    texts = [str(e.get("text", "")) for e in keys.values()]
+    envs = meta["environments"]
+    counts = {"dg_keys": len(keys),
+              "dg_numbers": sum(e["kind"] in ("float", "int") for e in keys.values()),
+              "dg_ranges": sum(t.startswith("between ") for t in texts),
+              "dg_about": sum(t.startswith("about ") for t in texts),
+              "dg_sensitive": sum(t.startswith("sensitive: ") for t in texts),
+              "dg_cells": sum(len(e["sensitive"]) for e in keys.values() if e["kind"] == "cells"),
+              "dg_seeds": meta["seeds_per_environment"]}
+    return {k: str(int(v)) for k, v in counts.items()} | {"dg_envs": markdown_env(envs)}
+
+
+def markdown_env(envs):
+    """The study's environments as one phrase: ``default`` and the variables of the others."""
+    parts = []
+    for name, variables in envs.items():
+        parts.append(name if not variables else
+                     f"{name} (" + ", ".join(f"`{k}={v}`" for k, v in sorted(variables.items())) + ")")
+    return " and ".join(parts)
