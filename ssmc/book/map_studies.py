@@ -4,6 +4,11 @@ Every function returns the named results the chapter glues (a dict ``glue name -
 be passed to :func:`ssmc.book.glue_all`), computed exactly as the chapter states them; the maps
 themselves come from :mod:`ssmc.maps` and the figures from :mod:`ssmc.book.plots.map_figures`.
 
+* :class:`Sensitivity`, :func:`map_sensitivity`, :func:`overview_sensitivity`,
+  :func:`zoom_sensitivity`, :func:`sweep_sensitivity` -- the cells of each map whose verdict is
+  sensitive to 1e-12 perturbations of the starts (:func:`ssmc.book.sensitive_cells`), and the
+  reference verdicts every count is taken on; :func:`count_phrase`, :func:`count_cell`,
+  :func:`percent_phrase` -- how a count carries its sensitive cells.
 * :func:`grid_numbers` -- the grid, horizon and step of the overview maps.
 * :func:`failed_either`, :func:`entered_both`, :func:`first_in_F` -- cell masks and a run's
   first time in ``F``.
@@ -24,31 +29,197 @@ themselves come from :mod:`ssmc.maps` and the figures from :mod:`ssmc.book.plots
 * :func:`disturbance_sweep`, :func:`sweep_numbers` -- safe SMC and SMC without ``phi`` over a
   grid of disturbance scales (:func:`ssmc.maps.sweep`).
 
+Sensitive cells
+---------------
+A verdict is printed only if it is the same in every perturbed run of the digits study
+(:mod:`ssmc.digits`) and in both of its floating-point environments.  Every map whose counts or
+image the chapter shows records its per-cell verdicts at ``dt`` and at ``dt/2`` under a stable
+key (:func:`ssmc.book.sensitive_cells`: ``cells_maps_<kind>``, ``cells_maps_z``,
+``cells_maps_sw_<kind>_s<scale>``, each with a ``_half`` twin), and gets back the cells whose
+verdict differed between the study's runs.  A count is taken on the *reference* verdicts
+(:class:`Sensitivity`): a sensitive cell counts where the study's unperturbed run put it, and
+the count says how many of its cells are sensitive (``"12, 3 of them sensitive"``,
+:func:`count_phrase`; ``"1812 (4 sensitive)"`` in a table, :func:`count_cell`).  The
+chapter's claims about single cells (exactly one failing safe-SMC start outside ``X``, ...) are
+asserted on the reference verdicts too, and a phrase says when the cell is sensitive.
+
 Nothing here plots.
 """
 from __future__ import annotations
 
+import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
 
-from .. import batch, continuous, design, maps, tables
+from .. import batch, continuous, design, digits, maps, tables
+from .. import book as _book        # digits_table / sensitive_cells, looked up at call time
 from ..control import RobustController, UnitSMC
 from ..simulate import simulate
+from ..verdict import ENTERED_D, SAFE_CONVERGED
 from . import example_runs, markdown
 
 #: Row labels of the three controllers in the count table.
 SHORT = {"nominal": "nominal", "robust": "safe SMC", "smc": "SMC without $\\phi$"}
 
 
+# --------------------------------------------------------------------------- sensitive cells
+@dataclass
+class Sensitivity:
+    """The cells of one map whose verdict is sensitive, and the verdicts the chapter counts.
+
+    ``at_dt``, ``at_half``: one boolean per grid point, ``True`` where the digits study saw more
+    than one verdict at ``dt`` (at ``dt/2``) under 1e-12 perturbations of the starts
+    (:func:`ssmc.book.sensitive_cells`).  ``verdict``, ``verdict_half``: the reference verdicts,
+    the map's own except at a sensitive cell whose verdict in the study's unperturbed run is
+    recorded with the study's entry (``"base"``: ``{cell index: verdict}``), which takes that
+    one; so a sensitive cell counts where the unperturbed run puts it, in every run.
+    ``excluded``: the map's cells in the closure of ``D`` (so :func:`failed_either` and
+    :func:`entered_both` apply to a :class:`Sensitivity` as to a map).  ``reference``: whether
+    these verdicts are the reference ones for sure -- the study recorded the unperturbed verdict
+    of every sensitive cell, or this is an unperturbed run outside a study; only a study pass
+    that does not know them yet (its first) has ``False``.
+    """
+
+    key: object
+    at_dt: np.ndarray
+    at_half: np.ndarray
+    verdict: np.ndarray
+    verdict_half: np.ndarray
+    excluded: np.ndarray
+    reference: bool = True
+
+    @property
+    def either(self):
+        """Cells sensitive at ``dt`` or at ``dt/2``."""
+        return self.at_dt | self.at_half
+
+    @property
+    def consistent(self):
+        """Cells whose reference verdict at ``dt/2`` equals the one at ``dt`` (or excluded)."""
+        return self.verdict == self.verdict_half
+
+
+def _reference_verdicts(key, verdicts, mask):
+    """``verdicts`` with the study's unperturbed verdict at the sensitive cells it recorded, and
+    whether it recorded every one."""
+    ref = np.array(verdicts, copy=True)
+    if key is None:
+        return ref, True
+    entry = _book.digits_table().get(key)
+    if entry is None:               # a study pass that has not seen the map yet
+        return ref, False
+    idx = np.flatnonzero(np.ravel(mask))
+    base = entry.get("base") or {}
+    flat = ref.reshape(-1)
+    known = True
+    for i in idx:
+        v = base.get(str(int(i)))
+        if v is None:
+            known = False
+        else:
+            flat[i] = int(v)
+    return ref, known
+
+
+def map_sensitivity(smap, key=None):
+    """The :class:`Sensitivity` of the map ``smap`` recorded under ``key`` (the verdicts at
+    ``dt``) and ``key + "_half"`` (at ``dt/2``) with :func:`ssmc.book.sensitive_cells`.
+
+    ``key=None``: a map the digits study does not see (a test, a map of one's own): no cell is
+    sensitive and the reference verdicts are the map's.
+    """
+    v, vh = np.asarray(smap.verdict), np.asarray(smap.verdict_half)
+    if key is None:
+        at, ah = np.zeros(v.shape, dtype=bool), np.zeros(vh.shape, dtype=bool)
+    else:
+        at = np.asarray(_book.sensitive_cells(key, v), dtype=bool)
+        ah = np.asarray(_book.sensitive_cells(key + "_half", vh), dtype=bool)
+    excluded = np.asarray(smap.excluded, dtype=bool)
+    at, ah = at & ~excluded, ah & ~excluded
+    rv, known = _reference_verdicts(key, v, at)
+    rvh, known_half = _reference_verdicts(key, vh, ah)
+    unperturbed = digits.active_seed() is None and not os.environ.get(_book.RECORD_ENV)
+    return Sensitivity(key=key, at_dt=at, at_half=ah, verdict=rv, verdict_half=rvh, excluded=excluded,
+                       reference=(known and known_half) or unperturbed)
+
+
+def overview_key(kind):
+    """The key of the overview map of ``kind`` for :func:`ssmc.book.sensitive_cells`."""
+    return f"cells_maps_{kind}"
+
+
+def overview_sensitivity(smaps):
+    """``{kind: Sensitivity}`` of the overview maps (:func:`overview_maps`)."""
+    return {kind: map_sensitivity(m, overview_key(kind)) for kind, m in smaps.items()}
+
+
+def zoom_sensitivity(zmap):
+    """The :class:`Sensitivity` of the zoom map of ``X`` (key ``cells_maps_z``)."""
+    return map_sensitivity(zmap, "cells_maps_z")
+
+
+def sweep_sensitivity(sweeps):
+    """``{kind: [Sensitivity per swept value]}`` of the sweep maps (:func:`disturbance_sweep`);
+    keys ``cells_maps_sw_<kind>_s<value>``."""
+    return {kind: [map_sensitivity(m, f"cells_maps_sw_{kind}_s{v:g}") for v, m in zip(sw.values, sw.maps)]
+            for kind, sw in sweeps.items()}
+
+
+def check_claim(ok, sens, message):
+    """Assert a claim of the chapter about cells of a map, on its reference verdicts (``sens``,
+    a :class:`Sensitivity`).  In a digits-study pass that does not know the reference verdicts
+    of the sensitive cells yet, a claim that fails raises nothing: what varies is what the study
+    records.  Returns ``ok``."""
+    if not ok and sens.reference:
+        raise AssertionError(message)
+    return bool(ok)
+
+
+def count_phrase(n, k):
+    """A count ``n`` of cells, ``k`` of them sensitive, as the prose cites it: ``"12"``, or
+    ``"12, 3 of them sensitive"``."""
+    n, k = int(n), int(k)
+    if k == 0:
+        return str(n)
+    if k == n:
+        return "1, a sensitive one" if n == 1 else f"{n}, all of them sensitive"
+    return f"{n}, {k} of them sensitive"
+
+
+def count_cell(n, k):
+    """A count ``n`` of cells, ``k`` of them sensitive, as a table cell: ``"1812"`` or
+    ``"1812 (4 sensitive)"``."""
+    n, k = int(n), int(k)
+    return str(n) if k == 0 else f"{n} ({k} sensitive)"
+
+
+def percent_phrase(n, total, k):
+    """``n`` of ``total`` cells as a percentage, ``k`` of the ``n`` sensitive: ``"87.8906%"`` or
+    ``"87.8906% (including 3 sensitive cells)"``.  The share is exact given the verdicts, so it
+    prints with :func:`ssmc.digits.shown` of this run alone."""
+    text = digits.shown(100 * float(n) / float(total)) + "%"
+    k = int(k)
+    if k:
+        text += f" (including {k} sensitive cell{'s' if k > 1 else ''})"
+    return text
+
+
+def _sens_count(mask, sens_mask):
+    return count_phrase(int(np.sum(mask)), int(np.sum(mask & sens_mask)))
+
+
 def failed_either(smap):
     """Cells of ``smap`` (simulated ones only) whose verdict is not *safe and converged* at
-    ``dt`` or at ``dt/2``."""
+    ``dt`` or at ``dt/2`` (``smap``: a map or a :class:`Sensitivity`, whose reference verdicts
+    are then used)."""
     return ~smap.excluded & ((smap.verdict != 0) | (smap.verdict_half != 0))
 
 
 def entered_both(smap):
-    """Cells of ``smap`` that enter ``D`` at both steps, ``dt`` and ``dt/2``."""
+    """Cells of ``smap`` that enter ``D`` at both steps, ``dt`` and ``dt/2`` (a map or a
+    :class:`Sensitivity`)."""
     return (smap.verdict == 1) & (smap.verdict_half == 1)
 
 
@@ -70,79 +241,125 @@ def overview_maps(ex, bounds, k, horizon):
     return {kind: maps.safety_map(ex, kind, bounds, k, horizon=horizon) for kind in ("nominal", "robust", "smc")}
 
 
-def count_rows(smaps):
+def count_rows(smaps, sensitivity=None):
     """One row per map of ``smaps`` (``kind -> SafetyMap``): the simulated cells, the cells of
     each verdict of :data:`ssmc.batch.VERDICTS` at ``dt``, the cells whose verdict changes at
-    ``dt/2`` and the cells entering ``D`` at both steps."""
+    ``dt/2`` and the cells entering ``D`` at both steps.
+
+    ``sensitivity``: ``{kind: Sensitivity}`` (:func:`overview_sensitivity`); the counts are then
+    taken on the reference verdicts, and ``row["sensitive"]`` holds, per column, how many of its
+    cells are sensitive (at ``dt`` for a verdict column, at either step for ``cells``,
+    ``changes`` and ``both``).  Without it no cell is sensitive."""
     rows = []
     for kind, m in smaps.items():
-        c = m.counts()
-        rows.append({"kind": SHORT[kind], "cells": c["cells"], **{v: c[v] for v in batch.VERDICTS},
-                     "changes": c["changes at dt/2"], "both": int(np.sum(entered_both(m)))})
+        s = sensitivity[kind] if sensitivity is not None else map_sensitivity(m)
+        inc = ~np.asarray(m.excluded, dtype=bool)
+        row = {"kind": SHORT[kind], "cells": int(inc.sum())}
+        sens = {"cells": int(np.sum(inc & s.either))}
+        for code, name in enumerate(batch.VERDICTS):
+            sel = inc & (s.verdict == code)
+            row[name], sens[name] = int(sel.sum()), int(np.sum(sel & s.at_dt))
+        changes, both = inc & ~s.consistent, entered_both(s)
+        row["changes"], sens["changes"] = int(changes.sum()), int(np.sum(changes & s.either))
+        row["both"], sens["both"] = int(both.sum()), int(np.sum(both & s.either))
+        row["sensitive"] = sens
+        rows.append(row)
     return rows
 
 
-def overview_counts(ex, smaps):
+#: The columns of the count table: ``(row key, header)``.
+COUNT_COLUMNS = (("cells", "cells"), (batch.VERDICTS[0], "safe, conv."), (batch.VERDICTS[1], "in $\\mathcal{D}$"),
+                 (batch.VERDICTS[2], "safe, not conv."), (batch.VERDICTS[3], "failure"),
+                 (batch.VERDICTS[4], "diverged"), ("changes", "changes at $dt/2$"),
+                 ("both", "in $\\mathcal{D}$ at both"))
+
+
+def counts_table(rows):
+    """The Markdown count table of :func:`count_rows` ``rows``: every count with its sensitive
+    cells beside it (:func:`count_cell`)."""
+    shown_rows = [{"kind": r["kind"], **{key: count_cell(r[key], r.get("sensitive", {}).get(key, 0))
+                                         for key, _ in COUNT_COLUMNS}} for r in rows]
+    return tables.markdown_table(shown_rows, [("kind", "", None)] + [(key, head, None) for key, head in COUNT_COLUMNS],
+                                 missing="-")
+
+
+def overview_counts(ex, smaps, sensitivity=None):
     """The counts of the overview maps and the safe-SMC failures.
 
     ``tab_maps_counts``: per controller, the cells of each verdict at ``dt``, the cells whose
-    verdict changes at ``dt/2`` and those entering ``D`` at both steps.  For safe SMC, the cells
-    that fail at either step, split by whether they start in ``X`` (where Lemma 1's hypotheses
-    fail); every failing start outside ``X`` is checked to reach ``F`` before ``t_f`` (so Lemma
-    1 does not cover it either: ``maps_rob_out_tF`` is the latest such time), and the chapter's
-    claim that there is exactly one, safe at ``dt`` and entering ``D`` at ``dt/2``, is asserted.
+    verdict changes at ``dt/2`` and those entering ``D`` at both steps, each with its sensitive
+    cells (``sensitivity``: :func:`overview_sensitivity`, computed here if not given).  Every
+    count is taken on the reference verdicts, and a count the prose cites is a phrase
+    (:func:`count_phrase`).  For safe SMC, the cells that fail at either step, split by whether
+    they start in ``X`` (where Lemma 1's hypotheses fail); every failing start outside ``X`` is
+    checked to reach ``F`` before ``t_f`` (so Lemma 1 does not cover it either:
+    ``maps_rob_out_tF`` is the latest such time), and the chapter's claim that there is exactly
+    one, safe at ``dt`` and entering ``D`` at ``dt/2``, is asserted (:func:`check_claim`);
+    ``maps_rob_out_verdict`` says so, and whether that verdict is sensitive.
+    ``maps_slowest``: the slowest safe-SMC start to converge, among the cells whose verdict at
+    ``dt`` is not sensitive.
     """
-    rows = count_rows(smaps)
-    out = {"tab_maps_counts": markdown(tables.markdown_table(rows, [
-        ("kind", "", None), ("cells", "cells", "d"), (batch.VERDICTS[0], "safe, conv.", "d"),
-        (batch.VERDICTS[1], "in $\\mathcal{D}$", "d"), (batch.VERDICTS[2], "safe, not conv.", "d"),
-        (batch.VERDICTS[3], "failure", "d"), (batch.VERDICTS[4], "diverged", "d"), ("changes", "changes at $dt/2$", "d"),
-        ("both", "in $\\mathcal{D}$ at both", "d")], missing="-"))}
+    sens = overview_sensitivity(smaps) if sensitivity is None else sensitivity
+    rows = count_rows(smaps, sens)
+    out = {"tab_maps_counts": markdown(counts_table(rows))}
     out["maps_tol"] = float(smaps["robust"].notes["conv_tol"])
     out["maps_ratios"] = markdown(", ".join(f"${r:g}$" for r in smaps["robust"].notes["ratios"]))
     for kind, r in zip(smaps, rows):
-        out[f"maps_{kind}_in"] = r[batch.VERDICTS[1]]
-        out[f"maps_{kind}_changes"] = r["changes"]
-        out[f"maps_{kind}_both"] = r["both"]
+        for name, col in (("in", batch.VERDICTS[ENTERED_D]), ("changes", "changes"), ("both", "both")):
+            out[f"maps_{kind}_{name}"] = count_phrase(r[col], r["sensitive"][col])
     out["maps_cells"] = rows[0]["cells"]
-    conv = smaps["robust"].result.converged
-    out["maps_slowest"] = float(smaps["robust"].result.steps[conv].max() * ex.dt)
 
-    rob = smaps["robust"]
+    rob, s = smaps["robust"], sens["robust"]
+    conv = rob.full(rob.result.converged, fill=False).astype(bool) & ~s.at_dt
+    steps = rob.full(rob.result.steps, fill=0)
+    out["maps_slowest"] = float(steps[conv].max() * ex.dt)
     inX = ex.energy.region.contains(rob.points)
-    bad = failed_either(rob)
-    out["maps_rob_bad"] = int(bad.sum())
-    out["maps_rob_bad_inX"] = int((bad & inX).sum())
-    out["maps_rob_bad_outX"] = int((bad & ~inX).sum())
-    out_runs = [maps.cell_run(ex, rob, i, horizon=np.pi, early_stop=False, record_every=100).summary
-                for i in np.flatnonzero(bad & ~inX)]
-    assert all(s.entered_F_time is not None and s.entered_F_time < s.tf for s in out_runs)
-    out["maps_rob_out_tF"] = max(s.entered_F_time for s in out_runs)
+    bad = failed_either(s)
     out_bad = bad & ~inX
-    assert out_bad.sum() == 1 and np.all(rob.verdict[out_bad] == 0) and np.all(rob.verdict_half[out_bad] == 1)
+    out["maps_rob_bad"] = _sens_count(bad, s.either)
+    out["maps_rob_bad_inX"] = _sens_count(bad & inX, s.either)
+    out["maps_rob_bad_outX"] = _sens_count(out_bad, s.either)
+    out_runs = [maps.cell_run(ex, rob, i, horizon=np.pi, early_stop=False, record_every=100).summary
+                for i in np.flatnonzero(out_bad)]
+    check_claim(all(r.entered_F_time is not None and r.entered_F_time < r.tf for r in out_runs), s,
+                "every failing safe-SMC start outside X reaches F before t_f")
+    out["maps_rob_out_tF"] = max((r.entered_F_time for r in out_runs if r.entered_F_time is not None),
+                                 default=math.nan)
+    check_claim(out_bad.sum() == 1 and np.all(s.verdict[out_bad] == SAFE_CONVERGED)
+                and np.all(s.verdict_half[out_bad] == ENTERED_D), s,
+                "exactly one failing safe-SMC start outside X, safe at dt and entering D at dt/2")
+    phrase = "enters $\\mathcal{D}$ only at half the step"
+    if np.any(out_bad & s.either):
+        phrase += " (a verdict that changes under $10^{-12}$ perturbations of its start)"
+    out["maps_rob_out_verdict"] = markdown(phrase)
     return out
 
 
-def filippov_sample(ex, nom, horizon=3.0, count=6):
+def filippov_sample(ex, nom, horizon=3.0, count=6, sensitivity=None):
     """Continuous-time nominal solutions (:func:`ssmc.continuous.nominal_filippov`) from ``count``
-    evenly spaced cells of the nominal map ``nom`` that enter ``D`` at both steps.
+    evenly spaced cells of the nominal map ``nom`` that enter ``D`` at both steps (with
+    ``sensitivity``, the :class:`Sensitivity` of ``nom``: by their reference verdicts, and none
+    whose verdict is sensitive, so every run samples the same cells).
 
     ``tab_maps_filippov``: per start, whether the solution is safe, its smallest barrier margin,
     the time spent sliding on ``{b = 0}`` and the largest rise of ``W0`` over one sliding
-    interval (item 4 of Assumption 1 fails where ``W0`` rises); a start where the solver stops
-    gets a note instead.  The ``maps_fil_*`` numbers summarise the completed solutions.
+    interval (item 4 of Assumption 1 fails where ``W0`` rises); a solution that stops before
+    ``horizon`` (:attr:`ssmc.continuous.FilippovRun.status`) gets a note instead: when, in
+    which phase, and why.  The ``maps_fil_*`` numbers summarise the completed solutions.
     """
-    both = np.flatnonzero(entered_both(nom))
+    s = map_sensitivity(nom) if sensitivity is None else sensitivity
+    both = np.flatnonzero(entered_both(s) & ~s.either)
     sample = both[:: max(1, len(both) // count)][:count]
     rows = []
     for i in sample:
         x0 = tuple(float(v) for v in nom.points[i])
-        try:
-            fr = continuous.nominal_filippov(ex, x0, horizon)
+        fr = continuous.nominal_filippov(ex, x0, horizon)
+        if fr.finished:
             rows.append({"x0": f"({x0[0]:.3f}, {x0[1]:.3f})", "safe": fr.safe, "margin": fr.min_margin,
                          "rise": fr.max_W0_rise, "sliding": sum(b - a for a, b in fr.sliding_intervals)})
-        except RuntimeError as e:
-            rows.append({"x0": f"({x0[0]:.3f}, {x0[1]:.3f})", "note": str(e).split(": ")[1]})
+        else:                # stopped early: the recorded time and reason, no verdict
+            rows.append({"x0": f"({x0[0]:.3f}, {x0[1]:.3f})",
+                         "note": f"stopped at t = {fr.t_end:.3g} s ({fr.stop_phase}): {fr.stop_reason}"})
     ok = [r for r in rows if "safe" in r]
     return {"tab_maps_filippov": markdown(tables.markdown_table(rows, [
                 ("x0", "$x_0$", None), ("safe", "safe", None), ("margin", "min margin", ".3f"),
@@ -153,53 +370,80 @@ def filippov_sample(ex, nom, horizon=3.0, count=6):
             "maps_fil_slide_min": min(r["sliding"] for r in ok), "maps_fil_slide_max": max(r["sliding"] for r in ok)}
 
 
-def zoom_numbers(ex, zmap, bounds, k, fast_time=0.05, ring=0.8):
+def _extreme(fn, values):
+    return float(fn(values)) if np.size(values) else math.nan
+
+
+def zoom_numbers(ex, zmap, bounds, k, fast_time=0.05, ring=0.8, sensitivity=None):
     """The numbers of the safe-SMC map ``zmap`` of ``X`` (``k x k`` points over ``bounds``).
 
     Where the failing cells (at either step) start: in ``F``, in ``D0``; the one in
-    ``X \\ F`` (exactly one is expected), with the time its reaching path enters ``F`` and its
-    ``t_f``.  Cells with no safe ratio in the batch design and how many of them are still safe
-    with ``phi = 0``.  The cells failing at both steps, split into those inside ``D`` before
-    ``fast_time`` and the others, and the step-dependent cells with ``|x2| >= ring``.
+    ``X \\ F`` (exactly one is expected, :func:`check_claim`), with the time its reaching path
+    enters ``F``, its ``t_f`` and ``maps_z_exc_verdict`` (whether its verdict depends on the
+    step, and whether it is sensitive).  Cells with no safe ratio in the batch design and how
+    many of them are still safe with ``phi = 0``.  The cells failing at both steps, split into
+    those inside ``D`` before ``fast_time`` and the others (both among the cells whose verdict
+    is not sensitive: a sensitive one has no entry time in every run; ``maps_z_slow`` says how
+    many are left aside), and the step-dependent cells with ``|x2| >= ring``.
+
+    Counts are taken on the reference verdicts of ``sensitivity`` (:func:`zoom_sensitivity`,
+    computed here if not given) and cited as phrases with their sensitive cells
+    (:func:`count_phrase`).
     """
+    s = zoom_sensitivity(zmap) if sensitivity is None else sensitivity
     W0 = ex.energy.numeric("W0")
+    inc = ~np.asarray(zmap.excluded, dtype=bool)
     out = {"maps_kz": k, "maps_z_h": (bounds[0][1] - bounds[0][0]) / (k - 1)}
-    zc = zmap.counts()
-    out["maps_z_cells"] = zc["cells"]
-    out["maps_z_in"] = zc[batch.VERDICTS[1]]
-    out["maps_z_changes"] = zc["changes at dt/2"]
-    out["maps_z_both"] = int(np.sum(entered_both(zmap)))
-    zbad = failed_either(zmap)
+    out["maps_z_cells"] = int(inc.sum())
+    out["maps_z_in"] = _sens_count(inc & (s.verdict == ENTERED_D), s.at_dt)
+    zflip = inc & ~s.consistent
+    out["maps_z_changes"] = _sens_count(zflip, s.either)
+    zboth = inc & entered_both(s)
+    out["maps_z_both"] = _sens_count(zboth, s.either)
+    zbad = failed_either(s)
     zinX = ex.energy.region.contains(zmap.points)
     zinF = ex.manifold.F_contains(zmap.points)
     zW0 = W0(zmap.points)
-    out["maps_z_bad"] = int(zbad.sum())
-    out["maps_z_bad_inF"] = int((zbad & zinF).sum())
-    out["maps_z_bad_inD0"] = int((zbad & zinX & (zW0 > 0)).sum())
-    (i_exc,) = np.flatnonzero(zbad & ~zinF)
-    s_exc = maps.cell_run(ex, zmap, i_exc, horizon=np.pi, early_stop=False, record_every=100).summary
-    out["maps_z_exc_x1"] = float(zmap.points[i_exc, 0])
-    out["maps_z_exc_x2"] = float(zmap.points[i_exc, 1])
-    out["maps_z_exc_tF"] = float(s_exc.entered_F_time)
-    out["maps_z_exc_tf"] = float(s_exc.tf)
-    out["maps_z_inX"] = int((~zmap.excluded & zinX).sum())
-    out["maps_z_inX_notF"] = int((~zmap.excluded & zinX & ~zinF).sum())
+    out["maps_z_bad"] = _sens_count(zbad, s.either)
+    out["maps_z_bad_inF"] = _sens_count(zbad & zinF, s.either)
+    out["maps_z_bad_inD0"] = _sens_count(zbad & zinX & (zW0 > 0), s.either)
+    exc = np.flatnonzero(zbad & ~zinF)
+    check_claim(len(exc) == 1, s, f"exactly one failing cell of the zoom map outside F, not {len(exc)}")
+    if len(exc):
+        i_exc = int(exc[0])
+        s_exc = maps.cell_run(ex, zmap, i_exc, horizon=np.pi, early_stop=False, record_every=100).summary
+        out["maps_z_exc_x1"] = float(zmap.points[i_exc, 0])
+        out["maps_z_exc_x2"] = float(zmap.points[i_exc, 1])
+        out["maps_z_exc_tF"] = math.nan if s_exc.entered_F_time is None else float(s_exc.entered_F_time)
+        out["maps_z_exc_tf"] = float(s_exc.tf)
+        phrase = "its verdict depends on the step" if not s.consistent[i_exc] else "it fails at both steps"
+        if s.either[i_exc]:
+            phrase += " and changes under $10^{-12}$ perturbations of its start"
+    else:
+        out |= {"maps_z_exc_x1": math.nan, "maps_z_exc_x2": math.nan, "maps_z_exc_tF": math.nan,
+                "maps_z_exc_tf": math.nan}
+        phrase = "no cell"
+    out["maps_z_exc_verdict"] = markdown(phrase)
+    out["maps_z_inX"] = int((inc & zinX).sum())
+    out["maps_z_inX_notF"] = int((inc & zinX & ~zinF).sum())
     out["maps_z_nodesign"] = int(np.sum(~np.isfinite(zmap.ratio)))
     nod = ~np.isfinite(zmap.full(zmap.ratio, fill=0.0))
-    out["maps_z_nodesign_safe"] = int(np.sum(nod & (zmap.verdict == 0) & (zmap.verdict_half == 0)))
+    out["maps_z_nodesign_safe"] = _sens_count(nod & (s.verdict == SAFE_CONVERGED) & (s.verdict_half == SAFE_CONVERGED),
+                                              s.either)
     out["maps_eta"] = float(ex.manifold.eta)
-    zboth = ~zmap.excluded & entered_both(zmap)
     tin = zmap.full(zmap.result.first_unsafe_time)
-    fast = zboth & (tin < fast_time)
-    slow = zboth & ~fast
+    stable = zboth & ~s.either
+    fast = stable & (tin < fast_time)
+    slow = stable & ~fast
+    aside = int(np.sum(zboth & s.either))
     out["maps_z_fast"] = int(fast.sum())
-    out["maps_z_fast_tmax"] = float(tin[fast].max())
-    out["maps_z_slow"] = int(slow.sum())
-    out["maps_z_slow_x1hi"] = float(zmap.points[slow, 0].max())
-    out["maps_z_slow_tlo"] = float(tin[slow].min())
-    out["maps_z_slow_thi"] = float(tin[slow].max())
-    zflip = ~zmap.excluded & ~zmap.consistent
-    out["maps_z_changes_ring"] = int(np.sum(zflip & (np.abs(zmap.points[:, 1]) >= ring - 1e-9)))
+    out["maps_z_fast_tmax"] = _extreme(np.max, tin[fast])
+    out["maps_z_slow"] = str(int(slow.sum())) + ("" if not aside else " (the sensitive one aside)" if aside == 1
+                                                 else f" (the {aside} sensitive ones aside)")
+    out["maps_z_slow_x1hi"] = _extreme(np.max, zmap.points[slow, 0])
+    out["maps_z_slow_tlo"] = _extreme(np.min, tin[slow])
+    out["maps_z_slow_thi"] = _extreme(np.max, tin[slow])
+    out["maps_z_changes_ring"] = _sens_count(zflip & (np.abs(zmap.points[:, 1]) >= ring - 1e-9), s.either)
     return out
 
 
@@ -253,10 +497,11 @@ class SingleRuns:
     steps: dict
 
 
-def single_runs(ex, arc, rob, zmap, trap=(1.1, 0.6), horizon=3.0, step_horizon=4.0):
+def single_runs(ex, arc, rob, zmap, trap=(1.1, 0.6), horizon=3.0, step_horizon=4.0, sensitivity=None):
     """The runs of :class:`SingleRuns`: ``arc`` from :func:`isolated_arc`, ``rob`` the overview
-    safe-SMC map (its first failing start outside ``X``), ``zmap`` the zoom map (its cell
-    nearest ``trap``)."""
+    safe-SMC map (its first failing start outside ``X``, by the reference verdicts of
+    ``sensitivity``, its :class:`Sensitivity`, recorded here under the overview key if not
+    given), ``zmap`` the zoom map (its cell nearest ``trap``)."""
     # (i) a start on the lower part of the arc: sigma(x0) = 0, so no reaching phase (phi = 0)
     x_arc = arc[len(arc) // 4]
     on_arc = {dt: batch.quiet(simulate, ex.manifold, UnitSMC(ex.q, gamma=ex.gamma), x_arc, horizon, dt=dt,
@@ -276,8 +521,15 @@ def single_runs(ex, arc, rob, zmap, trap=(1.1, 0.6), horizon=3.0, step_horizon=4
                             horizon, record_every=10)
     trap_map = maps.cell_run(ex, zmap, i_trap, horizon=horizon, early_stop=False, record_every=10)
     # (iii) a step-dependent cell of the overview map, outside X, at three steps
+    s = map_sensitivity(rob, overview_key("robust")) if sensitivity is None else sensitivity
     inX = ex.energy.region.contains(rob.points)
-    i_step = int(np.flatnonzero(failed_either(rob) & ~inX)[0])
+    cand = np.flatnonzero(failed_either(s) & ~inX)
+    check_claim(len(cand) > 0, s, "no failing safe-SMC start outside X")
+    if len(cand):
+        i_step = int(cand[0])
+    else:   # only in a digits-study pass that does not know the reference verdicts yet
+        out = np.flatnonzero(~inX & ~rob.excluded)
+        i_step = int(out[np.argmin(np.linalg.norm(rob.points[out] - 1.0, axis=1))])
     steps = {dt: maps.cell_run(ex, rob, i_step, dt=dt, horizon=step_horizon, early_stop=False,
                                record_every=max(1, round(ex.dt / dt)))
              for dt in (ex.dt, ex.dt / 2, ex.dt / 4)}
@@ -403,10 +655,15 @@ def disturbance_sweep(ex, bounds, k, horizon, scales=SWEEP_SCALES):
     return {kind: maps.sweep(ex, kind, "disturbance_scale", scales, bounds, k, horizon) for kind in ("robust", "smc")}
 
 
-def sweep_numbers(ex, sweeps):
+def sweep_numbers(ex, sweeps, sensitivity=None):
     """What the sweep section glues: the grid, the scale at which ``||delta|| = rho``, and per
-    controller the safe-and-converged fraction at scale 0, 1 and the largest scale, the number of
-    cells entering ``D`` there, and the fraction of cells whose verdict holds at ``dt/2``."""
+    controller the safe-and-converged share at scale 0, 1 and the largest scale, the number of
+    cells entering ``D`` there, and the smallest share over the scales of cells whose verdict
+    holds at ``dt/2``.
+
+    Shares and counts are taken on the reference verdicts of ``sensitivity``
+    (:func:`sweep_sensitivity`, computed here if not given), so they are exact, and each says
+    how many of its cells are sensitive (:func:`percent_phrase`, :func:`count_phrase`)."""
     rob = sweeps["robust"]
     scales = np.asarray(rob.values)
     import sympy as sp
@@ -419,12 +676,19 @@ def sweep_numbers(ex, sweeps):
     out = {"maps_sw_k": rob.maps[0].shape[0], "maps_sw_cells": int(np.sum(~rob.maps[0].excluded)),
            "maps_sw_rho_scale": float(ex.system.rho) / amp, "maps_sw_max": float(scales.max()),
            "maps_sw_values": markdown(", ".join(f"{v:g}" for v in scales))}
+    sens = sweep_sensitivity(sweeps) if sensitivity is None else sensitivity
     for kind, sw in sweeps.items():
-        f, c = sw.safe_fraction, sw.consistent_fraction
         tag = "rob" if kind == "robust" else "smc"
         for label, i in (("0", int(np.argmin(scales))), ("1", int(np.flatnonzero(scales == 1.0)[0])),
                          ("max", int(np.argmax(scales)))):
-            out[f"maps_sw_{tag}_safe{label}"] = 100 * float(f[i])
-            out[f"maps_sw_{tag}_inD{label}"] = sw.maps[i].counts()["entered D"]
-        out[f"maps_sw_{tag}_consistent_min"] = 100 * float(c.min())
+            s = sens[kind][i]
+            inc = ~np.asarray(sw.maps[i].excluded, dtype=bool)
+            safe = inc & (s.verdict == SAFE_CONVERGED)
+            out[f"maps_sw_{tag}_safe{label}"] = percent_phrase(safe.sum(), inc.sum(), np.sum(safe & s.at_dt))
+            out[f"maps_sw_{tag}_inD{label}"] = _sens_count(inc & (s.verdict == ENTERED_D), s.at_dt)
+        kept = [(~np.asarray(m.excluded, dtype=bool)) & s.consistent for m, s in zip(sw.maps, sens[kind])]
+        shares = [np.sum(c) / np.sum(~np.asarray(m.excluded, dtype=bool)) for c, m in zip(kept, sw.maps)]
+        j = int(np.argmin(shares))
+        out[f"maps_sw_{tag}_consistent_min"] = percent_phrase(kept[j].sum(), np.sum(~sw.maps[j].excluded),
+                                                              np.sum(kept[j] & sens[kind][j].either))
     return out

@@ -7,9 +7,15 @@ A map is drawn cell by cell with a small discrete colour scale, one colour per v
 * orange: entered ``D``,
 * purple: safe, not converged within the horizon,
 * black: numerical failure (non-finite state or singular ``g0``),
-* dark red: diverged (:mod:`ssmc.verdict`).
+* dark red: diverged (:mod:`ssmc.verdict`);
 
-Cells whose verdict changes when the Euler step is halved carry a black ``x``; for safe SMC,
+and one more colour, cyan, for a cell whose verdict is sensitive: it changed under relative
+``1e-12`` perturbations of the starts in the digits study, at ``dt`` or at ``dt/2``
+(:func:`ssmc.book.sensitive_cells`; the masks come from :mod:`ssmc.book.map_studies`).  Such a
+cell is drawn in cyan whatever its verdict in this run, so the image is the same in every run.
+
+Cells whose verdict changes when the Euler step is halved carry a black ``x`` (not a sensitive
+one: its cyan says more); for safe SMC,
 cells where the batch design found no safe ratio (they were run with ``phi = 0``) carry a small
 open circle.  Cells in the closure of ``D`` are not simulated and left blank under the yellow
 ``D``.  Over the cells: ``dX`` dashed, ``dD0`` red, the safe sliding manifold ``S_sf`` black, and
@@ -30,8 +36,13 @@ from . import construction_figures as theory
 
 #: One colour per verdict code (index = code of :data:`ssmc.batch.VERDICTS`).
 VERDICT_COLORS = ("#e5e7e9", "#e67e22", "#a569bd", "#17202a", "#922b21")
-VERDICT_CMAP = ListedColormap(VERDICT_COLORS, name="ssmc_verdicts")
-VERDICT_NORM = BoundaryNorm(np.arange(-0.5, len(VERDICT_COLORS)), len(VERDICT_COLORS))
+#: The colour of a cell whose verdict is sensitive to 1e-12 perturbations, and its legend label.
+SENSITIVE_COLOR = "#17becf"
+SENSITIVE_LABEL = "sensitive under 1e-12 perturbations"
+#: The code a sensitive cell is drawn with (one past the verdict codes).
+SENSITIVE_CODE = len(VERDICT_COLORS)
+VERDICT_CMAP = ListedColormap(VERDICT_COLORS + (SENSITIVE_COLOR,), name="ssmc_verdicts")
+VERDICT_NORM = BoundaryNorm(np.arange(-0.5, SENSITIVE_CODE + 1), SENSITIVE_CODE + 1)
 
 #: Panel titles per controller kind.
 TITLES = {
@@ -51,9 +62,21 @@ def _edges(axis):
     return np.r_[a[0] - (a[1] - a[0]) / 2, mid, a[-1] + (a[-1] - a[-2]) / 2]
 
 
-def draw_verdicts(ax, smap):
-    """The cells of ``smap`` coloured by verdict (excluded cells blank)."""
-    V = np.ma.masked_less(smap.grid(smap.verdict).astype(float), 0)
+def _sensitive(smap, sensitive):
+    """``sensitive`` as a boolean per point of ``smap`` (all ``False`` for ``None``)."""
+    if sensitive is None:
+        return np.zeros(len(smap.verdict), dtype=bool)
+    mask = np.asarray(sensitive, dtype=bool).reshape(-1)
+    if mask.size != len(smap.verdict):
+        raise ValueError(f"sensitive: {mask.size} values for a map of {len(smap.verdict)} cells")
+    return mask & ~np.asarray(smap.excluded, dtype=bool)
+
+
+def draw_verdicts(ax, smap, sensitive=None):
+    """The cells of ``smap`` coloured by verdict (excluded cells blank); the cells of the boolean
+    mask ``sensitive`` (one per point) in :data:`SENSITIVE_COLOR`."""
+    codes = np.where(_sensitive(smap, sensitive), SENSITIVE_CODE, smap.verdict)
+    V = np.ma.masked_less(smap.grid(codes).astype(float), 0)
     e1, e2 = (_edges(a) for a in smap.axes)
     mesh = ax.pcolormesh(e1, e2, V.T, cmap=VERDICT_CMAP, norm=VERDICT_NORM, shading="flat", zorder=0.2,
                          edgecolors="white", linewidth=0.15)
@@ -61,10 +84,11 @@ def draw_verdicts(ax, smap):
     return mesh
 
 
-def mark_cells(ax, smap):
-    """``x`` on the cells whose verdict changes at ``dt/2``; ``o`` on safe-SMC cells without a safe design."""
+def mark_cells(ax, smap, sensitive=None):
+    """``x`` on the cells whose verdict changes at ``dt/2`` (but the ``sensitive`` ones); ``o`` on
+    safe-SMC cells without a safe design."""
     out = []
-    bad = ~smap.consistent & ~smap.excluded
+    bad = ~smap.consistent & ~smap.excluded & ~_sensitive(smap, sensitive)
     (ln,) = ax.plot(smap.points[bad, 0], smap.points[bad, 1], zorder=6, **_MARK["inconsistent"])
     ln.set_gid("inconsistent")
     out.append(ln)
@@ -96,19 +120,20 @@ def draw_starts(ax, starts):
     return ln
 
 
-def draw_map(ax, example, smap, *, bounds=None, starts=None, title=None, k=500, dF=False):
-    """One map with ``D``, ``dX``, ``dD0``, ``S_sf``, the cell marks and ``starts`` (and ``dF``)."""
+def draw_map(ax, example, smap, *, bounds=None, starts=None, title=None, k=500, dF=False, sensitive=None):
+    """One map with ``D``, ``dX``, ``dD0``, ``S_sf``, the cell marks and ``starts`` (and ``dF``);
+    ``sensitive``: the boolean mask of its cells with a sensitive verdict (drawn cyan)."""
     b = np.array([[a[0], a[-1]] for a in smap.axes]) if bounds is None else np.asarray(bounds, dtype=float)
     pad = np.array([(a[1] - a[0]) / 2 for a in smap.axes])
     b = b + np.column_stack([-pad, pad]) if bounds is None else b
-    draw_verdicts(ax, smap)
+    draw_verdicts(ax, smap, sensitive)
     theory.draw_D(ax, example.energy.cbf.unsafe, b, k)
     theory.draw_X_boundary(ax, example.energy.region)
     theory.draw_D0_boundary(ax, example.energy, b, k)
     if dF:
         draw_F_boundary(ax, example.manifold, b, k)
     theory.draw_manifold(ax, example.manifold, b, k, part="outside_F", linewidths=1.2)
-    mark_cells(ax, smap)
+    mark_cells(ax, smap, sensitive)
     if starts is not None:
         draw_starts(ax, starts)
     theory.draw_origin(ax)
@@ -124,12 +149,18 @@ VERDICT_LABELS = ("safe and converged", r"entered $\mathcal{D}$", "safe, not con
                   "diverged")
 
 
-def legend_handles(maps, starts=True, dF=False):
-    """Verdict patches (the codes that occur in ``maps``), the marks and the sets."""
-    present = set()
-    for m in maps:
-        present |= set(np.unique(m.verdict[~m.excluded]).tolist())
+def legend_handles(maps, starts=True, dF=False, sensitive=None):
+    """Verdict patches (the codes drawn in ``maps``; ``sensitive``: a mask per map, or ``None``),
+    the sensitive colour if a cell has it, the marks and the sets."""
+    sensitive = [None] * len(maps) if sensitive is None else list(sensitive)
+    present, any_sensitive = set(), False
+    for m, sm in zip(maps, sensitive):
+        sm = _sensitive(m, sm)
+        present |= set(np.unique(m.verdict[~m.excluded & ~sm]).tolist())
+        any_sensitive |= bool(sm.any())
     h = [Patch(facecolor=VERDICT_COLORS[c], edgecolor="0.6", label=VERDICT_LABELS[c]) for c in sorted(present)]
+    if any_sensitive:
+        h.append(Patch(facecolor=SENSITIVE_COLOR, edgecolor="0.6", label=SENSITIVE_LABEL))
     h.append(Line2D([], [], label=r"verdict changes at $dt/2$", **_MARK["inconsistent"]))
     if any(m.ratio is not None and not np.all(np.isfinite(m.ratio)) for m in maps):
         h.append(Line2D([], [], label=r"no safe $\phi$ in the batch design", **_MARK["no_design"]))
@@ -142,17 +173,20 @@ def legend_handles(maps, starts=True, dF=False):
     return h
 
 
-def maps_figure(example, maps, starts=None, k=500):
-    """The maps in the order given, two per row, with the legend in the last free panel (or below)."""
+def maps_figure(example, maps, starts=None, k=500, sensitive=None):
+    """The maps in the order given, two per row, with the legend in the last free panel (or below).
+
+    ``sensitive``: per map, the boolean mask of its cells with a sensitive verdict (or ``None``)."""
+    sensitive = [None] * len(maps) if sensitive is None else list(sensitive)
     n = len(maps)
     ncol = 2 if n > 1 else 1
     nrow = (n + 1) // ncol if n % ncol else n // ncol
     spare = nrow * ncol > n
     fig, axes = theory.new_figure(nrow, ncol, figsize=(4.3 * ncol, 4.2 * nrow), sharey=True)
     axes = np.atleast_1d(axes).ravel()
-    for ax, m in zip(axes, maps):
-        draw_map(ax, example, m, starts=starts, title=TITLES.get(m.kind, m.kind), k=k)
-    handles = legend_handles(maps, starts is not None)
+    for ax, m, sm in zip(axes, maps, sensitive):
+        draw_map(ax, example, m, starts=starts, title=TITLES.get(m.kind, m.kind), k=k, sensitive=sm)
+    handles = legend_handles(maps, starts is not None, sensitive=sensitive)
     if spare:
         leg_ax = axes[-1]
         leg_ax.set_axis_off()
@@ -165,14 +199,16 @@ def maps_figure(example, maps, starts=None, k=500):
     return fig
 
 
-def zoom_figure(example, smap, runs=(), starts=None, k=600, dF=True):
+def zoom_figure(example, smap, runs=(), starts=None, k=600, dF=True, sensitive=None):
     """A map near ``X`` with single runs drawn over it.
 
     ``runs``: ``(trajectory, label, linestyle)``; every run is safe SMC, so every line is blue.
+    ``sensitive``: the boolean mask of the cells with a sensitive verdict (or ``None``).
     """
     fig, ax = theory.new_figure(1, 1, figsize=(6.2, 6.4))
-    draw_map(ax, example, smap, starts=starts, title=TITLES.get(smap.kind, smap.kind), k=k, dF=dF)
-    h = legend_handles([smap], starts is not None, dF=dF)
+    draw_map(ax, example, smap, starts=starts, title=TITLES.get(smap.kind, smap.kind), k=k, dF=dF,
+             sensitive=sensitive)
+    h = legend_handles([smap], starts is not None, dF=dF, sensitive=[sensitive])
     for tr, label, ls in runs:
         x = np.asarray(tr.x)
         (ln,) = ax.plot(x[:, 0], x[:, 1], color=COLORS["robust"], ls=ls, lw=1.1, zorder=5)
