@@ -126,14 +126,41 @@ def test_example2_nominal_filippov_safe_but_W0_rises(ex2, x0):
     the trajectory, with and without delta; and it stays out of D."""
     for dist in (True, False):
         fr = continuous.nominal_filippov(ex2, x0, 3.0, disturbance=dist)
+        assert fr.finished and fr.t_end == fr.t[-1] == 3.0
         assert fr.safe and fr.min_margin > 0.05
         assert fr.sliding_intervals and fr.max_W0_rise > 1.0
+
+
+def test_example2_nominal_filippov_completes_to_the_horizon(ex2):
+    """Chapter 6: from (2, 1) the Filippov solution is computed over the whole horizon (15 s)
+    without an exception: it arrives on {b = 0} where that attracts, slides on the upper arc
+    (x2 > 0) with b = 0, a > 0 and W0 rising, leaves it where a = 0, and stays out of D."""
+    fr = continuous.nominal_filippov(ex2, (2.0, 1.0))
+    assert fr.status == "finished" and fr.stop_reason is None
+    assert fr.t_end == fr.t[-1] == ex2.horizon == 15.0
+    assert np.all(np.diff(fr.t) > 0)
+    (t0, t1), = fr.sliding_intervals
+    assert 0 < t0 < 0.01 and 0.9 < t1 < 1.0
+    assert fr.events[0][1].endswith("sliding starts") and fr.events[0][0] == t0
+    assert fr.events[1][1] == "sliding ends (a = 0)" and fr.events[1][0] == t1
+    on = fr.sliding
+    assert fr.t[on].min() == t0 and fr.t[on].max() == t1
+    assert np.all(fr.x[on, 1] > 0.8)                      # the upper arc
+    nf = continuous.nominal_fields(ex2, fr.x[on])
+    assert np.abs(nf["b"]).max() < 1e-7 and np.all(nf["a"][:-1] > 0)
+    assert np.all(np.diff(fr.W0[on]) > 0) and fr.max_W0_rise == pytest.approx(fr.W0[on][-1] - fr.W0[on][0])
+    assert fr.max_W0_rise > 4.0
+    assert fr.safe and fr.min_margin > 0.1
 
 
 def test_example2_nominal_filippov_first_ic_never_slides(ex2):
     """Chapter 6: from (3.5, 1.5) the nominal solution only crosses {b = 0} where a <= 0."""
     fr = continuous.nominal_filippov(ex2, (3.5, 1.5), 5.0)
-    assert fr.safe and not fr.sliding_intervals
+    assert fr.finished and fr.safe and not fr.sliding_intervals
+    crossings = [e for e in fr.events if e[1].startswith("crosses b = 0")]
+    assert crossings and len(crossings) == len(fr.events)
+    nf = continuous.nominal_fields(ex2, np.array([e[2] for e in crossings]))
+    assert np.abs(nf["b"]).max() < 1e-8 and np.all(nf["a"] <= 0)
 
 
 def test_example2_regularized_nominal_converges_to_filippov(ex2):
@@ -247,8 +274,10 @@ def test_example2_transients_p2_fails_at_first_ic(ex2):
     r = example_runs.example2_transients(ex2)
     assert (r["ex2_sigma0"], r["ex2_phi0"]) == (6.5, 6.0)        # phi(0) != sigma(x0): P.2 fails
     table = r["tab_ex2_phi"].data
+    # t_f: the exact first zero to 7 significant digits (2.4980915..., pi), unpadded; the
+    # printed column as the paper prints it (2.5, pi)
     assert "| (3.5, 1.5) | 6.5 | 3 | -1 | 6 | 2.498092 | 2.5 |" in table
-    assert "| (2, 1) | 4 | 2 | 2 | 4 | 3.141593 | 3.142 |" in table
+    assert "| (2, 1) | 4 | 2 | 2 | 4 | 3.141593 | π |" in table
 
 
 def test_isolated_arc_of_S_sf(ex2):

@@ -4,8 +4,14 @@ step-independent robust verdicts, what a boundary layer buys and costs, uncertai
 declared bounds)."""
 from __future__ import annotations
 
+import json
 import math
+import os
+import platform
+import subprocess
+import sys
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -240,7 +246,7 @@ def test_uncertainty_table_and_disturbance_results():
     assert r["rb_d5_final"] == 2e-3 and r["rb_d12_margin"] == 0.1
     text = r["tab_rb_dist"].data
     assert len(text.splitlines()) == 2 + len(labels) and all(lab in text for lab in labels)
-    assert "| 40.0 |" in text                                  # frac_out 0.4 shown in per cent
+    assert "| 40 |" in text                                    # frac_out 0.4 shown in per cent, unpadded
     with pytest.raises(ValueError, match="expected 5 cases"):
         robustness_studies.disturbance_results({lab: study[lab] for lab in labels[:4]})
 
@@ -368,3 +374,63 @@ def test_count_phrases_agree_with_the_count():
     assert robustness_studies.count_words(3, 3) == "all three" and robustness_studies.count_words(0, 3) == "none"
     with pytest.raises(ValueError):
         robustness_studies.count_words(4, 3)
+
+
+# --------------------------------------------------------------------------- the Filippov solution
+#: A second floating-point environment: glibc without its AVX, AVX2 and FMA code paths (so libm
+#: may pick other implementations of exp, tanh, sin, ...) and numpy at its baseline SIMD level.
+SECOND_FP_ENV = {"GLIBC_TUNABLES": "glibc.cpu.hwcaps=-AVX2,-FMA,-AVX", "NPY_DISABLE_CPU_FEATURES": "X86_V3"}
+#: The Filippov solution from (2.5, 1.25) over 1 s (its sliding phase is [0.032, 0.411]), as JSON.
+_FILIPPOV_SCRIPT = """
+import json
+from ssmc import continuous, examples
+try:                                  # numpy's dispatch table (None where numpy does not expose it)
+    from numpy._core._multiarray_umath import __cpu_features__ as cpu
+    v3 = bool(cpu.get("X86_V3"))
+except ImportError:
+    v3 = None
+fr = continuous.nominal_filippov(examples.get("example2"), (2.5, 1.25), 1.0)
+print(json.dumps({"status": fr.status, "safe": fr.safe, "intervals": fr.sliding_intervals, "rise": fr.max_W0_rise,
+                  "margin": fr.min_margin, "x": fr.events[0][2].tolist(), "x86_v3": v3}))
+"""
+
+
+@pytest.mark.skipif(platform.machine().lower() not in ("x86_64", "amd64"), reason="x86-64 glibc/numpy switches")
+def test_filippov_agrees_in_a_second_floating_point_environment(ex2):
+    """The start whose arrival on {b = 0} used to raise on one CPU and not on another: run in a
+    new interpreter under :data:`SECOND_FP_ENV` it gives the same verdict and sliding phase as
+    here.  Measured over 1e-12 relative perturbations of x0 in both environments (18 runs per
+    start): the sliding start and end spread by < 1e-11 s, the rise of W0 by < 3e-11, the margin
+    by < 1e-9; the tolerance here, 1e-7, is far above that and far below the digits printed."""
+    env = dict(os.environ, **SECOND_FP_ENV)
+    p = subprocess.run([sys.executable, "-c", _FILIPPOV_SCRIPT], capture_output=True, text=True, env=env,
+                       cwd=Path(__file__).resolve().parents[1])
+    assert p.returncode == 0, p.stderr
+    other = json.loads(p.stdout.strip().splitlines()[-1])
+    assert not other["x86_v3"]                     # numpy dispatches no X86_V3 (AVX2, FMA) loops there
+    fr = continuous.nominal_filippov(ex2, (2.5, 1.25), 1.0)
+    assert fr.status == other["status"] == "finished"
+    assert fr.safe and other["safe"]
+    assert len(fr.sliding_intervals) == len(other["intervals"]) == 1
+    np.testing.assert_allclose(other["intervals"], fr.sliding_intervals, rtol=0, atol=1e-7)
+    np.testing.assert_allclose(other["x"], fr.events[0][2], rtol=0, atol=1e-7)
+    assert other["rise"] == pytest.approx(fr.max_W0_rise, abs=1e-7)
+    assert other["margin"] == pytest.approx(fr.min_margin, abs=1e-7)
+
+
+def test_filippov_stop_is_recorded_not_raised(ex2):
+    """Where the solution cannot be continued, nominal_filippov returns what it computed with
+    status "stopped", the phase, the time and the reason, and its verdict covers that part."""
+    # more phases than allowed: stopped at the arrival on {b = 0}, before the sliding phase
+    fr = continuous.nominal_filippov(ex2, (2.0, 1.0), 1.0, max_phases=1)
+    assert fr.status == "stopped" and not fr.finished
+    assert fr.stop_phase == "sliding" and "max_phases = 1" in fr.stop_reason
+    assert fr.t_end == fr.t[-1] == fr.events[0][0] == pytest.approx(0.00716, abs=1e-5)
+    assert fr.events[-1][1] == f"stopped: {fr.stop_reason}" and fr.events[-1][0] == fr.t_end
+    assert fr.coverage.startswith(f"[0, {fr.t_end:.6g}] only") and fr.safe and not fr.sliding_intervals
+    # a vector field that is not finite (W0 overflows): stopped at t = 0 in the regular phase
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        fr = continuous.nominal_filippov(ex2, (1e200, 1e200), 1.0)
+    assert fr.status == "stopped" and fr.stop_phase == "regular" and fr.t_end == 0.0
+    assert "not finite" in fr.stop_reason and len(fr.t) == 1

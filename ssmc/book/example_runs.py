@@ -39,7 +39,7 @@ from ..simulate import Trajectory, simulate
 from ..symbolic import SplitFunction
 from ..systems import t as t_symbol
 from ..tables import fmt_x0, markdown_table
-from . import captured, markdown
+from . import Table, captured, markdown
 
 #: Controller kinds understood by :func:`run`, in the order the chapters list them.
 KINDS = ("robust", "nominal", "smc")
@@ -327,8 +327,9 @@ def _parameters(ex, prefix, names):
 
 
 def _md_table(rows, columns):
-    """The chapters' Markdown table of ``rows`` (``None`` printed as ``-``), ready to glue."""
-    return markdown(markdown_table(rows, columns, missing="-"))
+    """The chapters' table of ``rows`` (``None`` printed as ``-``), ready to glue: its cells are
+    shown by the digits rule (:class:`ssmc.book.Table`)."""
+    return Table(rows, columns, missing="-")
 
 
 def _phrase(condition, yes, no):
@@ -357,12 +358,12 @@ def example2_transients(ex):
         phi = ex.default_transient(x0)
         rows.append({"x0": fmt_x0(x0), "sigma0": float(ex.manifold.sigma_at(x0)[0]),
                      "alpha": float(phi.a[0]), "beta": float(phi.c[0]), "phi0": float(phi(0.0)[0]),
-                     "tf": phi.tf, "paper_tf": float(ex.notes["paper_tf"][tuple(x0)])})
+                     "tf": phi.tf, "paper_tf": ex.notes["paper_tf_text"][tuple(x0)]})
     return {"ex2_sigma0": rows[0]["sigma0"], "ex2_phi0": rows[0]["phi0"], "ex2_alpha_p2": rows[0]["sigma0"] / 2,
             "tab_ex2_phi": _md_table(rows, [
                 ("x0", "$x_0$", None), ("sigma0", r"$\sigma(x_0)$", "g"), ("alpha", r"$\alpha$", "g"),
                 ("beta", r"$\beta$", "g"), ("phi0", r"$\phi(0) = 2\alpha$", "g"),
-                ("tf", "$t_f$ (first zero of $\\phi$)", ".6f"), ("paper_tf", "$t_f$ printed", ".4g")])}
+                ("tf", "$t_f$ (first zero of $\\phi$)", ".6f"), ("paper_tf", "$t_f$ printed", None)])}
 
 
 def reaching_numbers(r):
@@ -594,7 +595,9 @@ def example2_filippov(ex, horizon=None):
     first event (``ex2_fil_x2``), the rise of ``W0`` (item 4 of Assumption 1 fails;
     ``ex2_fil_rise``, and without ``delta`` ``ex2_filn_rise1``, ``ex2_filn_rise2`` for the
     second and third), the margin (``ex2_fil_margin``) and whether all six are safe
-    (``ex2_fil_allsafe``).
+    (``ex2_fil_allsafe``: "safe" only if all six also reach the horizon).  A solution that stops
+    early (:attr:`ssmc.continuous.FilippovRun.status`) shows it in its "safe" cell, with the time
+    and the reason.
     """
     from ..continuous import nominal_filippov
 
@@ -606,9 +609,12 @@ def example2_filippov(ex, horizon=None):
     fil_rows = []
     for (x0, dist), fr in fil.items():
         sl = fr.sliding_intervals
+        # a solution that stops early says so, with its verdict on the computed part only
+        safe = fr.safe if fr.finished else (f"{'yes' if fr.safe else 'no'} up to t = {fr.t_end:.4g} s "
+                                            f"(stopped: {fr.stop_reason})")
         fil_rows.append({"x0": fmt_x0(x0), "dist": "yes" if dist else "no",
                          "sliding": ", ".join(f"[{a:.4f}, {b:.4f}]" for a, b in sl) if sl else "never",
-                         "rise": fr.max_W0_rise if sl else None, "safe": fr.safe, "margin": fr.min_margin,
+                         "rise": fr.max_W0_rise if sl else None, "safe": safe, "margin": fr.min_margin,
                          "final": float(np.linalg.norm(fr.x[-1]))})
     f21 = fil[(ex.initial_conditions[1], True)]
     return {"tab_ex2_filippov": _md_table(fil_rows, [
@@ -620,7 +626,7 @@ def example2_filippov(ex, horizon=None):
             "ex2_fil_t1": float(f21.sliding_intervals[0][1]),
             "ex2_fil_rise": float(f21.max_W0_rise),
             "ex2_fil_margin": float(f21.min_margin),
-            "ex2_fil_allsafe": _phrase(all(fr.safe for fr in fil.values()), "safe", "not all safe"),
+            "ex2_fil_allsafe": _phrase(all(fr.safe and fr.finished for fr in fil.values()), "safe", "not all safe"),
             "ex2_filn_rise1": float(fil[(ex.initial_conditions[1], False)].max_W0_rise),
             "ex2_filn_rise2": float(fil[(ex.initial_conditions[2], False)].max_W0_rise)}
 
