@@ -114,9 +114,14 @@ def aggregate(records):
         ks = set(kinds[key])
         if "markdown" in ks and all(str(v).lstrip().startswith(("|", "```{table}")) for _, v in vals):
             ks = (ks - {"markdown"}) | {"table"}   # a table (recorded before tables had their own kind)
+        if ks & {"int", "float"} and ks <= {"int", "float", "other"} and "other" in ks:
+            # a number in some runs, None in others (an entry time of a run that may not enter):
+            # its digits from the runs that have it
+            vals = [(cfg, v) for cfg, v in vals if v is not None]
+            ks = ks - {"other"}
         kind = (sorted(ks)[0] if len(ks) == 1 else "float" if ks <= {"int", "float"} else
                 "table" if "table" in ks else "mixed")
-        base = next((v for cfg, v in vals if cfg == ("default", None)), vals[0][1])
+        base = next((v for cfg, v in vals if cfg == ("default", None)), vals[0][1] if vals else None)
         if kind in ("float", "int"):
             nums = [float(v) if not isinstance(v, str) else float(v) for _, v in vals]
             sp = digits.spread_of(nums)
@@ -124,7 +129,7 @@ def aggregate(records):
                 texts = sorted({repr(v) for v in nums})
                 entries[key] = {"kind": kind, "lo": None, "hi": None, "runs": len(nums),
                                 "text": digits.format_sig(float(base), digits.MAX_DIGITS) if len(texts) == 1
-                                else digits.sensitive_text(texts), "values": texts}
+                                else "sensitive: undefined in some runs under 1e-12 perturbations", "values": texts}
                 continue
             integer = kind == "int"
             text = digits.shown(float(base), sp, integer=integer)
@@ -247,7 +252,15 @@ def main(argv=None):
     unstable += unstable_texts(workdir)
     old = json.loads(OUT.read_text(encoding="utf-8"))["keys"] if OUT.exists() else {}
     merged = dict(old)
-    merged.update(entries)
+    for key, e in entries.items():
+        prev = old.get(key)
+        if e.get("kind") == "cells" and prev and prev.get("kind") == "cells" and prev["cells"] == e["cells"]:
+            # a map's sensitive cells accumulate over studies (a later pass with other seeds only adds)
+            sens = sorted(set(prev["sensitive"]) | set(e["sensitive"]))
+            e = dict(e, sensitive=sens, runs=prev["runs"] + e["runs"],
+                     verdicts={**prev.get("verdicts", {}), **e.get("verdicts", {})},
+                     base={**e.get("base", {}), **prev.get("base", {})})
+        merged[key] = e
     meta = {"rule": "ssmc.digits.shown: REL 1e-12, widened by 10x the range and by REL|v|, at most "
                     "MAX_DIGITS significant digits",
             "environments": {k: v for k, v in ENVS.items() if k in {c[0] for c, _ in records}},
@@ -256,6 +269,14 @@ def main(argv=None):
             "seeds": sorted({c[1] for c, _ in records if c[1] is not None}),
             "notebooks": [Path(n).name for n in notebooks],
             "minutes": round((time.time() - t0) / 60, 1)}
+    if OUT.exists():   # a study of some notebooks adds to the record of the others
+        prev = json.loads(OUT.read_text(encoding="utf-8")).get("study", {})
+        if prev.get("notebooks"):
+            meta["notebooks"] = sorted(set(prev["notebooks"]) | set(meta["notebooks"]))
+            meta["seeds"] = sorted(set(prev.get("seeds", [])) | set(meta["seeds"]))
+            meta["seeds_per_environment"] = min(prev.get("seeds_per_environment", 0) or meta["seeds_per_environment"],
+                                                meta["seeds_per_environment"])
+            meta["minutes"] = round(prev.get("minutes", 0) + meta["minutes"], 1)
     OUT.write_text(json.dumps({"study": meta, "keys": merged}, indent=1, sort_keys=True, ensure_ascii=False) + "\n",
                    encoding="utf-8")
     changed = [k for k in entries if k in old and old[k].get("text") != entries[k].get("text")]

@@ -37,6 +37,10 @@ PORTABLE_IMAGE_EXCLUSIONS = {
                     "iterates differ at the chattering scale (1e-3) between environments",
     "fig_ex3_space": "chapter 7, Figure 7: the same runs in space",
     "fig_ex3_channels": "chapter 7: the same runs, per input channel",
+    "fig_errata_signed": "chapter 8: eq. (14) with +k diverges and with -k chatters; both paths follow "
+                         "the last bits",
+    "fig_maps_runs": "chapter 9: single runs from a cell whose verdict changes with the step; their "
+                     "chattering paths follow the last bits",
 }
 
 

@@ -132,11 +132,13 @@ def portable_value(key, value):
     recording = _record(key, kind, value)
     entry = digits_table().get(key)
     if kind in ("float", "int"):
-        if entry is None:
-            if recording:
+        if entry is None or recording:
+            if recording:      # the study chooses the digits afterwards: no check against an old entry
                 return digits.shown(value, integer=(kind == "int"))
             raise SSMCError(f"glue {key!r}: no entry in {DIGITS_FILE.name}; run dev/digits_study.py to choose "
                             "its digits")
+        if entry.get("lo") is None and len(entry.get("values", ())) > 1:
+            return entry["text"]      # finite in some runs, not in others: sensitive
         spread = digits.Spread(entry["lo"], entry["hi"], entry["runs"]) if entry.get("lo") is not None else None
         text = digits.shown(value, spread, integer=(entry["kind"] == "int"))
         if not recording and text != entry["text"]:
@@ -255,7 +257,9 @@ class Table:
 
     def _repr_markdown_(self):
         if self.key is None:
-            raise SSMCError("Table: a displayed table needs key= (its cells are shown under that key)")
+            # not keyed: the digits study does not see its cells, so it is shown as one run
+            # supports (7 significant digits); the book keys every table of run results
+            return self.data
         text = self.render(self.key).data
         path = os.environ.get(RECORD_ENV)
         if path:   # tell the study that this display is a table (judged by its cells)

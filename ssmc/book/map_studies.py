@@ -569,12 +569,14 @@ def single_run_numbers(ex, runs, rob):
             "maps_step_r": float(rob.ratio[rob.row[runs.i_step]])}
     s0 = runs.steps[ex.dt].summary
     out["maps_step_tf"] = float(s0.tf)
-    out["maps_step_tF"] = float(s0.entered_F_time)
+    out["maps_step_tF"] = math.nan if s0.entered_F_time is None else float(s0.entered_F_time)
     for j, (dt, tr) in enumerate(runs.steps.items()):
         k = int(np.searchsorted(tr.t, tr.summary.tf))
         out[f"maps_step_sigma{j}"] = float(tr.sigma[k, 0])
         out[f"maps_step_verdict{j}"] = markdown("enters" if tr.summary.entered_unsafe else "stays out of")
-    out["maps_step_tD1"] = float(runs.steps[ex.dt / 2].summary.first_unsafe_time)
+    # the run at dt/2 enters D unperturbed; whether it does is sensitive (maps_step_verdict1)
+    t_in = runs.steps[ex.dt / 2].summary.first_unsafe_time
+    out["maps_step_tD1"] = math.nan if t_in is None else float(t_in)
     out["maps_step_umax"] = float(max(tr.summary.max_abs_u for tr in runs.steps.values()))
     return out
 

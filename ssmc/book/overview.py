@@ -137,7 +137,7 @@ def kind_summary(rows, errata_doc="08_errata"):
             out[f"n_{key}_{what}"] = n
         table.append({"kind": kind, "what": KIND_TEXT[kind], "rows": c["rows"], "agree": c["agree"],
                       "disagree": c["disagree"], "where": f"{{doc}}`the errata chapter <{errata_doc}>`"})
-    out["tab_kinds"] = Table(table, [("kind", "kind"), ("what", "what the rows are"),
+    out["tab_kinds"] = Table(table, key="tab_kinds", columns=[("kind", "kind"), ("what", "what the rows are"),
                                                        ("rows", "rows"), ("agree", "agree"),
                                                        ("disagree", "disagree"), ("where", "full table")])
     return out
