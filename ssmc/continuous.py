@@ -370,6 +370,17 @@ class _NotFinite(ArithmeticError):
     """A vector field of :func:`nominal_filippov` is not finite (the solution cannot go on)."""
 
 
+def _step(solver):
+    """One step of a ``scipy.integrate`` solver: ``(t, y)`` before it, whether it failed (the
+    solver's own failure, or a vector field that is not finite) and why."""
+    t_old, y_old = float(solver.t), solver.y.copy()
+    try:
+        msg = solver.step()
+    except _NotFinite as e:
+        return t_old, y_old, True, str(e)
+    return t_old, y_old, solver.status == "failed", msg
+
+
 def _project_along_g(parts, x, scale, max_iter=30):
     """Newton's method for ``b(x) = 0`` along ``g``: ``x <- x - g b / (grad b . g)``.
 
@@ -590,12 +601,8 @@ def nominal_filippov(ex, x0, horizon=None, *, horizon_scale=1.0, max_step=1e-3, 
             # then no step is longer than half the time left to the arrival, b^2 / |q|
             heading = a > 0 and dot(gb, g) > 0 and q < 0 and not after_slide
             solver.max_step = min(limit, 0.5 * b * b / -q) if heading else limit
-            t_old, y_old = float(solver.t), solver.y.copy()
-            try:
-                msg = solver.step()
-            except _NotFinite as e:
-                return "failed", t_old, y_old, str(e)
-            if solver.status == "failed":
+            t_old, y_old, failed, msg = _step(solver)
+            if failed:
                 return "failed", t_old, y_old, msg
             t1, y1 = float(solver.t), solver.y.copy()
             a1, b1, gb1, f1, g1 = parts(y1)
@@ -644,12 +651,8 @@ def nominal_filippov(ex, x0, horizon=None, *, horizon_scale=1.0, max_step=1e-3, 
         if not (v[0] > 0 and v[1] > 0):              # the projected point: it does not attract
             return "ends", t0, y0, "a = 0" if v[0] <= 0 else "grad b . g = 0"
         while True:
-            t_old, y_old = float(solver.t), solver.y.copy()
-            try:
-                msg = solver.step()
-            except _NotFinite as e:
-                return "failed", t_old, y_old, str(e)
-            if solver.status == "failed":
+            t_old, y_old, failed, msg = _step(solver)
+            if failed:
                 return "failed", t_old, y_old, msg
             t1, y1 = float(solver.t), solver.y.copy()
             v1 = a_and_lg(y1)
