@@ -206,20 +206,6 @@ def test_signed_smc_run_minus_is_the_generated_loop(ex2):
         errata.signed_smc_run(ex2, x0, 0, 0.05)
 
 
-def test_signed_smc_study(ex2, ex3):
-    glued, curves = errata.signed_smc_study(ex2, ex3, horizon=3.0)
-    assert len(curves) == 2 * (len(ex2.initial_conditions) + len(ex3.initial_conditions))
-    # with +k ||x|| reaches tens within seconds on both examples
-    assert glued["e_pk2_lo"] > 10 and glued["e_pk3"] > 50
-    assert 0 < glued["e_pk3_t"] < glued["e_pk2_t"] < 3.0
-    # with -k the safe runs converge towards the origin; the others enter D
-    assert glued["e_mk_safe_hi"] < 1.5 and glued["e_mk_unsafe"] >= 1
-    for (name, x0, sign), (t, nx, t_in) in curves.items():
-        if sign > 0:
-            assert nx[-1] > 5 * nx[0]
-        assert t_in is None or 0 <= t_in <= 3.0
-
-
 def test_signed_smc_figure(ex2, ex3):
     from ssmc.book.plots import errata_figures
     _, curves = errata.signed_smc_study(ex2, ex3, horizon=0.5)
@@ -273,10 +259,21 @@ def test_book_documents_and_figure_table():
 def test_signed_smc_verdicts_at_two_steps(ex2, ex3):
     """+k leaves the origin at both steps and never enters D; with -k, the runs from (2, 1) and
     Example 3's enter D at both steps, the one from (2.5, 1.25) only at half the step (a jump of
-    u_nom), so the chapter states that count with both steps."""
-    g, _ = errata.signed_smc_study(ex2, ex3, horizon=2.0, check_dt=5e-5)
+    u_nom), so the chapter states that count with both steps.  The runs that stay out of D with
+    -k shrink towards the origin."""
+    g, curves = errata.signed_smc_study(ex2, ex3, horizon=2.0, check_dt=5e-5)
+    assert len(curves) == 2 * (len(ex2.initial_conditions) + len(ex3.initial_conditions))
+    # with +k ||x|| reaches tens within two seconds on both examples, at both steps
+    assert g["e_pk2_lo"] > 10 and g["e_pk3"] > 50 and 0 < g["e_pk3_t"] < g["e_pk2_t"] < 2.0
     assert g["e_pk_unsafe"] == g["e_pk_unsafe_2"] == 0
     assert g["e_pk2_lo_2"] > 10 and g["e_pk3_2"] > 50 and g["e_pk_t_2"] < 2.0
+    for (name, x0, sign), (t, nx, t_in) in curves.items():
+        assert t_in is None or 0 <= t_in <= 2.0
+        if sign > 0:
+            assert nx[-1] > 3 * nx[0]
+        elif t_in is None:
+            assert nx[-1] < 0.7 * nx[0], (name, x0)
+    assert g["e_mk_safe_hi"] == max(nx[-1] for (_, _, s), (_, nx, t_in) in curves.items() if s < 0 and t_in is None)
     assert g["e_mk_both"].data == "$(2, 1)$, $(2, 2.5, 3.142)$"
     assert g["e_mk_flip"].data == "$(2.5, 1.25)$"
     assert (g["e_mk_unsafe"], g["e_mk_unsafe_2"]) == (2, 3) and g["e_check_dt"] == 5e-5

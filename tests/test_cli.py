@@ -15,19 +15,29 @@ import sys
 import pytest
 
 
-def run(*args):
+def run(*args, env=None):
     """``python -m ssmc ARGS`` in a new interpreter: (exit status, stdout, stderr)."""
-    p = subprocess.run([sys.executable, "-m", "ssmc", *args], capture_output=True, text=True)
+    p = subprocess.run([sys.executable, "-m", "ssmc", *args], capture_output=True, text=True, env=env)
     return p.returncode, p.stdout, p.stderr
 
 
-def test_check_json_contract():       # a real process
+def test_check_json_contract(tmp_path):
+    """A real process, with no writable cache and a HOME that cannot be written (the generated
+    modules and matplotlib's config go to private temporary directories, one notice each)."""
+    import os
+
     from ssmc.paper import KINDS
 
-    rc, out, err = run("check", "--json")
-    assert rc == 0, err
-    rows = json.loads(out)
-    assert len(rows) >= 30
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    env = {k: v for k, v in os.environ.items() if k != "MPLCONFIGDIR"}
+    env.update(SSMC_CACHE_DIR=str(blocker / "cache"), HOME=str(blocker / "home"))
+    rc, out, err = run("check", "--json", env=env)
+    assert rc == 0 and "Traceback" not in err, err
+    notes = [ln for ln in err.splitlines() if ln.startswith("ssmc:")]
+    assert all("not usable" in ln or "not writable" in ln for ln in notes) and len(notes) <= 2, err
+    rows = json.loads(out, parse_constant=lambda c: (_ for _ in ()).throw(ValueError(c)))
+    assert len(rows) > 50
     for r in rows:
         assert set(r) == {"id", "where", "paper", "paper_text", "computed", "agrees", "note", "kind"}
         assert isinstance(r["agrees"], bool)

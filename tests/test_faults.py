@@ -3,6 +3,7 @@ ends in the right result (identical to a clean run), with one line on stderr say
 repaired."""
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -161,26 +162,33 @@ def _module_name(ex):
 
 
 def test_the_compiled_loop_survives_a_deleted_cache_directory(tmp_path):
-    # numba: the module is imported, its directory deleted before the first (compiling) call
+    # numba: the module is imported, its directory deleted before the first (compiling) call and
+    # again before the batch; the result is this process's own (same machine: bit for bit)
     code = ("import shutil, sys, warnings, json; warnings.simplefilter('ignore')\n"
             "from ssmc import codegen, examples, batch\n"
             "from ssmc.control import RobustController, UnitSMC\n"
             "from ssmc.simulate import simulate\n"
             "ex = examples.get('example2')\n"
             "codegen.load(ex.manifold, 'numba')\n"
-            "if sys.argv[1] == 'delete': shutil.rmtree(sys.argv[2])\n"
+            "shutil.rmtree(sys.argv[1])\n"
             "s = simulate(ex.manifold, RobustController(ex.default_transient((3.5, 1.5)), ex.q), (3.5, 1.5), 0.2).summary\n"
-            "if sys.argv[1] == 'delete': shutil.rmtree(sys.argv[2])\n"
+            "shutil.rmtree(sys.argv[1])\n"
             "b = batch.simulate_batch(ex.manifold, UnitSMC(ex.q), [[3.5, 1.5], [3.0, 1.0]], 0.2)\n"
             "print(json.dumps([s.final_state, b.final_x.tolist(), b.steps.tolist()]))\n")
-    out = {}
-    for mode in ("keep", "delete"):
-        env = dict(os.environ, SSMC_CACHE_DIR=str(tmp_path / mode))
-        p = subprocess.run([sys.executable, "-c", code, mode, str(tmp_path / mode)], capture_output=True, text=True,
-                           timeout=900, env=env)
-        assert p.returncode == 0 and "Traceback" not in p.stderr, p.stderr
-        out[mode] = p.stdout
-    assert out["keep"] == out["delete"]
+    from ssmc import batch
+    from ssmc.control import UnitSMC
+
+    ex = examples.get("example2")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        s = simulate(ex.manifold, RobustController(ex.default_transient((3.5, 1.5)), ex.q), (3.5, 1.5), 0.2).summary
+        b = batch.simulate_batch(ex.manifold, UnitSMC(ex.q), [[3.5, 1.5], [3.0, 1.0]], 0.2)
+    here = json.dumps([s.final_state, b.final_x.tolist(), b.steps.tolist()])
+    env = dict(os.environ, SSMC_CACHE_DIR=str(tmp_path / "cache"))
+    p = subprocess.run([sys.executable, "-c", code, str(tmp_path / "cache")], capture_output=True, text=True,
+                       timeout=900, env=env)
+    assert p.returncode == 0 and "Traceback" not in p.stderr, p.stderr
+    assert p.stdout.strip() == here
 
 
 def test_three_processes_on_an_empty_cache_agree_byte_for_byte(tmp_path):
@@ -288,27 +296,17 @@ def test_matplotlib_gets_a_private_config_dir_when_home_is_a_file(tmp_path):
 
 
 def test_a_closed_pipe_ends_quietly():
-    p = subprocess.Popen([sys.executable, "-m", "ssmc", "check"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    p.stdout.readline()
+    # ~30 KB of JSON: the reader closes the pipe after the first 8 KiB block, the writer's next
+    # block meets the closed pipe
+    p = subprocess.Popen([sys.executable, "-m", "ssmc", "map", "example2", "--controller", "smc", "--grid", "24",
+                          "--horizon", "0.01", "--json", "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert p.stdout.read(100)
     p.stdout.close()
     err = p.stderr.read().decode()
     assert p.wait(timeout=600) == 0 and "Traceback" not in err and "Exception" not in err, err
 
 
-def test_check_works_without_any_writable_cache(tmp_path):
-    blocker = tmp_path / "file"
-    blocker.write_text("x")
-    env = {k: v for k, v in os.environ.items() if k != "MPLCONFIGDIR"}
-    env.update(SSMC_CACHE_DIR=str(blocker / "cache"), HOME=str(blocker / "home"))
-    p = subprocess.run([sys.executable, "-m", "ssmc", "check", "--json"], capture_output=True, text=True,
-                       timeout=600, env=env)
-    assert p.returncode == 0 and "Traceback" not in p.stderr, p.stderr
-    import json
-
-    rows = json.loads(p.stdout, parse_constant=lambda c: (_ for _ in ()).throw(ValueError(c)))
-    assert len(rows) > 50 and all("id" in r for r in rows)
-    notes = [ln for ln in p.stderr.splitlines() if ln.startswith("ssmc:")]
-    assert all("not usable" in ln or "not writable" in ln for ln in notes) and len(notes) <= 2, p.stderr
+# `check` without any writable cache: tests/test_cli.py::test_check_json_contract (its one real process)
 
 
 def test_a_damaged_batch_driver_is_regenerated(private_cache, capfd):
