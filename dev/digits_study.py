@@ -133,7 +133,7 @@ def aggregate(records):
                 continue
             integer = kind == "int"
             text = digits.shown(float(base), sp, integer=integer)
-            entries[key] = {"kind": kind, "lo": sp.lo, "hi": sp.hi, "runs": sp.runs,
+            entries[key] = {"kind": kind, "lo": sp.lo, "hi": sp.hi, "runs": sp.runs, "base": float(base),
                             "digits": digits.portable_digits(sp) if not (integer and sp.lo == sp.hi) else None,
                             "text": text}
         elif kind == "text":
@@ -204,6 +204,31 @@ def first_difference(a, b):
     return (la[len(lb)] if len(la) > len(lb) else "", lb[len(la)] if len(lb) > len(la) else "")
 
 
+def accumulate(prev, e):
+    """An entry of this study merged with the committed one of an earlier study of the same key:
+    the ranges and the texts seen add up (more seeds only widen what the rule sees), and the
+    text is chosen again from the union.  ``--replace`` skips this (after a change of what a
+    chapter computes, the earlier runs no longer count)."""
+    from ssmc import digits
+
+    kind = e.get("kind")
+    if kind != prev.get("kind"):
+        return e
+    if kind in ("float", "int") and e.get("lo") is not None and prev.get("lo") is not None:
+        sp = digits.Spread(min(e["lo"], prev["lo"]), max(e["hi"], prev["hi"]), e["runs"] + prev["runs"])
+        integer = kind == "int"
+        return dict(e, lo=sp.lo, hi=sp.hi, runs=sp.runs, text=digits.shown(e["base"], sp, integer=integer),
+                    digits=digits.portable_digits(sp) if not (integer and sp.lo == sp.hi) else None)
+    if kind == "text":
+        distinct = sorted(set(e["values"]) | set(prev.get("values", ())))
+        return dict(e, values=distinct, runs=e["runs"] + prev["runs"],
+                    text=distinct[0] if len(distinct) == 1 else digits.sensitive_text(distinct))
+    if kind == "markdown" and ("values" in e or "values" in prev):
+        vals = sorted(set(e.get("values", ())) | set(prev.get("values", ())))
+        return dict(e, values=vals, runs=e["runs"] + prev["runs"]) if len(vals) > 1 else e
+    return e
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--notebooks", nargs="*", default=None, help="default: book/*.ipynb")
@@ -215,6 +240,8 @@ def main(argv=None):
     p.add_argument("--report-only", action="store_true")
     p.add_argument("--no-base", action="store_true", help="run only the perturbed seeds (more seeds for a "
                    "work directory that has the unperturbed runs already)")
+    p.add_argument("--replace", action="store_true", help="replace the committed entries of the keys this "
+                   "study sees instead of adding its runs to theirs (after a chapter's computation changed)")
     p.add_argument("--execute", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--env", help=argparse.SUPPRESS)
     p.add_argument("--seed", help=argparse.SUPPRESS)
@@ -254,6 +281,8 @@ def main(argv=None):
     merged = dict(old)
     for key, e in entries.items():
         prev = old.get(key)
+        if not a.replace and prev:
+            e = accumulate(prev, e)
         if e.get("kind") == "cells" and prev and prev.get("kind") == "cells" and prev["cells"] == e["cells"]:
             # a map's sensitive cells accumulate over studies (a later pass with other seeds only adds)
             sens = sorted(set(prev["sensitive"]) | set(e["sensitive"]))
@@ -261,6 +290,7 @@ def main(argv=None):
                      verdicts={**prev.get("verdicts", {}), **e.get("verdicts", {})},
                      base={**e.get("base", {}), **prev.get("base", {})})
         merged[key] = e
+        entries[key] = e
     meta = {"rule": "ssmc.digits.shown: REL 1e-12, widened by 10x the range and by REL|v|, at most "
                     "MAX_DIGITS significant digits",
             "environments": {k: v for k, v in ENVS.items() if k in {c[0] for c, _ in records}},
@@ -269,6 +299,17 @@ def main(argv=None):
             "seeds": sorted({c[1] for c, _ in records if c[1] is not None}),
             "notebooks": [Path(n).name for n in notebooks],
             "minutes": round((time.time() - t0) / 60, 1)}
+    # per notebook: every seed and environment it ran in, over all the studies that ran it
+    runs_here = {Path(n).name: {e: sorted({c[1] for c, _ in records if c[0] == e and c[1] is not None})
+                                for e in {c[0] for c, _ in records}} for n in notebooks}
+    prev_runs = (json.loads(OUT.read_text(encoding="utf-8")).get("study", {}).get("per_notebook", {})
+                 if OUT.exists() and not a.replace else {})
+    per_nb = dict(prev_runs)
+    for nb, envs in runs_here.items():
+        per_nb[nb] = {e: sorted(set(per_nb.get(nb, {}).get(e, [])) | set(seeds))
+                      for e in set(envs) | set(per_nb.get(nb, {}))
+                      for seeds in [envs.get(e, [])]}
+    meta["per_notebook"] = per_nb
     if OUT.exists():   # a study of some notebooks adds to the record of the others
         prev = json.loads(OUT.read_text(encoding="utf-8")).get("study", {})
         if prev.get("notebooks"):

@@ -30,7 +30,7 @@ import sympy as sp
 from scipy.integrate import RK45, solve_ivp
 from scipy.optimize import brentq
 
-from . import codegen, metrics
+from . import codegen, digits, metrics
 from .control import loop_args
 from .loop_template import sontag_numerator
 from .manifold import SafeManifold
@@ -79,9 +79,23 @@ class ClosedLoop:
         return {"xdot": xdot, "u": u, "u_nom": un, "sigma": sigma, "phi": phi, "gain": float(aux[0]),
                 "err": float(aux[1])}
 
-    def __call__(self, t, x):
+    def xdot(self, t, x, out=None):
+        """``F(t, x)`` written into ``out`` (a float array of length ``n``, allocated if
+        ``None``) and returned: the same compiled call as :meth:`evaluate` without its other
+        outputs, for loops that call the field many times.  Raises ``SSMCError`` where ``g0``
+        is singular.  ``x`` must be a contiguous float array."""
+        a = self.args
+        out = np.zeros(self.n) if out is None else out
+        _, u, un, sigma, phi, aux = self._out
+        rc = self._mod.closed_loop(float(t), x, a.mode, a.pa, a.pb, a.pc, a.tf, a.q, a.gamma, self._eps, self._mu,
+                                   1.0 if self.disturbance else 0.0, a.boundary_layer, out, u, un, sigma, phi, aux)
+        if rc == 2:
+            raise SSMCError(f"g0 is singular at t = {float(t)}, x = {np.asarray(x).tolist()}")
         self.nfev += 1
-        return self.evaluate(t, x)["xdot"]
+        return out
+
+    def __call__(self, t, x):
+        return self.xdot(t, np.ascontiguousarray(x, dtype=float))
 
 
 def closed_loop_rhs(manifold, controller, disturbance=True):
@@ -109,6 +123,7 @@ def variable_step_run(manifold, controller, x0, horizon, method="RK45", *, rtol=
         raise SSMCError(f"method: expected one of {', '.join(_SOLVERS)}, got {method!r}")
     atol = rtol * 1e-3 if atol is None else atol
     rhs = closed_loop_rhs(manifold, controller, disturbance)
+    x0 = digits.perturbed(check_finite_vector(x0, manifold.system.n, "x0"))   # (ssmc.digits)
     cls = getattr(integrate, _SOLVERS[method])
     solver = cls(rhs, 0.0, np.asarray(x0, dtype=float), float(horizon), rtol=rtol, atol=atol)
     ts, xs, counts = [0.0], [np.asarray(x0, dtype=float)], [0]
@@ -151,7 +166,7 @@ def sliding_reference(manifold, phi, x0, horizon, *, rtol=1e-11, atol=1e-12, met
     ``d sigma/dx`` come from the generated module's ``dyn`` and ``evaluate``.  Returns the
     ``solve_ivp`` solution (with ``dense_output``).
     """
-    x0 = check_finite_vector(x0, manifold.system.n, "x0")
+    x0 = digits.perturbed(check_finite_vector(x0, manifold.system.n, "x0"))   # (ssmc.digits)
     s0 = manifold.sigma_at(x0)
     if not np.allclose(s0, phi(0.0), rtol=0, atol=1e-9 * max(1.0, float(np.abs(s0).max()))):
         raise SSMCError(f"phi: phi(0) = {phi(0.0).tolist()} differs from sigma(x0) = {s0.tolist()}; "
@@ -523,7 +538,7 @@ def nominal_filippov(ex, x0, horizon=None, *, horizon_scale=1.0, max_step=1e-3, 
     if S.m != 1 or any(v != 0 for v in S.Delta_g):
         raise SSMCError("nominal_filippov: implemented for one input and Delta_g = 0 (Example 2)")
     n = S.n
-    x0 = check_finite_vector(x0, n, "x0")
+    x0 = digits.perturbed(check_finite_vector(x0, n, "x0"))   # the identity unless a digits study perturbs inputs
     horizon = (ex.horizon if horizon is None else float(horizon)) * float(horizon_scale)
     a_s, (b_s,), (gb_s,) = _lie_splits(ex)
     ev = _Branches([a_s, b_s] + [gb_s.map(lambda M, i=i: M[0, i]) for i in range(n)], S.states, ex.energy.region)

@@ -29,15 +29,26 @@ The perturbation
 ``with perturbation(seed):`` or in a process started with ``SSMC_PERTURB_SEED=<seed>``.  Then
 each call multiplies its argument by ``1 + 1e-12 u``, ``u`` uniform in ``[-1, 1]`` from a
 generator seeded by ``seed`` (so a perturbed run is reproducible on one machine).  The package
-calls it on the inputs of every computation: the initial state of a run (:func:`ssmc.simulate.
-simulate`, batches, maps, the continuous-time solvers) and the start points of the optimisers
-behind the design numbers.
+calls it on
+
+* the initial state of every run: :func:`ssmc.simulate.simulate`, batches and maps, and the
+  continuous-time solvers (:func:`ssmc.continuous.nominal_filippov`,
+  :func:`~ssmc.continuous.variable_step_run`, :func:`~ssmc.continuous.sliding_reference`);
+* the start points of the optimisers behind the design numbers: the centre of ``D``
+  (Nelder-Mead), ``c4`` (SLSQP from the nearest boundary samples), the critical points of the
+  barrier (a root finder), the singular points of ``g0`` (Nelder-Mead), and the bracket of the
+  bounded search along a branch of ``{sigma = 0}``.
+
+Not perturbed (yet): the problem's own parameters (the coefficients of ``f``, ``g``, ``V`` and
+``B``, ``lambda``, ``kappa``, ``phi``'s ``alpha`` and ``beta``) and the bounded search for
+``beta`` in :mod:`ssmc.design`.
 """
 from __future__ import annotations
 
 import contextlib
 import math
 import os
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -181,16 +192,43 @@ def shown(value, spread=None, *, integer=False, max_digits=MAX_DIGITS):
     return f"between {a} and {b}"
 
 
+_NUMBER = re.compile(r"(-?\d+(?:\.\d+)?(?:[eE][+-]?\d+)?)")
+
+
 def sensitive_text(values):
-    """``"sensitive: both X and Y occur under 1e-12 perturbations"`` for a verdict (text) that
-    differs between runs (``values``: the texts seen; with more than two distinct ones, how many:
-    ``"sensitive: 5 different results occur ..."``)."""
+    """The text printed for a verdict or phrase that differs between runs (``values``: the
+    texts seen), never a count of them:
+
+    * two texts: ``"sensitive: both X and Y occur under 1e-12 perturbations"``;
+    * more, all the same words around their numbers (a phrase with a number that varies): the
+      phrase with each varying number replaced by the interval of its values, ``"sensitive:
+      enters X at t = [0.6119, 0.6128] s under 1e-12 perturbations"``;
+    * otherwise every text: ``"sensitive: A, B and C occur under 1e-12 perturbations"`` (the
+      first five and the last when there are more; ``;`` between texts that hold a comma).
+
+    Texts that contain " and " are quoted (“…”), so that the list reads unambiguously.
+    """
     vals = sorted({str(v) for v in values})
     if len(vals) < 2:
         raise SSMCError("sensitive_text: needs at least two different values")
     if len(vals) == 2:
-        return f"sensitive: both {vals[0]} and {vals[1]} occur under 1e-12 perturbations"
-    return f"sensitive: {len(vals)} different results occur under 1e-12 perturbations"
+        a, b = (f"“{v}”" for v in vals) if any(" and " in v for v in vals) else vals
+        return f"sensitive: both {a} and {b} occur under 1e-12 perturbations"
+    parts = [_NUMBER.split(v) for v in vals]
+    if len({len(p) for p in parts}) == 1 and all(len({p[i] for p in parts}) == 1 for i in range(0, len(parts[0]), 2)):
+        out = []
+        for i, piece in enumerate(parts[0]):
+            if i % 2 == 0 or len({p[i] for p in parts}) == 1:
+                out.append(piece)
+            else:
+                seen = sorted({p[i] for p in parts}, key=float)
+                out.append(f"[{seen[0]}, {seen[-1]}]")
+        return f"sensitive: {''.join(out)} under 1e-12 perturbations"
+    if any(" and " in v for v in vals):
+        vals = [f"“{v}”" for v in vals]
+    shown = vals if len(vals) <= 6 else vals[:5] + ["…", vals[-1]]
+    sep = "; " if any("," in v for v in vals) else ", "
+    return f"sensitive: {sep.join(shown[:-1])} and {shown[-1]} occur under 1e-12 perturbations"
 
 
 # --------------------------------------------------------------------------- perturbation

@@ -17,7 +17,7 @@ import numpy as np
 import sympy as sp
 from scipy import optimize
 
-from . import sampling
+from . import digits, sampling
 from .smoothness import classical
 from .symbolic import Split, SplitFunction, project_to_zero_set
 from .systems import Region, SSMCError, SSMCWarning, UncertainSystem, check_symbols
@@ -78,20 +78,20 @@ class UnsafeSet:
         if "center" not in self._cache:
             b = self.region.bounds_float() if self.region.is_box else None
             x0 = b.mean(axis=1) if b is not None else np.zeros(len(self.states))
-            res = optimize.minimize(lambda x: float(self.level_value(x)), x0, method="Nelder-Mead",
+            res = optimize.minimize(lambda x: float(self.level_value(x)), digits.perturbed(x0), method="Nelder-Mead",
                                     options={"xatol": 1e-12, "fatol": 1e-14, "maxiter": 20000})
             if not res.fun < 0:
                 raise SSMCError(f"{self.name}: the unsafe set is empty (min of d over X is {res.fun})")
             self._cache["center"] = res.x
         return self._cache["center"]
 
-    def _exit_radius(self, c, u):
-        """Distance from ``c`` along ``u`` to the boundary of the box ``X``."""
+    def _exit_radii(self, c, U):
+        """Distance from ``c`` along each row ``u`` of ``U`` to the boundary of the box ``X``."""
         b = self.region.bounds_float()
         with np.errstate(divide="ignore", invalid="ignore"):
-            r_hi = np.where(u > 0, (b[:, 1] - c) / u, np.inf)
-            r_lo = np.where(u < 0, (b[:, 0] - c) / u, np.inf)
-        return float(np.min(np.minimum(r_hi, r_lo)))
+            r_hi = np.where(U > 0, (b[None, :, 1] - c[None, :]) / U, np.inf)
+            r_lo = np.where(U < 0, (b[None, :, 0] - c[None, :]) / U, np.inf)
+        return np.min(np.minimum(r_hi, r_lo), axis=1)
 
     def boundary_points(self, count=2000):
         """Points of ``dD`` by ray casting from :attr:`center` (bisection on ``d``).
@@ -105,7 +105,7 @@ class UnsafeSet:
         n = len(self.states)
         c = self.center
         U = _fibonacci_directions(n, count)
-        rmax = np.array([self._exit_radius(c, u) if self.region.is_box else 10.0 for u in U]) * (1 - 1e-12)
+        rmax = (self._exit_radii(c, U) if self.region.is_box else np.full(len(U), 10.0)) * (1 - 1e-12)
         k = 200
         frac = np.linspace(0, 1, k)
         R = rmax[:, None] * frac[None, :]                       # (count, k) radii
@@ -147,7 +147,7 @@ class UnsafeSet:
         starts = samples[np.argsort(sq)[:5]]
         best = None
         for s in starts:
-            res = optimize.minimize(lambda x: float(x @ x), s, jac=lambda x: 2 * x, method="SLSQP",
+            res = optimize.minimize(lambda x: float(x @ x), digits.perturbed(s), jac=lambda x: 2 * x, method="SLSQP",
                                     constraints=[{"type": "eq", "fun": lambda x: float(self._fd(x)),
                                                   "jac": lambda x: np.asarray(self._grad(x), dtype=float)}],
                                     options={"ftol": 1e-15, "maxiter": 500})
@@ -549,7 +549,7 @@ class EnergyFunction:
         found = []
         with np.errstate(all="ignore"):
             for i in np.argsort(np.where(np.isfinite(norms), norms, np.inf))[:seeds]:
-                res = optimize.root(grad, P[i], jac=hess, method="hybr", options={"xtol": 1e-13})
+                res = optimize.root(grad, digits.perturbed(P[i]), jac=hess, method="hybr", options={"xtol": 1e-13})
                 x = res.x
                 if not (np.all(np.isfinite(x)) and self.region.contains(x) and self.cbf.unsafe.level_value(x) > 0):
                     continue

@@ -17,7 +17,7 @@ import numpy as np
 import sympy as sp
 from scipy import ndimage
 
-from . import sampling
+from . import digits, sampling
 from .smoothness import classical
 from .energy import EnergyFunction
 from .symbolic import Split, SplitFunction, lambdify_points, project_to_zero_set
@@ -466,7 +466,8 @@ class SafeManifold:
         best_v, best_x = float(vals[i]), P[i].copy()
         lo, hi = s[max(i - 1, 0)], s[min(i + 1, len(P) - 1)]
         if hi > lo:
-            res = optimize.minimize_scalar(neg, bounds=(lo, hi), method="bounded", options={"xatol": 1e-12})
+            res = optimize.minimize_scalar(neg, bounds=(digits.perturbed(lo), digits.perturbed(hi)), method="bounded",
+                                         options={"xatol": 1e-12})
             if -res.fun > best_v:
                 best_v, best_x = float(-res.fun), at(res.x)
         return {"value": best_v, "point": best_x, "max_sampled": float(np.nanmax(vals)),
@@ -529,7 +530,7 @@ class SafeManifold:
         for i in order:
             if not np.isfinite(d[i]):
                 continue
-            res = optimize.minimize(fd, pts[i], method="Nelder-Mead",
+            res = optimize.minimize(fd, digits.perturbed(pts[i]), method="Nelder-Mead",
                                     options={"xatol": 1e-12, "fatol": tol * 1e-3, "maxiter": 4000})
             x = res.x
             inside = np.all((x >= bounds[:, 0]) & (x <= bounds[:, 1]))

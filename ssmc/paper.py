@@ -387,7 +387,7 @@ def _rows_example3():
     rows.append(Row("ex3.corrected_pair", "Ex. 3: lambda = bound + 10, kappa = -c1 c4 with the true constants",
                     None, [k.lam_bound + 10, k.kappa], bool(f1["1"]["holds"] and f1["3"]["holds"]),
                     f"Assumption 1.1 holds with zero margin on the closure of D: min W0 on dD = c1 c4 + kappa = "
-                    f"{c1_['min_W0_on_dD']:.3g} by construction (closed form; the samples give "
+                    f"{_zero_to_rounding(c1_['min_W0_on_dD'], k.kappa)} by construction (closed form; the samples give "
                     f"{c1_['min_W0_on_dD_sampled']:.3g}), W0 = 0 at the point of dD nearest the origin; 1.3 holds "
                     f"(max W0 on dX {f1['3']['max_W0_on_dX']:.3g}); the book also offers this corrected pair",
                     kind="not printed"))
@@ -481,6 +481,13 @@ def _rows_general():
 
 
 _ROWS = []
+
+
+def _zero_to_rounding(v, scale):
+    """``v`` to 3 significant digits, or ``"0 to rounding"`` when it is a difference of two equal
+    numbers of size ``scale`` that rounding alone left nonzero (its sign is then noise)."""
+    v = float(v)
+    return "0 to rounding" if abs(v) <= 1e-12 * max(1.0, abs(float(scale))) else f"{v:.3g}"
 
 
 def check_rows():

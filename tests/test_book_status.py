@@ -52,3 +52,33 @@ def test_python_floor_is_the_strictest_pin_and_pyproject_keeps_it(tmp_path):
     loose.write_text('[project]\nrequires-python = ">=3.10"\n')
     with pytest.raises(SSMCError, match=r"promises less than the pins need \(>=" + floor.replace(".", r"\.")):
         status.python_floor(pyproject=loose)
+
+
+def test_the_digits_study_is_described_by_exact_counts(tmp_path):
+    """The status page's counts of the digits study are counts of the file, glued as they are
+    (ssmc.book.Exact): the study that writes the file cannot make them 'sensitive'."""
+    import json
+
+    from ssmc.book import Exact
+
+    doc = {"study": {"environments": {"default": {}, "second": {"X": "1"}}, "seeds_per_environment": 2,
+                     "per_notebook": {"a.ipynb": {"default": [1, 2, 3, 4], "second": [1, 2, 3, 4]},
+                                      "b.ipynb": {"default": [1, 2, 3, 4, 5, 6], "second": [1, 2, 3, 4, 5, 6]}}},
+           "keys": {"x": {"kind": "float", "text": "between 0.1 and 0.2"}, "y": {"kind": "int", "text": "about 3"},
+                    "v": {"kind": "text", "text": "sensitive: both safe and unsafe occur under 1e-12 perturbations"},
+                    "m": {"kind": "cells", "sensitive": [1, 5, 7]}, "z": {"kind": "float", "text": "2.5"}}}
+    path = tmp_path / "digits.json"
+    path.write_text(json.dumps(doc))
+    got = status.digits_study(path)
+    assert all(isinstance(v, Exact) for v in got.values())
+    assert {k: v.value for k, v in got.items() if k != "dg_envs"} == {
+        "dg_keys": "5", "dg_numbers": "3", "dg_ranges": "1", "dg_about": "1", "dg_sensitive": "1", "dg_cells": "3",
+        "dg_seeds": "4 to 6"}
+    assert got["dg_envs"].value.data == "default and second (`X=1`)"
+
+
+def test_exact_glues_only_text():
+    from ssmc.book import Exact
+
+    with pytest.raises(SSMCError, match="Exact: expected a string"):
+        Exact(3.5)

@@ -552,7 +552,7 @@ def test_corrected_pair_has_zero_margin(rows):
     assert 0 < i1["min_W0_on_dD_sampled"] < 0.01            # the samples miss the minimiser
     W = exc.energy.numeric("W0")
     assert float(W(k.c4_argmin)) == pytest.approx(0.0, abs=1e-9)   # W0 = 0 on dD: zero margin
-    assert "zero margin" in rows["ex3.corrected_pair"].note and "= 0 by construction" in rows["ex3.corrected_pair"].note
+    assert "zero margin" in rows["ex3.corrected_pair"].note and "= 0 to rounding by construction" in rows["ex3.corrected_pair"].note
 
 
 def test_reaching_in_F_does_not_put_a_hypothesis_in_the_paper(rows):

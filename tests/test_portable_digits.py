@@ -101,6 +101,20 @@ def test_sensitive_text():
     assert digits.sensitive_text(["unsafe", "safe"]) == "sensitive: both safe and unsafe occur under 1e-12 perturbations"
     with pytest.raises(SSMCError):
         digits.sensitive_text(["safe", "safe"])
+    # more than two: never a count; a phrase whose numbers vary prints their ranges
+    assert digits.sensitive_text(["enters X at t = 0.6119 s", "enters X at t = 0.6128 s", "enters X at t = 0.6121 s"]) \
+        == "sensitive: enters X at t = [0.6119, 0.6128] s under 1e-12 perturbations"
+    assert digits.sensitive_text(["from (2, 1): 4.72; (2.5, 1.25): 5.76", "from (2, 1): 5.64; (2.5, 1.25): 5.76",
+                                  "from (2, 1): 10.1; (2.5, 1.25): 5.69"]) == \
+        "sensitive: from (2, 1): [4.72, 10.1]; (2.5, 1.25): [5.69, 5.76] under 1e-12 perturbations"
+    assert digits.sensitive_text(["safe", "unsafe", "stopped"]) == \
+        "sensitive: safe, stopped and unsafe occur under 1e-12 perturbations"
+    many = digits.sensitive_text([f"{i} x{'y' * (i % 2)}" for i in range(9)])
+    assert many.startswith("sensitive: 0 x, 1 xy, 2 x, 3 xy, 4 x, … and 8 x occur") and "9" not in many
+    assert digits.sensitive_text(["$(2, 1)$ and $(2.5, 1.25)$", "$(2.5, 1.25)$"]) == \
+        "sensitive: both “$(2, 1)$ and $(2.5, 1.25)$” and “$(2.5, 1.25)$” occur under 1e-12 perturbations"
+    assert digits.sensitive_text(["safe, 0.02", "unsafe, 0.03 s", "unsafe, 0.08 s"]) == \
+        "sensitive: safe, 0.02; unsafe, 0.03 s and unsafe, 0.08 s occur under 1e-12 perturbations"
 
 
 # --------------------------------------------------------------------------- the perturbation
@@ -118,6 +132,41 @@ def test_perturbation_is_relative_1e12_reproducible_and_off_by_default():
     assert np.all(rel <= digits.REL * (1 + 1e-3)) and np.any(a != x)
     assert a[3] == 0.0                                # zero stays zero (a relative perturbation)
     assert np.array_equal(digits.perturbed(x), x)     # off again after the block
+
+
+def test_the_continuous_solvers_start_from_the_perturbed_state(ex2):
+    """The digits study perturbs the start of every continuous-time solution, as it does for
+    ``simulate``: within 1e-12 of x0, and exactly x0 with no perturbation."""
+    from ssmc import continuous
+    from ssmc.control import RobustController
+
+    x0 = np.array([2.5, 1.25])
+    ctrl = RobustController(ex2.default_transient(tuple(x0)), ex2.q)
+    runs = {
+        "variable_step_run": lambda: continuous.variable_step_run(ex2.manifold, ctrl, x0, 1e-3, budget=200)["x"][0],
+        "sliding_reference": lambda: continuous.sliding_reference(ex2.manifold, ex2.default_transient(tuple(x0)), x0,
+                                                                   1e-3).sols[0].y[:, 0],
+        "nominal_filippov": lambda: continuous.nominal_filippov(ex2, x0, 1e-3).x[0],
+    }
+    for name, start in runs.items():
+        assert np.array_equal(start(), x0), name
+        with digits.perturbation(11):
+            s = start()
+        assert not np.array_equal(s, x0) and np.all(np.abs(s - x0) <= 1.001e-12 * np.abs(x0)), name
+
+
+def test_c4_holds_when_its_optimiser_starts_are_perturbed():
+    """c4 (SLSQP from boundary samples, from the centre of D found by Nelder-Mead) is the same
+    to 1e-12 when every start point is perturbed, and is the paper's 2 - sqrt(2/3) squared."""
+    from ssmc import examples
+
+    want = (2 - math.sqrt(2 / 3)) ** 2
+    values = []
+    for seed in (None, 3, 4):
+        with digits.perturbation(seed):
+            ex = examples.example2()                 # fresh: nothing cached from another run
+            values.append(ex.energy.constants().c4)
+    assert all(abs(v - want) <= 1e-12 * want for v in values), values
 
 
 def test_perturbation_refuses_a_bad_seed(monkeypatch):

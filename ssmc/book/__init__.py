@@ -298,6 +298,21 @@ def sensitive_cells(key, verdicts):
     return mask.reshape(v.shape)
 
 
+class Exact:
+    """A glued text that describes the study itself or the environment (the digits study's own
+    counts, package pins): glued as it is.  The digits study neither records it nor chooses its
+    text, since it is not a result of the chapter's computation.  ``value`` is a string or a
+    :func:`markdown` object."""
+
+    def __init__(self, value):
+        from IPython.display import Markdown
+
+        if not isinstance(value, (str, Markdown)):
+            raise SSMCError(f"Exact: expected a string or Markdown, got {type(value).__name__}; "
+                            "numbers go through the digits study (glue them without Exact)")
+        self.value = value
+
+
 def glue_all(results, prefix=""):
     """Glue every named result of a chapter's study, in one call.
 
@@ -318,6 +333,9 @@ def glue_all(results, prefix=""):
     items = dataclasses.asdict(results).items() if dataclasses.is_dataclass(results) else dict(results).items()
     for name, value in items:
         key = prefix + name
+        if isinstance(value, Exact):
+            glue(key, value.value, display=False)
+            continue
         if isinstance(value, Table):
             value = value.render(key)
         if isinstance(value, Shown):

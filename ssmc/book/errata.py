@@ -295,22 +295,26 @@ def signed_smc_run(ex, x0, sign, horizon, *, dt=None, stop=1e3):
     dt = ex.dt if dt is None else float(dt)
     smc = continuous.ClosedLoop(ex.manifold, UnitSMC(q=ex.q, gamma=ex.gamma))
     nom = continuous.ClosedLoop(ex.manifold, NominalController(gamma=ex.gamma))
-    x = np.array(x0, dtype=float)
-    ts, xs, status = [0.0], [x.copy()], "horizon"
-    for i in range(int(round(horizon / dt))):
+    steps = int(round(horizon / dt))
+    xs = np.empty((steps + 1, len(x0)))
+    xs[0] = x0
+    F, Fn = np.zeros(len(x0)), np.zeros(len(x0))
+    x, status, done = xs[0].copy(), "horizon", steps
+    for i in range(steps):
         t = i * dt
         try:
-            F = smc(t, x)
+            smc.xdot(t, x, F)
+            if sign > 0:
+                nom.xdot(t, x, Fn)
         except SSMCError:
-            status = "g0 singular"
+            status, done = "g0 singular", i
             break
-        x = x + dt * (F if sign < 0 else 2.0 * nom(t, x) - F)
-        ts.append((i + 1) * dt)
-        xs.append(x.copy())
-        if not np.all(np.isfinite(x)) or np.linalg.norm(x) > stop:
-            status = "diverged"
+        x = x + dt * (F if sign < 0 else 2.0 * Fn - F)
+        xs[i + 1] = x
+        if not (math.isfinite(x @ x) and x @ x <= stop * stop):     # (a non-finite x gives a non-finite x @ x)
+            status, done = "diverged", i + 1
             break
-    return np.array(ts), np.array(xs), status
+    return np.arange(done + 1) * dt, xs[:done + 1], status
 
 
 def _signed_runs(ex2, ex3, horizon, dt):

@@ -133,9 +133,11 @@ def digits_study(path=None):
     """What the status page says of the digits study (``ssmc/book/digits.json``): the
     environments and seeds it ran, how many glued keys it chose digits for, and how many of them
     print as a range, as "about", or as a sensitive verdict, and how many map cells are
-    sensitive.  The counts are exact (counts of a committed file), returned as text: they
-    describe the study's result, so they are not themselves chosen by it."""
-    from . import DIGITS_FILE
+    sensitive.  The counts are exact (counts of a committed file), returned as
+    :class:`~ssmc.book.Exact` texts: they describe the study's result, so the study neither
+    records nor chooses them.  ``dg_seeds`` is the number of perturbed runs per environment, or
+    its range over the notebooks when some were run with more seeds (``"4 to 6"``)."""
+    from . import DIGITS_FILE, Exact
 
     doc = json.loads(Path(path or DIGITS_FILE).read_text(encoding="utf-8"))
     meta, keys = doc["study"], doc["keys"]
@@ -146,9 +148,17 @@ def digits_study(path=None):
               "dg_ranges": sum(t.startswith("between ") for t in texts),
               "dg_about": sum(t.startswith("about ") for t in texts),
               "dg_sensitive": sum(t.startswith("sensitive: ") for t in texts),
-              "dg_cells": sum(len(e["sensitive"]) for e in keys.values() if e["kind"] == "cells"),
-              "dg_seeds": meta["seeds_per_environment"]}
-    return {k: str(int(v)) for k, v in counts.items()} | {"dg_envs": markdown_env(envs)}
+              "dg_cells": sum(len(e["sensitive"]) for e in keys.values() if e["kind"] == "cells")}
+    out = {k: Exact(str(int(v))) for k, v in counts.items()}
+    per_nb = meta.get("per_notebook")
+    if per_nb:
+        n = [len(seeds) for runs in per_nb.values() for seeds in runs.values()]
+        out["dg_seeds"] = Exact(str(min(n)) if min(n) == max(n) else f"{min(n)} to {max(n)}")
+    else:
+        out["dg_seeds"] = Exact(str(int(meta["seeds_per_environment"])))
+    from . import markdown
+
+    return out | {"dg_envs": Exact(markdown(markdown_env(envs)))}
 
 
 def markdown_env(envs):
