@@ -95,6 +95,21 @@ def _hash(text):
     return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
 
 
+def _number_fields(base, sp, integer):
+    """The fields of a number's entry: its range, its runs, its digits and its text by the rule."""
+    from ssmc import digits
+
+    return {"lo": sp.lo, "hi": sp.hi, "runs": sp.runs, "text": digits.shown(base, sp, integer=integer),
+            "digits": digits.portable_digits(sp) if not (integer and sp.lo == sp.hi) else None}
+
+
+def _text_fields(distinct):
+    """The fields of a verdict's or word's entry: the texts seen and the one printed."""
+    from ssmc import digits
+
+    return {"values": distinct, "text": distinct[0] if len(distinct) == 1 else digits.sensitive_text(distinct)}
+
+
 def aggregate(records):
     """``{key: entry}`` from the record files, and the list of unstable Markdown keys."""
     from ssmc import digits
@@ -131,15 +146,10 @@ def aggregate(records):
                                 "text": digits.format_sig(float(base), digits.MAX_DIGITS) if len(texts) == 1
                                 else "sensitive: undefined in some runs under 1e-12 perturbations", "values": texts}
                 continue
-            integer = kind == "int"
-            text = digits.shown(float(base), sp, integer=integer)
-            entries[key] = {"kind": kind, "lo": sp.lo, "hi": sp.hi, "runs": sp.runs, "base": float(base),
-                            "digits": digits.portable_digits(sp) if not (integer and sp.lo == sp.hi) else None,
-                            "text": text}
+            entries[key] = {"kind": kind, "base": float(base), **_number_fields(float(base), sp, kind == "int")}
         elif kind == "text":
             distinct = sorted({str(v) for _, v in vals})
-            entries[key] = {"kind": "text", "values": distinct, "runs": len(vals),
-                            "text": distinct[0] if len(distinct) == 1 else digits.sensitive_text(distinct)}
+            entries[key] = {"kind": "text", "runs": len(vals), **_text_fields(distinct)}
         elif kind in ("table", "table-display"):
             entries[key] = {"kind": kind, "runs": len(vals)}      # judged by its cells
         elif kind == "markdown":
@@ -216,13 +226,10 @@ def accumulate(prev, e):
         return e
     if kind in ("float", "int") and e.get("lo") is not None and prev.get("lo") is not None:
         sp = digits.Spread(min(e["lo"], prev["lo"]), max(e["hi"], prev["hi"]), e["runs"] + prev["runs"])
-        integer = kind == "int"
-        return dict(e, lo=sp.lo, hi=sp.hi, runs=sp.runs, text=digits.shown(e["base"], sp, integer=integer),
-                    digits=digits.portable_digits(sp) if not (integer and sp.lo == sp.hi) else None)
+        return dict(e, **_number_fields(e["base"], sp, kind == "int"))
     if kind == "text":
         distinct = sorted(set(e["values"]) | set(prev.get("values", ())))
-        return dict(e, values=distinct, runs=e["runs"] + prev["runs"],
-                    text=distinct[0] if len(distinct) == 1 else digits.sensitive_text(distinct))
+        return dict(e, runs=e["runs"] + prev["runs"], **_text_fields(distinct))
     if kind == "markdown" and ("values" in e or "values" in prev):
         vals = sorted(set(e.get("values", ())) | set(prev.get("values", ())))
         return dict(e, values=vals, runs=e["runs"] + prev["runs"]) if len(vals) > 1 else e
