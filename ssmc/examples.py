@@ -157,5 +157,9 @@ def get(name, **kwargs):
         raise SSMCError(f"example: unknown example {name!r}; expected one of {', '.join(NAMES)}")
     key = (name, tuple(sorted(kwargs.items())))
     if key not in _CACHE:
-        _CACHE[key] = builders[name](**kwargs)
+        problem = builders[name](**kwargs)
+        # what built it: results that depend on the manifold alone may be kept on disk under it
+        # (ssmc.memo; hypotheses.design_hypotheses)
+        problem.manifold.__dict__["_made_by"] = f"examples.get({key!r})"
+        _CACHE[key] = problem
     return _CACHE[key]

@@ -47,6 +47,21 @@ def design_hypotheses(manifold):
     cache = manifold.__dict__.setdefault("_hypotheses", {})
     if "design" in cache:
         return cache["design"]
+    # A built-in example is a function of the package's code alone, so its design hypotheses are
+    # kept on disk (ssmc.memo: keyed on the code, the machine and what built the example).
+    made_by = manifold.__dict__.get("_made_by")
+    if made_by is not None:
+        from . import memo
+
+        stored = memo.cached("hypotheses.design", lambda: [h.as_dict() for h in _design_hypotheses(manifold)],
+                             made_by, f"point budget {sampling.POINT_BUDGET}")
+        cache["design"] = [Hypothesis(**d) for d in stored]
+    else:
+        cache["design"] = _design_hypotheses(manifold)
+    return cache["design"]
+
+
+def _design_hypotheses(manifold):
     a1 = manifold.energy.assumption1()
     out = []
     i1 = a1["1"]
@@ -74,7 +89,6 @@ def design_hypotheses(manifold):
           f"min |det g0| = {_g(g0['min_abs_det'])} over {sampling.describe(g0['sample'])}")
     out.append(Hypothesis("g0 non-singular", "g0 = (d sigma/dx) g is non-singular (relative degree one)",
                           bool(g0["holds"]), ev))
-    cache["design"] = out
     return out
 
 

@@ -490,10 +490,34 @@ def _zero_to_rounding(v, scale):
     return "0 to rounding" if abs(v) <= 1e-12 * max(1.0, abs(float(scale))) else f"{v:.3g}"
 
 
-def check_rows():
-    """All rows, Example 2 first, then Example 3, then formulas and captions (computed once per process)."""
-    if not _ROWS:
-        _ROWS.extend(_rows_example2() + _rows_example3() + _rows_general())
+def _computed_rows():
+    return [r.as_dict() for r in _rows_example2() + _rows_example3() + _rows_general()]
+
+
+def check_rows(cache=True):
+    """All rows, Example 2 first, then Example 3, then formulas and captions.
+
+    They depend on nothing but the package's code and the machine, so they are computed once
+    per process and kept on disk by :func:`ssmc.memo.cached` (keyed on the code, the library
+    versions and the floating-point environment); later processes read them back.
+
+    Parameters
+    ----------
+    cache : bool
+        ``False`` computes every row afresh (and stores the result), whatever this process or
+        the disk holds.
+
+    Returns
+    -------
+    list of Row
+        New objects on every call (a caller may change them).
+    """
+    from . import memo
+
+    if not cache:
+        _ROWS[:] = [Row(**d) for d in memo.cached("paper.check_rows", _computed_rows, refresh=True)]
+    elif not _ROWS:
+        _ROWS.extend(Row(**d) for d in memo.cached("paper.check_rows", _computed_rows))
     return [Row(**r.as_dict()) for r in _ROWS]
 
 

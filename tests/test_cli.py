@@ -22,16 +22,19 @@ def run(*args, env=None):
 
 
 def test_check_json_contract(tmp_path):
-    """A real process, with no writable cache and a HOME that cannot be written (the generated
-    modules and matplotlib's config go to private temporary directories, one notice each)."""
+    """A real process, with a HOME that cannot be written (matplotlib's config goes to a private
+    temporary directory).  The rows come from the cache the suite shares (``ssmc.memo``;
+    tests/test_memo.py compares it with a fresh computation); the unusable cache directory is
+    tried with ``simulate`` in tests/test_faults.py."""
     import os
 
+    from ssmc.codegen import cache_dir
     from ssmc.paper import KINDS
 
     blocker = tmp_path / "file"
     blocker.write_text("x")
     env = {k: v for k, v in os.environ.items() if k != "MPLCONFIGDIR"}
-    env.update(SSMC_CACHE_DIR=str(blocker / "cache"), HOME=str(blocker / "home"))
+    env.update(SSMC_CACHE_DIR=cache_dir(), HOME=str(blocker / "home"))
     rc, out, err = run("check", "--json", env=env)
     assert rc == 0 and "Traceback" not in err, err
     notes = [ln for ln in err.splitlines() if ln.startswith("ssmc:")]

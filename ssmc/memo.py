@@ -1,0 +1,249 @@
+"""A disk cache of results that depend only on the package and the machine (``ssmc.memo``).
+
+Some results are the same in every process that computes them: :func:`ssmc.paper.check_rows`
+(60 rows, about half a minute of optimisation and simulation) has no input but the package's
+code.  :func:`cached` stores such a result once, in :func:`ssmc.codegen.cache_dir` ``/memo``,
+under a key that is a hash of everything the result can depend on:
+
+* the text of every ``.py`` file of the package (as it is when this module is imported);
+* the versions of Python, numpy, scipy, sympy and numba;
+* this machine's floating-point behaviour: the processor, the environment variables that
+  select library code paths (``GLIBC_TUNABLES``, ``NPY_DISABLE_CPU_FEATURES``,
+  ``OPENBLAS_CORETYPE``), and a probe -- a hash of the last bits of libm's and numpy's
+  results at fixed points and of a matrix product, which differ where their code paths do.
+
+So a stored result is what this code computes on this machine (a bit-for-bit claim on one
+machine, which is what the project allows), and a second floating-point environment reads and
+writes its own entries.  A result is never read or written while a digits perturbation is active
+(:func:`ssmc.digits.active_seed`): the study must see the perturbed computation.
+
+Files are sealed like the generated modules (a first line with the hash of the rest) and
+written atomically, so a damaged or cut file is detected, named in a one-line notice and
+recomputed.  ``SSMC_MEMO=off`` switches the cache off for a process.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import platform
+import sys
+from pathlib import Path
+
+__all__ = ["cached", "stored", "key", "enabled"]
+
+_PACKAGE = Path(__file__).resolve().parent
+
+
+def _package_text():
+    h = hashlib.sha256()
+    for p in sorted(_PACKAGE.rglob("*.py")):
+        h.update(str(p.relative_to(_PACKAGE)).encode() + b"\x00")
+        h.update(p.read_bytes() + b"\x00")
+    return h.hexdigest()
+
+
+#: The package's code as it was when this module was imported.
+_PACKAGE_HASH = _package_text()
+
+
+def _cpu():
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith(("model name", "Model", "Hardware")):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def _fp_probe():
+    """A hash of results whose last bits depend on libm's and numpy's code paths."""
+    import numpy as np
+
+    xs = [0.1 + 0.37 * k for k in range(200)]
+    vals = [f(x) for x in xs for f in (math.exp, math.log, math.sin, math.cos, math.tanh, math.atan)]
+    a = np.linspace(-3.0, 3.0, 4001)
+    arrs = [np.tanh(a), np.exp(a), np.sin(a), np.log1p(np.abs(a)), np.sqrt(np.abs(a))]
+    m = np.sin(np.arange(64.0 * 64.0)).reshape(64, 64)
+    arrs.append((m @ m).ravel())
+    h = hashlib.sha256(np.array(vals).tobytes())
+    for v in arrs:
+        h.update(np.ascontiguousarray(v).tobytes())
+    return h.hexdigest()
+
+
+_MACHINE = []
+
+
+def _machine():
+    if not _MACHINE:
+        import numba
+        import numpy
+        import scipy
+        import sympy
+
+        parts = [sys.version, numpy.__version__, scipy.__version__, sympy.__version__, numba.__version__,
+                 platform.machine(), platform.system(), _cpu(), _fp_probe()]
+        parts += [f"{v}={os.environ.get(v, '')}" for v in ("GLIBC_TUNABLES", "NPY_DISABLE_CPU_FEATURES",
+                                                           "OPENBLAS_CORETYPE")]
+        _MACHINE.append("\x00".join(parts))
+    return _MACHINE[0]
+
+
+def key(name, *parts):
+    """The cache key of result ``name`` with extra ``parts`` (strings): the package's code, the
+    libraries' versions and this machine's floating-point behaviour, hashed."""
+    text = "\x00".join([name, _PACKAGE_HASH, _machine(), *map(str, parts)])
+    return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+
+def enabled():
+    """Whether results are read and written: not with ``SSMC_MEMO=off``, not while a digits
+    perturbation is active."""
+    from . import digits
+
+    if os.environ.get("SSMC_MEMO", "").strip().lower() in ("off", "0", "no", "false"):
+        return False
+    return digits.active_seed() is None
+
+
+# Values are JSON with tuples kept apart from lists and non-finite floats spelled out, so a
+# value read back equals the value stored (floats by their shortest repr, which round-trips).
+def _encode(v):
+    if isinstance(v, bool) or v is None or isinstance(v, str):
+        return v
+    if isinstance(v, int):
+        return {"int": str(v)}
+    if isinstance(v, float):
+        return v if math.isfinite(v) else {"float": repr(v)}
+    if isinstance(v, tuple):
+        return {"tuple": [_encode(x) for x in v]}
+    if isinstance(v, list):
+        return [_encode(x) for x in v]
+    if isinstance(v, dict) and all(isinstance(k, str) for k in v):
+        return {"dict": {k: _encode(x) for k, x in v.items()}}
+    from .systems import SSMCError
+
+    raise SSMCError(f"memo: cannot store a value of type {type(v).__name__}; "
+                    "return None, bool, int, float, str, or lists, tuples and str-keyed dicts of these")
+
+
+def _decode(v):
+    if isinstance(v, list):
+        return [_decode(x) for x in v]
+    if isinstance(v, dict):
+        (tag, x), = v.items()
+        if tag == "int":
+            return int(x)
+        if tag == "float":
+            return float(x)
+        if tag == "tuple":
+            return tuple(_decode(y) for y in x)
+        return {k: _decode(y) for k, y in x.items()}
+    return v
+
+
+_SEAL = "ssmc-memo-sha256: "
+_KEEP = 12   # entries kept per name (older ones, of earlier code, are removed)
+
+
+def _read(path):
+    """The stored value at ``path``, or ``(False, reason)`` when it is missing or damaged."""
+    try:
+        text = path.read_text()
+    except (FileNotFoundError, NotADirectoryError):
+        return False, None
+    except (OSError, UnicodeDecodeError) as exc:
+        return False, f"could not be read ({exc})"
+    head, _, body = text.partition("\n")
+    if not (head.startswith(_SEAL) and head[len(_SEAL):] == hashlib.sha256(body.encode()).hexdigest()):
+        return False, "failed verification (damaged or incomplete)"
+    try:
+        return True, _decode(json.loads(body))
+    except (ValueError, TypeError, AttributeError) as exc:
+        return False, f"did not decode ({type(exc).__name__})"
+
+
+def _write(path, value):
+    from .codegen import _notice
+
+    body = json.dumps(_encode(value), allow_nan=False, separators=(",", ":"))
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+        tmp.write_text(_SEAL + hashlib.sha256(body.encode()).hexdigest() + "\n" + body)
+        os.replace(tmp, path)
+    except OSError as exc:   # a full or read-only disk: the result stands, it is just not kept
+        _notice(f"could not store {path.name} in {path.parent} ({exc.strerror or exc}); "
+                "it will be recomputed next time")
+        try:
+            tmp.unlink()
+        except (OSError, UnboundLocalError):
+            pass
+        return
+    def mtime(p):
+        try:
+            return p.stat().st_mtime
+        except OSError:   # removed meanwhile by another process
+            return 0.0
+    old = sorted(path.parent.glob(path.name.split("-")[0] + "-*.json"), key=mtime)
+    for p in old[:-_KEEP]:
+        try:
+            p.unlink()
+        except OSError:
+            pass
+
+
+def _path(name, parts):
+    from .codegen import cache_dir
+
+    return Path(cache_dir()) / "memo" / f"{name}-{key(name, *parts)}.json"
+
+
+def stored(name, *parts, default=None):
+    """The value :func:`cached` stored for ``(name, *parts)``, or ``default`` when none is
+    stored, the file is damaged, or the cache is off (:func:`enabled`).  Computes nothing."""
+    if not enabled():
+        return default
+    ok, value = _read(_path(name, parts))
+    return value if ok else default
+
+
+def cached(name, compute, *parts, refresh=False):
+    """``compute()``, stored on disk under :func:`key` ``(name, *parts)`` and read back by later
+    processes.
+
+    Parameters
+    ----------
+    name : str
+        The result's name (letters, digits, ``.`` and ``_``); the file is ``<name>-<key>.json``.
+    compute : callable
+        Returns the value: ``None``, bool, int, float, str, and lists, tuples and str-keyed dicts
+        of these.
+    *parts : str
+        Anything else the value depends on (none for a result of the package alone).
+    refresh : bool
+        Compute afresh and store the result, whatever is stored.
+
+    Returns
+    -------
+    value
+        Equal to ``compute()``'s value, tuples and lists as they were.
+    """
+    if not enabled():
+        return compute()
+    from .codegen import _notice
+
+    path = _path(name, parts)
+    if not refresh:
+        ok, value = _read(path)
+        if ok:
+            return value
+        if value is not None:
+            _notice(f"cached result {path.name} {value}; recomputed")
+    value = compute()
+    _write(path, value)
+    return value
