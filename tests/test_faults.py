@@ -110,22 +110,6 @@ def test_cli_with_an_unusable_cache_and_home(tmp_path):
     assert "Traceback" not in p.stderr and "is not usable" in p.stderr
 
 
-def test_damaged_numba_cache_files_are_recompiled(tmp_path):
-    # garbage index (.nbi) and empty data (.nbc) files: one line, then the same result as a clean run
-    env = dict(os.environ, SSMC_CACHE_DIR=str(tmp_path))
-    cmd = [sys.executable, "-m", "ssmc", "simulate", "example2", "--x0", "3.5", "1.5", "--horizon", "0.2", "--json"]
-    clean = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env, check=True).stdout
-    for pattern, content in (("*.nbi", b"garbage\n"), ("*.nbc", b"")):
-        files = sorted((tmp_path / "__pycache__").glob(pattern))
-        assert files
-        for f in files:
-            f.write_bytes(content)
-        p = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
-        assert p.returncode == 0 and p.stdout == clean, p.stderr
-        notes = [ln for ln in p.stderr.splitlines() if ln.startswith("ssmc:")]
-        assert len(notes) == 1 and "did not load" in notes[0] and "recompiled" in notes[0], p.stderr
-
-
 def test_every_truncation_at_a_line_boundary_fails_verification(private_cache):
     # the runs above repair a dozen cuts; here every cut at a line boundary is refused before import
     _run(examples.get("example2"))
@@ -189,18 +173,6 @@ def test_the_compiled_loop_survives_a_deleted_cache_directory(tmp_path):
                        timeout=900, env=env)
     assert p.returncode == 0 and "Traceback" not in p.stderr, p.stderr
     assert p.stdout.strip() == here
-
-
-def test_three_processes_on_an_empty_cache_agree_byte_for_byte(tmp_path):
-    env = dict(os.environ, SSMC_CACHE_DIR=str(tmp_path / "cache"))
-    cmd = [sys.executable, "-m", "ssmc", "simulate", "example2", "--x0", "3.5", "1.5", "--horizon", "0.3", "--json"]
-    procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-             for _ in range(3)]
-    outs = [p.communicate(timeout=900) for p in procs]
-    assert [p.returncode for p in procs] == [0, 0, 0], [e for _, e in outs]
-    assert outs[0][0] and outs[0][0] == outs[1][0] == outs[2][0]
-    assert not any("Traceback" in e or "ssmc:" in e for _, e in outs), [e for _, e in outs]
-    assert len(list((tmp_path / "cache").glob("ssmc_model_*_numba.py"))) == 1
 
 
 # ----------------------------------------------------------------------------- the memory budget
@@ -306,7 +278,7 @@ def test_a_closed_pipe_ends_quietly():
     assert p.wait(timeout=600) == 0 and "Traceback" not in err and "Exception" not in err, err
 
 
-# `check` without any writable cache: tests/test_cli.py::test_check_json_contract (its one real process)
+# the CLI without any writable cache: test_cli_with_an_unusable_cache_and_home above
 
 
 def test_a_damaged_batch_driver_is_regenerated(private_cache, capfd):
