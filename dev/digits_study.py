@@ -172,13 +172,16 @@ def aggregate(records):
             if len(sizes) != 1:
                 raise SystemExit(f"digits_study: {key}: maps of different sizes {sorted(sizes)} between runs")
             A = np.array([v for _, v in vals])
-            base_cells = np.array(next((v for cfg, v in vals if cfg == ("default", None)), vals[0][1]))
+            base_run = next((v for cfg, v in vals if cfg == ("default", None)), None)
             sens = np.flatnonzero(np.any(A != A[0], axis=0))
             entries[key] = {"kind": "cells", "cells": int(A.shape[1]), "runs": len(vals),
                             "sensitive": sens.tolist(),
                             "verdicts": {str(int(i)): sorted({int(x) for x in A[:, i]}) for i in sens},
-                            # the unperturbed run's verdict of each sensitive cell: where it is counted
-                            "base": {str(int(i)): int(base_cells[i]) for i in sens}}
+                            # the unperturbed run's verdict of each sensitive cell: where it is
+                            # counted.  Only an unperturbed run says it (a study of more seeds
+                            # without one, --no-base, leaves a cell it finds sensitive without a
+                            # base: the unperturbed chapter then counts the cell by its own verdict)
+                            "base": {} if base_run is None else {str(int(i)): int(base_run[i]) for i in sens}}
         else:
             entries[key] = {"kind": kind, "runs": len(vals)}
     return entries, unstable
@@ -214,7 +217,7 @@ def first_difference(a, b):
     return (la[len(lb)] if len(la) > len(lb) else "", lb[len(la)] if len(lb) > len(la) else "")
 
 
-def accumulate(prev, e):
+def accumulate(prev, e, has_base=True):
     """An entry of this study merged with the committed one of an earlier study of the same key:
     the ranges and the texts seen add up (more seeds only widen what the rule sees), and the
     text is chosen again from the union.  ``--replace`` skips this (after a change of what a
@@ -224,9 +227,21 @@ def accumulate(prev, e):
     kind = e.get("kind")
     if kind != prev.get("kind"):
         return e
-    if kind in ("float", "int") and e.get("lo") is not None and prev.get("lo") is not None:
+    if kind in ("float", "int") and (e.get("lo") is None or prev.get("lo") is None):
+        # undefined (non-finite) in some run of either study: it stays so with more seeds
+        seen = set()
+        for x in (e, prev):
+            seen |= set(x.get("values", ())) if x.get("lo") is None else {repr(float(x["lo"])), repr(float(x["hi"]))}
+        if len(seen) == 1:
+            return e
+        out = {k: v for k, v in e.items() if k not in ("digits", "lo", "hi", "text", "values")}
+        return dict(out, lo=None, hi=None, runs=e["runs"] + prev["runs"], values=sorted(seen),
+                    text="sensitive: undefined in some runs under 1e-12 perturbations")
+    if kind in ("float", "int"):
         sp = digits.Spread(min(e["lo"], prev["lo"]), max(e["hi"], prev["hi"]), e["runs"] + prev["runs"])
-        return dict(e, **_number_fields(e["base"], sp, kind == "int"))
+        # the unperturbed value: this study's if it ran one, else the committed entry's
+        base = e["base"] if has_base or prev.get("base") is None else prev["base"]
+        return dict(e, **_number_fields(base, sp, kind == "int"))
     if kind == "text":
         distinct = sorted(set(e["values"]) | set(prev.get("values", ())))
         return dict(e, runs=e["runs"] + prev["runs"], **_text_fields(distinct))
@@ -289,7 +304,7 @@ def main(argv=None):
     for key, e in entries.items():
         prev = old.get(key)
         if not a.replace and prev:
-            e = accumulate(prev, e)
+            e = accumulate(prev, e, has_base=any(cfg == ("default", None) for cfg, _ in records))
         if e.get("kind") == "cells" and prev and prev.get("kind") == "cells" and prev["cells"] == e["cells"]:
             # a map's sensitive cells accumulate over studies (a later pass with other seeds only adds)
             sens = sorted(set(prev["sensitive"]) | set(e["sensitive"]))

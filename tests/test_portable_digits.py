@@ -221,3 +221,32 @@ def test_every_portable_image_exclusion_is_listed_in_the_readme_with_its_reason(
     for name in PORTABLE_IMAGE_EXCLUSIONS:
         assert f"`{name}`" in section, name
     assert section.count("`fig") == len(PORTABLE_IMAGE_EXCLUSIONS)
+
+
+def _study_script():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "dev" / "digits_study.py"
+    spec = importlib.util.spec_from_file_location("digits_study_under_test", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_more_seeds_never_make_an_undefined_number_defined():
+    """dev/digits_study.py adds a later study's runs to the committed entry: a number that was
+    non-finite in some earlier run stays "undefined in some runs" when the new runs all have it,
+    and two defined studies widen the range."""
+    study = _study_script()
+    undefined = {"kind": "float", "lo": None, "hi": None, "runs": 6, "values": ["0.9", "1.4", "nan"],
+                 "text": "sensitive: undefined in some runs under 1e-12 perturbations"}
+    defined = {"kind": "float", "base": 1.1, "lo": 1.1, "hi": 1.1, "runs": 4, "digits": 7, "text": "1.1"}
+    for prev, new in ((undefined, defined), (defined, undefined)):
+        e = study.accumulate(prev, new)
+        assert e["lo"] is None and e["runs"] == 10 and "undefined in some runs" in e["text"]
+        assert set(e["values"]) == {"0.9", "1.4", "nan", "1.1"}
+    wider = study.accumulate(dict(defined, lo=1.0, hi=1.0, runs=2, base=1.0),
+                             dict(defined, lo=1.2, hi=1.3, base=1.2))
+    assert (wider["lo"], wider["hi"], wider["runs"]) == (1.0, 1.3, 6) and wider["text"].startswith("between")
+
