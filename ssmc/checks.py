@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .tables import fmt_number, markdown_table
+from .digits import rounded
 
 
 @dataclass(frozen=True)
@@ -145,8 +146,8 @@ def check_design(manifold, transients=None, *, budget=None):
         chk = phi.check(manifold, x0, warn=False)
         x0s = _pts(x0)
         for p, text in (("P1", "image of phi inside Sigma"), ("P2", "phi(0) = sigma(x0)"), ("P3", "phi = 0 from t_f")):
-            ev = {"P1": f"sigma outside F spans {np.round(chk['sigma_range_outside_F'][0], 4).tolist()} .. "
-                        f"{np.round(chk['sigma_range_outside_F'][1], 4).tolist()} (40000 samples)",
+            ev = {"P1": f"sigma outside F spans {rounded(chk['sigma_range_outside_F'][0], 4)} .. "
+                        f"{rounded(chk['sigma_range_outside_F'][1], 4)} (40000 samples)",
                   "P2": f"mismatch {fmt_number(chk['mismatch'], 4)}",
                   "P3": f"t_f = {fmt_number(chk['tf'], 6)}"}[p]
             rows.append(CheckRow(f"P.{p[1]} from x0 = {x0s}: {text}", bool(chk[p]), ev))

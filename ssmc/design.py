@@ -25,6 +25,7 @@ from .control import RobustController
 from .simulate import simulate
 from .systems import SSMCError, SSMCWarning
 from .transient import TrigTransient
+from .digits import rounded
 
 
 class DesignError(SSMCError):
@@ -191,14 +192,14 @@ def auto_transient(example, x0, *, beta_range=(-10.0, 10.0), scan=41, dt=None, d
         ok, sums = _verify(example, x0, phi, dt, disturbance, horizon)
         if ok:
             break
-        reasons.append(f"beta = {np.round(beta, 4).tolist()}: {sums[0].verdict} at dt, {sums[1].verdict} at dt/2")
+        reasons.append(f"beta = {rounded(beta, 4)}: {sums[0].verdict} at dt, {sums[1].verdict} at dt/2")
         if tried >= 8:
             break
     if not ok:
         best_m, best_b = max(candidates, key=lambda c: c[0])
         fam = ("beta parallel to alpha, or beta_j = r_j alpha_j with r_j in [0, %g]" % ratio_max) if m > 1 else \
             f"beta in [{lo:g}, {hi:g}]"
-        why = (f"best reaching margin {best_m:.3g} at beta = {np.round(best_b, 4).tolist()}" if not best_m > 0 else
+        why = (f"best reaching margin {best_m:.3g} at beta = {rounded(best_b, 4)}" if not best_m > 0 else
                "the safest reaching phases do not give a safe, converged run: " + "; ".join(reasons[:3]))
         raise DesignError(f"phi: no transient of the family ({fam}) gives a run that is safe and converged at dt "
                           f"and dt/2 from x0 = {x0a.tolist()} over {horizon:g} s; {why}. The family is the limit: "

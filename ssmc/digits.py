@@ -56,7 +56,7 @@ import numpy as np
 from .systems import SSMCError
 
 __all__ = ["REL", "MAX_DIGITS", "WIDEN", "Spread", "spread_of", "portable_digits", "shown",
-           "format_sig", "perturbed", "perturbation", "active_seed", "sensitive_text"]
+           "format_sig", "rounded", "perturbed", "perturbation", "active_seed", "sensitive_text"]
 
 #: The relative size of the perturbation of every numeric input.
 REL = 1e-12
@@ -96,6 +96,15 @@ def format_sig(v, digits):
     if "." in mant:
         mant = mant.rstrip("0").rstrip(".")
     return f"{mant}·10{str(e).translate(_SUPER)}"
+
+
+def rounded(values, decimals):
+    """``np.round(values, decimals).tolist()`` without negative zeros: ``[1.183503, 0.0]``,
+    never ``[1.183503, -0.0]`` (nested lists keep the array's shape; a scalar gives a float).
+    For coordinates quoted in a message, whose sign of zero follows the last bits."""
+    import numpy as np
+
+    return (np.round(np.asarray(values, dtype=float), int(decimals)) + 0.0).tolist()   # -0.0 + 0.0 == +0.0
 
 
 @dataclass(frozen=True)

@@ -21,6 +21,7 @@ from . import digits, sampling
 from .smoothness import classical
 from .symbolic import Split, SplitFunction, project_to_zero_set
 from .systems import Region, SSMCError, SSMCWarning, UncertainSystem, check_symbols
+from .digits import rounded
 
 _ORDER = {0: "value", 1: "first derivative", 2: "second derivative"}
 
@@ -241,7 +242,7 @@ class ControlBarrierFunction:
                 if np.any(bad):
                     q = Q[int(np.argmax(bad))]
                     raise SSMCError(f"D: not inside {reg.name}: its level d = {float(v[bad][0]):.4g} <= 0 at "
-                                    f"x = {np.round(q, 6).tolist()}, next to d{reg.name}; the part of D outside "
+                                    f"x = {rounded(q, 6)}, next to d{reg.name}; the part of D outside "
                                     f"{reg.name} would count as safe. Shrink D or enlarge {reg.name} so that d > 0 "
                                     f"as d{reg.name} is approached")
         # B_in must be C^2 inside X ...
@@ -249,7 +250,7 @@ class ControlBarrierFunction:
         if r["holds"] is False:
             raise SSMCError(f"CBF: B_in is not C^2 in {reg.name} (W0 must be two times continuously "
                             f"differentiable, Assumption 1): its {_ORDER[r['order_failed']]} jumps across "
-                            f"{{{r['where']} = 0}}, e.g. at x = {np.round(r['point'], 6).tolist()}; use a smooth "
+                            f"{{{r['where']} = 0}}, e.g. at x = {rounded(r['point'], 6)}; use a smooth "
                             "expression")
         if r["holds"] == "undecided":
             warnings.warn(f"CBF: could not decide whether B_in is C^2 across {r['kink_sets']}", SSMCWarning,
@@ -274,7 +275,7 @@ class ControlBarrierFunction:
             scale = 1e-9 * max(1.0, eps)
             if small > scale and small > 0.2 * big:
                 raise SSMCError(f"CBF: B_in does not join B = -eps = {-eps:.6g} smoothly on d{reg.name}: its "
-                                f"{label} is {small:.4g} (not vanishing) at x = {np.round(q, 6).tolist()}, just "
+                                f"{label} is {small:.4g} (not vanishing) at x = {rounded(q, 6)}, just "
                                 f"inside d{reg.name}; W0 must be C^2 across d{reg.name}. Use a barrier that tends "
                                 f"to -eps with its first two derivatives, e.g. exp(-h) - exp(-c) with h -> oo on "
                                 f"d{reg.name}")
@@ -389,7 +390,7 @@ class EnergyFunction:
         if r["holds"] is False:
             raise SSMCError(f"V: not C^2 (W0 must be two times continuously differentiable, Assumption 1): its "
                             f"{_ORDER[r['order_failed']]} jumps across {{{r['where']} = 0}}, e.g. at x = "
-                            f"{np.round(r['point'], 6).tolist()}; use a smooth CLF")
+                            f"{rounded(r['point'], 6)}; use a smooth CLF")
         self._c12 = (c1, c2)
         self._constants = None
         if lam is None or kappa is None:

@@ -18,9 +18,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from . import codegen, sampling
+from .digits import rounded
 from .tables import fmt_number
 
 
@@ -72,11 +71,11 @@ def _design_hypotheses(manifold):
                           f"W0(0) = {_g(i2['W0_at_origin'])}"))
     i3 = a1["3"]
     out.append(Hypothesis("Assumption 1, item 3", "[R^n minus (D0 u U)] and [D0] are disjoint (W0 < 0 on dX)",
-                          bool(i3["holds"]), f"max W0 on dX = {_g(i3['max_W0_on_dX'])} at {np.round(i3['argmax'], 4).tolist()}"))
+                          bool(i3["holds"]), f"max W0 on dX = {_g(i3['max_W0_on_dX'])} at {rounded(i3['argmax'], 4)}"))
     i4 = a1["4"]
     ev = f"max a = grad W0 . f over {i4['zero_points']} zeros of b = grad W0 . g off D0 = {_g(i4['max_a_on_b_zero'])}"
     if "counterexample" in i4:
-        ev += f", e.g. at {np.round(i4['counterexample'], 4).tolist()}"
+        ev += f", e.g. at {rounded(i4['counterexample'], 4)}"
     out.append(Hypothesis("Assumption 1, item 4 (grid)", "grad W0 . (f + g u_nom) < 0 off D0 u {0}",
                           bool(i4["holds_everywhere"]), ev + " (on a grid; the paper states it along the nominal run)"))
     con = manifold.components()
@@ -100,11 +99,11 @@ def run_hypotheses(manifold, controller, x0, trajectory=None):
         chk = controller.phi.check(manifold, x0, warn=False)
         lo, hi = chk["sigma_range_outside_F"]
         out.append(Hypothesis("P.1", "the image of phi lies in Sigma = {sigma(x) : x outside F}", bool(chk["P1"]),
-                              f"sigma outside F spans {np.round(lo, 4).tolist()} .. {np.round(hi, 4).tolist()} "
+                              f"sigma outside F spans {rounded(lo, 4)} .. {rounded(hi, 4)} "
                               "(sampled)"))
         out.append(Hypothesis("P.2", "phi(0) = sigma(x0)", bool(chk["P2"]),
-                              f"phi(0) = {np.round(chk['phi0'], 6).tolist()}, sigma(x0) = "
-                              f"{np.round(chk['sigma0'], 6).tolist()}, mismatch {_g(chk['mismatch'])}"))
+                              f"phi(0) = {rounded(chk['phi0'], 6)}, sigma(x0) = "
+                              f"{rounded(chk['sigma0'], 6)}, mismatch {_g(chk['mismatch'])}"))
         out.append(Hypothesis("P.3", "phi(t) = 0 for t >= t_f", bool(chk["P3"]),
                               f"t_f = {_g(chk['tf'])}" + ("" if chk["P3"] else
                                                           f", the first zero of phi is {_g(controller.phi.tf_exact)}; "

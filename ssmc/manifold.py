@@ -22,6 +22,7 @@ from .smoothness import classical
 from .energy import EnergyFunction
 from .symbolic import Split, SplitFunction, lambdify_points, project_to_zero_set
 from .systems import check_finite_vector, SSMCError
+from .digits import rounded
 
 
 class SafeManifold:
@@ -379,7 +380,7 @@ class SafeManifold:
             return {"components": len(arcs), "contains_origin": origin, "verdict": "holds" if ok else "fails",
                     "method": "traced", "where": others,
                     "evidence": f"{len(arcs)} component(s) of the traced curve sigma = 0 outside F in "
-                                f"{np.round(self.default_bounds(), 3).tolist()}; origin "
+                                f"{rounded(self.default_bounds(), 3)}; origin "
                                 f"{'in' if origin else 'not in'} S_sf (the grid-cell test finds "
                                 f"{cells['components']} component(s) on a {cells['grid']}^{n} grid: its cells "
                                 "can split a thin arc)"}
@@ -438,7 +439,7 @@ class SafeManifold:
             if abs(s) <= tol * max(1.0, float(np.linalg.norm(g))):
                 return x
             x = x - s * g / float(g @ g)
-        raise SSMCError(f"project_along_gradient: no convergence from {np.round(x, 6).tolist()} (sigma = {s:.3g})")
+        raise SSMCError(f"project_along_gradient: no convergence from {rounded(x, 6)} (sigma = {s:.3g})")
 
     def maximise_on_arc(self, arc, fun):
         """The maximum of ``fun`` (numpy function of points (N, 2) -> (N,)) along a traced ``arc``

@@ -36,6 +36,7 @@ import numpy as np
 import sympy as sp
 
 from .systems import SSMCError
+from .digits import rounded
 
 
 #: The kinds of :class:`Row`, in the order :func:`counts_by_kind` reports them.
@@ -161,7 +162,7 @@ def _rows_example2():
     rows.append(Row("ex2.c3", "Sec. IV / Ex. 2: c3 = max_dX ||x||^2", None, k.c3, True,
                     f"not printed; attained at the corner {tuple(k.c3_argmax.tolist())}", kind="not printed"))
     rows.append(Row("ex2.c4", "Sec. IV / Ex. 2: c4 = min_dD ||x||^2", None, k.c4, bool(k.c4_certificate["holds"]),
-                    f"not printed; KKT point {tuple(np.round(k.c4_argmin, 6).tolist())}, = (2 - sqrt(2/3))^2",
+                    f"not printed; KKT point {tuple(rounded(k.c4_argmin, 6))}, = (2 - sqrt(2/3))^2",
                     kind="not printed"))
     # Section IV states kappa = -c1 c4 as an identity; Example 1 prints kappa = -0.7, -c1 c4 rounded
     rows.append(Row("ex2.kappa", "Ex. 1 (after eq. (6)): kappa = -0.7; Sec. IV, opening: kappa = -c1 c4", -0.7,
@@ -183,7 +184,7 @@ def _rows_example2():
                     f"difference {diff_in}, outside X {diff_out}", diff_in == 0 and diff_out == 0,
                     "sympy: the paper's expression equals the derived one in X and outside", kind="computed"))
     eta = ex.manifold.eta_from_crossings()
-    pts = [tuple(np.round(p, 9).tolist()) for p in eta["points"]]
+    pts = [tuple(rounded(p, 9)) for p in eta["points"]]
     # printed {x in R^2 : x = (2, -1), x = (1, -1/2)}: both equalities at once, so the set is empty
     printed_pts = [(2.0, -1.0), (1.0, -0.5)]
     literal = [p for p in printed_pts if all(p == q for q in printed_pts)]
@@ -246,7 +247,7 @@ def _rows_example2():
                     kind="computed"))
     arcs = ex.manifold.zero_set_arcs()
     iso = ex.manifold.spurious_arcs()
-    ends = "; ".join(f"from {tuple(np.round(p['start'], 4).tolist())} to {tuple(np.round(p['end'], 4).tolist())}"
+    ends = "; ".join(f"from {tuple(rounded(p['start'], 4))} to {tuple(rounded(p['end'], 4))}"
                      for p in iso)
     rows.append(Row("ex2.assumption2", "Ex. 2 / Assumption 2: S_sf connected with F = {W0 > -eta}", "connected",
                     f"{len(arcs)} components", len(arcs) == 1 and arcs[0]["contains_origin"],
@@ -258,7 +259,7 @@ def _rows_example2():
     rows.append(Row("ex2.dW0_on_Ssf", "Sec. IV: dW0/dt = grad W0 . f < 0 on S_sf", "< 0", amax,
                     amax is None or amax < 0, "positive on the isolated arc of S_sf (u_nom = 0 there since b = 0); "
                     "the maximum along the traced arc"
-                    + (f", at {tuple(np.round(iso[0]['a_max']['point'], 4).tolist())}" if iso else ""),
+                    + (f", at {tuple(rounded(iso[0]['a_max']['point'], 4))}" if iso else ""),
                     kind="computed"))
     sing = ex.manifold.g0_singularity()
     sp_ = np.asarray(sing["singular_points"])
@@ -341,10 +342,10 @@ def _rows_example3():
     rows.append(Row("ex3.c2", "Ex. 3: c2", 2.0, k.c2, _agree(2.0, k.c2, 0), "V = ||x||^2/2 gives c1 = c2 = 1/2",
                     kind="computed", paper_text="2"))
     rows.append(Row("ex3.c3", "Ex. 3: c3 = max_dX ||x||^2", 24.6, k.c3, _agree(24.6, k.c3, 1),
-                    f"corner {tuple(np.round(k.c3_argmax, 4).tolist())}: 18 + (pi/2 + 1)^2", kind="computed",
+                    f"corner {tuple(rounded(k.c3_argmax, 4))}: 18 + (pi/2 + 1)^2", kind="computed",
                     paper_text="24.6"))
     rows.append(Row("ex3.c4", "Ex. 3: c4 = min_dD ||x||^2", 8.74, k.c4, _agree(8.74, k.c4, 2),
-                    f"KKT point {tuple(np.round(k.c4_argmin, 4).tolist())} on z = 4", kind="computed", paper_text="8.74"))
+                    f"KKT point {tuple(rounded(k.c4_argmin, 4))} on z = 4", kind="computed", paper_text="8.74"))
     rows.append(Row("ex3.kappa", "Ex. 3: kappa = -c1 c4", -8.7462, k.kappa, _agree(-8.7462, k.kappa, 4),
                     "with the true c1 = 1/2 and c4; the printed -8.7462 is -c1 c4 with the printed c1 = 1, c4 = 8.7462",
                     kind="computed", paper_text="-8.7462"))

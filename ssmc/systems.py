@@ -256,6 +256,7 @@ class UncertainSystem:
         derivatives on the box ``[-half_width, half_width]^n`` (:mod:`ssmc.smoothness`)."""
         import warnings
 
+        from .digits import rounded
         from .smoothness import smoothness
 
         box = np.array([[-half_width, half_width]] * len(self.states))
@@ -265,7 +266,7 @@ class UncertainSystem:
             if r["holds"] is False:
                 what = "jumps" if r["order_failed"] == 0 else "has an unbounded derivative"
                 raise SSMCError(f"{name}: not locally Lipschitz, as the paper requires (Section II): it {what} "
-                                f"across {{{r['where']} = 0}}, e.g. at x = {np.round(r['point'], 6).tolist()}; "
+                                f"across {{{r['where']} = 0}}, e.g. at x = {rounded(r['point'], 6)}; "
                                 "use a Lipschitz expression (e.g. a saturation tanh(k s) instead of sign(s))")
             if r["holds"] == "undecided":
                 warnings.warn(f"{name}: could not decide whether it is locally Lipschitz across "

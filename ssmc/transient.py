@@ -16,6 +16,7 @@ import warnings
 import numpy as np
 
 from .systems import check_finite_vector, check_number, SSMCError, SSMCWarning
+from .digits import rounded
 
 
 def _positive_zeros(a, b, c, upto):
@@ -167,8 +168,8 @@ class TrigTransient:
         lo, hi = S.min(axis=0), S.max(axis=0)
         p1 = bool(np.all((img.min(axis=0) >= lo) & (img.max(axis=0) <= hi)))
         if not p1 and warn:
-            warnings.warn(f"phi spans {np.round(img.min(axis=0), 4).tolist()} .. {np.round(img.max(axis=0), 4).tolist()} "
-                          f"on [0, t_f], outside the range {np.round(lo, 4).tolist()} .. {np.round(hi, 4).tolist()} "
+            warnings.warn(f"phi spans {rounded(img.min(axis=0), 4)} .. {rounded(img.max(axis=0), 4)} "
+                          f"on [0, t_f], outside the range {rounded(lo, 4)} .. {rounded(hi, 4)} "
                           "of sigma off F (sampled): P.1 fails, so sigma can follow phi only inside F, if at all",
                           SSMCWarning, stacklevel=2)
         return {"P1": p1, "P2": bool(p2), "P3": p3, "tf": self.tf, "phi0": p0.tolist(), "sigma0": s0.tolist(),

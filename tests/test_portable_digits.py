@@ -250,3 +250,10 @@ def test_more_seeds_never_make_an_undefined_number_defined():
                              dict(defined, lo=1.2, hi=1.3, base=1.2))
     assert (wider["lo"], wider["hi"], wider["runs"]) == (1.0, 1.3, 6) and wider["text"].startswith("between")
 
+
+def test_rounded_coordinates_have_no_negative_zero():
+    # a KKT point's coordinate that is zero to rounding printed "-0.0" on one CPU, "0.0" on another
+    got = digits.rounded([1.1835034, -1e-13], 6)
+    assert got == [1.183503, 0.0] and math.copysign(1.0, got[1]) == 1.0
+    assert digits.rounded(np.array([[-0.0, 2.5e-5], [-3.14159, 1.0]]), 4) == [[0.0, 0.0], [-3.1416, 1.0]]
+    assert math.copysign(1.0, digits.rounded(-4e-9, 3)) == 1.0
