@@ -69,6 +69,111 @@ _RC = {
 }
 
 
+#: Plotted data coordinates are rounded to this fraction of their axis's span before a figure
+#: is drawn (:func:`snap_coordinates`): 2**-20, a thousandth of a pixel even at 1,300 pixels.
+SNAP = 2.0 ** -20
+
+
+def _quantum(lo, hi):
+    """A power of two, ``SNAP`` of the span ``[lo, hi]`` rounded down (exact in binary)."""
+    span = abs(float(hi) - float(lo))
+    if not np.isfinite(span) or span == 0.0:
+        return None
+    _, e = np.frexp(span)             # span = m 2**e with 1/2 <= m < 1, exactly
+    return float(np.ldexp(1.0, int(e) - 1)) * SNAP
+
+
+def _snap_axis(v, q, linear):
+    """``v`` on the grid of ``q`` (a linear axis), or with its mantissa kept to 20 bits (another
+    scale, where the axis is not uniform in ``v``).  Exact arithmetic: ``np.rint`` and scaling by
+    powers of two; non-finite values are left as they are."""
+    if np.ma.isMaskedArray(v):        # keep the mask (a gap in a line stays a gap)
+        return np.ma.array(_snap_axis(np.ma.getdata(v), q, linear), mask=np.ma.getmaskarray(v))
+    v = np.array(v, dtype=float, copy=True)
+    ok = np.isfinite(v)
+    if linear:
+        v[ok] = np.rint(v[ok] / q) * q
+    else:
+        m, e = np.frexp(v[ok])
+        v[ok] = np.ldexp(np.rint(np.ldexp(m, 20)), e - 20)
+    return v + 0.0
+
+
+def snap_coordinates(fig):
+    """Round the data coordinates of ``fig``'s lines, contour and polygon collections, markers,
+    polygons and texts to :data:`SNAP` of their axis's span, in place.
+
+    Two floating-point environments (another CPU, another libm) compute a plotted curve with
+    different last bits, and the renderer's discrete decisions (path simplification, ties between
+    equal coordinates, pixel coverage) can turn a one-ulp difference into a different pixel.
+    Rounded to a grid far coarser than the last bits and far finer than a pixel, the coordinates
+    reach the renderer identical unless one lies within an ulp of a grid boundary (a chance of
+    about 1e-10 per coordinate), so the PNG bytes are identical.  Artists not drawn in data
+    coordinates (legends, axis lines, blended transforms, meshes and images) are left alone.
+    The figures of :func:`figure` call it before every draw.
+    """
+    from matplotlib.collections import Collection, QuadMesh
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Polygon
+    from matplotlib.path import Path
+    from matplotlib.text import Text
+
+    for ax in fig.axes:
+        qx, qy = _quantum(*ax.get_xlim()), _quantum(*ax.get_ylim())
+        if qx is None or qy is None:
+            continue
+        lx, ly = ax.get_xscale() == "linear", ax.get_yscale() == "linear"
+
+        def snap2(xy):
+            if np.ma.isMaskedArray(xy):
+                mask = np.ma.getmaskarray(xy).reshape(-1, 2)
+                return np.ma.array(snap2(np.ma.getdata(xy)), mask=mask)
+            xy = np.array(xy, dtype=float, copy=True).reshape(-1, 2)
+            return np.column_stack([_snap_axis(xy[:, 0], qx, lx), _snap_axis(xy[:, 1], qy, ly)])
+
+        data = ax.transData
+        for art in ax.get_children():
+            try:
+                if isinstance(art, Line2D) and art.get_transform() == data:
+                    x = np.ma.asanyarray(art.get_xdata(orig=True), dtype=float)
+                    y = np.ma.asanyarray(art.get_ydata(orig=True), dtype=float)
+                    if x.shape == y.shape:
+                        art.set_data(_snap_axis(x, qx, lx), _snap_axis(y, qy, ly))
+                elif isinstance(art, Collection) and not isinstance(art, QuadMesh):
+                    if art.get_transform() == data and art.get_paths():
+                        art.set_paths([Path(snap2(p.vertices), p.codes) for p in art.get_paths()])
+                    if art.get_offset_transform() == data and len(art.get_offsets()):
+                        art.set_offsets(snap2(art.get_offsets()))
+                elif isinstance(art, Polygon) and art.get_transform() == data:
+                    art.set_xy(snap2(art.get_xy()))
+                elif isinstance(art, Text) and art.get_transform() == data:
+                    (x, y), = snap2([art.get_position()])
+                    art.set_position((x, y))
+            except (TypeError, ValueError, NotImplementedError):   # not plain numbers (dates, units): as drawn
+                continue
+
+
+_FIGURE_CLASS = []
+
+
+def figure(**kwargs):
+    """A pyplot-free :class:`matplotlib.figure.Figure` (``kwargs`` as its constructor's) whose
+    data coordinates are snapped (:func:`snap_coordinates`) each time it is drawn, so its PNG is
+    the same in any floating-point environment where its data agree to far below a pixel."""
+    if not _FIGURE_CLASS:
+        from matplotlib.figure import Figure as _Figure
+
+        class Figure(_Figure):
+            """A :class:`matplotlib.figure.Figure` that snaps its data coordinates before drawing."""
+
+            def draw(self, renderer):
+                snap_coordinates(self)
+                return super().draw(renderer)
+
+        _FIGURE_CLASS.append(Figure)
+    return _FIGURE_CLASS[0](**kwargs)
+
+
 def use_style():
     """Apply the book's matplotlib style (call once per chapter or script)."""
     matplotlib.rcParams.update(_RC)
@@ -186,7 +291,6 @@ def phase_portrait(manifold, runs, *, pairs=None, bounds=None, k=300, title=None
     Every run's start has its own marker; the origin is a black ``+``.  The legend sits below
     the panels.
     """
-    from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch, Rectangle
 
@@ -211,7 +315,7 @@ def phase_portrait(manifold, runs, *, pairs=None, bounds=None, k=300, title=None
     bounds = np.asarray(bounds, dtype=float)
     if bounds.shape != (n, 2) or not np.all(bounds[:, 1] > bounds[:, 0]):
         raise SSMCError(f"bounds: expected {n} increasing (lo, hi) pairs, got {bounds.tolist()}")
-    fig = Figure(figsize=(4.2 * len(pairs) + 0.6, 4.6), layout="constrained")
+    fig = figure(figsize=(4.2 * len(pairs) + 0.6, 4.6), layout="constrained")
     axs = np.atleast_1d(fig.subplots(1, len(pairs), squeeze=False)[0])
     unsafe = manifold.energy.cbf.unsafe
     for ax, (i, j) in zip(axs, pairs):
@@ -253,7 +357,6 @@ def time_series(runs, *, tf=None, log_norm=True):
     with ``sigma_j``/``phi_j`` and ``u_j``.  ``tf``: a dotted vertical line (the transient's
     first zero).  The legend sits below the panels.
     """
-    from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
 
     items = _runs(runs)
@@ -261,7 +364,7 @@ def time_series(runs, *, tf=None, log_norm=True):
     if len(ms) != 1:
         raise SSMCError(f"runs: the runs have different numbers of inputs {sorted(ms)}")
     (m,) = ms
-    fig = Figure(figsize=(9.0, 2.5 * (m + 1) + 0.6), layout="constrained")
+    fig = figure(figsize=(9.0, 2.5 * (m + 1) + 0.6), layout="constrained")
     axs = fig.subplots(m + 1, 2, sharex=True, squeeze=False)
     for tr, label, color, _ in items:
         axs[0, 0].plot(tr.t, tr.norm, color=color, lw=1.0)
@@ -354,7 +457,6 @@ def plot_map(manifold, smap, *, pair=(0, 1), title=None, k=300):
         black ``+``; the legend sits below the panel.
     """
     from matplotlib.colors import BoundaryNorm, ListedColormap
-    from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch, Rectangle
 
@@ -369,7 +471,7 @@ def plot_map(manifold, smap, *, pair=(0, 1), title=None, k=300):
     top, mixed, changed = _projected_verdicts(smap, pair)
     e1, e2 = _cell_edges(smap.axes[i]), _cell_edges(smap.axes[j])
     bounds = np.array([[e1[0], e1[-1]], [e2[0], e2[-1]]])
-    fig = Figure(figsize=(5.4, 5.6), layout="constrained")
+    fig = figure(figsize=(5.4, 5.6), layout="constrained")
     ax = fig.subplots()
     cmap = ListedColormap(VERDICT_COLORS, name="ssmc_verdicts")
     norm = BoundaryNorm(np.arange(-0.5, len(VERDICT_COLORS)), len(VERDICT_COLORS))

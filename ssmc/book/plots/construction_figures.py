@@ -21,7 +21,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Rectangle
 
-from ...plotting import COLORS, LABELS, LINESTYLES
+from ...plotting import COLORS, LABELS, LINESTYLES, figure
 
 #: Colours used only by these figures (the shared ones are in :data:`ssmc.plotting.COLORS`).
 EXTRA_COLORS = {
@@ -54,7 +54,7 @@ TRAJECTORY_COLORS = {"robust": COLORS["robust"], "nominal": COLORS["nominal"], "
 # --------------------------------------------------------------------------- helpers
 def new_figure(nrows=1, ncols=1, figsize=(6.4, 4.8), **kw):
     """A pyplot-free figure and its axes (squeezed like ``plt.subplots``)."""
-    fig = Figure(figsize=figsize)
+    fig = figure(figsize=figsize)
     axes = fig.subplots(nrows, ncols, squeeze=True, **kw)
     return fig, axes
 

@@ -14,11 +14,10 @@ slowly and with much larger vector files.
 from __future__ import annotations
 
 import numpy as np
-from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
-from ...plotting import COLORS, LABELS, LINESTYLES
+from ...plotting import COLORS, LABELS, LINESTYLES, figure
 from ...tables import fmt_x0
 
 #: Line styles for the three initial conditions of Example 2 (colour encodes the controller).
@@ -181,14 +180,14 @@ def _time_panels(fig, robust, nominal, *, sigma_names, u_names, tf):
 
 def fig4(ex, robust, nominal):
     """Figure 4: Example 2 from ``x0`` = (3.5, 1.5): (a) ||x||, (b) W0, (c) sigma and phi, (d) u."""
-    fig = Figure(figsize=(7.6, 5.6))
+    fig = figure(figsize=(7.6, 5.6))
     _time_panels(fig, robust, nominal, sigma_names=[r"$\sigma$"], u_names=[r"$u$"], tf=robust.summary.tf)
     return fig
 
 
 def fig6(ex, robust, nominal):
     """Figure 6: Example 3 from ``x0`` = (2, 2.5, pi): as Figure 4, with two components of sigma and u."""
-    fig = Figure(figsize=(7.6, 5.6))
+    fig = figure(figsize=(7.6, 5.6))
     _time_panels(fig, robust, nominal, sigma_names=[r"$\sigma_1$", r"$\sigma_2$"], u_names=[r"$u_1$", r"$u_2$"],
                  tf=robust.summary.tf)
     return fig
@@ -228,7 +227,7 @@ def fig5(ex, robust_runs, nominal_runs, xlim=None, ylim=None, margin=0.04):
         box = [tuple(v) for v in ex.energy.region.bounds_float()]
         lx, ly = data_limits([r.trajectory.x for r in list(robust_runs) + list(nominal_runs)], [box], margin)
         xlim, ylim = xlim or lx, ylim or ly
-    fig = Figure(figsize=(8.4, 4.6), layout="constrained")
+    fig = figure(figsize=(8.4, 4.6), layout="constrained")
     ax1, ax2 = fig.subplots(1, 2, sharey=True)
     handles = phase_plane(ax1, ex, robust_runs, COLORS["robust"], xlim, ylim, r"$u = u_{nom} + u_{rob}$")
     phase_plane(ax2, ex, nominal_runs, COLORS["nominal"], xlim, ylim, r"$u = u_{nom}$ (Euler, $dt = 10^{-4}$)")
@@ -273,7 +272,7 @@ def fig_nominal_map(ex, nmap, curves, euler_runs, filippov, xlim=(0.9, 3.1), yli
     reference's ``x0`` -- Euler runs at the given steps and the Filippov reference
     (:func:`ssmc.continuous.nominal_filippov`).  One legend, below both panels.
     """
-    fig = Figure(figsize=(8.8, 5.4), layout="constrained")
+    fig = figure(figsize=(8.8, 5.4), layout="constrained")
     ax1, ax2 = fig.subplots(1, 2, sharey=True)
     X1, X2 = np.meshgrid(nmap["x1"], nmap["x2"], indexing="xy")
     L = np.log10(np.maximum(nmap["abs_u"], 1e-3))
@@ -312,7 +311,7 @@ def fig_nominal_time(ex, euler_runs, filippov, tmax=1.5, W0_lim=(-20.0, 10.0), u
     """
     from matplotlib.patches import Patch as _Patch
 
-    fig = Figure(figsize=(8.4, 3.6), layout="constrained")
+    fig = figure(figsize=(8.4, 3.6), layout="constrained")
     ax1, ax2 = fig.subplots(1, 2, sharex=True)
     styles = ("-", "--", ":", "-.")
     handles = []
@@ -379,7 +378,7 @@ def fig7(ex, runs, surf, projections, zoom=None):
     :class:`~ssmc.book.example_runs.Run`; ``surf`` is :func:`ssmc.book.example_runs.surface_grid`;
     ``projections`` is :func:`ssmc.book.example_runs.projection_shadows`.
     """
-    fig = Figure(figsize=(10.0, 7.8), layout="constrained")
+    fig = figure(figsize=(10.0, 7.8), layout="constrained")
     gs = fig.add_gridspec(2, 6, height_ratios=[1.5, 1.0])
     ax3 = fig.add_subplot(gs[0, 0:3], projection="3d")
     axz = fig.add_subplot(gs[0, 3:6], projection="3d")
@@ -456,7 +455,7 @@ def fig_channels(study, kinds=("robust", "smc", "nominal")):
     """Barrier margin along the runs of Example 3 for each disturbance channel."""
     from ... import metrics
 
-    fig = Figure(figsize=(8.4, 3.4), layout="constrained")
+    fig = figure(figsize=(8.4, 3.4), layout="constrained")
     chans = list(study)
     axs = fig.subplots(1, len(chans), sharey=True)
     axs = np.atleast_1d(axs)

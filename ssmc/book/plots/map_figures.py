@@ -291,9 +291,9 @@ def sweep_figure(sweeps, rho_scale=None):
     """Safe-and-converged fraction of the map cells against the swept parameter, one line per
     controller (``{kind: Sweep}``), with the cells entering ``D`` below; a dotted line marks
     where ``||delta|| = rho`` (``rho_scale``).  The legend sits below the axes."""
-    from matplotlib.figure import Figure
+    from ...plotting import figure
 
-    fig = Figure(figsize=(7.0, 4.6), layout="constrained")
+    fig = figure(figsize=(7.0, 4.6), layout="constrained")
     ax, bx = fig.subplots(2, 1, sharex=True, height_ratios=(2, 1))
     style = {"robust": dict(color=COLORS["robust"], marker="o"), "smc": dict(color=COLORS["smc"], marker="s")}
     for kind, sw in sweeps.items():

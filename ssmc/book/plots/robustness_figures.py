@@ -9,11 +9,10 @@ from __future__ import annotations
 
 import numpy as np
 from matplotlib import colormaps
-from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
 
-from ...plotting import COLORS, LABELS, LINESTYLES
+from ...plotting import COLORS, LABELS, LINESTYLES, figure
 from ...tables import fmt_tex
 from .construction_figures import (draw_D, draw_manifold, draw_origin, draw_trajectory, draw_X_boundary, handle,
                      legend_below, new_figure)
@@ -26,7 +25,7 @@ SOLVER_COLORS = {"RK45": "#8e44ad", "LSODA": "#d35400", "DOP853": "#16a085", "Ra
 
 def mosaic(layout, figsize, **kw):
     """A pyplot-free figure and its axes by name (``Figure.subplot_mosaic``)."""
-    fig = Figure(figsize=figsize)
+    fig = figure(figsize=figsize)
     return fig, fig.subplot_mosaic(layout, **kw)
 
 
