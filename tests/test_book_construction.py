@@ -517,6 +517,17 @@ def test_check_verdicts():
     assert md[2] == "| `a` | not printed | 1 | passes |"
     assert md[3] == "| `b` | 8.74 | 5.629263 | **disagrees** |"
     assert md[4] == "| `c` | 487.5263 | 487.5263 | reproduces |"     # a reconstruction never "agrees"
+    # displayed in a chapter, a table's numbers are the digits study's: it must have a key
+    # (the study records its cells under it); one without a key is refused, not shown at 7 digits
+    from ssmc.book import Table
+    from ssmc.systems import SSMCError
+
+    assert construction.check_verdicts(checks, ["a"]).key == "shown_check_verdicts"
+    with pytest.raises(SSMCError, match="without a key"):
+        Table([{"v": 1.0}], [("v", "v")])._repr_markdown_()
+    # a list in a cell (grid component sizes) is a text the study judges, not an unchecked object
+    cells = Table([{"sizes": [1200, 7], "arr": np.array([1, 2])}], [("sizes", "s"), ("arr", "a")]).cells("t")
+    assert cells == [{"sizes": "[1200, 7]", "arr": "[1, 2]"}]
 
 
 def test_kind_summary():

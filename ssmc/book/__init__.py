@@ -214,6 +214,8 @@ class Table:
                     v = "yes" if v else "no"
                 elif isinstance(v, (int, float, np.integer, np.floating)):
                     pass                      # the digits rule, below
+                elif isinstance(v, (list, tuple, np.ndarray)):
+                    v = str(np.asarray(v).tolist() if isinstance(v, np.ndarray) else v)   # a text the study judges
                 elif f and not isinstance(f, Template):
                     v = format(v, f)
                 row[k] = portable_value(f"{key}[{i}].{k}", v)
@@ -257,9 +259,9 @@ class Table:
 
     def _repr_markdown_(self):
         if self.key is None:
-            # not keyed: the digits study does not see its cells, so it is shown as one run
-            # supports (7 significant digits); the book keys every table of run results
-            return self.data
+            # not keyed: the digits study cannot see its cells, so no digit of it is vouched for
+            raise SSMCError(f"{self!r}: displayed without a key, so the digits study cannot judge its numbers; "
+                            "build it with key=... (and run dev/digits_study.py), or glue it with glue_all")
         text = self.render(self.key).data
         path = os.environ.get(RECORD_ENV)
         if path:   # tell the study that this display is a table (judged by its cells)

@@ -742,7 +742,7 @@ def constants_numbers(ex2, ex3, checks):
     return glued
 
 
-def check_verdicts(checks, ids):
+def check_verdicts(checks, ids, key="shown_check_verdicts"):
     """A short table of the check rows ``ids`` (``checks``: id -> row): id, the paper's value as
     printed (:func:`ssmc.paper.paper_shown`), the computed one (a number's digits chosen by the
     digits study) and the verdict in words (:func:`ssmc.paper.verdict`: a reconstruction
@@ -758,7 +758,7 @@ def check_verdicts(checks, ids):
              "computed": computed(checks[i].computed),
              "verdict": paper.verdict(checks[i]) if checks[i].agrees else f"**{paper.verdict(checks[i])}**"}
             for i in ids]
-    return Table(rows, [("id", "row"), ("paper", "paper"), ("computed", "computed"), ("verdict", "verdict")])
+    return Table(rows, [("id", "row"), ("paper", "paper"), ("computed", "computed"), ("verdict", "verdict")], key=key)
 
 
 def sets_numbers(example):
@@ -796,7 +796,7 @@ def start_outside_U_numbers(example):
             "x0U_inD_W0": s["inD_W0"]}
 
 
-def cbf_conditions_table(named_examples):
+def cbf_conditions_table(named_examples, key="shown_cbf_conditions"):
     """The three conditions of a CBF, one row per ``(name, example)``, as a Markdown table.
 
     From :meth:`ControlBarrierFunction.check_conditions`: (i) ``B > 0`` on the grid points of
@@ -815,10 +815,10 @@ def cbf_conditions_table(named_examples):
         ("ii", "(ii) holds"), ("zeros", "zeros of $\\nabla\\mathcal{B}\\cdot g$ tested"),
         ("lf", "max $\\nabla\\mathcal{B}\\cdot f/\\|\\nabla\\mathcal{B}\\|$ there"),
         ("iii", "(iii) holds"), ("B0", "$\\mathcal{B}(0)$")],
-        {"i": yes_no, "ii": yes_no, "iii": yes_no, "min_B": ".3g", "lf": ".3g", "B0": ".6g"})
+        {"i": yes_no, "ii": yes_no, "iii": yes_no, "min_B": ".3g", "lf": ".3g", "B0": ".6g"}, key=key)
 
 
-def assumption1_table(named_examples):
+def assumption1_table(named_examples, key="shown_assumption1"):
     """Assumption 1 item by item, one row per item and ``(name, example)``, as a Markdown table.
 
     Items 1-3 with their evidence (min ``W0`` on ``dD``, ``W0(0)``, max ``W0`` on ``dX``) and
@@ -842,7 +842,7 @@ def assumption1_table(named_examples):
                      f"max a on b = 0, off D0: {item4['max_a_on_b_zero']:.4g}" + where)]
         rows += [{"example": name, "item": i, "holds": h, "evidence": e} for i, h, e in evidence]
     return Table(rows, [("example", ""), ("item", "item"), ("holds", "holds"),
-                                                 ("evidence", "evidence")], {"holds": yes_no})
+                                                 ("evidence", "evidence")], {"holds": yes_no}, key=key)
 
 
 def item4_study(example):
@@ -1024,7 +1024,7 @@ def F_visits_study(example, corner_x0=(3.5, 1.5)):
     return Study(glued=glued, shown=(table,), data={"runs": runs, "mX": mX, "corner_run": tr1, "rows": rows})
 
 
-def connectivity_table(choices):
+def connectivity_table(choices, key="shown_connectivity"):
     """Assumption 2 for several choices of ``F``: one row per ``(name, manifold)`` with the number
     of components of the traced curve (:meth:`SafeManifold.components`) and of the grid test
     (:meth:`SafeManifold.connectivity`, whose cells can split a thin arc), the grid
@@ -1037,7 +1037,7 @@ def connectivity_table(choices):
     return Table(rows, [("F", "choice of $\\mathcal{F}$"), ("traced", "components (traced)"),
                                                  ("components", "components (grid cells)"),
                                                  ("sizes", "cells per grid component"), ("origin", "contains the origin")],
-                                          {"origin": yes_no})
+                                          {"origin": yes_no}, key=key)
 
 
 def g0_report(singular, branches, manifold=None):
