@@ -154,6 +154,18 @@ def test_sensitive_cells_count_where_the_unperturbed_run_puts_them(small_maps, m
     assert m.verdict[i] != other
 
 
+def test_the_half_step_reference_comes_from_the_half_step_entry(small_maps, monkeypatch):
+    """A cell sensitive at both steps whose unperturbed verdicts differ between dt and dt/2 (seen
+    in chapter 9: safe at dt, entering D at dt/2): each step takes its own entry's base verdict."""
+    m = small_maps["robust"]
+    i = int(np.flatnonzero(~m.excluded)[0])
+    key = map_studies.overview_key("robust")
+    _use_study(monkeypatch, _study({key: (m.verdict.size, [i], {i: 0}), key + "_half": (m.verdict.size, [i], {i: 1})}))
+    s = map_studies.map_sensitivity(m, key)
+    assert s.reference and s.verdict[i] == 0 and s.verdict_half[i] == 1
+    assert map_studies.failed_either(s)[i] and not s.consistent[i]
+
+
 def test_count_phrases():
     assert map_studies.count_phrase(12, 0) == "12"
     assert map_studies.count_phrase(12, 3) == "12, 3 of them sensitive"
@@ -219,6 +231,17 @@ def test_filippov_sample_summarises_its_rows(ex2, small_maps):
     assert f["maps_fil_slide_min"] <= f["maps_fil_slide_max"]
     table = f["tab_maps_filippov"].data
     assert table.startswith("| $x_0$ | safe | min margin |") and len(table.splitlines()) == 4
+    assert f["maps_fil_sens"] == 0                 # a map the study never saw: nothing is sensitive
+
+
+def test_filippov_starts_spread_over_the_map_and_move_little_when_a_cell_joins():
+    cand = [3, 4, 5, 40, 41, 77, 90, 91, 92]
+    picks = map_studies.filippov_starts(cand, 100, 4)
+    assert picks == [3, 40, 77, 90]                # the first candidate from 0, 25, 50 and 75 on
+    joined = map_studies.filippov_starts(sorted(cand + [30]), 100, 4)
+    assert joined == [3, 30, 77, 90]               # only the pick next to the new cell moved
+    assert map_studies.filippov_starts([7, 8], 100, 4) == [7, 8]   # fewer candidates than picks
+    assert map_studies.filippov_starts([], 100, 4) == []
 
 
 def test_zoom_numbers_pin_the_chapter(ex2, zmap):

@@ -57,6 +57,7 @@ from .. import batch, continuous, design, digits, maps, tables
 from .. import book as _book        # digits_table / sensitive_cells, looked up at call time
 from ..control import RobustController, UnitSMC
 from ..simulate import simulate
+from ..systems import SSMCError
 from ..verdict import ENTERED_D, SAFE_CONVERGED
 from . import example_runs, markdown
 
@@ -139,7 +140,7 @@ def map_sensitivity(smap, key=None):
     excluded = np.asarray(smap.excluded, dtype=bool)
     at, ah = at & ~excluded, ah & ~excluded
     rv, known = _reference_verdicts(key, v, at)
-    rvh, known_half = _reference_verdicts(key, vh, ah)
+    rvh, known_half = _reference_verdicts(None if key is None else key + "_half", vh, ah)
     unperturbed = digits.active_seed() is None and not os.environ.get(_book.RECORD_ENV)
     return Sensitivity(key=key, at_dt=at, at_half=ah, verdict=rv, verdict_half=rvh, excluded=excluded,
                        reference=(known and known_half) or unperturbed)
@@ -335,11 +336,35 @@ def overview_counts(ex, smaps, sensitivity=None):
     return out
 
 
+def filippov_starts(candidates, size, count):
+    """``count`` cells of ``candidates`` (sorted cell indices of a map of ``size`` cells), spread
+    over the map: for ``count`` evenly spaced targets ``j size / count``, the first candidate at
+    or after the target not taken yet (the last ones when the targets run out).  A cell that
+    joins or leaves the candidates moves at most the picks next to it, not every pick as a stride
+    over the candidates would."""
+    cand = [int(c) for c in candidates]
+    picks = []
+    for j in range(count):
+        target = j * size / count
+        nxt = next((c for c in cand if c >= target and c not in picks), None)
+        if nxt is not None:
+            picks.append(nxt)
+    for c in reversed(cand):          # fewer distinct candidates after the last targets
+        if len(picks) >= min(count, len(cand)):
+            break
+        if c not in picks:
+            picks.append(c)
+    return sorted(picks)
+
+
 def filippov_sample(ex, nom, horizon=3.0, count=6, sensitivity=None):
     """Continuous-time nominal solutions (:func:`ssmc.continuous.nominal_filippov`) from ``count``
-    evenly spaced cells of the nominal map ``nom`` that enter ``D`` at both steps (with
-    ``sensitivity``, the :class:`Sensitivity` of ``nom``: by their reference verdicts, and none
-    whose verdict is sensitive, so every run samples the same cells).
+    cells of the nominal map ``nom`` that enter ``D`` at both steps (:func:`filippov_starts`).
+    With ``sensitivity``, the :class:`Sensitivity` of ``nom``, the cells are chosen by their
+    reference verdicts, sensitive ones included: a nominal Euler verdict that enters ``D`` is
+    sensitive almost everywhere on this map, and the reference verdicts are the same in every run
+    of the digits study, so every run samples the same cells.  ``maps_fil_sens`` says how many of
+    the sampled cells have a sensitive Euler verdict.
 
     ``tab_maps_filippov``: per start, whether the solution is safe, its smallest barrier margin,
     the time spent sliding on ``{b = 0}`` and the largest rise of ``W0`` over one sliding
@@ -348,8 +373,10 @@ def filippov_sample(ex, nom, horizon=3.0, count=6, sensitivity=None):
     which phase, and why.  The ``maps_fil_*`` numbers summarise the completed solutions.
     """
     s = map_sensitivity(nom) if sensitivity is None else sensitivity
-    both = np.flatnonzero(entered_both(s) & ~s.either)
-    sample = both[:: max(1, len(both) // count)][:count]
+    sample = filippov_starts(np.flatnonzero(entered_both(s)), s.verdict.size, count)
+    if not sample:
+        raise SSMCError("filippov_sample: no cell of the nominal map enters D at both steps; "
+                        "choose a grid or horizon where some do")
     rows = []
     for i in sample:
         x0 = tuple(float(v) for v in nom.points[i])
@@ -366,8 +393,11 @@ def filippov_sample(ex, nom, horizon=3.0, count=6, sensitivity=None):
                 ("sliding", "time sliding on $b = 0$ [s]", ".3f"), ("rise", "rise of $W_0$ while sliding", ".2f"),
                 ("note", "note", None)], missing="-")),
             "maps_fil_n": len(rows), "maps_fil_ok": len(ok), "maps_fil_safe": sum(r["safe"] for r in ok),
-            "maps_fil_fail": len(rows) - len(ok), "maps_fil_rise_min": min(r["rise"] for r in ok),
-            "maps_fil_slide_min": min(r["sliding"] for r in ok), "maps_fil_slide_max": max(r["sliding"] for r in ok)}
+            "maps_fil_fail": len(rows) - len(ok), "maps_fil_sens": int(np.sum(s.either.ravel()[sample])),
+            # over the completed solutions (nan when none completed: the prose then has no range)
+            "maps_fil_rise_min": min((r["rise"] for r in ok), default=math.nan),
+            "maps_fil_slide_min": min((r["sliding"] for r in ok), default=math.nan),
+            "maps_fil_slide_max": max((r["sliding"] for r in ok), default=math.nan)}
 
 
 def _extreme(fn, values):
