@@ -112,10 +112,9 @@ def snap_coordinates(fig):
     coordinates (legends, axis lines, blended transforms, meshes and images) are left alone.
     The figures of :func:`figure` call it before every draw.
     """
-    from matplotlib.collections import Collection, QuadMesh
+    from matplotlib.collections import Collection, PatchCollection, QuadMesh
     from matplotlib.lines import Line2D
     from matplotlib.patches import Polygon
-    from matplotlib.path import Path
     from matplotlib.text import Text
 
     for ax in fig.axes:
@@ -139,9 +138,11 @@ def snap_coordinates(fig):
                     y = np.ma.asanyarray(art.get_ydata(orig=True), dtype=float)
                     if x.shape == y.shape:
                         art.set_data(_snap_axis(x, qx, lx), _snap_axis(y, qy, ly))
-                elif isinstance(art, Collection) and not isinstance(art, QuadMesh):
-                    if art.get_transform() == data and art.get_paths():
-                        art.set_paths([Path(snap2(p.vertices), p.codes) for p in art.get_paths()])
+                elif isinstance(art, Collection) and not isinstance(art, (QuadMesh, PatchCollection)):
+                    if art.get_transform() == data:
+                        for path in art.get_paths():     # in place: set_paths means other things
+                            path.vertices = snap2(path.vertices)   # in PolyCollection, LineCollection
+                        art.stale = True
                     if art.get_offset_transform() == data and len(art.get_offsets()):
                         art.set_offsets(snap2(art.get_offsets()))
                 elif isinstance(art, Polygon) and art.get_transform() == data:
@@ -149,8 +150,8 @@ def snap_coordinates(fig):
                 elif isinstance(art, Text) and art.get_transform() == data:
                     (x, y), = snap2([art.get_position()])
                     art.set_position((x, y))
-            except (TypeError, ValueError, NotImplementedError):   # not plain numbers (dates, units): as drawn
-                continue
+            except (TypeError, ValueError, NotImplementedError, AttributeError):
+                continue   # not plain numbers (dates, units) or read-only paths: drawn as they are
 
 
 _FIGURE_CLASS = []

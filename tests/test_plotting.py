@@ -63,6 +63,9 @@ def _drawn(a, seed=None):
     drawn; returns the figure and its PNG bytes."""
     import io
 
+    from matplotlib.collections import LineCollection, PatchCollection
+    from matplotlib.patches import Circle
+
     d = a if seed is None else _ulp_noise(a, seed)
     fig = plotting.figure(figsize=(4, 3))
     ax = fig.subplots()
@@ -71,6 +74,9 @@ def _drawn(a, seed=None):
     ax.contour(t, t, np.add.outer(d[1], d[0]), levels=[0.3])
     ax.scatter(t[::50], d[0][::50], s=4)
     ax.fill(t[:40], d[1][:40], alpha=0.3)
+    ax.fill_between(t[100:150], d[0][100:150], d[1][100:150], alpha=0.3)
+    ax.add_collection(LineCollection([np.column_stack([t[:20], d[1][:20]])]))
+    ax.add_collection(PatchCollection([Circle((d[0][5], d[1][5]), 0.05)]))   # drawn as it is
     ax.text(d[0][3], d[1][3], "x")
     ax.text(0.5, 1.02, "title-like", transform=ax.transAxes)
     buf = io.BytesIO()
@@ -81,7 +87,7 @@ def _drawn(a, seed=None):
 def _data_of(fig):
     ax = fig.axes[0]
     return ([np.asarray(ln.get_xydata()) for ln in ax.lines]
-            + [p.vertices for c in ax.collections for p in c.get_paths()]
+            + [p.vertices for c in ax.collections[:-1] for p in c.get_paths()]
             + [np.asarray(c.get_offsets()) for c in ax.collections]
             + [np.asarray(p.get_xy()) for p in ax.patches] + [np.asarray(t.get_position()) for t in ax.texts])
 
