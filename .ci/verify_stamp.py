@@ -51,6 +51,7 @@ SINGLE_FILES = (
     "pyproject.toml",
     "tests/nbval_sanitize.cfg",
     "tests/nbval_strict.py",
+    "book/executed_on.json",
     ".ci/ipython_kernel_config.py",
 )
 # Never part of the hash: byte-code and numba caches that running the code writes.

@@ -31,7 +31,7 @@ import platform
 import sys
 from pathlib import Path
 
-__all__ = ["cached", "stored", "key", "enabled"]
+__all__ = ["cached", "stored", "key", "enabled", "fingerprint"]
 
 _PACKAGE = Path(__file__).resolve().parent
 
@@ -75,6 +75,19 @@ def _fp_probe():
     return h.hexdigest()
 
 
+def fingerprint():
+    """A short hash of this machine's floating-point behaviour: the processor architecture and
+    the last bits of libm's and numpy's results at fixed points and of a matrix product.  Two
+    environments with the same fingerprint compute those bits alike; another CPU, libm or set of
+    numpy kernels (``NPY_DISABLE_CPU_FEATURES``, ``GLIBC_TUNABLES``) almost always changes it.
+    The book records the fingerprint of the environment that executed its notebooks
+    (``book/executed_on.json``, ``dev/execute.py``)."""
+    if not _FINGERPRINT:
+        _FINGERPRINT.append(hashlib.sha256((platform.machine() + "\x00" + _fp_probe()).encode()).hexdigest()[:16])
+    return _FINGERPRINT[0]
+
+
+_FINGERPRINT = []
 _MACHINE = []
 
 

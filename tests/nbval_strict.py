@@ -20,16 +20,18 @@ from __future__ import annotations
 
 import copy
 import os
+from pathlib import Path
 
 from nbval.plugin import IPyNbCell, NbCellError
 
 IMAGE_KEYS = ("image/png", "image/jpeg")
 
-#: Glued figures that are not compared byte for byte under ``make test-portable`` (the second
-#: floating-point environment, ``SSMC_NBVAL_PORTABLE=1``): each draws a chattering trajectory
-#: whose pixels follow the last bits of libm.  On one machine (``make test``) they are compared
-#: byte for byte like every other image; their glued numbers are compared everywhere.  The
-#: README lists them with these reasons.
+#: Glued figures that are compared byte for byte only in the floating-point environment that
+#: executed their notebook (``book/executed_on.json``, written by ``dev/execute.py``): each draws
+#: a chattering trajectory whose pixels follow the last bits of libm.  Under ``make
+#: test-portable`` (``SSMC_NBVAL_PORTABLE=1``), and on any machine whose fingerprint
+#: (:func:`ssmc.memo.fingerprint`) differs, their pixels are not compared; their glued numbers
+#: are compared everywhere.  The README lists them with these reasons.
 PORTABLE_IMAGE_EXCLUSIONS = {
     "fig1": "chapter 2, Figure 1: the SMC-without-phi run chatters along dD and enters D at a time "
             "that depends on the last bits",
@@ -47,6 +49,33 @@ PORTABLE_IMAGE_EXCLUSIONS = {
 def portable_mode():
     """True under ``make test-portable``."""
     return os.environ.get("SSMC_NBVAL_PORTABLE") == "1"
+
+
+#: Where ``dev/execute.py`` records which environment executed each notebook.
+EXECUTED_ON = Path(__file__).resolve().parents[1] / "book" / "executed_on.json"
+
+
+def executed_here(notebook, record=None):
+    """Whether ``notebook`` (a file name) was executed in an environment with this one's
+    floating-point fingerprint, by ``record`` (default: ``book/executed_on.json``).  ``False``
+    when the record is missing or does not name the notebook: nothing says the stored pixels
+    come from here."""
+    import json
+
+    from ssmc import memo
+
+    path = Path(record) if record is not None else EXECUTED_ON
+    try:
+        recorded = json.loads(path.read_text(encoding="utf-8")).get("notebooks", {}).get(notebook)
+    except (OSError, ValueError, AttributeError):
+        return False
+    return recorded == memo.fingerprint()
+
+
+def image_exclusions_apply(notebook):
+    """Whether the figures of :data:`PORTABLE_IMAGE_EXCLUSIONS` skip the byte comparison for
+    ``notebook``: under ``make test-portable``, or where the notebook was not executed here."""
+    return portable_mode() or not executed_here(notebook)
 
 
 def _without_excluded_images(outputs):
@@ -89,7 +118,7 @@ _orig_runtest = IPyNbCell.__dict__.get("_nbval_runtest", IPyNbCell.runtest)
 
 def _compare_outputs(self, test, ref, skip_compare=None):
     skip = tuple(k for k in (skip_compare or self.parent.skip_compare) if k not in IMAGE_KEYS)
-    if portable_mode():
+    if image_exclusions_apply(self.fspath.basename):
         test, ref = _without_excluded_images(test), _without_excluded_images(ref)
     if not _orig_compare(self, test, ref, skip):
         return False

@@ -191,3 +191,24 @@ def test_glue_names_in_order():
 def test_cells_nbval_would_not_check_are_refused(cell, options, bad):
     why = strict.unverifiable(cell, options)
     assert (why is None) if bad is None else (bad in why)
+
+
+def test_chattering_figures_are_compared_byte_for_byte_only_where_their_notebook_was_executed(tmp_path, monkeypatch):
+    from ssmc import memo
+
+    monkeypatch.delenv("SSMC_NBVAL_PORTABLE", raising=False)
+    here, other = tmp_path / "here.json", tmp_path / "other.json"
+    here.write_text(json.dumps({"notebooks": {"06_example2.ipynb": memo.fingerprint()}}))
+    other.write_text(json.dumps({"notebooks": {"06_example2.ipynb": "0" * 16}}))
+    assert strict.executed_here("06_example2.ipynb", here)
+    assert not strict.executed_here("06_example2.ipynb", other)            # another CPU or libm
+    assert not strict.executed_here("07_example3.ipynb", here)             # not recorded
+    assert not strict.executed_here("06_example2.ipynb", tmp_path / "missing.json")
+    (tmp_path / "cut.json").write_text('{"notebooks": {"06_ex')
+    assert not strict.executed_here("06_example2.ipynb", tmp_path / "cut.json")
+    # the committed record names every notebook; under make test-portable the exclusions always apply
+    record = json.loads((REPO / "book" / "executed_on.json").read_text())
+    assert sorted(record["notebooks"]) == sorted(p.name for p in (REPO / "book").glob("*.ipynb"))
+    assert set(record["notebooks"].values()) <= set(record["environments"])
+    monkeypatch.setenv("SSMC_NBVAL_PORTABLE", "1")
+    assert all(strict.image_exclusions_apply(name) for name in record["notebooks"])
