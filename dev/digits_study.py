@@ -3,7 +3,9 @@
 Executes the notebooks several times: once unperturbed and ``--seeds`` times with every numeric
 input perturbed by a relative 1e-12 (:mod:`ssmc.digits`, ``SSMC_PERTURB_SEED``), in the machine's
 default floating-point environment and in a second one (``SECOND_ENV``: glibc's libm and numpy's
-SIMD kernels on other code paths, as on another CPU).  Every glued value is recorded
+SIMD kernels on other code paths, as on another CPU); on a CPU with AVX-512, also with numpy's
+AVX2 kernels (``NO_AVX512_ENV``, ``--envs default second no-avx512``).  Each pass records the CPU
+it ran on (``study.passes`` in the result).  Every glued value is recorded
 (``SSMC_DIGITS_RECORD``); for each key the study keeps the range of the values over all runs
 and the text the rule of :func:`ssmc.digits.shown` prints for it, and writes them to
 ``ssmc/book/digits.json``, which the chapters read when they glue.
@@ -37,7 +39,10 @@ sys.path.insert(0, str(ROOT))
 
 #: The second floating-point environment (see the README, "Reproducible on your machine").
 SECOND_ENV = {"GLIBC_TUNABLES": "glibc.cpu.hwcaps=-AVX2,-FMA,-AVX", "NPY_DISABLE_CPU_FEATURES": "X86_V3"}
-ENVS = {"default": {}, "second": SECOND_ENV}
+#: On a CPU with AVX-512, numpy's AVX-512 kernels switched off: its AVX2 kernels, as on a CPU
+#: without AVX-512 (on one without, the same as the default environment).
+NO_AVX512_ENV = {"NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR"}
+ENVS = {"default": {}, "second": SECOND_ENV, "no-avx512": NO_AVX512_ENV}
 OUT = ROOT / "ssmc" / "book" / "digits.json"
 
 
@@ -89,6 +94,40 @@ def run_config(env_name, seed, notebooks, workdir):
     with open(workdir / "log.txt", "a") as log:
         rc = subprocess.call(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)
     return env_name, seed, rc, record
+
+
+def _cpu_description():
+    """The processor and numpy's best SIMD kernels here, e.g. ``"AMD EPYC; numpy X86_V4"``."""
+    import platform
+
+    import numpy as np
+
+    model = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            model = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), model)
+    except OSError:
+        pass
+    try:
+        from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+        best = [d for d in __cpu_dispatch__ if __cpu_features__.get(d)]
+    except ImportError:
+        best = []
+    return f"{model}; numpy {best[-1] if best else 'baseline'} (numpy {np.__version__})"
+
+
+def seeds_per_environment(per_notebook):
+    """The fewest perturbed runs any notebook has in either environment of the rule (default
+    and second), over every pass: what the rule's "at least 8 in both environments" is checked
+    on."""
+    return min(len(runs.get(e, ())) for runs in per_notebook.values() for e in ("default", "second"))
+
+
+def _config_of(path):
+    """``(environment, seed)`` of a record file ``rec-<environment>-<seed or base>[.texts].jsonl``
+    (an environment's name may hold hyphens: ``no-avx512``)."""
+    env, _, seed = path.name.split(".")[0][len("rec-"):].rpartition("-")
+    return env, None if seed == "base" else int(seed)
 
 
 def _hash(text):
@@ -182,6 +221,8 @@ def aggregate(records):
                             # without one, --no-base, leaves a cell it finds sensitive without a
                             # base: the unperturbed chapter then counts the cell by its own verdict)
                             "base": {} if base_run is None else {str(int(i)): int(base_run[i]) for i in sens}}
+            if base_run is not None:   # every cell's unperturbed verdict, for cells sensitive in an earlier pass
+                entries[key]["_base_all"] = [int(x) for x in base_run]
         else:
             entries[key] = {"kind": kind, "runs": len(vals)}
     return entries, unstable
@@ -200,7 +241,7 @@ def unstable_texts(workdir):
                 tables.add(r["value"])
     seen = {}
     for path in sorted(workdir.glob("rec-*.texts.jsonl")):
-        cfg = tuple(path.name.split(".")[0].split("-")[1:])
+        cfg = _config_of(path)
         for line in path.read_text(encoding="utf-8").splitlines():
             r = json.loads(line)
             if _hash(r["value"]) in tables or r["value"].lstrip().startswith("| "):
@@ -257,7 +298,7 @@ def main(argv=None):
     p.add_argument("--seeds", type=int, default=8, help="perturbed runs per environment (default 8)")
     p.add_argument("--first-seed", type=int, default=1)
     p.add_argument("--jobs", type=int, default=2)
-    p.add_argument("--envs", nargs="*", default=list(ENVS), choices=list(ENVS))
+    p.add_argument("--envs", nargs="*", default=["default", "second"], choices=list(ENVS))
     p.add_argument("--workdir", default=str(ROOT / "_build" / "digits-study"))
     p.add_argument("--report-only", action="store_true")
     p.add_argument("--no-base", action="store_true", help="run only the perturbed seeds (more seeds for a "
@@ -293,8 +334,7 @@ def main(argv=None):
             print(f"digits_study: {len(failed)} configuration(s) failed; see {workdir / 'log.txt'}", file=sys.stderr)
             return 1
     # every record file of the work directory: seeds added by a later call (--first-seed) count too
-    records = [((p.stem.split("-")[1], None if p.stem.split("-")[2] == "base" else int(p.stem.split("-")[2])), p)
-               for p in sorted(workdir.glob("rec-*.jsonl")) if not p.name.endswith(".texts.jsonl")]
+    records = [(_config_of(p), p) for p in sorted(workdir.glob("rec-*.jsonl")) if not p.name.endswith(".texts.jsonl")]
     from ssmc import digits as digits_mod
 
     entries, unstable = aggregate(records)
@@ -308,9 +348,15 @@ def main(argv=None):
         if e.get("kind") == "cells" and prev and prev.get("kind") == "cells" and prev["cells"] == e["cells"]:
             # a map's sensitive cells accumulate over studies (a later pass with other seeds only adds)
             sens = sorted(set(prev["sensitive"]) | set(e["sensitive"]))
+            base = {**e.get("base", {}), **prev.get("base", {})}
+            # a cell an earlier pass found sensitive without an unperturbed run (--no-base) takes
+            # this pass's unperturbed verdict, so every sensitive cell has its reference verdict
+            base_all = e.get("_base_all")
+            if base_all is not None:
+                base = {**{str(i): base_all[i] for i in sens}, **base}
             e = dict(e, sensitive=sens, runs=prev["runs"] + e["runs"],
-                     verdicts={**prev.get("verdicts", {}), **e.get("verdicts", {})},
-                     base={**e.get("base", {}), **prev.get("base", {})})
+                     verdicts={**prev.get("verdicts", {}), **e.get("verdicts", {})}, base=base)
+        e.pop("_base_all", None)
         merged[key] = e
         entries[key] = e
     meta = {"rule": "ssmc.digits.shown: REL 1e-12, widened by 10x the range and by REL|v|, at most "
@@ -325,20 +371,29 @@ def main(argv=None):
     runs_here = {Path(n).name: {e: sorted({c[1] for c, _ in records if c[0] == e and c[1] is not None})
                                 for e in {c[0] for c, _ in records}} for n in notebooks}
     prev_runs = (json.loads(OUT.read_text(encoding="utf-8")).get("study", {}).get("per_notebook", {})
-                 if OUT.exists() and not a.replace else {})
+                 if OUT.exists() else {})
     per_nb = dict(prev_runs)
     for nb, envs in runs_here.items():
+        if a.replace:          # the replaced notebooks' entries are this study's alone
+            per_nb.pop(nb, None)
         per_nb[nb] = {e: sorted(set(per_nb.get(nb, {}).get(e, [])) | set(seeds))
                       for e in set(envs) | set(per_nb.get(nb, {}))
                       for seeds in [envs.get(e, [])]}
     meta["per_notebook"] = per_nb
+    # which CPU and numpy kernels each pass ran on: "default" is a different environment on each
+    prev_passes = (json.loads(OUT.read_text(encoding="utf-8")).get("study", {}).get("passes", [])
+                   if OUT.exists() else [])
+    this_pass = {"cpu": _cpu_description(), "envs": sorted({c[0] for c, _ in records}),
+                 "seeds": meta["seeds"], "notebooks": meta["notebooks"],
+                 **({"replaced_earlier_passes": True} if a.replace else {})}
+    meta["passes"] = prev_passes + ([this_pass] if this_pass not in prev_passes else [])
     if OUT.exists():   # a study of some notebooks adds to the record of the others
         prev = json.loads(OUT.read_text(encoding="utf-8")).get("study", {})
         if prev.get("notebooks"):
             meta["notebooks"] = sorted(set(prev["notebooks"]) | set(meta["notebooks"]))
+            meta["environments"] = {**prev.get("environments", {}), **meta["environments"]}
             meta["seeds"] = sorted(set(prev.get("seeds", [])) | set(meta["seeds"]))
-            meta["seeds_per_environment"] = min(prev.get("seeds_per_environment", 0) or meta["seeds_per_environment"],
-                                                meta["seeds_per_environment"])
+            meta["seeds_per_environment"] = seeds_per_environment(meta["per_notebook"])
             meta["minutes"] = round(prev.get("minutes", 0) + meta["minutes"], 1)
     OUT.write_text(json.dumps({"study": meta, "keys": merged}, indent=1, sort_keys=True, ensure_ascii=False) + "\n",
                    encoding="utf-8")

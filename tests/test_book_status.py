@@ -75,6 +75,13 @@ def test_the_digits_study_is_described_by_exact_counts(tmp_path):
         "dg_keys": "5", "dg_numbers": "3", "dg_ranges": "1", "dg_about": "1", "dg_sensitive": "1", "dg_cells": "3",
         "dg_seeds": "4 to 6"}
     assert got["dg_envs"].value.data == "default and second (`X=1`)"
+    # an environment that only some notebooks ran in is named with them
+    doc["study"]["environments"]["third"] = {"Y": "2"}
+    doc["study"]["per_notebook"]["b.ipynb"]["third"] = [7, 8, 9, 10]
+    path.write_text(json.dumps(doc))
+    got = status.digits_study(path)
+    assert got["dg_envs"].value.data == "default and second (`X=1`), and for `b.ipynb` also third (`Y=2`)"
+    assert got["dg_seeds"].value == "4 to 6"
 
 
 def test_exact_glues_only_text():

@@ -83,7 +83,7 @@ def test_the_study_saw_each_of_these_strings_in_every_run(key):
     from ssmc.book import DIGITS_FILE, digits_table
 
     study = json.loads(DIGITS_FILE.read_text(encoding="utf-8"))["study"]
-    envs = len(study["environments"])
-    assert envs == 2 and study["seeds_per_environment"] >= 2
-    # unperturbed and every seed, in each environment
-    assert digits_table()[key]["runs"] >= envs * (1 + study["seeds_per_environment"])
+    # the two environments of the rule (a third, numpy's AVX2 kernels on an AVX-512 CPU, may add runs)
+    assert {"default", "second"} <= set(study["environments"]) and study["seeds_per_environment"] >= 8
+    # unperturbed and every seed, in both environments
+    assert digits_table()[key]["runs"] >= 2 * (1 + study["seeds_per_environment"])

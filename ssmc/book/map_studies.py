@@ -331,7 +331,7 @@ def overview_counts(ex, smaps, sensitivity=None):
                 "exactly one failing safe-SMC start outside X, safe at dt and entering D at dt/2")
     phrase = "enters $\\mathcal{D}$ only at half the step"
     if np.any(out_bad & s.either):
-        phrase += " (a verdict that changes under $10^{-12}$ perturbations of its start)"
+        phrase += " (a verdict that changes under 10⁻¹² perturbations of its start)"
     out["maps_rob_out_verdict"] = markdown(phrase)
     return out
 
@@ -448,7 +448,7 @@ def zoom_numbers(ex, zmap, bounds, k, fast_time=0.05, ring=0.8, sensitivity=None
         out["maps_z_exc_tf"] = float(s_exc.tf)
         phrase = "its verdict depends on the step" if not s.consistent[i_exc] else "it fails at both steps"
         if s.either[i_exc]:
-            phrase += " and changes under $10^{-12}$ perturbations of its start"
+            phrase += " and changes under 10⁻¹² perturbations of its start"
     else:
         out |= {"maps_z_exc_x1": math.nan, "maps_z_exc_x2": math.nan, "maps_z_exc_tF": math.nan,
                 "maps_z_exc_tf": math.nan}

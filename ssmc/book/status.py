@@ -158,7 +158,16 @@ def digits_study(path=None):
         out["dg_seeds"] = Exact(str(int(meta["seeds_per_environment"])))
     from . import markdown
 
-    return out | {"dg_envs": Exact(markdown(markdown_env(envs)))}
+    # the environments every notebook ran in, then those only some did, naming them
+    ran = {nb: set(runs) for nb, runs in (per_nb or {}).items()} or {"all": set(envs)}
+    common = [e for e in envs if all(e in r for r in ran.values())]
+    phrase = markdown_env({e: envs[e] for e in common})
+    for e in envs:
+        if e not in common:
+            nbs = sorted(nb for nb, r in ran.items() if e in r)
+            phrase += (", and for " + " and ".join(f"`{nb}`" for nb in nbs) + " also "
+                       + markdown_env({e: envs[e]}))
+    return out | {"dg_envs": Exact(markdown(phrase))}
 
 
 def markdown_env(envs):
