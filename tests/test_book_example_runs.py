@@ -359,11 +359,13 @@ def short3():
 
 def test_example3_metrics_the_smc_crossing(ex3, short3):
     """Chapter 7, Figure 7: the SMC run without phi enters D at 0.0304 s, 0.205 deep, while its
-    heading has already fallen into X's range at 0.0233 s; the robust run's heading only at 0.612 s."""
+    heading has already fallen into X's range at 0.0233 s; the robust run's heading only at about 0.612 s."""
     m = example_runs.example3_metrics(ex3, short3["robust"], short3["nominal"], short3["smc"])
     assert m["ex3_smc_tin"] == pytest.approx(0.0304) and m["ex3_smc_dur"] == pytest.approx(0.0105)
     assert m["ex3_smc_depth"] == pytest.approx(0.2053, abs=1e-4) and m["ex3_rob_margin"] > 0.5
-    assert m["ex3_smc_tX"] == pytest.approx(0.0233) and m["ex3_rob_tX"] == pytest.approx(0.6122)
+    # the robust heading's time follows the chattering's last bits: 0.6122 here, 0.6121 in the
+    # second environment; the chapter prints the study's range, "between 0.6120 and 0.6130"
+    assert m["ex3_smc_tX"] == pytest.approx(0.0233) and 0.6120 <= m["ex3_rob_tX"] <= 0.6130
     assert m["ex3_smc_speed"] == pytest.approx(165.6, abs=0.1)
     assert "| SMC without $\\phi$ | no | 0.0304 |" in m["tab_ex3_metrics"].data
     s = example_runs.example3_step_study(ex3, ex3.initial_conditions[0], short3, horizon_scale=0.1)
