@@ -96,26 +96,6 @@ def run_config(env_name, seed, notebooks, workdir):
     return env_name, seed, rc, record
 
 
-def _cpu_description():
-    """The processor and numpy's best SIMD kernels here, e.g. ``"AMD EPYC; numpy X86_V4"``."""
-    import platform
-
-    import numpy as np
-
-    model = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            model = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), model)
-    except OSError:
-        pass
-    try:
-        from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
-        best = [d for d in __cpu_dispatch__ if __cpu_features__.get(d)]
-    except ImportError:
-        best = []
-    return f"{model}; numpy {best[-1] if best else 'baseline'} (numpy {np.__version__})"
-
-
 def seeds_per_environment(per_notebook):
     """The fewest perturbed runs any notebook has in either environment of the rule (default
     and second), over every pass: what the rule's "at least 8 in both environments" is checked
@@ -362,8 +342,6 @@ def main(argv=None):
     meta = {"rule": "ssmc.digits.shown: REL 1e-12, widened by 10x the range and by REL|v|, at most "
                     "MAX_DIGITS significant digits",
             "environments": {k: v for k, v in ENVS.items() if k in {c[0] for c, _ in records}},
-            "seeds_per_environment": min(sum(1 for c, _ in records if c[0] == e and c[1] is not None)
-                                         for e in {c[0] for c, _ in records}),
             "seeds": sorted({c[1] for c, _ in records if c[1] is not None}),
             "notebooks": [Path(n).name for n in notebooks],
             "minutes": round((time.time() - t0) / 60, 1)}
@@ -380,10 +358,13 @@ def main(argv=None):
                       for e in set(envs) | set(per_nb.get(nb, {}))
                       for seeds in [envs.get(e, [])]}
     meta["per_notebook"] = per_nb
+    meta["seeds_per_environment"] = seeds_per_environment(per_nb)
     # which CPU and numpy kernels each pass ran on: "default" is a different environment on each
     prev_passes = (json.loads(OUT.read_text(encoding="utf-8")).get("study", {}).get("passes", [])
                    if OUT.exists() else [])
-    this_pass = {"cpu": _cpu_description(), "envs": sorted({c[0] for c, _ in records}),
+    from ssmc.memo import describe_machine
+
+    this_pass = {"cpu": describe_machine(), "envs": sorted({c[0] for c, _ in records}),
                  "seeds": meta["seeds"], "notebooks": meta["notebooks"],
                  **({"replaced_earlier_passes": True} if a.replace else {})}
     meta["passes"] = prev_passes + ([this_pass] if this_pass not in prev_passes else [])
@@ -393,7 +374,6 @@ def main(argv=None):
             meta["notebooks"] = sorted(set(prev["notebooks"]) | set(meta["notebooks"]))
             meta["environments"] = {**prev.get("environments", {}), **meta["environments"]}
             meta["seeds"] = sorted(set(prev.get("seeds", [])) | set(meta["seeds"]))
-            meta["seeds_per_environment"] = seeds_per_environment(meta["per_notebook"])
             meta["minutes"] = round(prev.get("minutes", 0) + meta["minutes"], 1)
     OUT.write_text(json.dumps({"study": meta, "keys": merged}, indent=1, sort_keys=True, ensure_ascii=False) + "\n",
                    encoding="utf-8")

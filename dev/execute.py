@@ -55,10 +55,7 @@ def environment():
 
     from ssmc import memo
 
-    sys.path.insert(0, str(ROOT / "dev"))
-    from digits_study import _cpu_description
-
-    return {"fingerprint": memo.fingerprint(), "cpu": _cpu_description(),
+    return {"fingerprint": memo.fingerprint(), "cpu": memo.describe_machine(),
             "python": sys.version.split()[0], "numpy": np.__version__,
             "variables": {v: os.environ[v] for v in ("GLIBC_TUNABLES", "NPY_DISABLE_CPU_FEATURES", "OPENBLAS_CORETYPE")
                           if v in os.environ}}

@@ -31,7 +31,7 @@ import platform
 import sys
 from pathlib import Path
 
-__all__ = ["cached", "stored", "key", "enabled", "fingerprint"]
+__all__ = ["cached", "stored", "key", "enabled", "fingerprint", "describe_machine"]
 
 _PACKAGE = Path(__file__).resolve().parent
 
@@ -59,8 +59,32 @@ def _cpu():
     return platform.processor() or platform.machine()
 
 
+def describe_machine():
+    """The processor and numpy's best SIMD kernels here, e.g. ``"AMD EPYC; numpy AVX512_ICL
+    (numpy 2.4.6)"``: what a record of where something ran names (``dev/digits_study.py``,
+    ``dev/execute.py``)."""
+    import numpy as np
+
+    try:
+        from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+        best = [d for d in __cpu_dispatch__ if __cpu_features__.get(d)]
+    except ImportError:
+        best = []
+    return f"{_cpu()}; numpy {best[-1] if best else 'baseline'} (numpy {np.__version__})"
+
+
+_PROBE = []
+
+
 def _fp_probe():
-    """A hash of results whose last bits depend on libm's and numpy's code paths."""
+    """A hash of results whose last bits depend on libm's and numpy's code paths (computed
+    once per process)."""
+    if not _PROBE:
+        _PROBE.append(_compute_fp_probe())
+    return _PROBE[0]
+
+
+def _compute_fp_probe():
     import numpy as np
 
     xs = [0.1 + 0.37 * k for k in range(200)]

@@ -134,9 +134,8 @@ def snap_coordinates(fig):
         for art in ax.get_children():
             try:
                 if isinstance(art, Line2D) and art.get_transform() == data:
-                    x = np.ma.asanyarray(art.get_xdata(orig=True), dtype=float)
-                    y = np.ma.asanyarray(art.get_ydata(orig=True), dtype=float)
-                    if x.shape == y.shape:
+                    x, y = art.get_xdata(orig=True), art.get_ydata(orig=True)
+                    if np.shape(x) == np.shape(y):
                         art.set_data(_snap_axis(x, qx, lx), _snap_axis(y, qy, ly))
                 elif isinstance(art, Collection) and not isinstance(art, (QuadMesh, PatchCollection)):
                     if art.get_transform() == data:

@@ -19,6 +19,7 @@ the book; this plugin closes them:
 from __future__ import annotations
 
 import copy
+import functools
 import os
 from pathlib import Path
 
@@ -60,16 +61,22 @@ def executed_here(notebook, record=None):
     floating-point fingerprint, by ``record`` (default: ``book/executed_on.json``).  ``False``
     when the record is missing or does not name the notebook: nothing says the stored pixels
     come from here."""
-    import json
-
     from ssmc import memo
 
-    path = Path(record) if record is not None else EXECUTED_ON
+    return _recorded(str(Path(record) if record is not None else EXECUTED_ON)).get(notebook) == memo.fingerprint()
+
+
+@functools.lru_cache(maxsize=None)
+def _recorded(path):
+    """``{notebook: fingerprint}`` of the record at ``path`` (read once per process; empty when
+    the record is missing or damaged)."""
+    import json
+
     try:
-        recorded = json.loads(path.read_text(encoding="utf-8")).get("notebooks", {}).get(notebook)
+        notebooks = json.loads(Path(path).read_text(encoding="utf-8")).get("notebooks", {})
     except (OSError, ValueError, AttributeError):
-        return False
-    return recorded == memo.fingerprint()
+        return {}
+    return notebooks if isinstance(notebooks, dict) else {}
 
 
 def image_exclusions_apply(notebook):
