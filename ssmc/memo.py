@@ -142,8 +142,14 @@ def enabled():
     perturbation is active."""
     from . import digits
 
-    if os.environ.get("SSMC_MEMO", "").strip().lower() in ("off", "0", "no", "false"):
+    value = os.environ.get("SSMC_MEMO", "").strip().lower()
+    if value in ("off", "0", "no", "false"):
         return False
+    if value not in ("", "on", "1", "yes", "true"):
+        from .systems import SSMCError
+
+        raise SSMCError(f"SSMC_MEMO: expected on or off, got {os.environ['SSMC_MEMO']!r}; unset it to keep "
+                        "results on disk, SSMC_MEMO=off to compute them in every process")
     return digits.active_seed() is None
 
 

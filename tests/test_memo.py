@@ -129,6 +129,14 @@ def test_ssmc_memo_off_computes_every_time(cache, monkeypatch):
     assert len(calls) == 2 and not (cache / "memo").exists()
 
 
+def test_an_unknown_ssmc_memo_value_is_refused(cache, monkeypatch):
+    monkeypatch.setenv("SSMC_MEMO", "banana")
+    with pytest.raises(SSMCError, match="SSMC_MEMO: expected on or off, got 'banana'"):
+        memo.cached("test.u", lambda: 1)
+    monkeypatch.setenv("SSMC_MEMO", "on")
+    assert memo.cached("test.u", lambda: 1) == 1 and memo.stored("test.u") == 1
+
+
 def test_refresh_recomputes_and_replaces(cache):
     memo.cached("test.r", lambda: 1)
     assert memo.cached("test.r", lambda: 2, refresh=True) == 2
