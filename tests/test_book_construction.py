@@ -381,6 +381,26 @@ def test_eta_window_report(ex, branches):
     assert s.report.count("arc of the unsafe branch outside F") == len(arcs)
 
 
+def test_eta_window_keeps_a_converged_point_that_slsqp_calls_a_failure(ex, branches, monkeypatch):
+    # with OpenBLAS's Prescott kernel SLSQP stops at the same point with "Iteration limit
+    # reached"; the refined minimum (a KKT point on sigma = 0) must not fall back to the trace
+    from scipy import optimize
+
+    fresh = construction.eta_window(ex.manifold, branches)
+    real = optimize.minimize
+
+    def flagged(*args, **kwargs):
+        res = real(*args, **kwargs)
+        res.success, res.message = False, "Iteration limit reached"
+        return res
+
+    monkeypatch.setattr(optimize, "minimize", flagged)
+    again = construction.eta_window(ex.manifold, branches)
+    assert again["eta_lower"] == fresh["eta_lower"]
+    assert np.array_equal(again["argmin_W0_unsafe"], fresh["argmin_W0_unsafe"])
+    assert fresh["eta_lower"] == pytest.approx(16.1136957, abs=1e-7)   # not the trace's 16.113714
+
+
 def test_F_visits_study(ex):
     s = construction.F_visits_study(ex)
     g = s.glued

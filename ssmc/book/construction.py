@@ -325,8 +325,16 @@ def eta_window(manifold: SafeManifold, branches=None):
         res = optimize.minimize(lambda x: float(W(x)), start, method="SLSQP",
                                 constraints=[{"type": "eq", "fun": lambda x: float(S(x).reshape(-1)[0])}],
                                 options={"ftol": 1e-14, "maxiter": 500})
-        if res.success and abs(float(S(res.x).reshape(-1)[0])) < 1e-9:
-            lower, j_min = -float(res.fun), res.x
+        # SLSQP's success flag is not the test: it can report "Iteration limit reached" at a
+        # converged point (seen with another OpenBLAS kernel).  The point is used when it is on
+        # {sigma = 0} and a KKT point: grad W0 parallel to grad sigma, to 1e-6 relative.
+        x = np.asarray(res.x, dtype=float)
+        gW = np.asarray(manifold.energy.numeric("grad")(x), dtype=float).reshape(-1)
+        gS = np.asarray(manifold.numeric("jacobian")(x), dtype=float).reshape(-1)
+        mu = float(gW @ gS) / max(float(gS @ gS), 1e-300)
+        kkt = np.linalg.norm(gW - mu * gS) <= 1e-6 * max(1.0, float(np.linalg.norm(gW)))
+        if abs(float(S(x).reshape(-1)[0])) < 1e-9 and kkt:
+            lower, j_min = -float(res.fun), x
         else:
             j_min = start
     return {"eta_lower": lower, "eta_upper": -sup_safe, "eta_upper_traced": -sup_safe_traced,
