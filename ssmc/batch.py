@@ -242,7 +242,7 @@ def prepare(manifold: SafeManifold, controller, X0, horizon, dt=1e-4, *, phis=No
     PA, PB, PC, TF = _phi_arrays(controller, args, phis, k, m)
     sysm = manifold.system
     scale = check_number("disturbance_scale", disturbance_scale, nonnegative=True) if disturbance else 0.0
-    scalars = (dt, nsteps, dt_last, args.mode, args.q, args.gamma, sysm.eps, sysm.mu, scale, args.boundary_layer,
+    scalars = (dt, nsteps, dt_last, args.mode, args.q, args.gamma, digits.parameter(sysm.eps), digits.parameter(sysm.mu), scale, args.boundary_layer,
                float(band_factor), bool(stop_on_unsafe), conv_tol)
     rows = dict(X0=np.ascontiguousarray(X0.copy()), PA=PA, PB=PB, PC=PC, TF=TF, DLO=DLO, DHI=DHI)
     return BatchJob(manifold=manifold, rows=rows, scalars=scalars, horizon=float(horizon), conv_tol=conv_tol,

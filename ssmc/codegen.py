@@ -44,6 +44,7 @@ from pathlib import Path
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
+from . import digits
 from .systems import SSMCError, t as t_symbol
 
 #: Bump when the template changes so stale cached modules are never used.
@@ -157,7 +158,8 @@ class _Printer(PythonCodePrinter):
 
 def _cse(exprs, subs):
     """Common subexpressions of ``exprs``: ``(reps, reduced)`` as sympy returns them."""
-    exprs = [sp.sympify(e).xreplace(subs) for e in exprs]
+    # the problem's numbers perturbed by value when a digits study perturbs inputs (ssmc.digits)
+    exprs = [digits.perturbed_expr(sp.sympify(e)).xreplace(subs) for e in exprs]
     return sp.cse(exprs, symbols=sp.numbered_symbols("_c"), optimizations="basic")
 
 
@@ -533,6 +535,8 @@ def model_key(manifold):
                                     e.cbf.unsafe.level, tuple(manifold.region.constraints))]
     parts += [manifold.F_kind, repr(manifold.eta), manifold.sigma_from, sp.srepr(manifold.sigma.inner),
               sp.srepr(manifold.sigma.outer)]
+    if digits.active_seed() is not None:     # the module's numbers are perturbed (ssmc.digits)
+        parts.append(f"perturbed by seed {digits.active_seed()}")
     return hashlib.sha256("\x00".join(parts).encode()).hexdigest()[:20]
 
 

@@ -34,7 +34,7 @@ from . import codegen, digits, metrics
 from .control import loop_args
 from .loop_template import sontag_numerator
 from .manifold import SafeManifold
-from .symbolic import Split, SplitFunction
+from .symbolic import Split, SplitFunction, lambdify
 from .systems import check_finite_vector, SSMCError
 from .systems import t as t_symbol
 
@@ -62,7 +62,7 @@ class ClosedLoop:
         self.args = loop_args(controller, self.m)
         self.disturbance = bool(disturbance)
         self._mod = codegen.load(manifold, "numba")
-        self._eps, self._mu = float(sys_.eps), float(sys_.mu)
+        self._eps, self._mu = digits.parameter(sys_.eps), digits.parameter(sys_.mu)
         self._out = [np.zeros(self.n)] + [np.zeros(self.m) for _ in range(4)] + [np.zeros(2)]
         self.nfev = 0
 
@@ -234,9 +234,9 @@ class _Branches:
 
     def __init__(self, splits, states, region):
         self.states = tuple(states)
-        self._in = sp.lambdify(self.states, [s.inner for s in splits], "math")
-        self._out = sp.lambdify(self.states, [s.outer for s in splits], "math")
-        self._reg = sp.lambdify(self.states, list(region.constraints), "math")
+        self._in = lambdify(self.states, [s.inner for s in splits], "math")
+        self._out = lambdify(self.states, [s.outer for s in splits], "math")
+        self._reg = lambdify(self.states, list(region.constraints), "math")
 
     def __call__(self, x):
         if all(c < 0 for c in self._reg(*x)):
@@ -543,9 +543,9 @@ def nominal_filippov(ex, x0, horizon=None, *, horizon_scale=1.0, max_step=1e-3, 
     a_s, (b_s,), (gb_s,) = _lie_splits(ex)
     ev = _Branches([a_s, b_s] + [gb_s.map(lambda M, i=i: M[0, i]) for i in range(n)], S.states, ex.energy.region)
     gradW = _Branches([ex.energy.grad.map(lambda M, i=i: M[0, i]) for i in range(n)], S.states, ex.energy.region)
-    ff = sp.lambdify(S.states, list(S.f), "math")
-    gf = sp.lambdify(S.states, list(S.g[:, 0]), "math")
-    df = sp.lambdify((t_symbol,) + tuple(S.states), S.delta[0], "math")
+    ff = lambdify(S.states, list(S.f), "math")
+    gf = lambdify(S.states, list(S.g[:, 0]), "math")
+    df = lambdify((t_symbol,) + tuple(S.states), S.delta[0], "math")
     gamma = float(ex.gamma)
     unsafe = ex.energy.cbf.unsafe
 
@@ -757,9 +757,9 @@ def nominal_regularized(ex, x0, horizon, eps, *, disturbance=True, rtol=1e-8, at
         raise SSMCError("nominal_regularized: implemented for one input and Delta_g = 0 (Example 2)")
     a_s, (b_s,), _ = _lie_splits(ex)
     ev = _Branches([a_s, b_s], S.states, ex.energy.region)
-    ff = sp.lambdify(S.states, list(S.f), "math")
-    gf = sp.lambdify(S.states, list(S.g[:, 0]), "math")
-    df = sp.lambdify((t_symbol,) + tuple(S.states), S.delta[0], "math")
+    ff = lambdify(S.states, list(S.f), "math")
+    gf = lambdify(S.states, list(S.g[:, 0]), "math")
+    df = lambdify((t_symbol,) + tuple(S.states), S.delta[0], "math")
     gamma, e2 = float(ex.gamma), float(eps) ** 2
 
     def rhs(t, x):

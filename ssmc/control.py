@@ -27,6 +27,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from . import digits
 from .codegen import MODE_NOMINAL, MODE_ROBUST, MODE_SMC
 from .systems import check_number, SSMCError
 from .transient import TrigTransient
@@ -56,11 +57,12 @@ def _no_transient(mode, q, gamma, boundary_layer, m):
 
 
 def _positive(name, value):
-    return check_number(name, value, positive=True)
+    # a design parameter: perturbed by value when a digits study perturbs them (ssmc.digits)
+    return digits.parameter(check_number(name, value, positive=True))
 
 
 def _nonnegative(name, value):
-    return check_number(name, value, nonnegative=True)
+    return digits.parameter(check_number(name, value, nonnegative=True))
 
 
 @dataclass(frozen=True)

@@ -39,13 +39,25 @@ calls it on
   barrier (a root finder), the singular points of ``g0`` (Nelder-Mead), and the bracket of the
   bounded search along a branch of ``{sigma = 0}``.
 
-Not perturbed (yet): the problem's own parameters (the coefficients of ``f``, ``g``, ``V`` and
-``B``, ``lambda``, ``kappa``, ``phi``'s ``alpha`` and ``beta``) and the bounded search for
-``beta`` in :mod:`ssmc.design`.
+* the problem's own parameters, by :func:`perturbed_expr` and :func:`parameter`: every number
+  in an expression where it becomes numeric code (``lambdify`` through
+  :func:`ssmc.symbolic.lambdify`, and the generated loop of :mod:`ssmc.codegen`) -- the
+  coefficients of ``f``, ``g``, ``delta``, ``V`` and ``B``, the box of ``X``, ``lambda``,
+  ``kappa``, ``rho`` -- and the scalar parameters of a design: ``phi``'s ``alpha`` and ``beta``
+  (or its amplitude), the controllers' ``q`` and ``gamma``.  A parameter is perturbed by its
+  value: every occurrence of one number gets the same factor in one run, so ``f``, its
+  gradient's coefficients and the loop stay one problem.  Exponents are not perturbed (``x**2``
+  stays a square), nor is the geometry: the numbers of ``X`` and of ``B`` (with its level set
+  ``D``) stay exact, since ``B``'s poles are ``dX`` by construction (:func:`protect`).  The symbolic layer (identities, exact checks against the paper's formulas)
+  is never perturbed: it is exact on every machine.
+
+Not perturbed: the bounded search for ``beta`` in :mod:`ssmc.design` (its start is a bracket
+that the problem's numbers, perturbed, move).
 """
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import math
 import os
 import re
@@ -56,7 +68,8 @@ import numpy as np
 from .systems import SSMCError
 
 __all__ = ["REL", "MAX_DIGITS", "WIDEN", "Spread", "spread_of", "portable_digits", "shown",
-           "format_sig", "rounded", "perturbed", "perturbation", "active_seed", "sensitive_text"]
+           "format_sig", "rounded", "perturbed", "perturbation", "active_seed", "sensitive_text",
+           "parameter", "perturbed_expr", "protect"]
 
 #: The relative size of the perturbation of every numeric input.
 REL = 1e-12
@@ -277,6 +290,96 @@ def perturbed(x):
         arr = arr * (1.0 + REL * u)
         _state["calls"] += 1
     return float(arr) if scalar else arr
+
+
+def _factor(value):
+    """``1 + REL u`` with ``u`` in ``[-1, 1]`` a function of the active seed and of ``value``
+    alone: one problem parameter gets one factor wherever it occurs in a run."""
+    digest = hashlib.sha256(repr(abs(float(value))).encode()).digest()   # v and -v alike: a = -b stays so
+    u = np.random.default_rng([_state["seed"] % 2 ** 63, int.from_bytes(digest[:8], "little")]).uniform(-1.0, 1.0)
+    return 1.0 + REL * u
+
+
+def parameter(value):
+    """A scalar problem parameter (``alpha``, ``q``, ...) as a float, perturbed by its value
+    (the same factor as every other occurrence of that number) when a perturbation is active;
+    else ``float(value)``."""
+    v = float(value)
+    if active_seed() is None or v == 0.0 or not math.isfinite(v):
+        return v
+    return v * _factor(v)
+
+
+#: The numbers of every region and barrier built in this process (``abs``, as floats): the
+#: geometry of ``X``, ``B`` and ``D``, which :func:`perturbed_expr` leaves exact.
+_GEOMETRY = set()
+
+
+def _numbers(expr):
+    """The absolute values of the finite non-zero numbers of ``expr`` that are not exponents."""
+    import sympy as sp
+
+    out, stack = set(), [sp.sympify(expr)]
+    while stack:
+        e = stack.pop()
+        if isinstance(e, sp.MatrixBase):
+            stack.extend(e)
+        elif e.is_Number:
+            if e.is_finite and e != 0:
+                out.add(abs(float(e)))
+        elif isinstance(e, sp.Pow):
+            stack.append(e.base)
+        else:
+            stack.extend(a for a in e.args if isinstance(a, sp.Basic))
+    return out
+
+
+def protect(*exprs):
+    """Keep the numbers of ``exprs`` exact under :func:`perturbed_expr` in this process.
+
+    A region ``X`` and a barrier ``B`` are one geometry: ``B``'s poles are ``dX`` by
+    construction, and perturbing one of their numbers apart from the others would give ``B``
+    a pole inside ``X``.  :class:`ssmc.systems.Region` and
+    :class:`ssmc.energy.ControlBarrierFunction` protect their numbers; a parameter elsewhere
+    (in ``f``, ``lambda``) with the same value as one of them is then not perturbed either.
+    """
+    for e in exprs:
+        _GEOMETRY.update(_numbers(e))
+
+
+def perturbed_expr(expr):
+    """``expr`` (a sympy expression, matrix, list or tuple of them) with every finite non-zero
+    number that is neither an exponent nor a number of the geometry (:func:`protect`)
+    multiplied by its :func:`parameter` factor, when a perturbation is active; else ``expr``
+    itself.  Perturbed numbers become 53-bit sympy Floats."""
+    if active_seed() is None:
+        return expr
+    import sympy as sp
+
+    if isinstance(expr, (list, tuple)):
+        return type(expr)(perturbed_expr(e) for e in expr)
+    expr = sp.sympify(expr)
+    if isinstance(expr, sp.MatrixBase):
+        return expr.applyfunc(perturbed_expr)
+    memo = {}
+
+    def walk(e):
+        if e in memo:
+            return memo[e]
+        if e.is_Number:
+            v = float(e) if e.is_finite else 0.0
+            out = (e if v == 0.0 or not math.isfinite(v) or abs(v) in _GEOMETRY
+                   else sp.Float(parameter(v), precision=53))
+        elif not e.args or isinstance(e, sp.Symbol):
+            out = e
+        elif isinstance(e, sp.Pow):
+            out = sp.Pow(walk(e.base), e.exp)    # x**2 stays a square
+        else:
+            out = e.func(*[walk(a) for a in e.args])
+        memo[e] = out
+        return out
+
+    return walk(expr)
 
 
 @contextlib.contextmanager

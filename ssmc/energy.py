@@ -19,7 +19,7 @@ from scipy import optimize
 
 from . import digits, sampling
 from .smoothness import classical
-from .symbolic import Split, SplitFunction, project_to_zero_set
+from .symbolic import Split, SplitFunction, lambdify, project_to_zero_set
 from .systems import Region, SSMCError, SSMCWarning, UncertainSystem, check_symbols
 from .digits import rounded
 
@@ -56,8 +56,8 @@ class UnsafeSet:
         self.level = sp.sympify(level)
         self.region = region
         self.name = name
-        self._fd = sp.lambdify([self.states], self.level, "numpy")
-        self._grad = sp.lambdify([self.states], [sp.diff(self.level, s) for s in self.states], "numpy")
+        self._fd = lambdify([self.states], self.level, "numpy")
+        self._grad = lambdify([self.states], [sp.diff(self.level, s) for s in self.states], "numpy")
         self._cache = {}
 
     def level_value(self, points):
@@ -191,6 +191,7 @@ class ControlBarrierFunction:
         check_symbols("CBF", self.inner, self.states)
         check_symbols("unsafe_level", unsafe_level, self.states)
         check_symbols(region.name, sp.Matrix(list(region.constraints)), self.states)
+        digits.protect(self.inner, self.eps, unsafe_level)   # the geometry stays exact (ssmc.digits)
         self.unsafe = UnsafeSet(states, unsafe_level, region)
         self.split = Split(self.inner, -self.eps)
         self._check_construction()
@@ -226,7 +227,7 @@ class ControlBarrierFunction:
                 inward = np.zeros(n)
                 inward[i] = 1.0 if s_ == 0 else -1.0
                 faces.append((P, inward * width[i]))
-        fd = sp.lambdify([self.states], self.unsafe.level, "numpy")
+        fd = lambdify([self.states], self.unsafe.level, "numpy")
 
         def at(fun, inset):
             vals = []
@@ -259,9 +260,9 @@ class ControlBarrierFunction:
         grad = [classical(sp.diff(self.inner, x)) for x in self.states]
         hess = [classical(sp.diff(g, x)) for g in grad for x in self.states]
         eps = float(self.eps)
-        funs = [("value B_in + eps", sp.lambdify([self.states], self.inner + self.eps, "numpy")),
-                ("gradient", sp.lambdify([self.states], grad, "numpy")),
-                ("Hessian", sp.lambdify([self.states], hess, "numpy"))]
+        funs = [("value B_in + eps", lambdify([self.states], self.inner + self.eps, "numpy")),
+                ("gradient", lambdify([self.states], grad, "numpy")),
+                ("Hessian", lambdify([self.states], hess, "numpy"))]
         self.join = {}
         for label, fun in funs:
             worst = []
@@ -535,8 +536,8 @@ class EnergyFunction:
         count = min(sampling.resolve_budget(budget), 65536)
         P = qmc.scale(qmc.Sobol(n, scramble=True, seed=11).random(count), b[:, 0], b[:, 1])
         P = P[self.region.contains(P) & (self.cbf.unsafe.level_value(P) > 0)]
-        gin = sp.lambdify([self.states], list(self.grad.inner), "numpy")
-        hin = sp.lambdify([self.states], [classical(e) for e in sp.hessian(self.split.inner, self.states)], "numpy")
+        gin = lambdify([self.states], list(self.grad.inner), "numpy")
+        hin = lambdify([self.states], [classical(e) for e in sp.hessian(self.split.inner, self.states)], "numpy")
 
         def grad(x):
             return np.asarray(gin(x), dtype=float).reshape(n)

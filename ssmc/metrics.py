@@ -17,6 +17,8 @@ import sympy as sp
 from scipy import optimize
 from scipy.spatial import cKDTree
 
+from .symbolic import lambdify
+
 #: Acceptance tolerances of a refined foot point ``y`` of ``p`` on ``dD = {d = 0}`` (see
 #: :func:`boundary_distance`): the level residual ``|d(y)| <= LEVEL_TOL ||grad d(y)|| max(1, ||y||)``
 #: (``y`` within ``LEVEL_TOL max(1, ||y||)`` of ``dD`` to first order, in state units) and the
@@ -74,7 +76,7 @@ def _hessian(unsafe):
     if key not in unsafe._cache:
         n = len(unsafe.states)
         try:
-            fun = sp.lambdify([unsafe.states], list(sp.hessian(unsafe.level, unsafe.states)), "numpy")
+            fun = lambdify([unsafe.states], list(sp.hessian(unsafe.level, unsafe.states)), "numpy")
             with np.errstate(all="ignore"):
                 fun(np.ascontiguousarray(np.asarray(unsafe.boundary_points(16), dtype=float).T))
         except Exception:      # noqa: BLE001 - any failure of the symbolic route: differences

@@ -320,7 +320,7 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
     radius = verdict.convergence_radius(manifold.region)
     div_box = verdict.divergence_box(manifold.region, x0)
     div_lo, div_hi = verdict.divergence_box(manifold.region, x0, verdict.ESCAPE_FACTOR)
-    loop = (mode, args.pa, args.pb, args.pc, tf, args.q, args.gamma, sysm.eps, sysm.mu, scale, args.boundary_layer,
+    loop = (mode, args.pa, args.pb, args.pc, tf, args.q, args.gamma, digits.parameter(sysm.eps), digits.parameter(sysm.mu), scale, args.boundary_layer,
             float(band_factor))
     x_end = codegen.call_compiled(mod.run, x0, 0, dt, nsteps, dt_last, *loop, record_every, bool(stop_on_unsafe),
                                   float(conv_tol), div_lo, div_hi, X, U, UN, S, P, W, Bv, K, Lp, stats)

@@ -24,6 +24,8 @@ import numpy as np
 import sympy as sp
 from scipy.stats import qmc
 
+from .symbolic import lambdify
+
 _KINKS = (sp.Abs, sp.sign, sp.Heaviside, sp.floor, sp.ceiling)
 
 
@@ -56,7 +58,7 @@ def classical(e):
 
 
 def _numeric(exprs, states):
-    f = sp.lambdify([states], exprs, "numpy")
+    f = lambdify([states], exprs, "numpy")
 
     def call(P):
         cols = np.moveaxis(np.asarray(P, dtype=float), -1, 0)

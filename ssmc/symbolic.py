@@ -18,6 +18,15 @@ from dataclasses import dataclass
 import numpy as np
 import sympy as sp
 
+from . import digits
+
+
+def lambdify(args, expr, modules="numpy"):
+    """``sympy.lambdify(args, expr, modules)`` of ``expr`` with the problem's numbers perturbed
+    by :func:`ssmc.digits.perturbed_expr` (the identity unless a digits study perturbs inputs).
+    Every numeric function the package makes of an expression is made here."""
+    return sp.lambdify(args, digits.perturbed_expr(expr), modules)
+
 
 @dataclass(frozen=True)
 class Split:
@@ -56,8 +65,8 @@ class SplitFunction:
         self.shape = tuple(split.inner.shape) if isinstance(split.inner, sp.MatrixBase) else ()
         flat_in = list(split.inner) if self.shape else [split.inner]
         flat_out = list(split.outer) if self.shape else [split.outer]
-        self._fin = sp.lambdify([self.states], flat_in, "numpy")
-        self._fout = sp.lambdify([self.states], flat_out, "numpy")
+        self._fin = lambdify([self.states], flat_in, "numpy")
+        self._fout = lambdify([self.states], flat_out, "numpy")
 
     @staticmethod
     def _eval(fn, cols, count, size):
@@ -125,7 +134,7 @@ def lambdify_points(expr, states):
     """numpy function of points (k, n) -> (k,) + shape for a scalar or matrix expression."""
     shape = tuple(expr.shape) if isinstance(expr, sp.MatrixBase) else ()
     flat = list(expr) if shape else [expr]
-    fn = sp.lambdify([tuple(states)], flat, "numpy")
+    fn = lambdify([tuple(states)], flat, "numpy")
 
     def call(points):
         pts = np.asarray(points, dtype=float).reshape(-1, len(states))

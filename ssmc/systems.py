@@ -133,6 +133,9 @@ class Region:
         self.constraints = tuple(sp.sympify(c) for c in constraints)
         self.bounds = None if bounds is None else tuple((sp.sympify(lo), sp.sympify(hi)) for lo, hi in bounds)
         self.name = name
+        from . import digits      # (digits imports this module)
+
+        digits.protect(*self.constraints, *(b for pair in (self.bounds or ()) for b in pair))
 
     @classmethod
     def box(cls, states, bounds, name="X"):
@@ -177,7 +180,9 @@ class Region:
         """Boolean mask: which of ``points`` (shape (..., n)) lie in the open region."""
         pts = np.asarray(points, dtype=float)
         if getattr(self, "_fn", None) is None:
-            self._fn = sp.lambdify([self.states], list(self.constraints), "numpy")
+            from .symbolic import lambdify   # (symbolic -> digits -> systems: imported here)
+
+            self._fn = lambdify([self.states], list(self.constraints), "numpy")
         cols = np.moveaxis(pts, -1, 0)
         vals = [np.broadcast_to(np.asarray(v, dtype=float), pts.shape[:-1]) for v in self._fn(cols)]
         return np.all(np.array(vals) < 0, axis=0)
@@ -303,9 +308,11 @@ class UncertainSystem:
         """
         X = np.asarray(samples_x, dtype=float)
         T = np.asarray(samples_t, dtype=float)
-        fd = sp.lambdify([t, self.states], self.delta, "numpy")
-        fD = sp.lambdify([t, self.states], self.Delta_g, "numpy")
-        fr = sp.lambdify([t], self.rho, "numpy")
+        from .symbolic import lambdify   # (symbolic -> digits -> systems: imported here)
+
+        fd = lambdify([t, self.states], self.delta, "numpy")
+        fD = lambdify([t, self.states], self.Delta_g, "numpy")
+        fr = lambdify([t], self.rho, "numpy")
         worst_delta, worst_norm, worst_mu = -np.inf, 0.0, np.inf
         for tt in T:
             r = float(fr(tt))

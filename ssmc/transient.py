@@ -16,6 +16,7 @@ import warnings
 import numpy as np
 
 from .systems import check_finite_vector, check_number, SSMCError, SSMCWarning
+from . import digits
 from .digits import rounded
 
 
@@ -46,9 +47,10 @@ class TrigTransient:
     """
 
     def __init__(self, a, b, c, label=None, tf=None):
-        self.a = np.atleast_1d(np.asarray(a, dtype=float))
-        self.b = np.atleast_1d(np.asarray(b, dtype=float))
-        self.c = np.atleast_1d(np.asarray(c, dtype=float))
+        # perturbed by value when a digits study perturbs the problem's parameters (ssmc.digits):
+        # equal coefficients (alpha + alpha cos t) stay equal, so phi keeps its zeros' structure
+        self.a, self.b, self.c = (np.vectorize(digits.parameter, otypes=[float])(np.atleast_1d(np.asarray(w, dtype=float)))
+                                  for w in (a, b, c))
         if not (self.a.shape == self.b.shape == self.c.shape) or self.a.ndim != 1:
             raise SSMCError(f"phi: a, b, c must be vectors of one length, got {self.a.shape}, {self.b.shape}, {self.c.shape}")
         for name, v in (("a", self.a), ("b", self.b), ("c", self.c)):

@@ -257,3 +257,53 @@ def test_rounded_coordinates_have_no_negative_zero():
     assert got == [1.183503, 0.0] and math.copysign(1.0, got[1]) == 1.0
     assert digits.rounded(np.array([[-0.0, 2.5e-5], [-3.14159, 1.0]]), 4) == [[0.0, 0.0], [-3.1416, 1.0]]
     assert math.copysign(1.0, digits.rounded(-4e-9, 3)) == 1.0
+
+
+def test_the_problem_numbers_are_perturbed_by_value_exponents_and_geometry_kept():
+    """``perturbed_expr``: off by default; under a perturbation every number of ``f`` or of
+    ``lambda`` moves by at most 1e-12 relative, one value gets one factor wherever it occurs,
+    an exponent stays an integer and a number of a region or barrier stays exact."""
+    import sympy as sp
+
+    x, y = sp.symbols("x y", real=True)
+    expr = sp.Rational(4, 5) * sp.tanh(10 * x) + 7 * y ** 2 + sp.Rational(4, 5) * y
+    assert digits.perturbed_expr(expr) is expr
+    from ssmc.systems import Region
+
+    Region.box((x, y), [(7, 9), (-7, 7)])         # a region: its numbers are geometry, kept exact
+    with digits.perturbation(21):
+        p = digits.perturbed_expr(expr)
+        p2 = digits.perturbed_expr([expr, sp.Matrix([[expr]])])
+    pt = {x: 0.3, y: -1.7}
+    exact, moved = float(expr.subs(pt)), float(p.subs(pt))
+    assert moved != exact and abs(moved - exact) <= 3e-12 * abs(exact)
+    nums = sorted(float(a) for a in p.atoms(sp.Number))
+    assert any(abs(v - 0.8) < 1e-11 and v != 0.8 for v in nums)
+    assert len([v for v in nums if abs(v - 0.8) < 1e-11]) == 1          # the two 4/5 got one factor
+    assert 7.0 in nums and 2 in [int(e.exp) for e in p.atoms(sp.Pow)]  # geometry and exponent exact
+    assert p2[0] == p and p2[1][0, 0] == p                               # a seed's factors are fixed
+
+
+def test_a_perturbed_problem_is_one_problem_its_design_numbers_hold_to_1e9():
+    """Example 2 built under a perturbation: lambda, kappa and the coefficients of f move, the
+    geometry (X, B, D) does not, so the design stays valid and eta moves by about 1e-12; the
+    transient alpha + alpha cos t + beta sin t keeps its zero at pi and t_f = 2 atan(alpha/beta)
+    moves within 1e-11; the generated loop is another module."""
+    from ssmc import codegen, examples
+
+    base = examples.example2()
+    with digits.perturbation(23):
+        ex = examples.example2()
+        key = codegen.model_key(ex.manifold)
+        src = codegen.generate_source(ex.manifold)
+        phi = ex.transients[(3.5, 1.5)]
+        eta = float(ex.manifold.eta)
+    eta0 = float(base.manifold.eta)
+    assert eta != eta0 and abs(eta - eta0) <= 1e-9 * eta0
+    assert key != codegen.model_key(base.manifold)
+    assert "1000.0" not in src.replace("1000.00000000", "") and re.search(r"\b(999\.9999999|1000\.000000000)\d*", src)
+    assert phi.a[0] == phi.b[0] != 3.0 and abs(phi.a[0] - 3.0) <= 3e-12
+    assert phi.a[0] + phi.b[0] * math.cos(math.pi) == 0.0
+    tf0 = base.transients[(3.5, 1.5)].tf
+    assert phi.tf != tf0 and abs(phi.tf - tf0) <= 1e-11
+    assert abs(tf0 - 2 * math.atan(3.0)) <= 1e-12    # the exact t_f of alpha = 3, beta = -1

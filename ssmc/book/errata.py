@@ -38,6 +38,7 @@ from .. import continuous
 from ..control import NominalController, UnitSMC
 from ..paper import KINDS, counts_by_kind, paper_shown, verdict
 from ..simulate import simulate
+from ..symbolic import lambdify
 from ..systems import SSMCError
 from ..tables import format_value, markdown_table
 from ..transient import TrigTransient
@@ -247,7 +248,7 @@ def eq14_sign_and_sigma(ex3, horizon=2.0):
     x_in = r3.trajectory.x[ex3.energy.region.contains(r3.trajectory.x)]
     sigV = ex3.manifold.numeric("sigma")(x_in).reshape(-1, 2)
     gW = ex3.energy.numeric("grad")(x_in).reshape(-1, 1, 3)
-    g = sp.lambdify(ex3.states, ex3.system.g, "numpy")
+    g = lambdify(ex3.states, ex3.system.g, "numpy")
     G = np.stack([np.asarray(g(*p), dtype=float) for p in x_in])
     sigW = np.einsum("kij,kjl->kl", gW, G)
     return {"e_toy_plus": eq14_toy(+1), "e_toy_minus": eq14_toy(-1),

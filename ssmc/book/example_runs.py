@@ -36,7 +36,7 @@ from .. import metrics
 from ..continuous import _lie_splits, nominal_fields
 from ..control import NominalController, RobustController, UnitSMC
 from ..simulate import Trajectory, simulate
-from ..symbolic import SplitFunction
+from ..symbolic import SplitFunction, lambdify
 from ..systems import t as t_symbol
 from ..tables import fmt_x0, markdown_table
 from . import Table, captured, markdown
@@ -151,7 +151,7 @@ def channel_study(channels=("first", "second", "both"), kinds=KINDS, *, dt=None,
     for ch in channels:
         ex = examples.get("example3", channel=ch)
         x0 = ex.initial_conditions[0]
-        dfun = sp.lambdify((t_symbol,) + tuple(ex.system.states), list(ex.system.delta), "numpy")
+        dfun = lambdify((t_symbol,) + tuple(ex.system.states), list(ex.system.delta), "numpy")
         vals = np.array([np.broadcast_to(np.asarray(v, dtype=float), tt.shape) for v in dfun(tt, *x0)])
         res = {kind: run(ex, x0, kind, dt=dt, horizon=horizon, horizon_scale=horizon_scale) for kind in kinds}
         res["max_delta_norm"] = float(np.linalg.norm(vals, axis=0).max())

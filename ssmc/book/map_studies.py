@@ -57,6 +57,7 @@ from .. import batch, continuous, design, digits, maps, tables
 from .. import book as _book        # digits_table / sensitive_cells, looked up at call time
 from ..control import RobustController, UnitSMC
 from ..simulate import simulate
+from ..symbolic import lambdify
 from ..systems import SSMCError
 from ..verdict import ENTERED_D, SAFE_CONVERGED
 from . import example_runs, markdown
@@ -702,7 +703,7 @@ def sweep_numbers(ex, sweeps, sensitivity=None):
 
     from ..systems import t as time_symbol
 
-    fd = sp.lambdify([time_symbol, ex.system.states], ex.system.delta, "numpy")
+    fd = lambdify([time_symbol, ex.system.states], ex.system.delta, "numpy")
     zero = np.zeros(ex.system.n)
     amp = max(float(np.linalg.norm(np.asarray(fd(tt, zero), dtype=float))) for tt in np.linspace(0, 2 * np.pi, 4001))
     out = {"maps_sw_k": rob.maps[0].shape[0], "maps_sw_cells": int(np.sum(~rob.maps[0].excluded)),
