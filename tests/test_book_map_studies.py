@@ -175,6 +175,24 @@ def test_count_phrases():
     assert map_studies.percent_phrase(3, 8, 2) == "37.5% (including 2 sensitive cells)"
 
 
+def test_a_count_is_glued_as_computed_and_recorded_as_derived(monkeypatch, tmp_path):
+    """A count of cells is derived from the cells the study judges, so it is glued as this run
+    computes it, even where an earlier study recorded two texts for its key (while it was still
+    finding the sensitive cells); the study records it as "derived", not as a verdict."""
+    from ssmc.book import portable_value, value_kind
+
+    phrase = map_studies.count_phrase(29, 29)
+    assert value_kind(phrase) == "derived" and value_kind("29, all of them sensitive") == "text"
+    _use_study(monkeypatch, {"maps_x": {"kind": "text", "runs": 27,
+                                        "values": ["28, all of them sensitive", "29, all of them sensitive"]}})
+    assert portable_value("maps_x", phrase) == "29, all of them sensitive"
+    assert portable_value("maps_x", "29, all of them sensitive").startswith("sensitive: both 28")
+    rec = tmp_path / "rec.jsonl"
+    monkeypatch.setenv(RECORD_ENV, str(rec))
+    portable_value("maps_y", map_studies.count_cell(1812, 4))
+    assert json.loads(rec.read_text()) == {"key": "maps_y", "kind": "derived", "value": "1812 (4 sensitive)"}
+
+
 def test_recording_returns_no_sensitive_cell_and_records_the_verdicts(small_maps, monkeypatch, tmp_path):
     """While the digits study records (before it knows any cell), no cell is sensitive, the
     verdicts of both steps are recorded under the map's keys, and a claim that fails on this

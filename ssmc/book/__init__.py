@@ -84,11 +84,27 @@ def _table_markdown(text):
     return TableMarkdown(text)
 
 
+class CellCount(str):
+    """A count of a map's cells that carries its sensitive ones (``"87, 84 of them sensitive"``,
+    ``"1812 (4 sensitive)"``): the phrases of :mod:`ssmc.book.map_studies`.
+
+    It is derived from what the digits study judges cell by cell: which cells are sensitive
+    (:func:`sensitive_cells`) and the reference verdict each sensitive cell is counted by.
+    Given those, it is the same in every perturbed run, so it is glued as computed; the study
+    records it (kind ``"derived"``) but does not judge it as a text.  (Judged as a text, a count
+    recorded while the study was still finding sensitive cells would read "sensitive: both
+    28, all of them sensitive and 29, ...", though every run of the final chapter prints one.)
+    """
+
+
 def value_kind(value):
     """How the digits study treats a glued value: ``"float"``, ``"int"``, ``"text"`` (a verdict,
-    a word), ``"markdown"`` (a table or a phrase), or ``"other"`` (a figure, ``None``)."""
+    a word), ``"derived"`` (a :class:`CellCount`), ``"markdown"`` (a table or a phrase), or
+    ``"other"`` (a figure, ``None``)."""
     from IPython.display import Markdown
 
+    if isinstance(value, CellCount):
+        return "derived"
     if isinstance(value, (bool, np.bool_)):
         return "text"
     if isinstance(value, (int, np.integer)):
@@ -109,7 +125,7 @@ def _record(key, kind, value):
     from IPython.display import Markdown
 
     raw = (float(value) if kind == "float" else int(value) if kind == "int" else
-           value.data if isinstance(value, Markdown) else str(value) if kind == "text" else None)
+           value.data if isinstance(value, Markdown) else str(value) if kind in ("text", "derived") else None)
     if kind == "table":   # its cells are recorded one by one; the text only to skip it in displays
         raw = None
     if kind == "float" and not math.isfinite(raw):
@@ -145,6 +161,8 @@ def portable_value(key, value):
             raise SSMCError(f"glue {key!r}: prints {text!r} here but {entry['text']!r} in the digits study; "
                             "rerun dev/digits_study.py")
         return text
+    if kind == "derived":
+        return str(value)        # a count of judged cells (CellCount): the same in every run
     if kind == "text" and entry is not None and len(entry.get("values", ())) > 1:
         return digits.sensitive_text(entry["values"])
     if kind == "markdown" and entry is not None and len(entry.get("values", ())) > 1:

@@ -171,10 +171,13 @@ def sweep_sensitivity(sweeps):
 
 def check_claim(ok, sens, message):
     """Assert a claim of the chapter about cells of a map, on its reference verdicts (``sens``,
-    a :class:`Sensitivity`).  In a digits-study pass that does not know the reference verdicts
-    of the sensitive cells yet, a claim that fails raises nothing: what varies is what the study
-    records.  Returns ``ok``."""
-    if not ok and sens.reference:
+    a :class:`Sensitivity`).  Returns ``ok``.
+
+    The claim is asserted in an unperturbed run that knows the reference verdict of every
+    sensitive cell.  In a perturbed run of the digits study, or in a pass that does not know the
+    reference verdicts yet, a claim that fails raises nothing: a cell that flips there is what
+    the study records, and it becomes a sensitive cell counted by its unperturbed verdict."""
+    if not ok and sens.reference and digits.active_seed() is None:
         raise AssertionError(message)
     return bool(ok)
 
@@ -184,17 +187,17 @@ def count_phrase(n, k):
     ``"12, 3 of them sensitive"``."""
     n, k = int(n), int(k)
     if k == 0:
-        return str(n)
+        return _book.CellCount(n)
     if k == n:
-        return "1, a sensitive one" if n == 1 else f"{n}, all of them sensitive"
-    return f"{n}, {k} of them sensitive"
+        return _book.CellCount("1, a sensitive one" if n == 1 else f"{n}, all of them sensitive")
+    return _book.CellCount(f"{n}, {k} of them sensitive")
 
 
 def count_cell(n, k):
     """A count ``n`` of cells, ``k`` of them sensitive, as a table cell: ``"1812"`` or
     ``"1812 (4 sensitive)"``."""
     n, k = int(n), int(k)
-    return str(n) if k == 0 else f"{n} ({k} sensitive)"
+    return _book.CellCount(n if k == 0 else f"{n} ({k} sensitive)")
 
 
 def percent_phrase(n, total, k):
@@ -205,7 +208,7 @@ def percent_phrase(n, total, k):
     k = int(k)
     if k:
         text += f" (including {k} sensitive cell{'s' if k > 1 else ''})"
-    return text
+    return _book.CellCount(text)
 
 
 def _sens_count(mask, sens_mask):
