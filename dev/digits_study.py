@@ -57,11 +57,16 @@ def execute(notebooks, record, seed, env_name, log):
         client = NotebookClient(nb, timeout=3600, kernel_name="python3",
                                 resources={"metadata": {"path": str(Path(nbpath).parent)}})
         client.execute()
-        # every text a cell shows (printed or displayed), to find displays that vary between runs
-        texts = {}
+        # every text a cell shows (printed or displayed), to find displays that vary between runs,
+        # and a hash of every glued figure, to find figures that vary (images_that_vary)
+        texts, images = {}, {}
         for i, cell in enumerate(nb.cells):
             for j, o in enumerate(cell.get("outputs", [])):
-                if o.get("metadata", {}).get("scrapbook"):
+                book = o.get("metadata", {}).get("scrapbook")
+                if book:
+                    png = o.get("data", {}).get(book.get("mime_prefix", "") + "image/png")
+                    if png:
+                        images[f"{Path(nbpath).name}:{book.get('name')}"] = _hash("".join(png))
                     continue   # glued values are recorded by the glue itself
                 t = o.get("text") if o.get("output_type") == "stream" else \
                     (o.get("data", {}).get("text/markdown") or o.get("data", {}).get("text/plain"))
@@ -70,6 +75,9 @@ def execute(notebooks, record, seed, env_name, log):
         with open(Path(record).with_suffix(".texts.jsonl"), "a", encoding="utf-8") as fh:
             for k, t in texts.items():
                 fh.write(json.dumps({"key": k, "value": t}) + "\n")
+        with open(_images_file(record), "a", encoding="utf-8") as fh:
+            for k, h in images.items():
+                fh.write(json.dumps({"key": k, "value": h}) + "\n")
         if seed == "base":  # kept, to compare the two environments' outputs (dev/compare_outputs.py)
             out = Path(record).parent / f"executed-{env_name}"
             out.mkdir(exist_ok=True)
@@ -82,6 +90,7 @@ def run_config(env_name, seed, notebooks, workdir):
     record = workdir / f"rec-{env_name}-{'base' if seed is None else seed}.jsonl"
     record.unlink(missing_ok=True)
     record.with_suffix(".texts.jsonl").unlink(missing_ok=True)
+    _images_file(record).unlink(missing_ok=True)
     env = dict(os.environ)
     env.pop("SSMC_PERTURB_SEED", None)
     env.update(ENVS[env_name])
@@ -108,6 +117,12 @@ def _config_of(path):
     (an environment's name may hold hyphens: ``no-avx512``)."""
     env, _, seed = path.name.split(".")[0][len("rec-"):].rpartition("-")
     return env, None if seed == "base" else int(seed)
+
+
+def _images_file(record):
+    """The figure hashes of a configuration: ``img-<env>-<seed>.jsonl`` beside its record."""
+    record = Path(record)
+    return record.parent / ("img-" + record.name[len("rec-"):])
 
 
 def _hash(text):
@@ -230,6 +245,19 @@ def unstable_texts(workdir):
     return [(k, list(v.values())) for k, v in sorted(seen.items()) if len(v) > 1]
 
 
+def images_that_vary(workdir):
+    """``{notebook:glue name: number of distinct images}`` of the glued figures whose PNG is not
+    the same in every run of the work directory (any seed, any environment): figures that
+    follow the last bits.  Each must be drawn from what holds, or be one of the figures the
+    portable nbval does not compare byte for byte (``tests/nbval_strict.PORTABLE_IMAGE_EXCLUSIONS``)."""
+    seen = {}
+    for path in sorted(Path(workdir).glob("img-*.jsonl")):
+        for line in path.read_text(encoding="utf-8").splitlines():
+            r = json.loads(line)
+            seen.setdefault(r["key"], set()).add(r["value"])
+    return {k: len(v) for k, v in sorted(seen.items()) if len(v) > 1}
+
+
 def first_difference(a, b):
     la, lb = a.splitlines(), b.splitlines()
     for x, y in zip(la, lb):
@@ -345,6 +373,7 @@ def main(argv=None):
             "seeds": sorted({c[1] for c, _ in records if c[1] is not None}),
             "notebooks": [Path(n).name for n in notebooks],
             "minutes": round((time.time() - t0) / 60, 1)}
+    varying = images_that_vary(workdir)
     # per notebook: every seed and environment it ran in, over all the studies that ran it
     runs_here = {Path(n).name: {e: sorted({c[1] for c, _ in records if c[0] == e and c[1] is not None})
                                 for e in {c[0] for c, _ in records}} for n in notebooks}
@@ -368,6 +397,11 @@ def main(argv=None):
                  "seeds": meta["seeds"], "notebooks": meta["notebooks"],
                  **({"replaced_earlier_passes": True} if a.replace else {})}
     meta["passes"] = prev_passes + ([this_pass] if this_pass not in prev_passes else [])
+    prev_images = (json.loads(OUT.read_text(encoding="utf-8")).get("study", {}).get("images_that_vary", {})
+                   if OUT.exists() else {})
+    if a.replace:     # the replaced notebooks' figures are judged by this study alone
+        prev_images = {k: v for k, v in prev_images.items() if k.split(":", 1)[0] not in meta["notebooks"]}
+    meta["images_that_vary"] = {**prev_images, **{k: max(v, prev_images.get(k, 0)) for k, v in varying.items()}}
     if OUT.exists():   # a study of some notebooks adds to the record of the others
         prev = json.loads(OUT.read_text(encoding="utf-8")).get("study", {})
         if prev.get("notebooks"):
@@ -386,6 +420,8 @@ def main(argv=None):
         print(f"  changed {k}: {old[k].get('text')!r} -> {entries[k].get('text')!r}")
     for k in sens + ranges:
         print(f"  {k}: {entries[k].get('text') or digits_mod.sensitive_text(entries[k]['values'])}")
+    for key, n in varying.items():
+        print(f"  figure {key}: {n} different images under 1e-12 perturbations")
     for key, variants in unstable:
         (c1, v1), (c2, v2) = variants[0], variants[1]
         x, y = first_difference(v1, v2)
