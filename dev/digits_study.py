@@ -44,6 +44,8 @@ SECOND_ENV = {"GLIBC_TUNABLES": "glibc.cpu.hwcaps=-AVX2,-FMA,-AVX", "NPY_DISABLE
 NO_AVX512_ENV = {"NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR"}
 ENVS = {"default": {}, "second": SECOND_ENV, "no-avx512": NO_AVX512_ENV}
 OUT = ROOT / "ssmc" / "book" / "digits.json"
+#: What a pass perturbs (``study.passes``): since pass 7, the problem's parameters too.
+PERTURBS = "initial states, optimiser starts and the problem's parameters (ssmc.digits)"
 
 
 def execute(notebooks, record, seed, env_name, log):
@@ -394,6 +396,7 @@ def main(argv=None):
     from ssmc.memo import describe_machine
 
     this_pass = {"cpu": describe_machine(), "envs": sorted({c[0] for c, _ in records}),
+                 "perturbs": PERTURBS,
                  "seeds": meta["seeds"], "notebooks": meta["notebooks"],
                  **({"replaced_earlier_passes": True} if a.replace else {})}
     meta["passes"] = prev_passes + ([this_pass] if this_pass not in prev_passes else [])

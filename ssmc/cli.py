@@ -112,7 +112,7 @@ def _finite(name, v):
 def cmd_simulate(args):
     from . import examples
     from .control import NominalController, RobustController, UnitSMC
-    from .simulate import simulate
+    from .simulate import BOUND_TOL, simulate
     from .transient import TrigTransient
 
     ex = examples.get(args.example)
@@ -179,7 +179,7 @@ def cmd_simulate(args):
     for note in s.notes:
         print(f"  note: {note}")
     for name, b in s.bounds.items():
-        if b["excess"] > 0:
+        if b["excess"] > BOUND_TOL:
             print(f"  bound {name} exceeded by up to {_fmt(b['excess'])} at t = {_fmt(b['t'])} s")
     hyp = s.hypotheses
     if hyp:

@@ -302,11 +302,11 @@ def _factor(value):
 
 def parameter(value):
     """A scalar problem parameter (``alpha``, ``q``, ...) as a float, perturbed by its value
-    (the same factor as every other occurrence of that number) when a perturbation is active;
-    else ``float(value)``."""
+    (the same factor as every other occurrence of that number) when a perturbation is active,
+    unless it is a number of the geometry (:func:`protect`); else ``float(value)``."""
     v = float(value)
-    if active_seed() is None or v == 0.0 or not math.isfinite(v):
-        return v
+    if active_seed() is None or v == 0.0 or not math.isfinite(v) or abs(v) in _GEOMETRY:
+        return v     # a number of the geometry stays exact here too (protect): eps = 0.5 and a 1/2 of X
     return v * _factor(v)
 
 

@@ -394,7 +394,7 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
     at = lambda k: step_time(int(k), dt, nsteps, dt_last)   # noqa: E731
     bounds = _bound_report(st, at) if scale else {}
     for key, b in bounds.items():
-        if b["excess"] > 0:
+        if b["excess"] > BOUND_TOL:
             warnings.warn(f"{key}: exceeded along the run by up to {b['excess']:.4g} (at t = {b['t']:.6g} s); "
                           "the paper's bound of Section II fails, so Lemma 1's guarantee does not apply",
                           SSMCWarning, stacklevel=2)
@@ -509,6 +509,12 @@ SEARCH_BYTES = 40
 _BOUNDS = (("||delta|| <= rho", "max_delta_excess", "delta_excess_step"),
            ("||Delta_g|| <= eps", "max_Delta_g_excess", "Delta_g_excess_step"),
            ("lambda_min(sym Delta_g) >= mu", "max_mu_excess", "mu_excess_step"))
+
+
+#: A bound of Section II counts as exceeded along a run when its excess is above this: a bound
+#: that holds with equality (``||Delta_g|| = eps`` where ``|cos x3| = 1``) may come out 1e-16
+#: over in floating point; ``check_bounds`` allows the same.
+BOUND_TOL = 1e-12
 
 
 def _bound_report(st, at):

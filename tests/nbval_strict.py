@@ -85,16 +85,83 @@ def image_exclusions_apply(notebook):
     return portable_mode() or not executed_here(notebook)
 
 
-def _without_excluded_images(outputs):
+#: The committed result of the digits study, whose ``study.images_that_vary`` names the figures
+#: (``notebook:glue name``) whose pixels changed under 1e-12 perturbations of the inputs.
+DIGITS_FILE = Path(__file__).resolve().parents[1] / "ssmc" / "book" / "digits.json"
+
+
+@functools.lru_cache(maxsize=None)
+def perturbation_sensitive_figures(path=str(DIGITS_FILE)):
+    """``{notebook: {glue name, ...}}`` of the figures the digits study saw change under 1e-12
+    perturbations (empty when the record is missing)."""
+    import json
+
+    try:
+        varying = json.loads(Path(path).read_text(encoding="utf-8")).get("study", {}).get("images_that_vary", {})
+    except (OSError, ValueError, AttributeError):
+        return {}
+    out = {}
+    for key in varying:
+        nb, _, name = str(key).partition(":")
+        out.setdefault(nb, set()).add(name)
+    return out
+
+
+def _without_excluded_images(outputs, also=()):
     out = []
     for o in outputs:
         meta = o.get("metadata") or {}
         name = meta.get("scrapbook", {}).get("name") if isinstance(meta, dict) else None
-        if name in PORTABLE_IMAGE_EXCLUSIONS and isinstance(o.get("data"), dict):
+        if (name in PORTABLE_IMAGE_EXCLUSIONS or name in also) and isinstance(o.get("data"), dict):
             o = copy.deepcopy(o)
             o["data"] = {k: v for k, v in o["data"].items() if not k.endswith(IMAGE_KEYS)}
         out.append(o)
     return out
+
+
+#: Away from the machine that executed a notebook (and not under ``make test-portable``), a figure
+#: outside :data:`PORTABLE_IMAGE_EXCLUSIONS` is compared to the eye, not byte for byte: the same
+#: size, and at most ``EYE_FRACTION`` of its pixels differ, by more than ``EYE_LEVELS`` levels in
+#: some channel.  Under 1e-12 perturbations the digits study sees most figures change a few bytes
+#: (``study.images_that_vary`` in ``ssmc/book/digits.json``): a vertex rounded to the other side
+#: of a 2^-20 grid line moves a line's antialiasing by a level.  A different curve changes far more.
+EYE_LEVELS = 16
+EYE_FRACTION = 0.002
+
+
+def same_to_the_eye(png_a, png_b, levels=EYE_LEVELS, fraction=EYE_FRACTION):
+    """Whether two PNGs (base64 text or bytes) have one size and differ by more than ``levels``
+    in at most ``fraction`` of their pixels."""
+    import base64
+    import io
+
+    import numpy as np
+    from PIL import Image
+
+    def pixels(png):
+        raw = base64.b64decode("".join(png)) if isinstance(png, (str, list)) else png
+        return np.asarray(Image.open(io.BytesIO(raw)).convert("RGBA"), dtype=np.int16)
+    a, b = pixels(png_a), pixels(png_b)
+    if a.shape != b.shape:
+        return False
+    off = np.any(np.abs(a - b) > levels, axis=-1)
+    return float(off.mean()) <= fraction
+
+
+def _eye_matched(test, ref):
+    """``test`` with each image that matches its stored counterpart to the eye replaced by the
+    stored bytes (so nbval's byte comparison passes it); an image that does not match is kept."""
+    out = []
+    for o_test, o_ref in zip(test, ref):
+        d_t, d_r = o_test.get("data"), o_ref.get("data")
+        if isinstance(d_t, dict) and isinstance(d_r, dict):
+            keys = [k for k in d_t if k.endswith(IMAGE_KEYS) and k in d_r and d_t[k] != d_r[k]]
+            if keys and all(k.endswith("png") and same_to_the_eye(d_t[k], d_r[k]) for k in keys):
+                o_test = copy.deepcopy(o_test)
+                for k in keys:
+                    o_test["data"][k] = d_r[k]
+        out.append(o_test)
+    return out + list(test[len(ref):])
 
 
 def glue_names(outputs) -> list[str]:
@@ -126,7 +193,13 @@ _orig_runtest = IPyNbCell.__dict__.get("_nbval_runtest", IPyNbCell.runtest)
 def _compare_outputs(self, test, ref, skip_compare=None):
     skip = tuple(k for k in (skip_compare or self.parent.skip_compare) if k not in IMAGE_KEYS)
     if image_exclusions_apply(self.fspath.basename):
-        test, ref = _without_excluded_images(test), _without_excluded_images(ref)
+        # another machine: neither the chattering figures nor those whose pixels the digits study
+        # saw change under 1e-12 perturbations are compared, the others to the eye (EYE_LEVELS);
+        # under make test-portable, every figure but the chattering ones byte for byte
+        also = () if portable_mode() else perturbation_sensitive_figures().get(self.fspath.basename, set())
+        test, ref = _without_excluded_images(test, also), _without_excluded_images(ref, also)
+        if not portable_mode():
+            test = _eye_matched(test, ref)
     if not _orig_compare(self, test, ref, skip):
         return False
     fresh, stored = glue_names(test), glue_names(ref)

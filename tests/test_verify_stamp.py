@@ -212,3 +212,41 @@ def test_chattering_figures_are_compared_byte_for_byte_only_where_their_notebook
     assert set(record["notebooks"].values()) <= set(record["environments"])
     monkeypatch.setenv("SSMC_NBVAL_PORTABLE", "1")
     assert all(strict.image_exclusions_apply(name) for name in record["notebooks"])
+
+
+def _png(array):
+    import base64
+    import io
+
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(array.astype("uint8"), "RGBA").save(buf, format="PNG")
+    return base64.b64encode(buf.getvalue()).decode()
+
+
+def test_figures_compared_to_the_eye_on_another_machine():
+    """Away from the executing machine, a figure passes when at most 0.2 % of its pixels differ by
+    more than 16 levels (a line's antialiasing moved by a level passes); another curve, a shifted
+    band of 1 % of the pixels or another size fails, and nbval then sees the fresh bytes."""
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    a = rng.integers(0, 256, size=(100, 100, 4))
+    a[..., 3] = 255
+    nudged = a.copy()
+    nudged[10, 10:30, 0] = np.clip(nudged[10, 10:30, 0] + 3, 0, 255)    # 20 pixels, 3 levels
+    spot = a.copy()
+    spot[50, 50, :3] = 255 - spot[50, 50, :3]                            # 1 pixel (0.01 %) far off
+    band = a.copy()
+    band[:, 40, :3] = 255 - band[:, 40, :3]                               # 100 pixels (1 %) far off
+    assert strict.same_to_the_eye(_png(a), _png(nudged)) and strict.same_to_the_eye(_png(a), _png(spot))
+    assert not strict.same_to_the_eye(_png(a), _png(band))
+    assert not strict.same_to_the_eye(_png(a), _png(a[:90]))
+    key = "application/papermill.record/image/png"
+    ref = [{"output_type": "display_data", "data": {key: _png(a), "text/plain": "<Figure>"}}]
+    ok = [{"output_type": "display_data", "data": {key: _png(nudged), "text/plain": "<Figure>"}}]
+    bad = [{"output_type": "display_data", "data": {key: _png(band), "text/plain": "<Figure>"}}]
+    assert strict._eye_matched(ok, ref)[0]["data"][key] == ref[0]["data"][key]
+    assert strict._eye_matched(bad, ref)[0]["data"][key] == bad[0]["data"][key]
+    assert ok[0]["data"][key] == _png(nudged)                                 # the fresh output is not changed

@@ -1258,7 +1258,10 @@ def unknown_ic_study(example, x0, horizon=4.0):
     lines = [textwrap.fill(f"{SSMCWarning.__name__}: {msg}", 88) for msg in r.warnings]
     for key in UNKNOWN_IC_KEYS:
         v = info[key]
-        lines.append(f"{key:15s} {v if isinstance(v, (list, bool)) else format(v, '.6g')}")
+        # 6 significant digits, a list's entries too (a repr would print the last bits)
+        shown = (v if isinstance(v, bool) else "[" + ", ".join(format(e, ".6g") for e in v) + "]"
+                 if isinstance(v, list) else format(v, ".6g"))
+        lines.append(f"{key:15s} {shown}")
     glued = {f"uic_{key}": info[key]
              for key in ("T_paper", "T_comparison", "reach_time", "min_margin", "mismatch")}
     glued["uic_k0"] = float(tr.gain[0])
