@@ -74,24 +74,62 @@ def _pts(points, k=3):
     return shown + (f" and {len(P) - k} more" if len(P) > k else "")
 
 
-def check_design(manifold, transients=None, *, budget=None):
+def _sampled(holds, points):
+    """The verdict of a sampled check over ``points`` points: ``"inconclusive"`` when it looked
+    at none (a check over zero points never "holds"), else ``holds`` as a bool."""
+    return "inconclusive" if int(points) == 0 else bool(holds)
+
+
+def _c4_row(energy):
+    """c4 = min ||x||^2 on dD (the construction's kappa = -c1 c4 and the lambda bound rest on
+    it): optimised, and KKT-certified or said not to be."""
+    k = energy.constants()
+    cert = k.c4_certificate
+    where = _pts(k.c4_argmin)
+    if cert["holds"]:
+        return CheckRow("c4 = min ||x||^2 on dD: a certified minimum", True,
+                        f"c4 = {fmt_number(k.c4, 6)} at {where}, optimised (SLSQP from the 5 nearest of "
+                        f"{cert['samples']} samples of dD); a KKT point (residuals within tolerance), not below "
+                        "any sample")
+    why = [text for bad, text in (
+        (not cert["constraint_residual"] < 1e-9, "the point is not on dD to 1e-9"),
+        (not cert["stationarity_residual"] < 1e-6, "2x is not a multiple of grad d there (stationarity "
+                                                    "residual above 1e-6: a corner or kink of dD?)"),
+        (not cert["min_over_samples"] >= k.c4 - 1e-9, "a sample of dD lies closer to the origin"),
+        (not cert["inside_X"], "the point is not inside X")) if bad]
+    return CheckRow("c4 = min ||x||^2 on dD: a certified minimum", "inconclusive",
+                    f"not certified: {'; '.join(why)}. c4 = {fmt_number(k.c4, 6)} at {where} is the best point "
+                    f"found (SLSQP from samples), against {cert['samples']} samples of dD: a sampled bound, and "
+                    "kappa = -c1 c4 and the lambda bound rest on it", where)
+
+
+def check_design(manifold, transients=None, *, budget=None, horizon=None):
     """Every check of ``manifold`` (and of ``transients``, a dict ``x0 -> phi``) as a
-    :class:`CheckTable`; ``budget`` bounds the points of each sampled check."""
+    :class:`CheckTable`; ``budget`` bounds the points of each sampled check.  ``horizon``: the
+    runs' length in seconds, when known: the time-dependent bounds of Section II are then
+    sampled over ``[0, horizon]`` (else over one period, ``[0, 2 pi]``), and every row names
+    the set and the number of points it looked at."""
     from . import sampling
 
     energy, system = manifold.energy, manifold.system
     rows = CheckTable()
     cbf = energy.cbf.check_conditions(system, budget=budget)
     c = cbf["i_B_positive_on_D"]
-    rows.append(CheckRow("CBF (i): B > 0 on D", bool(c["holds"]),
+    # a sampled check that looked at no point of its set says nothing: "inconclusive"
+    rows.append(CheckRow("CBF (i): B > 0 on D", _sampled(c["holds"], c["points"]),
                          f"min B on D = {fmt_number(c['min_B_on_D'], 4) if c['min_B_on_D'] is not None else '-'} "
-                         f"over {c['points']} points of D ({sampling.describe(c['sample'])} of X)"))
+                         f"over {c['points']} points of D ({sampling.describe(c['sample'])} of X)"
+                         + ("" if c["points"] else "; no sample point fell in D, so nothing was checked: "
+                            "D is thinner than the sample's spacing (raise the budget)")))
     c = cbf["ii_LgB_zero_implies_LfB_nonpositive"]
-    rows.append(CheckRow("CBF (ii): grad B . g = 0 => grad B . f <= 0", bool(c["holds"]),
+    rows.append(CheckRow("CBF (ii): grad B . g = 0 => grad B . f <= 0", _sampled(c["holds"], c["zero_points"]),
                          f"max grad B . f / ||grad B|| = {fmt_number(c['max_LfB_over_norm_gradB'], 4) if c['max_LfB_over_norm_gradB'] is not None else '-'} "
-                         f"at {c['zero_points']} zeros of grad B . g"))
+                         f"at {c['zero_points']} zeros of grad B . g ({sampling.describe(c['sample'])} of X, refined)"
+                         + ("" if c["zero_points"] else "; no zero of grad B . g was found off D: the condition "
+                            "is vacuous if there is none, which a sample cannot show")))
     c = cbf["iii_sublevel_nonempty"]
     rows.append(CheckRow("CBF (iii): {B <= 0} is not empty", bool(c["holds"]), f"B(0) = {fmt_number(c['B_at_origin'], 4)}"))
+    rows.append(_c4_row(energy))
     a1 = energy.assumption1(budget=budget)
     i = a1["1"]
     rows.append(CheckRow("Assumption 1, item 1: W0 > 0 on D0 (D inside D0)", bool(i["holds"]),
@@ -104,7 +142,8 @@ def check_design(manifold, transients=None, *, budget=None):
     rows.append(CheckRow("Assumption 1, item 3: W0 < 0 on dX", bool(i["holds"]),
                          f"max W0 on dX = {fmt_number(i['max_W0_on_dX'], 4)}", "" if i["holds"] else _pts(i["argmax"])))
     i = a1["4"]
-    rows.append(CheckRow("Assumption 1, item 4 (sampled): a < 0 where b = 0, off D0", bool(i["holds_everywhere"]),
+    rows.append(CheckRow("Assumption 1, item 4 (sampled): a < 0 where b = 0, off D0",
+                         _sampled(i["holds_everywhere"], i["zero_points"]),
                          f"max a = grad W0 . f at {i['zero_points']} zeros of b = grad W0 . g "
                          f"({sampling.describe(i['sample'])}) = {fmt_number(i['max_a_on_b_zero'], 4) if i['max_a_on_b_zero'] is not None else '-'}; "
                          "the paper reads it along the nominal run",
@@ -132,16 +171,24 @@ def check_design(manifold, transients=None, *, budget=None):
     from scipy.stats import qmc
 
     X = qmc.scale(qmc.Sobol(len(b), scramble=True, seed=3).random(64), b[:, 0], b[:, 1])
-    T = np.linspace(0.0, 2 * np.pi, 64)
+    # the time window: the horizon of the runs when it is known (at least one period 2 pi), with
+    # 64 samples per 2 pi
+    t_end = 2 * np.pi if horizon is None else max(2 * np.pi, float(horizon))
+    nt = int(np.ceil(64 * t_end / (2 * np.pi)))
+    T = np.linspace(0.0, t_end, nt)
+    window = "[0, 2 pi]" if horizon is None or t_end == 2 * np.pi else f"[0, {fmt_number(t_end, 4)}] s (the horizon)"
     cb = system.check_bounds(X, T)
+    outside = ("; inside X only: a run checks both bounds at every step, wherever the state goes "
+               "(simulate's hypotheses)")
     rows.append(CheckRow("Section II: ||delta|| <= rho", bool(cb["delta_le_rho"]["holds"]),
-                         f"max ||delta|| - rho = {fmt_number(cb['delta_le_rho']['worst_excess'], 4)} on 64 x 64 "
-                         "samples of X x [0, 2 pi]"))
+                         f"max ||delta|| - rho = {fmt_number(cb['delta_le_rho']['worst_excess'], 4)} on 64 x {nt} "
+                         f"samples of X x {window}" + outside))
     rows.append(CheckRow("Section II: ||Delta_g|| <= eps < 1, lambda_min >= mu",
                          bool(cb["Delta_g_le_eps"]["holds"] and cb["lambda_min_ge_mu"]["holds"]),
                          f"max ||Delta_g|| = {fmt_number(cb['Delta_g_le_eps']['worst_norm'], 4)} (eps = "
                          f"{fmt_number(system.eps, 4)}), min lambda_min = "
-                         f"{fmt_number(cb['lambda_min_ge_mu']['worst_lambda_min'], 4)} (mu = {fmt_number(system.mu, 4)})"))
+                         f"{fmt_number(cb['lambda_min_ge_mu']['worst_lambda_min'], 4)} (mu = {fmt_number(system.mu, 4)}) "
+                         f"on 64 x {nt} samples of X x {window}" + outside))
     for x0, phi in (transients or {}).items():
         chk = phi.check(manifold, x0, warn=False)
         x0s = _pts(x0)

@@ -20,7 +20,7 @@ from scipy import optimize
 from . import digits, sampling
 from .smoothness import classical
 from .symbolic import Split, SplitFunction, lambdify, project_to_zero_set
-from .systems import Region, SSMCError, SSMCWarning, UncertainSystem, check_symbols
+from .systems import Region, SSMCError, SSMCWarning, UncertainSystem, as_real, check_symbols, real_states
 from .digits import rounded
 
 _ORDER = {0: "value", 1: "first derivative", 2: "second derivative"}
@@ -52,8 +52,8 @@ class UnsafeSet:
     """
 
     def __init__(self, states, level, region: Region, name="D"):
-        self.states = tuple(states)
-        self.level = sp.sympify(level)
+        self.states, sub = real_states(states)
+        self.level = as_real(sp.sympify(level), sub)
         self.region = region
         self.name = name
         self._fd = lambdify([self.states], self.level, "numpy")
@@ -179,8 +179,9 @@ class ControlBarrierFunction:
     """``B(x) = B_in(x)`` on ``X`` and ``-eps_B`` elsewhere, with unsafe set ``D = {x in X: d < 0}``."""
 
     def __init__(self, states, inner, region: Region, eps, unsafe_level):
-        self.states = tuple(states)
-        self.inner = sp.sympify(inner)
+        self.states, sub = real_states(states)
+        self.inner = as_real(sp.sympify(inner), sub)
+        unsafe_level = as_real(unsafe_level, sub)
         self.region = region
         self.eps = sp.sympify(eps)
         if self.eps.free_symbols or not self.eps.is_real or not float(self.eps) > 0:
@@ -237,15 +238,40 @@ class ControlBarrierFunction:
                     v = np.asarray(fun(Q.T), dtype=float)
                 vals.append((np.broadcast_to(v, (len(Q),) + v.shape[1:]) if v.ndim <= 1 else v.T, Q))
             return vals
+        def not_inside(value, q, how):
+            raise SSMCError(f"D: not inside {reg.name}: its level d = {value:.4g} <= 0 at x = {rounded(q, 6)}, "
+                            f"next to d{reg.name} ({how}); the part of D outside {reg.name} would count as safe. "
+                            f"Shrink D or enlarge {reg.name} so that d > 0 as d{reg.name} is approached")
         for inset in (1e-3, 1e-6):
             for v, Q in at(fd, inset):
                 bad = np.isfinite(v) & (v <= 0)
                 if np.any(bad):
-                    q = Q[int(np.argmax(bad))]
-                    raise SSMCError(f"D: not inside {reg.name}: its level d = {float(v[bad][0]):.4g} <= 0 at "
-                                    f"x = {rounded(q, 6)}, next to d{reg.name}; the part of D outside "
-                                    f"{reg.name} would count as safe. Shrink D or enlarge {reg.name} so that d > 0 "
-                                    f"as d{reg.name} is approached")
+                    not_inside(float(v[bad][0]), Q[int(np.argmax(bad))], f"sampled: {len(Q)} points of the face")
+        # a sample can pass beside a thin D that pokes out of X: minimise d over each face (just
+        # inside it), from the 4 lowest samples of the face (multistart)
+        from scipy import optimize
+
+        for (v, Q), (P, direction) in zip(at(fd, 1e-6), faces):
+            i = int(np.flatnonzero(direction)[0])
+            free = [j for j in range(n) if j != i]
+            if not free:
+                continue
+            vv = np.where(np.isfinite(v), v, np.inf)
+
+            def d_on_face(y, Q0=Q[0], free=free):
+                z = np.array(Q0, dtype=float)
+                z[free] = y
+                with np.errstate(all="ignore"):
+                    val = float(fd(z))
+                return val if np.isfinite(val) else 1e300
+            for s0 in Q[np.argsort(vv)[:4]]:
+                res = optimize.minimize(d_on_face, s0[free], method="L-BFGS-B",
+                                        bounds=[(b[j, 0], b[j, 1]) for j in free], options={"maxiter": 200})
+                if res.fun <= 0:
+                    z = np.array(Q[0], dtype=float)
+                    z[free] = res.x
+                    not_inside(float(res.fun), z, f"optimised: the minimum of d over the face {self.states[i]} = "
+                               f"{b[i, 0 if direction[i] > 0 else 1]:g}, from its 4 lowest samples")
         # B_in must be C^2 inside X ...
         r = smoothness(self.inner, self.states, b)
         if r["holds"] is False:
@@ -378,7 +404,8 @@ class EnergyFunction:
                  *, c1=None, c2=None, lam_margin=1.25):
         self.system = system
         self.states = system.states
-        self.V = sp.sympify(V)
+        # V written with states not declared real: the system's real symbols of the same names
+        self.V = as_real(sp.sympify(V), {sp.Symbol(s.name): s for s in self.states})
         self.cbf = cbf
         if tuple(cbf.states) != tuple(system.states):
             raise SSMCError(f"cbf: defined on {list(cbf.states)}, the system on {list(system.states)}; "

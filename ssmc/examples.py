@@ -61,10 +61,11 @@ class Problem:
 
     def check(self, budget=None):
         """Every check of the design and of the scenario's transients, as a table
-        (:func:`ssmc.checks.check_design`): name, holds, evidence, where it fails."""
+        (:func:`ssmc.checks.check_design`, its time-dependent bounds over the scenario's
+        horizon): name, holds, evidence, where it fails."""
         from .checks import check_design
 
-        return check_design(self.manifold, self.transients, budget=budget)
+        return check_design(self.manifold, self.transients, budget=budget, horizon=self.horizon)
 
     def default_transient(self, x0):
         """The paper's phi for a paper initial condition; else the family's default design.

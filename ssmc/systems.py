@@ -85,6 +85,42 @@ def check_count(name, value, *, low=1, high=2 ** 62):
     return int(v)
 
 
+_WARNED_NOT_REAL = set()
+
+
+def real_states(states):
+    """``states`` with every symbol that is not declared real replaced by the real symbol of the
+    same name, and the substitution (``{}`` if none).  The construction takes ``|x|``, ``sign``
+    and derivatives of them, which sympy can only print as numeric code for real symbols; a
+    state is a real number, so ``Symbol('x1')`` means ``Symbol('x1', real=True)`` here.  The
+    first time a name is replaced, an :class:`SSMCWarning` says so."""
+    import warnings
+
+    states = tuple(states)
+    bad = [s for s in states if isinstance(s, sp.Symbol) and s.is_real is not True]
+    if not bad:
+        return states, {}
+    sub = {s: sp.Symbol(s.name, real=True) for s in bad}
+    new = [s.name for s in bad if s.name not in _WARNED_NOT_REAL]
+    if new:
+        _WARNED_NOT_REAL.update(new)
+        warnings.warn(f"states: {', '.join(new)} not declared real; the real symbols of the same names are used "
+                      f"(sympy.symbols('{' '.join(s.name for s in bad)}', real=True))", SSMCWarning, stacklevel=3)
+    return tuple(sub.get(s, s) for s in states), sub
+
+
+def as_real(expr, sub):
+    """``expr`` (an expression, a matrix or a sequence of them) with the substitution of
+    :func:`real_states` applied (``expr`` itself when ``sub`` is empty)."""
+    if not sub or expr is None:
+        return expr
+    if isinstance(expr, (list, tuple)):
+        return type(expr)(as_real(e, sub) for e in expr)
+    if isinstance(expr, (int, float)):
+        return expr
+    return sp.sympify(expr).xreplace(sub)
+
+
 def check_symbols(name, expr, allowed, what="the states"):
     """Refuse symbols of ``expr`` other than ``allowed``, naming them (and saying so when a
     symbol only shares its name with an allowed one: sympy tells ``Symbol('x1')`` and
@@ -129,8 +165,8 @@ class Region:
     """
 
     def __init__(self, states, constraints, *, bounds=None, name="X"):
-        self.states = tuple(states)
-        self.constraints = tuple(sp.sympify(c) for c in constraints)
+        self.states, sub = real_states(states)
+        self.constraints = tuple(as_real(sp.sympify(c), sub) for c in constraints)
         self.bounds = None if bounds is None else tuple((sp.sympify(lo), sp.sympify(hi)) for lo, hi in bounds)
         self.name = name
         from . import digits      # (digits imports this module)
@@ -226,7 +262,8 @@ class UncertainSystem:
     notes: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        self.states = tuple(self.states)
+        self.states, sub = real_states(self.states)
+        self.f, self.g, self.delta, self.Delta_g = (as_real(v, sub) for v in (self.f, self.g, self.delta, self.Delta_g))
         n = len(self.states)
         if n == 0:
             raise SSMCError("states: need at least one state symbol")

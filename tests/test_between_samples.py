@@ -1,0 +1,110 @@
+"""No verdict or check rests on points it never looked at: minimal systems of our own, one per
+kind of failure (the cases a new user found are kept apart from the suite)."""
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from ssmc.checks import check_design
+from ssmc.energy import ControlBarrierFunction, EnergyFunction
+from ssmc.manifold import SafeManifold
+from ssmc.systems import Region, SSMCError, SSMCWarning, UncertainSystem, t
+
+x1, x2 = sp.symbols("x1 x2", real=True)
+H = 1 / (1 - (x1 - 2) ** 2) + 1 / (1 - x2 ** 2)          # poles on dX, X = (1, 3) x (-1, 1)
+B = sp.exp(-H) - sp.exp(-4)
+
+
+def box():
+    return Region.box((x1, x2), [(1, 3), (-1, 1)])
+
+
+def manifold(level, f=(x2, -x1), delta=(0,), rho=0, Delta_g=None, eps=0.0, mu=0.0, lam=1000, kappa=-0.7):
+    S = UncertainSystem((x1, x2), f=list(f), g=[[0], [1]], delta=list(delta), rho=rho, Delta_g=Delta_g,
+                        eps=eps, mu=mu)
+    cbf = ControlBarrierFunction((x1, x2), B, box(), eps=sp.exp(-4), unsafe_level=level)
+    return SafeManifold(EnergyFunction(S, x1 ** 2 + x1 * x2 + x2 ** 2, cbf, lam=lam, kappa=kappa), F="X")
+
+
+def row(table, start):
+    (r,) = [r for r in table if r.name.startswith(start)]
+    return r
+
+
+def test_a_needle_of_D_through_dX_between_the_face_samples_is_refused():
+    """D, a needle 2e-4 wide along x1 from 1.6 to 3.2, leaves X through the face x1 = 3 between
+    its samples (spacing 0.05): the face minimisation of d finds it."""
+    needle = ((x1 - 2.4) / 0.8) ** 2 + ((x2 - 0.0123) / 1e-4) ** 2 - 1
+    with pytest.raises(SSMCError, match=r"D: not inside X: .* at x = \[2\.99999.*, 0\.0123\].*optimised: the "
+                                        r"minimum of d over the face x1 = 3"):
+        ControlBarrierFunction((x1, x2), B, box(), eps=sp.exp(-4), unsafe_level=needle)
+    # the same needle kept inside X (it ends at x1 = 2.9) is accepted
+    ControlBarrierFunction((x1, x2), B, box(), eps=sp.exp(-4),
+                           unsafe_level=((x1 - 2.25) / 0.65) ** 2 + ((x2 - 0.0123) / 1e-4) ** 2 - 1)
+
+
+def test_a_check_over_no_point_of_D_is_inconclusive():
+    """D thinner than the sample's spacing (2e-5 across, the grid's spacing is 0.01): no sample
+    point lies in D, so CBF (i) looked at nothing and is "inconclusive", never "holds"."""
+    thin = ((x1 - 2.0) / 0.5) ** 2 + ((x2 - 0.00123) / 1e-5) ** 2 - 1
+    M = manifold(thin, lam=10, kappa=-1)
+    r = row(check_design(M), "CBF (i)")
+    assert r.holds == "inconclusive"
+    assert "over 0 points of D" in r.evidence and "nothing was checked" in r.evidence
+    # a D the sample sees: the row holds, on its points
+    r = row(check_design(manifold(H - 4)), "CBF (i)")
+    assert r.holds is True and " 0 points" not in r.evidence
+
+
+def test_c4_at_a_corner_of_dD_is_not_certified_and_says_so():
+    """D a diamond |x1 - 2| + |x2 - 0.3| < 0.5: the nearest point of dD to the origin is its
+    corner (1.5, 0.3), where 2x is no multiple of any gradient of d.  c4 comes out right (2.34),
+    but its KKT certificate fails, and check_design says so in a row of its own."""
+    diamond = sp.Abs(x1 - 2) + sp.Abs(x2 - sp.Rational(3, 10)) - sp.Rational(1, 2)
+    M = manifold(diamond, lam=10, kappa=-1)
+    k = M.energy.constants()
+    assert k.c4 == pytest.approx(1.5 ** 2 + 0.3 ** 2, abs=1e-6)
+    r = row(check_design(M), "c4 = min ||x||^2 on dD")
+    assert r.holds == "inconclusive"
+    assert "not certified" in r.evidence and "corner or kink" in r.evidence and "sampled bound" in r.evidence
+    r = row(check_design(manifold(H - 4)), "c4 = min ||x||^2 on dD")
+    assert r.holds is True and "KKT point" in r.evidence
+
+
+def test_the_time_bound_is_sampled_over_the_horizon_and_rows_name_their_domain():
+    """delta = sin(t) with rho(t) = 1 for t <= 2 pi and 0.5 after (a bound that only fails after
+    one period): over [0, 2 pi] the row holds, over a 15 s horizon it fails, and each row says
+    which window and how many samples it looked at."""
+    rho = sp.Piecewise((1, t <= 2 * sp.pi), (sp.Rational(1, 2), True))
+    M = manifold(H - 4, delta=(sp.sin(t),), rho=rho)
+    short = row(check_design(M), "Section II: ||delta|| <= rho")
+    assert short.holds is True and "on 64 x 64 samples of X x [0, 2 pi]" in short.evidence
+    long = row(check_design(M, horizon=15.0), "Section II: ||delta|| <= rho")
+    assert long.holds is False and "on 64 x 153 samples of X x [0, 15] s (the horizon)" in long.evidence
+    assert "inside X only" in long.evidence
+
+
+def test_states_not_declared_real_are_accepted_with_one_warning():
+    """Example 2's f written with plain symbols (no real=True), |x2| included: the real symbols of
+    the same names are used, with one warning, and the design and a run work as with real ones."""
+    from ssmc.control import NominalController
+    from ssmc.simulate import simulate
+
+    y1, y2 = sp.symbols("y1 y2")                 # fresh names: the warning is once per name
+    s = (sp.Rational(4, 5) + sp.Rational(1, 5) * sp.exp(-100 * sp.Abs(y2))) * sp.tanh(10 * y2) + y2
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        S = UncertainSystem((y1, y2), f=[y2, -s - y1], g=[[0], [1]], delta=[0], rho=0)
+        X = Region.box((y1, y2), [(1, 3), (-1, 1)])
+        h = 1 / (1 - (y1 - 2) ** 2) + 1 / (1 - y2 ** 2)
+        cbf = ControlBarrierFunction((y1, y2), sp.exp(-h) - sp.exp(-4), X, eps=sp.exp(-4), unsafe_level=h - 4)
+        E = EnergyFunction(S, y1 ** 2 + y1 * y2 + y2 ** 2, cbf, lam=1000, kappa=-0.7)
+    notes = [w for w in caught if issubclass(w.category, SSMCWarning) and "not declared real" in str(w.message)]
+    assert len(notes) == 1 and "y1, y2" in str(notes[0].message)
+    assert all(s.is_real for s in S.states) and S.states == cbf.states == E.states
+    M = SafeManifold(E, F="X")
+    run = simulate(M, NominalController(), (3.5, 1.5), 0.5)
+    assert np.all(np.isfinite(run.x)) and run.summary.steps == 5000
