@@ -85,7 +85,8 @@ def _c4_row(energy):
     it): optimised, and KKT-certified or said not to be."""
     k = energy.constants()
     cert = k.c4_certificate
-    where = _pts(k.c4_argmin)
+    # the minimiser to 4 decimals (a coordinate that is 0 up to rounding prints 0.0, never -6e-09)
+    where = "(" + ", ".join(f"{v:g}" for v in rounded(k.c4_argmin, 4)) + ")"
     if cert["holds"]:
         return CheckRow("c4 = min ||x||^2 on dD: a certified minimum", True,
                         f"c4 = {fmt_number(k.c4, 6)} at {where}, optimised (SLSQP from the 5 nearest of "
@@ -133,14 +134,18 @@ def check_design(manifold, transients=None, *, budget=None, horizon=None):
     a1 = energy.assumption1(budget=budget)
     i = a1["1"]
     rows.append(CheckRow("Assumption 1, item 1: W0 > 0 on D0 (D inside D0)", bool(i["holds"]),
-                         f"min W0 on dD = {fmt_number(i['min_W0_on_dD'], 4)}, inside D {fmt_number(i['min_W0_inside_D'], 4)}",
+                         f"min W0 on dD = {fmt_number(i['min_W0_on_dD'], 4)} "
+                         + ("(the closed form c1 c4 + kappa" if i["min_W0_on_dD_source"] == "closed form" else
+                            f"(over {i['boundary_samples']} samples")
+                         + f" of dD), inside D {fmt_number(i['min_W0_inside_D'], 4)} (over {i['inside_points']} points)",
                          "" if i["holds"] else "on dD, where W0 <= 0"))
     i = a1["2"]
     rows.append(CheckRow("Assumption 1, item 2: U = {W0 <= 0} not empty", bool(i["holds"]),
                          f"W0(0) = {fmt_number(i['W0_at_origin'], 4)}"))
     i = a1["3"]
     rows.append(CheckRow("Assumption 1, item 3: W0 < 0 on dX", bool(i["holds"]),
-                         f"max W0 on dX = {fmt_number(i['max_W0_on_dX'], 4)}", "" if i["holds"] else _pts(i["argmax"])))
+                         f"max W0 on dX = {fmt_number(i['max_W0_on_dX'], 4)} (over {i['points']} points of the faces "
+                         "of X)", "" if i["holds"] else _pts(i["argmax"])))
     i = a1["4"]
     rows.append(CheckRow("Assumption 1, item 4 (sampled): a < 0 where b = 0, off D0",
                          _sampled(i["holds_everywhere"], i["zero_points"]),

@@ -679,11 +679,15 @@ class EnergyFunction:
         inner = self.cbf.unsafe.center + 0.5 * (bd - self.cbf.unsafe.center)
         wi = W(inner)
         items["1"] = self.item1_min_on_dD(bd, wb, float(wi.min()))
+        items["1"]["inside_points"] = int(len(inner))
         w0 = float(W(np.zeros(n)))
         items["2"] = {"statement": "U = {W0 <= 0} is not empty", "W0_at_origin": w0, "holds": w0 <= 0}
         mb, arg = self.max_on_boundary_of_X()
+        b_ = self.region.require_box("max W0 on dX (item 3 of Assumption 1)")
+        side_k = sampling.grid_side(201 if n == 2 else 61, n - 1, sampling.resolve_budget(None) // (2 * n))
         items["3"] = {"statement": "W0 < 0 on dX, so [R^n minus (D0 u U)] and [D0] are disjoint",
-                      "max_W0_on_dX": mb, "argmax": arg.tolist(), "holds": mb < 0}
+                      "max_W0_on_dX": mb, "argmax": arg.tolist(), "holds": mb < 0,
+                      "points": 2 * len(b_) * side_k ** (n - 1)}
         a_f = SplitFunction(self.grad.map(lambda G: G * self.system.f), self.states, self.region)
         b_f = SplitFunction(self.grad.map(lambda G: G * self.system.g), self.states, self.region)
         pts = grid
