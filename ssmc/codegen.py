@@ -48,7 +48,7 @@ from . import digits
 from .systems import SSMCError, t as t_symbol
 
 #: Bump when the template changes so stale cached modules are never used.
-TEMPLATE_VERSION = "10"
+TEMPLATE_VERSION = "11"
 
 MODE_NOMINAL, MODE_ROBUST, MODE_SMC = 0, 1, 2
 MODES = {"nominal": MODE_NOMINAL, "robust": MODE_ROBUST, "smc": MODE_SMC}
@@ -57,14 +57,17 @@ MODES = {"nominal": MODE_NOMINAL, "robust": MODE_ROBUST, "smc": MODE_SMC}
 STATS = ("entered", "first_unsafe_step", "last_outside_band", "max_abs_u", "min_level", "steps",
          "status", "first_F_step", "final_norm", "max_W0_increase_after_tf",
          "max_delta_excess", "delta_excess_step", "max_Delta_g_excess", "Delta_g_excess_step",
-         "max_mu_excess", "mu_excess_step", "path_since_record")
+         "max_mu_excess", "mu_excess_step", "path_since_record", "min_abs_det_g0", "min_abs_det_g0_step",
+         "det_g0_sign_change_step", "abs_det_g0_start")
 #: The local of run() that each entry of STATS is read from.
 _STATS_LOCALS = {"entered": "entered", "first_unsafe_step": "first_unsafe", "last_outside_band": "last_out",
                  "max_abs_u": "max_u", "min_level": "min_level", "steps": "steps", "status": "status",
                  "first_F_step": "first_F", "final_norm": "math.sqrt(_nx)", "max_W0_increase_after_tf": "max_rise",
                  "max_delta_excess": "max_dexc", "delta_excess_step": "dexc_step",
                  "max_Delta_g_excess": "max_gexc", "Delta_g_excess_step": "gexc_step",
-                 "max_mu_excess": "max_mexc", "mu_excess_step": "mexc_step", "path_since_record": "_path"}
+                 "max_mu_excess": "max_mexc", "mu_excess_step": "mexc_step", "path_since_record": "_path",
+                 "min_abs_det_g0": "g0_min", "min_abs_det_g0_step": "g0_min_step",
+                 "det_g0_sign_change_step": "g0_flip", "abs_det_g0_start": "g0_start"}
 #: Why the loop stopped: at the horizon, a non-finite state, a singular g0, ||x|| < conv_tol
 #: (early stop), entry into D (early stop), or the state left the divergence box.
 STATUS_OK, STATUS_NONFINITE, STATUS_SINGULAR, STATUS_CONVERGED, STATUS_UNSAFE_STOP, STATUS_DIVERGED = 0, 1, 2, 3, 4, 5
@@ -415,7 +418,7 @@ def _snippets(manifold, subs):
         L.append("_mexc = mu - min(" + ", ".join(f"_gl{j}" for j in M) + ")")
     S["disturbance_bounds"] = L
     S["work_arrays"] = (["_A = np.zeros((M, M))", "_rhs = np.zeros(M)", "_sol = np.zeros(M)",
-                         "_wa = np.zeros((M, M))", "_wr = np.zeros(M)"] if m > _CLOSED_FORM_M else [])
+                         "_wa = np.zeros((M, M))", "_wr = np.zeros(M)", "_wd = np.zeros((M, M))"] if m > _CLOSED_FORM_M else [])
     # f, g, rho every step; delta and Delta_g only when the disturbance is on
     f_t = [f"_f{i}" for i in N]
     g_t = [f"_g{i}_{j}" for i in N for j in M]
@@ -460,9 +463,11 @@ def _snippets(manifold, subs):
     # w = g0^-1 v, z = g0^-1 dphi
     if m == 1 and _CLOSED_FORM_M >= 1:
         S["g0_singular"] = ["_singular = not abs(_gs0_0) > 1e-300"]
+        S["g0_det"] = ["_gdet = _gs0_0"]
         S["g0_solve"] = ["_w0 = _v0 / _gs0_0", "_z0 = _dphi0 / _gs0_0"]
     elif m == 2 and _CLOSED_FORM_M >= 2:
         S["g0_singular"] = ["_det = _gs0_0 * _gs1_1 - _gs0_1 * _gs1_0", "_singular = not abs(_det) > 1e-300"]
+        S["g0_det"] = ["_gdet = _det"]
         S["g0_solve"] = [line for o, b in (("_w", "_v"), ("_z", "_dphi"))
                          for line in (f"{o}0 = ({b}0 * _gs1_1 - _gs0_1 * {b}1) / _det",
                                       f"{o}1 = (_gs0_0 * {b}1 - _gs1_0 * {b}0) / _det")]
@@ -470,6 +475,7 @@ def _snippets(manifold, subs):
         S["g0_singular"] = ([f"_A[{i}, {j}] = _gs{i}_{j}" for i in M for j in M]
                             + [f"_rhs[{j}] = _v{j}" for j in M]
                             + ["_singular = not solve(_A, _rhs, _sol, _wa, _wr)"])
+        S["g0_det"] = ["_gdet = det(_A, _wd)"]
         S["g0_solve"] = ([f"_w{j} = _sol[{j}]" for j in M] + [f"_rhs[{j}] = _dphi{j}" for j in M]
                          + ["solve(_A, _rhs, _sol, _wa, _wr)   # the same A: not singular either"]
                          + [f"_z{j} = _sol[{j}]" for j in M])

@@ -108,6 +108,17 @@ def run_hypotheses(manifold, controller, x0, trajectory=None):
                               f"t_f = {_g(chk['tf'])}" + ("" if chk["P3"] else
                                                           f", the first zero of phi is {_g(controller.phi.tf_exact)}; "
                                                           f"phi jumps by {_g(controller.phi.jump_at_tf)} at t_f")))
+    g0 = getattr(getattr(trajectory, "summary", None), "g0_along", None)
+    if g0 is not None:
+        if g0["sign_change_time"] is not None:
+            ev = (f"det g0 changed sign along the run at t = {_g(g0['sign_change_time'])} s, near x = "
+                  f"{rounded(g0['x_sign_change'], 4)}: the run crossed g0 = 0")
+        else:
+            ev = (f"min |det g0| along the run = {_g(g0['min_abs_det'])} at t = {_g(g0['t_min'])} s, near x = "
+                  f"{rounded(g0['x_min'], 4)} (every step; {_g(g0['abs_det_start'])} at the start)")
+        out.append(Hypothesis("g0 non-singular along the run", "g0 = (d sigma/dx) g stays non-singular where the "
+                              "state goes (the law inverts it)",
+                              g0["sign_change_time"] is None and not g0["near_singular"], ev))
     if args.mode == codegen.MODE_NOMINAL and trajectory is not None and len(trajectory.x) > 1:
         i4 = manifold.energy.item4_along(trajectory.x, gamma=controller.gamma)
         worst = i4["max_W0dot_along_trajectory"]

@@ -139,6 +139,38 @@ def solve(A, b, out, a, r):
 
 
 @jit
+def det(A, a):
+    """det A (M x M) by Gaussian elimination with partial pivoting, on the workspace a (M x M).
+
+    Used for M > 2 only (M = 1 and M = 2 have closed forms in the loop)."""
+    for i in range(M):
+        for j in range(M):
+            a[i, j] = A[i, j]
+    d = 1.0
+    for c in range(M):
+        p = c
+        best = abs(a[c, c])
+        for i in range(c + 1, M):
+            if abs(a[i, c]) > best:
+                best = abs(a[i, c])
+                p = i
+        if not best > 0.0:
+            return 0.0
+        if p != c:
+            d = -d
+            for j in range(M):
+                tmp = a[c, j]
+                a[c, j] = a[p, j]
+                a[p, j] = tmp
+        d *= a[c, c]
+        for i in range(c + 1, M):
+            fct = a[i, c] / a[c, c]
+            for j in range(c, M):
+                a[i, j] -= fct * a[c, j]
+    return d
+
+
+@jit
 def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, dist_scale, bl, band_factor,
         rec_every, stop_unsafe, conv_tol, div_lo, div_hi, X_rec, U_rec, UN_rec, S_rec, P_rec, W_rec, B_rec, K_rec, L_rec,
         stats):
@@ -181,6 +213,13 @@ def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, di
     gexc_step = -1
     max_mexc = -math.inf
     mexc_step = -1
+    # g0 along the run (robust and SMC laws, which invert it): the smallest |det g0|, and the
+    # first step at which det g0 has the other sign than at the start (the run crossed g0 = 0)
+    g0_min = math.inf
+    g0_min_step = -1
+    g0_sign0 = 0.0
+    g0_start = math.nan
+    g0_flip = -1
     for k in range(nsteps + 1):
         _t = (k0 + k) * dt if k < nsteps else _t_end
         _h = dt if k < nsteps - 1 else dt_last
@@ -249,6 +288,15 @@ def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, di
             # @insert g0_s_v
             # w = g0^-1 v, z = g0^-1 phi' (the same matrix: one singularity test)
             # @insert g0_singular
+            # @insert g0_det
+            if abs(_gdet) < g0_min:
+                g0_min = abs(_gdet)
+                g0_min_step = k
+            if g0_sign0 == 0.0:
+                g0_sign0 = 1.0 if _gdet > 0.0 else -1.0
+                g0_start = abs(_gdet)
+            elif g0_flip < 0 and _gdet * g0_sign0 < 0.0:
+                g0_flip = k
             if _singular:
                 status = 2
                 steps = k
@@ -333,6 +381,11 @@ def closed_loop(_t, x, mode, pa, pb, pc, tf, q, gamma, eps, mu, dist_scale, bl, 
     _pow2, _inv_one_mu = exact_reciprocal(1.0 + mu)
     # @insert work_arrays
     status = 0
+    g0_min = math.inf   # run()'s record of g0 along the run, unused here
+    g0_min_step = -1
+    g0_sign0 = 0.0
+    g0_start = math.nan
+    g0_flip = -1
     for k in range(1):   # the body of run()'s loop, once: a singular g0 breaks out with status 2
         # @insert evaluate
         # @insert control

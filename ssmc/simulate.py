@@ -51,7 +51,10 @@ class Summary:
     ``lambda_min`` of the symmetric part of ``Delta_g`` (Section II; positive: violated), each
     with its time.  ``hypotheses`` lists the paper's hypotheses that fail for this design and
     start, with their evidence (:func:`ssmc.hypotheses.failed_hypotheses`); it is computed on
-    first access.  ``notes`` says what the run did differently from what was asked (recording
+    first access.  ``g0_along`` (robust and SMC laws, which invert ``g0``; ``None`` for the
+    nominal law): the smallest ``|det g0|`` at the steps with its time and state, and the first
+    time ``det g0`` has the other sign than at the start (``None`` if never: the run did not
+    cross ``g0 = 0``), with the state there.  ``notes`` says what the run did differently from what was asked (recording
     thinned by the memory budget).
     """
 
@@ -80,6 +83,7 @@ class Summary:
     bounds: dict = field(default_factory=dict)
     notes: list = field(default_factory=list)
     final_time: float | None = None
+    g0_along: dict | None = None
     _hypotheses: object = field(default=None, repr=False, compare=False)
 
     @property
@@ -408,7 +412,8 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
         tf=(tf if mode == codegen.MODE_ROBUST else None), x0=x0.tolist(),
         margin_sampled_every=(1 if margin_steps == "every step" else record_every), recorded_every=record_every,
         verdict=verdict.VERDICTS[v], converged=(v == verdict.SAFE_CONVERGED), convergence_radius=radius,
-        final_state=final.tolist(), bounds=bounds, notes=[record_note] if record_note else [])
+        final_state=final.tolist(), bounds=bounds, notes=[record_note] if record_note else [],
+        g0_along=_g0_along(st, at, mode, tvec, X))
     tr = Trajectory(tvec, X, U, UN, S, P, W, Bv, K, summary)
     summary.reason = _reason(v, summary, code, final, radius, tr)
     summary._hypotheses = lambda: failed_hypotheses(manifold, controller, x0, tr)
@@ -509,6 +514,30 @@ SEARCH_BYTES = 40
 _BOUNDS = (("||delta|| <= rho", "max_delta_excess", "delta_excess_step"),
            ("||Delta_g|| <= eps", "max_Delta_g_excess", "Delta_g_excess_step"),
            ("lambda_min(sym Delta_g) >= mu", "max_mu_excess", "mu_excess_step"))
+
+
+#: ``|det g0|`` below this fraction of its value at the start counts as singular along a run
+#: (``g0 = 0`` touched without a change of sign; the unit control's gain grows as its inverse).
+NEAR_SINGULAR = 1e-9
+
+
+def _g0_along(st, at, mode, tvec, X):
+    """What the loop recorded of ``det g0`` along the run (see :class:`Summary`); the state at a
+    step is the recorded one nearest in time."""
+    if mode == codegen.MODE_NOMINAL or not st["min_abs_det_g0_step"] >= 0:
+        return None
+
+    def state(k):
+        t_k = float(at(k))
+        return t_k, X[int(np.argmin(np.abs(tvec - t_k)))].tolist()
+    t_min, x_min = state(st["min_abs_det_g0_step"])
+    out = {"min_abs_det": float(st["min_abs_det_g0"]), "t_min": t_min, "x_min": x_min,
+           "abs_det_start": float(st["abs_det_g0_start"]), "sign_change_time": None, "x_sign_change": None}
+    # nearly singular: |det g0| fell below NEAR_SINGULAR times its value at the start
+    out["near_singular"] = bool(out["min_abs_det"] <= NEAR_SINGULAR * out["abs_det_start"])
+    if st["det_g0_sign_change_step"] >= 0:
+        out["sign_change_time"], out["x_sign_change"] = state(st["det_g0_sign_change_step"])
+    return out
 
 
 def _bound_report(st, at):

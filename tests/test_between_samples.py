@@ -108,3 +108,28 @@ def test_states_not_declared_real_are_accepted_with_one_warning():
     M = SafeManifold(E, F="X")
     run = simulate(M, NominalController(), (3.5, 1.5), 0.5)
     assert np.all(np.isfinite(run.x)) and run.summary.steps == 5000
+
+
+def test_a_run_that_crosses_g0_0_outside_the_checked_box_lists_it():
+    """g = (x1 - 12, 0) with V = x1^2 + x2^2: outside X, g0 = (4 x1 - 24)(x1 - 12) vanishes at
+    x1 = 6 and x1 = 12, beyond the box the design check samples, which finds g0 non-singular.
+    The unit SMC from (13, 3), carried by f = -x toward the origin, crosses x1 = 12: the loop
+    sees det g0 change sign, and the run's failed hypotheses say where; |u| reaches 1e5 there."""
+    from ssmc.control import UnitSMC
+    from ssmc.simulate import simulate
+
+    S = UncertainSystem((x1, x2), f=[-x1, -x2], g=[[x1 - 12], [0]], delta=[0], rho=0)
+    cbf = ControlBarrierFunction((x1, x2), B, box(), eps=sp.exp(-4), unsafe_level=H - 4)
+    M = SafeManifold(EnergyFunction(S, x1 ** 2 + x2 ** 2, cbf, lam=10, kappa=-1), F="X")
+    assert M.g0_singularity()["holds"] is True                     # the sampled box misses both zeros
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SSMCWarning)
+        s = simulate(M, UnitSMC(q=0.5), (13.0, 3.0), 1.0).summary
+    assert s.g0_along["sign_change_time"] == pytest.approx(0.03, abs=0.005)
+    assert s.g0_along["x_sign_change"][0] == pytest.approx(12.0, abs=0.01) and s.max_abs_u > 1e4
+    (h,) = [h for h in s.hypotheses if h["name"] == "g0 non-singular along the run"]
+    assert h["holds"] is False and "changed sign along the run at t = 0.03" in h["evidence"]
+    # a start that stays on one side (x1 from 3 down to 0: g0 > 0 throughout) keeps the hypothesis
+    s = simulate(M, UnitSMC(q=0.5), (3.0, 3.0), 1.0).summary
+    assert s.g0_along["sign_change_time"] is None and s.g0_along["min_abs_det"] > 0
+    assert not [h for h in s.hypotheses if h["name"] == "g0 non-singular along the run"]
