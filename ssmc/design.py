@@ -57,7 +57,7 @@ def reaching_margin(example, x0, phi, dt=None, disturbance=True):
     ctrl = RobustController(phi, q=example.q, gamma=example.gamma)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SSMCWarning)
-        tr = simulate(example.manifold, ctrl, x0, phi.tf, dt=dt, disturbance=disturbance, check_phi=False)
+        tr = simulate(example.manifold, ctrl, x0, phi.tf, dt=dt, disturbance=disturbance, check_phi=False, step_check=False)
     return tr.summary.min_barrier_margin
 
 
@@ -106,7 +106,7 @@ def _verify(example, x0, phi, dt, disturbance, horizon):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", SSMCWarning)
             tr = simulate(example.manifold, ctrl, x0, horizon, dt=h, disturbance=disturbance, check_phi=False,
-                          record_every=max(1, int(round(1e-4 / h))))
+                          record_every=max(1, int(round(1e-4 / h))), step_check=False)
         out.append(tr.summary)
     return all(s.verdict == "safe and converged" for s in out), out
 

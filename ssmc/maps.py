@@ -220,7 +220,7 @@ def cell_run(example, smap, i, dt=None, horizon=None, *, early_stop=True, record
     kw = {"stop_on_unsafe": True, "conv_tol": smap.notes["conv_tol"]} if early_stop else {}
     kw["disturbance_scale"] = _params(example, smap.notes.get("params"))["disturbance_scale"]
     return batch.quiet(simulate, example.manifold, ctrl, smap.points[i], smap.horizon if horizon is None else horizon,
-                       dt=smap.dt if dt is None else dt, record_every=record_every, check_phi=False, **kw)
+                       dt=smap.dt if dt is None else dt, record_every=record_every, check_phi=False, **kw, step_check=False)
 
 
 @dataclass

@@ -237,7 +237,7 @@ def _rows_example2():
 
     bad = []
     for x0 in ex.initial_conditions:
-        tr = simulate(ex.manifold, NominalController(gamma=ex.gamma), x0, ex.horizon, disturbance=False)
+        tr = simulate(ex.manifold, NominalController(gamma=ex.gamma), x0, ex.horizon, disturbance=False, step_check=False)
         it4 = ex.energy.assumption1(trajectory=tr.x)["4"]
         if not it4["holds"]:
             bad.append(f"({x0[0]:g}, {x0[1]:g}): max dW0/dt {it4['max_W0dot_along_trajectory']:.3g}")
@@ -450,12 +450,12 @@ def _rows_general():
     ex = examples.get("example3")
     x0 = ex.initial_conditions[0]
     from .control import UnitSMC
-    tr = simulate(ex.manifold, UnitSMC(q=ex.q), x0, 2.0)
+    tr = simulate(ex.manifold, UnitSMC(q=ex.q), x0, 2.0, step_check=False)
     rows.append(Row("ex3.smc_crosses_D", "Ex. 3 / Fig. 7: the green trajectory (eq. (14)) crosses D", "crosses D",
                     f"enters D at t = {tr.summary.first_unsafe_time:.4g} s" if tr.summary.entered_unsafe else "stays out of D",
                     bool(tr.summary.entered_unsafe), "with the minus sign; min signed distance to dD "
                     f"{tr.summary.min_barrier_margin:.3g}", kind="computed"))
-    tr = simulate(ex.manifold, RobustController(ex.default_transient(x0), q=ex.q), x0, 2.0)
+    tr = simulate(ex.manifold, RobustController(ex.default_transient(x0), q=ex.q), x0, 2.0, step_check=False)
     rows.append(Row("ex3.robust_safe", "Ex. 3 / Fig. 7: the blue trajectory avoids D", "avoids D",
                     "avoids D" if not tr.summary.entered_unsafe else "enters D", not tr.summary.entered_unsafe,
                     f"min signed distance to dD {tr.summary.min_barrier_margin:.3g}", kind="computed"))
@@ -470,7 +470,7 @@ def _rows_general():
         ('thm1.missing_term', 'Theorem 1 proof: dW0/dt', 'two terms', 'three terms', False, 'a term sigma g0^-1 sigma_dot^T is dropped; it vanishes for t >= t_f, so the conclusion stands'),
         ('ex3.gradV_zero_notation', 'Ex. 3: {grad V . g = 0} = {x1 = x3 = 0} n D = {}', '= {}', '{x1 = x3 = 0} (the x2-axis)', False, 'the set is the x2-axis; its intersection with D is empty'),
     )]
-    tr = simulate(ex.manifold, RobustController(ex.default_transient(x0), q=ex.q), x0, 2.0)
+    tr = simulate(ex.manifold, RobustController(ex.default_transient(x0), q=ex.q), x0, 2.0, step_check=False)
     enteredF = tr.summary.entered_F_time
     rows.append(Row("ex3.reaching_in_F", "Ex. 3 / Lemma 1 proof: where its inequalities hold (F_r = F = X)",
                     "the lemma states no condition on x(t); its proof argues only for x outside F_r",

@@ -54,7 +54,9 @@ class Summary:
     first access.  ``g0_along`` (robust and SMC laws, which invert ``g0``; ``None`` for the
     nominal law): the smallest ``|det g0|`` at the steps with its time and state, and the first
     time ``det g0`` has the other sign than at the start (``None`` if never: the run did not
-    cross ``g0 = 0``), with the state there.  ``notes`` says what the run did differently from what was asked (recording
+    cross ``g0 = 0``), with the state there.  ``step_check``: for a run whose verdict is not "safe and converged", the
+    same run at ``dt/2`` (its ``dt``, ``verdict``, ``reason``, ``first_unsafe_time``,
+    ``min_barrier_margin`` and whether the verdict is the ``same``); ``None`` otherwise.  ``notes`` says what the run did differently from what was asked (recording
     thinned by the memory budget).
     """
 
@@ -84,6 +86,7 @@ class Summary:
     notes: list = field(default_factory=list)
     final_time: float | None = None
     g0_along: dict | None = None
+    step_check: dict | None = None
     _hypotheses: object = field(default=None, repr=False, compare=False)
 
     @property
@@ -106,7 +109,7 @@ class Summary:
         d = self.as_dict()
         keys = ("verdict", "reason", "converged", "entered_unsafe", "first_unsafe_time", "min_barrier_margin",
                 "reach_time", "final_norm", "max_abs_u", "steps", "status", "margin_sampled_every", "recorded_every", "bounds",
-                "hypotheses", "notes")
+                "hypotheses", "notes", "step_check")
         return {k: d[k] for k in keys}
 
 
@@ -263,7 +266,7 @@ def validate_x0(manifold: SafeManifold, x0):
 
 def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, disturbance=True, record_every=1,
              backend="numba", band_factor=4.0, stop_on_unsafe=False, conv_tol=0.0, check_phi=True,
-             max_memory=DEFAULT_MAX_MEMORY, disturbance_scale=1.0):
+             max_memory=DEFAULT_MAX_MEMORY, disturbance_scale=1.0, step_check=True):
     """Integrate the closed loop from ``x0`` for ``horizon`` seconds.
 
     Parameters
@@ -285,7 +288,13 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
         :data:`DEFAULT_MAX_MEMORY`, 2 GiB).  A run that would take more records every k-th
         step instead, with a warning and a note in ``Summary.notes`` (:func:`plan_records`);
         a budget too small for the summary is refused.
+    step_check : when the verdict is not ``"safe and converged"``, run again at ``dt/2`` (the
+        same start, horizon and options, recording only what the summary needs, silently) and
+        report it in ``Summary.step_check`` and in the reason: a verdict that changes with the
+        step is an artefact of Euler's discretisation, not a property of the closed loop.
+        False skips it (a study that runs its own steps).
     """
+    x0_given = x0
     if not isinstance(manifold, SafeManifold):
         raise SSMCError(f"manifold: expected a SafeManifold, got {type(manifold).__name__}")
     dt, nsteps, dt_last = validate_step(dt, horizon)
@@ -416,6 +425,15 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
         g0_along=_g0_along(st, at, mode, tvec, X))
     tr = Trajectory(tvec, X, U, UN, S, P, W, Bv, K, summary)
     summary.reason = _reason(v, summary, code, final, radius, tr)
+    if step_check and v != verdict.SAFE_CONVERGED:
+        summary.step_check = _half_step(manifold, controller, x0_given, horizon, dt, summary,
+                                        dict(disturbance=disturbance, backend=backend, band_factor=band_factor,
+                                             stop_on_unsafe=stop_on_unsafe, conv_tol=conv_tol, check_phi=check_phi,
+                                             max_memory=max_memory, disturbance_scale=disturbance_scale))
+        half = summary.step_check
+        summary.reason += (f"; at dt/2 = {half['dt']:g} s: {half['verdict']}"
+                           + (": the verdict depends on the step" if half["verdict"] != summary.verdict else
+                              ", the same verdict"))
     summary._hypotheses = lambda: failed_hypotheses(manifold, controller, x0, tr)
     return tr
 
@@ -519,6 +537,19 @@ _BOUNDS = (("||delta|| <= rho", "max_delta_excess", "delta_excess_step"),
 #: ``|det g0|`` below this fraction of its value at the start counts as singular along a run
 #: (``g0 = 0`` touched without a change of sign; the unit control's gain grows as its inverse).
 NEAR_SINGULAR = 1e-9
+
+
+def _half_step(manifold, controller, x0, horizon, dt, summary, kwargs):
+    """The run again at ``dt/2`` (silent; it records what its summary needs), for
+    :attr:`Summary.step_check`: its step, verdict, reason and first time in ``D``."""
+    half = dt / 2
+    nsteps = int(math.ceil(float(horizon) / half))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        s2 = simulate(manifold, controller, x0, horizon, half, record_every=max(1, nsteps // 2000), step_check=False,
+                      **kwargs).summary
+    return {"dt": half, "verdict": s2.verdict, "reason": s2.reason, "first_unsafe_time": s2.first_unsafe_time,
+            "min_barrier_margin": s2.min_barrier_margin, "same": s2.verdict == summary.verdict}
 
 
 def _g0_along(st, at, mode, tvec, X):

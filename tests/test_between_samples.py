@@ -133,3 +133,28 @@ def test_a_run_that_crosses_g0_0_outside_the_checked_box_lists_it():
     s = simulate(M, UnitSMC(q=0.5), (3.0, 3.0), 1.0).summary
     assert s.g0_along["sign_change_time"] is None and s.g0_along["min_abs_det"] > 0
     assert not [h for h in s.hypotheses if h["name"] == "g0 non-singular along the run"]
+
+
+def test_a_verdict_that_is_an_artefact_of_the_step_says_so():
+    """f = (-3000 x1, -x2): the stiff mode makes Euler unstable at dt = 1e-3 (|1 - 3| > 1).  The
+    run "diverged", and simulate reruns it at dt/2, where it is safe and converged: the reason
+    says that the verdict depends on the step, and the verdict itself stays one of the five.  At
+    dt = 5e-4 the run is safe and converged, with no step check."""
+    from ssmc.control import NominalController
+    from ssmc.simulate import simulate
+
+    M = manifold(H - 4, f=(-3000 * x1, -x2))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SSMCWarning)
+        s = simulate(M, NominalController(), (0.5, 2.0), 5.0, 1e-3).summary
+    assert s.verdict == "diverged"
+    assert s.step_check["dt"] == 5e-4 and s.step_check["verdict"] == "safe and converged"
+    assert s.step_check["same"] is False
+    assert s.reason.endswith("at dt/2 = 0.0005 s: safe and converged: the verdict depends on the step")
+    assert s.cli_dict()["step_check"]["verdict"] == "safe and converged"
+    s = simulate(M, NominalController(), (0.5, 2.0), 5.0, 5e-4).summary
+    assert s.verdict == "safe and converged" and s.step_check is None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SSMCWarning)
+        s = simulate(M, NominalController(), (0.5, 2.0), 5.0, 1e-3, step_check=False).summary
+    assert s.verdict == "diverged" and s.step_check is None and "dt/2" not in s.reason

@@ -455,7 +455,8 @@ def test_summary_fields(sim, ex2):
     assert set(s.cli_dict()) == {"verdict", "reason", "converged", "entered_unsafe", "first_unsafe_time",
                                  "min_barrier_margin", "reach_time", "final_norm", "max_abs_u", "steps", "status",
                                  "margin_sampled_every", "recorded_every", "bounds", "hypotheses",
-                                 "notes"}
+                                 "notes", "step_check"}
+    assert s.step_check is None                       # safe and converged: no rerun at dt/2
     assert s.verdict == "safe and converged" and s.converged
     assert s.as_dict()["min_barrier_margin"] == s.min_barrier_margin
     np.testing.assert_allclose(tr.norm, np.linalg.norm(tr.x, axis=1))

@@ -208,10 +208,10 @@ def figure1_runs(example=None, pole=None, x0_classical=None, x0_safe=None, horiz
     xb = d["x0_safe"] if x0_safe is None else tuple(x0_safe)
     hz = d["horizon"] if horizon is None else horizon
     design = linear_sliding_manifold(ex, [pole])
-    classical = simulate(design.manifold, UnitSMC(ex.q, gamma=ex.gamma), xa, hz, record_every=record_every)
-    smc = simulate(ex.manifold, UnitSMC(ex.q, gamma=ex.gamma), xb, hz, record_every=record_every)
+    classical = simulate(design.manifold, UnitSMC(ex.q, gamma=ex.gamma), xa, hz, record_every=record_every, step_check=False)
+    smc = simulate(ex.manifold, UnitSMC(ex.q, gamma=ex.gamma), xb, hz, record_every=record_every, step_check=False)
     phi = ex.default_transient(xb)
-    robust = simulate(ex.manifold, RobustController(phi, ex.q, gamma=ex.gamma), xb, hz, record_every=record_every)
+    robust = simulate(ex.manifold, RobustController(phi, ex.q, gamma=ex.gamma), xb, hz, record_every=record_every, step_check=False)
     return {"design": design, "classical": classical, "smc": smc, "robust": robust, "phi": phi,
             "pole": pole, "x0_classical": xa, "x0_safe": xb, "horizon": hz}
 
@@ -495,7 +495,7 @@ def beta_runs(example, x0, betas, alpha=None, q=None):
     out = []
     for beta in np.asarray(betas, dtype=float):
         phi = TrigTransient.paper_family(alpha, float(beta))
-        tr = simulate(example.manifold, RobustController(phi, q), x0, phi.tf + 1.0, check_phi=False)
+        tr = simulate(example.manifold, RobustController(phi, q), x0, phi.tf + 1.0, check_phi=False, step_check=False)
         reach = tr.t <= phi.tf
         out.append((float(beta), tr, float(metrics.min_margin(unsafe, tr.x[reach])[0])))
     return out
@@ -1150,7 +1150,7 @@ def lemma1_study(example, transients, horizon=8.0, record_every=10):
 
     m = example.manifold
     runs = [(x0, simulate(m, RobustController(phi, example.q, gamma=example.gamma), x0, horizon,
-                          record_every=record_every)) for x0, phi in transients.items()]
+                          record_every=record_every, step_check=False)) for x0, phi in transients.items()]
     noms = [run(example, x0, "nominal", horizon=horizon, record_every=record_every).trajectory for x0 in transients]
     bands = [metrics.euler_band(m, tr) for _, tr in runs]
     res = []

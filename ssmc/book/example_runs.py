@@ -92,7 +92,7 @@ def run(ex, x0, kind, *, dt=None, horizon=None, horizon_scale=1.0, record_every=
     dt = ex.dt if dt is None else float(dt)
     horizon = (ex.horizon if horizon is None else float(horizon)) * float(horizon_scale)
     ctrl = controller_for(ex, kind, x0)
-    tr, msgs = captured(simulate, ex.manifold, ctrl, x0, horizon, dt=dt, record_every=record_every, **kwargs)
+    tr, msgs = captured(simulate, ex.manifold, ctrl, x0, horizon, dt=dt, record_every=record_every, **kwargs, step_check=False)
     return Run(ex.name, tuple(float(v) for v in x0), kind, dt, horizon, tr, msgs)
 
 

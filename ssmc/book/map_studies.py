@@ -539,7 +539,7 @@ def single_runs(ex, arc, rob, zmap, trap=(1.1, 0.6), horizon=3.0, step_horizon=4
     # (i) a start on the lower part of the arc: sigma(x0) = 0, so no reaching phase (phi = 0)
     x_arc = arc[len(arc) // 4]
     on_arc = {dt: batch.quiet(simulate, ex.manifold, UnitSMC(ex.q, gamma=ex.gamma), x_arc, horizon, dt=dt,
-                              record_every=10) for dt in (ex.dt, ex.dt / 2)}
+                              record_every=10, step_check=False) for dt in (ex.dt, ex.dt / 2)}
     # (ii) the map's cell next to the arc, with the phi of design.reaching_design and with the map's phi = 0
     i_trap = zmap.nearest(trap)
     x_trap = zmap.points[i_trap]
@@ -552,7 +552,7 @@ def single_runs(ex, arc, rob, zmap, trap=(1.1, 0.6), horizon=3.0, step_horizon=4
         refusal = str(err)
     d_trap = design.reaching_design(ex, x_trap)
     trap_auto = batch.quiet(simulate, ex.manifold, RobustController(d_trap.phi, ex.q, gamma=ex.gamma), x_trap,
-                            horizon, record_every=10)
+                            horizon, record_every=10, step_check=False)
     trap_map = maps.cell_run(ex, zmap, i_trap, horizon=horizon, early_stop=False, record_every=10)
     # (iii) a step-dependent cell of the overview map, outside X, at three steps
     s = map_sensitivity(rob, overview_key("robust")) if sensitivity is None else sensitivity
@@ -626,7 +626,7 @@ def perturbation_study(ex, zmap, x, horizon, eps=1e-12):
         for dt in (ex.dt, ex.dt / 2):
             ctrl = maps.cell_controller(ex, zmap, i_flip)
             s = batch.quiet(simulate, ex.manifold, ctrl, zmap.points[i_flip] + shift, horizon, dt=dt, check_phi=False,
-                            stop_on_unsafe=True, conv_tol=zmap.notes["conv_tol"]).summary
+                            stop_on_unsafe=True, conv_tol=zmap.notes["conv_tol"], step_check=False).summary
             row[dt] = f"enters $\\mathcal{{D}}$ at {s.first_unsafe_time:.4f} s" if s.entered_unsafe else "safe and converged"
         rows.append(row)
     return {"maps_eps": eps, "maps_flip_x1": float(zmap.points[i_flip][0]),
@@ -654,10 +654,10 @@ def design_study(ex, horizon):
         d = design.auto_transient(ex, x0)
         paper = ex.transients[x0]
         full = batch.quiet(simulate, ex.manifold, RobustController(d.phi, ex.q, gamma=ex.gamma), x0, horizon,
-                           record_every=100).summary
+                           record_every=100, step_check=False).summary
         if x0 == (2.0, 1.0):
             reach = batch.quiet(simulate, ex.manifold, RobustController(d.phi, ex.q, gamma=ex.gamma), x0, d.tf,
-                                check_phi=False).summary
+                                check_phi=False, step_check=False).summary
             out["maps_des_t1"] = reach.min_barrier_margin_time
         rows.append({"x0": tables.fmt_x0(x0), "sigma0": float(ex.manifold.sigma_at(x0)[0]),
                      "paper": f"({paper.a[0]:g}, {paper.c[0]:g})", "paper_margin": d.paper_margin,

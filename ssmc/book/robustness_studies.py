@@ -103,7 +103,7 @@ def run_robust(ex, x0, *, dt=None, horizon=None, boundary_layer=0.0, record_ever
     horizon = ex.horizon if horizon is None else float(horizon)
     rec = max(1, int(round(1e-4 / dt))) if record_every is None else int(record_every)
     tr, msgs = captured(simulate, ex.manifold, robust_controller(ex, x0, boundary_layer), x0, horizon, dt,
-                    record_every=rec, disturbance=disturbance)
+                    record_every=rec, disturbance=disturbance, step_check=False)
     row = sliding_metrics(ex.manifold, tr)
     row.update(trajectory=tr, warnings=msgs, boundary_layer=float(boundary_layer))
     return row
@@ -178,7 +178,7 @@ def euler_step_study(ex, dts, x0s=None, *, horizon=None, references=None, nomina
                 row["state_err"] = state_error(tr, references[tuple(x0)])
             if nominal:
                 rec = max(1, int(round(1e-4 / dt)))
-                ntr, _ = captured(simulate, ex.manifold, NominalController(gamma=ex.gamma), x0, horizon, dt, record_every=rec)
+                ntr, _ = captured(simulate, ex.manifold, NominalController(gamma=ex.gamma), x0, horizon, dt, record_every=rec, step_check=False)
                 ns = ntr.summary
                 row.update(nominal_safe=ns.safe, nominal_margin=ns.min_barrier_margin,
                            nominal_first_unsafe=ns.first_unsafe_time, nominal_max_u=ns.max_abs_u)
@@ -245,7 +245,7 @@ def variable_step_study(ex, x0, horizon, solvers, *, budget=150_000, euler_dts=(
             for m, r in solvers]
     euler = []
     for dt in euler_dts:
-        tr, _ = captured(simulate, ex.manifold, ctrl, x0, horizon, dt)
+        tr, _ = captured(simulate, ex.manifold, ctrl, x0, horizon, dt, step_check=False)
         euler.append({"method": "Euler", "dt": float(dt), "nfev": tr.summary.steps, "t_end": float(tr.t[-1]),
                       "state_err": state_error(tr, ref), "safe": tr.summary.safe,
                       "err_max": float(np.abs(tr.sigma - tr.phi).max())})
