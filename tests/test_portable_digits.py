@@ -307,3 +307,17 @@ def test_a_perturbed_problem_is_one_problem_its_design_numbers_hold_to_1e9():
     tf0 = base.transients[(3.5, 1.5)].tf
     assert phi.tf != tf0 and abs(phi.tf - tf0) <= 1e-11
     assert abs(tf0 - 2 * math.atan(3.0)) <= 1e-12    # the exact t_f of alpha = 3, beta = -1
+
+
+def test_every_figure_that_varies_under_perturbation_is_listed_in_the_readme():
+    """The figures the digits study saw change under 1e-12 perturbations are not compared on
+    another machine (tests/nbval_strict.py): the README names each, with the reason."""
+    from tests.nbval_strict import PORTABLE_IMAGE_EXCLUSIONS, perturbation_sensitive_figures
+
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = readme.split("**Figures whose pixels vary under 1e-12 perturbations.**", 1)[1].split("\n\n", 2)[1]
+    names = {n for names in perturbation_sensitive_figures().values() for n in names}
+    assert names, "the committed study lists no figure"
+    for name in sorted(names - set(PORTABLE_IMAGE_EXCLUSIONS)):
+        assert f"`{name}`" in section, name
+    assert section.count("`fig") == len(names - set(PORTABLE_IMAGE_EXCLUSIONS))
