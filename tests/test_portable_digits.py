@@ -287,26 +287,29 @@ def test_the_problem_numbers_are_perturbed_by_value_exponents_and_geometry_kept(
 def test_a_perturbed_problem_is_one_problem_its_design_numbers_hold_to_1e9():
     """Example 2 built under a perturbation: lambda, kappa and the coefficients of f move, the
     geometry (X, B, D) does not, so the design stays valid and eta moves by about 1e-12; the
-    transient alpha + alpha cos t + beta sin t keeps its zero at pi and t_f = 2 atan(alpha/beta)
+    transient alpha + alpha cos t + beta sin t keeps its zero at pi and t_f = 2 atan(-alpha/beta)
     moves within 1e-11; the generated loop is another module."""
     from ssmc import codegen, examples
+    from ssmc.transient import TrigTransient
 
     base = examples.example2()
     with digits.perturbation(23):
         ex = examples.example2()
         key = codegen.model_key(ex.manifold)
         src = codegen.generate_source(ex.manifold)
-        phi = ex.transients[(3.5, 1.5)]
+        phi = TrigTransient.paper_family(alpha=3.7, beta=-1.3)    # (3 and 1 are numbers of X: exact)
         eta = float(ex.manifold.eta)
     eta0 = float(base.manifold.eta)
     assert eta != eta0 and abs(eta - eta0) <= 1e-9 * eta0
     assert key != codegen.model_key(base.manifold)
     assert "1000.0" not in src.replace("1000.00000000", "") and re.search(r"\b(999\.9999999|1000\.000000000)\d*", src)
-    assert phi.a[0] == phi.b[0] != 3.0 and abs(phi.a[0] - 3.0) <= 3e-12
+    assert phi.a[0] == phi.b[0] != 3.7 and abs(phi.a[0] - 3.7) <= 4e-12
     assert phi.a[0] + phi.b[0] * math.cos(math.pi) == 0.0
-    tf0 = base.transients[(3.5, 1.5)].tf
+    tf0 = TrigTransient.paper_family(alpha=3.7, beta=-1.3).tf
     assert phi.tf != tf0 and abs(phi.tf - tf0) <= 1e-11
-    assert abs(tf0 - 2 * math.atan(3.0)) <= 1e-12    # the exact t_f of alpha = 3, beta = -1
+    assert abs(tf0 - 2 * math.atan(3.7 / 1.3)) <= 1e-12    # the exact t_f of alpha = 3.7, beta = -1.3
+    with digits.perturbation(23):                            # alpha = 3, a number of X, stays exact
+        assert examples.example2().transients[(3.5, 1.5)].a[0] == 3.0
 
 
 def test_every_figure_that_varies_under_perturbation_is_listed_in_the_readme():

@@ -53,6 +53,18 @@ print(json.dumps(out))
 '''
 
 
+def _stored_glue(notebook, key):
+    """The text chapter ``notebook`` glued under ``key``, as stored in the notebook."""
+    import ast
+
+    nb = json.loads((ROOT / "book" / notebook).read_text(encoding="utf-8"))
+    for cell in nb["cells"]:
+        for o in cell.get("outputs", []):
+            if o.get("metadata", {}).get("scrapbook", {}).get("name") == key:
+                return ast.literal_eval("".join(o["data"]["application/papermill.record/text/plain"]))
+    raise KeyError(key)
+
+
 def _study_seeds():
     from ssmc.book import DIGITS_FILE
 
@@ -71,14 +83,16 @@ def test_fresh_perturbations_in_the_second_environment_print_what_the_book_print
     assert proc.returncode == 0, proc.stderr[-3000:]
     printed = json.loads(proc.stdout.strip().splitlines()[-1])
     book = digits_table()
-    expected = {key: book[key]["text"] for key in printed}
+    expected = {key: book[key]["text"] for key in printed if key != "maps_nominal_in"}
+    # a map count is derived from the judged cells (ssmc.book.CellCount): the book's own text
+    expected["maps_nominal_in"] = _stored_glue("09_maps.ipynb", "maps_nominal_in")
     assert printed == expected
     # what these three strings are: a margin with its portable digits, and a verdict and a count
     # that are the same in every run or say that they are not
     assert printed["c_margin"][0].isdigit() or printed["c_margin"].startswith("between ")
 
 
-@pytest.mark.parametrize("key", ["c_margin", "tab_ex2_metrics[5].safe", "maps_nominal_in"])
+@pytest.mark.parametrize("key", ["c_margin", "tab_ex2_metrics[5].safe", "cells_maps_nominal"])
 def test_the_study_saw_each_of_these_strings_in_every_run(key):
     from ssmc.book import DIGITS_FILE, digits_table
 
