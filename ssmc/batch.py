@@ -3,8 +3,12 @@
 :func:`simulate_batch` runs the same generated Euler loop as :func:`ssmc.simulate.simulate`
 (one call of ``run`` per initial condition, nothing recorded but the verdicts) inside a
 ``numba.prange`` loop, so the runs are spread over all cores.  Each run is independent and
-deterministic, so the result does not depend on the number of threads.  Runs stop early
-once they enter ``D`` (optional) or once ``||x||`` falls below ``conv_tol``.
+deterministic, so the result does not depend on the number of threads.  A run stops early
+once it enters ``D`` (optional: its verdict, "entered D", cannot change afterwards); otherwise
+it runs to the horizon, so that its verdict is the one :func:`ssmc.simulate.simulate` gives.
+A positive ``conv_tol`` also stops a run once ``||x||`` falls below it, faster but not sound: a
+state may leave that ball again (the nominal law under a disturbance does), and the verdict
+is then "safe and converged" where ``simulate`` says otherwise.
 
 The parallel driver is generated next to the model's module (its file name carries the
 model's hash), so numba can cache it on disk like the loop itself.
@@ -234,7 +238,7 @@ def prepare(manifold: SafeManifold, controller, X0, horizon, dt=1e-4, *, phis=No
     args = loop_args(controller, m)
     band_factor = check_number("band_factor", band_factor, positive=True)
     radius = verdict.convergence_radius(manifold.region)
-    conv_tol = radius if conv_tol is None else check_number("conv_tol", conv_tol, nonnegative=True)
+    conv_tol = 0.0 if conv_tol is None else check_number("conv_tol", conv_tol, nonnegative=True)
     k = len(X0)
     DLO, DHI = np.zeros((k, n)), np.zeros((k, n))
     for i, x in enumerate(X0):
@@ -354,7 +358,8 @@ def simulate_batch(manifold: SafeManifold, controller, X0, horizon, dt=1e-4, *, 
     ``phis``: one :class:`~ssmc.transient.TrigTransient` per row for the robust controller
     (default: ``controller.phi`` for every row; ``None`` for a row that starts on the manifold).
     Rows inside the closure of ``D`` are refused.  ``conv_tol``: stop a run once ``||x||`` falls
-    below it (default: the convergence radius of :mod:`ssmc.verdict`; 0: never).
+    below it (default ``None``, or 0: never, so every verdict is ``simulate``'s; see the module
+    docstring for why a positive value is not sound).
 
     ``client``: a ``dask.distributed`` client; the rows are then split into chunks of
     ``chunks`` rows run on its workers (:mod:`ssmc.cluster`), with the same result bit for bit.

@@ -150,8 +150,10 @@ def safety_map(example, kind, bounds, k, horizon=10.0, dt=None, *, conv_tol=None
                client=None, progress=None, params=None):
     """The map of ``kind`` (``"nominal"``, ``"robust"`` or ``"smc"``) on a ``k x k`` grid over ``bounds``.
 
-    Every cell is run at ``dt`` and ``dt/2`` and gets the verdict of :mod:`ssmc.verdict`;
-    ``conv_tol`` (default: the convergence radius) stops a run once ``||x||`` falls below it.
+    Every cell is run at ``dt`` and ``dt/2`` and gets the verdict of :mod:`ssmc.verdict`, the
+    verdict :func:`ssmc.simulate.simulate` gives from it: a run stops early only on entering
+    ``D`` (after which its verdict cannot change), else at the horizon.  ``conv_tol > 0`` also
+    stops a run once ``||x||`` falls below it (faster, not sound: see :mod:`ssmc.batch`).
 
     ``client``: a ``dask.distributed`` client; the cells are then run in chunks on its workers
     (:mod:`ssmc.cluster`), with the same map bit for bit.  ``progress``: ``progress(stage,
@@ -213,8 +215,9 @@ def cell_controller(example, smap, i):
 def cell_run(example, smap, i, dt=None, horizon=None, *, early_stop=True, record_every=1):
     """:func:`ssmc.simulate.simulate` from cell ``i`` with the cell's controller.
 
-    ``early_stop``: stop on entering ``D`` and below ``conv_tol`` as the map does (then the
-    summary reproduces the map's cell exactly); ``False`` runs the whole horizon.
+    ``early_stop``: stop on entering ``D`` (and below ``conv_tol``, if the map used one) as the
+    map does (then the summary reproduces the map's cell exactly); ``False`` runs the whole
+    horizon.  For a map without conv_tol (the default) the verdict is the same either way.
     """
     ctrl = cell_controller(example, smap, i)
     kw = {"stop_on_unsafe": True, "conv_tol": smap.notes["conv_tol"]} if early_stop else {}

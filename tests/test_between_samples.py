@@ -158,3 +158,33 @@ def test_a_verdict_that_is_an_artefact_of_the_step_says_so():
         warnings.simplefilter("ignore", SSMCWarning)
         s = simulate(M, NominalController(), (0.5, 2.0), 5.0, 1e-3, step_check=False).summary
     assert s.verdict == "diverged" and s.step_check is None and "dt/2" not in s.reason
+
+
+def test_a_map_of_an_unstable_drift_system_agrees_cell_by_cell_with_simulate():
+    """f = (0.3 x1, -x2), g = (0, 1): the input does not reach the unstable mode x1.  From a start
+    near the origin the state first enters the convergence ball (x2 decays), then x1 takes it out
+    again, towards D.  A map that stopped at the ball called such cells "safe and converged";
+    the map runs every cell to the horizon, so each of its 100 verdicts is its own simulate
+    verdict, at dt and at dt/2.  A map that opts into conv_tol shows what the early stop hid."""
+    from ssmc import batch, maps
+    from ssmc.control import NominalController
+    from ssmc.examples import Problem
+    from ssmc.simulate import simulate
+    from ssmc.verdict import convergence_radius
+
+    M = manifold(H - 4, f=(sp.Rational(3, 10) * x1, -x2))
+    P = Problem("unstable drift", M.system, M.energy, M, q=0.5, gamma=2.0, initial_conditions=[],
+                transients={}, horizon=15.0, dt=1e-3)
+    bounds = [(-0.45, 0.45), (-0.45, 0.45)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SSMCWarning)
+        m = maps.safety_map(P, "nominal", bounds, 10, horizon=15.0)
+        assert not m.excluded.any()
+        for i, x0 in enumerate(m.points):
+            for dt, v in ((m.dt, m.verdict), (m.dt / 2, m.verdict_half)):
+                s = simulate(M, NominalController(), x0, 15.0, dt, record_every=1000, step_check=False).summary
+                assert v[i] == batch.VERDICTS.index(s.verdict), (x0.tolist(), dt, s.verdict)
+        assert np.sum(m.verdict == batch.VERDICTS.index("safe and converged")) == 0   # x1 = 0 is off the grid
+        early = maps.safety_map(P, "nominal", bounds, 10, horizon=15.0, conv_tol=convergence_radius(M.region))
+    lied = np.flatnonzero((early.verdict == 0) & (m.verdict != 0))
+    assert len(lied) >= 4                      # cells near the origin: "converged" at the ball, not at T

@@ -51,10 +51,12 @@ def test_map_is_deterministic(ex2, small_maps, kind):
 
 def test_small_maps_cover_every_verdict_of_interest(small_maps):
     """The window is chosen so that the agreement test below sees both verdicts and excluded cells."""
-    for kind in ("nominal", "smc"):
+    for kind, verdicts in (("nominal", {1, 2}), ("smc", {0, 1})):
+        # the nominal law under the disturbance never settles within the convergence radius: run
+        # to the horizon, its cells are "safe, not converged" where they do not enter D
         m = small_maps[kind]
         assert m.excluded.any() and not m.excluded.all()
-        assert {0, 1} <= set(m.verdict[~m.excluded].tolist())
+        assert verdicts <= set(m.verdict[~m.excluded].tolist())
     rob = small_maps["robust"]
     assert len(set(rob.verdict[~rob.excluded].tolist())) >= 2
 
@@ -88,8 +90,11 @@ def test_map_agrees_with_single_runs(ex2, small_maps, kind):
             assert s.entered_unsafe == bool(res.entered_unsafe[r]), where
             assert s.final_norm == pytest.approx(res.final_norm[r], rel=1e-9, abs=1e-12), where
             assert s.steps == res.steps[r], where
-            expected = 1 if s.entered_unsafe else (0 if s.final_norm < m.notes["conv_tol"] else 2)
-            assert v[i] == expected, where
+            assert v[i] == batch.VERDICTS.index(s.verdict), where
+            # the cell's verdict is the one a plain simulate (no early stop at all) gives
+            plain = _quiet_simulate(ex2.manifold, ctrl, m.points[i], m.horizon, dt=dt, check_phi=False,
+                                    record_every=1000, step_check=False).summary
+            assert v[i] == batch.VERDICTS.index(plain.verdict), where
 
 
 def test_cell_run_reproduces_the_map(ex2, small_maps):

@@ -307,7 +307,6 @@ def overview_counts(ex, smaps, sensitivity=None):
     sens = overview_sensitivity(smaps) if sensitivity is None else sensitivity
     rows = count_rows(smaps, sens)
     out = {"tab_maps_counts": markdown(counts_table(rows))}
-    out["maps_tol"] = float(smaps["robust"].notes["conv_tol"])
     out["maps_ratios"] = markdown(", ".join(f"${r:g}$" for r in smaps["robust"].notes["ratios"]))
     for kind, r in zip(smaps, rows):
         for name, col in (("in", batch.VERDICTS[ENTERED_D]), ("changes", "changes"), ("both", "both")):
