@@ -125,11 +125,16 @@ class BatchResult:
     conv_tol: float
     convergence_radius: float = 0.0
     ended_outside: np.ndarray | None = None   # the final state lies outside the divergence box
+    tail_moved: np.ndarray | None = None      # how far the state moved over the last tenth of the run
 
     @property
     def converged(self):
-        """The run ended within the convergence radius of the origin (:mod:`ssmc.verdict`)."""
-        return self.final_norm <= self.convergence_radius
+        """The run ended within the convergence radius of the origin, still approaching it (not at
+        rest away from it: :func:`ssmc.verdict.stalled`)."""
+        near = self.final_norm <= self.convergence_radius
+        if self.tail_moved is None:
+            return near
+        return near & ~verdict.stalled(self.final_norm, self.tail_moved, self.convergence_radius)
 
     @property
     def safe_and_converged(self):
@@ -144,7 +149,7 @@ class BatchResult:
         :func:`ssmc.verdict.classify`, the same as :class:`ssmc.simulate.Summary`'s."""
         out = False if self.ended_outside is None else self.ended_outside
         return np.asarray(verdict.classify(self.status, self.entered_unsafe, self.final_norm,
-                                           self.convergence_radius, out), dtype=int)
+                                           self.convergence_radius, out, self.tail_moved), dtype=int)
 
 
 VERDICTS = verdict.VERDICTS
@@ -296,7 +301,8 @@ def assemble(job, STATS, XF):
                        status=st["status"].astype(int), reach_time=reach, dt=dt, horizon=job.horizon,
                        conv_tol=job.conv_tol, convergence_radius=job.radius,
                        ended_outside=np.array([bool(verdict.outside(verdict.divergence_box(region, x), xf))
-                                               for x, xf in zip(X0, XF)]))
+                                               for x, xf in zip(X0, XF)]),
+                       tail_moved=st["tail_moved"])
 
 
 def run_jobs(jobs, *, client=None, chunks=None, progress=None, stage="batch"):

@@ -48,7 +48,7 @@ from . import digits
 from .systems import SSMCError, t as t_symbol
 
 #: Bump when the template changes so stale cached modules are never used.
-TEMPLATE_VERSION = "11"
+TEMPLATE_VERSION = "12"
 
 MODE_NOMINAL, MODE_ROBUST, MODE_SMC = 0, 1, 2
 MODES = {"nominal": MODE_NOMINAL, "robust": MODE_ROBUST, "smc": MODE_SMC}
@@ -58,7 +58,7 @@ STATS = ("entered", "first_unsafe_step", "last_outside_band", "max_abs_u", "min_
          "status", "first_F_step", "final_norm", "max_W0_increase_after_tf",
          "max_delta_excess", "delta_excess_step", "max_Delta_g_excess", "Delta_g_excess_step",
          "max_mu_excess", "mu_excess_step", "path_since_record", "min_abs_det_g0", "min_abs_det_g0_step",
-         "det_g0_sign_change_step", "abs_det_g0_start")
+         "det_g0_sign_change_step", "abs_det_g0_start", "tail_moved")
 #: The local of run() that each entry of STATS is read from.
 _STATS_LOCALS = {"entered": "entered", "first_unsafe_step": "first_unsafe", "last_outside_band": "last_out",
                  "max_abs_u": "max_u", "min_level": "min_level", "steps": "steps", "status": "status",
@@ -67,7 +67,8 @@ _STATS_LOCALS = {"entered": "entered", "first_unsafe_step": "first_unsafe", "las
                  "max_Delta_g_excess": "max_gexc", "Delta_g_excess_step": "gexc_step",
                  "max_mu_excess": "max_mexc", "mu_excess_step": "mexc_step", "path_since_record": "_path",
                  "min_abs_det_g0": "g0_min", "min_abs_det_g0_step": "g0_min_step",
-                 "det_g0_sign_change_step": "g0_flip", "abs_det_g0_start": "g0_start"}
+                 "det_g0_sign_change_step": "g0_flip", "abs_det_g0_start": "g0_start",
+                 "tail_moved": "tail_moved"}
 #: Why the loop stopped: at the horizon, a non-finite state, a singular g0, ||x|| < conv_tol
 #: (early stop), entry into D (early stop), or the state left the divergence box.
 STATUS_OK, STATUS_NONFINITE, STATUS_SINGULAR, STATUS_CONVERGED, STATUS_UNSAFE_STOP, STATUS_DIVERGED = 0, 1, 2, 3, 4, 5
@@ -506,6 +507,8 @@ def _snippets(manifold, subs):
         ["_x_finite = " + " and ".join(f"math.isfinite(_x{i})" for i in N)]
     S["path"] = ["_path += _h * math.sqrt(" + _sum0(f"_xd{i} * _xd{i}" for i in N) + ")"]
     S["store_state"] = [f"x[{i}] = _x{i}" for i in N]
+    S["save_tail"] = [f"_xt{i} = _x{i}" for i in N]
+    S["tail_moved"] = ["tail_moved = math.sqrt(" + _sum0(f"(_x{i} - _xt{i}) * (_x{i} - _xt{i})" for i in N) + ")"]
     S["stats"] = [f"stats[{i}] = {_STATS_LOCALS[name]}" for i, name in enumerate(STATS)]
     S["outputs"] = ([f"xdot[{i}] = _xd{i}" for i in N] + [f"u[{j}] = _u{j}" for j in M]
                     + [f"u_nom[{j}] = _un{j}" for j in M] + [f"sigma[{j}] = {Sg[j]}" for j in M]

@@ -189,6 +189,10 @@ def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, di
     # @insert load_state
     # @insert load_phi
     # @insert load_box
+    # the state where the last tenth of the run begins: a run still approaching the origin moves
+    # over that stretch, one at rest does not (ssmc.verdict: a stall is never converged)
+    k_tail = nsteps - (nsteps + 9) // 10
+    # @insert save_tail
     _pow2, _inv_one_mu = exact_reciprocal(1.0 + mu)
     # @insert work_arrays
     # phi stays 0 (and is recorded as 0) for the nominal controller
@@ -332,6 +336,8 @@ def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, di
             ri += 1
             rec_next += rec_every
         steps = k
+        if k == k_tail:
+            pass  # @insert save_tail
         if k == nsteps:
             break
         if stop_unsafe and entered == 1:
@@ -364,6 +370,7 @@ def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, di
             break
     # @insert store_state
     # @insert norm2_x
+    # @insert tail_moved
     # the loop's findings, in the order of ssmc.codegen.STATS
     # @insert stats
     return x

@@ -403,7 +403,8 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
     else:
         reach = step_time(last_out + 1, dt, nsteps, dt_last)
     final = x_end
-    v = verdict.classify(code, bool(st["entered"]), st["final_norm"], radius, verdict.outside(div_box, final))
+    v = verdict.classify(code, bool(st["entered"]), st["final_norm"], radius, verdict.outside(div_box, final),
+                         st["tail_moved"])
     at = lambda k: step_time(int(k), dt, nsteps, dt_last)   # noqa: E731
     bounds = _bound_report(st, at) if scale else {}
     for key, b in bounds.items():
@@ -611,6 +612,10 @@ def _reason(v, s, code, final, radius, tr):
     moved = max(float(np.max(np.linalg.norm(tail[lo:lo + metrics.CHUNK] - tail[-1], axis=1)))
                 for lo in range(0, len(tail), metrics.CHUNK))
     span = float(tr.t[-1] - tr.t[n - max(2, n // 10)])
+    if s.final_norm <= radius:      # within the radius, but at rest away from the origin (ssmc.verdict)
+        return (f"stayed out of [D] and came to rest at x = {_fmt_x(final)} ({where}): within the convergence "
+                f"radius {radius:.4g} but not at the origin; it moved by only {moved:.3g} over its last {span:.3g} s, "
+                "a zero of the closed-loop field away from 0 (a stall is never converged)")
     stall = (f"; it moved by only {moved:.3g} over its last {span:.3g} s: stalled at x = {_fmt_x(final)}"
              if moved < 0.1 * radius else f"; still moving at x = {_fmt_x(final)}")
     return (f"stayed out of [D] but did not reach the convergence radius {radius:.4g} of the origin "

@@ -13,7 +13,11 @@ verdict                    rule (checked in this order)
 =========================  =====================================================================
 
 **Convergence** is one scale-aware rule: the run ends with ``||x|| <= r`` where
-``r = CONVERGENCE_FRACTION * dist(0, [X])`` (:func:`convergence_radius`).  ``X`` excludes the
+``r = CONVERGENCE_FRACTION * dist(0, [X])`` (:func:`convergence_radius`), *and* it is still
+approaching the origin: a run whose state moved by at most ``STALL_FRACTION`` of its final
+``||x||`` over the last tenth of the run has come to rest away from the origin (a zero of the
+closed-loop field, e.g. where the input has no effect), and is never converged, unless it ended
+within ``AT_ORIGIN * r`` of the origin itself (:func:`stalled`).  ``X`` excludes the
 origin, so ``r > 0``; it scales with the problem's geometry (0.1 for Example 2, where
 ``dist(0, X) = 1``).  An early stop at ``||x|| < conv_tol`` ends the run there, so it is
 converged whenever ``conv_tol <= r``.
@@ -75,14 +79,32 @@ def outside(box, x):
     return ~np.all((x > lo) & (x < hi), axis=-1)
 
 
-def classify(status, entered, final_norm, radius, ended_outside=False):
+#: A run whose state moved by at most this fraction of its final distance from the origin over
+#: the last tenth of the run is at rest there: stalled, never converged.
+STALL_FRACTION = 0.01
+#: ... unless it ended within this fraction of the convergence radius of the origin itself.
+AT_ORIGIN = 1e-6
+
+
+def stalled(final_norm, tail_moved, radius):
+    """Whether runs came to rest away from the origin (see :data:`STALL_FRACTION`)."""
+    final_norm = np.asarray(final_norm, dtype=float)
+    tail_moved = np.asarray(tail_moved, dtype=float)
+    return (tail_moved <= STALL_FRACTION * final_norm) & (final_norm > AT_ORIGIN * radius)
+
+
+def classify(status, entered, final_norm, radius, ended_outside=False, tail_moved=None):
     """The verdict code (index into :data:`VERDICTS`) of one run, or of arrays of runs.
 
-    ``ended_outside``: the final state lies outside the divergence box (:func:`outside`)."""
+    ``ended_outside``: the final state lies outside the divergence box (:func:`outside`).
+    ``tail_moved``: how far the state moved over the last tenth of the run; a run that ends
+    within the convergence radius but at rest away from the origin (:func:`stalled`) is "safe,
+    not converged", whatever the radius."""
     status = np.asarray(status)
     entered = np.asarray(entered, dtype=bool)
     final_norm = np.asarray(final_norm, dtype=float)
-    v = np.where(final_norm <= radius, SAFE_CONVERGED, NOT_CONVERGED)
+    rest = False if tail_moved is None else stalled(final_norm, tail_moved, radius)
+    v = np.where((final_norm <= radius) & ~np.asarray(rest, dtype=bool), SAFE_CONVERGED, NOT_CONVERGED)
     v = np.where((status == codegen.STATUS_DIVERGED) | np.asarray(ended_outside, dtype=bool), DIVERGED, v)
     v = np.where((status == codegen.STATUS_NONFINITE) | (status == codegen.STATUS_SINGULAR), NUMERICAL_FAILURE, v)
     v = np.where(entered, ENTERED_D, v)

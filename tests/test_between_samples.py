@@ -188,3 +188,26 @@ def test_a_map_of_an_unstable_drift_system_agrees_cell_by_cell_with_simulate():
         early = maps.safety_map(P, "nominal", bounds, 10, horizon=15.0, conv_tol=convergence_radius(M.region))
     lied = np.flatnonzero((early.verdict == 0) & (m.verdict != 0))
     assert len(lied) >= 4                      # cells near the origin: "converged" at the ball, not at T
+
+
+def test_a_run_at_rest_inside_the_convergence_radius_is_not_converged():
+    """X = (100, 102) x (-1, 1) is far from the origin, so the convergence radius is 10.
+    f = (x2, -x2 - x1 (x1 - 3)), g = (0, x1 - 3): the nominal run from (3.5, 0.5) comes to
+    rest at x = (2.7, 0), 2.7 from the origin, inside the radius.  It is "safe, not converged",
+    and the reason says where it came to rest.  The same rule judges batches and maps."""
+    from ssmc import batch
+    from ssmc.control import NominalController
+    from ssmc.simulate import simulate
+
+    X = Region.box((x1, x2), [(100, 102), (-1, 1)])
+    h = 1 / (1 - (x1 - 101) ** 2) + 1 / (1 - x2 ** 2)
+    cbf = ControlBarrierFunction((x1, x2), sp.exp(-h) - sp.exp(-4), X, eps=sp.exp(-4), unsafe_level=h - 4)
+    S = UncertainSystem((x1, x2), f=[x2, -x2 - x1 * (x1 - 3)], g=[[0], [x1 - 3]], delta=[0], rho=0)
+    M = SafeManifold(EnergyFunction(S, x1 ** 2 + x2 ** 2, cbf, lam=10, kappa=-1), F="X")
+    s = simulate(M, NominalController(), (3.5, 0.5), 20.0, 1e-3, record_every=10, step_check=False).summary
+    assert s.convergence_radius == pytest.approx(10.0) and s.final_norm < 3.0
+    assert s.verdict == "safe, not converged" and not s.converged
+    assert s.reason.startswith("stayed out of [D] and came to rest at x = (2.7")
+    assert "within the convergence radius 10 but not at the origin" in s.reason
+    res = batch.simulate_batch(M, NominalController(), [(3.5, 0.5)], 20.0, 1e-3)
+    assert batch.VERDICTS[res.verdict()[0]] == s.verdict and not res.converged[0]
