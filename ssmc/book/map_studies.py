@@ -182,6 +182,21 @@ def check_claim(ok, sens, message):
     return bool(ok)
 
 
+def time_to_ball(ex, smap, cells):
+    """The latest time at which the runs of the safe-SMC map ``smap`` from ``cells`` (indices
+    into ``smap.points``) first come within the convergence radius: the same runs, in a batch
+    that stops each at ``||x|| < r`` (:func:`ssmc.batch.simulate_batch`'s ``conv_tol``, used
+    here for a time, not for a verdict)."""
+    from ..verdict import convergence_radius
+
+    phis = [maps.cell_controller(ex, smap, int(i)) for i in cells]
+    phis = [c.phi if isinstance(c, RobustController) else None for c in phis]
+    ctrl = RobustController(next(p for p in phis if p is not None), ex.q, gamma=ex.gamma)
+    res = batch.quiet(batch.simulate_batch, ex.manifold, ctrl, smap.points[cells], smap.horizon, smap.dt,
+                      phis=phis, conv_tol=convergence_radius(ex.manifold.region))
+    return float(res.steps.max() * smap.dt)
+
+
 def count_phrase(n, k):
     """A count ``n`` of cells, ``k`` of them sensitive, as the prose cites it: ``"12"``, or
     ``"12, 3 of them sensitive"``."""
@@ -301,8 +316,8 @@ def overview_counts(ex, smaps, sensitivity=None):
     ``maps_rob_out_tF`` is the latest such time), and the chapter's claim that there is exactly
     one, safe at ``dt`` and entering ``D`` at ``dt/2``, is asserted (:func:`check_claim`);
     ``maps_rob_out_verdict`` says so, and whether that verdict is sensitive.
-    ``maps_slowest``: the slowest safe-SMC start to converge, among the cells whose verdict at
-    ``dt`` is not sensitive.
+    ``maps_slowest``: the latest time a converged safe-SMC cell (its verdict at ``dt`` not
+    sensitive) first comes within the convergence radius (:func:`time_to_ball`).
     """
     sens = overview_sensitivity(smaps) if sensitivity is None else sensitivity
     rows = count_rows(smaps, sens)
@@ -315,8 +330,7 @@ def overview_counts(ex, smaps, sensitivity=None):
 
     rob, s = smaps["robust"], sens["robust"]
     conv = rob.full(rob.result.converged, fill=False).astype(bool) & ~s.at_dt
-    steps = rob.full(rob.result.steps, fill=0)
-    out["maps_slowest"] = float(steps[conv].max() * ex.dt)
+    out["maps_slowest"] = time_to_ball(ex, rob, np.flatnonzero(conv))
     inX = ex.energy.region.contains(rob.points)
     bad = failed_either(s)
     out_bad = bad & ~inX
