@@ -92,14 +92,8 @@ def _c4_row(energy):
                         f"c4 = {fmt_number(k.c4, 6)} at {where}, optimised (SLSQP from the 5 nearest of "
                         f"{cert['samples']} samples of dD); a KKT point (residuals within tolerance), not below "
                         "any sample")
-    why = [text for bad, text in (
-        (not cert["constraint_residual"] < 1e-9, "the point is not on dD to 1e-9"),
-        (not cert["stationarity_residual"] < 1e-6, "2x is not a multiple of grad d there (stationarity "
-                                                    "residual above 1e-6: a corner or kink of dD?)"),
-        (not cert["min_over_samples"] >= k.c4 - 1e-9, "a sample of dD lies closer to the origin"),
-        (not cert["inside_X"], "the point is not inside X")) if bad]
     return CheckRow("c4 = min ||x||^2 on dD: a certified minimum", "inconclusive",
-                    f"not certified: {'; '.join(why)}. c4 = {fmt_number(k.c4, 6)} at {where} is the best point "
+                    f"not certified: {'; '.join(cert['failed'])}. c4 = {fmt_number(k.c4, 6)} at {where} is the best point "
                     f"found (SLSQP from samples), against {cert['samples']} samples of dD: a sampled bound, and "
                     "kappa = -c1 c4 and the lambda bound rest on it", where)
 

@@ -170,8 +170,14 @@ class UnsafeSet:
             "min_over_samples": float(sq.min()),
             "samples": int(len(samples)),
         }
-        cert["holds"] = bool(cert["constraint_residual"] < 1e-9 and cert["stationarity_residual"] < 1e-6
-                             and cert["min_over_samples"] >= float(best.fun) - 1e-9 and cert["inside_X"])
+        # the conditions of the certificate, each with what it means when it fails
+        cert["failed"] = [why for ok, why in (
+            (cert["constraint_residual"] < 1e-9, "the point is not on dD to 1e-9"),
+            (cert["stationarity_residual"] < 1e-6, "2x is not a multiple of grad d there (stationarity "
+                                                    "residual above 1e-6: a corner or kink of dD?)"),
+            (cert["min_over_samples"] >= float(best.fun) - 1e-9, "a sample of dD lies closer to the origin"),
+            (cert["inside_X"], "the point is not inside X")) if not ok]
+        cert["holds"] = not cert["failed"]
         return float(best.fun), x, cert
 
 

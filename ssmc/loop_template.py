@@ -85,6 +85,24 @@ def evaluate(x, e):
 
 
 @jit
+def pivot_row(a, c):
+    """Partial pivoting at column c of a (M x M): the row p >= c with the largest |a[p, c]|
+    (the first of equals) is swapped into row c.  Returns (p, |a[c, c]|) after the swap."""
+    p = c
+    best = abs(a[c, c])
+    for i in range(c + 1, M):
+        if abs(a[i, c]) > best:
+            best = abs(a[i, c])
+            p = i
+    if p != c:
+        for j in range(M):
+            tmp = a[c, j]
+            a[c, j] = a[p, j]
+            a[p, j] = tmp
+    return p, best
+
+
+@jit
 def solve(A, b, out, a, r):
     """Solve A out = b (M x M); False if A is singular.  a, r: workspaces (M x M, M).
 
@@ -109,19 +127,10 @@ def solve(A, b, out, a, r):
         for j in range(M):
             a[i, j] = A[i, j]
     for c in range(M):
-        p = c
-        best = abs(a[c, c])
-        for i in range(c + 1, M):
-            if abs(a[i, c]) > best:
-                best = abs(a[i, c])
-                p = i
+        p, best = pivot_row(a, c)
         if not best > 1e-300:
             return False
         if p != c:
-            for j in range(M):
-                tmp = a[c, j]
-                a[c, j] = a[p, j]
-                a[p, j] = tmp
             tmp = r[c]
             r[c] = r[p]
             r[p] = tmp
@@ -148,20 +157,11 @@ def det(A, a):
             a[i, j] = A[i, j]
     d = 1.0
     for c in range(M):
-        p = c
-        best = abs(a[c, c])
-        for i in range(c + 1, M):
-            if abs(a[i, c]) > best:
-                best = abs(a[i, c])
-                p = i
+        p, best = pivot_row(a, c)
         if not best > 0.0:
             return 0.0
         if p != c:
             d = -d
-            for j in range(M):
-                tmp = a[c, j]
-                a[c, j] = a[p, j]
-                a[p, j] = tmp
         d *= a[c, c]
         for i in range(c + 1, M):
             fct = a[i, c] / a[c, c]

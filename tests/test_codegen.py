@@ -358,3 +358,21 @@ def test_general_path_agrees_with_the_closed_forms(ex3, three, monkeypatch, tmp_
         assert rc1 == rc2 == 0
         for a, b in zip(out1, out2):
             assert _rel(a, b) < 1e-10
+
+
+def test_three_inputs_det_g0_along_the_run_is_the_determinant(three):
+    """The general path's det (pivoted elimination in the loop) is det g0: at the start it equals
+    numpy's determinant of g0(x0), to rounding."""
+    import warnings
+
+    from ssmc.symbolic import SplitFunction
+    from ssmc.systems import SSMCWarning
+
+    man = three["manifold"]
+    x0 = np.asarray(three["x0"], dtype=float)
+    g0 = SplitFunction(man.g0, man.states, man.region)(x0[None, :]).reshape(man.system.m, man.system.m)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SSMCWarning)
+        s = simulate(man, UnitSMC(q=three["q"]), x0, 0.01, 1e-3, step_check=False).summary
+    assert s.g0_along["abs_det_start"] == pytest.approx(abs(np.linalg.det(g0)), rel=1e-12)
+    assert s.g0_along["min_abs_det"] <= s.g0_along["abs_det_start"]
