@@ -461,12 +461,175 @@ def euler_band(manifold, trajectory, band_factor=4.0):
 
 
 def sample_gap(unsafe):
-    """The largest distance from a boundary sample to its nearest neighbour among the samples:
-    a sampled distance to ``dD`` exceeds the refined one by about this much at most (dense
-    samples of a smooth boundary), the slack :func:`ssmc.simulate.simulate` allows when it
-    rules out stretches of a run by their sampled distances."""
+    """How far a point of ``dD`` can be from its nearest boundary sample, about: the longest edge
+    between a sample and its neighbours *in direction* from the center of the ray casting (the
+    two adjacent rays in the plane, the ``2n`` nearest directions in ``n`` dimensions).  A
+    sampled distance to ``dD`` exceeds the refined one by about this much at most, the slack
+    :func:`min_margin` and :func:`ssmc.simulate.simulate` allow when they rule out points by
+    their sampled distances.
+
+    The neighbours are taken in direction, not in space: across a thin wall the nearest sample
+    is on the other face, a few wall widths away, while the samples along the face, near its
+    tip, are far apart (the rays meet the tip at grazing angles)."""
     key = "sample_gap"
     if key not in unsafe._cache:
-        d, _ = _tree(unsafe).query(_samples(unsafe), k=2)
-        unsafe._cache[key] = float(d[:, 1].max())
+        S = _samples(unsafe)
+        n = S.shape[1]
+        U = S - np.asarray(unsafe.center, dtype=float)[None, :]
+        with np.errstate(all="ignore"):
+            U = U / np.linalg.norm(U, axis=1, keepdims=True)
+        U = np.where(np.isfinite(U), U, 0.0)
+        k = min(len(S), 3 if n <= 2 else 2 * n + 1)
+        _, J = cKDTree(U).query(U, k=k)
+        edges = np.linalg.norm(S[:, None, :] - S[np.asarray(J)[:, 1:]], axis=2)
+        d, _ = _tree(unsafe).query(S, k=2)
+        unsafe._cache[key] = float(max(np.max(edges), np.max(d[:, 1])))
     return unsafe._cache[key]
+
+
+# --- the Euler polygon between its vertices ------------------------------------------------
+#
+# The Euler solution is the polygon through the steps, so a run's margin is the minimum of the
+# signed distance sd over its segments, not over its vertices, and a segment whose two ends
+# lie outside D can still cross it (a wall thinner than one step).  Two bounds of sd on a
+# piece [p0, p1] of a segment, from the exact values v0, v1 and feet y0, y1 at its ends
+# (w = |p1 - p0|, p(t) = p0 + t (p1 - p0)):
+#
+# * Lipschitz: sd is 1-Lipschitz, so sd >= (v0 + v1 - w) / 2 on the piece;
+# * concavity: for any set S, dist(p, S)^2 - |p|^2 = min_{y in S} (|y|^2 - 2 p.y) is concave
+#   in p, so along the piece  dist^2 >= (1 - t) v0^2 + t v1^2 - t (1 - t) w^2 =: q(t).  With
+#   both ends outside D and min q > 0 the piece never meets the closure of D, and
+#   sd >= sqrt(min q): short of the true minimum by about w^2 / (8 sd), second order;
+# * the feet: |sd(p)| <= min(|p - y0|, |p - y1|) (both feet lie on dD), so where the piece may
+#   be inside D, sd >= -max_t min(|p(t) - y0|, |p(t) - y1|), also second order.
+#
+# A branch and bound splits every piece whose lower bound is below the target at its midpoint,
+# where sd is evaluated exactly (:func:`boundary_distance`'s refinement).
+
+
+def exact_signed(unsafe, points):
+    """The exact signed distances to ``dD`` of the rows of ``points`` and their feet (the points
+    of ``dD`` they are measured to), :data:`BATCH` rows at a time."""
+    pts = np.atleast_2d(np.asarray(points, dtype=float))
+    values = np.empty(len(pts))
+    feet = np.empty_like(pts)
+    for lo in range(0, len(pts), BATCH):
+        v, f, _, _ = _refine(unsafe, pts[lo:lo + BATCH])
+        values[lo:lo + BATCH], feet[lo:lo + BATCH] = v, f
+    return values, feet
+
+
+def piece_bounds(p0, p1, v0, v1, y0=None, y1=None):
+    """Lower bounds of the signed distance on the pieces ``[p0, p1]`` (rows) from the exact
+    values ``v0``, ``v1`` and feet ``y0``, ``y1`` at their ends, and whether each piece is
+    proved to stay outside the closure of ``D`` (see the comment above).
+
+    Without feet, ``v0`` and ``v1`` may be lower bounds of the values (both bounds only grow
+    with them): the bounds of sampled distances (:func:`margin_bounds`), before any refinement."""
+    d = p1 - p0
+    w2 = np.einsum("ij,ij->i", d, d)
+    w = np.sqrt(w2)
+    with np.errstate(all="ignore"):
+        lip = (v0 + v1 - w) / 2
+        a0, a1 = v0 * v0, v1 * v1
+        t = np.clip(np.where(w2 > 0, (w2 + a0 - a1) / (2 * w2), 0.0), 0.0, 1.0)
+        q = (1 - t) * a0 + t * a1 - t * (1 - t) * w2
+        clear = (v0 > 0) & (v1 > 0) & (q > 0)
+        if y0 is None:
+            ub = np.full(len(w), np.inf)
+        else:
+            # the feet: the largest of min(|p(t) - y0|, |p(t) - y1|) over t is at an end or where
+            # the two distances are equal (|p - y0|^2 - |p - y1|^2 is affine in t)
+            dy = y1 - y0
+            c0 = 2 * np.einsum("ij,ij->i", p0, dy) + np.einsum("ij,ij->i", y0, y0) - np.einsum("ij,ij->i", y1, y1)
+            c1 = 2 * np.einsum("ij,ij->i", d, dy)
+            te = np.where(c1 != 0, -c0 / c1, -1.0)
+            pe = p0 + np.clip(te, 0.0, 1.0)[:, None] * d
+            at_eq = np.where((te > 0) & (te < 1), np.linalg.norm(pe - y0, axis=1), -np.inf)
+            ub = np.maximum.reduce([np.minimum(np.abs(v0), np.linalg.norm(p0 - y1, axis=1)),
+                                    np.minimum(np.abs(v1), np.linalg.norm(p1 - y0, axis=1)), at_eq])
+            ub = np.where(np.isfinite(ub), ub, np.inf)
+        lb = np.where(clear, np.sqrt(np.where(clear, q, 0.0)), -ub)
+        lb = np.maximum(lb, np.where(np.isfinite(lip), lip, -np.inf))
+    return lb, clear
+
+
+#: Levels of bisection of a segment at most (its pieces are then 2**-60 of it).
+MAX_LEVELS = 60
+
+
+def _split(unsafe, pieces, keep):
+    """Split the pieces ``keep`` at their midpoints: the exact distance and foot there, and the
+    two halves (the arrays of ``pieces``: seg, s0, s1, p0, p1, v0, v1, y0, y1)."""
+    seg, s0, s1, p0, p1, v0, v1, y0, y1 = (a[keep] for a in pieces)
+    sm = (s0 + s1) / 2
+    pm = (p0 + p1) / 2
+    vm, ym = exact_signed(unsafe, pm)
+    halves = tuple(np.concatenate(pair) for pair in
+                   ((seg, seg), (s0, sm), (sm, s1), (p0, pm), (pm, p1), (v0, vm), (vm, v1), (y0, ym), (ym, y1)))
+    return (seg, sm, pm, vm), halves
+
+
+def polygon_minimum(unsafe, A, B, vA, vB, fA, fB, best):
+    """The smallest signed distance to ``dD`` over the segments ``[A[j], B[j]]``, if below
+    ``best``: ``(value, j, s)`` with the point ``A[j] + s (B[j] - A[j])``, or ``None``.
+
+    ``vA``, ``vB``, ``fA``, ``fB``: the exact signed distances and feet at the ends
+    (:func:`exact_signed`).  A branch and bound on the bounds of :func:`piece_bounds`: a piece is
+    split while its lower bound is below the best value found less ``1e-13 max(1, |best|)``;
+    the value is then the minimum over the segments to that tolerance."""
+    A, B = np.atleast_2d(np.asarray(A, dtype=float)), np.atleast_2d(np.asarray(B, dtype=float))
+    S = len(A)
+    pieces = (np.arange(S), np.zeros(S), np.ones(S), A, B, np.asarray(vA, dtype=float),
+              np.asarray(vB, dtype=float), np.asarray(fA, dtype=float), np.asarray(fB, dtype=float))
+    found = None
+    for _ in range(MAX_LEVELS):
+        if not len(pieces[0]):
+            break
+        lb, _ = piece_bounds(*pieces[3:])
+        tol = 1e-13 * max(1.0, abs(best)) if np.isfinite(best) else 0.0
+        w = np.linalg.norm(pieces[4] - pieces[3], axis=1)
+        keep = (lb < best - tol) & (w > 1e-15 * np.maximum(1.0, np.linalg.norm(pieces[3], axis=1)))
+        if not keep.any():
+            break
+        (seg, sm, pm, vm), pieces = _split(unsafe, pieces, keep)
+        i = int(np.argmin(vm))
+        if vm[i] < best:
+            best, found = float(vm[i]), (float(vm[i]), int(seg[i]), float(sm[i]))
+    return found
+
+
+def polygon_entry(unsafe, A, B, vA, vB, fA, fB):
+    """The first point where the segments ``[A[j], B[j]]`` (in time order, both ends outside
+    ``D``) cross into ``D``: ``(j, s)`` with the crossing ``A[j] + s (B[j] - A[j])``, or ``None``
+    (no segment meets ``D``; one that only touches ``dD`` does not enter it).
+
+    A branch and bound on :func:`piece_bounds`: every piece not proved outside the closure of
+    ``D`` is split at its midpoint (where membership is tested) until it is ``1e-13`` of the
+    segment; once a point inside ``D`` is found, only the pieces before it are kept.  The
+    crossing is then the leftmost point found inside, within ``1e-13`` of the segment after the
+    last point of the polygon proved outside (a piece that only touches ``dD`` ends at that
+    width without a point inside)."""
+    A, B = np.atleast_2d(np.asarray(A, dtype=float)), np.atleast_2d(np.asarray(B, dtype=float))
+    S = len(A)
+    if not S:
+        return None
+    pieces = (np.arange(S), np.zeros(S), np.ones(S), A, B, np.asarray(vA, dtype=float),
+              np.asarray(vB, dtype=float), np.asarray(fA, dtype=float), np.asarray(fB, dtype=float))
+    first = None          # (j, s): the leftmost point found inside D, in the first such segment
+    for _ in range(MAX_LEVELS):
+        if not len(pieces[0]):
+            break
+        seg, s0, s1 = pieces[:3]
+        _, clear = piece_bounds(*pieces[3:])
+        keep = ~clear & (s1 - s0 > 1e-13)
+        if first is not None:     # only what could come before the first point inside
+            keep &= (seg < first[0]) | ((seg == first[0]) & (s0 < first[1]))
+        if not keep.any():
+            break
+        (segm, sm, pm, vm), pieces = _split(unsafe, pieces, keep)
+        for i in np.flatnonzero(np.asarray(unsafe.contains(pm), dtype=bool).reshape(-1)):
+            cand = (int(segm[i]), float(sm[i]))
+            if first is None or cand < first:
+                first = cand
+    return first
