@@ -32,7 +32,7 @@ import numpy as np
 from . import codegen, digits, verdict
 from .control import loop_args
 from .manifold import SafeManifold
-from .simulate import step_time, validate_step
+from .simulate import fractional_step_time, step_time, validate_step
 from .systems import check_finite_vector, check_number, SSMCError, SSMCWarning
 from .transient import TrigTransient
 
@@ -44,25 +44,30 @@ from {model} import run, N, M
 
 @njit(cache=True, parallel=True)
 def run_batch(X0, dt, nsteps, dt_last, mode, PA, PB, PC, TF, q, gamma, eps, mu, dist_scale, bl, band_factor,
-              stop_unsafe, conv_tol, DLO, DHI, STATS, XF):
+              stop_unsafe, conv_tol, DLO, DHI, rec_every, STATS, XF, XR, LR):
+    nrec = XR.shape[1]
     for r in prange(X0.shape[0]):
-        X_rec = np.zeros((1, N))
-        U_rec = np.zeros((1, M))
-        UN_rec = np.zeros((1, M))
-        S_rec = np.zeros((1, M))
-        P_rec = np.zeros((1, M))
-        W_rec = np.zeros(1)
-        B_rec = np.zeros(1)
-        K_rec = np.zeros(1)
-        L_rec = np.zeros(1)
+        X_rec = np.zeros((nrec, N))
+        U_rec = np.zeros((nrec, M))
+        UN_rec = np.zeros((nrec, M))
+        S_rec = np.zeros((nrec, M))
+        P_rec = np.zeros((nrec, M))
+        W_rec = np.zeros(nrec)
+        B_rec = np.zeros(nrec)
+        K_rec = np.zeros(nrec)
+        L_rec = np.zeros(nrec)
         st = np.zeros(STATS.shape[1])
         xf = run(X0[r], 0, dt, nsteps, dt_last, mode, PA[r], PB[r], PC[r], TF[r], q, gamma, eps, mu, dist_scale, bl,
-                 band_factor, nsteps + 1, stop_unsafe, conv_tol, DLO[r], DHI[r], X_rec, U_rec, UN_rec, S_rec, P_rec,
+                 band_factor, rec_every, stop_unsafe, conv_tol, DLO[r], DHI[r], X_rec, U_rec, UN_rec, S_rec, P_rec,
                  W_rec, B_rec, K_rec, L_rec, st)
         for j in range(STATS.shape[1]):
             STATS[r, j] = st[j]
         for i in range(N):
             XF[r, i] = xf[i]
+        for k in range(nrec):
+            LR[r, k] = L_rec[k]
+            for i in range(N):
+                XR[r, k, i] = X_rec[k, i]
 '''
 
 _DRIVERS = {}
@@ -114,7 +119,8 @@ class BatchResult:
     x0: np.ndarray
     entered_unsafe: np.ndarray
     first_unsafe_time: np.ndarray      # nan where the run stayed out of D
-    min_level: np.ndarray              # smallest unsafe-set level d(x) seen in X (+inf: never in X)
+    entered_between_steps: np.ndarray  # the polygon crossed D between two steps outside it
+    min_level: np.ndarray              # smallest level d(x) at the steps in X (+inf: never in X; -inf: crossed)
     final_norm: np.ndarray
     final_x: np.ndarray
     steps: np.ndarray
@@ -258,9 +264,23 @@ def prepare(manifold: SafeManifold, controller, X0, horizon, dt=1e-4, *, phis=No
                     radius=radius)
 
 
+#: States a batch keeps of each run (evenly spaced, plus the start): the polygon between them is
+#: searched for crossings of ``D`` between two steps (:func:`between_steps`), repeating the
+#: stretches that could hold one, as :func:`ssmc.simulate.simulate` does.
+RECORDS = 32
+
+
+def record_spacing(nsteps):
+    """The step spacing of the states a batch keeps of a run of ``nsteps`` steps, and their number."""
+    rec = max(1, -(-int(nsteps) // RECORDS))
+    return rec, int(nsteps) // rec + 1
+
+
 def execute(run_batch, scalars, rows, also=()):
     """Run the compiled driver ``run_batch`` on ``rows`` (a dict of :data:`ROW_ARRAYS`, any number
-    of rows); returns the arrays ``STATS`` (rows x ``len(codegen.STATS)``) and ``XF`` (rows x n).
+    of rows); returns the arrays ``STATS`` (rows x ``len(codegen.STATS)``), ``XF`` (rows x n),
+    and the states kept of every run ``XR`` (rows x records x n) with their path lengths ``LR``
+    (rows x records; :func:`record_spacing`).
 
     The one call of the driver, for the whole batch (:func:`simulate_batch`) and for each chunk
     of it on a Dask worker (:mod:`ssmc.cluster`).  ``also``: the generated module's file, whose
@@ -269,36 +289,87 @@ def execute(run_batch, scalars, rows, also=()):
     """
     X0, PA, PB, PC, TF, DLO, DHI = (rows[name] for name in ROW_ARRAYS)
     dt, nsteps, dt_last, mode, q, gamma, eps, mu, dist_scale, bl, band_factor, stop_unsafe, conv_tol = scalars
+    rec, nrec = record_spacing(nsteps)
     STATS = np.zeros((len(X0), len(codegen.STATS)))
     XF = np.zeros((len(X0), X0.shape[1]))
+    XR = np.zeros((len(X0), nrec, X0.shape[1]))
+    LR = np.zeros((len(X0), nrec))
     codegen.call_compiled(run_batch, X0, dt, nsteps, dt_last, mode, PA, PB, PC, TF, q, gamma, eps, mu, dist_scale, bl,
-                          band_factor, stop_unsafe, conv_tol, DLO, DHI, STATS, XF, also=also)
-    return STATS, XF
+                          band_factor, stop_unsafe, conv_tol, DLO, DHI, rec, STATS, XF, XR, LR, also=also)
+    return STATS, XF, XR, LR
 
 
 def run_local(job):
-    """:func:`execute` of the whole ``job`` on this machine's cores; returns ``(STATS, XF)``."""
+    """:func:`execute` of the whole ``job`` on this machine's cores; returns its arrays (``STATS, XF, XR, LR``)."""
     return execute(_driver(job.manifold), job.scalars, job.rows,
                    also=(codegen.load(job.manifold, "numba").__file__,))
 
 
-def assemble(job, STATS, XF):
-    """The :class:`BatchResult` of ``job`` from the driver's ``STATS`` and ``XF`` (all rows, in order)."""
+def between_steps(job, STATS, XF, XR, LR):
+    """The first crossing into ``D`` between two steps outside it of every run of ``job`` (as a
+    fractional step, ``nan`` where none), by the search of :func:`ssmc.simulate.simulate`
+    (:func:`ssmc.simulate._margin_every_step` without the margin) over the states the driver
+    kept (:func:`record_spacing`), repeating the stretches that could hold one with the run's
+    own loop.  So a run's verdict is its ``simulate`` verdict, crossings included."""
+    from . import simulate as sim
+
+    manifold = job.manifold
+    unsafe = manifold.energy.cbf.unsafe
+    mod = codegen.load(manifold, "numba")
+    n, m = manifold.system.n, manifold.system.m
+    dt, nsteps, dt_last, mode, q, gamma, eps, mu, dist_scale, bl, band_factor, stop_unsafe, conv_tol = job.scalars
+    rec, _ = record_spacing(nsteps)
+    st_index = {name: i for i, name in enumerate(codegen.STATS)}
+    out = np.full(len(STATS), np.nan)
+    for r in range(len(STATS)):
+        st = STATS[r]
+        steps, code = int(st[st_index["steps"]]), int(st[st_index["status"]])
+        failed = code in (codegen.STATUS_NONFINITE, codegen.STATUS_SINGULAR, codegen.STATUS_DIVERGED)
+        keep = max(1, (steps - 1) // rec + 1) if failed else steps // rec + 1
+        X, L = XR[r, :keep], LR[r, :keep]
+        first_in = int(st[st_index["first_unsafe_step"]]) if st[st_index["entered"]] else steps + 1
+        if first_in == 0:
+            continue
+        loop = (mode, job.rows["PA"][r], job.rows["PB"][r], job.rows["PC"][r], job.rows["TF"][r], q, gamma, eps, mu,
+                dist_scale, bl, band_factor)
+        lo, hi = job.rows["DLO"][r], job.rows["DHI"][r]
+
+        def segment(k_start, x_start, count, rr, loop=loop, lo=lo, hi=hi):
+            return sim.repeat_steps(mod, loop, k_start, x_start, count, rr, dt, nsteps, dt_last, lo, hi, n, m)
+        x_end = XF[r]
+        if np.all(np.isfinite(x_end)) and code != codegen.STATUS_DIVERGED:
+            k_end, tail = steps, float(st[st_index["path_since_record"]])
+        else:
+            k_end, x_end, tail = (keep - 1) * rec, X[-1], 0.0
+        _, _, crossing = sim._margin_every_step(unsafe, X, L, rec, k_end, x_end, tail, segment, margin=False,
+                                                entry_before=first_in)
+        if crossing is not None:
+            out[r] = crossing
+    return out
+
+
+def assemble(job, STATS, XF, XR, LR):
+    """The :class:`BatchResult` of ``job`` from the driver's arrays (all rows, in order; see
+    :func:`execute`), with the crossings between steps of :func:`between_steps`."""
     X0 = job.rows["X0"]
     dt, mode, region = job.dt, job.mode, job.manifold.region
     st = {name: STATS[:, i] for i, name in enumerate(codegen.STATS)}
     steps = st["steps"].astype(np.int64)
-    entered = st["entered"] > 0
-    last_out = st["last_outside_band"]
     nsteps, dt_last = job.scalars[1], job.scalars[2]
+    crossing = between_steps(job, STATS, XF, XR, LR)
+    between = np.isfinite(crossing)
+    entered = (st["entered"] > 0) | between
+    last_out = st["last_outside_band"]
 
     def at(k):
         return step_time(k, dt, nsteps, dt_last)
+    first = np.where(st["entered"] > 0, at(st["first_unsafe_step"]), np.nan)
+    for r in np.flatnonzero(between):
+        first[r] = fractional_step_time(float(crossing[r]), dt, nsteps, dt_last)
     reach = np.where((mode != codegen.MODE_NOMINAL) & (last_out < steps), at(last_out + 1), np.nan)
-    return BatchResult(x0=X0.copy(), entered_unsafe=entered,
-                       first_unsafe_time=np.where(entered, at(st["first_unsafe_step"]), np.nan),
-                       min_level=st["min_level"], final_norm=st["final_norm"], final_x=XF, steps=steps,
-                       status=st["status"].astype(int), reach_time=reach, dt=dt, horizon=job.horizon,
+    return BatchResult(x0=X0.copy(), entered_unsafe=entered, first_unsafe_time=first, entered_between_steps=between,
+                       min_level=np.where(between, -np.inf, st["min_level"]), final_norm=st["final_norm"], final_x=XF,
+                       steps=steps, status=st["status"].astype(int), reach_time=reach, dt=dt, horizon=job.horizon,
                        conv_tol=job.conv_tol, convergence_radius=job.radius,
                        ended_outside=np.array([bool(verdict.outside(verdict.divergence_box(region, x), xf))
                                                for x, xf in zip(X0, XF)]),
@@ -339,7 +410,7 @@ def run_jobs(jobs, *, client=None, chunks=None, progress=None, stage="batch"):
             outs.append(run_local(job))
             if report is not None:
                 report(stage, i + 1, len(jobs))
-    return [assemble(job, STATS, XF) for job, (STATS, XF) in zip(jobs, outs)]
+    return [assemble(job, *out) for job, out in zip(jobs, outs)]
 
 
 def _progress_callback(progress):

@@ -160,7 +160,7 @@ def chunk_bounds(k, rows):
 def _run_chunk(model_name, model_text, scalars, rows):
     """The worker task: install the shipped module, build its driver, run ``rows``.
 
-    Returns ``(STATS, XF)`` of the chunk (:func:`ssmc.batch.execute`).  The arrays are copied
+    Returns the arrays of the chunk (:func:`ssmc.batch.execute`: ``STATS, XF, XR, LR``).  The arrays are copied
     first: what arrives may be read-only buffers, and the compiled driver is typed on
     writeable C-contiguous arrays (the local path's), so the same machine code runs.
     """
@@ -174,7 +174,7 @@ def _run_chunk(model_name, model_text, scalars, rows):
 
 
 def run_jobs(client, jobs, *, chunks=None, progress=None, stage="batch"):
-    """Run prepared :class:`ssmc.batch.BatchJob` s on ``client``'s workers; ``[(STATS, XF), ...]``.
+    """Run prepared :class:`ssmc.batch.BatchJob` s on ``client``'s workers; ``[(STATS, XF, XR, LR), ...]``.
 
     Every job is split into chunks of ``chunks`` rows (default :func:`default_chunk_rows` over
     all the cluster's threads); all chunks of all jobs are submitted at once, and
@@ -227,7 +227,5 @@ def run_jobs(client, jobs, *, chunks=None, progress=None, stage="batch"):
     outs = []
     for j, job in enumerate(jobs):
         parts = [res for (jj, _, _, _), res in zip(plan, results) if jj == j]
-        STATS = np.concatenate([p[0] for p in parts], axis=0)
-        XF = np.concatenate([p[1] for p in parts], axis=0)
-        outs.append((STATS, XF))
+        outs.append(tuple(np.concatenate([p[i] for p in parts], axis=0) for i in range(len(parts[0]))))
     return outs

@@ -35,12 +35,18 @@ class Summary:
     (Definition 1: never in ``[D]``, checked at every step).  ``status`` is why the loop stopped
     (:data:`STATUS_NAMES`).
 
-    ``min_barrier_margin`` is the smallest signed distance to ``dD`` (negative inside ``D``)
-    over *every* step of the run, whatever ``record_every`` is (stretches between recorded
-    steps that could hold the minimum are repeated bit for bit at every step, see
-    :func:`_margin_every_step`; ``margin_sampled_every`` is 1, or ``record_every`` for a run
-    that failed, whose margin is over its recorded steps); ``recorded_every`` is the spacing
-    of the returned time series;
+    The Euler solution is the polygon through the steps, and safety is judged on all of it:
+    ``entered_unsafe`` is true if a step lies in ``D`` (checked by the loop at every step) or a
+    segment between two steps outside ``D`` crosses it (``entered_between_steps``: a wall
+    thinner than one step); ``first_unsafe_time`` is the first step inside ``D``, or the
+    crossing on such a segment if that comes first.  ``min_barrier_margin`` is the smallest
+    signed distance to ``dD`` (negative inside ``D``) over *every segment* of the run, whatever
+    ``record_every`` is (stretches between recorded steps that could hold the minimum or a
+    crossing are repeated bit for bit at every step, and their segments minimised, see
+    :func:`_margin_every_step`), at ``min_barrier_margin_time``; ``margin_over`` says so
+    (``"every segment"``), or ``"recorded steps"`` for a run that failed recorded every k-th
+    step (``margin_sampled_every`` is then ``record_every``, else 1); ``recorded_every`` is the
+    spacing of the returned time series;
     ``reach_time`` the time from which ``||sigma - phi||`` stays inside the band one Euler
     step can cross, ``band_factor * dt * ||g0|| * k`` (``None`` for the nominal controller, or
     if it never settles); ``max_W0_rise_after_tf`` the largest one-step increase of ``W0``
@@ -76,6 +82,8 @@ class Summary:
     tf: float | None = None
     x0: list = field(default_factory=list)
     margin_sampled_every: int = 1
+    margin_over: str = "every segment"
+    entered_between_steps: bool = False
     recorded_every: int = 1
     verdict: str = ""
     reason: str = ""
@@ -98,7 +106,17 @@ class Summary:
     def as_dict(self):
         d = {k: v for k, v in asdict(self).items() if k != "_hypotheses"}
         d["hypotheses"] = self.hypotheses
+        d["how"] = self.how
         return d
+
+    @property
+    def how(self):
+        """How the verdict was obtained, in words: along the run, at every step and segment."""
+        over = ("every segment" if self.margin_over == "every segment" else
+                f"the recorded steps (every {self.margin_sampled_every}-th)")
+        return (f"along the run (dt = {self.dt:g}, {self.steps} steps): every step tested for D in the loop, every "
+                f"segment of the Euler polygon between two steps outside D searched for a crossing, the margin over "
+                f"{over}")
 
     @property
     def safe(self):
@@ -108,7 +126,8 @@ class Summary:
         """The keys the command line's ``--json`` promises."""
         d = self.as_dict()
         keys = ("verdict", "reason", "converged", "entered_unsafe", "first_unsafe_time", "min_barrier_margin",
-                "reach_time", "final_norm", "max_abs_u", "steps", "status", "margin_sampled_every", "recorded_every", "bounds",
+                "reach_time", "final_norm", "max_abs_u", "steps", "status", "margin_sampled_every", "margin_over",
+                "entered_between_steps", "how", "recorded_every", "bounds",
                 "hypotheses", "notes", "step_check")
         return {k: d[k] for k in keys}
 
@@ -173,6 +192,17 @@ def step_time(k, dt, nsteps, dt_last):
     if k < nsteps or dt_last == dt:
         return k * dt
     return (nsteps - 1) * dt + dt_last
+
+
+def fractional_step_time(k, dt, nsteps, dt_last):
+    """The time of a point of the Euler polygon given as a fractional step ``k`` (the point
+    ``x_j + (k - j)(x_{j+1} - x_j)``, ``j = floor k``): :func:`step_time` at a whole step, else
+    interpolated along the step."""
+    j = int(math.floor(k))
+    t0 = step_time(j, dt, nsteps, dt_last)
+    if k == j:
+        return float(t0)
+    return float(t0 + (k - j) * (step_time(j + 1, dt, nsteps, dt_last) - t0))
 
 
 #: The default memory budget of one run (bytes): a fixed number, so that what is recorded does
@@ -335,6 +365,10 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
     div_lo, div_hi = verdict.divergence_box(manifold.region, x0, verdict.ESCAPE_FACTOR)
     loop = (mode, args.pa, args.pb, args.pc, tf, args.q, args.gamma, digits.parameter(sysm.eps), digits.parameter(sysm.mu), scale, args.boundary_layer,
             float(band_factor))
+    # the interpreted loop's closed_loop (the same generated code, nothing to compile)
+    note = euler_stability(codegen.load(manifold, "python"), loop, x0, dt, n, m)
+    if note:
+        warnings.warn(note, SSMCWarning, stacklevel=2)
     x_end = codegen.call_compiled(mod.run, x0, 0, dt, nsteps, dt_last, *loop, record_every, bool(stop_on_unsafe),
                                   float(conv_tol), div_lo, div_hi, X, U, UN, S, P, W, Bv, K, Lp, stats)
     st = dict(zip(codegen.STATS, stats.tolist()))
@@ -358,42 +392,45 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
     X, U, UN, S, P, W, Bv, K, Lp = (a[:keep] for a in (X, U, UN, S, P, W, Bv, K, Lp))
     unsafe = manifold.energy.cbf.unsafe
     failed = code in (codegen.STATUS_NONFINITE, codegen.STATUS_SINGULAR, codegen.STATUS_DIVERGED)
-    if failed or (record_every == 1 and len(X) <= _FINE):
-        # a short run recorded at every step (or one that failed, whose last state is not
-        # finite): every recorded state
-        margin, imin = metrics.min_margin(unsafe, X)
-        margin_time, margin_steps = float(tvec[imin]), ("every step" if record_every == 1 else "recorded steps")
-    elif record_every == 1:
-        # every step recorded: the same stretches, looked up in the records instead of repeated
-        # (the path from the recorded states themselves); the same number as min_margin over all
-        path = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(X, axis=0), axis=1))])
-        A = _FINE // 16
+    # the first step inside D, if any: a crossing between two steps outside D is looked for before it
+    first_in = int(st["first_unsafe_step"]) if st["entered"] else steps + 1
+    # the polygon ends at the last state of the run, unless that is not finite or escaped the
+    # divergence box (the escaping step is not followed): then at the last recorded state
+    finite_end = bool(np.all(np.isfinite(x_end))) and code != codegen.STATUS_DIVERGED
+    margin_over = "every segment"
+    if record_every == 1:
+        # every step recorded (a run that failed: up to its last finite state): the stretches are
+        # looked up in the records instead of repeated
+        Xp = X if (len(X) - 1 == steps or not finite_end) else np.vstack([X, x_end[None, :]])
+        path = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(Xp, axis=0), axis=1))])
+        A = 1 if len(Xp) <= _FINE else _FINE // 16
 
         def recorded(k_start, x_start, count, rec):
-            rows = X[k_start:k_start + count + 1:rec]
+            rows = Xp[k_start:k_start + count + 1:rec]
             P_rows = np.diff(path[k_start:k_start + count + 1:rec], prepend=0.0)
             last = k_start + (len(rows) - 1) * rec
-            return rows, P_rows, X[k_start + count], float(path[k_start + count] - path[last])
+            return rows, P_rows, Xp[k_start + count], float(path[k_start + count] - path[last])
 
-        anchors = X[::A]
+        anchors = Xp[::A]
         P_anchor = np.diff(path[::A], prepend=0.0)
         last = (len(anchors) - 1) * A
-        margin, kmin = _margin_every_step(unsafe, anchors, P_anchor, A, len(X) - 1, X[-1],
-                                          float(path[len(X) - 1] - path[last]), recorded)
-        margin_time, margin_steps = float(tvec[kmin]), "every step"
+        margin, kmin, crossing = _margin_every_step(unsafe, anchors, P_anchor, A, len(Xp) - 1, Xp[-1],
+                                                    float(path[len(Xp) - 1] - path[last]), recorded,
+                                                    entry_before=first_in)
     else:
         def segment(k_start, x_start, count, rec):
             """Repeat steps k_start .. k_start + count of this run (bit for bit), recording every rec-th."""
-            rows = count // rec + 1
-            arrays = [np.zeros((rows, n))] + [np.zeros((rows, m)) for _ in range(4)] + [np.zeros(rows) for _ in range(4)]
-            st2 = np.zeros(len(codegen.STATS))
-            last = dt_last if k_start + count == nsteps else dt
-            xe = mod.run(np.array(x_start), k_start, dt, count, last, *loop, rec, False, 0.0, div_lo, div_hi,
-                         *arrays, st2)
-            return arrays[0], arrays[-1], xe, float(st2[codegen.STATS.index("path_since_record")])
+            return repeat_steps(mod, loop, k_start, x_start, count, rec, dt, nsteps, dt_last, div_lo, div_hi, n, m)
 
-        margin, kmin = _margin_every_step(unsafe, X, Lp, record_every, steps, x_end, st["path_since_record"], segment)
-        margin_time, margin_steps = step_time(kmin, dt, nsteps, dt_last), "every step"
+        k_end, xe, tail = ((steps, x_end, st["path_since_record"]) if finite_end else
+                           ((len(X) - 1) * record_every, X[-1], 0.0))
+        margin, kmin, crossing = _margin_every_step(unsafe, X, Lp, record_every, k_end, xe, tail, segment,
+                                                    entry_before=first_in)
+    margin_time = fractional_step_time(kmin, dt, nsteps, dt_last)
+    between = crossing is not None
+    entered_any = bool(st["entered"]) or between
+    first_time = (fractional_step_time(crossing, dt, nsteps, dt_last) if between else
+                  (step_time(st["first_unsafe_step"], dt, nsteps, dt_last) if st["entered"] else None))
     last_out = int(st["last_outside_band"])
     if mode == codegen.MODE_NOMINAL or code in (codegen.STATUS_NONFINITE, codegen.STATUS_SINGULAR,
                                                  codegen.STATUS_DIVERGED):
@@ -403,7 +440,7 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
     else:
         reach = step_time(last_out + 1, dt, nsteps, dt_last)
     final = x_end
-    v = verdict.classify(code, bool(st["entered"]), st["final_norm"], radius, verdict.outside(div_box, final),
+    v = verdict.classify(code, entered_any, st["final_norm"], radius, verdict.outside(div_box, final),
                          st["tail_moved"])
     at = lambda k: step_time(int(k), dt, nsteps, dt_last)   # noqa: E731
     bounds = _bound_report(st, at) if scale else {}
@@ -413,14 +450,15 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
                           "the paper's bound of Section II fails, so Lemma 1's guarantee does not apply",
                           SSMCWarning, stacklevel=2)
     summary = Summary(
-        controller=controller.name, entered_unsafe=bool(st["entered"]),
-        first_unsafe_time=(at(st["first_unsafe_step"]) if st["entered"] else None),
+        controller=controller.name, entered_unsafe=entered_any, first_unsafe_time=first_time,
+        entered_between_steps=between,
         min_barrier_margin=float(margin), min_barrier_margin_time=float(margin_time), reach_time=reach,
         final_norm=float(st["final_norm"]), max_abs_u=float(st["max_abs_u"]), steps=steps, dt=dt, status=status,
         entered_F_time=(at(st["first_F_step"]) if st["first_F_step"] >= 0 else None), final_time=at(steps),
         max_W0_rise_after_tf=(st["max_W0_increase_after_tf"] if np.isfinite(st["max_W0_increase_after_tf"]) else None),
         tf=(tf if mode == codegen.MODE_ROBUST else None), x0=x0.tolist(),
-        margin_sampled_every=(1 if margin_steps == "every step" else record_every), recorded_every=record_every,
+        margin_sampled_every=(1 if margin_over == "every segment" else record_every), margin_over=margin_over,
+        recorded_every=record_every,
         verdict=verdict.VERDICTS[v], converged=(v == verdict.SAFE_CONVERGED), convergence_radius=radius,
         final_state=final.tolist(), bounds=bounds, notes=[record_note] if record_note else [],
         g0_along=_g0_along(st, at, mode, tvec, X))
@@ -440,24 +478,102 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
 
 
 
+def euler_stability(mod, loop, x0, dt, n, m):
+    """A warning (a string, or ``None``) when ``dt`` is beyond Euler's stability at ``x0``.
+
+    The Jacobian ``J`` of the smooth part of the closed loop, ``f + g u_nom`` (the nominal law,
+    without the disturbance: the unit control is discontinuous where ``sigma = phi``), is taken
+    at ``x0`` by central differences.  A mode with ``Re lambda < 0`` decays in the flow, but Euler
+    multiplies it by ``1 + dt lambda`` per step: where ``|1 + dt lambda| > 1`` the steps grow
+    instead, and the verdict is the step's, not the closed loop's.  The largest step that keeps
+    every stable mode stable is ``min 2 |Re lambda| / |lambda|^2``.  It is an estimate at one
+    point, said before the run; :attr:`Summary.step_check` is the run's own evidence."""
+    mode, pa, pb, pc, tf, q, gamma, eps, mu, scale, bl, band = loop
+    xdot = np.zeros(n)
+    work = [np.zeros(m) for _ in range(4)]
+    aux = np.zeros(2)
+
+    def field(x):
+        st = mod.closed_loop(0.0, np.array(x, dtype=float), 0, pa, pb, pc, tf, q, gamma, eps, mu, 0.0, bl, xdot,
+                             *work, aux)
+        return xdot.copy() if st == 0 else None
+
+    x0 = np.asarray(x0, dtype=float)
+    J = np.zeros((n, n))
+    with np.errstate(all="ignore"):
+        for j in range(n):
+            h = 1e-6 * max(1.0, abs(x0[j]))
+            e = np.zeros(n)
+            e[j] = h
+            fp, fm = field(x0 + e), field(x0 - e)
+            if fp is None or fm is None:
+                return None
+            J[:, j] = (fp - fm) / (2 * h)
+        if not np.all(np.isfinite(J)):
+            return None
+        lam = np.linalg.eigvals(J)
+    stable = lam[lam.real < 0]
+    if not len(stable):
+        return None
+    growth = np.abs(1 + dt * stable)
+    if not np.any(growth > 1):
+        return None
+    worst = stable[int(np.argmax(growth))]
+    largest = float(np.min(2 * np.abs(stable.real) / np.abs(stable) ** 2))
+    return (f"dt = {dt:g} is beyond Euler's stability at x0 = {x0.tolist()}: the closed loop's Jacobian there (the "
+            f"nominal law, no disturbance) has the stable eigenvalue {worst:.4g}, and |1 + dt lambda| = "
+            f"{float(np.max(growth)):.3g} > 1, so the Euler steps grow where the flow decays; dt < {largest:.3g} "
+            "keeps every stable mode there stable")
+
+
+def repeat_steps(mod, loop, k_start, x_start, count, rec, dt, nsteps, dt_last, div_lo, div_hi, n, m):
+    """Repeat steps ``k_start .. k_start + count`` of a run of the generated module ``mod`` with the
+    loop arguments ``loop`` (bit for bit: the loop is deterministic), recording every ``rec``-th;
+    returns the recorded states, their path lengths, the last state and the path after the last
+    record.  A repeat that ends where its run failed records up to the step before."""
+    rows = count // rec + 1
+    arrays = [np.zeros((rows, n))] + [np.zeros((rows, m)) for _ in range(4)] + [np.zeros(rows) for _ in range(4)]
+    st2 = np.zeros(len(codegen.STATS))
+    last = dt_last if k_start + count == nsteps else dt
+    xe = mod.run(np.array(x_start), k_start, dt, count, last, *loop, rec, False, 0.0, div_lo, div_hi, *arrays, st2)
+    done = int(st2[codegen.STATS.index("steps")])
+    code = int(st2[codegen.STATS.index("status")])
+    if code in (codegen.STATUS_NONFINITE, codegen.STATUS_SINGULAR, codegen.STATUS_DIVERGED):
+        rows = min(rows, max(1, (done - 1) // rec + 1))
+    return arrays[0][:rows], arrays[-1][:rows], xe, float(st2[codegen.STATS.index("path_since_record")])
+
+
 #: A stretch of a run that could hold the minimum is repeated recording every step if it has
 #: at most ``_FINE`` steps, else split into ``_SPLIT`` recorded pieces (and those refined again).
 _FINE, _SPLIT = 4096, 64
 
+#: Segments between two steps are searched this many at a time (their pieces are the working
+#: memory of :func:`ssmc.metrics.polygon_minimum`).
+_SEGMENTS = 256
 
-def _margin_every_step(unsafe, X, L, rec, steps, x_end, path_tail, segment):
-    """The smallest barrier margin over *every* step of a run recorded every ``rec``-th step,
-    and the step where it occurs.
+
+def _margin_every_step(unsafe, X, L, rec, steps, x_end, path_tail, segment, *, margin=True, entry_before=None):
+    """The smallest barrier margin over the Euler polygon of a run recorded every ``rec``-th
+    step (every segment between two steps, not only the steps), and the first point where the
+    polygon enters ``D`` between two steps outside it.
+
+    Returns ``(value, k, entry)``: the margin and where it occurs as a fractional step ``k``
+    (the point ``x_k + (k - floor k)(x_{k+1} - x_k)``; ``nan`` and ``None`` when ``margin`` is
+    false), and the first crossing into ``D`` on a segment whose two steps lie outside it, as a
+    fractional step before ``entry_before`` (the first step inside ``D``, if any), or ``None``.
 
     The signed distance to ``dD`` is 1-Lipschitz, so along a stretch of the run between two
     known states ``a`` and ``b`` whose path has length ``P`` (``L``, measured by the loop at
     every step) no state is closer than ``(sd(a) + sd(b) - P) / 2``.  Stretches whose bound is
-    below the smallest exact margin found so far (with the slack of :func:`ssmc.metrics.sample_gap`
-    for the sampled distances) are repeated bit for bit by ``segment`` (the same loop from the
-    stretch's first state) at a finer recording, until every step of the stretches that remain
-    is recorded.  The states of every level are measured exactly by :func:`ssmc.metrics.min_margin`
-    (not only the one nearest the samples, which need not be the nearest to ``dD``), and the
-    smallest exact margin is kept (the earliest step on a tie).
+    below the smallest exact margin found so far (or below 0 before ``entry_before``: they could
+    cross ``D``), with the slack of :func:`ssmc.metrics.sample_gap` for the sampled distances,
+    are repeated bit for bit by ``segment`` (the same loop from the stretch's first state) at a
+    finer recording, until every step of the stretches that remain is recorded.  The states of
+    every level are measured exactly by :func:`ssmc.metrics.min_margin` (not only the one
+    nearest the samples, which need not be the nearest to ``dD``), and the segments between two
+    consecutive steps that could hold a smaller value, or a crossing, by
+    :func:`ssmc.metrics.polygon_minimum` and :func:`ssmc.metrics.polygon_entry`; the smallest
+    exact value is kept (the earliest on a tie).
     The repeat of each stretch must end at the state the run recorded there (checked).  The
     search keeps about 40 bytes per recorded step (:data:`SEARCH_BYTES`) and one repeat of at
     most ``_FINE + 1`` recorded steps at a time.
@@ -472,18 +588,64 @@ def _margin_every_step(unsafe, X, L, rec, steps, x_end, path_tail, segment):
         P = np.append(P, path_tail)
     slack = 2 * metrics.sample_gap(unsafe) + 1e-9
     top = lambda j: X[j] if j < len(X) else x_end   # noqa: E731
-    # best: the smallest exact (refined) margin so far, its step and state.  The bounds below
-    # come from sampled distances, which exceed the exact ones by sample_gap at most: slack
-    v, i = metrics.min_margin(unsafe, X)
-    best = [float(v), int(ks[i]), np.array(X[i])]
-    if len(ks) > len(X):
-        v = metrics.min_margin(unsafe, x_end[None, :])[0]
-        if v < best[0]:
-            best = [float(v), int(ks[-1]), np.array(x_end)]
+    # best: the smallest exact (refined) margin so far, where (a fractional step) and the state.
+    # The bounds below come from sampled distances, which exceed the exact ones by sample_gap at
+    # most: slack
+    best = [-np.inf, None]
+    if margin:
+        v, i = metrics.min_margin(unsafe, X)
+        best = [float(v), float(ks[i])]
+        if len(ks) > len(X):
+            v = metrics.min_margin(unsafe, x_end[None, :])[0]
+            if v < best[0]:
+                best = [float(v), float(ks[-1])]
+    entry = [None, steps + 1 if entry_before is None else int(entry_before)]   # the crossing, the limit
+
+    def wanted(low, ka):
+        return (margin and low < best[0] + slack) | ((low < slack) & (ka < entry[1]))
+
+    def segments(kk, xx, ssd):
+        """The single steps among the stretches of one level: their segments."""
+        one = np.flatnonzero(np.diff(kk) == 1)
+        if not len(one):
+            return
+        a, b = xx[one], xx[one + 1]
+        # lower bounds from the sampled distances (Lipschitz and concavity, ssmc.metrics)
+        lower = metrics.margin_bounds(unsafe, ssd)[0]
+        low, _ = metrics.piece_bounds(a, b, lower[one], lower[one + 1])
+        c_min = (low < best[0]) if margin else np.zeros(len(one), dtype=bool)
+        c_in = (low <= 0) & (kk[one] < entry[1]) & (ssd[one] > 0) & (ssd[one + 1] > 0)
+        c_all = np.flatnonzero(c_min | c_in)
+        # in chunks of _SEGMENTS (a bounded working memory), the most promising first
+        c_all = c_all[np.argsort(low[c_all], kind="stable")]
+        for lo in range(0, len(c_all), _SEGMENTS):
+            c = np.sort(c_all[lo:lo + _SEGMENTS])
+            keep = (c_in[c] & (kk[one[c]] < entry[1])) | (c_min[c] & (low[c] < best[0]))
+            c = c[keep]
+            if not len(c):
+                continue
+            # the exact values at the segments' ends, once per step
+            ends, where = np.unique(np.concatenate([one[c], one[c] + 1]), return_inverse=True)
+            v_end, f_end = metrics.exact_signed(unsafe, xx[ends])
+            vA, vB = v_end[where[:len(c)]], v_end[where[len(c):]]
+            fA, fB = f_end[where[:len(c)]], f_end[where[len(c):]]
+            e = np.flatnonzero(c_in[c] & (kk[one[c]] < entry[1]))
+            if len(e):
+                hit = metrics.polygon_entry(unsafe, a[c[e]], b[c[e]], vA[e], vB[e], fA[e], fB[e])
+                if hit is not None:
+                    k = float(kk[one[c[e[hit[0]]]]]) + hit[1]
+                    if entry[0] is None or k < entry[0]:
+                        entry[0] = k
+                        entry[1] = int(kk[one[c[e[hit[0]]]]])
+            mm = np.flatnonzero(c_min[c])
+            if margin and len(mm):
+                found = metrics.polygon_minimum(unsafe, a[c[mm]], b[c[mm]], vA[mm], vB[mm], fA[mm], fB[mm], best[0])
+                if found is not None:
+                    best[:] = [found[0], float(kk[one[c[mm[found[1]]]]]) + found[2]]
 
     def refine(ks, state, sd, P):
         lb = (sd[:-1] + sd[1:] - P) / 2
-        cand = np.flatnonzero((lb < best[0] + slack) & (np.diff(ks) > 1))
+        cand = np.flatnonzero(wanted(lb, ks[:-1]) & (np.diff(ks) > 1))
         runs, c = [], 0
         while c < len(cand):                # runs of at most _SPLIT consecutive stretches
             a = e = int(cand[c])
@@ -493,7 +655,7 @@ def _margin_every_step(unsafe, X, L, rec, steps, x_end, path_tail, segment):
                 c += 1
             runs.append((float(lb[a:e + 1].min()), a, e))
         for low, a, e in sorted(runs):      # the most promising first: the best falls sooner
-            if low >= best[0] + slack:
+            if not wanted(low, int(ks[a])):
                 continue
             ka, kb = int(ks[a]), int(ks[e + 1])
             count = kb - ka
@@ -513,17 +675,21 @@ def _margin_every_step(unsafe, X, L, rec, steps, x_end, path_tail, segment):
                 sub_x = np.vstack([Xs, xb])
                 sub_p = np.append(sub_p, tail)
             ssd = metrics.signed_distances(unsafe, sub_x)
-            near = np.flatnonzero(metrics.margin_bounds(unsafe, ssd)[0] <= best[0])   # could be below best
-            if len(near):
-                v, q = metrics.min_margin(unsafe, sub_x[near])
-                q = int(near[q])
-                if v < best[0] or (v == best[0] and sub_k[q] < best[1]):
-                    best[:] = [float(v), int(sub_k[q]), np.array(sub_x[q])]
+            if margin:
+                near = np.flatnonzero(metrics.margin_bounds(unsafe, ssd)[0] <= best[0])   # could be below best
+                if len(near):
+                    v, q = metrics.min_margin(unsafe, sub_x[near])
+                    q = int(near[q])
+                    if v < best[0] or (v == best[0] and sub_k[q] < best[1]):
+                        best[:] = [float(v), float(sub_k[q])]
+            segments(sub_k, sub_x, ssd)
             if r > 1:
                 refine(sub_k, lambda j, sx=sub_x: sx[j], ssd, sub_p)
 
+    if rec == 1:
+        segments(ks, np.vstack([X, x_end[None, :]]) if len(ks) > len(X) else X, sd)
     refine(ks, top, sd, P)
-    return best[0], best[1]
+    return (best[0] if margin else np.nan), (best[1] if margin else None), entry[0]
 
 
 #: Bytes per recorded step of the margin search (:func:`_margin_every_step`): the signed
@@ -593,6 +759,9 @@ def _fmt_x(x):
 def _reason(v, s, code, final, radius, tr):
     """The verdict in words."""
     if v == verdict.ENTERED_D:
+        if s.entered_between_steps:
+            return (f"entered D between two steps outside it (a segment of the Euler polygon crosses D) at "
+                    f"t = {s.first_unsafe_time:.6g} s (deepest: {-s.min_barrier_margin:.4g} inside dD)")
         return f"entered D at t = {s.first_unsafe_time:.6g} s (deepest: {-s.min_barrier_margin:.4g} inside dD)"
     if v == verdict.NUMERICAL_FAILURE:
         what = "the state became non-finite" if code == codegen.STATUS_NONFINITE else \

@@ -160,6 +160,22 @@ def test_a_verdict_that_is_an_artefact_of_the_step_says_so():
     assert s.verdict == "diverged" and s.step_check is None and "dt/2" not in s.reason
 
 
+def test_euler_instability_of_a_stable_mode_is_warned_before_the_run():
+    """The Jacobian of f + g u_nom at x0 has the eigenvalue -3000: Euler multiplies that mode by
+    |1 - 3000 dt| per step, 2 at dt = 1e-3, so simulate warns before running and names the
+    largest stable step, 2/3000; at dt = 5e-4 (|1 - 1.5| < 1) it says nothing."""
+    from ssmc.control import NominalController
+    from ssmc.simulate import simulate
+
+    M = manifold(H - 4, f=(-3000 * x1, -x2))
+    with pytest.warns(SSMCWarning, match=r"dt = 0\.001 is beyond Euler's stability at x0 = \[0\.5, 2\.0\].*"
+                                         r"eigenvalue -3000.*\|1 \+ dt lambda\| = 2 > 1.*dt < 0\.000667"):
+        simulate(M, NominalController(), (0.5, 2.0), 0.01, 1e-3, step_check=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", SSMCWarning)
+        simulate(M, NominalController(), (0.5, 2.0), 0.01, 5e-4, step_check=False)
+
+
 def test_a_map_of_an_unstable_drift_system_agrees_cell_by_cell_with_simulate():
     """f = (0.3 x1, -x2), g = (0, 1): the input does not reach the unstable mode x1.  From a start
     near the origin the state first enters the convergence ball (x2 decays), then x1 takes it out
@@ -211,3 +227,107 @@ def test_a_run_at_rest_inside_the_convergence_radius_is_not_converged():
     assert "within the convergence radius 10 but not at the origin" in s.reason
     res = batch.simulate_batch(M, NominalController(), [(3.5, 0.5)], 20.0, 1e-3)
     assert batch.VERDICTS[res.verdict()[0]] == s.verdict and not res.converged[0]
+
+
+# --- kind 1: the Euler polygon between its steps --------------------------------------------
+# x1' = x1 is integrated exactly by Euler (x1_k = 1.5 (1 + dt)^k), x2' = -50 x2 + u stays near 0:
+# the wall of D, 8e-4 thick at x1 = c, lies between the steps k = 287 and 288 at dt = 1e-3
+# (1e-3 from each), so no step is in D, while one step at dt/2 is.
+_XS = 1.5 * 1.001 ** np.arange(400)
+_K = int(np.searchsorted(_XS, 2.0))
+_C = sp.nsimplify(round((_XS[_K - 1] + _XS[_K]) / 2, 6))
+WALL = ((x1 - _C) / sp.Rational(4, 10000)) ** 2 + (x2 / sp.Rational(1, 2)) ** 2 - 1
+
+
+def _wall():
+    return manifold(WALL, f=(x1, -50 * x2), lam=10, kappa=-1)
+
+
+def test_a_thin_wall_crossed_between_two_steps_is_entered():
+    """No step of the run lies in the wall (the smallest margin over the steps is positive), but
+    the segment between two of them crosses it: the run entered D, at a time on that segment
+    where the polygon meets dD, and its margin is the wall's depth along the segment.  At dt/2
+    a step lies in the wall: the same verdict."""
+    from ssmc import metrics
+    from ssmc.control import NominalController
+    from ssmc.simulate import simulate
+
+    M = _wall()
+    D = M.energy.cbf.unsafe
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SSMCWarning)
+        tr = simulate(M, NominalController(), [1.5, 0.0], 0.5, 1e-3)
+    s = tr.summary
+    assert not D.contains(tr.x).any()                       # no step in D
+    assert metrics.min_margin(D, tr.x)[0] > 5e-4             # the steps' margin is positive
+    assert s.entered_unsafe and s.entered_between_steps and s.verdict == "entered D"
+    assert "between two steps" in s.reason
+    k = int(np.floor(s.first_unsafe_time / 1e-3 + 1e-9))
+    assert k == _K - 1                                      # on the segment from step 287 to 288
+    frac = s.first_unsafe_time / 1e-3 - k
+    p = tr.x[k] + frac * (tr.x[k + 1] - tr.x[k])
+    assert abs(metrics.boundary_distance(D, p).value) < 1e-9            # where the polygon meets dD
+    before = tr.x[k] + (frac - 1e-6) * (tr.x[k + 1] - tr.x[k])
+    assert not D.contains(before[None, :])[0]
+    assert s.min_barrier_margin < -3e-4                      # about the wall's half-thickness, 4e-4
+    assert s.min_barrier_margin > -4e-4 - 1e-12
+    assert s.step_check["verdict"] == "entered D"
+    assert s.step_check["first_unsafe_time"] >= s.first_unsafe_time - 1e-3
+
+
+def test_a_batch_and_a_recorded_run_find_the_crossing_between_steps():
+    """The same rule in simulate_batch (which keeps a few states of each run and repeats the
+    stretches that could cross D) and in a run recorded every 50th step: the same crossing time."""
+    from ssmc.batch import simulate_batch
+    from ssmc.control import NominalController
+    from ssmc.simulate import simulate
+
+    M = _wall()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SSMCWarning)
+        ref = simulate(M, NominalController(), [1.5, 0.0], 0.5, 1e-3, step_check=False).summary
+        thin = simulate(M, NominalController(), [1.5, 0.0], 0.5, 1e-3, record_every=50, step_check=False).summary
+        res = simulate_batch(M, NominalController(), np.array([[1.5, 0.0], [1.5, 0.9], [2.1, 0.0]]), 0.5, 1e-3)
+    assert thin.entered_between_steps and thin.first_unsafe_time == ref.first_unsafe_time
+    assert thin.min_barrier_margin == ref.min_barrier_margin
+    assert res.entered_unsafe[0] and res.entered_between_steps[0]
+    assert res.first_unsafe_time[0] == ref.first_unsafe_time
+    assert res.verdict()[0] == batch_verdict("entered D")
+    # from x2 = 0.9 (x2 falls fast) and from beyond the wall: what simulate says
+    for i, x0 in ((1, [1.5, 0.9]), (2, [2.1, 0.0])):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", SSMCWarning)
+            other = simulate(M, NominalController(), x0, 0.5, 1e-3, step_check=False).summary
+        assert res.entered_unsafe[i] == other.entered_unsafe
+        assert res.entered_between_steps[i] == other.entered_between_steps
+        assert res.verdict()[i] == batch_verdict(other.verdict)
+    assert not res.entered_unsafe[2]
+
+
+def batch_verdict(name):
+    from ssmc import batch
+    return batch.VERDICTS.index(name)
+
+
+def test_the_polygon_minimum_is_below_a_dense_sampling_of_each_segment():
+    """The branch and bound over the segments returns a value no larger than the exact distance
+    at 201 points of every segment (to 1e-12), and never above the vertices' minimum."""
+    from ssmc import metrics
+
+    D = _wall().energy.cbf.unsafe
+    rng = np.random.default_rng(7)
+    A = np.column_stack([rng.uniform(1.8, 1.999, 12), rng.uniform(-0.6, 0.6, 12)])
+    B = A + np.column_stack([rng.uniform(0.0, 0.02, 12), rng.uniform(-0.02, 0.02, 12)])
+    B[:4, 0] = np.minimum(B[:4, 0], float(_C) - 5e-4)        # some segments stop short of the wall
+    vA, fA = metrics.exact_signed(D, A)
+    vB, fB = metrics.exact_signed(D, B)
+    vertices = min(vA.min(), vB.min())
+    found = metrics.polygon_minimum(D, A, B, vA, vB, fA, fB, vertices)
+    value = vertices if found is None else found[0]
+    s = np.linspace(0, 1, 201)
+    dense = min(metrics.exact_signed(D, a + s[:, None] * (b - a))[0].min() for a, b in zip(A, B))
+    assert value <= dense + 1e-12
+    assert value <= vertices
+    if found is not None:                                   # and it is the value at its point
+        j, t = found[1], found[2]
+        assert metrics.boundary_distance(D, A[j] + t * (B[j] - A[j])).value == pytest.approx(found[0], abs=1e-15)

@@ -258,3 +258,29 @@ def test_filippov_margins_agree_under_perturbed_x0(x0, disturbance):
     D = ex.energy.cbf.unsafe
     m, i = metrics.min_margin(D, fr.x)            # over the solver's samples (the run also searches between them)
     assert fr.min_margin <= m and metrics.boundary_distance(D, fr.x[i]).method == "refined"
+
+
+@pytest.mark.parametrize("name, x0, kind", [("example2", (3.5, 1.5), "robust"), ("example2", (2.5, 1.25), "nominal"),
+                                            ("example3", (2.0, 2.5, math.pi), "robust")],
+                         ids=["ex2-robust", "ex2-nominal", "ex3-robust"])
+def test_the_margin_over_segments_is_at_most_the_margin_over_steps_within_half_a_step(name, x0, kind):
+    """The margin is the minimum over the Euler polygon: never above the minimum over its steps,
+    and below it by at most half the path length of one step (sd is 1-Lipschitz)."""
+    from ssmc.control import NominalController
+
+    ex = examples.get(name)
+    D = ex.energy.cbf.unsafe
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SSMCWarning)
+        if kind == "robust":
+            tr = _robust_run(ex, x0, x0, 5.0)
+        else:
+            tr = simulate(ex.manifold, NominalController(gamma=ex.gamma), x0, 5.0, dt=ex.dt, step_check=False)
+    s = tr.summary
+    vertices, _ = metrics.min_margin(D, tr.x)
+    step = np.linalg.norm(np.diff(tr.x, axis=0), axis=1)
+    assert s.margin_over == "every segment"
+    assert s.min_barrier_margin <= vertices
+    assert vertices - s.min_barrier_margin <= step.max() / 2
+    j = int(math.floor(s.min_barrier_margin_time / ex.dt + 1e-9))
+    assert vertices - s.min_barrier_margin <= step[min(j, len(step) - 1)] / 2 + 1e-15

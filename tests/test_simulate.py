@@ -454,8 +454,10 @@ def test_summary_fields(sim, ex2):
     assert s.max_abs_u == pytest.approx(np.abs(tr.u).max(), rel=1e-12)
     assert set(s.cli_dict()) == {"verdict", "reason", "converged", "entered_unsafe", "first_unsafe_time",
                                  "min_barrier_margin", "reach_time", "final_norm", "max_abs_u", "steps", "status",
-                                 "margin_sampled_every", "recorded_every", "bounds", "hypotheses",
-                                 "notes", "step_check"}
+                                 "margin_sampled_every", "margin_over", "entered_between_steps", "how",
+                                 "recorded_every", "bounds", "hypotheses", "notes", "step_check"}
+    assert s.margin_over == "every segment" and not s.entered_between_steps
+    assert "every segment of the Euler polygon" in s.how and "150000 steps" in s.how
     assert s.step_check is None                       # safe and converged: no rerun at dt/2
     assert s.verdict == "safe and converged" and s.converged
     assert s.as_dict()["min_barrier_margin"] == s.min_barrier_margin
