@@ -160,12 +160,18 @@ def test_euler_divergence_is_diverged_with_no_reach_time():
     assert s.status == "escaped (diverged)" and s.steps < 100
 
 
-def test_a_transient_euler_jump_is_not_divergence():
-    # the nominal Euler run from (2, 1) without disturbance jumps to x2 = -32 once and comes back
+def test_a_transient_euler_jump_is_not_divergence_but_its_segment_crosses_D():
+    # the nominal Euler run from (2, 1) without disturbance jumps to x2 = -32 once and comes back:
+    # not divergence (it ends near the origin), but the jump's segment of the Euler polygon goes
+    # through D, with no step inside it: the run entered D between two steps
     ex = examples.get("example2")
     tr = _quiet(simulate, ex.manifold, NominalController(), (2.0, 1.0), 15.0, disturbance=False)
-    assert tr.norm.max() > 30 and tr.summary.status == "horizon reached"
-    assert tr.summary.verdict == "safe and converged"
+    s = tr.summary
+    assert tr.norm.max() > 30 and s.status == "horizon reached" and s.final_norm < 0.1
+    assert not ex.energy.cbf.unsafe.contains(tr.x).any()
+    assert s.verdict == "entered D" and s.entered_between_steps
+    k = int(np.floor(s.first_unsafe_time / ex.dt + 1e-9))
+    assert np.linalg.norm(tr.x[k + 1] - tr.x[k]) > 1.0          # on a jump
 
 
 def test_disturbance_above_its_bound_is_reported():
@@ -236,7 +242,7 @@ def test_check_table_of_example2_names_its_failures():
                       "P.2 from x0 = (3.5, 1.5): phi(0) = sigma(x0)"}
     row = next(r for r in tab if r.name.startswith("Assumption 2"))
     assert "3 component(s) on a 801^2 grid" in row.evidence and row.where.startswith("pieces near (1.0")
-    assert "| check | holds | evidence | where it fails |" in tab.markdown()
+    assert "| check | holds | how | evidence | where it fails |" in tab.markdown()
 
 
 def test_connectivity_is_inconclusive_on_coarse_cells():
