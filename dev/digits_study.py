@@ -359,6 +359,10 @@ def main(argv=None):
             # a map's sensitive cells accumulate over studies (a later pass with other seeds only adds)
             sens = sorted(set(prev["sensitive"]) | set(e["sensitive"]))
             base = {**e.get("base", {}), **prev.get("base", {})}
+            if a.replace and e.get("_base_all") is not None:
+                # the code changed: every reference verdict is this pass's unperturbed one (the
+                # cells found sensitive before stay so, by their new verdicts)
+                base = {str(i): e["_base_all"][i] for i in sens}
             # a cell an earlier pass found sensitive without an unperturbed run (--no-base) takes
             # this pass's unperturbed verdict, so every sensitive cell has its reference verdict
             base_all = e.get("_base_all")
