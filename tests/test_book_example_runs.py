@@ -358,11 +358,12 @@ def short3():
 
 
 def test_example3_metrics_the_smc_crossing(ex3, short3):
-    """Chapter 7, Figure 7: the SMC run without phi enters D at 0.0304 s, 0.205 deep, while its
+    """Chapter 7, Figure 7: the SMC run without phi enters D at 0.0304 s, 0.205 deep (over the
+    segments of its Euler polygon: 1e-4 deeper than at its steps), while its
     heading has already fallen into X's range at 0.0233 s; the robust run's heading only at about 0.612 s."""
     m = example_runs.example3_metrics(ex3, short3["robust"], short3["nominal"], short3["smc"])
     assert m["ex3_smc_tin"] == pytest.approx(0.0304) and m["ex3_smc_dur"] == pytest.approx(0.0105)
-    assert m["ex3_smc_depth"] == pytest.approx(0.2053, abs=1e-4) and m["ex3_rob_margin"] > 0.5
+    assert m["ex3_smc_depth"] == pytest.approx(0.2054, abs=1e-4) and m["ex3_rob_margin"] > 0.5
     # the robust heading's time follows the chattering's last bits: 0.6122 here, 0.6121 in the
     # second environment; the chapter prints the study's range, "between 0.6120 and 0.6130"
     assert m["ex3_smc_tX"] == pytest.approx(0.0233) and 0.6120 <= m["ex3_rob_tX"] <= 0.6130

@@ -267,23 +267,24 @@ def test_zoom_numbers_pin_the_chapter(ex2, zmap):
     z = map_studies.zoom_numbers(ex2, zmap, ZOOM, KZ, sensitivity=map_studies.map_sensitivity(zmap))
     assert z["maps_kz"] == 23 and z["maps_z_h"] == pytest.approx(0.1)
     assert (z["maps_z_cells"], z["maps_z_inX"], z["maps_z_inX_notF"]) == (268, 100, 12)
-    assert (z["maps_z_in"], z["maps_z_both"], z["maps_z_changes"]) == ("12", "12", "15")
-    # every failure starts in F but one, whose reaching path enters F long before t_f
-    assert (z["maps_z_bad"], z["maps_z_bad_inF"], z["maps_z_bad_inD0"]) == ("27", "26", "4")
-    assert (round(z["maps_z_exc_x1"], 6), round(z["maps_z_exc_x2"], 6)) == (1.4, -0.9)
-    assert z["maps_z_exc_tF"] < z["maps_z_exc_tf"] / 10
-    assert z["maps_z_exc_verdict"].data == "its verdict depends on the step"
+    assert (z["maps_z_in"], z["maps_z_both"], z["maps_z_changes"]) == ("12", "12", "13")
+    # every failure starts in F but two, whose reaching paths enter F long before t_f
+    assert (z["maps_z_bad"], z["maps_z_bad_inF"], z["maps_z_bad_inD0"]) == ("25", "23", "4")
+    assert z["maps_z_exc_n"] == "2"
+    rows = z["tab_maps_z_exc"].rows
+    assert [r["x0"] for r in rows] == ["(1, 0.4)", "(1.4, -0.9)"]
+    assert all(r["tF"] < r["tf"] / 5 and r["verdict"] == "depends on the step" for r in rows)
     assert (z["maps_z_nodesign"], z["maps_z_nodesign_safe"]) == (15, "3")
     # the failures at both steps: fast ones next to D, slow ones beside the arc
     assert (z["maps_z_fast"], z["maps_z_slow"]) == (7, "5")
     assert z["maps_z_fast_tmax"] < 0.05 <= z["maps_z_slow_tlo"] <= z["maps_z_slow_thi"]
     assert z["maps_z_slow_x1hi"] == pytest.approx(1.1)
-    assert z["maps_z_changes_ring"] == "14"
+    assert z["maps_z_changes_ring"] == "11"
     assert z["maps_eta"] == pytest.approx(16.0156, abs=1e-4)
 
 
 def test_zoom_numbers_carry_sensitive_cells(ex2, zmap, monkeypatch):
-    """Two cells entering D at both steps are sensitive at dt, the one failing start outside F at
+    """Two cells entering D at both steps are sensitive at dt, one failing start outside F at
     dt/2 (the study recorded their unperturbed verdicts, this run's): the counts keep them where
     those verdicts put them and say how many are sensitive; the claims still hold."""
     inc = ~zmap.excluded
@@ -301,11 +302,12 @@ def test_zoom_numbers_carry_sensitive_cells(ex2, zmap, monkeypatch):
     z = map_studies.zoom_numbers(ex2, zmap, ZOOM, KZ, sensitivity=sens)
     assert z["maps_z_in"] == "12, 2 of them sensitive"
     assert z["maps_z_both"] == "12, 2 of them sensitive"
-    assert z["maps_z_bad"] == "27, 3 of them sensitive"
-    assert z["maps_z_changes"] == "15, 1 of them sensitive"
-    # the cell outside F is the sensitive one, and the prose says so
-    assert (round(z["maps_z_exc_x1"], 6), round(z["maps_z_exc_x2"], 6)) == exc
-    assert "perturbations" in z["maps_z_exc_verdict"].data
+    assert z["maps_z_bad"] == "25, 3 of them sensitive"
+    assert z["maps_z_changes"] == "13, 1 of them sensitive"
+    # one cell outside F is the sensitive one, and its row says so
+    assert z["maps_z_exc_n"] == "2, 1 of them sensitive"
+    (row,) = [r for r in z["tab_maps_z_exc"].rows if r["x0"] == "(1.4, -0.9)"]
+    assert "perturbations" in row["verdict"]
     # fast and slow split the cells with a portable verdict; the sensitive ones are left aside
     slow = int(z["maps_z_slow"].split()[0])
     assert z["maps_z_fast"] + slow == 12 - 2 and z["maps_z_slow"].endswith("(the 2 sensitive ones aside)")

@@ -67,13 +67,15 @@ def test_plain_smc_crosses_D(own):
     assert s.final_norm < 1e-3                   # it does converge, through D
 
 
-def test_nominal_run_is_step_dependent_and_does_not_reject_delta(own):
-    # the nominal law is unbounded where its run meets {b = 0} with a > 0; there the Euler verdict
-    # is a property of the step: out of D at dt = 1e-4 (barely), inside D at dt = 5e-5
+def test_nominal_run_crosses_D_between_steps_and_does_not_reject_delta(own):
+    # the nominal law is unbounded where its run meets {b = 0} with a > 0; there one Euler step at
+    # dt = 1e-4 jumps across D with no step inside it (the polygon enters D between two steps),
+    # while at dt = 5e-5 a step lands in D: both runs enter D, not the same way
     s = own["runs"]["nominal"].summary
     half = own["half"]["nominal"].summary          # the user program's run at dt = 5e-5
     assert own["half"]["nominal"].t[1] == pytest.approx(2 * 5e-5)   # recorded every second step
-    assert s.entered_unsafe != half.entered_unsafe
+    assert s.entered_unsafe and s.entered_between_steps
+    assert half.entered_unsafe and not half.entered_between_steps
     assert min(s.min_barrier_margin, half.min_barrier_margin) < 0.1
     assert s.final_norm > 0.05
     hit = robustness_studies.first_sign_change_of_b(own["problem"], own["runs"]["nominal"])
@@ -162,10 +164,12 @@ def test_own_runs_results(own):
     assert r["own_smc_tin"] == pytest.approx(0.119, abs=5e-3) and r["own_smc_margin"] < -0.5
     assert r["own_rob_inX"].data == "never enters" and r["own_rob_margin"] == pytest.approx(0.5269, abs=2e-3)
     assert r["own_smc_depth"] == pytest.approx(-r["own_smc_margin"]) and r["own_smc_depth"] > 0.5   # a depth is positive
-    # the nominal verdict depends on the step: it is stated with both steps, never alone
-    assert r["own_nom_verdict_changes"] is True
+    # the nominal verdict is stated with both steps, and how each run entered D
+    assert r["own_nom_verdict_changes"] is False
     v = r["own_nom_verdict"].data
-    assert v.startswith("stays out of") and "$dt = 10^{-4}$" in v and "enters $\\mathcal{D}$ at $dt/2$" in v
+    assert v.startswith("enters $\\mathcal{D}$ between two steps outside it at $dt = 10^{-4}$")
+    assert "enters $\\mathcal{D}$ at $dt/2$" in v
+    assert "a single Euler step" in r["own_nom_step"].data
     assert r["own_nom_b0_a"] > 0 and r["own_nom_umax"] > 1e5 > r["own_rob_unom"]
     assert r["own_nom_b0_t"] == pytest.approx(0.0666, abs=5e-4)      # where item 4 fails along the nominal run
     assert r["own_smc_tin2"] == pytest.approx(r["own_smc_tin"], abs=5e-3)
@@ -173,6 +177,6 @@ def test_own_runs_results(own):
     assert all(name in text for name in robustness_studies.OWN_CONTROLLER_NAMES.values())
     assert "at $dt$ / $dt/2$" in text
     rows = {line.split(" | ")[0].lstrip("| "): line.split(" | ")[1] for line in text.splitlines()[2:]}
-    assert rows == {"$u_{nom} + u_{rob}$ (safe SMC)": "no / no", "SMC without $\\phi$": "yes / yes", "$u_{nom}$": "no / yes"}
+    assert rows == {"$u_{nom} + u_{rob}$ (safe SMC)": "no / no", "SMC without $\\phi$": "yes / yes", "$u_{nom}$": "yes / yes"}
     single = robustness_studies.own_runs_results(own["problem"], own["runs"], own["design"], own["horizon"])
     assert "own_smc_tin2" not in single and "dt/2" not in single["own_nom_verdict"].data

@@ -424,10 +424,10 @@ def _extreme(fn, values):
 def zoom_numbers(ex, zmap, bounds, k, fast_time=0.05, ring=0.8, sensitivity=None):
     """The numbers of the safe-SMC map ``zmap`` of ``X`` (``k x k`` points over ``bounds``).
 
-    Where the failing cells (at either step) start: in ``F``, in ``D0``; the one in
-    ``X \\ F`` (exactly one is expected, :func:`check_claim`), with the time its reaching path
-    enters ``F``, its ``t_f`` and ``maps_z_exc_verdict`` (whether its verdict depends on the
-    step, and whether it is sensitive).  Cells with no safe ratio in the batch design and how
+    Where the failing cells (at either step) start: in ``F``, in ``D0``; those in ``X \\ F``
+    (``maps_z_exc_n``, and the table ``tab_maps_z_exc``: each must enter ``F`` while reaching,
+    before its ``t_f``, :func:`check_claim`), with the time its reaching path enters ``F``, its
+    ``t_f`` and whether its verdict depends on the step, and whether it is sensitive.  Cells with no safe ratio in the batch design and how
     many of them are still safe with ``phi = 0``.  The cells failing at both steps, split into
     those inside ``D`` before ``fast_time`` and the others (both among the cells whose verdict
     is not sensitive: a sensitive one has no entry time in every run; ``maps_z_slow`` says how
@@ -455,22 +455,22 @@ def zoom_numbers(ex, zmap, bounds, k, fast_time=0.05, ring=0.8, sensitivity=None
     out["maps_z_bad_inF"] = _sens_count(zbad & zinF, s.either)
     out["maps_z_bad_inD0"] = _sens_count(zbad & zinX & (zW0 > 0), s.either)
     exc = np.flatnonzero(zbad & ~zinF)
-    check_claim(len(exc) == 1, s, f"exactly one failing cell of the zoom map outside F, not {len(exc)}")
-    if len(exc):
-        i_exc = int(exc[0])
-        s_exc = maps.cell_run(ex, zmap, i_exc, horizon=np.pi, early_stop=False, record_every=100).summary
-        out["maps_z_exc_x1"] = float(zmap.points[i_exc, 0])
-        out["maps_z_exc_x2"] = float(zmap.points[i_exc, 1])
-        out["maps_z_exc_tF"] = math.nan if s_exc.entered_F_time is None else float(s_exc.entered_F_time)
-        out["maps_z_exc_tf"] = float(s_exc.tf)
-        phrase = "its verdict depends on the step" if not s.consistent[i_exc] else "it fails at both steps"
+    rows = []
+    for i_exc in exc:
+        s_exc = maps.cell_run(ex, zmap, int(i_exc), horizon=np.pi, early_stop=False, record_every=100).summary
+        tF = math.nan if s_exc.entered_F_time is None else float(s_exc.entered_F_time)
+        # the chapter's claim: a failing start outside F enters F while reaching (before t_f)
+        check_claim(tF < float(s_exc.tf), s, f"the failing cell {zmap.points[i_exc].tolist()} outside F does not "
+                                             "enter F before t_f")
+        phrase = "depends on the step" if not s.consistent[i_exc] else "fails at both steps"
         if s.either[i_exc]:
-            phrase += " and changes under 10⁻¹² perturbations of its start"
-    else:
-        out |= {"maps_z_exc_x1": math.nan, "maps_z_exc_x2": math.nan, "maps_z_exc_tF": math.nan,
-                "maps_z_exc_tf": math.nan}
-        phrase = "no cell"
-    out["maps_z_exc_verdict"] = markdown(phrase)
+            phrase += "; sensitive to 10⁻¹² perturbations of its start"
+        rows.append({"x0": f"({zmap.points[i_exc, 0]:.6g}, {zmap.points[i_exc, 1]:.6g})", "tF": tF,
+                     "tf": float(s_exc.tf), "verdict": phrase})
+    out["maps_z_exc_n"] = _sens_count(zbad & ~zinF, s.either)
+    out["tab_maps_z_exc"] = _book.Table(rows, [("x0", "$x_0$"), ("tF", "enters $\\mathcal{F}$ at [s]", ".4f"),
+                                         ("tf", "$t_f$ [s]", ".4f"), ("verdict", "its verdict")],
+                                  key="tab_maps_z_exc")
     out["maps_z_inX"] = int((inc & zinX).sum())
     out["maps_z_inX_notF"] = int((inc & zinX & ~zinF).sum())
     out["maps_z_nodesign"] = int(np.sum(~np.isfinite(zmap.ratio)))

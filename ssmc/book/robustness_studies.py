@@ -664,7 +664,8 @@ def own_runs_results(problem, runs, design, horizon, half=None):
     rob, smc, nom = (runs[k].summary for k in ("robust", "smc", "nominal"))
 
     def phrase(s, step):
-        return (f"enters $\\mathcal{{D}}$ at {step} (at $t = {s.first_unsafe_time:.3f}$ s)" if s.entered_unsafe
+        between = " between two steps outside it" if s.entered_between_steps else ""
+        return (f"enters $\\mathcal{{D}}${between} at {step} (at $t = {s.first_unsafe_time:.3f}$ s)" if s.entered_unsafe
                 else f"stays out of $\\mathcal{{D}}$ at {step} (by {s.min_barrier_margin:.3f})")
     verdict = phrase(nom, "$dt = 10^{-4}$")
     if half is not None:
@@ -685,7 +686,19 @@ def own_runs_results(problem, runs, design, horizon, half=None):
         out["own_smc_tin2"] = half["smc"].summary.first_unsafe_time
         out["own_rob_margin2"] = half["robust"].summary.min_barrier_margin
         out["own_smc_depth2"] = -float(half["smc"].summary.min_barrier_margin)
-        out["own_nom_verdict_changes"] = bool(nom.entered_unsafe != half["nominal"].summary.entered_unsafe)
+        changes = bool(nom.entered_unsafe != half["nominal"].summary.entered_unsafe)
+        out["own_nom_verdict_changes"] = changes
+        if changes:
+            step = "whether it enters $\\mathcal{D}$ is a property of the step, not of the loop"
+        elif nom.entered_unsafe:
+            step = ("it enters at both steps, but not the same way: a single Euler step of the unbounded law "
+                    "can carry the state across $\\mathcal{D}$ with no step inside it, and the Euler solution, the "
+                    "polygon through the steps, is judged on every segment" if
+                    (nom.entered_between_steps or half["nominal"].summary.entered_between_steps) else
+                    "it enters at both steps")
+        else:
+            step = "it stays out at both steps"
+        out["own_nom_step"] = markdown(step)
     return out
 
 
