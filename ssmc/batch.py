@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import codegen, digits, verdict
+from . import codegen, digits, metrics, verdict
 from .control import loop_args
 from .manifold import SafeManifold
 from .simulate import fractional_step_time, step_time, validate_step
@@ -180,6 +180,28 @@ def _phi_arrays(controller, args, phis, k, m):
     return PA, PB, PC, TF
 
 
+#: States a batch keeps of each run (evenly spaced, plus the start), at most: the polygon
+#: between them is searched for crossings of ``D`` between two steps (:func:`between_steps`),
+#: repeating the stretches that could hold one, as :func:`ssmc.simulate.simulate` does.  More
+#: kept states make shorter stretches, fewer of them near ``D``; a batch of many rows keeps
+#: fewer (:func:`records_for`), so that the kept states take at most :data:`RECORD_BYTES`.
+RECORDS = 512
+RECORD_BYTES = 64 * 2 ** 20
+
+
+def records_for(rows, n):
+    """The states a batch of ``rows`` runs of ``n`` states keeps of each (between 32 and
+    :data:`RECORDS`), a function of the whole batch, not of a chunk of it."""
+    per = RECORD_BYTES // max(1, int(rows) * 8 * (n + 1))
+    return int(max(32, min(RECORDS, per)))
+
+
+def record_spacing(nsteps, records=RECORDS):
+    """The step spacing of the states a batch keeps of a run of ``nsteps`` steps, and their number."""
+    rec = max(1, -(-int(nsteps) // int(records)))
+    return rec, int(nsteps) // rec + 1
+
+
 #: The per-row arrays of a :class:`BatchJob`, in the order the driver takes them.
 ROW_ARRAYS = ("X0", "PA", "PB", "PC", "TF", "DLO", "DHI")
 
@@ -204,6 +226,9 @@ class BatchJob:
         eps, mu, disturbance scale (0: off), boundary_layer, band_factor, stop_on_unsafe, conv_tol``.
     horizon, conv_tol, radius : float
         The final time, the early-stop radius and the convergence radius of :mod:`ssmc.verdict`.
+    records : int
+        The states kept of each run for the search between steps (:func:`records_for` of the
+        whole batch, so that every chunk keeps the same).
     """
 
     manifold: SafeManifold
@@ -212,6 +237,7 @@ class BatchJob:
     horizon: float
     conv_tol: float
     radius: float
+    records: int = RECORDS
 
     @property
     def k(self):
@@ -261,26 +287,14 @@ def prepare(manifold: SafeManifold, controller, X0, horizon, dt=1e-4, *, phis=No
                float(band_factor), bool(stop_on_unsafe), conv_tol)
     rows = dict(X0=np.ascontiguousarray(X0.copy()), PA=PA, PB=PB, PC=PC, TF=TF, DLO=DLO, DHI=DHI)
     return BatchJob(manifold=manifold, rows=rows, scalars=scalars, horizon=float(horizon), conv_tol=conv_tol,
-                    radius=radius)
+                    radius=radius, records=records_for(k, n))
 
 
-#: States a batch keeps of each run (evenly spaced, plus the start): the polygon between them is
-#: searched for crossings of ``D`` between two steps (:func:`between_steps`), repeating the
-#: stretches that could hold one, as :func:`ssmc.simulate.simulate` does.
-RECORDS = 32
-
-
-def record_spacing(nsteps):
-    """The step spacing of the states a batch keeps of a run of ``nsteps`` steps, and their number."""
-    rec = max(1, -(-int(nsteps) // RECORDS))
-    return rec, int(nsteps) // rec + 1
-
-
-def execute(run_batch, scalars, rows, also=()):
+def execute(run_batch, scalars, rows, also=(), records=RECORDS):
     """Run the compiled driver ``run_batch`` on ``rows`` (a dict of :data:`ROW_ARRAYS`, any number
     of rows); returns the arrays ``STATS`` (rows x ``len(codegen.STATS)``), ``XF`` (rows x n),
-    and the states kept of every run ``XR`` (rows x records x n) with their path lengths ``LR``
-    (rows x records; :func:`record_spacing`).
+    and the states kept of every run ``XR`` (rows x kept x n) with their path lengths ``LR``
+    (rows x kept; :func:`record_spacing` of ``records``, the job's :attr:`BatchJob.records`).
 
     The one call of the driver, for the whole batch (:func:`simulate_batch`) and for each chunk
     of it on a Dask worker (:mod:`ssmc.cluster`).  ``also``: the generated module's file, whose
@@ -289,7 +303,7 @@ def execute(run_batch, scalars, rows, also=()):
     """
     X0, PA, PB, PC, TF, DLO, DHI = (rows[name] for name in ROW_ARRAYS)
     dt, nsteps, dt_last, mode, q, gamma, eps, mu, dist_scale, bl, band_factor, stop_unsafe, conv_tol = scalars
-    rec, nrec = record_spacing(nsteps)
+    rec, nrec = record_spacing(nsteps, records)
     STATS = np.zeros((len(X0), len(codegen.STATS)))
     XF = np.zeros((len(X0), X0.shape[1]))
     XR = np.zeros((len(X0), nrec, X0.shape[1]))
@@ -302,12 +316,12 @@ def execute(run_batch, scalars, rows, also=()):
 def run_local(job):
     """:func:`execute` of the whole ``job`` on this machine's cores; returns its arrays (``STATS, XF, XR, LR``)."""
     return execute(_driver(job.manifold), job.scalars, job.rows,
-                   also=(codegen.load(job.manifold, "numba").__file__,))
+                   also=(codegen.load(job.manifold, "numba").__file__,), records=job.records)
 
 
 def between_steps(job, STATS, XF, XR, LR):
-    """The first crossing into ``D`` between two steps outside it of every run of ``job`` (as a
-    fractional step, ``nan`` where none), by the search of :func:`ssmc.simulate.simulate`
+    """The first crossing into ``D`` between two steps outside it of every run of ``job`` with no
+    step in ``D`` (as a fractional step, ``nan`` where none), by the search of :func:`ssmc.simulate.simulate`
     (:func:`ssmc.simulate._margin_every_step` without the margin) over the states the driver
     kept (:func:`record_spacing`), repeating the stretches that could hold one with the run's
     own loop.  So a run's verdict is its ``simulate`` verdict, crossings included."""
@@ -318,18 +332,35 @@ def between_steps(job, STATS, XF, XR, LR):
     mod = codegen.load(manifold, "numba")
     n, m = manifold.system.n, manifold.system.m
     dt, nsteps, dt_last, mode, q, gamma, eps, mu, dist_scale, bl, band_factor, stop_unsafe, conv_tol = job.scalars
-    rec, _ = record_spacing(nsteps)
+    rec, _ = record_spacing(nsteps, job.records)
     st_index = {name: i for i, name in enumerate(codegen.STATS)}
     out = np.full(len(STATS), np.nan)
-    for r in range(len(STATS)):
+    # the runs with no step in D, and of those the ones with a stretch between two kept states that
+    # could reach D (its Lipschitz bound below the slack of the sampled distances): only these are
+    # searched, one by one (the bound of the stretch after the last kept state is left to the search)
+    steps_all = STATS[:, st_index["steps"]].astype(np.int64)
+    codes = STATS[:, st_index["status"]].astype(int)
+    failed_all = np.isin(codes, (codegen.STATUS_NONFINITE, codegen.STATUS_SINGULAR, codegen.STATUS_DIVERGED))
+    keep_all = np.where(failed_all, np.maximum(1, (steps_all - 1) // rec + 1), steps_all // rec + 1)
+    clear = STATS[:, st_index["entered"]] > 0
+    if len(XR):
+        flat = XR.reshape(-1, XR.shape[2])
+        with np.errstate(all="ignore"):
+            sd = metrics.signed_distances(unsafe, np.where(np.isfinite(flat), flat, 1e300)).reshape(XR.shape[:2])
+        low = (sd[:, :-1] + sd[:, 1:] - LR[:, 1:]) / 2
+        slack = 2 * metrics.sample_gap(unsafe) + 1e-9
+        # a stretch beyond the kept states (k >= keep) does not count; the tail after the last
+        # kept state is unknown here, so a run whose last kept state is near D is searched
+        j = np.arange(low.shape[1])[None, :]
+        near = np.any((low < slack) & (j + 1 < keep_all[:, None]), axis=1)
+        last = sd[np.arange(len(sd)), keep_all - 1]
+        clear |= ~near & (last > slack + STATS[:, st_index["path_since_record"]])
+    for r in np.flatnonzero(~clear):
         st = STATS[r]
         steps, code = int(st[st_index["steps"]]), int(st[st_index["status"]])
-        failed = code in (codegen.STATUS_NONFINITE, codegen.STATUS_SINGULAR, codegen.STATUS_DIVERGED)
-        keep = max(1, (steps - 1) // rec + 1) if failed else steps // rec + 1
+        keep = int(keep_all[r])
         X, L = XR[r, :keep], LR[r, :keep]
-        first_in = int(st[st_index["first_unsafe_step"]]) if st[st_index["entered"]] else steps + 1
-        if first_in == 0:
-            continue
+        first_in = steps + 1
         loop = (mode, job.rows["PA"][r], job.rows["PB"][r], job.rows["PC"][r], job.rows["TF"][r], q, gamma, eps, mu,
                 dist_scale, bl, band_factor)
         lo, hi = job.rows["DLO"][r], job.rows["DHI"][r]

@@ -157,7 +157,7 @@ def chunk_bounds(k, rows):
     return [(a, min(a + rows, k)) for a in range(0, k, rows)]
 
 
-def _run_chunk(model_name, model_text, scalars, rows):
+def _run_chunk(model_name, model_text, scalars, rows, records):
     """The worker task: install the shipped module, build its driver, run ``rows``.
 
     Returns the arrays of the chunk (:func:`ssmc.batch.execute`: ``STATS, XF, XR, LR``).  The arrays are copied
@@ -170,7 +170,7 @@ def _run_chunk(model_name, model_text, scalars, rows):
     with _WORKER_LOCK:
         model = codegen.install(model_name, model_text)
         run_batch = batch.driver_for(model)
-        return batch.execute(run_batch, scalars, rows, also=(model.__file__,))
+        return batch.execute(run_batch, scalars, rows, also=(model.__file__,), records=records)
 
 
 def run_jobs(client, jobs, *, chunks=None, progress=None, stage="batch"):
@@ -206,7 +206,7 @@ def run_jobs(client, jobs, *, chunks=None, progress=None, stage="batch"):
         size = chunks or default_chunk_rows(total_rows, threads)
         for a, b in chunk_bounds(job.k, size):
             rows = {nm: job.rows[nm][a:b] for nm in batch.ROW_ARRAYS}
-            fut = client.submit(_run_chunk, name, text, job.scalars, rows, pure=False)
+            fut = client.submit(_run_chunk, name, text, job.scalars, rows, job.records, pure=False)
             plan.append((j, a, b, fut))
     total = len(plan)
     futures = [f for *_, f in plan]

@@ -38,8 +38,8 @@ class Summary:
     The Euler solution is the polygon through the steps, and safety is judged on all of it:
     ``entered_unsafe`` is true if a step lies in ``D`` (checked by the loop at every step) or a
     segment between two steps outside ``D`` crosses it (``entered_between_steps``: a wall
-    thinner than one step); ``first_unsafe_time`` is the first step inside ``D``, or the
-    crossing on such a segment if that comes first.  ``min_barrier_margin`` is the smallest
+    thinner than one step, searched for when no step lies in ``D``); ``first_unsafe_time`` is
+    the first step inside ``D``, or else the first crossing on such a segment.  ``min_barrier_margin`` is the smallest
     signed distance to ``dD`` (negative inside ``D``) over *every segment* of the run, whatever
     ``record_every`` is (stretches between recorded steps that could hold the minimum or a
     crossing are repeated bit for bit at every step, and their segments minimised, see
@@ -392,8 +392,9 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
     X, U, UN, S, P, W, Bv, K, Lp = (a[:keep] for a in (X, U, UN, S, P, W, Bv, K, Lp))
     unsafe = manifold.energy.cbf.unsafe
     failed = code in (codegen.STATUS_NONFINITE, codegen.STATUS_SINGULAR, codegen.STATUS_DIVERGED)
-    # the first step inside D, if any: a crossing between two steps outside D is looked for before it
-    first_in = int(st["first_unsafe_step"]) if st["entered"] else steps + 1
+    # a crossing between two steps outside D is looked for when no step lies in D (a run with a
+    # step in D entered it; its first time in D is that step's)
+    first_in = 0 if st["entered"] else steps + 1
     # the polygon ends at the last state of the run, unless that is not finite or escaped the
     # divergence box (the escaping step is not followed): then at the last recorded state
     finite_end = bool(np.all(np.isfinite(x_end))) and code != codegen.STATUS_DIVERGED
