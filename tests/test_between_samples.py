@@ -331,3 +331,22 @@ def test_the_polygon_minimum_is_below_a_dense_sampling_of_each_segment():
     if found is not None:                                   # and it is the value at its point
         j, t = found[1], found[2]
         assert metrics.boundary_distance(D, A[j] + t * (B[j] - A[j])).value == pytest.approx(found[0], abs=1e-15)
+
+
+def test_an_input_gain_bound_that_holds_in_X_and_fails_where_the_run_goes_is_reported():
+    """Delta_g = -x1^2 / 10 satisfies |Delta_g| <= eps = 0.9 and lambda_min >= mu = -0.9 on X
+    (x1 < 3), but beyond x1 = sqrt(10) the input's sign flips (1 + Delta_g < 0).  check_design
+    samples X and says so ("inside X only"); the run from (2.9, 0) leaves X under the unstable
+    drift 0.3 x1, and simulate reports the bound exceeded along the run, where the state went."""
+    from ssmc.control import NominalController
+    from ssmc.simulate import simulate
+
+    M = manifold(H - 4, f=(sp.Rational(3, 10) * x1, -x2), Delta_g=[[-x1 ** 2 / 10]], eps=0.9, mu=-0.9,
+                 lam=10, kappa=-1)
+    r = row(check_design(M), "Section II: ||Delta_g|| <= eps")
+    assert r.holds is True and "inside X only" in r.evidence and r.how.startswith("sampled (64 x")
+    with pytest.warns(SSMCWarning, match=r"\|\|Delta_g\|\| <= eps: exceeded along the run by up to"):
+        s = simulate(M, NominalController(), (2.9, 0.0), 2.0, 1e-3, step_check=False).summary
+    b = s.bounds["||Delta_g|| <= eps"]
+    assert b["excess"] > 0.1 and b["t"] > 0.29          # x1 = 2.9 e^{0.3 t} passes sqrt(10) at t = 0.288
+    assert s.bounds["lambda_min(sym Delta_g) >= mu"]["excess"] > 0.1
