@@ -147,6 +147,15 @@ class BatchResult:
         return ~self.entered_unsafe & self.converged
 
     @property
+    def how(self):
+        """How the verdicts were obtained, in words."""
+        early = (f"stopped once ||x|| < {self.conv_tol:g} (not sound, ssmc.batch)" if self.conv_tol > 0 else
+                 "run to the horizon unless it entered D")
+        return (f"along the run (dt = {self.dt:g}, horizon {self.horizon:g} s, {early}): every step tested for D in the "
+                "loop, and for a run with no step in D, every segment of the Euler polygon that could reach D "
+                "searched for a crossing")
+
+    @property
     def total_steps(self):
         return int(self.steps.sum())
 

@@ -77,6 +77,12 @@ class SafetyMap:
         """Index of the grid point nearest ``x``."""
         return int(np.argmin(np.linalg.norm(self.points - np.asarray(x, dtype=float), axis=1)))
 
+    @property
+    def how(self):
+        """How the verdicts were obtained, in words (:attr:`ssmc.batch.BatchResult.how` of each step)."""
+        return (f"{int((~self.excluded).sum())} of {len(self.points)} grid points run (the others in the closure of "
+                f"D), each {self.result.how}, at dt = {self.dt:g} and again at dt/2")
+
     def counts(self):
         inc = ~self.excluded
         return {name: int(np.sum(self.verdict[inc] == code)) for code, name in enumerate(batch.VERDICTS)} | \

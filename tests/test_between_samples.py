@@ -350,3 +350,24 @@ def test_an_input_gain_bound_that_holds_in_X_and_fails_where_the_run_goes_is_rep
     b = s.bounds["||Delta_g|| <= eps"]
     assert b["excess"] > 0.1 and b["t"] > 0.29          # x1 = 2.9 e^{0.3 t} passes sqrt(10) at t = 0.288
     assert s.bounds["lambda_min(sym Delta_g) >= mu"]["excess"] > 0.1
+
+
+def test_maps_and_batches_say_how_their_verdicts_were_obtained():
+    """A map's and a batch's verdicts name the rule they were obtained by: along the run, every
+    step and every segment that could reach D; a positive conv_tol says it is not sound."""
+    from ssmc import maps
+    from ssmc.batch import simulate_batch
+    from ssmc.control import NominalController
+    from ssmc.examples import Problem
+
+    M = _wall()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SSMCWarning)
+        res = simulate_batch(M, NominalController(), np.array([[1.5, 0.0]]), 0.5, 1e-3)
+        early = simulate_batch(M, NominalController(), np.array([[1.5, 0.0]]), 0.5, 1e-3, conv_tol=0.1)
+        P = Problem("wall", M.system, M.energy, M, q=0.5, gamma=2.0, initial_conditions=[], transients={},
+                    horizon=0.5, dt=1e-3)
+        m = maps.safety_map(P, "nominal", [(1.2, 1.6), (-0.3, 0.3)], 3, horizon=0.5)
+    assert "every segment of the Euler polygon" in res.how and "run to the horizon" in res.how
+    assert "not sound" in early.how
+    assert m.how.startswith("9 of 9 grid points run") and "again at dt/2" in m.how
