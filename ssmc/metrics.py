@@ -557,6 +557,12 @@ def piece_bounds(p0, p1, v0, v1, y0=None, y1=None):
 #: Levels of bisection of a segment at most (its pieces are then 2**-60 of it).
 MAX_LEVELS = 60
 
+#: Pieces split per level at most, the most promising (lowest bound) first: a polygon that runs
+#: along ``dD`` within rounding (a flat boundary, a state sliding on it) would otherwise double
+#: its pieces at every level.  Beyond this many, the rest are left: they lie within their bound,
+#: about ``1e-12``, of ``dD`` (the search has then split the rest 2**12 times).
+MAX_PIECES = 4096
+
 
 def _split(unsafe, pieces, keep):
     """Split the pieces ``keep`` at their midpoints: the exact distance and foot there, and the
@@ -568,6 +574,16 @@ def _split(unsafe, pieces, keep):
     halves = tuple(np.concatenate(pair) for pair in
                    ((seg, seg), (s0, sm), (sm, s1), (p0, pm), (pm, p1), (v0, vm), (vm, v1), (y0, ym), (ym, y1)))
     return (seg, sm, pm, vm), halves
+
+
+def _most_promising(keep, lb):
+    """``keep`` limited to its :data:`MAX_PIECES` pieces of lowest bound ``lb``."""
+    idx = np.flatnonzero(keep)
+    if len(idx) <= MAX_PIECES:
+        return keep
+    out = np.zeros_like(keep)
+    out[idx[np.argsort(lb[idx], kind="stable")[:MAX_PIECES]]] = True
+    return out
 
 
 def polygon_minimum(unsafe, A, B, vA, vB, fA, fB, best):
@@ -592,6 +608,7 @@ def polygon_minimum(unsafe, A, B, vA, vB, fA, fB, best):
         keep = (lb < best - tol) & (w > 1e-15 * np.maximum(1.0, np.linalg.norm(pieces[3], axis=1)))
         if not keep.any():
             break
+        keep = _most_promising(keep, lb)
         (seg, sm, pm, vm), pieces = _split(unsafe, pieces, keep)
         i = int(np.argmin(vm))
         if vm[i] < best:
@@ -627,6 +644,7 @@ def polygon_entry(unsafe, A, B, vA, vB, fA, fB):
             keep &= (seg < first[0]) | ((seg == first[0]) & (s0 < first[1]))
         if not keep.any():
             break
+        keep = _most_promising(keep, piece_bounds(*pieces[3:])[0])
         (segm, sm, pm, vm), pieces = _split(unsafe, pieces, keep)
         for i in np.flatnonzero(np.asarray(unsafe.contains(pm), dtype=bool).reshape(-1)):
             cand = (int(segm[i]), float(sm[i]))

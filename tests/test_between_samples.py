@@ -371,3 +371,21 @@ def test_maps_and_batches_say_how_their_verdicts_were_obtained():
     assert "every segment of the Euler polygon" in res.how and "run to the horizon" in res.how
     assert "not sound" in early.how
     assert m.how.startswith("9 of 9 grid points run") and "again at dt/2" in m.how
+
+
+def test_a_polygon_along_a_flat_dD_is_searched_in_bounded_work():
+    """D a superellipse ((x1 - 2)/0.5)^8 + ((x2 - 0.7)/0.2)^8 < 1, flat to eighth order at its
+    bottom (2, 0.5); a segment along x2 = 0.5 across that point lies on dD within rounding: no piece
+    can be cleared and none is inside D.  The search keeps at most MAX_PIECES pieces per level,
+    ends, finds no entry, and the margin is 0 within 1e-12 (the polygon touches dD; D is open)."""
+    from ssmc import metrics
+
+    level = ((x1 - 2) / sp.Rational(1, 2)) ** 8 + ((x2 - sp.Rational(7, 10)) / sp.Rational(1, 5)) ** 8 - 1
+    D = ControlBarrierFunction((x1, x2), B, box(), eps=sp.exp(-4), unsafe_level=level).unsafe
+    A, Bp = np.array([[1.99, 0.5]]), np.array([[2.01, 0.5]])
+    vA, fA = metrics.exact_signed(D, A)
+    vB, fB = metrics.exact_signed(D, Bp)
+    assert metrics.polygon_entry(D, A, Bp, vA, vB, fA, fB) is None
+    found = metrics.polygon_minimum(D, A, Bp, vA, vB, fA, fB, min(vA.min(), vB.min()))
+    value = min(vA.min(), vB.min()) if found is None else found[0]
+    assert 0 <= value < 1e-12
