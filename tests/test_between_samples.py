@@ -129,6 +129,9 @@ def test_a_run_that_crosses_g0_0_outside_the_checked_box_lists_it():
     assert s.g0_along["x_sign_change"][0] == pytest.approx(12.0, abs=0.01) and s.max_abs_u > 1e4
     (h,) = [h for h in s.hypotheses if h["name"] == "g0 non-singular along the run"]
     assert h["holds"] is False and "changed sign along the run at t = 0.03" in h["evidence"]
+    assert h["how"] == "along the run (every step)"
+    # every failed hypothesis says how it was obtained (here the sampled design checks too)
+    assert all(x["how"].startswith(("sampled", "along the run", "at a point", "closed form")) for x in s.hypotheses)
     # a start that stays on one side (x1 from 3 down to 0: g0 > 0 throughout) keeps the hypothesis
     s = simulate(M, UnitSMC(q=0.5), (3.0, 3.0), 1.0).summary
     assert s.g0_along["sign_change_time"] is None and s.g0_along["min_abs_det"] > 0
