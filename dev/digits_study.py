@@ -74,6 +74,7 @@ def execute(notebooks, record, seed, env_name, log):
                     (o.get("data", {}).get("text/markdown") or o.get("data", {}).get("text/plain"))
                 if t:
                     texts[f"{Path(nbpath).name}#cell{i}.{j}"] = t if isinstance(t, str) else "".join(t)
+        texts = _by_cell(texts)
         with open(Path(record).with_suffix(".texts.jsonl"), "a", encoding="utf-8") as fh:
             for k, t in texts.items():
                 fh.write(json.dumps({"key": k, "value": t}) + "\n")
@@ -225,6 +226,22 @@ def aggregate(records):
     return entries, unstable
 
 
+def _by_cell(texts):
+    """``{notebook#cellI: text}``: the texts of each cell's outputs joined in order.  A stream
+    printed by one cell may arrive in one output or in several (the kernel flushes when it
+    likes), so outputs are judged by cell, not one by one."""
+    import re
+
+    def split(key):        # "nb.ipynb#cell3.1" -> ("nb.ipynb#cell3", 1); a cell's key is its own
+        m = re.fullmatch(r"(.*#cell\d+)\.(\d+)", key)
+        return (m.group(1), int(m.group(2))) if m else (key, 0)
+    cells = {}
+    for key in sorted(texts, key=split):
+        cell = split(key)[0]
+        cells[cell] = cells.get(cell, "") + texts[key]
+    return cells
+
+
 def unstable_texts(workdir):
     """The printed or displayed outputs (not glued) that differ between the runs; a displayed
     :class:`ssmc.book.Table` is judged by its cells, not here."""
@@ -239,11 +256,17 @@ def unstable_texts(workdir):
     seen = {}
     for path in sorted(workdir.glob("rec-*.texts.jsonl")):
         cfg = _config_of(path)
+        runs = [{}]       # the records of one execution of the notebooks (a key repeats in the next)
         for line in path.read_text(encoding="utf-8").splitlines():
             r = json.loads(line)
-            if _hash(r["value"]) in tables or r["value"].lstrip().startswith("| "):
-                continue   # a displayed table: its cells are judged one by one
-            seen.setdefault(r["key"], {}).setdefault(_hash(r["value"]), (cfg, r["value"]))
+            if r["key"] in runs[-1]:
+                runs.append({})
+            runs[-1][r["key"]] = r["value"]
+        for run in runs:
+            for key, value in _by_cell(run).items():
+                if _hash(value) in tables or value.lstrip().startswith("| "):
+                    continue   # a displayed table: its cells are judged one by one
+                seen.setdefault(key, {}).setdefault(_hash(value), (cfg, value))
     return [(k, list(v.values())) for k, v in sorted(seen.items()) if len(v) > 1]
 
 
