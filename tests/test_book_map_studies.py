@@ -271,7 +271,7 @@ def test_zoom_numbers_pin_the_chapter(ex2, zmap):
     # every failure starts in F but two, whose reaching paths enter F long before t_f
     assert (z["maps_z_bad"], z["maps_z_bad_inF"], z["maps_z_bad_inD0"]) == ("25", "23", "4")
     assert z["maps_z_exc_n"] == "2"
-    rows = z["tab_maps_z_exc"].rows
+    rows = z["tab_maps_z_outside_F"].rows
     assert [r["x0"] for r in rows] == ["(1, 0.4)", "(1.4, -0.9)"]
     assert all(r["tF"] < r["tf"] / 5 and r["verdict"] == "depends on the step" for r in rows)
     assert (z["maps_z_nodesign"], z["maps_z_nodesign_safe"]) == (15, "3")
@@ -306,7 +306,7 @@ def test_zoom_numbers_carry_sensitive_cells(ex2, zmap, monkeypatch):
     assert z["maps_z_changes"] == "13, 1 of them sensitive"
     # one cell outside F is the sensitive one, and its row says so
     assert z["maps_z_exc_n"] == "2, 1 of them sensitive"
-    (row,) = [r for r in z["tab_maps_z_exc"].rows if r["x0"] == "(1.4, -0.9)"]
+    (row,) = [r for r in z["tab_maps_z_outside_F"].rows if r["x0"] == "(1.4, -0.9)"]
     assert "perturbations" in row["verdict"]
     # fast and slow split the cells with a portable verdict; the sensitive ones are left aside
     slow = int(z["maps_z_slow"].split()[0])

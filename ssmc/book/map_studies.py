@@ -425,7 +425,7 @@ def zoom_numbers(ex, zmap, bounds, k, fast_time=0.05, ring=0.8, sensitivity=None
     """The numbers of the safe-SMC map ``zmap`` of ``X`` (``k x k`` points over ``bounds``).
 
     Where the failing cells (at either step) start: in ``F``, in ``D0``; those in ``X \\ F``
-    (``maps_z_exc_n``, and the table ``tab_maps_z_exc``: each must enter ``F`` while reaching,
+    (``maps_z_exc_n``, and the table ``tab_maps_z_outside_F``: each must enter ``F`` while reaching,
     before its ``t_f``, :func:`check_claim`), with the time its reaching path enters ``F``, its
     ``t_f`` and whether its verdict depends on the step, and whether it is sensitive.  Cells with no safe ratio in the batch design and how
     many of them are still safe with ``phi = 0``.  The cells failing at both steps, split into
@@ -468,9 +468,9 @@ def zoom_numbers(ex, zmap, bounds, k, fast_time=0.05, ring=0.8, sensitivity=None
         rows.append({"x0": f"({zmap.points[i_exc, 0]:.6g}, {zmap.points[i_exc, 1]:.6g})", "tF": tF,
                      "tf": float(s_exc.tf), "verdict": phrase})
     out["maps_z_exc_n"] = _sens_count(zbad & ~zinF, s.either)
-    out["tab_maps_z_exc"] = _book.Table(rows, [("x0", "$x_0$"), ("tF", "enters $\\mathcal{F}$ at [s]", ".4f"),
+    out["tab_maps_z_outside_F"] = _book.Table(rows, [("x0", "$x_0$"), ("tF", "enters $\\mathcal{F}$ at [s]", ".4f"),
                                          ("tf", "$t_f$ [s]", ".4f"), ("verdict", "its verdict")],
-                                  key="tab_maps_z_exc")
+                                  key="tab_maps_z_outside_F")
     out["maps_z_inX"] = int((inc & zinX).sum())
     out["maps_z_inX_notF"] = int((inc & zinX & ~zinF).sum())
     out["maps_z_nodesign"] = int(np.sum(~np.isfinite(zmap.ratio)))
