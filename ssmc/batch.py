@@ -349,9 +349,9 @@ def between_steps(job, STATS, XF, XR, LR):
     # searched, one by one (the bound of the stretch after the last kept state is left to the search)
     steps_all = STATS[:, st_index["steps"]].astype(np.int64)
     codes = STATS[:, st_index["status"]].astype(int)
-    failed_all = np.isin(codes, (codegen.STATUS_NONFINITE, codegen.STATUS_SINGULAR, codegen.STATUS_DIVERGED))
-    keep_all = np.where(failed_all, np.maximum(1, (steps_all - 1) // rec + 1), steps_all // rec + 1)
+    keep_all = np.array([sim.kept_records(c, k, rec) for c, k in zip(codes, steps_all)], dtype=np.int64)
     clear = STATS[:, st_index["entered"]] > 0
+    sd = None
     if len(XR):
         flat = XR.reshape(-1, XR.shape[2])
         with np.errstate(all="ignore"):
@@ -365,24 +365,18 @@ def between_steps(job, STATS, XF, XR, LR):
         last = sd[np.arange(len(sd)), keep_all - 1]
         clear |= ~near & (last > slack + STATS[:, st_index["path_since_record"]])
     for r in np.flatnonzero(~clear):
-        st = STATS[r]
-        steps, code = int(st[st_index["steps"]]), int(st[st_index["status"]])
         keep = int(keep_all[r])
         X, L = XR[r, :keep], LR[r, :keep]
-        first_in = steps + 1
         loop = (mode, job.rows["PA"][r], job.rows["PB"][r], job.rows["PC"][r], job.rows["TF"][r], q, gamma, eps, mu,
                 dist_scale, bl, band_factor)
         lo, hi = job.rows["DLO"][r], job.rows["DHI"][r]
 
         def segment(k_start, x_start, count, rr, loop=loop, lo=lo, hi=hi):
             return sim.repeat_steps(mod, loop, k_start, x_start, count, rr, dt, nsteps, dt_last, lo, hi, n, m)
-        x_end = XF[r]
-        if np.all(np.isfinite(x_end)) and code != codegen.STATUS_DIVERGED:
-            k_end, tail = steps, float(st[st_index["path_since_record"]])
-        else:
-            k_end, x_end, tail = (keep - 1) * rec, X[-1], 0.0
+        k_end, x_end, tail = sim.polygon_end(codes[r], int(steps_all[r]), XF[r],
+                                             STATS[r, st_index["path_since_record"]], X, rec)
         _, _, crossing = sim._margin_every_step(unsafe, X, L, rec, k_end, x_end, tail, segment, margin=False,
-                                                entry_before=first_in)
+                                                sd=sd[r, :keep])
         if crossing is not None:
             out[r] = crossing
     return out

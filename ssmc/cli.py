@@ -153,7 +153,7 @@ def cmd_simulate(args):
     horizon = ex.horizon if args.horizon is None else args.horizon
     max_memory = parse_bytes(args.max_memory)
     # the command line prints the summary, not the time series: it records only what the summary
-    # reads (the margin is taken over every step regardless); the item-4 reading along a nominal run
+    # reads (the margin is taken over every segment regardless); the item-4 reading along a nominal run
     # needs every step
     rec = 1 if args.controller == "nominal" else CLI_RECORD_EVERY
     tr = simulate(ex.manifold, ctrl, x0, horizon, dt=args.dt, disturbance=not args.no_disturbance,
@@ -169,8 +169,7 @@ def cmd_simulate(args):
     print(f"  reason:  {s.reason}")
     rows = [("entered unsafe set D", s.entered_unsafe), ("first time in D [s]", s.first_unsafe_time),
             ("min barrier margin (signed distance to dD)", s.min_barrier_margin),
-            ("  taken over", "every step" if s.margin_sampled_every == 1 else
-             f"the recorded steps (one in {s.margin_sampled_every})"),
+            ("  taken over", f"{s.margin_over} of the Euler polygon"),
             ("  attained at t [s]", s.min_barrier_margin_time), ("reaching time of sigma to phi [s]", s.reach_time),
             ("final ||x||", s.final_norm), ("convergence radius", s.convergence_radius), ("max |u|", s.max_abs_u),
             ("Euler steps", s.steps), ("loop stopped", s.status)]

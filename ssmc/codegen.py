@@ -72,6 +72,8 @@ _STATS_LOCALS = {"entered": "entered", "first_unsafe_step": "first_unsafe", "las
 #: Why the loop stopped: at the horizon, a non-finite state, a singular g0, ||x|| < conv_tol
 #: (early stop), entry into D (early stop), or the state left the divergence box.
 STATUS_OK, STATUS_NONFINITE, STATUS_SINGULAR, STATUS_CONVERGED, STATUS_UNSAFE_STOP, STATUS_DIVERGED = 0, 1, 2, 3, 4, 5
+#: The statuses of a run that failed (its last state is not followed by the summary's search).
+FAILED_STATUSES = (STATUS_NONFINITE, STATUS_SINGULAR, STATUS_DIVERGED)
 
 
 _FALLBACK = {}

@@ -44,9 +44,10 @@ class Summary:
     ``record_every`` is (stretches between recorded steps that could hold the minimum or a
     crossing are repeated bit for bit at every step, and their segments minimised, see
     :func:`_margin_every_step`), at ``min_barrier_margin_time``; ``margin_over`` says so
-    (``"every segment"``), or ``"recorded steps"`` for a run that failed recorded every k-th
-    step (``margin_sampled_every`` is then ``record_every``, else 1); ``recorded_every`` is the
-    spacing of the returned time series;
+    (``"every segment"``) and ``margin_sampled_every`` is 1, for every run.  The polygon of a
+    run that failed ends at its last finite state inside the divergence box (recorded every
+    k-th step: at its last recorded state).  ``recorded_every`` is the spacing of the returned
+    time series;
     ``reach_time`` the time from which ``||sigma - phi||`` stays inside the band one Euler
     step can cross, ``band_factor * dt * ||g0|| * k`` (``None`` for the nominal controller, or
     if it never settles); ``max_W0_rise_after_tf`` the largest one-step increase of ``W0``
@@ -112,11 +113,9 @@ class Summary:
     @property
     def how(self):
         """How the verdict was obtained, in words: along the run, at every step and segment."""
-        over = ("every segment" if self.margin_over == "every segment" else
-                f"the recorded steps (every {self.margin_sampled_every}-th)")
         return (f"along the run (dt = {self.dt:g}, {self.steps} steps): every step tested for D in the loop, every "
                 f"segment of the Euler polygon between two steps outside D searched for a crossing, the margin over "
-                f"{over}")
+                f"{self.margin_over}")
 
     @property
     def safe(self):
@@ -280,7 +279,8 @@ def plan_records(nsteps, record_every, n, m, max_memory=DEFAULT_MAX_MEMORY):
     rows = nsteps // k + 1
     note = (f"recording one step in {k:,}: all {nsteps + 1:,} steps would take {fmt_bytes(need)}, over the memory "
             f"budget of {fmt_bytes(max_memory)} (max_memory); entry into D, the verdict and the barrier margin are "
-            f"still taken over every step, the item-4 reading along a nominal run comes from the recorded steps")
+            f"still taken over every step and every segment between them, the item-4 reading along a nominal run "
+            "comes from the recorded steps")
     return k, rows, note
 
 
@@ -350,15 +350,7 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
     if record_note:
         warnings.warn(record_note, SSMCWarning, stacklevel=2)
     mod = codegen.load(manifold, backend)
-    X = np.zeros((nrec, n))
-    U = np.zeros((nrec, m))
-    UN = np.zeros((nrec, m))
-    S = np.zeros((nrec, m))
-    P = np.zeros((nrec, m))
-    W = np.zeros(nrec)
-    Bv = np.zeros(nrec)
-    K = np.zeros(nrec)
-    Lp = np.zeros(nrec)
+    X, U, UN, S, P, W, Bv, K, Lp = record_arrays(nrec, n, m)
     stats = np.zeros(len(codegen.STATS))
     radius = verdict.convergence_radius(manifold.region)
     div_box = verdict.divergence_box(manifold.region, x0)
@@ -373,15 +365,14 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
                                   float(conv_tol), div_lo, div_hi, X, U, UN, S, P, W, Bv, K, Lp, stats)
     st = dict(zip(codegen.STATS, stats.tolist()))
     steps = int(st["steps"])
-    keep = steps // record_every + 1
     code = int(st["status"])
+    keep = kept_records(code, steps, record_every)
     if code not in STATUS_NAMES or not 0 <= steps <= nsteps or (code == codegen.STATUS_OK and steps != nsteps):
         raise SSMCError(f"simulate: the loop of {getattr(mod, '__file__', mod.__name__)} reported {steps} steps "
                         f"and status {code} for a run of {nsteps} steps; the module is not the one generated "
                         f"for this problem: delete it (or the cache directory {codegen.cache_dir()}) and run again")
     status = STATUS_NAMES[code]
-    if code in (codegen.STATUS_NONFINITE, codegen.STATUS_SINGULAR, codegen.STATUS_DIVERGED):
-        keep = max(1, (steps - 1) // record_every + 1)
+    if code in codegen.FAILED_STATUSES:
         warnings.warn(f"simulation stopped at t = {step_time(steps, dt, nsteps, dt_last):.6g}: {status}",
                       SSMCWarning, stacklevel=2)
     tvec = np.arange(keep, dtype=float)   # (k * record_every) * dt, as before, in one array
@@ -391,18 +382,14 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
         tvec[-1] = step_time(nsteps, dt, nsteps, dt_last)
     X, U, UN, S, P, W, Bv, K, Lp = (a[:keep] for a in (X, U, UN, S, P, W, Bv, K, Lp))
     unsafe = manifold.energy.cbf.unsafe
-    failed = code in (codegen.STATUS_NONFINITE, codegen.STATUS_SINGULAR, codegen.STATUS_DIVERGED)
     # a crossing between two steps outside D is looked for when no step lies in D (a run with a
     # step in D entered it; its first time in D is that step's)
     first_in = 0 if st["entered"] else steps + 1
-    # the polygon ends at the last state of the run, unless that is not finite or escaped the
-    # divergence box (the escaping step is not followed): then at the last recorded state
-    finite_end = bool(np.all(np.isfinite(x_end))) and code != codegen.STATUS_DIVERGED
-    margin_over = "every segment"
+    k_end, xe, tail = polygon_end(code, steps, x_end, st["path_since_record"], X, record_every)
     if record_every == 1:
         # every step recorded (a run that failed: up to its last finite state): the stretches are
         # looked up in the records instead of repeated
-        Xp = X if (len(X) - 1 == steps or not finite_end) else np.vstack([X, x_end[None, :]])
+        Xp = X if k_end == len(X) - 1 else np.vstack([X, xe[None, :]])
         path = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(Xp, axis=0), axis=1))])
         A = 1 if len(Xp) <= _FINE else _FINE // 16
 
@@ -423,8 +410,6 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
             """Repeat steps k_start .. k_start + count of this run (bit for bit), recording every rec-th."""
             return repeat_steps(mod, loop, k_start, x_start, count, rec, dt, nsteps, dt_last, div_lo, div_hi, n, m)
 
-        k_end, xe, tail = ((steps, x_end, st["path_since_record"]) if finite_end else
-                           ((len(X) - 1) * record_every, X[-1], 0.0))
         margin, kmin, crossing = _margin_every_step(unsafe, X, Lp, record_every, k_end, xe, tail, segment,
                                                     entry_before=first_in)
     margin_time = fractional_step_time(kmin, dt, nsteps, dt_last)
@@ -433,8 +418,7 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
     first_time = (fractional_step_time(crossing, dt, nsteps, dt_last) if between else
                   (step_time(st["first_unsafe_step"], dt, nsteps, dt_last) if st["entered"] else None))
     last_out = int(st["last_outside_band"])
-    if mode == codegen.MODE_NOMINAL or code in (codegen.STATUS_NONFINITE, codegen.STATUS_SINGULAR,
-                                                 codegen.STATUS_DIVERGED):
+    if mode == codegen.MODE_NOMINAL or code in codegen.FAILED_STATUSES:
         reach = None   # no reaching time for the nominal law, nor for a run that failed
     elif last_out >= steps:
         reach = None
@@ -458,7 +442,6 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
         entered_F_time=(at(st["first_F_step"]) if st["first_F_step"] >= 0 else None), final_time=at(steps),
         max_W0_rise_after_tf=(st["max_W0_increase_after_tf"] if np.isfinite(st["max_W0_increase_after_tf"]) else None),
         tf=(tf if mode == codegen.MODE_ROBUST else None), x0=x0.tolist(),
-        margin_sampled_every=(1 if margin_over == "every segment" else record_every), margin_over=margin_over,
         recorded_every=record_every,
         verdict=verdict.VERDICTS[v], converged=(v == verdict.SAFE_CONVERGED), convergence_radius=radius,
         final_state=final.tolist(), bounds=bounds, notes=[record_note] if record_note else [],
@@ -527,20 +510,41 @@ def euler_stability(mod, loop, x0, dt, n, m):
             "keeps every stable mode there stable")
 
 
+def record_arrays(rows, n, m):
+    """The loop's record arrays for ``rows`` recorded steps, in the order ``run`` takes them: the
+    state (n), ``u``, ``u_nom``, ``sigma``, ``phi`` (m each), ``W0``, ``B``, the gain and the path
+    length since the previous record."""
+    return [np.zeros((rows, n))] + [np.zeros((rows, m)) for _ in range(4)] + [np.zeros(rows) for _ in range(4)]
+
+
+def kept_records(code, steps, rec):
+    """How many recorded states a run of ``steps`` steps with loop status ``code``, recorded
+    every ``rec``-th step, keeps: those up to its last step, or, for a run that failed, up to the
+    step before (its last state is not a state of the run)."""
+    return max(1, (steps - 1) // rec + 1) if code in codegen.FAILED_STATUSES else steps // rec + 1
+
+
+def polygon_end(code, steps, x_end, path_tail, X, rec):
+    """Where the Euler polygon of a run ends, as ``(step, state, path since the last record)``:
+    at its last state ``x_end``, unless that is not finite or escaped the divergence box (the
+    escaping step is not followed); then at its last recorded state, ``X[-1]`` (``X`` recorded
+    every ``rec``-th step)."""
+    if np.all(np.isfinite(x_end)) and code != codegen.STATUS_DIVERGED:
+        return steps, np.asarray(x_end, dtype=float), float(path_tail)
+    return (len(X) - 1) * rec, X[-1], 0.0
+
+
 def repeat_steps(mod, loop, k_start, x_start, count, rec, dt, nsteps, dt_last, div_lo, div_hi, n, m):
     """Repeat steps ``k_start .. k_start + count`` of a run of the generated module ``mod`` with the
     loop arguments ``loop`` (bit for bit: the loop is deterministic), recording every ``rec``-th;
     returns the recorded states, their path lengths, the last state and the path after the last
     record.  A repeat that ends where its run failed records up to the step before."""
     rows = count // rec + 1
-    arrays = [np.zeros((rows, n))] + [np.zeros((rows, m)) for _ in range(4)] + [np.zeros(rows) for _ in range(4)]
+    arrays = record_arrays(rows, n, m)
     st2 = np.zeros(len(codegen.STATS))
     last = dt_last if k_start + count == nsteps else dt
     xe = mod.run(np.array(x_start), k_start, dt, count, last, *loop, rec, False, 0.0, div_lo, div_hi, *arrays, st2)
-    done = int(st2[codegen.STATS.index("steps")])
-    code = int(st2[codegen.STATS.index("status")])
-    if code in (codegen.STATUS_NONFINITE, codegen.STATUS_SINGULAR, codegen.STATUS_DIVERGED):
-        rows = min(rows, max(1, (done - 1) // rec + 1))
+    rows = min(rows, kept_records(int(st2[codegen.STATS.index("status")]), int(st2[codegen.STATS.index("steps")]), rec))
     return arrays[0][:rows], arrays[-1][:rows], xe, float(st2[codegen.STATS.index("path_since_record")])
 
 
@@ -553,7 +557,8 @@ _FINE, _SPLIT = 4096, 64
 _SEGMENTS = 256
 
 
-def _margin_every_step(unsafe, X, L, rec, steps, x_end, path_tail, segment, *, margin=True, entry_before=None):
+def _margin_every_step(unsafe, X, L, rec, steps, x_end, path_tail, segment, *, margin=True, entry_before=None,
+                       sd=None):
     """The smallest barrier margin over the Euler polygon of a run recorded every ``rec``-th
     step (every segment between two steps, not only the steps), and the first point where the
     polygon enters ``D`` between two steps outside it.
@@ -562,6 +567,7 @@ def _margin_every_step(unsafe, X, L, rec, steps, x_end, path_tail, segment, *, m
     (the point ``x_k + (k - floor k)(x_{k+1} - x_k)``; ``nan`` and ``None`` when ``margin`` is
     false), and the first crossing into ``D`` on a segment whose two steps lie outside it, as a
     fractional step before ``entry_before`` (the first step inside ``D``, if any), or ``None``.
+    ``sd``: the sampled signed distances of the rows of ``X``, when the caller has them.
 
     The signed distance to ``dD`` is 1-Lipschitz, so along a stretch of the run between two
     known states ``a`` and ``b`` whose path has length ``P`` (``L``, measured by the loop at
@@ -581,7 +587,7 @@ def _margin_every_step(unsafe, X, L, rec, steps, x_end, path_tail, segment, *, m
     """
     x_end = np.asarray(x_end, dtype=float)
     ks = np.arange(len(X), dtype=np.int64) * rec
-    sd = metrics.signed_distances(unsafe, X)
+    sd = metrics.signed_distances(unsafe, X) if sd is None else np.asarray(sd, dtype=float)
     P = np.asarray(L[1:], dtype=float)
     if ks[-1] != steps:                     # the final state, after the last record
         ks = np.append(ks, steps)
