@@ -34,10 +34,12 @@ loop's step as a vector field (for other integrators), made of the same template
 from __future__ import annotations
 
 import ast
+import errno
 import hashlib
 import importlib.util
 import os
 import re
+import shutil
 import sys
 from pathlib import Path
 
@@ -84,12 +86,22 @@ def _notice(message):
     print(f"ssmc: {message}", file=sys.stderr)
 
 
+#: A cache directory with less free space than this is not used: a generated module and numba's
+#: compilations of it take a few MiB, and a write cut by a full disk must never be the outcome.
+MIN_FREE_BYTES = 64 * 2 ** 20
+
+
+def _cache_home():
+    return os.environ.get("SSMC_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache", "ssmc")
+
+
 def cache_dir():
     """Where generated modules live: ``$SSMC_CACHE_DIR`` or ``~/.cache/ssmc``, created if it is
     missing (also when it vanished during a run).  If it cannot be created or written (a
-    read-only place, a file in its way, a HOME that cannot be written), a private temporary
-    directory is used instead, with a one-line notice."""
-    d = os.environ.get("SSMC_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache", "ssmc")
+    read-only place, a file in its way, a HOME that cannot be written) or has less than
+    :data:`MIN_FREE_BYTES` free, a private temporary directory is used instead, with a one-line
+    notice."""
+    d = _cache_home()
     if d in _FALLBACK:
         return _FALLBACK[d]
     try:
@@ -97,14 +109,22 @@ def cache_dir():
         probe = Path(d) / f".probe{os.getpid()}"
         probe.write_text("")
         probe.unlink()
+        free = shutil.disk_usage(d).free
+        if free < MIN_FREE_BYTES:
+            raise OSError(errno.ENOSPC, f"only {free // 1024} KiB free, {MIN_FREE_BYTES // 2 ** 20} MiB needed")
         return d
     except OSError as exc:
-        import tempfile
+        return _fall_back(d, exc)
 
-        alt = tempfile.mkdtemp(prefix="ssmc-cache-")
-        _notice(f"cache directory {d} is not usable ({exc.strerror or exc}); using {alt} for this process")
-        _FALLBACK[d] = alt
-        return alt
+
+def _fall_back(d, exc):
+    """Use a private temporary directory instead of the cache directory ``d`` for this process."""
+    from .files import private_tempdir
+
+    alt = private_tempdir("ssmc-cache-", f"cache directory {d}")
+    _notice(f"cache directory {d} is not usable ({exc.strerror or exc}); using {alt} for this process")
+    _FALLBACK[d] = alt
+    return alt
 
 
 _HASH_LINE = "# ssmc-source-sha256: "
@@ -560,13 +580,24 @@ _MODULE_NAME = re.compile(r"^ssmc_model_(?P<digest>[0-9a-f]{20})_(?P<backend>num
 
 
 def _write_sealed(path, body):
-    """Write ``body`` sealed (:func:`_sealed`) to ``path`` atomically, dropping numba's cache of
-    the old file first (a process reading ``path`` sees the old file or the new, never a part)."""
+    """Write ``body`` sealed (:func:`_sealed`) to ``path`` atomically (:func:`ssmc.files.write_atomic`),
+    dropping numba's cache of the old file first: a process reading ``path`` sees the old file or
+    the new, never a part.  Returns the path written: when the cache's disk is full, the
+    partial file is removed and the module goes to the private fallback directory instead
+    (:func:`cache_dir`, with its one-line notice)."""
+    from .files import FULL_ERRNOS, write_atomic
+
+    path = Path(path)
     _drop_numba_cache(path)
-    path.parent.mkdir(parents=True, exist_ok=True)   # it may have vanished since cache_dir()
-    tmp = path.with_suffix(f".tmp{os.getpid()}")
-    tmp.write_text(_sealed(body))
-    os.replace(tmp, path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)   # it may have vanished since cache_dir()
+        write_atomic(path, _sealed(body))
+    except OSError as exc:
+        if exc.errno not in FULL_ERRNOS or _cache_home() in _FALLBACK:
+            raise
+        path = Path(_fall_back(_cache_home(), exc)) / path.name
+        write_atomic(path, _sealed(body))
+    return path
 
 
 def _backend_body(manifold, backend):
@@ -588,7 +619,8 @@ def load(manifold, backend="numba"):
     path = d / f"{fname}.py"
 
     def write():
-        _write_sealed(path, _backend_body(manifold, backend))
+        nonlocal path
+        path = _write_sealed(path, _backend_body(manifold, backend))
     if not path.exists():
         write()
     elif not _verified(path):
@@ -662,7 +694,7 @@ def install(name, text):
     except (OSError, UnicodeDecodeError):
         same = False
     if not same:
-        _write_sealed(path, body)
+        path = _write_sealed(path, body)
     mod = _import(path, name)
     _LOADED[key] = mod
     return mod

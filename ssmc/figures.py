@@ -11,8 +11,12 @@ paper and of the book.
   input channel, the package default).
 
 The files are deterministic: the simulations are fixed-step and random-free, and
-:func:`ssmc.plotting.save` fixes the metadata (no dates, no software versions), so two runs
-write identical bytes for PNG, PDF and SVG.
+:func:`ssmc.plotting.save` fixes the metadata (no dates, no software versions), so two runs of
+the same command write identical bytes for PNG, PDF and SVG.  (Not two different commands:
+with ``--format png,svg`` the SVG is laid out after the PNG was drawn, and its bytes differ from
+those of ``--format svg``.)  Each file is written whole or not at all
+(:func:`ssmc.files.write_atomic`): an interrupted or failed run leaves the files it finished
+and no cut one.
 """
 from __future__ import annotations
 
@@ -106,10 +110,11 @@ def write_figures(out_dir, formats=("png",), horizon_scale=1.0, progress=True):
     """
     import warnings
 
-    import matplotlib
     from tqdm import tqdm
 
-    from .plotting import save, use_style
+    from .plotting import save, use_style   # before matplotlib: it decides its config directory
+
+    import matplotlib
     from .systems import SSMCWarning
 
     formats, scale = _check_args(formats, horizon_scale)

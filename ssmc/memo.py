@@ -214,18 +214,14 @@ def _write(path, value):
     from .codegen import _notice
 
     body = json.dumps(_encode(value), allow_nan=False, separators=(",", ":"))
+    from .files import write_atomic
+
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-        tmp.write_text(_SEAL + hashlib.sha256(body.encode()).hexdigest() + "\n" + body)
-        os.replace(tmp, path)
+        write_atomic(path, _SEAL + hashlib.sha256(body.encode()).hexdigest() + "\n" + body)
     except OSError as exc:   # a full or read-only disk: the result stands, it is just not kept
         _notice(f"could not store {path.name} in {path.parent} ({exc.strerror or exc}); "
                 "it will be recomputed next time")
-        try:
-            tmp.unlink()
-        except (OSError, UnboundLocalError):
-            pass
         return
     def mtime(p):
         try:

@@ -18,10 +18,38 @@ examples, are in :mod:`ssmc.book.plots`.
 """
 from __future__ import annotations
 
-import matplotlib
-import numpy as np
+import os
+import sys
 
 from .systems import SSMCError
+
+
+def _matplotlib_config_dir():
+    """Matplotlib keeps its font cache under ``~/.config/matplotlib``; where that cannot be
+    written, point ``MPLCONFIGDIR`` at a private temporary directory with a one-line notice
+    (instead of matplotlib's multi-line warning).  Decided here, when plotting is first
+    needed, never at ``import ssmc``: the package imports without any writable directory."""
+    if os.environ.get("MPLCONFIGDIR"):
+        return
+    base = os.environ.get("XDG_CONFIG_HOME") or os.path.join(os.path.expanduser("~"), ".config")
+    probe = os.path.abspath(os.path.join(base, "matplotlib"))
+    while not os.path.exists(probe):
+        probe = os.path.dirname(probe)
+    if os.path.isdir(probe) and os.access(probe, os.W_OK | os.X_OK):
+        return
+    from .files import private_tempdir
+
+    alt = private_tempdir("ssmc-matplotlib-", f"matplotlib's config directory under {base}")
+    os.environ["MPLCONFIGDIR"] = alt
+    print(f"ssmc: matplotlib's config directory under {base} is not writable; using {alt} for this process",
+          file=sys.stderr)
+
+
+if "matplotlib" not in sys.modules:
+    _matplotlib_config_dir()
+
+import matplotlib  # noqa: E402  (after its config directory is decided)
+import numpy as np  # noqa: E402
 
 COLORS = {
     "robust": "#1f4e9c",     # blue
@@ -188,11 +216,21 @@ DETERMINISTIC_METADATA = {
 
 
 def save(fig, path, fmt=None):
-    """Save ``fig`` with fixed metadata, so two runs give identical bytes."""
-    import os
+    """Save ``fig`` to ``path`` with fixed metadata, so two runs of the same command give
+    identical bytes; returns ``path``.
+
+    The figure is rendered in memory first and then written atomically
+    (:func:`ssmc.files.write_atomic`): a full disk or an interruption leaves the old file or
+    none, never a cut one, and a disk error is a plain ``OSError`` naming ``path``.
+    """
+    import io
+
+    from .files import write_atomic
 
     fmt = fmt or os.path.splitext(str(path))[1].lstrip(".").lower()
-    fig.savefig(path, format=fmt, metadata=DETERMINISTIC_METADATA.get(fmt))
+    buf = io.BytesIO()
+    fig.savefig(buf, format=fmt, metadata=DETERMINISTIC_METADATA.get(fmt))
+    return write_atomic(path, buf.getvalue())
 
 
 #: Colours of runs without a controller role (a qualitative palette, colour-blind safe).
