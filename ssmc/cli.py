@@ -6,6 +6,7 @@ line naming what is wrong (never a traceback).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import re
@@ -97,7 +98,9 @@ def parse_bytes(text):
     b = value * {"B": 1, "K": 2 ** 10, "M": 2 ** 20, "G": 2 ** 30, "T": 2 ** 40}[unit]
     if not 1 <= b < 2 ** 62:
         raise SSMCError(f"--max-memory: must be between 1 byte and 4 EiB, got {text!r}")
-    return int(b)
+    from .simulate import check_max_memory
+
+    return check_max_memory(int(b), "--max-memory")
 
 
 #: Recording of ``simulate`` for the robust and plain-SMC controllers (see cmd_simulate).
@@ -244,7 +247,67 @@ def build_parser():
     return p
 
 
+class Terminated(KeyboardInterrupt):
+    """Raised in the main thread by SIGTERM while :func:`main` runs.  A ``KeyboardInterrupt``,
+    so every clean-up that SIGINT triggers (``with`` blocks closing a local cluster, partial
+    files removed by :func:`ssmc.files.write_atomic`, Dask futures cancelled) runs for it too."""
+
+
+#: Exit status of an interrupted command: 128 + the signal's number, as a shell reports it.
+INTERRUPT_STATUS = {"SIGINT": 130, "SIGTERM": 143}
+
+
+@contextlib.contextmanager
+def _signal_policy():
+    """SIGINT and SIGTERM raise (``KeyboardInterrupt``, :class:`Terminated`) once; a second signal
+    during the clean-up that follows is ignored, so the clean-up finishes.  The previous
+    handlers are restored on exit (``main`` may be called in-process)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    names = {signal.SIGINT: "SIGINT", signal.SIGTERM: "SIGTERM"}
+    old = {s: signal.getsignal(s) for s in names}
+
+    def ignore(signum, frame):
+        pass
+
+    def handler(signum, frame):
+        for s in names:
+            signal.signal(s, ignore)
+        raise (KeyboardInterrupt if signum == signal.SIGINT else Terminated)(names[signum])
+    for s in names:
+        signal.signal(s, handler)
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def _say(line):
+    try:
+        print(line, file=sys.stderr, flush=True)
+    except (OSError, ValueError, AttributeError):   # no stderr left to say it on
+        pass
+
+
 def main(argv=None):
+    """Run the command line; returns the exit status.
+
+    0 on success; 2 with one line ``ssmc: error: ...`` for bad input or an environment that
+    refused (a file to write, a cluster, memory); 130 / 143 with one line after SIGINT / SIGTERM
+    (partial files removed, a local cluster stopped); 1 with one line for an internal error
+    (``SSMC_TRACEBACK=1`` shows its traceback).  Never a traceback otherwise.
+    """
+    import os
+
+    if sys.stdout is None or sys.stdout.closed:
+        _say("ssmc: error: standard output is closed, so the result would be lost; "
+             "redirect it to a file or /dev/null instead of closing it")
+        return 2
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "controller", None) is not None:
@@ -259,22 +322,43 @@ def main(argv=None):
             parser.error(f"example: unknown example {args.example!r}; expected one of {', '.join(NAMES)}")
 
     def _show(message, category, filename, lineno, file=None, line=None):
-        print(f"warning: {message}", file=sys.stderr)
-    warnings.showwarning = _show
-    try:
-        return args.func(args)
-    except ValueError as exc:
-        print(f"ssmc: error: {exc}", file=sys.stderr)
-        return 2
-    except BrokenPipeError:  # e.g. piped into `head` (an OSError too, so caught first)
-        import os
+        _say(f"warning: {message}")
+    with warnings.catch_warnings(), _signal_policy():
+        from .systems import SSMCWarning
 
-        devnull = os.open(os.devnull, os.O_WRONLY)   # nothing left to flush at exit
-        os.dup2(devnull, sys.stdout.fileno())
-        return 0
-    except OSError as exc:   # the environment refused (a file to write, a directory to make): one line
-        print(f"ssmc: error: {exc.strerror or exc}: {exc.filename or ''}", file=sys.stderr)
-        return 2
+        warnings.showwarning = _show
+        # the package's warnings are part of the CLI's output: printed, also under -W error
+        warnings.filterwarnings("default", category=SSMCWarning)
+        try:
+            status = args.func(args)
+            sys.stdout.flush()
+            return status
+        except KeyboardInterrupt as exc:
+            name = "SIGTERM" if isinstance(exc, Terminated) else "SIGINT"
+            _say(f"ssmc: interrupted ({name}); no partial file left behind")
+            return INTERRUPT_STATUS[name]
+        except ValueError as exc:   # SSMCError and the validators'
+            _say(f"ssmc: error: {exc}")
+            return 2
+        except BrokenPipeError:  # e.g. piped into `head` (an OSError too, so caught first)
+            devnull = os.open(os.devnull, os.O_WRONLY)   # nothing left to flush at exit
+            os.dup2(devnull, sys.stdout.fileno())
+            return 0
+        except MemoryError:
+            _say("ssmc: error: out of memory; give a smaller --grid, --horizon or --max-memory")
+            return 2
+        except OSError as exc:   # the environment refused (a file to write, a directory to make): one line
+            from .files import describe_os_error
+
+            _say(f"ssmc: error: {describe_os_error(exc)}")
+            return 2
+        except Exception as exc:   # a bug: one line, and the way to see more
+            if os.environ.get("SSMC_TRACEBACK"):
+                raise
+            text = str(exc).strip().splitlines()
+            _say(f"ssmc: internal error: {type(exc).__name__}: {text[0] if text else ''} "
+                 "(SSMC_TRACEBACK=1 shows where; please report it)")
+            return 1
 
 
 if __name__ == "__main__":

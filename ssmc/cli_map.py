@@ -40,6 +40,8 @@ def add_parser(subparsers):
     where.add_argument("--scheduler", metavar="ADDRESS", help="run on the Dask scheduler at ADDRESS (tcp://host:8786)")
     where.add_argument("--workers", type=int, metavar="N", help="start a local Dask cluster of N worker processes")
     p.add_argument("--out", metavar="FILE", help="write the map as a figure (.png, .pdf or .svg)")
+    p.add_argument("--max-memory", default="2GiB", metavar="SIZE",
+                   help="memory budget of the map (default 2GiB); a larger grid is refused, naming the largest that fits")
     p.add_argument("--json", action="store_true", help="print the map as JSON (strict: no NaN or Infinity)")
     p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
     p.set_defaults(func=cmd_map)
@@ -70,19 +72,14 @@ def default_bounds(example):
 
 
 def parse_bounds(values, n, example_name):
-    """``--bounds`` as ``n`` increasing finite pairs, or an :class:`SSMCError` naming the fault."""
+    """``--bounds`` as ``n`` (lo, hi) pairs, or an :class:`SSMCError` naming the fault; the pairs
+    themselves are checked by :func:`ssmc.maps.check_map`."""
     if values is None:
         return None
     if len(values) != 2 * n:
         raise SSMCError(f"--bounds: {example_name} has {n} states, so give {2 * n} numbers (LO HI per state), "
                         f"got {len(values)}")
-    pairs = [(float(values[2 * i]), float(values[2 * i + 1])) for i in range(n)]
-    for i, (lo, hi) in enumerate(pairs):
-        if not (math.isfinite(lo) and math.isfinite(hi)):
-            raise SSMCError(f"--bounds: the pair of x{i + 1} must be finite, got {lo:g} {hi:g}")
-        if not lo < hi:
-            raise SSMCError(f"--bounds: the pair of x{i + 1} needs LO < HI, got {lo:g} {hi:g}")
-    return pairs
+    return [(float(values[2 * i]), float(values[2 * i + 1])) for i in range(n)]
 
 
 def _check_args(args):
@@ -141,40 +138,52 @@ def cmd_map(args):
 
     for h in (dt, dt / 2):   # both steps, before any cluster is started
         validate_step(h, horizon)
+    from .cli import parse_bytes
+
+    max_memory = parse_bytes(args.max_memory)
+    maps.check_map(ex, args.controller, bounds, args.grid, max_memory=max_memory,
+                   names=("--controller", "--bounds", "--grid", "--max-memory"))
     progress = None if args.no_progress else cluster.print_progress
     t0 = time.perf_counter()
     with cluster.connect(scheduler=args.scheduler, workers=args.workers,
-                         names=("--scheduler", "--workers")) as client:
+                         names=("--scheduler", "--workers"), quiet=True) as client:
         if client is None:
             backend = {"kind": "local", "workers": None, "scheduler": None}
         else:
             backend = {"kind": "dask", "workers": len(client.nthreads()), "scheduler": client.scheduler.address}
         smap = maps.safety_map(ex, args.controller, bounds, args.grid, horizon=horizon, dt=dt, client=client,
-                               progress=progress)
+                               progress=progress, max_memory=max_memory)
     seconds = time.perf_counter() - t0
     grid = " x ".join([str(args.grid)] * n)
+    # the result first: a figure that cannot be written must not lose the map
+    if args.json:
+        from .cli import _dumps
+
+        print(_dumps(map_dict(ex, smap, bounds, backend)))
+    else:
+        where = "locally" if client is None else f"on {backend['workers']} Dask workers at {backend['scheduler']}"
+        box = " x ".join(f"[{lo:g}, {hi:g}]" for lo, hi in bounds)
+        print(f"{args.example}  controller={args.controller}  grid {grid} over {box}  horizon={horizon:g} s  "
+              f"dt={dt:g} and dt/2")
+        counts = smap.counts()
+        print(f"  {counts['cells']} cells simulated ({int(smap.excluded.sum())} in the closure of D left out), "
+              f"{where}, {seconds:.1f} s")
+        for name, c in counts.items():
+            if name != "cells":
+                print(f"  {name:<22} {c:>6}")
+    sys.stdout.flush()
     if args.out is not None:
         from . import plotting
 
         plotting.use_style()
         fig = plotting.plot_map(ex.manifold, smap, title=f"{args.example}, {args.controller}: {grid} grid")
-        plotting.save(fig, args.out)
-    if args.json:
-        from .cli import _dumps
+        try:
+            plotting.save(fig, args.out)
+        except OSError as exc:
+            from .files import describe_os_error
 
-        print(_dumps(map_dict(ex, smap, bounds, backend)))
-        return 0
-    where = "locally" if client is None else f"on {backend['workers']} Dask workers at {backend['scheduler']}"
-    box = " x ".join(f"[{lo:g}, {hi:g}]" for lo, hi in bounds)
-    print(f"{args.example}  controller={args.controller}  grid {grid} over {box}  horizon={horizon:g} s  "
-          f"dt={dt:g} and dt/2")
-    counts = smap.counts()
-    print(f"  {counts['cells']} cells simulated ({int(smap.excluded.sum())} in the closure of D left out), "
-          f"{where}, {seconds:.1f} s")
-    for name, c in counts.items():
-        if name != "cells":
-            print(f"  {name:<22} {c:>6}")
-    if args.out is not None:
-        print(f"  figure: {args.out}")
-    sys.stdout.flush()
+            raise SSMCError(f"--out: the map above was computed, but its figure could not be written "
+                            f"({describe_os_error(exc)}); {args.out} is unchanged") from None
+        if not args.json:
+            print(f"  figure: {args.out}")
     return 0
