@@ -69,20 +69,42 @@ def check_client(client):
     return client
 
 
-def local_cluster(n_workers, threads_per_worker=1):
+def local_cluster(n_workers, threads_per_worker=1, *, quiet=False):
     """A :class:`distributed.LocalCluster` of ``n_workers`` processes for the compiled loop.
 
     Each worker gets ``NUMBA_NUM_THREADS = max(1, cores // n_workers)`` (the driver's
     ``prange`` would otherwise start a thread per core in every worker) and the environment of
     this process (so the same ``SSMC_CACHE_DIR``); the scheduler's HTTP server takes a free
-    port (two clusters on one machine do not collide).
+    port (two clusters on one machine do not collide).  ``quiet``: the workers log nothing
+    below CRITICAL (see :func:`connect`).
     """
+    import logging
+
     distributed = _distributed()
     n = _count("workers", n_workers)
     threads = _count("threads_per_worker", threads_per_worker)
     numba_threads = max(1, (os.cpu_count() or 1) // n)
-    return distributed.LocalCluster(n_workers=n, threads_per_worker=threads, processes=True,
-                                    dashboard_address=":0", env={"NUMBA_NUM_THREADS": str(numba_threads)})
+    with _workers_ignore_sigint():
+        return distributed.LocalCluster(n_workers=n, threads_per_worker=threads, processes=True,
+                                        dashboard_address=":0", env={"NUMBA_NUM_THREADS": str(numba_threads)},
+                                        silence_logs=logging.CRITICAL if quiet else logging.WARN)
+
+
+@contextlib.contextmanager
+def _workers_ignore_sigint():
+    """Start worker processes with SIGINT ignored (a disposition a new process inherits and
+    Python keeps): Ctrl-C reaches a terminal's whole process group, and the workers are stopped
+    by this process's clean-up, not by tracebacks of their own."""
+    import signal
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
 
 
 def _count(name, v):
@@ -91,8 +113,36 @@ def _count(name, v):
     return int(v)
 
 
+#: The loggers whose lines a quiet :func:`connect` keeps off stderr (Dask's, and those of the
+#: event loop it runs on).
+_DASK_LOGGERS = ("distributed", "tornado", "asyncio")
+
+
 @contextlib.contextmanager
-def connect(scheduler=None, workers=None, timeout=CONNECT_TIMEOUT, *, names=("scheduler", "workers")):
+def _quiet_logs(quiet):
+    """Raise the level of :data:`_DASK_LOGGERS` above CRITICAL for the block (if ``quiet``): the
+    caller reports what went wrong in its own words, in one line."""
+    import logging
+
+    if not quiet:
+        yield
+        return
+    # the parents and every child already made (Dask's config gives some a level of their own)
+    names = set(_DASK_LOGGERS) | {name for name in logging.root.manager.loggerDict
+                                  if name.split(".")[0] in _DASK_LOGGERS}
+    loggers = [logging.getLogger(name) for name in sorted(names)]
+    old = [lg.level for lg in loggers]
+    for lg in loggers:
+        lg.setLevel(logging.CRITICAL + 1)
+    try:
+        yield
+    finally:
+        for lg, lv in zip(loggers, old):
+            lg.setLevel(lv)
+
+
+@contextlib.contextmanager
+def connect(scheduler=None, workers=None, timeout=CONNECT_TIMEOUT, *, names=("scheduler", "workers"), quiet=False):
     """A ``distributed.Client`` for the duration of a ``with`` block, or ``None``.
 
     Parameters
@@ -106,6 +156,9 @@ def connect(scheduler=None, workers=None, timeout=CONNECT_TIMEOUT, *, names=("sc
         Seconds to wait for the scheduler.
     names : tuple of str
         What the errors call ``scheduler`` and ``workers`` (the CLI passes its options).
+    quiet : bool
+        Keep Dask's own log lines (of this process and of local workers) off stderr; the
+        errors still come as :class:`SSMCError` s.  The CLI sets it.
 
     With neither, yields ``None``: the caller runs locally.
     """
@@ -116,18 +169,24 @@ def connect(scheduler=None, workers=None, timeout=CONNECT_TIMEOUT, *, names=("sc
         yield None
         return
     distributed = _distributed()
-    if workers is not None:
-        n = _count(wname, workers)
-        try:
-            lc = local_cluster(n)
-        except Exception as exc:
-            raise SSMCError(f"{wname}: could not start a local Dask cluster of {n} workers ({_first_line(exc)}); "
-                            "run without it, or start a scheduler and workers by hand") from None
-        with lc, distributed.Client(lc) as client:
-            yield client
-        return
+    with _quiet_logs(quiet):
+        if workers is not None:
+            n = _count(wname, workers)
+            try:
+                lc = local_cluster(n, quiet=quiet)
+            except Exception as exc:
+                raise SSMCError(f"{wname}: could not start a local Dask cluster of {n} workers ({_first_line(exc)}); "
+                                "run without it, or start a scheduler and workers by hand") from None
+            with lc, distributed.Client(lc) as client:
+                yield client
+            return
+        yield from _remote(distributed, scheduler, timeout, sname)
+
+
+def _remote(distributed, scheduler, timeout, sname):
     if not isinstance(scheduler, str) or not scheduler.strip():
         raise SSMCError(f"{sname}: expected an address such as tcp://host:8786, got {scheduler!r}")
+    probe_scheduler(scheduler, timeout, name=sname)
     try:
         client = distributed.Client(scheduler, timeout=f"{float(timeout)}s")
     except Exception as exc:   # refused, timed out, malformed: one line naming the address
@@ -140,9 +199,139 @@ def connect(scheduler=None, workers=None, timeout=CONNECT_TIMEOUT, *, names=("sc
         yield client
 
 
+#: Dask's messages start with the length of their frames (8 bytes, little-endian); a scheduler's
+#: first message, its handshake, is a few hundred bytes.  A larger length is not Dask talking.
+_HANDSHAKE_MAX = 2 ** 20
+
+
+def probe_scheduler(address, timeout=CONNECT_TIMEOUT, *, name="scheduler"):
+    """Check, within ``timeout`` seconds, that a Dask scheduler answers at ``address``.
+
+    A Dask scheduler sends its handshake as soon as it accepts a connection.  For a ``tcp://``
+    address (or a bare ``host:port``) this connects with a plain socket and reads the first 8
+    bytes, so that a listener that accepts and never speaks, or a server of another protocol
+    (HTTP answers nothing until asked, then with text), is refused in one sentence instead of
+    hanging ``distributed.Client`` or making it allocate what the text's bytes spell.  Other
+    schemes (``tls://``, ``inproc://``) are left to Dask's own timeout.  Raises
+    :class:`SSMCError` naming ``address``.
+    """
+    import socket
+    import struct
+    import time
+
+    text = address.strip()
+    scheme, _, loc = text.rpartition("://")
+    if scheme not in ("", "tcp"):
+        return
+    host, sep, port = loc.rpartition(":")
+    host = host.strip("[]") if sep else loc
+    try:
+        port = int(port) if sep else 8786
+    except ValueError:
+        raise SSMCError(f"{name}: {address!r} has no port number after the host (tcp://host:8786)") from None
+    fix = "check the address (a Dask scheduler listens on tcp://host:8786 by default) or use local workers"
+    deadline = time.monotonic() + float(timeout)
+    try:
+        sock = socket.create_connection((host, port), timeout=float(timeout))
+    except socket.timeout:
+        raise SSMCError(f"{name}: no answer from {address} within {float(timeout):g} s; {fix}") from None
+    except OSError as exc:
+        raise SSMCError(f"{name}: cannot connect to {address} ({exc.strerror or exc}); {fix}") from None
+    with sock:
+        head = b""
+        try:
+            while len(head) < 8:
+                sock.settimeout(max(0.01, deadline - time.monotonic()))
+                part = sock.recv(8 - len(head))
+                if not part:
+                    break
+                head += part
+        except socket.timeout:
+            raise SSMCError(f"{name}: {address} accepted the connection but sent nothing in {float(timeout):g} s, "
+                            f"so it is not a Dask scheduler (one greets at once); {fix}") from None
+        except OSError as exc:
+            raise SSMCError(f"{name}: the connection to {address} failed ({exc.strerror or exc}); {fix}") from None
+    if len(head) < 8:
+        raise SSMCError(f"{name}: {address} closed the connection without a greeting, so it is not a Dask "
+                        f"scheduler; {fix}")
+    (length,) = struct.unpack("<Q", head)
+    if not 0 < length <= _HANDSHAKE_MAX:
+        raise SSMCError(f"{name}: {address} answered, but not as a Dask scheduler does; {fix}")
+
+
 def _first_line(exc):
     text = str(exc).strip()
     return text.splitlines()[0] if text else type(exc).__name__
+
+
+#: Seconds a run waits while the cluster has no worker before giving up (:func:`run_jobs`).
+NO_WORKERS_TIMEOUT = 30.0
+#: Seconds a run waits for a scheduler it lost before giving up (:func:`run_jobs`).
+SCHEDULER_LOST_TIMEOUT = 10.0
+#: How often (seconds) a waiting run looks at the cluster's health.
+_POLL = 0.5
+
+
+def _watch(client, futures, on_done, *, no_workers_timeout=None):
+    """Wait for ``futures``, calling ``on_done(count)`` as each completes, and raise an
+    :class:`SSMCError` when the cluster has had no worker, or the client no scheduler, for too
+    long (see :func:`run_jobs`).  A future that failed is left to ``gather`` to report."""
+    import time
+
+    distributed = _distributed()
+    limit = NO_WORKERS_TIMEOUT if no_workers_timeout is None else float(no_workers_timeout)
+    address = client.scheduler.address
+    pending = set(futures)
+    done = 0
+    no_workers_since = lost_since = None
+    while pending:
+        finished = {f for f in pending if f.done()}
+        if not finished:
+            try:
+                distributed.wait(list(pending), timeout=_POLL, return_when="FIRST_COMPLETED")
+            except (TimeoutError, distributed.TimeoutError):
+                pass
+            except OSError:
+                pass
+            finished = {f for f in pending if f.done()}
+        for _ in finished:
+            done += 1
+            on_done(done)
+        pending -= finished
+        if not pending:
+            return
+        if any(f.status == "error" for f in finished):
+            return                      # gather raises the task's error
+        now = time.monotonic()
+        if client.status != "running":
+            lost_since = lost_since or now
+            if now - lost_since > SCHEDULER_LOST_TIMEOUT:
+                raise SSMCError(f"client: lost the Dask scheduler at {address} with {len(pending)} of "
+                                f"{len(futures)} chunks unfinished (no answer for {SCHEDULER_LOST_TIMEOUT:g} s); "
+                                "restart it and run again, or run locally")
+            continue
+        lost_since = None
+        try:
+            workers = len(client.nthreads())
+        except Exception:               # the scheduler went away between two looks
+            lost_since = now
+            continue
+        if workers:
+            no_workers_since = None
+        else:
+            no_workers_since = no_workers_since or now
+            if now - no_workers_since > limit:
+                raise SSMCError(f"client: the Dask scheduler at {address} has had no worker for {limit:g} s "
+                                f"(the last one was lost), with {len(pending)} of {len(futures)} chunks "
+                                "unfinished; start workers (dask worker ADDRESS) and run again, or run locally")
+
+
+def _cancel(client, futures):
+    """Cancel ``futures``, quietly: the client may already have lost its scheduler."""
+    try:
+        client.cancel(futures)
+    except Exception:
+        pass
 
 
 def default_chunk_rows(k, threads):
@@ -173,13 +362,18 @@ def _run_chunk(model_name, model_text, scalars, rows, records):
         return batch.execute(run_batch, scalars, rows, also=(model.__file__,), records=records)
 
 
-def run_jobs(client, jobs, *, chunks=None, progress=None, stage="batch"):
+def run_jobs(client, jobs, *, chunks=None, progress=None, stage="batch", no_workers_timeout=None):
     """Run prepared :class:`ssmc.batch.BatchJob` s on ``client``'s workers; ``[(STATS, XF, XR, LR), ...]``.
 
     Every job is split into chunks of ``chunks`` rows (default :func:`default_chunk_rows` over
     all the cluster's threads); all chunks of all jobs are submitted at once, and
     ``progress(stage, done, total)`` is called as each completes (``True``:
     :func:`print_progress`).  The chunks are gathered back in row order.
+
+    A cluster that cannot finish ends in an :class:`SSMCError` naming the scheduler, never a
+    wait without end: when it has had no worker for ``no_workers_timeout`` seconds (default
+    :data:`NO_WORKERS_TIMEOUT`), or when the scheduler has been unreachable for
+    :data:`SCHEDULER_LOST_TIMEOUT` seconds.  The remaining chunks are cancelled.
     """
     from . import batch, codegen
 
@@ -210,20 +404,22 @@ def run_jobs(client, jobs, *, chunks=None, progress=None, stage="batch"):
             plan.append((j, a, b, fut))
     total = len(plan)
     futures = [f for *_, f in plan]
+    address = client.scheduler.address
     try:
-        done = 0
-        for _ in distributed.as_completed(futures):
-            done += 1
-            if report is not None:
-                report(stage, done, total)
+        _watch(client, futures, lambda done: report(stage, done, total) if report is not None else None,
+               no_workers_timeout=no_workers_timeout)
         results = client.gather(futures)
     except (SSMCError, KeyboardInterrupt):
-        client.cancel(futures)
+        _cancel(client, futures)
         raise
-    except (OSError, distributed.client.FutureCancelledError, distributed.KilledWorker) as exc:
-        client.cancel(futures)
-        raise SSMCError(f"client: the Dask cluster at {client.scheduler.address} failed during the run "
-                        f"({type(exc).__name__}: {exc}); check its workers and run again") from None
+    except (OSError, TimeoutError, distributed.client.FutureCancelledError, distributed.client.FuturesCancelledError,
+            distributed.client.CancelledError, distributed.KilledWorker) as exc:
+        _cancel(client, futures)
+        if client.status != "running":
+            raise SSMCError(f"client: lost the Dask scheduler at {address} during the run ({len(futures)} chunks "
+                            "submitted); restart it and run again, or run locally") from None
+        raise SSMCError(f"client: the Dask cluster at {address} failed during the run "
+                        f"({type(exc).__name__}: {_first_line(exc)}); check its workers and run again") from None
     outs = []
     for j, job in enumerate(jobs):
         parts = [res for (jj, _, _, _), res in zip(plan, results) if jj == j]
