@@ -95,17 +95,23 @@ def driver_for(model):
     dname = name.replace("ssmc_model_", "ssmc_batch_") + f"_{tag}"
     path = Path(d) / f"{dname}.py"
     body = _DRIVER.format(model=name)
+
+    def write():
+        written = codegen._write_sealed(path, body)
+        if str(written.parent) not in sys.path:   # the cache's disk was full: the fallback directory
+            sys.path.insert(0, str(written.parent))
+        return written
     if not path.exists():
-        codegen._write_sealed(path, body)
+        path = write()
     elif not codegen._verified(path):
         codegen._notice(f"cached driver {path.name} failed verification (damaged or incomplete); regenerated")
-        codegen._write_sealed(path, body)
+        path = write()
     try:
         mod = importlib.import_module(dname)
     except Exception as exc:   # verifies but does not import: regenerate once
         codegen._notice(f"cached driver {path.name} did not import ({type(exc).__name__}); regenerated")
         sys.modules.pop(dname, None)
-        codegen._write_sealed(path, body)
+        path = write()
         importlib.invalidate_caches()
         mod = importlib.import_module(dname)
     _DRIVERS[name] = mod.run_batch
@@ -203,6 +209,30 @@ def records_for(rows, n):
     :data:`RECORDS`), a function of the whole batch, not of a chunk of it."""
     per = RECORD_BYTES // max(1, int(rows) * 8 * (n + 1))
     return int(max(32, min(RECORDS, per)))
+
+
+def batch_bytes(rows, n, m):
+    """An upper estimate of the memory (bytes) one batch of ``rows`` runs of ``n`` states and
+    ``m`` inputs takes from :func:`prepare` to its :class:`BatchResult`: the rows' inputs, the
+    driver's outputs, the kept states (:func:`records_for`) twice over (the search between
+    steps reads them), and the result's arrays.  ``tests/test_faults.py`` checks measured peaks
+    against it (:func:`ssmc.maps.map_bytes`)."""
+    rec = records_for(rows, n)
+    per_row = 2 * rec * (n + 1) + len(codegen.STATS) + 4 * n + 3 * m + 1 + 32
+    return int(rows) * 8 * per_row
+
+
+def check_batch_memory(need, max_memory, what, *, fix, name="max_memory"):
+    """Refuse (:class:`SSMCError`) a computation of ``what`` that needs ``need`` bytes over the
+    budget ``max_memory`` (:func:`ssmc.simulate.check_max_memory`), before anything is allocated;
+    ``fix`` says what to change."""
+    from .simulate import check_max_memory, fmt_bytes
+
+    budget = check_max_memory(max_memory, name)
+    if need > budget:
+        raise SSMCError(f"{name}: {what} needs about {fmt_bytes(need)}, more than the memory budget of "
+                        f"{fmt_bytes(budget)}; {fix}")
+    return budget
 
 
 def record_spacing(nsteps, records=RECORDS):
@@ -463,7 +493,7 @@ def _progress_callback(progress):
 
 def simulate_batch(manifold: SafeManifold, controller, X0, horizon, dt=1e-4, *, phis=None, disturbance=True,
                    stop_on_unsafe=True, conv_tol=None, band_factor=4.0, client=None, chunks=None, progress=None,
-                   disturbance_scale=1.0):
+                   disturbance_scale=1.0, max_memory=None):
     """Run the closed loop from every row of ``X0`` (shape (k, n)); see :class:`BatchResult`.
 
     ``phis``: one :class:`~ssmc.transient.TrigTransient` per row for the robust controller
@@ -475,8 +505,17 @@ def simulate_batch(manifold: SafeManifold, controller, X0, horizon, dt=1e-4, *, 
     ``client``: a ``dask.distributed`` client; the rows are then split into chunks of
     ``chunks`` rows run on its workers (:mod:`ssmc.cluster`), with the same result bit for bit.
     ``progress``: see :func:`run_jobs`.  ``disturbance_scale`` multiplies ``delta``
-    (:func:`ssmc.simulate.simulate`).
+    (:func:`ssmc.simulate.simulate`).  ``max_memory``: the memory budget in bytes (default
+    :data:`ssmc.simulate.DEFAULT_MAX_MEMORY`); a batch whose estimate (:func:`batch_bytes`) is
+    larger is refused before anything is allocated.
     """
+    from .simulate import DEFAULT_MAX_MEMORY
+
+    X0 = np.asarray(X0, dtype=float)
+    if isinstance(manifold, SafeManifold) and X0.ndim == 2:
+        n, m = manifold.system.n, manifold.system.m
+        check_batch_memory(batch_bytes(len(X0), n, m), DEFAULT_MAX_MEMORY if max_memory is None else max_memory,
+                           f"a batch of {len(X0):,} runs", fix="run fewer rows at a time, or give a larger max_memory")
     job = prepare(manifold, controller, X0, horizon, dt, phis=phis, disturbance=disturbance,
                   stop_on_unsafe=stop_on_unsafe, conv_tol=conv_tol, band_factor=band_factor,
                   disturbance_scale=disturbance_scale)

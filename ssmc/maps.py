@@ -152,8 +152,77 @@ def _any_phi(phis, m):
     return next((p for p in phis if p is not None), TrigTransient.cosine(np.ones(m)))
 
 
+#: Bytes one designed transient takes (a :class:`~ssmc.transient.TrigTransient`, measured: about
+#: 530), with room.
+PHI_BYTES = 800
+
+
+def map_bytes(n, m, kind, k, ratios=5):
+    """An upper estimate of the memory (bytes) of a ``k``-per-axis map of ``kind`` for a
+    system of ``n`` states and ``m`` inputs: the grid and its levels, the batches held at once
+    (:func:`ssmc.batch.batch_bytes`: the two steps; for safe SMC first the ``ratios`` design
+    batches and their transients), all cells counted (those in ``D`` are not run, but the
+    estimate does not know how many)."""
+    cells = int(k) ** int(n)
+    need = cells * 8 * (3 * n + 8) + 2 * batch.batch_bytes(cells, n, m)
+    if kind == "robust":
+        need += ratios * (batch.batch_bytes(cells, n, m) + cells * PHI_BYTES) + cells * PHI_BYTES
+    return need
+
+
+def check_map(example, kind, bounds, k, *, ratios=5, max_memory=None,
+              names=("kind", "bounds", "k", "max_memory")):
+    """Check a map's set-up before anything is allocated or run; returns ``(points, axes, excluded)``.
+
+    Refuses (:class:`SSMCError`, naming the argument by ``names``, which the CLI sets to its
+    options) an unknown ``kind``; ``bounds`` that are not one increasing finite pair per state,
+    or whose width overflows; a grid whose memory estimate (:func:`map_bytes`) is over
+    ``max_memory`` (default :data:`ssmc.simulate.DEFAULT_MAX_MEMORY`), saying the largest ``k``
+    that fits; and a grid every point of which lies in the closure of ``D`` (nothing to run).
+    """
+    from .simulate import DEFAULT_MAX_MEMORY, check_max_memory, fmt_bytes
+
+    kname, bname, gname, mname = names
+    if kind not in KINDS:
+        raise SSMCError(f"{kname}: expected one of {', '.join(KINDS)}, got {kind!r}")
+    n, m = example.system.n, example.system.m
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 2:
+        raise SSMCError(f"{gname}: needs a whole number k >= 2 of points per axis, got {k!r}")
+    try:
+        pairs = [(float(lo), float(hi)) for lo, hi in bounds]
+    except (TypeError, ValueError):
+        raise SSMCError(f"{bname}: expected one (lo, hi) pair per state, got {bounds!r:.80}") from None
+    if len(pairs) != n:
+        raise SSMCError(f"{bname}: {example.name} has {n} states, so give {n} (lo, hi) pairs, got {len(pairs)}")
+    for i, (lo, hi) in enumerate(pairs):
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            raise SSMCError(f"{bname}: the pair of x{i + 1} must be finite, got {lo:g} {hi:g}")
+        if not lo < hi:
+            raise SSMCError(f"{bname}: the pair of x{i + 1} needs lo < hi, got {lo:g} {hi:g}")
+        if not math.isfinite(hi - lo):
+            raise SSMCError(f"{bname}: the pair of x{i + 1}, {lo:g} {hi:g}, is wider than the largest float "
+                            "(hi - lo overflows); give a narrower pair")
+    budget = check_max_memory(DEFAULT_MAX_MEMORY if max_memory is None else max_memory, mname)
+    need = map_bytes(n, m, kind, k, ratios)
+    if need > budget:
+        fit = 1
+        while map_bytes(n, m, kind, fit + 1, ratios) <= budget:
+            fit += 1
+        cells = " x ".join([str(int(k))] * n)
+        fix = (f"the largest grid that fits is {gname} {fit}" if fit >= 2 else "no grid fits") + \
+            f"; give a smaller {gname} or a larger {mname}"
+        raise SSMCError(f"{gname}: a {cells} grid of {example.name} ({kind}) needs about {fmt_bytes(need)}, more than "
+                        f"the memory budget of {fmt_bytes(budget)}; {fix}")
+    pts, axes = batch.grid(pairs, int(k))
+    excluded = example.energy.cbf.unsafe.level_value(pts) <= 0
+    if excluded.all():
+        raise SSMCError(f"{bname}: all {len(pts)} grid points lie in the closure of D, so there is nothing to run; "
+                        "give bounds that reach outside D")
+    return pts, axes, excluded
+
+
 def safety_map(example, kind, bounds, k, horizon=10.0, dt=None, *, conv_tol=None, ratios=(-1.0, -0.3, 0.0, 0.3, 1.0),
-               client=None, progress=None, params=None):
+               client=None, progress=None, params=None, max_memory=None):
     """The map of ``kind`` (``"nominal"``, ``"robust"`` or ``"smc"``) on a ``k x k`` grid over ``bounds``.
 
     Every cell is run at ``dt`` and ``dt/2`` and gets the verdict of :mod:`ssmc.verdict`, the
@@ -169,16 +238,17 @@ def safety_map(example, kind, bounds, k, horizon=10.0, dt=None, *, conv_tol=None
     ``params``: values of :data:`RUNTIME_PARAMS` other than the example's (``q``, ``gamma``,
     a ``boundary_layer`` of the unit control, a ``disturbance_scale`` multiplying ``delta``);
     by default the example's ``q`` and ``gamma``, no boundary layer and scale 1.
+
+    ``max_memory``: the memory budget in bytes (default
+    :data:`ssmc.simulate.DEFAULT_MAX_MEMORY`); the set-up is checked first (:func:`check_map`),
+    so a grid too large for it is refused before anything is allocated.
     """
-    if kind not in KINDS:
-        raise SSMCError(f"kind: expected one of {KINDS}, got {kind!r}")
+    pts, axes, excluded = check_map(example, kind, bounds, k, ratios=len(ratios), max_memory=max_memory)
     if client is not None:
         from .cluster import check_client
 
         check_client(client)
     dt = example.dt if dt is None else float(dt)
-    pts, axes = batch.grid(bounds, k)
-    excluded = example.energy.cbf.unsafe.level_value(pts) <= 0
     inc = pts[~excluded]
     ratio = None
     phis = None

@@ -7,6 +7,7 @@ Every step is checked for entry into the unsafe set ``D``, not only the recorded
 from __future__ import annotations
 
 import math
+import os
 import warnings
 from dataclasses import asdict, dataclass, field
 
@@ -236,10 +237,31 @@ def summary_bytes(n, m, rows):
 
 def fmt_bytes(b):
     """``b`` bytes in words: ``'512 B'``, ``'3.2 MiB'``, ``'134 GiB'``."""
-    for unit, size in (("GiB", 2 ** 30), ("MiB", 2 ** 20), ("KiB", 2 ** 10)):
+    for unit, size in (("EiB", 2 ** 60), ("PiB", 2 ** 50), ("TiB", 2 ** 40), ("GiB", 2 ** 30), ("MiB", 2 ** 20),
+                       ("KiB", 2 ** 10)):
         if b >= size:
             return f"{b / size:.3g} {unit}"
     return f"{int(b)} B"
+
+
+def machine_memory():
+    """This machine's physical memory in bytes, or ``None`` where the OS does not say."""
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES"))
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
+def check_max_memory(max_memory, name="max_memory"):
+    """``max_memory`` as a whole number of bytes, refused (:class:`SSMCError`) unless it is at
+    least 1 and at most this machine's memory (:func:`machine_memory`): a budget the machine
+    cannot hold would let an allocation fail instead of the plan that fits."""
+    b = check_count(name, max_memory)
+    phys = machine_memory()
+    if phys is not None and b > phys:
+        raise SSMCError(f"{name}: {fmt_bytes(b)} is more than this machine's memory ({fmt_bytes(phys)}); "
+                        f"give at most {fmt_bytes(phys)}, or leave the default ({fmt_bytes(DEFAULT_MAX_MEMORY)})")
+    return b
 
 
 def plan_records(nsteps, record_every, n, m, max_memory=DEFAULT_MAX_MEMORY):
@@ -331,7 +353,7 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
     # the identity unless a digits study perturbs the inputs (ssmc.digits)
     x0 = digits.perturbed(validate_x0(manifold, x0))
     record_every = check_count("record_every", record_every)
-    max_memory = check_count("max_memory", max_memory)
+    max_memory = check_max_memory(max_memory)
     band_factor = check_number("band_factor", band_factor, positive=True)
     conv_tol = check_number("conv_tol", conv_tol, nonnegative=True)
     scale = check_number("disturbance_scale", disturbance_scale, nonnegative=True) if disturbance else 0.0
