@@ -95,11 +95,30 @@ def read(path: Path) -> dict | None:
 
 
 def write(path: Path, files: dict[str, str], **extra) -> None:
+    """Write the stamp atomically: a temporary file in the same directory, flushed, renamed.
+    An interrupted or failed write leaves the old stamp or none, never a cut one."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps({"digest": digest(files), "written": time.strftime("%Y-%m-%d %H:%M:%S"),
-                               **extra, "files": files}, indent=1, sort_keys=True) + "\n")
-    tmp.replace(path)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    text = json.dumps({"digest": digest(files), "written": time.strftime("%Y-%m-%d %H:%M:%S"),
+                       **extra, "files": files}, indent=1, sort_keys=True) + "\n"
+    try:
+        with open(tmp, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def check_places(root: Path) -> str | None:
+    """A one-line reason when the stamp's place holds something that is not a stamp file."""
+    for p in (STAMP, FAILED):
+        full = root / p
+        if full.exists() and not full.is_file():
+            return f"{p} is not a file (a directory or another object is in its place); remove it and run again"
+    return None
 
 
 def differences(old: dict[str, str], new: dict[str, str], limit: int = 4) -> str:
@@ -183,6 +202,18 @@ def main(argv: list[str] | None = None) -> int:
     root = Path(args.root).resolve()
     if args.action in ("run", "ensure") and not command:
         ap.error(f"{args.action} needs a command after --")
+    bad = check_places(root)
+    if bad is not None:
+        print(f"verify_stamp: error: {bad}", file=sys.stderr)
+        return 2
+    try:
+        return _action(args, root, command)
+    except OSError as exc:   # the stamp's directory refused: one line, no traceback
+        print(f"verify_stamp: error: {exc.strerror or exc}: {exc.filename or STAMP}", file=sys.stderr)
+        return 2
+
+
+def _action(args, root: Path, command: list[str]) -> int:
     if args.action == "run":
         return cmd_run(root, args.salt, command)
     if args.action == "ensure":
