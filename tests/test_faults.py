@@ -260,11 +260,12 @@ def test_matplotlib_gets_a_private_config_dir_when_home_is_a_file(tmp_path):
     blocker.write_text("x")
     env = {k: v for k, v in os.environ.items() if k not in ("MPLCONFIGDIR", "XDG_CONFIG_HOME")}
     env["HOME"] = str(blocker)
-    p = subprocess.run([sys.executable, "-c", "import ssmc, matplotlib; print(matplotlib.get_configdir())"],
+    p = subprocess.run([sys.executable, "-c", "import ssmc.plotting, matplotlib; print(matplotlib.get_configdir())"],
                        capture_output=True, text=True, timeout=300, env=env)
     assert p.returncode == 0
     assert p.stderr.count("\n") == 1 and "matplotlib's config directory" in p.stderr, p.stderr
-    assert "ssmc-matplotlib-" in p.stdout and os.path.isdir(p.stdout.strip())
+    assert "ssmc-matplotlib-" in p.stdout
+    assert not os.path.exists(p.stdout.strip())      # private, and removed when the process ends
 
 
 def test_a_closed_pipe_ends_quietly():
@@ -301,3 +302,275 @@ def test_a_damaged_batch_driver_is_regenerated(private_cache, capfd):
         err = capfd.readouterr().err
         assert err.count("\n") == 1 and "cached driver" in err and "regenerated" in err, (label, err)
     assert path.read_bytes() == text
+
+
+# ---------------------------------------------------------------------------------------------
+# Round two: signals, full disks, Dask that never answers, sizes the machine cannot hold,
+# tracebacks and messages that named the wrong thing.
+# ---------------------------------------------------------------------------------------------
+import contextlib
+import errno
+import signal
+import socket
+import threading
+
+from pathlib import Path
+
+from ssmc import batch, cluster, files, maps
+
+
+def _tmp_leftovers(*dirs):
+    return sorted(p.name for d in dirs for p in Path(d).iterdir() if ".tmp" in p.name)
+
+
+@contextlib.contextmanager
+def _full_tmpfs(tmp_path, size="256k", leave=0):
+    """A small tmpfs filled to within ``leave`` bytes (root only; skipped otherwise)."""
+    mnt = tmp_path / "full"
+    mnt.mkdir()
+    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(mnt)],
+                                           capture_output=True).returncode != 0:
+        pytest.skip("a full disk needs a small tmpfs, and mounting one needs root")
+    try:
+        with open(mnt / "filler", "wb", buffering=0) as f:
+            with contextlib.suppress(OSError):
+                while True:
+                    f.write(b"\0" * 4096)
+        if leave:
+            os.truncate(mnt / "filler", max(0, os.path.getsize(mnt / "filler") - leave))
+        yield mnt
+    finally:
+        subprocess.run(["umount", "-l", str(mnt)], capture_output=True)
+
+
+def test_an_interrupted_or_failed_write_leaves_the_old_file_and_no_temporary(tmp_path, monkeypatch):
+    target = tmp_path / "map.svg"
+    target.write_bytes(b"old")
+    real_write = os.write
+    for fault in (KeyboardInterrupt(), OSError(errno.ENOSPC, "No space left on device")):
+        def write(fd, data, fault=fault):
+            real_write(fd, bytes(data[: len(data) // 2]))
+            raise fault
+        monkeypatch.setattr(files.os, "write", write)
+        with pytest.raises(type(fault)) as info:
+            files.write_atomic(target, b"new" * 1000)
+        monkeypatch.setattr(files.os, "write", real_write)
+        assert target.read_bytes() == b"old" and _tmp_leftovers(tmp_path) == []
+        if isinstance(fault, OSError):
+            assert info.value.filename == str(target)
+    files.write_atomic(target, b"new")
+    assert target.read_bytes() == b"new" and _tmp_leftovers(tmp_path) == []
+
+
+def test_a_full_disk_keeps_the_old_map_figure_and_still_prints_the_map(tmp_path, cli_main):
+    with _full_tmpfs(tmp_path, leave=6000) as mnt:
+        old = mnt / "map.svg"
+        old.write_bytes(b"<svg/>\n")
+        for extra in ([], ["--json"]):
+            rc, out, err = cli_main("map", "example2", "--controller", "nominal", "--grid", "4", "--horizon", "0.05",
+                                    "--no-progress", "--out", str(old), *extra)
+            assert rc == 2 and err.count("\n") == 1, err
+            assert "could not be written" in err and "No space left on device" in err and str(old) in err
+            assert old.read_bytes() == b"<svg/>\n" and _tmp_leftovers(mnt) == []
+            if extra:
+                assert len(json.loads(out)["excluded"]) == 16
+            else:
+                assert "cells simulated" in out
+
+
+@pytest.mark.parametrize("sig, status", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_a_signal_during_a_write_ends_in_one_line_and_leaves_no_cut_file(tmp_path, cli_main, monkeypatch, sig, status):
+    # the signal arrives while the figure's bytes are being written: the handler raises at the
+    # next bytecode, the temporary file is removed, the old file stays
+    target = tmp_path / "map.svg"
+    target.write_bytes(b"<svg/>\n")
+    real_write = os.write
+
+    def write(fd, data):
+        n = real_write(fd, bytes(data[:100]))
+        os.kill(os.getpid(), sig)
+        return n
+    monkeypatch.setattr(files.os, "write", write)
+    before = (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM))
+    rc, out, err = cli_main("map", "example2", "--controller", "nominal", "--grid", "3", "--horizon", "0.05",
+                            "--no-progress", "--out", str(target))
+    assert rc == status and err.strip().splitlines()[-1].startswith(f"ssmc: interrupted ({sig.name})"), err
+    assert "Traceback" not in err and target.read_bytes() == b"<svg/>\n" and _tmp_leftovers(tmp_path) == []
+    assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before   # handlers restored
+
+
+def test_ctrl_c_during_a_run_is_one_line_and_status_130():
+    # a whole process, its whole group signalled, as a terminal's Ctrl-C does
+    p = subprocess.Popen([sys.executable, "-m", "ssmc", "simulate", "example2", "--x0", "3.5", "1.5", "--horizon", "3000"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        first = p.stderr.readline()          # the P.2 warning, printed before the loop starts
+        assert first.startswith("warning: "), first
+        os.killpg(p.pid, signal.SIGINT)
+        out, err = p.communicate(timeout=120)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(p.pid, signal.SIGKILL)
+    assert p.returncode == 130 and out == "" and err.strip() == "ssmc: interrupted (SIGINT); no partial file left behind", err
+
+
+def test_a_full_cache_falls_back_and_leaves_no_partial_file(tmp_path, monkeypatch, capfd):
+    with _full_tmpfs(tmp_path, size="1m", leave=8192) as mnt:
+        monkeypatch.setenv("SSMC_CACHE_DIR", str(mnt / "cache"))
+        codegen._LOADED.clear()
+        try:
+            s = _run(examples.get("example2")).summary
+        finally:
+            codegen._LOADED.clear()
+            codegen._FALLBACK.clear()
+        assert s.steps == 500
+        err = capfd.readouterr().err
+        assert err.count("\n") == 1 and f"cache directory {mnt / 'cache'} is not usable" in err and "free" in err, err
+        assert sorted(p.name for p in mnt.rglob("*") if p.is_file()) == ["filler"]
+
+
+def test_a_cache_that_fills_during_a_write_falls_back_and_removes_the_partial_file(tmp_path, monkeypatch, capfd):
+    # the free-space check passed, the disk filled meanwhile: the module's write fails half-way
+    with _full_tmpfs(tmp_path, size="1m", leave=16384) as mnt:
+        monkeypatch.setenv("SSMC_CACHE_DIR", str(mnt / "cache"))
+        monkeypatch.setattr(codegen, "MIN_FREE_BYTES", 0)
+        codegen._LOADED.clear()
+        try:
+            s = _run(examples.get("example2")).summary
+        finally:
+            codegen._LOADED.clear()
+            codegen._FALLBACK.clear()
+        assert s.steps == 500
+        err = capfd.readouterr().err
+        assert err.count("\n") == 1 and "No space left on device" in err and "using" in err, err
+        assert [p.name for p in (mnt / "cache").iterdir() if p.is_file()] == []
+
+
+def test_a_silent_listener_and_a_foreign_server_are_refused_in_one_line():
+    def serve(reply):
+        srv = socket.socket()
+        srv.bind(("127.0.0.1", 0))
+        srv.listen()
+
+        def loop():
+            with contextlib.suppress(OSError):
+                conn, _ = srv.accept()
+                if reply:
+                    conn.sendall(reply)
+                threading.Event().wait(3)
+                conn.close()
+        threading.Thread(target=loop, daemon=True).start()
+        return srv, f"tcp://127.0.0.1:{srv.getsockname()[1]}"
+    for reply, fragment in ((b"", "accepted the connection but sent nothing in 0.5 s"),
+                            (b"HTTP/1.0 400 Bad Request\r\n\r\n", "answered, but not as a Dask scheduler does")):
+        srv, address = serve(reply)
+        with srv, pytest.raises(SSMCError, match=r"^scheduler: ") as info:
+            with cluster.connect(scheduler=address, timeout=0.5):
+                pass
+        assert fragment in str(info.value) and address in str(info.value) and "\n" not in str(info.value)
+
+
+def test_a_cluster_that_loses_its_last_worker_ends_in_one_error():
+    import distributed
+    from ssmc.control import RobustController
+
+    ex = examples.get("example2")
+    job = batch.prepare(ex.manifold, RobustController(ex.default_transient((3.5, 1.5)), ex.q), [[3.5, 1.5]] * 400, 30.0)
+    with distributed.LocalCluster(n_workers=1, processes=False, threads_per_worker=1, dashboard_address=":0") as lc, \
+            distributed.Client(lc) as client:
+        threading.Timer(0.5, lambda: lc.scale(0)).start()
+        with pytest.raises(SSMCError, match=r"has had no worker for 1 s \(the last one was lost\)") as info:
+            cluster.run_jobs(client, [job], chunks=1, no_workers_timeout=1)
+    assert client.scheduler is None or "\n" not in str(info.value)
+
+
+def test_a_map_too_large_for_the_budget_is_refused_with_the_largest_grid_that_fits():
+    ex3 = examples.get("example3")
+    with pytest.raises(SSMCError, match=r"^k: a 2000 x 2000 x 2000 grid of example3 \(nominal\) needs about") as info:
+        maps.safety_map(ex3, "nominal", [(-1, 5), (-1, 5), (-1, 5)], 2000, horizon=0.01)
+    fit = int(str(info.value).split("the largest grid that fits is k ")[1].split(";")[0])
+    budget = 2 * 2 ** 30
+    assert maps.map_bytes(3, 2, "nominal", fit) <= budget < maps.map_bytes(3, 2, "nominal", fit + 1)
+    with pytest.raises(SSMCError, match=r"^max_memory: .* is more than this machine's memory"):
+        maps.safety_map(ex3, "nominal", [(-1, 5), (-1, 5), (-1, 5)], 4, max_memory=2 ** 60)
+    with pytest.raises(SSMCError, match=r"^max_memory: a batch of 100,000 runs needs about"):
+        batch.simulate_batch(ex3.manifold, _nominal(), np.full((100_000, 3), 3.0), 0.01, max_memory=2 ** 20)
+
+
+def _nominal():
+    from ssmc.control import NominalController
+
+    return NominalController()
+
+
+@pytest.mark.parametrize("name, kind, k", [("example2", "nominal", 40), ("example3", "nominal", 9),
+                                           ("example2", "robust", 6)])
+def test_the_map_memory_estimate_bounds_what_a_map_allocates(name, kind, k):
+    import tracemalloc
+
+    from ssmc.cli_map import default_bounds
+
+    ex = examples.get(name)
+    b = default_bounds(ex)
+    maps.safety_map(ex, kind, b, 3, horizon=0.01)          # compiled and designed once, outside the count
+    tracemalloc.start()
+    try:
+        maps.safety_map(ex, kind, b, k, horizon=0.01)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    est = maps.map_bytes(ex.system.n, ex.system.m, kind, k)
+    assert peak <= est <= 4 * peak, (peak, est)
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["--bounds", "-1e308", "1.7e308", "-1", "1"], "--bounds: the pair of x1, -1e+308 1.7e+308, is wider than the "
+                                                   "largest float"),
+    (["--bounds", "1.99", "2.01", "-0.01", "0.01"], "--bounds: all 9 grid points lie in the closure of D"),
+    (["--grid", "20000"], "--grid: a 20000 x 20000 grid of example2 (smc) needs about"),
+    (["--max-memory", "1T"], "--max-memory: 1 TiB is more than this machine's memory"),
+])
+def test_map_messages_name_what_the_user_gave(cli_main, args, fragment):
+    base = {"--grid": "3"}
+    argv = ["map", "example2", "--controller", "smc", "--horizon", "0.05", "--no-progress"]
+    if "--grid" not in args:
+        argv += ["--grid", base["--grid"]]
+    rc, out, err = cli_main(*argv, *args)
+    assert rc == 2 and out == "" and err.count("\n") == 1 and fragment in err, err
+
+
+def test_warnings_are_printed_under_W_error_and_a_closed_stdout_is_refused():
+    cmd = [sys.executable, "-W", "error", "-m", "ssmc", "simulate", "example2", "--x0", "3.5", "1.5", "--horizon", "0.05"]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0 and "verdict:" in p.stdout, p.stderr
+    assert p.stderr.startswith("warning: ") and "P.2 fails" in p.stderr and "Traceback" not in p.stderr
+    p = subprocess.run(cmd[:1] + cmd[3:], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, timeout=300,
+                       preexec_fn=lambda: os.close(1))
+    assert p.returncode == 2 and p.stderr.count("\n") == 1 and "standard output is closed" in p.stderr, p.stderr
+
+
+def test_import_ssmc_and_check_need_no_temporary_directory(tmp_path):
+    # tempfile finds no usable directory at all; HOME is a file, so matplotlib's place is unusable too
+    blocker = tmp_path / "home"
+    blocker.write_text("x")
+    code = ("import tempfile\n"
+            "def none(*a, **k): raise FileNotFoundError(2, 'No usable temporary directory found')\n"
+            "tempfile.mkdtemp = tempfile.mkstemp = tempfile.gettempdir = none\n"
+            "import ssmc, ssmc.cli, sys\n"
+            "sys.exit(ssmc.cli.main(['check', '--json']))\n")
+    env = {k: v for k, v in os.environ.items() if k not in ("MPLCONFIGDIR", "XDG_CONFIG_HOME")}
+    env.update(HOME=str(blocker), SSMC_CACHE_DIR=str(tmp_path / "cache"))
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, env=env)
+    assert p.returncode == 0 and p.stderr == "", p.stderr
+    assert len(json.loads(p.stdout)) > 20
+
+
+def test_a_stamp_that_is_a_directory_is_one_line(tmp_path):
+    (tmp_path / "_build" / ".nbval-verified").mkdir(parents=True)
+    script = Path(__file__).resolve().parent.parent / ".ci" / "verify_stamp.py"
+    for action in (["check"], ["run"], ["ensure"]):
+        tail = [] if action == ["check"] else ["--", "true"]
+        p = subprocess.run([sys.executable, str(script), *action, "--root", str(tmp_path), *tail], capture_output=True,
+                           text=True, timeout=60)
+        assert p.returncode == 2 and p.stdout == "" and p.stderr.count("\n") == 1, (action, p.stderr)
+        assert "_build/.nbval-verified is not a file" in p.stderr
