@@ -302,12 +302,29 @@ def main(argv=None):
     (partial files removed, a local cluster stopped); 1 with one line for an internal error
     (``SSMC_TRACEBACK=1`` shows its traceback).  Never a traceback otherwise.
     """
-    import os
-
     if sys.stdout is None or sys.stdout.closed:
         _say("ssmc: error: standard output is closed, so the result would be lost; "
              "redirect it to a file or /dev/null instead of closing it")
         return 2
+    with warnings.catch_warnings(), _signal_policy():
+        try:
+            return _run(argv)
+        except KeyboardInterrupt as exc:
+            return interrupted(exc)
+
+
+def interrupted(exc):
+    """The one line and the exit status of an interruption (``KeyboardInterrupt`` or :class:`Terminated`)."""
+    name = "SIGTERM" if isinstance(exc, Terminated) else "SIGINT"
+    _say(f"ssmc: interrupted ({name}); no partial file left behind")
+    return INTERRUPT_STATUS[name]
+
+
+def _run(argv):
+    import os
+
+    from .systems import SSMCWarning
+
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "controller", None) is not None:
@@ -323,42 +340,35 @@ def main(argv=None):
 
     def _show(message, category, filename, lineno, file=None, line=None):
         _say(f"warning: {message}")
-    with warnings.catch_warnings(), _signal_policy():
-        from .systems import SSMCWarning
+    warnings.showwarning = _show
+    # the package's warnings are part of the CLI's output: printed, also under -W error
+    warnings.filterwarnings("default", category=SSMCWarning)
+    try:
+        status = args.func(args)
+        sys.stdout.flush()
+        return status
+    except ValueError as exc:   # SSMCError and the validators'
+        _say(f"ssmc: error: {exc}")
+        return 2
+    except BrokenPipeError:  # e.g. piped into `head` (an OSError too, so caught first)
+        devnull = os.open(os.devnull, os.O_WRONLY)   # nothing left to flush at exit
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
+    except MemoryError:
+        _say("ssmc: error: out of memory; give a smaller --grid, --horizon or --max-memory")
+        return 2
+    except OSError as exc:   # the environment refused (a file to write, a directory to make): one line
+        from .files import describe_os_error
 
-        warnings.showwarning = _show
-        # the package's warnings are part of the CLI's output: printed, also under -W error
-        warnings.filterwarnings("default", category=SSMCWarning)
-        try:
-            status = args.func(args)
-            sys.stdout.flush()
-            return status
-        except KeyboardInterrupt as exc:
-            name = "SIGTERM" if isinstance(exc, Terminated) else "SIGINT"
-            _say(f"ssmc: interrupted ({name}); no partial file left behind")
-            return INTERRUPT_STATUS[name]
-        except ValueError as exc:   # SSMCError and the validators'
-            _say(f"ssmc: error: {exc}")
-            return 2
-        except BrokenPipeError:  # e.g. piped into `head` (an OSError too, so caught first)
-            devnull = os.open(os.devnull, os.O_WRONLY)   # nothing left to flush at exit
-            os.dup2(devnull, sys.stdout.fileno())
-            return 0
-        except MemoryError:
-            _say("ssmc: error: out of memory; give a smaller --grid, --horizon or --max-memory")
-            return 2
-        except OSError as exc:   # the environment refused (a file to write, a directory to make): one line
-            from .files import describe_os_error
-
-            _say(f"ssmc: error: {describe_os_error(exc)}")
-            return 2
-        except Exception as exc:   # a bug: one line, and the way to see more
-            if os.environ.get("SSMC_TRACEBACK"):
-                raise
-            text = str(exc).strip().splitlines()
-            _say(f"ssmc: internal error: {type(exc).__name__}: {text[0] if text else ''} "
-                 "(SSMC_TRACEBACK=1 shows where; please report it)")
-            return 1
+        _say(f"ssmc: error: {describe_os_error(exc)}")
+        return 2
+    except Exception as exc:   # a bug: one line, and the way to see more
+        if os.environ.get("SSMC_TRACEBACK"):
+            raise
+        text = str(exc).strip().splitlines()
+        _say(f"ssmc: internal error: {type(exc).__name__}: {text[0] if text else ''} "
+             "(SSMC_TRACEBACK=1 shows where; please report it)")
+        return 1
 
 
 if __name__ == "__main__":

@@ -17,6 +17,7 @@ import errno
 import os
 import shutil
 import tempfile
+import threading
 
 from .systems import SSMCError
 
@@ -29,7 +30,8 @@ FULL_ERRNOS = (errno.ENOSPC, errno.EDQUOT)
 def write_atomic(path, data):
     """Write ``data`` (bytes, or str as UTF-8) to ``path`` atomically; return ``path``.
 
-    The data go to ``.<name>.tmp<pid>`` next to ``path``, are flushed and ``fsync``-ed, and the
+    The data go to ``.<name>.tmp<pid>-<thread>`` next to ``path`` (next to the file it links
+    to, if ``path`` is a symbolic link), are flushed and ``fsync``-ed, and the
     temporary file is renamed over ``path`` (:func:`os.replace`, atomic on POSIX and Windows
     within one filesystem).  On any failure -- an ``OSError`` such as a full disk, or an
     interruption (``KeyboardInterrupt``, the CLI's SIGTERM) -- the temporary file is removed
@@ -38,8 +40,11 @@ def write_atomic(path, data):
     path = os.fspath(path)
     if isinstance(data, str):
         data = data.encode("utf-8")
-    directory, name = os.path.split(os.path.abspath(path))
-    tmp = os.path.join(directory, f".{name}.tmp{os.getpid()}")
+    # through a symbolic link to the file it names (the link stays a link); the temporary name
+    # is this process's and this thread's own
+    target = os.path.realpath(path) if os.path.islink(path) else os.path.abspath(path)
+    directory, name = os.path.split(target)
+    tmp = os.path.join(directory, f".{name}.tmp{os.getpid()}-{threading.get_ident()}")
     try:
         fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
         try:
@@ -49,7 +54,7 @@ def write_atomic(path, data):
             os.fsync(fd)
         finally:
             os.close(fd)
-        os.replace(tmp, path)
+        os.replace(tmp, target)
     except BaseException as exc:
         try:
             os.unlink(tmp)

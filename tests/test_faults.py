@@ -362,6 +362,14 @@ def test_an_interrupted_or_failed_write_leaves_the_old_file_and_no_temporary(tmp
     assert target.read_bytes() == b"new" and _tmp_leftovers(tmp_path) == []
 
 
+def test_a_write_through_a_symbolic_link_replaces_the_file_it_names(tmp_path):
+    (tmp_path / "real.svg").write_bytes(b"old")
+    (tmp_path / "link.svg").symlink_to("real.svg")
+    files.write_atomic(tmp_path / "link.svg", b"new")
+    assert (tmp_path / "link.svg").is_symlink() and (tmp_path / "real.svg").read_bytes() == b"new"
+    assert _tmp_leftovers(tmp_path) == []
+
+
 def test_a_full_disk_keeps_the_old_map_figure_and_still_prints_the_map(tmp_path, cli_main):
     with _full_tmpfs(tmp_path, leave=6000) as mnt:
         old = mnt / "map.svg"
