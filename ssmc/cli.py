@@ -248,13 +248,13 @@ def build_parser():
 
 
 class Terminated(KeyboardInterrupt):
-    """Raised in the main thread by SIGTERM while :func:`main` runs.  A ``KeyboardInterrupt``,
+    """Raised in the main thread by SIGTERM (or SIGHUP) while :func:`main` runs.  A ``KeyboardInterrupt``,
     so every clean-up that SIGINT triggers (``with`` blocks closing a local cluster, partial
     files removed by :func:`ssmc.files.write_atomic`, Dask futures cancelled) runs for it too."""
 
 
 #: Exit status of an interrupted command: 128 + the signal's number, as a shell reports it.
-INTERRUPT_STATUS = {"SIGINT": 130, "SIGTERM": 143}
+INTERRUPT_STATUS = {"SIGINT": 130, "SIGTERM": 143, "SIGHUP": 129}
 
 
 @contextlib.contextmanager
@@ -269,6 +269,8 @@ def _signal_policy():
         yield
         return
     names = {signal.SIGINT: "SIGINT", signal.SIGTERM: "SIGTERM"}
+    if hasattr(signal, "SIGHUP"):        # the terminal or the ssh session closed (not on Windows)
+        names[signal.SIGHUP] = "SIGHUP"
     old = {s: signal.getsignal(s) for s in names}
 
     def ignore(signum, frame):
@@ -278,6 +280,9 @@ def _signal_policy():
         for s in names:
             signal.signal(s, ignore)
         raise (KeyboardInterrupt if signum == signal.SIGINT else Terminated)(names[signum])
+    for s in list(names):
+        if signal.getsignal(s) is signal.SIG_IGN:   # ignored by who started us (nohup): keep it so
+            del names[s]
     for s in names:
         signal.signal(s, handler)
     try:
@@ -315,7 +320,8 @@ def main(argv=None):
 
 def interrupted(exc):
     """The one line and the exit status of an interruption (``KeyboardInterrupt`` or :class:`Terminated`)."""
-    name = "SIGTERM" if isinstance(exc, Terminated) else "SIGINT"
+    name = (exc.args[0] if exc.args and exc.args[0] in INTERRUPT_STATUS else "SIGTERM") if isinstance(exc, Terminated) \
+        else "SIGINT"
     _say(f"ssmc: interrupted ({name}); no partial file left behind")
     return INTERRUPT_STATUS[name]
 

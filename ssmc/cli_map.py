@@ -41,7 +41,8 @@ def add_parser(subparsers):
     where.add_argument("--workers", type=int, metavar="N", help="start a local Dask cluster of N worker processes")
     p.add_argument("--out", metavar="FILE", help="write the map as a figure (.png, .pdf or .svg)")
     p.add_argument("--max-memory", default="2GiB", metavar="SIZE",
-                   help="memory budget of the map (default 2GiB); a larger grid is refused, naming the largest that fits")
+                   help="memory budget of the map's arrays (default 2GiB; the interpreter and the compiled code, about "
+                        "300 MiB, come on top); a larger grid is refused, naming the largest that fits")
     p.add_argument("--json", action="store_true", help="print the map as JSON (strict: no NaN or Infinity)")
     p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
     p.set_defaults(func=cmd_map)
@@ -53,7 +54,7 @@ def check_out(path):
     ext = os.path.splitext(path)[1].lstrip(".").lower()
     if ext not in OUT_FORMATS:
         raise SSMCError(f"--out: {path!r} has no figure extension; name it .png, .pdf or .svg")
-    full = os.path.abspath(path)
+    full = os.path.realpath(path)     # a symbolic link is written through, to the file it names
     if os.path.isdir(full):
         raise SSMCError(f"--out: {path} is a directory; give a file name such as {os.path.join(path, 'map.png')}")
     parent = os.path.dirname(full)

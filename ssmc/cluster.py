@@ -221,14 +221,21 @@ def probe_scheduler(address, timeout=CONNECT_TIMEOUT, *, name="scheduler"):
 
     text = address.strip()
     scheme, _, loc = text.rpartition("://")
+    if scheme == "inproc":
+        raise SSMCError(f"{name}: {address} names a scheduler inside one process, which this one cannot reach; "
+                        "give the scheduler's tcp://host:port")
     if scheme not in ("", "tcp"):
         return
+    if loc.count(":") > 1 and not loc.startswith("["):
+        raise SSMCError(f"{name}: {address!r}: write an IPv6 address in brackets, with its port: tcp://[::1]:8786")
     host, sep, port = loc.rpartition(":")
     host = host.strip("[]") if sep else loc
     try:
         port = int(port) if sep else 8786
     except ValueError:
         raise SSMCError(f"{name}: {address!r} has no port number after the host (tcp://host:8786)") from None
+    if not 1 <= port <= 65535:
+        raise SSMCError(f"{name}: {address!r}: the port must be between 1 and 65535, got {port}")
     fix = "check the address (a Dask scheduler listens on tcp://host:8786 by default) or use local workers"
     deadline = time.monotonic() + float(timeout)
     try:

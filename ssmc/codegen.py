@@ -105,6 +105,8 @@ def cache_dir():
     if d in _FALLBACK:
         return _FALLBACK[d]
     try:
+        if os.path.exists(d) and not os.path.isdir(d):
+            raise NotADirectoryError(errno.ENOTDIR, "a file is in its place")
         Path(d).mkdir(parents=True, exist_ok=True)
         probe = Path(d) / f".probe{os.getpid()}"
         probe.write_text("")

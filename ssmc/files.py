@@ -17,7 +17,6 @@ import errno
 import os
 import shutil
 import tempfile
-import threading
 
 from .systems import SSMCError
 
@@ -27,27 +26,37 @@ __all__ = ["write_atomic", "private_tempdir", "describe_os_error", "FULL_ERRNOS"
 FULL_ERRNOS = (errno.ENOSPC, errno.EDQUOT)
 
 
+#: The process's umask, read once: a new file gets the mode ``open`` would give it.
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
+
 def write_atomic(path, data):
     """Write ``data`` (bytes, or str as UTF-8) to ``path`` atomically; return ``path``.
 
-    The data go to ``.<name>.tmp<pid>-<thread>`` next to ``path`` (next to the file it links
-    to, if ``path`` is a symbolic link), are flushed and ``fsync``-ed, and the
-    temporary file is renamed over ``path`` (:func:`os.replace`, atomic on POSIX and Windows
-    within one filesystem).  On any failure -- an ``OSError`` such as a full disk, or an
-    interruption (``KeyboardInterrupt``, the CLI's SIGTERM) -- the temporary file is removed
-    and the exception propagates, with ``filename`` set to ``path`` when the OS gave none.
+    The data go to a new temporary file next to ``path`` (next to the file it links to, if
+    ``path`` is a symbolic link), created exclusively (``tempfile.mkstemp``: never a name that
+    exists, never through a link), with the old file's permissions or, for a new file, those
+    ``open`` would give.  They are flushed and ``fsync``-ed, and the temporary file is renamed
+    over the target (:func:`os.replace`, atomic on POSIX and Windows within one filesystem).
+    On any failure -- an ``OSError`` such as a full disk or a directory that vanished, or an
+    interruption (``KeyboardInterrupt``, the CLI's SIGTERM) -- the temporary file is removed and
+    the exception propagates, an ``OSError`` naming ``path``.
     """
     path = os.fspath(path)
     if isinstance(data, str):
         data = data.encode("utf-8")
-    # through a symbolic link to the file it names (the link stays a link); the temporary name
-    # is this process's and this thread's own
     target = os.path.realpath(path) if os.path.islink(path) else os.path.abspath(path)
     directory, name = os.path.split(target)
-    tmp = os.path.join(directory, f".{name}.tmp{os.getpid()}-{threading.get_ident()}")
+    tmp = None
     try:
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
         try:
+            mode = os.stat(target).st_mode & 0o7777
+        except OSError:
+            mode = 0o666 & ~_UMASK
+        fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=directory)
+        try:
+            os.chmod(tmp, mode)
             view = memoryview(data)
             while view:
                 view = view[os.write(fd, view):]
@@ -56,12 +65,14 @@ def write_atomic(path, data):
             os.close(fd)
         os.replace(tmp, target)
     except BaseException as exc:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        if isinstance(exc, OSError) and exc.filename is None:
-            exc.filename = path
+        if tmp is not None:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+        if isinstance(exc, OSError):
+            exc.filename = path            # the user's name, not the temporary one
+            exc.filename2 = None
         raise
     return path
 

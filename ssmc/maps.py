@@ -209,8 +209,8 @@ def check_map(example, kind, bounds, k, *, ratios=5, max_memory=None,
         while map_bytes(n, m, kind, fit + 1, ratios) <= budget:
             fit += 1
         cells = " x ".join([str(int(k))] * n)
-        fix = (f"the largest grid that fits is {gname} {fit}" if fit >= 2 else "no grid fits") + \
-            f"; give a smaller {gname} or a larger {mname}"
+        fix = (f"the largest grid that fits is {gname} {fit}; give a smaller {gname} or a larger {mname}" if fit >= 2
+               else f"no grid fits in it; give a larger {mname}")
         raise SSMCError(f"{gname}: a {cells} grid of {example.name} ({kind}) needs about {fmt_bytes(need)}, more than "
                         f"the memory budget of {fmt_bytes(budget)}; {fix}")
     pts, axes = batch.grid(pairs, int(k))
@@ -243,6 +243,10 @@ def safety_map(example, kind, bounds, k, horizon=10.0, dt=None, *, conv_tol=None
     :data:`ssmc.simulate.DEFAULT_MAX_MEMORY`); the set-up is checked first (:func:`check_map`),
     so a grid too large for it is refused before anything is allocated.
     """
+    ratios = tuple(ratios)
+    if kind == "robust" and not ratios:
+        raise SSMCError("ratios: safe SMC designs phi per cell from at least one ratio r (beta = -r alpha); "
+                        "give one, e.g. (0.0,), or use kind='smc' for no phi")
     pts, axes, excluded = check_map(example, kind, bounds, k, ratios=len(ratios), max_memory=max_memory)
     if client is not None:
         from .cluster import check_client

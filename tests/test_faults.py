@@ -362,12 +362,25 @@ def test_an_interrupted_or_failed_write_leaves_the_old_file_and_no_temporary(tmp
     assert target.read_bytes() == b"new" and _tmp_leftovers(tmp_path) == []
 
 
-def test_a_write_through_a_symbolic_link_replaces_the_file_it_names(tmp_path):
+def test_a_write_through_a_symbolic_link_replaces_the_file_it_names_and_keeps_its_mode(tmp_path):
     (tmp_path / "real.svg").write_bytes(b"old")
+    (tmp_path / "real.svg").chmod(0o600)
     (tmp_path / "link.svg").symlink_to("real.svg")
     files.write_atomic(tmp_path / "link.svg", b"new")
     assert (tmp_path / "link.svg").is_symlink() and (tmp_path / "real.svg").read_bytes() == b"new"
-    assert _tmp_leftovers(tmp_path) == []
+    assert (tmp_path / "real.svg").stat().st_mode & 0o777 == 0o600 and _tmp_leftovers(tmp_path) == []
+
+
+def test_a_write_into_a_vanished_directory_names_the_users_file(tmp_path):
+    with pytest.raises(FileNotFoundError) as info:
+        files.write_atomic(tmp_path / "gone" / "fig5.svg", b"x")
+    assert info.value.filename == str(tmp_path / "gone" / "fig5.svg")
+
+
+def test_a_dangling_link_as_out_is_refused_before_the_map_runs(tmp_path, cli_main):
+    (tmp_path / "m.png").symlink_to(tmp_path / "nodir" / "m.png")
+    rc, out, err = cli_main("map", "example2", "--controller", "nominal", "--grid", "3", "--out", str(tmp_path / "m.png"))
+    assert rc == 2 and out == "" and "does not exist" in err and err.count("\n") == 1, err
 
 
 def test_a_full_disk_keeps_the_old_map_figure_and_still_prints_the_map(tmp_path, cli_main):
@@ -386,7 +399,7 @@ def test_a_full_disk_keeps_the_old_map_figure_and_still_prints_the_map(tmp_path,
                 assert "cells simulated" in out
 
 
-@pytest.mark.parametrize("sig, status", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+@pytest.mark.parametrize("sig, status", [(signal.SIGTERM, 143), (signal.SIGINT, 130), (signal.SIGHUP, 129)])
 def test_a_signal_during_a_write_ends_in_one_line_and_leaves_no_cut_file(tmp_path, cli_main, monkeypatch, sig, status):
     # the signal arrives while the figure's bytes are being written: the handler raises at the
     # next bytecode, the temporary file is removed, the old file stays
@@ -399,12 +412,13 @@ def test_a_signal_during_a_write_ends_in_one_line_and_leaves_no_cut_file(tmp_pat
         os.kill(os.getpid(), sig)
         return n
     monkeypatch.setattr(files.os, "write", write)
-    before = (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM))
+    before = (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGHUP))
     rc, out, err = cli_main("map", "example2", "--controller", "nominal", "--grid", "3", "--horizon", "0.05",
                             "--no-progress", "--out", str(target))
     assert rc == status and err.strip().splitlines()[-1].startswith(f"ssmc: interrupted ({sig.name})"), err
     assert "Traceback" not in err and target.read_bytes() == b"<svg/>\n" and _tmp_leftovers(tmp_path) == []
-    assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before   # handlers restored
+    assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM),
+            signal.getsignal(signal.SIGHUP)) == before   # handlers restored
 
 
 def test_ctrl_c_during_a_run_is_one_line_and_status_130():
@@ -469,6 +483,13 @@ def test_a_silent_listener_and_a_foreign_server_are_refused_in_one_line():
                 conn.close()
         threading.Thread(target=loop, daemon=True).start()
         return srv, f"tcp://127.0.0.1:{srv.getsockname()[1]}"
+    for address, fragment in (("tcp://127.0.0.1:99999", "the port must be between 1 and 65535, got 99999"),
+                              ("inproc://x", "names a scheduler inside one process"),
+                              ("::1", "write an IPv6 address in brackets")):
+        with pytest.raises(SSMCError, match=r"^scheduler: ") as info:
+            with cluster.connect(scheduler=address, timeout=0.5):
+                pass
+        assert fragment in str(info.value)
     for reply, fragment in ((b"", "accepted the connection but sent nothing in 0.5 s"),
                             (b"HTTP/1.0 400 Bad Request\r\n\r\n", "answered, but not as a Dask scheduler does")):
         srv, address = serve(reply)
@@ -563,7 +584,9 @@ def test_import_ssmc_and_check_need_no_temporary_directory(tmp_path):
     blocker.write_text("x")
     code = ("import tempfile\n"
             "def none(*a, **k): raise FileNotFoundError(2, 'No usable temporary directory found')\n"
-            "tempfile.mkdtemp = tempfile.mkstemp = tempfile.gettempdir = none\n"
+            "real = tempfile.mkstemp\n"
+            "tempfile.mkstemp = lambda *a, dir=None, **k: real(*a, dir=dir, **k) if dir else none()\n"
+            "tempfile.mkdtemp = tempfile.gettempdir = none\n"
             "import ssmc, ssmc.cli, sys\n"
             "sys.exit(ssmc.cli.main(['check', '--json']))\n")
     env = {k: v for k, v in os.environ.items() if k not in ("MPLCONFIGDIR", "XDG_CONFIG_HOME")}
