@@ -69,15 +69,21 @@ def test_a_verified_module_is_imported_without_notice(private_cache, capfd):
     assert capfd.readouterr().err == ""
 
 
-def test_an_unwritable_cache_falls_back(monkeypatch, capfd):
-    # /proc cannot be written, not even by root (a chmod'ed directory can)
-    monkeypatch.setenv("SSMC_CACHE_DIR", "/proc/ssmc-cache")
+def _run_with_cache(monkeypatch, where):
+    """Example 2's short run with ``SSMC_CACHE_DIR`` at ``where``, this process's module and
+    fallback caches cleared before and after (so the cache directory is looked at afresh)."""
+    monkeypatch.setenv("SSMC_CACHE_DIR", str(where))
     codegen._LOADED.clear()
     try:
-        s = _run(examples.get("example2")).summary
+        return _run(examples.get("example2")).summary
     finally:
         codegen._LOADED.clear()
         codegen._FALLBACK.clear()
+
+
+def test_an_unwritable_cache_falls_back(monkeypatch, capfd):
+    # /proc cannot be written, not even by root (a chmod'ed directory can)
+    s = _run_with_cache(monkeypatch, "/proc/ssmc-cache")
     assert s.steps == 500
     err = capfd.readouterr().err
     assert err.count("\n") == 1 and "cache directory /proc/ssmc-cache is not usable" in err
@@ -86,14 +92,7 @@ def test_an_unwritable_cache_falls_back(monkeypatch, capfd):
 def test_a_file_in_place_of_the_cache_falls_back(tmp_path, monkeypatch, capfd):
     blocker = tmp_path / "cache"
     blocker.write_text("not a directory")
-    monkeypatch.setenv("SSMC_CACHE_DIR", str(blocker))
-    codegen._LOADED.clear()
-    try:
-        ex = examples.get("example2")
-        s = _run(ex).summary
-    finally:
-        codegen._LOADED.clear()
-        codegen._FALLBACK.clear()
+    s = _run_with_cache(monkeypatch, blocker)
     assert s.verdict in ("safe and converged", "safe, not converged") and s.steps == 500
     err = capfd.readouterr().err
     assert err.count("\n") == 1 and f"cache directory {blocker} is not usable" in err
@@ -438,13 +437,7 @@ def test_ctrl_c_during_a_run_is_one_line_and_status_130():
 
 def test_a_full_cache_falls_back_and_leaves_no_partial_file(tmp_path, monkeypatch, capfd):
     with _full_tmpfs(tmp_path, size="1m", leave=8192) as mnt:
-        monkeypatch.setenv("SSMC_CACHE_DIR", str(mnt / "cache"))
-        codegen._LOADED.clear()
-        try:
-            s = _run(examples.get("example2")).summary
-        finally:
-            codegen._LOADED.clear()
-            codegen._FALLBACK.clear()
+        s = _run_with_cache(monkeypatch, mnt / "cache")
         assert s.steps == 500
         err = capfd.readouterr().err
         assert err.count("\n") == 1 and f"cache directory {mnt / 'cache'} is not usable" in err and "free" in err, err
@@ -454,14 +447,8 @@ def test_a_full_cache_falls_back_and_leaves_no_partial_file(tmp_path, monkeypatc
 def test_a_cache_that_fills_during_a_write_falls_back_and_removes_the_partial_file(tmp_path, monkeypatch, capfd):
     # the free-space check passed, the disk filled meanwhile: the module's write fails half-way
     with _full_tmpfs(tmp_path, size="1m", leave=16384) as mnt:
-        monkeypatch.setenv("SSMC_CACHE_DIR", str(mnt / "cache"))
         monkeypatch.setattr(codegen, "MIN_FREE_BYTES", 0)
-        codegen._LOADED.clear()
-        try:
-            s = _run(examples.get("example2")).summary
-        finally:
-            codegen._LOADED.clear()
-            codegen._FALLBACK.clear()
+        s = _run_with_cache(monkeypatch, mnt / "cache")
         assert s.steps == 500
         err = capfd.readouterr().err
         assert err.count("\n") == 1 and "No space left on device" in err and "using" in err, err
