@@ -50,12 +50,13 @@ PORTABLE_UNIT_ARGS ?= tests
 NOTEBOOKS  = $(wildcard book/*.ipynb)
 UNIT_TESTS = $(wildcard tests/test_*.py tests/*_test.py tests/*/test_*.py tests/*/*_test.py)
 
-.PHONY: help venv test unit-test nbval test-portable unit-test-portable book check-html figures \
+.PHONY: help venv test test-fast unit-test nbval test-portable unit-test-portable book check-html figures \
         clean distclean
 
 help:
 	@echo "make venv        create $(VENV) and install requirements.txt (re-runs only when pins change)"
 	@echo "make test        unit tests (pytest tests) + nbval on book/*.ipynb (writes $(NBVAL_STAMP))"
+	@echo "make test-fast   the unit tests not marked slow (no processes, clusters or full studies)"
 	@echo "make test-portable  nbval again in a second floating-point environment (PORTABLE_ENV),"
 	@echo "                 after .ci/fp_probe.py checks that it differs here; no stamp is written"
 	@echo "make unit-test-portable  the unit tests in that environment (not part of CI)"
@@ -83,6 +84,9 @@ $(KERNEL_CFG): .ci/ipython_kernel_config.py $(STAMP)
 # ---------------------------------------------------------------------------
 # Tests
 test: unit-test nbval
+
+test-fast: $(ENV_READY)
+	$(BIN)/python -m pytest $(UNIT_FLAGS) -m "not slow" tests
 
 unit-test: $(ENV_READY)
 ifneq ($(strip $(UNIT_TESTS)),)

@@ -148,7 +148,7 @@ def parse_env(text: str) -> dict[str, str]:
     return env
 
 
-def _run_child(names: list[str], extra: dict[str, str], python: str) -> dict:
+def run_child(names: list[str], extra: dict[str, str], python: str) -> dict:
     env = {**os.environ, **extra}
     env.pop("SSMC_PERTURB_SEED", None)  # never perturbed: the probe compares environments only
     proc = subprocess.run([python, os.path.abspath(__file__), "--child", ",".join(names)],
@@ -215,8 +215,8 @@ def probe(second_env: dict[str, str] | None = None, names: list[str] | tuple[str
     if unknown:
         raise ValueError(f"unknown probe(s) {', '.join(unknown)}; known: {', '.join(PROBES)}")
     with ThreadPoolExecutor(2) as pool:  # both subprocesses at once (numba compiles in each)
-        fa = pool.submit(_run_child, names, {}, python)
-        fb = pool.submit(_run_child, names, env, python)
+        fa = pool.submit(run_child, names, {}, python)
+        fb = pool.submit(run_child, names, env, python)
         default, second = fa.result(), fb.result()
     res = Result(ok=False, line="", env=env, default=default, second=second)
     desc = _describe(env)

@@ -5,7 +5,7 @@
 Compares, in one run:
 
 * the parallel batch (:func:`ssmc.batch.simulate_batch`, numba ``prange`` over all cores);
-* calling the single-trajectory path (:func:`ssmc.simulate.simulate`) in a loop, on a sample
+* calling the single-trajectory path (:func:`ssmc.simulation.simulate`) in a loop, on a sample
   of the same grid (the per-step rate is what is compared, so the sample size does not bias it).
 
 Example 2, robust controller with the default transient of each cell
@@ -24,8 +24,8 @@ import numpy as np
 
 from ssmc import batch, examples
 from ssmc.control import RobustController
-from ssmc.simulate import simulate
-from ssmc.systems import SSMCWarning
+from ssmc.simulation import simulate
+from ssmc.errors import SSMCWarning
 
 
 def main(argv=None):

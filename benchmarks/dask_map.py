@@ -29,7 +29,7 @@ import warnings
 import numpy as np
 
 from ssmc import cluster, examples, maps
-from ssmc.systems import SSMCWarning
+from ssmc.errors import SSMCWarning
 
 BOUNDS = [(-1.0, 5.0), (-2.0, 4.0)]   # the book's overview window (chapter 9)
 

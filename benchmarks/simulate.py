@@ -4,7 +4,7 @@ For each example (example2 from x0 = (3.5, 1.5), example3 from x0 = (2, 2.5, pi)
 controller with the paper's phi, disturbance on, dt = 1e-4) this measures, in one run:
 
 * **package**: Euler steps per second of the compiled loop (``run()`` of the generated module,
-  timed *inside* ``ssmc.simulate.simulate``, i.e. exactly as the package runs it, recording
+  timed *inside* ``ssmc.simulation.simulate``, i.e. exactly as the package runs it, recording
   every step), over the example's horizon; best and median of ``--repeat`` runs after a
   warm-up.  Also the same without recording, and the whole ``simulate()`` call (argument
   checks, output arrays, the summary's barrier-margin metrics);
@@ -94,7 +94,7 @@ class _RunTimer:
 
 
 def _simulate(ex, ctrl, x0, horizon, **kw):
-    from ssmc.simulate import simulate
+    from ssmc.simulation import simulate
 
     with warnings.catch_warnings():
         # x0 = (3.5, 1.5) with the paper's phi warns that phi(0) != sigma(x0) (the paper's own data)
@@ -178,7 +178,7 @@ import numba; T3 = time.perf_counter()
 import warnings
 from ssmc import examples, codegen, metrics
 from ssmc.control import RobustController
-from ssmc.simulate import simulate; T4 = time.perf_counter()
+from ssmc.simulation import simulate; T4 = time.perf_counter()
 ex = examples.get("example2"); x0 = (3.5, 1.5)
 ctrl = RobustController(ex.default_transient(x0), ex.q, gamma=ex.gamma); T5 = time.perf_counter()
 mod = codegen.load(ex.manifold, "numba"); T6 = time.perf_counter()

@@ -37,7 +37,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-#: The second floating-point environment (see the README, "Reproducible on your machine").
+#: The second floating-point environment (see docs/guarantees.md, "What is reproducible, and where").
 SECOND_ENV = {"GLIBC_TUNABLES": "glibc.cpu.hwcaps=-AVX2,-FMA,-AVX", "NPY_DISABLE_CPU_FEATURES": "X86_V3"}
 #: On a CPU with AVX-512, numpy's AVX-512 kernels switched off: its AVX2 kernels, as on a CPU
 #: without AVX-512 (on one without, the same as the default environment).

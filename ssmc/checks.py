@@ -4,7 +4,7 @@
 
 * the CBF conditions (i)-(iii) of Romdlony and Jayawardhana;
 * Assumption 1, items 1-4 (item 4 at the zeros of ``b = grad W0 . g`` on a sample; the paper
-  states it along the nominal solution, which :func:`ssmc.simulate.simulate` checks per run);
+  states it along the nominal solution, which :func:`ssmc.simulation.simulate` checks per run);
 * Assumption 2 (``S_sf`` connected, with the origin);
 * ``g0`` non-singular outside ``F``;
 * the critical points of ``W0`` in ``X`` outside ``[D]`` (a spurious local minimum fails: the

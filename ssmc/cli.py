@@ -7,13 +7,13 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import math
 import re
 import sys
 import warnings
 
-from .systems import SSMCError
+from .cli_common import dumps, parse_bytes
+from .errors import SSMCError
 
 
 #: What argparse takes for a (negative) number after an option, not for an option: -1, -.5,
@@ -30,30 +30,6 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"ssmc: error: {message}\n")
 
 
-def _strict(v):
-    """``v`` with every non-finite float replaced by ``None`` (JSON has no NaN or Infinity)."""
-    import numpy as np
-
-    if isinstance(v, dict):
-        return {k: _strict(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_strict(x) for x in v]
-    if isinstance(v, np.ndarray):
-        return _strict(v.tolist())
-    if isinstance(v, (bool, np.bool_)):
-        return bool(v)
-    if isinstance(v, (float, np.floating)):
-        return float(v) if math.isfinite(v) else None
-    if isinstance(v, np.integer):
-        return int(v)
-    return v
-
-
-def _dumps(obj, **kw):
-    """Strict JSON: a non-finite number becomes null (the verdict and reason say why)."""
-    return json.dumps(_strict(obj), allow_nan=False, **kw)
-
-
 def _fmt(v):
     from .tables import format_value
 
@@ -65,7 +41,7 @@ def cmd_check(args):
 
     rows = paper.check_rows()
     if args.json:
-        print(_dumps([r.as_dict() for r in rows], indent=1, default=paper.jsonable))
+        print(dumps([r.as_dict() for r in rows], indent=1, default=paper.jsonable))
         return 0
     wid = max(len(r.id) for r in rows)
     wwh = min(28, max(len(r.where) for r in rows))
@@ -84,25 +60,6 @@ def cmd_check(args):
     return 0
 
 
-_BYTES = re.compile(r"^\s*(\d+(?:\.\d*)?(?:[eE][-+]?\d+)?)\s*([KMGT]i?B?|B)?\s*$", re.I)
-
-
-def parse_bytes(text):
-    """``'2GiB'``, ``'512M'``, ``'1.5 GiB'`` or ``'1000000'`` as a number of bytes (K, M, G, T
-    are powers of 1024, with or without ``iB``)."""
-    mm = _BYTES.match(str(text))
-    if not mm:
-        raise SSMCError(f"--max-memory: expected a size such as 2GiB, 512MiB or 1000000 (bytes), got {text!r}")
-    value = float(mm.group(1))
-    unit = (mm.group(2) or "B").upper()[0]
-    b = value * {"B": 1, "K": 2 ** 10, "M": 2 ** 20, "G": 2 ** 30, "T": 2 ** 40}[unit]
-    if not 1 <= b < 2 ** 62:
-        raise SSMCError(f"--max-memory: must be between 1 byte and 4 EiB, got {text!r}")
-    from .simulate import check_max_memory
-
-    return check_max_memory(int(b), "--max-memory")
-
-
 #: Recording of ``simulate`` for the robust and plain-SMC controllers (see cmd_simulate).
 CLI_RECORD_EVERY = 200
 
@@ -115,7 +72,7 @@ def _finite(name, v):
 def cmd_simulate(args):
     from . import examples
     from .control import NominalController, RobustController, UnitSMC
-    from .simulate import BOUND_TOL, simulate
+    from .simulation import BOUND_TOL, simulate
     from .transient import TrigTransient
 
     ex = examples.get(args.example)
@@ -163,7 +120,7 @@ def cmd_simulate(args):
                   record_every=rec, max_memory=max_memory)
     s = tr.summary
     if args.json:
-        print(_dumps(s.cli_dict()))
+        print(dumps(s.cli_dict()))
         return 0
     print(f"{args.example}  controller={s.controller}  x0={_fmt(list(x0))}  horizon={horizon:g} s  dt={s.dt:g}")
     if s.tf is not None:
@@ -329,7 +286,7 @@ def interrupted(exc):
 def _run(argv):
     import os
 
-    from .systems import SSMCWarning
+    from .errors import SSMCWarning
 
     parser = build_parser()
     args = parser.parse_args(argv)

@@ -16,7 +16,8 @@ import os
 import sys
 import time
 
-from .systems import SSMCError
+from .cli_common import dumps, parse_bytes
+from .errors import SSMCError
 
 #: The figure formats ``--out`` accepts (by the file's extension).
 OUT_FORMATS = ("png", "pdf", "svg")
@@ -127,7 +128,7 @@ def map_dict(example, smap, bounds, backend):
 
 def cmd_map(args):
     """Run the ``map`` command; returns the exit status (errors are raised as :class:`SSMCError`)."""
-    from . import cluster, examples, maps
+    from . import batch, cluster, examples, maps
 
     _check_args(args)
     ex = examples.get(args.example)
@@ -135,16 +136,14 @@ def cmd_map(args):
     bounds = parse_bounds(args.bounds, n, args.example) or default_bounds(ex)
     horizon = ex.horizon if args.horizon is None else args.horizon
     dt = ex.dt if args.dt is None else args.dt
-    from .simulate import validate_step
+    from .simulation import validate_step
 
     for h in (dt, dt / 2):   # both steps, before any cluster is started
         validate_step(h, horizon)
-    from .cli import parse_bytes
-
     max_memory = parse_bytes(args.max_memory)
     maps.check_map(ex, args.controller, bounds, args.grid, max_memory=max_memory,
                    names=("--controller", "--bounds", "--grid", "--max-memory"))
-    progress = None if args.no_progress else cluster.print_progress
+    progress = None if args.no_progress else batch.print_progress
     t0 = time.perf_counter()
     with cluster.connect(scheduler=args.scheduler, workers=args.workers,
                          names=("--scheduler", "--workers"), quiet=True) as client:
@@ -158,9 +157,7 @@ def cmd_map(args):
     grid = " x ".join([str(args.grid)] * n)
     # the result first: a figure that cannot be written must not lose the map
     if args.json:
-        from .cli import _dumps
-
-        print(_dumps(map_dict(ex, smap, bounds, backend)))
+        print(dumps(map_dict(ex, smap, bounds, backend)))
     else:
         where = "locally" if client is None else f"on {backend['workers']} Dask workers at {backend['scheduler']}"
         box = " x ".join(f"[{lo:g}, {hi:g}]" for lo, hi in bounds)

@@ -1,47 +1,31 @@
-"""Batches and maps on a ``dask.distributed`` cluster: chunks of rows, run where the workers are.
+"""A Dask adaptor: run a task callable on the workers of a ``dask.distributed`` cluster.
 
 :func:`ssmc.batch.simulate_batch` and :func:`ssmc.maps.safety_map` take ``client=``; with one,
-they come here.  Each prepared batch (:class:`ssmc.batch.BatchJob`) is split into chunks of
-rows (initial conditions with their transient parameters and divergence boxes), and each chunk
-is one task.  The task carries the generated module's sealed source text and its name (the
-model's hash, :func:`ssmc.codegen.module_text`), never the sympy model: the worker writes the
-text into its own cache directory (atomically, verified against its seal:
-:func:`ssmc.codegen.install`), builds the parallel driver next to it
-(:func:`ssmc.batch.driver_for`), and runs the chunk's rows through the same call as the local
-path (:func:`ssmc.batch.execute`).  Every row is independent and deterministic, so gathering
-the chunks in order gives the local result bit for bit (same machine, same pins).
-
-Dask is imported here, lazily: the package runs without it unless a client is passed.
+:mod:`ssmc.batch` splits each prepared batch into chunks of rows and hands this module a task
+(:func:`ssmc.batch.run_chunk`) and one argument tuple per chunk.  This module knows nothing of
+batches: it connects, submits, watches and gathers.
 
 * :func:`connect` -- a client of an existing scheduler (short timeout, one-line error) or of a
   new :class:`distributed.LocalCluster` (:func:`local_cluster`);
-* :func:`run_jobs` -- submit every chunk of every job, report progress as chunks complete,
-  gather in order;
-* :func:`chunk_bounds`, :func:`default_chunk_rows` -- the split;
-* :func:`print_progress` -- the default report, one line per completed chunk on stderr.
+* :func:`probe_scheduler` -- refuse in one sentence an address where no Dask scheduler answers;
+* :func:`thread_count` -- the worker threads of a client (refused when it has none);
+* :func:`run_tasks` -- submit every task at once, report progress as tasks complete, gather in
+  order; a cluster that cannot finish ends in an :class:`~ssmc.errors.SSMCError`, never a wait
+  without end.
+
+Dask is imported here, lazily: the package runs without it unless a client is passed.
 """
 from __future__ import annotations
 
 import contextlib
-import math
 import os
-import sys
 import threading
 
-import numpy as np
 
-from .systems import SSMCError
+from .errors import SSMCError, check_count
 
 #: Seconds to wait for a scheduler before giving up (:func:`connect`).
 CONNECT_TIMEOUT = 5.0
-
-#: Chunks per worker thread when the chunk size is not given: enough to balance rows of unequal
-#: cost (early stops), few enough that the per-task cost stays small.
-CHUNKS_PER_THREAD = 4
-
-#: One compiled driver call at a time per worker process: numba's parallel layers are not all
-#: safe for concurrent launches from several threads, and each call already uses the cores.
-_WORKER_LOCK = threading.Lock()
 
 
 def _distributed():
@@ -51,11 +35,6 @@ def _distributed():
         raise SSMCError(f"client: running on Dask needs the packages dask and distributed ({exc}); "
                         "install them (requirements.txt pins them) or run without a client") from None
     return distributed
-
-
-def print_progress(stage, done, total):
-    """The default progress report: ``ssmc: <stage>: chunk <done>/<total> done`` on stderr."""
-    print(f"ssmc: {stage}: chunk {done}/{total} done", file=sys.stderr, flush=True)
 
 
 def check_client(client):
@@ -81,8 +60,8 @@ def local_cluster(n_workers, threads_per_worker=1, *, quiet=False):
     import logging
 
     distributed = _distributed()
-    n = _count("workers", n_workers)
-    threads = _count("threads_per_worker", threads_per_worker)
+    n = check_count("workers", n_workers)
+    threads = check_count("threads_per_worker", threads_per_worker)
     numba_threads = max(1, (os.cpu_count() or 1) // n)
     with _workers_ignore_sigint():
         return distributed.LocalCluster(n_workers=n, threads_per_worker=threads, processes=True,
@@ -105,12 +84,6 @@ def _workers_ignore_sigint():
         yield
     finally:
         signal.signal(signal.SIGINT, old)
-
-
-def _count(name, v):
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-        raise SSMCError(f"{name}: expected a whole number >= 1, got {v!r}")
-    return int(v)
 
 
 #: The loggers whose lines a quiet :func:`connect` keeps off stderr (Dask's, and those of the
@@ -171,7 +144,7 @@ def connect(scheduler=None, workers=None, timeout=CONNECT_TIMEOUT, *, names=("sc
     distributed = _distributed()
     with _quiet_logs(quiet):
         if workers is not None:
-            n = _count(wname, workers)
+            n = check_count(wname, workers)
             try:
                 lc = local_cluster(n, quiet=quiet)
             except Exception as exc:
@@ -271,9 +244,9 @@ def _first_line(exc):
     return text.splitlines()[0] if text else type(exc).__name__
 
 
-#: Seconds a run waits while the cluster has no worker before giving up (:func:`run_jobs`).
+#: Seconds a run waits while the cluster has no worker before giving up (:func:`run_tasks`).
 NO_WORKERS_TIMEOUT = 30.0
-#: Seconds a run waits for a scheduler it lost before giving up (:func:`run_jobs`).
+#: Seconds a run waits for a scheduler it lost before giving up (:func:`run_tasks`).
 SCHEDULER_LOST_TIMEOUT = 10.0
 #: How often (seconds) a waiting run looks at the cluster's health.
 _POLL = 0.5
@@ -282,7 +255,7 @@ _POLL = 0.5
 def _watch(client, futures, on_done, *, no_workers_timeout=None):
     """Wait for ``futures``, calling ``on_done(count)`` as each completes, and raise an
     :class:`SSMCError` when the cluster has had no worker, or the client no scheduler, for too
-    long (see :func:`run_jobs`).  A future that failed is left to ``gather`` to report."""
+    long (see :func:`run_tasks`).  A future that failed is left to ``gather`` to report."""
     import time
 
     distributed = _distributed()
@@ -341,81 +314,58 @@ def _cancel(client, futures):
         pass
 
 
-def default_chunk_rows(k, threads):
-    """Rows per chunk for ``k`` rows on ``threads`` worker threads: about
-    :data:`CHUNKS_PER_THREAD` chunks per thread, at least one row each."""
-    return max(1, math.ceil(k / (CHUNKS_PER_THREAD * max(1, threads))))
-
-
-def chunk_bounds(k, rows):
-    """``[(start, stop), ...]`` splitting ``range(k)`` into consecutive chunks of ``rows`` rows
-    (the last may be shorter)."""
-    return [(a, min(a + rows, k)) for a in range(0, k, rows)]
-
-
-def _run_chunk(model_name, model_text, scalars, rows, records):
-    """The worker task: install the shipped module, build its driver, run ``rows``.
-
-    Returns the arrays of the chunk (:func:`ssmc.batch.execute`: ``STATS, XF, XR, LR``).  The arrays are copied
-    first: what arrives may be read-only buffers, and the compiled driver is typed on
-    writeable C-contiguous arrays (the local path's), so the same machine code runs.
-    """
-    from . import batch, codegen
-
-    rows = {name: np.array(a, dtype=float, order="C", copy=True) for name, a in rows.items()}
-    with _WORKER_LOCK:
-        model = codegen.install(model_name, model_text)
-        run_batch = batch.driver_for(model)
-        return batch.execute(run_batch, scalars, rows, also=(model.__file__,), records=records)
-
-
-def run_jobs(client, jobs, *, chunks=None, progress=None, stage="batch", no_workers_timeout=None):
-    """Run prepared :class:`ssmc.batch.BatchJob` s on ``client``'s workers; ``[(STATS, XF, XR, LR), ...]``.
-
-    Every job is split into chunks of ``chunks`` rows (default :func:`default_chunk_rows` over
-    all the cluster's threads); all chunks of all jobs are submitted at once, and
-    ``progress(stage, done, total)`` is called as each completes (``True``:
-    :func:`print_progress`).  The chunks are gathered back in row order.
-
-    A cluster that cannot finish ends in an :class:`SSMCError` naming the scheduler, never a
-    wait without end: when it has had no worker for ``no_workers_timeout`` seconds (default
-    :data:`NO_WORKERS_TIMEOUT`), or when the scheduler has been unreachable for
-    :data:`SCHEDULER_LOST_TIMEOUT` seconds.  The remaining chunks are cancelled.
-    """
-    from . import batch, codegen
-
-    distributed = _distributed()
+def thread_count(client):
+    """The number of worker threads of ``client``'s cluster; an :class:`SSMCError` when it has none."""
     check_client(client)
-    report = batch._progress_callback(progress)
-    jobs = list(jobs)
-    if not jobs:
-        return []
     threads = sum(client.nthreads().values())
     if threads == 0:
         raise SSMCError(f"client: the scheduler at {client.scheduler.address} has no workers; start some "
                         "(dask worker ADDRESS) or use a LocalCluster")
-    if chunks is not None:
-        chunks = _count("chunks", chunks)
-    texts = {}
-    plan = []      # (job index, start, stop, future)
-    total_rows = sum(job.k for job in jobs)
-    for j, job in enumerate(jobs):
-        key = id(job.manifold)
-        if key not in texts:
-            texts[key] = codegen.module_text(job.manifold, "numba")
-        name, text = texts[key]
-        size = chunks or default_chunk_rows(total_rows, threads)
-        for a, b in chunk_bounds(job.k, size):
-            rows = {nm: job.rows[nm][a:b] for nm in batch.ROW_ARRAYS}
-            fut = client.submit(_run_chunk, name, text, job.scalars, rows, job.records, pure=False)
-            plan.append((j, a, b, fut))
-    total = len(plan)
-    futures = [f for *_, f in plan]
+    return threads
+
+
+def run_tasks(client, task, arguments, *, progress=None, stage="batch", no_workers_timeout=None):
+    """``[task(*args) for args in arguments]``, computed on ``client``'s workers, in order.
+
+    Parameters
+    ----------
+    client : distributed.Client
+        A connected client (:func:`connect`).
+    task : callable
+        A module-level function (the workers import it by name).
+    arguments : sequence of tuple
+        One argument tuple per task; every task is submitted at once.
+    progress : callable, optional
+        ``progress(stage, done, total)`` as each task completes.
+    stage : str
+        The name passed to ``progress``.
+    no_workers_timeout : float, optional
+        Seconds without any worker before giving up (default :data:`NO_WORKERS_TIMEOUT`).
+
+    Returns
+    -------
+    list
+        The tasks' results, in the order of ``arguments``.
+
+    Raises
+    ------
+    SSMCError
+        Naming the scheduler, when the cluster has had no worker for ``no_workers_timeout``
+        seconds, when the scheduler has been unreachable for :data:`SCHEDULER_LOST_TIMEOUT`
+        seconds, or when a worker failed.  The remaining tasks are cancelled; so they are on
+        ``KeyboardInterrupt``.
+    """
+    distributed = _distributed()
+    thread_count(client)
+    futures = [client.submit(task, *args, pure=False) for args in arguments]
+    if not futures:
+        return []
+    total = len(futures)
     address = client.scheduler.address
     try:
-        _watch(client, futures, lambda done: report(stage, done, total) if report is not None else None,
+        _watch(client, futures, lambda done: progress(stage, done, total) if progress is not None else None,
                no_workers_timeout=no_workers_timeout)
-        results = client.gather(futures)
+        return client.gather(futures)
     except (SSMCError, KeyboardInterrupt):
         _cancel(client, futures)
         raise
@@ -423,12 +373,7 @@ def run_jobs(client, jobs, *, chunks=None, progress=None, stage="batch", no_work
             distributed.client.CancelledError, distributed.KilledWorker) as exc:
         _cancel(client, futures)
         if client.status != "running":
-            raise SSMCError(f"client: lost the Dask scheduler at {address} during the run ({len(futures)} chunks "
+            raise SSMCError(f"client: lost the Dask scheduler at {address} during the run ({len(futures)} tasks "
                             "submitted); restart it and run again, or run locally") from None
         raise SSMCError(f"client: the Dask cluster at {address} failed during the run "
                         f"({type(exc).__name__}: {_first_line(exc)}); check its workers and run again") from None
-    outs = []
-    for j, job in enumerate(jobs):
-        parts = [res for (jj, _, _, _), res in zip(plan, results) if jj == j]
-        outs.append(tuple(np.concatenate([p[i] for p in parts], axis=0) for i in range(len(parts[0]))))
-    return outs

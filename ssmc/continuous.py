@@ -1,6 +1,6 @@
 """Continuous-time views of the closed loop: the vector field, and the reference solutions.
 
-The Euler loop of :mod:`ssmc.simulate` is one discretisation of a discontinuous closed loop.
+The Euler loop of :mod:`ssmc.simulation` is one discretisation of a discontinuous closed loop.
 This module gives the others, all from the same generated module (:mod:`ssmc.codegen`) or the
 same sympy expressions:
 
@@ -35,7 +35,7 @@ from .control import loop_args
 from .loop_template import sontag_numerator
 from .manifold import SafeManifold
 from .symbolic import Split, SplitFunction, lambdify
-from .systems import check_finite_vector, SSMCError
+from .errors import check_finite_vector, SSMCError
 from .systems import t as t_symbol
 
 
@@ -99,7 +99,7 @@ class ClosedLoop:
 
 
 def closed_loop_rhs(manifold, controller, disturbance=True):
-    """The closed-loop vector field ``f(t, x)`` of :func:`~ssmc.simulate.simulate` (see
+    """The closed-loop vector field ``f(t, x)`` of :func:`~ssmc.simulation.simulate` (see
     :class:`ClosedLoop`); pass it to ``scipy.integrate.solve_ivp``."""
     return ClosedLoop(manifold, controller, disturbance)
 
@@ -249,7 +249,7 @@ class _Branches:
         return self._out(*x)
 
 
-def _lie_splits(ex):
+def lie_splits(ex):
     """``a``, ``b_j`` and the gradient of each ``b_j``, as Split expressions (W0 is piecewise)."""
     E, S = ex.energy, ex.system
     st = S.states
@@ -504,7 +504,7 @@ def nominal_filippov(ex, x0, horizon=None, *, horizon_scale=1.0, max_step=1e-3, 
       failure (a step size collapse, a vector field that is not finite), or more than
       ``max_phases`` phases, *stops* the solution: the run records ``status = "stopped"``, the
       phase, the time and the reason; its verdict and margin cover ``[0, t_end]`` only
-      (:attr:`FilippovRun.coverage`).  Nothing is raised (but :class:`~ssmc.systems.SSMCError`
+      (:attr:`FilippovRun.coverage`).  Nothing is raised (but :class:`~ssmc.errors.SSMCError`
       for a problem that is not single-input with ``Delta_g = 0``, or an ``x0`` that is not a
       finite vector).
 
@@ -540,7 +540,7 @@ def nominal_filippov(ex, x0, horizon=None, *, horizon_scale=1.0, max_step=1e-3, 
     n = S.n
     x0 = digits.perturbed(check_finite_vector(x0, n, "x0"))   # the identity unless a digits study perturbs inputs
     horizon = (ex.horizon if horizon is None else float(horizon)) * float(horizon_scale)
-    a_s, (b_s,), (gb_s,) = _lie_splits(ex)
+    a_s, (b_s,), (gb_s,) = lie_splits(ex)
     ev = _Branches([a_s, b_s] + [gb_s.map(lambda M, i=i: M[0, i]) for i in range(n)], S.states, ex.energy.region)
     gradW = _Branches([ex.energy.grad.map(lambda M, i=i: M[0, i]) for i in range(n)], S.states, ex.energy.region)
     ff = lambdify(S.states, list(S.f), "math")
@@ -755,7 +755,7 @@ def nominal_regularized(ex, x0, horizon, eps, *, disturbance=True, rtol=1e-8, at
     S = ex.system
     if S.m != 1 or any(v != 0 for v in S.Delta_g):
         raise SSMCError("nominal_regularized: implemented for one input and Delta_g = 0 (Example 2)")
-    a_s, (b_s,), _ = _lie_splits(ex)
+    a_s, (b_s,), _ = lie_splits(ex)
     ev = _Branches([a_s, b_s], S.states, ex.energy.region)
     ff = lambdify(S.states, list(S.f), "math")
     gf = lambdify(S.states, list(S.g[:, 0]), "math")

@@ -29,7 +29,7 @@ import numpy as np
 
 from . import digits
 from .codegen import MODE_NOMINAL, MODE_ROBUST, MODE_SMC
-from .systems import check_number, SSMCError
+from .errors import check_number, SSMCError
 from .transient import TrigTransient
 
 

@@ -22,14 +22,14 @@ import numpy as np
 from scipy import optimize
 
 from .control import RobustController
-from .simulate import simulate
-from .systems import SSMCError, SSMCWarning
+from .simulation import simulate
+from .errors import SSMCError, SSMCWarning
 from .transient import TrigTransient
 from .digits import rounded
 
 
 class DesignError(SSMCError):
-    """No member of the family gives a safe design (an :class:`~ssmc.systems.SSMCError`)."""
+    """No member of the family gives a safe design (an :class:`~ssmc.errors.SSMCError`)."""
 
 
 @dataclass

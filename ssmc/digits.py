@@ -31,7 +31,7 @@ each call multiplies its argument by ``1 + 1e-12 u``, ``u`` uniform in ``[-1, 1]
 generator seeded by ``seed`` (so a perturbed run is reproducible on one machine).  The package
 calls it on
 
-* the initial state of every run: :func:`ssmc.simulate.simulate`, batches and maps, and the
+* the initial state of every run: :func:`ssmc.simulation.simulate`, batches and maps, and the
   continuous-time solvers (:func:`ssmc.continuous.nominal_filippov`,
   :func:`~ssmc.continuous.variable_step_run`, :func:`~ssmc.continuous.sliding_reference`);
 * the start points of the optimisers behind the design numbers: the centre of ``D``
@@ -65,7 +65,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .systems import SSMCError
+from .errors import SSMCError
 
 __all__ = ["REL", "MAX_DIGITS", "WIDEN", "Spread", "spread_of", "portable_digits", "shown",
            "format_sig", "rounded", "perturbed", "perturbation", "active_seed", "sensitive_text",
@@ -190,7 +190,7 @@ def shown(value, spread=None, *, integer=False, max_digits=MAX_DIGITS):
         ``REL |value|``).
     integer : the number is an integer; if the spread has zero width it prints exactly.
 
-    Raises :class:`~ssmc.systems.SSMCError` if ``value`` lies outside the widened spread: the
+    Raises :class:`~ssmc.errors.SSMCError` if ``value`` lies outside the widened spread: the
     digits chosen for it do not cover this machine's result.
     """
     v = float(value)

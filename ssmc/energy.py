@@ -20,7 +20,8 @@ from scipy import optimize
 from . import digits, sampling
 from .smoothness import classical
 from .symbolic import Split, SplitFunction, lambdify, project_to_zero_set
-from .systems import Region, SSMCError, SSMCWarning, UncertainSystem, as_real, check_symbols, real_states
+from .systems import Region, UncertainSystem
+from .errors import SSMCError, SSMCWarning, as_real, check_symbols, real_states
 from .digits import rounded
 
 _ORDER = {0: "value", 1: "first derivative", 2: "second derivative"}
@@ -56,8 +57,10 @@ class UnsafeSet:
         self.level = as_real(sp.sympify(level), sub)
         self.region = region
         self.name = name
-        self._fd = lambdify([self.states], self.level, "numpy")
-        self._grad = lambdify([self.states], [sp.diff(self.level, s) for s in self.states], "numpy")
+        #: ``d`` and its gradient as numeric functions of the state's columns, without the
+        #: ``+inf`` outside ``X`` of :meth:`level_value` (for the distance searches of :mod:`ssmc.metrics`).
+        self.level_raw = lambdify([self.states], self.level, "numpy")
+        self.level_grad = lambdify([self.states], [sp.diff(self.level, s) for s in self.states], "numpy")
         self._cache = {}
 
     def level_value(self, points):
@@ -65,7 +68,7 @@ class UnsafeSet:
         pts = np.asarray(points, dtype=float)
         inside = self.region.contains(pts)
         with np.errstate(all="ignore"):
-            val = np.asarray(self._fd(np.moveaxis(pts, -1, 0)), dtype=float)
+            val = np.asarray(self.level_raw(np.moveaxis(pts, -1, 0)), dtype=float)
         val = np.broadcast_to(val, inside.shape).copy()
         val[~inside] = np.inf
         return val
@@ -149,21 +152,21 @@ class UnsafeSet:
         best = None
         for s in starts:
             res = optimize.minimize(lambda x: float(x @ x), digits.perturbed(s), jac=lambda x: 2 * x, method="SLSQP",
-                                    constraints=[{"type": "eq", "fun": lambda x: float(self._fd(x)),
-                                                  "jac": lambda x: np.asarray(self._grad(x), dtype=float)}],
+                                    constraints=[{"type": "eq", "fun": lambda x: float(self.level_raw(x)),
+                                                  "jac": lambda x: np.asarray(self.level_grad(x), dtype=float)}],
                                     options={"ftol": 1e-15, "maxiter": 500})
             # SLSQP may stop on its iteration limit at the minimum (ftol is at rounding level);
             # the KKT certificate below, not the optimiser's flag, decides
-            feasible = np.isfinite(res.fun) and abs(float(self._fd(res.x))) < 1e-9 and self.region.contains(res.x)
+            feasible = np.isfinite(res.fun) and abs(float(self.level_raw(res.x))) < 1e-9 and self.region.contains(res.x)
             if feasible and (best is None or res.fun < best.fun):
                 best = res
         if best is None:
             raise RuntimeError(f"{self.name}: the c4 optimisation did not converge")
         x = best.x
-        gd = np.asarray(self._grad(x), dtype=float)
+        gd = np.asarray(self.level_grad(x), dtype=float)
         nu = float(2 * x @ gd / (gd @ gd))
         cert = {
-            "constraint_residual": abs(float(self._fd(x))),
+            "constraint_residual": abs(float(self.level_raw(x))),
             "multiplier": nu,
             "stationarity_residual": float(np.linalg.norm(2 * x - nu * gd)),
             "inside_X": bool(self.region.contains(x)),

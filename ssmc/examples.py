@@ -17,7 +17,8 @@ import sympy as sp
 
 from .energy import ControlBarrierFunction, EnergyFunction
 from .manifold import SafeManifold
-from .systems import Region, SSMCError, t, UncertainSystem
+from .systems import Region, t, UncertainSystem
+from .errors import SSMCError
 from .transient import TrigTransient
 
 x1, x2, x3 = sp.symbols("x1 x2 x3", real=True)

@@ -24,7 +24,7 @@ import math
 import os
 import sys
 
-from .systems import SSMCError
+from .errors import SSMCError
 
 FORMATS = ("png", "pdf", "svg")
 NAMES = tuple(f"fig{i}" for i in range(1, 8))
@@ -61,7 +61,7 @@ def figure_builders(horizon_scale=1.0):
 
     import warnings
 
-    from .systems import SSMCWarning
+    from .errors import SSMCWarning
 
     cache = {}
 
@@ -103,7 +103,7 @@ def write_figures(out_dir, formats=("png",), horizon_scale=1.0, progress=True):
     ``progress`` shows a tqdm bar on stderr.  The matplotlib style is applied inside a
     ``rc_context``, so the caller's settings are left as they were.
 
-    The package's :class:`~ssmc.systems.SSMCWarning` messages raised while the figures are
+    The package's :class:`~ssmc.errors.SSMCWarning` messages raised while the figures are
     computed (e.g. property P.2 failing for the paper's ``phi`` at ``x0 = (3.5, 1.5)``) are
     collected and re-issued once each, after the progress bar, so they are neither lost nor
     printed in the middle of it.
@@ -115,7 +115,7 @@ def write_figures(out_dir, formats=("png",), horizon_scale=1.0, progress=True):
     from .plotting import save, use_style   # before matplotlib: it decides its config directory
 
     import matplotlib
-    from .systems import SSMCWarning
+    from .errors import SSMCWarning
 
     formats, scale = _check_args(formats, horizon_scale)
     out_dir = os.fspath(out_dir)

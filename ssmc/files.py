@@ -18,7 +18,7 @@ import os
 import shutil
 import tempfile
 
-from .systems import SSMCError
+from .errors import SSMCError
 
 __all__ = ["write_atomic", "private_tempdir", "describe_os_error", "FULL_ERRNOS"]
 

@@ -21,7 +21,7 @@ from . import digits, sampling
 from .smoothness import classical
 from .energy import EnergyFunction
 from .symbolic import Split, SplitFunction, lambdify_points, project_to_zero_set
-from .systems import check_finite_vector, SSMCError
+from .errors import check_finite_vector, SSMCError
 from .digits import rounded
 
 

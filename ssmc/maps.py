@@ -25,9 +25,9 @@ import numpy as np
 from . import batch
 from .control import NominalController, RobustController, UnitSMC
 from .design import family
-from .simulate import simulate
+from .simulation import simulate
 from .transient import TrigTransient
-from .systems import SSMCError
+from .errors import SSMCError
 from .verdict import SAFE_CONVERGED
 
 KINDS = ("nominal", "robust", "smc")
@@ -35,6 +35,30 @@ KINDS = ("nominal", "robust", "smc")
 
 @dataclass
 class SafetyMap:
+    """The verdicts of one controller on a grid of initial conditions, at ``dt`` and ``dt/2``.
+
+    Attributes
+    ----------
+    kind : str
+        ``"nominal"``, ``"robust"`` or ``"smc"``.
+    axes : list of ndarray
+        The grid's coordinates along each state.
+    points : ndarray, shape (k**n, n)
+        The cells' initial conditions, in C order over the axes.
+    excluded : ndarray of bool
+        The cells in the closure of ``D`` (not simulated).
+    verdict, verdict_half : ndarray of int
+        Codes of :data:`ssmc.batch.VERDICTS` at ``dt`` and at ``dt/2``; ``-1`` where excluded.
+    result, result_half : BatchResult
+        The batches behind them (the included cells' rows).
+    dt, horizon : float
+        The step and the horizon of every run.
+    ratio : ndarray, optional
+        The chosen ``r`` per included cell (robust maps only).
+    notes : dict
+        How the verdicts were obtained, and what a reader must know about them.
+    """
+
     kind: str
     axes: list
     points: np.ndarray          # (k*k, n) rows, C order over the axes
@@ -177,10 +201,10 @@ def check_map(example, kind, bounds, k, *, ratios=5, max_memory=None,
     Refuses (:class:`SSMCError`, naming the argument by ``names``, which the CLI sets to its
     options) an unknown ``kind``; ``bounds`` that are not one increasing finite pair per state,
     or whose width overflows; a grid whose memory estimate (:func:`map_bytes`) is over
-    ``max_memory`` (default :data:`ssmc.simulate.DEFAULT_MAX_MEMORY`), saying the largest ``k``
+    ``max_memory`` (default :data:`ssmc.simulation.DEFAULT_MAX_MEMORY`), saying the largest ``k``
     that fits; and a grid every point of which lies in the closure of ``D`` (nothing to run).
     """
-    from .simulate import DEFAULT_MAX_MEMORY, check_max_memory, fmt_bytes
+    from .simulation import DEFAULT_MAX_MEMORY, check_max_memory, fmt_bytes
 
     kname, bname, gname, mname = names
     if kind not in KINDS:
@@ -226,7 +250,7 @@ def safety_map(example, kind, bounds, k, horizon=10.0, dt=None, *, conv_tol=None
     """The map of ``kind`` (``"nominal"``, ``"robust"`` or ``"smc"``) on a ``k x k`` grid over ``bounds``.
 
     Every cell is run at ``dt`` and ``dt/2`` and gets the verdict of :mod:`ssmc.verdict`, the
-    verdict :func:`ssmc.simulate.simulate` gives from it: a run stops early only on entering
+    verdict :func:`ssmc.simulation.simulate` gives from it: a run stops early only on entering
     ``D`` (after which its verdict cannot change), else at the horizon.  ``conv_tol > 0`` also
     stops a run once ``||x||`` falls below it (faster, not sound: see :mod:`ssmc.batch`).
 
@@ -240,7 +264,7 @@ def safety_map(example, kind, bounds, k, horizon=10.0, dt=None, *, conv_tol=None
     by default the example's ``q`` and ``gamma``, no boundary layer and scale 1.
 
     ``max_memory``: the memory budget in bytes (default
-    :data:`ssmc.simulate.DEFAULT_MAX_MEMORY`); the set-up is checked first (:func:`check_map`),
+    :data:`ssmc.simulation.DEFAULT_MAX_MEMORY`); the set-up is checked first (:func:`check_map`),
     so a grid too large for it is refused before anything is allocated.
     """
     ratios = tuple(ratios)
@@ -293,7 +317,7 @@ def cell_controller(example, smap, i):
 
 
 def cell_run(example, smap, i, dt=None, horizon=None, *, early_stop=True, record_every=1):
-    """:func:`ssmc.simulate.simulate` from cell ``i`` with the cell's controller.
+    """:func:`ssmc.simulation.simulate` from cell ``i`` with the cell's controller.
 
     ``early_stop``: stop on entering ``D`` (and below ``conv_tol``, if the map used one) as the
     map does (then the summary reproduces the map's cell exactly); ``False`` runs the whole
@@ -358,7 +382,7 @@ def sweep(example, kind, param, values, bounds, k, horizon=10.0, dt=None, *, con
     -------
     Sweep
     """
-    from .systems import SSMCWarning, check_number
+    from .errors import SSMCWarning, check_number
 
     if param not in RUNTIME_PARAMS + COMPILED_PARAMS:
         raise SSMCError(f"param: expected one of {', '.join(RUNTIME_PARAMS + COMPILED_PARAMS)}, got {param!r}")

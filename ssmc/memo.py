@@ -146,7 +146,7 @@ def enabled():
     if value in ("off", "0", "no", "false"):
         return False
     if value not in ("", "on", "1", "yes", "true"):
-        from .systems import SSMCError
+        from .errors import SSMCError
 
         raise SSMCError(f"SSMC_MEMO: expected on or off, got {os.environ['SSMC_MEMO']!r}; unset it to keep "
                         "results on disk, SSMC_MEMO=off to compute them in every process")
@@ -168,7 +168,7 @@ def _encode(v):
         return [_encode(x) for x in v]
     if isinstance(v, dict) and all(isinstance(k, str) for k in v):
         return {"dict": {k: _encode(x) for k, x in v.items()}}
-    from .systems import SSMCError
+    from .errors import SSMCError
 
     raise SSMCError(f"memo: cannot store a value of type {type(v).__name__}; "
                     "return None, bool, int, float, str, or lists, tuples and str-keyed dicts of these")
@@ -189,7 +189,7 @@ def _decode(v):
     return v
 
 
-_SEAL = "ssmc-memo-sha256: "
+SEAL = "ssmc-memo-sha256: "
 _KEEP = 12   # entries kept per name (older ones, of earlier code, are removed)
 
 
@@ -202,7 +202,7 @@ def _read(path):
     except (OSError, UnicodeDecodeError) as exc:
         return False, f"could not be read ({exc})"
     head, _, body = text.partition("\n")
-    if not (head.startswith(_SEAL) and head[len(_SEAL):] == hashlib.sha256(body.encode()).hexdigest()):
+    if not (head.startswith(SEAL) and head[len(SEAL):] == hashlib.sha256(body.encode()).hexdigest()):
         return False, "failed verification (damaged or incomplete)"
     try:
         return True, _decode(json.loads(body))
@@ -211,16 +211,16 @@ def _read(path):
 
 
 def _write(path, value):
-    from .codegen import _notice
+    from .codegen import notice
 
     body = json.dumps(_encode(value), allow_nan=False, separators=(",", ":"))
     from .files import write_atomic
 
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        write_atomic(path, _SEAL + hashlib.sha256(body.encode()).hexdigest() + "\n" + body)
+        write_atomic(path, SEAL + hashlib.sha256(body.encode()).hexdigest() + "\n" + body)
     except OSError as exc:   # a full or read-only disk: the result stands, it is just not kept
-        _notice(f"could not store {path.name} in {path.parent} ({exc.strerror or exc}); "
+        notice(f"could not store {path.name} in {path.parent} ({exc.strerror or exc}); "
                 "it will be recomputed next time")
         return
     def mtime(p):
@@ -274,7 +274,7 @@ def cached(name, compute, *parts, refresh=False):
     """
     if not enabled():
         return compute()
-    from .codegen import _notice
+    from .codegen import notice
 
     path = _path(name, parts)
     if not refresh:
@@ -282,7 +282,7 @@ def cached(name, compute, *parts, refresh=False):
         if ok:
             return value
         if value is not None:
-            _notice(f"cached result {path.name} {value}; recomputed")
+            notice(f"cached result {path.name} {value}; recomputed")
     value = compute()
     _write(path, value)
     return value

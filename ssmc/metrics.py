@@ -10,6 +10,7 @@ sampling nor on which sample started the refinement.
 """
 from __future__ import annotations
 
+import weakref
 from typing import NamedTuple
 
 import numpy as np
@@ -55,6 +56,19 @@ class BoundaryDistance(NamedTuple):
     sampled: float
 
 
+#: What this module derives once per unsafe set (KD-trees of its boundary samples, distance
+#: functions, the sample gap), kept here, not in the set: an entry goes with its set.
+_DERIVED = weakref.WeakKeyDictionary()
+
+
+def _derived(unsafe):
+    """This module's dictionary of results derived from ``unsafe``."""
+    try:
+        return _DERIVED[unsafe]
+    except KeyError:
+        return _DERIVED.setdefault(unsafe, {})
+
+
 def _samples(unsafe):
     n = len(unsafe.states)
     return unsafe.boundary_points(4000 if n == 2 else 20000)
@@ -62,9 +76,9 @@ def _samples(unsafe):
 
 def _tree(unsafe):
     key = "kdtree"
-    if key not in unsafe._cache:
-        unsafe._cache[key] = cKDTree(_samples(unsafe))
-    return unsafe._cache[key]
+    if key not in _derived(unsafe):
+        _derived(unsafe)[key] = cKDTree(_samples(unsafe))
+    return _derived(unsafe)[key]
 
 
 def _hessian(unsafe):
@@ -73,7 +87,7 @@ def _hessian(unsafe):
     function), central differences of ``grad d``: Newton's Jacobian only sets the rate, the
     KKT residual it drives to zero uses the exact gradient."""
     key = "level_hessian"
-    if key not in unsafe._cache:
+    if key not in _derived(unsafe):
         n = len(unsafe.states)
         try:
             fun = lambdify([unsafe.states], list(sp.hessian(unsafe.level, unsafe.states)), "numpy")
@@ -87,12 +101,12 @@ def _hessian(unsafe):
                 for j in range(n):
                     e = np.zeros_like(cols)
                     e[j] = h[j]
-                    gp = _columns(unsafe._grad(cols + e), cols.shape[1])
-                    gm = _columns(unsafe._grad(cols - e), cols.shape[1])
+                    gp = _columns(unsafe.level_grad(cols + e), cols.shape[1])
+                    gm = _columns(unsafe.level_grad(cols - e), cols.shape[1])
                     out.append((gp - gm) / (2 * h[j])[:, None])
                 return [out[j][:, i] for i in range(n) for j in range(n)]
-        unsafe._cache[key] = fun
-    return unsafe._cache[key]
+        _derived(unsafe)[key] = fun
+    return _derived(unsafe)[key]
 
 
 def _columns(values, rows):
@@ -108,8 +122,8 @@ def _level_parts(unsafe, Y):
     N, n = Y.shape
     cols = np.ascontiguousarray(Y.T)      # each coordinate contiguous, whatever the batch
     with np.errstate(all="ignore"):
-        d = np.broadcast_to(np.asarray(unsafe._fd(cols), dtype=float), (N,)).copy()
-        G = _columns(unsafe._grad(cols), N)
+        d = np.broadcast_to(np.asarray(unsafe.level_raw(cols), dtype=float), (N,)).copy()
+        G = _columns(unsafe.level_grad(cols), N)
         H = _columns(_hessian(unsafe)(cols), N).reshape(N, n, n)
     return d, G, H, np.asarray(unsafe.region.contains(Y), dtype=bool).reshape(N)
 
@@ -213,12 +227,12 @@ def _slsqp(unsafe, p, start):
     iteration limit at a converged point), else ``None``."""
     res = optimize.minimize(lambda y: float((y - p) @ (y - p)), start, jac=lambda y: 2 * (y - p),
                             method="SLSQP",
-                            constraints=[{"type": "eq", "fun": lambda y: float(unsafe._fd(y)),
-                                          "jac": lambda y: np.asarray(unsafe._grad(y), dtype=float)}],
+                            constraints=[{"type": "eq", "fun": lambda y: float(unsafe.level_raw(y)),
+                                          "jac": lambda y: np.asarray(unsafe.level_grad(y), dtype=float)}],
                             options={"ftol": 1e-14, "maxiter": 200})
     y = np.asarray(res.x, dtype=float)
     with np.errstate(all="ignore"):
-        ok = np.all(np.isfinite(y)) and abs(float(unsafe._fd(y))) < 1e-9 and bool(unsafe.region.contains(y))
+        ok = np.all(np.isfinite(y)) and abs(float(unsafe.level_raw(y))) < 1e-9 and bool(unsafe.region.contains(y))
     return y if ok else None
 
 
@@ -341,7 +355,7 @@ def signed_distances(unsafe, points):
 
 #: Rows per chunk where a summary evaluates functions over a whole time series, so that its
 #: working memory is bounded by a constant, not proportional to the run (see
-#: :func:`ssmc.simulate.plan_records`).
+#: :func:`ssmc.simulation.plan_records`).
 CHUNK = 65536
 
 
@@ -449,7 +463,7 @@ def euler_band(manifold, trajectory, band_factor=4.0):
     """The band one Euler step can cross, ``band_factor * dt * ||g0(x)||_F * k(t)``, at each
     recorded sample.
 
-    This is the band the loop itself uses for ``reach_time`` (:class:`ssmc.simulate.Summary`):
+    This is the band the loop itself uses for ``reach_time`` (:class:`ssmc.simulation.Summary`):
     with a fixed step the discontinuous control keeps ``||sigma - phi||`` of this order, not at
     0, and the sliding mode is lost where :func:`tracking_error` exceeds it.  ``||g0||_F`` is
     the Frobenius norm, as in the loop.
@@ -465,14 +479,14 @@ def sample_gap(unsafe):
     between a sample and its neighbours *in direction* from the center of the ray casting (the
     two adjacent rays in the plane, the ``2n`` nearest directions in ``n`` dimensions).  A
     sampled distance to ``dD`` exceeds the refined one by about this much at most, the slack
-    :func:`min_margin` and :func:`ssmc.simulate.simulate` allow when they rule out points by
+    :func:`min_margin` and :func:`ssmc.simulation.simulate` allow when they rule out points by
     their sampled distances.
 
     The neighbours are taken in direction, not in space: across a thin wall the nearest sample
     is on the other face, a few wall widths away, while the samples along the face, near its
     tip, are far apart (the rays meet the tip at grazing angles)."""
     key = "sample_gap"
-    if key not in unsafe._cache:
+    if key not in _derived(unsafe):
         S = _samples(unsafe)
         n = S.shape[1]
         U = S - np.asarray(unsafe.center, dtype=float)[None, :]
@@ -483,8 +497,8 @@ def sample_gap(unsafe):
         _, J = cKDTree(U).query(U, k=k)
         edges = np.linalg.norm(S[:, None, :] - S[np.asarray(J)[:, 1:]], axis=2)
         d, _ = _tree(unsafe).query(S, k=2)
-        unsafe._cache[key] = float(max(np.max(edges), np.max(d[:, 1])))
-    return unsafe._cache[key]
+        _derived(unsafe)[key] = float(max(np.max(edges), np.max(d[:, 1])))
+    return _derived(unsafe)[key]
 
 
 # --- the Euler polygon between its vertices ------------------------------------------------

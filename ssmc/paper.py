@@ -35,7 +35,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import sympy as sp
 
-from .systems import SSMCError
+from .errors import SSMCError
 from .digits import rounded
 
 
@@ -233,7 +233,7 @@ def _rows_example2():
                     "the text simulates x0 = (3.5, 1.5); the caption's (3.5, -2.5) is a typo", kind="editorial"))
     rows.append(_row_start_outside_U(ex))
     from .control import NominalController
-    from .simulate import simulate
+    from .simulation import simulate
 
     bad = []
     for x0 in ex.initial_conditions:
@@ -427,7 +427,7 @@ def _rows_example3():
 
 def _rows_general():
     from . import examples
-    from .simulate import simulate
+    from .simulation import simulate
     from .control import RobustController
 
     rows = []

@@ -21,7 +21,7 @@ from __future__ import annotations
 import os
 import sys
 
-from .systems import SSMCError
+from .errors import SSMCError
 
 
 def _matplotlib_config_dir():
@@ -102,7 +102,7 @@ _RC = {
 SNAP = 2.0 ** -20
 
 
-def _quantum(lo, hi):
+def snap_quantum(lo, hi):
     """A power of two, ``SNAP`` of the span ``[lo, hi]`` rounded down (exact in binary)."""
     span = abs(float(hi) - float(lo))
     if not np.isfinite(span) or span == 0.0:
@@ -146,7 +146,7 @@ def snap_coordinates(fig):
     from matplotlib.text import Text
 
     for ax in fig.axes:
-        qx, qy = _quantum(*ax.get_xlim()), _quantum(*ax.get_ylim())
+        qx, qy = snap_quantum(*ax.get_xlim()), snap_quantum(*ax.get_ylim())
         if qx is None or qy is None:
             continue
         lx, ly = ax.get_xscale() == "linear", ax.get_yscale() == "linear"
@@ -242,7 +242,7 @@ MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
 def _runs(runs):
     """``runs`` as ``[(trajectory, label, color, marker)]``: a Trajectory, or ``(trajectory, label)``
     or ``(trajectory, label, role)`` with ``role`` a key of :data:`COLORS`."""
-    from .simulate import Trajectory
+    from .simulation import Trajectory
 
     if isinstance(runs, Trajectory):
         runs = [runs]
@@ -319,7 +319,7 @@ def phase_portrait(manifold, runs, *, pairs=None, bounds=None, k=300, title=None
     Parameters
     ----------
     manifold : the :class:`~ssmc.manifold.SafeManifold` the runs used (for ``X`` and ``D``).
-    runs : a :class:`~ssmc.simulate.Trajectory`, or a list of them or of ``(trajectory, label)``
+    runs : a :class:`~ssmc.simulation.Trajectory`, or a list of them or of ``(trajectory, label)``
         / ``(trajectory, label, role)`` (``role``: ``"robust"``, ``"nominal"``, ``"smc"``, ...,
         the fixed colours of :data:`COLORS`; otherwise :data:`PALETTE`).
     pairs : coordinate index pairs, one panel each (default :func:`default_pairs`).

@@ -19,7 +19,7 @@ import math
 import numpy as np
 from scipy.stats import qmc
 
-from .systems import SSMCError, check_number
+from .errors import SSMCError, check_number
 
 #: Default number of points a sampled check may evaluate.
 POINT_BUDGET = 2_000_000

@@ -12,28 +12,20 @@ Everything here is symbolic (sympy).  Numeric code is generated from these expre
 """
 from __future__ import annotations
 
-import math
-
 import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
 import sympy as sp
 
+from . import digits
+from .digits import rounded
+from .errors import SSMCError, SSMCWarning, as_real, check_symbols, real_states
+from .smoothness import smoothness
+from .symbolic import lambdify
+
 #: The time symbol shared by every time-varying expression of the package.
 t = sp.Symbol("t", real=True)
-
-
-class SSMCError(ValueError):
-    """A refused input: the base of every bad-input error the package raises.
-
-    The message names the object, the fault and what to do instead.  It is a ``ValueError``,
-    so code that catches ``ValueError`` keeps working.
-    """
-
-
-class SSMCWarning(UserWarning):
-    """A warning about a paper assumption or property that does not hold as stated."""
 
 
 def _matrix(value, shape, name):
@@ -46,114 +38,6 @@ def _matrix(value, shape, name):
     if M.shape != shape:
         raise SSMCError(f"{name}: expected shape {shape}, got {M.shape}")
     return M
-
-
-def check_number(name, value, *, positive=False, nonnegative=False):
-    """``value`` as a finite float, or a ``ValueError`` naming ``name`` and showing the value.
-
-    ``positive`` asks for ``> 0``, ``nonnegative`` for ``>= 0``.  Booleans are refused (``True``
-    is not a gain).
-    """
-    if isinstance(value, (bool, np.bool_)):
-        raise SSMCError(f"{name}: expected a number, got {value!r}")
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise SSMCError(f"{name}: expected a number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise SSMCError(f"{name}: must be finite, got {value!r}")
-    if positive and not v > 0:
-        raise SSMCError(f"{name}: must be > 0, got {value!r}")
-    if nonnegative and not v >= 0:
-        raise SSMCError(f"{name}: must be >= 0, got {value!r}")
-    return v
-
-
-def check_count(name, value, *, low=1, high=2 ** 62):
-    """``value`` as an int in ``[low, high]``, or an :class:`SSMCError` showing the value: a float
-    with a fraction (``2.7``) or a boolean is refused, not truncated."""
-    if isinstance(value, (bool, np.bool_)):
-        raise SSMCError(f"{name}: expected a whole number, got {value!r}")
-    try:
-        v = float(value)
-    except (TypeError, ValueError, OverflowError):
-        raise SSMCError(f"{name}: expected a whole number, got {value!r}") from None
-    if not math.isfinite(v) or v != math.floor(v):
-        raise SSMCError(f"{name}: expected a whole number, got {value!r}")
-    if not low <= v <= high:
-        raise SSMCError(f"{name}: must be between {low} and {high:.3g}, got {value!r}")
-    return int(v)
-
-
-_WARNED_NOT_REAL = set()
-
-
-def real_states(states):
-    """``states`` with every symbol that is not declared real replaced by the real symbol of the
-    same name, and the substitution (``{}`` if none).  The construction takes ``|x|``, ``sign``
-    and derivatives of them, which sympy can only print as numeric code for real symbols; a
-    state is a real number, so ``Symbol('x1')`` means ``Symbol('x1', real=True)`` here.  The
-    first time a name is replaced, an :class:`SSMCWarning` says so."""
-    import warnings
-
-    states = tuple(states)
-    bad = [s for s in states if isinstance(s, sp.Symbol) and s.is_real is not True]
-    if not bad:
-        return states, {}
-    sub = {s: sp.Symbol(s.name, real=True) for s in bad}
-    new = [s.name for s in bad if s.name not in _WARNED_NOT_REAL]
-    if new:
-        _WARNED_NOT_REAL.update(new)
-        warnings.warn(f"states: {', '.join(new)} not declared real; the real symbols of the same names are used "
-                      f"(sympy.symbols('{' '.join(s.name for s in bad)}', real=True))", SSMCWarning, stacklevel=3)
-    return tuple(sub.get(s, s) for s in states), sub
-
-
-def as_real(expr, sub):
-    """``expr`` (an expression, a matrix or a sequence of them) with the substitution of
-    :func:`real_states` applied (``expr`` itself when ``sub`` is empty)."""
-    if not sub or expr is None:
-        return expr
-    if isinstance(expr, (list, tuple)):
-        return type(expr)(as_real(e, sub) for e in expr)
-    if isinstance(expr, (int, float)):
-        return expr
-    return sp.sympify(expr).xreplace(sub)
-
-
-def check_symbols(name, expr, allowed, what="the states"):
-    """Refuse symbols of ``expr`` other than ``allowed``, naming them (and saying so when a
-    symbol only shares its name with an allowed one: sympy tells ``Symbol('x1')`` and
-    ``Symbol('x1', real=True)`` apart)."""
-    expr = sp.sympify(expr) if not isinstance(expr, sp.MatrixBase) else expr
-    extra = sorted(expr.free_symbols - set(allowed), key=str)
-    if not extra:
-        return
-    names = {str(a): a for a in allowed}
-    clash = [e for e in extra if str(e) in names]
-    if clash:
-        e = clash[0]
-        mine, state = e.assumptions0, names[str(e)].assumptions0
-        diff = sorted(k for k in set(mine) | set(state) if mine.get(k) != state.get(k) and k in ("real", "positive",
-                                                                                                 "integer", "finite"))
-        told = ", ".join(f"{k}={state.get(k)} for the state, {mine.get(k)} here" for k in diff) or "other assumptions"
-        raise SSMCError(f"{name}: the symbol {e} is not the state {e}: same name, other assumptions ({told}); "
-                        f"build every expression with the same state symbols, e.g. sympy.symbols('{e}', real=True)")
-    raise SSMCError(f"{name}: unknown symbols {[str(e) for e in extra]}; only {what} "
-                    f"{[str(a) for a in allowed]} may appear (substitute numbers for parameters)")
-
-
-def check_finite_vector(value, n, name):
-    """Return ``value`` as a float array of length ``n`` or raise a ``ValueError`` naming ``name``."""
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise SSMCError(f"{name}: expected {n} numbers, got {value!r}") from None
-    if arr.ndim != 1 or arr.shape[0] != n:
-        raise SSMCError(f"{name}: expected {n} numbers, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise SSMCError(f"{name}: every entry must be finite, got {arr.tolist()}")
-    return arr
 
 
 class Region:
@@ -169,7 +53,6 @@ class Region:
         self.constraints = tuple(as_real(sp.sympify(c), sub) for c in constraints)
         self.bounds = None if bounds is None else tuple((sp.sympify(lo), sp.sympify(hi)) for lo, hi in bounds)
         self.name = name
-        from . import digits      # (digits imports this module)
 
         digits.protect(*self.constraints, *(b for pair in (self.bounds or ()) for b in pair))
 
@@ -216,7 +99,6 @@ class Region:
         """Boolean mask: which of ``points`` (shape (..., n)) lie in the open region."""
         pts = np.asarray(points, dtype=float)
         if getattr(self, "_fn", None) is None:
-            from .symbolic import lambdify   # (symbolic -> digits -> systems: imported here)
 
             self._fn = lambdify([self.states], list(self.constraints), "numpy")
         cols = np.moveaxis(pts, -1, 0)
@@ -298,8 +180,6 @@ class UncertainSystem:
         derivatives on the box ``[-half_width, half_width]^n`` (:mod:`ssmc.smoothness`)."""
         import warnings
 
-        from .digits import rounded
-        from .smoothness import smoothness
 
         box = np.array([[-half_width, half_width]] * len(self.states))
         for name in ("f", "g"):
@@ -345,7 +225,6 @@ class UncertainSystem:
         """
         X = np.asarray(samples_x, dtype=float)
         T = np.asarray(samples_t, dtype=float)
-        from .symbolic import lambdify   # (symbolic -> digits -> systems: imported here)
 
         fd = lambdify([t, self.states], self.delta, "numpy")
         fD = lambdify([t, self.states], self.Delta_g, "numpy")

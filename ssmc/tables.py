@@ -1,4 +1,4 @@
-"""Tables and number formats: one place for everything the check table, the CLI and the book print.
+"""Tables and number formats: one place for everything the CLI, the check table and the book print.
 
 * :func:`markdown_table` -- a GitHub/MyST Markdown table from rows (dicts or objects);
 * :func:`sig` -- a number rounded to significant digits (glued numbers stay stable against
@@ -6,8 +6,7 @@
 * :func:`format_value` -- the compact text form of a check-table value;
 * :func:`fmt_x0` -- an initial condition as ``(3.5, 1.5)``;
 * :func:`fmt_number` -- a number for a message or the CLI (``1e+06``, ``0.0001``, ``-inf``);
-* :func:`fmt_tex` -- a number as TeX for a figure label (``5 \\cdot 10^{-5}``);
-* :func:`check_table` -- the Markdown table of :func:`ssmc.paper.check_rows`.
+* :func:`fmt_tex` -- a number as TeX for a figure label (``5 \\cdot 10^{-5}``).
 """
 from __future__ import annotations
 
@@ -15,7 +14,8 @@ import math
 
 import numpy as np
 
-from .systems import SSMCError
+from .errors import SSMCError
+
 
 def sig(value, digits=6):
     """``value`` rounded to ``digits`` significant digits (``None`` stays ``None``).
@@ -29,7 +29,6 @@ def sig(value, digits=6):
     if v == 0 or not math.isfinite(v):
         return v
     return float(f"{v:.{digits}g}")
-
 
 
 def markdown_table(rows, columns, formats=None, *, missing="", css_class=None):
@@ -97,7 +96,6 @@ def fmt_x0(x0, compact=False):
     return "(" + ("," if compact else ", ").join(f"{v:g}" for v in x0) + ")"
 
 
-
 def fmt_number(v, digits=6):
     """A number for a message: ``digits`` significant digits, ``inf``/``nan`` spelled out, and
     zero without a sign (``-0.0`` is a last-bit accident of the arithmetic, not a result)."""
@@ -119,23 +117,3 @@ def fmt_tex(v):
     if abs(m - round(m)) < 1e-9:
         m = round(m)
     return (f"10^{{{e}}}" if m == 1 else f"{m:g} \\cdot 10^{{{e}}}")
-
-
-def check_table(rows, digits=7):
-    """A Markdown table of :func:`ssmc.paper.check_rows` rows (or a subset).
-
-    Five narrow columns and a wide last one (``where. note``), so the table fits a book page.
-    ``kind`` says what a row is (:data:`ssmc.paper.KINDS`): ``computed`` (recomputed by the
-    package), ``reconstruction`` (how a wrong printed number arises; "agrees" there means the
-    reconstruction reproduces it), ``editorial`` (a reading of the text) or ``not printed`` (a
-    value the paper never states).  The paper's values are shown as printed
-    (:func:`ssmc.paper.paper_shown`: the row's ``paper_text``, e.g. ``487.5263`` or ``π/2``, else
-    up to 10 significant digits), the computed ones to ``digits``.
-    """
-    from .paper import paper_shown
-
-    out = [{"id": f"`{r.id}`", "kind": r.kind, "paper": paper_shown(r, 10, missing="(not printed)"),
-            "computed": format_value(r.computed, digits), "agrees": format_value(bool(r.agrees)),
-            "about": f"{r.where}. {r.note}"} for r in rows]
-    return markdown_table(out, [("id", "id"), ("kind", "kind"), ("paper", "paper"), ("computed", "computed"),
-                                ("agrees", "agrees"), ("about", "where, and why")], css_class="ssmc-checks")

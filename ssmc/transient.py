@@ -15,7 +15,7 @@ import warnings
 
 import numpy as np
 
-from .systems import check_finite_vector, check_number, SSMCError, SSMCWarning
+from .errors import check_finite_vector, check_number, SSMCError, SSMCWarning
 from . import digits
 from .digits import rounded
 
@@ -132,7 +132,7 @@ class TrigTransient:
     def check(self, manifold, x0, *, warn=True, samples=None):
         """Check P.1-P.3 for the initial condition ``x0``.
 
-        * P.2: ``phi(0) = sigma(x0)``; when it fails a :class:`~ssmc.systems.SSMCWarning` is
+        * P.2: ``phi(0) = sigma(x0)``; when it fails a :class:`~ssmc.errors.SSMCWarning` is
           issued (the remark on unknown initial conditions applies: ``sigma`` meets ``phi``
           only after a time ``T``).
         * P.3: ``phi(t) = 0`` for ``t >= t_f`` and ``phi`` continuous at ``t_f`` (a ``t_f``

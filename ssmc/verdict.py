@@ -1,4 +1,4 @@
-"""What a run did, in one word: the verdict, shared by :mod:`ssmc.simulate`, :mod:`ssmc.batch`
+"""What a run did, in one word: the verdict, shared by :mod:`ssmc.simulation`, :mod:`ssmc.batch`
 and :mod:`ssmc.maps`, so that a map cell and its single run agree.
 
 =========================  =====================================================================
@@ -34,7 +34,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import codegen
-from .systems import SSMCError
+from .errors import SSMCError
 
 #: The convergence radius as a fraction of the distance from the origin to ``X``.
 CONVERGENCE_FRACTION = 0.1

@@ -11,20 +11,21 @@ Everything expensive is built once per session:
 Under pytest-xdist (``make unit-test`` runs ``-n 2 --dist loadgroup``) a module-scoped fixture
 would be built once on *each* worker that runs a test of its module.  So the tests of a file
 that defines a module- (or class-) scoped fixture run together on one worker; the tests of the
-other files are spread one by one, which keeps both workers busy (``pytest_xdist_make_scheduler``
-below).
+other files are spread one by one, which keeps both workers busy: xdist's public
+``xdist_group`` mark, added by ``pytest_collection_modifyitems`` below.
 """
 from __future__ import annotations
 
 import re
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from ssmc import examples
 from ssmc.control import NominalController, RobustController, UnitSMC
-from ssmc.simulate import simulate
+from ssmc.simulation import simulate
 
 
 @pytest.fixture(scope="session")
@@ -120,21 +121,11 @@ def _shares_a_module_fixture(path):
     return _shares[path]
 
 
-@pytest.hookimpl(optionalhook=True)
-def pytest_xdist_make_scheduler(config, log):
-    """With ``--dist loadgroup``: every test file that defines a module- (or class-) scoped
-    fixture is one unit of work, so the fixture is built on one worker only (pytest-xdist
-    3.8's own ``xdist_group`` marks have no effect under pytest 9: it sets an attribute
-    pytest 9 no longer reads); the tests of the other files are spread one by one."""
-    if config.getvalue("dist") != "loadgroup":
-        return None
-    from xdist.scheduler import LoadGroupScheduling
-
-    class ModuleFixtureScheduling(LoadGroupScheduling):
-        def _split_scope(self, nodeid):
-            if nodeid.rfind("@") > nodeid.rfind("]"):      # an explicit xdist_group
-                return super()._split_scope(nodeid)
-            path = nodeid.split("::", 1)[0]
-            return path if _shares_a_module_fixture(config.rootpath / path) else nodeid
-
-    return ModuleFixtureScheduling(config, log)
+def pytest_collection_modifyitems(config, items):
+    """Under ``--dist loadgroup``: the tests of a file that defines a module- (or class-)
+    scoped fixture carry xdist's public ``xdist_group`` mark (the file's path), so the fixture
+    is built on one worker only; the tests of the other files are spread one by one."""
+    for item in items:
+        path = Path(str(item.path))
+        if _shares_a_module_fixture(path) and not any(True for _ in item.iter_markers("xdist_group")):
+            item.add_marker(pytest.mark.xdist_group(path.name))

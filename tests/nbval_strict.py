@@ -32,7 +32,7 @@ IMAGE_KEYS = ("image/png", "image/jpeg")
 #: a chattering trajectory whose pixels follow the last bits of libm.  Under ``make
 #: test-portable`` (``SSMC_NBVAL_PORTABLE=1``), and on any machine whose fingerprint
 #: (:func:`ssmc.memo.fingerprint`) differs, their pixels are not compared; their glued numbers
-#: are compared everywhere.  The README lists them with these reasons.
+#: are compared everywhere.  docs/guarantees.md lists them with these reasons.
 PORTABLE_IMAGE_EXCLUSIONS = {
     "fig1": "chapter 2, Figure 1: the SMC-without-phi run chatters along dD and enters D at a time "
             "that depends on the last bits",
@@ -148,7 +148,7 @@ def same_to_the_eye(png_a, png_b, levels=EYE_LEVELS, fraction=EYE_FRACTION):
     return float(off.mean()) <= fraction
 
 
-def _eye_matched(test, ref):
+def eye_matched(test, ref):
     """``test`` with each image that matches its stored counterpart to the eye replaced by the
     stored bytes (so nbval's byte comparison passes it); an image that does not match is kept."""
     out = []
@@ -199,7 +199,7 @@ def _compare_outputs(self, test, ref, skip_compare=None):
         also = () if portable_mode() else perturbation_sensitive_figures().get(self.fspath.basename, set())
         test, ref = _without_excluded_images(test, also), _without_excluded_images(ref, also)
         if not portable_mode():
-            test = _eye_matched(test, ref)
+            test = eye_matched(test, ref)
     if not _orig_compare(self, test, ref, skip):
         return False
     fresh, stored = glue_names(test), glue_names(ref)

@@ -8,8 +8,8 @@ import pytest
 from ssmc import batch, codegen, examples
 from ssmc.control import NominalController, RobustController, UnitSMC
 from ssmc.design import DesignError, auto_transient
-from ssmc.simulate import simulate
-from ssmc.systems import SSMCWarning
+from ssmc.simulation import simulate
+from ssmc.errors import SSMCWarning
 
 
 @pytest.fixture(scope="module")
@@ -42,6 +42,7 @@ def test_batch_equals_single_runs_bit_for_bit(ex2):
         assert res.reach_time[i] == pytest.approx(tr.summary.reach_time, abs=0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ctrl", [NominalController(), UnitSMC(q=0.5)])
 def test_batch_other_controllers_match(ex2, ctrl):
     X0 = np.array([[2.0, 1.0], [3.5, 1.5], [-2.0, 1.0]])
@@ -55,6 +56,7 @@ def test_batch_other_controllers_match(ex2, ctrl):
         assert res.entered_unsafe[0]
 
 
+@pytest.mark.slow
 def test_batch_early_stop_and_verdicts(ex3):
     x0 = np.array([ex3.initial_conditions[0]])
     res = batch.simulate_batch(ex3.manifold, UnitSMC(q=ex3.q), x0, 5.0, stop_on_unsafe=True)
@@ -107,6 +109,7 @@ def auto2(ex2):
     return design
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("x0", [(3.5, 1.5), (2.0, 1.0), (2.5, 1.25)])
 def test_auto_phi_is_safe_in_its_reaching_phase(ex2, auto2, x0):
     d = auto2(x0)
@@ -118,12 +121,14 @@ def test_auto_phi_is_safe_in_its_reaching_phase(ex2, auto2, x0):
     assert tr.summary.min_barrier_margin == pytest.approx(d.margin, abs=1e-9)
 
 
+@pytest.mark.slow
 def test_auto_phi_beats_or_matches_the_paper(ex2, auto2):
     for x0 in ex2.initial_conditions:
         d = auto2(x0)
         assert d.paper_margin is not None and d.margin >= d.paper_margin - 1e-9
 
 
+@pytest.mark.slow
 def test_auto_phi_refuses_when_no_beta_is_safe(ex2):
     # outside X below D, heading up: a family squeezed to beta in [9, 10] cannot keep the reaching
     # phase out of D, or gives no safe, converged run; either way nothing unsafe is returned
@@ -131,6 +136,7 @@ def test_auto_phi_refuses_when_no_beta_is_safe(ex2):
         auto_transient(ex2, (2.0, -1.2), beta_range=(9.0, 10.0), scan=3, horizon=2.0)
 
 
+@pytest.mark.slow
 def test_auto_phi_vector_family(ex3):
     # grid=3: the detour candidates r_j in {0, 2, 4} (default 9 x 9); the design returned is the
     # same as with the default grid (beta = (-1.074, 1.687), margin 0.9007), at a third of the cost

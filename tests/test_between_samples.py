@@ -11,7 +11,8 @@ import sympy as sp
 from ssmc.checks import check_design
 from ssmc.energy import ControlBarrierFunction, EnergyFunction
 from ssmc.manifold import SafeManifold
-from ssmc.systems import Region, SSMCError, SSMCWarning, UncertainSystem, t
+from ssmc.systems import Region, UncertainSystem, t
+from ssmc.errors import SSMCError, SSMCWarning
 
 x1, x2 = sp.symbols("x1 x2", real=True)
 H = 1 / (1 - (x1 - 2) ** 2) + 1 / (1 - x2 ** 2)          # poles on dX, X = (1, 3) x (-1, 1)
@@ -46,6 +47,7 @@ def test_a_needle_of_D_through_dX_between_the_face_samples_is_refused():
                            unsafe_level=((x1 - 2.25) / 0.65) ** 2 + ((x2 - 0.0123) / 1e-4) ** 2 - 1)
 
 
+@pytest.mark.slow
 def test_a_check_over_no_point_of_D_is_inconclusive():
     """D thinner than the sample's spacing (2e-5 across, the grid's spacing is 0.01): no sample
     point lies in D, so CBF (i) looked at nothing and is "inconclusive", never "holds"."""
@@ -59,6 +61,7 @@ def test_a_check_over_no_point_of_D_is_inconclusive():
     assert r.holds is True and " 0 points" not in r.evidence
 
 
+@pytest.mark.slow
 def test_c4_at_a_corner_of_dD_is_not_certified_and_says_so():
     """D a diamond |x1 - 2| + |x2 - 0.3| < 0.5: the nearest point of dD to the origin is its
     corner (1.5, 0.3), where 2x is no multiple of any gradient of d.  c4 comes out right (2.34),
@@ -74,6 +77,7 @@ def test_c4_at_a_corner_of_dD_is_not_certified_and_says_so():
     assert r.holds is True and "KKT point" in r.evidence
 
 
+@pytest.mark.slow
 def test_the_time_bound_is_sampled_over_the_horizon_and_rows_name_their_domain():
     """delta = sin(t) with rho(t) = 1 for t <= 2 pi and 0.5 after (a bound that only fails after
     one period): over [0, 2 pi] the row holds, over a 15 s horizon it fails, and each row says
@@ -87,11 +91,12 @@ def test_the_time_bound_is_sampled_over_the_horizon_and_rows_name_their_domain()
     assert "inside X only" in long.evidence
 
 
+@pytest.mark.slow
 def test_states_not_declared_real_are_accepted_with_one_warning():
     """Example 2's f written with plain symbols (no real=True), |x2| included: the real symbols of
     the same names are used, with one warning, and the design and a run work as with real ones."""
     from ssmc.control import NominalController
-    from ssmc.simulate import simulate
+    from ssmc.simulation import simulate
 
     y1, y2 = sp.symbols("y1 y2")                 # fresh names: the warning is once per name
     s = (sp.Rational(4, 5) + sp.Rational(1, 5) * sp.exp(-100 * sp.Abs(y2))) * sp.tanh(10 * y2) + y2
@@ -110,13 +115,14 @@ def test_states_not_declared_real_are_accepted_with_one_warning():
     assert np.all(np.isfinite(run.x)) and run.summary.steps == 5000
 
 
+@pytest.mark.slow
 def test_a_run_that_crosses_g0_0_outside_the_checked_box_lists_it():
     """g = (x1 - 12, 0) with V = x1^2 + x2^2: outside X, g0 = (4 x1 - 24)(x1 - 12) vanishes at
     x1 = 6 and x1 = 12, beyond the box the design check samples, which finds g0 non-singular.
     The unit SMC from (13, 3), carried by f = -x toward the origin, crosses x1 = 12: the loop
     sees det g0 change sign, and the run's failed hypotheses say where; |u| reaches 1e5 there."""
     from ssmc.control import UnitSMC
-    from ssmc.simulate import simulate
+    from ssmc.simulation import simulate
 
     S = UncertainSystem((x1, x2), f=[-x1, -x2], g=[[x1 - 12], [0]], delta=[0], rho=0)
     cbf = ControlBarrierFunction((x1, x2), B, box(), eps=sp.exp(-4), unsafe_level=H - 4)
@@ -138,13 +144,14 @@ def test_a_run_that_crosses_g0_0_outside_the_checked_box_lists_it():
     assert not [h for h in s.hypotheses if h["name"] == "g0 non-singular along the run"]
 
 
+@pytest.mark.slow
 def test_a_verdict_that_is_an_artefact_of_the_step_says_so():
     """f = (-3000 x1, -x2): the stiff mode makes Euler unstable at dt = 1e-3 (|1 - 3| > 1).  The
     run "diverged", and simulate reruns it at dt/2, where it is safe and converged: the reason
     says that the verdict depends on the step, and the verdict itself stays one of the five.  At
     dt = 5e-4 the run is safe and converged, with no step check."""
     from ssmc.control import NominalController
-    from ssmc.simulate import simulate
+    from ssmc.simulation import simulate
 
     M = manifold(H - 4, f=(-3000 * x1, -x2))
     with warnings.catch_warnings():
@@ -163,12 +170,13 @@ def test_a_verdict_that_is_an_artefact_of_the_step_says_so():
     assert s.verdict == "diverged" and s.step_check is None and "dt/2" not in s.reason
 
 
+@pytest.mark.slow
 def test_euler_instability_of_a_stable_mode_is_warned_before_the_run():
     """The Jacobian of f + g u_nom at x0 has the eigenvalue -3000: Euler multiplies that mode by
     |1 - 3000 dt| per step, 2 at dt = 1e-3, so simulate warns before running and names the
     largest stable step, 2/3000; at dt = 5e-4 (|1 - 1.5| < 1) it says nothing."""
     from ssmc.control import NominalController
-    from ssmc.simulate import simulate
+    from ssmc.simulation import simulate
 
     M = manifold(H - 4, f=(-3000 * x1, -x2))
     with pytest.warns(SSMCWarning, match=r"dt = 0\.001 is beyond Euler's stability at x0 = \[0\.5, 2\.0\].*"
@@ -179,6 +187,7 @@ def test_euler_instability_of_a_stable_mode_is_warned_before_the_run():
         simulate(M, NominalController(), (0.5, 2.0), 0.01, 5e-4, step_check=False)
 
 
+@pytest.mark.slow
 def test_a_map_of_an_unstable_drift_system_agrees_cell_by_cell_with_simulate():
     """f = (0.3 x1, -x2), g = (0, 1): the input does not reach the unstable mode x1.  From a start
     near the origin the state first enters the convergence ball (x2 decays), then x1 takes it out
@@ -188,7 +197,7 @@ def test_a_map_of_an_unstable_drift_system_agrees_cell_by_cell_with_simulate():
     from ssmc import batch, maps
     from ssmc.control import NominalController
     from ssmc.examples import Problem
-    from ssmc.simulate import simulate
+    from ssmc.simulation import simulate
     from ssmc.verdict import convergence_radius
 
     M = manifold(H - 4, f=(sp.Rational(3, 10) * x1, -x2))
@@ -209,6 +218,7 @@ def test_a_map_of_an_unstable_drift_system_agrees_cell_by_cell_with_simulate():
     assert len(lied) >= 4                      # cells near the origin: "converged" at the ball, not at T
 
 
+@pytest.mark.slow
 def test_a_run_at_rest_inside_the_convergence_radius_is_not_converged():
     """X = (100, 102) x (-1, 1) is far from the origin, so the convergence radius is 10.
     f = (x2, -x2 - x1 (x1 - 3)), g = (0, x1 - 3): the nominal run from (3.5, 0.5) comes to
@@ -216,7 +226,7 @@ def test_a_run_at_rest_inside_the_convergence_radius_is_not_converged():
     and the reason says where it came to rest.  The same rule judges batches and maps."""
     from ssmc import batch
     from ssmc.control import NominalController
-    from ssmc.simulate import simulate
+    from ssmc.simulation import simulate
 
     X = Region.box((x1, x2), [(100, 102), (-1, 1)])
     h = 1 / (1 - (x1 - 101) ** 2) + 1 / (1 - x2 ** 2)
@@ -246,6 +256,7 @@ def _wall():
     return manifold(WALL, f=(x1, -50 * x2), lam=10, kappa=-1)
 
 
+@pytest.mark.slow
 def test_a_thin_wall_crossed_between_two_steps_is_entered():
     """No step of the run lies in the wall (the smallest margin over the steps is positive), but
     the segment between two of them crosses it: the run entered D, at a time on that segment
@@ -253,7 +264,7 @@ def test_a_thin_wall_crossed_between_two_steps_is_entered():
     a step lies in the wall: the same verdict."""
     from ssmc import metrics
     from ssmc.control import NominalController
-    from ssmc.simulate import simulate
+    from ssmc.simulation import simulate
 
     M = _wall()
     D = M.energy.cbf.unsafe
@@ -278,12 +289,13 @@ def test_a_thin_wall_crossed_between_two_steps_is_entered():
     assert s.step_check["first_unsafe_time"] >= s.first_unsafe_time - 1e-3
 
 
+@pytest.mark.slow
 def test_a_batch_and_a_recorded_run_find_the_crossing_between_steps():
     """The same rule in simulate_batch (which keeps a few states of each run and repeats the
     stretches that could cross D) and in a run recorded every 50th step: the same crossing time."""
     from ssmc.batch import simulate_batch
     from ssmc.control import NominalController
-    from ssmc.simulate import simulate
+    from ssmc.simulation import simulate
 
     M = _wall()
     with warnings.catch_warnings():
@@ -336,13 +348,14 @@ def test_the_polygon_minimum_is_below_a_dense_sampling_of_each_segment():
         assert metrics.boundary_distance(D, A[j] + t * (B[j] - A[j])).value == pytest.approx(found[0], abs=1e-15)
 
 
+@pytest.mark.slow
 def test_an_input_gain_bound_that_holds_in_X_and_fails_where_the_run_goes_is_reported():
     """Delta_g = -x1^2 / 10 satisfies |Delta_g| <= eps = 0.9 and lambda_min >= mu = -0.9 on X
     (x1 < 3), but beyond x1 = sqrt(10) the input's sign flips (1 + Delta_g < 0).  check_design
     samples X and says so ("inside X only"); the run from (2.9, 0) leaves X under the unstable
     drift 0.3 x1, and simulate reports the bound exceeded along the run, where the state went."""
     from ssmc.control import NominalController
-    from ssmc.simulate import simulate
+    from ssmc.simulation import simulate
 
     M = manifold(H - 4, f=(sp.Rational(3, 10) * x1, -x2), Delta_g=[[-x1 ** 2 / 10]], eps=0.9, mu=-0.9,
                  lam=10, kappa=-1)
@@ -355,6 +368,7 @@ def test_an_input_gain_bound_that_holds_in_X_and_fails_where_the_run_goes_is_rep
     assert s.bounds["lambda_min(sym Delta_g) >= mu"]["excess"] > 0.1
 
 
+@pytest.mark.slow
 def test_maps_and_batches_say_how_their_verdicts_were_obtained():
     """A map's and a batch's verdicts name the rule they were obtained by: along the run, every
     step and every segment that could reach D; a positive conv_tol says it is not sound."""
@@ -376,6 +390,7 @@ def test_maps_and_batches_say_how_their_verdicts_were_obtained():
     assert m.how.startswith("9 of 9 grid points run") and "again at dt/2" in m.how
 
 
+@pytest.mark.slow
 def test_a_polygon_along_a_flat_dD_is_searched_in_bounded_work():
     """D a superellipse ((x1 - 2)/0.5)^8 + ((x2 - 0.7)/0.2)^8 < 1, flat to eighth order at its
     bottom (2, 0.5); a segment along x2 = 0.5 across that point lies on dD within rounding: no piece

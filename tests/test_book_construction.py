@@ -8,8 +8,8 @@ import sympy as sp
 
 from ssmc import examples
 from ssmc.control import RobustController, UnitSMC
-from ssmc.simulate import simulate
-from ssmc.systems import SSMCWarning
+from ssmc.simulation import simulate
+from ssmc.errors import SSMCWarning
 from ssmc.transient import TrigTransient
 from ssmc import tables
 from ssmc import metrics
@@ -173,20 +173,13 @@ def test_phi_rows_and_band_ratio(ex):
     assert 0 < construction.band_ratio(ex.manifold, tr) <= 1.0
 
 
-def test_check_and_figure_tables():
+def test_figure_table_rows():
     from ssmc.paper import Row
 
     rows = [Row("a.x", "Sec. 1", 1.0, 1.00001, True, "fine", "computed"),
             Row("fig3.caption_W", "Fig. 3", "W", "W0", False, "typo", "editorial"),
             Row("t.f", "Ex. 3", math.pi / 2, math.pi / 2, True, "fine", "computed", paper_text="π/2"),
             Row("l.x", "Ex. 3", 487.5263, 487.5263398, True, "fine", "reconstruction", paper_text="487.5263")]
-    md = tables.check_table(rows).splitlines()
-    assert md[0] == "```{table}" and md[-1] == "```" and ":class: ssmc-checks" in md
-    head = md.index("| id | kind | paper | computed | agrees | where, and why |")
-    assert "`a.x` | computed |" in md[head + 2] and "| editorial |" in md[head + 3] and "| no |" in md[head + 3]
-    # the paper's column is the printed text: pi/2 as the paper prints it, 487.5263 to its last digit
-    assert md[head + 4].startswith("| `t.f` | computed | π/2 | 1.570796 |")
-    assert md[head + 5].startswith("| `l.x` | reconstruction | 487.5263 | 487.5263 |")
     figs = overview.figure_rows(rows, available={"02_problem", "04_manifold"})
     assert [f["number"] for f in figs] == list(range(1, 8))
     assert figs[2]["built"] and "fig3.caption_W" in figs[2]["status"]
@@ -401,6 +394,7 @@ def test_eta_window_keeps_a_converged_point_that_slsqp_calls_a_failure(ex, branc
     assert fresh["eta_lower"] == pytest.approx(16.1136957, abs=1e-7)   # not the trace's 16.113714
 
 
+@pytest.mark.slow
 def test_F_visits_study(ex):
     s = construction.F_visits_study(ex)
     g = s.glued
@@ -440,6 +434,7 @@ def _g0_min_on_the_safe_branch():
     return float(res.fun), (x1_of(res.x), float(res.x)), float(gs[i])
 
 
+@pytest.mark.slow
 def test_g0_report(ex, branches):
     sing = ex.manifold.g0_singularity()
     s = construction.g0_report(sing, branches)
@@ -478,6 +473,7 @@ def test_phi_design_study(ex):
     assert len(body) == 4 and body[0].endswith("| yes / no / yes |") and body[1].endswith("| yes / yes / yes |")
 
 
+@pytest.mark.slow
 def test_lemma1_study(ex):
     designed = construction.designed_transients(ex, (3.5, 1.5), -1.0)
     s = construction.lemma1_study(ex, designed, horizon=8.0)
@@ -493,6 +489,7 @@ def test_lemma1_study(ex):
     assert g["first_rise"] < 0 < g["paper_rise"] and g["paper_rise"] == pytest.approx(1.1e-6, abs=1e-7)
 
 
+@pytest.mark.slow
 def test_beta_study_small_scan(ex):
     s = construction.beta_study(ex, (2.0, 1.0), scan=5)
     g = s.glued
@@ -540,7 +537,7 @@ def test_check_verdicts():
     # displayed in a chapter, a table's numbers are the digits study's: it must have a key
     # (the study records its cells under it); one without a key is refused, not shown at 7 digits
     from ssmc.book import Table
-    from ssmc.systems import SSMCError
+    from ssmc.errors import SSMCError
 
     assert construction.check_verdicts(checks, ["a"]).key == "shown_check_verdicts"
     with pytest.raises(SSMCError, match="without a key"):

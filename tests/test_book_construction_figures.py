@@ -9,8 +9,8 @@ from matplotlib.path import Path
 from ssmc import examples
 from ssmc.control import RobustController, UnitSMC
 from ssmc.plotting import COLORS, save, use_style
-from ssmc.simulate import simulate
-from ssmc.systems import SSMCWarning
+from ssmc.simulation import simulate
+from ssmc.errors import SSMCWarning
 from ssmc import metrics
 from ssmc.book import construction
 from ssmc.book.plots import construction_figures
@@ -111,6 +111,7 @@ def test_X_minus_F_and_dD0(ex):
 
 
 # --------------------------------------------------------------------------- the figures
+@pytest.mark.slow
 def test_figure1_has_both_manifolds_and_the_three_trajectories(ex, design, runs):
     fig = construction_figures.figure1(ex, design, *runs, k=200)
     assert isinstance(fig, Figure) and len(fig.axes) == 2
@@ -185,6 +186,7 @@ def test_time_figures(ex):
 
 
 # --------------------------------------------------------------------------- determinism
+@pytest.mark.slow
 @pytest.mark.parametrize("fmt", ["png", "svg"])
 def test_saved_figure_bytes_are_deterministic(ex, tmp_path, fmt):
     paths = []

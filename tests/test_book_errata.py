@@ -118,6 +118,7 @@ def test_figure4_and_first_transient(ex2):
     assert out["e_tf_consistent"] == pytest.approx(2 * math.atan(3.25))
 
 
+@pytest.mark.slow
 def test_nominal_item4_and_step(ex2):
     out = errata.nominal_item4_and_step(ex2)
     assert out["e_sl1"] > 0 and out["e_sl2"] > 0 and out["e_rise1"] > 0 and out["e_rise2"] > 0
@@ -127,6 +128,7 @@ def test_nominal_item4_and_step(ex2):
     assert verdicts[2] == "safe" and all(v.startswith("enters $\\mathcal{D}$") for v in verdicts[:2] + verdicts[3:])
 
 
+@pytest.mark.slow
 def test_nominal_step_dependence(ex2):
     from ssmc.book import example_runs
     steps = example_runs.example2_step_runs(ex2)
@@ -171,6 +173,7 @@ def test_eq14_sign_and_sigma(ex3):
     assert 0 <= out["e_sig_diff"] < 0.01
 
 
+@pytest.mark.slow
 def test_g0_singular(ex2):
     """g0 = d sigma/dx2 of Example 2 changes sign on a curve down the left side of X, outside F."""
     out = errata.g0_singular(ex2, [Row("ex2.g0_singular", "Sec. III-A", "x", "y", False, "", "computed")])
@@ -194,7 +197,7 @@ def test_g0_singular(ex2):
 def test_signed_smc_run_minus_is_the_generated_loop(ex2):
     """sign = -1 is UnitSMC's Euler step, bit for bit; sign = +1 leaves the origin."""
     from ssmc.control import UnitSMC
-    from ssmc.simulate import simulate
+    from ssmc.simulation import simulate
     x0 = (3.5, 1.5)
     t, x, status = errata.signed_smc_run(ex2, x0, -1, 0.05)
     ref = simulate(ex2.manifold, UnitSMC(q=ex2.q, gamma=ex2.gamma), x0, 0.05)
@@ -256,6 +259,7 @@ def test_book_documents_and_figure_table():
     assert "| (not in the book yet) | not rebuilt yet |" in lines[3]
 
 
+@pytest.mark.slow
 def test_signed_smc_verdicts_at_two_steps(ex2, ex3):
     """+k leaves the origin at both steps and never enters D; with -k, the runs from (2, 1) and
     Example 3's enter D at both steps, the one from (2.5, 1.25) only at half the step (a jump of

@@ -17,6 +17,10 @@ HALF = 5e-5              # half the paper's Euler step
 FINAL_NORM = 0.05        # "converges": ||x|| at the end of the horizon (observed ~5e-3)
 EX2_ICS = [(3.5, 1.5), (2.0, 1.0), (2.5, 1.25)]
 
+#: Every test here builds or reads a study at the chapter's size, or starts processes.
+pytestmark = pytest.mark.slow
+
+
 
 @pytest.fixture(scope="module")
 def ex2():

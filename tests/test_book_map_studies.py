@@ -26,6 +26,9 @@ from ssmc.book.plots import map_figures
 
 from figure_checks import draw
 
+#: Every test here builds or reads a study at the chapter's size, or starts processes.
+pytestmark = pytest.mark.slow
+
 SMALL = [(0.9, 3.1), (-1.1, 1.6)]
 ZOOM = [(0.9, 3.1), (-1.1, 1.1)]
 KZ = 23
@@ -406,7 +409,7 @@ def test_the_disturbance_sweep_section(ex2, monkeypatch):
 def test_runs_figure_legends_stay_off_the_data(ex2):
     """Every panel's legend of the single-runs figure lies below its axes, not over the runs."""
     from ssmc.control import UnitSMC
-    from ssmc.simulate import simulate
+    from ssmc.simulation import simulate
 
     tr = simulate(ex2.manifold, UnitSMC(ex2.q), (1.1, 0.6), 0.3, record_every=10)
     steps = [(simulate(ex2.manifold, UnitSMC(ex2.q), (2.0, 1.0), 0.3, dt=dt), map_figures.step_label(dt, ex2.dt))
@@ -441,7 +444,7 @@ def test_single_runs_figure_names_the_design_that_supplies_phi(ex2):
     from types import SimpleNamespace
 
     from ssmc.control import UnitSMC
-    from ssmc.simulate import simulate
+    from ssmc.simulation import simulate
 
     tr = simulate(ex2.manifold, UnitSMC(ex2.q), (2.0, 1.0), 0.05, record_every=10)
     runs = SimpleNamespace(on_arc={ex2.dt: tr}, trap_auto=tr, trap_map=tr, steps={ex2.dt: tr, ex2.dt / 2: tr})

@@ -2,7 +2,7 @@
 import pytest
 
 from ssmc.book import status
-from ssmc.systems import SSMCError
+from ssmc.errors import SSMCError
 
 
 def test_every_pin_is_exact_and_installed():

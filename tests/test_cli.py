@@ -21,6 +21,7 @@ def run(*args, env=None):
     return p.returncode, p.stdout, p.stderr
 
 
+@pytest.mark.slow
 def test_check_json_contract(tmp_path):
     """A real process, with a HOME that cannot be written (matplotlib's config goes to a private
     temporary directory).  The rows come from the cache the suite shares (``ssmc.memo``;
@@ -95,6 +96,7 @@ def test_simulate_example3_smc_enters_D(cli_main):
     assert d["entered_unsafe"] is True and 0 < d["first_unsafe_time"] < 0.1 and d["min_barrier_margin"] < 0
 
 
+@pytest.mark.slow
 def test_simulate_paper_phi_warns_about_P2():      # a real process: its own warning filters and stderr
     rc, out, err = run("simulate", "example2", "--x0", "3.5", "1.5", "--horizon", "1")
     assert rc == 0
@@ -170,12 +172,13 @@ def test_an_overflowing_start_ends_in_one_verdict_not_a_traceback(cli_main):
     assert d["verdict"] in ("diverged", "numerical failure", "safe, not converged")
 
 
+@pytest.mark.slow
 def test_the_cli_records_sparsely_but_its_margin_is_over_every_step(ex2, cli_main):
     import warnings
 
     from ssmc.control import RobustController
-    from ssmc.simulate import simulate
-    from ssmc.systems import SSMCWarning
+    from ssmc.simulation import simulate
+    from ssmc.errors import SSMCWarning
 
     rc, out, err = cli_main("simulate", "example2", "--x0", "3.5", "1.5", "--horizon", "4", "--json")
     assert rc == 0, err

@@ -63,6 +63,7 @@ def test_refusals_are_one_line_with_status_2(cli_main, args, fragment):
     assert "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_json_is_strict_and_complete():      # a real process
     rc, out, err = run("example2", "--controller", "robust", "--grid", "4", "--horizon", "1", *SMALL, "--json")
     assert rc == 0, err
@@ -80,6 +81,7 @@ def test_json_is_strict_and_complete():      # a real process
     assert "ssmc: design: chunk 5/5 done" in err and "ssmc: map: chunk 2/2 done" in err
 
 
+@pytest.mark.slow
 def test_cli_on_local_workers_gives_the_local_map(cli_main, tmp_path):
     args = ["map", "example2", "--controller", "smc", "--grid", "5", "--horizon", "1", *SMALL, "--json"]
     rc, out, err = cli_main(*args)
@@ -110,7 +112,7 @@ def test_plot_map_any_n(name, k):
     import warnings
 
     from ssmc import examples
-    from ssmc.systems import SSMCWarning
+    from ssmc.errors import SSMCWarning
 
     ex = examples.get(name)
     b = ex.manifold.region.bounds_float()

@@ -18,7 +18,7 @@ import pytest
 
 from ssmc import batch, codegen, maps
 from ssmc.control import UnitSMC
-from ssmc.systems import SSMCError, SSMCWarning
+from ssmc.errors import SSMCError, SSMCWarning
 
 distributed = pytest.importorskip("distributed")
 
@@ -45,6 +45,7 @@ def _assert_same_result(a, b):
         assert getattr(a, f) == getattr(b, f), f
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", maps.KINDS)
 def test_dask_map_equals_local_map(ex2, client, kind):
     local = maps.safety_map(ex2, kind, SMALL, 6, horizon=HORIZON)
@@ -69,6 +70,7 @@ def test_dask_map_equals_local_map(ex2, client, kind):
         assert len(done) > 2   # really split
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("chunks", [1, 5, 1000])
 def test_simulate_batch_any_chunk_size(ex2, client, chunks):
     pts, _ = batch.grid(SMALL, 5)
@@ -84,6 +86,7 @@ def test_simulate_batch_any_chunk_size(ex2, client, chunks):
     assert len(seen) == -(-len(pts) // chunks)
 
 
+@pytest.mark.slow
 def test_workers_build_the_loop_from_the_shipped_source(ex2, tmp_path):
     """Workers whose cache is empty (their own SSMC_CACHE_DIR) write, verify and compile the module."""
     wcache = tmp_path / "worker-cache"
@@ -101,6 +104,7 @@ def test_workers_build_the_loop_from_the_shipped_source(ex2, tmp_path):
     _assert_same_result(local.result_half, dist.result_half)
 
 
+@pytest.mark.slow
 def test_no_dask_without_a_client():
     code = ("import sys, warnings\n"
             "from ssmc import batch, examples, maps\n"
@@ -136,10 +140,11 @@ def test_bad_client_and_chunks_are_refused(ex2):
 
 
 def test_bad_chunks_with_a_client(ex2, client):
-    with pytest.raises(SSMCError, match="chunks: expected a whole number >= 1"):
+    with pytest.raises(SSMCError, match="chunks: must be between 1 and"):
         batch.simulate_batch(ex2.manifold, UnitSMC(q=ex2.q), np.array([[3.0, 1.0]]), 0.01, client=client, chunks=0)
 
 
+@pytest.mark.slow
 def test_unreachable_scheduler_is_one_error_naming_it():
     from ssmc import cluster
 

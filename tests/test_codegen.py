@@ -16,8 +16,9 @@ import sympy as sp
 import ssmc
 from ssmc import batch, codegen, codegen_runtime, loop_template
 from ssmc.control import LoopArgs, NominalController, RobustController, UnitSMC, loop_args
-from ssmc.simulate import simulate
-from ssmc.systems import SSMCWarning, t
+from ssmc.simulation import simulate
+from ssmc.systems import t
+from ssmc.errors import SSMCWarning
 from ssmc.transient import TrigTransient
 
 from three_inputs import three_input_problem  # noqa: E402
@@ -55,6 +56,7 @@ def test_template_parses_and_is_a_plain_module():
     assert isinstance(loop_template.sontag_numerator(1.0, 2.0, 2.0), float)
 
 
+@pytest.mark.slow
 def test_generated_sources_parse_without_markers(ex2, ex3, three):
     for man in (ex2.manifold, ex3.manifold, three["manifold"]):
         src = codegen.generate_source(man)
@@ -67,28 +69,28 @@ def test_generated_sources_parse_without_markers(ex2, ex3, three):
 
 def test_template_text_is_part_of_the_cache_key(ex2, monkeypatch):
     key = codegen.model_key(ex2.manifold)
-    assert codegen._TEMPLATE_SOURCE == TEMPLATE.read_text()
-    monkeypatch.setattr(codegen, "_TEMPLATE_SOURCE", codegen._TEMPLATE_SOURCE + "\n# edited\n")
+    assert codegen.TEMPLATE_SOURCE == TEMPLATE.read_text()
+    monkeypatch.setattr(codegen, "TEMPLATE_SOURCE", codegen.TEMPLATE_SOURCE + "\n# edited\n")
     assert codegen.model_key(ex2.manifold) != key
     monkeypatch.undo()
     assert codegen.model_key(ex2.manifold) == key
-    monkeypatch.setattr(codegen, "_CLOSED_FORM_M", 0)
+    monkeypatch.setattr(codegen, "CLOSED_FORM_M", 0)
     assert codegen.model_key(ex2.manifold) != key
 
 
 def test_fill_checks_the_markers():
-    src = codegen._TEMPLATE_SOURCE
+    src = codegen.TEMPLATE_SOURCE
     const = {"N": "2", "M": "1", "E_SIZE": "7", "DY_SIZE": "7", "F_LEVEL": "0.0"}
     blocks = set(re.findall(r"^ *# @begin (\w+)$", src, re.M))
     snippets = {name: [] for name in set(re.findall(r"^ *(?:pass  )?# @insert (\w+)$", src, re.M)) - blocks}
     assert blocks == {"evaluate", "control", "xdot"}
-    out = codegen._fill(src, const, snippets)
+    out = codegen.fill_template(src, const, snippets)
     ast.parse(out)
     assert "pass" in out                                              # empty snippets leave the pass
     with pytest.raises(ValueError, match="no snippet or block named 'nothing'"):
-        codegen._fill(src.replace("# @insert load_phi", "# @insert nothing", 1), const, snippets)
+        codegen.fill_template(src.replace("# @insert load_phi", "# @insert nothing", 1), const, snippets)
     with pytest.raises(ValueError, match="never inserted: spare"):
-        codegen._fill(src, const, snippets | {"spare": ["x = 1"]})
+        codegen.fill_template(src, const, snippets | {"spare": ["x = 1"]})
 
 
 # --------------------------------------------------------------------------- the Sontag formula
@@ -168,6 +170,7 @@ def _problems(ex2, ex3, three):
             "three": (three["manifold"], three["x0"], three["phi"], three["q"], 1e-3)}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["example2", "example3", "three"])
 @pytest.mark.parametrize("kind", ["robust", "nominal", "smc", "robust_bl"])
 def test_euler_steps_of_closed_loop_reproduce_run(ex2, ex3, three, name, kind):
@@ -195,6 +198,7 @@ def test_three_inputs_uses_the_general_path(three):
     assert "solve(_A, _rhs, _sol, _wa, _wr)" in src and "_det =" not in src
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("disturbance", [True, False])
 def test_three_inputs_numba_and_python_agree(three, disturbance):
     """The same generated source, compiled and interpreted.  This barrier's derivatives hold
@@ -281,6 +285,7 @@ def _rel(a, b):
     return np.linalg.norm(a - b) / nb if nb > 0 else np.linalg.norm(a)
 
 
+@pytest.mark.slow
 def test_three_inputs_closed_loop_matches_an_independent_evaluation(three):
     man = three["manifold"]
     mod = codegen.load(man, "numba")
@@ -311,6 +316,7 @@ def test_three_inputs_closed_loop_matches_an_independent_evaluation(three):
     assert worst < 1e-9
 
 
+@pytest.mark.slow
 def test_three_inputs_singular_g0(three):
     man = three["manifold"]
     mod = codegen.load(man, "numba")
@@ -325,11 +331,11 @@ def test_three_inputs_singular_g0(three):
 
 
 def test_general_path_agrees_with_the_closed_forms(ex3, three, monkeypatch, tmp_path):
-    """Lowering codegen._CLOSED_FORM_M makes the m = 2 problem use Gaussian elimination too."""
+    """Lowering codegen.CLOSED_FORM_M makes the m = 2 problem use Gaussian elimination too."""
     monkeypatch.setenv("SSMC_CACHE_DIR", str(tmp_path))
     man = ex3.manifold
     closed = codegen.load(man, "python")
-    monkeypatch.setattr(codegen, "_CLOSED_FORM_M", 0)
+    monkeypatch.setattr(codegen, "CLOSED_FORM_M", 0)
     general = codegen.load(man, "python")
     assert general is not closed and "solve(_A, _rhs" in Path(general.__file__).read_text()
     rng = np.random.default_rng(5)
@@ -350,7 +356,7 @@ def test_three_inputs_det_g0_along_the_run_is_the_determinant(three):
     import warnings
 
     from ssmc.symbolic import SplitFunction
-    from ssmc.systems import SSMCWarning
+    from ssmc.errors import SSMCWarning
 
     man = three["manifold"]
     x0 = np.asarray(three["x0"], dtype=float)

@@ -18,8 +18,9 @@ import pytest
 import sympy as sp
 
 from ssmc.control import NominalController, RobustController, UnitSMC
-from ssmc.simulate import simulate
-from ssmc.systems import SSMCWarning, t
+from ssmc.simulation import simulate
+from ssmc.systems import t
+from ssmc.errors import SSMCWarning
 from ssmc import continuous
 from ssmc.book import robustness_studies
 
@@ -45,6 +46,7 @@ def _controllers(ex, x0):
 
 
 # ============================================================================= the vector field
+@pytest.mark.slow
 @pytest.mark.parametrize("x0", EX2_X0S + [(1.5, -0.8), (0.3, -0.4)])
 @pytest.mark.parametrize("disturbance", [True, False])
 def test_rhs_euler_step_equals_simulate_example2(ex2, x0, disturbance):
@@ -183,6 +185,7 @@ def test_excess_fraction():
     assert 0 < robustness_studies.excess_fraction(8, 5, 0.5) < robustness_studies.excess_fraction(12, 5, 0.5) < 1
 
 
+@pytest.mark.slow
 def test_disturbance_beyond_rho_loses_the_sliding_mode(ex2, sim):
     x0 = (2.0, 1.0)
     out = robustness_studies.uncertainty_study(ex2, [robustness_studies.Case("A = 8", delta=robustness_studies.sine_disturbance(8)),
@@ -328,6 +331,7 @@ def test_boundary_layer_figure_tells_the_layers_apart(bl_study):
     assert not any(leg.overlaps(ax.get_window_extent(r)) for ax in fig.axes)
 
 
+@pytest.mark.slow
 def test_uncertainty_verdicts_at_half_the_step(ex2):
     """Chapter 10's tables state 'all safe' per case at the paper's step; that verdict is the same at
     half the step.  The *number* of unsafe runs under the undeclared loss Delta_g = -0.9 is not
@@ -351,6 +355,7 @@ def test_variable_step_figure_legends_cover_no_data(ex2):
     assert_axes_legends_clear(fig, 3)
 
 
+@pytest.mark.slow
 def test_disturbance_figure_tells_the_runs_apart(ex2):
     """One qualitative colour and one marker per amplitude, legends under the panels."""
     from ssmc.book.plots import robustness_figures
@@ -395,6 +400,7 @@ print(json.dumps({"status": fr.status, "safe": fr.safe, "intervals": fr.sliding_
 """
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(platform.machine().lower() not in ("x86_64", "amd64"), reason="x86-64 glibc/numpy switches")
 def test_filippov_agrees_in_a_second_floating_point_environment(ex2):
     """The start whose arrival on {b = 0} used to raise on one CPU and not on another: run in a

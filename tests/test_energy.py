@@ -179,12 +179,13 @@ def test_example2_assumption1_item4_along_nominal_trajectory(ex2, sim):
     assert a["max_W0dot_along_trajectory"] < 0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("x0", [(2.0, 1.0), (2.5, 1.25)])
 def test_example2_assumption1_item4_fails_where_the_nominal_motion_slides_on_b_zero(ex2, x0):
     # the sampled trajectory crosses {b = 0} where a = grad W0 . f > 0 (W0 rises): item 4 fails,
     # with or without the disturbance, against the paper's "holds for the initial states tested"
     from ssmc.control import NominalController
-    from ssmc.simulate import simulate
+    from ssmc.simulation import simulate
 
     for dist in (True, False):
         tr = simulate(ex2.manifold, NominalController(), x0, 15.0, disturbance=dist)
@@ -379,7 +380,7 @@ def test_min_W0_on_dD_closed_form_against_the_samples(ex2, ex3):
 def test_min_W0_on_dD_refuses_a_sample_below_the_closed_form(ex3):
     import numpy as np
 
-    from ssmc.systems import SSMCError
+    from ssmc.errors import SSMCError
 
     bd = ex3.energy.cbf.unsafe.boundary_points(3000)
     wb = ex3.energy.numeric("W0")(bd)

@@ -62,6 +62,7 @@ def test_fig5_draws_every_path_whole_with_a_marker_per_start(ex2, runs2):
     assert_figure_legends_clear(fig, r)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("which", ["fig4", "fig6"])
 def test_tf_is_labelled_above_the_plot_area(ex2, runs2, runs3, which):
     if which == "fig4":
@@ -131,6 +132,7 @@ def test_fig7_titles_match_panels_and_3d_panels_are_large(runs3):
     assert_figure_legends_clear(fig, r)
 
 
+@pytest.mark.slow
 def test_channel_figure_legend_off_the_data(runs3):
     study = example_runs.channel_study(horizon_scale=0.02)
     fig = example_figures.fig_channels(study)

@@ -14,16 +14,16 @@ import pytest
 
 from ssmc import codegen, examples
 from ssmc.control import RobustController
-from ssmc.simulate import simulate
-from ssmc.systems import SSMCError, SSMCWarning
+from ssmc.simulation import simulate
+from ssmc.errors import SSMCError, SSMCWarning
 
 
 @pytest.fixture()
 def private_cache(tmp_path, monkeypatch):
     monkeypatch.setenv("SSMC_CACHE_DIR", str(tmp_path))
-    codegen._LOADED.clear()
+    codegen.cache.clear()
     yield tmp_path
-    codegen._LOADED.clear()
+    codegen.cache.clear()
 
 
 def _run(ex, x0=(2.0, 1.0)):
@@ -42,6 +42,7 @@ def _same(a, b):
         a.summary.as_dict() == b.summary.as_dict()
 
 
+@pytest.mark.slow
 def test_damaged_modules_are_regenerated(private_cache, capfd):
     ex = examples.get("example2")
     clean = _run(ex)
@@ -52,7 +53,7 @@ def test_damaged_modules_are_regenerated(private_cache, capfd):
     faults = [("truncated at %d" % c, text[:c]) for c in cuts] + [("garbage", b"\x00\xff garbage(" * 40), ("empty", b"")]
     for label, content in faults:
         path.write_bytes(content)
-        codegen._LOADED.clear()
+        codegen.cache.clear()
         sys.modules.pop(path.stem, None)
         again = _run(ex)
         assert _same(clean, again), label
@@ -64,7 +65,7 @@ def test_damaged_modules_are_regenerated(private_cache, capfd):
 def test_a_verified_module_is_imported_without_notice(private_cache, capfd):
     ex = examples.get("example2")
     _run(ex)
-    codegen._LOADED.clear()
+    codegen.cache.clear()
     _run(ex)
     assert capfd.readouterr().err == ""
 
@@ -73,12 +74,11 @@ def _run_with_cache(monkeypatch, where):
     """Example 2's short run with ``SSMC_CACHE_DIR`` at ``where``, this process's module and
     fallback caches cleared before and after (so the cache directory is looked at afresh)."""
     monkeypatch.setenv("SSMC_CACHE_DIR", str(where))
-    codegen._LOADED.clear()
+    codegen.cache.clear()
     try:
         return _run(examples.get("example2")).summary
     finally:
-        codegen._LOADED.clear()
-        codegen._FALLBACK.clear()
+        codegen.cache.clear()
 
 
 def test_an_unwritable_cache_falls_back(monkeypatch, capfd):
@@ -98,6 +98,7 @@ def test_a_file_in_place_of_the_cache_falls_back(tmp_path, monkeypatch, capfd):
     assert err.count("\n") == 1 and f"cache directory {blocker} is not usable" in err
 
 
+@pytest.mark.slow
 def test_cli_with_an_unusable_cache_and_home(tmp_path):
     # a HOME that cannot be written and SSMC_CACHE_DIR under a file: one notice, the right answer
     blocker = tmp_path / "file"
@@ -118,9 +119,9 @@ def test_every_truncation_at_a_line_boundary_fails_verification(private_cache):
     assert len(ends) > 100
     for c in ends:
         path.write_bytes(text[:c])
-        assert not codegen._verified(path), c
+        assert not codegen.verified(path), c
     path.write_bytes(text)
-    assert codegen._verified(path)
+    assert codegen.verified(path)
 
 
 def test_a_cache_directory_deleted_during_a_run_is_recreated(private_cache, capfd):
@@ -131,7 +132,7 @@ def test_a_cache_directory_deleted_during_a_run_is_recreated(private_cache, capf
     # deleted after the module was imported (the process goes on), then after a run (the next load)
     shutil.rmtree(private_cache)
     again = _run(ex)
-    codegen._LOADED.clear()
+    codegen.cache.clear()
     sys.modules.pop(_module_name(ex), None)
     shutil.rmtree(private_cache, ignore_errors=True)   # (still gone: nothing needed it since)
     third = _run(ex)
@@ -144,13 +145,14 @@ def _module_name(ex):
     return f"ssmc_model_{codegen.model_key(ex.manifold)}_python"
 
 
+@pytest.mark.slow
 def test_the_compiled_loop_survives_a_deleted_cache_directory(tmp_path):
     # numba: the module is imported, its directory deleted before the first (compiling) call and
     # again before the batch; the result is this process's own (same machine: bit for bit)
     code = ("import shutil, sys, warnings, json; warnings.simplefilter('ignore')\n"
             "from ssmc import codegen, examples, batch\n"
             "from ssmc.control import RobustController, UnitSMC\n"
-            "from ssmc.simulate import simulate\n"
+            "from ssmc.simulation import simulate\n"
             "ex = examples.get('example2')\n"
             "codegen.load(ex.manifold, 'numba')\n"
             "shutil.rmtree(sys.argv[1])\n"
@@ -176,7 +178,7 @@ def test_the_compiled_loop_survives_a_deleted_cache_directory(tmp_path):
 
 # ----------------------------------------------------------------------------- the memory budget
 def test_the_record_plan_honours_the_budget():
-    from ssmc.simulate import (_FINE, MIN_RECORDS, SEARCH_BYTES, _row_bytes, plan_records, record_bytes,
+    from ssmc.simulation import (FINE, MIN_RECORDS, SEARCH_BYTES, row_bytes, plan_records, record_bytes,
                                summary_bytes)
 
     n, m = 2, 1
@@ -192,7 +194,7 @@ def test_the_record_plan_honours_the_budget():
     with pytest.raises(SSMCError, match=r"max_memory: 1000 B cannot hold .* give at least"):
         plan_records(10 ** 6, 1, n, m, 1000)
     plan = per + SEARCH_BYTES                  # a recorded step and the margin search's share of it
-    least = (_FINE + 1) * plan + (MIN_RECORDS + 1) * (plan + _row_bytes(n, m))
+    least = (FINE + 1) * plan + (MIN_RECORDS + 1) * (plan + row_bytes(n, m))
     assert plan_records(10 ** 6, 1, n, m, least)[1] >= MIN_RECORDS
 
 
@@ -209,6 +211,7 @@ def _peak(fn):
         tracemalloc.stop()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["robust", "nominal", "smc near D"])
 def test_a_thinned_run_keeps_its_verdict_within_the_budget(kind):
     from ssmc.control import NominalController, UnitSMC
@@ -245,6 +248,7 @@ def test_a_thinned_run_keeps_its_verdict_within_the_budget(kind):
     np.testing.assert_array_equal(thin.x, full.x[::s.recorded_every])
 
 
+@pytest.mark.slow
 def test_the_cli_refuses_a_budget_too_small_in_one_line():
     for size, msg in (("10KiB", "cannot hold this run's summary"), ("lots", "expected a size such as 2GiB"),
                       ("0", "must be between 1 byte")):
@@ -267,6 +271,7 @@ def test_matplotlib_gets_a_private_config_dir_when_home_is_a_file(tmp_path):
     assert not os.path.exists(p.stdout.strip())      # private, and removed when the process ends
 
 
+@pytest.mark.slow
 def test_a_closed_pipe_ends_quietly():
     # ~30 KB of JSON: the reader closes the pipe after the first 8 KiB block, the writer's next
     # block meets the closed pipe
@@ -281,20 +286,21 @@ def test_a_closed_pipe_ends_quietly():
 # the CLI without any writable cache: test_cli_with_an_unusable_cache_and_home above
 
 
+@pytest.mark.slow
 def test_a_damaged_batch_driver_is_regenerated(private_cache, capfd):
     from ssmc import batch
     from ssmc.control import UnitSMC
 
     ex = examples.get("example2")
     X0 = [[3.5, 1.5], [3.0, 1.0]]
-    batch._DRIVERS.clear()                 # (another test of this process may have built it elsewhere)
+    codegen.cache.clear()                 # (another test of this process may have built it elsewhere)
     clean = batch.simulate_batch(ex.manifold, UnitSMC(ex.q), X0, 0.05)
     (path,) = sorted(private_cache.glob("ssmc_batch_*.py"))
     text = path.read_bytes()
     capfd.readouterr()
     for label, content in (("truncated", text[: len(text) // 2]), ("empty", b""), ("garbage", b"\x00(" * 50)):
         path.write_bytes(content)
-        batch._DRIVERS.clear()
+        codegen.cache.clear()
         sys.modules.pop(path.stem, None)
         again = batch.simulate_batch(ex.manifold, UnitSMC(ex.q), X0, 0.05)
         assert np.array_equal(again.final_x, clean.final_x) and np.array_equal(again.steps, clean.steps), label
@@ -420,6 +426,7 @@ def test_a_signal_during_a_write_ends_in_one_line_and_leaves_no_cut_file(tmp_pat
             signal.getsignal(signal.SIGHUP)) == before   # handlers restored
 
 
+@pytest.mark.slow
 def test_ctrl_c_during_a_run_is_one_line_and_status_130():
     # a whole process, its whole group signalled, as a terminal's Ctrl-C does
     p = subprocess.Popen([sys.executable, "-m", "ssmc", "simulate", "example2", "--x0", "3.5", "1.5", "--horizon", "3000"],
@@ -486,6 +493,7 @@ def test_a_silent_listener_and_a_foreign_server_are_refused_in_one_line():
         assert fragment in str(info.value) and address in str(info.value) and "\n" not in str(info.value)
 
 
+@pytest.mark.slow
 def test_a_cluster_that_loses_its_last_worker_ends_in_one_error():
     import distributed
     from ssmc.control import RobustController
@@ -496,7 +504,7 @@ def test_a_cluster_that_loses_its_last_worker_ends_in_one_error():
             distributed.Client(lc) as client:
         threading.Timer(0.5, lambda: lc.scale(0)).start()
         with pytest.raises(SSMCError, match=r"has had no worker for 1 s \(the last one was lost\)") as info:
-            cluster.run_jobs(client, [job], chunks=1, no_workers_timeout=1)
+            batch.run_jobs([job], client=client, chunks=1, no_workers_timeout=1)
     assert client.scheduler is None or "\n" not in str(info.value)
 
 
@@ -519,6 +527,7 @@ def _nominal():
     return NominalController()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, kind, k", [("example2", "nominal", 40), ("example3", "nominal", 9),
                                            ("example2", "robust", 6)])
 def test_the_map_memory_estimate_bounds_what_a_map_allocates(name, kind, k):
@@ -555,6 +564,7 @@ def test_map_messages_name_what_the_user_gave(cli_main, args, fragment):
     assert rc == 2 and out == "" and err.count("\n") == 1 and fragment in err, err
 
 
+@pytest.mark.slow
 def test_warnings_are_printed_under_W_error_and_a_closed_stdout_is_refused():
     cmd = [sys.executable, "-W", "error", "-m", "ssmc", "simulate", "example2", "--x0", "3.5", "1.5", "--horizon", "0.05"]
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
@@ -565,6 +575,7 @@ def test_warnings_are_printed_under_W_error_and_a_closed_stdout_is_refused():
     assert p.returncode == 2 and p.stderr.count("\n") == 1 and "standard output is closed" in p.stderr, p.stderr
 
 
+@pytest.mark.slow
 def test_import_ssmc_and_check_need_no_temporary_directory(tmp_path):
     # tempfile finds no usable directory at all; HOME is a file, so matplotlib's place is unusable too
     blocker = tmp_path / "home"

@@ -25,6 +25,7 @@ def cold_runs(tmp_path_factory):
     return cache, [p.returncode for p in procs], outs
 
 
+@pytest.mark.slow
 def test_three_processes_on_an_empty_cache_agree_byte_for_byte(cold_runs):
     cache, codes, outs = cold_runs
     assert codes == [0, 0, 0], [e for _, e in outs]
@@ -33,6 +34,7 @@ def test_three_processes_on_an_empty_cache_agree_byte_for_byte(cold_runs):
     assert len(list(cache.glob("ssmc_model_*_numba.py"))) == 1
 
 
+@pytest.mark.slow
 def test_damaged_numba_cache_files_are_recompiled(cold_runs, tmp_path):
     # garbage index (.nbi) and empty data (.nbc) files: one line, then the same result as a clean run
     import shutil

@@ -16,6 +16,9 @@ import pytest
 
 from ssmc import figures
 
+#: Every test here builds or reads a study at the chapter's size, or starts processes.
+pytestmark = pytest.mark.slow
+
 FORMATS = ("png", "pdf", "svg")
 MAGIC = {"png": b"\x89PNG\r\n\x1a\n", "pdf": b"%PDF-", "svg": b"<?xml"}
 

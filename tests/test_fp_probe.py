@@ -57,6 +57,7 @@ def _one_line(text):
     return "\n" not in text.strip()
 
 
+@pytest.mark.slow
 def test_the_second_environment_differs_where_it_can():
     env = fp.parse_env(fp.DEFAULT_ENV)
     res = fp.probe(env)
@@ -87,8 +88,8 @@ def test_the_same_environment_twice_fails_in_one_line(capsys):
 
 
 def test_the_probes_are_deterministic_in_one_environment():
-    a = fp._run_child(["math.sin", "numpy.exp", "numpy.matmul"], {}, sys.executable)
-    b = fp._run_child(["math.sin", "numpy.exp", "numpy.matmul"], {}, sys.executable)
+    a = fp.run_child(["math.sin", "numpy.exp", "numpy.matmul"], {}, sys.executable)
+    b = fp.run_child(["math.sin", "numpy.exp", "numpy.matmul"], {}, sys.executable)
     assert a["hashes"] == b["hashes"]
     assert all(re.fullmatch(r"[0-9a-f]{64}", h) for h in a["hashes"].values())
 

@@ -1,7 +1,7 @@
 """Safety and convergence maps (ssmc.maps) and the automatic transient (ssmc.design).
 
 * a map is deterministic: two runs give identical verdicts and per-cell results;
-* every cell of a map is the single run of :func:`ssmc.simulate.simulate` from that start with
+* every cell of a map is the single run of :func:`ssmc.simulation.simulate` from that start with
   the same controller and ``phi`` (checked at both steps, for the three controllers);
 * the cell bookkeeping (``row``, ``full``, ``nearest``, ``consistent``, ``counts``) is coherent;
 * :func:`ssmc.design.auto_transient` never returns a design whose simulated reaching phase
@@ -16,8 +16,8 @@ import pytest
 
 from ssmc import batch, design, maps
 from ssmc.control import NominalController, RobustController, UnitSMC
-from ssmc.simulate import simulate
-from ssmc.systems import SSMCWarning
+from ssmc.simulation import simulate
+from ssmc.errors import SSMCWarning
 
 # a small window around D: cells inside X, in D0, outside X, and excluded ones
 SMALL = [(0.9, 3.1), (-1.1, 1.6)]
@@ -34,6 +34,7 @@ def _quiet_simulate(*args, **kw):
         return simulate(*args, **kw)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", maps.KINDS)
 def test_map_is_deterministic(ex2, small_maps, kind):
     a = small_maps[kind]
@@ -74,6 +75,7 @@ def _independent_controller(ex, m, i):
     return RobustController(design.family(s0, -r * s0 / 2), ex.q, gamma=ex.gamma)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", maps.KINDS)
 def test_map_agrees_with_single_runs(ex2, small_maps, kind):
     m = small_maps[kind]
@@ -140,6 +142,7 @@ def _reaching_phase(ex, x0, phi, dt):
     return _quiet_simulate(ex.manifold, ctrl, x0, phi.tf, dt=dt, check_phi=False).summary
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("x0, scan", [((3.5, 1.5), 41), ((2.0, 1.0), 41), ((2.5, 1.25), 41),
                                       ((0.5, 2.0), 21), ((4.0, -1.5), 21), ((2.0, -1.2), 21)])
 def test_auto_transient_reaching_phase_is_safe(ex2, x0, scan):
@@ -165,6 +168,7 @@ def test_auto_transient_refuses_starts_in_F(ex2, x0):
         design.auto_transient(ex2, x0, scan=5)
 
 
+@pytest.mark.slow
 def test_auto_transient_raises_when_no_run_is_safe_and_converged(ex2):
     # a horizon too short to converge: every candidate's reaching phase is safe, no whole run qualifies
     with pytest.raises(design.DesignError, match="gives a run that is safe and converged at dt and dt/2") as err:
@@ -189,9 +193,9 @@ def test_a_runtime_sweep_reuses_one_module_and_its_scale_one_is_the_default_map(
     from ssmc import codegen
 
     base = maps.safety_map(ex2, "smc", SWEEP_BOUNDS, 5, horizon=1.0)
-    before = set(codegen._LOADED)
+    before = set(codegen.cache.modules)
     sw = maps.sweep(ex2, "smc", "disturbance_scale", [0.0, 1.0, 4.0], SWEEP_BOUNDS, 5, horizon=1.0)
-    assert set(codegen._LOADED) == before                       # no module generated or loaded
+    assert set(codegen.cache.modules) == before                       # no module generated or loaded
     one = sw.maps[1]
     assert np.array_equal(one.verdict, base.verdict) and np.array_equal(one.verdict_half, base.verdict_half)
     for f in ("final_x", "steps", "min_level", "status"):
@@ -207,6 +211,7 @@ def test_a_runtime_sweep_reuses_one_module_and_its_scale_one_is_the_default_map(
     assert [row[0] for row in sw.table()] == [0.0, 1.0, 4.0]
 
 
+@pytest.mark.slow
 def test_a_q_sweep_matches_maps_built_with_that_gain(ex2):
     sw = maps.sweep(ex2, "robust", "q", [ex2.q, 2.0], SWEEP_BOUNDS, 4, horizon=1.0)
     base = maps.safety_map(ex2, "robust", SWEEP_BOUNDS, 4, horizon=1.0)
@@ -234,6 +239,7 @@ def test_sweep_refusals(ex2):
         maps.safety_map(ex2, "smc", SWEEP_BOUNDS, 3, params={"rho": 1.0})
 
 
+@pytest.mark.slow
 def test_a_compiled_sweep_says_it_compiles_one_module_per_value(ex2):
     from ssmc import examples
 

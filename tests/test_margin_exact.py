@@ -19,8 +19,9 @@ from scipy.spatial import cKDTree
 from ssmc import examples, metrics
 from ssmc.control import RobustController
 from ssmc.energy import UnsafeSet
-from ssmc.simulate import simulate
-from ssmc.systems import Region, SSMCWarning
+from ssmc.simulation import simulate
+from ssmc.systems import Region
+from ssmc.errors import SSMCWarning
 
 x, y = sp.symbols("x y", real=True)
 BOX = Region.box((x, y), [(1, 3), (-1, 1)])
@@ -180,6 +181,7 @@ STARTS = [("example2", (3.5, 1.5)), ("example2", (2.0, 1.0)), ("example2", (2.5,
 STARTS_IDS = ["ex2-3.5,1.5", "ex2-2,1", "ex2-2.5,1.25", "ex3"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, x0", STARTS, ids=STARTS_IDS)
 def test_margins_agree_under_perturbed_x0(name, x0):
     """8 perturbations of x0 by a relative 1e-12: over the rows of the reaching phase (before
@@ -214,6 +216,7 @@ def test_margins_agree_under_perturbed_x0(name, x0):
             assert tr.summary.min_barrier_margin_time == ref.summary.min_barrier_margin_time
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, x0", STARTS, ids=STARTS_IDS)
 def test_margin_of_a_run_is_stable_under_perturbed_states(name, x0):
     """The metric alone: the margin over a whole recorded run moves by no more than the states
@@ -239,6 +242,7 @@ def test_margin_of_a_run_is_stable_under_perturbed_states(name, x0):
 FILIPPOV = [((2.0, 1.0), True), ((2.5, 1.25), False)]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("x0, disturbance", FILIPPOV, ids=["2,1-delta", "2.5,1.25-no-delta"])
 def test_filippov_margins_agree_under_perturbed_x0(x0, disturbance):
     """The Filippov solution of Example 2's nominal loop (horizon 1 s, which holds the minimum):
@@ -260,6 +264,7 @@ def test_filippov_margins_agree_under_perturbed_x0(x0, disturbance):
     assert fr.min_margin <= m and metrics.boundary_distance(D, fr.x[i]).method == "refined"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, x0, kind", [("example2", (3.5, 1.5), "robust"), ("example2", (2.5, 1.25), "nominal"),
                                             ("example3", (2.0, 2.5, math.pi), "robust")],
                          ids=["ex2-robust", "ex2-nominal", "ex3-robust"])

@@ -10,7 +10,7 @@ import math
 import pytest
 
 from ssmc import digits, memo, paper
-from ssmc.systems import SSMCError
+from ssmc.errors import SSMCError
 
 
 @pytest.fixture(scope="module")
@@ -21,6 +21,7 @@ def rows_stored_fresh_and_after():
     return before, [r.as_dict() for r in fresh], after
 
 
+@pytest.mark.slow
 def test_stored_check_rows_equal_a_fresh_computation(rows_stored_fresh_and_after):
     """Bit for bit, on this machine: the rows read back equal the rows just computed, with
     their types (a list of tuples stays one), and so does an entry stored by an earlier process."""
@@ -90,7 +91,7 @@ def test_a_damaged_entry_is_named_and_recomputed(cache, capfd, damage):
         import hashlib
 
         body = "{oops"
-        path.write_text(memo._SEAL + hashlib.sha256(body.encode()).hexdigest() + "\n" + body)
+        path.write_text(memo.SEAL + hashlib.sha256(body.encode()).hexdigest() + "\n" + body)
     capfd.readouterr()
     assert memo.cached("test.d", compute) == [1.5, "x"]
     assert len(calls) == 2
@@ -150,6 +151,7 @@ def test_a_value_it_cannot_store_is_refused_by_name(cache):
         memo.cached("test.t", lambda: [np.int64(3)])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["example2", "example3"])
 def test_design_hypotheses_of_an_example_equal_a_fresh_computation(name):
     """``examples.get`` builds an example the cache may answer for (read back from disk when an

@@ -16,9 +16,12 @@ import numpy as np
 import pytest
 
 from ssmc.control import NominalController, RobustController, UnitSMC
-from ssmc.simulate import simulate
+from ssmc.simulation import simulate
 from ssmc import continuous
 from ssmc.book import robustness_studies
+
+#: Every test here builds or reads a study at the chapter's size, or starts processes.
+pytestmark = pytest.mark.slow
 
 NOTEBOOK = Path(__file__).resolve().parents[1] / "book" / "11_own_system.ipynb"
 
@@ -40,6 +43,11 @@ def own():
             exec(compile(user_code(), str(NOTEBOOK) + "::user-program", "exec"), ns)
     ns["printed"] = out.getvalue()
     return ns
+
+
+def test_the_user_program_imports_ssmc_in_one_line():
+    lines = [line.strip() for line in user_code().splitlines() if line.strip().startswith(("import ssmc", "from ssmc"))]
+    assert lines == ["import ssmc"]
 
 
 def test_user_code_fits_on_one_screen():
@@ -112,10 +120,10 @@ def test_the_checks_the_chapter_shows(own):
 
 def test_what_the_package_reports_for_bad_choices(own):
     ns = own
-    weak = ns["EnergyFunction"](ns["plant"], ns["V"], ns["cbf"], lam=0.5 * ns["energy"].constants().lam_bound)
+    weak = ns["ssmc"].EnergyFunction(ns["plant"], ns["V"], ns["cbf"], lam=0.5 * ns["energy"].constants().lam_bound)
     assert not weak.assumption1()["3"]["holds"]
     with pytest.raises(ValueError, match="does not meet dX"):
-        ns["SafeManifold"](ns["energy"], F="eta")
+        ns["ssmc"].SafeManifold(ns["energy"], F="eta")
     with pytest.raises(ValueError, match="inside the unsafe set D"):
         simulate(ns["manifold"], RobustController(ns["design"].phi, ns["q"]), (3.0, 0.2), ns["horizon"])
 

@@ -9,8 +9,8 @@ import pytest
 
 from ssmc import examples, plotting
 from ssmc.control import NominalController, RobustController, UnitSMC
-from ssmc.simulate import simulate
-from ssmc.systems import SSMCError, SSMCWarning
+from ssmc.simulation import simulate
+from ssmc.errors import SSMCError, SSMCWarning
 
 from figure_checks import assert_figure_legends_clear
 
@@ -23,6 +23,7 @@ def _runs(ex, x0, horizon=1.0):
                                 (NominalController(), "nominal"), (UnitSMC(ex.q), "smc"))]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, panels", [("example2", 1), ("example3", 3)])
 def test_phase_portrait_any_n(name, panels):
     ex = examples.get(name)
@@ -33,6 +34,7 @@ def test_phase_portrait_any_n(name, panels):
     assert labels[:3] == ["robust", "nominal", "smc"] and "origin" in labels
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, m", [("example2", 1), ("example3", 2)])
 def test_time_series_one_panel_row_per_input(name, m):
     ex = examples.get(name)
@@ -106,7 +108,7 @@ def test_figures_snap_their_data_so_last_bits_do_not_reach_the_pixels():
         assert png == png0
     ax = fig0.axes[0]
     (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
-    qx, qy = plotting._quantum(x0, x1), plotting._quantum(y0, y1)
+    qx, qy = plotting.snap_quantum(x0, x1), plotting.snap_quantum(y0, y1)
     assert qx <= plotting.SNAP * abs(x1 - x0) and qy <= plotting.SNAP * abs(y1 - y0)
     line = np.asarray(ax.lines[0].get_xydata())
     t = np.linspace(0.0, 1.0, a.shape[1])

@@ -71,6 +71,7 @@ def _study_seeds():
     return json.loads(DIGITS_FILE.read_text(encoding="utf-8"))["study"]["seeds"]
 
 
+@pytest.mark.slow
 def test_fresh_perturbations_in_the_second_environment_print_what_the_book_prints():
     from ssmc.book import digits_table
 

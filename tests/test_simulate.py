@@ -1,4 +1,4 @@
-"""The closed loop (ssmc.simulate, generated Euler loop): Lemma 1, Theorem 1, safety, and the
+"""The closed loop (ssmc.simulation, generated Euler loop): Lemma 1, Theorem 1, safety, and the
 recorded arrays checked against the symbolic core.
 
 All long runs come from the session-cached ``sim`` fixture (see conftest.py).
@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 import warnings
 
-from ssmc.systems import SSMCWarning
+from ssmc.errors import SSMCWarning
 
 import numpy as np
 import pytest
@@ -17,7 +17,7 @@ from scipy.spatial import cKDTree
 
 from ssmc import metrics
 from ssmc.control import RobustController
-from ssmc.simulate import simulate
+from ssmc.simulation import simulate
 from ssmc.symbolic import SplitFunction
 from ssmc.systems import t as t_sym
 
@@ -41,6 +41,7 @@ def _idx(tr, t):
 
 
 # ============================================================================= Lemma 1
+@pytest.mark.slow
 @pytest.mark.parametrize("name, x0", RUNS, ids=RUN_IDS)
 def test_lemma1_reach_time_short(sim, exs, name, x0):
     tr = sim(name, "robust", x0)
@@ -97,6 +98,7 @@ def test_lemma1_sigma_tracks_phi_after_reach(sim, exs, name, x0):
     np.testing.assert_array_equal(tr.phi[j:], 0.0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, x0", RUNS, ids=RUN_IDS)
 def test_lemma1_tracking_error_shrinks_with_dt(sim, name, x0):
     """The chattering after the reach time is a discretisation effect: halving dt halves it."""
@@ -266,6 +268,7 @@ def _rows(tr, ex, count=60, seed=0):
     return sorted(r for r in rows if 0 <= r < n)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, x0, kind", [("example2", (3.5, 1.5), "robust"), ("example2", (2.0, 1.0), "nominal"),
                                             ("example3", EX3_X0, "robust"), ("example3", EX3_X0, "nominal")],
                          ids=["ex2-robust", "ex2-nominal", "ex3-robust", "ex3-nominal"])
@@ -367,6 +370,7 @@ def test_runs_are_bit_identical(sim, ex2):
     assert ref.summary.as_dict() == again.summary.as_dict()
 
 
+@pytest.mark.slow
 def test_runs_are_bit_identical_example3(ex3):
     ctrl = RobustController(ex3.transients[EX3_X0], ex3.q)
     a = simulate(ex3.manifold, ctrl, EX3_X0, 2.0)
@@ -375,6 +379,7 @@ def test_runs_are_bit_identical_example3(ex3):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, x0, kind", [("example2", (3.5, 1.5), "robust"), ("example2", (3.5, 1.5), "nominal"),
                                             ("example2", (3.5, 1.5), "smc"), ("example3", EX3_X0, "robust")],
                          ids=["ex2-robust", "ex2-nominal", "ex2-smc", "ex3-robust"])
@@ -497,6 +502,7 @@ def test_metrics_time_inside(ex2):
     assert metrics.time_inside(D, t, np.zeros((6, 2))) == []
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("x0, kind", [((3.5, 1.5), "robust"), ((2.0, 1.0), "nominal"), ((3.0, 1.0), "smc"),
                                       ((2.5, 1.25), "nominal")])
 def test_the_margin_is_over_every_step_whatever_is_recorded(ex2, x0, kind):

@@ -12,7 +12,7 @@ import warnings
 import numpy as np
 import pytest
 
-from ssmc.systems import SSMCWarning
+from ssmc.errors import SSMCWarning
 from ssmc.transient import TrigTransient
 
 

@@ -14,8 +14,9 @@ from ssmc.control import NominalController, RobustController, UnitSMC
 from ssmc.design import DesignError, auto_transient
 from ssmc.energy import ControlBarrierFunction, EnergyFunction
 from ssmc.manifold import SafeManifold
-from ssmc.simulate import simulate
-from ssmc.systems import Region, SSMCError, SSMCWarning, UncertainSystem, t
+from ssmc.simulation import simulate
+from ssmc.systems import Region, UncertainSystem, t
+from ssmc.errors import SSMCError, SSMCWarning
 from ssmc.transient import TrigTransient
 
 x1, x2 = sp.symbols("x1 x2", real=True)
@@ -128,6 +129,7 @@ def test_paper_robust_runs_are_safe_and_converged():
         assert s.final_norm <= s.convergence_radius == pytest.approx(0.1)
 
 
+@pytest.mark.slow
 def test_the_stuck_run_is_safe_not_converged(integrator):
     # the robust and plain SMC runs settle at a spurious local minimum of W0 behind the obstacle
     x0 = (-3.9, 0.05)
@@ -174,6 +176,7 @@ def test_a_transient_euler_jump_is_not_divergence_but_its_segment_crosses_D():
     assert np.linalg.norm(tr.x[k + 1] - tr.x[k]) > 1.0          # on a jump
 
 
+@pytest.mark.slow
 def test_disturbance_above_its_bound_is_reported():
     ex = examples.get("example2")
     big = ex.system.with_disturbance(delta=[10 * sp.sin(10 * t)])
@@ -201,6 +204,7 @@ def test_hypotheses_listed_next_to_the_verdict():
     assert "Assumption 1, item 4" in names and "Assumption 1, item 4 (grid)" not in names
 
 
+@pytest.mark.slow
 def test_batch_and_single_runs_agree_on_the_verdict():
     ex = examples.get("example2")
     X0 = np.array([[3.5, 1.5], [2.0, 1.0], [2.5, 1.25], [1.2, 1.2]])
@@ -221,6 +225,7 @@ def test_convergence_radius_and_divergence_box():
 
 
 # ----------------------------------------------------------------------------- checks
+@pytest.mark.slow
 def test_g0_singularity_finds_a_double_zero():
     X = Region.box(S, [(1, 3), (-1, 1)])
     h = 1 / (1 - (x1 - 2) ** 2) + 1 / (1 - x2 ** 2)
@@ -284,6 +289,7 @@ print(json.dumps({"maxrss_bytes": rss, "rows": [r.as_dict() for r in tab]}))
 """
 
 
+@pytest.mark.slow
 def test_four_states_build_and_check_with_bounded_memory():
     # the first edition needed 11.7 GiB (CBF conditions) and 1.6 GiB (connectivity); the sampling
     # budget bounds it now.  A process of its own (imports included): its peak is not the test run's.
@@ -310,6 +316,7 @@ def test_auto_transient_refuses_a_start_in_F():
         auto_transient(examples.get("example2"), (1.1, 0.6))
 
 
+@pytest.mark.slow
 def test_auto_transient_is_safe_over_the_whole_run_at_two_steps():
     d = auto_transient(examples.get("example2"), (2.0, 1.0))
     assert [s.verdict for s in d.verified] == ["safe and converged"] * 2

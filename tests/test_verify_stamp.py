@@ -247,6 +247,6 @@ def test_figures_compared_to_the_eye_on_another_machine():
     ref = [{"output_type": "display_data", "data": {key: _png(a), "text/plain": "<Figure>"}}]
     ok = [{"output_type": "display_data", "data": {key: _png(nudged), "text/plain": "<Figure>"}}]
     bad = [{"output_type": "display_data", "data": {key: _png(band), "text/plain": "<Figure>"}}]
-    assert strict._eye_matched(ok, ref)[0]["data"][key] == ref[0]["data"][key]
-    assert strict._eye_matched(bad, ref)[0]["data"][key] == bad[0]["data"][key]
+    assert strict.eye_matched(ok, ref)[0]["data"][key] == ref[0]["data"][key]
+    assert strict.eye_matched(bad, ref)[0]["data"][key] == bad[0]["data"][key]
     assert ok[0]["data"][key] == _png(nudged)                                 # the fresh output is not changed

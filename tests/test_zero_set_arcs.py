@@ -6,7 +6,7 @@ from scipy import optimize
 
 from ssmc import examples
 from ssmc.symbolic import SplitFunction
-from ssmc.systems import SSMCError
+from ssmc.errors import SSMCError
 
 
 @pytest.fixture(scope="module")
@@ -80,6 +80,7 @@ def test_zero_set_arcs_refuses_other_dimensions():
         examples.get("example3").manifold.zero_set_arcs()
 
 
+@pytest.mark.slow
 def test_components_counts_the_traced_curve(ex):
     c = ex.manifold.components()
     assert (c["components"], c["method"], c["verdict"], c["contains_origin"]) == (2, "traced", "fails", True)

@@ -34,11 +34,11 @@ from pathlib import Path
 import numpy as np
 
 from .. import digits
-from ..systems import SSMCError, SSMCWarning
+from ..errors import SSMCError, SSMCWarning
 
 
 def captured(fn, *args, **kwargs):
-    """``fn(*args, **kwargs)`` with the package's :class:`~ssmc.systems.SSMCWarning` recorded,
+    """``fn(*args, **kwargs)`` with the package's :class:`~ssmc.errors.SSMCWarning` recorded,
     not shown: returns ``(result, messages)``.  The chapters print the messages deliberately
     (a warning on stderr fails the strict build); any other warning is passed on."""
     with warnings.catch_warnings(record=True) as caught:
@@ -141,7 +141,7 @@ def portable_value(key, value):
     a table that was the same in every perturbed run; the phrase of
     :func:`ssmc.digits.sensitive_text` for a verdict that was not.
 
-    Raises :class:`~ssmc.systems.SSMCError` for a number with no entry in :data:`DIGITS_FILE`
+    Raises :class:`~ssmc.errors.SSMCError` for a number with no entry in :data:`DIGITS_FILE`
     (the study has not seen it) or whose text here differs from the study's.
     """
     kind = value_kind(value)
@@ -297,7 +297,7 @@ def sensitive_cells(key, verdicts):
     floating-point environment).
 
     ``verdicts`` is this run's per-cell verdict array (integers, any shape; recorded under
-    ``key`` while the study runs).  Raises :class:`~ssmc.systems.SSMCError` when the study has
+    ``key`` while the study runs).  Raises :class:`~ssmc.errors.SSMCError` when the study has
     not seen ``key`` or saw another number of cells.
     """
     v = np.asarray(verdicts)

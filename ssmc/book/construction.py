@@ -5,7 +5,7 @@ call of the library:
 
 * :func:`linear_sliding_manifold` -- a *classical* linear sliding manifold ``c1 x1 + x2 = 0``
   designed by eigenvalue placement (python-control) on the regular form of the linearisation,
-  wrapped as a :class:`~ssmc.manifold.SafeManifold` so that :func:`ssmc.simulate.simulate` runs
+  wrapped as a :class:`~ssmc.manifold.SafeManifold` so that :func:`ssmc.simulation.simulate` runs
   the unit control on it (Figure 1a), and :func:`figure1_runs`;
 * :func:`manifold_branches` and :func:`eta_window` -- the pieces of ``{sigma = 0}`` inside ``X``
   and the range of ``eta`` for which ``F = {W0 > -eta}`` would separate them;
@@ -199,7 +199,7 @@ def figure1_runs(example=None, pole=None, x0_classical=None, x0_safe=None, horiz
     """
     from .. import examples
     from ..control import RobustController, UnitSMC
-    from ..simulate import simulate
+    from ..simulation import simulate
 
     ex = examples.get("example2") if example is None else example
     d = FIGURE1_DEFAULTS
@@ -486,7 +486,7 @@ def beta_runs(example, x0, betas, alpha=None, q=None):
     :func:`ssmc.design.auto_transient` (its ``scanned`` array).
     """
     from ..control import RobustController
-    from ..simulate import simulate
+    from ..simulation import simulate
 
     s0 = float(example.manifold.sigma_at(x0)[0])
     alpha = s0 / 2 if alpha is None else float(alpha)
@@ -1145,7 +1145,7 @@ def lemma1_study(example, transients, horizon=8.0, record_every=10):
     construction_figures.lemma1_figure` draws.
     """
     from ..control import RobustController
-    from ..simulate import simulate
+    from ..simulation import simulate
     from .example_runs import run
 
     m = example.manifold
@@ -1249,7 +1249,7 @@ def unknown_ic_study(example, x0, horizon=4.0):
     """
     import textwrap
 
-    from ..systems import SSMCWarning
+    from ..errors import SSMCWarning
     from .example_runs import run
 
     r = run(example, x0, "robust", horizon=horizon)

@@ -37,9 +37,9 @@ import sympy as sp
 from .. import continuous
 from ..control import NominalController, UnitSMC
 from ..paper import KINDS, counts_by_kind, paper_shown, verdict
-from ..simulate import simulate
+from ..simulation import simulate
 from ..symbolic import lambdify
-from ..systems import SSMCError
+from ..errors import SSMCError
 from ..tables import format_value, markdown_table
 from ..transient import TrigTransient
 from . import Shown, Table, Template, captured, construction, example_runs, markdown
@@ -437,7 +437,7 @@ def implementation_choices(ex2, ex3):
     exact ``t_f`` of the four default transients (Example 2's three, Example 3's), six decimals;
     ``i_k2``/``i_k3``: the robust gain at ``t = 0`` (Lemma 1's bound with equality) for
     Example 2's first run and Example 3; ``i_band``: the reaching-band factor, the default
-    ``band_factor`` of :func:`ssmc.simulate.simulate`; ``i_band2``/``i_band3``: the band at
+    ``band_factor`` of :func:`ssmc.simulation.simulate`; ``i_band2``/``i_band3``: the band at
     ``t = 0``, ``band_factor dt ||g0|| k``.
     """
     tfs = [ex2.default_transient(x0).tf for x0 in ex2.initial_conditions]

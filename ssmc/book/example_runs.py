@@ -6,7 +6,7 @@ and the book chapters and ``python -m ssmc figures`` call the same functions, so
 book and the file the command writes come from one code path.
 
 * :func:`run` -- one closed-loop run of a paper example (robust, nominal or SMC without
-  ``phi``), with the package's :class:`~ssmc.systems.SSMCWarning` captured, not printed.
+  ``phi``), with the package's :class:`~ssmc.errors.SSMCWarning` captured, not printed.
 * :func:`step_study` -- the same run at several Euler steps (does the verdict depend on ``dt``?);
   :func:`step_dependence` / :func:`step_dependence_phrase` say a verdict together with its
   dependence on the step, the only way the chapters quote a step-dependent verdict.
@@ -33,9 +33,9 @@ import numpy as np
 import sympy as sp
 
 from .. import metrics
-from ..continuous import _lie_splits, nominal_fields
+from ..continuous import lie_splits, nominal_fields
 from ..control import NominalController, RobustController, UnitSMC
-from ..simulate import Trajectory, simulate
+from ..simulation import Trajectory, simulate
 from ..symbolic import SplitFunction, lambdify
 from ..systems import t as t_symbol
 from ..tables import fmt_x0, markdown_table
@@ -84,9 +84,9 @@ def run(ex, x0, kind, *, dt=None, horizon=None, horizon_scale=1.0, record_every=
 
     ``dt`` and ``horizon`` default to the example's (the paper's ``1e-4`` and the chapter's
     horizon); ``horizon_scale`` shortens the horizon (the figure test uses it).  Warnings of
-    category :class:`~ssmc.systems.SSMCWarning` are recorded in :attr:`Run.warnings` (their
+    category :class:`~ssmc.errors.SSMCWarning` are recorded in :attr:`Run.warnings` (their
     messages) instead of being shown: the chapters print them deliberately.  ``record_every``
-    defaults to 1 because :class:`~ssmc.simulate.Summary`'s barrier margin is computed from the
+    defaults to 1 because :class:`~ssmc.simulation.Summary`'s barrier margin is computed from the
     recorded samples.
     """
     dt = ex.dt if dt is None else float(dt)
@@ -250,7 +250,7 @@ def zero_set_curves(ex, bounds, k=801):
 
     x1, x2, X1, X2, F = _plane_fields(ex, bounds, k, "zero_set_curves")
     lines = contourpy.contour_generator(X1, X2, F["b"][..., 0]).lines(0.0)
-    a_s, (b_s,), (gb_s,) = _lie_splits(ex)
+    a_s, (b_s,), (gb_s,) = lie_splits(ex)
     gbf = SplitFunction(gb_s.map(lambda M: M * ex.system.g), ex.system.states, ex.energy.region)
     out = []
     for L in lines:

@@ -56,9 +56,9 @@ import numpy as np
 from .. import batch, continuous, design, digits, maps, tables
 from .. import book as _book        # digits_table / sensitive_cells, looked up at call time
 from ..control import RobustController, UnitSMC
-from ..simulate import simulate
+from ..simulation import simulate
 from ..symbolic import lambdify
-from ..systems import SSMCError
+from ..errors import SSMCError
 from ..verdict import ENTERED_D, SAFE_CONVERGED
 from . import example_runs, markdown
 

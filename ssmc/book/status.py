@@ -19,7 +19,7 @@ import re
 from importlib import metadata
 from pathlib import Path
 
-from ..systems import SSMCError
+from ..errors import SSMCError
 from ..tables import markdown_table
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -1,7 +1,7 @@
 """Figures 1-3 of the paper and the set-drawing primitives of chapters 1-5.
 
 Primitives take an ``Axes`` and the objects of the package (an example's unsafe set, energy,
-manifold, a :class:`~ssmc.simulate.Trajectory`) and draw *computed* sets: every region is a
+manifold, a :class:`~ssmc.simulation.Trajectory`) and draw *computed* sets: every region is a
 level set of the package's own numeric functions on a grid, never a sketch.  Each artist
 carries a ``gid`` (``"D"``, ``"dX"``, ``"manifold"``, ``"XminusF"``, ``"dD0"``, ...) so tests
 and readers can find it; :func:`find` returns the artists with a given ``gid``.
@@ -81,7 +81,7 @@ def _bounds_of(ax):
     return np.array([ax.get_xlim(), ax.get_ylim()])
 
 
-def _set_limits(ax, bounds, equal=True):
+def set_limits(ax, bounds, equal=True):
     b = np.asarray(bounds, dtype=float)
     ax.set_xlim(*b[0])
     ax.set_ylim(*b[1])
@@ -281,7 +281,7 @@ def draw_origin(ax):
 
 def scene(ax, example, bounds, k=500, manifold_part=None, X_minus_F=False, dD0=False):
     """The common background: ``D``, ``dX``, optionally ``X \\ F``, ``dD0`` and the manifold."""
-    _set_limits(ax, bounds)
+    set_limits(ax, bounds)
     handles = []
     if X_minus_F and draw_X_minus_F(ax, example.manifold, bounds, k) is not None:
         handles.append(handle("XminusF"))
@@ -353,7 +353,7 @@ def figure2(example, bounds=None, k=700):
     reg = example.energy.region.bounds_float()
     bounds = reg + np.array([[-0.15, 0.15], [-0.15, 0.15]]) if bounds is None else np.asarray(bounds, dtype=float)
     fig, ax = new_figure(1, 1, figsize=(5.0, 4.8))
-    _set_limits(ax, bounds)
+    set_limits(ax, bounds)
     draw_X_minus_F(ax, example.manifold, bounds, k)
     draw_F(ax, example.manifold, bounds, k)
     draw_D0(ax, example.energy, bounds, k)
@@ -390,7 +390,7 @@ def sets_figure(example, bounds=((-7.0, 7.0), (-7.0, 7.0)), k=700):
     reg = example.energy.region.bounds_float()
     zoom = reg + np.array([[-0.1, 0.1], [-0.1, 0.1]])
     for ax, bb in ((a, bounds), (b, zoom)):
-        _set_limits(ax, bb)
+        set_limits(ax, bb)
         draw_U(ax, example.energy, bb, k)
         draw_D0(ax, example.energy, bb, k)
         draw_D(ax, example.energy.cbf.unsafe, bb, k)

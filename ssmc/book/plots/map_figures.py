@@ -137,7 +137,7 @@ def draw_map(ax, example, smap, *, bounds=None, starts=None, title=None, k=500, 
     if starts is not None:
         draw_starts(ax, starts)
     theory.draw_origin(ax)
-    theory._set_limits(ax, b)
+    theory.set_limits(ax, b)
     ax.grid(False)
     if title:
         ax.set_title(title)

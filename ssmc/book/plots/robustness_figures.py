@@ -1,7 +1,7 @@
 """Figures of the robustness chapter and of the own-system chapter.
 
 Every function takes results computed by :mod:`ssmc.book.robustness_studies` (or runs of
-:func:`ssmc.simulate.simulate`) and returns a :class:`matplotlib.figure.Figure` built without
+:func:`ssmc.simulation.simulate`) and returns a :class:`matplotlib.figure.Figure` built without
 ``pyplot``; nothing here simulates.  Colours follow :mod:`ssmc.plotting`: robust runs blue
 (several robust runs in shades of blue), nominal red, SMC without ``phi`` green, ``D`` yellow.
 """

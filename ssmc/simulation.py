@@ -17,7 +17,7 @@ from . import codegen, digits, metrics, verdict
 from .control import loop_args
 from .hypotheses import failed_hypotheses
 from .manifold import SafeManifold
-from .systems import check_count, check_finite_vector, check_number, SSMCError, SSMCWarning
+from .errors import check_count, check_finite_vector, check_number, SSMCError, SSMCWarning
 
 #: The loop's stop reasons (``Summary.status``).
 STATUS_NAMES = {codegen.STATUS_OK: "horizon reached", codegen.STATUS_NONFINITE: "nonfinite state",
@@ -44,7 +44,7 @@ class Summary:
     signed distance to ``dD`` (negative inside ``D``) over *every segment* of the run, whatever
     ``record_every`` is (stretches between recorded steps that could hold the minimum or a
     crossing are repeated bit for bit at every step, and their segments minimised, see
-    :func:`_margin_every_step`), at ``min_barrier_margin_time``; ``margin_over`` says so
+    :func:`margin_every_step`), at ``min_barrier_margin_time``; ``margin_over`` says so
     (``"every segment"``) and ``margin_sampled_every`` is 1, for every run.  The polygon of a
     run that failed ends at its last finite state inside the divergence box (recorded every
     k-th step: at its last recorded state).  ``recorded_every`` is the spacing of the returned
@@ -221,7 +221,7 @@ def record_bytes(n, m):
     return 8 * (n + 4 * m + 5)
 
 
-def _row_bytes(n, m):
+def row_bytes(n, m):
     return 8 * (16 * n + 8 * m + 32)
 
 
@@ -231,8 +231,8 @@ def summary_bytes(n, m, rows):
     Measured with ``tracemalloc``: about 14 float64 temporaries per row for Example 2 (n = 2)
     and 19 for Example 3 (n = 3); the bound allows ``16 n + 8 m + 32``
     (``tests/test_faults.py`` checks it).  Plus one repeated stretch of the margin search
-    (:func:`_margin_every_step`): at most ``_FINE + 1`` recorded steps."""
-    return min(rows, metrics.CHUNK + 1) * _row_bytes(n, m) + (_FINE + 1) * record_bytes(n, m)
+    (:func:`margin_every_step`): at most ``FINE + 1`` recorded steps."""
+    return min(rows, metrics.CHUNK + 1) * row_bytes(n, m) + (FINE + 1) * record_bytes(n, m)
 
 
 def fmt_bytes(b):
@@ -280,8 +280,8 @@ def plan_records(nsteps, record_every, n, m, max_memory=DEFAULT_MAX_MEMORY):
     if need <= max_memory:
         return record_every, rows, None
     full = metrics.CHUNK + 1
-    w = _row_bytes(n, m)                         # per row, up to `full` rows
-    fixed = (_FINE + 1) * per                    # one repeated stretch of the margin search
+    w = row_bytes(n, m)                         # per row, up to `full` rows
+    fixed = (FINE + 1) * per                    # one repeated stretch of the margin search
     avail = max_memory - fixed
     fit = max(0, avail) // (per + w)
     if fit > full:
@@ -345,6 +345,45 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
         report it in ``Summary.step_check`` and in the reason: a verdict that changes with the
         step is an artefact of Euler's discretisation, not a property of the closed loop.
         False skips it (a study that runs its own steps).
+
+    Returns
+    -------
+    Trajectory
+        The recorded time series and its :class:`Summary` (``.summary``): the verdict, its
+        reason and how it was obtained, the barrier margin over every segment, the reaching
+        time, the hypotheses of the paper that fail for this run.
+
+    Raises
+    ------
+    SSMCError
+        For an ``x0`` in the closure of ``D`` or outside the state's dimension, a step or
+        horizon that is not positive and finite, a budget too small for the summary, an
+        unknown backend, or a loop that reports an impossible step count.
+
+    Notes
+    -----
+    Safety is judged on the whole Euler polygon, whatever ``record_every`` is.  The Euler
+    solution is the polygon through the steps, so a segment whose two steps lie outside ``D``
+    can still cross it (a wall thinner than one step): the run then "entered D"
+    (``Summary.entered_between_steps``), at the crossing on that segment.  The barrier margin is
+    the minimum over every segment, never above the minimum over the steps and below it by at
+    most half a step's length.
+
+    It is found in bounded memory.  The signed distance ``sd`` to ``dD`` is 1-Lipschitz, and the
+    loop measures the path length between recorded steps, so a stretch of the run between two
+    recorded states ``a``, ``b`` with path length ``P`` comes no closer than
+    ``(sd(a) + sd(b) - P) / 2``.  Stretches whose bound is below the best margin found so far
+    (or below 0: they could cross ``D``) are repeated bit for bit from their first state (the
+    loop takes a step offset) at a finer recording, until every step that could hold the
+    minimum or a crossing has been looked at; the repeat must reproduce the recorded end state
+    (checked).  Each segment that could is then searched by branch and bound
+    (:func:`ssmc.metrics.polygon_minimum`, :func:`ssmc.metrics.polygon_entry`) on two
+    second-order bounds of the exact distance: ``dist(p, S)^2 - ||p||^2`` is concave along a
+    segment, and the feet of its ends bound it from above.  The search keeps about 40 bytes per
+    recorded step and one repeated stretch of at most ``FINE + 1`` recorded steps at a time, both
+    counted in the memory budget.  A run that failed ends its polygon at its last finite state
+    inside the divergence box.  With every step recorded the result is the same number at the
+    same time.
     """
     x0_given = x0
     if not isinstance(manifold, SafeManifold):
@@ -413,7 +452,7 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
         # looked up in the records instead of repeated
         Xp = X if k_end == len(X) - 1 else np.vstack([X, xe[None, :]])
         path = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(Xp, axis=0), axis=1))])
-        A = 1 if len(Xp) <= _FINE else _FINE // 16
+        A = 1 if len(Xp) <= FINE else FINE // 16
 
         def recorded(k_start, x_start, count, rec):
             rows = Xp[k_start:k_start + count + 1:rec]
@@ -424,7 +463,7 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
         anchors = Xp[::A]
         P_anchor = np.diff(path[::A], prepend=0.0)
         last = (len(anchors) - 1) * A
-        margin, kmin, crossing = _margin_every_step(unsafe, anchors, P_anchor, A, len(Xp) - 1, Xp[-1],
+        margin, kmin, crossing = margin_every_step(unsafe, anchors, P_anchor, A, len(Xp) - 1, Xp[-1],
                                                     float(path[len(Xp) - 1] - path[last]), recorded,
                                                     entry_before=first_in)
     else:
@@ -432,7 +471,7 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
             """Repeat steps k_start .. k_start + count of this run (bit for bit), recording every rec-th."""
             return repeat_steps(mod, loop, k_start, x_start, count, rec, dt, nsteps, dt_last, div_lo, div_hi, n, m)
 
-        margin, kmin, crossing = _margin_every_step(unsafe, X, Lp, record_every, k_end, xe, tail, segment,
+        margin, kmin, crossing = margin_every_step(unsafe, X, Lp, record_every, k_end, xe, tail, segment,
                                                     entry_before=first_in)
     margin_time = fractional_step_time(kmin, dt, nsteps, dt_last)
     between = crossing is not None
@@ -571,15 +610,15 @@ def repeat_steps(mod, loop, k_start, x_start, count, rec, dt, nsteps, dt_last, d
 
 
 #: A stretch of a run that could hold the minimum is repeated recording every step if it has
-#: at most ``_FINE`` steps, else split into ``_SPLIT`` recorded pieces (and those refined again).
-_FINE, _SPLIT = 4096, 64
+#: at most ``FINE`` steps, else split into ``SPLIT`` recorded pieces (and those refined again).
+FINE, SPLIT = 4096, 64
 
 #: Segments between two steps are searched this many at a time (their pieces are the working
 #: memory of :func:`ssmc.metrics.polygon_minimum`).
 _SEGMENTS = 256
 
 
-def _margin_every_step(unsafe, X, L, rec, steps, x_end, path_tail, segment, *, margin=True, entry_before=None,
+def margin_every_step(unsafe, X, L, rec, steps, x_end, path_tail, segment, *, margin=True, entry_before=None,
                        sd=None):
     """The smallest barrier margin over the Euler polygon of a run recorded every ``rec``-th
     step (every segment between two steps, not only the steps), and the first point where the
@@ -605,7 +644,7 @@ def _margin_every_step(unsafe, X, L, rec, steps, x_end, path_tail, segment, *, m
     exact value is kept (the earliest on a tie).
     The repeat of each stretch must end at the state the run recorded there (checked).  The
     search keeps about 40 bytes per recorded step (:data:`SEARCH_BYTES`) and one repeat of at
-    most ``_FINE + 1`` recorded steps at a time.
+    most ``FINE + 1`` recorded steps at a time.
     """
     x_end = np.asarray(x_end, dtype=float)
     ks = np.arange(len(X), dtype=np.int64) * rec
@@ -676,10 +715,10 @@ def _margin_every_step(unsafe, X, L, rec, steps, x_end, path_tail, segment, *, m
         lb = (sd[:-1] + sd[1:] - P) / 2
         cand = np.flatnonzero(wanted(lb, ks[:-1]) & (np.diff(ks) > 1))
         runs, c = [], 0
-        while c < len(cand):                # runs of at most _SPLIT consecutive stretches
+        while c < len(cand):                # runs of at most SPLIT consecutive stretches
             a = e = int(cand[c])
             c += 1
-            while c < len(cand) and cand[c] == e + 1 and e + 1 - a < _SPLIT:
+            while c < len(cand) and cand[c] == e + 1 and e + 1 - a < SPLIT:
                 e = int(cand[c])
                 c += 1
             runs.append((float(lb[a:e + 1].min()), a, e))
@@ -688,10 +727,10 @@ def _margin_every_step(unsafe, X, L, rec, steps, x_end, path_tail, segment, *, m
                 continue
             ka, kb = int(ks[a]), int(ks[e + 1])
             count = kb - ka
-            # at most _FINE + 1 rows per repeat (the memory budget counts one), and finer at every
-            # level (a run of at most _SPLIT stretches of s steps has count <= _SPLIT s, so
-            # r <= ceil(s / _SPLIT) < s): it ends
-            r = max(1, -(-count // _FINE))
+            # at most FINE + 1 rows per repeat (the memory budget counts one), and finer at every
+            # level (a run of at most SPLIT stretches of s steps has count <= SPLIT s, so
+            # r <= ceil(s / SPLIT) < s): it ends
+            r = max(1, -(-count // FINE))
             xb = state(e + 1)
             Xs, Ls, xe, tail = segment(ka, state(a), count, r)
             if not np.array_equal(xe, xb):
@@ -721,7 +760,7 @@ def _margin_every_step(unsafe, X, L, rec, steps, x_end, path_tail, segment, *, m
     return (best[0] if margin else np.nan), (best[1] if margin else None), entry[0]
 
 
-#: Bytes per recorded step of the margin search (:func:`_margin_every_step`): the signed
+#: Bytes per recorded step of the margin search (:func:`margin_every_step`): the signed
 #: distance, the step index, the path length and the bound of each stretch, and a flag.
 SEARCH_BYTES = 40
 
