@@ -45,7 +45,7 @@ WINDOW = 300
 
 
 def _texts():
-    """(where, text) for every notebook cell, .md page, package module and the README."""
+    """(where, text) for every notebook cell, .md page, package module, the README and docs/."""
     for nb in sorted((ROOT / "book").glob("*.ipynb")):
         cells = json.loads(nb.read_text(encoding="utf-8"))["cells"]
         for i, c in enumerate(cells):
@@ -55,6 +55,8 @@ def _texts():
     for py in sorted((ROOT / "ssmc").rglob("*.py")):
         yield str(py.relative_to(ROOT)), py.read_text(encoding="utf-8")
     yield "README.md", (ROOT / "README.md").read_text(encoding="utf-8")
+    for md in sorted((ROOT / "docs").glob("*.md")):
+        yield f"docs/{md.name}", md.read_text(encoding="utf-8")
 
 
 def _citations():
@@ -87,7 +89,7 @@ def test_the_table_is_the_papers_numbering():
 
 
 def test_an_unknown_label_is_refused():
-    from ssmc.systems import SSMCError
+    from ssmc.errors import SSMCError
     with pytest.raises(SSMCError, match="unknown equation label 'ec:robust'"):
         paper.eq("ec:robust")
 

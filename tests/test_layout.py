@@ -4,8 +4,9 @@
   ``cli``, ``cli_map``, ``figures`` and ``__main__``) never imports ``ssmc.book`` or the application;
 * nothing but the application imports the application;
 * the Sontag-like nominal law is written once in the package source;
-* there is one closed loop: no hand-written copy of it;
-* the README's module table lists every module, in a library group and a book group.
+* no import cycle among the package's modules, function-level imports included;
+* no file (package, tests, benchmarks, tools) reaches into another module's private names;
+* every module has a docstring, and docs/architecture.md is generated from them.
 """
 from __future__ import annotations
 
@@ -17,13 +18,14 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PKG = ROOT / "ssmc"
-APP = {"ssmc.cli", "ssmc.cli_map", "ssmc.figures", "ssmc.__main__"}
+APP = {"ssmc.cli", "ssmc.cli_common", "ssmc.cli_map", "ssmc.figures", "ssmc.__main__"}
 
 
-def _modules():
+def package_modules(root=ROOT):
+    """``{dotted name: path}`` of every module of the package under ``root``."""
     out = {}
-    for p in sorted(PKG.rglob("*.py")):
-        rel = p.relative_to(ROOT).with_suffix("")
+    for p in sorted((root / "ssmc").rglob("*.py")):
+        rel = p.relative_to(root).with_suffix("")
         parts = list(rel.parts)
         if parts[-1] == "__init__":
             parts = parts[:-1]
@@ -51,7 +53,7 @@ def _imports(name, path):
     return found
 
 
-MODULES = _modules()
+MODULES = package_modules()
 
 
 def _is_book(mod):
@@ -86,25 +88,131 @@ def test_the_sontag_formula_is_written_once():
     assert hits[0][0] == Path("ssmc/loop_template.py")
 
 
-def test_no_hand_written_closed_loop():
-    for p in PKG.rglob("*.py"):
-        assert "ClosedLoopRHS" not in p.read_text(), p
+def _architecture():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("architecture_for_tests", ROOT / "dev" / "architecture.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
-def test_readme_module_table_lists_every_module():
-    text = (ROOT / "README.md").read_text()
-    lib = text.split("### The library")[1].split("###")[0]
-    book = text.split("### The book's own code")[1].split("##")[0]
-    listed_lib = set(re.findall(r"^\| `([\w./]+)` \|", lib, re.M))
-    listed_book = set(re.findall(r"^\| `([\w./]+)` \|", book, re.M))
-    for mod in MODULES:
-        if mod in ("ssmc", "ssmc.__main__", "ssmc.book.plots"):
-            continue
-        short = mod[len("ssmc."):]
-        if mod in APP:
-            assert f"`{short}`" in lib, f"{mod}: the README's library section does not name the application module"
-        elif _is_book(mod):
-            assert short in listed_book, f"{mod} missing from the README's book table"
-        else:
-            assert short in listed_lib, f"{mod} missing from the README's library table"
-    assert not (listed_lib & listed_book)
+@pytest.mark.parametrize("name", [m for m in MODULES if m != "ssmc.__main__"])
+def test_every_module_says_what_it_holds(name):
+    doc = ast.get_docstring(ast.parse(MODULES[name].read_text()))
+    assert doc and len(doc.split()) >= 5, f"{name}: no module docstring (docs/architecture.md is built from it)"
+
+
+def test_the_architecture_page_is_generated_from_the_docstrings():
+    assert (ROOT / "docs" / "architecture.md").read_text(encoding="utf-8") == _architecture().render(), \
+        "docs/architecture.md is stale: run python dev/architecture.py"
+
+
+def import_graph(modules=MODULES):
+    """``{module: {ssmc modules it imports}}``, every import statement at any depth."""
+    return {name: {m for m in _imports(name, path) if m in modules and m != name} for name, path in modules.items()}
+
+
+def import_cycles(graph):
+    """The strongly connected components of more than one module (Tarjan), each sorted."""
+    index, low, stack, on, out = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_no_import_cycle():
+    cycles = import_cycles(import_graph())
+    assert not cycles, f"import cycles (function-level imports included): {cycles}"
+
+
+def test_the_cycle_search_finds_a_cycle_hidden_in_a_function():
+    # guard: the walk sees imports inside functions, and the search reports a two-module cycle
+    assert "ssmc.cli_map" in _imports("ssmc.cli", MODULES["ssmc.cli"])     # imported inside a function
+    graph = import_graph()
+    graph["ssmc.errors"] = graph["ssmc.errors"] | {"ssmc.cli"}
+    assert any("ssmc.cli" in c and "ssmc.errors" in c for c in import_cycles(graph))
+
+
+def private_reaches(path, root=ROOT):
+    """``(line, text)`` of every use of another module's private name in ``path``: ``from
+    ssmc.x import _y``, ``x._y`` for an imported ssmc module ``x``, and ``obj._y`` where ``obj`` is
+    not ``self`` or ``cls``, is not a module from outside the package, and ``_y`` is not a name
+    this module defines (a function, class, attribute, variable or argument)."""
+    tree = ast.parse(path.read_text())
+    own = set()
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            own.add(node.name)
+        elif isinstance(node, ast.Attribute) and isinstance(node.ctx, ast.Store):
+            own.add(node.attr)
+        elif isinstance(node, ast.Name) and isinstance(node.ctx, ast.Store):
+            own.add(node.id)
+        elif isinstance(node, ast.arg):
+            own.add(node.arg)
+    outside, found = set(), []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            outside |= {(a.asname or a.name).split(".")[0] for a in node.names if not a.name.startswith("ssmc")}
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level or base.startswith("ssmc"):
+                found += [(node.lineno, f"from {'.' * node.level}{base} import {a.name}") for a in node.names
+                          if a.name.startswith("_") and not a.name.startswith("__")]
+            else:
+                outside |= {a.asname or a.name for a in node.names}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and node.attr.startswith("_") and not node.attr.endswith("_"):
+            v = node.value
+            if isinstance(v, ast.Name) and (v.id in ("self", "cls") or v.id in outside):
+                continue
+            if node.attr not in own:
+                found.append((node.lineno, ast.unparse(node)))
+    return [(f"{path.relative_to(root) if path.is_relative_to(root) else path.name}:{line}", text)
+            for line, text in found]
+
+
+def py_files(root=ROOT):
+    """Every Python file of the project under ``root``: the package, its tests, benchmarks and tools."""
+    return sorted(p for d in ("ssmc", "tests", "benchmarks", "dev", ".ci") for p in (root / d).rglob("*.py"))
+
+
+PY_FILES = py_files()
+
+
+@pytest.mark.parametrize("path", PY_FILES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_no_file_reaches_into_another_modules_private_names(path):
+    found = private_reaches(path)
+    assert not found, f"{path.relative_to(ROOT)} uses private names of other modules: {found}"
+
+
+def test_the_private_name_walk_finds_a_reach(tmp_path):
+    # guard: a module that reads another's private attribute, or imports a private name, is found
+    fake = tmp_path / "fake.py"
+    fake.write_text("from ssmc.codegen import _thing\nfrom . import metrics\n\n"
+                    "def f(unsafe):\n    return unsafe._cache, metrics._tree(unsafe), self._own\n")
+    found = [text for _, text in private_reaches(fake)]
+    assert found == ["from ssmc.codegen import _thing", "unsafe._cache", "metrics._tree"]

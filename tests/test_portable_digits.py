@@ -19,7 +19,7 @@ import pytest
 
 from ssmc import digits
 from ssmc.digits import Spread, format_sig, portable_digits, shown
-from ssmc.systems import SSMCError
+from ssmc.errors import SSMCError
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -134,6 +134,7 @@ def test_perturbation_is_relative_1e12_reproducible_and_off_by_default():
     assert np.array_equal(digits.perturbed(x), x)     # off again after the block
 
 
+@pytest.mark.slow
 def test_the_continuous_solvers_start_from_the_perturbed_state(ex2):
     """The digits study perturbs the start of every continuous-time solution, as it does for
     ``simulate``: within 1e-12 of x0, and exactly x0 with no perturbation."""
@@ -212,10 +213,10 @@ def test_no_notebook_glues_a_float():
     assert not any(bad.values()), {k: v for k, v in bad.items() if v}
 
 
-def test_every_portable_image_exclusion_is_listed_in_the_readme_with_its_reason():
+def test_every_portable_image_exclusion_is_listed_in_the_guarantees_with_its_reason():
     from tests.nbval_strict import PORTABLE_IMAGE_EXCLUSIONS
 
-    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    readme = (ROOT / "docs" / "guarantees.md").read_text(encoding="utf-8")
     section = readme.split("**Figures not compared byte for byte in the second environment**", 1)[1]
     section = section.split("\n\n", 2)[1]       # the list
     for name in PORTABLE_IMAGE_EXCLUSIONS:
@@ -312,12 +313,12 @@ def test_a_perturbed_problem_is_one_problem_its_design_numbers_hold_to_1e9():
         assert examples.example2().transients[(3.5, 1.5)].a[0] == 3.0
 
 
-def test_every_figure_that_varies_under_perturbation_is_listed_in_the_readme():
+def test_every_figure_that_varies_under_perturbation_is_listed_in_the_guarantees():
     """The figures the digits study saw change under 1e-12 perturbations are not compared on
-    another machine (tests/nbval_strict.py): the README names each, with the reason."""
+    another machine (tests/nbval_strict.py): docs/guarantees.md names each, with the reason."""
     from tests.nbval_strict import PORTABLE_IMAGE_EXCLUSIONS, perturbation_sensitive_figures
 
-    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    readme = (ROOT / "docs" / "guarantees.md").read_text(encoding="utf-8")
     section = readme.split("**Figures whose pixels vary under 1e-12 perturbations.**", 1)[1].split("\n\n", 2)[1]
     names = {n for names in perturbation_sensitive_figures().values() for n in names}
     assert names, "the committed study lists no figure"

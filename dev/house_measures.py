@@ -1,0 +1,100 @@
+"""The house's measures, reproducibly: ``python dev/house_measures.py [--json] [--root DIR]``.
+
+* module sizes: lines of every module of ``ssmc`` outside ``ssmc.book``, and those over 450;
+* function sizes: code lines (no docstring, comments or blank lines) of every function, and
+  those over 60;
+* import cycles among the package's modules, function-level imports included, and uses of
+  another module's private names (the walks of ``tests/test_layout.py``);
+* README lines and words;
+* visible code cells (not tagged ``hide-input``, ``remove-input`` or ``remove-cell``) among all
+  code cells of ``book/*.ipynb``;
+* lines of ``ssmc/book/``.
+"""
+from __future__ import annotations
+
+import ast
+import importlib.util
+import io
+import json
+import sys
+import tokenize
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+if "--root" in sys.argv:                  # measure another checkout (e.g. an older commit's worktree)
+    ROOT = Path(sys.argv[sys.argv.index("--root") + 1]).resolve()
+HIDDEN = {"hide-input", "remove-input", "remove-cell", "hide-cell"}
+
+
+def _layout():
+    spec = importlib.util.spec_from_file_location("layout_for_measures",
+                                                  Path(__file__).resolve().parents[1] / "tests" / "test_layout.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.path.insert(0, str(ROOT))
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def code_lines(source, node):
+    """Lines of ``node`` that hold code: no blank line, comment or docstring."""
+    doc = ast.get_docstring(node, clean=False)
+    skip = set()
+    if doc is not None and node.body and isinstance(node.body[0], ast.Expr):
+        skip = set(range(node.body[0].lineno, node.body[0].end_lineno + 1))
+    lines = set()
+    for tok in tokenize.generate_tokens(io.StringIO(source).readline):
+        if tok.type in (tokenize.COMMENT, tokenize.NL, tokenize.NEWLINE, tokenize.INDENT, tokenize.DEDENT,
+                        tokenize.ENDMARKER):
+            continue
+        for ln in range(tok.start[0], tok.end[0] + 1):
+            if node.lineno <= ln <= node.end_lineno and ln not in skip:
+                lines.add(ln)
+    return len(lines)
+
+
+def measures():
+    lib = {p: p.read_text(encoding="utf-8") for p in sorted((ROOT / "ssmc").rglob("*.py")) if "book" not in p.parts}
+    sizes = {str(p.relative_to(ROOT)): len(t.splitlines()) for p, t in lib.items()}
+    funcs = {}
+    for p, text in lib.items():
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                funcs[f"{p.relative_to(ROOT)}:{node.lineno}:{node.name}"] = code_lines(text, node)
+    layout = _layout()
+    reaches = [r for path in layout.py_files(ROOT) for r in layout.private_reaches(path, ROOT)]
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    cells = visible = 0
+    for nb in sorted((ROOT / "book").glob("*.ipynb")):
+        for c in json.loads(nb.read_text(encoding="utf-8"))["cells"]:
+            if c["cell_type"] == "code":
+                cells += 1
+                visible += not (HIDDEN & set(c.get("metadata", {}).get("tags", [])))
+    book_lines = sum(len(p.read_text(encoding="utf-8").splitlines()) for p in (ROOT / "ssmc" / "book").rglob("*.py"))
+    return {
+        "largest_module": max(sizes.items(), key=lambda kv: kv[1]),
+        "modules_over_450_lines": sorted(k for k, v in sizes.items() if v > 450),
+        "largest_function": max(funcs.items(), key=lambda kv: kv[1]),
+        "functions_over_60_code_lines": len([v for v in funcs.values() if v > 60]),
+        "import_cycles": layout.import_cycles(layout.import_graph(layout.package_modules(ROOT))),
+        "private_reaches": reaches,
+        "readme_lines": len(readme.splitlines()),
+        "readme_words": len(readme.split()),
+        "visible_code_cells": visible,
+        "code_cells": cells,
+        "ssmc_book_lines": book_lines,
+    }
+
+
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
+    m = measures()
+    if "--json" in argv:
+        print(json.dumps(m, indent=1))
+        return 0
+    for k, v in m.items():
+        print(f"{k}: {v}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
