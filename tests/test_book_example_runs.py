@@ -338,12 +338,18 @@ def test_example2_step_study_short_horizon(ex2):
 
 
 def test_example2_filippov_and_checks(ex2):
-    f = example_runs.example2_filippov(ex2, horizon=1.0)
+    fil = {(x0, dist): continuous.nominal_filippov(ex2, x0, 1.0, disturbance=dist)
+           for dist in (True, False) for x0 in ex2.initial_conditions}
+    f = example_runs.filippov_numbers(ex2, fil)
     assert f["ex2_fil_t0"] == pytest.approx(0.0072, abs=1e-4) and f["ex2_fil_t1"] == pytest.approx(0.9441, abs=1e-4)
     assert f["ex2_fil_rise"] == pytest.approx(4.905, abs=1e-3) and f["ex2_fil_allsafe"].data == "safe"
     assert f["ex2_fil_x2"] == pytest.approx(0.947, abs=1e-3)
-    devs = [row["dev"] for row in example_runs.regularized_deviations(ex2, (2.0, 1.0), 1.0, (1e-1, 1e-2))]
-    assert devs[1] < devs[0] < 1e-3
+    reference = continuous.nominal_filippov(ex2, (2.0, 1.0), 1.0)
+    devs = []
+    for eps in (1e-1, 1e-2):
+        t, x = continuous.nominal_regularized(ex2, (2.0, 1.0), 1.0, eps)
+        devs.append(np.abs(x - np.column_stack([np.interp(t, reference.t, reference.x[:, i]) for i in range(2)])).max())
+    assert devs[1] < devs[0] < 1e-3      # the regularised law converges to the Filippov solution
     (row,) = example_runs.euler_jump_rows(ex2, (2.0, 1.0), (1e-4,))
     assert row["entered"] and row["t_in"] == pytest.approx(0.0352) and row["jump"] == pytest.approx(1.933, abs=1e-3)
 

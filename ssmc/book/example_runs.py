@@ -20,7 +20,7 @@ The chapters' studies return their named results (``{glue name: value}``, glued 
 :func:`ssmc.book.glue_all`): chapter 6 (Example 2) :func:`example2_parameters`,
 :func:`example2_transients`, :func:`reaching_numbers`, :func:`figure4_numbers`,
 :func:`isolated_arc`, :func:`example2_step_runs`, :func:`example2_metrics`, :func:`example2_step_study`,
-:func:`example2_item4`, :func:`example2_filippov`, :func:`example2_regularized`,
+:func:`example2_item4`, :func:`filippov_numbers`, :func:`regularized_table`,
 :func:`example2_euler`, :func:`example2_robust_vs_arc`; chapter 7 (Example 3)
 :func:`example3_parameters`, :func:`figure6_numbers`, :func:`example3_metrics`,
 :func:`example3_step_study`, :func:`example3_channels`, :func:`example3_corrected`.
@@ -585,29 +585,23 @@ def example2_item4(ex, curves):
             "ex2_frac_attr": 100 * lengths["attracting"] / total, "ex2_frac_rep": 100 * lengths["repelling"] / total}
 
 
-def example2_filippov(ex, horizon=None):
-    """The continuous-time (Filippov) nominal closed loop of Example 2 from each initial
-    condition, with and without ``delta`` (:func:`ssmc.continuous.nominal_filippov`).
+def filippov_numbers(ex, filippov):
+    """What chapter 6 quotes of the Filippov solutions of the nominal closed loop of Example 2.
 
-    Returns table ``tab_ex2_filippov`` (sliding intervals on ``{b = 0}``, the rise of ``W0``
-    while sliding, safety, margin, final ``||x||``) and what the prose quotes of the run from the
-    second initial condition: when it slides (``ex2_fil_t0``, ``ex2_fil_t1``), the ``x2`` of its
-    first event (``ex2_fil_x2``), the rise of ``W0`` (item 4 of Assumption 1 fails;
-    ``ex2_fil_rise``, and without ``delta`` ``ex2_filn_rise1``, ``ex2_filn_rise2`` for the
-    second and third), the margin (``ex2_fil_margin``) and whether all six are safe
-    (``ex2_fil_allsafe``: "safe" only if all six also reach the horizon).  A solution that stops
-    early (:attr:`ssmc.continuous.FilippovRun.status`) shows it in its "safe" cell, with the time
-    and the reason.
+    ``filippov``: ``{(x0, disturbance): FilippovRun}``, the chapter's
+    :func:`ssmc.continuous.nominal_filippov` from each initial condition with and without
+    ``delta``.  Returns table ``tab_ex2_filippov`` (sliding intervals on ``{b = 0}``, the rise of
+    ``W0`` while sliding, safety, margin, final ``||x||``) and, of the run from the second initial
+    condition: when it slides (``ex2_fil_t0``, ``ex2_fil_t1``), the ``x2`` of its first event
+    (``ex2_fil_x2``), the rise of ``W0`` (item 4 of Assumption 1 fails; ``ex2_fil_rise``, and
+    without ``delta`` ``ex2_filn_rise1``, ``ex2_filn_rise2`` for the second and third), the
+    margin (``ex2_fil_margin``) and whether all six are safe (``ex2_fil_allsafe``: "safe" only if
+    all six also reach the horizon).  A solution that stops early
+    (:attr:`ssmc.continuous.FilippovRun.status`) shows it in its "safe" cell, with the time and
+    the reason.
     """
-    from ..continuous import nominal_filippov
-
-    horizon = ex.horizon if horizon is None else horizon
-    fil = {}
-    for dist in (True, False):
-        for x0 in ex.initial_conditions:
-            fil[(x0, dist)] = nominal_filippov(ex, x0, horizon, disturbance=dist)
     fil_rows = []
-    for (x0, dist), fr in fil.items():
+    for (x0, dist), fr in filippov.items():
         sl = fr.sliding_intervals
         # a solution that stops early says so, with its verdict on the computed part only
         safe = fr.safe if fr.finished else (f"{'yes' if fr.safe else 'no'} up to t = {fr.t_end:.4g} s "
@@ -616,7 +610,7 @@ def example2_filippov(ex, horizon=None):
                          "sliding": ", ".join(f"[{a:.4f}, {b:.4f}]" for a, b in sl) if sl else "never",
                          "rise": fr.max_W0_rise if sl else None, "safe": safe, "margin": fr.min_margin,
                          "final": float(np.linalg.norm(fr.x[-1]))})
-    f21 = fil[(ex.initial_conditions[1], True)]
+    f21 = filippov[(ex.initial_conditions[1], True)]
     return {"tab_ex2_filippov": _md_table(fil_rows, [
                 ("x0", "$x_0$", None), ("dist", "$\\delta$", None), ("sliding", "slides on $b=0$ during [s]", None),
                 ("rise", "rise of $W_0$ while sliding", ".3f"), ("safe", "safe", None), ("margin", "min margin", ".4f"),
@@ -626,30 +620,15 @@ def example2_filippov(ex, horizon=None):
             "ex2_fil_t1": float(f21.sliding_intervals[0][1]),
             "ex2_fil_rise": float(f21.max_W0_rise),
             "ex2_fil_margin": float(f21.min_margin),
-            "ex2_fil_allsafe": _phrase(all(fr.safe and fr.finished for fr in fil.values()), "safe", "not all safe"),
-            "ex2_filn_rise1": float(fil[(ex.initial_conditions[1], False)].max_W0_rise),
-            "ex2_filn_rise2": float(fil[(ex.initial_conditions[2], False)].max_W0_rise)}
+            "ex2_fil_allsafe": _phrase(all(fr.safe and fr.finished for fr in filippov.values()), "safe", "not all safe"),
+            "ex2_filn_rise1": float(filippov[(ex.initial_conditions[1], False)].max_W0_rise),
+            "ex2_filn_rise2": float(filippov[(ex.initial_conditions[2], False)].max_W0_rise)}
 
 
-def regularized_deviations(ex, x0, horizon, epsilons):
-    """The regularised nominal law (``1/b`` replaced by ``b/(b^2 + eps^2)``, integrated by Radau)
-    against the Filippov reference from ``x0``: ``[{"eps": eps, "dev": max |x_eps - x_F|}]``,
-    the largest deviation of any coordinate over ``[0, horizon]``."""
-    from ..continuous import nominal_filippov, nominal_regularized
-
-    fr = nominal_filippov(ex, x0, horizon)
-    rows = []
-    for eps in epsilons:
-        tt, xx = nominal_regularized(ex, x0, horizon, eps)
-        ref = np.column_stack([np.interp(tt, fr.t, fr.x[:, i]) for i in range(fr.x.shape[1])])
-        rows.append({"eps": eps, "dev": float(np.abs(xx - ref).max())})
-    return rows
-
-
-def example2_regularized(ex):
-    """Table ``tab_ex2_regularized``: :func:`regularized_deviations` from the second initial
-    condition over 2 s, for ``eps`` = 0.1, 0.01 and 0.001."""
-    rows = regularized_deviations(ex, ex.initial_conditions[1], 2.0, (1e-1, 1e-2, 1e-3))
+def regularized_table(deviation):
+    """Table ``tab_ex2_regularized`` of chapter 6: ``deviation`` is ``{eps: max |x_eps - x_F|}``,
+    the regularised nominal law's largest deviation from the Filippov reference."""
+    rows = [{"eps": eps, "dev": float(dev)} for eps, dev in deviation.items()]
     return {"tab_ex2_regularized": _md_table(rows, [
         ("eps", "$\\epsilon$", "g"), ("dev", "max $\\lVert x_\\epsilon(t) - x_{F}(t)\\rVert_\\infty$ on $[0, 2]$ s", ".2e")])}
 
