@@ -119,7 +119,36 @@ def driver_for(model):
 
 @dataclass
 class BatchResult:
-    """Verdicts of a batch: one entry per initial condition."""
+    """Verdicts of a batch: one entry per initial condition, each the verdict ``simulate`` gives.
+
+    Attributes
+    ----------
+    x0 : ndarray, shape (k, n)
+        The initial conditions, one per row.
+    entered_unsafe : ndarray of bool
+        The run entered ``D`` at a step or between two steps (``entered_between_steps``).
+    first_unsafe_time : ndarray
+        When it first did (``nan`` where the run stayed out of ``D``).
+    min_level : ndarray
+        The smallest level ``d(x)`` at the steps in ``X`` (``+inf``: never in ``X``;
+        ``-inf``: crossed ``D`` between steps).
+    final_norm, final_x : ndarray
+        ``||x||`` and ``x`` at the end of each run.
+    steps, status : ndarray of int
+        The steps taken and the loop's status code (``ssmc.codegen.STATUS_*``).
+    reach_time : ndarray
+        When ``sigma`` settled on ``phi`` (``nan`` for the nominal law, or if it never did).
+    dt, horizon, conv_tol, convergence_radius : float
+        How the batch ran, and the radius of "converged".
+    ended_outside, tail_moved : ndarray
+        Whether the final state lies outside the divergence box, and how far the state moved
+        over the last tenth of the run (a run at rest away from the origin is not converged).
+
+    See Also
+    --------
+    verdict : the verdict of each run, in :data:`VERDICTS` codes.
+    how : how the verdicts were obtained, in words.
+    """
 
     x0: np.ndarray
     entered_unsafe: np.ndarray
@@ -580,20 +609,54 @@ def _progress_callback(progress):
 def simulate_batch(manifold: SafeManifold, controller, X0, horizon, dt=1e-4, *, phis=None, disturbance=True,
                    stop_on_unsafe=True, conv_tol=None, band_factor=4.0, client=None, chunks=None, progress=None,
                    disturbance_scale=1.0, max_memory=None):
-    """Run the closed loop from every row of ``X0`` (shape (k, n)); see :class:`BatchResult`.
+    """Run the closed loop from every row of ``X0``, on every core (or on a Dask cluster).
 
-    ``phis``: one :class:`~ssmc.transient.TrigTransient` per row for the robust controller
-    (default: ``controller.phi`` for every row; ``None`` for a row that starts on the manifold).
-    Rows inside the closure of ``D`` are refused.  ``conv_tol``: stop a run once ``||x||`` falls
-    below it (default ``None``, or 0: never, so every verdict is ``simulate``'s; see the module
-    docstring for why a positive value is not sound).
+    Each run is the one :func:`ssmc.simulate` makes from that row, bit for bit, but only its
+    verdict and summary numbers are kept.
 
-    ``client``: a ``dask.distributed`` client; the rows are then split into chunks of
-    ``chunks`` rows run on its workers (:func:`run_on_cluster`), with the same result bit for bit.
-    ``progress``: see :func:`run_jobs`.  ``disturbance_scale`` multiplies ``delta``
-    (:func:`ssmc.simulation.simulate`).  ``max_memory``: the memory budget in bytes (default
-    :data:`ssmc.simulation.DEFAULT_MAX_MEMORY`); a batch whose estimate (:func:`batch_bytes`) is
-    larger is refused before anything is allocated.
+    Parameters
+    ----------
+    manifold : SafeManifold
+        The design.
+    controller : NominalController, RobustController or UnitSMC
+        The law of every run.
+    X0 : array_like, shape (k, n)
+        One initial condition per row; rows inside the closure of ``D`` are refused.
+    horizon, dt : float
+        Final time and Euler step (both > 0).
+    phis : list of TrigTransient, optional
+        One planned transient per row for the robust law (default: ``controller.phi`` for every
+        row; ``None`` for a row that starts on the manifold).
+    disturbance : bool, optional
+        Apply ``delta`` and ``Delta_g`` (default True); ``disturbance_scale`` multiplies
+        ``delta``, as in :func:`ssmc.simulate`.
+    stop_on_unsafe : bool, optional
+        Stop a run once it enters ``D`` (default True: its verdict cannot change).
+    conv_tol : float, optional
+        Stop a run once ``||x|| < conv_tol``.  The default (``None``, or 0) never does, so every
+        verdict is ``simulate``'s; a positive value is faster but not sound (a state may leave
+        that ball again).
+    band_factor : float, optional
+        Width of the reaching band in units of one Euler step's reach (default 4).
+    client : distributed.Client, optional
+        Split the rows into chunks of ``chunks`` rows run on its workers
+        (:func:`run_on_cluster`), with the same result bit for bit.
+    progress : callable or bool, optional
+        See :func:`run_jobs`.
+    max_memory : int, optional
+        The memory budget in bytes (default :data:`ssmc.simulation.DEFAULT_MAX_MEMORY`).
+
+    Returns
+    -------
+    BatchResult
+        One entry per row of ``X0``.
+
+    Raises
+    ------
+    SSMCError
+        For a row inside the closure of ``D``, a batch whose estimate (:func:`batch_bytes`) is
+        larger than ``max_memory`` (refused before anything is allocated), bad arguments, or a
+        Dask cluster that cannot finish.
     """
     from .simulation import DEFAULT_MAX_MEMORY
 

@@ -105,11 +105,29 @@ def _c4_row(energy):
 
 
 def check_design(manifold, transients=None, *, budget=None, horizon=None):
-    """Every check of ``manifold`` (and of ``transients``, a dict ``x0 -> phi``) as a
-    :class:`CheckTable`; ``budget`` bounds the points of each sampled check.  ``horizon``: the
-    runs' length in seconds, when known: the time-dependent bounds of Section II are then
-    sampled over ``[0, horizon]`` (else over one period, ``[0, 2 pi]``), and every row names
-    the set and the number of points it looked at."""
+    """Every check of a design, as one table: what holds, on what evidence, and where it fails.
+
+    Parameters
+    ----------
+    manifold : SafeManifold
+        The design: its system, energy function and set ``F``.
+    transients : dict, optional
+        ``x0 -> TrigTransient``: adds P.1-P.3 of each planned transient from its start.
+    budget : int, optional
+        The points of each sampled check (default: :mod:`ssmc.sampling`'s budget, 2e6).
+    horizon : float, optional
+        The runs' length in seconds, when known: the time-dependent bounds of Section II are
+        then sampled over ``[0, horizon]`` (else over one period, ``[0, 2 pi]``).
+
+    Returns
+    -------
+    CheckTable
+        One :class:`CheckRow` per check: the CBF conditions, ``c4``'s certificate, Assumption 1
+        (items 1-4), Assumption 2, ``g0`` non-singular, the critical points of ``W0``, the
+        bounds of Section II and P.1-P.3.  Every row says how it was obtained (``how``: sampled,
+        with its points, optimised, at a point or closed form) and names the set and the number
+        of points it looked at; a check that looked at no point is "inconclusive", never "holds".
+    """
     from . import sampling
 
     energy, system = manifold.energy, manifold.system

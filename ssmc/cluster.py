@@ -54,8 +54,21 @@ def local_cluster(n_workers, threads_per_worker=1, *, quiet=False):
     Each worker gets ``NUMBA_NUM_THREADS = max(1, cores // n_workers)`` (the driver's
     ``prange`` would otherwise start a thread per core in every worker) and the environment of
     this process (so the same ``SSMC_CACHE_DIR``); the scheduler's HTTP server takes a free
-    port (two clusters on one machine do not collide).  ``quiet``: the workers log nothing
-    below CRITICAL (see :func:`connect`).
+    port (two clusters on one machine do not collide).
+
+    Parameters
+    ----------
+    n_workers : int
+        Worker processes.
+    threads_per_worker : int, optional
+        Threads per worker (default 1).
+    quiet : bool, optional
+        The workers log nothing below CRITICAL (see :func:`connect`).
+
+    Returns
+    -------
+    distributed.LocalCluster
+        Started; use it in a ``with`` block, or close it.
     """
     import logging
 
@@ -133,7 +146,17 @@ def connect(scheduler=None, workers=None, timeout=CONNECT_TIMEOUT, *, names=("sc
         Keep Dask's own log lines (of this process and of local workers) off stderr; the
         errors still come as :class:`SSMCError` s.  The CLI sets it.
 
-    With neither, yields ``None``: the caller runs locally.
+    Returns
+    -------
+    context manager
+        Yields the client (``None`` with neither ``scheduler`` nor ``workers``: the caller runs
+        locally) and closes it, and a local cluster it started, on exit.
+
+    Raises
+    ------
+    SSMCError
+        Both ``scheduler`` and ``workers`` given, an address where no Dask scheduler answers
+        within ``timeout`` (:func:`probe_scheduler`), or a bad worker count.
     """
     sname, wname = names
     if scheduler is not None and workers is not None:

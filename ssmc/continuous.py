@@ -99,8 +99,23 @@ class ClosedLoop:
 
 
 def closed_loop_rhs(manifold, controller, disturbance=True):
-    """The closed-loop vector field ``f(t, x)`` of :func:`~ssmc.simulation.simulate` (see
-    :class:`ClosedLoop`); pass it to ``scipy.integrate.solve_ivp``."""
+    """The closed-loop vector field ``f(t, x)`` of :func:`~ssmc.simulation.simulate`.
+
+    Parameters
+    ----------
+    manifold : SafeManifold
+        The design.
+    controller : NominalController, RobustController or UnitSMC
+        The law.
+    disturbance : bool, optional
+        Apply ``delta`` and ``Delta_g`` (default True).
+
+    Returns
+    -------
+    ClosedLoop
+        A callable ``f(t, x)``, the loop's step as a vector field (the generated, compiled
+        ``closed_loop``); pass it to ``scipy.integrate.solve_ivp``.
+    """
     return ClosedLoop(manifold, controller, disturbance)
 
 
@@ -112,10 +127,33 @@ def variable_step_run(manifold, controller, x0, horizon, method="RK45", *, rtol=
     """Integrate the closed loop (:func:`closed_loop_rhs`) with a ``scipy.integrate`` solver.
 
     The solver is stepped by hand so that it can be stopped after ``budget`` right-hand-side
-    evaluations; the result says how far it got.  Returns a dict with the accepted times and
-    states, the step sizes, the evaluation count, ``status`` (``"finished"``, ``"budget"`` or the
-    solver's failure message) and, with a ``reference`` (:func:`sliding_reference`), the largest
-    state error over the accepted points.
+    evaluations; the result says how far it got.
+
+    Parameters
+    ----------
+    manifold, controller
+        As for :func:`closed_loop_rhs`.
+    x0 : array_like
+        The start.
+    horizon : float
+        The final time.
+    method : {"RK45", "LSODA", "DOP853", "Radau", "BDF", "RK23"}, optional
+        The ``scipy.integrate`` solver (default ``"RK45"``).
+    rtol, atol : float, optional
+        The solver's tolerances (``atol`` defaults to ``rtol * 1e-3``).
+    budget : int, optional
+        Right-hand-side evaluations before the solver is stopped (default 150 000).
+    reference : dict, optional
+        A :func:`sliding_reference` to measure the state error against.
+    disturbance : bool, optional
+        Apply ``delta`` and ``Delta_g`` (default True).
+
+    Returns
+    -------
+    dict
+        The accepted times and states, the step sizes, the evaluation count, ``status``
+        (``"finished"``, ``"budget"`` or the solver's failure message) and, with a
+        ``reference``, the largest state error over the accepted points.
     """
     from scipy import integrate
 
@@ -163,8 +201,32 @@ def sliding_reference(manifold, phi, x0, horizon, *, rtol=1e-11, atol=1e-12, met
 
     which depends neither on ``delta`` nor on ``Delta_g``: it is the continuous-time (Filippov)
     solution of the robust loop when the sliding mode exists from ``t = 0``.  ``f``, ``g`` and
-    ``d sigma/dx`` come from the generated module's ``dyn`` and ``evaluate``.  Returns the
-    ``solve_ivp`` solution (with ``dense_output``).
+    ``d sigma/dx`` come from the generated module's ``dyn`` and ``evaluate``.
+
+    Parameters
+    ----------
+    manifold : SafeManifold
+        The design.
+    phi : TrigTransient
+        The planned transient; ``phi(0)`` must equal ``sigma(x0)``.
+    x0 : array_like
+        The start.
+    horizon : float
+        The final time.
+    rtol, atol : float, optional
+        The tolerances of ``scipy.integrate.solve_ivp``.
+    method : str, optional
+        Its method (default ``"DOP853"``).
+
+    Returns
+    -------
+    scipy.integrate OdeResult
+        The ``solve_ivp`` solution, with ``dense_output``.
+
+    Raises
+    ------
+    SSMCError
+        When P.2 fails (``phi(0) != sigma(x0)``), or for a bad ``x0``.
     """
     x0 = digits.perturbed(check_finite_vector(x0, manifold.system.n, "x0"))   # (ssmc.digits)
     s0 = manifold.sigma_at(x0)

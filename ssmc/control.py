@@ -67,7 +67,23 @@ def _nonnegative(name, value):
 
 @dataclass(frozen=True)
 class NominalController:
-    """Sontag-like nominal control with parameter ``gamma > 0`` (the paper sets 2)."""
+    """Sontag-like nominal control with parameter ``gamma > 0`` (the paper sets 2).
+
+    Parameters
+    ----------
+    gamma : float, optional
+        The ``gamma > 0`` of the paper's Sontag-like formula for ``u_nom`` (default 2).
+
+    Raises
+    ------
+    SSMCError
+        For a ``gamma`` that is not a finite positive number.
+
+    Notes
+    -----
+    ``u_nom`` is built on ``W0``: it contains the barrier and is unbounded where
+    ``b = grad W0 . g`` vanishes near ``D``.
+    """
 
     gamma: float = 2.0
     name = "nominal"
@@ -84,8 +100,26 @@ class NominalController:
 class RobustController:
     """``u_nom + u_rob`` with the planned transient ``phi`` (Lemma 1, Theorem 1).
 
-    ``boundary_layer > 0`` replaces ``s/||s||`` by ``s / max(||s||, boundary_layer)``
-    (a saturated unit control); 0 is the discontinuous law of the paper.
+    Parameters
+    ----------
+    phi : TrigTransient
+        The planned transient the sliding variable follows while reaching (P.1-P.3), with one
+        component per input.
+    q : float
+        The paper's ``q > 0``: the gain ``k(t, x)`` exceeds what the disturbance, the input-gain
+        uncertainty and ``phi``'s rate need by ``q / (1 + mu)``.
+    gamma : float, optional
+        The nominal law's ``gamma > 0`` (default 2).
+    boundary_layer : float, optional
+        ``> 0`` replaces ``s/||s||`` by ``s / max(||s||, boundary_layer)`` (a saturated unit
+        control); 0, the default, is the discontinuous law of the paper.
+
+    Raises
+    ------
+    SSMCError
+        For a ``phi`` that is not a :class:`~ssmc.transient.TrigTransient`, a ``q`` or
+        ``gamma`` that is not finite and positive, or a negative ``boundary_layer``; at run time,
+        for a ``phi`` whose number of components is not the system's ``m``.
     """
 
     phi: TrigTransient
@@ -111,7 +145,25 @@ class RobustController:
 
 @dataclass(frozen=True)
 class UnitSMC:
-    """``u_nom - k g0^T sigma / ||g0^T sigma||``: unit-vector SMC with no planned transient."""
+    """``u_nom - k g0^T sigma / ||g0^T sigma||``: unit-vector SMC with no planned transient.
+
+    The robust law with ``phi = 0``: its reaching phase is not planned, so it may cross ``D``.
+
+    Parameters
+    ----------
+    q : float
+        The paper's ``q > 0`` in the gain ``k(t, x)``, as for :class:`RobustController`.
+    gamma : float, optional
+        The nominal law's ``gamma > 0`` (default 2).
+    boundary_layer : float, optional
+        ``> 0`` saturates the unit control as for :class:`RobustController` (default 0).
+
+    Raises
+    ------
+    SSMCError
+        For a ``q`` or ``gamma`` that is not finite and positive, or a negative
+        ``boundary_layer``.
+    """
 
     q: float
     gamma: float = 2.0

@@ -34,6 +34,26 @@ class DesignError(SSMCError):
 
 @dataclass
 class TransientDesign:
+    """A planned transient chosen by :func:`auto_transient` or :func:`reaching_design`.
+
+    Attributes
+    ----------
+    phi : TrigTransient
+        The chosen transient.
+    beta : ndarray
+        Its ``beta`` (one per input).
+    margin : float
+        The smallest barrier margin of the reaching phase ``[0, t_f]``.
+    tf : float
+        ``phi``'s first zero.
+    scanned : ndarray, shape (k, 2)
+        ``beta`` (first component) and the reaching margin of every scanned candidate.
+    paper_beta, paper_margin : float, optional
+        The paper's ``beta`` for this start and its margin, when the paper gives one.
+    verified : list of Summary, optional
+        The whole run at ``dt`` and at ``dt/2`` (``auto_transient`` only).
+    """
+
     phi: TrigTransient
     beta: np.ndarray
     margin: float
@@ -68,7 +88,29 @@ def reaching_design(example, x0, *, beta_range=(-10.0, 10.0), scan=41, dt=None, 
     This certifies the reaching phase ``[0, t_f]`` only, and from a start inside ``F`` the run
     after ``t_f`` may still enter ``D`` (the book's chapter 9 shows one).  It is the first
     step of :func:`auto_transient`, which also refuses such starts and verifies the whole run;
-    use that.  Returns a :class:`TransientDesign` (``verified`` is ``None``).
+    use that.
+
+    Parameters
+    ----------
+    example : Problem
+        The problem; a single-input system.
+    x0 : array_like
+        The start, off the manifold.
+    beta_range, scan, dt, disturbance, tol
+        As for :func:`auto_transient`.
+
+    Returns
+    -------
+    TransientDesign
+        The best member and its reaching margin, which says whether its reaching phase stays
+        out of ``D`` (``verified`` is ``None``).
+
+    Raises
+    ------
+    DesignError
+        For a start on the manifold.
+    SSMCError
+        For a system with more than one input, or bad arguments.
     """
     dt = example.dt if dt is None else float(dt)
     s0 = example.manifold.sigma_at(x0)
@@ -127,9 +169,45 @@ def auto_transient(example, x0, *, beta_range=(-10.0, 10.0), scan=41, dt=None, d
 
     A candidate is returned only when the whole run (``horizon``, default the example's) is
     ``"safe and converged"`` (:mod:`ssmc.verdict`) at ``dt`` *and* at ``dt/2``: the reaching
-    margin alone does not certify what happens after ``t_f``.  Starts inside ``F`` or ``D0``
-    are refused (Lemma 1 assumes ``x0`` outside ``D0``, and from inside ``F`` the reaching phase
-    is not the only risk).  :class:`DesignError` says why when nothing qualifies.
+    margin alone does not certify what happens after ``t_f``.
+
+    Parameters
+    ----------
+    example : Problem
+        The problem (its manifold, ``q``, ``gamma``, ``dt`` and horizon).
+    x0 : array_like
+        The start; outside ``F`` and ``D0``, and off the manifold.
+    beta_range : (float, float), optional
+        The interval of ``beta`` (or of ``b`` for ``m > 1``) scanned, ``lo < hi``.
+    scan : int, optional
+        Points of the scan (default 41).
+    dt : float, optional
+        The Euler step (default: the example's); the run is verified at ``dt`` and ``dt/2``.
+    disturbance : bool, optional
+        Design and verify with the disturbance on (default).
+    tol : float, optional
+        Tolerance of the refinement of ``beta``.
+    horizon : float, optional
+        The verified run's length (default: the example's).
+    ratio_max, grid : float, int, optional
+        ``m > 1`` only: the range ``[0, ratio_max]`` of each ``r_j`` and the points per axis.
+
+    Returns
+    -------
+    TransientDesign
+        The chosen ``phi`` with its ``beta``, reaching margin and ``t_f``, the scan, the paper's
+        ``beta`` and margin for comparison when there is one, and the verified runs' summaries
+        (``verified``).
+
+    Raises
+    ------
+    DesignError
+        For a start inside ``F`` or ``D0`` (Lemma 1 assumes ``x0`` outside ``D0``, and from
+        inside ``F`` the reaching phase is not the only risk), a start on the manifold, or when
+        no candidate is safe and converged over the whole run at both steps; the message says
+        why.
+    SSMCError
+        For bad arguments (``beta_range`` with ``lo >= hi``, ...).
     """
     dt = example.dt if dt is None else float(dt)
     horizon = example.horizon if horizon is None else float(horizon)

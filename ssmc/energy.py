@@ -50,6 +50,17 @@ class UnsafeSet:
     ``d`` is the level function the paper writes as ``h(x) - 4`` (Example 1) or ``z(x) - 4``
     (Example 3).  ``D`` is assumed star-shaped about its deepest point, which
     :meth:`boundary_points` checks ray by ray.
+
+    Parameters
+    ----------
+    states : sequence of sympy.Symbol
+        The state symbols.
+    level : sympy expression
+        ``d``; ``D`` is where it is negative, inside ``region``.
+    region : Region
+        ``X``.
+    name : str, optional
+        The name in messages (default ``"D"``).
     """
 
     def __init__(self, states, level, region: Region, name="D"):
@@ -185,7 +196,30 @@ class UnsafeSet:
 
 
 class ControlBarrierFunction:
-    """``B(x) = B_in(x)`` on ``X`` and ``-eps_B`` elsewhere, with unsafe set ``D = {x in X: d < 0}``."""
+    """``B(x) = B_in(x)`` on ``X`` and ``-eps_B`` elsewhere, with unsafe set ``D = {x in X: d < 0}``.
+
+    Parameters
+    ----------
+    states : sequence of sympy.Symbol
+        The state symbols (real).
+    inner : sympy expression
+        ``B_in``, the barrier inside ``X``: ``C^2`` there, and meeting ``-eps`` with zero first
+        and second derivatives on ``dX``, so that ``W0`` is ``C^2``.
+    region : Region
+        ``X``, a box whose closure excludes the origin.
+    eps : number
+        ``eps_B > 0``, the barrier's constant value ``-eps`` outside ``X``.
+    unsafe_level : sympy expression
+        The level ``d`` of ``D = {x in X : d(x) < 0}`` (the paper's ``h - 4``); ``D`` must lie
+        inside ``X``.
+
+    Raises
+    ------
+    SSMCError
+        When the construction cannot take it, naming the fault: ``X`` not a box or its closure
+        containing the origin, ``D`` reaching ``dX``, ``B_in`` not ``C^2`` or not meeting ``-eps``
+        smoothly, ``eps`` not a positive constant, or symbols other than the states.
+    """
 
     def __init__(self, states, inner, region: Region, eps, unsafe_level):
         self.states, sub = real_states(states)
@@ -405,8 +439,35 @@ class EnergyConstants:
 class EnergyFunction:
     """``W0 = V + lambda B + kappa`` (Section IV; Assumption 1's function).
 
-    ``lam`` and ``kappa`` default to the construction: ``kappa = -c1 c4`` and ``lam`` is
-    ``lam_margin`` times the lower bound.  Passing them reproduces a paper's printed values.
+    Parameters
+    ----------
+    system : UncertainSystem
+        The plant.
+    V : sympy expression
+        A control Lyapunov function in the system's states; ``C^2`` (decided from its
+        derivatives, :mod:`ssmc.smoothness`).
+    cbf : ControlBarrierFunction
+        The barrier, on the same states.
+    lam, kappa : float, optional
+        The construction's ``lambda`` and ``kappa``.  By default ``kappa = -c1 c4`` and ``lam``
+        is ``lam_margin`` times the lower bound; passing them reproduces a paper's printed
+        values.
+    c1, c2 : float, optional
+        The quadratic bounds of ``V`` (``c1 ||x||^2 <= V <= c2 ||x||^2``), computed when not
+        given.
+    lam_margin : float, optional
+        ``lam`` over its lower bound when ``lam`` is not given (default 1.25).
+
+    Raises
+    ------
+    SSMCError
+        For a ``V`` that is not ``C^2`` (naming where its derivative jumps), symbols other than
+        the states, or a barrier on other states than the system's.
+
+    See Also
+    --------
+    constants : ``c1`` to ``c4``, the bound on ``lambda`` and ``kappa``.
+    assumption1 : the four items of Assumption 1, each with its evidence.
     """
 
     def __init__(self, system: UncertainSystem, V, cbf: ControlBarrierFunction, lam=None, kappa=None,

@@ -39,9 +39,30 @@ class Problem:
     """A safe-SMC problem: a system, its energy function, its safe manifold and a scenario.
 
     The container of any problem, the paper's two examples (:func:`example2`,
-    :func:`example3`) as well as a user's own system (the book's chapter 11): ``q`` and
-    ``gamma`` are the controller's parameters, ``initial_conditions`` and ``transients``
-    (``x0 -> phi``) the scenario, ``horizon`` and ``dt`` the default simulation.
+    :func:`example3`) as well as a user's own system (the book's chapter 11).
+
+    Parameters
+    ----------
+    name : str
+        The problem's name.
+    system : UncertainSystem
+        The plant.
+    energy : EnergyFunction
+        ``W0``.
+    manifold : SafeManifold
+        The safe sliding manifold.
+    q, gamma : float
+        The controller's parameters.
+    initial_conditions : list of tuple
+        The scenario's starts.
+    transients : dict
+        ``x0 -> TrigTransient``: the scenario's planned transients (may be empty).
+    horizon : float
+        The default length of a run.
+    dt : float, optional
+        The default Euler step (``1e-4``).
+    notes : dict, optional
+        What a reader must know about the problem (e.g. the paper's printed values).
     """
 
     name: str

@@ -45,7 +45,19 @@ def _g(v):
 
 def design_hypotheses(manifold):
     """Assumption 1 (items 1-3 and item 4 on a grid), Assumption 2 and the non-singularity of
-    ``g0`` for ``manifold``: a list of :class:`Hypothesis`, cached on the manifold."""
+    ``g0`` for ``manifold``.
+
+    Parameters
+    ----------
+    manifold : SafeManifold
+        The design.
+
+    Returns
+    -------
+    list of Hypothesis
+        Each with its statement, whether it holds, its evidence and how it was obtained; cached
+        on the manifold (and, for the built-in examples, on disk by :mod:`ssmc.memo`).
+    """
     cache = manifold.__dict__.setdefault("_hypotheses", {})
     if "design" in cache:
         return cache["design"]
@@ -139,9 +151,25 @@ def run_hypotheses(manifold, controller, x0, trajectory=None):
 
 
 def failed_hypotheses(manifold, controller, x0, trajectory=None):
-    """The hypotheses that fail for this design and start, as dicts (name, statement, holds,
-    evidence).  Along a nominal run, item 4 is read along the run (the paper's way) and the grid
-    reading is dropped."""
+    """The hypotheses of the paper that fail for this design and start.
+
+    Parameters
+    ----------
+    manifold : SafeManifold
+        The design.
+    controller : NominalController, RobustController or UnitSMC
+        The law of the run.
+    x0 : array_like
+        The start.
+    trajectory : Trajectory, optional
+        The run, for the hypotheses read along it (Section II's bounds, ``det g0``, and item 4
+        along a nominal run, the paper's way, which then replaces the grid reading).
+
+    Returns
+    -------
+    list of dict
+        ``name``, ``statement``, ``holds``, ``evidence`` and ``how`` of each failing hypothesis.
+    """
     design = design_hypotheses(manifold)
     run = run_hypotheses(manifold, controller, x0, trajectory)
     if any(h.name == "Assumption 1, item 4" for h in run):

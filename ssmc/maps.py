@@ -250,22 +250,54 @@ def safety_map(example, kind, bounds, k, horizon=10.0, dt=None, *, conv_tol=None
     """The map of ``kind`` (``"nominal"``, ``"robust"`` or ``"smc"``) on a ``k x k`` grid over ``bounds``.
 
     Every cell is run at ``dt`` and ``dt/2`` and gets the verdict of :mod:`ssmc.verdict`, the
-    verdict :func:`ssmc.simulation.simulate` gives from it: a run stops early only on entering
-    ``D`` (after which its verdict cannot change), else at the horizon.  ``conv_tol > 0`` also
-    stops a run once ``||x||`` falls below it (faster, not sound: see :mod:`ssmc.batch`).
+    verdict :func:`ssmc.simulate` gives from it: a run stops early only on entering ``D``
+    (after which its verdict cannot change), else at the horizon.
 
-    ``client``: a ``dask.distributed`` client; the cells are then run in chunks on its workers
-    (:mod:`ssmc.cluster`), with the same map bit for bit.  ``progress``: ``progress(stage,
-    done, total)`` after every completed chunk (``stage`` is ``"design"`` or ``"map"``), or
-    ``True`` for one line per chunk on stderr; quiet by default.
+    Parameters
+    ----------
+    example : Problem
+        The problem (its manifold, ``q``, ``gamma`` and ``dt``).
+    kind : {"nominal", "robust", "smc"}
+        The law of every cell.
+    bounds : sequence of (lo, hi)
+        The box of the grid, one pair per state.
+    k : int
+        Cells per axis (``k**n`` in all); cells in the closure of ``D`` are excluded.
+    horizon : float, optional
+        Length of every run in seconds (default 10).
+    dt : float, optional
+        The Euler step (default: the example's).
+    conv_tol : float, optional
+        ``> 0`` also stops a run once ``||x||`` falls below it: faster, not sound (see
+        :mod:`ssmc.batch`).
+    ratios : sequence of float, optional
+        Safe SMC only: each cell's ``phi`` is chosen by a batch design among the paper's family
+        with ``beta = -r alpha`` for each ``r`` here (:func:`batch_design`).
+    client : distributed.Client, optional
+        Run the cells in chunks on its workers (:mod:`ssmc.cluster`), with the same map bit for
+        bit.
+    progress : callable or bool, optional
+        ``progress(stage, done, total)`` after every completed chunk (``stage`` is
+        ``"design"`` or ``"map"``), or ``True`` for one line per chunk on stderr; quiet by
+        default.
+    params : dict, optional
+        Values of :data:`RUNTIME_PARAMS` other than the example's (``q``, ``gamma``, a
+        ``boundary_layer`` of the unit control, a ``disturbance_scale`` multiplying ``delta``);
+        by default the example's ``q`` and ``gamma``, no boundary layer and scale 1.
+    max_memory : int, optional
+        The memory budget in bytes (default :data:`ssmc.simulation.DEFAULT_MAX_MEMORY`).
 
-    ``params``: values of :data:`RUNTIME_PARAMS` other than the example's (``q``, ``gamma``,
-    a ``boundary_layer`` of the unit control, a ``disturbance_scale`` multiplying ``delta``);
-    by default the example's ``q`` and ``gamma``, no boundary layer and scale 1.
+    Returns
+    -------
+    SafetyMap
+        The verdicts at ``dt`` and ``dt/2``, the batches behind them, and how they were obtained.
 
-    ``max_memory``: the memory budget in bytes (default
-    :data:`ssmc.simulation.DEFAULT_MAX_MEMORY`); the set-up is checked first (:func:`check_map`),
-    so a grid too large for it is refused before anything is allocated.
+    Raises
+    ------
+    SSMCError
+        Before anything is allocated (:func:`check_map`): bounds that overflow, a grid entirely
+        in ``D``, a grid too large for ``max_memory`` (naming the largest ``k`` that fits), no
+        ratio for a safe SMC map, or bad arguments.
     """
     ratios = tuple(ratios)
     if kind == "robust" and not ratios:

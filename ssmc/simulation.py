@@ -29,43 +29,62 @@ STATUS_NAMES = {codegen.STATUS_OK: "horizon reached", codegen.STATUS_NONFINITE: 
 class Summary:
     """What a run did, and the verdict on it.
 
-    ``verdict`` is one of :data:`ssmc.verdict.VERDICTS` (``"safe and converged"``,
-    ``"safe, not converged"``, ``"entered D"``, ``"diverged"``, ``"numerical failure"``) and
-    ``reason`` says why in words; ``converged`` is the rule of :mod:`ssmc.verdict` (the run ended
-    within ``convergence_radius`` of the origin); ``safe`` keeps the paper's meaning
-    (Definition 1: never in ``[D]``, checked at every step).  ``status`` is why the loop stopped
-    (:data:`STATUS_NAMES`).
+    The Euler solution is the polygon through the steps, and safety is judged on all of it
+    (see the Notes of :func:`simulate`).
 
-    The Euler solution is the polygon through the steps, and safety is judged on all of it:
-    ``entered_unsafe`` is true if a step lies in ``D`` (checked by the loop at every step) or a
-    segment between two steps outside ``D`` crosses it (``entered_between_steps``: a wall
-    thinner than one step, searched for when no step lies in ``D``); ``first_unsafe_time`` is
-    the first step inside ``D``, or else the first crossing on such a segment.  ``min_barrier_margin`` is the smallest
-    signed distance to ``dD`` (negative inside ``D``) over *every segment* of the run, whatever
-    ``record_every`` is (stretches between recorded steps that could hold the minimum or a
-    crossing are repeated bit for bit at every step, and their segments minimised, see
-    :func:`margin_every_step`), at ``min_barrier_margin_time``; ``margin_over`` says so
-    (``"every segment"``) and ``margin_sampled_every`` is 1, for every run.  The polygon of a
-    run that failed ends at its last finite state inside the divergence box (recorded every
-    k-th step: at its last recorded state).  ``recorded_every`` is the spacing of the returned
-    time series;
-    ``reach_time`` the time from which ``||sigma - phi||`` stays inside the band one Euler
-    step can cross, ``band_factor * dt * ||g0|| * k`` (``None`` for the nominal controller, or
-    if it never settles); ``max_W0_rise_after_tf`` the largest one-step increase of ``W0``
-    from ``t_f`` on (Theorem 1 says it decreases).
-
-    ``bounds`` holds, with the disturbance on, the largest excess along the run of
-    ``||delta||`` over ``rho``, of ``||Delta_g||`` over ``eps`` and of ``mu`` over
-    ``lambda_min`` of the symmetric part of ``Delta_g`` (Section II; positive: violated), each
-    with its time.  ``hypotheses`` lists the paper's hypotheses that fail for this design and
-    start, with their evidence (:func:`ssmc.hypotheses.failed_hypotheses`); it is computed on
-    first access.  ``g0_along`` (robust and SMC laws, which invert ``g0``; ``None`` for the
-    nominal law): the smallest ``|det g0|`` at the steps with its time and state, and the first
-    time ``det g0`` has the other sign than at the start (``None`` if never: the run did not
-    cross ``g0 = 0``), with the state there.  ``step_check``: for a run whose verdict is not "safe and converged", the
-    same run at ``dt/2`` (its ``dt``, ``verdict``, ``reason``, ``first_unsafe_time``,
-    ``min_barrier_margin`` and whether the verdict is the ``same``); ``None`` otherwise.  ``notes`` says what the run did differently from what was asked (recording
-    thinned by the memory budget).
+    Attributes
+    ----------
+    verdict : str
+        One of :data:`ssmc.verdict.VERDICTS`: ``"safe and converged"``, ``"safe, not
+        converged"``, ``"entered D"``, ``"diverged"``, ``"numerical failure"``.
+    reason : str
+        Why, in words; it says whether the verdict depends on the step (``step_check``).
+    how : str
+        How the verdict was obtained (along the run, every step and every segment).
+    converged : bool
+        The rule of :mod:`ssmc.verdict`: the run ended within ``convergence_radius`` of the
+        origin, still approaching it.
+    safe : bool
+        The paper's meaning (Definition 1): never in ``[D]``; ``not entered_unsafe``.
+    status : str
+        Why the loop stopped (:data:`STATUS_NAMES`).
+    entered_unsafe : bool
+        A step lies in ``D`` (checked by the loop at every step), or a segment between two steps
+        outside ``D`` crosses it (``entered_between_steps``: a wall thinner than one step,
+        searched for when no step lies in ``D``).
+    first_unsafe_time : float or None
+        The first step inside ``D``, or else the first crossing on such a segment.
+    min_barrier_margin, min_barrier_margin_time : float
+        The smallest signed distance to ``dD`` (negative inside ``D``) over *every segment* of
+        the run, whatever ``record_every`` is, and when; ``margin_over`` says so (``"every
+        segment"``) and ``margin_sampled_every`` is 1, for every run.  The polygon of a run that
+        failed ends at its last finite state inside the divergence box.
+    recorded_every : int
+        The spacing of the returned time series.
+    reach_time : float or None
+        The time from which ``||sigma - phi||`` stays inside the band one Euler step can cross,
+        ``band_factor * dt * ||g0|| * k`` (``None`` for the nominal law, or if it never
+        settles).
+    max_W0_rise_after_tf : float or None
+        The largest one-step increase of ``W0`` from ``t_f`` on (Theorem 1 says it decreases).
+    bounds : dict
+        With the disturbance on, the largest excess along the run of ``||delta||`` over ``rho``,
+        of ``||Delta_g||`` over ``eps`` and of ``mu`` over ``lambda_min`` of the symmetric part
+        of ``Delta_g`` (Section II; positive: violated), each with its time.
+    hypotheses : list of dict
+        The paper's hypotheses that fail for this design and start, with their evidence
+        (:func:`ssmc.hypotheses.failed_hypotheses`); computed on first access.
+    g0_along : dict or None
+        Robust and SMC laws, which invert ``g0``: the smallest ``|det g0|`` at the steps with its
+        time and state, and the first time ``det g0`` has the other sign than at the start
+        (``None`` if never), with the state there; ``None`` for the nominal law.
+    step_check : dict or None
+        For a run whose verdict is not "safe and converged", the same run at ``dt/2`` (its
+        ``dt``, ``verdict``, ``reason``, ``first_unsafe_time``, ``min_barrier_margin`` and
+        whether the verdict is the ``same``); ``None`` otherwise.
+    notes : list of str
+        What the run did differently from what was asked (recording thinned by the memory
+        budget).
     """
 
     controller: str
@@ -134,7 +153,27 @@ class Summary:
 
 @dataclass
 class Trajectory:
-    """The recorded time series of one run (every ``record_every``-th step)."""
+    """The recorded time series of one run (every ``record_every``-th step), and its summary.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,)
+        The recorded times.
+    x : ndarray, shape (N, n)
+        The states.
+    u, u_nom : ndarray, shape (N, m)
+        The applied input and its nominal part ``u_nom``.
+    sigma, phi : ndarray, shape (N, m)
+        The sliding variable and the planned transient (0 after ``t_f``, and for laws without
+        one).
+    W0, B : ndarray, shape (N,)
+        The energy ``W0`` and the barrier ``B`` along the run.
+    gain : ndarray, shape (N,)
+        The robust gain ``k(t, x)`` (0 for the nominal law).
+    summary : Summary
+        The verdict and everything judged over every step and segment, not only the recorded
+        ones.
+    """
 
     t: np.ndarray
     x: np.ndarray

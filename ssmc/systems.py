@@ -46,6 +46,17 @@ class Region:
     The paper's sets ``X`` are open boxes; :meth:`box` builds one.  The region is open, so a
     point on its boundary (such as the paper's initial condition (2, 1) on the edge of
     ``X = (1, 3) x (-1, 1)``) is *outside* it.
+
+    Parameters
+    ----------
+    states : sequence of sympy.Symbol
+        The state symbols.
+    constraints : sequence of sympy expressions
+        The ``c_i``; the region is where every one is negative.
+    bounds : sequence of (lo, hi), optional
+        The box's bounds, when the region is a box (:meth:`box` sets them).
+    name : str, optional
+        The name in messages and tables (default ``"X"``).
     """
 
     def __init__(self, states, constraints, *, bounds=None, name="X"):

@@ -42,8 +42,29 @@ def _positive_zeros(a, b, c, upto):
 class TrigTransient:
     """``phi(t) = a + b cos t + c sin t`` (componentwise) until ``t_f``, then 0.
 
-    ``t_f`` is computed, never typed: the first ``t > 0`` that zeroes every component.  A
-    ``ValueError`` is raised if no such time exists within ``4 pi`` (P.3 cannot hold).
+    ``t_f`` is computed, never typed: the first ``t > 0`` that zeroes every component.
+
+    Parameters
+    ----------
+    a, b, c : array_like
+        The coefficients, one per input (scalars for one input); finite.
+    label : str, optional
+        A name for tables and legends.
+    tf : float, optional
+        A hand-typed ``t_f``.  When it is not the first common zero, ``phi`` jumps at ``tf``:
+        an :class:`~ssmc.errors.SSMCWarning` says that P.3 fails, and ``jump_at_tf`` holds the
+        jump.
+
+    Raises
+    ------
+    SSMCError
+        For coefficients of different lengths or not finite, a ``tf`` that is not positive,
+        or no common zero within ``4 pi`` (P.3 cannot hold).
+
+    See Also
+    --------
+    paper_family : Example 2's family ``alpha + alpha cos t + beta sin t``.
+    cosine : ``sigma(x0) cos t``, the default for several inputs.
     """
 
     def __init__(self, a, b, c, label=None, tf=None):

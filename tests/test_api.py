@@ -48,6 +48,19 @@ def test_every_public_name_resolves_to_a_documented_object(name):
     assert inspect.getdoc(obj) and len(inspect.getdoc(obj).split()) >= 5, f"ssmc.{name} has no docstring"
 
 
+@pytest.mark.parametrize("name", [n for n in ssmc.__all__ if n != "t"])
+def test_every_public_name_has_numpydoc_sections(name):
+    obj = getattr(ssmc, name)
+    doc = inspect.getdoc(obj)
+    sections = {s for s in ("Parameters", "Attributes", "Returns", "Raises") if f"\n{s}\n{'-' * len(s)}\n" in doc}
+    if inspect.isclass(obj) and issubclass(obj, BaseException):
+        return                                        # SSMCError, SSMCWarning: a message, no arguments
+    if inspect.isclass(obj):
+        assert sections & {"Parameters", "Attributes"}, f"ssmc.{name}: no Parameters or Attributes section"
+    else:
+        assert {"Parameters", "Returns"} <= sections, f"ssmc.{name}: sections {sorted(sections)}"
+
+
 def test_the_public_names_are_the_library_objects():
     from ssmc.simulation import simulate
     from ssmc.systems import t
