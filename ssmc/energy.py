@@ -18,13 +18,12 @@ import sympy as sp
 from scipy import optimize
 
 from . import digits, sampling
-from .smoothness import classical
+from .smoothness import classical, require as require_smooth
 from .symbolic import Split, SplitFunction, lambdify, project_to_zero_set
 from .systems import Region, UncertainSystem
-from .errors import SSMCError, SSMCWarning, as_real, check_symbols, real_states
+from .errors import SSMCError, as_real, check_symbols, real_states
 from .digits import rounded
 
-_ORDER = {0: "value", 1: "first derivative", 2: "second derivative"}
 
 
 def _fibonacci_directions(n, count):
@@ -244,10 +243,6 @@ class ControlBarrierFunction:
         """The refusals of the construction (Section IV): ``X`` a box whose closure excludes the
         origin, ``D`` inside ``X``, ``B_in`` C^2 in ``X`` and meeting ``-eps`` with its first two
         derivatives on ``dX``.  Each failure is an :class:`SSMCError` naming the fault."""
-        import warnings
-
-        from .smoothness import smoothness
-
         reg = self.region
         b = reg.require_box("the construction of W0 (c3 and the join of B at dX)")
         n = len(b)
@@ -316,15 +311,10 @@ class ControlBarrierFunction:
                     not_inside(float(res.fun), z, f"optimised: the minimum of d over the face {self.states[i]} = "
                                f"{b[i, 0 if direction[i] > 0 else 1]:g}, from its 4 lowest samples")
         # B_in must be C^2 inside X ...
-        r = smoothness(self.inner, self.states, b)
-        if r["holds"] is False:
-            raise SSMCError(f"CBF: B_in is not C^2 in {reg.name} (W0 must be two times continuously "
-                            f"differentiable, Assumption 1): its {_ORDER[r['order_failed']]} jumps across "
-                            f"{{{r['where']} = 0}}, e.g. at x = {rounded(r['point'], 6)}; use a smooth "
-                            "expression")
-        if r["holds"] == "undecided":
-            warnings.warn(f"CBF: could not decide whether B_in is C^2 across {r['kink_sets']}", SSMCWarning,
-                          stacklevel=3)
+        require_smooth(self.inner, self.states, b, refused=f"CBF: B_in is not C^2 in {reg.name} (W0 must be two "
+                       "times continuously differentiable, Assumption 1)",
+                       undecided="CBF: could not decide whether B_in is C^2", fix="use a smooth expression",
+                       stacklevel=3)
         # ... and meet B = -eps with zero first and second derivatives on dX (the join is C^2)
         grad = [classical(sp.diff(self.inner, x)) for x in self.states]
         hess = [classical(sp.diff(g, x)) for g in grad for x in self.states]
@@ -482,13 +472,9 @@ class EnergyFunction:
                             "build both with the same state symbols")
         check_symbols("V", self.V, self.states)
         box = np.array([[-1.0, 1.0]] * len(self.states)) * 1.6 * max(1.0, float(np.abs(cbf.region.bounds_float()).max()))
-        from .smoothness import smoothness
-
-        r = smoothness(self.V, self.states, box)
-        if r["holds"] is False:
-            raise SSMCError(f"V: not C^2 (W0 must be two times continuously differentiable, Assumption 1): its "
-                            f"{_ORDER[r['order_failed']]} jumps across {{{r['where']} = 0}}, e.g. at x = "
-                            f"{rounded(r['point'], 6)}; use a smooth CLF")
+        require_smooth(self.V, self.states, box, refused="V: not C^2 (W0 must be two times continuously "
+                       "differentiable, Assumption 1)", undecided="V: could not decide whether V is C^2",
+                       fix="use a smooth CLF")
         self._c12 = (c1, c2)
         self._constants = None
         if lam is None or kappa is None:

@@ -16,15 +16,23 @@ shrinks with ``h``; Lipschitz continuity also asks the first derivatives to stay
 continuous, ``sqrt(|x|)`` is continuous but not Lipschitz.  Where no point of a kink set lies in
 the box the expression is smooth there; where the test cannot decide (the projection finds no
 point although the kink function is present and changes sign in the box) the result says
-``"undecided"`` and the caller warns.
+``"undecided"``.  :func:`require` is the one place that turns a result into a refusal (decided
+not smooth enough) or a warning (undecided), for ``V``, ``B_in``, ``f`` and ``g``.
 """
 from __future__ import annotations
+
+import warnings
 
 import numpy as np
 import sympy as sp
 from scipy.stats import qmc
 
+from .digits import rounded
+from .errors import SSMCError, SSMCWarning
 from .symbolic import lambdify
+
+#: The derivative orders, as the refusals name them.
+ORDERS = {0: "value", 1: "first derivative", 2: "second derivative"}
 
 _KINKS = (sp.Abs, sp.sign, sp.Heaviside, sp.floor, sp.ceiling)
 
@@ -158,3 +166,46 @@ def smoothness(expr, states, box, order=2, lipschitz=False):
     if undecided:
         result["holds"] = "undecided"
     return result
+
+
+def require(expr, states, box, *, refused, undecided, fix, order=2, lipschitz=False, stacklevel=2):
+    """:func:`smoothness` of ``expr`` on ``box``, refused when decided not smooth enough and
+    warned about when undecided.
+
+    Parameters
+    ----------
+    expr, states, box, order, lipschitz
+        As for :func:`smoothness`.
+    refused : str
+        The head of the refusal, naming the object and what the paper needs (e.g. ``"V: not
+        C^2 (...)"``); the failure, where it happens and ``fix`` follow it.
+    undecided : str
+        The head of the warning when the test cannot decide (e.g. ``"V: could not decide
+        whether V is C^2"``); the kink sets follow it.
+    fix : str
+        What to do instead, the end of the refusal.
+    stacklevel : int, optional
+        The warning's stack level, counted from the caller of this function.
+
+    Returns
+    -------
+    dict
+        The result of :func:`smoothness` (``holds`` is ``True`` or ``"undecided"``).
+
+    Raises
+    ------
+    SSMCError
+        When ``expr`` is decided not smooth enough: its derivative of ``order_failed`` (or, for
+        ``lipschitz``, its value or the bound of its first derivative) jumps across a kink set.
+    """
+    r = smoothness(expr, states, box, order=order, lipschitz=lipschitz)
+    if r["holds"] is False:
+        if lipschitz:
+            failure = "it jumps" if r["order_failed"] == 0 else "it has an unbounded derivative"
+        else:
+            failure = f"its {ORDERS[r['order_failed']]} jumps"
+        raise SSMCError(f"{refused}: {failure} across {{{r['where']} = 0}}, e.g. at x = {rounded(r['point'], 6)}; "
+                        f"{fix}")
+    if r["holds"] == "undecided":
+        warnings.warn(f"{undecided} across {r['kink_sets']}", SSMCWarning, stacklevel=stacklevel + 1)
+    return r

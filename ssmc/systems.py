@@ -19,9 +19,8 @@ import numpy as np
 import sympy as sp
 
 from . import digits
-from .digits import rounded
-from .errors import SSMCError, SSMCWarning, as_real, check_symbols, real_states
-from .smoothness import smoothness
+from .errors import SSMCError, as_real, check_symbols, real_states
+from .smoothness import require as require_smooth
 from .symbolic import lambdify
 
 #: The time symbol shared by every time-varying expression of the package.
@@ -189,21 +188,15 @@ class UncertainSystem:
     def _check_lipschitz(self, half_width=10.0):
         """Refuse an ``f`` or ``g`` that is not locally Lipschitz (Section II), judged from its
         derivatives on the box ``[-half_width, half_width]^n`` (:mod:`ssmc.smoothness`)."""
-        import warnings
-
 
         box = np.array([[-half_width, half_width]] * len(self.states))
         for name in ("f", "g"):
             expr = list(getattr(self, name))
-            r = smoothness(expr, self.states, box, order=0, lipschitz=True)
-            if r["holds"] is False:
-                what = "jumps" if r["order_failed"] == 0 else "has an unbounded derivative"
-                raise SSMCError(f"{name}: not locally Lipschitz, as the paper requires (Section II): it {what} "
-                                f"across {{{r['where']} = 0}}, e.g. at x = {rounded(r['point'], 6)}; "
-                                "use a Lipschitz expression (e.g. a saturation tanh(k s) instead of sign(s))")
-            if r["holds"] == "undecided":
-                warnings.warn(f"{name}: could not decide whether it is locally Lipschitz across "
-                              f"{r['kink_sets']}", SSMCWarning, stacklevel=3)
+            require_smooth(expr, self.states, box, order=0, lipschitz=True,
+                           refused=f"{name}: not locally Lipschitz, as the paper requires (Section II)",
+                           undecided=f"{name}: could not decide whether it is locally Lipschitz",
+                           fix="use a Lipschitz expression (e.g. a saturation tanh(k s) instead of sign(s))",
+                           stacklevel=4)     # (this method, __post_init__, the dataclass's __init__, the caller)
 
     @property
     def n(self):

@@ -436,3 +436,26 @@ def test_paper_family_validates_its_numbers():
         TrigTransient.paper_family("x", -1)
     with pytest.raises(SSMCError, match=r"^beta: must be finite, got nan"):
         TrigTransient.paper_family(1.0, float("nan"))
+
+
+def test_every_smoothness_check_warns_when_it_cannot_decide(monkeypatch):
+    """f and g (Lipschitz), B_in and V (C^2) share one refusal-or-warning rule
+    (ssmc.smoothness.require): a test that cannot decide warns, naming the object; V used to
+    stay silent.  The test is made undecided by injection."""
+    from ssmc import smoothness
+
+    monkeypatch.setattr(smoothness, "smoothness",
+                        lambda expr, states, box, **kw: {"holds": "undecided", "kink_sets": ["Abs(x1 - 2)"]})
+    x1, x2 = sp.symbols("x1 x2", real=True)
+    with pytest.warns(SSMCWarning) as caught:
+        plant = UncertainSystem((x1, x2), f=[x2, 0], g=[[0], [1]])
+        X = Region.box((x1, x2), [(1, 3), (-1, 1)])
+        h = 1 / (1 - (x1 - 2) ** 2) + 1 / (1 - x2 ** 2)
+        cbf = ControlBarrierFunction((x1, x2), sp.exp(-h) - sp.exp(-4), X, eps=sp.exp(-4), unsafe_level=h - 4)
+        EnergyFunction(plant, x1 ** 2 + x1 * x2 + x2 ** 2, cbf, lam=1000, kappa=-0.7)
+    heads = [str(w.message).split(" across ")[0] for w in caught if "could not decide" in str(w.message)]
+    assert heads == ["f: could not decide whether it is locally Lipschitz",
+                     "g: could not decide whether it is locally Lipschitz",
+                     "CBF: could not decide whether B_in is C^2", "V: could not decide whether V is C^2"]
+    # each warning points at the line of the caller that built the object
+    assert all(w.filename == __file__ for w in caught if "could not decide" in str(w.message))
