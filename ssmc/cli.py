@@ -71,7 +71,6 @@ def _finite(name, v):
 
 def cmd_simulate(args):
     from . import examples
-    from .control import NominalController, RobustController, UnitSMC
     from .simulation import BOUND_TOL, simulate
     from .transient import TrigTransient
 
@@ -94,11 +93,8 @@ def cmd_simulate(args):
     if args.phi_auto and given:
         raise SSMCError(f"--phi-auto: chooses phi itself; drop --{given[0]} (or drop --phi-auto to give phi by hand)")
     x0 = tuple(args.x0)
-    if args.controller == "nominal":
-        ctrl = NominalController(gamma=ex.gamma)
-    elif args.controller == "smc":
-        ctrl = UnitSMC(q=ex.q, gamma=ex.gamma)
-    else:
+    phi = None
+    if args.controller == "robust":
         if args.phi_auto:
             from .design import auto_transient
 
@@ -109,7 +105,7 @@ def cmd_simulate(args):
             phi = TrigTransient.paper_family(args.alpha, 0.0 if args.beta is None else args.beta, tf=args.tf)
         else:
             phi = ex.default_transient(x0)
-        ctrl = RobustController(phi, q=ex.q, gamma=ex.gamma)
+    ctrl = ex.controller(args.controller, phi)
     horizon = ex.horizon if args.horizon is None else args.horizon
     max_memory = parse_bytes(args.max_memory)
     # the command line prints the summary, not the time series: it records only what the summary

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import sympy as sp
 
+from .control import CONTROLLERS, NominalController, RobustController, UnitSMC
 from .energy import ControlBarrierFunction, EnergyFunction
 from .manifold import SafeManifold
 from .systems import Region, t, UncertainSystem
@@ -80,6 +81,48 @@ class Problem:
     @property
     def states(self):
         return self.system.states
+
+    def controller(self, kind, phi=None, *, x0=None, q=None, gamma=None, boundary_layer=0.0):
+        """The law ``kind`` with this problem's parameters: the one controller-by-name of the package.
+
+        Parameters
+        ----------
+        kind : {"nominal", "robust", "smc"}
+            The nominal law, safe SMC (``u_nom + u_rob`` with a planned transient) or SMC without
+            ``phi``.
+        phi : TrigTransient, optional
+            The robust law's planned transient.
+        x0 : array_like, optional
+            Robust law without ``phi``: the start whose scenario transient to use
+            (:meth:`default_transient`).
+        q, gamma : float, optional
+            The controller's parameters (default: this problem's).
+        boundary_layer : float, optional
+            The unit control's saturation (robust and SMC laws; default 0, the paper's law).
+
+        Returns
+        -------
+        NominalController, RobustController or UnitSMC
+
+        Raises
+        ------
+        SSMCError
+            For an unknown ``kind``, or a robust law with neither ``phi`` nor ``x0``.
+        """
+        q = self.q if q is None else q
+        gamma = self.gamma if gamma is None else gamma
+        if kind == "nominal":
+            return NominalController(gamma=gamma)
+        if kind == "smc":
+            return UnitSMC(q=q, gamma=gamma, boundary_layer=boundary_layer)
+        if kind == "robust":
+            if phi is None:
+                if x0 is None:
+                    raise SSMCError("phi: the robust law needs its planned transient; give phi, or x0 for the "
+                                    "scenario's (Problem.default_transient)")
+                phi = self.default_transient(x0)
+            return RobustController(phi, q=q, gamma=gamma, boundary_layer=boundary_layer)
+        raise SSMCError(f"kind: expected one of {', '.join(CONTROLLERS)}, got {kind!r}")
 
     def check(self, budget=None):
         """Every check of the design and of the scenario's transients, as a table

@@ -23,7 +23,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import batch
-from .control import NominalController, RobustController, UnitSMC
 from .design import family
 from .simulation import simulate
 from .transient import TrigTransient
@@ -130,12 +129,9 @@ def _params(example, params):
     return out
 
 
-def _controller(kind, p, phi=None):
-    if kind == "nominal":
-        return NominalController(gamma=p["gamma"])
-    if kind == "smc":
-        return UnitSMC(q=p["q"], gamma=p["gamma"], boundary_layer=p["boundary_layer"])
-    return RobustController(phi, q=p["q"], gamma=p["gamma"], boundary_layer=p["boundary_layer"])
+def _controller(example, kind, p, phi=None):
+    """:meth:`ssmc.examples.Problem.controller` with the runtime parameters ``p``."""
+    return example.controller(kind, phi, q=p["q"], gamma=p["gamma"], boundary_layer=p["boundary_layer"])
 
 
 def batch_design(example, X0, ratios=(-1.0, -0.3, 0.0, 0.3, 1.0), dt=None, *, client=None, progress=None,
@@ -153,7 +149,7 @@ def batch_design(example, X0, ratios=(-1.0, -0.3, 0.0, 0.3, 1.0), dt=None, *, cl
     designs, jobs = [], []
     for r in order:
         phis = [None if np.allclose(s, 0) else family(s, -r * s / 2) for s in S]
-        ctrl = _controller("robust", p, _any_phi(phis, example.system.m))
+        ctrl = _controller(example, "robust", p, _any_phi(phis, example.system.m))
         designs.append(phis)
         jobs.append(batch.quiet(batch.prepare, example.manifold, ctrl, X0, math.pi, dt, phis=phis,
                                 stop_on_unsafe=True, conv_tol=0.0, disturbance_scale=p["disturbance_scale"]))
@@ -315,7 +311,7 @@ def safety_map(example, kind, bounds, k, horizon=10.0, dt=None, *, conv_tol=None
     p = _params(example, params)
     if kind == "robust":
         phis, ratio = batch_design(example, inc, ratios, dt, client=client, progress=progress, params=p)
-    ctrl = _controller(kind, p, None if phis is None else _any_phi(phis, example.system.m))
+    ctrl = _controller(example, kind, p, None if phis is None else _any_phi(phis, example.system.m))
     steps = (dt, dt / 2)
     jobs = [batch.quiet(batch.prepare, example.manifold, ctrl, inc, horizon, h, phis=phis, stop_on_unsafe=True,
                         conv_tol=conv_tol, disturbance_scale=p["disturbance_scale"]) for h in steps]
@@ -340,12 +336,12 @@ def cell_controller(example, smap, i):
         raise SSMCError(f"i: cell {i} at {smap.points[i].tolist()} lies in the closure of D; it was not simulated")
     p = _params(example, smap.notes.get("params"))
     if smap.kind in ("nominal", "smc"):
-        return _controller(smap.kind, p)
+        return _controller(example, smap.kind, p)
     r = smap.ratio[smap.row[i]]
     s = example.manifold.numeric("sigma")(smap.points[i][None, :]).reshape(-1)
     if not np.isfinite(r) or np.allclose(s, 0):
-        return _controller("smc", p)
-    return _controller("robust", p, family(s, -r * s / 2))
+        return _controller(example, "smc", p)
+    return _controller(example, "robust", p, family(s, -r * s / 2))
 
 
 def cell_run(example, smap, i, dt=None, horizon=None, *, early_stop=True, record_every=1):

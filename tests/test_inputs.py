@@ -459,3 +459,15 @@ def test_every_smoothness_check_warns_when_it_cannot_decide(monkeypatch):
                      "CBF: could not decide whether B_in is C^2", "V: could not decide whether V is C^2"]
     # each warning points at the line of the caller that built the object
     assert all(w.filename == __file__ for w in caught if "could not decide" in str(w.message))
+
+
+def test_problem_controller_is_the_one_controller_by_name(ex2):
+    assert ex2.controller("nominal") == NominalController(gamma=ex2.gamma)
+    assert ex2.controller("smc", boundary_layer=0.01) == UnitSMC(ex2.q, gamma=ex2.gamma, boundary_layer=0.01)
+    phi = ex2.default_transient((3.5, 1.5))
+    assert ex2.controller("robust", x0=(3.5, 1.5)) == RobustController(phi, ex2.q, gamma=ex2.gamma)
+    assert ex2.controller("robust", phi, q=0.25).q == 0.25
+    with pytest.raises(SSMCError, match="^phi: the robust law needs its planned transient"):
+        ex2.controller("robust")
+    with pytest.raises(SSMCError, match="^kind: expected one of nominal, robust, smc, got 'sliding'"):
+        ex2.controller("sliding")

@@ -34,7 +34,6 @@ import sympy as sp
 
 from .. import metrics
 from ..continuous import lie_splits, nominal_fields
-from ..control import NominalController, RobustController, UnitSMC
 from ..simulation import Trajectory, simulate
 from ..symbolic import SplitFunction, lambdify
 from ..systems import t as t_symbol
@@ -67,16 +66,9 @@ class Run:
 
 
 def controller_for(ex, kind, x0=None):
-    """The controller object of ``kind`` (see :data:`KINDS`) with the example's parameters."""
-    if kind == "nominal":
-        return NominalController(gamma=ex.gamma)
-    if kind == "smc":
-        return UnitSMC(q=ex.q, gamma=ex.gamma)
-    if kind == "robust":
-        if x0 is None:
-            raise ValueError("x0: the robust controller needs x0 to pick its transient phi")
-        return RobustController(ex.default_transient(x0), q=ex.q, gamma=ex.gamma)
-    raise ValueError(f"kind: expected one of {', '.join(KINDS)}, got {kind!r}")
+    """The controller object of ``kind`` (see :data:`KINDS`) with the example's parameters
+    (:meth:`ssmc.examples.Problem.controller`; the robust law with the scenario's ``phi``)."""
+    return ex.controller(kind, x0=x0)
 
 
 def run(ex, x0, kind, *, dt=None, horizon=None, horizon_scale=1.0, record_every=1, **kwargs):

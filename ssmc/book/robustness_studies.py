@@ -27,7 +27,7 @@ import sympy as sp
 from .. import metrics, tables
 from ..simulation import simulate
 from ..continuous import nominal_fields, sliding_reference, state_error, variable_step_run
-from ..control import NominalController, RobustController
+from ..control import NominalController
 from ..energy import EnergyFunction
 from ..manifold import SafeManifold
 from ..systems import t as t_symbol
@@ -51,7 +51,7 @@ def rebuild(ex, *, delta=None, Delta_g=None, name=None, **bounds):
 
 def robust_controller(ex, x0, boundary_layer=0.0):
     """The robust controller of ``ex`` from ``x0`` (the example's ``phi`` for ``x0``)."""
-    return RobustController(ex.default_transient(x0), q=ex.q, gamma=ex.gamma, boundary_layer=boundary_layer)
+    return ex.controller("robust", x0=x0, boundary_layer=boundary_layer)
 
 
 def sliding_metrics(manifold, tr, band_factor=4.0):
