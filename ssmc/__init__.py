@@ -35,7 +35,7 @@ _API = {
     "EnergyFunction": "energy",
     "SafeManifold": "manifold",
     "TrigTransient": "transient",
-    "Problem": "examples",
+    "Problem": "problem",
     # the controllers
     "NominalController": "control",
     "RobustController": "control",
@@ -74,7 +74,8 @@ __all__ = sorted(_API)
 _SUBMODULES = frozenset({
     "batch", "checks", "cli", "cluster", "codegen", "continuous", "control", "design", "digits", "energy",
     "errors", "examples", "figures", "files", "hypotheses", "manifold", "maps", "memo", "metrics", "paper",
-    "plotting", "sampling", "simulation", "smoothness", "symbolic", "systems", "tables", "transient", "verdict",
+    "plotting", "problem", "sampling", "simulation", "smoothness", "symbolic", "systems", "tables", "transient",
+    "verdict",
 })
 
 

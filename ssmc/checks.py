@@ -1,6 +1,6 @@
 """Every check of a design, in one table: what holds, on what evidence, and where it fails.
 
-:func:`check_design` (and :meth:`ssmc.examples.Problem.check`) runs, for one safe manifold:
+:func:`check_design` (and :meth:`ssmc.problem.Problem.check`) runs, for one safe manifold:
 
 * the CBF conditions (i)-(iii) of Romdlony and Jayawardhana;
 * Assumption 1, items 1-4 (item 4 at the zeros of ``b = grad W0 . g`` on a sample; the paper

@@ -576,7 +576,7 @@ def nominal_filippov(ex, x0, horizon=None, *, horizon_scale=1.0, max_step=1e-3, 
 
     Parameters
     ----------
-    ex : ssmc.examples.Problem
+    ex : ssmc.problem.Problem
         A single-input problem with ``Delta_g = 0``.
     x0 : sequence of float
         The initial state.

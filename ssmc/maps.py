@@ -130,7 +130,7 @@ def _params(example, params):
 
 
 def _controller(example, kind, p, phi=None):
-    """:meth:`ssmc.examples.Problem.controller` with the runtime parameters ``p``."""
+    """:meth:`ssmc.problem.Problem.controller` with the runtime parameters ``p``."""
     return example.controller(kind, phi, q=p["q"], gamma=p["gamma"], boundary_layer=p["boundary_layer"])
 
 

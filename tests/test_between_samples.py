@@ -196,7 +196,7 @@ def test_a_map_of_an_unstable_drift_system_agrees_cell_by_cell_with_simulate():
     verdict, at dt and at dt/2.  A map that opts into conv_tol shows what the early stop hid."""
     from ssmc import batch, maps
     from ssmc.control import NominalController
-    from ssmc.examples import Problem
+    from ssmc.problem import Problem
     from ssmc.simulation import simulate
     from ssmc.verdict import convergence_radius
 
@@ -375,7 +375,7 @@ def test_maps_and_batches_say_how_their_verdicts_were_obtained():
     from ssmc import maps
     from ssmc.batch import simulate_batch
     from ssmc.control import NominalController
-    from ssmc.examples import Problem
+    from ssmc.problem import Problem
 
     M = _wall()
     with warnings.catch_warnings():

@@ -67,7 +67,7 @@ class Run:
 
 def controller_for(ex, kind, x0=None):
     """The controller object of ``kind`` (see :data:`KINDS`) with the example's parameters
-    (:meth:`ssmc.examples.Problem.controller`; the robust law with the scenario's ``phi``)."""
+    (:meth:`ssmc.problem.Problem.controller`; the robust law with the scenario's ``phi``)."""
     return ex.controller(kind, x0=x0)
 
 
