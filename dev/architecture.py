@@ -17,7 +17,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "docs" / "architecture.md"
 
-#: The application: what a user runs, on top of the library (the library never imports it).
+#: The application: what a user runs, on top of the library (the library never imports it;
+#: ``tests/test_layout.py`` checks that against this list).
 APPLICATION = ("ssmc.__main__", "ssmc.cli", "ssmc.cli_common", "ssmc.cli_map", "ssmc.figures")
 
 HEADER = """# Architecture
@@ -45,11 +46,12 @@ resolved on first use, so `import ssmc` alone imports nothing else.
 """
 
 
-def module_names():
-    """``{dotted name: path}`` of every module of the package, in path order."""
+def module_names(root=ROOT):
+    """``{dotted name: path}`` of every module of the package under ``root``, in path order
+    (also the module list of ``tests/test_layout.py``)."""
     out = {}
-    for p in sorted((ROOT / "ssmc").rglob("*.py")):
-        parts = list(p.relative_to(ROOT).with_suffix("").parts)
+    for p in sorted((root / "ssmc").rglob("*.py")):
+        parts = list(p.relative_to(root).with_suffix("").parts)
         if parts[-1] == "__init__":
             parts = parts[:-1]
         out[".".join(parts)] = p

@@ -6,7 +6,7 @@
 * import cycles among the package's modules, function-level imports included, and uses of
   another module's private names (the walks of ``tests/test_layout.py``);
 * README lines and words;
-* visible code cells (not tagged ``hide-input``, ``remove-input`` or ``remove-cell``) among all
+* visible code cells (no tag of ``tests/test_notebooks.py``'s ``HIDDEN``) among all
   code cells of ``book/*.ipynb``;
 * lines of ``ssmc/book/``.
 """
@@ -23,12 +23,12 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 if "--root" in sys.argv:                  # measure another checkout (e.g. an older commit's worktree)
     ROOT = Path(sys.argv[sys.argv.index("--root") + 1]).resolve()
-HIDDEN = {"hide-input", "remove-input", "remove-cell", "hide-cell"}
 
 
-def _layout():
-    spec = importlib.util.spec_from_file_location("layout_for_measures",
-                                                  Path(__file__).resolve().parents[1] / "tests" / "test_layout.py")
+def _test_module(name):
+    """``tests/<name>.py`` of this checkout, whose walks and rules the measures reuse."""
+    spec = importlib.util.spec_from_file_location(f"{name}_for_measures",
+                                                  Path(__file__).resolve().parents[1] / "tests" / f"{name}.py")
     mod = importlib.util.module_from_spec(spec)
     sys.path.insert(0, str(ROOT))
     spec.loader.exec_module(mod)
@@ -60,7 +60,8 @@ def measures():
         for node in ast.walk(ast.parse(text)):
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
                 funcs[f"{p.relative_to(ROOT)}:{node.lineno}:{node.name}"] = code_lines(text, node)
-    layout = _layout()
+    layout = _test_module("test_layout")
+    hidden = _test_module("test_notebooks").HIDDEN
     reaches = [r for path in layout.py_files(ROOT) for r in layout.private_reaches(path, ROOT)]
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
     cells = visible = 0
@@ -68,7 +69,7 @@ def measures():
         for c in json.loads(nb.read_text(encoding="utf-8"))["cells"]:
             if c["cell_type"] == "code":
                 cells += 1
-                visible += not (HIDDEN & set(c.get("metadata", {}).get("tags", [])))
+                visible += not (hidden & set(c.get("metadata", {}).get("tags", [])))
     book_lines = sum(len(p.read_text(encoding="utf-8").splitlines()) for p in (ROOT / "ssmc" / "book").rglob("*.py"))
     return {
         "largest_module": max(sizes.items(), key=lambda kv: kv[1]),

@@ -70,13 +70,11 @@ _API = {
 
 __all__ = sorted(_API)
 
-#: The submodules a program may reach as attributes of ``ssmc`` without importing them.
-_SUBMODULES = frozenset({
-    "batch", "checks", "cli", "cluster", "codegen", "continuous", "control", "design", "digits", "energy",
-    "errors", "examples", "figures", "files", "hypotheses", "manifold", "maps", "memo", "metrics", "paper",
-    "plotting", "problem", "sampling", "simulation", "smoothness", "symbolic", "systems", "tables", "transient",
-    "verdict",
-})
+def _submodules():
+    """The package's modules a program may reach as attributes (every one not named ``_*``)."""
+    import pkgutil
+
+    return {m.name for m in pkgutil.iter_modules(__path__) if not m.name.startswith("_")}
 
 
 def __getattr__(name):
@@ -84,10 +82,10 @@ def __getattr__(name):
         value = getattr(importlib.import_module(f".{_API[name]}", __name__), name)
         globals()[name] = value
         return value
-    if name in _SUBMODULES:
+    if name in _submodules():
         return importlib.import_module(f".{name}", __name__)
     raise AttributeError(f"module 'ssmc' has no attribute {name!r}")
 
 
 def __dir__():
-    return sorted(set(globals()) | set(__all__) | _SUBMODULES)
+    return sorted(set(globals()) | set(__all__) | _submodules())

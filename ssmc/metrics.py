@@ -63,10 +63,7 @@ _DERIVED = weakref.WeakKeyDictionary()
 
 def _derived(unsafe):
     """This module's dictionary of results derived from ``unsafe``."""
-    try:
-        return _DERIVED[unsafe]
-    except KeyError:
-        return _DERIVED.setdefault(unsafe, {})
+    return _DERIVED.setdefault(unsafe, {})
 
 
 def _samples(unsafe):

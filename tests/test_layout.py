@@ -18,19 +18,26 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PKG = ROOT / "ssmc"
-APP = {"ssmc.cli", "ssmc.cli_common", "ssmc.cli_map", "ssmc.figures", "ssmc.__main__"}
+
+
+def _architecture():
+    """``dev/architecture.py``, the generator of docs/architecture.md: the home of the module list
+    and of the application's modules."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("architecture_for_tests", ROOT / "dev" / "architecture.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+ARCHITECTURE = _architecture()
+APP = set(ARCHITECTURE.APPLICATION)
 
 
 def package_modules(root=ROOT):
     """``{dotted name: path}`` of every module of the package under ``root``."""
-    out = {}
-    for p in sorted((root / "ssmc").rglob("*.py")):
-        rel = p.relative_to(root).with_suffix("")
-        parts = list(rel.parts)
-        if parts[-1] == "__init__":
-            parts = parts[:-1]
-        out[".".join(parts)] = p
-    return out
+    return ARCHITECTURE.module_names(root)
 
 
 def _imports(name, path):
@@ -88,15 +95,6 @@ def test_the_sontag_formula_is_written_once():
     assert hits[0][0] == Path("ssmc/loop_template.py")
 
 
-def _architecture():
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("architecture_for_tests", ROOT / "dev" / "architecture.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 @pytest.mark.parametrize("name", [m for m in MODULES if m != "ssmc.__main__"])
 def test_every_module_says_what_it_holds(name):
     doc = ast.get_docstring(ast.parse(MODULES[name].read_text()))
@@ -104,7 +102,7 @@ def test_every_module_says_what_it_holds(name):
 
 
 def test_the_architecture_page_is_generated_from_the_docstrings():
-    assert (ROOT / "docs" / "architecture.md").read_text(encoding="utf-8") == _architecture().render(), \
+    assert (ROOT / "docs" / "architecture.md").read_text(encoding="utf-8") == ARCHITECTURE.render(), \
         "docs/architecture.md is stale: run python dev/architecture.py"
 
 
