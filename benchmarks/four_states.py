@@ -1,6 +1,6 @@
 """How long does the design check of a 4-state system take?  ``python benchmarks/four_states.py [--json] [--repeat K]``.
 
-The system is the one of ``tests/test_verdicts.py::four_state_manifold`` (a 4-state double
+The system is the one of ``tests/library/test_verdicts.py::four_state_manifold`` (a 4-state double
 integrator with two inputs round a box obstacle).  Each case is a whole process,
 ``python -c ...``: the imports, the sympy build of the manifold and ``ssmc.checks.check_design``
 (the CBF conditions on 201^4 points or quasi-random ones, the connectivity cells, ...), which is

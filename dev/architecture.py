@@ -4,7 +4,7 @@ The module table is the first sentence of each module's docstring, grouped into 
 the application (the command line and the figures) and the book's own code; the public API
 table is ``ssmc.__all__`` with the first sentence of each name's docstring.  Nothing here is
 typed twice: change a docstring, rerun this script.  ``--check`` exits 1 when the file differs
-(``tests/test_layout.py`` runs the same comparison).
+(``tests/library/test_layout.py`` runs the same comparison).
 """
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "docs" / "architecture.md"
 
 #: The application: what a user runs, on top of the library (the library never imports it;
-#: ``tests/test_layout.py`` checks that against this list).
+#: ``tests/library/test_layout.py`` checks that against this list).
 APPLICATION = ("ssmc.__main__", "ssmc.cli", "ssmc.cli_common", "ssmc.cli_map", "ssmc.figures")
 
 HEADER = """# Architecture
@@ -36,7 +36,7 @@ manifold, transient   (one module per problem,   continuous      batch, maps    
 
 - **The library** is every module of `ssmc` outside `ssmc.book` and the application. It never
   imports the book or the application, has no import cycle (function-level imports included),
-  and no module reaches into another's private names (`tests/test_layout.py` walks the imports).
+  and no module reaches into another's private names (`tests/library/test_layout.py` walks the imports).
 - **The application** is the command line (`python -m ssmc`) and the figure writer.
 - **The book's own code** (`ssmc.book`) holds what exists only to write a chapter: studies at the
   chapters' sizes, plot styling and table layout.
@@ -48,7 +48,7 @@ resolved on first use, so `import ssmc` alone imports nothing else.
 
 def module_names(root=ROOT):
     """``{dotted name: path}`` of every module of the package under ``root``, in path order
-    (also the module list of ``tests/test_layout.py``)."""
+    (also the module list of ``tests/library/test_layout.py``)."""
     out = {}
     for p in sorted((root / "ssmc").rglob("*.py")):
         parts = list(p.relative_to(root).with_suffix("").parts)

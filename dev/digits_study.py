@@ -19,7 +19,7 @@ reported, and the study exits 1: its producer must print fewer digits or say wha
     python dev/digits_study.py --report-only      # aggregate the records of the last run again
 
 Expensive: (1 + seeds) x 2 executions of every notebook, two at a time.  It is not part of CI;
-CI checks the rule with fresh perturbations (tests/test_portable_digits.py).
+CI checks the rule with fresh perturbations (tests/book/test_portable_digits.py).
 """
 from __future__ import annotations
 

@@ -1080,7 +1080,7 @@ def _dt_tiny(ctx):
 
 
 def point_on_dd():
-    """A float x0 of example2 with d(x0) == 0.0 exactly (bisection along x2, as tests/test_inputs.py)."""
+    """A float x0 of example2 with d(x0) == 0.0 exactly (bisection along x2, as tests/library/test_inputs.py)."""
     if "dd" not in _REFS:
         code = textwrap.dedent("""
             import json, numpy as np

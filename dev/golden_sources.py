@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Write the golden generated sources of ``tests/golden/`` (what ``tests/test_golden_sources.py`` diffs).
+"""Write the golden generated sources of ``tests/golden/`` (what ``tests/library/test_golden_sources.py`` diffs).
 
     .venv/bin/python dev/golden_sources.py           # say which differ from the generator's output
     .venv/bin/python dev/golden_sources.py --write   # rewrite them (review the diff first)

@@ -4,9 +4,9 @@
 * function sizes: code lines (no docstring, comments or blank lines) of every function, and
   those over 60;
 * import cycles among the package's modules, function-level imports included, and uses of
-  another module's private names (the walks of ``tests/test_layout.py``);
+  another module's private names (the walks of ``tests/library/test_layout.py``);
 * README lines and words;
-* visible code cells (no tag of ``tests/test_notebooks.py``'s ``HIDDEN``) among all
+* visible code cells (no tag of ``tests/book/test_notebooks.py``'s ``HIDDEN``) among all
   code cells of ``book/*.ipynb``;
 * lines of ``ssmc/book/``.
 """
@@ -26,9 +26,9 @@ if "--root" in sys.argv:                  # measure another checkout (e.g. an ol
 
 
 def _test_module(name):
-    """``tests/<name>.py`` of this checkout, whose walks and rules the measures reuse."""
-    spec = importlib.util.spec_from_file_location(f"{name}_for_measures",
-                                                  Path(__file__).resolve().parents[1] / "tests" / f"{name}.py")
+    """``tests/<layer>/<name>.py`` of this checkout, whose walks and rules the measures reuse."""
+    path, = (Path(__file__).resolve().parents[1] / "tests").glob(f"*/{name}.py")
+    spec = importlib.util.spec_from_file_location(f"{name}_for_measures", path)
     mod = importlib.util.module_from_spec(spec)
     sys.path.insert(0, str(ROOT))
     spec.loader.exec_module(mod)

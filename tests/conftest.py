@@ -90,7 +90,7 @@ def cli_main(capsys):
     argparse's own refusals leave ``parse_args`` through ``SystemExit``; its code is the status.
     What ``main`` changes in the process is undone after each call: its one-line warning printer
     (``warnings.showwarning``) and the book's matplotlib style (``map --out``).  The tests of
-    ``tests/test_cli.py`` and ``tests/test_cli_map.py`` keep one real ``python -m ssmc`` per command."""
+    ``tests/application/test_cli.py`` and ``tests/application/test_cli_map.py`` keep one real ``python -m ssmc`` per command."""
     from ssmc import cli     # (before matplotlib: ssmc chooses matplotlib's config directory)
     import matplotlib
 

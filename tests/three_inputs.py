@@ -1,5 +1,5 @@
-"""The small system with three inputs of the tests: ``tests/test_codegen.py`` runs it (the general-M
-path of the loop), ``tests/test_golden_sources.py`` keeps its generated source."""
+"""The small system with three inputs of the tests: ``tests/library/test_codegen.py`` runs it (the general-M
+path of the loop), ``tests/library/test_golden_sources.py`` keeps its generated source."""
 from __future__ import annotations
 
 import sympy as sp

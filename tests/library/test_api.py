@@ -1,7 +1,7 @@
 """The public API: ``import ssmc`` gives every public name, costs nothing and changes nothing.
 
 A user program needs one ``ssmc`` import line (chapter 11's program is run by
-``tests/test_own_system.py``; the README's example below).  The names of ``ssmc.__all__`` are
+``tests/book/test_own_system.py``; the README's example below).  The names of ``ssmc.__all__`` are
 resolved on first use, so ``import ssmc`` alone imports no sympy, numpy or numba and writes no
 file.
 """
@@ -21,7 +21,7 @@ import pytest
 
 import ssmc
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_import_ssmc_imports_nothing_else_and_writes_nothing(tmp_path):

@@ -596,7 +596,7 @@ def test_import_ssmc_and_check_need_no_temporary_directory(tmp_path):
 
 def test_a_stamp_that_is_a_directory_is_one_line(tmp_path):
     (tmp_path / "_build" / ".nbval-verified").mkdir(parents=True)
-    script = Path(__file__).resolve().parent.parent / ".ci" / "verify_stamp.py"
+    script = Path(__file__).resolve().parents[2] / ".ci" / "verify_stamp.py"
     for action in (["check"], ["run"], ["ensure"]):
         tail = [] if action == ["check"] else ["--", "true"]
         p = subprocess.run([sys.executable, str(script), *action, "--root", str(tmp_path), *tail], capture_output=True,

@@ -22,7 +22,7 @@ from ssmc.errors import SSMCError, SSMCWarning
 
 distributed = pytest.importorskip("distributed")
 
-SMALL = [(0.9, 3.1), (-1.1, 1.6)]   # the window of tests/test_maps.py: every verdict of interest
+SMALL = [(0.9, 3.1), (-1.1, 1.6)]   # the window of tests/library/test_maps.py: every verdict of interest
 HORIZON = 2.0
 
 RESULT_FIELDS = ("x0", "entered_unsafe", "first_unsafe_time", "min_level", "final_norm", "final_x", "steps",

@@ -23,7 +23,7 @@ from ssmc.book import robustness_studies
 #: Every test here builds or reads a study at the chapter's size, or starts processes.
 pytestmark = pytest.mark.slow
 
-NOTEBOOK = Path(__file__).resolve().parents[1] / "book" / "11_own_system.ipynb"
+NOTEBOOK = Path(__file__).resolve().parents[2] / "book" / "11_own_system.ipynb"
 
 
 def user_code():

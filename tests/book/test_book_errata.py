@@ -2,7 +2,7 @@
 (``ssmc.book.overview``): the values the chapters state, and the invariants behind them.
 
 The check-table logic is tested on a few hand-made rows (``ssmc.paper.check_rows()`` takes
-many seconds; ``tests/test_paper.py`` covers it).  ``ex2``/``ex3`` are the session fixtures of
+many seconds; ``tests/library/test_paper.py`` covers it).  ``ex2``/``ex3`` are the session fixtures of
 ``conftest.py``."""
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from ssmc import paper
 from ssmc.book import errata, overview
 from ssmc.paper import Row
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _rows():

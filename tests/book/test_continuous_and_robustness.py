@@ -410,7 +410,7 @@ def test_filippov_agrees_in_a_second_floating_point_environment(ex2):
     by < 1e-9; the tolerance here, 1e-7, is far above that and far below the digits printed."""
     env = dict(os.environ, **SECOND_FP_ENV)
     p = subprocess.run([sys.executable, "-c", _FILIPPOV_SCRIPT], capture_output=True, text=True, env=env,
-                       cwd=Path(__file__).resolve().parents[1])
+                       cwd=Path(__file__).resolve().parents[2])
     assert p.returncode == 0, p.stderr
     other = json.loads(p.stdout.strip().splitlines()[-1])
     assert not other["x86_v3"]                     # numpy dispatches no X86_V3 (AVX2, FMA) loops there

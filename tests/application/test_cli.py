@@ -2,8 +2,8 @@
 
 One test per command runs the real entry point, ``python -m ssmc`` in a new interpreter
 (:func:`run`): ``check --json`` and ``simulate`` with its warning on stderr (``figures`` in
-``tests/test_figures.py``, ``map`` in ``tests/test_cli_map.py``, refusals through a process in
-``tests/test_faults.py``).  The others call ``ssmc.cli.main(argv)`` in this process (the
+``tests/application/test_figures.py``, ``map`` in ``tests/application/test_cli_map.py``, refusals through a process in
+``tests/application/test_faults.py``).  The others call ``ssmc.cli.main(argv)`` in this process (the
 ``cli_main`` fixture of ``conftest.py``): the same exit status, stdout and stderr, without a new
 interpreter's imports and sympy build each time.
 """
@@ -25,8 +25,8 @@ def run(*args, env=None):
 def test_check_json_contract(tmp_path):
     """A real process, with a HOME that cannot be written (matplotlib's config goes to a private
     temporary directory).  The rows come from the cache the suite shares (``ssmc.memo``;
-    tests/test_memo.py compares it with a fresh computation); the unusable cache directory is
-    tried with ``simulate`` in tests/test_faults.py."""
+    tests/library/test_memo.py compares it with a fresh computation); the unusable cache directory is
+    tried with ``simulate`` in tests/application/test_faults.py."""
     import os
 
     from ssmc.codegen import cache_dir

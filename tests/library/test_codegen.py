@@ -204,7 +204,7 @@ def test_three_inputs_numba_and_python_agree(three, disturbance):
     """The same generated source, compiled and interpreted.  This barrier's derivatives hold
     negative integer powers, which numba evaluates by repeated multiplication and CPython by
     pow(): the two may differ in the last bit, so the runs agree to rounding here (the paper's
-    examples agree bit for bit: tests/test_simulate.py).  A discontinuous law amplifies a
+    examples agree bit for bit: tests/library/test_simulate.py).  A discontinuous law amplifies a
     last-bit difference once it chatters, so the samples are compared over the first 30 ms."""
     man, x0 = three["manifold"], three["x0"]
     for ctrl in _controllers(three["phi"], three["q"]).values():

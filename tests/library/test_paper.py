@@ -562,8 +562,8 @@ def test_reaching_in_F_does_not_put_a_hypothesis_in_the_paper(rows):
 # ---------------------------------------------------------------------------------------------
 # the paper's printed text, and where the rows say a statement is
 
-#: the paper's LaTeX source, beside the repository (as tests/test_equation_numbers.py reads it)
-_SRC = Path(__file__).resolve().parents[2] / "shared" / "paper" / "safe-sliding-mode-control.tex"
+#: the paper's LaTeX source, beside the repository (as tests/book/test_equation_numbers.py reads it)
+_SRC = Path(__file__).resolve().parents[3] / "shared" / "paper" / "safe-sliding-mode-control.tex"
 TEX = _SRC.read_text(encoding="utf-8") if _SRC.exists() else None
 
 

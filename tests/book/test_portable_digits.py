@@ -21,7 +21,7 @@ from ssmc import digits
 from ssmc.digits import Spread, format_sig, portable_digits, shown
 from ssmc.errors import SSMCError
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 # --------------------------------------------------------------------------- the rule
@@ -228,7 +228,7 @@ def _study_script():
     import importlib.util
     from pathlib import Path
 
-    path = Path(__file__).resolve().parents[1] / "dev" / "digits_study.py"
+    path = Path(__file__).resolve().parents[2] / "dev" / "digits_study.py"
     spec = importlib.util.spec_from_file_location("digits_study_under_test", path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)

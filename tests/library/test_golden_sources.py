@@ -15,7 +15,7 @@ import pytest
 
 from ssmc import codegen
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 _spec = importlib.util.spec_from_file_location("golden_sources", ROOT / "dev" / "golden_sources.py")
 golden = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(golden)

@@ -1,5 +1,5 @@
 """A cold start, on an empty cache: processes started together agree byte for byte, and damaged
-numba cache files it leaves are recompiled with one line (the faults of tests/test_faults.py;
+numba cache files it leaves are recompiled with one line (the faults of tests/application/test_faults.py;
 here because the two tests share one module-scoped cold start, which groups them on one worker)."""
 from __future__ import annotations
 

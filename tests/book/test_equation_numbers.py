@@ -20,7 +20,7 @@ import pytest
 
 from ssmc import paper
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 #: a citation: "eq. (7)", "Eq. (7)", "eqs. (7) and (12)", "equation (14)", "eqs. (1)-(2)"
 CITE = re.compile(r"\b[Ee]q(?:uation)?s?\.?\s*(\(\d+\)(?:\s*(?:,|and|or|to|-|–)\s*\(\d+\))*)")
