@@ -12,8 +12,8 @@ themselves come from :mod:`ssmc.maps` and the figures from :mod:`ssmc.book.plots
 * :func:`grid_numbers` -- the grid, horizon and step of the overview maps.
 * :func:`failed_either`, :func:`entered_both`, :func:`first_in_F` -- cell masks and a run's
   first time in ``F``.
-* :func:`overview_maps`, :func:`count_rows`, :func:`overview_counts` -- the three maps
-  (nominal, safe SMC, SMC without ``phi``) on one grid and the counts of their cells
+* :func:`count_rows`, :func:`overview_counts` -- the counts of the cells of the three maps
+  (nominal, safe SMC, SMC without ``phi``) on one grid
   (``tab_maps_counts``), with the safe-SMC failures.
 * :func:`filippov_sample` -- continuous-time (Filippov) nominal solutions behind a sample of the
   nominal cells that enter ``D`` at both steps (``tab_maps_filippov``).
@@ -26,7 +26,7 @@ themselves come from :mod:`ssmc.maps` and the figures from :mod:`ssmc.book.plots
 * :func:`perturbation_study` -- a step-dependent start of the zoom map moved by ``+-eps``.
 * :func:`design_study` -- the paper's ``(alpha, beta)``, :func:`ssmc.design.auto_transient` and
   the batch design for the paper's three initial conditions (``tab_maps_designs``).
-* :func:`disturbance_sweep`, :func:`sweep_numbers` -- safe SMC and SMC without ``phi`` over a
+* :data:`SWEEP_SCALES`, :func:`sweep_numbers` -- safe SMC and SMC without ``phi`` over a
   grid of disturbance scales (:func:`ssmc.maps.sweep`).
 
 Sensitive cells
@@ -153,7 +153,7 @@ def overview_key(kind):
 
 
 def overview_sensitivity(smaps):
-    """``{kind: Sensitivity}`` of the overview maps (:func:`overview_maps`)."""
+    """``{kind: Sensitivity}`` of the overview maps (``kind -> SafetyMap``)."""
     return {kind: map_sensitivity(m, overview_key(kind)) for kind, m in smaps.items()}
 
 
@@ -163,7 +163,7 @@ def zoom_sensitivity(zmap):
 
 
 def sweep_sensitivity(sweeps):
-    """``{kind: [Sensitivity per swept value]}`` of the sweep maps (:func:`disturbance_sweep`);
+    """``{kind: [Sensitivity per swept value]}`` of the sweep maps (``kind -> Sweep``);
     keys ``cells_maps_sw_<kind>_s<value>``."""
     return {kind: [map_sensitivity(m, f"cells_maps_sw_{kind}_s{v:g}") for v, m in zip(sw.values, sw.maps)]
             for kind, sw in sweeps.items()}
@@ -253,12 +253,6 @@ def grid_numbers(ex, bounds, k, horizon):
     """The settings of the overview maps: ``k x k`` points over ``bounds``, horizon and step."""
     return {"maps_k": k, "maps_x1lo": bounds[0][0], "maps_x1hi": bounds[0][1], "maps_x2lo": bounds[1][0],
             "maps_x2hi": bounds[1][1], "maps_T": float(horizon), "maps_dt": float(ex.dt)}
-
-
-def overview_maps(ex, bounds, k, horizon):
-    """:func:`ssmc.maps.safety_map` of each controller kind (nominal, safe SMC, SMC without
-    ``phi``) on the same grid: a dict ``kind -> SafetyMap``."""
-    return {kind: maps.safety_map(ex, kind, bounds, k, horizon=horizon) for kind in ("nominal", "robust", "smc")}
 
 
 def count_rows(smaps, sensitivity=None):
@@ -696,12 +690,6 @@ def design_study(ex, horizon):
 
 #: The disturbance scales of the sweep section (1 is the paper's delta = -5 sin 10t).
 SWEEP_SCALES = (0.0, 1.0, 2.0, 4.0, 8.0)
-
-
-def disturbance_sweep(ex, bounds, k, horizon, scales=SWEEP_SCALES):
-    """Safe SMC and SMC without ``phi`` over a ``k x k`` grid at every disturbance scale
-    (:func:`ssmc.maps.sweep`; one compiled module for all); returns ``{kind: Sweep}``."""
-    return {kind: maps.sweep(ex, kind, "disturbance_scale", scales, bounds, k, horizon) for kind in ("robust", "smc")}
 
 
 def sweep_numbers(ex, sweeps, sensitivity=None):

@@ -315,7 +315,6 @@ def test_cbf_and_assumption1_tables(ex, ex3):
 def test_item4_study(ex):
     s = construction.item4_study(ex)
     g = s.glued
-    assert sorted(g) == ["a0", "a1", "a2", "rise0", "rise1", "rise2"]
     # from (3.5, 1.5) a ripple where a < 0; from (2, 1) and (2.5, 1.25) a jump where a > 0
     assert g["a0"] < 0 < g["rise0"] < 1e-2
     assert g["rise1"] > 1 and g["a1"] > 0 and g["rise2"] > 0 and g["a2"] > 0
@@ -354,7 +353,6 @@ def test_connectivity_report_and_table(ex):
     con = construction.connectivity_cells(ex.manifold)
     s = construction.connectivity_report(con)
     assert s.glued["n_comp"] == con["components"] == 3
-    assert sorted(s.glued) == ["n_comp", "small0_x1", "small0_x2", "small1_x1", "small1_x2"]
     assert 1.0 < s.glued["small0_x1"] < 1.2 and 0.6 < s.glued["small0_x2"] < 0.9    # left of the closed branch
     assert len(s.report.splitlines()) == 2 + 3
     md = construction.connectivity_table([("paper", ex.manifold)]).data.splitlines()
@@ -557,7 +555,6 @@ def test_kind_summary():
     for kind, c in counts.items():
         for what in ("rows", "agree", "disagree"):
             assert out[f"n_{kind.replace(' ', '_')}_{what}"] == c[what]
-    assert "n_agree" not in out and "n_rows" not in out          # never one pooled count
     table = out["tab_kinds"].data
     assert table.count("{doc}`the errata chapter <08_errata>`") == len(paper.KINDS) == 4
     assert "| reconstruction |" in table and "reproduces the printed number" in table

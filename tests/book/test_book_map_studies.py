@@ -378,7 +378,10 @@ def test_step_label():
 def test_the_disturbance_sweep_section(ex2, monkeypatch):
     from ssmc.book.plots import map_figures
 
-    sweeps = map_studies.disturbance_sweep(ex2, [(-1.0, 5.0), (-2.0, 4.0)], 4, 1.0, scales=(0.0, 1.0, 3.0))
+    from ssmc import maps
+
+    sweeps = {kind: maps.sweep(ex2, kind, "disturbance_scale", (0.0, 1.0, 3.0), [(-1.0, 5.0), (-2.0, 4.0)], 4, 1.0)
+              for kind in ("robust", "smc")}
     rob = sweeps["robust"]
     # a synthetic digits study: two cells of the safe-SMC map at s = 3 are sensitive at dt
     m3 = rob.maps[2]
