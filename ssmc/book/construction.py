@@ -804,16 +804,16 @@ def start_outside_U_numbers(example):
             "x0U_inD_W0": s["inD_W0"]}
 
 
-def cbf_conditions_table(named_examples, key="shown_cbf_conditions"):
-    """The three conditions of a CBF, one row per ``(name, example)``, as a Markdown table.
+def cbf_conditions_table(conditions, key="shown_cbf_conditions"):
+    """The three conditions of a CBF as a Markdown table, one row per ``name -> result`` of
+    ``conditions``.
 
-    From :meth:`ControlBarrierFunction.check_conditions`: (i) ``B > 0`` on the grid points of
-    ``D``, (ii) ``grad B . f <= 0`` at the zeros of ``grad B . g`` off ``D`` (both divided by
-    ``||grad B||``), (iii) ``B(0) <= 0``.
+    A result is what :meth:`ControlBarrierFunction.check_conditions` returns: (i) ``B > 0`` on
+    the grid points of ``D``, (ii) ``grad B . f <= 0`` at the zeros of ``grad B . g`` off ``D``
+    (both divided by ``||grad B||``), (iii) ``B(0) <= 0``.
     """
     rows = []
-    for name, ex in named_examples:
-        r = ex.energy.cbf.check_conditions(ex.system)
+    for name, r in conditions.items():
         i, ii, iii = r["i_B_positive_on_D"], r["ii_LgB_zero_implies_LfB_nonpositive"], r["iii_sublevel_nonempty"]
         rows.append({"example": name, "i": i["holds"], "min_B": i["min_B_on_D"], "ii": ii["holds"],
                      "zeros": ii["zero_points"], "lf": ii["max_LfB_over_norm_gradB"],
@@ -826,16 +826,16 @@ def cbf_conditions_table(named_examples, key="shown_cbf_conditions"):
         {"i": yes_no, "ii": yes_no, "iii": yes_no, "min_B": ".3g", "lf": ".3g", "B0": ".6g"}, key=key)
 
 
-def assumption1_table(named_examples, key="shown_assumption1"):
-    """Assumption 1 item by item, one row per item and ``(name, example)``, as a Markdown table.
+def assumption1_table(items, key="shown_assumption1"):
+    """Assumption 1 item by item as a Markdown table, one row per item and ``name -> result``
+    of ``items`` (what :meth:`EnergyFunction.assumption1` returns).
 
     Items 1-3 with their evidence (min ``W0`` on ``dD``, ``W0(0)``, max ``W0`` on ``dX``) and
     item 4 *everywhere*: the largest ``a = grad W0 . f`` on ``{b = 0}`` off ``D0`` and a
-    counterexample where it is positive (:meth:`EnergyFunction.assumption1`).
+    counterexample where it is positive.
     """
     rows = []
-    for name, ex in named_examples:
-        a1 = ex.energy.assumption1()
+    for name, a1 in items.items():
         item4 = a1["4"]
         where = f" at {tuple(round(v, 4) for v in item4['counterexample'])}" if "counterexample" in item4 else ""
         i1 = a1["1"]

@@ -302,10 +302,12 @@ def test_sets_numbers(ex):
 
 
 def test_cbf_and_assumption1_tables(ex, ex3):
-    both = [("Example 2", ex), ("Example 3", ex3)]
-    cbf = construction.cbf_conditions_table(both).data.splitlines()
+    both = {"Example 2": ex, "Example 3": ex3}
+    conditions = {name: e.energy.cbf.check_conditions(e.system) for name, e in both.items()}
+    cbf = construction.cbf_conditions_table(conditions).data.splitlines()
     assert len(cbf) == 4 and all(r.count("| yes |") == 3 for r in cbf[2:])   # every condition holds
-    rows = construction.assumption1_table(both).data.splitlines()[2:]
+    items = {name: e.energy.assumption1() for name, e in both.items()}
+    rows = construction.assumption1_table(items).data.splitlines()[2:]
     assert len(rows) == 8
     verdict = {tuple(c.strip() for c in r.strip("|").split("|")[:3]) for r in rows}
     assert ("Example 2", "4 (everywhere)", "no") in verdict and ("Example 3", "1", "no") in verdict
