@@ -176,13 +176,13 @@ import numpy, scipy.optimize, scipy.spatial; T1 = time.perf_counter()
 import sympy; T2 = time.perf_counter()
 import numba; T3 = time.perf_counter()
 import warnings
-from ssmc import examples, codegen, metrics
+from ssmc import examples, codegen, distance
 from ssmc.control import RobustController
 from ssmc.simulation import simulate; T4 = time.perf_counter()
 ex = examples.get("example2"); x0 = (3.5, 1.5)
 ctrl = RobustController(ex.default_transient(x0), ex.q, gamma=ex.gamma); T5 = time.perf_counter()
 mod = codegen.load(ex.manifold, "numba"); T6 = time.perf_counter()
-metrics._tree(ex.energy.cbf.unsafe); T7 = time.perf_counter()      # dD samples for the barrier margin
+distance.sample_tree(ex.energy.cbf.unsafe); T7 = time.perf_counter()      # dD samples for the barrier margin
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")
     simulate(ex.manifold, ctrl, x0, 1e-3, record_every=1000)     # first call: numba loads run() from its cache

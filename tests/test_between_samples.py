@@ -262,7 +262,7 @@ def test_a_thin_wall_crossed_between_two_steps_is_entered():
     the segment between two of them crosses it: the run entered D, at a time on that segment
     where the polygon meets dD, and its margin is the wall's depth along the segment.  At dt/2
     a step lies in the wall: the same verdict."""
-    from ssmc import metrics
+    from ssmc import distance, metrics
     from ssmc.control import NominalController
     from ssmc.simulation import simulate
 
@@ -280,7 +280,7 @@ def test_a_thin_wall_crossed_between_two_steps_is_entered():
     assert k == _K - 1                                      # on the segment from step 287 to 288
     frac = s.first_unsafe_time / 1e-3 - k
     p = tr.x[k] + frac * (tr.x[k + 1] - tr.x[k])
-    assert abs(metrics.boundary_distance(D, p).value) < 1e-9            # where the polygon meets dD
+    assert abs(distance.boundary_distance(D, p).value) < 1e-9            # where the polygon meets dD
     before = tr.x[k] + (frac - 1e-6) * (tr.x[k + 1] - tr.x[k])
     assert not D.contains(before[None, :])[0]
     assert s.min_barrier_margin < -3e-4                      # about the wall's half-thickness, 4e-4
@@ -327,7 +327,7 @@ def batch_verdict(name):
 def test_the_polygon_minimum_is_below_a_dense_sampling_of_each_segment():
     """The branch and bound over the segments returns a value no larger than the exact distance
     at 201 points of every segment (to 1e-12), and never above the vertices' minimum."""
-    from ssmc import metrics
+    from ssmc import distance, metrics
 
     D = _wall().energy.cbf.unsafe
     rng = np.random.default_rng(7)
@@ -345,7 +345,7 @@ def test_the_polygon_minimum_is_below_a_dense_sampling_of_each_segment():
     assert value <= vertices
     if found is not None:                                   # and it is the value at its point
         j, t = found[1], found[2]
-        assert metrics.boundary_distance(D, A[j] + t * (B[j] - A[j])).value == pytest.approx(found[0], abs=1e-15)
+        assert distance.boundary_distance(D, A[j] + t * (B[j] - A[j])).value == pytest.approx(found[0], abs=1e-15)
 
 
 @pytest.mark.slow

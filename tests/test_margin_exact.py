@@ -1,5 +1,5 @@
 """The barrier margin is exact: the distance to dD is the nearest KKT point of the
-least-distance problem (Newton on its KKT system, ssmc.metrics.boundary_distance), not the
+least-distance problem (Newton on its KKT system, ssmc.distance.boundary_distance), not the
 distance to a boundary sample, so it equals closed forms to rounding, does not depend on which
 sample started the refinement, and a relative 1e-12 perturbation of a run's initial state moves
 the margin by no more than the run itself moves.
@@ -16,7 +16,7 @@ import sympy as sp
 from scipy import optimize
 from scipy.spatial import cKDTree
 
-from ssmc import examples, metrics
+from ssmc import distance, examples, metrics
 from ssmc.control import RobustController
 from ssmc.energy import UnsafeSet
 from ssmc.simulation import simulate
@@ -50,7 +50,7 @@ def test_refined_distance_equals_the_disc_closed_form(level):
     """|d(p, dD)| = | ||p - c|| - r | for a disc, outside and inside it, to 1e-12."""
     D = _disc(level)
     for p in DISC_POINTS:
-        bd = metrics.boundary_distance(D, p)
+        bd = distance.boundary_distance(D, p)
         exact = _disc_distance(p)
         inside = float(np.linalg.norm(np.asarray(p) - C)) < R
         assert bd.method == "refined", p
@@ -70,7 +70,7 @@ def test_the_value_does_not_depend_on_the_start():
         exact = _disc_distance(p)
         d = np.linalg.norm(S - p, axis=1)
         starts = S[np.argsort(d)[:40:4]]                 # the nearest and some up to ~0.02 farther along
-        dists = [float(np.linalg.norm(metrics.project_to_boundary(D, p, s) - p)) for s in starts]
+        dists = [float(np.linalg.norm(distance.project_to_boundary(D, p, s) - p)) for s in starts]
         assert max(dists) - min(dists) <= 1e-12 * exact, p
         assert dists[0] == pytest.approx(exact, rel=1e-12)
 
@@ -88,7 +88,7 @@ def test_min_margin_is_the_exact_minimum_over_the_rows():
     m, i = metrics.min_margin(D, rows)
     assert i == 0
     assert m == pytest.approx(0.1, rel=1e-12)
-    assert metrics.boundary_distance(D, rows[i]).value == m
+    assert distance.boundary_distance(D, rows[i]).value == m
     # inside: depths 0.1 - 1e-8 k, the deepest row (k = 0) is the margin
     rows_in = C + (R - 0.1 + 1e-8 * k)[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
     m, i = metrics.min_margin(D, rows_in)
@@ -120,7 +120,7 @@ def test_example2_distance_equals_the_polar_closed_form(ex2):
     assert sp.simplify(D.level - (1 / (1 - (D.states[0] - 2) ** 2) + 1 / (1 - D.states[1] ** 2) - 4)) == 0
     for p in [(2.17283842, -1.08617275), (4.02001684, 0.44442802), (0.80652261, -0.40321089),
               (3.24683961, -1.25846129), (2.3, 0.4), (2.0, 0.0), (0.0, 0.0)]:
-        bd = metrics.boundary_distance(D, p)
+        bd = distance.boundary_distance(D, p)
         assert bd.method == "refined"
         u, v = bd.foot - [2.0, 0.0]
         exact = _ex2_distance(p, math.atan2(v, u))
@@ -154,12 +154,12 @@ def test_slsqp_iteration_limit_at_a_converged_point_still_refines(ex2):
     assert float(np.linalg.norm(res.x - p)) == pytest.approx(exact, rel=1e-12)
     sampled = float(np.linalg.norm(S[j] - p))
     assert sampled - exact > 1e-7                                      # what the fallback returned
-    bd = metrics.boundary_distance(D, p)
+    bd = distance.boundary_distance(D, p)
     assert bd.method == "refined" and bd.sampled == sampled
     assert bd.value == pytest.approx(exact, rel=1e-13)
     np.testing.assert_allclose(bd.foot, [2.0, -math.sqrt(2 / 3)], rtol=0, atol=1e-12)
     assert metrics.min_margin(D, p[None, :])[0] == pytest.approx(exact, rel=1e-13)
-    assert float(np.linalg.norm(metrics.project_to_boundary(D, p, S[j]) - p)) == pytest.approx(exact, rel=1e-13)
+    assert float(np.linalg.norm(distance.project_to_boundary(D, p, S[j]) - p)) == pytest.approx(exact, rel=1e-13)
 
 
 # ============================================================================= the paper's runs
@@ -207,7 +207,7 @@ def test_margins_agree_under_perturbed_x0(name, x0):
         assert k == k_tf                          # the whole approach before t_f is not chaotic
         assert dev.max() <= 1e-9                  # nor is the rest of the run
     m_ref, i_ref = metrics.min_margin(D, ref.x[:k])
-    assert metrics.boundary_distance(D, ref.x[i_ref]).method == "refined"
+    assert distance.boundary_distance(D, ref.x[i_ref]).method == "refined"
     for tr in runs:
         m, _ = metrics.min_margin(D, tr.x[:k])
         assert m == pytest.approx(m_ref, abs=1e-9)
@@ -227,7 +227,7 @@ def test_margin_of_a_run_is_stable_under_perturbed_states(name, x0):
     horizon = ex.horizon if name == "example2" else 2.0
     tr = _robust_run(ex, x0, x0, horizon)
     m_ref, i_ref = metrics.min_margin(D, tr.x)
-    bd = metrics.boundary_distance(D, tr.x[i_ref])
+    bd = distance.boundary_distance(D, tr.x[i_ref])
     assert bd.method == "refined" and bd.value == m_ref
     assert tr.summary.min_barrier_margin == m_ref
     assert tr.summary.min_barrier_margin_time == tr.t[i_ref]
@@ -261,7 +261,7 @@ def test_filippov_margins_agree_under_perturbed_x0(x0, disturbance):
     assert max(margins) - min(margins) <= 1e-9
     D = ex.energy.cbf.unsafe
     m, i = metrics.min_margin(D, fr.x)            # over the solver's samples (the run also searches between them)
-    assert fr.min_margin <= m and metrics.boundary_distance(D, fr.x[i]).method == "refined"
+    assert fr.min_margin <= m and distance.boundary_distance(D, fr.x[i]).method == "refined"
 
 
 @pytest.mark.slow
