@@ -1,4 +1,4 @@
-"""The paper's hypotheses and a design's checks, declared once: what each says, how it is obtained and what evaluates it.
+"""Every check of a design and hypothesis of a run, declared once: its wordings, how it is obtained, what evaluates it.
 
 :data:`CHECKS` is one list of :class:`Check` entries.  Each names a hypothesis or condition of
 the paper, holds its wording in the design table (``label``) and in a run's hypotheses

@@ -3,7 +3,7 @@
 A safety map (:func:`ssmc.maps.safety_map`) of one of the paper's examples, locally, on a new
 local Dask cluster (``--workers N``) or on a running one (``--scheduler ADDRESS``); the verdicts
 are the same bit for bit.  Progress goes to stderr, one line per completed chunk; the counts
-(or ``--json``) to stdout; ``--out`` writes the map as a figure (:func:`ssmc.plotting.plot_map`).
+(or ``--json``) to stdout; ``--out`` writes the map as a figure (:func:`ssmc.general_plots.plot_map`).
 
 Registered by :mod:`ssmc.cli` through :func:`add_parser`.  Bad input exits with status 2 and
 one line (``ssmc: error: ...``), never a traceback: the errors are :class:`SSMCError`, which
@@ -171,10 +171,10 @@ def cmd_map(args):
                 print(f"  {name:<22} {c:>6}")
     sys.stdout.flush()
     if args.out is not None:
-        from . import plotting
+        from . import general_plots, plotting
 
         plotting.use_style()
-        fig = plotting.plot_map(ex.manifold, smap, title=f"{args.example}, {args.controller}: {grid} grid")
+        fig = general_plots.plot_map(ex.manifold, smap, title=f"{args.example}, {args.controller}: {grid} grid")
         try:
             plotting.save(fig, args.out)
         except OSError as exc:

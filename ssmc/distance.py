@@ -1,4 +1,4 @@
-"""The signed distance of a point to ``dD``, exact up to rounding: the nearest boundary samples, refined by Newton's method on the least-distance problem's KKT conditions.
+"""The exact signed distance of a point to ``dD``: boundary samples, refined by Newton on the KKT system.
 
 ``dD`` is sampled by ray casting (:meth:`ssmc.energy.UnsafeSet.boundary_points`, kept here with
 its KD-tree, :func:`boundary_samples` and :func:`sample_tree`); the distance to the nearest

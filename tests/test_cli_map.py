@@ -14,7 +14,7 @@ import sys
 import numpy as np
 import pytest
 
-from ssmc import maps, plotting
+from ssmc import general_plots, maps
 
 from figure_checks import assert_figure_legends_clear
 
@@ -120,11 +120,11 @@ def test_plot_map_any_n(name, k):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SSMCWarning)
         smap = maps.safety_map(ex, "smc", bounds, k, horizon=0.2)
-    fig = plotting.plot_map(ex.manifold, smap)
+    fig = general_plots.plot_map(ex.manifold, smap)
     assert_figure_legends_clear(fig)
     labels = [t.get_text() for t in fig.legends[0].get_texts()]
     present = set(smap.verdict[~smap.excluded].tolist())
-    shown = {c for c, lab in enumerate(plotting.VERDICT_LABELS) if lab in labels}
+    shown = {c for c, lab in enumerate(general_plots.VERDICT_LABELS) if lab in labels}
     # n = 2: every verdict is a cell; n = 3: a cell of the plane shows its line's most frequent one
     assert shown == present if ex.system.n == 2 else (shown <= present and shown)
     mesh = next(c for c in fig.axes[0].collections if c.get_gid() == "verdicts")

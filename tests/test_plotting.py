@@ -1,4 +1,4 @@
-"""The library's general plots work for any n >= 2 and m >= 1, with the legend off the data."""
+"""The library's general plots (ssmc.general_plots) work for any n >= 2 and m >= 1, with the legend off the data."""
 from __future__ import annotations
 
 import warnings
@@ -7,7 +7,7 @@ import numpy as np
 
 import pytest
 
-from ssmc import examples, plotting
+from ssmc import examples, general_plots, plotting
 from ssmc.control import NominalController, RobustController, UnitSMC
 from ssmc.simulation import simulate
 from ssmc.errors import SSMCError, SSMCWarning
@@ -27,7 +27,7 @@ def _runs(ex, x0, horizon=1.0):
 @pytest.mark.parametrize("name, panels", [("example2", 1), ("example3", 3)])
 def test_phase_portrait_any_n(name, panels):
     ex = examples.get(name)
-    fig = plotting.phase_portrait(ex.manifold, _runs(ex, ex.initial_conditions[0]))
+    fig = general_plots.phase_portrait(ex.manifold, _runs(ex, ex.initial_conditions[0]))
     assert len(fig.axes) == panels
     assert_figure_legends_clear(fig)
     labels = [t.get_text() for t in fig.legends[0].get_texts()]
@@ -38,7 +38,7 @@ def test_phase_portrait_any_n(name, panels):
 @pytest.mark.parametrize("name, m", [("example2", 1), ("example3", 2)])
 def test_time_series_one_panel_row_per_input(name, m):
     ex = examples.get(name)
-    fig = plotting.time_series(_runs(ex, ex.initial_conditions[0]), tf=1.0)
+    fig = general_plots.time_series(_runs(ex, ex.initial_conditions[0]), tf=1.0)
     assert len(fig.axes) == 2 * (m + 1)
     assert_figure_legends_clear(fig)
 
@@ -46,12 +46,12 @@ def test_time_series_one_panel_row_per_input(name, m):
 def test_plots_refuse_bad_runs():
     ex = examples.get("example2")
     with pytest.raises(SSMCError, match="^runs: no trajectory"):
-        plotting.phase_portrait(ex.manifold, [])
+        general_plots.phase_portrait(ex.manifold, [])
     with pytest.raises(SSMCError, match="^pairs: "):
-        plotting.phase_portrait(ex.manifold, _runs(ex, (2.0, 1.0), 0.1), pairs=[(0, 0)])
+        general_plots.phase_portrait(ex.manifold, _runs(ex, (2.0, 1.0), 0.1), pairs=[(0, 0)])
     with pytest.raises(SSMCError, match="^runs: entry 0 has role 'blue'"):
         tr = _runs(ex, (2.0, 1.0), 0.1)[0][0]
-        plotting.time_series([(tr, "x", "blue")])
+        general_plots.time_series([(tr, "x", "blue")])
 
 
 def _ulp_noise(a, seed):

@@ -1,4 +1,4 @@
-"""The figures of the book's chapters (the library's general plots are :mod:`ssmc.plotting`).
+"""The figures of the book's chapters (the library's general plots are :mod:`ssmc.general_plots`).
 
 * :mod:`~ssmc.book.plots.construction_figures` -- Figures 1-3 and the set primitives of
   chapters 1-5;
