@@ -325,7 +325,7 @@ def boundary_distance(unsafe, point):
     it is not larger than the distance to the nearest sample by more than rounding
     (``LEVEL_TOL max(1, sampled)``; a farther KKT point is not the nearest point of ``dD``).
     Newton is run to the rounding floor, so the value does not depend on which sample started
-    it (within ``1e-12`` relative, ``tests/test_margin_exact.py``).  Only when no start gives
+    it (within ``1e-12`` relative, ``tests/library/test_margin_exact.py``).  Only when no start gives
     such a point, SLSQP from the nearest sample is tried (its ``success`` flag is not used: it
     often stops on its iteration limit at a converged point; the KKT check decides, after a
     Newton polish), and failing that the sampled distance is returned; ``method`` says which.
