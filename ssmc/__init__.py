@@ -48,8 +48,8 @@ _API = {
     "reaching_design": "design",
     # runs: one, many, maps
     "simulate": "simulation",
-    "Trajectory": "simulation",
-    "Summary": "simulation",
+    "Trajectory": "trajectory",
+    "Summary": "trajectory",
     "simulate_batch": "batch",
     "BatchResult": "batch",
     "safety_map": "maps",

@@ -71,7 +71,8 @@ def _finite(name, v):
 
 def cmd_simulate(args):
     from . import examples
-    from .simulation import BOUND_TOL, simulate
+    from .simulation import simulate
+    from .trajectory import BOUND_TOL
     from .transient import TrigTransient
 
     ex = examples.get(args.example)

@@ -50,6 +50,6 @@ def parse_bytes(text):
     b = value * {"B": 1, "K": 2 ** 10, "M": 2 ** 20, "G": 2 ** 30, "T": 2 ** 40}[unit]
     if not 1 <= b < 2 ** 62:
         raise SSMCError(f"--max-memory: must be between 1 byte and 4 EiB, got {text!r}")
-    from .simulation import check_max_memory
+    from .records import check_max_memory
 
     return check_max_memory(int(b), "--max-memory")

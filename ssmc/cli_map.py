@@ -136,7 +136,7 @@ def cmd_map(args):
     bounds = parse_bounds(args.bounds, n, args.example) or default_bounds(ex)
     horizon = ex.horizon if args.horizon is None else args.horizon
     dt = ex.dt if args.dt is None else args.dt
-    from .simulation import validate_step
+    from .steps import validate_step
 
     for h in (dt, dt / 2):   # both steps, before any cluster is started
         validate_step(h, horizon)

@@ -197,10 +197,10 @@ def check_map(example, kind, bounds, k, *, ratios=5, max_memory=None,
     Refuses (:class:`SSMCError`, naming the argument by ``names``, which the CLI sets to its
     options) an unknown ``kind``; ``bounds`` that are not one increasing finite pair per state,
     or whose width overflows; a grid whose memory estimate (:func:`map_bytes`) is over
-    ``max_memory`` (default :data:`ssmc.simulation.DEFAULT_MAX_MEMORY`), saying the largest ``k``
+    ``max_memory`` (default :data:`ssmc.records.DEFAULT_MAX_MEMORY`), saying the largest ``k``
     that fits; and a grid every point of which lies in the closure of ``D`` (nothing to run).
     """
-    from .simulation import DEFAULT_MAX_MEMORY, check_max_memory, fmt_bytes
+    from .records import DEFAULT_MAX_MEMORY, check_max_memory, fmt_bytes
 
     kname, bname, gname, mname = names
     if kind not in KINDS:
@@ -281,7 +281,7 @@ def safety_map(example, kind, bounds, k, horizon=10.0, dt=None, *, conv_tol=None
         ``boundary_layer`` of the unit control, a ``disturbance_scale`` multiplying ``delta``);
         by default the example's ``q`` and ``gamma``, no boundary layer and scale 1.
     max_memory : int, optional
-        The memory budget in bytes (default :data:`ssmc.simulation.DEFAULT_MAX_MEMORY`).
+        The memory budget in bytes (default :data:`ssmc.records.DEFAULT_MAX_MEMORY`).
 
     Returns
     -------

@@ -178,8 +178,8 @@ def test_the_compiled_loop_survives_a_deleted_cache_directory(tmp_path):
 
 # ----------------------------------------------------------------------------- the memory budget
 def test_the_record_plan_honours_the_budget():
-    from ssmc.simulation import (FINE, MIN_RECORDS, SEARCH_BYTES, row_bytes, plan_records, record_bytes,
-                               summary_bytes)
+    from ssmc.polygon import FINE, SEARCH_BYTES
+    from ssmc.records import MIN_RECORDS, row_bytes, plan_records, record_bytes, summary_bytes
 
     n, m = 2, 1
     assert plan_records(1000, 1, n, m, 2 ** 31) == (1, 1001, None)

@@ -12,7 +12,8 @@ from ssmc import examples
 from ssmc.control import NominalController, RobustController, UnitSMC
 from ssmc.energy import ControlBarrierFunction, EnergyFunction
 from ssmc.manifold import SafeManifold
-from ssmc.simulation import simulate, validate_step, validate_x0
+from ssmc.simulation import simulate, validate_x0
+from ssmc.steps import validate_step
 from ssmc.systems import Region, UncertainSystem
 from ssmc.errors import SSMCError, SSMCWarning, check_finite_vector
 from ssmc.transient import TrigTransient
@@ -140,7 +141,7 @@ def test_dt_larger_than_horizon():
 
 def test_the_horizon_is_honoured_exactly(ex2, robust2):
     from ssmc.continuous import ClosedLoop
-    from ssmc.simulation import step_time
+    from ssmc.steps import step_time
 
     dt, n, last = validate_step(0.3, 1.0)
     assert (dt, n) == (0.3, 4) and last == 1.0 - 3 * 0.3 and 0 < last < dt
