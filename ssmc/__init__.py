@@ -58,8 +58,8 @@ _API = {
     # reference solutions in continuous time
     "closed_loop_rhs": "continuous",
     "variable_step_run": "continuous",
-    "sliding_reference": "continuous",
-    "nominal_filippov": "continuous",
+    "sliding_reference": "sliding",
+    "nominal_filippov": "filippov",
     # Dask
     "connect": "cluster",
     "local_cluster": "cluster",
