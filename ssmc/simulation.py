@@ -139,10 +139,12 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
     tr = Trajectory(tvec, *rows[:-1], summary)
     summary.reason = verdict_reason(v, summary, int(st["status"]), x_end, run.radius, tr)
     if step_check and v != verdict.SAFE_CONVERGED:
-        summary.step_check = _half_step(manifold, controller, x0_given, horizon, dt, summary,
-                                        dict(disturbance=disturbance, backend=backend, band_factor=band_factor,
-                                             stop_on_unsafe=stop_on_unsafe, conv_tol=conv_tol, check_phi=check_phi,
-                                             max_memory=max_memory, disturbance_scale=disturbance_scale))
+        # (the step, band_factor, conv_tol and max_memory as validated)
+        summary.step_check = _half_step(manifold, controller, x0_given, horizon, run.dt, summary,
+                                        dict(disturbance=disturbance, backend=backend, band_factor=run.band_factor,
+                                             stop_on_unsafe=stop_on_unsafe, conv_tol=run.conv_tol,
+                                             check_phi=check_phi, max_memory=run.max_memory,
+                                             disturbance_scale=disturbance_scale))
         half = summary.step_check
         summary.reason += (f"; at dt/2 = {half['dt']:g} s: {half['verdict']}"
                            + (": the verdict depends on the step" if half["verdict"] != summary.verdict else
@@ -167,6 +169,8 @@ class _Run:
     tf: float
     scale: float
     conv_tol: float
+    band_factor: float
+    max_memory: int
     n: int
     m: int
     mod: object
@@ -219,8 +223,8 @@ def _prepare(manifold, controller, x0, horizon, dt, *, disturbance, record_every
     note = euler_stability(codegen.load(manifold, "python"), loop, x0, dt, n, m)
     if note:
         warnings.warn(note, SSMCWarning, stacklevel=3)
-    return _Run(manifold, x0, dt, nsteps, dt_last, record_every, nrec, record_note, mode, tf, scale, conv_tol, n, m,
-                mod, loop, radius, div_box, div_lo, div_hi)
+    return _Run(manifold, x0, dt, nsteps, dt_last, record_every, nrec, record_note, mode, tf, scale, conv_tol,
+                band_factor, max_memory, n, m, mod, loop, radius, div_box, div_lo, div_hi)
 
 
 def _execute(run, stop_on_unsafe):
