@@ -69,13 +69,8 @@ def _finite(name, v):
         raise SSMCError(f"{name}: must be finite, got {v}")
 
 
-def cmd_simulate(args):
-    from . import examples
-    from .simulation import simulate
-    from .trajectory import BOUND_TOL
-    from .transient import TrigTransient
-
-    ex = examples.get(args.example)
+def _simulate_checks(args, ex):
+    """Refuse what ``simulate``'s arguments get wrong; the options that give ``phi`` by hand."""
     n = ex.system.n
     if len(args.x0) != n:
         raise SSMCError(f"--x0: {args.example} has {n} states, got {len(args.x0)} numbers")
@@ -93,7 +88,14 @@ def cmd_simulate(args):
         raise SSMCError("--phi-auto: phi is used by the robust controller only")
     if args.phi_auto and given:
         raise SSMCError(f"--phi-auto: chooses phi itself; drop --{given[0]} (or drop --phi-auto to give phi by hand)")
-    x0 = tuple(args.x0)
+    return given
+
+
+def _simulate_transient(args, ex, x0, given):
+    """The robust controller's ``phi``: designed, given by hand or the example's; ``None`` for
+    the other controllers."""
+    from .transient import TrigTransient
+
     phi = None
     if args.controller == "robust":
         if args.phi_auto:
@@ -106,19 +108,13 @@ def cmd_simulate(args):
             phi = TrigTransient.paper_family(args.alpha, 0.0 if args.beta is None else args.beta, tf=args.tf)
         else:
             phi = ex.default_transient(x0)
-    ctrl = ex.controller(args.controller, phi)
-    horizon = ex.horizon if args.horizon is None else args.horizon
-    max_memory = parse_bytes(args.max_memory)
-    # the command line prints the summary, not the time series: it records only what the summary
-    # reads (the margin is taken over every segment regardless); the item-4 reading along a nominal run
-    # needs every step
-    rec = 1 if args.controller == "nominal" else CLI_RECORD_EVERY
-    tr = simulate(ex.manifold, ctrl, x0, horizon, dt=args.dt, disturbance=not args.no_disturbance,
-                  record_every=rec, max_memory=max_memory)
-    s = tr.summary
-    if args.json:
-        print(dumps(s.cli_dict()))
-        return 0
+    return phi
+
+
+def _print_summary(args, s, ctrl, x0, horizon):
+    """``simulate``'s summary as text."""
+    from .trajectory import BOUND_TOL
+
     print(f"{args.example}  controller={s.controller}  x0={_fmt(list(x0))}  horizon={horizon:g} s  dt={s.dt:g}")
     if s.tf is not None:
         print(f"  phi: {ctrl.phi!r}")
@@ -144,6 +140,31 @@ def cmd_simulate(args):
             print(f"    {h['name']}: {h['statement']} -- {h['evidence']}")
     else:
         print("  every hypothesis of the paper checked here holds (P.1-P.3, Assumptions 1-2, g0 non-singular)")
+
+
+def cmd_simulate(args):
+    """``python -m ssmc simulate``: one run of an example, its summary as text or JSON."""
+    from . import examples
+    from .simulation import simulate
+
+    ex = examples.get(args.example)
+    given = _simulate_checks(args, ex)
+    x0 = tuple(args.x0)
+    phi = _simulate_transient(args, ex, x0, given)
+    ctrl = ex.controller(args.controller, phi)
+    horizon = ex.horizon if args.horizon is None else args.horizon
+    max_memory = parse_bytes(args.max_memory)
+    # the command line prints the summary, not the time series: it records only what the summary
+    # reads (the margin is taken over every segment regardless); the item-4 reading along a nominal run
+    # needs every step
+    rec = 1 if args.controller == "nominal" else CLI_RECORD_EVERY
+    tr = simulate(ex.manifold, ctrl, x0, horizon, dt=args.dt, disturbance=not args.no_disturbance,
+                  record_every=rec, max_memory=max_memory)
+    s = tr.summary
+    if args.json:
+        print(dumps(s.cli_dict()))
+        return 0
+    _print_summary(args, s, ctrl, x0, horizon)
     return 0
 
 

@@ -211,20 +211,7 @@ def auto_transient(example, x0, *, beta_range=(-10.0, 10.0), scan=41, dt=None, d
     """
     dt = example.dt if dt is None else float(dt)
     horizon = example.horizon if horizon is None else float(horizon)
-    man = example.manifold
-    x0a = np.asarray(x0, dtype=float)
-    W0 = float(man.energy.numeric("W0")(x0a))
-    if man.region.contains(x0a) and W0 > 0:
-        raise DesignError(f"x0: {x0a.tolist()} lies in D0 (W0 = {W0:.4g} > 0); Lemma 1 assumes x0 outside D0")
-    if man.F_contains(x0a):
-        raise DesignError(f"x0: {x0a.tolist()} lies in F (F = {man.F_kind}); the automatic transient is designed "
-                          "for starts outside F, where Lemma 1's reaching phase applies; start outside F")
-    s0 = man.sigma_at(x0)
-    if np.allclose(s0, 0):
-        raise DesignError("x0: sigma(x0) = 0, so x0 is already on the manifold; no transient is needed")
-    lo, hi = (float(v) for v in beta_range)
-    if not lo < hi:
-        raise SSMCError(f"beta_range: need lo < hi, got {beta_range}")
+    x0a, s0, lo, hi = _auto_start(example, x0, beta_range)
     m = len(s0)
     direction = s0 / 2 / np.linalg.norm(s0 / 2)  # beta = b * alpha/||alpha|| keeps a common zero for m > 1
 
@@ -236,43 +223,15 @@ def auto_transient(example, x0, *, beta_range=(-10.0, 10.0), scan=41, dt=None, d
 
     bgrid = np.linspace(lo, hi, scan)
     vals = np.array([margin_of(beta_of(b)) for b in bgrid])
-    candidates = [(float(v), beta_of(b)) for b, v in zip(bgrid, vals)]
-    top = vals.max()
-    # a plateau (margin attained at x0 itself, whatever beta) is common: among near-best betas
-    # prefer the smallest |beta|, the gentlest transient; refine only an isolated maximum
-    near = np.flatnonzero(vals >= top - tol)
-    i = int(near[np.argmin(np.abs(bgrid[near]))])
-    if len(near) == 1:
-        a, c = bgrid[max(i - 1, 0)], bgrid[min(i + 1, len(bgrid) - 1)]
-        res = optimize.minimize_scalar(lambda b: -margin_of(beta_of(b)), bounds=(a, c), method="bounded",
-                                       options={"xatol": tol})
-        if -res.fun > vals[i]:
-            candidates.append((float(-res.fun), beta_of(float(res.x))))
+    candidates, i = _scan_candidates(bgrid, vals, beta_of, margin_of, tol)
     if m > 1:
         axes = [np.linspace(0.0, ratio_max, grid)] * m
         for r in np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, m):
             beta = r * s0 / 2
             candidates.append((margin_of(beta), beta))
     preferred = (float(np.abs(beta_of(bgrid[i])).max()), vals[i])
-
-    def rank(c):   # best margin first; within tol of the scan's choice, the gentlest
-        mg, beta = c
-        return (-(round(mg / tol) * tol), float(np.abs(beta).max()))
-    ordered = sorted(candidates, key=rank)
-    ordered.sort(key=lambda c: 0 if (abs(c[0] - preferred[1]) < tol and
-                                     abs(float(np.abs(c[1]).max()) - preferred[0]) < 1e-12) else 1)
-    tried, reasons, ok, sums = 0, [], False, None
-    for mg, beta in ordered:
-        if not mg > 0:
-            break
-        tried += 1
-        phi = family(s0, beta)
-        ok, sums = _verify(example, x0, phi, dt, disturbance, horizon)
-        if ok:
-            break
-        reasons.append(f"beta = {rounded(beta, 4)}: {sums[0].verdict} at dt, {sums[1].verdict} at dt/2")
-        if tried >= 8:
-            break
+    ok, sums, mg, beta, phi, reasons = _first_verified(example, x0, s0, _ordered(candidates, preferred, tol), dt,
+                                                      disturbance, horizon)
     if not ok:
         best_m, best_b = max(candidates, key=lambda c: c[0])
         fam = ("beta parallel to alpha, or beta_j = r_j alpha_j with r_j in [0, %g]" % ratio_max) if m > 1 else \
@@ -291,3 +250,72 @@ def auto_transient(example, x0, *, beta_range=(-10.0, 10.0), scan=41, dt=None, d
     return TransientDesign(phi=phi, beta=np.atleast_1d(beta), margin=float(mg), tf=phi.tf,
                            scanned=np.column_stack([bgrid, vals]), paper_beta=pb, paper_margin=pm,
                            verified=sums)
+
+
+def _auto_start(example, x0, beta_range):
+    """Refuse a start :func:`auto_transient` is not for, and a bad ``beta_range``:
+    ``(x0 as an array, sigma(x0), lo, hi)``."""
+    man = example.manifold
+    x0a = np.asarray(x0, dtype=float)
+    W0 = float(man.energy.numeric("W0")(x0a))
+    if man.region.contains(x0a) and W0 > 0:
+        raise DesignError(f"x0: {x0a.tolist()} lies in D0 (W0 = {W0:.4g} > 0); Lemma 1 assumes x0 outside D0")
+    if man.F_contains(x0a):
+        raise DesignError(f"x0: {x0a.tolist()} lies in F (F = {man.F_kind}); the automatic transient is designed "
+                          "for starts outside F, where Lemma 1's reaching phase applies; start outside F")
+    s0 = man.sigma_at(x0)
+    if np.allclose(s0, 0):
+        raise DesignError("x0: sigma(x0) = 0, so x0 is already on the manifold; no transient is needed")
+    lo, hi = (float(v) for v in beta_range)
+    if not lo < hi:
+        raise SSMCError(f"beta_range: need lo < hi, got {beta_range}")
+    return x0a, s0, lo, hi
+
+
+def _scan_candidates(bgrid, vals, beta_of, margin_of, tol):
+    """The candidates ``(margin, beta)`` of the scan ``bgrid`` (margins ``vals``), with the
+    refined maximum when it is isolated, and the index of the scan's choice."""
+    candidates = [(float(v), beta_of(b)) for b, v in zip(bgrid, vals)]
+    top = vals.max()
+    # a plateau (margin attained at x0 itself, whatever beta) is common: among near-best betas
+    # prefer the smallest |beta|, the gentlest transient; refine only an isolated maximum
+    near = np.flatnonzero(vals >= top - tol)
+    i = int(near[np.argmin(np.abs(bgrid[near]))])
+    if len(near) == 1:
+        a, c = bgrid[max(i - 1, 0)], bgrid[min(i + 1, len(bgrid) - 1)]
+        res = optimize.minimize_scalar(lambda b: -margin_of(beta_of(b)), bounds=(a, c), method="bounded",
+                                       options={"xatol": tol})
+        if -res.fun > vals[i]:
+            candidates.append((float(-res.fun), beta_of(float(res.x))))
+    return candidates, i
+
+
+def _ordered(candidates, preferred, tol):
+    """The candidates in the order they are verified: the scan's choice ``preferred`` (its
+    ``max |beta|`` and margin) first, then the best margin, within ``tol`` the gentlest."""
+    def rank(c):   # best margin first; within tol of the scan's choice, the gentlest
+        mg, beta = c
+        return (-(round(mg / tol) * tol), float(np.abs(beta).max()))
+    ordered = sorted(candidates, key=rank)
+    ordered.sort(key=lambda c: 0 if (abs(c[0] - preferred[1]) < tol and
+                                     abs(float(np.abs(c[1]).max()) - preferred[0]) < 1e-12) else 1)
+    return ordered
+
+
+def _first_verified(example, x0, s0, ordered, dt, disturbance, horizon):
+    """The first of at most 8 candidates with a positive margin whose whole run is safe and
+    converged at ``dt`` and ``dt/2``: ``(ok, summaries, margin, beta, phi, why the others failed)``."""
+    tried, reasons, ok, sums = 0, [], False, None
+    mg = beta = phi = None
+    for mg, beta in ordered:
+        if not mg > 0:
+            break
+        tried += 1
+        phi = family(s0, beta)
+        ok, sums = _verify(example, x0, phi, dt, disturbance, horizon)
+        if ok:
+            break
+        reasons.append(f"beta = {rounded(beta, 4)}: {sums[0].verdict} at dt, {sums[1].verdict} at dt/2")
+        if tried >= 8:
+            break
+    return ok, sums, mg, beta, phi, reasons
