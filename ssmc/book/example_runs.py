@@ -33,7 +33,7 @@ import numpy as np
 import sympy as sp
 
 from .. import metrics
-from ..continuous import lie_splits, nominal_fields
+from ..nominal_law import lie_splits, nominal_fields
 from ..simulation import Trajectory, simulate
 from ..symbolic import SplitFunction, lambdify
 from ..systems import t as t_symbol

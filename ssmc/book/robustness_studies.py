@@ -26,7 +26,9 @@ import sympy as sp
 
 from .. import metrics, tables
 from ..simulation import simulate
-from ..continuous import nominal_fields, sliding_reference, state_error, variable_step_run
+from ..continuous import variable_step_run
+from ..nominal_law import nominal_fields
+from ..sliding import sliding_reference, state_error
 from ..control import NominalController
 from ..energy import EnergyFunction
 from ..manifold import SafeManifold
