@@ -48,8 +48,8 @@ _API = {
     "reaching_design": "design",
     # runs: one, many, maps
     "simulate": "simulation",
-    "Trajectory": "simulation",
-    "Summary": "simulation",
+    "Trajectory": "trajectory",
+    "Summary": "trajectory",
     "simulate_batch": "batch",
     "BatchResult": "batch",
     "safety_map": "maps",
@@ -58,8 +58,8 @@ _API = {
     # reference solutions in continuous time
     "closed_loop_rhs": "continuous",
     "variable_step_run": "continuous",
-    "sliding_reference": "continuous",
-    "nominal_filippov": "continuous",
+    "sliding_reference": "sliding",
+    "nominal_filippov": "filippov",
     # Dask
     "connect": "cluster",
     "local_cluster": "cluster",
