@@ -40,7 +40,7 @@ def summary_bytes(n, m, rows):
     and the item-4 reading evaluate functions :data:`ssmc.metrics.CHUNK` rows at a time.
     Measured with ``tracemalloc``: about 14 float64 temporaries per row for Example 2 (n = 2)
     and 19 for Example 3 (n = 3); the bound allows ``16 n + 8 m + 32``
-    (``tests/test_faults.py`` checks it).  Plus one repeated stretch of the margin search
+    (``tests/application/test_faults.py`` checks it).  Plus one repeated stretch of the margin search
     (:func:`ssmc.polygon.margin_every_step`): at most ``FINE + 1`` recorded steps."""
     return min(rows, metrics.CHUNK + 1) * row_bytes(n, m) + (FINE + 1) * record_bytes(n, m)
 
