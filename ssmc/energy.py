@@ -19,7 +19,8 @@ from scipy import optimize
 
 from . import digits, sampling
 from .smoothness import classical, require as require_smooth
-from .symbolic import Split, SplitFunction, lambdify, project_to_zero_set
+from .projection import project_to_zero_set
+from .symbolic import Split, SplitFunction, lambdify
 from .systems import Region, UncertainSystem
 from .errors import SSMCError, as_real, check_symbols, real_states
 from .digits import rounded

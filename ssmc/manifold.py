@@ -20,7 +20,8 @@ from scipy import ndimage
 from . import digits, sampling
 from .smoothness import classical
 from .energy import EnergyFunction
-from .symbolic import Split, SplitFunction, lambdify_points, project_to_zero_set
+from .projection import project_to_zero_set
+from .symbolic import Split, SplitFunction, lambdify_points
 from .errors import check_finite_vector, SSMCError
 from .digits import rounded
 

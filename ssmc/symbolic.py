@@ -95,41 +95,6 @@ class SplitFunction:
         return res.reshape(lead + (self.shape if self.shape else ()))
 
 
-def _fd_jacobian(fun, x, h=1e-7):
-    F0 = np.asarray(fun(x), dtype=float).reshape(len(x), -1)
-    J = np.empty((len(x), F0.shape[1], x.shape[1]))
-    for j in range(x.shape[1]):
-        xp = x.copy()
-        step = h * np.maximum(1.0, np.abs(x[:, j]))
-        xp[:, j] += step
-        J[:, :, j] = (np.asarray(fun(xp), dtype=float).reshape(len(x), -1) - F0) / step[:, None]
-    return J
-
-
-def project_to_zero_set(fun, jac, seeds, *, tol=1e-10, iters=30):
-    """Gauss-Newton projection of ``seeds`` (k, n) onto ``{fun = 0}``.
-
-    ``fun(points)`` returns (k, m) values and ``jac(points)`` (k, m, n) Jacobians (``jac=None``:
-    forward differences).  Returns the converged points (``||fun|| < tol`` after at most
-    ``iters`` steps).
-    """
-    if jac is None:
-        def jac(p):
-            return _fd_jacobian(fun, p)
-    x = np.array(seeds, dtype=float, copy=True)
-    for _ in range(iters):
-        F = np.asarray(fun(x), dtype=float).reshape(len(x), -1)
-        J = np.asarray(jac(x), dtype=float).reshape(len(x), F.shape[1], x.shape[1])
-        ok = np.all(np.isfinite(F), axis=1) & np.all(np.isfinite(J), axis=(1, 2))
-        x, F, J = x[ok], F[ok], J[ok]
-        if len(x) == 0:
-            return x
-        step = np.einsum("kij,kj->ki", np.linalg.pinv(J), F)
-        x = x - step
-    F = np.asarray(fun(x), dtype=float).reshape(len(x), -1)
-    return x[np.all(np.isfinite(F), axis=1) & (np.linalg.norm(F, axis=1) < tol)]
-
-
 def lambdify_points(expr, states):
     """numpy function of points (k, n) -> (k,) + shape for a scalar or matrix expression."""
     shape = tuple(expr.shape) if isinstance(expr, sp.MatrixBase) else ()

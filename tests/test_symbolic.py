@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from ssmc.symbolic import Split, SplitFunction, lambdify_points, project_to_zero_set
+from ssmc.symbolic import Split, SplitFunction, lambdify_points
 from ssmc.systems import Region
 
 E4 = math.exp(-4.0)
@@ -228,26 +228,6 @@ def test_region_non_box_has_no_bounds():
     np.testing.assert_array_equal(R.contains(np.array([[0, 0], [1, 0], [0.5, 0.5]])), [True, False, True])
     with pytest.raises(ValueError, match="needs X to be a box"):
         R.bounds_float()
-
-
-def test_project_to_zero_set_lands_on_circle():
-    def fun(p):
-        return (np.sum(p ** 2, axis=1) - 4.0)[:, None]
-
-    def jac(p):
-        return 2 * p[:, None, :]
-    seeds = np.array([[1.0, 1.0], [3.0, 0.5], [-0.5, -2.5]])
-    for j in (jac, None):
-        out = project_to_zero_set(fun, j, seeds)
-        assert len(out) == 3
-        np.testing.assert_allclose(np.linalg.norm(out, axis=1), 2.0, rtol=0, atol=1e-9)
-
-
-def test_project_to_zero_set_drops_unreachable_seeds():
-    def fun(p):  # x^2 + 1 has no real zero
-        return (p[:, 0] ** 2 + 1.0)[:, None]
-    out = project_to_zero_set(fun, None, np.array([[0.3, 0.0], [2.0, 1.0]]), iters=10)
-    assert len(out) == 0
 
 
 def test_lambdify_points_shapes():
