@@ -128,7 +128,7 @@ def check_design(manifold, transients=None, *, budget=None, horizon=None):
         with its points, optimised, at a point or closed form) and names the set and the number
         of points it looked at; a check that looked at no point is "inconclusive", never "holds".
     """
-    from . import sampling
+    from . import manifold_checks, sampling
 
     energy, system = manifold.energy, manifold.system
     rows = CheckTable()
@@ -177,7 +177,7 @@ def check_design(manifold, transients=None, *, budget=None, horizon=None):
                          "the paper reads it along the nominal run",
                          _pts(i["counterexample"]) if "counterexample" in i else "",
                          how=f"sampled ({i['zero_points']} zeros of b)"))
-    con = manifold.components(budget=budget)
+    con = manifold_checks.components(manifold, budget=budget)
     holds = {"holds": True, "fails": False}.get(con["verdict"], "inconclusive")
     ev = con["evidence"]
     where = ""
@@ -185,7 +185,7 @@ def check_design(manifold, transients=None, *, budget=None, horizon=None):
         where = "pieces near " + _pts(con["where"])
     rows.append(CheckRow("Assumption 2: S_sf connected, with the origin", holds, ev, where,
                          how="sampled (the zero set traced, or grid cells)"))
-    g0 = manifold.g0_singularity(budget=budget)
+    g0 = manifold_checks.g0_singularity(manifold, budget=budget)
     pts = np.concatenate([np.atleast_2d(g0["singular_points"]).reshape(-1, len(manifold.states)),
                           np.atleast_2d(g0["refined_zeros"]).reshape(-1, len(manifold.states))])
     rows.append(CheckRow("g0 non-singular outside F", bool(g0["holds"]),

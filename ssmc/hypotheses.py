@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from . import codegen, sampling
+from . import codegen, manifold_checks, sampling
 from .digits import rounded
 from .tables import fmt_number
 
@@ -97,13 +97,13 @@ def _design_hypotheses(manifold):
     out.append(Hypothesis("Assumption 1, item 4 (grid)", "grad W0 . (f + g u_nom) < 0 off D0 u {0}",
                           bool(i4["holds_everywhere"]), ev + " (on a grid; the paper states it along the nominal run)",
                           f"sampled ({i4['zero_points']} zeros of b)"))
-    con = manifold.components()
+    con = manifold_checks.components(manifold)
     ev = con["evidence"]
     if con["verdict"] == "inconclusive":
         ev += "; inconclusive: the grid within the point budget is too coarse to decide"
     out.append(Hypothesis("Assumption 2", "S_sf is connected and contains the origin", con["verdict"] == "holds", ev,
                           "sampled (the zero set traced, or grid cells)"))
-    g0 = manifold.g0_singularity()
+    g0 = manifold_checks.g0_singularity(manifold)
     ev = (f"{g0['count']} sign-change cell(s) and {len(g0['refined_zeros'])} refined zero(s) of det g0 outside F; "
           f"min |det g0| = {_g(g0['min_abs_det'])} over {sampling.describe(g0['sample'])}")
     out.append(Hypothesis("g0 non-singular", "g0 = (d sigma/dx) g is non-singular (relative degree one)",

@@ -232,6 +232,7 @@ def _rows_example2():
     rows.append(Row("ex2.fig4_x0", "Fig. 4 caption: x0", "(3.5, -2.5)", "(3.5, 1.5)", False,
                     "the text simulates x0 = (3.5, 1.5); the caption's (3.5, -2.5) is a typo", kind="editorial"))
     rows.append(_row_start_outside_U(ex))
+    from . import manifold_checks, zero_set
     from .control import NominalController
     from .simulation import simulate
 
@@ -245,8 +246,8 @@ def _rows_example2():
                     "item 4 holds along each nominal trajectory", "fails from " + "; ".join(bad) if bad else "holds",
                     not bad, "the nominal motion slides along {b = 0} where a = grad W0 . f > 0, so W0 rises",
                     kind="computed"))
-    arcs = ex.manifold.zero_set_arcs()
-    iso = ex.manifold.spurious_arcs()
+    arcs = zero_set.zero_set_arcs(ex.manifold)
+    iso = zero_set.spurious_arcs(ex.manifold)
     ends = "; ".join(f"from {tuple(rounded(p['start'], 4))} to {tuple(rounded(p['end'], 4))}"
                      for p in iso)
     rows.append(Row("ex2.assumption2", "Ex. 2 / Assumption 2: S_sf connected with F = {W0 > -eta}", "connected",
@@ -261,7 +262,7 @@ def _rows_example2():
                     "the maximum along the traced arc"
                     + (f", at {tuple(rounded(iso[0]['a_max']['point'], 4))}" if iso else ""),
                     kind="computed"))
-    sing = ex.manifold.g0_singularity()
+    sing = manifold_checks.g0_singularity(ex.manifold)
     sp_ = np.asarray(sing["singular_points"])
     where = (f"singular on a curve in X \\ F: {sing['count']} grid cells with x1 in [{sp_[:, 0].min():.3f}, "
              f"{sp_[:, 0].max():.3f}], x2 in [{sp_[:, 1].min():.3f}, {sp_[:, 1].max():.3f}]") if len(sp_) else "non-singular"

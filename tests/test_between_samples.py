@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
+from ssmc import manifold_checks
 from ssmc.checks import check_design
 from ssmc.energy import ControlBarrierFunction, EnergyFunction
 from ssmc.manifold import SafeManifold
@@ -127,7 +128,7 @@ def test_a_run_that_crosses_g0_0_outside_the_checked_box_lists_it():
     S = UncertainSystem((x1, x2), f=[-x1, -x2], g=[[x1 - 12], [0]], delta=[0], rho=0)
     cbf = ControlBarrierFunction((x1, x2), B, box(), eps=sp.exp(-4), unsafe_level=H - 4)
     M = SafeManifold(EnergyFunction(S, x1 ** 2 + x2 ** 2, cbf, lam=10, kappa=-1), F="X")
-    assert M.g0_singularity()["holds"] is True                     # the sampled box misses both zeros
+    assert manifold_checks.g0_singularity(M)["holds"] is True      # the sampled box misses both zeros
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SSMCWarning)
         s = simulate(M, UnitSMC(q=0.5), (13.0, 3.0), 1.0).summary

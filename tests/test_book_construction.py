@@ -12,7 +12,7 @@ from ssmc.simulation import simulate
 from ssmc.errors import SSMCWarning
 from ssmc.transient import TrigTransient
 from ssmc import tables
-from ssmc import metrics
+from ssmc import manifold_checks, metrics
 from ssmc.book import construction
 from ssmc.book import overview
 
@@ -90,7 +90,7 @@ def test_no_eta_separates_the_branches(ex):
 
 def test_connectivity_cells_agree_with_the_manifold(ex):
     c = construction.connectivity_cells(ex.manifold)
-    ref = ex.manifold.connectivity()
+    ref = manifold_checks.connectivity(ex.manifold)
     assert c["components"] == ref["components"] and c["sizes"] == ref["sizes"]
     assert [len(x) for x in c["cells"]] == c["sizes"]
     assert c["cell_size"] == pytest.approx([9.6 / 800] * 2)
@@ -360,7 +360,7 @@ def test_connectivity_report_and_table(ex):
     md = construction.connectivity_table([("paper", ex.manifold)]).data.splitlines()
     # the traced curve has 2 components, the grid test 3: its cells split the thin arc
     assert "components (traced)" in md[0] and "components (grid cells)" in md[0]
-    assert ex.manifold.components()["components"] == 2
+    assert manifold_checks.components(ex.manifold)["components"] == 2
     assert md[2] == f"| paper | 2 | 3 | {con['sizes']} | yes |"
 
 
@@ -436,7 +436,7 @@ def _g0_min_on_the_safe_branch():
 
 @pytest.mark.slow
 def test_g0_report(ex, branches):
-    sing = ex.manifold.g0_singularity()
+    sing = manifold_checks.g0_singularity(ex.manifold)
     s = construction.g0_report(sing, branches)
     g = s.glued
     assert g["g0_count"] == sing["count"] > 0 and 0 < g["g0_min_safe"] < g["g0_max_safe"]

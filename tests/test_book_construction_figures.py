@@ -11,7 +11,7 @@ from ssmc.control import RobustController, UnitSMC
 from ssmc.plotting import COLORS, save, use_style
 from ssmc.simulation import simulate
 from ssmc.errors import SSMCWarning
-from ssmc import metrics
+from ssmc import manifold_checks, metrics
 from ssmc.book import construction
 from ssmc.book.plots import construction_figures
 
@@ -151,7 +151,7 @@ def test_figure3_left_and_zoom(ex):
 def test_sets_and_g0_figures(ex):
     fig = construction_figures.sets_figure(ex, k=200)
     assert all(construction_figures.find(ax, "U") and construction_figures.find(ax, "D0") for ax in fig.axes[:2])
-    sing = ex.manifold.g0_singularity()
+    sing = manifold_checks.g0_singularity(ex.manifold)
     fig = construction_figures.g0_figure(ex, sing, k=200)
     assert construction_figures.find(fig, "g0_zero") and construction_figures.find(fig, "singular_cells")
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from ssmc import paper
+from ssmc import manifold_checks, paper
 from ssmc.book import errata, overview
 from ssmc.paper import Row
 
@@ -184,7 +184,7 @@ def test_g0_singular(ex2):
     assert out["e_g0_row"].data == "**disagrees**"
     assert errata.g0_singular(ex2)["e_g0_row"].data == "not in the table"
     # each reported cell is singular: det g0 takes both signs at its four corners, outside F
-    sing = ex2.manifold.g0_singularity()
+    sing = manifold_checks.g0_singularity(ex2.manifold)
     pts = np.asarray(sing["singular_points"])
     assert not ex2.manifold.F_contains(pts).any()
     (a, b), _ = sing["bounds"]

@@ -15,6 +15,7 @@ import pytest
 import sympy as sp
 from scipy.optimize import brentq
 
+from ssmc import manifold_checks, zero_set
 from ssmc.manifold import SafeManifold
 
 E4 = math.exp(-4.0)
@@ -113,7 +114,7 @@ def test_example2_g0_is_singular_in_X_minus_F(ex2):
     W0 = -16.83 < -eta, so x* lies in X \\ F.
     """
     M = ex2.manifold
-    res = M.g0_singularity()
+    res = manifold_checks.g0_singularity(M)
     assert res["holds"] is False
     assert res["count"] > 0
     sing = res["singular_points"]
@@ -133,7 +134,7 @@ def test_example2_g0_is_singular_in_X_minus_F(ex2):
 
 
 def test_example2_g0_nonsingular_outside_X(ex2):
-    res = ex2.manifold.g0_singularity(bounds=[[-5, 0.99], [-5, 5]], k=201)
+    res = manifold_checks.g0_singularity(ex2.manifold, bounds=[[-5, 0.99], [-5, 5]], k=201)
     assert res["holds"] is True
     assert res["min_abs_det"] == pytest.approx(2.0, abs=1e-14)
 
@@ -162,7 +163,7 @@ def test_example2_assumption2_fails_for_paper_eta(ex2):
     # the same closed curve passes through F on both sides of this arc
     lo = brentq(lambda y: _sigma_inner_ex2(1.12, y), 0.7, 0.99, xtol=1e-15)
     assert M.F_contains(np.array([1.12, lo]))
-    c = M.connectivity()
+    c = manifold_checks.connectivity(M)
     assert c["contains_origin"] is True
     assert c["connected"] is False
     assert c["components"] >= 2
@@ -174,7 +175,7 @@ def test_example2_assumption2_fails_for_other_eta_too(ex2, eta):
     """FINDING: no eta repairs it on the grid.  A smaller eta leaves more of the closed curve
     around D outside F; a larger one (eta > 16.0156 = -W0(2, -1)) cuts the origin's branch at
     the crossing (2, -1), separating the ray {x1 = -2 x2, x1 >= 2}."""
-    c = SafeManifold(ex2.energy, F=eta).connectivity()
+    c = manifold_checks.connectivity(SafeManifold(ex2.energy, F=eta))
     assert c["contains_origin"] is True
     assert c["connected"] is False and c["components"] >= 2
 
@@ -182,7 +183,7 @@ def test_example2_assumption2_fails_for_other_eta_too(ex2, eta):
 def test_example2_assumption2_with_F_equal_X_gives_two_rays(ex2):
     """F = X (the paper's F_r of the remark on dropping Assumption 2): outside X, sigma = x1 + 2 x2,
     so S_sf is the line x1 = -2 x2 minus its open segment in X -- two disjoint rays."""
-    c = SafeManifold(ex2.energy, F="X").connectivity()
+    c = manifold_checks.connectivity(SafeManifold(ex2.energy, F="X"))
     assert c["components"] == 2 and c["contains_origin"] is True and c["connected"] is False
 
 
@@ -191,17 +192,17 @@ def test_minimise_on_arc_closed_form(ex2):
     p = (-1, 3) is its projection (-2, 1), at squared distance 5; the bounded minimiser finds it
     between the vertices, and never above the best vertex."""
     M = ex2.manifold
-    arc = next(a for a in M.zero_set_arcs() if a["contains_origin"])
+    arc = next(a for a in zero_set.zero_set_arcs(M) if a["contains_origin"])
     p = np.array([-1.0, 3.0])
     d = np.array([-2.0, 1.0]) / math.sqrt(5)
     assert np.allclose((p @ d) * d, [-2.0, 1.0])                          # the projection
-    res = M.minimise_on_arc(arc, lambda P: np.sum((np.asarray(P) - p) ** 2, axis=1))
+    res = zero_set.minimise_on_arc(M, arc, lambda P: np.sum((np.asarray(P) - p) ** 2, axis=1))
     assert res["value"] == pytest.approx(5.0, abs=1e-10)
     assert np.allclose(res["point"], [-2.0, 1.0], atol=1e-6)
     assert res["value"] <= res["min_sampled"] + 1e-15
     assert abs(float(M.sigma_at(res["point"])[0])) < 1e-12                  # on {sigma = 0}
     # it is the maximum of -fun, and the arc may be given as a bare polyline
-    hi = M.maximise_on_arc(arc["points"], lambda P: -np.sum((np.asarray(P) - p) ** 2, axis=1))
+    hi = zero_set.maximise_on_arc(M, arc["points"], lambda P: -np.sum((np.asarray(P) - p) ** 2, axis=1))
     assert hi["value"] == pytest.approx(-res["value"], abs=1e-12)
 
 
@@ -225,7 +226,7 @@ def test_example3_outer_sigma_is_grad_V_dot_g(ex3):
 
 
 def test_example3_g0_invertible(ex3):
-    res = ex3.manifold.g0_singularity()
+    res = manifold_checks.g0_singularity(ex3.manifold)
     assert res["holds"] is True and res["count"] == 0
     rng = np.random.default_rng(14)
     pts = rng.uniform(-5, 5, size=(3000, 3))
@@ -242,7 +243,7 @@ def test_example3_sigma_at_x0_equals_phi0(ex3):
 
 
 def test_example3_assumption2_connected(ex3):
-    c = ex3.manifold.connectivity()
+    c = manifold_checks.connectivity(ex3.manifold)
     assert c["connected"] is True and c["contains_origin"] is True and c["components"] == 1
 
 

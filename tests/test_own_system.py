@@ -17,7 +17,7 @@ import pytest
 
 from ssmc.control import NominalController, RobustController, UnitSMC
 from ssmc.simulation import simulate
-from ssmc import continuous
+from ssmc import continuous, manifold_checks
 from ssmc.book import robustness_studies
 
 #: Every test here builds or reads a study at the chapter's size, or starts processes.
@@ -109,9 +109,9 @@ def test_the_checks_the_chapter_shows(own):
     # the extra reading along the robust run holds
     along_robust = energy.item4_along(own["runs"]["robust"].x[::10])
     assert along_robust["holds"] and along_robust["max_W0dot_along_trajectory"] <= 0
-    con = manifold.connectivity()
+    con = manifold_checks.connectivity(manifold)
     assert con["connected"] and con["components"] == 1
-    sing = manifold.g0_singularity()
+    sing = manifold_checks.g0_singularity(manifold)
     assert sing["holds"] and sing["min_abs_det"] == pytest.approx(2 * np.sqrt(3), rel=1e-9)
     k = energy.constants()
     assert float(energy.lam) == pytest.approx(1.25 * k.lam_bound)
@@ -155,14 +155,14 @@ def test_own_constants_results(own):
 def test_own_evidence_results(own):
     a1 = own["energy"].assumption1(trajectory=own["runs"]["nominal"].x)
     along_robust = own["energy"].item4_along(own["runs"]["robust"].x[::10])
-    r = robustness_studies.own_evidence_results(a1, own["manifold"].g0_singularity(), along_robust)
+    r = robustness_studies.own_evidence_results(a1, manifold_checks.g0_singularity(own["manifold"]), along_robust)
     assert r["own_a_max"] > 0                                   # item 4 fails on {b = 0}
     assert own["energy"].region.contains(np.array([[r["own_cex1"], r["own_cex2"]]]))[0]
     assert r["own_item4_nom"].data == "fails" and r["own_wdot"] > 0 and r["own_nom_crossings"] > 0
     assert r["own_item4_rob"].data == "holds" and r["own_wdot_rob"] <= 0
     assert r["own_minW0_dD"] > 0 and r["own_maxW0_dX"] < 0
     assert r["own_g0det"] == pytest.approx(2 * np.sqrt(3))
-    assert "own_wdot_rob" not in robustness_studies.own_evidence_results(a1, own["manifold"].g0_singularity())
+    assert "own_wdot_rob" not in robustness_studies.own_evidence_results(a1, manifold_checks.g0_singularity(own["manifold"]))
 
 
 def test_own_runs_results(own):

@@ -23,7 +23,7 @@ import sympy as sp
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq, minimize
 
-from ssmc import examples, paper
+from ssmc import examples, manifold_checks, paper
 
 EPS = math.exp(-4.0)          # -B outside X
 
@@ -258,7 +258,7 @@ def test_ex2_spurious_arc_of_S_sf(rows, e2):
     assert Wr.min() - 1e-4 <= note_min <= Wr.min() + 2e-3
     # 4. every point of the package's spurious pieces lies on this arc
     ex = examples.get("example2")
-    for piece in ex.manifold.spurious_pieces():
+    for piece in manifold_checks.spurious_pieces(ex.manifold):
         P = piece["points"]
         assert np.all((P[:, 1] >= lo - 1e-3) & (P[:, 1] <= hi + 1e-3))
         assert np.allclose(P[:, 0], np.interp(P[:, 1], vs, r), atol=1e-6)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from ssmc import batch, examples, sampling, verdict
+from ssmc import batch, examples, manifold_checks, sampling, verdict
 from ssmc.control import NominalController, RobustController, UnitSMC
 from ssmc.design import DesignError, auto_transient
 from ssmc.energy import ControlBarrierFunction, EnergyFunction
@@ -230,12 +230,12 @@ def test_g0_singularity_finds_a_double_zero():
     X = Region.box(S, [(1, 3), (-1, 1)])
     h = 1 / (1 - (x1 - 2) ** 2) + 1 / (1 - x2 ** 2)
     cbf = ControlBarrierFunction(S, sp.exp(-h) - sp.exp(-4), X, eps=sp.exp(-4), unsafe_level=h - 4)
-    bad = SafeManifold(EnergyFunction(UncertainSystem(S, f=[x2, 0], g=[[0], [x1 - 1.5]]), x1 ** 2 + x1 * x2 + x2 ** 2,
-                                      cbf), F="X").g0_singularity()
+    bad = manifold_checks.g0_singularity(SafeManifold(EnergyFunction(UncertainSystem(S, f=[x2, 0], g=[[0], [x1 - 1.5]]),
+                                                                     x1 ** 2 + x1 * x2 + x2 ** 2, cbf), F="X"))
     assert not bad["holds"] and bad["count"] == 0        # no sign change: the old test passed it
     assert np.allclose(bad["refined_zeros"][:, 0], 1.5, atol=1e-5)
-    good = SafeManifold(EnergyFunction(UncertainSystem(S, f=[x2, 0], g=[[0], [1]]), x1 ** 2 + x1 * x2 + x2 ** 2,
-                                       cbf), F="X").g0_singularity()
+    good = manifold_checks.g0_singularity(SafeManifold(EnergyFunction(UncertainSystem(S, f=[x2, 0], g=[[0], [1]]),
+                                                                      x1 ** 2 + x1 * x2 + x2 ** 2, cbf), F="X"))
     assert good["holds"] and len(good["refined_zeros"]) == 0
 
 
@@ -252,8 +252,8 @@ def test_check_table_of_example2_names_its_failures():
 
 def test_connectivity_is_inconclusive_on_coarse_cells():
     ex = examples.get("example3")
-    full = ex.manifold.connectivity()
-    coarse = ex.manifold.connectivity(budget=100_000)
+    full = manifold_checks.connectivity(ex.manifold)
+    coarse = manifold_checks.connectivity(ex.manifold, budget=100_000)
     assert full["verdict"] == "holds" and full["connected"] is True
     assert coarse["verdict"] == "inconclusive" and coarse["connected"] is None and coarse["grid"] == 46
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy import optimize
 
-from ssmc import examples
+from ssmc import examples, manifold_checks, zero_set
 from ssmc.symbolic import SplitFunction
 from ssmc.errors import SSMCError
 
@@ -23,7 +23,7 @@ def _ends_by_newton(ex, guess):
 
 @pytest.mark.parametrize("k", [401, 801, 1601])
 def test_two_components_whatever_the_grid(ex, k):
-    arcs = ex.manifold.zero_set_arcs(k=k)
+    arcs = zero_set.zero_set_arcs(ex.manifold, k=k)
     assert len(arcs) == 2
     origin, iso = arcs
     assert origin["contains_origin"] and origin["ends"] == ["box", "box"]
@@ -35,25 +35,25 @@ def test_two_components_whatever_the_grid(ex, k):
 
 
 def test_isolated_arc_ends(ex):
-    iso = ex.manifold.zero_set_arcs()[1]
+    iso = zero_set.zero_set_arcs(ex.manifold)[1]
     lo, hi = sorted([iso["start"], iso["end"]], key=lambda p: p[1])
     np.testing.assert_allclose(lo, [1.0939, 0.5969], atol=1e-4)
     np.testing.assert_allclose(hi, [1.0992, 0.8566], atol=1e-4)
     np.testing.assert_allclose(lo, _ends_by_newton(ex, [1.094, 0.6]), atol=1e-9)
     np.testing.assert_allclose(hi, _ends_by_newton(ex, [1.099, 0.85]), atol=1e-9)
     # refining the grid moves neither end
-    fine = ex.manifold.zero_set_arcs(k=1601)[1]
+    fine = zero_set.zero_set_arcs(ex.manifold, k=1601)[1]
     np.testing.assert_allclose(sorted([fine["start"], fine["end"]], key=lambda p: p[1]), [lo, hi], atol=1e-9)
 
 
 def test_cells_split_what_the_trace_joins(ex):
     # the grid-cell test counts the thin arc as two pieces; the trace counts it once
-    assert ex.manifold.connectivity()["components"] == 3
-    assert len(ex.manifold.spurious_arcs()) == 1
+    assert manifold_checks.connectivity(ex.manifold)["components"] == 3
+    assert len(zero_set.spurious_arcs(ex.manifold)) == 1
 
 
 def test_max_of_grad_W0_f_on_the_arc(ex):
-    iso = ex.manifold.spurious_arcs()[0]
+    iso = zero_set.spurious_arcs(ex.manifold)[0]
     best = iso["a_max"]
     assert best["value"] == pytest.approx(28.4506, abs=1e-4)
     a_f = SplitFunction(ex.energy.grad.map(lambda G: G * ex.system.f), ex.states, ex.energy.region)
@@ -62,7 +62,7 @@ def test_max_of_grad_W0_f_on_the_arc(ex):
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
     t = np.linspace(0, s[-1], 20001)
     Q = np.column_stack([np.interp(t, s, P[:, 0]), np.interp(t, s, P[:, 1])])
-    Q = np.array([ex.manifold.project_along_gradient(q) for q in Q[::50]])
+    Q = np.array([zero_set.project_along_gradient(ex.manifold, q) for q in Q[::50]])
     a = a_f(Q).reshape(-1)
     assert np.all(a <= best["value"] + 1e-9) and a.max() > best["value"] - 0.05
     assert best["value"] >= best["max_sampled"] and np.all(iso["a"] > 0)
@@ -71,18 +71,18 @@ def test_max_of_grad_W0_f_on_the_arc(ex):
 
 
 def test_project_along_gradient(ex):
-    x = ex.manifold.project_along_gradient([1.1, 0.7])
+    x = zero_set.project_along_gradient(ex.manifold, [1.1, 0.7])
     assert abs(float(ex.manifold.sigma_at(x)[0])) < 1e-10
 
 
 def test_zero_set_arcs_refuses_other_dimensions():
     with pytest.raises(SSMCError, match="2-D single-input"):
-        examples.get("example3").manifold.zero_set_arcs()
+        zero_set.zero_set_arcs(examples.get("example3").manifold)
 
 
 @pytest.mark.slow
 def test_components_counts_the_traced_curve(ex):
-    c = ex.manifold.components()
+    c = manifold_checks.components(ex.manifold)
     assert (c["components"], c["method"], c["verdict"], c["contains_origin"]) == (2, "traced", "fails", True)
     assert "2 component(s) of the traced curve" in c["evidence"] and "3 component(s) on a 801^2 grid" in c["evidence"]
     (w,) = c["where"]

@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import sympy as sp
 
-from .. import metrics, tables
+from .. import manifold_checks, metrics, tables, zero_set
 from ..energy import EnergyFunction
 from ..manifold import SafeManifold
 from ..systems import UncertainSystem
@@ -224,7 +224,7 @@ class Branch:
     :meth:`~ssmc.manifold.SafeManifold.eta_from_crossings` (it continues the outer line through
     the origin) and ``"unsafe"`` for the others (they never leave ``X``).  ``manifold`` is the
     :class:`~ssmc.manifold.SafeManifold` it was traced on (for a minimisation along the branch,
-    :meth:`~ssmc.manifold.SafeManifold.minimise_on_arc`).
+    :func:`ssmc.zero_set.minimise_on_arc`).
     """
 
     points: np.ndarray
@@ -363,12 +363,12 @@ def unsafe_branch_outside_F(manifold: SafeManifold, branches=None):
 
 
 def connectivity_cells(manifold: SafeManifold, bounds=None, k=None):
-    """:meth:`SafeManifold.connectivity` plus what is needed to draw its cells.
+    """:func:`ssmc.manifold_checks.connectivity` plus what is needed to draw its cells.
 
     Adds ``cells`` (per component, the cell centres; the same as ``points``) and
     ``cell_size`` (the grid spacing along each axis).
     """
-    result = manifold.connectivity(bounds=bounds, k=k)
+    result = manifold_checks.connectivity(manifold, bounds=bounds, k=k)
     b = np.asarray(result["bounds"], dtype=float)
     result["cells"] = result["points"]
     result["cell_size"] = ((b[:, 1] - b[:, 0]) / (result["grid"] - 1)).tolist()
@@ -941,22 +941,22 @@ def connectivity_report(con):
 
 
 def components_study(manifold, con):
-    """Assumption 2 from the traced curve (:meth:`SafeManifold.zero_set_arcs`), against the grid
+    """Assumption 2 from the traced curve (:func:`ssmc.zero_set.zero_set_arcs`), against the grid
     test ``con`` (:func:`connectivity_cells`).
 
     ``report``: each traced component (ends, length, whether it holds the origin) and the grid
     test's count.  Glued: ``n_comp`` (traced), ``n_cells_comp`` (grid components), the ends of the
     isolated arc (``arc_x1a``, ``arc_x2a``, ``arc_x1b``, ``arc_x2b``, lower end first) and the
     maximum of ``a = grad W0 . f`` on it with the ``x2`` where it is attained (``arc_amax``,
-    ``arc_amax_x2``; :meth:`SafeManifold.spurious_arcs`, the value of row ``ex2.dW0_on_Ssf``).
+    ``arc_amax_x2``; :func:`ssmc.zero_set.spurious_arcs`, the value of row ``ex2.dW0_on_Ssf``).
     """
-    arcs = manifold.zero_set_arcs()
+    arcs = zero_set.zero_set_arcs(manifold)
     lines = [f"traced curve sigma = 0 outside F: {len(arcs)} components"]
     for a in arcs:
         lines.append(f"  {'origin' if a['contains_origin'] else 'isolated'}: {fmt_point(a['start'])} to "
                      f"{fmt_point(a['end'])}, ends {'/'.join(a['ends'])}, length {a['length']:.4f}")
     lines.append(f"grid-cell test ({con['grid']}^2 cells): {con['components']} components")
-    (iso,) = [a for a in manifold.spurious_arcs() if a["in_X"]]
+    (iso,) = [a for a in zero_set.spurious_arcs(manifold) if a["in_X"]]
     lo, hi = sorted([iso["start"], iso["end"]], key=lambda p: p[1])
     glued = {"n_comp": len(arcs), "n_cells_comp": con["components"],
              "arc_x1a": lo[0], "arc_x2a": lo[1],
@@ -1034,13 +1034,13 @@ def F_visits_study(example, corner_x0=(3.5, 1.5)):
 
 def connectivity_table(choices, key="shown_connectivity"):
     """Assumption 2 for several choices of ``F``: one row per ``(name, manifold)`` with the number
-    of components of the traced curve (:meth:`SafeManifold.components`) and of the grid test
-    (:meth:`SafeManifold.connectivity`, whose cells can split a thin arc), the grid
+    of components of the traced curve (:func:`ssmc.manifold_checks.components`) and of the grid test
+    (:func:`ssmc.manifold_checks.connectivity`, whose cells can split a thin arc), the grid
     components' sizes in cells and whether one holds the origin."""
     rows = []
     for name, mm in choices:
-        c = mm.connectivity()
-        rows.append({"F": name, "traced": mm.components()["components"], "components": c["components"],
+        c = manifold_checks.connectivity(mm)
+        rows.append({"F": name, "traced": manifold_checks.components(mm)["components"], "components": c["components"],
                      "sizes": c["sizes"], "origin": c["contains_origin"]})
     return Table(rows, [("F", "choice of $\\mathcal{F}$"), ("traced", "components (traced)"),
                                                  ("components", "components (grid cells)"),
@@ -1049,12 +1049,12 @@ def connectivity_table(choices, key="shown_connectivity"):
 
 
 def g0_report(singular, branches, manifold=None):
-    """Where ``g0`` is singular (:meth:`SafeManifold.g0_singularity`) and its range on the safe branch.
+    """Where ``g0`` is singular (:func:`ssmc.manifold_checks.g0_singularity`) and its range on the safe branch.
 
     ``report``: the grid cells outside ``F`` where ``g0`` changes sign and their box, and the
     range of ``g0`` along the safe branch of :func:`manifold_branches`: its minimum and maximum
-    are optimised along the traced branch (:meth:`SafeManifold.minimise_on_arc` and
-    :meth:`~SafeManifold.maximise_on_arc` on ``manifold``, default the branch's own: a bounded
+    are optimised along the traced branch (:func:`ssmc.zero_set.minimise_on_arc` and
+    :func:`~ssmc.zero_set.maximise_on_arc` on ``manifold``, default the branch's own: a bounded
     scalar search in arc length next to the best vertex, each point projected onto
     ``{sigma = 0}``), not read off the polyline's vertices, which lie only near the curve.
     Glued: ``g0_count``, ``g0_min_safe``, ``g0_max_safe``, ``g0_argmin_x1``, ``g0_argmin_x2``
@@ -1070,8 +1070,8 @@ def g0_report(singular, branches, manifold=None):
 
     def g0(P):
         return G(np.asarray(P, dtype=float)).reshape(len(P))
-    lo_g0 = m.minimise_on_arc(safe.points, g0)
-    hi_g0 = m.maximise_on_arc(safe.points, g0)
+    lo_g0 = zero_set.minimise_on_arc(m, safe.points, g0)
+    hi_g0 = zero_set.maximise_on_arc(m, safe.points, g0)
     report = (f"grid {singular['grid']}^2: {singular['count']} cells outside F where g0 changes sign\n"
               f"  x1 in [{lo[0]:.3f}, {hi[0]:.3f}], x2 in [{lo[1]:.3f}, {hi[1]:.3f}]\n"
               f"on the safe branch (minimised and maximised along the traced branch): g0 in "

@@ -34,7 +34,7 @@ import re
 import numpy as np
 import sympy as sp
 
-from .. import continuous
+from .. import continuous, manifold_checks
 from ..control import NominalController, UnitSMC
 from ..paper import KINDS, counts_by_kind, paper_shown, verdict
 from ..simulation import simulate
@@ -257,7 +257,7 @@ def eq14_sign_and_sigma(ex3, horizon=2.0):
 
 def g0_singular(ex2, rows=None):
     """Where ``g0 = (d sigma/dx) g`` of Example 2 is singular outside ``F``
-    (:meth:`ssmc.manifold.SafeManifold.g0_singularity` on its default grid).
+    (:func:`ssmc.manifold_checks.g0_singularity` on its default grid).
 
     The paper assumes ``g0`` non-singular "from now on" (Section III-B): ``s = g0^T (sigma - phi)``
     of ``u_rob`` and the gain's ``g0^-1`` need ``g0 g0^T`` invertible.  ``e_g0_cells``: the grid
@@ -267,7 +267,7 @@ def g0_singular(ex2, rows=None):
     ``g0^-1`` of the gain there); ``e_g0_row``: the verdict of the check row ``ex2.g0_singular``
     when ``rows`` has it (Markdown), else ``not in the table``.
     """
-    sing = ex2.manifold.g0_singularity()
+    sing = manifold_checks.g0_singularity(ex2.manifold)
     pts = np.asarray(sing["singular_points"], dtype=float)
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     mindet = float(sing["min_abs_det_refined"])

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import sympy as sp
 
-from .. import metrics
+from .. import metrics, zero_set
 from ..continuous import lie_splits, nominal_fields
 from ..simulation import Trajectory, simulate
 from ..symbolic import SplitFunction, lambdify
@@ -404,11 +404,11 @@ def W0_after_tf(t, W0, tf):
 
 def isolated_arc(ex, bounds=None, k=801):
     """The isolated arc of ``S_sf`` of Example 2, from the traced curve
-    (:meth:`ssmc.manifold.SafeManifold.spurious_arcs`, the same call as the check rows
+    (:func:`ssmc.zero_set.spurious_arcs`, the same call as the check rows
     ``ex2.assumption2`` and ``ex2.dW0_on_Ssf``): its extent (``ex2_arc_x1lo`` ... ``ex2_arc_x2hi``)
     and the maximum of ``a = grad W0 . f`` along it (``ex2_arc_amax``).  Its existence means
     ``S_sf`` is not connected: Assumption 2 fails."""
-    (arc,) = [a for a in ex.manifold.spurious_arcs(bounds=bounds, k=k) if a["in_X"]]
+    (arc,) = [a for a in zero_set.spurious_arcs(ex.manifold, bounds=bounds, k=k) if a["in_X"]]
     (x1lo, x1hi), (x2lo, x2hi) = arc["extent"]
     return {"ex2_arc_x1lo": float(x1lo), "ex2_arc_x1hi": float(x1hi), "ex2_arc_x2lo": float(x2lo),
             "ex2_arc_x2hi": float(x2hi), "ex2_arc_amax": float(arc["a_max"]["value"])}

@@ -53,7 +53,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import batch, continuous, design, digits, maps, tables
+from .. import batch, continuous, design, digits, maps, tables, zero_set
 from .. import book as _book        # digits_table / sensitive_cells, looked up at call time
 from ..control import RobustController, UnitSMC
 from ..simulation import simulate
@@ -506,13 +506,13 @@ def isolated_arc(ex, bounds=((1.0, 1.3), (0.3, 1.0)), k=801):
 def arc_numbers(ex, arc):
     """The extent of the isolated arc, the range of ``a = grad W0 . f`` (the rate of ``W0`` of a
     sliding motion on it) and of ``W0`` along it, from the traced arc of
-    :meth:`ssmc.manifold.SafeManifold.spurious_arcs` (the same call as the check row
+    :func:`ssmc.zero_set.spurious_arcs` (the same call as the check row
     ``ex2.dW0_on_Ssf``: extremes by a maximiser along the arc, not samples), and ``x2`` where
     ``g0`` changes sign along the sampled ``arc`` (the vertical tangent, where the relative
     degree is lost)."""
     g0_arc = ex.manifold.numeric("g0")(arc).reshape(-1)
     out = {"maps_arc_g0x2": float(arc[np.flatnonzero(np.diff(np.sign(g0_arc)))[0], 1])}
-    (traced,) = [a for a in ex.manifold.spurious_arcs() if a["in_X"]]
+    (traced,) = [a for a in zero_set.spurious_arcs(ex.manifold) if a["in_X"]]
     (x1lo, x1hi), (x2lo, x2hi) = traced["extent"]
     for name, v in (("x1lo", x1lo), ("x1hi", x1hi), ("x2lo", x2lo), ("x2hi", x2hi),
                     ("amin", traced["a_min"]["value"]), ("amax", traced["a_max"]["value"]),

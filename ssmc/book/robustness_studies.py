@@ -606,7 +606,7 @@ def own_evidence_results(assumption1, singular, robust_item4=None):
     """The evidence of the checks of chapter 11: ``assumption1`` from
     :meth:`~ssmc.energy.EnergyFunction.assumption1` with the *nominal* run (item 4 read along the
     nominal solution, the paper's way), ``singular`` from
-    :meth:`~ssmc.manifold.SafeManifold.g0_singularity` and ``robust_item4`` (optional) from
+    :func:`ssmc.manifold_checks.g0_singularity` and ``robust_item4`` (optional) from
     :meth:`~ssmc.energy.EnergyFunction.item4_along` on the robust run, an extra reading.
 
     Returns the largest ``a = grad W0 . f`` on ``{b = 0}`` and a point where it is positive
