@@ -14,7 +14,8 @@ from __future__ import annotations
 import numpy as np
 import sympy as sp
 
-from .energy import ControlBarrierFunction, EnergyFunction
+from .barrier import ControlBarrierFunction
+from .energy import EnergyFunction
 from .manifold import SafeManifold
 from .problem import Problem
 from .systems import Region, t, UncertainSystem

@@ -10,7 +10,8 @@ import sympy as sp
 
 from ssmc import manifold_checks
 from ssmc.checks import check_design
-from ssmc.energy import ControlBarrierFunction, EnergyFunction
+from ssmc.barrier import ControlBarrierFunction
+from ssmc.energy import EnergyFunction
 from ssmc.manifold import SafeManifold
 from ssmc.systems import Region, UncertainSystem, t
 from ssmc.errors import SSMCError, SSMCWarning

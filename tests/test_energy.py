@@ -15,7 +15,8 @@ import pytest
 import sympy as sp
 
 from ssmc import examples
-from ssmc.energy import ControlBarrierFunction, EnergyFunction, UnsafeSet, quadratic_form_bounds
+from ssmc.barrier import ControlBarrierFunction, UnsafeSet
+from ssmc.energy import EnergyFunction, quadratic_form_bounds
 from ssmc.systems import Region, UncertainSystem
 
 E4 = math.exp(-4.0)

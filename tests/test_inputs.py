@@ -10,7 +10,8 @@ import sympy as sp
 
 from ssmc import examples
 from ssmc.control import NominalController, RobustController, UnitSMC
-from ssmc.energy import ControlBarrierFunction, EnergyFunction
+from ssmc.barrier import ControlBarrierFunction
+from ssmc.energy import EnergyFunction
 from ssmc.manifold import SafeManifold
 from ssmc.simulation import simulate, validate_step, validate_x0
 from ssmc.systems import Region, UncertainSystem

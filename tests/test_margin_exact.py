@@ -18,7 +18,7 @@ from scipy.spatial import cKDTree
 
 from ssmc import examples, metrics
 from ssmc.control import RobustController
-from ssmc.energy import UnsafeSet
+from ssmc.barrier import UnsafeSet
 from ssmc.simulation import simulate
 from ssmc.systems import Region
 from ssmc.errors import SSMCWarning

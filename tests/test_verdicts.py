@@ -12,7 +12,8 @@ import sympy as sp
 from ssmc import batch, examples, manifold_checks, sampling, verdict
 from ssmc.control import NominalController, RobustController, UnitSMC
 from ssmc.design import DesignError, auto_transient
-from ssmc.energy import ControlBarrierFunction, EnergyFunction
+from ssmc.barrier import ControlBarrierFunction
+from ssmc.energy import EnergyFunction
 from ssmc.manifold import SafeManifold
 from ssmc.simulation import simulate
 from ssmc.systems import Region, UncertainSystem, t

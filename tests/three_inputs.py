@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import sympy as sp
 
-from ssmc.energy import ControlBarrierFunction, EnergyFunction
+from ssmc.barrier import ControlBarrierFunction
+from ssmc.energy import EnergyFunction
 from ssmc.manifold import SafeManifold
 from ssmc.systems import Region, UncertainSystem, t
 from ssmc.transient import TrigTransient

@@ -1,0 +1,421 @@
+"""The unsafe set ``D`` and the control barrier function ``B`` of the construction (Section IV).
+
+* :class:`UnsafeSet`: ``D = {x in X : d(x) < 0}``, its deepest point, its boundary by ray casting
+  and ``c4 = min over dD of ||x||^2`` with a KKT certificate;
+* :class:`ControlBarrierFunction`: ``B = B_in`` on the open box ``X`` and ``-eps_B`` outside it,
+  the refusals of the construction (``X`` away from the origin, ``D`` inside ``X``, the join of
+  ``B_in`` and ``-eps`` C^2 on ``dX``) and the three CBF conditions of Romdlony and Jayawardhana.
+
+The energy ``W0`` built on them is :mod:`ssmc.energy` (which also exports both names).
+"""
+from __future__ import annotations
+
+import numpy as np
+import sympy as sp
+from scipy import optimize
+
+from . import digits, sampling
+from .digits import rounded
+from .errors import SSMCError, as_real, check_symbols, real_states
+from .projection import project_to_zero_set
+from .smoothness import classical, require as require_smooth
+from .symbolic import Split, SplitFunction, lambdify
+from .systems import Region, UncertainSystem
+
+
+def _fibonacci_directions(n, count):
+    """Quasi-uniform unit vectors in R^n (n = 2 or 3; random-free, so deterministic)."""
+    if n == 1:
+        return np.array([[-1.0], [1.0]])
+    if n == 2:
+        ang = 2 * np.pi * (np.arange(count) + 0.5) / count
+        return np.column_stack([np.cos(ang), np.sin(ang)])
+    if n == 3:
+        i = np.arange(count) + 0.5
+        phi = np.arccos(1 - 2 * i / count)
+        th = np.pi * (1 + 5 ** 0.5) * i
+        return np.column_stack([np.cos(th) * np.sin(phi), np.sin(th) * np.sin(phi), np.cos(phi)])
+    rng = np.random.default_rng(12345)
+    v = rng.normal(size=(count, n))
+    return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+class UnsafeSet:
+    """The open unsafe set ``D = {x in X : d(x) < 0}``.
+
+    ``d`` is the level function the paper writes as ``h(x) - 4`` (Example 1) or ``z(x) - 4``
+    (Example 3).  ``D`` is assumed star-shaped about its deepest point, which
+    :meth:`boundary_points` checks ray by ray.
+
+    Parameters
+    ----------
+    states : sequence of sympy.Symbol
+        The state symbols.
+    level : sympy expression
+        ``d``; ``D`` is where it is negative, inside ``region``.
+    region : Region
+        ``X``.
+    name : str, optional
+        The name in messages (default ``"D"``).
+    """
+
+    def __init__(self, states, level, region: Region, name="D"):
+        self.states, sub = real_states(states)
+        self.level = as_real(sp.sympify(level), sub)
+        self.region = region
+        self.name = name
+        #: ``d`` and its gradient as numeric functions of the state's columns, without the
+        #: ``+inf`` outside ``X`` of :meth:`level_value` (for the distance searches of :mod:`ssmc.metrics`).
+        self.level_raw = lambdify([self.states], self.level, "numpy")
+        self.level_grad = lambdify([self.states], [sp.diff(self.level, s) for s in self.states], "numpy")
+        self._cache = {}
+
+    def level_value(self, points):
+        """``d`` at points (..., n); ``+inf`` outside ``X`` (where ``d`` has no meaning)."""
+        pts = np.asarray(points, dtype=float)
+        inside = self.region.contains(pts)
+        with np.errstate(all="ignore"):
+            val = np.asarray(self.level_raw(np.moveaxis(pts, -1, 0)), dtype=float)
+        val = np.broadcast_to(val, inside.shape).copy()
+        val[~inside] = np.inf
+        return val
+
+    def contains(self, points):
+        return self.level_value(points) < 0
+
+    @property
+    def center(self):
+        """The deepest point of ``D``: the minimiser of ``d`` in ``X``."""
+        if "center" not in self._cache:
+            b = self.region.bounds_float() if self.region.is_box else None
+            x0 = b.mean(axis=1) if b is not None else np.zeros(len(self.states))
+            res = optimize.minimize(lambda x: float(self.level_value(x)), digits.perturbed(x0), method="Nelder-Mead",
+                                    options={"xatol": 1e-12, "fatol": 1e-14, "maxiter": 20000})
+            if not res.fun < 0:
+                raise SSMCError(f"{self.name}: the unsafe set is empty (min of d over X is {res.fun})")
+            self._cache["center"] = res.x
+        return self._cache["center"]
+
+    def _exit_radii(self, c, U):
+        """Distance from ``c`` along each row ``u`` of ``U`` to the boundary of the box ``X``."""
+        b = self.region.bounds_float()
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r_hi = np.where(U > 0, (b[None, :, 1] - c[None, :]) / U, np.inf)
+            r_lo = np.where(U < 0, (b[None, :, 0] - c[None, :]) / U, np.inf)
+        return np.min(np.minimum(r_hi, r_lo), axis=1)
+
+    def boundary_points(self, count=2000):
+        """Points of ``dD`` by ray casting from :attr:`center` (bisection on ``d``).
+
+        Raises ``ValueError`` if some ray crosses ``dD`` more than once (``D`` not star-shaped
+        about its center), since the samples would then miss part of the boundary.
+        """
+        key = ("boundary", count)
+        if key in self._cache:
+            return self._cache[key]
+        n = len(self.states)
+        c = self.center
+        U = _fibonacci_directions(n, count)
+        rmax = (self._exit_radii(c, U) if self.region.is_box else np.full(len(U), 10.0)) * (1 - 1e-12)
+        k = 200
+        frac = np.linspace(0, 1, k)
+        R = rmax[:, None] * frac[None, :]                       # (count, k) radii
+        P = c[None, None, :] + R[..., None] * U[:, None, :]      # (count, k, n) points
+        vals = self.level_value(P)
+        vals = np.where(np.isfinite(vals), vals, 1.0)
+        neg = vals < 0
+        changes = np.diff(neg.astype(int), axis=1) != 0
+        nchange = changes.sum(axis=1)
+        if np.any(nchange > 1):
+            bad = int(np.flatnonzero(nchange > 1)[0])
+            raise SSMCError(f"{self.name}: not star-shaped about {c.tolist()}; ray {U[bad].tolist()} crosses dD {int(nchange[bad])} times")
+        first = np.argmax(changes, axis=1)
+        lo = R[np.arange(count), first]
+        hi = R[np.arange(count), first + 1]
+        reaches = nchange == 0                                   # D extends to dX along this ray
+        for _ in range(60):                                      # vectorised bisection on d(c + r u)
+            mid = 0.5 * (lo + hi)
+            vm = self.level_value(c[None, :] + mid[:, None] * U)
+            inside = np.isfinite(vm) & (vm < 0)
+            lo = np.where(inside, mid, lo)
+            hi = np.where(inside, hi, mid)
+        r = np.where(reaches, rmax, 0.5 * (lo + hi))
+        pts = c[None, :] + r[:, None] * U
+        out = np.array(pts)
+        self._cache[key] = out
+        return out
+
+    def min_norm_sq(self, count=400):
+        """``c4 = min over dD of ||x||^2``, by SLSQP from the best boundary samples.
+
+        Returns ``(c4, x_star, certificate)``.  The certificate holds the constraint residual
+        ``|d(x*)|``, the Lagrange multiplier ``nu`` of ``2 x* = nu grad d(x*)``, the stationarity
+        residual, and the smallest ``||x||^2`` over all boundary samples, which must not fall
+        below ``c4``.
+        """
+        samples = self.boundary_points(count)
+        sq = np.sum(samples ** 2, axis=1)
+        starts = samples[np.argsort(sq)[:5]]
+        best = None
+        for s in starts:
+            res = optimize.minimize(lambda x: float(x @ x), digits.perturbed(s), jac=lambda x: 2 * x, method="SLSQP",
+                                    constraints=[{"type": "eq", "fun": lambda x: float(self.level_raw(x)),
+                                                  "jac": lambda x: np.asarray(self.level_grad(x), dtype=float)}],
+                                    options={"ftol": 1e-15, "maxiter": 500})
+            # SLSQP may stop on its iteration limit at the minimum (ftol is at rounding level);
+            # the KKT certificate below, not the optimiser's flag, decides
+            feasible = np.isfinite(res.fun) and abs(float(self.level_raw(res.x))) < 1e-9 and self.region.contains(res.x)
+            if feasible and (best is None or res.fun < best.fun):
+                best = res
+        if best is None:
+            raise RuntimeError(f"{self.name}: the c4 optimisation did not converge")
+        x = best.x
+        gd = np.asarray(self.level_grad(x), dtype=float)
+        nu = float(2 * x @ gd / (gd @ gd))
+        cert = {
+            "constraint_residual": abs(float(self.level_raw(x))),
+            "multiplier": nu,
+            "stationarity_residual": float(np.linalg.norm(2 * x - nu * gd)),
+            "inside_X": bool(self.region.contains(x)),
+            "min_over_samples": float(sq.min()),
+            "samples": int(len(samples)),
+        }
+        # the conditions of the certificate, each with what it means when it fails
+        cert["failed"] = [why for ok, why in (
+            (cert["constraint_residual"] < 1e-9, "the point is not on dD to 1e-9"),
+            (cert["stationarity_residual"] < 1e-6, "2x is not a multiple of grad d there (stationarity "
+                                                    "residual above 1e-6: a corner or kink of dD?)"),
+            (cert["min_over_samples"] >= float(best.fun) - 1e-9, "a sample of dD lies closer to the origin"),
+            (cert["inside_X"], "the point is not inside X")) if not ok]
+        cert["holds"] = not cert["failed"]
+        return float(best.fun), x, cert
+
+
+class ControlBarrierFunction:
+    """``B(x) = B_in(x)`` on ``X`` and ``-eps_B`` elsewhere, with unsafe set ``D = {x in X: d < 0}``.
+
+    Parameters
+    ----------
+    states : sequence of sympy.Symbol
+        The state symbols (real).
+    inner : sympy expression
+        ``B_in``, the barrier inside ``X``: ``C^2`` there, and meeting ``-eps`` with zero first
+        and second derivatives on ``dX``, so that ``W0`` is ``C^2``.
+    region : Region
+        ``X``, a box whose closure excludes the origin.
+    eps : number
+        ``eps_B > 0``, the barrier's constant value ``-eps`` outside ``X``.
+    unsafe_level : sympy expression
+        The level ``d`` of ``D = {x in X : d(x) < 0}`` (the paper's ``h - 4``); ``D`` must lie
+        inside ``X``.
+
+    Raises
+    ------
+    SSMCError
+        When the construction cannot take it, naming the fault: ``X`` not a box or its closure
+        containing the origin, ``D`` reaching ``dX``, ``B_in`` not ``C^2`` or not meeting ``-eps``
+        smoothly, ``eps`` not a positive constant, or symbols other than the states.
+    """
+
+    def __init__(self, states, inner, region: Region, eps, unsafe_level):
+        self.states, sub = real_states(states)
+        self.inner = as_real(sp.sympify(inner), sub)
+        unsafe_level = as_real(unsafe_level, sub)
+        self.region = region
+        self.eps = sp.sympify(eps)
+        if self.eps.free_symbols or not self.eps.is_real or not float(self.eps) > 0:
+            raise SSMCError(f"eps: the CBF must equal a negative constant -eps outside X, got eps = {eps}")
+        if tuple(region.states) != self.states:
+            raise SSMCError(f"region: {region.name} is defined on {list(region.states)}, the CBF on "
+                            f"{list(self.states)}; use the same state symbols")
+        check_symbols("CBF", self.inner, self.states)
+        check_symbols("unsafe_level", unsafe_level, self.states)
+        check_symbols(region.name, sp.Matrix(list(region.constraints)), self.states)
+        digits.protect(self.inner, self.eps, unsafe_level)   # the geometry stays exact (ssmc.digits)
+        self.unsafe = UnsafeSet(states, unsafe_level, region)
+        self.split = Split(self.inner, -self.eps)
+        self._check_construction()
+
+    def _check_construction(self, budget=None):
+        """The refusals of the construction (Section IV): ``X`` a box whose closure excludes the
+        origin, ``D`` inside ``X``, ``B_in`` C^2 in ``X`` and meeting ``-eps`` with its first two
+        derivatives on ``dX``.  Each failure is an :class:`SSMCError` naming the fault."""
+        reg = self.region
+        b = reg.require_box("the construction of W0 (c3 and the join of B at dX)")
+        if np.all((b[:, 0] <= 0) & (b[:, 1] >= 0)):
+            raise SSMCError(f"{reg.name}: its closure {reg!r} contains the origin; the construction needs the "
+                            "origin outside [X] (B is constant outside X, so grad W0(0) = 0 only then). "
+                            "Choose X around D and away from the origin")
+        faces = _face_samples(b, budget)
+        fd = lambdify([self.states], self.unsafe.level, "numpy")
+        self._check_D_sampled(faces, fd)
+        self._check_D_optimised(faces, fd, b)
+        self._check_join(faces, b)
+
+    def _not_inside(self, value, q, how):
+        """Refuse a ``D`` that reaches ``dX``: its level ``d = value <= 0`` at ``q``, found ``how``."""
+        reg = self.region
+        raise SSMCError(f"D: not inside {reg.name}: its level d = {value:.4g} <= 0 at x = {rounded(q, 6)}, "
+                        f"next to d{reg.name} ({how}); the part of D outside {reg.name} would count as safe. "
+                        f"Shrink D or enlarge {reg.name} so that d > 0 as d{reg.name} is approached")
+
+    def _check_D_sampled(self, faces, fd):
+        """``D`` inside ``X``, sampled: ``d > 0`` on every face of ``X`` moved inside by a small and
+        a tiny inset."""
+        for inset in (1e-3, 1e-6):
+            for v, Q in _at_faces(faces, fd, inset):
+                bad = np.isfinite(v) & (v <= 0)
+                if np.any(bad):
+                    self._not_inside(float(v[bad][0]), Q[int(np.argmax(bad))], f"sampled: {len(Q)} points of the face")
+
+    def _check_D_optimised(self, faces, fd, b):
+        """``D`` inside ``X``, optimised: a sample can pass beside a thin ``D`` that pokes out of
+        ``X``, so ``d`` is minimised over each face (just inside it), from the 4 lowest samples of
+        the face (multistart)."""
+        from scipy import optimize
+
+        n = len(b)
+        for (v, Q), (P, direction) in zip(_at_faces(faces, fd, 1e-6), faces):
+            i = int(np.flatnonzero(direction)[0])
+            free = [j for j in range(n) if j != i]
+            if not free:
+                continue
+            vv = np.where(np.isfinite(v), v, np.inf)
+
+            def d_on_face(y, Q0=Q[0], free=free):
+                z = np.array(Q0, dtype=float)
+                z[free] = y
+                with np.errstate(all="ignore"):
+                    val = float(fd(z))
+                return val if np.isfinite(val) else 1e300
+            for s0 in Q[np.argsort(vv)[:4]]:
+                res = optimize.minimize(d_on_face, s0[free], method="L-BFGS-B",
+                                        bounds=[(b[j, 0], b[j, 1]) for j in free], options={"maxiter": 200})
+                if res.fun <= 0:
+                    z = np.array(Q[0], dtype=float)
+                    z[free] = res.x
+                    self._not_inside(float(res.fun), z, f"optimised: the minimum of d over the face {self.states[i]} = "
+                                     f"{b[i, 0 if direction[i] > 0 else 1]:g}, from its 4 lowest samples")
+
+    def _check_join(self, faces, b):
+        """``B_in`` C^2 inside ``X``, meeting ``B = -eps`` with zero first and second derivatives on
+        ``dX`` (the join is C^2): the worst value of each at the faces' samples is :attr:`join`."""
+        reg = self.region
+        # B_in must be C^2 inside X ...
+        require_smooth(self.inner, self.states, b, refused=f"CBF: B_in is not C^2 in {reg.name} (W0 must be two "
+                       "times continuously differentiable, Assumption 1)",
+                       undecided="CBF: could not decide whether B_in is C^2", fix="use a smooth expression",
+                       stacklevel=4)
+        # ... and meet B = -eps with zero first and second derivatives on dX (the join is C^2)
+        grad = [classical(sp.diff(self.inner, x)) for x in self.states]
+        hess = [classical(sp.diff(g, x)) for g in grad for x in self.states]
+        eps = float(self.eps)
+        funs = [("value B_in + eps", lambdify([self.states], self.inner + self.eps, "numpy")),
+                ("gradient", lambdify([self.states], grad, "numpy")),
+                ("Hessian", lambdify([self.states], hess, "numpy"))]
+        self.join = {}
+        for label, fun in funs:
+            worst = []
+            for inset in (1e-4, 1e-6):
+                vals = [np.abs(np.atleast_2d(v.T if v.ndim > 1 else v[:, None])) for v, _ in _at_faces(faces, fun, inset)]
+                allv = np.concatenate([np.nan_to_num(np.max(v, axis=1), nan=0.0) for v in vals])
+                pts = np.concatenate([Q for _, Q in _at_faces(faces, fun, inset)])
+                worst.append((float(allv.max()), pts[int(np.argmax(allv))]))
+            (big, _), (small, q) = worst
+            self.join[label] = small
+            scale = 1e-9 * max(1.0, eps)
+            if small > scale and small > 0.2 * big:
+                raise SSMCError(f"CBF: B_in does not join B = -eps = {-eps:.6g} smoothly on d{reg.name}: its "
+                                f"{label} is {small:.4g} (not vanishing) at x = {rounded(q, 6)}, just "
+                                f"inside d{reg.name}; W0 must be C^2 across d{reg.name}. Use a barrier that tends "
+                                f"to -eps with its first two derivatives, e.g. exp(-h) - exp(-c) with h -> oo on "
+                                f"d{reg.name}")
+
+    @property
+    def expr(self):
+        return self.split.piecewise(self.region)
+
+    def check_conditions(self, system: UncertainSystem, grid=None, tol=1e-9, budget=None):
+        """The three CBF conditions of Romdlony and Jayawardhana, on a grid over ``X``.
+
+        (i) ``B > 0`` on ``D``; (ii) ``grad B . g = 0  =>  grad B . f <= 0`` off ``D``;
+        (iii) ``{B <= 0}`` is not empty.  (ii) is tested at grid points where
+        ``||grad B . g||`` is below ``1e-6 * max ||grad B . g||`` and at the exact zeros the
+        caller passes in ``grid``.  Without ``grid`` the points are a grid over ``X`` (201 per
+        axis for n = 2, 41 for n = 3) or, beyond the point budget (:mod:`ssmc.sampling`),
+        quasi-random points; each result says how many points it used.
+        """
+        if grid is None:
+            k = 41 if len(self.states) == 3 else 201
+            pts, info = sampling.points(self.region.require_box("the CBF conditions' sample of X"), k - 2, budget,
+                                        interior=True)
+        else:
+            pts, info = np.asarray(grid), {"kind": "given", "points": len(grid)}
+        Bf = SplitFunction(self.split, self.states, self.region)
+        gradB = Split(sp.Matrix([self.inner]).jacobian(self.states), sp.zeros(1, len(self.states)))
+        LgB = SplitFunction(gradB.map(lambda M: M * system.g), self.states, self.region)
+        LfB = SplitFunction(gradB.map(lambda M: M * system.f), self.states, self.region)
+        # (i) on points of D away from dD by more than rounding (B = 0 exactly on dD)
+        inD = self.unsafe.level_value(pts) < -1e-9
+        Bv = Bf(pts)
+        i_holds = bool(np.all(Bv[inD] > 0)) if np.any(inD) else True
+        gB = SplitFunction(gradB, self.states, self.region)
+        inX = self.region.contains(pts)
+
+        def scale(p):
+            # grad B is flat near dX (exp(-h)); normalising by ||grad B|| keeps the test meaningful there
+            return np.maximum(np.linalg.norm(gB(p).reshape(len(p), -1), axis=1), 1e-300)
+
+        def lg_hat(p):
+            return LgB(p).reshape(len(p), -1) / scale(p)[:, None]
+        cand = pts[inX & ~inD]
+        vals = np.linalg.norm(lg_hat(cand), axis=1)
+        seeds = cand[np.argsort(vals)[: max(100, len(cand) // 50)]]
+        zeros = project_to_zero_set(lg_hat, None, seeds, tol=1e-9)
+        # where ||grad B|| underflows (exp(-h) below ~1e-280) B is numerically constant: skip
+        zeros = zeros[self.region.contains(zeros) & ~self.unsafe.contains(zeros) & (scale(zeros) > 1e-280)]
+        lf = LfB(zeros).reshape(len(zeros)) / scale(zeros) if len(zeros) else np.array([])
+        worst = float(lf.max()) if len(lf) else None
+        ii_holds = worst is None or worst <= tol
+        B0 = float(Bf(np.zeros(len(self.states))))
+        return {
+            "i_B_positive_on_D": {"holds": i_holds, "min_B_on_D": float(Bv[inD].min()) if np.any(inD) else None,
+                                  "points": int(np.sum(inD)), "sample": info},
+            "ii_LgB_zero_implies_LfB_nonpositive": {"holds": bool(ii_holds), "zero_points": int(len(zeros)),
+                                                    "max_LfB_over_norm_gradB": worst, "sample": info},
+            "iii_sublevel_nonempty": {"holds": B0 <= 0, "B_at_origin": B0},
+        }
+
+
+def _face_samples(b, budget=None):
+    """Samples of every face of the box ``b`` (n, 2): ``(points, inward)`` per face, ``inward`` the
+    face's inward normal times the box's width across it."""
+    n = len(b)
+    width = b[:, 1] - b[:, 0]
+    side = sampling.grid_side(41, n - 1, sampling.resolve_budget(budget) // (4 * n)) if n > 1 else 1
+    faces = []
+    for i in range(n):
+        for s_ in (0, 1):
+            axes = [np.linspace(b[j, 0], b[j, 1], side + 2)[1:-1] for j in range(n) if j != i]
+            mesh = np.meshgrid(*axes, indexing="ij") if axes else []
+            P = np.zeros((mesh[0].size if axes else 1, n))
+            others = [j for j in range(n) if j != i]
+            for j, mm in zip(others, mesh):
+                P[:, j] = mm.ravel()
+            P[:, i] = b[i, s_]
+            inward = np.zeros(n)
+            inward[i] = 1.0 if s_ == 0 else -1.0
+            faces.append((P, inward * width[i]))
+    return faces
+
+
+def _at_faces(faces, fun, inset):
+    """``(values, points)`` of ``fun`` (of the state's columns) at each face's samples moved inside
+    by ``inset`` times its width."""
+    vals = []
+    for P, direction in faces:
+        Q = P + inset * direction
+        with np.errstate(all="ignore"):
+            v = np.asarray(fun(Q.T), dtype=float)
+        vals.append((np.broadcast_to(v, (len(Q),) + v.shape[1:]) if v.ndim <= 1 else v.T, Q))
+    return vals
