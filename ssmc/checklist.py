@@ -21,7 +21,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from . import codegen, sampling
+from . import codegen, manifold_checks, sampling
 from .digits import rounded
 from .tables import fmt_number
 
@@ -222,7 +222,7 @@ def _a1_item4_record(i, s):
 # --- Assumption 2, g0 and the critical points of W0 -------------------------------------------
 
 def _components(s):
-    return s.manifold.components(budget=s.budget)
+    return manifold_checks.components(s.manifold, budget=s.budget)
 
 
 def _a2_row(con, s):
@@ -241,7 +241,7 @@ def _a2_record(con, s):
 
 
 def _g0(s):
-    return s.manifold.g0_singularity(budget=s.budget)
+    return manifold_checks.g0_singularity(s.manifold, budget=s.budget)
 
 
 def _g0_row(g0, s):

@@ -10,6 +10,7 @@ import math
 import numpy as np
 import sympy as sp
 
+from . import manifold_checks, zero_set
 from .digits import rounded
 from .paper_row import Row, agree
 
@@ -154,8 +155,8 @@ def _nominal_runs(ex):
 def _zero_set(ex):
     """Assumption 2 (S_sf connected) and dW0/dt on S_sf."""
     rows = []
-    arcs = ex.manifold.zero_set_arcs()
-    iso = ex.manifold.spurious_arcs()
+    arcs = zero_set.zero_set_arcs(ex.manifold)
+    iso = zero_set.spurious_arcs(ex.manifold)
     ends = "; ".join(f"from {tuple(rounded(p['start'], 4))} to {tuple(rounded(p['end'], 4))}"
                      for p in iso)
     rows.append(Row("ex2.assumption2", "Ex. 2 / Assumption 2: S_sf connected with F = {W0 > -eta}", "connected",
@@ -176,7 +177,7 @@ def _zero_set(ex):
 def _g0_and_p1(ex):
     """g0 non-singular (Section III-B) and whether P.1 keeps x out of D (Lemma 1)."""
     rows = []
-    sing = ex.manifold.g0_singularity()
+    sing = manifold_checks.g0_singularity(ex.manifold)
     sp_ = np.asarray(sing["singular_points"])
     where = (f"singular on a curve in X \\ F: {sing['count']} grid cells with x1 in [{sp_[:, 0].min():.3f}, "
              f"{sp_[:, 0].max():.3f}], x2 in [{sp_[:, 1].min():.3f}, {sp_[:, 1].max():.3f}]") if len(sp_) else "non-singular"
