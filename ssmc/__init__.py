@@ -42,6 +42,10 @@ _API = {
     "UnitSMC": "control",
     # the checks of a design
     "check_design": "checks",
+    "connectivity": "manifold_checks",
+    "components": "manifold_checks",
+    "g0_singularity": "manifold_checks",
+    "zero_set_arcs": "zero_set",
     "design_hypotheses": "hypotheses",
     "failed_hypotheses": "hypotheses",
     "auto_transient": "design",
