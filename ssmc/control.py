@@ -28,7 +28,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import digits
-from .codegen import MODE_NOMINAL, MODE_ROBUST, MODE_SMC
+from .loop_codes import MODE_NOMINAL, MODE_ROBUST, MODE_SMC
 from .errors import check_number, SSMCError
 from .transient import TrigTransient
 
@@ -36,7 +36,7 @@ from .transient import TrigTransient
 class LoopArgs(NamedTuple):
     """The controller's arguments of the generated ``run`` and ``closed_loop``.
 
-    ``mode``: :data:`ssmc.codegen.MODE_NOMINAL`, ``MODE_ROBUST`` or ``MODE_SMC`` (0, 1, 2);
+    ``mode``: :data:`ssmc.loop_codes.MODE_NOMINAL`, ``MODE_ROBUST`` or ``MODE_SMC`` (0, 1, 2);
     ``q``: the gain margin of Lemma 1 (1.0 for the nominal controller, where it is unused);
     ``pa``, ``pb``, ``pc`` (length ``m``) and ``tf``: the planned transient ``phi(t) = pa + pb
     cos t + pc sin t`` for ``t < tf`` (zeros and 0.0 unless robust).

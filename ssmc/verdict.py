@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import codegen
+from . import loop_codes
 from .errors import SSMCError
 
 #: The convergence radius as a fraction of the distance from the origin to ``X``.
@@ -105,7 +105,7 @@ def classify(status, entered, final_norm, radius, ended_outside=False, tail_move
     final_norm = np.asarray(final_norm, dtype=float)
     rest = False if tail_moved is None else stalled(final_norm, tail_moved, radius)
     v = np.where((final_norm <= radius) & ~np.asarray(rest, dtype=bool), SAFE_CONVERGED, NOT_CONVERGED)
-    v = np.where((status == codegen.STATUS_DIVERGED) | np.asarray(ended_outside, dtype=bool), DIVERGED, v)
-    v = np.where((status == codegen.STATUS_NONFINITE) | (status == codegen.STATUS_SINGULAR), NUMERICAL_FAILURE, v)
+    v = np.where((status == loop_codes.STATUS_DIVERGED) | np.asarray(ended_outside, dtype=bool), DIVERGED, v)
+    v = np.where((status == loop_codes.STATUS_NONFINITE) | (status == loop_codes.STATUS_SINGULAR), NUMERICAL_FAILURE, v)
     v = np.where(entered, ENTERED_D, v)
     return v if v.ndim else int(v)

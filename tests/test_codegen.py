@@ -69,17 +69,17 @@ def test_generated_sources_parse_without_markers(ex2, ex3, three):
 
 def test_template_text_is_part_of_the_cache_key(ex2, monkeypatch):
     key = codegen.model_key(ex2.manifold)
-    assert codegen.TEMPLATE_SOURCE == TEMPLATE.read_text()
-    monkeypatch.setattr(codegen, "TEMPLATE_SOURCE", codegen.TEMPLATE_SOURCE + "\n# edited\n")
+    assert codegen.fill.TEMPLATE_SOURCE == TEMPLATE.read_text()
+    monkeypatch.setattr(codegen.fill, "TEMPLATE_SOURCE", codegen.fill.TEMPLATE_SOURCE + "\n# edited\n")
     assert codegen.model_key(ex2.manifold) != key
     monkeypatch.undo()
     assert codegen.model_key(ex2.manifold) == key
-    monkeypatch.setattr(codegen, "CLOSED_FORM_M", 0)
+    monkeypatch.setattr(codegen.snippets, "CLOSED_FORM_M", 0)
     assert codegen.model_key(ex2.manifold) != key
 
 
 def test_fill_checks_the_markers():
-    src = codegen.TEMPLATE_SOURCE
+    src = codegen.fill.TEMPLATE_SOURCE
     const = {"N": "2", "M": "1", "E_SIZE": "7", "DY_SIZE": "7", "F_LEVEL": "0.0"}
     blocks = set(re.findall(r"^ *# @begin (\w+)$", src, re.M))
     snippets = {name: [] for name in set(re.findall(r"^ *(?:pass  )?# @insert (\w+)$", src, re.M)) - blocks}
@@ -331,11 +331,11 @@ def test_three_inputs_singular_g0(three):
 
 
 def test_general_path_agrees_with_the_closed_forms(ex3, three, monkeypatch, tmp_path):
-    """Lowering codegen.CLOSED_FORM_M makes the m = 2 problem use Gaussian elimination too."""
+    """Lowering codegen.snippets.CLOSED_FORM_M makes the m = 2 problem use Gaussian elimination too."""
     monkeypatch.setenv("SSMC_CACHE_DIR", str(tmp_path))
     man = ex3.manifold
     closed = codegen.load(man, "python")
-    monkeypatch.setattr(codegen, "CLOSED_FORM_M", 0)
+    monkeypatch.setattr(codegen.snippets, "CLOSED_FORM_M", 0)
     general = codegen.load(man, "python")
     assert general is not closed and "solve(_A, _rhs" in Path(general.__file__).read_text()
     rng = np.random.default_rng(5)

@@ -454,7 +454,7 @@ def test_a_full_cache_falls_back_and_leaves_no_partial_file(tmp_path, monkeypatc
 def test_a_cache_that_fills_during_a_write_falls_back_and_removes_the_partial_file(tmp_path, monkeypatch, capfd):
     # the free-space check passed, the disk filled meanwhile: the module's write fails half-way
     with _full_tmpfs(tmp_path, size="1m", leave=16384) as mnt:
-        monkeypatch.setattr(codegen, "MIN_FREE_BYTES", 0)
+        monkeypatch.setattr(codegen.store, "MIN_FREE_BYTES", 0)
         s = _run_with_cache(monkeypatch, mnt / "cache")
         assert s.steps == 500
         err = capfd.readouterr().err
