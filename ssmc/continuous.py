@@ -74,7 +74,7 @@ class ClosedLoop:
         xdot, u, un, sigma, phi, aux = (np.zeros_like(v) for v in self._out)
         rc = self._mod.closed_loop(float(t), x, a.mode, a.pa, a.pb, a.pc, a.tf, a.q, a.gamma, self._eps, self._mu,
                                    1.0 if self.disturbance else 0.0, a.boundary_layer, xdot, u, un, sigma, phi, aux)
-        if rc == 2:
+        if rc == codegen.STATUS_SINGULAR:
             raise SSMCError(f"g0 is singular at t = {float(t)}, x = {x.tolist()}")
         return {"xdot": xdot, "u": u, "u_nom": un, "sigma": sigma, "phi": phi, "gain": float(aux[0]),
                 "err": float(aux[1])}
@@ -89,7 +89,7 @@ class ClosedLoop:
         _, u, un, sigma, phi, aux = self._out
         rc = self._mod.closed_loop(float(t), x, a.mode, a.pa, a.pb, a.pc, a.tf, a.q, a.gamma, self._eps, self._mu,
                                    1.0 if self.disturbance else 0.0, a.boundary_layer, out, u, un, sigma, phi, aux)
-        if rc == 2:
+        if rc == codegen.STATUS_SINGULAR:
             raise SSMCError(f"g0 is singular at t = {float(t)}, x = {np.asarray(x).tolist()}")
         self.nfev += 1
         return out

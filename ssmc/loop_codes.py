@@ -1,9 +1,10 @@
 """The codes the generated loop and the Python that reads it share: controller mode, run status, statistics.
 
-The loop (:mod:`ssmc.loop_template`) writes these codes; the readers (:mod:`ssmc.simulation`,
-:mod:`ssmc.batch`, :mod:`ssmc.verdict`) compare with these names, re-exported by
-:mod:`ssmc.codegen`.  The text of this file is part of the cache key of the generated modules
-(:func:`ssmc.codegen.model_key`).
+The loop (:mod:`ssmc.loop_template`) imports the mode and status codes by name; numba reads a
+module-level integer as a compile-time constant, so a named code compiles to the same machine
+code as the bare number.  The readers (:mod:`ssmc.simulation`, :mod:`ssmc.batch`,
+:mod:`ssmc.verdict`) compare with the same names, re-exported by :mod:`ssmc.codegen`.  The text
+of this file is part of the cache key of the generated modules (:func:`ssmc.codegen.model_key`).
 """
 
 #: The controller a run uses (``LoopArgs.mode``): the nominal law, the robust law with its

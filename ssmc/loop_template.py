@@ -14,6 +14,9 @@
   :func:`closed_loop` reuses at its ``# @insert NAME``, so the vector field is the loop's step
   by construction (the marker lines themselves are dropped).
 
+The codes of controller mode and run status are the names of :mod:`ssmc.loop_codes`, which
+numba reads as compile-time constants (the same machine code as the bare numbers).
+
 This file is also an ordinary module: :func:`sontag_numerator` is the one source of the
 Sontag-like law, called by the generated loop and importable as plain Python
 (``from ssmc.loop_template import sontag_numerator``); imported directly, ``jit`` is the
@@ -28,6 +31,8 @@ import numpy as np
 
 # the backend's decorator: the generator rewrites this import (numba.njit for the compiled loop)
 from ssmc.codegen_runtime import jit_python as jit
+from ssmc.loop_codes import (MODE_NOMINAL, MODE_ROBUST, STATUS_CONVERGED, STATUS_DIVERGED, STATUS_NONFINITE,
+                             STATUS_OK, STATUS_SINGULAR, STATUS_UNSAFE_STOP)
 
 # placeholders: the generator writes the problem's values
 N = 0
@@ -203,7 +208,7 @@ def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, di
     last_out = -1
     max_u = 0.0
     min_level = math.inf
-    status = 0
+    status = STATUS_OK
     steps = 0
     max_rise = -math.inf
     W_prev = math.nan
@@ -234,7 +239,7 @@ def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, di
         if dist_scale != 0.0:
             pass  # @insert disturbance
             # @insert disturbance_scale
-        if mode == 1 and _t < tf:
+        if mode == MODE_ROBUST and _t < tf:
             _cos = math.cos(_t)
             _sin = math.sin(_t)
             # @insert phi
@@ -286,7 +291,7 @@ def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, di
         gain = 0.0
         _err = 0.0
         # @insert u_is_u_nom
-        if mode != 0:
+        if mode != MODE_NOMINAL:
             # g0 = (d sigma/dx) g; s = g0^T (sigma - phi), the transpose of the paper's row vector
             # sigma_bar_sf; v = (d sigma/dx)(f + g u_nom)
             # @insert g0_s_v
@@ -302,7 +307,7 @@ def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, di
             elif g0_flip < 0 and _gdet * g0_sign0 < 0.0:
                 g0_flip = k
             if _singular:
-                status = 2
+                status = STATUS_SINGULAR
                 steps = k
                 break
             # @insert g0_solve
@@ -319,7 +324,7 @@ def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, di
                 pass  # @insert u_robust
         # @end control
         # reaching: sigma - phi inside the band one Euler step can cross
-        if mode != 0 and _err > band_factor * dt * math.sqrt(_ng) * gain:
+        if mode != MODE_NOMINAL and _err > band_factor * dt * math.sqrt(_ng) * gain:
             last_out = k
         # @insert max_u
         # Theorem 1: W0 decreases from t_f on (the largest one-step rise is recorded)
@@ -341,12 +346,12 @@ def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, di
         if k == nsteps:
             break
         if stop_unsafe and entered == 1:
-            status = 4
+            status = STATUS_UNSAFE_STOP
             break
         if conv_tol > 0.0:
             # @insert norm2_x
             if math.sqrt(_nx) < conv_tol:
-                status = 3
+                status = STATUS_CONVERGED
                 break
         # @begin xdot
         # x' = f + g ((I + Delta_g) u + delta)
@@ -359,19 +364,19 @@ def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, di
         # @insert euler
         # @insert path
         if not _x_finite:
-            status = 1
+            status = STATUS_NONFINITE
             steps = k + 1
             break
         # escape: the state left the box div_lo < x < div_hi (diverged; see ssmc.verdict)
         # @insert in_box
         if not _in_box:
-            status = 5
+            status = STATUS_DIVERGED
             steps = k + 1
             break
     # @insert store_state
     # @insert norm2_x
     # @insert tail_moved
-    # the loop's findings, in the order of ssmc.codegen.STATS
+    # the loop's findings, in the order of ssmc.loop_codes.STATS
     # @insert stats
     return x
 
@@ -382,18 +387,19 @@ def closed_loop(_t, x, mode, pa, pb, pc, tf, q, gamma, eps, mu, dist_scale, bl, 
 
     Writes the vector field x' into xdot (N) and u, u_nom, sigma, phi into the arrays of
     length M; aux[0] = gain, aux[1] = ||sigma - phi|| (both 0 for the nominal controller,
-    mode 0).  Returns 0, or 2 if g0 is singular (then nothing is written)."""
+    MODE_NOMINAL).  Returns STATUS_OK, or STATUS_SINGULAR if g0 is singular (then nothing is
+    written)."""
     # @insert load_state
     # @insert load_phi
     _pow2, _inv_one_mu = exact_reciprocal(1.0 + mu)
     # @insert work_arrays
-    status = 0
+    status = STATUS_OK
     g0_min = math.inf   # run()'s record of g0 along the run, unused here
     g0_min_step = -1
     g0_sign0 = 0.0
     g0_start = math.nan
     g0_flip = -1
-    for k in range(1):   # the body of run()'s loop, once: a singular g0 breaks out with status 2
+    for k in range(1):   # the body of run()'s loop, once: a singular g0 breaks out with STATUS_SINGULAR
         # @insert evaluate
         # @insert control
         # @insert xdot

@@ -29,7 +29,7 @@ from .. import digits
 from ..errors import SSMCError
 
 #: Bump when the template changes so stale cached modules are never used.
-TEMPLATE_VERSION = "12"
+TEMPLATE_VERSION = "13"
 
 
 class ModuleCache:
