@@ -42,7 +42,7 @@ DY_SIZE = 0
 F_LEVEL = -math.inf
 
 # the pieces as separate functions (array in, array out) for callers outside the loop:
-# dyn(_t, x, out), energy_inner(x, out), energy_outer(x, out), in_region(x), unsafe_level(x)
+# dyn(_t, x, out), energy_inner(x, out), energy_outer(x, out), in_region(x)
 # @insert functions
 
 

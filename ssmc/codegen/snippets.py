@@ -31,8 +31,8 @@ _STATS_LOCALS = {"entered": "entered", "first_unsafe_step": "first_unsafe", "las
 
 
 def functions(manifold, subs):
-    """The array functions ``dyn``, ``energy_inner``, ``energy_outer``, ``in_region`` and
-    ``unsafe_level`` (for callers outside the loop; ``run`` does not call them).
+    """The array functions ``dyn``, ``energy_inner``, ``energy_outer`` and ``in_region`` (for
+    callers outside the loop; ``run`` does not call them).
 
     Parameters
     ----------
@@ -44,7 +44,7 @@ def functions(manifold, subs):
     Returns
     -------
     list of str
-        The source lines of the five functions, for the template's ``# @insert functions``.
+        The source lines of the four functions, for the template's ``# @insert functions``.
     """
     sys_ = manifold.system
     n, m = sys_.n, sys_.m
@@ -61,9 +61,6 @@ def functions(manifold, subs):
     src += ["", "", "@jit", "def in_region(x):", unpack]
     src += block(cons, [f"_r{k}" for k in range(len(cons))], subs)
     src += ["    return " + " and ".join(f"(_r{k} < 0.0)" for k in range(len(cons)))]
-    src += ["", "", "@jit", "def unsafe_level(x):", unpack]
-    src += block([manifold.energy.cbf.unsafe.level], ["_d"], subs)
-    src += ["    return _d"]
     return src
 
 
