@@ -191,8 +191,7 @@ def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, di
     x = x0.copy()
     _t_end = (k0 + nsteps) * dt if dt_last == dt else (k0 + nsteps - 1) * dt + dt_last
     _path = 0.0
-    # @insert load_state
-    # @insert load_phi
+    # @insert load
     # @insert load_box
     # the state where the last tenth of the run begins: a run still approaching the origin moves
     # over that stretch, one at rest does not (ssmc.verdict: a stall is never converged)
@@ -238,7 +237,6 @@ def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, di
         # @insert dynamics
         if dist_scale != 0.0:
             pass  # @insert disturbance
-            # @insert disturbance_scale
         if mode == MODE_ROBUST and _t < tf:
             _cos = math.cos(_t)
             _sin = math.sin(_t)
@@ -295,9 +293,8 @@ def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, di
             # g0 = (d sigma/dx) g; s = g0^T (sigma - phi), the transpose of the paper's row vector
             # sigma_bar_sf; v = (d sigma/dx)(f + g u_nom)
             # @insert g0_s_v
-            # w = g0^-1 v, z = g0^-1 phi' (the same matrix: one singularity test)
+            # w = g0^-1 v, z = g0^-1 phi' (the same matrix: one singularity test), and det g0
             # @insert g0_singular
-            # @insert g0_det
             if abs(_gdet) < g0_min:
                 g0_min = abs(_gdet)
                 g0_min_step = k
@@ -310,9 +307,8 @@ def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, di
                 status = STATUS_SINGULAR
                 steps = k
                 break
+            # w and z; ||sigma - phi||^2 and the Euclidean norms ||w||, ||z||, ||u_nom||, ||s||, ||g0||_F^2
             # @insert g0_solve
-            # ||sigma - phi||^2 and the Euclidean norms ||w||, ||z||, ||u_nom||, ||s||, ||g0||_F^2
-            # @insert norms
             _rho0 = _qw + eps * _qun + _rho
             if _pow2:   # 1 + mu = 2^k: dividing and multiplying by 2^-k give the same double
                 gain = (_rho0 + _qz + q) * _inv_one_mu
@@ -362,7 +358,6 @@ def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, di
         # @insert velocity
         # @end xdot
         # @insert euler
-        # @insert path
         if not _x_finite:
             status = STATUS_NONFINITE
             steps = k + 1
@@ -373,11 +368,9 @@ def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, di
             status = STATUS_DIVERGED
             steps = k + 1
             break
-    # @insert store_state
-    # @insert norm2_x
-    # @insert tail_moved
-    # the loop's findings, in the order of ssmc.loop_codes.STATS
-    # @insert stats
+    # the final state and its norm, how far it moved over the tail, and the loop's findings (in the
+    # order of ssmc.loop_codes.STATS)
+    # @insert finish
     return x
 
 
@@ -389,8 +382,7 @@ def closed_loop(_t, x, mode, pa, pb, pc, tf, q, gamma, eps, mu, dist_scale, bl, 
     length M; aux[0] = gain, aux[1] = ||sigma - phi|| (both 0 for the nominal controller,
     MODE_NOMINAL).  Returns STATUS_OK, or STATUS_SINGULAR if g0 is singular (then nothing is
     written)."""
-    # @insert load_state
-    # @insert load_phi
+    # @insert load
     _pow2, _inv_one_mu = exact_reciprocal(1.0 + mu)
     # @insert work_arrays
     status = STATUS_OK

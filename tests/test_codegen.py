@@ -88,7 +88,7 @@ def test_fill_checks_the_markers():
     ast.parse(out)
     assert "pass" in out                                              # empty snippets leave the pass
     with pytest.raises(ValueError, match="no snippet or block named 'nothing'"):
-        codegen.fill_template(src.replace("# @insert load_phi", "# @insert nothing", 1), const, snippets)
+        codegen.fill_template(src.replace("# @insert load_box", "# @insert nothing", 1), const, snippets)
     with pytest.raises(ValueError, match="never inserted: spare"):
         codegen.fill_template(src, const, snippets | {"spare": ["x = 1"]})
 

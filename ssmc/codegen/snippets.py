@@ -68,18 +68,18 @@ def _state_snippets(n, m):
     """Loading the state and the transient, the box test, the tail, the Euler step and the end."""
     N, M = range(n), range(m)
     S = {}
-    S["load_state"] = [f"_x{i} = x[{i}]" for i in N]
-    S["load_phi"] = [f"_pa{j} = pa[{j}]; _pb{j} = pb[{j}]; _pc{j} = pc[{j}]" for j in M]
+    S["load"] = [f"_x{i} = x[{i}]" for i in N] + [f"_pa{j} = pa[{j}]; _pb{j} = pb[{j}]; _pc{j} = pc[{j}]" for j in M]
     S["load_box"] = [f"_dlo{i} = div_lo[{i}]; _dhi{i} = div_hi[{i}]" for i in N]
     S["in_box"] = ["_in_box = " + " and ".join(f"(_dlo{i} < _x{i} < _dhi{i})" for i in N)]
-    S["norm2_x"] = ["_nx = " + sum0(f"_x{i} * _x{i}" for i in N)]
+    norm2_x = ["_nx = " + sum0(f"_x{i} * _x{i}" for i in N)]
+    S["norm2_x"] = norm2_x
     S["euler"] = [f"_x{i} = _x{i} + _h * _xd{i}" for i in N] + \
-        ["_x_finite = " + " and ".join(f"math.isfinite(_x{i})" for i in N)]
-    S["path"] = ["_path += _h * math.sqrt(" + sum0(f"_xd{i} * _xd{i}" for i in N) + ")"]
-    S["store_state"] = [f"x[{i}] = _x{i}" for i in N]
+        ["_x_finite = " + " and ".join(f"math.isfinite(_x{i})" for i in N)] + \
+        ["_path += _h * math.sqrt(" + sum0(f"_xd{i} * _xd{i}" for i in N) + ")"]
     S["save_tail"] = [f"_xt{i} = _x{i}" for i in N]
-    S["tail_moved"] = ["tail_moved = math.sqrt(" + sum0(f"(_x{i} - _xt{i}) * (_x{i} - _xt{i})" for i in N) + ")"]
-    S["stats"] = [f"stats[{i}] = {_STATS_LOCALS[name]}" for i, name in enumerate(STATS)]
+    S["finish"] = ([f"x[{i}] = _x{i}" for i in N] + norm2_x
+                   + ["tail_moved = math.sqrt(" + sum0(f"(_x{i} - _xt{i}) * (_x{i} - _xt{i})" for i in N) + ")"]
+                   + [f"stats[{i}] = {_STATS_LOCALS[name]}" for i, name in enumerate(STATS)])
     return S
 
 
@@ -119,8 +119,7 @@ def _dynamics_snippets(manifold, subs):
                                                        groups=[always, dist])
     S["dynamics"] = dyn_shared + dyn_always
     # the disturbance scale (1.0: delta as given, and the same doubles: x * 1.0 == x)
-    S["disturbance"] = dyn_dist
-    S["disturbance_scale"] = [f"_dl{j} = _dl{j} * dist_scale" for j in M]
+    S["disturbance"] = dyn_dist + [f"_dl{j} = _dl{j} * dist_scale" for j in M]
     S["phi"] = [line for j in M for line in (f"_phi{j} = _pa{j} + _pb{j} * _cos + _pc{j} * _sin",
                                              f"_dphi{j} = -_pb{j} * _sin + _pc{j} * _cos")]
     S["phi_zero"] = [line for j in M for line in (f"_phi{j} = 0.0", f"_dphi{j} = 0.0")]
@@ -175,35 +174,35 @@ def _control_snippets(n, m):
 
 
 def _g0_solves(m):
-    """``(singular test, det g0, the solves w = g0^-1 v and z = g0^-1 dphi)``: closed forms
+    """``(singular test and det g0, the solves w = g0^-1 v and z = g0^-1 dphi)``: closed forms
     for M <= :data:`CLOSED_FORM_M`, else Gaussian elimination on work arrays."""
     M = range(m)
     if m == 1 and CLOSED_FORM_M >= 1:
-        return (["_singular = not abs(_gs0_0) > 1e-300"], ["_gdet = _gs0_0"],
+        return (["_singular = not abs(_gs0_0) > 1e-300", "_gdet = _gs0_0"],
                 ["_w0 = _v0 / _gs0_0", "_z0 = _dphi0 / _gs0_0"])
     if m == 2 and CLOSED_FORM_M >= 2:
-        return (["_det = _gs0_0 * _gs1_1 - _gs0_1 * _gs1_0", "_singular = not abs(_det) > 1e-300"], ["_gdet = _det"],
+        return (["_det = _gs0_0 * _gs1_1 - _gs0_1 * _gs1_0", "_singular = not abs(_det) > 1e-300", "_gdet = _det"],
                 [line for o, b in (("_w", "_v"), ("_z", "_dphi"))
                  for line in (f"{o}0 = ({b}0 * _gs1_1 - _gs0_1 * {b}1) / _det",
                               f"{o}1 = (_gs0_0 * {b}1 - _gs1_0 * {b}0) / _det")])
     # general M: Gaussian elimination on work arrays allocated outside the loop
     return ([f"_A[{i}, {j}] = _gs{i}_{j}" for i in M for j in M] + [f"_rhs[{j}] = _v{j}" for j in M]
-            + ["_singular = not solve(_A, _rhs, _sol, _wa, _wr)"], ["_gdet = det(_A, _wd)"],
+            + ["_singular = not solve(_A, _rhs, _sol, _wa, _wr)", "_gdet = det(_A, _wd)"],
             [f"_w{j} = _sol[{j}]" for j in M] + [f"_rhs[{j}] = _dphi{j}" for j in M]
             + ["solve(_A, _rhs, _sol, _wa, _wr)   # the same A: not singular either"]
             + [f"_z{j} = _sol[{j}]" for j in M])
 
 
 def _g0_snippets(n, m):
-    """The work arrays, the singularity test and det of g0, the solves, and the norms."""
+    """The work arrays, the singularity test and det of g0, the solves and the norms after them."""
     M = range(m)
     _, Sg, _, _ = _names(n, m)
     S = {}
     S["work_arrays"] = (["_A = np.zeros((M, M))", "_rhs = np.zeros(M)", "_sol = np.zeros(M)",
                          "_wa = np.zeros((M, M))", "_wr = np.zeros(M)", "_wd = np.zeros((M, M))"]
                         if m > CLOSED_FORM_M else [])
-    S["g0_singular"], S["g0_det"], S["g0_solve"] = _g0_solves(m)
-    L = [f"_err += ({Sg[j]} - _phi{j}) ** 2" for j in M]
+    S["g0_singular"], L = _g0_solves(m)
+    L += [f"_err += ({Sg[j]} - _phi{j}) ** 2" for j in M]
     for nm, v in (("w", "_w"), ("z", "_z"), ("un", "_un"), ("s", "_s")):
         if m == 1:
             # sqrt(0.0 + v*v) == |v| exactly in binary64 with rounding to nearest unless v*v
@@ -213,7 +212,7 @@ def _g0_snippets(n, m):
         else:
             L.append(f"_q{nm} = math.sqrt(" + sum0(f"{v}{j} * {v}{j}" for j in M) + ")")
     L.append("_ng = " + sum0(f"_gs{i}_{j} * _gs{i}_{j}" for j in M for i in M))
-    S["norms"] = L
+    S["g0_solve"] = L
     return S
 
 
