@@ -2,8 +2,8 @@
 
 :func:`ssmc.codegen.generate_source` copies this file and fills it in for one problem:
 
-* the module docstring is replaced by a "generated, do not edit" line, and the ``jit`` import
-  by the backend's (``numba.njit`` or the identity);
+* the module docstring is replaced by a "generated, do not edit" line, and the import of the
+  decorators ``jit`` and ``jit_parallel`` by the backend's (numba's or the identity);
 * the constants ``N``, ``M``, ``E_SIZE``, ``DY_SIZE`` and ``F_LEVEL`` are rewritten with the
   problem's values (the ones below are placeholders);
 * every marker line ``# @insert NAME`` (or ``pass  # @insert NAME``, where Python needs a
@@ -16,11 +16,14 @@
 
 The codes of controller mode and run status are the names of :mod:`ssmc.loop_codes`, which
 numba reads as compile-time constants (the same machine code as the bare numbers).
+:func:`run_batch` is the parallel driver of :mod:`ssmc.batch` (``run`` over many initial
+conditions in a ``prange`` loop), so that one generated module holds everything a problem
+compiles.
 
 This file is also an ordinary module: :func:`sontag_numerator` is the one source of the
 Sontag-like law, called by the generated loop and importable as plain Python
 (``from ssmc.loop_template import sontag_numerator``); imported directly, ``jit`` is the
-identity.  ``run`` and ``closed_loop`` here are templates, not callable.
+identity.  ``run``, ``closed_loop`` and ``run_batch`` here are templates, not callable.
 
 The text of this file is part of the cache key of the generated modules
 (:func:`ssmc.codegen.model_key`).
@@ -28,9 +31,10 @@ The text of this file is part of the cache key of the generated modules
 import math
 
 import numpy as np
+from numba import prange
 
-# the backend's decorator: the generator rewrites this import (numba.njit for the compiled loop)
-from ssmc.codegen_runtime import jit_python as jit
+# the backend's decorators: the generator rewrites this import (numba.njit for the compiled loop)
+from ssmc.codegen_runtime import jit_python as jit, jit_parallel_python as jit_parallel
 from ssmc.loop_codes import (MODE_NOMINAL, MODE_ROBUST, STATUS_CONVERGED, STATUS_DIVERGED, STATUS_NONFINITE,
                              STATUS_OK, STATUS_SINGULAR, STATUS_UNSAFE_STOP)
 
@@ -399,3 +403,36 @@ def closed_loop(_t, x, mode, pa, pb, pc, tf, q, gamma, eps, mu, dist_scale, bl, 
         aux[0] = gain
         aux[1] = _err
     return status
+
+
+@jit_parallel
+def run_batch(X0, dt, nsteps, dt_last, mode, PA, PB, PC, TF, q, gamma, eps, mu, dist_scale, bl, band_factor,
+              stop_unsafe, conv_tol, DLO, DHI, rec_every, STATS, XF, XR, LR):
+    """run() from every row of X0, in parallel over the cores (the driver of ssmc.batch).
+
+    Row r runs with the transient PA[r], PB[r], PC[r], TF[r] and the divergence box DLO[r],
+    DHI[r]; its statistics go to STATS[r], its final state to XF[r], and the states it records
+    (every rec_every-th step) and their path lengths to XR[r] and LR[r]."""
+    nrec = XR.shape[1]
+    for r in prange(X0.shape[0]):
+        X_rec = np.zeros((nrec, N))
+        U_rec = np.zeros((nrec, M))
+        UN_rec = np.zeros((nrec, M))
+        S_rec = np.zeros((nrec, M))
+        P_rec = np.zeros((nrec, M))
+        W_rec = np.zeros(nrec)
+        B_rec = np.zeros(nrec)
+        K_rec = np.zeros(nrec)
+        L_rec = np.zeros(nrec)
+        st = np.zeros(STATS.shape[1])
+        xf = run(X0[r], 0, dt, nsteps, dt_last, mode, PA[r], PB[r], PC[r], TF[r], q, gamma, eps, mu, dist_scale, bl,
+                 band_factor, rec_every, stop_unsafe, conv_tol, DLO[r], DHI[r], X_rec, U_rec, UN_rec, S_rec, P_rec,
+                 W_rec, B_rec, K_rec, L_rec, st)
+        for j in range(STATS.shape[1]):
+            STATS[r, j] = st[j]
+        for i in range(N):
+            XF[r, i] = xf[i]
+        for k in range(nrec):
+            LR[r, k] = L_rec[k]
+            for i in range(N):
+                XR[r, k, i] = X_rec[k, i]

@@ -98,7 +98,7 @@ def test_workers_build_the_loop_from_the_shipped_source(ex2, tmp_path):
     assert dirs == {str(wcache)}
     name, text = codegen.module_text(ex2.manifold)
     assert (wcache / f"{name}.py").read_text() == text
-    assert len(list(wcache.glob(f"{name.replace('ssmc_model_', 'ssmc_batch_')}_*.py"))) == 1   # + driver hash
+    assert sorted(p.name for p in wcache.glob("*.py")) == [f"{name}.py"]   # the driver is part of the module
     assert np.array_equal(local.verdict, dist.verdict)
     _assert_same_result(local.result, dist.result)
     _assert_same_result(local.result_half, dist.result_half)

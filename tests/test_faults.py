@@ -287,7 +287,8 @@ def test_a_closed_pipe_ends_quietly():
 
 
 @pytest.mark.slow
-def test_a_damaged_batch_driver_is_regenerated(private_cache, capfd):
+def test_a_damaged_module_is_regenerated_for_a_batch(private_cache, capfd):
+    # the batch's parallel driver is part of the generated module: one sealed file, one repair
     from ssmc import batch
     from ssmc.control import UnitSMC
 
@@ -295,7 +296,8 @@ def test_a_damaged_batch_driver_is_regenerated(private_cache, capfd):
     X0 = [[3.5, 1.5], [3.0, 1.0]]
     codegen.cache.clear()                 # (another test of this process may have built it elsewhere)
     clean = batch.simulate_batch(ex.manifold, UnitSMC(ex.q), X0, 0.05)
-    (path,) = sorted(private_cache.glob("ssmc_batch_*.py"))
+    assert sorted(p.name for p in private_cache.glob("*.py")) == [f"ssmc_model_{codegen.model_key(ex.manifold)}_numba.py"]
+    (path,) = sorted(private_cache.glob("ssmc_model_*_numba.py"))
     text = path.read_bytes()
     capfd.readouterr()
     for label, content in (("truncated", text[: len(text) // 2]), ("empty", b""), ("garbage", b"\x00(" * 50)):
@@ -305,7 +307,7 @@ def test_a_damaged_batch_driver_is_regenerated(private_cache, capfd):
         again = batch.simulate_batch(ex.manifold, UnitSMC(ex.q), X0, 0.05)
         assert np.array_equal(again.final_x, clean.final_x) and np.array_equal(again.steps, clean.steps), label
         err = capfd.readouterr().err
-        assert err.count("\n") == 1 and "cached driver" in err and "regenerated" in err, (label, err)
+        assert err.count("\n") == 1 and "cached module" in err and "regenerated" in err, (label, err)
     assert path.read_bytes() == text
 
 

@@ -16,10 +16,10 @@ source is imported twice:
 
 Nothing here re-types a formula: every expression comes from the symbolic core, and the fixed
 part of the loop (signatures, initialisation, the loop skeleton, the stop logic, the
-statistics, the helpers ``evaluate`` and ``solve``, and the Sontag-like law
-:func:`~ssmc.loop_template.sontag_numerator`) is the template's Python text.  The codes of
-controller mode and run status the loop and its readers share are :mod:`ssmc.loop_codes`
-(re-exported here).
+statistics, the helpers ``evaluate`` and ``solve``, the parallel driver ``run_batch`` of
+:mod:`ssmc.batch`, and the Sontag-like law :func:`~ssmc.loop_template.sontag_numerator`) is
+the template's Python text.  The codes of controller mode and run status the loop and its
+readers share are :mod:`ssmc.loop_codes` (re-exported here).
 
 How the loop is written (performance; the numbers are in docs/performance.md): ``run()`` is
 straight-line scalar code -- every vector of the step (``f``, ``g``, ``W0`` and its gradient,

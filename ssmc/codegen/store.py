@@ -6,9 +6,10 @@ depends on (:func:`model_key`), sealed (its first line carries the hash of the r
 verified before every import; a damaged file is regenerated with one line on stderr
 (:func:`notice`).  The same source is imported with ``jit = numba.njit(cache=True)`` (the
 compiled loop; numba caches only functions defined in files, which is why the code is written to
-disk) or with ``jit`` the identity (the same loop as plain Python, the reference).
-:func:`module_text` and :func:`install` carry a module to a machine that has the package but
-not the model (a Dask worker).
+disk) or with ``jit`` the identity (the same loop as plain Python, the reference).  The module
+holds the parallel driver of :mod:`ssmc.batch` too (``run_batch``), so this store is the one
+writer of generated modules.  :func:`module_text` and :func:`install` carry a module to a
+machine that has the package but not the model (a Dask worker).
 """
 from __future__ import annotations
 
@@ -39,22 +40,19 @@ class ModuleCache:
     ----------
     modules : dict
         ``(model key, backend) -> module``: the generated modules loaded (or installed) so far.
-    drivers : dict
-        ``model module name -> run_batch``: the parallel drivers built by :mod:`ssmc.batch`.
     fallback : dict
         ``cache directory -> private temporary directory`` for a cache that could not be used.
 
-    :meth:`clear` forgets all three, so that the next load looks at the cache directory (and
+    :meth:`clear` forgets both, so that the next load looks at the cache directory (and
     verifies what it finds) afresh.
     """
 
     def __init__(self):
-        self.modules, self.drivers, self.fallback = {}, {}, {}
+        self.modules, self.fallback = {}, {}
 
     def clear(self):
-        """Forget every loaded module, driver and fallback directory of this process."""
+        """Forget every loaded module and fallback directory of this process."""
         self.modules.clear()
-        self.drivers.clear()
         self.fallback.clear()
 
 
