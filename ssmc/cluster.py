@@ -1,9 +1,9 @@
 """A Dask adaptor: run a task callable on the workers of a ``dask.distributed`` cluster.
 
 :func:`ssmc.batch.simulate_batch` and :func:`ssmc.maps.safety_map` take ``client=``; with one,
-:mod:`ssmc.batch` splits each prepared batch into chunks of rows and hands this module a task
-(:func:`ssmc.batch.run_chunk`) and one argument tuple per chunk.  This module knows nothing of
-batches: it connects, submits, watches and gathers.
+:mod:`ssmc.batch_cluster` splits each prepared batch into chunks of rows and hands this module a
+task (:func:`ssmc.batch_cluster.run_chunk`) and one argument tuple per chunk.  This module knows
+nothing of batches: it connects, submits, watches and gathers.
 
 * :func:`connect` -- a client of an existing scheduler (short timeout, one-line error) or of a
   new :class:`distributed.LocalCluster` (:func:`local_cluster`);

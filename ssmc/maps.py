@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import batch
+from . import batch, batch_job
 from .design import family
 from .simulation import simulate
 from .transient import TrigTransient
@@ -151,7 +151,7 @@ def batch_design(example, X0, ratios=(-1.0, -0.3, 0.0, 0.3, 1.0), dt=None, *, cl
         phis = [None if np.allclose(s, 0) else family(s, -r * s / 2) for s in S]
         ctrl = _controller(example, "robust", p, _any_phi(phis, example.system.m))
         designs.append(phis)
-        jobs.append(batch.quiet(batch.prepare, example.manifold, ctrl, X0, math.pi, dt, phis=phis,
+        jobs.append(batch.quiet(batch_job.prepare, example.manifold, ctrl, X0, math.pi, dt, phis=phis,
                                 stop_on_unsafe=True, conv_tol=0.0, disturbance_scale=p["disturbance_scale"]))
     results = batch.quiet(batch.run_jobs, jobs, client=client, progress=progress, stage="design")
     best_level = np.full(len(X0), -np.inf)
@@ -180,13 +180,13 @@ PHI_BYTES = 800
 def map_bytes(n, m, kind, k, ratios=5):
     """An upper estimate of the memory (bytes) of a ``k``-per-axis map of ``kind`` for a
     system of ``n`` states and ``m`` inputs: the grid and its levels, the batches held at once
-    (:func:`ssmc.batch.batch_bytes`: the two steps; for safe SMC first the ``ratios`` design
+    (:func:`ssmc.batch_job.batch_bytes`: the two steps; for safe SMC first the ``ratios`` design
     batches and their transients), all cells counted (those in ``D`` are not run, but the
     estimate does not know how many)."""
     cells = int(k) ** int(n)
-    need = cells * 8 * (3 * n + 8) + 2 * batch.batch_bytes(cells, n, m)
+    need = cells * 8 * (3 * n + 8) + 2 * batch_job.batch_bytes(cells, n, m)
     if kind == "robust":
-        need += ratios * (batch.batch_bytes(cells, n, m) + cells * PHI_BYTES) + cells * PHI_BYTES
+        need += ratios * (batch_job.batch_bytes(cells, n, m) + cells * PHI_BYTES) + cells * PHI_BYTES
     return need
 
 
@@ -313,7 +313,7 @@ def safety_map(example, kind, bounds, k, horizon=10.0, dt=None, *, conv_tol=None
         phis, ratio = batch_design(example, inc, ratios, dt, client=client, progress=progress, params=p)
     ctrl = _controller(example, kind, p, None if phis is None else _any_phi(phis, example.system.m))
     steps = (dt, dt / 2)
-    jobs = [batch.quiet(batch.prepare, example.manifold, ctrl, inc, horizon, h, phis=phis, stop_on_unsafe=True,
+    jobs = [batch.quiet(batch_job.prepare, example.manifold, ctrl, inc, horizon, h, phis=phis, stop_on_unsafe=True,
                         conv_tol=conv_tol, disturbance_scale=p["disturbance_scale"]) for h in steps]
     runs = dict(zip(steps, batch.quiet(batch.run_jobs, jobs, client=client, progress=progress, stage="map")))
     v = np.full(len(pts), -1)

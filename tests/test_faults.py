@@ -323,7 +323,7 @@ import threading
 
 from pathlib import Path
 
-from ssmc import batch, cluster, files, maps
+from ssmc import batch, batch_job, cluster, files, maps
 
 
 def _tmp_leftovers(*dirs):
@@ -501,7 +501,7 @@ def test_a_cluster_that_loses_its_last_worker_ends_in_one_error():
     from ssmc.control import RobustController
 
     ex = examples.get("example2")
-    job = batch.prepare(ex.manifold, RobustController(ex.default_transient((3.5, 1.5)), ex.q), [[3.5, 1.5]] * 400, 30.0)
+    job = batch_job.prepare(ex.manifold, RobustController(ex.default_transient((3.5, 1.5)), ex.q), [[3.5, 1.5]] * 400, 30.0)
     with distributed.LocalCluster(n_workers=1, processes=False, threads_per_worker=1, dashboard_address=":0") as lc, \
             distributed.Client(lc) as client:
         threading.Timer(0.5, lambda: lc.scale(0)).start()
