@@ -2,8 +2,8 @@
 
 :func:`ssmc.codegen.generate_source` copies this file and fills it in for one problem:
 
-* the module docstring is replaced by a "generated, do not edit" line, and the ``jit`` import
-  by the backend's (``numba.njit`` or the identity);
+* the module docstring is replaced by a "generated, do not edit" line, and the import of the
+  decorators ``jit`` and ``jit_parallel`` by the backend's (numba's or the identity);
 * the constants ``N``, ``M``, ``E_SIZE``, ``DY_SIZE`` and ``F_LEVEL`` are rewritten with the
   problem's values (the ones below are placeholders);
 * every marker line ``# @insert NAME`` (or ``pass  # @insert NAME``, where Python needs a
@@ -14,10 +14,16 @@
   :func:`closed_loop` reuses at its ``# @insert NAME``, so the vector field is the loop's step
   by construction (the marker lines themselves are dropped).
 
+The codes of controller mode and run status are the names of :mod:`ssmc.loop_codes`, which
+numba reads as compile-time constants (the same machine code as the bare numbers).
+:func:`run_batch` is the parallel driver of :mod:`ssmc.batch` (``run`` over many initial
+conditions in a ``prange`` loop), so that one generated module holds everything a problem
+compiles.
+
 This file is also an ordinary module: :func:`sontag_numerator` is the one source of the
 Sontag-like law, called by the generated loop and importable as plain Python
 (``from ssmc.loop_template import sontag_numerator``); imported directly, ``jit`` is the
-identity.  ``run`` and ``closed_loop`` here are templates, not callable.
+identity.  ``run``, ``closed_loop`` and ``run_batch`` here are templates, not callable.
 
 The text of this file is part of the cache key of the generated modules
 (:func:`ssmc.codegen.model_key`).
@@ -25,9 +31,12 @@ The text of this file is part of the cache key of the generated modules
 import math
 
 import numpy as np
+from numba import prange
 
-# the backend's decorator: the generator rewrites this import (numba.njit for the compiled loop)
-from ssmc.codegen_runtime import jit_python as jit
+# the backend's decorators: the generator rewrites this import (numba.njit for the compiled loop)
+from ssmc.codegen_runtime import jit_python as jit, jit_parallel_python as jit_parallel
+from ssmc.loop_codes import (MODE_NOMINAL, MODE_ROBUST, STATUS_CONVERGED, STATUS_DIVERGED, STATUS_NONFINITE,
+                             STATUS_OK, STATUS_SINGULAR, STATUS_UNSAFE_STOP)
 
 # placeholders: the generator writes the problem's values
 N = 0
@@ -37,7 +46,7 @@ DY_SIZE = 0
 F_LEVEL = -math.inf
 
 # the pieces as separate functions (array in, array out) for callers outside the loop:
-# dyn(_t, x, out), energy_inner(x, out), energy_outer(x, out), in_region(x), unsafe_level(x)
+# dyn(_t, x, out), energy_inner(x, out), energy_outer(x, out), in_region(x)
 # @insert functions
 
 
@@ -186,8 +195,7 @@ def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, di
     x = x0.copy()
     _t_end = (k0 + nsteps) * dt if dt_last == dt else (k0 + nsteps - 1) * dt + dt_last
     _path = 0.0
-    # @insert load_state
-    # @insert load_phi
+    # @insert load
     # @insert load_box
     # the state where the last tenth of the run begins: a run still approaching the origin moves
     # over that stretch, one at rest does not (ssmc.verdict: a stall is never converged)
@@ -203,7 +211,7 @@ def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, di
     last_out = -1
     max_u = 0.0
     min_level = math.inf
-    status = 0
+    status = STATUS_OK
     steps = 0
     max_rise = -math.inf
     W_prev = math.nan
@@ -233,8 +241,7 @@ def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, di
         # @insert dynamics
         if dist_scale != 0.0:
             pass  # @insert disturbance
-            # @insert disturbance_scale
-        if mode == 1 and _t < tf:
+        if mode == MODE_ROBUST and _t < tf:
             _cos = math.cos(_t)
             _sin = math.sin(_t)
             # @insert phi
@@ -286,13 +293,12 @@ def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, di
         gain = 0.0
         _err = 0.0
         # @insert u_is_u_nom
-        if mode != 0:
+        if mode != MODE_NOMINAL:
             # g0 = (d sigma/dx) g; s = g0^T (sigma - phi), the transpose of the paper's row vector
             # sigma_bar_sf; v = (d sigma/dx)(f + g u_nom)
             # @insert g0_s_v
-            # w = g0^-1 v, z = g0^-1 phi' (the same matrix: one singularity test)
+            # w = g0^-1 v, z = g0^-1 phi' (the same matrix: one singularity test), and det g0
             # @insert g0_singular
-            # @insert g0_det
             if abs(_gdet) < g0_min:
                 g0_min = abs(_gdet)
                 g0_min_step = k
@@ -302,12 +308,11 @@ def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, di
             elif g0_flip < 0 and _gdet * g0_sign0 < 0.0:
                 g0_flip = k
             if _singular:
-                status = 2
+                status = STATUS_SINGULAR
                 steps = k
                 break
+            # w and z; ||sigma - phi||^2 and the Euclidean norms ||w||, ||z||, ||u_nom||, ||s||, ||g0||_F^2
             # @insert g0_solve
-            # ||sigma - phi||^2 and the Euclidean norms ||w||, ||z||, ||u_nom||, ||s||, ||g0||_F^2
-            # @insert norms
             _rho0 = _qw + eps * _qun + _rho
             if _pow2:   # 1 + mu = 2^k: dividing and multiplying by 2^-k give the same double
                 gain = (_rho0 + _qz + q) * _inv_one_mu
@@ -319,7 +324,7 @@ def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, di
                 pass  # @insert u_robust
         # @end control
         # reaching: sigma - phi inside the band one Euler step can cross
-        if mode != 0 and _err > band_factor * dt * math.sqrt(_ng) * gain:
+        if mode != MODE_NOMINAL and _err > band_factor * dt * math.sqrt(_ng) * gain:
             last_out = k
         # @insert max_u
         # Theorem 1: W0 decreases from t_f on (the largest one-step rise is recorded)
@@ -341,12 +346,12 @@ def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, di
         if k == nsteps:
             break
         if stop_unsafe and entered == 1:
-            status = 4
+            status = STATUS_UNSAFE_STOP
             break
         if conv_tol > 0.0:
             # @insert norm2_x
             if math.sqrt(_nx) < conv_tol:
-                status = 3
+                status = STATUS_CONVERGED
                 break
         # @begin xdot
         # x' = f + g ((I + Delta_g) u + delta)
@@ -357,22 +362,19 @@ def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, di
         # @insert velocity
         # @end xdot
         # @insert euler
-        # @insert path
         if not _x_finite:
-            status = 1
+            status = STATUS_NONFINITE
             steps = k + 1
             break
         # escape: the state left the box div_lo < x < div_hi (diverged; see ssmc.verdict)
         # @insert in_box
         if not _in_box:
-            status = 5
+            status = STATUS_DIVERGED
             steps = k + 1
             break
-    # @insert store_state
-    # @insert norm2_x
-    # @insert tail_moved
-    # the loop's findings, in the order of ssmc.codegen.STATS
-    # @insert stats
+    # the final state and its norm, how far it moved over the tail, and the loop's findings (in the
+    # order of ssmc.loop_codes.STATS)
+    # @insert finish
     return x
 
 
@@ -382,18 +384,18 @@ def closed_loop(_t, x, mode, pa, pb, pc, tf, q, gamma, eps, mu, dist_scale, bl, 
 
     Writes the vector field x' into xdot (N) and u, u_nom, sigma, phi into the arrays of
     length M; aux[0] = gain, aux[1] = ||sigma - phi|| (both 0 for the nominal controller,
-    mode 0).  Returns 0, or 2 if g0 is singular (then nothing is written)."""
-    # @insert load_state
-    # @insert load_phi
+    MODE_NOMINAL).  Returns STATUS_OK, or STATUS_SINGULAR if g0 is singular (then nothing is
+    written)."""
+    # @insert load
     _pow2, _inv_one_mu = exact_reciprocal(1.0 + mu)
     # @insert work_arrays
-    status = 0
+    status = STATUS_OK
     g0_min = math.inf   # run()'s record of g0 along the run, unused here
     g0_min_step = -1
     g0_sign0 = 0.0
     g0_start = math.nan
     g0_flip = -1
-    for k in range(1):   # the body of run()'s loop, once: a singular g0 breaks out with status 2
+    for k in range(1):   # the body of run()'s loop, once: a singular g0 breaks out with STATUS_SINGULAR
         # @insert evaluate
         # @insert control
         # @insert xdot
@@ -401,3 +403,36 @@ def closed_loop(_t, x, mode, pa, pb, pc, tf, q, gamma, eps, mu, dist_scale, bl, 
         aux[0] = gain
         aux[1] = _err
     return status
+
+
+@jit_parallel
+def run_batch(X0, dt, nsteps, dt_last, mode, PA, PB, PC, TF, q, gamma, eps, mu, dist_scale, bl, band_factor,
+              stop_unsafe, conv_tol, DLO, DHI, rec_every, STATS, XF, XR, LR):
+    """run() from every row of X0, in parallel over the cores (the driver of ssmc.batch).
+
+    Row r runs with the transient PA[r], PB[r], PC[r], TF[r] and the divergence box DLO[r],
+    DHI[r]; its statistics go to STATS[r], its final state to XF[r], and the states it records
+    (every rec_every-th step) and their path lengths to XR[r] and LR[r]."""
+    nrec = XR.shape[1]
+    for r in prange(X0.shape[0]):
+        X_rec = np.zeros((nrec, N))
+        U_rec = np.zeros((nrec, M))
+        UN_rec = np.zeros((nrec, M))
+        S_rec = np.zeros((nrec, M))
+        P_rec = np.zeros((nrec, M))
+        W_rec = np.zeros(nrec)
+        B_rec = np.zeros(nrec)
+        K_rec = np.zeros(nrec)
+        L_rec = np.zeros(nrec)
+        st = np.zeros(STATS.shape[1])
+        xf = run(X0[r], 0, dt, nsteps, dt_last, mode, PA[r], PB[r], PC[r], TF[r], q, gamma, eps, mu, dist_scale, bl,
+                 band_factor, rec_every, stop_unsafe, conv_tol, DLO[r], DHI[r], X_rec, U_rec, UN_rec, S_rec, P_rec,
+                 W_rec, B_rec, K_rec, L_rec, st)
+        for j in range(STATS.shape[1]):
+            STATS[r, j] = st[j]
+        for i in range(N):
+            XF[r, i] = xf[i]
+        for k in range(nrec):
+            LR[r, k] = L_rec[k]
+            for i in range(N):
+                XR[r, k, i] = X_rec[k, i]

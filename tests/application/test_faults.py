@@ -287,7 +287,8 @@ def test_a_closed_pipe_ends_quietly():
 
 
 @pytest.mark.slow
-def test_a_damaged_batch_driver_is_regenerated(private_cache, capfd):
+def test_a_damaged_module_is_regenerated_for_a_batch(private_cache, capfd):
+    # the batch's parallel driver is part of the generated module: one sealed file, one repair
     from ssmc import batch
     from ssmc.control import UnitSMC
 
@@ -295,7 +296,8 @@ def test_a_damaged_batch_driver_is_regenerated(private_cache, capfd):
     X0 = [[3.5, 1.5], [3.0, 1.0]]
     codegen.cache.clear()                 # (another test of this process may have built it elsewhere)
     clean = batch.simulate_batch(ex.manifold, UnitSMC(ex.q), X0, 0.05)
-    (path,) = sorted(private_cache.glob("ssmc_batch_*.py"))
+    assert sorted(p.name for p in private_cache.glob("*.py")) == [f"ssmc_model_{codegen.model_key(ex.manifold)}_numba.py"]
+    (path,) = sorted(private_cache.glob("ssmc_model_*_numba.py"))
     text = path.read_bytes()
     capfd.readouterr()
     for label, content in (("truncated", text[: len(text) // 2]), ("empty", b""), ("garbage", b"\x00(" * 50)):
@@ -305,7 +307,7 @@ def test_a_damaged_batch_driver_is_regenerated(private_cache, capfd):
         again = batch.simulate_batch(ex.manifold, UnitSMC(ex.q), X0, 0.05)
         assert np.array_equal(again.final_x, clean.final_x) and np.array_equal(again.steps, clean.steps), label
         err = capfd.readouterr().err
-        assert err.count("\n") == 1 and "cached driver" in err and "regenerated" in err, (label, err)
+        assert err.count("\n") == 1 and "cached module" in err and "regenerated" in err, (label, err)
     assert path.read_bytes() == text
 
 
@@ -321,7 +323,7 @@ import threading
 
 from pathlib import Path
 
-from ssmc import batch, cluster, files, maps
+from ssmc import batch, batch_job, cluster, files, maps
 
 
 def _tmp_leftovers(*dirs):
@@ -454,7 +456,7 @@ def test_a_full_cache_falls_back_and_leaves_no_partial_file(tmp_path, monkeypatc
 def test_a_cache_that_fills_during_a_write_falls_back_and_removes_the_partial_file(tmp_path, monkeypatch, capfd):
     # the free-space check passed, the disk filled meanwhile: the module's write fails half-way
     with _full_tmpfs(tmp_path, size="1m", leave=16384) as mnt:
-        monkeypatch.setattr(codegen, "MIN_FREE_BYTES", 0)
+        monkeypatch.setattr(codegen.store, "MIN_FREE_BYTES", 0)
         s = _run_with_cache(monkeypatch, mnt / "cache")
         assert s.steps == 500
         err = capfd.readouterr().err
@@ -499,7 +501,7 @@ def test_a_cluster_that_loses_its_last_worker_ends_in_one_error():
     from ssmc.control import RobustController
 
     ex = examples.get("example2")
-    job = batch.prepare(ex.manifold, RobustController(ex.default_transient((3.5, 1.5)), ex.q), [[3.5, 1.5]] * 400, 30.0)
+    job = batch_job.prepare(ex.manifold, RobustController(ex.default_transient((3.5, 1.5)), ex.q), [[3.5, 1.5]] * 400, 30.0)
     with distributed.LocalCluster(n_workers=1, processes=False, threads_per_worker=1, dashboard_address=":0") as lc, \
             distributed.Client(lc) as client:
         threading.Timer(0.5, lambda: lc.scale(0)).start()
