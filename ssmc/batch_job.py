@@ -61,7 +61,7 @@ def batch_bytes(rows, n, m):
     """An upper estimate of the memory (bytes) one batch of ``rows`` runs of ``n`` states and
     ``m`` inputs takes from :func:`prepare` to its :class:`~ssmc.batch.BatchResult`: the rows' inputs, the
     driver's outputs, the kept states (:func:`records_for`) twice over (the search between
-    steps reads them), and the result's arrays.  ``tests/test_faults.py`` checks measured peaks
+    steps reads them), and the result's arrays.  ``tests/application/test_faults.py`` checks measured peaks
     against it (:func:`ssmc.maps.map_bytes`)."""
     rec = records_for(rows, n)
     per_row = 2 * rec * (n + 1) + len(codegen.STATS) + 4 * n + 3 * m + 1 + 32
