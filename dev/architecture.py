@@ -29,9 +29,10 @@ HEADER = """# Architecture
 
 ```
 symbolic problem  ->  generated numeric code  ->  closed loop  ->  trajectory  ->  verdicts, tables, plots
-systems, energy,      codegen, loop_template     control,        simulation,     metrics, verdict,
-manifold, transient   (one module per problem,   continuous      batch, maps     checks, paper, plotting
-                      compiled by numba)
+systems, barrier,     codegen (printer,          control,        simulation,     metrics, distance,
+energy, manifold,     snippets, fill, store),    continuous,     trajectory,     verdict, checklist,
+zero_set, transient   loop_template: one module  filippov        batch, maps     checks, paper,
+                      per problem, by numba                                      plotting
 ```
 
 - **The library** is every module of `ssmc` outside `ssmc.book` and the application. It never
