@@ -396,13 +396,7 @@ def _face_samples(b, budget=None):
     faces = []
     for i in range(n):
         for s_ in (0, 1):
-            axes = [np.linspace(b[j, 0], b[j, 1], side + 2)[1:-1] for j in range(n) if j != i]
-            mesh = np.meshgrid(*axes, indexing="ij") if axes else []
-            P = np.zeros((mesh[0].size if axes else 1, n))
-            others = [j for j in range(n) if j != i]
-            for j, mm in zip(others, mesh):
-                P[:, j] = mm.ravel()
-            P[:, i] = b[i, s_]
+            P = sampling.face_grid(b, i, s_, side, interior=True)
             inward = np.zeros(n)
             inward[i] = 1.0 if s_ == 0 else -1.0
             faces.append((P, inward * width[i]))

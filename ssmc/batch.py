@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import codegen, verdict
+from . import codegen, sampling, verdict
 from .batch_cluster import run_on_cluster
 from .batch_job import batch_bytes, between_steps, check_batch_memory, prepare, run_local
 from .manifold import SafeManifold
@@ -295,10 +295,9 @@ def default_transients(example, X0, beta=0.0):
 
 
 def grid(bounds, k):
-    """A ``k x k`` (x ``k``) grid of points over ``bounds`` [(lo, hi), ...], as rows, and the axes."""
-    axes = [np.linspace(lo, hi, k) for lo, hi in bounds]
-    mesh = np.meshgrid(*axes, indexing="ij")
-    return np.stack([mm.ravel() for mm in mesh], axis=1), axes
+    """A ``k x k`` (x ``k``) grid of points over ``bounds`` [(lo, hi), ...], as rows, and the axes
+    (:func:`ssmc.sampling.grid`)."""
+    return sampling.grid(bounds, k)
 
 
 def quiet(fn, *args, **kw):

@@ -23,7 +23,7 @@ import numpy as np
 
 from . import codegen, manifold_checks, sampling
 from .digits import rounded
-from .tables import fmt_number
+from .tables import fmt_number, fmt_point
 
 #: How a check is obtained: the words its ``how`` begins with.
 OBTAINED = ("sampled", "optimised", "at a point", "closed form", "along the run")
@@ -85,7 +85,7 @@ def _pts(points, k=3):
     P = np.atleast_2d(np.asarray(points, dtype=float))
     if P.size == 0:
         return ""
-    shown = ", ".join("(" + ", ".join(f"{v:.4g}" for v in p) + ")" for p in P[:k])
+    shown = ", ".join(fmt_point(p) for p in P[:k])
     return shown + (f" and {len(P) - k} more" if len(P) > k else "")
 
 

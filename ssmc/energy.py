@@ -166,10 +166,7 @@ class EnergyFunction:
         side_k = sampling.grid_side(k if n == 2 else 61, n - 1, sampling.resolve_budget(budget) // (2 * n))
         for i in range(n):
             for side in (0, 1):
-                axes = [np.linspace(lo, hi, side_k) for lo, hi in b]
-                axes[i] = np.array([b[i, side]])
-                mesh = np.meshgrid(*axes, indexing="ij")
-                pts = np.stack([m.ravel() for m in mesh], axis=1)
+                pts = sampling.face_grid(b, i, side, side_k)
                 vals = W(pts)
                 j = int(np.argmax(vals))
                 if vals[j] > best:

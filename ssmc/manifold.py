@@ -108,14 +108,8 @@ class SafeManifold:
         found = []
         for i in range(n):
             for side in (0, 1):
-                free = [j for j in range(n) if j != i]
                 k = sampling.grid_side(2001 if n == 2 else 81, n - 1, sampling.POINT_BUDGET // (2 * n))
-                axes = [np.linspace(b[j, 0], b[j, 1], k) for j in free]
-                mesh = np.meshgrid(*axes, indexing="ij")
-                seeds = np.zeros((mesh[0].size, n))
-                for j, mm in zip(free, mesh):
-                    seeds[:, j] = mm.ravel()
-                seeds[:, i] = b[i, side]
+                seeds = sampling.face_grid(b, i, side, k)
 
                 def fun(p):
                     return sig_out(p).reshape(len(p), -1)

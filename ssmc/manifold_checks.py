@@ -53,9 +53,8 @@ def connectivity(manifold, bounds=None, k=None, budget=None):
     wanted = k or (801 if n == 2 else 121)
     k = sampling.grid_side(wanted, n, budget)
     coarse = k < wanted
-    axes = [np.linspace(lo, hi, k) for lo, hi in bounds]
-    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1)
-    S = manifold.numeric("sigma")(grid.reshape(-1, n)).reshape(grid.shape[:-1] + (-1,))
+    grid, axes = sampling.grid(bounds, k)
+    S = manifold.numeric("sigma")(grid).reshape((k,) * n + (-1,))
     del grid
     crossing = np.ones(tuple(len(a) - 1 for a in axes), dtype=bool)
     for c in range(S.shape[-1]):
@@ -206,7 +205,7 @@ def g0_singularity(manifold, bounds=None, k=None, outside_F=True, budget=None, r
         shape = (k,) * n
         lo, hi = _cell_range(d.reshape(shape), n)
         change = ((lo <= 0) & (hi >= 0)).reshape(-1)
-        axes = [np.linspace(a, b, k) for a, b in bounds]
+        axes = sampling.axes(bounds, k)
         centres = np.stack(np.meshgrid(*[(a[:-1] + a[1:]) / 2 for a in axes], indexing="ij"), axis=-1).reshape(-1, n)
         mask = change & (~manifold.F_contains(centres) if outside_F else True)
         sing += list(centres[mask])

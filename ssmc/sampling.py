@@ -10,7 +10,9 @@ the crossings of ``{sigma = 0}`` with ``dX``) chooses its resolution from a budg
   ``scipy.stats.qmc`` with a fixed seed: deterministic) as many as the budget allows, and a
   check that needs a grid (connectivity) uses the finest grid within the budget.
 
-Each check reports how many points it used.
+Each check reports how many points it used.  Every grid of a check is built here: :func:`axes`,
+:func:`grid` (a box) and :func:`face_grid` (a face of a box), whose points come in C order of
+the axes.
 """
 from __future__ import annotations
 
@@ -52,6 +54,35 @@ def grid_side(k, n, budget=None):
     return max(2, int(math.floor(budget ** (1.0 / n) + 1e-9)))
 
 
+def axes(bounds, k, *, interior=False):
+    """The ``k`` grid values of each axis of the box ``bounds`` (n x 2), ends included, or with
+    ``interior`` the ``k`` values strictly inside (those of ``k + 2`` without the ends)."""
+    return [np.linspace(lo, hi, k + 2)[1:-1] if interior else np.linspace(lo, hi, k)
+            for lo, hi in np.asarray(bounds, dtype=float)]
+
+
+def grid(bounds, k, *, interior=False):
+    """The ``k^n`` grid of the box ``bounds`` as rows (C order of the axes), and its axes
+    (:func:`axes`)."""
+    ax = axes(bounds, k, interior=interior)
+    mesh = np.meshgrid(*ax, indexing="ij")
+    return np.stack([m.ravel() for m in mesh], axis=1), ax
+
+
+def face_grid(bounds, i, side, k, *, interior=False):
+    """The grid points of the face ``x_i = bounds[i][side]`` of a box: the :func:`grid` of the
+    other axes (``k`` values each, strictly inside with ``interior``), as rows of the full
+    dimension with coordinate ``i`` set to the face's."""
+    b = np.asarray(bounds, dtype=float)
+    n = len(b)
+    others = [j for j in range(n) if j != i]
+    P = np.zeros((k ** len(others), n))
+    if others:
+        P[:, others] = grid(b[others], k, interior=interior)[0]
+    P[:, i] = b[i, side]
+    return P
+
+
 def points(bounds, k, budget=None, *, interior=False):
     """Sample points of the box ``bounds`` (n x 2): the ``k^n`` grid if it fits the budget, else
     quasi-random points.  ``interior`` drops the grid's outer layer (for open sets).
@@ -64,9 +95,7 @@ def points(bounds, k, budget=None, *, interior=False):
     budget = resolve_budget(budget)
     kk = k + 2 if interior else k
     if kk ** n <= budget:
-        axes = [np.linspace(lo, hi, kk)[1:-1] if interior else np.linspace(lo, hi, kk) for lo, hi in b]
-        mesh = np.meshgrid(*axes, indexing="ij")
-        pts = np.stack([m.ravel() for m in mesh], axis=1)
+        pts, _ = grid(b, k, interior=interior)
         return pts, {"kind": "grid", "points": int(len(pts)), "side": int(k)}
     m = 2 ** int(math.floor(math.log2(budget)))
     s = qmc.Sobol(n, scramble=True, seed=_SEED).random(m)

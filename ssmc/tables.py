@@ -4,6 +4,7 @@
 * :func:`sig` -- a number rounded to significant digits (glued numbers stay stable against
   last-bit changes of the arithmetic);
 * :func:`format_value` -- the compact text form of a check-table value;
+* :func:`fmt_point` -- a point as ``(1.091, 0.7358)``, each coordinate in one format;
 * :func:`fmt_x0` -- an initial condition as ``(3.5, 1.5)``;
 * :func:`fmt_number` -- a number for a message or the CLI (``1e+06``, ``0.0001``, ``-inf``);
 * :func:`fmt_tex` -- a number as TeX for a figure label (``5 \\cdot 10^{-5}``).
@@ -91,9 +92,15 @@ def format_value(v, digits=6, missing="(not printed)"):
     return str(v)
 
 
+def fmt_point(x, spec=".4g", sep=", "):
+    """A point as ``(1.091, 0.7358)``: every coordinate formatted with the format spec ``spec``
+    (``".4g"``, ``".4f"``, ``"g"``), joined by ``sep``.  The one point formatter of the package."""
+    return "(" + sep.join(format(v, spec) for v in x) + ")"
+
+
 def fmt_x0(x0, compact=False):
     """``(3.5, 1.5)``; ``compact=True`` drops the space (for narrow table columns)."""
-    return "(" + ("," if compact else ", ").join(f"{v:g}" for v in x0) + ")"
+    return fmt_point(x0, "g", "," if compact else ", ")
 
 
 def fmt_number(v, digits=6):

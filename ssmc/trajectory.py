@@ -12,6 +12,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from . import codegen, metrics, verdict
+from .tables import fmt_point
 
 #: The loop's stop reasons (``Summary.status``).
 STATUS_NAMES = {codegen.STATUS_OK: "horizon reached", codegen.STATUS_NONFINITE: "nonfinite state",
@@ -265,10 +266,6 @@ def bound_report(st, at):
     return out
 
 
-def _fmt_x(x):
-    return "(" + ", ".join(f"{v:.4g}" for v in x) + ")"
-
-
 def verdict_reason(v, s, code, final, radius, tr):
     """The verdict in words (:attr:`Summary.reason`, before its step check).
 
@@ -299,7 +296,7 @@ def verdict_reason(v, s, code, final, radius, tr):
     if v == verdict.NUMERICAL_FAILURE:
         what = "the state became non-finite" if code == codegen.STATUS_NONFINITE else \
             "g0 became singular (the unit control needs its inverse)"
-        return f"{what} at t = {s.final_time:.6g} s, near x = {_fmt_x(tr.x[-1])}"
+        return f"{what} at t = {s.final_time:.6g} s, near x = {fmt_point(tr.x[-1])}"
     if v == verdict.DIVERGED:
         if code == codegen.STATUS_DIVERGED:
             return (f"the state escaped ({verdict.ESCAPE_FACTOR:g} times the box around X, x0 and 0) at "
@@ -315,10 +312,10 @@ def verdict_reason(v, s, code, final, radius, tr):
                 for lo in range(0, len(tail), metrics.CHUNK))
     span = float(tr.t[-1] - tr.t[n - max(2, n // 10)])
     if s.final_norm <= radius:      # within the radius, but at rest away from the origin (ssmc.verdict)
-        return (f"stayed out of [D] and came to rest at x = {_fmt_x(final)} ({where}): within the convergence "
+        return (f"stayed out of [D] and came to rest at x = {fmt_point(final)} ({where}): within the convergence "
                 f"radius {radius:.4g} but not at the origin; it moved by only {moved:.3g} over its last {span:.3g} s, "
                 "a zero of the closed-loop field away from 0 (a stall is never converged)")
-    stall = (f"; it moved by only {moved:.3g} over its last {span:.3g} s: stalled at x = {_fmt_x(final)}"
-             if moved < 0.1 * radius else f"; still moving at x = {_fmt_x(final)}")
+    stall = (f"; it moved by only {moved:.3g} over its last {span:.3g} s: stalled at x = {fmt_point(final)}"
+             if moved < 0.1 * radius else f"; still moving at x = {fmt_point(final)}")
     return (f"stayed out of [D] but did not reach the convergence radius {radius:.4g} of the origin "
             f"({where}){stall}")

@@ -40,6 +40,7 @@ import numpy as np
 import sympy as sp
 
 from .. import manifold_checks, metrics, tables, zero_set
+from ..tables import fmt_point
 from ..energy import EnergyFunction
 from ..manifold import SafeManifold
 from ..systems import UncertainSystem
@@ -604,9 +605,9 @@ def yes_no(v):
     return "yes" if v else "no"
 
 
-def fmt_point(v, digits=4):
-    """A point as ``(1.0914, 0.7358)``, every coordinate with ``digits`` decimals."""
-    return "(" + ", ".join(f"{c:.{digits}f}" for c in v) + ")"
+def fixed4(x):
+    """A table cell for a point: four decimals per coordinate (:func:`ssmc.tables.fmt_point`)."""
+    return fmt_point(x, ".4f")
 
 
 def _sigma0(manifold, x0):
@@ -870,7 +871,7 @@ def item4_study(example):
         ("x0", "$x_0$"), ("formula_holds", "item 4 (package check)"),
         ("observed_max_rise", "largest one-step rise of $W_0$"), ("observed_x", "at $x$"), ("a_there", "$a$ there")],
         {"formula_holds": yes_no, "formula_max_W0dot": ".3g",
-         "observed_max_rise": ".4g", "observed_t": ".4f", "a_there": ".4g", "observed_x": fmt_point,
+         "observed_max_rise": ".4g", "observed_t": ".4f", "a_there": ".4g", "observed_x": fixed4,
          "x0": tables.fmt_x0}, key="shown_item4_along")
     glued = {}
     for i, r in enumerate(along):
@@ -909,7 +910,7 @@ def eta_study(example, corner=(2, -1)):
     """
     m, e = example.manifold, example.energy
     info = m.eta_from_crossings()
-    lines = [f"crossing {fmt_point(p, 4)}:  sigma_outer = {_sigma0(m, p):+.1e},  W0 = {w:.6f}"
+    lines = [f"crossing {fmt_point(p, '.4f')}:  sigma_outer = {_sigma0(m, p):+.1e},  W0 = {w:.6f}"
              for p, w in zip(info["points"], info["W0"])]
     lines.append(f"eta = -max W0 over the crossings = {info['eta']:.6f}")
     glued = {"eta": info["eta"], "W0_c1": info["W0"][0], "W0_c2": info["W0"][1],
@@ -953,8 +954,8 @@ def components_study(manifold, con):
     arcs = zero_set.zero_set_arcs(manifold)
     lines = [f"traced curve sigma = 0 outside F: {len(arcs)} components"]
     for a in arcs:
-        lines.append(f"  {'origin' if a['contains_origin'] else 'isolated'}: {fmt_point(a['start'])} to "
-                     f"{fmt_point(a['end'])}, ends {'/'.join(a['ends'])}, length {a['length']:.4f}")
+        lines.append(f"  {'origin' if a['contains_origin'] else 'isolated'}: {fmt_point(a['start'], '.4f')} to "
+                     f"{fmt_point(a['end'], '.4f')}, ends {'/'.join(a['ends'])}, length {a['length']:.4f}")
     lines.append(f"grid-cell test ({con['grid']}^2 cells): {con['components']} components")
     (iso,) = [a for a in zero_set.spurious_arcs(manifold) if a["in_X"]]
     lo, hi = sorted([iso["start"], iso["end"]], key=lambda p: p[1])
@@ -974,7 +975,7 @@ def eta_window_report(window, arcs):
     """
     win = window
     lines = [f"safe branch:   sup W0 = {win['sup_W0_safe']:.6f} (approached at the corner (2, -1))",
-             f"unsafe branch: min W0 = {-win['eta_lower']:.6f} at {fmt_point(win['argmin_W0_unsafe'])}",
+             f"unsafe branch: min W0 = {-win['eta_lower']:.6f} at {fmt_point(win['argmin_W0_unsafe'], '.4f')}",
              f"F = {{W0 > -eta}} contains the unsafe branch iff eta > {win['eta_lower']:.6f}",
              f"F misses the safe branch iff eta <= {win['eta_upper']:.6f}",
              f"an eta doing both exists: {win['exists']}"]
@@ -1016,7 +1017,7 @@ def F_visits_study(example, corner_x0=(3.5, 1.5)):
         ("total_time", "time inside [s]"), ("max_depth", "max $W_0 + \\eta$ in $\\mathcal{F}$"),
         ("x_at_max", "at"), ("min_margin", "min. margin meanwhile")],
         {"x0": tables.fmt_x0, "first": ".4f", "last": ".4f", "total_time": ".4f", "max_depth": ".4g",
-         "x_at_max": fmt_point, "min_margin": ".4f"}, key="shown_F_visits")
+         "x_at_max": fixed4, "min_margin": ".4f"}, key="shown_F_visits")
     tr1 = runs[tuple(corner_x0)]
     v1 = F_visits_by_phase(m, tr1)[0]
     # the count of visits is a chattering artefact: it changes with the Euler step
@@ -1075,7 +1076,7 @@ def g0_report(singular, branches, manifold=None):
     report = (f"grid {singular['grid']}^2: {singular['count']} cells outside F where g0 changes sign\n"
               f"  x1 in [{lo[0]:.3f}, {hi[0]:.3f}], x2 in [{lo[1]:.3f}, {hi[1]:.3f}]\n"
               f"on the safe branch (minimised and maximised along the traced branch): g0 in "
-              f"[{lo_g0['value']:.5f}, {hi_g0['value']:.4f}], smallest at {fmt_point(lo_g0['point'], 5)} "
+              f"[{lo_g0['value']:.5f}, {hi_g0['value']:.4f}], smallest at {fmt_point(lo_g0['point'], '.5f')} "
               f"(the polyline's vertices give {lo_g0['min_sampled']:.5f})")
     glued = {"g0_count": singular["count"], "g0_min_safe": float(lo_g0["value"]),
              "g0_max_safe": float(hi_g0["value"]), "g0_argmin_x1": float(lo_g0["point"][0]),

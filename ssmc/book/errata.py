@@ -40,7 +40,7 @@ from ..paper import KINDS, counts_by_kind, paper_shown, verdict
 from ..simulation import simulate
 from ..symbolic import lambdify
 from ..errors import SSMCError
-from ..tables import format_value, markdown_table
+from ..tables import fmt_point, format_value, markdown_table
 from ..transient import TrigTransient
 from . import Shown, Table, Template, captured, construction, example_runs, markdown
 
@@ -332,7 +332,7 @@ def _signed_runs(ex2, ex3, horizon, dt):
 
 
 def _fmt_x0s(x0s):
-    return markdown(", ".join("$(" + ", ".join(f"{v:.4g}" for v in x0) + ")$" for x0 in x0s) or "none")
+    return markdown(", ".join(f"${fmt_point(x0)}$" for x0 in x0s) or "none")
 
 
 def signed_smc_study(ex2, ex3, horizon=5.0, level=10.0, dt=None, check_dt=None):

@@ -201,8 +201,8 @@ def branches(ex):
 
 def test_formats():
     assert construction.yes_no(True) == "yes" and construction.yes_no(np.bool_(False)) == "no"
-    assert construction.fmt_point([1.09137, -0.5]) == "(1.0914, -0.5000)"
-    assert construction.fmt_point((2, 1), 1) == "(2.0, 1.0)"
+    assert construction.fixed4([1.09137, -0.5]) == "(1.0914, -0.5000)"
+    assert tables.fmt_point((2, 1), ".1f") == "(2.0, 1.0)" and tables.fmt_point((2.5, 1e-5)) == "(2.5, 1e-05)"
 
 
 def test_bounds_study_of_example2(ex):

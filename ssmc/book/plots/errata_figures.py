@@ -12,16 +12,13 @@ import numpy as np
 from matplotlib.lines import Line2D
 
 from ...plotting import LABELS
+from ...tables import fmt_point
 from . import construction_figures as theory
 
 #: One colour per initial condition (tab10, a qualitative palette), without its red: the book
 #: reserves red for the nominal law (:data:`ssmc.plotting.COLORS`).
 _TAB10 = ("#1f77b4", "#ff7f0e", "#2ca02c", "#8c564b")
 _SIGN_STYLE = {1: "-", -1: "--"}
-
-
-def _fmt(x0):
-    return "(" + ", ".join(f"{v:.4g}" for v in x0) + ")"
 
 
 def signed_smc_figure(curves, titles=None):
@@ -45,7 +42,7 @@ def signed_smc_figure(curves, titles=None):
                 if t_in is not None:
                     ax.plot([t_in], [np.interp(t_in, t, nx)], marker="v", color="black", ms=6, ls="none", zorder=5)
             handles.append(Line2D([], [], color=_TAB10[j % len(_TAB10)], lw=1.3,
-                                  label=f"{titles.get(name, name)}, $x_0 = {_fmt(x0)}$"))
+                                  label=f"{titles.get(name, name)}, $x_0 = {fmt_point(x0)}$"))
         ax.set_title(titles.get(name, name))
         ax.set_xlabel(LABELS["t"])
     axes[0].set_ylabel(LABELS["norm"])

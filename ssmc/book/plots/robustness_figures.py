@@ -13,7 +13,7 @@ from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
 
 from ...plotting import COLORS, LABELS, LINESTYLES, figure
-from ...tables import fmt_tex
+from ...tables import fmt_tex, fmt_x0
 from .construction_figures import (draw_D, draw_manifold, draw_origin, draw_trajectory, draw_X_boundary, handle,
                      legend_below, new_figure)
 
@@ -134,7 +134,7 @@ def steps_figure(rows, paper_dt=1e-4):
             dts = np.array([r["dt"] for r in rs])
             ys = np.array([r[key] for r in rs])
             ax.plot(dts, ys, marker=markers[j % 4], ls=styles[j % 4], ms=4, color=COLORS["robust"],
-                    label=r"$x_0 = $" + "(" + ", ".join(f"{v:g}" for v in x0) + ")")
+                    label=r"$x_0 = $" + fmt_x0(x0))
             if j == 0:
                 ref = [r[key] for r in rs if r["dt"] == paper_dt]
                 if ref:
@@ -158,7 +158,7 @@ def steps_figure(rows, paper_dt=1e-4):
     d.set_yscale("log")
     d.set_xlabel(r"Euler step $dt$ [s]")
     d.set_ylabel(r"error $/\, dt$ [1/s]")
-    d.set_title(r"(d) the same errors divided by $dt$, $x_0 = $" + "(" + ", ".join(f"{v:g}" for v in x0s[-1]) + ")")
+    d.set_title(r"(d) the same errors divided by $dt$, $x_0 = $" + fmt_x0(x0s[-1]))
     d.axvline(paper_dt, color="0.7", lw=0.8, ls=":", zorder=0)
     d.legend(loc="upper left", fontsize=7)
     return fig
