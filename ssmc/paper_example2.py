@@ -182,7 +182,7 @@ def _g0_and_p1(ex):
     where = (f"singular on a curve in X \\ F: {sing['count']} grid cells with x1 in [{sp_[:, 0].min():.3f}, "
              f"{sp_[:, 0].max():.3f}], x2 in [{sp_[:, 1].min():.3f}, {sp_[:, 1].max():.3f}]") if len(sp_) else "non-singular"
     rows.append(Row("ex2.g0_singular", "Sec. III-B, opening: 'from now on' g0 is non-singular", "g0 non-singular", where,
-                    bool(sing["holds"]), "det g0 = d sigma/dx2 changes sign outside F (SafeManifold.g0_singularity, "
+                    bool(sing["holds"]), "det g0 = d sigma/dx2 changes sign outside F (ssmc.g0_singularity, "
                     f"a {sing['grid']}-point grid per axis); the gain k contains g0^-1", kind="computed"))
     inD = ex.energy.cbf.unsafe.boundary_points(2000)
     c = ex.energy.cbf.unsafe.center
