@@ -571,17 +571,6 @@ def phi_rows(example, transients=None):
     return rows
 
 
-def W0_monotone_after(trajectory, t0, tol=0.0):
-    """Largest increase of ``W0`` between consecutive recorded samples from ``t0`` on."""
-    t = np.asarray(trajectory.t)
-    W = np.asarray(trajectory.W0)
-    sel = t >= t0
-    if sel.sum() < 2:
-        return None
-    return float(np.max(np.diff(W[sel])))
-
-
-
 # --------------------------------------------------------------------------- the chapters' studies
 @dataclass
 class Study:

@@ -8,7 +8,6 @@ Every function takes results computed by :mod:`ssmc.book.robustness_studies` (or
 from __future__ import annotations
 
 import numpy as np
-from matplotlib import colormaps
 from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
 
@@ -27,12 +26,6 @@ def mosaic(layout, figsize, **kw):
     """A pyplot-free figure and its axes by name (``Figure.subplot_mosaic``)."""
     fig = figure(figsize=figsize)
     return fig, fig.subplot_mosaic(layout, **kw)
-
-
-def blues(k, lo=0.35, hi=0.95):
-    """``k`` shades of blue, light to dark (several robust runs in one panel)."""
-    cmap = colormaps["Blues"]
-    return [cmap(v) for v in np.linspace(lo, hi, k)] if k > 1 else [COLORS["robust"]]
 
 
 #: The boundary-layer figure's lines: one qualitative palette (tab10) and one marker per layer.
