@@ -8,6 +8,7 @@
 * README lines and words;
 * visible code cells (no tag of ``tests/book/test_notebooks.py``'s ``HIDDEN``) among all
   code cells of ``book/*.ipynb``;
+* glued values (myst-nb ``glue``) and those a page quotes (a ``{glue...}`` role or directive);
 * lines of ``ssmc/book/``.
 """
 from __future__ import annotations
@@ -16,6 +17,7 @@ import ast
 import importlib.util
 import io
 import json
+import re
 import sys
 import tokenize
 from pathlib import Path
@@ -70,6 +72,16 @@ def measures():
             if c["cell_type"] == "code":
                 cells += 1
                 visible += not (hidden & set(c.get("metadata", {}).get("tags", [])))
+    glued = quoted = 0
+    for nb in sorted((ROOT / "book").glob("*.ipynb")):
+        names, refs = set(), set()
+        for c in json.loads(nb.read_text(encoding="utf-8"))["cells"]:
+            if c["cell_type"] == "markdown":
+                refs |= set(re.findall(r"\{glue(?::\w+)?\}[`\s]*([^\s`:]+)", "".join(c["source"])))
+            for o in c.get("outputs", []):
+                names.add(o.get("metadata", {}).get("scrapbook", {}).get("name"))
+        names.discard(None)
+        glued, quoted = glued + len(names), quoted + len(names & refs)
     book_lines = sum(len(p.read_text(encoding="utf-8").splitlines()) for p in (ROOT / "ssmc" / "book").rglob("*.py"))
     return {
         "largest_module": max(sizes.items(), key=lambda kv: kv[1]),
@@ -82,6 +94,8 @@ def measures():
         "readme_words": len(readme.split()),
         "visible_code_cells": visible,
         "code_cells": cells,
+        "glued_values": glued,
+        "glued_values_quoted_by_a_page": quoted,
         "ssmc_book_lines": book_lines,
     }
 
