@@ -206,7 +206,7 @@ def run_local(job):
 def between_steps(job, STATS, XF, XR, LR):
     """The first crossing into ``D`` between two steps outside it of every run of ``job`` with no
     step in ``D`` (as a fractional step, ``nan`` where none), by the search of :func:`ssmc.simulation.simulate`
-    (:func:`ssmc.simulation.margin_every_step` without the margin) over the states the driver
+    (:func:`ssmc.polygon.margin_every_step` without the margin) over the states the driver
     kept (:func:`record_spacing`), repeating the stretches that could hold one with the run's
     own loop.  So a run's verdict is its ``simulate`` verdict, crossings included."""
     from . import simulation as sim

@@ -340,7 +340,7 @@ def protect(*exprs):
     A region ``X`` and a barrier ``B`` are one geometry: ``B``'s poles are ``dX`` by
     construction, and perturbing one of their numbers apart from the others would give ``B``
     a pole inside ``X``.  :class:`ssmc.systems.Region` and
-    :class:`ssmc.energy.ControlBarrierFunction` protect their numbers; a parameter elsewhere
+    :class:`ssmc.barrier.ControlBarrierFunction` protect their numbers; a parameter elsewhere
     (in ``f``, ``lambda``) with the same value as one of them is then not perturbed either.
     """
     for e in exprs:

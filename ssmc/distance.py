@@ -1,6 +1,6 @@
 """The exact signed distance of a point to ``dD``: boundary samples, refined by Newton on the KKT system.
 
-``dD`` is sampled by ray casting (:meth:`ssmc.energy.UnsafeSet.boundary_points`, kept here with
+``dD`` is sampled by ray casting (:meth:`ssmc.barrier.UnsafeSet.boundary_points`, kept here with
 its KD-tree, :func:`boundary_samples` and :func:`sample_tree`); the distance to the nearest
 samples is then refined to the exact distance by Newton's method on the optimality (KKT)
 conditions of the nearest point of ``dD`` (:func:`boundary_distance`), so the value depends
@@ -238,7 +238,7 @@ def refine(unsafe, P):
 
     Parameters
     ----------
-    unsafe : ssmc.energy.UnsafeSet
+    unsafe : ssmc.barrier.UnsafeSet
         The unsafe set.
     P : array_like, shape (rows, n)
         States (a row that is not finite keeps its sampled distance).
@@ -297,7 +297,7 @@ def boundary_distance(unsafe, point):
 
     Parameters
     ----------
-    unsafe : ssmc.energy.UnsafeSet
+    unsafe : ssmc.barrier.UnsafeSet
         The unsafe set ``D = {x in X : d(x) < 0}``.
     point : array_like, shape (n,)
         A finite state.

@@ -108,7 +108,7 @@ def phase_portrait(manifold, runs, *, pairs=None, bounds=None, k=300, title=None
     Parameters
     ----------
     manifold : the :class:`~ssmc.manifold.SafeManifold` the runs used (for ``X`` and ``D``).
-    runs : a :class:`~ssmc.simulation.Trajectory`, or a list of them or of ``(trajectory, label)``
+    runs : a :class:`~ssmc.trajectory.Trajectory`, or a list of them or of ``(trajectory, label)``
         / ``(trajectory, label, role)`` (``role``: ``"robust"``, ``"nominal"``, ``"smc"``, ...,
         the fixed colours of :data:`COLORS`; otherwise :data:`PALETTE`).
     pairs : coordinate index pairs, one panel each (default :func:`default_pairs`).

@@ -37,7 +37,7 @@ def signed_distances(unsafe, points):
 
 #: Rows per chunk where a summary evaluates functions over a whole time series, so that its
 #: working memory is bounded by a constant, not proportional to the run (see
-#: :func:`ssmc.simulation.plan_records`).
+#: :func:`ssmc.records.plan_records`).
 CHUNK = 65536
 
 
@@ -46,7 +46,7 @@ def min_margin(unsafe, points):
 
     Parameters
     ----------
-    unsafe : ssmc.energy.UnsafeSet
+    unsafe : ssmc.barrier.UnsafeSet
         The unsafe set.
     points : array_like, shape (rows, n)
         Finite states.
@@ -145,7 +145,7 @@ def euler_band(manifold, trajectory, band_factor=4.0):
     """The band one Euler step can cross, ``band_factor * dt * ||g0(x)||_F * k(t)``, at each
     recorded sample.
 
-    This is the band the loop itself uses for ``reach_time`` (:class:`ssmc.simulation.Summary`):
+    This is the band the loop itself uses for ``reach_time`` (:class:`ssmc.trajectory.Summary`):
     with a fixed step the discontinuous control keeps ``||sigma - phi||`` of this order, not at
     0, and the sliding mode is lost where :func:`tracking_error` exceeds it.  ``||g0||_F`` is
     the Frobenius norm, as in the loop.

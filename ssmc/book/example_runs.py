@@ -78,7 +78,7 @@ def run(ex, x0, kind, *, dt=None, horizon=None, horizon_scale=1.0, record_every=
     horizon); ``horizon_scale`` shortens the horizon (the figure test uses it).  Warnings of
     category :class:`~ssmc.errors.SSMCWarning` are recorded in :attr:`Run.warnings` (their
     messages) instead of being shown: the chapters print them deliberately.  ``record_every``
-    defaults to 1 because :class:`~ssmc.simulation.Summary`'s barrier margin is computed from the
+    defaults to 1 because :class:`~ssmc.trajectory.Summary`'s barrier margin is computed from the
     recorded samples.
     """
     dt = ex.dt if dt is None else float(dt)
@@ -159,7 +159,7 @@ def surface_grid(unsafe, n_theta=48, n_phi=24, bisections=60):
     ``th`` in ``[0, 2 pi]`` (the first and last coincide, closing the surface) and ``n_phi``
     polar angles ``ph`` in ``[0, pi]``.  Along each ray the first crossing of ``d = 0`` is found
     by bisection (``D`` is star-shaped about its center: the package's
-    :meth:`~ssmc.energy.UnsafeSet.boundary_points` checks that on its own rays).  Returns three
+    :meth:`~ssmc.barrier.UnsafeSet.boundary_points` checks that on its own rays).  Returns three
     ``(n_phi, n_theta)`` arrays ``X, Y, Z`` for ``Axes3D.plot_surface``.
     """
     if len(unsafe.states) != 3:

@@ -60,7 +60,7 @@ def sliding_metrics(manifold, tr, band_factor=4.0):
     """Chattering and tracking numbers of one robust (or plain SMC) run ``tr``.
 
     ``band`` is the reach of one Euler step, ``band_factor * dt * ||g0(x)|| * k`` (the band of
-    :class:`~ssmc.simulation.Summary`).  ``reach`` is the *first* recorded time at which
+    :class:`~ssmc.trajectory.Summary`).  ``reach`` is the *first* recorded time at which
     ``||sigma - phi||`` is inside it (0 when P.2 holds).  From ``reach`` on:
 
     * ``err_max``, ``err_rms``: the largest and the root-mean-square ``||sigma - phi||`` (the

@@ -1,7 +1,7 @@
 """Figures 1-3 of the paper and the set-drawing primitives of chapters 1-5.
 
 Primitives take an ``Axes`` and the objects of the package (an example's unsafe set, energy,
-manifold, a :class:`~ssmc.simulation.Trajectory`) and draw *computed* sets: every region is a
+manifold, a :class:`~ssmc.trajectory.Trajectory`) and draw *computed* sets: every region is a
 level set of the package's own numeric functions on a grid, never a sketch.  Each artist
 carries a ``gid`` (``"D"``, ``"dX"``, ``"manifold"``, ``"XminusF"``, ``"dD0"``, ...) so tests
 and readers can find it; :func:`find` returns the artists with a given ``gid``.
