@@ -25,6 +25,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from .checklist import CHECKS, Subject
+from .errors import check_number
 from .tables import markdown_table
 
 
@@ -96,6 +97,8 @@ def check_design(manifold, transients=None, *, budget=None, horizon=None):
         with its points, optimised, at a point or closed form) and names the set and the number
         of points it looked at; a check that looked at no point is "inconclusive", never "holds".
     """
+    if horizon is not None:
+        horizon = check_number("check_design: horizon", horizon, positive=True)
     subject = Subject(manifold, budget=budget, horizon=horizon)
     rows = CheckTable(_rows(subject, "design"))
     for x0, phi in (transients or {}).items():

@@ -120,6 +120,20 @@ def check_symbols(name, expr, allowed, what="the states"):
                     f"{[str(a) for a in allowed]} may appear (substitute numbers for parameters)")
 
 
+def check_box(name, bounds, n):
+    """``bounds`` as an (n, 2) float array of finite, increasing ``(lo, hi)`` pairs, or an
+    :class:`SSMCError` naming ``name`` and showing the value."""
+    try:
+        b = np.asarray(bounds, dtype=float)
+    except (TypeError, ValueError):
+        raise SSMCError(f"{name}: expected {n} (lo, hi) pairs, got {bounds!r}") from None
+    if b.shape != (n, 2):
+        raise SSMCError(f"{name}: expected {n} (lo, hi) pairs (shape ({n}, 2)), got shape {b.shape}")
+    if not np.all(np.isfinite(b)) or not np.all(b[:, 0] < b[:, 1]):
+        raise SSMCError(f"{name}: expected {n} finite (lo, hi) pairs with lo < hi, got {b.tolist()}")
+    return b
+
+
 def check_finite_vector(value, n, name):
     """Return ``value`` as a float array of length ``n`` or raise a ``ValueError`` naming ``name``."""
     try:

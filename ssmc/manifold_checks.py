@@ -16,7 +16,8 @@ from scipy import ndimage
 from . import digits, sampling
 from .digits import rounded
 from .symbolic import SplitFunction
-from .zero_set import on_manifold, zero_set_arcs
+from .errors import check_number
+from .zero_set import checked_grid, on_manifold, zero_set_arcs
 
 
 def connectivity(manifold, bounds=None, k=None, budget=None):
@@ -47,9 +48,15 @@ def connectivity(manifold, bounds=None, k=None, budget=None):
         (``contains_origin``, ``origin_component``), each component's cell count (``sizes``) and
         cell centres (``points``), ``connected``, ``verdict`` (``"holds"``, ``"fails"`` or
         ``"inconclusive"``) and the grid used.
+
+    Raises
+    ------
+    SSMCError
+        For ``manifold`` not a :class:`~ssmc.manifold.SafeManifold`, ``bounds`` not ``n``
+        increasing pairs, ``k`` below 2 or a bad ``budget``.
     """
+    bounds, k = checked_grid(manifold, bounds, k, "connectivity")
     n = len(manifold.states)
-    bounds = manifold.default_bounds() if bounds is None else np.asarray(bounds, dtype=float)
     wanted = k or (801 if n == 2 else 121)
     k = sampling.grid_side(wanted, n, budget)
     coarse = k < wanted
@@ -128,7 +135,13 @@ def components(manifold, budget=None):
         ``components``, ``contains_origin``, ``verdict`` (``"holds"``, ``"fails"``,
         ``"inconclusive"``), ``method`` and a one-line ``evidence``; ``where`` holds a point of
         each other component.
+
+    Raises
+    ------
+    SSMCError
+        For ``manifold`` not a :class:`~ssmc.manifold.SafeManifold` or a bad ``budget``.
     """
+    checked_grid(manifold, None, None, "components")
     n = len(manifold.states)
     if n == 2 and manifold.system.m == 1:
         arcs = zero_set_arcs(manifold)
@@ -184,11 +197,18 @@ def g0_singularity(manifold, bounds=None, k=None, outside_F=True, budget=None, r
         The smallest ``|det g0|`` over the sample (``min_abs_det``), the centres of the
         sign-change cells (``singular_points``) and their ``count``, the zeros the minimiser
         found (``refined_zeros``), ``holds`` (neither kind found) and the sample used.
+
+    Raises
+    ------
+    SSMCError
+        For ``manifold`` not a :class:`~ssmc.manifold.SafeManifold`, ``bounds`` not ``n``
+        increasing pairs, ``k`` below 2, ``rel_tol`` not a positive number or a bad ``budget``.
     """
     from scipy import optimize
 
+    bounds, k = checked_grid(manifold, bounds, k, "g0_singularity")
+    rel_tol = check_number("g0_singularity: rel_tol", rel_tol, positive=True)
     n, m = len(manifold.states), manifold.system.m
-    bounds = manifold.default_bounds() if bounds is None else np.asarray(bounds, dtype=float)
     k = k or (401 if n == 2 else 61)
     pts, info = sampling.points(bounds, k, budget)
     G = manifold.numeric("g0")

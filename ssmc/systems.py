@@ -170,6 +170,9 @@ class UncertainSystem:
         self.rho = sp.sympify(self.rho)
         if self.rho.free_symbols - {t}:
             raise SSMCError(f"rho: must depend on t only, got {self.rho}")
+        if self.rho.has(sp.nan, sp.zoo, sp.oo, -sp.oo) or (self.rho.is_number and not self.rho >= 0):
+            raise SSMCError(f"rho: the bound of ||delta|| must be a finite number >= 0 (or a function of t), "
+                            f"got {self.rho}")
         self.eps = float(self.eps)
         self.mu = float(self.mu)
         if not 0.0 <= self.eps < 1.0:

@@ -19,7 +19,7 @@ import weakref
 import numpy as np
 
 from . import digits
-from .errors import SSMCError
+from .errors import SSMCError, check_box, check_count
 from .projection import project_to_zero_set
 from .symbolic import SplitFunction
 
@@ -203,6 +203,21 @@ def _arc(manifold, piece, bounds, tol, h):
             "contains_origin": bool(_polyline_distance(P, np.zeros(2)) <= h)}
 
 
+def checked_grid(manifold, bounds, k, what):
+    """The checks' common arguments, validated for ``what`` (the function's name): ``manifold``
+    a :class:`~ssmc.manifold.SafeManifold`, ``bounds`` (``None``: its default box) an (n, 2) box
+    of increasing pairs, ``k`` (``None`` kept) at least 2 points per axis.  Returns
+    ``(bounds, k)``; refuses with an :class:`SSMCError` naming the argument."""
+    from .manifold import SafeManifold
+
+    if not isinstance(manifold, SafeManifold):
+        raise SSMCError(f"{what}: expected a SafeManifold, got {type(manifold).__name__} "
+                        "(build one with ssmc.SafeManifold(energy))")
+    n = len(manifold.states)
+    bounds = manifold.default_bounds() if bounds is None else check_box(f"{what}: bounds", bounds, n)
+    return bounds, (None if k is None else check_count(f"{what}: k", k, low=2))
+
+
 def zero_set_arcs(manifold, bounds=None, k=801):
     """``S_sf = {x not in F : sigma = 0}`` traced as polylines (2-D, one input), one per component.
 
@@ -233,9 +248,11 @@ def zero_set_arcs(manifold, bounds=None, k=801):
     Raises
     ------
     SSMCError
-        For a system with other than two states and one input.
+        For a system with other than two states and one input, for ``manifold`` not a
+        :class:`~ssmc.manifold.SafeManifold`, for ``bounds`` not two increasing pairs and for
+        ``k`` below 2.
     """
-    bounds = manifold.default_bounds() if bounds is None else np.asarray(bounds, dtype=float)
+    bounds, k = checked_grid(manifold, bounds, k, "zero_set_arcs")
     lines, (hx, hy) = _trace_zero_set(manifold, bounds, k)
     tol = 1e-9 * float(np.abs(bounds).max())
     h = max(hx, hy)
@@ -265,6 +282,7 @@ def spurious_arcs(manifold, bounds=None, k=801):
         of ``a`` along the arc by :func:`maximise_on_arc`, and ``extent``, ``[(x1 min, x1 max),
         (x2 min, x2 max)]`` along it (the same maximiser).
     """
+    checked_grid(manifold, bounds, k, "spurious_arcs")
     key = (None if bounds is None else tuple(map(tuple, np.asarray(bounds, float))), k)
     cache = _SPURIOUS.setdefault(manifold, {})
     if key not in cache:

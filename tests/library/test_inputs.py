@@ -2,12 +2,14 @@
 from __future__ import annotations
 
 import math
+import re
 import warnings
 
 import numpy as np
 import pytest
 import sympy as sp
 
+import ssmc
 from ssmc import examples
 from ssmc.control import NominalController, RobustController, UnitSMC
 from ssmc.barrier import ControlBarrierFunction
@@ -473,3 +475,30 @@ def test_problem_controller_is_the_one_controller_by_name(ex2):
         ex2.controller("robust")
     with pytest.raises(SSMCError, match="^kind: expected one of nominal, robust, smc, got 'sliding'"):
         ex2.controller("sliding")
+
+
+# ---------------------------------------------------------------- the manifold's public checks
+@pytest.mark.parametrize("call, arg", [
+    (lambda m: ssmc.connectivity(m, k=1), "connectivity: k"),
+    (lambda m: ssmc.connectivity(m, bounds=[[1, -1], [0, 1]]), "connectivity: bounds"),
+    (lambda m: ssmc.zero_set_arcs(m, bounds=[1, 2, 3]), "zero_set_arcs: bounds"),
+    (lambda m: ssmc.zero_set_arcs(m, k=0), "zero_set_arcs: k"),
+    (lambda m: ssmc.g0_singularity(m, k=-3), "g0_singularity: k"),
+    (lambda m: ssmc.g0_singularity(m, rel_tol=float("nan")), "g0_singularity: rel_tol"),
+    (lambda m: ssmc.components(m.energy), "components: expected a SafeManifold"),
+])
+def test_the_manifold_checks_refuse_bad_arguments_naming_them(ex2, call, arg):
+    with pytest.raises(SSMCError, match=re.escape(arg)):
+        call(ex2.manifold)
+
+
+@pytest.mark.parametrize("rho", [float("nan"), float("inf"), -1.0])
+def test_a_bound_of_delta_that_is_not_a_finite_non_negative_number_is_refused(rho):
+    x1, x2 = sp.symbols("x1 x2", real=True)
+    with pytest.raises(SSMCError, match="rho: the bound of"):
+        ssmc.UncertainSystem((x1, x2), f=[x2, 0], g=[[0], [1]], delta=[sp.sin(ssmc.t)], rho=rho)
+
+
+def test_check_design_refuses_a_horizon_that_is_not_a_positive_time(ex2):
+    with pytest.raises(SSMCError, match="check_design: horizon"):
+        ssmc.check_design(ex2.manifold, horizon=-1)
