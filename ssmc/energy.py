@@ -85,7 +85,8 @@ class EnergyFunction:
     ------
     SSMCError
         For a ``V`` that is not ``C^2`` (naming where its derivative jumps), symbols other than
-        the states, or a barrier on other states than the system's.
+        the states, a barrier on other states than the system's, or a ``V`` that is not
+        positive definite (``c1 <= 0``: not a CLF).
 
     See Also
     --------
@@ -144,6 +145,10 @@ class EnergyFunction:
             P = None
             if c1 is None or c2 is None:
                 c1, c2, P = quadratic_form_bounds(self.V, self.states)
+            if not (c1 > 0 and c2 >= c1):       # (NaN fails too)
+                raise SSMCError(f"V: not a CLF: c1 = {c1:.6g}, c2 = {c2:.6g}, but the construction needs "
+                                f"0 < c1 <= c2 with c1 ||x||^2 <= V <= c2 ||x||^2 (Section IV); use a positive "
+                                f"definite V{'' if P is not None else ', or pass the right c1 and c2'}")
             reg = self.cbf.region
             reg.require_box("c3 = max ||x||^2 over dX (the lambda bound of Section IV)")
             verts = reg.vertices()

@@ -502,3 +502,11 @@ def test_a_bound_of_delta_that_is_not_a_finite_non_negative_number_is_refused(rh
 def test_check_design_refuses_a_horizon_that_is_not_a_positive_time(ex2):
     with pytest.raises(SSMCError, match="check_design: horizon"):
         ssmc.check_design(ex2.manifold, horizon=-1)
+
+
+@pytest.mark.parametrize("V, kw", [("x1**2 - x2**2", {}), ("x1**2 + x2**2", {"c1": -1.0, "c2": 1.0}),
+                                   ("x1**2 + x2**2", {"c1": 2.0, "c2": 1.0})])
+def test_a_V_that_is_not_positive_definite_is_refused_as_not_a_clf(ex2, V, kw):
+    x1, x2 = ex2.system.states
+    with pytest.raises(SSMCError, match="V: not a CLF"):
+        EnergyFunction(ex2.system, sp.sympify(V, locals={"x1": x1, "x2": x2}), ex2.energy.cbf, **kw)
