@@ -120,17 +120,7 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
     inside the divergence box.  With every step recorded the result is the same number at the
     same time.
     """
-    x0_given = x0
-    if not isinstance(manifold, SafeManifold):
-        raise SSMCError(f"manifold: expected a SafeManifold, got {type(manifold).__name__}")
-    dt, nsteps, dt_last = validate_step(dt, horizon)
-    # the identity unless a digits study perturbs the inputs (ssmc.digits)
-    x0 = digits.perturbed(validate_x0(manifold, x0))
-    record_every = check_count("record_every", record_every)
-    max_memory = check_max_memory(max_memory)
-    band_factor = check_number("band_factor", band_factor, positive=True)
-    conv_tol = check_number("conv_tol", conv_tol, nonnegative=True)
-    x0_given = x0
+    x0_given = x0          # the dt/2 rerun starts from the start as given (a digits study perturbs it anew)
     run = _prepare(manifold, controller, x0, horizon, dt, disturbance=disturbance, record_every=record_every,
                    backend=backend, band_factor=band_factor, conv_tol=conv_tol, check_phi=check_phi,
                    max_memory=max_memory, disturbance_scale=disturbance_scale)

@@ -325,3 +325,17 @@ def test_every_figure_that_varies_under_perturbation_is_listed_in_the_guarantees
     for name in sorted(names - set(PORTABLE_IMAGE_EXCLUSIONS)):
         assert f"`{name}`" in section, name
     assert section.count("`fig") == len(names - set(PORTABLE_IMAGE_EXCLUSIONS))
+
+
+def test_a_perturbed_run_starts_from_its_start_perturbed_once(ex2):
+    """``simulate`` perturbs ``x0`` once, with the first draw of the seed, as the digits study
+    assumed when it chose the printed digits."""
+    from ssmc import NominalController, simulate
+
+    x0 = np.array([2.0, 1.0])
+    with digits.perturbation(7):
+        expected = digits.perturbed(x0)
+    with digits.perturbation(7):
+        tr = simulate(ex2.manifold, NominalController(), x0, 0.01, step_check=False)
+    assert not np.array_equal(expected, x0)
+    assert np.array_equal(tr.x[0], expected)
