@@ -73,6 +73,7 @@ def measures():
                 cells += 1
                 visible += not (hidden & set(c.get("metadata", {}).get("tags", [])))
     glued = quoted = 0
+    unquoted = {}
     for nb in sorted((ROOT / "book").glob("*.ipynb")):
         names, refs = set(), set()
         for c in json.loads(nb.read_text(encoding="utf-8"))["cells"]:
@@ -82,6 +83,7 @@ def measures():
                 names.add(o.get("metadata", {}).get("scrapbook", {}).get("name"))
         names.discard(None)
         glued, quoted = glued + len(names), quoted + len(names & refs)
+        unquoted[nb.name] = sorted(names - refs)
     book_lines = sum(len(p.read_text(encoding="utf-8").splitlines()) for p in (ROOT / "ssmc" / "book").rglob("*.py"))
     return {
         "largest_module": max(sizes.items(), key=lambda kv: kv[1]),
@@ -97,6 +99,7 @@ def measures():
         "glued_values": glued,
         "glued_values_quoted_by_a_page": quoted,
         "ssmc_book_lines": book_lines,
+        "glued_values_unquoted": unquoted,
     }
 
 
@@ -105,6 +108,11 @@ def main(argv=None):
     m = measures()
     if "--json" in argv:
         print(json.dumps(m, indent=1))
+        return 0
+    unquoted = m.pop("glued_values_unquoted")
+    if "--unquoted" in argv:        # the glued values no page quotes, per notebook
+        for nb, keys in unquoted.items():
+            print(f"{nb}: {len(keys)}: {' '.join(keys)}")
         return 0
     for k, v in m.items():
         print(f"{k}: {v}")
