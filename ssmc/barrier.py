@@ -343,7 +343,8 @@ class ControlBarrierFunction:
         ``||grad B . g||`` is below ``1e-6 * max ||grad B . g||`` and at the exact zeros the
         caller passes in ``grid``.  Without ``grid`` the points are a grid over ``X`` (201 per
         axis for n = 2, 41 for n = 3) or, beyond the point budget (:mod:`ssmc.sampling`),
-        quasi-random points; each result says how many points it used.
+        quasi-random points; each result says how many points it used, and ``where`` the point
+        at which (i) or (ii) is worst (the smallest ``B`` on ``D``, the largest ``grad B . f``).
         """
         if grid is None:
             k = 41 if len(self.states) == 3 else 201
@@ -378,11 +379,15 @@ class ControlBarrierFunction:
         worst = float(lf.max()) if len(lf) else None
         ii_holds = worst is None or worst <= tol
         B0 = float(Bf(np.zeros(len(self.states))))
+        # where each condition is worst: the point a failing row names
+        i_where = pts[inD][int(np.argmin(Bv[inD]))] if np.any(inD) else None
+        ii_where = zeros[int(np.argmax(lf))] if len(lf) else None
         return {
             "i_B_positive_on_D": {"holds": i_holds, "min_B_on_D": float(Bv[inD].min()) if np.any(inD) else None,
-                                  "points": int(np.sum(inD)), "sample": info},
+                                  "points": int(np.sum(inD)), "sample": info, "where": i_where},
             "ii_LgB_zero_implies_LfB_nonpositive": {"holds": bool(ii_holds), "zero_points": int(len(zeros)),
-                                                    "max_LfB_over_norm_gradB": worst, "sample": info},
+                                                    "max_LfB_over_norm_gradB": worst, "sample": info,
+                                                    "where": ii_where},
             "iii_sublevel_nonempty": {"holds": B0 <= 0, "B_at_origin": B0},
         }
 

@@ -123,6 +123,7 @@ def _cbf_i_row(c, s):
                 f"over {c['points']} points of D ({sampling.describe(c['sample'])} of X)"
                 + ("" if c["points"] else "; no sample point fell in D, so nothing was checked: "
                    "D is thinner than the sample's spacing (raise the budget)"),
+                "" if c["holds"] or c.get("where") is None else "B <= 0 at " + _pts(c["where"]),
                 how=f"sampled ({c['points']} points of D)")
 
 
@@ -133,6 +134,7 @@ def _cbf_ii_row(c, s):
                 f"at {c['zero_points']} zeros of grad B . g ({sampling.describe(c['sample'])} of X, refined)"
                 + ("" if c["zero_points"] else "; no zero of grad B . g was found off D: the condition "
                    "is vacuous if there is none, which a sample cannot show"),
+                "" if c["holds"] or c.get("where") is None else "grad B . f > 0 at " + _pts(c["where"]),
                 how=f"sampled ({c['zero_points']} zeros of grad B . g, refined)")
 
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from .control import CONTROLLERS, NominalController, RobustController, UnitSMC
 from .energy import EnergyFunction
-from .errors import SSMCError
+from .errors import SSMCError, check_number
 from .manifold import SafeManifold
 from .systems import UncertainSystem
 from .transient import TrigTransient
@@ -49,6 +49,14 @@ class Problem:
         The default Euler step (``1e-4``).
     notes : dict, optional
         What a reader must know about the problem (e.g. the paper's printed values).
+
+    Raises
+    ------
+    SSMCError
+        When a part is of the wrong kind or belongs to another problem (the manifold not built on
+        this energy, the energy not on this system), or a number is not finite and positive
+        (``q``, ``gamma``, ``horizon``, ``dt``; ``dt <= horizon``): refused here, not at the
+        first run.
     """
 
     name: str
@@ -62,6 +70,20 @@ class Problem:
     horizon: float
     dt: float = 1e-4
     notes: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        for part, kind in (("system", UncertainSystem), ("energy", EnergyFunction), ("manifold", SafeManifold)):
+            if not isinstance(getattr(self, part), kind):
+                raise SSMCError(f"Problem {self.name!r}: {part} must be a {kind.__name__}, got "
+                                f"{type(getattr(self, part)).__name__}")
+        if self.manifold.energy is not self.energy or self.energy.system is not self.system:
+            raise SSMCError(f"Problem {self.name!r}: the manifold, the energy and the system must be one "
+                            "construction: build the SafeManifold on this EnergyFunction, and that on this system")
+        for name in ("q", "gamma", "horizon", "dt"):
+            check_number(f"Problem {self.name!r}: {name}", getattr(self, name), positive=True)
+        if float(self.dt) > float(self.horizon):
+            raise SSMCError(f"Problem {self.name!r}: dt = {float(self.dt):g} exceeds the horizon "
+                            f"{float(self.horizon):g} s; a run needs dt <= horizon")
 
     @property
     def states(self):

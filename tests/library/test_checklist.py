@@ -57,3 +57,33 @@ def test_a_runs_records_are_the_list_in_order_and_say_how_each_was_obtained(exam
     assert "Assumption 1, item 4 (grid)" not in failed
     assert "Assumption 1, item 4 (grid)" in {h["name"] for h in hypotheses.failed_hypotheses(
         example2.manifold, robust, x0, tr_robust)}
+
+
+def test_a_failing_cbf_condition_ii_names_the_point_where_it_fails():
+    # f = (x1, -x1), g = (0, 1) on Example 2's X and B: grad B . g = 0 on x2 = 0, and there, off D
+    # (1 < x1 < 2 - sqrt(2/3)), grad B . f = -exp(-h) (dh/dx1) x1 > 0
+    import re
+
+    import numpy as np
+    import sympy as sp
+
+    import ssmc
+
+    x1, x2 = sp.symbols("x1 x2", real=True)
+    plant = ssmc.UncertainSystem((x1, x2), f=[x1, -x1], g=[[0], [1]], rho=1, eps=0, mu=0, name="bad drift")
+    X = ssmc.Region.box((x1, x2), [(1, 3), (-1, 1)])
+    h = 1 / (1 - (x1 - 2) ** 2) + 1 / (1 - x2 ** 2)
+    B = sp.exp(-h) - sp.exp(-4)
+    cbf = ssmc.ControlBarrierFunction((x1, x2), B, X, eps=sp.exp(-4), unsafe_level=h - 4)
+    energy = ssmc.EnergyFunction(plant, x1 ** 2 + x1 * x2 + x2 ** 2, cbf, lam=1000, kappa=-0.7)
+    rows = {r.name: r for r in ssmc.check_design(ssmc.SafeManifold(energy, F="X"))}
+    row = rows["CBF (ii): grad B . g = 0 => grad B . f <= 0"]
+    assert row.holds is False and row.how.startswith("sampled (")
+    m = re.fullmatch(r"grad B \. f > 0 at \(([-\d.e]+), ([-\d.e]+)\)", row.where)
+    assert m, row.where
+    p = {x1: float(m.group(1)), x2: float(m.group(2))}
+    grad = sp.Matrix([B]).jacobian([x1, x2])
+    assert abs(float((grad * plant.g).subs(p)[0])) < 1e-3 * float(grad.norm().subs(p))   # 4 digits of a zero
+    assert float((grad * plant.f).subs(p)[0]) > 0
+    assert 1 < p[x1] < 2 - np.sqrt(2 / 3) + 1e-3
+    assert rows["CBF (i): B > 0 on D"].holds is True and rows["CBF (i): B > 0 on D"].where == ""

@@ -370,6 +370,29 @@ def test_energy_lam_not_positive():
         EnergyFunction(_sys(), x ** 2 + y ** 2, cbf, lam=-1, kappa=0)
 
 
+@pytest.mark.parametrize("kw, message", [
+    (dict(q=math.nan), r"^Problem 'example2': q: must be finite"),
+    (dict(gamma=0.0), r"^Problem 'example2': gamma: must be > 0"),
+    (dict(horizon=-1.0), r"^Problem 'example2': horizon: must be > 0"),
+    (dict(dt=20.0), r"^Problem 'example2': dt = 20 exceeds the horizon 15 s"),
+    (dict(q=True), r"^Problem 'example2': q: expected a number"),
+    (dict(manifold="sigma"), r"^Problem 'example2': manifold must be a SafeManifold, got str"),
+])
+def test_problem_refuses_its_numbers_and_parts_when_built(ex2, kw, message):
+    import dataclasses
+
+    with pytest.raises(SSMCError, match=message):
+        dataclasses.replace(ex2, **kw)
+
+
+def test_problem_refuses_parts_of_another_construction(ex2, ex3):
+    import dataclasses
+
+    with pytest.raises(SSMCError, match=r"must be one construction"):
+        dataclasses.replace(ex2, energy=ex3.energy)
+    assert dataclasses.replace(ex2, q=0.25).controller("smc").q == 0.25
+
+
 def test_manifold_F_invalid(ex2):
     with pytest.raises(ValueError, match=r"^F: expected 'X', 'D0', 'eta' or a number"):
         SafeManifold(ex2.energy, F="Y")
