@@ -209,11 +209,13 @@ def test_example3_corrected_constants_same_verdicts():
     assert exc.energy.assumption1()["1"]["holds"] and not ex.energy.assumption1()["1"]["holds"]
 
 
-# --------------------------------------------------------------------------- the chapters' studies
-# The functions chapters 6 and 7 call to compute what they glue; the values checked are the ones
-# the chapters print (to the digits they print), or invariants of how they are computed.
+# --------------------------------------------------------------------------- the chapters' numbers
+# Chapters 6 and 7 compute what they glue in their own cells, from the calls below; the values
+# checked are the ones the chapters print (to the digits they print), or invariants of them
+# (nbval compares every number the pages store).
 from types import SimpleNamespace
 
+from ssmc import paper, zero_set
 from ssmc.book.example_runs import Run
 
 EX3_X0 = (2.0, 2.5, np.pi)
@@ -229,12 +231,6 @@ def ex3():
     return examples.get("example3")
 
 
-@pytest.fixture(scope="module")
-def curves2(ex2):
-    """{b = 0} of Example 2 in the chapter's window, at the chapter's resolution."""
-    return example_runs.zero_set_curves(ex2, [(0.9, 3.1), (-1.1, 1.1)], k=801)
-
-
 def test_warning_lines_label_every_message():
     runs = [_fake_run("robust", (3.5, 1.5), ["P.2 fails", "second"]), _fake_run("nominal", (2, 1))]
     assert example_runs.warning_lines(runs) == ["robust from (3.5, 1.5): P.2 fails", "robust from (3.5, 1.5): second"]
@@ -248,117 +244,91 @@ def test_step_verdict_formats_margin_or_entry_time():
     assert example_runs.step_verdict(unsafe) == "unsafe, 0.0352 s"
 
 
-def test_arc_length_and_largest_W0_rise():
-    assert example_runs.arc_length([[0, 0], [3, 4], [3, 5]]) == pytest.approx(6.0)
-    assert example_runs.arc_length([[1, 1]]) == 0.0
-    assert example_runs.largest_W0_rise([3.0, 1.0, 2.5, 0.0, 0.5]) == pytest.approx(1.5)
-    assert example_runs.largest_W0_rise(np.linspace(5, 0, 11)) == 0.0
-
-
-def test_heading_entry_and_planar_speed():
-    t = np.arange(5) * 0.05
-    x = np.array([[0, 0, 3.0], [1, 0, 2.9], [1, 2, 2.5], [1, 3, 2.0], [1, 3, 1.0]], dtype=float)
-    r = _fake_run(t=t, x=x, dt=0.05)
-    assert example_runs.heading_entry(r, 2.57) == (pytest.approx(0.1), 1.0, 2.0)
-    # steps ending before 0.1 s: only 0 -> 1 (speed 20); 1 -> 2 (speed 40) ends at 0.1
-    assert example_runs.planar_speed(r, before=0.1) == pytest.approx(20.0)
-    assert example_runs.planar_speed(r, before=0.11) == pytest.approx(40.0)
-
-
 def test_example2_parameters_are_the_papers(ex2):
-    p = example_runs.example2_parameters(ex2)
-    assert list(p) == ["ex2_lam", "ex2_kappa", "ex2_eta", "ex2_q", "ex2_rho", "ex2_gamma", "ex2_dt", "ex2_horizon"]
-    assert all(type(v) is float for v in p.values())
-    assert (p["ex2_lam"], p["ex2_kappa"], p["ex2_q"], p["ex2_rho"], p["ex2_gamma"]) == (1000.0, -0.7, 0.5, 5.0, 2.0)
-    assert (p["ex2_dt"], p["ex2_horizon"]) == (1e-4, 15.0)
-    assert p["ex2_eta"] == pytest.approx(16.0156, abs=1e-4)
+    assert (float(ex2.energy.lam), float(ex2.energy.kappa), float(ex2.q), float(ex2.system.rho),
+            float(ex2.gamma)) == (1000.0, -0.7, 0.5, 5.0, 2.0)
+    assert (ex2.dt, ex2.horizon) == (1e-4, 15.0)
+    assert float(ex2.manifold.eta) == pytest.approx(16.0156, abs=1e-4)
 
 
 def test_example2_transients_p2_fails_at_first_ic(ex2):
-    r = example_runs.example2_transients(ex2)
-    assert (r["ex2_sigma0"], r["ex2_phi0"]) == (6.5, 6.0)        # phi(0) != sigma(x0): P.2 fails
-    table = r["tab_ex2_phi"].data
-    # t_f: the exact first zero to 7 significant digits (2.4980915..., pi), unpadded; the
-    # printed column as the paper prints it (2.5, pi)
-    assert "| (3.5, 1.5) | 6.5 | 3 | -1 | 6 | 2.498092 | 2.5 |" in table
-    assert "| (2, 1) | 4 | 2 | 2 | 4 | 3.141593 | π |" in table
+    phi = ex2.default_transient((3.5, 1.5))
+    assert (ex2.manifold.sigma_at((3.5, 1.5))[0], phi(0.0)[0]) == (6.5, 6.0)   # phi(0) != sigma(x0): P.2 fails
+    assert (float(phi.a[0]), float(phi.c[0])) == (3.0, -1.0)
+    assert phi.tf == pytest.approx(2.498092, abs=5e-7) and ex2.notes["paper_tf_text"][(3.5, 1.5)] == "2.5"
+    assert ex2.default_transient((2.0, 1.0)).tf == pytest.approx(np.pi)
 
 
 def test_isolated_arc_of_S_sf(ex2):
     """Chapter 6, Figure 5: the short arc of S_sf at the upper left (Assumption 2 fails)."""
-    a = example_runs.isolated_arc(ex2)
-    assert a["ex2_arc_x1lo"] == pytest.approx(1.0914, abs=1e-4) and a["ex2_arc_x1hi"] == pytest.approx(1.0992, abs=1e-4)
-    assert a["ex2_arc_x2lo"] == pytest.approx(0.597, abs=1e-3) and a["ex2_arc_x2hi"] == pytest.approx(0.856, abs=1e-3)
+    (arc,) = [a for a in zero_set.spurious_arcs(ex2.manifold) if a["in_X"]]
+    (x1lo, x1hi), (x2lo, x2hi) = arc["extent"]
+    assert x1lo == pytest.approx(1.0914, abs=1e-4) and x1hi == pytest.approx(1.0992, abs=1e-4)
+    assert x2lo == pytest.approx(0.597, abs=1e-3) and x2hi == pytest.approx(0.856, abs=1e-3)
 
 
-def test_example2_item4_and_zero_set_shares(ex2, curves2):
-    r = example_runs.example2_item4(ex2, curves2)
-    assert r["ex2_amax"] == pytest.approx(33.66, abs=0.05)
-    assert (r["ex2_cex1"], r["ex2_cex2"]) == (pytest.approx(1.101, abs=1e-3), pytest.approx(0.405, abs=1e-3))
-    assert round(r["ex2_frac_attr"]) == 29 and round(r["ex2_frac_rep"]) == 23
-    lengths = example_runs.zero_set_lengths(ex2, curves2)
-    assert r["ex2_frac_attr"] == pytest.approx(100 * lengths["attracting"] / sum(lengths.values()))
+def test_example2_item4_fails_on_the_zero_set_of_b(ex2):
+    item4 = ex2.energy.assumption1()["4"]
+    assert not item4["holds"] and item4["max_a_on_b_zero"] == pytest.approx(33.66, abs=0.05)
+    assert tuple(item4["counterexample"][:2]) == (pytest.approx(1.101, abs=1e-3), pytest.approx(0.405, abs=1e-3))
+    curves = example_runs.zero_set_curves(ex2, [(0.9, 3.1), (-1.1, 1.1)], k=801)
+    labels = {lab for c in curves for lab in example_runs.classify_zero_set(c)}
+    assert labels == {"attracting", "repelling", "regular"}
 
 
-def test_example2_run_studies(ex2, curves2):
+def test_example2_run_numbers(ex2):
     """Chapter 6: the numbers read off Figures 4 and 5 and the table of the six runs."""
     runs = example_runs.example2_runs()
     robust, nominal = runs["robust"], runs["nominal"]
     assert example_runs.warning_lines(robust + nominal) == [
         f"robust from (3.5, 1.5): {robust[0].warnings[0]}"] and "P.2 fails" in robust[0].warnings[0]
-    assert example_runs.reaching_numbers(robust[0]) == {"ex2_reach0": pytest.approx(0.009), "ex2_k0": pytest.approx(17.17, abs=0.01)}
-    f4 = example_runs.figure4_numbers(robust[0], nominal[0])
-    assert f4["ex2_tf0"] == pytest.approx(2.4981, abs=1e-4)
+    r0 = robust[0]
+    assert r0.summary.reach_time == pytest.approx(0.009) and r0.trajectory.gain[0] == pytest.approx(17.17, abs=0.01)
+    assert r0.summary.tf == pytest.approx(2.4981, abs=1e-4)
     # over 15 s W0 is not monotone after t_f: it decreases at every step until about 8.56 s,
     # then rises by about 1.1e-6 near the origin (chapter 5's 8 s run never sees this)
-    assert f4["ex2_tf0"] + 5.0 < f4["ex2_mono_until"] < 9.0
-    assert 1e-7 < f4["ex2_W0rise"] < 1e-5 and f4["ex2_W0rise_t"] > f4["ex2_mono_until"]
-    assert f4["ex2_spike_t"] == pytest.approx(4.04, abs=0.01) and f4["ex2_spike_k"] == pytest.approx(24.3, abs=0.1)
-    steps = example_runs.example2_step_runs(ex2, dts=(1e-4, 5e-5), horizon_scale=0.2 / 15)
-    m = example_runs.example2_metrics(ex2, robust, nominal, steps)
-    assert m["ex2_rob_minmargin"] == pytest.approx(0.148, abs=1e-3) and m["ex2_rob_maxfinal"] < 0.01
-    assert m["ex2_rob_Fdur1"] == pytest.approx(0.25, abs=0.01)
-    assert m["ex2_nom1_tin"] == pytest.approx(0.0352) and m["ex2_nom1_umax"] > 1e4
-    assert m["tab_ex2_metrics"].data.count("| robust | yes | yes at all 2 steps |") == 3
-    # a step-dependent verdict is never shown alone: (2.5, 1.25) is safe at 1e-4 only
-    assert "| (2.5,1.25) | nominal | yes | yes only at dt = 0.0001 (1 of 2) |" in m["tab_ex2_metrics"].data
-    assert m["ex2_nom1_steps"].data == "unsafe at all 2 steps tried"
-    arc = example_runs.example2_robust_vs_arc(robust, curves2)
-    assert arc["ex2_rob_unom"] == pytest.approx(6.123, abs=1e-3) and arc["ex2_rob_arcdist"] == pytest.approx(0.051, abs=1e-3)
+    w = example_runs.W0_after_tf(r0.trajectory.t, r0.trajectory.W0, r0.summary.tf)
+    assert r0.summary.tf + 5.0 < w["mono_until"] < 9.0
+    assert 1e-7 < w["rise"] < 1e-5 and w["rise_t"] > w["mono_until"]
+    assert min(r.summary.min_barrier_margin for r in robust) == pytest.approx(0.148, abs=1e-3)
+    assert max(r.summary.final_norm for r in robust) < 0.01
+    assert ex2.manifold.F_contains(robust[1].trajectory.x).sum() * ex2.dt == pytest.approx(0.25, abs=0.01)
+    assert nominal[1].summary.first_unsafe_time == pytest.approx(0.0352) and nominal[1].summary.max_abs_u > 1e4
+    assert max(np.abs(r.trajectory.u_nom).max() for r in robust) == pytest.approx(6.123, abs=1e-3)
 
 
 def test_example2_step_study_short_horizon(ex2):
-    """The step study's verdicts and phrases, on the first 0.2 s (the chapter runs 15 s)."""
+    """The step study's verdicts, on the first 0.2 s (the chapter runs 15 s)."""
     steps = example_runs.example2_step_runs(ex2, dts=(1e-4, 5e-5), horizon_scale=0.2 / 15)
-    r = example_runs.example2_step_study(ex2, steps)
-    assert r["ex2_rob_stable"].data == "the same" and r["ex2_nom0_stable"].data == "the same at every step"
-    assert r["ex2_nom_mixed"].data == "$(2.5, 1.25)$"      # (2, 1) is unsafe at both of these steps
-    assert "| (2,1) | nominal | unsafe, 0.0352 s | unsafe, 0.0140 s |" in r["tab_ex2_steps"].data
-    assert r["ex2_nom0_umax"] == pytest.approx(6.123, abs=1e-3) and r["ex2_nom_umax"] > 1e4
+    for x0 in EX2_ICS:
+        assert example_runs.step_dependence(steps[("robust", x0)]) == "yes at all 2 steps"
+    # a step-dependent verdict is never shown alone: (2.5, 1.25) is safe at 1e-4 only
+    assert example_runs.step_dependence(steps[("nominal", (2.5, 1.25))]) == "yes only at dt = 0.0001 (1 of 2)"
+    assert example_runs.step_dependence_phrase(steps[("nominal", (2.0, 1.0))]) == "unsafe at all 2 steps tried"
+    assert [example_runs.step_verdict(r) for r in steps[("nominal", (2.0, 1.0))]] == [
+        "unsafe, 0.0352 s", "unsafe, 0.0140 s"]
+    assert max(r.summary.max_abs_u for r in steps[("nominal", (3.5, 1.5))]) == pytest.approx(6.123, abs=1e-3)
 
 
-def test_example2_filippov_and_checks(ex2):
+def test_example2_filippov_slides_on_the_upper_arc(ex2):
     fil = {(x0, dist): continuous.nominal_filippov(ex2, x0, 1.0, disturbance=dist)
            for dist in (True, False) for x0 in ex2.initial_conditions}
-    f = example_runs.filippov_numbers(ex2, fil)
-    assert f["ex2_fil_t0"] == pytest.approx(0.0072, abs=1e-4) and f["ex2_fil_t1"] == pytest.approx(0.9441, abs=1e-4)
-    assert f["ex2_fil_rise"] == pytest.approx(4.905, abs=1e-3) and f["ex2_fil_allsafe"].data == "safe"
-    assert f["ex2_fil_x2"] == pytest.approx(0.947, abs=1e-3)
-    reference = continuous.nominal_filippov(ex2, (2.0, 1.0), 1.0)
-    devs = []
-    for eps in (1e-1, 1e-2):
-        t, x = continuous.nominal_regularized(ex2, (2.0, 1.0), 1.0, eps)
-        devs.append(np.abs(x - np.column_stack([np.interp(t, reference.t, reference.x[:, i]) for i in range(2)])).max())
-    assert devs[1] < devs[0] < 1e-3      # the regularised law converges to the Filippov solution
-    (row,) = example_runs.euler_jump_rows(ex2, (2.0, 1.0), (1e-4,))
-    assert row["entered"] and row["t_in"] == pytest.approx(0.0352) and row["jump"] == pytest.approx(1.933, abs=1e-3)
+    f21 = fil[((2.0, 1.0), True)]
+    (t0, t1), = f21.sliding_intervals
+    assert t0 == pytest.approx(0.0072, abs=1e-4) and t1 == pytest.approx(0.9441, abs=1e-4)
+    assert f21.max_W0_rise == pytest.approx(4.905, abs=1e-3) and f21.events[0][2][1] == pytest.approx(0.947, abs=1e-3)
+    assert all(fr.safe and fr.finished for fr in fil.values())
+    r = example_runs.run(ex2, (2.0, 1.0), "nominal", horizon=1.0, record_every=1)
+    assert not r.summary.safe and r.summary.first_unsafe_time == pytest.approx(0.0352)
+    assert r.dt * r.summary.max_abs_u == pytest.approx(1.933, abs=1e-3)
 
 
 def test_example3_parameters(ex3):
-    p = example_runs.example3_parameters(ex3, ex3.initial_conditions[0])
-    assert (p["ex3_eps"], p["ex3_mu"], p["ex3_lam"], p["ex3_kappa"]) == (0.5, -0.5, 487.5263, -8.7462)
-    assert p["ex3_s01"] == pytest.approx(-2.0) and p["ex3_s02"] == pytest.approx(np.pi)   # sigma(x0) = phi(0): P.2
-    assert p["ex3_tf"] == pytest.approx(np.pi / 2) and (p["ex3_dt"], p["ex3_horizon"]) == (1e-4, 10.0)
+    s = ex3.system
+    assert (float(s.eps), float(s.mu), float(ex3.energy.lam), float(ex3.energy.kappa)) == (0.5, -0.5, 487.5263, -8.7462)
+    s0 = ex3.manifold.sigma_at(EX3_X0)
+    assert s0[0] == pytest.approx(-2.0) and s0[1] == pytest.approx(np.pi)            # sigma(x0) = phi(0): P.2
+    assert ex3.default_transient(EX3_X0).tf == pytest.approx(np.pi / 2) and (ex3.dt, ex3.horizon) == (1e-4, 10.0)
 
 
 @pytest.fixture(scope="module")
@@ -367,46 +337,40 @@ def short3():
     return example_runs.example3_runs(horizon_scale=0.1)
 
 
-def test_example3_metrics_the_smc_crossing(ex3, short3):
+def test_example3_the_smc_crossing(ex3, short3):
     """Chapter 7, Figure 7: the SMC run without phi enters D at 0.0304 s, 0.205 deep (over the
-    segments of its Euler polygon: 1e-4 deeper than at its steps), while its
-    heading has already fallen into X's range at 0.0233 s; the robust run's heading only at about 0.612 s."""
-    m = example_runs.example3_metrics(ex3, short3["robust"], short3["nominal"], short3["smc"])
-    assert m["ex3_smc_tin"] == pytest.approx(0.0304) and m["ex3_smc_dur"] == pytest.approx(0.0105)
-    assert m["ex3_smc_depth"] == pytest.approx(0.2054, abs=1e-4) and m["ex3_rob_margin"] > 0.5
-    # the robust heading's time follows the chattering's last bits: 0.6122 here, 0.6121 in the
-    # second environment; the chapter prints the study's range, "between 0.6120 and 0.6130"
-    assert m["ex3_smc_tX"] == pytest.approx(0.0233) and 0.6120 <= m["ex3_rob_tX"] <= 0.6130
-    assert m["ex3_smc_speed"] == pytest.approx(165.6, abs=0.1)
-    assert "| SMC without $\\phi$ | no | 0.0304 |" in m["tab_ex3_metrics"].data
-    s = example_runs.example3_step_study(ex3, ex3.initial_conditions[0], short3, horizon_scale=0.1)
-    assert s["ex3_steps_same"].data == "the same" and s["ex3_smc_tin_half"] == pytest.approx(0.0304)
+    segments of its Euler polygon: 1e-4 deeper than at its steps), for 0.0105 s; the same at half the step."""
+    row = example_runs.summary_row(short3["smc"], ex3.energy.cbf.unsafe)
+    assert row["first_unsafe_time"] == pytest.approx(0.0304) and row["time_in_D"] == pytest.approx(0.0105)
+    assert -row["min_margin"] == pytest.approx(0.2054, abs=1e-4) and short3["robust"].summary.min_barrier_margin > 0.5
+    half = {k: example_runs.run(ex3, EX3_X0, k, dt=ex3.dt / 2, horizon_scale=0.1) for k in example_runs.KINDS}
+    assert all(half[k].summary.safe == short3[k].summary.safe for k in example_runs.KINDS)
+    assert half["smc"].summary.first_unsafe_time == pytest.approx(0.0304)
 
 
 def test_example3_channels_verdicts(ex3):
     study = example_runs.channel_study(horizon_scale=0.05)
-    c = example_runs.example3_channels(ex3, ex3.initial_conditions[0], study, horizon_scale=0.05)
-    assert c["ex3_channels_same"].data == "identical"
-    assert c["ex3_both_dmax"] == pytest.approx(5 * np.sqrt(2))
-    assert (c["ex3_smc_tmin"], c["ex3_smc_tmax"]) == (pytest.approx(0.0296), pytest.approx(0.0304))
-    assert c["ex3_smc_nodist"].data == "enters $\\mathcal{D}$ as well, at $t = 0.0306$ s"
-    assert c["tab_ex3_channels"].data.count("| smc | no | no |") == 3          # at dt and at dt/2
-    assert c["ex3_channels_half_same"].data == "the same"
+    verdicts = {tuple(res[k].summary.safe for k in example_runs.KINDS) for res in study.values()}
+    assert verdicts == {(True, True, False)}
+    assert study["both"]["max_delta_norm"] == pytest.approx(5 * np.sqrt(2))
+    t_in = [res["smc"].summary.first_unsafe_time for res in study.values()]
+    assert (min(t_in), max(t_in)) == (pytest.approx(0.0296), pytest.approx(0.0304))
+    nd = example_runs.run(ex3, EX3_X0, "smc", horizon_scale=0.05, disturbance=False).summary
+    assert not nd.safe and nd.first_unsafe_time == pytest.approx(0.0306)
 
 
-def test_example3_corrected_constants_study(ex3, short3):
-    c = example_runs.example3_corrected(ex3, ex3.initial_conditions[0], short3, horizon_scale=0.1)
-    assert c["ex3_minW_dD"] < 0                                   # item 1 fails with the printed pair
-    assert c["ex3_lam_c"] == pytest.approx(c["ex3_lam_bound"] + 10.0)
-    assert c["ex3_kappa_c"] == pytest.approx(-2.8146, abs=1e-4) and c["ex3_lam_bound"] == pytest.approx(518.129, abs=1e-3)
-    # one source with chapter 3: the check rows' floats themselves, printed to 4 decimals
-    from ssmc import paper
+def test_example3_corrected_constants_study(ex3):
+    """Chapter 7's corrected pair comes from the check rows chapter 3 prints (one source)."""
     rows = {r.id: r for r in paper.check_rows()}
-    assert c["ex3_lam_bound"] == rows["ex3.lambda"].computed and c["ex3_kappa_c"] == rows["ex3.kappa"].computed
-    assert c["ex3_lam_c"] == rows["ex3.corrected_pair"].computed[0]
-    assert (f"{c['ex3_lam_bound']:.4f}", f"{c['ex3_lam_c']:.4f}") == ("518.1291", "528.1291")
-    assert (c["ex3_c_item1"].data, c["ex3_c_item3"].data) == ("holds", "holds")
-    assert "| corrected | smc | no | 0.0302 |" in c["tab_ex3_corrected"].data
+    lam_bound, kappa_c = rows["ex3.lambda"].computed, rows["ex3.kappa"].computed
+    assert kappa_c == pytest.approx(-2.8146, abs=1e-4) and f"{lam_bound:.4f}" == "518.1291"
+    assert rows["ex3.corrected_pair"].computed[0] == pytest.approx(lam_bound + 10.0)
+    assert ex3.energy.assumption1()["1"]["min_W0_on_dD"] < 0              # item 1 fails with the printed pair
+    exc = examples.get("example3", lam=float(lam_bound) + 10.0, kappa=float(kappa_c))
+    a1 = exc.energy.assumption1()
+    assert a1["1"]["holds"] and a1["1"].get("zero_margin") and a1["3"]["holds"]
+    smc = example_runs.run(exc, EX3_X0, "smc", horizon_scale=0.1).summary
+    assert not smc.safe and f"{smc.first_unsafe_time:.4f}" == "0.0302"
 
 
 def test_W0_after_tf_reads_monotone_stretch_and_rise():
@@ -429,3 +393,4 @@ def test_step_dependence_phrases():
     assert example_runs.step_dependence_phrase(runs(True, True, True)) == "safe at all 3 steps tried"
     assert (example_runs.step_dependence_phrase(runs(False, False, True))
             == "safe only at $dt$ = 5e-05 s (1 of the 3 steps tried)")
+
