@@ -1,15 +1,12 @@
 """Figures 4-7 of the paper (Examples 2 and 3) and the book's extra figures for those chapters.
 
-Every function takes results computed by :mod:`ssmc.book.example_runs` and returns a
+Every function takes runs computed by the chapters (:mod:`ssmc.book.example_runs`) and returns a
 :class:`matplotlib.figure.Figure`; nothing here simulates.  The book chapters and
 ``python -m ssmc figures`` call the same functions with the same data.
 
-Long signals are drawn through :func:`draw_signal`: the samples are grouped in consecutive
-bins and each bin is drawn as its min-max band plus its mean.  For a smooth signal the band is
-thinner than the line; for a chattering one (the unit control switches every Euler step) it
-shows the range the control sweeps, and the mean is the local average (the equivalent control
-in sliding mode).  Plotting every one of ~10^5 samples would give the same picture, much more
-slowly and with much larger vector files.
+Long signals are drawn by :func:`draw_signal`, each bin of samples as its min-max band and its
+mean: for a chattering signal the band is the range the control sweeps and the mean the local
+average (the equivalent control in sliding mode).
 """
 from __future__ import annotations
 
@@ -17,6 +14,8 @@ import numpy as np
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
+from ... import metrics
+from ...general_plots import unsafe_projection
 from ...plotting import COLORS, LABELS, LINESTYLES, figure
 from ...tables import fmt_x0
 
@@ -61,13 +60,8 @@ def _path(x, target=20000):
 
 def draw_unsafe_2d(ax, ex, k=801, label=r"$\mathcal{D}$"):
     """Fill ``D`` (yellow) and draw ``dX`` (dashed) for a 2-D example."""
-    unsafe = ex.energy.cbf.unsafe
     b = ex.energy.region.bounds_float()
-    g1 = np.linspace(b[0, 0], b[0, 1], k)
-    g2 = np.linspace(b[1, 0], b[1, 1], k)
-    G1, G2 = np.meshgrid(g1, g2, indexing="xy")
-    lev = unsafe.level_value(np.stack([G1, G2], axis=-1))
-    lev = np.where(np.isfinite(lev), lev, 1e3)
+    G1, G2, lev = unsafe_projection(ex.energy.cbf.unsafe, (0, 1), b, k=k)
     ax.contourf(G1, G2, lev, levels=[-1e9, 0.0], colors=[COLORS["D"]], zorder=1)
     ax.contour(G1, G2, lev, levels=[0.0], colors=[COLORS["D_edge"]], linewidths=0.8, zorder=1)
     ax.plot([b[0, 0], b[0, 1], b[0, 1], b[0, 0], b[0, 0]], [b[1, 0], b[1, 0], b[1, 1], b[1, 1], b[1, 0]],
@@ -309,8 +303,6 @@ def fig_nominal_time(ex, euler_runs, filippov, tmax=1.5, W0_lim=(-20.0, 10.0), u
     readable; the Euler spikes go beyond (the chapter states their extent).  The legend sits
     below the panels.
     """
-    from matplotlib.patches import Patch as _Patch
-
     fig = figure(figsize=(8.4, 3.6), layout="constrained")
     ax1, ax2 = fig.subplots(1, 2, sharex=True)
     styles = ("-", "--", ":", "-.")
@@ -328,7 +320,7 @@ def fig_nominal_time(ex, euler_runs, filippov, tmax=1.5, W0_lim=(-20.0, 10.0), u
         if lo < tmax:
             for a_ in (ax1, ax2):
                 a_.axvspan(lo, min(hi, tmax), color=COLORS["nominal"], alpha=0.08, lw=0)
-    handles.append(_Patch(facecolor=COLORS["nominal"], alpha=0.15, label=r"Filippov solution sliding on $b = 0$"))
+    handles.append(Patch(facecolor=COLORS["nominal"], alpha=0.15, label=r"Filippov solution sliding on $b = 0$"))
     ax1.set_ylim(W0_lim)
     ax2.set_ylim(u_lim)
     ax1.set_ylabel(LABELS["W0"])
@@ -452,25 +444,18 @@ def fig7(ex, runs, surf, projections, zoom=None):
 
 # --------------------------------------------------------------------------- Example 3: channels
 def fig_channels(study, kinds=("robust", "smc", "nominal")):
-    """Barrier margin along the runs of Example 3 for each disturbance channel."""
-    from ... import metrics
+    """Barrier margin along the runs of Example 3 (:func:`ssmc.book.example_runs.channel_study`)
+    for each disturbance channel."""
+    from ... import examples
 
     fig = figure(figsize=(8.4, 3.4), layout="constrained")
-    chans = list(study)
-    axs = fig.subplots(1, len(chans), sharey=True)
-    axs = np.atleast_1d(axs)
-    styles = {"robust": "-", "smc": "-", "nominal": "-"}
-    for ax, ch in zip(axs, chans):
+    axs = np.atleast_1d(fig.subplots(1, len(study), sharey=True))
+    for ax, ch in zip(axs, study):
+        unsafe = examples.get("example3", channel=ch).energy.cbf.unsafe
         for kind in kinds:
-            r = study[ch][kind]
-            tr = r.trajectory
+            tr = study[ch][kind].trajectory
             s = _stride(len(tr.t), 8000)
-            unsafe = None
-            from ... import examples
-
-            unsafe = examples.get("example3", channel=ch).energy.cbf.unsafe
-            d = metrics.signed_distances(unsafe, tr.x[::s])
-            ax.plot(tr.t[::s], d, color=COLORS[kind], ls=styles[kind], lw=1.2)
+            ax.plot(tr.t[::s], metrics.signed_distances(unsafe, tr.x[::s]), color=COLORS[kind], ls="-", lw=1.2)
         ax.axhline(0.0, color=COLORS["D_edge"], lw=1.0)
         ax.axhspan(-1.0, 0.0, color=COLORS["D"], alpha=0.4, lw=0)
         ax.set_xlim(0, 2.0)
