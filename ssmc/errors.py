@@ -30,6 +30,25 @@ def check_number(name, value, *, positive=False, nonnegative=False):
 
     ``positive`` asks for ``> 0``, ``nonnegative`` for ``>= 0``.  Booleans are refused (``True``
     is not a gain).
+
+    Parameters
+    ----------
+    name : str
+        What the value is, named in the error.
+    value : object
+        The value, anything ``float`` accepts.
+    positive, nonnegative : bool, optional
+        Ask for ``> 0`` or ``>= 0`` (default: any finite number).
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    SSMCError
+        A ``ValueError``: for a boolean, a value that is not a number or not finite, or one that
+        fails ``positive`` or ``nonnegative``.
     """
     if isinstance(value, (bool, np.bool_)):
         raise SSMCError(f"{name}: expected a number, got {value!r}")
@@ -48,7 +67,26 @@ def check_number(name, value, *, positive=False, nonnegative=False):
 
 def check_count(name, value, *, low=1, high=2 ** 62):
     """``value`` as an int in ``[low, high]``, or an :class:`SSMCError` showing the value: a float
-    with a fraction (``2.7``) or a boolean is refused, not truncated."""
+    with a fraction (``2.7``) or a boolean is refused, not truncated.
+
+    Parameters
+    ----------
+    name : str
+        What the value is, named in the error.
+    value : object
+        The value, anything ``float`` accepts.
+    low, high : int, optional
+        The allowed range, both included (default 1 to ``2**62``).
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    SSMCError
+        For a boolean, a value that is not a finite whole number, or one outside ``[low, high]``.
+    """
     if isinstance(value, (bool, np.bool_)):
         raise SSMCError(f"{name}: expected a whole number, got {value!r}")
     try:
@@ -67,10 +105,25 @@ _WARNED_NOT_REAL = set()
 
 def real_states(states):
     """``states`` with every symbol that is not declared real replaced by the real symbol of the
-    same name, and the substitution (``{}`` if none).  The construction takes ``|x|``, ``sign``
-    and derivatives of them, which sympy can only print as numeric code for real symbols; a
-    state is a real number, so ``Symbol('x1')`` means ``Symbol('x1', real=True)`` here.  The
-    first time a name is replaced, an :class:`SSMCWarning` says so."""
+    same name, and the substitution (``{}`` if none).
+
+    The construction takes ``|x|``, ``sign`` and derivatives of them, which sympy can only print
+    as numeric code for real symbols; a state is a real number, so ``Symbol('x1')`` means
+    ``Symbol('x1', real=True)`` here.  The first time a name is replaced, an
+    :class:`SSMCWarning` says so.
+
+    Parameters
+    ----------
+    states : sequence of sympy.Symbol
+        The state symbols.
+
+    Returns
+    -------
+    states : tuple
+        The states, every one real.
+    sub : dict
+        ``{old symbol: real symbol}`` for the replaced ones (``{}`` if none).
+    """
     import warnings
 
     states = tuple(states)
@@ -88,7 +141,20 @@ def real_states(states):
 
 def as_real(expr, sub):
     """``expr`` (an expression, a matrix or a sequence of them) with the substitution of
-    :func:`real_states` applied (``expr`` itself when ``sub`` is empty)."""
+    :func:`real_states` applied (``expr`` itself when ``sub`` is empty).
+
+    Parameters
+    ----------
+    expr : sympy expression, matrix, list or tuple of them, number or None
+        What to substitute in (a number or None is returned as it is).
+    sub : dict
+        The substitution returned by :func:`real_states`.
+
+    Returns
+    -------
+    object
+        ``expr`` with the real symbols, of the same kind (a list stays a list).
+    """
     if not sub or expr is None:
         return expr
     if isinstance(expr, (list, tuple)):
@@ -101,7 +167,24 @@ def as_real(expr, sub):
 def check_symbols(name, expr, allowed, what="the states"):
     """Refuse symbols of ``expr`` other than ``allowed``, naming them (and saying so when a
     symbol only shares its name with an allowed one: sympy tells ``Symbol('x1')`` and
-    ``Symbol('x1', real=True)`` apart)."""
+    ``Symbol('x1', real=True)`` apart).
+
+    Parameters
+    ----------
+    name : str
+        What the expression is, named in the error.
+    expr : sympy expression or matrix
+        The expression to check.
+    allowed : iterable of sympy.Symbol
+        The symbols that may appear.
+    what : str, optional
+        How the error names ``allowed`` (default ``"the states"``).
+
+    Raises
+    ------
+    SSMCError
+        When ``expr`` has another free symbol.
+    """
     expr = sp.sympify(expr) if not isinstance(expr, sp.MatrixBase) else expr
     extra = sorted(expr.free_symbols - set(allowed), key=str)
     if not extra:
@@ -122,7 +205,27 @@ def check_symbols(name, expr, allowed, what="the states"):
 
 def check_box(name, bounds, n):
     """``bounds`` as an (n, 2) float array of finite, increasing ``(lo, hi)`` pairs, or an
-    :class:`SSMCError` naming ``name`` and showing the value."""
+    :class:`SSMCError` naming ``name`` and showing the value.
+
+    Parameters
+    ----------
+    name : str
+        What the bounds are, named in the error.
+    bounds : array_like
+        ``n`` pairs ``(lo, hi)``.
+    n : int
+        The number of pairs expected.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (n, 2), floats.
+
+    Raises
+    ------
+    SSMCError
+        When ``bounds`` is not ``n`` pairs of numbers, a bound is not finite, or ``lo >= hi``.
+    """
     try:
         b = np.asarray(bounds, dtype=float)
     except (TypeError, ValueError):
@@ -135,7 +238,28 @@ def check_box(name, bounds, n):
 
 
 def check_finite_vector(value, n, name):
-    """Return ``value`` as a float array of length ``n`` or raise a ``ValueError`` naming ``name``."""
+    """Return ``value`` as a float array of length ``n`` or raise a ``ValueError`` naming ``name``.
+
+    Parameters
+    ----------
+    value : array_like
+        The vector.
+    n : int
+        Its length.
+    name : str
+        What it is, named in the error.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (n,), floats.
+
+    Raises
+    ------
+    SSMCError
+        A ``ValueError``: when ``value`` is not ``n`` numbers in one dimension, or an entry is not
+        finite.
+    """
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
