@@ -71,7 +71,18 @@ class UnsafeSet:
         self._cache = {}
 
     def level_value(self, points):
-        """``d`` at points (..., n); ``+inf`` outside ``X`` (where ``d`` has no meaning)."""
+        """``d`` at points (..., n); ``+inf`` outside ``X`` (where ``d`` has no meaning).
+
+        Parameters
+        ----------
+        points : array_like
+            Shape (..., n).
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (...): ``d`` at the points inside ``X``, ``+inf`` at the others.
+        """
         pts = np.asarray(points, dtype=float)
         inside = self.region.contains(pts)
         with np.errstate(all="ignore"):
@@ -81,6 +92,18 @@ class UnsafeSet:
         return val
 
     def contains(self, points):
+        """Which points lie in ``D``: ``d < 0`` (never outside ``X``, where :meth:`level_value` is ``+inf``).
+
+        Parameters
+        ----------
+        points : array_like
+            Shape (..., n).
+
+        Returns
+        -------
+        numpy.ndarray of bool
+            Shape (...).
+        """
         return self.level_value(points) < 0
 
     @property
@@ -107,8 +130,22 @@ class UnsafeSet:
     def boundary_points(self, count=2000):
         """Points of ``dD`` by ray casting from :attr:`center` (bisection on ``d``).
 
-        Raises ``ValueError`` if some ray crosses ``dD`` more than once (``D`` not star-shaped
-        about its center), since the samples would then miss part of the boundary.
+        Parameters
+        ----------
+        count : int, optional
+            The number of rays (quasi-uniform directions), one point each (default 2000).
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (count, n), cached per ``count``.  A ray that does not leave ``D`` before ``dX`` gives
+            its exit point from ``X`` (the box's, or radius 10 when ``X`` is not a box).
+
+        Raises
+        ------
+        SSMCError
+            A ``ValueError``: when some ray crosses ``dD`` more than once (``D`` not star-shaped about
+            its center), since the samples would then miss part of the boundary.
         """
         key = ("boundary", count)
         if key in self._cache:
@@ -148,10 +185,30 @@ class UnsafeSet:
     def min_norm_sq(self, count=400):
         """``c4 = min over dD of ||x||^2``, by SLSQP from the best boundary samples.
 
-        Returns ``(c4, x_star, certificate)``.  The certificate holds the constraint residual
-        ``|d(x*)|``, the Lagrange multiplier ``nu`` of ``2 x* = nu grad d(x*)``, the stationarity
-        residual, and the smallest ``||x||^2`` over all boundary samples, which must not fall
-        below ``c4``.
+        Parameters
+        ----------
+        count : int, optional
+            The number of boundary samples (:meth:`boundary_points`) to start from (default 400); the
+            optimiser starts from the five closest to the origin.
+
+        Returns
+        -------
+        c4 : float
+            The minimum of ``||x||^2`` found on ``dD``.
+        x_star : numpy.ndarray
+            Where it is reached.
+        certificate : dict
+            The constraint residual ``|d(x*)|``, the Lagrange multiplier ``nu`` of
+            ``2 x* = nu grad d(x*)``, the stationarity residual, whether ``x*`` is inside ``X``, and the
+            smallest ``||x||^2`` over all boundary samples, which must not fall below ``c4``;
+            ``failed`` lists the conditions that fail, ``holds`` is True when none does.
+
+        Raises
+        ------
+        RuntimeError
+            When no start gives a point on ``dD`` inside ``X``.
+        SSMCError
+            When ``D`` is not star-shaped about its center (:meth:`boundary_points`).
         """
         samples = self.boundary_points(count)
         sq = np.sum(samples ** 2, axis=1)
@@ -345,6 +402,32 @@ class ControlBarrierFunction:
         axis for n = 2, 41 for n = 3) or, beyond the point budget (:mod:`ssmc.sampling`),
         quasi-random points; each result says how many points it used, and ``where`` the point
         at which (i) or (ii) is worst (the smallest ``B`` on ``D``, the largest ``grad B . f``).
+
+        Parameters
+        ----------
+        system : UncertainSystem
+            The plant whose ``f`` and ``g`` enter (ii).
+        grid : array_like, optional
+            The points to test, shape (k, n) (default: a sample of ``X``, as above).
+        tol : float, optional
+            (ii) holds when the largest ``grad B . f / ||grad B||`` at the zeros is ``<= tol``
+            (default ``1e-9``).
+        budget : int, optional
+            The point budget of the sample of ``X`` (:func:`ssmc.sampling.resolve_budget`).
+
+        Returns
+        -------
+        dict
+            ``"i_B_positive_on_D"``, ``"ii_LgB_zero_implies_LfB_nonpositive"`` and
+            ``"iii_sublevel_nonempty"``, each with ``holds`` (bool) and its evidence (the smallest ``B``
+            on ``D``, the number of zero points and the largest normalised ``grad B . f``, ``B`` at the
+            origin), the sample used and, for (i) and (ii), ``where``.
+
+        Raises
+        ------
+        SSMCError
+            Without ``grid``, when ``X`` is not a box (the sample of ``X`` needs one) or the budget is
+            refused.
         """
         if grid is None:
             k = 41 if len(self.states) == 3 else 201

@@ -114,7 +114,13 @@ class BatchResult:
 
     def verdict(self):
         """The verdict code of every run (index into :data:`VERDICTS`): the rule of
-        :func:`ssmc.verdict.classify`, the same as :class:`ssmc.trajectory.Summary`'s."""
+        :func:`ssmc.verdict.classify`, the same as :class:`ssmc.trajectory.Summary`'s.
+
+        Returns
+        -------
+        numpy.ndarray of int
+            One code per run.
+        """
         out = False if self.ended_outside is None else self.ended_outside
         return np.asarray(verdict.classify(self.status, self.entered_unsafe, self.final_norm,
                                            self.convergence_radius, out, self.tail_moved), dtype=int)

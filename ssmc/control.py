@@ -36,10 +36,21 @@ from .transient import TrigTransient
 class LoopArgs(NamedTuple):
     """The controller's arguments of the generated ``run`` and ``closed_loop``.
 
-    ``mode``: :data:`ssmc.loop_codes.MODE_NOMINAL`, ``MODE_ROBUST`` or ``MODE_SMC`` (0, 1, 2);
-    ``q``: the gain margin of Lemma 1 (1.0 for the nominal controller, where it is unused);
-    ``pa``, ``pb``, ``pc`` (length ``m``) and ``tf``: the planned transient ``phi(t) = pa + pb
-    cos t + pc sin t`` for ``t < tf`` (zeros and 0.0 unless robust).
+    Attributes
+    ----------
+    mode : int
+        :data:`ssmc.loop_codes.MODE_NOMINAL`, ``MODE_ROBUST`` or ``MODE_SMC`` (0, 1, 2).
+    q : float
+        The gain margin of Lemma 1 (1.0 for the nominal controller, where it is unused).
+    gamma : float
+        The ``gamma`` of ``u_nom``.
+    boundary_layer : float
+        The unit control's saturation (0.0: the paper's law).
+    pa, pb, pc : numpy.ndarray
+        Length ``m``: the planned transient ``phi(t) = pa + pb cos t + pc sin t`` (zeros unless
+        robust).
+    tf : float
+        ``phi`` applies for ``t < tf`` (0.0 unless robust).
     """
 
     mode: int
@@ -92,7 +103,18 @@ class NominalController:
         object.__setattr__(self, "gamma", _positive("gamma", self.gamma))
 
     def loop_args(self, m):
-        """:class:`LoopArgs` for a system with ``m`` inputs."""
+        """:class:`LoopArgs` for a system with ``m`` inputs.
+
+        Parameters
+        ----------
+        m : int
+            The system's number of inputs.
+
+        Returns
+        -------
+        LoopArgs
+            Mode nominal, ``q = 1.0``, this law's ``gamma``, no boundary layer, ``phi = 0``.
+        """
         return _no_transient(MODE_NOMINAL, 1.0, self.gamma, 0.0, m)
 
 
@@ -136,7 +158,23 @@ class RobustController:
         object.__setattr__(self, "boundary_layer", _nonnegative("boundary_layer", self.boundary_layer))
 
     def loop_args(self, m):
-        """:class:`LoopArgs` for a system with ``m`` inputs; ``phi`` must have ``m`` components."""
+        """:class:`LoopArgs` for a system with ``m`` inputs; ``phi`` must have ``m`` components.
+
+        Parameters
+        ----------
+        m : int
+            The system's number of inputs.
+
+        Returns
+        -------
+        LoopArgs
+            Mode robust, this law's ``q``, ``gamma``, boundary layer and ``phi``.
+
+        Raises
+        ------
+        SSMCError
+            When ``phi`` does not have ``m`` components.
+        """
         if self.phi.m != m:
             raise SSMCError(f"phi: has {self.phi.m} components, the system has m = {m} inputs")
         pa, pb, pc, tf = self.phi.as_arrays()
@@ -176,7 +214,18 @@ class UnitSMC:
         object.__setattr__(self, "boundary_layer", _nonnegative("boundary_layer", self.boundary_layer))
 
     def loop_args(self, m):
-        """:class:`LoopArgs` for a system with ``m`` inputs (``phi = 0``)."""
+        """:class:`LoopArgs` for a system with ``m`` inputs (``phi = 0``).
+
+        Parameters
+        ----------
+        m : int
+            The system's number of inputs.
+
+        Returns
+        -------
+        LoopArgs
+            Mode SMC, this law's ``q``, ``gamma`` and boundary layer, ``phi = 0``.
+        """
         return _no_transient(MODE_SMC, self.q, self.gamma, self.boundary_layer, m)
 
 
@@ -187,7 +236,25 @@ CONTROLLER_TYPES = (NominalController, RobustController, UnitSMC)
 
 
 def loop_args(controller, m):
-    """``controller.loop_args(m)`` for one of :data:`CONTROLLER_TYPES`; a ValueError otherwise."""
+    """``controller.loop_args(m)`` for one of :data:`CONTROLLER_TYPES`; a ValueError otherwise.
+
+    Parameters
+    ----------
+    controller : NominalController, RobustController or UnitSMC
+        The law.
+    m : int
+        The system's number of inputs.
+
+    Returns
+    -------
+    LoopArgs
+
+    Raises
+    ------
+    SSMCError
+        A ``ValueError``: for another kind of controller, or a robust law whose ``phi`` does not
+        have ``m`` components.
+    """
     if not isinstance(controller, CONTROLLER_TYPES):
         raise SSMCError(f"controller: expected NominalController, RobustController or UnitSMC, "
                          f"got {type(controller).__name__}")

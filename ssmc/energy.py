@@ -30,7 +30,27 @@ __all__ = ["ControlBarrierFunction", "EnergyConstants", "EnergyFunction", "Unsaf
 
 
 def quadratic_form_bounds(V, states):
-    """Tight ``c1, c2`` with ``c1 ||x||^2 <= V <= c2 ||x||^2`` for a quadratic form ``V = x^T P x``."""
+    """Tight ``c1, c2`` with ``c1 ||x||^2 <= V <= c2 ||x||^2`` for a quadratic form ``V = x^T P x``.
+
+    Parameters
+    ----------
+    V : sympy expression
+        The CLF, a quadratic form in ``states``.
+    states : sequence of sympy.Symbol
+        The state symbols.
+
+    Returns
+    -------
+    c1, c2 : float
+        The smallest and largest eigenvalues of ``P``.
+    P : sympy.Matrix
+        ``P = hessian(V) / 2``.
+
+    Raises
+    ------
+    SSMCError
+        When ``V`` is not a quadratic form ``x^T P x`` (then pass ``c1`` and ``c2`` yourself).
+    """
     states = list(states)
     P = sp.hessian(V, states) / 2
     if any(sp.simplify(e) for e in sp.Matrix([V]).jacobian(states).subs({s: 0 for s in states})) \
@@ -43,7 +63,31 @@ def quadratic_form_bounds(V, states):
 
 @dataclass
 class EnergyConstants:
-    """The constants of the Section IV construction, with where each extreme is attained."""
+    """The constants of the Section IV construction, with where each extreme is attained.
+
+    Attributes
+    ----------
+    c1, c2 : float
+        The bounds ``c1 ||x||^2 <= V <= c2 ||x||^2``.
+    c3 : float
+        ``max over dX of ||x||^2``, reached at ``c3_argmax`` (a vertex of ``X``).
+    c4 : float
+        ``min over dD of ||x||^2``, reached at ``c4_argmin``.
+    c3_argmax, c4_argmin : numpy.ndarray
+        Where ``c3`` and ``c4`` are reached.
+    c4_certificate : dict
+        The KKT certificate of ``c4`` (:meth:`ssmc.barrier.UnsafeSet.min_norm_sq`).
+    eps : float
+        The barrier's ``eps``.
+    lam_bound : float
+        ``(c2 c3 - c1 c4) / eps``: ``lambda`` must exceed it.
+    kappa : float
+        ``-c1 c4``.
+    P : sympy.Matrix or None
+        The matrix of a quadratic ``V`` whose ``c1, c2`` were computed, else None.
+    notes : dict
+        Remarks on the constants.
+    """
 
     c1: float
     c2: float
@@ -131,7 +175,18 @@ class EnergyFunction:
         return self.split.piecewise(self.region)
 
     def numeric(self, which="W0"):
-        """A numpy function of points (..., n): ``"W0"`` or ``"grad"`` (built once, then cached)."""
+        """A numpy function of points (..., n): ``"W0"`` or ``"grad"`` (built once, then cached).
+
+        Parameters
+        ----------
+        which : {"W0", "grad"}, optional
+            ``W0`` or its gradient (default ``"W0"``).
+
+        Returns
+        -------
+        SplitFunction
+            The function of points (..., n), each branch of ``W0`` where it applies.
+        """
         split = {"W0": self.split, "grad": self.grad}[which]
         cache = self.__dict__.setdefault("_numeric", {})
         if which not in cache:
@@ -139,7 +194,31 @@ class EnergyFunction:
         return cache[which]
 
     def constants(self):
-        """c1..c4, the lambda bound and kappa (see module docstring)."""
+        """c1..c4, the lambda bound and kappa (see module docstring).
+
+        Computed once, then cached.  ``c1, c2`` are the ones given, else the tight bounds of a
+        quadratic form (:func:`quadratic_form_bounds`); ``c3`` is the largest ``||x||^2`` over the
+        vertices of ``X``; ``c4`` and its certificate come from :meth:`UnsafeSet.min_norm_sq`.
+
+        Returns
+        -------
+        EnergyConstants
+            ``c1, c2, c3, c4`` (with ``c3_argmax``, ``c4_argmin``, ``c4_certificate``), ``eps``,
+            ``lam_bound = (c2 c3 - c1 c4) / eps`` and ``kappa = -c1 c4``, and ``P`` for a quadratic
+            ``V`` whose bounds were computed here (else None).
+
+        Raises
+        ------
+        SSMCError
+            When ``V`` is not a CLF (not ``0 < c1 <= c2``), ``c1, c2`` are not given for a ``V`` that is
+            not a quadratic form, or ``X`` is not a box.
+
+        Notes
+        -----
+        The bounds of Section IV of the paper: ``c1 ||x||^2 <= V <= c2 ||x||^2``,
+        ``c3 = max over dX of ||x||^2``, ``c4 = min over dD of ||x||^2``,
+        ``lambda > (c2 c3 - c1 c4) / eps`` and ``kappa = -c1 c4``.
+        """
         if self._constants is None:
             c1, c2 = self._c12
             P = None
@@ -163,7 +242,28 @@ class EnergyFunction:
 
     def max_on_boundary_of_X(self, k=201, budget=None):
         """``max W0`` over ``dX`` (outer branch, since ``X`` is open), from dense face grids and
-        vertices (each face's grid within its share of the point budget)."""
+        vertices (each face's grid within its share of the point budget).
+
+        Parameters
+        ----------
+        k : int, optional
+            Points per side of a face's grid for n = 2 (default 201; 61 for n > 2), reduced to fit
+            the budget.
+        budget : int, optional
+            The point budget (:func:`ssmc.sampling.resolve_budget`), shared by the ``2 n`` faces.
+
+        Returns
+        -------
+        max_W0 : float
+            The largest ``W0`` on the faces' grids.
+        argmax : numpy.ndarray
+            Where it is reached.
+
+        Raises
+        ------
+        SSMCError
+            When ``X`` is not a box, or the budget is refused.
+        """
         b = self.region.require_box("max W0 on dX (item 3 of Assumption 1)")
         n = len(b)
         W = self.numeric("W0")
@@ -184,10 +284,30 @@ class EnergyFunction:
         With the Sontag-like ``u_nom``, ``dW0/dt = -sqrt(a^2 + gamma |b|^4)`` wherever
         ``b != 0``; where ``b`` changes sign between consecutive samples (a motion sliding on
         ``{b = 0}``) the law gives ``dW0/dt = a``, taken at the interpolated zero of ``b``.
-        Points in ``D0`` or within ``exclude_radius`` of the origin are left out.  Returns
-        ``max_W0dot_along_trajectory`` (``None`` if no point is left), the crossings of
-        ``b = 0`` and ``holds``.  The rows are taken :data:`ssmc.metrics.CHUNK` at a time
-        (consecutive chunks share one row, so every pair of samples is seen once).
+        Points in ``D0`` or within ``exclude_radius`` of the origin are left out.  The rows are
+        taken :data:`ssmc.metrics.CHUNK` at a time (consecutive chunks share one row, so every pair
+        of samples is seen once).
+
+        Parameters
+        ----------
+        trajectory : array_like
+            The states of a run, shape (k, n).
+        gamma : float, optional
+            The ``gamma`` of ``u_nom`` (default 2).
+        exclude_radius : float, optional
+            Points closer to the origin are left out (default ``1e-3``).
+
+        Returns
+        -------
+        dict
+            ``max_W0dot_along_trajectory`` (``None`` if no point is left), ``holds`` (True when that
+            maximum is negative or there is none) and, when ``b`` changes sign,
+            ``crossings_of_b_zero`` and ``max_a_at_b_crossings``.
+
+        Notes
+        -----
+        Item 4 of Assumption 1 as the paper states it, along the trajectory ``x(t, x0)`` (after Braun
+        and Kellett), with ``u_nom`` of eq. (12).
         """
         from .metrics import CHUNK
 
@@ -245,6 +365,27 @@ class EnergyFunction:
         robust and SMC laws can stall (``sigma = grad W0 . g`` vanishes there and ``W0`` cannot
         decrease), so ``holds`` is False when one exists; saddles are listed but do not fail the
         check (a bump of ``W0`` over ``D`` forces one).
+
+        Parameters
+        ----------
+        budget : int, optional
+            The point budget (:func:`ssmc.sampling.resolve_budget`), at most 65536 points used.
+        seeds : int, optional
+            How many sample points start a local solve (default 200).
+        rel_tol : float, optional
+            The convergence tolerance, relative to the median ``||grad W0||`` (default ``1e-9``).
+
+        Returns
+        -------
+        dict
+            ``points`` (each with ``x``, ``kind``, ``W0`` and ``hessian_eigenvalues``), the number of
+            ``minima`` (degenerate points included) and ``saddles``, ``holds``, and the numbers of
+            ``samples`` and ``seeds`` used.
+
+        Raises
+        ------
+        SSMCError
+            When ``X`` is not a box, or the budget is refused.
         """
         from scipy import optimize
         from scipy.stats import qmc
@@ -292,12 +433,26 @@ class EnergyFunction:
         """The closed form of ``min W0`` over ``dD`` from the certified constants, or ``None``.
 
         Where the barrier is not negative on ``dD`` (``B >= 0``; the paper's barriers vanish
-        there), ``W0 = V + lambda B + kappa >= c1 ||x||^2 + kappa >= c1 c4 + kappa``.  Returns
-        ``{"value": c1 c4 + kappa, "exact": ...}``: ``exact`` when ``V = c1 ||x||^2`` (``c1 = c2``
-        for a quadratic form) and ``B = 0`` at the certified minimiser of ``c4``, so the bound is
-        attained there; otherwise ``value`` is a lower bound only.  ``None`` when the KKT
-        certificate of ``c4`` fails, or ``B`` is negative at the minimiser or at a point of
-        ``boundary`` (samples of ``dD``), where the bound does not hold.
+        there), ``W0 = V + lambda B + kappa >= c1 ||x||^2 + kappa >= c1 c4 + kappa``.
+
+        Parameters
+        ----------
+        boundary : array_like, optional
+            Samples of ``dD``, shape (k, n), at which ``B`` must not be negative.
+
+        Returns
+        -------
+        dict or None
+            ``{"value": c1 c4 + kappa, "exact": ..., "B_at_c4_argmin": ..., "argmin": ...}``:
+            ``exact`` when ``V = c1 ||x||^2`` (``c1 = c2`` for a quadratic form) and ``B = 0`` at the
+            certified minimiser of ``c4``, so the bound is attained there; otherwise ``value`` is a
+            lower bound only.  ``None`` when the KKT certificate of ``c4`` fails, or ``B`` is negative
+            at the minimiser or at a point of ``boundary``, where the bound does not hold.
+
+        Raises
+        ------
+        SSMCError
+            When the constants are refused (:meth:`constants`).
         """
         k = self.constants()
         if not k.c4_certificate.get("holds"):
@@ -325,6 +480,27 @@ class EnergyFunction:
         the closed form (beyond rounding) means the construction is wrong: refused.  With only a
         lower bound, a positive bound certifies item 1 by itself.  Where ``B < 0`` at a sample
         of ``dD`` the bound does not hold and only the samples count.
+
+        Parameters
+        ----------
+        boundary : array_like
+            Samples of ``dD``, shape (k, n).
+        W_boundary : array_like
+            ``W0`` at those samples.
+        min_inside : float
+            The smallest ``W0`` at points inside ``D``; item 1 needs it positive.
+
+        Returns
+        -------
+        dict
+            The statement, ``min_W0_on_dD`` and its source, the sampled and closed-form minima,
+            ``closed_form_exact``, ``min_W0_inside_D``, ``zero_margin`` (an exact minimum of 0) and
+            ``holds``.
+
+        Raises
+        ------
+        SSMCError
+            When a sample of ``dD`` lies below the closed-form bound ``c1 c4 + kappa``.
         """
         sampled = float(np.min(W_boundary))
         cf = self.min_W0_on_dD_closed_form(boundary)
@@ -350,17 +526,42 @@ class EnergyFunction:
         return out
 
     def assumption1(self, trajectory=None, grid=None, exclude_radius=1e-3, gamma=2.0, budget=None):
-        """Check each item of Assumption 1 with ``D0 = {x in X : W0 > 0}``.
+        r"""Check each item of Assumption 1 with ``D0 = {x in X : W0 > 0}``.
 
         1. ``W0 > 0`` on ``D0`` holds by definition; what must be checked is ``D subset D0``,
            i.e. ``W0 > 0`` on ``D``, whose infimum is attained on ``dD``.
         2. ``U = {W0 <= 0}`` is not empty: ``W0(0) <= 0``.
-        3. ``[R^n \\ (D0 u U)] n [D0] = {}``.  Since ``D0`` is defined inside the open ``X``,
+        3. ``[R^n \ (D0 u U)] n [D0] = {}``.  Since ``D0`` is defined inside the open ``X``,
            this holds exactly when ``W0 < 0`` on ``dX``.
         4. ``grad W0 . (f + g u_nom) < 0`` off ``D0 u {0}``.  With the Sontag-like ``u_nom``
            this is ``-sqrt(a^2 + gamma |b|^4) < 0`` wherever ``b != 0``; so it reduces to
            ``a < 0`` where ``b = 0``.  Checked at the zeros of ``b`` on a grid and, if given,
            along ``trajectory`` (rows of states).
+
+        Parameters
+        ----------
+        trajectory : array_like, optional
+            The states of a run, shape (k, n): item 4 then holds or fails along it
+            (:meth:`item4_along`), the paper's reading; without it, on the sample.
+        grid : array_like, optional
+            The points whose zeros of ``b`` item 4 uses (default: a sample of a box 1.5 times ``X``).
+        exclude_radius : float, optional
+            Points of item 4 closer to the origin are left out (default ``1e-3``).
+        gamma : float, optional
+            The ``gamma`` of ``u_nom`` along ``trajectory`` (default 2).
+        budget : int, optional
+            The point budget of item 4's sample (:func:`ssmc.sampling.resolve_budget`).
+
+        Returns
+        -------
+        dict
+            ``"1"`` to ``"4"``: each item's statement, evidence and ``holds``.
+
+        Raises
+        ------
+        SSMCError
+            When ``X`` is not a box, the budget is refused, ``D`` is not star-shaped about its center,
+            or a sample of ``dD`` lies below the closed-form bound (:meth:`item1_min_on_dD`).
         """
         W = self.numeric("W0")
         n = len(self.states)

@@ -71,18 +71,57 @@ class SafeManifold:
 
     # ------------------------------------------------------------------ numeric versions
     def numeric(self, which):
-        """numpy function of points (..., n) for ``"sigma"``, ``"jacobian"`` or ``"g0"``."""
+        """numpy function of points (..., n) for ``"sigma"``, ``"jacobian"`` or ``"g0"``.
+
+        Parameters
+        ----------
+        which : {"sigma", "jacobian", "g0"}
+            The sliding variable, its Jacobian or ``g0`` (built once, then cached).
+
+        Returns
+        -------
+        SplitFunction
+            The function of points (..., n), each branch where it applies.
+        """
         if which not in self._num:
             self._num[which] = SplitFunction(getattr(self, which), self.states, self.region)
         return self._num[which]
 
     def sigma_at(self, x):
+        """The sliding variable ``sigma`` at one state.
+
+        Parameters
+        ----------
+        x : array_like
+            A state, n finite numbers.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``sigma(x)``, shape (m,).
+
+        Raises
+        ------
+        SSMCError
+            When ``x`` is not n finite numbers.
+        """
         x = check_finite_vector(x, len(self.states), "x0")
         return self.numeric("sigma")(x).reshape(-1)
 
     # ------------------------------------------------------------------ the set F
     def F_contains(self, points):
-        """Boolean mask of ``points`` (..., n) in ``F``."""
+        """Boolean mask of ``points`` (..., n) in ``F``.
+
+        Parameters
+        ----------
+        points : array_like
+            Shape (..., n).
+
+        Returns
+        -------
+        numpy.ndarray of bool
+            Shape (...): in ``X`` and, unless ``F = X``, ``W0 > 0`` (``F = D0``) or ``W0 > -eta``.
+        """
         pts = np.asarray(points, dtype=float)
         inX = self.region.contains(pts)
         if self.F_kind == "X":
@@ -92,11 +131,21 @@ class SafeManifold:
         return inX & (W > level)
 
     def eta_from_crossings(self):
-        """The paper's construction of ``eta`` (Example 2).
+        r"""The paper's construction of ``eta`` (Example 2).
 
         Find the points of ``dX`` where the outer sliding variable vanishes, evaluate ``W0``
         there and take ``eta = -max W0``: every crossing then has ``W0 <= -eta`` and lies on the
-        closure of ``X \\ F``.  Returns a dict with ``eta``, the ``points`` and their ``W0``.
+        closure of ``X \ F``.  Computed once, then cached.
+
+        Returns
+        -------
+        dict
+            ``eta``, the ``points`` (sorted by decreasing ``W0``) and their ``W0``.
+
+        Raises
+        ------
+        SSMCError
+            When ``X`` is not a box, or ``{sigma = 0}`` does not meet ``dX`` (take ``F = 'X'``).
         """
         if self._eta_info is not None:
             return self._eta_info
@@ -134,7 +183,23 @@ class SafeManifold:
 
     # ------------------------------------------------------------------ the checks' box
     def default_bounds(self, scale=1.6):
-        """A box holding ``X`` and the origin, ``scale`` times as large."""
+        """A box holding ``X`` and the origin, ``scale`` times as large.
+
+        Parameters
+        ----------
+        scale : float, optional
+            The factor (default 1.6).
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (n, 2): ``[-lim, lim]`` on every axis, ``lim = scale * max |bound of X|``.
+
+        Raises
+        ------
+        SSMCError
+            When ``X`` is not a box.
+        """
         b = self.region.require_box("the default sample box of the checks")
         lim = np.abs(b).max() * scale
         return np.array([[-lim, lim]] * len(b))

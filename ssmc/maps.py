@@ -76,6 +76,18 @@ class SafetyMap:
         return tuple(len(a) for a in self.axes)
 
     def grid(self, values):
+        """``values`` (one per point, like :attr:`verdict`) reshaped to the grid's :attr:`shape`.
+
+        Parameters
+        ----------
+        values : array_like
+            One value per point of the grid (use :meth:`full` for per-row values).
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape :attr:`shape`.
+        """
         return np.asarray(values).reshape(self.shape)
 
     @property
@@ -89,7 +101,20 @@ class SafetyMap:
         return np.where(self.excluded, -1, np.cumsum(~self.excluded) - 1)
 
     def full(self, values, fill=np.nan):
-        """Per-row ``values`` (one per included cell, like :attr:`result`) spread over all points."""
+        """Per-row ``values`` (one per included cell, like :attr:`result`) spread over all points.
+
+        Parameters
+        ----------
+        values : array_like
+            One value (or row) per included cell.
+        fill : scalar, optional
+            The value at the excluded cells (default NaN).
+
+        Returns
+        -------
+        numpy.ndarray
+            One value (or row) per point of the grid.
+        """
         values = np.asarray(values)
         out = np.full((len(self.points),) + values.shape[1:], fill,
                       dtype=np.result_type(values.dtype, np.asarray(fill).dtype))
@@ -97,7 +122,18 @@ class SafetyMap:
         return out
 
     def nearest(self, x):
-        """Index of the grid point nearest ``x``."""
+        """Index of the grid point nearest ``x``.
+
+        Parameters
+        ----------
+        x : array_like
+            A state.
+
+        Returns
+        -------
+        int
+            The index into :attr:`points` (Euclidean distance).
+        """
         return int(np.argmin(np.linalg.norm(self.points - np.asarray(x, dtype=float), axis=1)))
 
     @property
@@ -107,6 +143,14 @@ class SafetyMap:
                 f"D), each {self.result.how}, at dt = {self.dt:g} and again at dt/2")
 
     def counts(self):
+        """How many included cells got each verdict at ``dt``.
+
+        Returns
+        -------
+        dict
+            ``{verdict: count}`` for every name of :data:`ssmc.batch.VERDICTS`, ``"changes at dt/2"``
+            (the cells whose verdict differs at ``dt/2``) and ``"cells"`` (the included ones).
+        """
         inc = ~self.excluded
         return {name: int(np.sum(self.verdict[inc] == code)) for code, name in enumerate(batch.VERDICTS)} | \
             {"changes at dt/2": int(np.sum(~self.consistent[inc])), "cells": int(inc.sum())}

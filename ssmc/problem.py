@@ -134,7 +134,19 @@ class Problem:
     def check(self, budget=None):
         """Every check of the design and of the scenario's transients, as a table
         (:func:`ssmc.checks.check_design`, its time-dependent bounds over the scenario's
-        horizon): name, holds, evidence, where it fails."""
+        horizon): name, holds, evidence, where it fails.
+
+        Parameters
+        ----------
+        budget : int, optional
+            The points of each sampled check (default: :mod:`ssmc.sampling`'s budget).
+
+        Returns
+        -------
+        CheckTable
+            One :class:`~ssmc.checks.CheckRow` per check, with P.1-P.3 of each of
+            :attr:`transients` from its start.
+        """
         from .checks import check_design
 
         return check_design(self.manifold, self.transients, budget=budget, horizon=self.horizon)
@@ -144,6 +156,23 @@ class Problem:
 
         For the 2-D system the default is ``alpha = sigma(0)/2, beta = 0`` (first zero at pi);
         for the unicycle it is ``phi(t) = sigma(0) cos t`` (first zero at pi/2).
+
+        Parameters
+        ----------
+        x0 : array_like
+            The start.
+
+        Returns
+        -------
+        TrigTransient
+            The scenario's transient of ``x0`` (matched to ``1e-12``), else, for a system with one
+            input, :meth:`TrigTransient.paper_family` and otherwise :meth:`TrigTransient.cosine`, from
+            ``sigma(x0)``.
+
+        Raises
+        ------
+        SSMCError
+            When ``x0`` is no scenario start and not n finite numbers (:meth:`SafeManifold.sigma_at`).
         """
         key = tuple(np.round(np.asarray(x0, dtype=float), 12))
         for k, phi in self.transients.items():

@@ -68,7 +68,27 @@ class Region:
 
     @classmethod
     def box(cls, states, bounds, name="X"):
-        """The open box ``(lo_1, hi_1) x ... x (lo_n, hi_n)``."""
+        """The open box ``(lo_1, hi_1) x ... x (lo_n, hi_n)``.
+
+        Parameters
+        ----------
+        states : sequence of sympy.Symbol
+            The state variables, one per axis.
+        bounds : sequence of (lo, hi)
+            One pair per state, ``lo < hi`` (numbers or sympy expressions that evaluate to floats).
+        name : str, optional
+            The region's name (default ``"X"``).
+
+        Returns
+        -------
+        Region
+            The box, with constraints ``lo - s < 0`` and ``s - hi < 0`` for each state ``s``.
+
+        Raises
+        ------
+        SSMCError
+            When ``bounds`` does not have one pair per state, or a pair has ``lo >= hi``.
+        """
         states = tuple(states)
         if len(bounds) != len(states):
             raise SSMCError(f"bounds: expected {len(states)} (lo, hi) pairs, got {len(bounds)}")
@@ -91,13 +111,41 @@ class Region:
 
     def require_box(self, purpose):
         """The bounds (n x 2 floats) of a box region, or an :class:`SSMCError` saying that
-        ``purpose`` needs ``X`` to be a box."""
+        ``purpose`` needs ``X`` to be a box.
+
+        Parameters
+        ----------
+        purpose : str
+            What needs the box, named in the error.
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (n, 2): ``lo`` and ``hi`` of each axis (a copy, :meth:`bounds_float`).
+
+        Raises
+        ------
+        SSMCError
+            When the region is not a box (not built by :meth:`box`).
+        """
         if not self.is_box:
             raise SSMCError(f"{self.name}: {purpose} needs {self.name} to be a box; {self!r} is not one. "
                             f"Build it with Region.box(states, [(lo, hi), ...])")
         return self.bounds_float()
 
     def bounds_float(self):
+        """The bounds of a box region as floats.
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (n, 2): ``lo`` and ``hi`` of each axis (a copy: changing it changes nothing here).
+
+        Raises
+        ------
+        SSMCError
+            When the region is not a box (not built by :meth:`box`).
+        """
         if not self.is_box:
             raise SSMCError(f"{self.name}: the step that called bounds_float() needs {self.name} to be a box; "
                             f"{self!r} is not one. Build it with Region.box(states, [(lo, hi), ...])")
@@ -106,7 +154,18 @@ class Region:
         return self._bf.copy()
 
     def contains(self, points):
-        """Boolean mask: which of ``points`` (shape (..., n)) lie in the open region."""
+        """Boolean mask: which of ``points`` (shape (..., n)) lie in the open region.
+
+        Parameters
+        ----------
+        points : array_like
+            Shape (..., n).
+
+        Returns
+        -------
+        numpy.ndarray of bool
+            Shape (...): True where every constraint is ``< 0``.
+        """
         pts = np.asarray(points, dtype=float)
         if getattr(self, "_fn", None) is None:
 
@@ -116,7 +175,18 @@ class Region:
         return np.all(np.array(vals) < 0, axis=0)
 
     def vertices(self):
-        """The ``2**n`` corners of a box, as an array (2**n, n)."""
+        """The ``2**n`` corners of a box, as an array (2**n, n).
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (2**n, n), the corners in the order of ``itertools.product`` over the axes' bounds.
+
+        Raises
+        ------
+        SSMCError
+            When the region is not a box (through :meth:`bounds_float`).
+        """
         b = self.bounds_float()
         return np.array(list(itertools.product(*b)))
 
@@ -210,12 +280,38 @@ class UncertainSystem:
         return self.g.shape[1]
 
     def nominal(self):
-        """The same system without uncertainty, eq. (2)."""
+        """The same system without uncertainty, eq. (2).
+
+        Returns
+        -------
+        UncertainSystem
+            The same states, ``f`` and ``g`` with ``rho = eps = mu = 0`` (no ``delta``, no ``Delta_g``),
+            named ``"<name> (nominal)"``, with a copy of the notes.
+
+        Notes
+        -----
+        Eq. (2) of the paper: the nominal system ``dx/dt = f(x) + g(x) u``.
+        """
         return UncertainSystem(self.states, self.f, self.g, rho=0, eps=0, mu=0,
                                name=self.name + " (nominal)", notes=dict(self.notes))
 
     def with_disturbance(self, delta=None, Delta_g=None, **bounds):
-        """A copy with another disturbance (and optionally other bounds)."""
+        """A copy with another disturbance (and optionally other bounds).
+
+        Parameters
+        ----------
+        delta : sympy expression, optional
+            The new matched disturbance ``delta(t, x)`` (default: this system's).
+        Delta_g : sympy matrix, optional
+            The new input uncertainty ``Delta_g(t, x)`` (default: this system's).
+        **bounds
+            ``rho``, ``eps``, ``mu``, ``name``: the new bounds and name (default: this system's).
+
+        Returns
+        -------
+        UncertainSystem
+            The same states, ``f`` and ``g``, with a copy of the notes; it is checked like any new system.
+        """
         kw = dict(delta=self.delta if delta is None else delta,
                   Delta_g=self.Delta_g if Delta_g is None else Delta_g,
                   rho=bounds.get("rho", self.rho), eps=bounds.get("eps", self.eps),
@@ -226,9 +322,21 @@ class UncertainSystem:
     def check_bounds(self, samples_x, samples_t):
         """Check the Section II bounds on sample points.
 
-        Returns a dict with the worst ``||delta|| - rho``, the worst ``||Delta_g||`` against
-        ``eps`` and the worst ``lambda_min`` of the symmetric part against ``mu``; each
-        entry has ``holds`` (bool).
+        Parameters
+        ----------
+        samples_x : array_like
+            States, shape (k, n).
+        samples_t : array_like
+            Times; every state is checked at every time.
+
+        Returns
+        -------
+        dict
+            ``"delta_le_rho"``: the worst ``||delta|| - rho`` (``worst_excess``);
+            ``"Delta_g_le_eps"``: the worst spectral norm of ``Delta_g`` (``worst_norm``) against ``eps``;
+            ``"lambda_min_ge_mu"``: the worst ``lambda_min`` of the symmetric part of ``Delta_g``
+            (``worst_lambda_min``) against ``mu``.  Each entry has ``holds`` (bool, to a tolerance of
+            ``1e-12``).
         """
         X = np.asarray(samples_x, dtype=float)
         T = np.asarray(samples_t, dtype=float)

@@ -120,6 +120,12 @@ class Summary:
         return [] if self._hypotheses is None else self._hypotheses
 
     def as_dict(self):
+        """The summary as a dict: every field, with ``hypotheses`` and ``how``.
+
+        Returns
+        -------
+        dict
+        """
         d = {k: v for k, v in asdict(self).items() if k != "_hypotheses"}
         d["hypotheses"] = self.hypotheses
         d["how"] = self.how
@@ -137,7 +143,14 @@ class Summary:
         return not self.entered_unsafe
 
     def cli_dict(self):
-        """The keys the command line's ``--json`` promises."""
+        """The keys the command line's ``--json`` promises.
+
+        Returns
+        -------
+        dict
+            The verdict, its reason and the run's measures, the hypotheses, the notes and
+            ``step_check``: a subset of :meth:`as_dict`.
+        """
         d = self.as_dict()
         keys = ("verdict", "reason", "converged", "entered_unsafe", "first_unsafe_time", "min_barrier_margin",
                 "reach_time", "final_norm", "max_abs_u", "steps", "status", "margin_sampled_every", "margin_over",

@@ -99,13 +99,41 @@ class TrigTransient:
         Since ``phi = 2 cos(t/2) (alpha cos(t/2) + beta sin(t/2))`` its zeros are ``t = pi``
         and ``tan(t/2) = -alpha/beta``; ``t_f = 2 atan(-alpha/beta)`` when ``alpha`` and
         ``beta`` have opposite signs, else ``pi``.
+
+        Parameters
+        ----------
+        alpha, beta : float
+            The family's coefficients.
+        tf : float, optional
+            ``t_f`` given by hand (default: the first zero, as above).
+
+        Returns
+        -------
+        TrigTransient
+            A scalar transient (m = 1).
+
+        Raises
+        ------
+        SSMCError
+            When ``alpha`` or ``beta`` is not a finite number.
         """
         alpha, beta = check_number("alpha", alpha), check_number("beta", beta)
         return cls([alpha], [alpha], [beta], label=f"alpha={alpha:g}, beta={beta:g}", tf=tf)
 
     @classmethod
     def cosine(cls, amplitude):
-        """``phi(t) = amplitude cos t`` (Example 3), ``t_f = pi/2``."""
+        """``phi(t) = amplitude cos t`` (Example 3), ``t_f = pi/2``.
+
+        Parameters
+        ----------
+        amplitude : float or array_like
+            The amplitude of each component (e.g. ``sigma(x0)``).
+
+        Returns
+        -------
+        TrigTransient
+            Labelled ``"cos"``.
+        """
         amp = np.atleast_1d(np.asarray(amplitude, dtype=float))
         return cls(np.zeros_like(amp), amp, np.zeros_like(amp), label="cos")
 
@@ -137,13 +165,32 @@ class TrigTransient:
         return np.where((tt < self.tf)[..., None], val, 0.0)
 
     def derivative(self, t):
-        """``phi'(t)``; zero from ``t_f`` on (``phi'`` jumps at ``t_f``)."""
+        """``phi'(t)``; zero from ``t_f`` on (``phi'`` jumps at ``t_f``).
+
+        Parameters
+        ----------
+        t : float or array_like
+            Times.
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape ``t.shape + (m,)``.
+        """
         tt = np.asarray(t, dtype=float)
         val = -self.b * np.sin(tt)[..., None] + self.c * np.cos(tt)[..., None]
         return np.where((tt < self.tf)[..., None], val, 0.0)
 
     def as_arrays(self):
-        """(a, b, c, t_f) for the compiled loop."""
+        """(a, b, c, t_f) for the compiled loop.
+
+        Returns
+        -------
+        a, b, c : numpy.ndarray
+            Copies of the coefficients of ``phi(t) = a + b cos t + c sin t``, length m.
+        tf : float
+            ``t_f``.
+        """
         return self.a.copy(), self.b.copy(), self.c.copy(), float(self.tf)
 
     def __repr__(self):
@@ -161,6 +208,30 @@ class TrigTransient:
         * P.1: the image of ``phi`` on ``[0, t_f]`` lies in ``Sigma = {sigma(x) : x not in F}``,
           tested against ``sigma`` on sample points outside ``F`` (a box of samples; with a
           coarse sampling this is a necessary check, not a proof); a failure is warned about.
+
+        Parameters
+        ----------
+        manifold : SafeManifold
+            The manifold whose ``sigma`` and ``F`` the properties use.
+        x0 : array_like
+            The initial condition.
+        warn : bool, optional
+            Issue the warnings of P.1 and P.2 (default True).
+        samples : array_like, optional
+            The points of P.1, shape (k, n) (default: 40000 uniform points of the box
+            ``manifold.default_bounds(2.0)``, seed 0).
+
+        Returns
+        -------
+        dict
+            ``P1``, ``P2``, ``P3`` (bool), ``tf``, ``phi0``, ``sigma0``, their ``mismatch`` and
+            ``sigma_range_outside_F`` (the sampled range of ``sigma`` off ``F``).
+
+        Raises
+        ------
+        SSMCError
+            When ``x0`` is not n finite numbers, ``phi`` does not have m components, or (without
+            ``samples``) ``X`` is not a box.
         """
         x0 = check_finite_vector(x0, len(manifold.states), "x0")
         if len(self.a) != manifold.system.m:
