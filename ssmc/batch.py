@@ -132,7 +132,24 @@ VERDICTS = verdict.VERDICTS
 def assemble(job, STATS, XF, XR, LR):
     """The :class:`BatchResult` of ``job`` from the driver's arrays (all rows, in order; see
     :func:`ssmc.batch_job.execute`), with the crossings between steps of
-    :func:`ssmc.batch_job.between_steps`."""
+    :func:`ssmc.batch_job.between_steps`.
+
+    Parameters
+    ----------
+    job : BatchJob
+        The prepared batch (:func:`ssmc.batch_job.prepare`).
+    STATS : numpy.ndarray
+        One row of the loop's statistics (:data:`ssmc.codegen.STATS`) per run.
+    XF : numpy.ndarray
+        The final states, one row per run.
+    XR, LR : numpy.ndarray
+        The driver's recorded states and levels, searched for crossings of ``D`` between steps.
+
+    Returns
+    -------
+    BatchResult
+        One entry per row; a crossing between steps counts as entering ``D``, at its time.
+    """
     X0 = job.rows["X0"]
     dt, mode, region = job.dt, job.mode, job.manifold.region
     st = {name: STATS[:, i] for i, name in enumerate(codegen.STATS)}
@@ -159,7 +176,15 @@ def assemble(job, STATS, XF, XR, LR):
 
 
 def print_progress(stage, done, total):
-    """The default progress report: ``ssmc: <stage>: chunk <done>/<total> done`` on stderr."""
+    """The default progress report: ``ssmc: <stage>: chunk <done>/<total> done`` on stderr.
+
+    Parameters
+    ----------
+    stage : str
+        The name of the stage.
+    done, total : int
+        Chunks completed, and in all.
+    """
     print(f"ssmc: {stage}: chunk {done}/{total} done", file=sys.stderr, flush=True)
 
 
@@ -190,6 +215,11 @@ def run_jobs(jobs, *, client=None, chunks=None, progress=None, stage="batch", no
     -------
     list of BatchResult
         One per job, in order.
+
+    Raises
+    ------
+    SSMCError
+        For ``chunks`` without ``client``, or a Dask cluster that cannot finish.
     """
     jobs = list(jobs)
     report = _progress_callback(progress)
@@ -287,7 +317,23 @@ def simulate_batch(manifold: SafeManifold, controller, X0, horizon, dt=1e-4, *, 
 
 def default_transients(example, X0, beta=0.0):
     """The default phi per row: ``alpha = sigma(x0)/2`` and the given ``beta`` (2-D family) or
-    ``sigma(x0) cos t`` (several inputs)."""
+    ``sigma(x0) cos t`` (several inputs).
+
+    Parameters
+    ----------
+    example : Problem
+        The problem whose ``sigma`` is used.
+    X0 : array_like
+        The starts, one per row, shape (k, n).
+    beta : float, optional
+        The ``beta`` of the 2-D family (default 0).
+
+    Returns
+    -------
+    list of TrigTransient or None
+        One per row; ``None`` for a row that starts on the manifold (``sigma(x0) = 0`` to
+        ``1e-12``).
+    """
     S = example.manifold.numeric("sigma")(np.asarray(X0, dtype=float)).reshape(len(X0), -1)
     out = []
     for s0 in S:
@@ -302,12 +348,40 @@ def default_transients(example, X0, beta=0.0):
 
 def grid(bounds, k):
     """A ``k x k`` (x ``k``) grid of points over ``bounds`` [(lo, hi), ...], as rows, and the axes
-    (:func:`ssmc.sampling.grid`)."""
+    (:func:`ssmc.sampling.grid`).
+
+    Parameters
+    ----------
+    bounds : sequence of (lo, hi)
+        The box, one pair per state.
+    k : int
+        Points per axis, ends included.
+
+    Returns
+    -------
+    points : numpy.ndarray
+        Shape (k**n, n), in C order of the axes.
+    axes : list of numpy.ndarray
+        The ``k`` values of each axis.
+    """
     return sampling.grid(bounds, k)
 
 
 def quiet(fn, *args, **kw):
-    """Call ``fn`` with SSMCWarnings silenced (batch designs warn per cell otherwise)."""
+    """Call ``fn`` with SSMCWarnings silenced (batch designs warn per cell otherwise).
+
+    Parameters
+    ----------
+    fn : callable
+        The function to call.
+    *args, **kw
+        Its arguments.
+
+    Returns
+    -------
+    object
+        What ``fn`` returns.
+    """
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SSMCWarning)
         return fn(*args, **kw)

@@ -38,7 +38,24 @@ def _distributed():
 
 
 def check_client(client):
-    """``client`` if it is a running ``distributed.Client``; an :class:`SSMCError` otherwise."""
+    """``client`` if it is a running ``distributed.Client``; an :class:`SSMCError` otherwise.
+
+    Parameters
+    ----------
+    client : distributed.Client
+        The client to check.
+
+    Returns
+    -------
+    distributed.Client
+        ``client`` itself.
+
+    Raises
+    ------
+    SSMCError
+        When ``distributed`` is not installed, ``client`` is not a ``distributed.Client``, or it is
+        not running.
+    """
     distributed = _distributed()
     if not isinstance(client, distributed.Client):
         raise SSMCError(f"client: expected a distributed.Client, got {type(client).__name__}; "
@@ -210,6 +227,21 @@ def probe_scheduler(address, timeout=CONNECT_TIMEOUT, *, name="scheduler"):
     hanging ``distributed.Client`` or making it allocate what the text's bytes spell.  Other
     schemes (``tls://``, ``inproc://``) are left to Dask's own timeout.  Raises
     :class:`SSMCError` naming ``address``.
+
+    Parameters
+    ----------
+    address : str
+        The scheduler's address, e.g. ``tcp://host:8786`` (port 8786 when none is given).
+    timeout : float, optional
+        Seconds to wait for the connection and the greeting (default :data:`CONNECT_TIMEOUT`).
+    name : str, optional
+        How the errors name the address (default ``"scheduler"``).
+
+    Raises
+    ------
+    SSMCError
+        For an ``inproc://`` address, an IPv6 address without brackets, a bad port, no
+        connection, no greeting within ``timeout``, or an answer that is not a Dask scheduler's.
     """
     import socket
     import struct
@@ -338,7 +370,22 @@ def _cancel(client, futures):
 
 
 def thread_count(client):
-    """The number of worker threads of ``client``'s cluster; an :class:`SSMCError` when it has none."""
+    """The number of worker threads of ``client``'s cluster; an :class:`SSMCError` when it has none.
+
+    Parameters
+    ----------
+    client : distributed.Client
+        A running client.
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    SSMCError
+        When ``client`` is refused (:func:`check_client`) or its cluster has no workers.
+    """
     check_client(client)
     threads = sum(client.nthreads().values())
     if threads == 0:

@@ -184,6 +184,38 @@ def batch_design(example, X0, ratios=(-1.0, -0.3, 0.0, 0.3, 1.0), dt=None, *, cl
 
     The runs of all ratios are independent; with ``client`` they run together on its workers
     (:func:`ssmc.batch.run_jobs`), and are compared in the same order as locally.
+
+    Parameters
+    ----------
+    example : Problem
+        The problem.
+    X0 : array_like
+        The starts, one per row, shape (k, n).
+    ratios : sequence of float, optional
+        The ratios ``r`` tried (``beta = -r alpha``); ties go to the smallest ``|r|``.
+    dt : float, optional
+        The Euler step of the design runs (default: the example's).  Each run lasts ``pi``
+        seconds and stops on entering ``D``.
+    client : distributed.Client, optional
+        Run the design batches on its workers.
+    progress : callable or bool, optional
+        As in :func:`ssmc.batch.run_jobs` (stage ``"design"``).
+    params : dict, optional
+        Values of :data:`RUNTIME_PARAMS` other than the example's.
+
+    Returns
+    -------
+    phis : list of TrigTransient or None
+        The chosen transient per row: ``None`` for a row on ``{sigma = 0}`` or with no ratio
+        whose run stays out of ``D``.
+    r : numpy.ndarray
+        The chosen ratio per row (NaN where none is chosen).
+
+    Raises
+    ------
+    SSMCError
+        For a key of ``params`` that is not a runtime parameter, or a batch refused by
+        :func:`ssmc.batch_job.prepare` (e.g. a row in the closure of ``D``).
     """
     dt = example.dt if dt is None else dt
     p = _params(example, params)
@@ -226,7 +258,24 @@ def map_bytes(n, m, kind, k, ratios=5):
     system of ``n`` states and ``m`` inputs: the grid and its levels, the batches held at once
     (:func:`ssmc.batch_job.batch_bytes`: the two steps; for safe SMC first the ``ratios`` design
     batches and their transients), all cells counted (those in ``D`` are not run, but the
-    estimate does not know how many)."""
+    estimate does not know how many).
+
+    Parameters
+    ----------
+    n, m : int
+        The system's states and inputs.
+    kind : {"nominal", "robust", "smc"}
+        The law of the map.
+    k : int
+        Cells per axis.
+    ratios : int, optional
+        The number of design ratios of a safe SMC map (default 5).
+
+    Returns
+    -------
+    int
+        Bytes.
+    """
     cells = int(k) ** int(n)
     need = cells * 8 * (3 * n + 8) + 2 * batch_job.batch_bytes(cells, n, m)
     if kind == "robust":
@@ -243,6 +292,39 @@ def check_map(example, kind, bounds, k, *, ratios=5, max_memory=None,
     or whose width overflows; a grid whose memory estimate (:func:`map_bytes`) is over
     ``max_memory`` (default :data:`ssmc.records.DEFAULT_MAX_MEMORY`), saying the largest ``k``
     that fits; and a grid every point of which lies in the closure of ``D`` (nothing to run).
+
+    Parameters
+    ----------
+    example : Problem
+        The problem.
+    kind : {"nominal", "robust", "smc"}
+        The law of the map.
+    bounds : sequence of (lo, hi)
+        The box of the grid, one pair per state.
+    k : int
+        Cells per axis, a whole number ``>= 2``.
+    ratios : int, optional
+        The number of design ratios, for the memory estimate (default 5).
+    max_memory : int, optional
+        The memory budget in bytes.
+    names : tuple of str, optional
+        How the errors name ``kind``, ``bounds``, ``k`` and ``max_memory``.
+
+    Returns
+    -------
+    points : numpy.ndarray
+        The grid's points, shape (k**n, n), in C order of the axes.
+    axes : list of numpy.ndarray
+        The values of each axis.
+    excluded : numpy.ndarray of bool
+        The points in the closure of ``D`` (``d <= 0``).
+
+    Raises
+    ------
+    SSMCError
+        For an unknown ``kind``, a ``k`` that is not a whole number ``>= 2``, the faults of
+        ``bounds`` above, a refused ``max_memory``, a grid over the budget, or a grid entirely in
+        the closure of ``D``.
     """
     from .records import DEFAULT_MAX_MEMORY, check_max_memory, fmt_bytes
 
@@ -375,6 +457,25 @@ def cell_controller(example, smap, i):
     For safe SMC this is the cell's designed ``phi`` (``r`` from :attr:`SafetyMap.ratio`).  A cell
     with no safe ratio, or starting on ``{sigma = 0}``, was run without a transient (``phi = 0``):
     the same loop as :class:`~ssmc.control.UnitSMC`, which is what is returned for it.
+
+    Parameters
+    ----------
+    example : Problem
+        The problem of the map.
+    smap : SafetyMap
+        The map.
+    i : int
+        The cell, an index into ``smap.points``.
+
+    Returns
+    -------
+    NominalController, RobustController or UnitSMC
+        With the map's runtime parameters.
+
+    Raises
+    ------
+    SSMCError
+        For a cell in the closure of ``D`` (not simulated).
     """
     if smap.excluded[i]:
         raise SSMCError(f"i: cell {i} at {smap.points[i].tolist()} lies in the closure of D; it was not simulated")
@@ -394,6 +495,31 @@ def cell_run(example, smap, i, dt=None, horizon=None, *, early_stop=True, record
     ``early_stop``: stop on entering ``D`` (and below ``conv_tol``, if the map used one) as the
     map does (then the summary reproduces the map's cell exactly); ``False`` runs the whole
     horizon.  For a map without conv_tol (the default) the verdict is the same either way.
+
+    Parameters
+    ----------
+    example : Problem
+        The problem of the map.
+    smap : SafetyMap
+        The map.
+    i : int
+        The cell, an index into ``smap.points``.
+    dt, horizon : float, optional
+        The step and the horizon (default: the map's).
+    early_stop : bool, optional
+        As above (default True).
+    record_every : int, optional
+        Keep every k-th step in the time series (default 1).
+
+    Returns
+    -------
+    Trajectory
+        The run, with the map's disturbance scale, SSMCWarnings silenced and no check at ``dt/2``.
+
+    Raises
+    ------
+    SSMCError
+        For a cell in the closure of ``D`` (:func:`cell_controller`).
     """
     ctrl = cell_controller(example, smap, i)
     kw = {"stop_on_unsafe": True, "conv_tol": smap.notes["conv_tol"]} if early_stop else {}
@@ -410,6 +536,17 @@ class Sweep:
     its cells (outside the closure of ``D``) that end safe and converged at ``dt``;
     ``consistent_fraction[i]`` the fraction whose verdict is the same at ``dt/2``;
     ``compiled`` says whether each value needed a module of its own.
+
+    Attributes
+    ----------
+    param : str
+        The parameter swept.
+    values : list of float
+        Its values.
+    maps : list of SafetyMap
+        One map per value.
+    compiled : bool
+        Whether the parameter is compiled into the generated module (one module per value).
     """
 
     param: str
@@ -426,7 +563,13 @@ class Sweep:
         return np.array([float(np.mean(m.consistent[~m.excluded])) for m in self.maps])
 
     def table(self):
-        """Rows ``(value, safe fraction, consistent fraction, verdict counts)``."""
+        """Rows ``(value, safe fraction, consistent fraction, verdict counts)``.
+
+        Returns
+        -------
+        list of tuple
+            One row per value; the counts are :meth:`SafetyMap.counts`.
+        """
         return [(v, f, c, m.counts()) for v, f, c, m in zip(self.values, self.safe_fraction,
                                                               self.consistent_fraction, self.maps)]
 
@@ -453,6 +596,12 @@ def sweep(example, kind, param, values, bounds, k, horizon=10.0, dt=None, *, con
     Returns
     -------
     Sweep
+
+    Raises
+    ------
+    SSMCError
+        For an unknown ``param``, a value that is not a finite number, no values, a compiled
+        parameter without ``factory``, or a map refused by :func:`safety_map`.
     """
     from .errors import SSMCWarning, check_number
 
