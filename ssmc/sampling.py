@@ -29,7 +29,23 @@ _SEED = 20240601
 
 
 def set_point_budget(budget):
-    """Set the default :data:`POINT_BUDGET` (an integer of at least 1000); returns the old one."""
+    """Set the default :data:`POINT_BUDGET` (an integer of at least 1000); returns the old one.
+
+    Parameters
+    ----------
+    budget : int
+        The new default.
+
+    Returns
+    -------
+    int
+        The old default.
+
+    Raises
+    ------
+    SSMCError
+        When ``budget`` is not a whole number ``>= 1000`` (:func:`resolve_budget`).
+    """
     global POINT_BUDGET
     old = POINT_BUDGET
     POINT_BUDGET = resolve_budget(budget)
@@ -37,7 +53,22 @@ def set_point_budget(budget):
 
 
 def resolve_budget(budget=None):
-    """``budget`` as an int (``None``: the default), refusing what is not a count >= 1000."""
+    """``budget`` as an int (``None``: the default), refusing what is not a count >= 1000.
+
+    Parameters
+    ----------
+    budget : int, optional
+        A number of points (default: :data:`POINT_BUDGET`).
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    SSMCError
+        When ``budget`` is not a finite whole number ``>= 1000``.
+    """
     if budget is None:
         return POINT_BUDGET
     v = check_number("budget", budget, positive=True)
@@ -47,7 +78,27 @@ def resolve_budget(budget=None):
 
 
 def grid_side(k, n, budget=None):
-    """The grid side to use: ``k`` if ``k**n`` fits the budget, else the largest that does."""
+    """The grid side to use: ``k`` if ``k**n`` fits the budget, else the largest that does.
+
+    Parameters
+    ----------
+    k : int
+        The side the check asks for.
+    n : int
+        The grid's dimension.
+    budget : int, optional
+        The point budget (:func:`resolve_budget`).
+
+    Returns
+    -------
+    int
+        ``k``, or the largest side whose ``n``-th power fits, but at least 2.
+
+    Raises
+    ------
+    SSMCError
+        When the budget is refused (:func:`resolve_budget`).
+    """
     budget = resolve_budget(budget)
     if k ** n <= budget:
         return int(k)
@@ -56,14 +107,46 @@ def grid_side(k, n, budget=None):
 
 def axes(bounds, k, *, interior=False):
     """The ``k`` grid values of each axis of the box ``bounds`` (n x 2), ends included, or with
-    ``interior`` the ``k`` values strictly inside (those of ``k + 2`` without the ends)."""
+    ``interior`` the ``k`` values strictly inside (those of ``k + 2`` without the ends).
+
+    Parameters
+    ----------
+    bounds : array_like
+        The box, shape (n, 2).
+    k : int
+        Values per axis.
+    interior : bool, optional
+        Leave out the ends (default False).
+
+    Returns
+    -------
+    list of numpy.ndarray
+        ``n`` arrays of ``k`` values.
+    """
     return [np.linspace(lo, hi, k + 2)[1:-1] if interior else np.linspace(lo, hi, k)
             for lo, hi in np.asarray(bounds, dtype=float)]
 
 
 def grid(bounds, k, *, interior=False):
     """The ``k^n`` grid of the box ``bounds`` as rows (C order of the axes), and its axes
-    (:func:`axes`)."""
+    (:func:`axes`).
+
+    Parameters
+    ----------
+    bounds : array_like
+        The box, shape (n, 2).
+    k : int
+        Values per axis.
+    interior : bool, optional
+        Leave out the ends of every axis (default False).
+
+    Returns
+    -------
+    points : numpy.ndarray
+        Shape (k**n, n).
+    axes : list of numpy.ndarray
+        The values of each axis.
+    """
     ax = axes(bounds, k, interior=interior)
     mesh = np.meshgrid(*ax, indexing="ij")
     return np.stack([m.ravel() for m in mesh], axis=1), ax
@@ -72,7 +155,26 @@ def grid(bounds, k, *, interior=False):
 def face_grid(bounds, i, side, k, *, interior=False):
     """The grid points of the face ``x_i = bounds[i][side]`` of a box: the :func:`grid` of the
     other axes (``k`` values each, strictly inside with ``interior``), as rows of the full
-    dimension with coordinate ``i`` set to the face's."""
+    dimension with coordinate ``i`` set to the face's.
+
+    Parameters
+    ----------
+    bounds : array_like
+        The box, shape (n, 2).
+    i : int
+        The axis normal to the face.
+    side : {0, 1}
+        The lower or the upper face.
+    k : int
+        Values per other axis.
+    interior : bool, optional
+        Leave out the ends of the other axes (default False).
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (k**(n-1), n).
+    """
     b = np.asarray(bounds, dtype=float)
     n = len(b)
     others = [j for j in range(n) if j != i]
@@ -87,8 +189,30 @@ def points(bounds, k, budget=None, *, interior=False):
     """Sample points of the box ``bounds`` (n x 2): the ``k^n`` grid if it fits the budget, else
     quasi-random points.  ``interior`` drops the grid's outer layer (for open sets).
 
-    Returns ``(points, info)``; ``info`` says which (``"grid"`` or ``"sobol"``), the count and
-    the grid side.
+    Parameters
+    ----------
+    bounds : array_like
+        The box, shape (n, 2).
+    k : int
+        The grid's values per axis.
+    budget : int, optional
+        The point budget (:func:`resolve_budget`).
+    interior : bool, optional
+        Only points strictly inside (default False).
+
+    Returns
+    -------
+    points : numpy.ndarray
+        Shape (count, n): the grid, or the largest power of 2 of scrambled Sobol points (fixed
+        seed) within the budget.
+    info : dict
+        ``kind`` (``"grid"`` or ``"sobol"``), the count (``points``) and the grid ``side``
+        (``None`` for Sobol points).
+
+    Raises
+    ------
+    SSMCError
+        When the budget is refused (:func:`resolve_budget`).
     """
     b = np.asarray(bounds, dtype=float)
     n = len(b)
@@ -104,7 +228,17 @@ def points(bounds, k, budget=None, *, interior=False):
 
 
 def describe(info):
-    """``"801^2 grid (641601 points)"`` or ``"1048576 quasi-random points"``."""
+    """``"a grid of 641601 points"`` or ``"1048576 quasi-random points"``.
+
+    Parameters
+    ----------
+    info : dict
+        The ``info`` of :func:`points`.
+
+    Returns
+    -------
+    str
+    """
     if info["kind"] == "grid":
         return f"a grid of {info['points']} points"
     return f"{info['points']} quasi-random points"
