@@ -32,10 +32,26 @@ from .tables import markdown_table
 @dataclass(frozen=True)
 class CheckRow:
     """One check: its name, whether it holds (True, False or ``"inconclusive"``), the evidence,
-    where it fails (points or a phrase; empty when it holds), and how it was obtained: ``how``
-    begins with ``"sampled"`` (N points, and where), ``"optimised"`` (from how many starts, and
-    whether the optimum is certified), ``"at a point"`` or ``"closed form"``.  Nothing here is
-    proved over a whole set: a sampled or optimised "holds" is true at the points it looked at."""
+    where it fails (points or a phrase; empty when it holds), and how it was obtained.
+
+    ``how`` begins with ``"sampled"`` (N points, and where), ``"optimised"`` (from how many
+    starts, and whether the optimum is certified), ``"at a point"`` or ``"closed form"``.  Nothing
+    here is proved over a whole set: a sampled or optimised "holds" is true at the points it
+    looked at.
+
+    Attributes
+    ----------
+    name : str
+        The check.
+    holds : bool or str
+        True, False or ``"inconclusive"``.
+    evidence : str
+        The numbers behind it.
+    where : str
+        Where it fails (empty when it holds).
+    how : str
+        How it was obtained, as above.
+    """
 
     name: str
     holds: object
@@ -44,18 +60,37 @@ class CheckRow:
     how: str = ""
 
     def as_dict(self):
+        """The row as a dict.
+
+        Returns
+        -------
+        dict
+            ``name``, ``holds``, ``evidence``, ``where`` and ``how``.
+        """
         return {"name": self.name, "holds": self.holds, "evidence": self.evidence, "where": self.where,
                 "how": self.how}
 
 
 class CheckTable(list):
-    """A list of :class:`CheckRow` with a Markdown and a plain-text form."""
+    """A list of :class:`CheckRow` with a Markdown and a plain-text form.
+
+    Attributes
+    ----------
+    failed : list of CheckRow
+        The rows that do not hold (False or ``"inconclusive"``).
+    """
 
     @property
     def failed(self):
         return [r for r in self if r.holds is not True]
 
     def markdown(self):
+        """The table in Markdown: check, holds, how, evidence, where it fails.
+
+        Returns
+        -------
+        str
+        """
         rows = [{"name": r.name, "holds": {True: "yes", False: "**no**"}.get(r.holds, str(r.holds)),
                  "how": r.how or "-", "evidence": r.evidence, "where": r.where or "-"} for r in self]
         return markdown_table(rows, [("name", "check"), ("holds", "holds"), ("how", "how"), ("evidence", "evidence"),

@@ -51,6 +51,26 @@ class ClosedLoop:
     ``u = u_nom - k s / max(||s||, bl)``), so ``x + dt F(t, x)`` is the loop's Euler step.
 
     ``nfev`` counts the calls (the work a variable-step solver does).
+
+    Parameters
+    ----------
+    manifold : SafeManifold
+        The design.
+    controller : NominalController, RobustController or UnitSMC
+        The law.
+    disturbance : bool, optional
+        Apply ``delta`` and ``Delta_g`` (default True).
+
+    Attributes
+    ----------
+    nfev : int
+        The calls of :meth:`xdot` (and of the callable itself) so far.
+
+    Raises
+    ------
+    SSMCError
+        When ``manifold`` is not a :class:`~ssmc.manifold.SafeManifold`, or the controller is
+        refused (:func:`ssmc.control.loop_args`).
     """
 
     def __init__(self, manifold, controller, disturbance=True):
@@ -155,6 +175,12 @@ def variable_step_run(manifold, controller, x0, horizon, method="RK45", *, rtol=
         The accepted times and states, the step sizes, the evaluation count, ``status``
         (``"finished"``, ``"budget"`` or the solver's failure message) and, with a
         ``reference``, the largest state error over the accepted points.
+
+    Raises
+    ------
+    SSMCError
+        For an unknown ``method``, an ``x0`` that is not n finite numbers, a controller that is
+        refused, or a point where ``g0`` is singular.
     """
     from scipy import integrate
 

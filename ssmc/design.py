@@ -65,14 +65,52 @@ class TransientDesign:
 
 
 def family(sigma0, beta):
-    """``alpha (1 + cos t) + beta sin t`` with ``alpha = sigma0 / 2``."""
+    """``alpha (1 + cos t) + beta sin t`` with ``alpha = sigma0 / 2``.
+
+    Parameters
+    ----------
+    sigma0 : float or array_like
+        ``sigma(x0)``, one value per component.
+    beta : float or array_like
+        ``beta``, one value or one per component.
+
+    Returns
+    -------
+    TrigTransient
+        Labelled ``"auto"``.
+    """
     s0 = np.atleast_1d(np.asarray(sigma0, dtype=float))
     b = np.broadcast_to(np.asarray(beta, dtype=float), s0.shape)
     return TrigTransient(s0 / 2, s0 / 2, b, label="auto")
 
 
 def reaching_margin(example, x0, phi, dt=None, disturbance=True):
-    """Smallest barrier margin over ``[0, t_f]`` with the robust controller and ``phi``."""
+    """Smallest barrier margin over ``[0, t_f]`` with the robust controller and ``phi``.
+
+    Parameters
+    ----------
+    example : Problem
+        The problem (its manifold, ``q`` and ``gamma``).
+    x0 : array_like
+        The start.
+    phi : TrigTransient
+        The planned transient; the run lasts ``phi.tf``.
+    dt : float, optional
+        The Euler step (default: the example's).
+    disturbance : bool, optional
+        Apply ``delta`` and ``Delta_g`` (default True).
+
+    Returns
+    -------
+    float
+        ``Summary.min_barrier_margin`` of the run (SSMCWarnings silenced, no check at ``dt/2``).
+
+    Raises
+    ------
+    SSMCError
+        When the run is refused (:func:`ssmc.simulation.simulate`), e.g. for an ``x0`` in the
+        closure of ``D``.
+    """
     dt = example.dt if dt is None else dt
     ctrl = RobustController(phi, q=example.q, gamma=example.gamma)
     with warnings.catch_warnings():

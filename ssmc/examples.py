@@ -44,6 +44,21 @@ def example2(lam=1000, kappa=-0.7):
     ``D = {h < 4}``, ``B = exp(-h) - exp(-4)``, ``lambda = 1000``, ``kappa = -0.7``,
     ``F = {x in X : W0 > -eta}`` with ``eta`` from the crossings of ``{sigma = 0}`` with ``dX``,
     ``q = 0.5``, ``rho = 5``, ``gamma = 2``.
+
+    Parameters
+    ----------
+    lam, kappa : float, optional
+        The ``lambda`` and ``kappa`` of ``W0 = V + lambda B + kappa`` (default: the paper's).
+
+    Returns
+    -------
+    Problem
+        With the paper's three starts and their transients, horizon 15 s, and ``notes`` holding
+        ``h``, ``s`` and the paper's ``t_f``.
+
+    Notes
+    -----
+    Eq. (5) of the paper is this ``D``, eq. (6) this ``W0``.
     """
     states = (x1, x2)
     s = (sp.Rational(4, 5) + sp.Rational(1, 5) * sp.exp(-100 * sp.Abs(x2))) * sp.tanh(10 * x2) + x2
@@ -75,6 +90,28 @@ def example3(lam=487.5263, kappa=-8.7462, channel="first"):
     ``Delta_g = [[0.5 cos x3, 0], [0, 0]]`` (``eps = 0.5``, ``mu = -0.5``), ``V = ||x||^2 / 2``,
     ``z = sum 1/(1-(x_i - c_i)^2)`` on ``X = (1,3) x (1,3) x (pi/2-1, pi/2+1)``, ``D = {z < 4}``,
     ``lambda = 487.5263``, ``kappa = -8.7462``, ``F = X``, ``q = 2``, ``rho = 5``, ``gamma = 2``.
+
+    Parameters
+    ----------
+    lam, kappa : float, optional
+        The ``lambda`` and ``kappa`` of ``W0`` (default: the paper's).
+    channel : {"first", "second", "both"}, optional
+        The input(s) ``delta`` enters (default ``"first"``).
+
+    Returns
+    -------
+    Problem
+        With the paper's start ``(2, 2.5, pi)`` and its transient, horizon 10 s; the sliding
+        variable comes from ``V`` alone (Remark 1).
+
+    Raises
+    ------
+    SSMCError
+        For an unknown ``channel``.
+
+    Notes
+    -----
+    Eq. (13) of the paper gives this ``f`` and ``g``.
     """
     if channel not in EXAMPLE3_CHANNELS:
         raise SSMCError(f"channel: expected one of {sorted(EXAMPLE3_CHANNELS)}, got {channel!r}")
@@ -102,7 +139,25 @@ _CACHE = {}
 
 
 def get(name, **kwargs):
-    """The example called ``name`` (one of :data:`NAMES`), built once per argument set."""
+    """The example called ``name`` (one of :data:`NAMES`), built once per argument set.
+
+    Parameters
+    ----------
+    name : {"example2", "example3"}
+        The example.
+    **kwargs
+        The arguments of :func:`example2` or :func:`example3`.
+
+    Returns
+    -------
+    Problem
+        The same object for the same name and arguments.
+
+    Raises
+    ------
+    SSMCError
+        For an unknown ``name``, or arguments the builder refuses.
+    """
     builders = {"example2": example2, "example3": example3}
     if name not in builders:
         raise SSMCError(f"example: unknown example {name!r}; expected one of {', '.join(NAMES)}")

@@ -202,6 +202,12 @@ def nominal_filippov(ex, x0, horizon=None, *, horizon_scale=1.0, max_step=1e-3, 
     Returns
     -------
     FilippovRun
+
+    Raises
+    ------
+    SSMCError
+        For a problem that is not single-input with ``Delta_g = 0``, or an ``x0`` that is not a
+        finite vector of length n.
     """
     S = ex.system
     if S.m != 1 or any(v != 0 for v in S.Delta_g):

@@ -27,7 +27,21 @@ from .checklist import CHECKS, Subject
 @dataclass(frozen=True)
 class Hypothesis:
     """One hypothesis of the paper, whether it holds here, the evidence, and how it was obtained
-    (``how``: sampled, optimised, at a point, or along the run, as :class:`ssmc.checks.CheckRow`)."""
+    (``how``: sampled, optimised, at a point, or along the run, as :class:`ssmc.checks.CheckRow`).
+
+    Attributes
+    ----------
+    name : str
+        A short name.
+    statement : str
+        The hypothesis, in words.
+    holds : bool
+        Whether it holds here.
+    evidence : str
+        The numbers behind it.
+    how : str
+        How it was obtained.
+    """
 
     name: str
     statement: str
@@ -36,6 +50,13 @@ class Hypothesis:
     how: str = ""
 
     def as_dict(self):
+        """The hypothesis as a dict.
+
+        Returns
+        -------
+        dict
+            ``name``, ``statement``, ``holds``, ``evidence`` and ``how``.
+        """
         return {"name": self.name, "statement": self.statement, "holds": self.holds, "evidence": self.evidence,
                 "how": self.how}
 
@@ -83,7 +104,24 @@ def _hypothesis(check, raw, subject):
 
 
 def run_hypotheses(manifold, controller, x0, trajectory=None):
-    """P.1-P.3 (robust controller) and item 4 along a nominal run: a list of :class:`Hypothesis`."""
+    """P.1-P.3 (robust controller) and item 4 along a nominal run: a list of :class:`Hypothesis`.
+
+    Parameters
+    ----------
+    manifold : SafeManifold
+        The design.
+    controller : NominalController, RobustController or UnitSMC
+        The run's law; P.1-P.3 only for the robust one, with its ``phi``.
+    x0 : array_like
+        The run's start.
+    trajectory : array_like, optional
+        The run's states, for the checks along it.
+
+    Returns
+    -------
+    list of Hypothesis
+        One per check of the run that applies and gives a result.
+    """
     mode = controller.loop_args(manifold.system.m).mode
     robust = mode == codegen.MODE_ROBUST
     subject = Subject(manifold, x0=x0, phi=controller.phi if robust else None, controller=controller, mode=mode,
