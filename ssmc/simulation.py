@@ -41,7 +41,25 @@ __all__ = ["simulate", "validate_x0", "Summary", "Trajectory", "STATUS_NAMES", "
 
 def validate_x0(manifold: SafeManifold, x0):
     """``x0`` as a finite vector of the state's dimension, refused (:class:`SSMCError`) in the
-    closure of ``D``."""
+    closure of ``D``.
+
+    Parameters
+    ----------
+    manifold : SafeManifold
+        The design (its system's ``n`` and its unsafe set ``D``).
+    x0 : array_like
+        The start.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``x0`` as floats, shape (n,).
+
+    Raises
+    ------
+    SSMCError
+        When ``x0`` is not n finite numbers, or lies in ``D`` or on ``dD`` (``d(x0) <= 0``).
+    """
     x0 = check_finite_vector(x0, manifold.system.n, "x0")
     unsafe = manifold.energy.cbf.unsafe
     lev = float(unsafe.level_value(x0))

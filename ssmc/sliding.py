@@ -105,6 +105,18 @@ class _Piecewise:
 
 def state_error(tr, reference):
     """``max_t ||x(t) - x_ref(t)||`` over the recorded samples of ``tr`` (``reference`` from
-    :func:`sliding_reference`)."""
+    :func:`sliding_reference`).
+
+    Parameters
+    ----------
+    tr : Trajectory
+        The run.
+    reference : callable
+        ``reference(t)``: the reference states at the times ``t``.
+
+    Returns
+    -------
+    float
+    """
     return float(np.linalg.norm(tr.x - reference(tr.t), axis=1).max())
 

@@ -207,7 +207,32 @@ def checked_grid(manifold, bounds, k, what):
     """The checks' common arguments, validated for ``what`` (the function's name): ``manifold``
     a :class:`~ssmc.manifold.SafeManifold`, ``bounds`` (``None``: its default box) an (n, 2) box
     of increasing pairs, ``k`` (``None`` kept) at least 2 points per axis.  Returns
-    ``(bounds, k)``; refuses with an :class:`SSMCError` naming the argument."""
+    ``(bounds, k)``; refuses with an :class:`SSMCError` naming the argument.
+
+    Parameters
+    ----------
+    manifold : SafeManifold
+        The design.
+    bounds : array_like or None
+        The box, shape (n, 2) (``None``: :meth:`SafeManifold.default_bounds`).
+    k : int or None
+        Points per axis, at least 2 (``None`` is kept).
+    what : str
+        The calling function's name, in the errors.
+
+    Returns
+    -------
+    bounds : numpy.ndarray
+        Shape (n, 2).
+    k : int or None
+
+    Raises
+    ------
+    SSMCError
+        When ``manifold`` is not a :class:`~ssmc.manifold.SafeManifold`, ``bounds`` is not n
+        finite increasing pairs (or, with ``None``, ``X`` is not a box), or ``k`` is not a whole
+        number ``>= 2``.
+    """
     from .manifold import SafeManifold
 
     if not isinstance(manifold, SafeManifold):
