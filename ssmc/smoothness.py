@@ -38,7 +38,20 @@ _KINKS = (sp.Abs, sp.sign, sp.Heaviside, sp.floor, sp.ceiling)
 
 
 def kink_sets(expr):
-    """The expressions whose zero sets may carry a kink of ``expr`` (a list, possibly empty)."""
+    """The expressions whose zero sets may carry a kink of ``expr`` (a list, possibly empty).
+
+    Parameters
+    ----------
+    expr : sympy expression
+        The expression to scan.
+
+    Returns
+    -------
+    list of sympy expression
+        The arguments of ``Abs``, ``sign``, ``Heaviside``, ``floor`` and ``ceiling``, the
+        differences of ``Max``/``Min`` arguments, the ``lhs - rhs`` of ``Piecewise`` conditions and
+        the bases of non-integer powers; constants and duplicates (up to sign) are left out.
+    """
     expr = sp.sympify(expr)
     out = []
     for node in sp.preorder_traversal(expr):
@@ -61,7 +74,18 @@ def kink_sets(expr):
 
 
 def classical(e):
-    """Derivatives are taken classically: off the kink sets DiracDelta terms vanish."""
+    """Derivatives are taken classically: off the kink sets DiracDelta terms vanish.
+
+    Parameters
+    ----------
+    e : sympy expression
+        A derivative.
+
+    Returns
+    -------
+    sympy expression
+        ``e`` with every ``DiracDelta`` replaced by 0.
+    """
     return e.replace(lambda a: isinstance(a, sp.DiracDelta), lambda a: sp.S.Zero)
 
 
@@ -111,9 +135,29 @@ def smoothness(expr, states, box, order=2, lipschitz=False):
     """Check that the expressions ``expr`` (one or a sequence) are C^``order`` in ``box`` (and,
     with ``lipschitz``, locally Lipschitz: continuous with bounded first derivatives).
 
-    Returns a dict: ``holds`` (True, False or ``"undecided"``), the failing kink set
-    (``where``), a point of it, the derivative ``order_failed`` (0: the value jumps; 1, 2: a
-    derivative; ``"lipschitz"``: the first derivative grows without bound) and the jump seen.
+    The jumps of the value and of the derivatives are measured across each kink set
+    (:func:`kink_sets`) at points of it in ``box``, at two distances.
+
+    Parameters
+    ----------
+    expr : sympy expression or sequence of them
+        The expressions.
+    states : sequence of sympy.Symbol
+        The state symbols.
+    box : array_like
+        The box, shape (n, 2).
+    order : int, optional
+        The order of continuous derivatives asked for (default 2).
+    lipschitz : bool, optional
+        Also test that the first derivative stays bounded at the kinks (default False).
+
+    Returns
+    -------
+    dict
+        ``holds`` (True, False or ``"undecided"``), the ``kink_sets``, the failing kink set
+        (``where``), a ``point`` of it, the derivative ``order_failed`` (0: the value jumps; 1, 2: a
+        derivative; ``"lipschitz"``: the first derivative grows without bound) and the ``jump``
+        seen.
     """
     exprs = [sp.sympify(e) for e in (expr if isinstance(expr, (list, tuple, sp.MatrixBase)) else [expr])]
     states = list(states)

@@ -22,6 +22,26 @@ def validate_step(dt, horizon):
     A horizon that is a whole number of steps (to 1e-9 relative) takes ``nsteps`` steps of
     ``dt`` (``dt_last = dt``); otherwise the last of ``nsteps = ceil(horizon / dt)`` steps is
     shortened to ``dt_last = horizon - (nsteps - 1) dt``.  ``dt > horizon`` is refused.
+
+    Parameters
+    ----------
+    dt : float
+        The Euler step, finite and ``> 0``.
+    horizon : float
+        The final time, finite and ``> 0``.
+
+    Returns
+    -------
+    dt : float
+    nsteps : int
+    dt_last : float
+        The length of the last step.
+
+    Raises
+    ------
+    SSMCError
+        When ``dt`` or ``horizon`` is not a finite positive number, ``dt > horizon``, or the run
+        would take more than :data:`MAX_STEPS` steps.
     """
     dt = check_number("dt", dt, positive=True)
     horizon = check_number("horizon", horizon, positive=True)
@@ -43,7 +63,24 @@ def validate_step(dt, horizon):
 
 def step_time(k, dt, nsteps, dt_last):
     """The time of step ``k`` (an int, or an array of steps) of a run of ``nsteps`` steps whose
-    last one has length ``dt_last`` (the loop's own formula, so the numbers agree bit for bit)."""
+    last one has length ``dt_last`` (the loop's own formula, so the numbers agree bit for bit).
+
+    Parameters
+    ----------
+    k : int or numpy.ndarray of int
+        The step(s).
+    dt : float
+        The step length.
+    nsteps : int
+        The run's number of steps.
+    dt_last : float
+        The length of its last step.
+
+    Returns
+    -------
+    float or numpy.ndarray
+        ``k dt``, or ``(nsteps - 1) dt + dt_last`` for ``k >= nsteps`` when the last step is short.
+    """
     if np.ndim(k):
         return k * dt if dt_last == dt else np.where(k < nsteps, k * dt, (nsteps - 1) * dt + dt_last)
     if k < nsteps or dt_last == dt:
@@ -54,7 +91,19 @@ def step_time(k, dt, nsteps, dt_last):
 def fractional_step_time(k, dt, nsteps, dt_last):
     """The time of a point of the Euler polygon given as a fractional step ``k`` (the point
     ``x_j + (k - j)(x_{j+1} - x_j)``, ``j = floor k``): :func:`step_time` at a whole step, else
-    interpolated along the step."""
+    interpolated along the step.
+
+    Parameters
+    ----------
+    k : float
+        The fractional step.
+    dt, nsteps, dt_last
+        As for :func:`step_time`.
+
+    Returns
+    -------
+    float
+    """
     j = int(math.floor(k))
     t0 = step_time(j, dt, nsteps, dt_last)
     if k == j:
@@ -71,7 +120,27 @@ def euler_stability(mod, loop, x0, dt, n, m):
     multiplies it by ``1 + dt lambda`` per step: where ``|1 + dt lambda| > 1`` the steps grow
     instead, and the verdict is the step's, not the closed loop's.  The largest step that keeps
     every stable mode stable is ``min 2 |Re lambda| / |lambda|^2``.  It is an estimate at one
-    point, said before the run; :attr:`Summary.step_check` is the run's own evidence."""
+    point, said before the run; :attr:`Summary.step_check` is the run's own evidence.
+
+    Parameters
+    ----------
+    mod : module
+        The generated module (its ``closed_loop``).
+    loop : tuple
+        The loop's arguments: ``mode, pa, pb, pc, tf, q, gamma, eps, mu, scale, bl, band``.
+    x0 : array_like
+        The start.
+    dt : float
+        The Euler step.
+    n, m : int
+        The system's states and inputs.
+
+    Returns
+    -------
+    str or None
+        The warning, or ``None`` when every stable mode stays stable, or the Jacobian cannot be
+        taken (a singular ``g0`` or a value that is not finite near ``x0``).
+    """
     mode, pa, pb, pc, tf, q, gamma, eps, mu, scale, bl, band = loop
     xdot = np.zeros(n)
     work = [np.zeros(m) for _ in range(4)]

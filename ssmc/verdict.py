@@ -49,7 +49,22 @@ SAFE_CONVERGED, ENTERED_D, NOT_CONVERGED, NUMERICAL_FAILURE, DIVERGED = range(5)
 
 
 def convergence_radius(region):
-    """``CONVERGENCE_FRACTION * dist(0, [X])`` for a box ``X`` (see module docstring)."""
+    """``CONVERGENCE_FRACTION * dist(0, [X])`` for a box ``X`` (see module docstring).
+
+    Parameters
+    ----------
+    region : Region
+        ``X``, a box.
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    SSMCError
+        When ``X`` is not a box, or its closure contains the origin.
+    """
     b = region.require_box("the convergence radius (a fraction of dist(0, X))")
     nearest = np.clip(0.0, b[:, 0], b[:, 1])
     d = float(np.linalg.norm(nearest))
@@ -62,7 +77,27 @@ def convergence_radius(region):
 def divergence_box(region, x0, factor=DIVERGENCE_FACTOR):
     """``(lo, hi)``: the bounding box of ``X``, ``x0`` and the origin, ``factor`` times as large
     about its centre (each half-width at least half the largest, so a flat box is not
-    degenerate).  ``factor=ESCAPE_FACTOR`` gives the escape box."""
+    degenerate).  ``factor=ESCAPE_FACTOR`` gives the escape box.
+
+    Parameters
+    ----------
+    region : Region
+        ``X``, a box.
+    x0 : array_like
+        The start.
+    factor : float, optional
+        The scale (default :data:`DIVERGENCE_FACTOR`).
+
+    Returns
+    -------
+    lo, hi : numpy.ndarray
+        The box's corners, shape (n,) each.
+
+    Raises
+    ------
+    SSMCError
+        When ``X`` is not a box.
+    """
     b = region.require_box("the divergence box (around X and x0)")
     x0 = np.asarray(x0, dtype=float)
     lo = np.minimum(np.minimum(b[:, 0], x0), 0.0)
@@ -73,7 +108,20 @@ def divergence_box(region, x0, factor=DIVERGENCE_FACTOR):
 
 
 def outside(box, x):
-    """Whether the states ``x`` (..., n) lie outside the box ``(lo, hi)``."""
+    """Whether the states ``x`` (..., n) lie outside the box ``(lo, hi)``.
+
+    Parameters
+    ----------
+    box : tuple of numpy.ndarray
+        ``(lo, hi)``, as :func:`divergence_box` returns.
+    x : array_like
+        States, shape (..., n).
+
+    Returns
+    -------
+    numpy.ndarray of bool
+        Shape (...): True where some coordinate is ``<= lo`` or ``>= hi``.
+    """
     lo, hi = box
     x = np.asarray(x, dtype=float)
     return ~np.all((x > lo) & (x < hi), axis=-1)
@@ -87,7 +135,23 @@ AT_ORIGIN = 1e-6
 
 
 def stalled(final_norm, tail_moved, radius):
-    """Whether runs came to rest away from the origin (see :data:`STALL_FRACTION`)."""
+    """Whether runs came to rest away from the origin (see :data:`STALL_FRACTION`).
+
+    Parameters
+    ----------
+    final_norm : array_like
+        ``||x||`` at the end of each run.
+    tail_moved : array_like
+        How far each state moved over the last tenth of its run.
+    radius : float
+        The convergence radius.
+
+    Returns
+    -------
+    numpy.ndarray of bool
+        True where ``tail_moved <= STALL_FRACTION * final_norm`` and
+        ``final_norm > AT_ORIGIN * radius``.
+    """
     final_norm = np.asarray(final_norm, dtype=float)
     tail_moved = np.asarray(tail_moved, dtype=float)
     return (tail_moved <= STALL_FRACTION * final_norm) & (final_norm > AT_ORIGIN * radius)
@@ -99,7 +163,28 @@ def classify(status, entered, final_norm, radius, ended_outside=False, tail_move
     ``ended_outside``: the final state lies outside the divergence box (:func:`outside`).
     ``tail_moved``: how far the state moved over the last tenth of the run; a run that ends
     within the convergence radius but at rest away from the origin (:func:`stalled`) is "safe,
-    not converged", whatever the radius."""
+    not converged", whatever the radius.
+
+    Parameters
+    ----------
+    status : int or array_like
+        The loop's status code(s) (:mod:`ssmc.loop_codes`).
+    entered : bool or array_like
+        Whether the run entered ``D``: its verdict is "entered D", whatever else.
+    final_norm : float or array_like
+        ``||x||`` at the end.
+    radius : float
+        The convergence radius (:func:`convergence_radius`).
+    ended_outside : bool or array_like, optional
+        As above (default False).
+    tail_moved : float or array_like, optional
+        As above (default: no stall test).
+
+    Returns
+    -------
+    int or numpy.ndarray of int
+        An int for one run, an array for arrays of runs.
+    """
     status = np.asarray(status)
     entered = np.asarray(entered, dtype=bool)
     final_norm = np.asarray(final_norm, dtype=float)
