@@ -89,6 +89,17 @@ def format_sig(v, digits):
     Plain decimals from ``1e-4`` up to ``1e6`` where every written digit is significant (so
     ``1000`` at 4 digits); otherwise ``m·10ᵉ`` with a Unicode superscript exponent
     (``132668`` at 2 digits is ``1.3·10⁵``, ``2.5·10⁻⁶``).  ``inf``/``nan`` are spelled out.
+
+    Parameters
+    ----------
+    v : float
+        The number.
+    digits : int
+        Significant digits (at least 1 is used).
+
+    Returns
+    -------
+    str
     """
     v = float(v)
     if not math.isfinite(v):
@@ -114,7 +125,19 @@ def format_sig(v, digits):
 def rounded(values, decimals):
     """``np.round(values, decimals).tolist()`` without negative zeros: ``[1.183503, 0.0]``,
     never ``[1.183503, -0.0]`` (nested lists keep the array's shape; a scalar gives a float).
-    For coordinates quoted in a message, whose sign of zero follows the last bits."""
+    For coordinates quoted in a message, whose sign of zero follows the last bits.
+
+    Parameters
+    ----------
+    values : float or array_like
+        The numbers.
+    decimals : int
+        Decimals kept.
+
+    Returns
+    -------
+    float or list
+    """
     import numpy as np
 
     return (np.round(np.asarray(values, dtype=float), int(decimals)) + 0.0).tolist()   # -0.0 + 0.0 == +0.0
@@ -122,14 +145,34 @@ def rounded(values, decimals):
 
 @dataclass(frozen=True)
 class Spread:
-    """The range of a number over perturbed runs: ``lo <= hi``, from ``runs`` runs."""
+    """The range of a number over perturbed runs: ``lo <= hi``, from ``runs`` runs.
+
+    Attributes
+    ----------
+    lo, hi : float
+        The smallest and largest value seen.
+    runs : int
+        The number of runs (default 1).
+    """
 
     lo: float
     hi: float
     runs: int = 1
 
     def widened(self, value=None):
-        """``[lo, hi]`` widened by ``WIDEN (hi - lo)`` and by at least ``REL |v|`` per side."""
+        """``[lo, hi]`` widened by ``WIDEN (hi - lo)`` and by at least ``REL |v|`` per side.
+
+        Parameters
+        ----------
+        value : float, optional
+            ``v``, the value whose size sets the least widening (default ``hi``); the scale is the
+            largest of ``|lo|``, ``|hi|`` and ``|v|``.
+
+        Returns
+        -------
+        lo, hi : float
+            The widened ends.
+        """
         v = self.hi if value is None else float(value)
         scale = max(abs(self.lo), abs(self.hi), abs(v))
         pad = max(WIDEN * (self.hi - self.lo), REL * scale)
@@ -137,7 +180,18 @@ class Spread:
 
 
 def spread_of(values):
-    """The :class:`Spread` of a sequence of numbers (all finite), or ``None`` if any is not."""
+    """The :class:`Spread` of a sequence of numbers (all finite), or ``None`` if any is not.
+
+    Parameters
+    ----------
+    values : iterable of float
+        The values seen.
+
+    Returns
+    -------
+    Spread or None
+        ``None`` also for an empty sequence.
+    """
     vals = [float(v) for v in values]
     if not vals or not all(math.isfinite(v) for v in vals):
         return None
@@ -148,7 +202,20 @@ def portable_digits(spread, max_digits=MAX_DIGITS):
     """The largest count of significant digits ``d <= max_digits`` at which both ends of the
     widened ``spread`` print the same (rounding to ``d`` significant digits is monotone on a
     range of one sign, so then every point between them prints the same); 0 if not even one
-    digit holds or the range changes sign."""
+    digit holds or the range changes sign.
+
+    Parameters
+    ----------
+    spread : Spread
+        The range of the number.
+    max_digits : int, optional
+        The most digits (default :data:`MAX_DIGITS`).
+
+    Returns
+    -------
+    int
+        ``max_digits`` when both widened ends are 0.
+    """
     lo, hi = spread.widened()
     if lo == 0 and hi == 0:
         return max_digits
@@ -185,13 +252,27 @@ def shown(value, spread=None, *, integer=False, max_digits=MAX_DIGITS):
 
     Parameters
     ----------
-    value : the number computed in this run.
-    spread : its :class:`Spread` over the perturbed runs (``None``: only this run, widened by
-        ``REL |value|``).
-    integer : the number is an integer; if the spread has zero width it prints exactly.
+    value : float
+        The number computed in this run.
+    spread : Spread, optional
+        Its range over the perturbed runs (``None``: only this run, widened by ``REL |value|``).
+    integer : bool, optional
+        The number is an integer; if the spread has zero width it prints exactly.
+    max_digits : int, optional
+        The most significant digits (default :data:`MAX_DIGITS`).
 
-    Raises :class:`~ssmc.errors.SSMCError` if ``value`` lies outside the widened spread: the
-    digits chosen for it do not cover this machine's result.
+    Returns
+    -------
+    str
+        The number at :func:`portable_digits` digits (``"about "`` before an integer whose runs
+        differ), or, when fewer than two digits hold, ``"between a and b"``: the range rounded
+        outward.  A value that is not finite is spelled out.
+
+    Raises
+    ------
+    SSMCError
+        If ``value`` lies outside the widened spread: the digits chosen for it do not cover this
+        machine's result.
     """
     v = float(value)
     if spread is None:
@@ -229,6 +310,20 @@ def sensitive_text(values):
       first five and the last when there are more; ``;`` between texts that hold a comma).
 
     Texts that contain " and " are quoted (“…”), so that the list reads unambiguously.
+
+    Parameters
+    ----------
+    values : iterable
+        The texts seen (converted with ``str``; repeats count once).
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    SSMCError
+        When fewer than two different texts are given.
     """
     vals = sorted({str(v) for v in values})
     if len(vals) < 2:
@@ -268,7 +363,15 @@ def _env_seed():
 
 
 def active_seed():
-    """The seed of the active perturbation, or ``None``."""
+    """The seed of the active perturbation, or ``None``.
+
+    Without an active :func:`perturbation` block, the seed of ``SSMC_PERTURB_SEED`` when that is
+    set (it is then activated).
+
+    Returns
+    -------
+    int or None
+    """
     if _state["seed"] is None and _state["rng"] is None:
         seed = _env_seed()
         if seed is not None:
@@ -280,8 +383,16 @@ def perturbed(x):
     """``x`` times ``1 + REL u`` elementwise (``u`` uniform in ``[-1, 1]``) when a perturbation
     is active (:func:`perturbation`, ``SSMC_PERTURB_SEED``), else ``x`` unchanged.
 
-    Returns a float (for a scalar) or a new float array; with no perturbation, the argument
-    converted the same way, so callers see one type either way.
+    Parameters
+    ----------
+    x : float or array_like
+        The number(s).
+
+    Returns
+    -------
+    float or numpy.ndarray
+        A float (for a scalar) or a new float array; with no perturbation, the argument
+        converted the same way, so callers see one type either way.
     """
     scalar = np.ndim(x) == 0
     arr = np.array(x, dtype=float)
@@ -303,7 +414,18 @@ def _factor(value):
 def parameter(value):
     """A scalar problem parameter (``alpha``, ``q``, ...) as a float, perturbed by its value
     (the same factor as every other occurrence of that number) when a perturbation is active,
-    unless it is a number of the geometry (:func:`protect`); else ``float(value)``."""
+    unless it is a number of the geometry (:func:`protect`); else ``float(value)``.
+
+    Parameters
+    ----------
+    value : float
+        The parameter.
+
+    Returns
+    -------
+    float
+        ``0`` and numbers that are not finite are never perturbed.
+    """
     v = float(value)
     if active_seed() is None or v == 0.0 or not math.isfinite(v) or abs(v) in _GEOMETRY:
         return v     # a number of the geometry stays exact here too (protect): eps = 0.5 and a 1/2 of X
@@ -342,6 +464,11 @@ def protect(*exprs):
     a pole inside ``X``.  :class:`ssmc.systems.Region` and
     :class:`ssmc.barrier.ControlBarrierFunction` protect their numbers; a parameter elsewhere
     (in ``f``, ``lambda``) with the same value as one of them is then not perturbed either.
+
+    Parameters
+    ----------
+    *exprs : sympy expression
+        The expressions whose numbers are kept exact.
     """
     for e in exprs:
         _GEOMETRY.update(_numbers(e))
@@ -351,7 +478,18 @@ def perturbed_expr(expr):
     """``expr`` (a sympy expression, matrix, list or tuple of them) with every finite non-zero
     number that is neither an exponent nor a number of the geometry (:func:`protect`)
     multiplied by its :func:`parameter` factor, when a perturbation is active; else ``expr``
-    itself.  Perturbed numbers become 53-bit sympy Floats."""
+    itself.  Perturbed numbers become 53-bit sympy Floats.
+
+    Parameters
+    ----------
+    expr : sympy expression, matrix, list or tuple of them
+        The expression.
+
+    Returns
+    -------
+    object
+        Of the same kind (a list stays a list, a matrix a matrix).
+    """
     if active_seed() is None:
         return expr
     import sympy as sp
@@ -386,7 +524,23 @@ def perturbed_expr(expr):
 def perturbation(seed):
     """Within the block, :func:`perturbed` perturbs its arguments with a generator seeded by
     ``seed`` (an int); ``None`` switches perturbation off.  Nested blocks restore the outer
-    state on exit."""
+    state on exit.
+
+    Parameters
+    ----------
+    seed : int or None
+        The seed, or ``None`` (also hides ``SSMC_PERTURB_SEED`` within the block).
+
+    Returns
+    -------
+    contextlib.AbstractContextManager
+        The block (``with perturbation(seed): ...``).
+
+    Raises
+    ------
+    SSMCError
+        When ``seed`` is neither an integer nor ``None``.
+    """
     if seed is not None and not isinstance(seed, (int, np.integer)):
         raise SSMCError(f"perturbation: expected an integer seed or None, got {seed!r}")
     saved = dict(_state)

@@ -24,22 +24,65 @@ from . import digits
 def lambdify(args, expr, modules="numpy"):
     """``sympy.lambdify(args, expr, modules)`` of ``expr`` with the problem's numbers perturbed
     by :func:`ssmc.digits.perturbed_expr` (the identity unless a digits study perturbs inputs).
-    Every numeric function the package makes of an expression is made here."""
+    Every numeric function the package makes of an expression is made here.
+
+    Parameters
+    ----------
+    args : sequence
+        The arguments, as for ``sympy.lambdify``.
+    expr : sympy expression, matrix or list of them
+        The expression.
+    modules : str, optional
+        As for ``sympy.lambdify`` (default ``"numpy"``).
+
+    Returns
+    -------
+    callable
+    """
     return sp.lambdify(args, digits.perturbed_expr(expr), modules)
 
 
 @dataclass(frozen=True)
 class Split:
-    """A (matrix or scalar) expression with one branch inside the region and one outside."""
+    """A (matrix or scalar) expression with one branch inside the region and one outside.
+
+    Attributes
+    ----------
+    inner : sympy expression or matrix
+        The branch inside the region.
+    outer : sympy expression or matrix
+        The branch outside it.
+    """
 
     inner: sp.Basic
     outer: sp.Basic
 
     def map(self, fn):
+        """``fn`` applied to both branches.
+
+        Parameters
+        ----------
+        fn : callable
+            A function of one expression.
+
+        Returns
+        -------
+        Split
+        """
         return Split(fn(self.inner), fn(self.outer))
 
     def piecewise(self, region):
-        """The sympy ``Piecewise`` form (elementwise for matrices)."""
+        """The sympy ``Piecewise`` form (elementwise for matrices).
+
+        Parameters
+        ----------
+        region : Region
+            The region whose condition selects the inner branch.
+
+        Returns
+        -------
+        sympy.Piecewise or sympy.Matrix
+        """
         cond = region.condition
         if isinstance(self.inner, sp.MatrixBase):
             rows, cols = self.inner.shape
@@ -48,6 +91,12 @@ class Split:
         return sp.Piecewise((self.inner, cond), (self.outer, True))
 
     def simplify(self):
+        """Both branches simplified (elementwise for matrices).
+
+        Returns
+        -------
+        Split
+        """
         simp = (lambda e: e.applyfunc(sp.simplify)) if isinstance(self.inner, sp.MatrixBase) else sp.simplify
         return Split(simp(self.inner), simp(self.outer))
 
@@ -56,7 +105,22 @@ class SplitFunction:
     """Numeric evaluation of a :class:`Split` on arrays of points.
 
     ``fn(points)`` takes ``points`` of shape ``(..., n)`` and returns an array of shape
-    ``(...,) + expr_shape`` (``expr_shape`` is ``()`` for scalars).
+    ``(...,) + expr_shape`` (``expr_shape`` is ``()`` for scalars).  A point in the region where
+    the inner branch is not finite gets the outer branch's value.
+
+    Parameters
+    ----------
+    split : Split
+        The expression.
+    states : sequence of sympy.Symbol
+        The state symbols.
+    region : Region
+        The region of the inner branch.
+
+    Attributes
+    ----------
+    shape : tuple
+        ``expr_shape``.
     """
 
     def __init__(self, split, states, region):
@@ -96,7 +160,20 @@ class SplitFunction:
 
 
 def lambdify_points(expr, states):
-    """numpy function of points (k, n) -> (k,) + shape for a scalar or matrix expression."""
+    """numpy function of points (k, n) -> (k,) + shape for a scalar or matrix expression.
+
+    Parameters
+    ----------
+    expr : sympy expression or matrix
+        The expression.
+    states : sequence of sympy.Symbol
+        The state symbols.
+
+    Returns
+    -------
+    callable
+        ``call(points)``: points reshaped to (k, n), values of shape ``(k,) + expr.shape``.
+    """
     shape = tuple(expr.shape) if isinstance(expr, sp.MatrixBase) else ()
     flat = list(expr) if shape else [expr]
     fn = lambdify([tuple(states)], flat, "numpy")
