@@ -37,14 +37,22 @@ MAX_NEWTON = 40
 class BoundaryDistance(NamedTuple):
     """The signed distance of a point to ``dD`` and how it was obtained.
 
-    ``value`` is the signed distance (negative inside ``D``), ``foot`` the point of ``dD`` it is
-    measured to, ``method`` ``"refined"`` when ``foot`` is a KKT point of the least-distance
-    problem within :data:`LEVEL_TOL` and :data:`TANGENT_TOL` (the exact distance up to
-    rounding), ``"approximate"`` when only the SLSQP fallback gave a point of ``dD`` (constraint
-    residual below ``1e-9``) closer than the samples, and ``"sampled"`` when the value is the
-    distance to the nearest boundary sample (an upper bound of the exact distance, by at most
-    about :func:`ssmc.metrics.sample_gap`).  ``sampled`` is the distance to the nearest sample,
-    whatever the method."""
+    Attributes
+    ----------
+    value : float
+        The signed distance (negative inside ``D``).
+    foot : numpy.ndarray
+        The point of ``dD`` it is measured to.
+    method : {"refined", "approximate", "sampled"}
+        ``"refined"`` when ``foot`` is a KKT point of the least-distance problem within
+        :data:`LEVEL_TOL` and :data:`TANGENT_TOL` (the exact distance up to rounding),
+        ``"approximate"`` when only the SLSQP fallback gave a point of ``dD`` (constraint residual
+        below ``1e-9``) closer than the samples, and ``"sampled"`` when the value is the distance
+        to the nearest boundary sample (an upper bound of the exact distance, by at most about
+        :func:`ssmc.metrics.sample_gap`).
+    sampled : float
+        The distance to the nearest sample, whatever the method.
+    """
 
     value: float
     foot: np.ndarray
@@ -60,18 +68,55 @@ _DERIVED = weakref.WeakKeyDictionary()
 
 def derived(unsafe):
     """The dictionary of results derived from ``unsafe`` by the distance searches (this module
-    and :mod:`ssmc.metrics`), kept as long as ``unsafe`` lives."""
+    and :mod:`ssmc.metrics`), kept as long as ``unsafe`` lives.
+
+    Parameters
+    ----------
+    unsafe : UnsafeSet
+        The unsafe set.
+
+    Returns
+    -------
+    dict
+        The same dictionary on every call for the same ``unsafe`` (empty at first).
+    """
     return _DERIVED.setdefault(unsafe, {})
 
 
 def boundary_samples(unsafe):
-    """The ray-cast samples of ``dD`` the distances start from: 4000 for ``n = 2``, else 20000."""
+    """The ray-cast samples of ``dD`` the distances start from: 4000 for ``n = 2``, else 20000.
+
+    Parameters
+    ----------
+    unsafe : UnsafeSet
+        The unsafe set.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (count, n) (:meth:`UnsafeSet.boundary_points`).
+
+    Raises
+    ------
+    SSMCError
+        When ``D`` is not star-shaped about its center.
+    """
     n = len(unsafe.states)
     return unsafe.boundary_points(4000 if n == 2 else 20000)
 
 
 def sample_tree(unsafe):
-    """The KD-tree of :func:`boundary_samples`, built once per unsafe set."""
+    """The KD-tree of :func:`boundary_samples`, built once per unsafe set.
+
+    Parameters
+    ----------
+    unsafe : UnsafeSet
+        The unsafe set.
+
+    Returns
+    -------
+    scipy.spatial.cKDTree
+    """
     key = "kdtree"
     if key not in derived(unsafe):
         derived(unsafe)[key] = cKDTree(boundary_samples(unsafe))
@@ -338,7 +383,22 @@ def boundary_distance(unsafe, point):
 def project_to_boundary(unsafe, point, start):
     """The point of ``dD`` nearest ``point``, by Newton's method on the KKT system from the
     sample ``start`` (see :func:`boundary_distance` for the tolerances); SLSQP if Newton does
-    not reach a KKT point, and ``start`` itself if neither does."""
+    not reach a KKT point, and ``start`` itself if neither does.
+
+    Parameters
+    ----------
+    unsafe : UnsafeSet
+        The unsafe set.
+    point : array_like
+        The point, n numbers.
+    start : array_like
+        A sample of ``dD`` to start from.
+
+    Returns
+    -------
+    numpy.ndarray
+        The foot, shape (n,).
+    """
     p = np.asarray(point, dtype=float).reshape(1, -1)
     s = np.asarray(start, dtype=float).reshape(1, -1)
     y = _newton(unsafe, p, s)

@@ -49,7 +49,22 @@ class Branches:
 
 
 def lie_splits(ex):
-    """``a``, ``b_j`` and the gradient of each ``b_j``, as Split expressions (W0 is piecewise)."""
+    """``a``, ``b_j`` and the gradient of each ``b_j``, as Split expressions (W0 is piecewise).
+
+    Parameters
+    ----------
+    ex : Problem
+        The problem.
+
+    Returns
+    -------
+    a : Split
+        ``grad W0 . f``.
+    bs : list of Split
+        ``b_j = grad W0 . g_j``, one per input.
+    gb : list of Split
+        The gradient (a 1 x n matrix) of each ``b_j``.
+    """
     E, S = ex.energy, ex.system
     st = S.states
     G = E.grad
@@ -65,6 +80,24 @@ def nominal_fields(ex, points, gamma=None):
     ``u_nom = -(a + sqrt(a^2 + gamma |b|^4)) / |b|^2 b`` where ``b != 0`` and 0 elsewhere (the
     paper's eq. for ``u_nom``, in the cancellation-free form of the simulator).  Also returns
     ``W0dot = a + b . u_nom``.
+
+    Parameters
+    ----------
+    ex : Problem
+        The problem.
+    points : array_like
+        Shape (..., n).
+    gamma : float, optional
+        The ``gamma`` of ``u_nom`` (default: the problem's).
+
+    Returns
+    -------
+    dict
+        ``"a"`` (shape (...)), ``"b"`` and ``"u_nom"`` (shape (..., m)) and ``"W0dot"`` (shape (...)).
+
+    Notes
+    -----
+    ``u_nom`` is eq. (12) of the paper.
     """
     gamma = ex.gamma if gamma is None else float(gamma)
     E, S = ex.energy, ex.system
@@ -94,7 +127,38 @@ def nominal_regularized(ex, x0, horizon, eps, *, disturbance=True, rtol=1e-8, at
     a factor ``b^2/(b^2 + eps^2)`` and is bounded by ``~ a/eps``; the closed loop is then an
     ordinary (stiff) ODE, integrated with Radau.  As ``eps -> 0`` its solutions approach the
     Filippov solution of :func:`ssmc.filippov.nominal_filippov`: an independent check of that reference.
-    Returns ``(t, x)`` on ``samples`` equally spaced times.  Single input, ``Delta_g = 0``.
+    Single input, ``Delta_g = 0``.
+
+    Parameters
+    ----------
+    ex : Problem
+        A single-input problem with ``Delta_g = 0``.
+    x0 : array_like
+        The start.
+    horizon : float
+        The final time.
+    eps : float
+        The regularisation.
+    disturbance : bool, optional
+        Whether ``delta(t)`` acts (default True).
+    rtol, atol : float, optional
+        Radau's tolerances (default ``1e-8``, ``1e-10``).
+    samples : int, optional
+        The number of equally spaced output times (default 2001).
+
+    Returns
+    -------
+    t : numpy.ndarray
+        ``samples`` times from 0 to ``horizon``.
+    x : numpy.ndarray
+        The states there, shape (samples, n).
+
+    Raises
+    ------
+    SSMCError
+        For a problem that is not single-input with ``Delta_g = 0``.
+    RuntimeError
+        When the solver fails.
     """
     S = ex.system
     if S.m != 1 or any(v != 0 for v in S.Delta_g):
