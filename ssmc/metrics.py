@@ -25,7 +25,20 @@ def signed_distances(unsafe, points):
     :data:`CHUNK` rows at a time so that the working memory does not grow with the rows.
 
     A sampled distance is never below the exact one (the samples lie on ``dD``) and exceeds it
-    by about :func:`sample_gap` at most."""
+    by about :func:`sample_gap` at most.
+
+    Parameters
+    ----------
+    unsafe : UnsafeSet
+        The unsafe set.
+    points : array_like
+        Shape (k, n) (one point is taken as one row).
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (k,): the distance to the nearest boundary sample, negative inside ``D``.
+    """
     pts = np.atleast_2d(np.asarray(points, dtype=float))
     out = np.empty(len(pts))
     for lo in range(0, len(pts), CHUNK):
@@ -106,14 +119,37 @@ def margin_bounds(unsafe, sampled):
     exceeds it by :func:`sample_gap` at most: outside ``D`` the exact value is in
     ``[sampled - gap, sampled]``, inside in ``[sampled, min(sampled + gap, 0)]``.  A point whose
     lower bound is above a known margin cannot hold a smaller one (:func:`min_margin` refines
-    only the others)."""
+    only the others).
+
+    Parameters
+    ----------
+    unsafe : UnsafeSet
+        The unsafe set.
+    sampled : array_like
+        The sampled signed distances.
+
+    Returns
+    -------
+    lower, upper : numpy.ndarray
+        The bounds, one per point.
+    """
     sd = np.asarray(sampled, dtype=float)
     gap = sample_gap(unsafe)
     return np.where(sd > 0, sd - gap, sd), np.where(sd > 0, sd, np.minimum(sd + gap, 0.0))
 
 
 def true_runs(mask):
-    """Index pairs ``[(k, j), ...]`` of the maximal runs of ``True`` in ``mask`` (inclusive)."""
+    """Index pairs ``[(k, j), ...]`` of the maximal runs of ``True`` in ``mask`` (inclusive).
+
+    Parameters
+    ----------
+    mask : array_like of bool
+        One dimension.
+
+    Returns
+    -------
+    list of tuple of int
+    """
     m = np.asarray(mask, dtype=bool)
     out = []
     k = 0
@@ -130,14 +166,40 @@ def true_runs(mask):
 
 
 def time_inside(unsafe, t, points):
-    """Intervals ``[(t_enter, t_exit), ...]`` during which the trajectory is inside ``D``."""
+    """Intervals ``[(t_enter, t_exit), ...]`` during which the trajectory is inside ``D``.
+
+    Parameters
+    ----------
+    unsafe : UnsafeSet
+        The unsafe set.
+    t : array_like
+        The recorded times.
+    points : array_like
+        The recorded states, one row per time.
+
+    Returns
+    -------
+    list of tuple of float
+        The first and last recorded times of each stretch of samples inside ``D``.
+    """
     inside = unsafe.contains(np.asarray(points, dtype=float))
     t = np.asarray(t, dtype=float)
     return [(float(t[k]), float(t[j])) for k, j in true_runs(inside)]
 
 
 def tracking_error(trajectory):
-    """``||sigma(t) - phi(t)||`` at each recorded sample of a trajectory."""
+    """``||sigma(t) - phi(t)||`` at each recorded sample of a trajectory.
+
+    Parameters
+    ----------
+    trajectory : Trajectory
+        The run.
+
+    Returns
+    -------
+    numpy.ndarray
+        One value per recorded sample.
+    """
     return np.linalg.norm(np.asarray(trajectory.sigma) - np.asarray(trajectory.phi), axis=1)
 
 
@@ -149,6 +211,20 @@ def euler_band(manifold, trajectory, band_factor=4.0):
     with a fixed step the discontinuous control keeps ``||sigma - phi||`` of this order, not at
     0, and the sliding mode is lost where :func:`tracking_error` exceeds it.  ``||g0||_F`` is
     the Frobenius norm, as in the loop.
+
+    Parameters
+    ----------
+    manifold : SafeManifold
+        The design (its ``g0``).
+    trajectory : Trajectory
+        The run (its states, gain ``k(t)`` and ``dt``).
+    band_factor : float, optional
+        The width in units of one step's reach (default 4, the loop's).
+
+    Returns
+    -------
+    numpy.ndarray
+        One value per recorded sample.
     """
     x = np.asarray(trajectory.x)
     g0 = manifold.numeric("g0")(x).reshape(len(x), -1)
@@ -166,7 +242,19 @@ def sample_gap(unsafe):
 
     The neighbours are taken in direction, not in space: across a thin wall the nearest sample
     is on the other face, a few wall widths away, while the samples along the face, near its
-    tip, are far apart (the rays meet the tip at grazing angles)."""
+    tip, are far apart (the rays meet the tip at grazing angles).
+
+    Parameters
+    ----------
+    unsafe : UnsafeSet
+        The unsafe set.
+
+    Returns
+    -------
+    float
+        Computed once per unsafe set; never below the distance of a sample to its nearest other
+        sample.
+    """
     key = "sample_gap"
     if key not in derived(unsafe):
         S = boundary_samples(unsafe)
@@ -205,7 +293,22 @@ def sample_gap(unsafe):
 
 def exact_signed(unsafe, points):
     """The exact signed distances to ``dD`` of the rows of ``points`` and their feet (the points
-    of ``dD`` they are measured to), :data:`BATCH` rows at a time."""
+    of ``dD`` they are measured to), :data:`BATCH` rows at a time.
+
+    Parameters
+    ----------
+    unsafe : UnsafeSet
+        The unsafe set.
+    points : array_like
+        Shape (k, n) (one point is taken as one row).
+
+    Returns
+    -------
+    values : numpy.ndarray
+        Shape (k,), negative inside ``D``.
+    feet : numpy.ndarray
+        Shape (k, n).
+    """
     pts = np.atleast_2d(np.asarray(points, dtype=float))
     values = np.empty(len(pts))
     feet = np.empty_like(pts)
@@ -221,7 +324,24 @@ def piece_bounds(p0, p1, v0, v1, y0=None, y1=None):
     proved to stay outside the closure of ``D`` (see the comment above).
 
     Without feet, ``v0`` and ``v1`` may be lower bounds of the values (both bounds only grow
-    with them): the bounds of sampled distances (:func:`margin_bounds`), before any refinement."""
+    with them): the bounds of sampled distances (:func:`margin_bounds`), before any refinement.
+
+    Parameters
+    ----------
+    p0, p1 : numpy.ndarray
+        The pieces' ends, shape (k, n).
+    v0, v1 : numpy.ndarray
+        The signed distances at the ends (or lower bounds of them, without feet), shape (k,).
+    y0, y1 : numpy.ndarray, optional
+        The feet at the ends, shape (k, n).
+
+    Returns
+    -------
+    lower : numpy.ndarray
+        A lower bound of the signed distance on each piece.
+    clear : numpy.ndarray of bool
+        The pieces proved to stay outside the closure of ``D``.
+    """
     d = p1 - p0
     w2 = np.einsum("ij,ij->i", d, d)
     w = np.sqrt(w2)
@@ -289,7 +409,24 @@ def polygon_minimum(unsafe, A, B, vA, vB, fA, fB, best):
     ``vA``, ``vB``, ``fA``, ``fB``: the exact signed distances and feet at the ends
     (:func:`exact_signed`).  A branch and bound on the bounds of :func:`piece_bounds`: a piece is
     split while its lower bound is below the best value found less ``1e-13 max(1, |best|)``;
-    the value is then the minimum over the segments to that tolerance."""
+    the value is then the minimum over the segments to that tolerance.
+
+    Parameters
+    ----------
+    unsafe : UnsafeSet
+        The unsafe set.
+    A, B : array_like
+        The segments' ends, shape (k, n).
+    vA, vB, fA, fB : array_like
+        As above.
+    best : float
+        The best (smallest) value known; only smaller ones are searched for.
+
+    Returns
+    -------
+    tuple or None
+        ``(value, j, s)``, or ``None`` when no point below ``best`` is found.
+    """
     A, B = np.atleast_2d(np.asarray(A, dtype=float)), np.atleast_2d(np.asarray(B, dtype=float))
     S = len(A)
     pieces = (np.arange(S), np.zeros(S), np.ones(S), A, B, np.asarray(vA, dtype=float),
@@ -322,7 +459,22 @@ def polygon_entry(unsafe, A, B, vA, vB, fA, fB):
     segment; once a point inside ``D`` is found, only the pieces before it are kept.  The
     crossing is then the leftmost point found inside, within ``1e-13`` of the segment after the
     last point of the polygon proved outside (a piece that only touches ``dD`` ends at that
-    width without a point inside)."""
+    width without a point inside).
+
+    Parameters
+    ----------
+    unsafe : UnsafeSet
+        The unsafe set.
+    A, B : array_like
+        The segments' ends, shape (k, n), in time order.
+    vA, vB, fA, fB : array_like
+        The exact signed distances and feet at the ends (:func:`exact_signed`).
+
+    Returns
+    -------
+    tuple or None
+        ``(j, s)``, or ``None``.
+    """
     A, B = np.atleast_2d(np.asarray(A, dtype=float)), np.atleast_2d(np.asarray(B, dtype=float))
     S = len(A)
     if not S:
