@@ -62,7 +62,12 @@ def _cpu():
 def describe_machine():
     """The processor and numpy's best SIMD kernels here, e.g. ``"AMD EPYC; numpy AVX512_ICL
     (numpy 2.4.6)"``: what a record of where something ran names (``dev/digits_study.py``,
-    ``dev/execute.py``)."""
+    ``dev/execute.py``).
+
+    Returns
+    -------
+    str
+    """
     import numpy as np
 
     try:
@@ -105,7 +110,13 @@ def fingerprint():
     environments with the same fingerprint compute those bits alike; another CPU, libm or set of
     numpy kernels (``NPY_DISABLE_CPU_FEATURES``, ``GLIBC_TUNABLES``) almost always changes it.
     The book records the fingerprint of the environment that executed its notebooks
-    (``book/executed_on.json``, ``dev/execute.py``)."""
+    (``book/executed_on.json``, ``dev/execute.py``).
+
+    Returns
+    -------
+    str
+        16 hexadecimal digits, computed once per process.
+    """
     if not _FINGERPRINT:
         _FINGERPRINT.append(hashlib.sha256((platform.machine() + "\x00" + _fp_probe()).encode()).hexdigest()[:16])
     return _FINGERPRINT[0]
@@ -132,14 +143,38 @@ def _machine():
 
 def key(name, *parts):
     """The cache key of result ``name`` with extra ``parts`` (strings): the package's code, the
-    libraries' versions and this machine's floating-point behaviour, hashed."""
+    libraries' versions and this machine's floating-point behaviour, hashed.
+
+    Parameters
+    ----------
+    name : str
+        The result's name.
+    *parts : object
+        What else the result depends on (converted with ``str``).
+
+    Returns
+    -------
+    str
+        24 hexadecimal digits.
+    """
     text = "\x00".join([name, _PACKAGE_HASH, _machine(), *map(str, parts)])
     return hashlib.sha256(text.encode()).hexdigest()[:24]
 
 
 def enabled():
     """Whether results are read and written: not with ``SSMC_MEMO=off``, not while a digits
-    perturbation is active."""
+    perturbation is active.
+
+    Returns
+    -------
+    bool
+
+    Raises
+    ------
+    SSMCError
+        When ``SSMC_MEMO`` is set to something other than on/off (``on``, ``1``, ``yes``,
+        ``true``; ``off``, ``0``, ``no``, ``false``; case and spaces ignored).
+    """
     from . import digits
 
     value = os.environ.get("SSMC_MEMO", "").strip().lower()
@@ -244,7 +279,26 @@ def _path(name, parts):
 
 def stored(name, *parts, default=None):
     """The value :func:`cached` stored for ``(name, *parts)``, or ``default`` when none is
-    stored, the file is damaged, or the cache is off (:func:`enabled`).  Computes nothing."""
+    stored, the file is damaged, or the cache is off (:func:`enabled`).  Computes nothing.
+
+    Parameters
+    ----------
+    name : str
+        The result's name.
+    *parts : object
+        What else it depends on, as given to :func:`cached`.
+    default : object, optional
+        What to return when nothing is stored (default None).
+
+    Returns
+    -------
+    object
+
+    Raises
+    ------
+    SSMCError
+        When ``SSMC_MEMO`` is refused (:func:`enabled`).
+    """
     if not enabled():
         return default
     ok, value = _read(_path(name, parts))
