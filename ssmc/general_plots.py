@@ -58,7 +58,23 @@ def _label(i):
 
 def default_pairs(n):
     """The coordinate pairs :func:`phase_portrait` draws by default: ``(0, 1)`` for ``n = 2``,
-    then the pairs of the first three coordinates."""
+    then the pairs of the first three coordinates.
+
+    Parameters
+    ----------
+    n : int
+        The number of states.
+
+    Returns
+    -------
+    list of tuple of int
+        ``[(0, 1)]`` for ``n = 2``, else ``[(0, 1), (0, 2), (1, 2)]``.
+
+    Raises
+    ------
+    SSMCError
+        When ``n < 2``.
+    """
     if n < 2:
         raise SSMCError(f"n: a phase portrait needs at least 2 states, got {n}")
     return [(0, 1)] if n == 2 else [(0, 1), (0, 2), (1, 2)]
@@ -70,7 +86,32 @@ def unsafe_projection(unsafe, pair, bounds, k=300, k_other=25):
     For ``n = 2`` this is ``D``'s level function ``d``; for ``n >= 3`` the minimum of ``d`` over
     ``k_other`` samples of each other coordinate across ``X`` (at most about ``2e6`` evaluations
     in all): negative where the line through the grid node along the other coordinates meets
-    ``D``, up to the sampling.  Returns ``(G_i, G_j, L)``.
+    ``D``, up to the sampling.
+
+    Parameters
+    ----------
+    unsafe : UnsafeSet
+        The unsafe set.
+    pair : tuple of int
+        The two coordinates of the plane.
+    bounds : array_like
+        The plane's box, shape (2, 2).
+    k : int, optional
+        Grid points per axis (default 300).
+    k_other : int, optional
+        The most samples of each other coordinate (default 25).
+
+    Returns
+    -------
+    G_i, G_j : numpy.ndarray
+        The grid's coordinates, shape (k, k) (``meshgrid``, ``"xy"`` indexing).
+    L : numpy.ndarray
+        The level there, shape (k, k); ``1e3`` where it is not finite (outside ``X``).
+
+    Raises
+    ------
+    SSMCError
+        For ``n >= 3``, when ``X`` is not a box.
     """
     i, j = pair
     n = len(unsafe.states)
@@ -105,18 +146,37 @@ def _legend_below(fig, handles, ncol=3):
 def phase_portrait(manifold, runs, *, pairs=None, bounds=None, k=300, title=None):
     """Trajectories of any problem in the planes of coordinate pairs.
 
-    Parameters
-    ----------
-    manifold : the :class:`~ssmc.manifold.SafeManifold` the runs used (for ``X`` and ``D``).
-    runs : a :class:`~ssmc.trajectory.Trajectory`, or a list of them or of ``(trajectory, label)``
-        / ``(trajectory, label, role)`` (``role``: ``"robust"``, ``"nominal"``, ``"smc"``, ...,
-        the fixed colours of :data:`COLORS`; otherwise :data:`PALETTE`).
-    pairs : coordinate index pairs, one panel each (default :func:`default_pairs`).
-    bounds : ``[(lo, hi)] * n`` plotting box (default: ``X`` and every run, with a margin).
-    k : grid resolution for ``D``'s projection (:func:`unsafe_projection`).
-
     Every run's start has its own marker; the origin is a black ``+``.  The legend sits below
     the panels.
+
+    Parameters
+    ----------
+    manifold : SafeManifold
+        The manifold the runs used (for ``X`` and ``D``).
+    runs : Trajectory or list
+        A :class:`~ssmc.trajectory.Trajectory`, or a list of them or of ``(trajectory, label)``
+        / ``(trajectory, label, role)`` (``role``: ``"robust"``, ``"nominal"``, ``"smc"``, ...,
+        the fixed colours of :data:`COLORS`; otherwise :data:`PALETTE`).
+    pairs : list of tuple of int, optional
+        Coordinate index pairs, one panel each (default :func:`default_pairs`).
+    bounds : array_like, optional
+        ``[(lo, hi)] * n`` plotting box (default: ``X`` and every run, with a margin).
+    k : int, optional
+        Grid resolution for ``D``'s projection (:func:`unsafe_projection`; default 300).
+    title : str, optional
+        The figure's title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One panel per pair (:func:`ssmc.plotting.figure`).
+
+    Raises
+    ------
+    SSMCError
+        For a bad entry of ``runs`` (or none), a run whose dimension is not the manifold's, a pair
+        that is not two distinct coordinates, ``bounds`` that are not n increasing pairs, or
+        ``n < 2``.
     """
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch, Rectangle
@@ -183,6 +243,24 @@ def time_series(runs, *, tf=None, log_norm=True):
     holds ``||x||`` (log scale unless ``log_norm=False``) and ``W0``, then one row per input
     with ``sigma_j``/``phi_j`` and ``u_j``.  ``tf``: a dotted vertical line (the transient's
     first zero).  The legend sits below the panels.
+
+    Parameters
+    ----------
+    runs : Trajectory or list
+        As in :func:`phase_portrait`.
+    tf : float, optional
+        The time of the dotted vertical line (none by default).
+    log_norm : bool, optional
+        ``||x||`` on a log scale (default True; a linear one when some run reaches 0).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Raises
+    ------
+    SSMCError
+        For a bad entry of ``runs`` (or none), or runs with different numbers of inputs.
     """
     from matplotlib.lines import Line2D
 
@@ -282,6 +360,12 @@ def plot_map(manifold, smap, *, pair=(0, 1), title=None, k=300):
         Cells coloured by :data:`VERDICT_COLORS` (cells in the closure of ``D`` blank), an
         ``x`` where the verdict changes at ``dt/2``, ``dX`` dashed, ``D`` yellow, the origin a
         black ``+``; the legend sits below the panel.
+
+    Raises
+    ------
+    SSMCError
+        When the map's dimension is not the manifold's, or ``pair`` is not two distinct
+        coordinates.
     """
     from matplotlib.colors import BoundaryNorm, ListedColormap
     from matplotlib.lines import Line2D

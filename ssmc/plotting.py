@@ -93,7 +93,18 @@ SNAP = 2.0 ** -20
 
 
 def snap_quantum(lo, hi):
-    """A power of two, ``SNAP`` of the span ``[lo, hi]`` rounded down (exact in binary)."""
+    """A power of two, ``SNAP`` of the span ``[lo, hi]`` rounded down (exact in binary).
+
+    Parameters
+    ----------
+    lo, hi : float
+        The axis's limits.
+
+    Returns
+    -------
+    float or None
+        ``None`` for a span that is 0 or not finite.
+    """
     span = abs(float(hi) - float(lo))
     if not np.isfinite(span) or span == 0.0:
         return None
@@ -129,6 +140,11 @@ def snap_coordinates(fig):
     about 1e-10 per coordinate), so the PNG bytes are identical.  Artists not drawn in data
     coordinates (legends, axis lines, blended transforms, meshes and images) are left alone.
     The figures of :func:`figure` call it before every draw.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure, changed in place.
     """
     from matplotlib.collections import Collection, PatchCollection, QuadMesh
     from matplotlib.lines import Line2D
@@ -177,7 +193,18 @@ _FIGURE_CLASS = []
 def figure(**kwargs):
     """A pyplot-free :class:`matplotlib.figure.Figure` (``kwargs`` as its constructor's) whose
     data coordinates are snapped (:func:`snap_coordinates`) each time it is drawn, so its PNG is
-    the same in any floating-point environment where its data agree to far below a pixel."""
+    the same in any floating-point environment where its data agree to far below a pixel.
+
+    Parameters
+    ----------
+    **kwargs
+        The arguments of ``matplotlib.figure.Figure``.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Of a subclass whose ``draw`` snaps first.
+    """
     if not _FIGURE_CLASS:
         from matplotlib.figure import Figure as _Figure
 
@@ -212,6 +239,25 @@ def save(fig, path, fmt=None):
     The figure is rendered in memory first and then written atomically
     (:func:`ssmc.files.write_atomic`): a full disk or an interruption leaves the old file or
     none, never a cut one, and a disk error is a plain ``OSError`` naming ``path``.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+    path : str or os.PathLike
+        The file.
+    fmt : str, optional
+        The format (default: ``path``'s extension).
+
+    Returns
+    -------
+    str or os.PathLike
+        ``path``.
+
+    Raises
+    ------
+    OSError
+        When the file cannot be written.
     """
     import io
 
