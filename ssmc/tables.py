@@ -23,6 +23,18 @@ def sig(value, digits=6):
 
     Glued numbers are stored in the notebook with their full ``repr``; rounding them keeps the
     stored outputs stable against last-bit changes of the arithmetic.
+
+    Parameters
+    ----------
+    value : float or None
+        The number.
+    digits : int, optional
+        Significant digits (default 6).
+
+    Returns
+    -------
+    float or None
+        0 and numbers that are not finite are returned as they are.
     """
     if value is None:
         return None
@@ -41,6 +53,28 @@ def markdown_table(rows, columns, formats=None, *, missing="", css_class=None):
     otherwise, ``None`` as ``missing``.  ``|`` in a cell is escaped and newlines become spaces.
     With ``css_class`` the table is wrapped in a MyST ``{table}`` directive carrying that class
     (the book's ``_static/ssmc-tables.css`` gives ``ssmc-checks`` tables fixed column widths).
+
+    Parameters
+    ----------
+    rows : iterable of dict or object
+        One per table row; a key is looked up in a dict, else as an attribute.
+    columns : list of tuple
+        As above.
+    formats : dict, optional
+        ``key -> format`` for columns without their own.
+    missing : str, optional
+        The text of ``None`` (default empty).
+    css_class : str, optional
+        The class of the MyST ``{table}`` directive.
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    SSMCError
+        For a column that is not ``(key, header)`` or ``(key, header, fmt)``.
     """
     formats = dict(formats or {})
     cols = []
@@ -80,7 +114,21 @@ def markdown_table(rows, columns, formats=None, *, missing="", css_class=None):
 
 def format_value(v, digits=6, missing="(not printed)"):
     """A compact text form of a value: numbers to ``digits`` significant digits, booleans as
-    ``yes``/``no``, sequences in parentheses, ``None`` as ``missing``."""
+    ``yes``/``no``, sequences in parentheses, ``None`` as ``missing``.
+
+    Parameters
+    ----------
+    v : object
+        The value; anything else prints with ``str``.
+    digits : int, optional
+        Significant digits (default 6).
+    missing : str, optional
+        The text of ``None`` (default ``"(not printed)"``).
+
+    Returns
+    -------
+    str
+    """
     if v is None:
         return missing
     if isinstance(v, (bool, np.bool_)):
@@ -94,18 +142,56 @@ def format_value(v, digits=6, missing="(not printed)"):
 
 def fmt_point(x, spec=".4g", sep=", "):
     """A point as ``(1.091, 0.7358)``: every coordinate formatted with the format spec ``spec``
-    (``".4g"``, ``".4f"``, ``"g"``), joined by ``sep``.  The one point formatter of the package."""
+    (``".4g"``, ``".4f"``, ``"g"``), joined by ``sep``.  The one point formatter of the package.
+
+    Parameters
+    ----------
+    x : iterable of float
+        The coordinates.
+    spec : str, optional
+        The format spec (default ``".4g"``).
+    sep : str, optional
+        The separator (default ``", "``).
+
+    Returns
+    -------
+    str
+    """
     return "(" + sep.join(format(v, spec) for v in x) + ")"
 
 
 def fmt_x0(x0, compact=False):
-    """``(3.5, 1.5)``; ``compact=True`` drops the space (for narrow table columns)."""
+    """``(3.5, 1.5)``; ``compact=True`` drops the space (for narrow table columns).
+
+    Parameters
+    ----------
+    x0 : iterable of float
+        The start.
+    compact : bool, optional
+        No space after the commas (default False).
+
+    Returns
+    -------
+    str
+    """
     return fmt_point(x0, "g", "," if compact else ", ")
 
 
 def fmt_number(v, digits=6):
     """A number for a message: ``digits`` significant digits, ``inf``/``nan`` spelled out, and
-    zero without a sign (``-0.0`` is a last-bit accident of the arithmetic, not a result)."""
+    zero without a sign (``-0.0`` is a last-bit accident of the arithmetic, not a result).
+
+    Parameters
+    ----------
+    v : float
+        The number.
+    digits : int, optional
+        Significant digits (default 6).
+
+    Returns
+    -------
+    str
+    """
     v = float(v)
     if not math.isfinite(v):
         return str(v)
@@ -115,7 +201,17 @@ def fmt_number(v, digits=6):
 
 
 def fmt_tex(v):
-    """``v`` as TeX for a label: ``10^{-5}``, ``5 \\cdot 10^{-5}`` or ``0.3``."""
+    r"""``v`` as TeX for a label: ``10^{-5}``, ``5 \cdot 10^{-5}`` or ``0.3``.
+
+    Parameters
+    ----------
+    v : float
+        The number; 0 and magnitudes in ``[1e-2, 1e3)`` print with ``g``.
+
+    Returns
+    -------
+    str
+    """
     v = float(v)
     if v == 0 or 1e-2 <= abs(v) < 1e3:
         return f"{v:g}"
