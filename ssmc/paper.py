@@ -69,7 +69,22 @@ EQUATIONS_BY_NUMBER = {n: content for n, content in EQUATIONS.values()}
 
 
 def eq(label):
-    """``"eq. (n)"`` for the paper's equation ``label`` (a key of :data:`EQUATIONS`)."""
+    """``"eq. (n)"`` for the paper's equation ``label`` (a key of :data:`EQUATIONS`).
+
+    Parameters
+    ----------
+    label : str
+        The LaTeX label (e.g. ``"ec:robust_control"``) or ``"unlabelled:<content>"``.
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    SSMCError
+        For a label that is not a key of :data:`EQUATIONS`.
+    """
     try:
         return f"eq. ({EQUATIONS[label][0]})"
     except KeyError:
@@ -77,7 +92,18 @@ def eq(label):
 
 
 def jsonable(v):
-    """``json.dumps`` default for numpy values."""
+    """``json.dumps`` default for numpy values.
+
+    Parameters
+    ----------
+    v : object
+        A value ``json`` cannot write.
+
+    Returns
+    -------
+    object
+        A numpy scalar's Python value, an array's (nested) list, else ``str(v)``.
+    """
     if isinstance(v, np.generic):
         return v.item()
     if isinstance(v, np.ndarray):
@@ -123,7 +149,23 @@ def check_rows(cache=True):
 
 def counts_by_kind(rows=None):
     """Per kind of :data:`KINDS`: ``{"rows": n, "agree": a, "disagree": d}`` over ``rows``
-    (default :func:`check_rows`).  A row without a kind in :data:`KINDS` raises ``ValueError``."""
+    (default :func:`check_rows`).  A row without a kind in :data:`KINDS` raises ``ValueError``.
+
+    Parameters
+    ----------
+    rows : iterable of Row, optional
+        The rows (default: every row of :func:`check_rows`).
+
+    Returns
+    -------
+    dict
+        ``kind -> {"rows": n, "agree": a, "disagree": d}``, every kind present.
+
+    Raises
+    ------
+    SSMCError
+        A ``ValueError``: for a row whose kind is not one of :data:`KINDS`.
+    """
     rows = check_rows() if rows is None else list(rows)
     out = {k: {"rows": 0, "agree": 0, "disagree": 0} for k in KINDS}
     for r in rows:

@@ -201,16 +201,32 @@ def _g0_and_p1(ex):
 
 
 def start_outside_U(ex, x0=None, samples=2000, inward=1e-4):
-    """Where Figure 4's start ``x0`` (default the example's first initial condition) lies among the
+    r"""Where Figure 4's start ``x0`` (default the example's first initial condition) lies among the
     sets of Assumption 1, for Example 2.
 
-    Returns ``W0_x0`` (``W0(x0)``); ``in_X`` (``x0`` in the open ``X``); ``dD_min`` and ``dD_argmin``,
-    the smallest ``W0`` over ``samples`` points of ``dD`` (an upper bound of the minimum over
-    ``dD``, enough to show ``{W0 <= W0(x0)}`` reaches ``dD``); ``inD_point`` and ``inD_W0``, the
-    point ``inward`` of the way from that minimiser to the centre of ``D`` (a point of the open
-    ``D``), and ``W0`` there; ``inD`` whether it is in ``D``; ``dX_max``, the maximum of ``W0`` on
-    ``dX`` (item 3 holds when it is negative: then ``R^n \\ (D0 u U)``, which holds ``x0`` when
-    ``W0(x0) > 0``, has a closure disjoint from ``[D0]``).
+    Parameters
+    ----------
+    ex : Problem
+        Example 2.
+    x0 : array_like, optional
+        The start (default: the example's first initial condition).
+    samples : int, optional
+        The points of ``dD`` (default 2000).
+    inward : float, optional
+        How far from the minimiser on ``dD`` towards the centre of ``D`` the point inside is taken,
+        as a fraction (default ``1e-4``).
+
+    Returns
+    -------
+    dict
+        ``x0``; ``W0_x0`` (``W0(x0)``); ``in_X`` (``x0`` in the open ``X``); ``dD_min`` and
+        ``dD_argmin``, the smallest ``W0`` over ``samples`` points of ``dD`` (an upper bound of the
+        minimum over ``dD``, enough to show ``{W0 <= W0(x0)}`` reaches ``dD``), and ``dD_samples``;
+        ``inD_point`` and ``inD_W0``, the point ``inward`` of the way from that minimiser to the
+        centre of ``D`` (a point of the open ``D``), and ``W0`` there; ``inD`` whether it is in
+        ``D``; ``dX_max``, the maximum of ``W0`` on ``dX`` (item 3 holds when it is negative: then
+        ``R^n \ (D0 u U)``, which holds ``x0`` when ``W0(x0) > 0``, has a closure disjoint from
+        ``[D0]``).
     """
     e = ex.energy
     x0 = np.asarray(ex.initial_conditions[0] if x0 is None else x0, dtype=float)
