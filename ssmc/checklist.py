@@ -37,15 +37,31 @@ SCOPES = ("design", "start", "run")
 class Check:
     """One hypothesis or condition, with its wordings, how it is obtained and what evaluates it.
 
-    ``name`` is the hypothesis's name in a run's records, ``label`` its wording as a row of the
-    design table (``None``: not in the table; a ``"start"`` label holds ``{x0}``), ``statement``
-    its wording in a run's records (``None``: not among a run's hypotheses), ``obtained`` the
-    kinds of :data:`OBTAINED` its ``how`` can begin with, ``scope`` one of :data:`SCOPES`.
-    ``evaluate(subject)`` returns the raw result (``None``: it does not apply to this subject),
-    ``row(raw, subject)`` the table row's ``holds``, ``evidence``, ``where`` and ``how``, and
-    ``record(raw, subject)`` the run record's ``holds``, ``evidence`` and ``how``.  ``replaces``
-    names a design hypothesis this one supersedes when a run has it (item 4 along the nominal
-    run replaces its grid reading)."""
+    ``replaces`` names a design hypothesis this one supersedes when a run has it (item 4 along
+    the nominal run replaces its grid reading).
+
+    Attributes
+    ----------
+    name : str
+        The hypothesis's name in a run's records.
+    label : str or None
+        Its wording as a row of the design table (``None``: not in the table; a ``"start"`` label
+        holds ``{x0}``).
+    statement : str or None
+        Its wording in a run's records (``None``: not among a run's hypotheses).
+    obtained : tuple of str
+        The kinds of :data:`OBTAINED` its ``how`` can begin with.
+    scope : str
+        One of :data:`SCOPES`.
+    evaluate : callable
+        ``evaluate(subject)`` returns the raw result (``None``: it does not apply to this subject).
+    row : callable or None
+        ``row(raw, subject)``: the table row's ``holds``, ``evidence``, ``where`` and ``how``.
+    record : callable or None
+        ``record(raw, subject)``: the run record's ``holds``, ``evidence`` and ``how``.
+    replaces : str or None
+        As above.
+    """
 
     name: str
     label: Optional[str]
@@ -58,7 +74,17 @@ class Check:
     replaces: Optional[str] = None
 
     def table_name(self, subject):
-        """The row's name in the design table (``{x0}`` replaced by the subject's start)."""
+        """The row's name in the design table (``{x0}`` replaced by the subject's start).
+
+        Parameters
+        ----------
+        subject : Subject
+            What the check is evaluated on.
+
+        Returns
+        -------
+        str
+        """
         return self.label.replace("{x0}", _pts(subject.x0)) if self.scope == "start" else self.label
 
 
@@ -66,7 +92,27 @@ class Subject:
     """What the checks are evaluated on: a design (``manifold``, the sampled checks' ``budget``,
     the runs' ``horizon``), and for a start or a run ``x0``, its planned transient ``phi``, the
     ``controller`` and its loop ``mode`` (:mod:`ssmc.codegen`), and the ``trajectory``.  A
-    computation several checks share (Assumption 1's items, the CBF conditions) is done once."""
+    computation several checks share (Assumption 1's items, the CBF conditions) is done once.
+
+    Parameters
+    ----------
+    manifold : SafeManifold
+        The design.
+    budget : int, optional
+        The point budget of the sampled checks.
+    horizon : float, optional
+        The runs' length in seconds.
+    x0 : array_like, optional
+        The start.
+    phi : TrigTransient, optional
+        Its planned transient.
+    controller : NominalController, RobustController or UnitSMC, optional
+        The run's law.
+    mode : int, optional
+        Its loop mode (:mod:`ssmc.codegen`).
+    trajectory : Trajectory, optional
+        The run, for the checks read along it.
+    """
 
     def __init__(self, manifold, *, budget=None, horizon=None, x0=None, phi=None, controller=None, mode=None,
                  trajectory=None):
@@ -75,7 +121,20 @@ class Subject:
         self._done = {}
 
     def once(self, key, compute):
-        """``compute()``, called on the first request of ``key`` only."""
+        """``compute()``, called on the first request of ``key`` only.
+
+        Parameters
+        ----------
+        key : hashable
+            The shared computation's name.
+        compute : callable
+            Computes it, with no arguments.
+
+        Returns
+        -------
+        object
+            What ``compute()`` returned on the first request.
+        """
         if key not in self._done:
             self._done[key] = compute()
         return self._done[key]
