@@ -114,8 +114,8 @@ def run_hypotheses(manifold, controller, x0, trajectory=None):
         The run's law; P.1-P.3 only for the robust one, with its ``phi``.
     x0 : array_like
         The run's start.
-    trajectory : array_like, optional
-        The run's states, for the checks along it.
+    trajectory : Trajectory, optional
+        The run, for the checks read along it (item 4 only for a nominal run).
 
     Returns
     -------
