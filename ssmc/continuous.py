@@ -89,7 +89,26 @@ class ClosedLoop:
 
     def evaluate(self, t, x):
         """Everything the loop computes at ``(t, x)``: a dict with ``xdot``, ``u``, ``u_nom``,
-        ``sigma``, ``phi``, ``gain`` and ``err = ||sigma - phi||``."""
+        ``sigma``, ``phi``, ``gain`` and ``err = ||sigma - phi||``.
+
+        Parameters
+        ----------
+        t : float
+            The time.
+        x : array_like
+            The state.
+
+        Returns
+        -------
+        dict
+            ``xdot`` (length n), ``u``, ``u_nom``, ``sigma``, ``phi`` (length m), ``gain`` and
+            ``err`` (floats).  It does not count in :attr:`nfev`.
+
+        Raises
+        ------
+        SSMCError
+            Where ``g0`` is singular.
+        """
         a = self.args
         x = np.ascontiguousarray(x, dtype=float)
         xdot, u, un, sigma, phi, aux = (np.zeros_like(v) for v in self._out)
@@ -104,7 +123,27 @@ class ClosedLoop:
         """``F(t, x)`` written into ``out`` (a float array of length ``n``, allocated if
         ``None``) and returned: the same compiled call as :meth:`evaluate` without its other
         outputs, for loops that call the field many times.  Raises ``SSMCError`` where ``g0``
-        is singular.  ``x`` must be a contiguous float array."""
+        is singular.  ``x`` must be a contiguous float array.
+
+        Parameters
+        ----------
+        t : float
+            The time.
+        x : numpy.ndarray
+            The state, a contiguous float array of length ``n``.
+        out : numpy.ndarray, optional
+            Where to write ``F(t, x)``.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``out``.
+
+        Raises
+        ------
+        SSMCError
+            Where ``g0`` is singular.
+        """
         a = self.args
         out = np.zeros(self.n) if out is None else out
         _, u, un, sigma, phi, aux = self._out
