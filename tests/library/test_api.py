@@ -7,14 +7,18 @@ file.
 """
 from __future__ import annotations
 
+import ast
 import contextlib
+import importlib
 import inspect
 import io
 import json
 import os
+import pkgutil
 import re
 import subprocess
 import sys
+import textwrap
 from pathlib import Path
 
 import pytest
@@ -59,6 +63,104 @@ def test_every_public_name_has_numpydoc_sections(name):
         assert sections & {"Parameters", "Attributes"}, f"ssmc.{name}: no Parameters or Attributes section"
     else:
         assert {"Parameters", "Returns"} <= sections, f"ssmc.{name}: sections {sorted(sections)}"
+
+
+#: The library's modules a user calls: every public function and class they define has numpydoc sections.
+USER_MODULES = [
+    "barrier", "batch", "checklist", "checks", "cluster", "continuous", "control", "design", "digits", "distance",
+    "energy", "errors", "examples", "filippov", "general_plots", "hypotheses", "manifold", "manifold_checks", "maps",
+    "memo", "metrics", "nominal_law", "paper", "paper_example2", "paper_example3", "paper_row", "paper_statements",
+    "plotting", "problem", "projection", "sampling", "simulation", "sliding", "smoothness", "steps", "symbolic",
+    "systems", "tables", "trajectory", "transient", "verdict", "zero_set",
+]
+
+#: The internal machinery a user never calls, left out of the numpydoc test, and why.
+INTERNAL_MODULES = {
+    "__main__": "the entry point of python -m ssmc: one call of ssmc.cli",
+    "batch_cluster": "the Dask chunks of a batch, run by ssmc.batch.run_jobs",
+    "batch_job": "the parallel driver's arrays and call, prepared by ssmc.batch and ssmc.maps",
+    "cli": "the command line, used from a shell",
+    "cli_common": "what the command line's commands share",
+    "cli_map": "the command line's map command",
+    "codegen_runtime": "the decorators the generated modules import",
+    "figures": "the writer of the paper's figures, run by python -m ssmc figures",
+    "files": "the package's own file writes (whole or not at all), made by plotting, memo, codegen and the CLI",
+    "filippov_solver": "the stepping of ssmc.filippov.nominal_filippov",
+    "loop_codes": "the codes the generated loop and the Python that reads it share",
+    "loop_template": "the template of the generated code",
+    "polygon": "the search of the Euler polygon between steps, run by simulate and the batches",
+    "records": "what a run records within its memory budget, planned by simulate",
+}
+
+
+def test_every_module_is_user_facing_or_internal():
+    modules = {m.name for m in pkgutil.iter_modules(ssmc.__path__) if not m.ispkg}
+    assert modules == set(USER_MODULES) | set(INTERNAL_MODULES) and not set(USER_MODULES) & set(INTERNAL_MODULES)
+
+
+def numpydoc_sections(doc):
+    return {s for s in ("Parameters", "Attributes", "Returns", "Raises") if f"\n{s}\n{'-' * len(s)}\n" in (doc or "")}
+
+
+def body_facts(fn):
+    """Whether ``fn``'s own body (not a nested function's) returns or yields a value, and raises SSMCError."""
+    tree = ast.parse(textwrap.dedent(inspect.getsource(fn))).body[0]
+    returns = raises = False
+    todo = list(tree.body)
+    while todo:
+        node = todo.pop()
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef, ast.Lambda)):
+            continue
+        if isinstance(node, ast.Return) and node.value is not None and not (
+                isinstance(node.value, ast.Constant) and node.value.value is None):
+            returns = True
+        if isinstance(node, (ast.Yield, ast.YieldFrom)):
+            returns = True
+        if isinstance(node, ast.Raise) and isinstance(node.exc, ast.Call):
+            raises |= getattr(node.exc.func, "id", "") == "SSMCError"
+        todo.extend(ast.iter_child_nodes(node))
+    return returns, raises
+
+
+def missing_sections(fn):
+    """The sections ``fn``'s docstring lacks: Parameters if it takes any (besides self, cls), Returns if its
+    body returns a value, Raises if its body raises SSMCError itself."""
+    sections = numpydoc_sections(inspect.getdoc(fn))
+    returns, raises = body_facts(fn)
+    needed = {"Parameters"} if [p for p in inspect.signature(fn).parameters if p not in ("self", "cls")] else set()
+    needed |= {"Returns"} if returns else set()
+    needed |= {"Raises"} if raises else set()
+    return needed - sections
+
+
+@pytest.mark.parametrize("module", USER_MODULES)
+def test_every_public_function_and_class_of_a_user_module_has_numpydoc_sections(module):
+    mod = importlib.import_module(f"ssmc.{module}")
+    lacking = {}
+    for name, obj in vars(mod).items():
+        if name.startswith("_") or getattr(obj, "__module__", None) != mod.__name__:
+            continue                                  # private, or imported from elsewhere
+        if inspect.isclass(obj) and not issubclass(obj, BaseException):
+            if not numpydoc_sections(inspect.getdoc(obj)) & {"Parameters", "Attributes"}:
+                lacking[name] = ["Parameters or Attributes"]
+        elif inspect.isfunction(obj) and missing_sections(obj):
+            lacking[name] = sorted(missing_sections(obj))
+    assert lacking == {}, f"ssmc.{module}: sections missing {lacking}"
+
+
+@pytest.mark.parametrize("name", [n for n in ssmc.__all__ if n[0].isupper() and not n.startswith("SSMC")])
+def test_every_public_method_of_a_public_class_has_numpydoc_sections(name):
+    cls = getattr(ssmc, name)
+    assert inspect.isclass(cls)
+    lacking = {}
+    for attr in dir(cls):
+        value = inspect.getattr_static(cls, attr)
+        fn = value.__func__ if isinstance(value, (staticmethod, classmethod)) else value
+        if attr.startswith("_") or not inspect.isfunction(fn):
+            continue                                  # private, dunder, property or data
+        if missing_sections(fn):
+            lacking[attr] = sorted(missing_sections(fn))
+    assert lacking == {}, f"ssmc.{name}: sections missing {lacking}"
 
 
 def test_the_public_names_are_the_library_objects():
