@@ -211,7 +211,9 @@ class EnergyFunction:
         ------
         SSMCError
             When ``V`` is not a CLF (not ``0 < c1 <= c2``), ``c1, c2`` are not given for a ``V`` that is
-            not a quadratic form, or ``X`` is not a box.
+            not a quadratic form, ``X`` is not a box, or ``D`` is not star-shaped about its center.
+        RuntimeError
+            When the optimisation of ``c4`` finds no point of ``dD`` (:meth:`UnsafeSet.min_norm_sq`).
 
         Notes
         -----

@@ -146,6 +146,11 @@ class Problem:
         CheckTable
             One :class:`~ssmc.checks.CheckRow` per check, with P.1-P.3 of each of
             :attr:`transients` from its start.
+
+        Raises
+        ------
+        SSMCError
+            When ``budget`` is refused (:func:`ssmc.sampling.resolve_budget`).
         """
         from .checks import check_design
 
