@@ -45,7 +45,7 @@ from ..energy import EnergyFunction
 from ..manifold import SafeManifold
 from ..systems import UncertainSystem
 from ..transient import TrigTransient
-from . import Table, captured, markdown
+from . import Table, captured
 
 #: The weight of the barrier in the "classical" energy of Figure 1a.  The classical design knows
 #: nothing about ``D``; ``EnergyFunction`` needs a positive ``lambda``, so the barrier is kept
@@ -115,40 +115,6 @@ def _line_chord(unsafe, c, samples=20001):
             "deepest": pts[j], "min_level": float(lev[j])}
 
 
-def piercing_pole_range(unsafe, count=4000):
-    """Poles ``p`` for which the line ``x2 = p x1`` (2-D, through the origin) crosses ``D``.
-
-    A line through the origin meets ``D`` iff its slope lies between the smallest and largest
-    slope ``x2/x1`` over ``dD`` (``D`` lies in ``x1 > 0``).  The classical design of
-    :func:`linear_sliding_manifold` with one pole ``p`` gives exactly the line ``x2 = p x1``, so
-    this is the range of poles whose manifold pierces ``D``; only ``p < 0`` is a stable design.
-    Returns ``(slope_min, slope_max)``.
-    """
-    pts = unsafe.boundary_points(count)
-    if np.any(pts[:, 0] <= 0):
-        raise ValueError("D: expected D in the half-plane x1 > 0")
-    slopes = pts[:, 1] / pts[:, 0]
-    return float(slopes.min()), float(slopes.max())
-
-
-def regular_form_gain(A, poles, method="place"):
-    """The gain ``K`` that places the eigenvalues of ``A11 - A12 K`` at ``poles``.
-
-    ``A11 = A[:-1, :-1]`` and ``A12 = A[:-1, -1:]`` are the blocks of the regular form (the last
-    state acts as the input of the others); ``method`` is ``"place"`` (``control.place``) or
-    ``"acker"`` (``control.acker``).  Returns ``K`` as a 2-D array.
-    """
-    import control
-
-    A = np.asarray(A, dtype=float)
-    A11, A12 = A[:-1, :-1], A[:-1, -1:]
-    if method == "place":
-        return np.atleast_2d(control.place(A11, A12, poles))
-    if method == "acker":
-        return np.atleast_2d(control.acker(A11, A12, poles))
-    raise ValueError(f"method: expected 'place' or 'acker', got {method!r}")
-
-
 def linear_sliding_manifold(example, poles, method="place"):
     """A classical linear sliding manifold for a single-input system in regular form.
 
@@ -172,8 +138,12 @@ def linear_sliding_manifold(example, poles, method="place"):
         raise ValueError(f"poles: expected {n - 1} eigenvalues for the sliding dynamics, got {len(poles)}")
     if np.any(poles >= 0):
         raise ValueError(f"poles: the sliding dynamics must be stable, got {poles.tolist()}")
+    if method not in ("place", "acker"):
+        raise ValueError(f"method: expected 'place' or 'acker', got {method!r}")
+    import control
+
     A11, A12 = A[:-1, :-1], A[:-1, -1:]
-    K = regular_form_gain(A, poles, method)
+    K = np.atleast_2d(getattr(control, method)(A11, A12, poles))
     reduced = np.linalg.eigvals(A11 - A12 @ K)
     c = np.r_[K.ravel(), 1.0]
     xs = sp.Matrix(system.states)
@@ -605,49 +575,6 @@ def _sigma0(manifold, x0):
 
 
 # ---- chapter 2: problem and preliminaries
-def bounds_study(example, period, samples=2001):
-    """The bounds (eq-bounds) of the uncertainty over one period of ``t``, at the origin.
-
-    The disturbance of the paper's 2-D system does not depend on the state, so the check of
-    :meth:`~ssmc.systems.UncertainSystem.check_bounds` at one state over ``samples`` times of
-    ``[0, period]`` covers all ``(t, x)``.  ``report``: one line per bound (holds, and its
-    numbers to 4 significant digits); glued: ``rho``, ``eps``, ``mu``.
-    """
-    system = example.system
-    bounds = system.check_bounds(np.zeros((1, len(system.states))), np.linspace(0.0, period, samples))
-    lines = []
-    for name, item in bounds.items():
-        values = ", ".join(f"{k}={v:.4g}" for k, v in item.items() if k != "holds")
-        lines.append(f"{name:18s} holds={item['holds']}  {values}")
-    return Study(glued={"rho": float(system.rho), "eps": system.eps, "mu": system.mu},
-                 report="\n".join(lines), data={"bounds": bounds})
-
-
-def unsafe_set_numbers(unsafe, count=4000):
-    """Where the 2-D unsafe set ``D`` sits: glued ``D_c1``, ``D_c2`` (the minimiser of its level
-    function ``h``, rounded to 6 decimals) and ``D_half`` (the largest ``|x2|`` on ``dD`` over
-    ``count`` boundary points)."""
-    centre = np.round(unsafe.center, 6) + 0.0          # + 0.0 turns a -0.0 into 0.0
-    half = np.abs(unsafe.boundary_points(count)[:, 1]).max()
-    return {"D_c1": centre[0], "D_c2": centre[1], "D_half": half}
-
-
-def linear_design_study(example, pole):
-    """The classical design of Figure 1a: the linearisation and the gain that places ``pole``.
-
-    ``report`` prints ``A``, ``B`` (:func:`linearization`) and ``K`` (:func:`regular_form_gain`);
-    glued: ``pole``, ``K`` and ``slope_lo``, the lower end of :func:`piercing_pole_range` (the
-    stable poles in ``(slope_lo, 0)`` give a line that crosses ``D``).
-    """
-    A, B = linearization(example.system)
-    K = regular_form_gain(A, [pole])
-    slope_lo, slope_hi = piercing_pole_range(example.energy.cbf.unsafe)
-    report = (f"A = {A.tolist()}   B = {B.ravel().tolist()}\n"
-              f"K = place(A11, A12, [pole]) = {K.ravel().tolist()}")
-    return Study(glued={"pole": pole, "K": K[0, 0], "slope_lo": slope_lo},
-                 report=report, data={"A": A, "B": B, "K": K, "slope_hi": slope_hi})
-
-
 #: The columns of the table of Figure 1's runs (:func:`figure1_study`).
 RUN_COLUMNS = [("label", "run"), ("x0", "$x_0$"), ("entered", "enters $\\mathcal{D}$"),
                ("first_unsafe_time", "first time in $\\mathcal{D}$ [s]"),
@@ -674,10 +601,9 @@ def figure1_study(runs, unsafe):
     glued = {"chord_len": ch["length"], "chord_in1": ch["entry"][0], "chord_out1": ch["exit"][0],
              "a_reach": a["reach_time"], "a_enter": a["first_unsafe_time"], "a_time": a["time_in_D"],
              "a_depth": -a["min_margin"], "b_enter": b["first_unsafe_time"], "b_depth": -b["min_margin"],
-             "b_time": b["time_in_D"], "b_end1": b["final_state"][0], "b_end2": b["final_state"][1],
+             "b_end1": b["final_state"][0], "b_end2": b["final_state"][1],
              "b_entered": "yes" if b["entered"] else "no",
              "c_margin": c["min_margin"], "c_final": c["final_norm"]}
-    glued = {k: v for k, v in glued.items()}
     glued["horizon"] = runs["horizon"]
     table = Table(rows, RUN_COLUMNS, RUN_FORMATS, key="shown_figure1_runs")
     return Study(glued=glued, shown=(table,), data={"rows": rows})
@@ -906,28 +832,6 @@ def eta_study(example, corner=(2, -1)):
              "V_corner": float(e.V.subs(dict(zip(example.states, corner)))),
              "lam_eps": float(e.lam * e.cbf.eps)}
     return Study(glued=glued, report="\n".join(lines), data={"info": info})
-
-
-def connectivity_report(con):
-    """What the grid test of Assumption 2 (:func:`connectivity_cells`) found.
-
-    ``report``: the grid, the components with their sizes and the box of each.  Glued:
-    ``n_comp`` and, for the components without the origin, their mean cell
-    (``small{i}_x1`` to 3 and ``small{i}_x2`` to 2 significant digits).
-    """
-    bx = np.asarray(con["bounds"])
-    lines = [f"grid {con['grid']}^2 on [{bx[0, 0]:.1f}, {bx[0, 1]:.1f}]^2, cell {con['cell_size'][0]:.4f}",
-             f"components: {con['components']}, sizes (cells): {con['sizes']}, "
-             f"origin in component {con['origin_component']}"]
-    for i, cells in enumerate(con["cells"], start=1):
-        lo, hi = cells.min(axis=0), cells.max(axis=0)
-        lines.append(f"  component {i}: x1 in [{lo[0]:.3f}, {hi[0]:.3f}], x2 in [{lo[1]:.3f}, {hi[1]:.3f}]")
-    glued = {"n_comp": con["components"]}
-    small = [c.mean(axis=0) for i, c in enumerate(con["cells"], start=1) if i != con["origin_component"]]
-    for i, c in enumerate(small):
-        glued[f"small{i}_x1"] = c[0]
-        glued[f"small{i}_x2"] = c[1]
-    return Study(glued=glued, report="\n".join(lines))
 
 
 def components_study(manifold, con):

@@ -143,8 +143,15 @@ def test_markdown_table():
     assert md.splitlines() == ["| A | B |", "|---|---|", "| 1.23 | x\\|y |", "|  | z |"]
 
 
-def test_piercing_pole_range_brackets_the_design(ex):
-    lo, hi = construction.piercing_pole_range(ex.energy.cbf.unsafe)
+def _slopes_on_dD(ex):
+    """The slopes x2/x1 over dD (chapter 2): the line x2 = p x1 crosses D iff p lies between."""
+    edge = ex.energy.cbf.unsafe.boundary_points(4000)
+    assert np.all(edge[:, 0] > 0)
+    return edge[:, 1] / edge[:, 0]
+
+
+def test_the_slopes_on_dD_bracket_the_piercing_designs(ex):
+    lo, hi = _slopes_on_dD(ex).min(), _slopes_on_dD(ex).max()
     assert lo < -0.25 < 0 < hi and lo == pytest.approx(-hi, rel=1e-6)     # D is symmetric in x2
     assert construction.linear_sliding_manifold(ex, [0.5 * lo]).chord["pierces"]
     assert not construction.linear_sliding_manifold(ex, [1.05 * lo]).chord["pierces"]
@@ -205,34 +212,28 @@ def test_formats():
     assert tables.fmt_point((2, 1), ".1f") == "(2.0, 1.0)" and tables.fmt_point((2.5, 1e-5)) == "(2.5, 1e-05)"
 
 
-def test_bounds_study_of_example2(ex):
-    s = construction.bounds_study(ex, period=2 * np.pi / 10)
-    assert s.glued == {"rho": 5.0, "eps": 0, "mu": 0}
-    lines = s.report.splitlines()
-    assert len(lines) == 3 and all("holds=True" in line for line in lines)
-    assert lines[0].startswith("delta_le_rho       holds=True")
+def test_the_bounds_of_example2_hold_over_one_period(ex):
+    bounds = ex.system.check_bounds(np.zeros((1, 2)), np.linspace(0.0, 2 * np.pi / 10, 2001))
+    assert list(bounds)[0] == "delta_le_rho" and len(bounds) == 3
+    assert all(item["holds"] for item in bounds.values())
+    assert (float(ex.system.rho), ex.system.eps, ex.system.mu) == (5.0, 0, 0)
 
 
-def test_unsafe_set_numbers(ex):
-    d = construction.unsafe_set_numbers(ex.energy.cbf.unsafe)
-    assert d["D_c1"] == 2.0 and d["D_c2"] == 0.0 and str(d["D_c2"]) == "0.0"      # no -0.0
+def test_where_D_sits(ex):
+    unsafe = ex.energy.cbf.unsafe
+    assert np.round(unsafe.center, 6) + 0.0 == pytest.approx([2.0, 0.0])
     # on x1 = 2, h = 1 + 1/(1 - x2^2) = 4 at |x2| = sqrt(2/3)
-    assert d["D_half"] == pytest.approx(math.sqrt(2 / 3), abs=1e-3)
+    half = np.abs(unsafe.boundary_points(4000)[:, 1]).max()
+    assert half == pytest.approx(math.sqrt(2 / 3), abs=1e-3)
 
 
-def test_regular_form_gain_and_linear_design(ex):
+def test_the_classical_gain_places_the_pole(ex):
+    import control
+
     A, _ = construction.linearization(ex.system)
-    for method in ("place", "acker"):
-        K = construction.regular_form_gain(A, [-0.25], method)
-        assert K.shape == (1, 1) and np.linalg.eigvals(A[:1, :1] - A[:1, 1:] @ K) == pytest.approx([-0.25])
-    with pytest.raises(ValueError, match="method"):
-        construction.regular_form_gain(A, [-0.25], "lqr")
-    s = construction.linear_design_study(ex, -0.25)
-    assert s.glued["pole"] == -0.25 and s.glued["K"] == 0.25
-    lo, _ = construction.piercing_pole_range(ex.energy.cbf.unsafe)
-    assert s.glued["slope_lo"] == lo and lo < -0.25
-    assert s.report.splitlines() == ["A = [[0.0, 1.0], [-1.0, -11.0]]   B = [0.0, 1.0]",
-                                     "K = place(A11, A12, [pole]) = [0.25]"]
+    K = control.place(A[:-1, :-1], A[:-1, -1:], [-0.25])
+    assert K.shape == (1, 1) and K[0, 0] == pytest.approx(0.25)
+    assert _slopes_on_dD(ex).min() < -0.25
 
 
 def test_figure1_study(ex):
@@ -351,12 +352,9 @@ def test_eta_study(ex):
     assert lines[0].startswith("crossing (2.0000, -1.0000):") and lines[-1].startswith("eta = -max W0")
 
 
-def test_connectivity_report_and_table(ex):
+def test_connectivity_table(ex):
     con = construction.connectivity_cells(ex.manifold)
-    s = construction.connectivity_report(con)
-    assert s.glued["n_comp"] == con["components"] == 3
-    assert 1.0 < s.glued["small0_x1"] < 1.2 and 0.6 < s.glued["small0_x2"] < 0.9    # left of the closed branch
-    assert len(s.report.splitlines()) == 2 + 3
+    assert con["components"] == 3
     md = construction.connectivity_table([("paper", ex.manifold)]).data.splitlines()
     # the traced curve has 2 components, the grid test 3: its cells split the thin arc
     assert "components (traced)" in md[0] and "components (grid cells)" in md[0]
