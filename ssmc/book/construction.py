@@ -395,39 +395,6 @@ def run_rows(items, unsafe):
     return rows
 
 
-def item4_along(energy, trajectory, exclude_radius=1e-3, gamma=2.0):
-    """Assumption 1, item 4, along a recorded *nominal* run, two ways.
-
-    * ``formula``: :meth:`EnergyFunction.assumption1`'s check along the samples (the identity
-      ``dW0/dt = -sqrt(a^2 + gamma b^4)`` where ``b != 0``, and ``a`` where ``b`` changes sign,
-      i.e. where the nominal motion slides on ``{b = 0}``);
-    * ``observed``: the largest increase of ``W0`` between consecutive samples that are both
-      outside ``D0`` and away from the origin, with the time and state where it happens, and
-      ``a = grad W0 . f`` there.
-
-    A rise with ``a > 0`` at its place is a genuine failure of item 4 (the run chatters across
-    ``{b = 0}`` where ``a > 0``); a tiny rise with ``a < 0`` is a ripple of the Euler step.
-    """
-    x = np.asarray(trajectory.x)
-    t = np.asarray(trajectory.t)
-    W = np.asarray(trajectory.W0)
-    inD0 = energy.region.contains(x) & (W > 0)
-    near0 = np.linalg.norm(x, axis=1) <= exclude_radius
-    ok = ~inD0[:-1] & ~inD0[1:] & ~near0[:-1] & ~near0[1:]
-    d = np.diff(W)
-    d = np.where(ok, d, -np.inf)
-    i = int(np.argmax(d))
-    item = energy.assumption1(trajectory=x, gamma=gamma)["4"]
-    a_f = energy.grad.map(lambda G: G * energy.system.f)
-    from ..symbolic import SplitFunction
-
-    a_at = float(SplitFunction(a_f, energy.states, energy.region)(x[i]).reshape(-1)[0])
-    return {"formula_max_W0dot": item.get("max_W0dot_along_trajectory"), "formula_holds": item["holds"],
-            "observed_max_rise": float(d[i]), "observed_t": float(t[i]), "observed_x": x[i],
-            "a_there": a_at, "observed_holds": bool(d[i] <= 0), "entered_D0": bool(inD0.any()),
-            "entered_D": trajectory.summary.entered_unsafe}
-
-
 def F_visits_by_phase(manifold: SafeManifold, trajectory, tf=None):
     """:func:`F_visits` aggregated per phase: count, total time, deepest point, closest approach to ``dD``.
 
@@ -610,24 +577,6 @@ def figure1_study(runs, unsafe):
 
 
 # ---- chapter 3: from a CLF and a CBF to W0
-def energy_formulas(energy, outer_gradient=True):
-    """LaTeX of ``W0`` on both pieces (in ``X`` and outside) and of its gradient.
-
-    Returns the equations in the order the chapter shows them: ``W0`` in ``X``, ``W0`` outside,
-    then for each state ``dW0/dx_i`` in ``X`` (and outside, with ``outer_gradient``).
-    """
-    n = len(energy.states)
-    inside, outside = r"\big|_{\mathcal{X}}", r"\big|_{\mathbb{R}^" + str(n) + r" \setminus \mathcal{X}}"
-    out = [r"W_0(x)" + inside + " = " + sp.latex(energy.split.inner),
-           r"W_0(x)" + outside + " = " + sp.latex(energy.split.outer)]
-    for i in range(n):
-        d = rf"\frac{{\partial W_0}}{{\partial x_{i + 1}}}"
-        out.append(d + inside + " = " + sp.latex(energy.grad.inner[i]))
-        if outer_gradient:
-            out.append(d + outside + " = " + sp.latex(energy.grad.outer[i]))
-    return out
-
-
 #: The rows of the reproduction table (:func:`ssmc.paper.check_rows`) on the construction of W0.
 ENERGY_CHECK_IDS = ["ex2.c1", "ex2.c2", "ex2.c3", "ex2.c4", "ex2.kappa", "ex2.lambda",
                     "ex3.c1", "ex3.c2", "ex3.c3", "ex3.c4", "ex3.c4_origin", "ex3.kappa",
@@ -648,8 +597,8 @@ def constants_numbers(ex2, ex3, checks):
     """
     glued = {}
     k2, k3 = ex2.energy.constants(), ex3.energy.constants()
-    for name, k in (("k2", k2), ("k3", k3)):
-        for c in ("c1", "c2", "c3", "c4", "lam_bound", "kappa"):
+    for name, k, cs in (("k2", k2, ("c1", "c2", "c3", "c4")), ("k3", k3, ("c1", "c4"))):
+        for c in cs + ("lam_bound", "kappa"):
             glued[f"{name}_{c}"] = getattr(k, c)
     i1 = ex3.energy.assumption1()["1"]
     eps = k3.eps
@@ -683,41 +632,6 @@ def check_verdicts(checks, ids, key="shown_check_verdicts"):
              "verdict": paper.verdict(checks[i]) if checks[i].agrees else f"**{paper.verdict(checks[i])}**"}
             for i in ids]
     return Table(rows, [("id", "row"), ("paper", "paper"), ("computed", "computed"), ("verdict", "verdict")], key=key)
-
-
-def sets_numbers(example):
-    """The numbers behind the sets ``U``, ``D0``, ``D`` of Assumption 1 (items 1-3).
-
-    Glued: ``W0_origin`` (item 2), ``W0_dX_max`` (item 3), ``W0_dD_min`` (item 1; sampled or
-    closed form, ``W0_dD_source`` says which) and ``W0_dD_bound`` (the closed-form bound
-    ``c1 c4 + kappa``), from :meth:`EnergyFunction.assumption1`, and ``U_level = lambda eps - kappa``: outside ``X``,
-    ``U`` is the sublevel set ``V <= U_level``; and the numbers of :func:`start_outside_U_numbers`.
-    """
-    e = example.energy
-    items = e.assumption1()
-    return {"W0_origin": items["2"]["W0_at_origin"], "W0_dX_max": items["3"]["max_W0_on_dX"],
-            "W0_dD_min": items["1"]["min_W0_on_dD"],
-            "W0_dD_source": items["1"]["min_W0_on_dD_source"],
-            "W0_dD_bound": items["1"]["min_W0_on_dD_closed_form"],
-            "U_level": float(e.lam * e.cbf.eps - e.kappa), **start_outside_U_numbers(example)}
-
-
-def start_outside_U_numbers(example):
-    """Figure 4's start ``x0 = (3.5, 1.5)`` (the example's first initial condition) against the
-    sets of Assumption 1: the numbers of the check row ``ex2.W0_x0``
-    (:func:`ssmc.paper.start_outside_U`, the one computation behind both).
-
-    Glued: ``x0U_W0 = W0(x0)`` (positive: ``x0`` is outside ``U``); ``x0U_dD_min``, the smallest
-    ``W0`` over ``x0U_dD_samples`` points of ``dD``, and ``x0U_inD_W0``, ``W0`` at a point of ``D``
-    next to that minimiser (both below ``W0(x0)``: ``{W0 <= W0(x0)}`` meets ``D``).  Item 3,
-    ``W0 < 0`` on ``dX`` (``W0_dX_max`` of :func:`sets_numbers`), is what separates ``x0``'s set
-    ``R^n \\ (D0 u U)`` from ``[D0]``.
-    """
-    from .. import paper
-
-    s = paper.start_outside_U(example)
-    return {"x0U_W0": s["W0_x0"], "x0U_dD_min": s["dD_min"], "x0U_dD_samples": s["dD_samples"],
-            "x0U_inD_W0": s["inD_W0"]}
 
 
 def cbf_conditions_table(conditions, key="shown_cbf_conditions"):
@@ -769,30 +683,13 @@ def assumption1_table(items, key="shown_assumption1"):
                                                  ("evidence", "evidence")], {"holds": yes_no}, key=key)
 
 
-def item4_study(example):
-    """Assumption 1, item 4, along the nominal runs from the example's initial conditions.
-
-    Each run lasts the example's horizon and is recorded at every Euler step
-    (:func:`ssmc.book.example_runs.run`); :func:`item4_along` reads it two ways.  ``shown``: the
-    table (without whether the run enters ``D0`` or ``D``: for two of these runs that changes
-    with the Euler step, chapter 6's step study); glued ``rise{i}`` (largest one-step rise of ``W0``) and ``a{i}`` (``a`` there) for the
-    ``i``-th initial condition.
-    """
-    from .example_runs import run
-
-    along = [{"x0": x0, **item4_along(example.energy, run(example, x0, "nominal").trajectory)}
-             for x0 in example.initial_conditions]
-    table = Table(along, [
-        ("x0", "$x_0$"), ("formula_holds", "item 4 (package check)"),
-        ("observed_max_rise", "largest one-step rise of $W_0$"), ("observed_x", "at $x$"), ("a_there", "$a$ there")],
-        {"formula_holds": yes_no, "formula_max_W0dot": ".3g",
-         "observed_max_rise": ".4g", "observed_t": ".4f", "a_there": ".4g", "observed_x": fixed4,
-         "x0": tables.fmt_x0}, key="shown_item4_along")
-    glued = {}
-    for i, r in enumerate(along):
-        glued[f"rise{i}"] = r["observed_max_rise"]
-        glued[f"a{i}"] = r["a_there"]
-    return Study(glued=glued, shown=(table,), data={"rows": along})
+def item4_table(rows):
+    """Item 4 along the nominal runs (chapter 3): one row per ``x0`` with the package's check, the
+    largest one-step rise of ``W0`` off ``D0``, where, and ``a = grad W0 . f`` there."""
+    return Table(rows, [("x0", "$x_0$"), ("formula_holds", "item 4 (package check)"),
+                        ("observed_max_rise", "largest one-step rise of $W_0$"), ("observed_x", "at $x$"),
+                        ("a_there", "$a$ there")],
+                 {"formula_holds": yes_no, "observed_x": fixed4, "x0": tables.fmt_x0}, key="shown_item4_along")
 
 
 # ---- chapter 4: the safe sliding manifold

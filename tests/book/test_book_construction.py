@@ -157,16 +157,16 @@ def test_the_slopes_on_dD_bracket_the_piercing_designs(ex):
     assert not construction.linear_sliding_manifold(ex, [1.05 * lo]).chord["pierces"]
 
 
-def test_run_rows_and_item4_along(ex):
+def test_run_rows_and_item4_along_a_nominal_run(ex):
     from ssmc.control import NominalController
 
     tr = simulate(ex.manifold, NominalController(), (2.0, 1.0), 0.2)
     (row,) = construction.run_rows([("nominal", tr)], ex.energy.cbf.unsafe)
     assert row["entered"] and row["time_in_D"] > 0 and row["min_margin"] < 0
-    r = construction.item4_along(ex.energy, tr)
-    # W0 jumps where a > 0: the run slides on {b = 0} where item 4 fails; the package check agrees
-    assert not r["observed_holds"] and r["a_there"] > 0 and r["entered_D0"]
-    assert not r["formula_holds"] and r["formula_max_W0dot"] > 0
+    # the run slides on {b = 0} where item 4 fails: the package check along it says so
+    item = ex.energy.assumption1(trajectory=tr.x, gamma=2.0)["4"]
+    assert not item["holds"] and item["max_W0dot_along_trajectory"] > 0
+    assert np.diff(tr.W0).max() > 0
 
 
 def test_phi_rows_and_band_ratio(ex):
@@ -249,17 +249,6 @@ def test_figure1_study(ex):
     assert body[2].split(" | ")[2] == "no"
 
 
-def test_energy_formulas(ex, ex3):
-    f2 = construction.energy_formulas(ex.energy)
-    assert len(f2) == 2 + 2 * 2
-    assert f2[0].startswith(r"W_0(x)\big|_{\mathcal{X}} = ")
-    assert f2[1].startswith(r"W_0(x)\big|_{\mathbb{R}^2 \setminus \mathcal{X}} = ")
-    assert f2[3].startswith(r"\frac{\partial W_0}{\partial x_1}\big|_{\mathbb{R}^2 \setminus \mathcal{X}} = ")
-    f3 = construction.energy_formulas(ex3.energy, outer_gradient=False)
-    assert len(f3) == 2 + 3 and r"\mathbb{R}^3" in f3[1]
-    assert f3[4].startswith(r"\frac{\partial W_0}{\partial x_3}\big|_{\mathcal{X}} = ")
-
-
 def test_constants_numbers(ex, ex3):
     from types import SimpleNamespace
 
@@ -268,7 +257,7 @@ def test_constants_numbers(ex, ex3):
               "ex3.corrected_pair": SimpleNamespace(computed=(528.1290838282491, -4.0)),
               "ex3.lambda": SimpleNamespace(computed=518.1290838282491)}
     g = construction.constants_numbers(ex, ex3, checks)
-    assert g["k2_c1"] == 0.5 and g["k2_c2"] == 1.5 and g["k3_c1"] == g["k3_c2"] == 0.5
+    assert g["k2_c1"] == 0.5 and g["k2_c2"] == 1.5 and g["k3_c1"] == ex3.energy.constants().c2 == 0.5
     assert g["k2_c4"] == pytest.approx(g["k2_c4_closed"], rel=1e-5)           # c4 = (2 - sqrt(2/3))^2
     assert g["k2_kappa"] == pytest.approx(-g["k2_c1"] * g["k2_c4"], rel=1e-5)
     assert g["k2_lam_bound"] < 1000                                            # the paper's lambda clears it
@@ -286,20 +275,25 @@ def test_constants_numbers(ex, ex3):
     assert set(construction.ENERGY_CHECK_IDS) >= {"ex2.c4", "ex3.D_in_D0", "ex3.corrected_pair"}
 
 
-def test_sets_numbers(ex):
-    g = construction.sets_numbers(ex)
+def test_the_sets_of_assumption1(ex):
+    from ssmc import paper
+
+    e = ex.energy
+    items = e.assumption1()
     lam_eps = 1000 * math.exp(-4)
-    assert g["W0_origin"] == pytest.approx(-lam_eps - 0.7, abs=1e-4)           # W0(0) = -lambda eps + kappa
-    assert g["U_level"] == pytest.approx(-g["W0_origin"], abs=1e-4)
-    assert g["W0_dX_max"] < 0 < g["W0_dD_min"]
+    assert items["2"]["W0_at_origin"] == pytest.approx(-lam_eps - 0.7, abs=1e-4)     # W0(0) = -lambda eps + kappa
+    assert float(e.lam * e.cbf.eps - e.kappa) == pytest.approx(-items["2"]["W0_at_origin"], abs=1e-4)
+    assert items["3"]["max_W0_on_dX"] < 0 < items["1"]["min_W0_on_dD"]
     # Example 2 has c1 < c2: the closed form c1 c4 + kappa is a lower bound only, below the samples
-    assert g["W0_dD_source"] == "samples" and 0 < g["W0_dD_bound"] < g["W0_dD_min"]
+    assert items["1"]["min_W0_on_dD_source"] == "samples"
+    assert 0 < items["1"]["min_W0_on_dD_closed_form"] < items["1"]["min_W0_on_dD"]
     # Figure 4's start (3.5, 1.5), outside X: W0 = 19.75 - lambda e^-4 + kappa > 0, outside U
+    s = paper.start_outside_U(ex)
     w0 = 3.5 ** 2 + 3.5 * 1.5 + 1.5 ** 2 - lam_eps - 0.7
-    assert g["x0U_W0"] == pytest.approx(w0, abs=1e-12) and w0 > 0
+    assert s["W0_x0"] == pytest.approx(w0, abs=1e-12) and w0 > 0
     # {W0 <= W0(x0)} meets D: the sampled minimum on dD (an upper bound of the true one, 0.406746)
     # and a point of D next to it are below W0(x0)
-    assert 0.406746 - 1e-6 <= g["x0U_dD_min"] < g["x0U_inD_W0"] < w0 and g["x0U_dD_samples"] == 2000
+    assert 0.406746 - 1e-6 <= s["dD_min"] < s["inD_W0"] < w0 and s["dD_samples"] == 2000
 
 
 def test_cbf_and_assumption1_tables(ex, ex3):
@@ -315,16 +309,13 @@ def test_cbf_and_assumption1_tables(ex, ex3):
     assert ("Example 2", "1", "yes") in verdict and ("Example 2", "3", "yes") in verdict
 
 
-def test_item4_study(ex):
-    s = construction.item4_study(ex)
-    g = s.glued
-    # from (3.5, 1.5) a ripple where a < 0; from (2, 1) and (2.5, 1.25) a jump where a > 0
-    assert g["a0"] < 0 < g["rise0"] < 1e-2
-    assert g["rise1"] > 1 and g["a1"] > 0 and g["rise2"] > 0 and g["a2"] > 0
-    body = s.shown[0].data.splitlines()[2:]
-    assert body[0].startswith("| (3.5, 1.5) | yes |") and body[1].startswith("| (2, 1) | no |")
+def test_item4_table_does_not_say_whether_a_run_enters_D():
+    rows = [{"x0": (2.0, 1.0), "formula_holds": False, "observed_max_rise": 2.5, "observed_x": np.array([1.1, 0.0]),
+             "a_there": 3.0}]
+    md = construction.item4_table(rows).data.splitlines()
+    assert md[2].startswith("| (2, 1) | no | 2.5 | (1.1000, 0.0000) | 3")
     # whether a nominal run enters D0 or D changes with the Euler step (chapter 6): not in this table
-    assert "enters" not in s.shown[0].data and len(s.shown[0].data.splitlines()[0].split("|")) == 2 + 5
+    assert "enters" not in md[0] and len(md[0].split("|")) == 2 + 5
 
 
 def test_paper_sigma_matches_the_package(ex):
