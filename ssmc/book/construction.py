@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import sympy as sp
 
-from .. import manifold_checks, metrics, tables, zero_set
+from .. import manifold_checks, metrics, tables
 from ..tables import fmt_point
 from ..energy import EnergyFunction
 from ..manifold import SafeManifold
@@ -331,19 +331,6 @@ def unsafe_branch_outside_F(manifold: SafeManifold, branches=None):
                          "in_D": bool(br.in_D[i:j + 1].any()),
                          "length": float(np.sum(np.linalg.norm(np.diff(seg, axis=0), axis=1)))})
     return arcs
-
-
-def connectivity_cells(manifold: SafeManifold, bounds=None, k=None):
-    """:func:`ssmc.manifold_checks.connectivity` plus what is needed to draw its cells.
-
-    Adds ``cells`` (per component, the cell centres; the same as ``points``) and
-    ``cell_size`` (the grid spacing along each axis).
-    """
-    result = manifold_checks.connectivity(manifold, bounds=bounds, k=k)
-    b = np.asarray(result["bounds"], dtype=float)
-    result["cells"] = result["points"]
-    result["cell_size"] = ((b[:, 1] - b[:, 0]) / (result["grid"] - 1)).tolist()
-    return result
 
 
 def F_visits(manifold: SafeManifold, trajectory, tf=None):
@@ -693,134 +680,14 @@ def item4_table(rows):
 
 
 # ---- chapter 4: the safe sliding manifold
-def paper_sigma(example):
-    """The sliding variable of Example 2 as the paper prints it: ``(inner, outer)``.
-
-    ``sigma = x1 + 2 x2 - 2 lambda x2 exp(-h) / (x2^2 - 1)^2`` in ``X`` and ``x1 + 2 x2`` outside
-    (the paper's Example 2), with the example's ``h`` and ``lambda``.
-    """
-    x1, x2 = example.states
-    h, lam = example.notes["h"], example.energy.lam
-    return x1 + 2 * x2 - 2 * lam * x2 * sp.exp(-h) / (x2 ** 2 - 1) ** 2, x1 + 2 * x2
-
-
-def branches_numbers(branches):
-    """Glued ``n_branches`` (curves of ``{sigma = 0}`` in ``X``, :func:`manifold_branches`) and
-    ``inD_frac``, the percentage of the unsafe branches' length that lies in ``D``."""
-    unsafe_br = [b for b in branches if b.kind == "unsafe"]
-    inD_frac = sum(b.length(b.in_D) for b in unsafe_br) / sum(b.length() for b in unsafe_br)
-    return {"n_branches": len(branches), "inD_frac": 100 * inD_frac}
-
-
-def eta_study(example, corner=(2, -1)):
-    """``eta`` of ``F = {W0 > -eta}`` from the crossings of the outer line with ``dX``, step by step.
-
-    ``report``: each crossing with ``sigma_outer`` and ``W0`` there, and ``eta = -max W0``
-    (:meth:`SafeManifold.eta_from_crossings`).  Glued: ``eta``, ``W0_c1``, ``W0_c2`` (at the two
-    crossings), ``V_corner`` (``V`` at ``corner``, the crossing on the bottom edge) and
-    ``lam_eps = lambda eps`` (``W0 = V - lambda eps + kappa`` on ``dX``).
-    """
-    m, e = example.manifold, example.energy
-    info = m.eta_from_crossings()
-    lines = [f"crossing {fmt_point(p, '.4f')}:  sigma_outer = {_sigma0(m, p):+.1e},  W0 = {w:.6f}"
-             for p, w in zip(info["points"], info["W0"])]
-    lines.append(f"eta = -max W0 over the crossings = {info['eta']:.6f}")
-    glued = {"eta": info["eta"], "W0_c1": info["W0"][0], "W0_c2": info["W0"][1],
-             "V_corner": float(e.V.subs(dict(zip(example.states, corner)))),
-             "lam_eps": float(e.lam * e.cbf.eps)}
-    return Study(glued=glued, report="\n".join(lines), data={"info": info})
-
-
-def components_study(manifold, con):
-    """Assumption 2 from the traced curve (:func:`ssmc.zero_set.zero_set_arcs`), against the grid
-    test ``con`` (:func:`connectivity_cells`).
-
-    ``report``: each traced component (ends, length, whether it holds the origin) and the grid
-    test's count.  Glued: ``n_comp`` (traced), ``n_cells_comp`` (grid components), the ends of the
-    isolated arc (``arc_x1a``, ``arc_x2a``, ``arc_x1b``, ``arc_x2b``, lower end first) and the
-    maximum of ``a = grad W0 . f`` on it with the ``x2`` where it is attained (``arc_amax``,
-    ``arc_amax_x2``; :func:`ssmc.zero_set.spurious_arcs`, the value of row ``ex2.dW0_on_Ssf``).
-    """
-    arcs = zero_set.zero_set_arcs(manifold)
-    lines = [f"traced curve sigma = 0 outside F: {len(arcs)} components"]
-    for a in arcs:
-        lines.append(f"  {'origin' if a['contains_origin'] else 'isolated'}: {fmt_point(a['start'], '.4f')} to "
-                     f"{fmt_point(a['end'], '.4f')}, ends {'/'.join(a['ends'])}, length {a['length']:.4f}")
-    lines.append(f"grid-cell test ({con['grid']}^2 cells): {con['components']} components")
-    (iso,) = [a for a in zero_set.spurious_arcs(manifold) if a["in_X"]]
-    lo, hi = sorted([iso["start"], iso["end"]], key=lambda p: p[1])
-    glued = {"n_comp": len(arcs), "n_cells_comp": con["components"],
-             "arc_x1a": lo[0], "arc_x2a": lo[1],
-             "arc_x1b": hi[0], "arc_x2b": hi[1],
-             "arc_amax": iso["a_max"]["value"], "arc_amax_x2": iso["a_max"]["point"][1]}
-    return Study(glued=glued, report="\n".join(lines), data={"arcs": arcs, "isolated": iso})
-
-
-def eta_window_report(window, arcs):
-    """Why no level ``eta`` separates the branches: :func:`eta_window` and the arcs of
-    :func:`unsafe_branch_outside_F`, as text.
-
-    Glued: ``eta_lower``, ``eta_upper`` (the window, empty here) and, for the first arc,
-    ``arc_x1`` (its ``x1``) and ``arc_a``, ``arc_b`` (the ``x2`` of its ends).
-    """
-    win = window
-    lines = [f"safe branch:   sup W0 = {win['sup_W0_safe']:.6f} (approached at the corner (2, -1))",
-             f"unsafe branch: min W0 = {-win['eta_lower']:.6f} at {fmt_point(win['argmin_W0_unsafe'], '.4f')}",
-             f"F = {{W0 > -eta}} contains the unsafe branch iff eta > {win['eta_lower']:.6f}",
-             f"F misses the safe branch iff eta <= {win['eta_upper']:.6f}",
-             f"an eta doing both exists: {win['exists']}"]
-    # the arcs' ends are printed from the traced S_sf (components_study), not from these polylines
-    for a in arcs:
-        lines.append(f"arc of the unsafe branch outside F: min W0 + eta = {a['min_W0_plus_eta']:.4f}, "
-                     f"in D: {a['in_D']}")
-    glued = {"eta_lower": win["eta_lower"], "eta_upper": win["eta_upper"],
-             "arc_x1": arcs[0]["start"][0], "arc_a": arcs[0]["start"][1],
-             "arc_b": arcs[0]["end"][1]}
-    return Study(glued=glued, report="\n".join(lines))
-
-
-def F_visits_study(example, corner_x0=(3.5, 1.5)):
-    """The visits to ``F`` (and to ``X``) of the robust runs from the example's initial conditions.
-
-    Each run uses the example's transient and horizon and is recorded at every Euler step
-    (:func:`ssmc.book.example_runs.run`; the warning that P.2 fails for the paper's pair at
-    ``(3.5, 1.5)`` is recorded, not shown: chapter 5 prints it).  ``shown``: the table of
-    :func:`F_visits_by_phase` for ``F`` and for ``F = X`` (where ``max_depth`` means nothing).
-    Glued: the visits of the run from ``corner_x0`` at the corner (``corner_*``: number, total
-    time in ms, depth, first time, margin; ``corner_visits_half``, ``corner_time_half``: the same
-    run at half the step ``corner_dt``) and the range of the sliding times in ``X``
-    (``slide_X_min``, ``slide_X_max``).  ``data``: ``runs`` (``x0 -> trajectory``), ``mX``
-    (the manifold with ``F = X``) and ``corner_run``.
-    """
-    from .example_runs import run
-
-    m = example.manifold
-    runs = {x0: run(example, x0, "robust").trajectory for x0 in example.initial_conditions}
-    mX = SafeManifold(example.energy, F="X")
-    rows = []
-    for x0, tr in runs.items():
-        rows += [{"x0": x0, "set": "F", **r} for r in F_visits_by_phase(m, tr)]
-        rows += [{"x0": x0, "set": "X", **r, "max_depth": None, "x_at_max": None}
-                 for r in F_visits_by_phase(mX, tr, tf=tr.summary.tf)]
-    table = Table(rows, [
+def F_visits_table(rows):
+    """The visits to ``F`` and to ``X`` by phase (chapter 4), rows of :func:`F_visits_by_phase`
+    with ``x0`` and ``set``; for ``X`` ``max_depth`` means nothing and is left empty."""
+    return Table(rows, [
         ("x0", "$x_0$"), ("set", "set"), ("phase", "phase"), ("visits", "visits"), ("first", "first entry [s]"),
         ("total_time", "time inside [s]"), ("max_depth", "max $W_0 + \\eta$ in $\\mathcal{F}$"),
         ("x_at_max", "at"), ("min_margin", "min. margin meanwhile")],
-        {"x0": tables.fmt_x0, "first": ".4f", "last": ".4f", "total_time": ".4f", "max_depth": ".4g",
-         "x_at_max": fixed4, "min_margin": ".4f"}, key="shown_F_visits")
-    tr1 = runs[tuple(corner_x0)]
-    v1 = F_visits_by_phase(m, tr1)[0]
-    # the count of visits is a chattering artefact: it changes with the Euler step
-    half = run(example, tuple(corner_x0), "robust", dt=example.dt / 2).trajectory
-    v_half = F_visits_by_phase(m, half)[0]
-    slide_X = [r["total_time"] for r in rows if r["set"] == "X" and r["phase"] == "sliding"]
-    glued = {"corner_visits": v1["visits"], "corner_time": 1000 * v1["total_time"],
-             "corner_visits_half": v_half["visits"], "corner_time_half": 1000 * v_half["total_time"],
-             "corner_dt": example.dt,
-             "corner_depth": v1["max_depth"], "corner_t": v1["first"],
-             "corner_margin": v1["min_margin"],
-             "slide_X_min": min(slide_X), "slide_X_max": max(slide_X)}
-    return Study(glued=glued, shown=(table,), data={"runs": runs, "mX": mX, "corner_run": tr1, "rows": rows})
+        {"x0": tables.fmt_x0, "x_at_max": fixed4}, key="shown_F_visits")
 
 
 def connectivity_table(choices, key="shown_connectivity"):
@@ -837,41 +704,6 @@ def connectivity_table(choices, key="shown_connectivity"):
                                                  ("components", "components (grid cells)"),
                                                  ("sizes", "cells per grid component"), ("origin", "contains the origin")],
                                           {"origin": yes_no}, key=key)
-
-
-def g0_report(singular, branches, manifold=None):
-    """Where ``g0`` is singular (:func:`ssmc.manifold_checks.g0_singularity`) and its range on the safe branch.
-
-    ``report``: the grid cells outside ``F`` where ``g0`` changes sign and their box, and the
-    range of ``g0`` along the safe branch of :func:`manifold_branches`: its minimum and maximum
-    are optimised along the traced branch (:func:`ssmc.zero_set.minimise_on_arc` and
-    :func:`~ssmc.zero_set.maximise_on_arc` on ``manifold``, default the branch's own: a bounded
-    scalar search in arc length next to the best vertex, each point projected onto
-    ``{sigma = 0}``), not read off the polyline's vertices, which lie only near the curve.
-    Glued: ``g0_count``, ``g0_min_safe``, ``g0_max_safe``, ``g0_argmin_x1``, ``g0_argmin_x2``
-    (the minimiser) and ``g0_min_sampled`` (the smallest vertex value, for comparison).
-    """
-    pts = singular["singular_points"]
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    safe = next(b for b in branches if b.kind == "safe")
-    m = safe.manifold if manifold is None else manifold
-    if m is None:
-        raise ValueError("g0_report: the safe branch carries no manifold; pass manifold=")
-    G = m.numeric("g0")
-
-    def g0(P):
-        return G(np.asarray(P, dtype=float)).reshape(len(P))
-    lo_g0 = zero_set.minimise_on_arc(m, safe.points, g0)
-    hi_g0 = zero_set.maximise_on_arc(m, safe.points, g0)
-    report = (f"grid {singular['grid']}^2: {singular['count']} cells outside F where g0 changes sign\n"
-              f"  x1 in [{lo[0]:.3f}, {hi[0]:.3f}], x2 in [{lo[1]:.3f}, {hi[1]:.3f}]\n"
-              f"on the safe branch (minimised and maximised along the traced branch): g0 in "
-              f"[{lo_g0['value']:.5f}, {hi_g0['value']:.4f}], smallest at {fmt_point(lo_g0['point'], '.5f')} "
-              f"(the polyline's vertices give {lo_g0['min_sampled']:.5f})")
-    glued = {"g0_count": singular["count"], "g0_min_safe": float(lo_g0["value"]),
-             "g0_max_safe": float(hi_g0["value"]), "g0_argmin_x1": float(lo_g0["point"][0]),
-             "g0_argmin_x2": float(lo_g0["point"][1]), "g0_min_sampled": float(lo_g0["min_sampled"])}
-    return Study(glued=glued, report=report, data={"min": lo_g0, "max": hi_g0})
 
 
 # ---- chapter 5: the robust controller and the transient phi

@@ -8,6 +8,7 @@ import sympy as sp
 
 from ssmc import examples
 from ssmc.control import RobustController, UnitSMC
+from ssmc.manifold import SafeManifold
 from ssmc.simulation import simulate
 from ssmc.errors import SSMCWarning
 from ssmc.transient import TrigTransient
@@ -86,14 +87,6 @@ def test_no_eta_separates_the_branches(ex):
     arcs = construction.unsafe_branch_outside_F(ex.manifold)
     assert len(arcs) >= 1 and not any(a["in_D"] for a in arcs)
     assert all(a["min_W0_plus_eta"] < 0 for a in arcs)
-
-
-def test_connectivity_cells_agree_with_the_manifold(ex):
-    c = construction.connectivity_cells(ex.manifold)
-    ref = manifold_checks.connectivity(ex.manifold)
-    assert c["components"] == ref["components"] and c["sizes"] == ref["sizes"]
-    assert [len(x) for x in c["cells"]] == c["sizes"]
-    assert c["cell_size"] == pytest.approx([9.6 / 800] * 2)
 
 
 def test_F_visits_and_euler_band(ex):
@@ -319,33 +312,35 @@ def test_item4_table_does_not_say_whether_a_run_enters_D():
 
 
 def test_paper_sigma_matches_the_package(ex):
-    inner, outer = construction.paper_sigma(ex)
+    # Example 2 as the paper prints it: x1 + 2 x2 - 2 lambda x2 exp(-h) / (x2^2 - 1)^2 in X, x1 + 2 x2 outside
+    x1, x2 = ex.states
+    inner = x1 + 2 * x2 - 2 * ex.energy.lam * x2 * sp.exp(-ex.notes["h"]) / (x2 ** 2 - 1) ** 2
     fi = sp.lambdify(ex.states, inner)
     m = ex.manifold
     for p in ([1.5, 0.3], [2.2, -0.7], [2.9, 0.95]):
         assert fi(*p) == pytest.approx(float(m.sigma_at(p)[0]), rel=1e-9)
-    assert sp.simplify(m.sigma.outer[0] - outer) == 0
+    assert sp.simplify(m.sigma.outer[0] - (x1 + 2 * x2)) == 0
 
 
-def test_branches_numbers(branches):
-    g = construction.branches_numbers(branches)
-    assert g["n_branches"] == 2 and 0 < g["inD_frac"] < 100
+def test_branches_of_example2_lie_partly_in_D(branches):
+    closed = [b for b in branches if b.kind == "unsafe"]
+    assert len(branches) == 2 and 0 < sum(b.length(b.in_D) for b in closed) < sum(b.length() for b in closed)
 
 
-def test_eta_study(ex):
-    s = construction.eta_study(ex)
-    g = s.glued
-    assert g["eta"] == ex.manifold.eta and g["eta"] == pytest.approx(16.0156, abs=1e-4)
-    assert g["V_corner"] == 3.0 and g["W0_c1"] == -g["eta"] and g["W0_c2"] < g["W0_c1"]
-    # on dX the barrier is -eps: W0 = V - lambda eps + kappa
-    assert g["W0_c1"] == pytest.approx(g["V_corner"] - g["lam_eps"] - 0.7, abs=1e-4)
-    lines = s.report.splitlines()
-    assert lines[0].startswith("crossing (2.0000, -1.0000):") and lines[-1].startswith("eta = -max W0")
+def test_eta_from_the_crossings(ex):
+    info = ex.manifold.eta_from_crossings()
+    e = ex.energy
+    eta, (w1, w2) = info["eta"], info["W0"]
+    assert eta == ex.manifold.eta and eta == pytest.approx(16.0156, abs=1e-4)
+    assert np.allclose(info["points"], [[2, -1], [1, -0.5]]) and w1 == -eta and w2 < w1
+    # on dX the barrier is -eps: W0 = V - lambda eps + kappa, with V(2, -1) = 3
+    V_corner = float(e.V.subs(dict(zip(ex.states, (2, -1)))))
+    assert V_corner == 3.0 and w1 == pytest.approx(V_corner - float(e.lam * e.cbf.eps) - 0.7, abs=1e-4)
 
 
 def test_connectivity_table(ex):
-    con = construction.connectivity_cells(ex.manifold)
-    assert con["components"] == 3
+    con = manifold_checks.connectivity(ex.manifold)
+    assert con["components"] == 3 and [len(x) for x in con["points"]] == con["sizes"]
     md = construction.connectivity_table([("paper", ex.manifold)]).data.splitlines()
     # the traced curve has 2 components, the grid test 3: its cells split the thin arc
     assert "components (traced)" in md[0] and "components (grid cells)" in md[0]
@@ -353,14 +348,12 @@ def test_connectivity_table(ex):
     assert md[2] == f"| paper | 2 | 3 | {con['sizes']} | yes |"
 
 
-def test_eta_window_report(ex, branches):
+def test_no_eta_window_and_the_arcs_outside_F(ex, branches):
     win = construction.eta_window(ex.manifold, branches)
-    arcs = construction.unsafe_branch_outside_F(ex.manifold, branches)
-    s = construction.eta_window_report(win, arcs)
-    g = s.glued
-    assert g["eta_upper"] == pytest.approx(ex.manifold.eta, abs=1e-4) and g["eta_lower"] > g["eta_upper"]
-    assert g["arc_a"] < g["arc_b"] and "an eta doing both exists: False" in s.report
-    assert s.report.count("arc of the unsafe branch outside F") == len(arcs)
+    assert win["eta_upper"] == pytest.approx(ex.manifold.eta, abs=1e-4) and win["eta_lower"] > win["eta_upper"]
+    assert not win["exists"]
+    (arc,) = construction.unsafe_branch_outside_F(ex.manifold, branches)
+    assert arc["start"][1] < arc["end"][1] and arc["min_W0_plus_eta"] < 0 and not arc["in_D"]
 
 
 def test_eta_window_keeps_a_converged_point_that_slsqp_calls_a_failure(ex, branches, monkeypatch):
@@ -384,19 +377,21 @@ def test_eta_window_keeps_a_converged_point_that_slsqp_calls_a_failure(ex, branc
 
 
 @pytest.mark.slow
-def test_F_visits_study(ex):
-    s = construction.F_visits_study(ex)
-    g = s.glued
-    assert g["corner_visits"] >= 1 and 3.0 < g["corner_t"] < 3.2 and g["corner_margin"] > 0
-    assert 0 < g["corner_depth"] < 0.01 and 0 < g["slide_X_min"] <= g["slide_X_max"]
-    # the sliding times through X differ in the 4th digit: 4 significant digits tell them apart
-    assert f"{g['slide_X_min']:.4g}" != f"{g['slide_X_max']:.4g}" and 1.10 < g["slide_X_min"] < g["slide_X_max"] < 1.11
-    assert s.data["mX"].F_kind == "X" and list(s.data["runs"]) == ex.initial_conditions
-    first = s.shown[0].data.splitlines()[2]
-    assert first.startswith("| (3.5, 1.5) | F | sliding |")
+def test_F_visits_at_the_corner(ex):
+    from ssmc.book.example_runs import run
+
+    tr = run(ex, (3.5, 1.5), "robust").trajectory
+    (v,) = construction.F_visits_by_phase(ex.manifold, tr)[:1]
+    assert v["phase"] == "sliding" and v["visits"] >= 1 and 3.0 < v["first"] < 3.2 and v["min_margin"] > 0
+    assert 0 < v["max_depth"] < 0.01
     # the count of visits at the corner is a chattering artefact: it changes with the step
-    assert g["corner_dt"] == ex.dt and g["corner_visits_half"] >= 1
-    assert (g["corner_visits"], g["corner_time"]) != (g["corner_visits_half"], g["corner_time_half"])
+    (w,) = construction.F_visits_by_phase(ex.manifold, run(ex, (3.5, 1.5), "robust", dt=ex.dt / 2).trajectory)[:1]
+    assert w["visits"] >= 1 and (v["visits"], v["total_time"]) != (w["visits"], w["total_time"])
+    # the sliding times through X differ in the 4th digit: 4 significant digits tell them apart
+    mX = SafeManifold(ex.energy, F="X")
+    slide = [r["total_time"] for x0 in ex.initial_conditions
+             for r in construction.F_visits_by_phase(mX, run(ex, x0, "robust").trajectory) if r["phase"] == "sliding"]
+    assert len(slide) == 3 and 1.10 < min(slide) < max(slide) < 1.11 and f"{min(slide):.4g}" != f"{max(slide):.4g}"
 
 
 def _g0_min_on_the_safe_branch():
@@ -424,24 +419,28 @@ def _g0_min_on_the_safe_branch():
 
 
 @pytest.mark.slow
-def test_g0_report(ex, branches):
+def test_g0_on_the_safe_branch(ex, branches):
+    from ssmc import zero_set
+
     sing = manifold_checks.g0_singularity(ex.manifold)
-    s = construction.g0_report(sing, branches)
-    g = s.glued
-    assert g["g0_count"] == sing["count"] > 0 and 0 < g["g0_min_safe"] < g["g0_max_safe"]
-    assert 1.0 < g["g0_argmin_x1"] < 1.2 and g["g0_argmin_x2"] < 0            # where the safe branch turns
-    assert s.report.splitlines()[2].startswith("on the safe branch (minimised and maximised along the traced "
-                                               "branch): g0 in [")
+    assert sing["count"] > 0
+    safe = branches[0]
+    assert safe.kind == "safe"
+    G = ex.manifold.numeric("g0")
+
+    def g0(P):
+        return G(np.asarray(P, dtype=float)).reshape(len(P))
+    lo = zero_set.minimise_on_arc(ex.manifold, safe.points, g0)
+    hi = zero_set.maximise_on_arc(ex.manifold, safe.points, g0)
+    assert 0 < lo["value"] < hi["value"] and 1.0 < lo["point"][0] < 1.2 and lo["point"][1] < 0
     # the minimum is a minimisation along the branch, not a vertex of the polyline: it agrees with an
     # independent minimisation along the branch as a graph x1(x2), and lies below the vertices' best
     gmin, (a, b), sampled = _g0_min_on_the_safe_branch()
     assert gmin == pytest.approx(1.46371, abs=5e-6) and (round(a, 5), round(b, 5)) == (1.06605, -0.67845)
-    assert g["g0_min_safe"] == pytest.approx(gmin, abs=1e-9)
-    assert (g["g0_argmin_x1"], g["g0_argmin_x2"]) == pytest.approx((a, b), abs=1e-6)
-    assert g["g0_min_safe"] < g["g0_min_sampled"] and sampled >= gmin
+    assert lo["value"] == pytest.approx(gmin, abs=1e-9) and tuple(lo["point"]) == pytest.approx((a, b), abs=1e-6)
+    assert lo["value"] < lo["min_sampled"] and sampled >= gmin
     # the maximum, too, is at least the vertices' best
-    assert g["g0_max_safe"] >= float(branches[0].g0.max()) and branches[0].kind == "safe"
-    assert s.data["min"]["value"] == g["g0_min_safe"] and s.data["max"]["value"] == g["g0_max_safe"]
+    assert hi["value"] >= float(safe.g0.max())
 
 
 def test_phi_design_study(ex):
@@ -502,14 +501,15 @@ def test_unknown_ic_study(ex):
     assert 0 < g["uic_reach_time"] <= g["uic_T_comparison"] and g["uic_min_margin"] > 0
 
 
-def test_components_study(ex):
-    con = construction.connectivity_cells(ex.manifold)
-    s = construction.components_study(ex.manifold, con)
-    g = s.glued
-    assert (g["n_comp"], g["n_cells_comp"]) == (2, 3)          # traced vs grid cells
-    assert (g["arc_x1a"], g["arc_x2a"], g["arc_x1b"], g["arc_x2b"]) == pytest.approx((1.0939, 0.5969, 1.0992, 0.8566), abs=1e-4)
-    assert g["arc_amax"] == pytest.approx(28.4506, abs=1e-4) and g["arc_amax_x2"] == pytest.approx(0.5969, abs=1e-4)   # at the lower end
-    assert s.report.splitlines()[0] == "traced curve sigma = 0 outside F: 2 components"
+def test_the_isolated_arc_of_S_sf(ex):
+    from ssmc import zero_set
+
+    assert len(zero_set.zero_set_arcs(ex.manifold)) == 2 == manifold_checks.components(ex.manifold)["components"]
+    (iso,) = [a for a in zero_set.spurious_arcs(ex.manifold) if a["in_X"]]
+    lo, hi = sorted([iso["start"], iso["end"]], key=lambda p: p[1])
+    assert (*lo, *hi) == pytest.approx((1.0939, 0.5969, 1.0992, 0.8566), abs=1e-4)
+    # a = grad W0 . f > 0 on it (Section IV claims < 0), largest at the lower end
+    assert iso["a_max"]["value"] == pytest.approx(28.4506, abs=1e-4) and iso["a_max"]["point"][1] == pytest.approx(0.5969, abs=1e-4)
 
 
 def test_check_verdicts():

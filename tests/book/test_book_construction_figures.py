@@ -157,7 +157,7 @@ def test_sets_and_g0_figures(ex):
 
 
 def test_corner_figure_marks_the_arc_and_the_F_steps(ex):
-    conn = construction.connectivity_cells(ex.manifold)
+    conn = manifold_checks.connectivity(ex.manifold)
     arcs = construction.unsafe_branch_outside_F(ex.manifold)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SSMCWarning)

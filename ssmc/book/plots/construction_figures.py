@@ -423,9 +423,10 @@ def corner_figure(example, connectivity, arcs, trajectory, zoom_b=((1.975, 2.012
         (ln,) = a.plot(arc["points"][:, 0], arc["points"][:, 1], color=EXTRA_COLORS["highlight"], lw=4.0,
                        alpha=0.7, zorder=2.9)
         _tag(ln, "arc_outside_F")
-    w, hgt = connectivity["cell_size"][:2]
+    cb = np.asarray(connectivity["bounds"], dtype=float)
+    w, hgt = (cb[:, 1] - cb[:, 0]) / (connectivity["grid"] - 1)
     rects = []
-    for i, cells in enumerate(connectivity["cells"]):
+    for i, cells in enumerate(connectivity["points"]):
         if i == connectivity["origin_component"] - 1:
             continue
         rects += [Rectangle((c[0] - w / 2, c[1] - hgt / 2), w, hgt) for c in cells]
