@@ -44,8 +44,7 @@ from ..tables import fmt_point
 from ..energy import EnergyFunction
 from ..manifold import SafeManifold
 from ..systems import UncertainSystem
-from ..transient import TrigTransient
-from . import Table, captured
+from . import Table
 
 #: The weight of the barrier in the "classical" energy of Figure 1a.  The classical design knows
 #: nothing about ``D``; ``EnergyFunction`` needs a positive ``lambda``, so the barrier is kept
@@ -403,29 +402,6 @@ def F_visits_by_phase(manifold: SafeManifold, trajectory, tf=None):
     return out
 
 
-def beta_runs(example, x0, betas, alpha=None, q=None):
-    """Robust runs over the reaching phase with ``phi = alpha + alpha cos t + beta sin t``.
-
-    ``alpha`` defaults to ``sigma(x0)/2`` (so P.2 holds).  Each run lasts ``t_f + 1``.  Returns
-    ``[(beta, trajectory, margin_on_[0, t_f])]``.  The scan over ``beta`` itself is
-    :func:`ssmc.design.auto_transient` (its ``scanned`` array).
-    """
-    from ..control import RobustController
-    from ..simulation import simulate
-
-    s0 = float(example.manifold.sigma_at(x0)[0])
-    alpha = s0 / 2 if alpha is None else float(alpha)
-    q = example.q if q is None else q
-    unsafe = example.energy.cbf.unsafe
-    out = []
-    for beta in np.asarray(betas, dtype=float):
-        phi = TrigTransient.paper_family(alpha, float(beta))
-        tr = simulate(example.manifold, RobustController(phi, q), x0, phi.tf + 1.0, check_phi=False, step_check=False)
-        reach = tr.t <= phi.tf
-        out.append((float(beta), tr, float(metrics.min_margin(unsafe, tr.x[reach])[0])))
-    return out
-
-
 def paper_family_tf(alpha, beta):
     """Closed form of the first zero of ``alpha + alpha cos t + beta sin t``.
 
@@ -435,28 +411,6 @@ def paper_family_tf(alpha, beta):
     if beta != 0 and alpha / beta < 0:
         return 2 * math.atan(-alpha / beta)
     return math.pi
-
-
-def unknown_initial_condition(example, x0, phi, trajectory):
-    """The remark on ``phi(0) != sigma(0)``: the reaching time bound ``T`` and what happened.
-
-    ``T_paper = ||sigma(0) - phi(0)|| / (q sqrt(2) sqrt(lambda_min(g0 g0^T)))`` as printed,
-    ``T_comparison = ||sigma(0) - phi(0)|| / (q sqrt(lambda_min))`` from the comparison lemma on
-    ``dV/dt <= -q sqrt(2 lambda_min) sqrt(V)``, ``V = ||sigma - phi||^2 / 2``; ``g0`` at ``x0``.
-    The observed time is the trajectory's ``reach_time``.
-    """
-    s0 = example.manifold.sigma_at(x0)
-    p0 = phi(0.0)
-    e0 = float(np.linalg.norm(s0 - p0))
-    g0 = np.atleast_2d(example.manifold.numeric("g0")(np.asarray(x0, dtype=float)).reshape(
-        example.system.m, example.system.m))
-    lmin = float(np.linalg.eigvalsh(g0 @ g0.T).min())
-    q = example.q
-    return {"sigma0": s0.tolist(), "phi0": p0.tolist(), "mismatch": e0, "g0": g0.tolist(), "lambda_min": lmin,
-            "T_paper": e0 / (q * math.sqrt(2) * math.sqrt(lmin)), "T_comparison": e0 / (q * math.sqrt(lmin)),
-            "reach_time": trajectory.summary.reach_time, "tf": phi.tf,
-            "entered_unsafe": trajectory.summary.entered_unsafe,
-            "min_margin": trajectory.summary.min_barrier_margin}
 
 
 def band_ratio(manifold: SafeManifold, trajectory, after=None, band_factor=4.0):
@@ -521,11 +475,6 @@ def yes_no(v):
 def fixed4(x):
     """A table cell for a point: four decimals per coordinate (:func:`ssmc.tables.fmt_point`)."""
     return fmt_point(x, ".4f")
-
-
-def _sigma0(manifold, x0):
-    """``sigma(x0)`` of a scalar sliding variable, as a float."""
-    return float(manifold.sigma_at(x0)[0])
 
 
 # ---- chapter 2: problem and preliminaries
@@ -707,186 +656,37 @@ def connectivity_table(choices, key="shown_connectivity"):
 
 
 # ---- chapter 5: the robust controller and the transient phi
-def designed_transients(example, x0, beta):
-    """The transients of the chapter: the paper's, except at ``x0`` where ``alpha = sigma(x0)/2``
-    (so that P.2 holds) with the given ``beta``; ``{x0: phi}`` in the order of the example's
-    initial conditions."""
-    x0 = tuple(x0)
-    return {ic: (TrigTransient.paper_family(_sigma0(example.manifold, x0) / 2, float(beta)) if tuple(ic) == x0
-                 else example.transients[ic]) for ic in example.initial_conditions}
-
-
-def phi_design_study(example, x0, beta):
-    """The paper's transients and the redesign at ``x0`` (:func:`designed_transients`).
-
-    ``shown``: the table of :func:`phi_rows` for the paper's ``phi`` at ``x0`` and then each
-    designed one (``sigma(x0)``, ``alpha``, ``beta``, ``t_f`` computed, closed form and printed,
-    P.1 / P.2 / P.3).  Glued: ``tf_paper_first`` (``t_f`` of the paper's ``phi`` at ``x0``),
-    ``tf_printed_first`` and ``tf_printed_jump`` (the printed ``t_f`` and ``|phi|`` there: the jump
-    of ``phi`` cut to zero at the printed ``t_f``, so P.3 fails),
-    ``tf_design_first`` and ``alpha_first`` (of the redesign).  ``data``: ``designed``.
-    """
-    x0 = tuple(x0)
-    designed = designed_transients(example, x0, beta)
-    rows = phi_rows(example, [(x0, example.transients[x0])] + list(designed.items()))
-    labels = ["paper"] + ["alpha = sigma(0)/2" if tuple(ic) == x0 else "paper" for ic in designed]
+def phi_table(rows, labels):
+    """The rows of :func:`phi_rows` (chapter 5) as a table, each labelled with its ``phi``."""
     for r, lab in zip(rows, labels):
         r["which"] = lab
         r["P"] = " / ".join("yes" if r[k] else "no" for k in ("P1", "P2", "P3"))
     columns = [("x0", "$x_0$"), ("which", "$\\phi$"), ("sigma0", "$\\sigma(x_0)$"), ("alpha", "$\\alpha$"),
                ("beta", "$\\beta$"), ("tf", "$t_f$ computed"), ("tf_closed", "closed form"),
                ("tf_paper", "paper"), ("P", "P.1 / P.2 / P.3")]
-    formats = {"x0": tables.fmt_x0, "sigma0": lambda v: f"{v[0]:g}", "alpha": "g", "beta": "g", "tf": ".6f",
-               "tf_closed": ".6f"}
-    mine = 1 + list(designed).index(x0)
-    printed_tf = float(example.notes["paper_tf"][x0])
-    ph = example.transients[x0]
-    jump = float(np.linalg.norm(ph.a + ph.b * np.cos(printed_tf) + ph.c * np.sin(printed_tf)))
-    glued = {"tf_paper_first": rows[0]["tf"], "tf_design_first": rows[mine]["tf"],
-             "alpha_first": rows[mine]["alpha"], "tf_printed_first": printed_tf,
-             "tf_printed_jump": jump}
-    return Study(glued=glued, shown=(Table(rows, columns, formats, key="shown_phi_design"),),
-                 data={"designed": designed, "rows": rows})
+    return Table(rows, columns, {"x0": tables.fmt_x0, "sigma0": lambda v: f"{v[0]:g}"}, key="shown_phi_design")
 
 
-def lemma1_study(example, transients, horizon=8.0, record_every=10):
-    """Lemma 1 and Theorem 1 along robust runs with the given transients, against the nominal law.
-
-    For each ``x0 -> phi`` of ``transients``: the robust run and the nominal run over
-    ``horizon`` (recorded every ``record_every`` steps).  ``shown``: the table for Lemma 1
-    (``t_f``, reaching time, largest tracking error over the Euler band after it
-    (:func:`band_ratio`), ``k(0)``, max ``k``) and the one for Theorem 1 (largest one-step change
-    of ``W0`` after ``t_f``, entry into ``D``, margin, final norm; not whether the nominal run
-    enters ``D``, which changes with the Euler step, chapter 6's step study).
-    Glued: the extremes over the runs (``max_ratio``, ``max_rise``, ``min_margin_rob``,
-    ``kmax_all``), where the first run's gain peaks (``kmax_t``, ``kmax_x1``, ``kmax_x2``,
-    ``kmax_g0``), ``rho_q = rho + q`` and ``lemma_horizon``; for the paper's own run from the first
-    ``x0`` over the example's horizon (chapter 6's run): ``paper_alpha``, ``paper_horizon`` and
-    ``paper_rise``, its largest one-step change of ``W0`` after ``t_f`` (``first_rise``: the same
-    for this chapter's run).  ``data``: ``runs`` (``[(x0, trajectory)]``), ``noms``
-    and ``bands`` (:func:`ssmc.metrics.euler_band`), what :func:`~ssmc.book.plots.
-    construction_figures.lemma1_figure` draws.
-    """
-    from ..control import RobustController
-    from ..simulation import simulate
-    from .example_runs import run
-
-    m = example.manifold
-    runs = [(x0, simulate(m, RobustController(phi, example.q, gamma=example.gamma), x0, horizon,
-                          record_every=record_every, step_check=False)) for x0, phi in transients.items()]
-    noms = [run(example, x0, "nominal", horizon=horizon, record_every=record_every).trajectory for x0 in transients]
-    bands = [metrics.euler_band(m, tr) for _, tr in runs]
-    res = []
-    for (x0, tr), nom in zip(runs, noms):
-        s = tr.summary
-        res.append({"x0": x0, "tf": s.tf, "reach": s.reach_time, "ratio": band_ratio(m, tr),
-                    "rise": s.max_W0_rise_after_tf, "k0": float(tr.gain[0]), "kmax": float(tr.gain.max()),
-                    "entered": s.entered_unsafe, "margin": s.min_barrier_margin, "final": s.final_norm,
-                    "nom_entered": nom.summary.entered_unsafe})
+def lemma1_tables(rows, horizon):
+    """The tables for Lemma 1 (``t_f``, reaching time, largest tracking error over the Euler band
+    after it, ``k(0)``, max ``k``) and for Theorem 1 (largest one-step change of ``W0`` after
+    ``t_f``, entry into ``D``, margin, final norm) of the robust runs of chapter 5."""
     lemma_cols = [("x0", "$x_0$"), ("tf", "$t_f$ [s]"), ("reach", "reaching time [s]"),
                   ("ratio", "max error / band after it"), ("k0", "$k(0)$"), ("kmax", "max $k$")]
     theorem_cols = [("x0", "$x_0$"), ("rise", "max one-step change of $W_0$ after $t_f$"),
                     ("entered", "robust enters $\\mathcal{D}$"), ("margin", "min. margin"),
                     ("final", f"$\\lVert x({horizon:g}) \\rVert$")]
-    formats = {"x0": tables.fmt_x0, "tf": ".4f", "reach": ".4f", "ratio": ".3f", "rise": ".2e", "k0": ".4g",
-               "kmax": ".4g", "entered": yes_no, "margin": ".4f", "final": ".2e", "nom_entered": yes_no}
-    tr0 = runs[0][1]
-    i_k = int(np.argmax(tr0.gain))
-    glued = {"max_ratio": max(r["ratio"] for r in res),
-             "max_rise": max(r["rise"] for r in res),
-             "min_margin_rob": min(r["margin"] for r in res),
-             "kmax_all": max(r["kmax"] for r in res),
-             "kmax_t": tr0.t[i_k], "kmax_x1": tr0.x[i_k, 0],
-             "kmax_x2": tr0.x[i_k, 1],
-             "kmax_g0": float(m.numeric("g0")(tr0.x[i_k]).ravel()[0]),
-             "rho_q": float(example.system.rho) + example.q, "lemma_horizon": float(horizon)}
-    # chapter 6 runs the paper's phi from the first x0 over the example's horizon: W0 after t_f there
-    x_first = next(iter(transients))
-    paper_run = run(example, x_first, "robust").trajectory
-    glued.update({"paper_alpha": float(example.transients[x_first].a[0]) if hasattr(example.transients[x_first], "a")
-                  else None, "paper_horizon": float(example.horizon),
-                  "paper_rise": paper_run.summary.max_W0_rise_after_tf,
-                  "first_rise": res[0]["rise"]})
-    shown = (Table(res, lemma_cols, formats, key="shown_lemma1_runs"),
-             Table(res, theorem_cols, formats, key="shown_theorem1_runs"))
-    return Study(glued=glued, shown=shown, data={"runs": runs, "noms": noms, "bands": bands, "rows": res})
+    formats = {"x0": tables.fmt_x0, "entered": yes_no}
+    return (Table(rows, lemma_cols, formats, key="shown_lemma1_runs"),
+            Table(rows, theorem_cols, formats, key="shown_theorem1_runs"))
 
 
-def beta_study(example, x0, prefix="b21", **design_kw):
-    """How ``beta`` changes the clearance of the reaching phase (:func:`ssmc.design.auto_transient`).
-
-    For each initial condition, the scan over ``beta`` with ``alpha = sigma(x0)/2`` (the warning
-    that the paper's pair at ``(3.5, 1.5)`` violates P.2 is recorded, not shown); ``design_kw``
-    go to :func:`~ssmc.design.auto_transient` (the chapter uses its defaults: 41 values of
-    ``beta`` in ``[-10, 10]``).  ``shown``: the
-    table (worst and best margin over the scan and their ``beta``, the distance of ``x0`` to
-    ``dD``, the paper's ``beta`` and margin).  Glued: ``worst_all`` (the smallest margin over all
-    scans) and, for the scan from ``x0``, ``{prefix}_worst``, ``{prefix}_worst_beta``,
-    ``{prefix}_dist0``, ``{prefix}_paper_margin``, ``{prefix}_best``.  ``data``: ``scans``
-    (``[(x0, design)]``), ``beta_runs``, the reaching phases from ``x0`` for the worst
-    ``beta``, ``0`` and the paper's (:func:`beta_runs`), and ``reaching_runs``, the same as
-    ``[(beta, trajectory)]`` for :func:`~ssmc.book.plots.construction_figures.beta_figure`.
-    """
-    from .. import design
-
-    unsafe = example.energy.cbf.unsafe
-    scans = [(ic, captured(design.auto_transient, example, ic, **design_kw)[0]) for ic in example.initial_conditions]
-    rows = []
-    for ic, d in scans:
-        rows.append({"x0": ic, "worst": float(d.scanned[:, 1].min()),
-                     "worst_beta": float(d.scanned[np.argmin(d.scanned[:, 1]), 0]),
-                     "best": d.margin, "best_beta": float(d.beta[0]),
-                     "dist0": float(metrics.min_margin(unsafe, np.array([ic]))[0]),
-                     "paper_beta": d.paper_beta, "paper_margin": d.paper_margin})
-    table = Table(rows, [
+def beta_table(rows):
+    """The scans over ``beta`` of chapter 5, one row per ``x0``: worst and best margin and their
+    ``beta``, the distance of ``x0`` to ``dD``, the paper's ``beta`` and margin."""
+    return Table(rows, [
         ("x0", "$x_0$"), ("worst", "smallest margin over the scan"), ("worst_beta", "at $\\beta$"),
         ("best", "largest margin"), ("best_beta", "at $\\beta$ (auto design)"),
         ("dist0", "distance of $x_0$ to $\\partial\\mathcal{D}$"),
         ("paper_beta", "paper's $\\beta$"), ("paper_margin", "margin with the paper's $\\phi$")],
-        {"x0": tables.fmt_x0, "worst": ".4f", "worst_beta": "g", "best": ".4f", "best_beta": "g", "dist0": ".4f",
-         "paper_beta": "g", "paper_margin": ".4f"}, key="shown_beta_scan")
-    r = next(r for r in rows if np.allclose(r["x0"], x0))
-    runs = beta_runs(example, tuple(x0), [r["worst_beta"], 0.0, r["paper_beta"]])
-    glued = {"worst_all": min(row["worst"] for row in rows),
-             f"{prefix}_worst": r["worst"], f"{prefix}_worst_beta": r["worst_beta"],
-             f"{prefix}_dist0": r["dist0"], f"{prefix}_paper_margin": r["paper_margin"],
-             f"{prefix}_best": r["best"]}
-    return Study(glued=glued, shown=(table,), data={"scans": scans, "beta_runs": runs, "rows": rows,
-                                                   "reaching_runs": [(b, tr) for b, tr, _ in runs]})
-
-
-#: What :func:`unknown_ic_study` prints of :func:`unknown_initial_condition`, in order.
-UNKNOWN_IC_KEYS = ("sigma0", "phi0", "mismatch", "lambda_min", "T_paper", "T_comparison", "reach_time", "tf",
-                   "entered_unsafe", "min_margin")
-
-
-def unknown_ic_study(example, x0, horizon=4.0):
-    """The remark on ``phi(0) != sigma(0)`` with the paper's transient at ``x0``.
-
-    The robust run over ``horizon`` (:func:`ssmc.book.example_runs.run`) and
-    :func:`unknown_initial_condition`.  ``report``: the package's warning (wrapped at 88
-    columns, printed on purpose) and the numbers of :data:`UNKNOWN_IC_KEYS`.  Glued:
-    ``uic_T_paper``, ``uic_T_comparison``, ``uic_reach_time``, ``uic_min_margin``,
-    ``uic_mismatch``, ``uic_k0`` (the gain at ``t = 0``) and ``uic_g0 = sqrt(lambda_min)``.
-    ``data``: ``trajectory`` and ``info``.
-    """
-    import textwrap
-
-    from ..errors import SSMCWarning
-    from .example_runs import run
-
-    r = run(example, x0, "robust", horizon=horizon)
-    tr = r.trajectory
-    info = unknown_initial_condition(example, x0, example.default_transient(x0), tr)
-    lines = [textwrap.fill(f"{SSMCWarning.__name__}: {msg}", 88) for msg in r.warnings]
-    for key in UNKNOWN_IC_KEYS:
-        v = info[key]
-        # 6 significant digits, a list's entries too (a repr would print the last bits)
-        shown = (v if isinstance(v, bool) else "[" + ", ".join(format(e, ".6g") for e in v) + "]"
-                 if isinstance(v, list) else format(v, ".6g"))
-        lines.append(f"{key:15s} {shown}")
-    glued = {f"uic_{key}": info[key]
-             for key in ("T_paper", "T_comparison", "reach_time", "min_margin", "mismatch")}
-    glued["uic_k0"] = float(tr.gain[0])
-    glued["uic_g0"] = float(np.sqrt(info["lambda_min"]))
-    return Study(glued=glued, report="\n".join(lines), data={"trajectory": tr, "info": info})
+        {"x0": tables.fmt_x0}, key="shown_beta_scan")

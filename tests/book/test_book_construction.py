@@ -110,24 +110,34 @@ def test_paper_family_tf_matches_the_transient():
     assert construction.paper_family_tf(3, -1) == pytest.approx(2 * math.atan(3))
 
 
-def test_unknown_initial_condition_numbers(ex):
+def test_remark2_reaching_time_from_an_unknown_initial_condition(ex):
+    from ssmc.book.example_runs import run
+
     x0 = (3.5, 1.5)
-    phi = TrigTransient.paper_family(3, -1)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", SSMCWarning)
-        tr = simulate(ex.manifold, RobustController(phi, ex.q), x0, 1.0)
-    info = construction.unknown_initial_condition(ex, x0, phi, tr)
-    assert info["mismatch"] == pytest.approx(0.5)
-    assert info["lambda_min"] == pytest.approx(4.0)          # g0 = 2 outside X
-    assert info["T_comparison"] == pytest.approx(0.5)
-    assert info["T_paper"] == pytest.approx(0.5 / math.sqrt(2))
-    assert info["reach_time"] <= info["T_comparison"]
+    r = run(ex, x0, "robust", horizon=1.0)
+    # the package says phi(0) != sigma(0); chapter 5 prints the warning
+    assert r.warnings[0].startswith("phi(0) = [6.0] differs from sigma(x0) = [6.5]")
+    phi = ex.default_transient(x0)
+    e0 = float(np.linalg.norm(ex.manifold.sigma_at(x0) - phi(0.0)))
+    g0 = ex.manifold.numeric("g0")(np.asarray(x0, dtype=float)).reshape(1, 1)
+    lmin = float(np.linalg.eigvalsh(g0 @ g0.T).min())
+    assert e0 == 0.5 and lmin == pytest.approx(4.0)          # g0 = 2 outside X
+    T_comparison, T_paper = e0 / (ex.q * math.sqrt(lmin)), e0 / (ex.q * math.sqrt(2) * math.sqrt(lmin))
+    assert T_comparison == pytest.approx(0.5) and T_paper == pytest.approx(0.5 / math.sqrt(2))
+    s = r.trajectory.summary
+    assert 0 < s.reach_time <= T_comparison and s.min_barrier_margin > 0
 
 
-def test_beta_runs(ex):
-    runs = construction.beta_runs(ex, (2.0, 1.0), [2.0])
-    beta, tr, margin = runs[0]
-    assert beta == 2.0 and margin > 0 and tr.t[-1] == pytest.approx(math.pi + 1.0, abs=1e-3)
+def _reaching_run(ex, x0, beta):
+    """Chapter 5's reaching phase from x0 with phi = alpha + alpha cos t + beta sin t, alpha = sigma(x0)/2."""
+    phi = TrigTransient.paper_family(float(ex.manifold.sigma_at(x0)[0]) / 2, beta)
+    return simulate(ex.manifold, RobustController(phi, ex.q), x0, phi.tf + 1.0, check_phi=False, step_check=False)
+
+
+def test_a_reaching_run_lasts_tf_plus_one_and_clears_D(ex):
+    tr = _reaching_run(ex, (2.0, 1.0), 2.0)
+    assert tr.t[-1] == pytest.approx(math.pi + 1.0, abs=1e-3)
+    assert metrics.min_margin(ex.energy.cbf.unsafe, tr.x[tr.t <= math.pi])[0] > 0
 
 
 def test_markdown_table():
@@ -443,62 +453,53 @@ def test_g0_on_the_safe_branch(ex, branches):
     assert hi["value"] >= float(safe.g0.max())
 
 
-def test_phi_design_study(ex):
-    s = construction.phi_design_study(ex, (3.5, 1.5), beta=-1.0)
-    designed = s.data["designed"]
-    assert list(designed) == ex.initial_conditions
-    assert designed[(2.0, 1.0)] is ex.transients[(2.0, 1.0)]
-    g = s.glued
-    assert g["alpha_first"] == 3.25                                  # sigma(3.5, 1.5) / 2 = 6.5 / 2
+def test_phi_table_of_the_redesign(ex):
+    x0 = (3.5, 1.5)
+    alpha = float(ex.manifold.sigma_at(x0)[0]) / 2
+    assert alpha == 3.25                                              # sigma(3.5, 1.5) / 2 = 6.5 / 2
+    designed = {ic: TrigTransient.paper_family(alpha, -1.0) if ic == x0 else ex.transients[ic]
+                for ic in ex.initial_conditions}
+    rows = construction.phi_rows(ex, [(x0, ex.transients[x0]), *designed.items()])
     # the closed forms 2 atan(-alpha/beta), to rounding (the digits rule prints them)
-    assert g["tf_paper_first"] == pytest.approx(2 * math.atan(3), rel=1e-13)
-    assert g["tf_design_first"] == pytest.approx(2 * math.atan(3.25), rel=1e-13)
+    assert rows[0]["tf"] == pytest.approx(2 * math.atan(3), rel=1e-13)
+    assert rows[1]["tf"] == pytest.approx(2 * math.atan(3.25), rel=1e-13) and rows[1]["alpha"] == 3.25
     # the printed t_f = 2.5 is not a zero of the paper's phi = 3 + 3 cos t - sin t: P.3 fails
-    assert g["tf_printed_first"] == 2.5
-    assert g["tf_printed_jump"] == pytest.approx(abs(3 + 3 * math.cos(2.5) - math.sin(2.5)), rel=1e-12)
-    assert f"{g['tf_printed_jump']:.2g}" == "0.0019"
-    body = s.shown[0].data.splitlines()[2:]
+    assert float(ex.notes["paper_tf"][x0]) == 2.5 and f"{abs(3 + 3 * math.cos(2.5) - math.sin(2.5)):.2g}" == "0.0019"
+    body = construction.phi_table(rows, ["paper", "redesign", "paper", "paper"]).data.splitlines()[2:]
     assert len(body) == 4 and body[0].endswith("| yes / no / yes |") and body[1].endswith("| yes / yes / yes |")
 
 
 @pytest.mark.slow
-def test_lemma1_study(ex):
-    designed = construction.designed_transients(ex, (3.5, 1.5), -1.0)
-    s = construction.lemma1_study(ex, designed, horizon=8.0)
-    g = s.glued
-    assert g["max_ratio"] <= 1.0 and g["max_rise"] < 0 and g["min_margin_rob"] > 0
-    assert g["rho_q"] == 5.5 and g["kmax_all"] >= g["rho_q"] and g["kmax_g0"] > 0
-    assert [x0 for x0, _ in s.data["runs"]] == ex.initial_conditions and len(s.data["bands"]) == 3
-    assert r"$\lVert x(8) \rVert$" in s.shown[1].data
+def test_lemma1_and_theorem1_along_the_robust_runs(ex):
+    from ssmc.book.example_runs import run
+
+    x0 = (3.5, 1.5)
+    phi = TrigTransient.paper_family(3.25, -1.0)
+    tr = simulate(ex.manifold, RobustController(phi, ex.q, gamma=ex.gamma), x0, 8.0, record_every=10,
+                  step_check=False)
+    s = tr.summary
+    assert construction.band_ratio(ex.manifold, tr) <= 1.0 and s.max_W0_rise_after_tf < 0
+    assert s.min_barrier_margin > 0 and float(tr.gain.max()) >= float(ex.system.rho) + ex.q == 5.5
+    rows = [{"x0": x0, "rise": s.max_W0_rise_after_tf, "entered": s.entered_unsafe, "margin": 0.1, "final": 0.0}]
+    theorem = construction.lemma1_tables(rows, 8.0)[1].data
+    assert r"$\lVert x(8) \rVert$" in theorem
     # the nominal runs' entry into D depends on the Euler step (chapter 6): not in the table
-    assert "nominal" not in s.shown[1].data and "robust enters" in s.shown[1].data
+    assert "nominal" not in theorem and "robust enters" in theorem
     # chapter 5's run is not chapter 6's: there the paper's alpha = 3 over 15 s, where W0 rises after t_f
-    assert g["lemma_horizon"] == 8.0 and g["paper_alpha"] == 3.0 and g["paper_horizon"] == 15.0
-    assert g["first_rise"] < 0 < g["paper_rise"] and g["paper_rise"] == pytest.approx(1.1e-6, abs=1e-7)
+    assert float(ex.transients[x0].a[0]) == 3.0 and ex.horizon == 15.0
+    paper_rise = run(ex, x0, "robust").trajectory.summary.max_W0_rise_after_tf
+    assert paper_rise == pytest.approx(1.1e-6, abs=1e-7)
 
 
 @pytest.mark.slow
-def test_beta_study_small_scan(ex):
-    s = construction.beta_study(ex, (2.0, 1.0), scan=5)
-    g = s.glued
-    assert sorted(g) == sorted(["worst_all", "b21_worst", "b21_worst_beta", "b21_dist0", "b21_paper_margin",
-                                "b21_best"])
-    assert 0 < g["worst_all"] <= g["b21_worst"] <= g["b21_best"] <= g["b21_dist0"] + 1e-9
-    betas = [b for b, _ in s.data["reaching_runs"]]
-    assert betas == [g["b21_worst_beta"], 0.0, 2.0]
-    assert len(s.shown[0].data.splitlines()) == 2 + 3
+def test_beta_scan_from_2_1(ex):
+    from ssmc import design
+    from ssmc.book import captured
 
-
-def test_unknown_ic_study(ex):
-    s = construction.unknown_ic_study(ex, (3.5, 1.5), horizon=1.0)
-    lines = s.report.splitlines()
-    assert lines[0].startswith("SSMCWarning: phi(0) = [6.0] differs from sigma(x0) = [6.5]")
-    assert all(len(line) <= 88 for line in lines)
-    assert any(line.startswith("mismatch        0.5") for line in lines)
-    g = s.glued
-    assert g["uic_mismatch"] == 0.5 and g["uic_g0"] == 2.0 and g["uic_T_comparison"] == 0.5
-    assert g["uic_T_paper"] == pytest.approx(0.5 / math.sqrt(2), abs=1e-4)
-    assert 0 < g["uic_reach_time"] <= g["uic_T_comparison"] and g["uic_min_margin"] > 0
+    d = captured(design.auto_transient, ex, (2.0, 1.0), scan=5)[0]
+    dist0 = float(metrics.min_margin(ex.energy.cbf.unsafe, np.array([(2.0, 1.0)]))[0])
+    assert 0 < float(d.scanned[:, 1].min()) <= d.margin <= dist0 + 1e-9 and d.paper_beta == 2.0
+    assert len(construction.beta_table([{"x0": (2.0, 1.0), "worst": 0.1}]).data.splitlines()) == 2 + 1
 
 
 def test_the_isolated_arc_of_S_sf(ex):

@@ -11,6 +11,7 @@ from ssmc.control import RobustController, UnitSMC
 from ssmc.plotting import COLORS, save, use_style
 from ssmc.simulation import simulate
 from ssmc.errors import SSMCWarning
+from ssmc.transient import TrigTransient
 from ssmc import manifold_checks, metrics
 from ssmc.book import construction
 from ssmc.book.plots import construction_figures
@@ -180,7 +181,7 @@ def test_time_figures(ex):
     assert fig.axes[3].get_xlabel() == r"$t$ [s]"
     fig = construction_figures.lemma1_figure([(x0, tr)], gain=False)
     assert len(fig.axes) == 3 and not construction_figures.find(fig, "gain")
-    info = construction.unknown_initial_condition(ex, x0, ex.default_transient(x0), tr)
+    info = {"T_paper": 0.35, "T_comparison": 0.5, "reach_time": tr.summary.reach_time}
     fig = construction_figures.unknown_ic_figure(tr, info)
     assert construction_figures.find(fig, "T_paper") and construction_figures.find(fig, "T_comparison")
 
@@ -199,20 +200,22 @@ def test_saved_figure_bytes_are_deterministic(ex, tmp_path, fmt):
     assert paths[0].stat().st_size > 1000
 
 
-def test_fig1_default_builds_from_the_default_runs(ex):
-    runs = construction.figure1_runs(ex, horizon=1.0, record_every=100)
-    assert runs["design"].c[0] == pytest.approx(-construction.FIGURE1_DEFAULTS["pole"])
-    assert runs["x0_safe"] == construction.FIGURE1_DEFAULTS["x0_safe"]
-    fig = construction_figures.fig1(ex, horizon=1.0, record_every=100)
-    assert len(fig.axes) == 2 and construction_figures.find(fig, "trajectory:robust")
+def _reaching_runs(ex, betas, x0=(2.0, 1.0)):
+    """Chapter 5's reaching phases [(beta, trajectory)] from x0 with alpha = sigma(x0)/2."""
+    out = []
+    for beta in betas:
+        phi = TrigTransient.paper_family(float(ex.manifold.sigma_at(x0)[0]) / 2, beta)
+        out.append((beta, simulate(ex.manifold, RobustController(phi, ex.q), x0, phi.tf + 1.0, check_phi=False,
+                                   step_check=False)))
+    return out
 
 
 def test_beta_figure(ex):
     from types import SimpleNamespace
 
     scan = SimpleNamespace(scanned=np.array([[-1.0, 0.1], [0.0, 0.15], [1.0, 0.2]]), paper_beta=0.0, paper_margin=0.15)
-    runs = construction.beta_runs(ex, (2.0, 1.0), [2.0])
-    fig = construction_figures.beta_figure(ex, [((2.0, 1.0), scan)], [(b, tr) for b, tr, _ in runs], k=150)
+    runs = _reaching_runs(ex, [2.0])
+    fig = construction_figures.beta_figure(ex, [((2.0, 1.0), scan)], runs, k=150)
     a, b = fig.axes[:2]
     (line,) = construction_figures.find(a, "margin_scan")
     assert np.allclose(line.get_ydata(), [0.1, 0.15, 0.2])
@@ -229,8 +232,8 @@ def test_beta_figure_curves_are_told_apart(ex):
 
     scans = [((x, 1.0), SimpleNamespace(scanned=np.array([[-1.0, 0.1 + i], [1.0, 0.2 + i]]), paper_beta=None,
                                         paper_margin=None)) for i, x in enumerate((2.0, 2.5, 3.5))]
-    runs = construction.beta_runs(ex, (2.0, 1.0), [-1.0, 0.0, 2.0])
-    fig = construction_figures.beta_figure(ex, scans, [(b, tr) for b, tr, _ in runs], k=150)
+    runs = _reaching_runs(ex, [-1.0, 0.0, 2.0])
+    fig = construction_figures.beta_figure(ex, scans, runs, k=150)
     a, b = fig.axes[:2]
     tab10 = {to_rgba(matplotlib.colormaps["tab10"](j)) for j in range(10)}
     for ax, tag in ((a, "margin_scan"), (b, "trajectory:robust")):
