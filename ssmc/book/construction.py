@@ -1,33 +1,16 @@
 """The studies behind the chapters on the construction (chapters 2-5).
 
-What the chapters on the problem, ``W0``, the safe manifold and the transient compute beyond one
-call of the library:
+What the chapters on the problem, ``W0``, the safe manifold and the transient need beyond the
+library's public API and their own visible cells, and the layout of their tables:
 
-* :func:`linear_sliding_manifold` -- a *classical* linear sliding manifold ``c1 x1 + x2 = 0``
-  designed by eigenvalue placement (python-control) on the regular form of the linearisation,
-  wrapped as a :class:`~ssmc.manifold.SafeManifold` so that :func:`ssmc.simulation.simulate` runs
-  the unit control on it (Figure 1a), and :func:`figure1_runs`;
-* :func:`manifold_branches` and :func:`eta_window` -- the pieces of ``{sigma = 0}`` inside ``X``
-  and the range of ``eta`` for which ``F = {W0 > -eta}`` would separate them;
-* :func:`connectivity_cells` -- the grid test of Assumption 2 with the cells of every component;
-* :func:`F_visits` -- when, where and how deep a trajectory enters ``F``;
-* :func:`item4_along` -- Assumption 1, item 4, along a nominal run;
-* :func:`beta_runs`, :func:`phi_rows`, :func:`unknown_initial_condition` -- the transient ``phi``.
-
-The chapters' studies, one per section, return a :class:`Study` (what the cell prints, the
-tables it displays and the values the prose cites, for :func:`ssmc.book.glue_all`) or, where a
-section only glues, the dict of glued values:
-
-* chapter 2: :func:`bounds_study`, :func:`unsafe_set_numbers`, :func:`linear_design_study`,
-  :func:`figure1_study`;
-* chapter 3: :func:`energy_formulas`, :func:`constants_numbers` (with :data:`ENERGY_CHECK_IDS`),
-  :func:`sets_numbers`, :func:`cbf_conditions_table`, :func:`assumption1_table`,
-  :func:`item4_study`;
-* chapter 4: :func:`paper_sigma`, :func:`branches_numbers`, :func:`eta_study`,
-  :func:`connectivity_report`, :func:`eta_window_report`, :func:`F_visits_study`,
-  :func:`connectivity_table`, :func:`g0_report`;
-* chapter 5: :func:`designed_transients`, :func:`phi_design_study`, :func:`lemma1_study`,
-  :func:`beta_study`, :func:`unknown_ic_study`.
+* chapter 2: :func:`linearization` and :func:`linear_sliding_manifold`, a *classical* linear
+  sliding manifold placed by python-control on the regular form and wrapped as a
+  :class:`~ssmc.manifold.SafeManifold` (Figure 1a); :func:`figure1_runs` and :func:`figure1_study`;
+* chapter 3: :func:`constants_numbers` and the tables of the checks, the CBF conditions,
+  Assumption 1 and item 4;
+* chapter 4: :func:`manifold_branches` (the curves of ``{sigma = 0}`` in ``X``),
+  :func:`eta_window`, :func:`unsafe_branch_outside_F`, :func:`F_visits_by_phase` and tables;
+* chapter 5: :func:`phi_rows`, :func:`band_ratio` and the tables of ``phi``, Lemma 1 and ``beta``.
 
 Nothing here draws; :mod:`ssmc.book.plots.construction_figures` draws what these return.
 """
@@ -62,13 +45,8 @@ def linearization(system: UncertainSystem):
 
 @dataclass
 class LinearManifoldDesign:
-    """A linear sliding manifold ``sigma = c . x = 0`` designed by eigenvalue placement.
-
-    ``A, B`` is the linearisation at the origin; in regular form the first ``n - 1`` states obey
-    ``x1' = A11 x1 + A12 x_n`` and ``x_n`` acts as their input.  Placing the eigenvalues of
-    ``A11 - A12 K`` at ``poles`` gives ``c = (K, 1)``: on ``sigma = 0``, ``x_n = -K x1`` and the
-    reduced dynamics is ``x1' = (A11 - A12 K) x1``.
-    """
+    """A linear sliding manifold ``sigma = c . x = 0``, ``c = (K, 1)``, where ``K`` places the
+    eigenvalues of the reduced dynamics ``x1' = (A11 - A12 K) x1`` at ``poles``."""
 
     poles: np.ndarray
     K: np.ndarray
@@ -80,21 +58,16 @@ class LinearManifoldDesign:
     manifold: SafeManifold
     chord: dict = field(default_factory=dict)
 
-    def sigma(self, points):
-        """``c . x`` at points (..., n)."""
-        return np.asarray(points, dtype=float) @ self.c
-
 
 def _line_chord(unsafe, c, samples=20001):
-    """The segment of ``{c . x = 0}`` (2-D) inside ``D``: entry, exit, length and deepest point."""
+    """The segment of ``{c . x = 0}`` (2-D) inside ``D``: entry, exit and length."""
     b = unsafe.region.bounds_float()
     x1 = np.linspace(b[0, 0], b[0, 1], samples)
     pts = np.column_stack([x1, -c[0] * x1 / c[1]])
     lev = unsafe.level_value(pts)
     inside = np.flatnonzero(lev < 0)
     if len(inside) == 0:
-        return {"pierces": False, "length": 0.0, "entry": None, "exit": None, "deepest": None,
-                "min_level": float(np.min(lev[np.isfinite(lev)])) if np.any(np.isfinite(lev)) else None}
+        return {"pierces": False, "length": 0.0, "entry": None, "exit": None}
 
     def refine(i_out, i_in):
         lo, hi = x1[i_out], x1[i_in]          # lo outside, hi inside
@@ -109,9 +82,7 @@ def _line_chord(unsafe, c, samples=20001):
         return np.array([m, -c[0] * m / c[1]])
     entry = refine(inside[0] - 1, inside[0])
     exit_ = refine(inside[-1] + 1, inside[-1])
-    j = inside[int(np.argmin(lev[inside]))]
-    return {"pierces": True, "length": float(np.linalg.norm(exit_ - entry)), "entry": entry, "exit": exit_,
-            "deepest": pts[j], "min_level": float(lev[j])}
+    return {"pierces": True, "length": float(np.linalg.norm(exit_ - entry)), "entry": entry, "exit": exit_}
 
 
 def linear_sliding_manifold(example, poles, method="place"):
@@ -155,35 +126,20 @@ def linear_sliding_manifold(example, poles, method="place"):
                                 V=sp.expand(V), manifold=manifold, chord=chord)
 
 
-#: The defaults of Figure 1: the sliding pole of the classical design and the two initial states.
-FIGURE1_DEFAULTS = {"pole": -0.25, "x0_classical": (3.5, 1.5), "x0_safe": (2.0, 1.0), "horizon": 15.0}
-
-
-def figure1_runs(example=None, pole=None, x0_classical=None, x0_safe=None, horizon=None, record_every=10):
-    """The three simulations of Figure 1 (Example 2's system, the paper's ``q``).
-
-    (a) unit SMC on the classical linear manifold placed at ``pole`` from ``x0_classical``;
-    (b) SMC without ``phi`` and the robust controller with the example's ``phi``, both on the
-    safe manifold, from ``x0_safe``.  Defaults: :data:`FIGURE1_DEFAULTS`.  Returns a dict with
-    the design, the three trajectories and the parameters used.
-    """
-    from .. import examples
+def figure1_runs(ex, pole=-0.25, x0_classical=(3.5, 1.5), x0_safe=(2.0, 1.0), horizon=15.0, record_every=10):
+    """The three simulations of Figure 1: (a) unit SMC on the classical linear manifold placed at
+    ``pole`` from ``x0_classical``; (b) SMC without ``phi`` and the robust controller with the
+    example's ``phi``, on the safe manifold from ``x0_safe``."""
     from ..control import RobustController, UnitSMC
     from ..simulation import simulate
 
-    ex = examples.get("example2") if example is None else example
-    d = FIGURE1_DEFAULTS
-    pole = d["pole"] if pole is None else pole
-    xa = d["x0_classical"] if x0_classical is None else tuple(x0_classical)
-    xb = d["x0_safe"] if x0_safe is None else tuple(x0_safe)
-    hz = d["horizon"] if horizon is None else horizon
+    kw = {"record_every": record_every, "step_check": False}
     design = linear_sliding_manifold(ex, [pole])
-    classical = simulate(design.manifold, UnitSMC(ex.q, gamma=ex.gamma), xa, hz, record_every=record_every, step_check=False)
-    smc = simulate(ex.manifold, UnitSMC(ex.q, gamma=ex.gamma), xb, hz, record_every=record_every, step_check=False)
-    phi = ex.default_transient(xb)
-    robust = simulate(ex.manifold, RobustController(phi, ex.q, gamma=ex.gamma), xb, hz, record_every=record_every, step_check=False)
-    return {"design": design, "classical": classical, "smc": smc, "robust": robust, "phi": phi,
-            "pole": pole, "x0_classical": xa, "x0_safe": xb, "horizon": hz}
+    phi = ex.default_transient(x0_safe)
+    return {"design": design, "phi": phi, "pole": pole, "horizon": horizon,
+            "classical": simulate(design.manifold, UnitSMC(ex.q, gamma=ex.gamma), x0_classical, horizon, **kw),
+            "smc": simulate(ex.manifold, UnitSMC(ex.q, gamma=ex.gamma), x0_safe, horizon, **kw),
+            "robust": simulate(ex.manifold, RobustController(phi, ex.q, gamma=ex.gamma), x0_safe, horizon, **kw)}
 
 
 @dataclass
@@ -205,10 +161,6 @@ class Branch:
     in_F: np.ndarray
     g0: np.ndarray
     manifold: object = field(default=None, repr=False, compare=False)
-
-    @property
-    def W0_range(self):
-        return float(self.W0.min()), float(self.W0.max())
 
     def length(self, mask=None):
         """Arc length of the polyline, or of its segments whose two ends both satisfy ``mask``."""
@@ -333,13 +285,9 @@ def unsafe_branch_outside_F(manifold: SafeManifold, branches=None):
 
 
 def F_visits(manifold: SafeManifold, trajectory, tf=None):
-    """The time intervals a recorded trajectory spends in ``F``.
-
-    For each visit: start and end time, duration (from the recorded samples), the largest
-    ``W0 + eta`` reached (how deep into ``F``; ``eta = 0`` for ``F = D0``), the state there, the
-    phase (``"reaching"`` if it starts before ``tf``, else ``"sliding"``) and the smallest signed
-    distance to ``dD`` during the visit.
-    """
+    """The visits of a recorded trajectory to ``F``: start, end, duration, the largest ``W0 + eta``
+    (how deep; ``eta = 0`` for ``F = D0``) and the state there, the phase (``"reaching"`` if
+    it starts before ``tf``, else ``"sliding"``) and the smallest signed distance to ``dD``."""
     t = np.asarray(trajectory.t)
     x = np.asarray(trajectory.x)
     tf = trajectory.summary.tf if tf is None else tf
@@ -382,13 +330,8 @@ def run_rows(items, unsafe):
 
 
 def F_visits_by_phase(manifold: SafeManifold, trajectory, tf=None):
-    """:func:`F_visits` aggregated per phase: count, total time, deepest point, closest approach to ``dD``.
-
-    Returns one dict per phase that has visits (``"reaching"`` before ``t_f``, ``"sliding"``
-    after), with ``visits``, ``first``/``last`` start times, ``total_time``, ``max_depth``, the
-    state at the deepest visit ``x_at_max`` and ``min_margin`` (smallest signed distance to
-    ``dD`` while in ``F``).
-    """
+    """:func:`F_visits` per phase that has visits: their number, ``first`` and ``last`` times,
+    ``total_time``, the deepest (``max_depth`` at ``x_at_max``) and ``min_margin``."""
     visits = F_visits(manifold, trajectory, tf)
     out = []
     for phase in ("reaching", "sliding"):
@@ -452,17 +395,10 @@ def phi_rows(example, transients=None):
 # --------------------------------------------------------------------------- the chapters' studies
 @dataclass
 class Study:
-    """What one section of a chapter computes, ready to show and to glue.
-
-    ``glued`` maps every glue name the prose cites to its value, exactly as it is glued (rounded
-    with :func:`ssmc.tables.sig` where the chapter rounds); ``glue_all(study.glued)`` glues them
-    (:func:`ssmc.book.glue_all`).  ``report`` is the text the cell prints (``""`` if none),
-    ``shown`` the objects it displays in order (Markdown tables, Math), and ``data`` the objects
-    that later cells or a figure reuse (trajectories, branches, ...).
-    """
+    """What a section computes: ``glued`` (name -> value, for :func:`ssmc.book.glue_all`), the
+    tables it displays (``shown``) and what later cells reuse (``data``)."""
 
     glued: dict = field(default_factory=dict)
-    report: str = ""
     shown: tuple = ()
     data: dict = field(default_factory=dict)
 
@@ -478,15 +414,6 @@ def fixed4(x):
 
 
 # ---- chapter 2: problem and preliminaries
-#: The columns of the table of Figure 1's runs (:func:`figure1_study`).
-RUN_COLUMNS = [("label", "run"), ("x0", "$x_0$"), ("entered", "enters $\\mathcal{D}$"),
-               ("first_unsafe_time", "first time in $\\mathcal{D}$ [s]"),
-               ("time_in_D", "time in $\\mathcal{D}$ [s]"), ("min_margin", "min. margin"),
-               ("reach_time", "reaching time [s]"), ("final_norm", "$\\lVert x(t_{end}) \\rVert$")]
-RUN_FORMATS = {"entered": yes_no, "first_unsafe_time": ".4f", "time_in_D": ".3f", "min_margin": ".4f",
-               "reach_time": ".4f", "final_norm": ".4f", "x0": tables.fmt_x0}
-
-
 def figure1_study(runs, unsafe):
     """The three runs of Figure 1 (:func:`figure1_runs`) with respect to ``D``.
 
@@ -508,7 +435,11 @@ def figure1_study(runs, unsafe):
              "b_entered": "yes" if b["entered"] else "no",
              "c_margin": c["min_margin"], "c_final": c["final_norm"]}
     glued["horizon"] = runs["horizon"]
-    table = Table(rows, RUN_COLUMNS, RUN_FORMATS, key="shown_figure1_runs")
+    table = Table(rows, [("label", "run"), ("x0", "$x_0$"), ("entered", "enters $\\mathcal{D}$"),
+                         ("first_unsafe_time", "first time in $\\mathcal{D}$ [s]"),
+                         ("time_in_D", "time in $\\mathcal{D}$ [s]"), ("min_margin", "min. margin"),
+                         ("reach_time", "reaching time [s]"), ("final_norm", "$\\lVert x(t_{end}) \\rVert$")],
+                  {"entered": yes_no, "x0": tables.fmt_x0}, key="shown_figure1_runs")
     return Study(glued=glued, shown=(table,), data={"rows": rows})
 
 
@@ -552,10 +483,8 @@ def constants_numbers(ex2, ex3, checks):
 
 
 def check_verdicts(checks, ids, key="shown_check_verdicts"):
-    """A short table of the check rows ``ids`` (``checks``: id -> row): id, the paper's value as
-    printed (:func:`ssmc.paper.paper_shown`), the computed one (a number's digits chosen by the
-    digits study) and the verdict in words (:func:`ssmc.paper.verdict`: a reconstruction
-    "reproduces", never "agrees"; the negative word in bold)."""
+    """The check rows ``ids`` (``checks``: id -> row): the paper's value as printed, the computed
+    one and the verdict in words (:func:`ssmc.paper.verdict`; the negative word in bold)."""
     from .. import paper
 
     def computed(v):
@@ -571,13 +500,8 @@ def check_verdicts(checks, ids, key="shown_check_verdicts"):
 
 
 def cbf_conditions_table(conditions, key="shown_cbf_conditions"):
-    """The three conditions of a CBF as a Markdown table, one row per ``name -> result`` of
-    ``conditions``.
-
-    A result is what :meth:`ControlBarrierFunction.check_conditions` returns: (i) ``B > 0`` on
-    the grid points of ``D``, (ii) ``grad B . f <= 0`` at the zeros of ``grad B . g`` off ``D``
-    (both divided by ``||grad B||``), (iii) ``B(0) <= 0``.
-    """
+    """The three conditions of a CBF, one row per ``name ->`` result of
+    :meth:`ControlBarrierFunction.check_conditions`."""
     rows = []
     for name, r in conditions.items():
         i, ii, iii = r["i_B_positive_on_D"], r["ii_LgB_zero_implies_LfB_nonpositive"], r["iii_sublevel_nonempty"]
@@ -589,17 +513,13 @@ def cbf_conditions_table(conditions, key="shown_cbf_conditions"):
         ("ii", "(ii) holds"), ("zeros", "zeros of $\\nabla\\mathcal{B}\\cdot g$ tested"),
         ("lf", "max $\\nabla\\mathcal{B}\\cdot f/\\|\\nabla\\mathcal{B}\\|$ there"),
         ("iii", "(iii) holds"), ("B0", "$\\mathcal{B}(0)$")],
-        {"i": yes_no, "ii": yes_no, "iii": yes_no, "min_B": ".3g", "lf": ".3g", "B0": ".6g"}, key=key)
+        {"i": yes_no, "ii": yes_no, "iii": yes_no}, key=key)
 
 
 def assumption1_table(items, key="shown_assumption1"):
-    """Assumption 1 item by item as a Markdown table, one row per item and ``name -> result``
-    of ``items`` (what :meth:`EnergyFunction.assumption1` returns).
-
-    Items 1-3 with their evidence (min ``W0`` on ``dD``, ``W0(0)``, max ``W0`` on ``dX``) and
-    item 4 *everywhere*: the largest ``a = grad W0 . f`` on ``{b = 0}`` off ``D0`` and a
-    counterexample where it is positive.
-    """
+    """Assumption 1 item by item, one row per item and ``name ->`` result of
+    :meth:`EnergyFunction.assumption1`, with the evidence (item 4 *everywhere*: the largest
+    ``a = grad W0 . f`` on ``{b = 0}`` off ``D0``, and a counterexample where it is positive)."""
     rows = []
     for name, a1 in items.items():
         item4 = a1["4"]
@@ -615,8 +535,8 @@ def assumption1_table(items, key="shown_assumption1"):
                     ("4 (everywhere)", item4["holds_everywhere"],
                      f"max a on b = 0, off D0: {item4['max_a_on_b_zero']:.4g}" + where)]
         rows += [{"example": name, "item": i, "holds": h, "evidence": e} for i, h, e in evidence]
-    return Table(rows, [("example", ""), ("item", "item"), ("holds", "holds"),
-                                                 ("evidence", "evidence")], {"holds": yes_no}, key=key)
+    return Table(rows, [("example", ""), ("item", "item"), ("holds", "holds"), ("evidence", "evidence")],
+                 {"holds": yes_no}, key=key)
 
 
 def item4_table(rows):
@@ -640,19 +560,17 @@ def F_visits_table(rows):
 
 
 def connectivity_table(choices, key="shown_connectivity"):
-    """Assumption 2 for several choices of ``F``: one row per ``(name, manifold)`` with the number
-    of components of the traced curve (:func:`ssmc.manifold_checks.components`) and of the grid test
-    (:func:`ssmc.manifold_checks.connectivity`, whose cells can split a thin arc), the grid
-    components' sizes in cells and whether one holds the origin."""
+    """Assumption 2 for several choices of ``F``, one row per ``(name, manifold)``: the components
+    of the traced curve and of the grid test (whose cells can split a thin arc), the grid
+    components' sizes and whether one holds the origin."""
     rows = []
     for name, mm in choices:
         c = manifold_checks.connectivity(mm)
         rows.append({"F": name, "traced": manifold_checks.components(mm)["components"], "components": c["components"],
                      "sizes": c["sizes"], "origin": c["contains_origin"]})
     return Table(rows, [("F", "choice of $\\mathcal{F}$"), ("traced", "components (traced)"),
-                                                 ("components", "components (grid cells)"),
-                                                 ("sizes", "cells per grid component"), ("origin", "contains the origin")],
-                                          {"origin": yes_no}, key=key)
+                        ("components", "components (grid cells)"), ("sizes", "cells per grid component"),
+                        ("origin", "contains the origin")], {"origin": yes_no}, key=key)
 
 
 # ---- chapter 5: the robust controller and the transient phi

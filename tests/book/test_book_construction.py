@@ -37,7 +37,7 @@ def test_linear_manifold_places_the_sliding_pole(ex, method):
     assert d.reduced_eigenvalues == pytest.approx([-0.25])
     # sigma of the wrapped manifold is c . x everywhere, and g0 = 1
     pts = np.array([[3.5, 1.5], [2.0, 0.0], [-1.0, 2.0]])
-    assert d.manifold.numeric("sigma")(pts).reshape(-1) == pytest.approx(d.sigma(pts))
+    assert d.manifold.numeric("sigma")(pts).reshape(-1) == pytest.approx(pts @ d.c)
     assert d.manifold.numeric("g0")(pts).reshape(-1) == pytest.approx([1.0, 1.0, 1.0])
     # the line x2 = -x1/4 crosses D; its chord ends lie on dD
     ch = d.chord

@@ -1,17 +1,11 @@
 """Figures 1-3 of the paper and the set-drawing primitives of chapters 1-5.
 
-Primitives take an ``Axes`` and the objects of the package (an example's unsafe set, energy,
-manifold, a :class:`~ssmc.trajectory.Trajectory`) and draw *computed* sets: every region is a
-level set of the package's own numeric functions on a grid, never a sketch.  Each artist
-carries a ``gid`` (``"D"``, ``"dX"``, ``"manifold"``, ``"XminusF"``, ``"dD0"``, ...) so tests
-and readers can find it; :func:`find` returns the artists with a given ``gid``.
-
-Figure functions return a :class:`matplotlib.figure.Figure` built without ``pyplot`` (so a
-notebook shows it only where it is glued).  Call :func:`ssmc.plotting.use_style` first.
-
-Conventions (from :mod:`ssmc.plotting`): ``D`` filled yellow, ``dX`` dashed black, the manifold
-``{sigma = 0}`` black, ``X \\ F`` green, ``dD0`` red; trajectories robust blue, nominal red,
-SMC without ``phi`` green.
+Primitives draw *computed* sets on an ``Axes``: every region is a level set of the package's
+numeric functions on a grid, never a sketch, and every artist carries a ``gid`` (``"D"``,
+``"dX"``, ``"manifold"``, ...) that :func:`find` looks up.  Figures are built without ``pyplot``
+(a notebook shows one only where it is glued); call :func:`ssmc.plotting.use_style` first.  The
+colours are :mod:`ssmc.plotting`'s: ``D`` yellow, ``dX`` dashed black, ``{sigma = 0}`` black,
+``X \\ F`` green, ``dD0`` red; robust blue, nominal red, SMC without ``phi`` green.
 """
 from __future__ import annotations
 
@@ -81,6 +75,12 @@ def _bounds_of(ax):
     return np.array([ax.get_xlim(), ax.get_ylim()])
 
 
+def _grid(ax, bounds, k):
+    """``bounds`` (default: the axes' limits) and :func:`mesh` over them."""
+    b = _bounds_of(ax) if bounds is None else np.asarray(bounds, dtype=float)
+    return b, mesh(b, k)
+
+
 def set_limits(ax, bounds, equal=True):
     b = np.asarray(bounds, dtype=float)
     ax.set_xlim(*b[0])
@@ -130,8 +130,7 @@ def handle(kind, label=None, **kw):
 # --------------------------------------------------------------------------- set primitives
 def draw_D(ax, unsafe, bounds=None, k=500):
     """Fill ``D = {x in X : d(x) < 0}`` yellow (smooth: the level function ``d`` is contoured)."""
-    b = _bounds_of(ax) if bounds is None else np.asarray(bounds, dtype=float)
-    X1, X2, P = mesh(b, k)
+    b, (X1, X2, P) = _grid(ax, bounds, k)
     d = unsafe.level_value(P)
     d = np.where(np.isfinite(d), d, 1e3)
     if not np.any(d < 0):
@@ -158,8 +157,7 @@ def draw_manifold(ax, manifold, bounds=None, k=600, part="all", **kw):
     ``part``: ``"all"``; ``"outside_F"`` (the safe sliding manifold ``S_sf``); ``"inside_F"``
     (drawn grey dotted unless ``kw`` says otherwise).
     """
-    b = _bounds_of(ax) if bounds is None else np.asarray(bounds, dtype=float)
-    X1, X2, P = mesh(b, k)
+    b, (X1, X2, P) = _grid(ax, bounds, k)
     S = manifold.numeric("sigma")(P).reshape(X1.shape)
     if part == "all":
         Z = S
@@ -178,8 +176,7 @@ def draw_manifold(ax, manifold, bounds=None, k=600, part="all", **kw):
 
 def draw_X_minus_F(ax, manifold, bounds=None, k=600):
     """Fill ``X \\ F`` green (``F = {x in X : W0 > -eta}``, or ``D0``; nothing for ``F = X``)."""
-    b = _bounds_of(ax) if bounds is None else np.asarray(bounds, dtype=float)
-    X1, X2, P = mesh(b, k)
+    b, (X1, X2, P) = _grid(ax, bounds, k)
     inX = manifold.region.contains(P)
     if manifold.F_kind == "X" or not np.any(inX):
         return None
@@ -199,8 +196,7 @@ def _energy_in_X(energy, P, outside):
 
 def draw_D0_boundary(ax, energy, bounds=None, k=600):
     """``dD0``, ``D0 = {x in X : W0 > 0}``, as a red line."""
-    b = _bounds_of(ax) if bounds is None else np.asarray(bounds, dtype=float)
-    X1, X2, P = mesh(b, k)
+    b, (X1, X2, P) = _grid(ax, bounds, k)
     Z = _energy_in_X(energy, P, -1.0)
     cs = ax.contour(X1, X2, Z, levels=[0.0], colors=[COLORS["D0"]], linewidths=1.3, zorder=2.5)
     return _tag(cs, "dD0")
@@ -208,8 +204,7 @@ def draw_D0_boundary(ax, energy, bounds=None, k=600):
 
 def draw_D0(ax, energy, bounds=None, k=600):
     """Fill ``D0`` light red with a red edge."""
-    b = _bounds_of(ax) if bounds is None else np.asarray(bounds, dtype=float)
-    X1, X2, P = mesh(b, k)
+    b, (X1, X2, P) = _grid(ax, bounds, k)
     Z = _energy_in_X(energy, P, -1.0)
     fill = ax.contourf(X1, X2, Z, levels=[0.0, float(Z.max()) + 1.0], colors=[EXTRA_COLORS["D0_fill"]], zorder=0.8)
     _tag(fill, "D0")
@@ -219,8 +214,7 @@ def draw_D0(ax, energy, bounds=None, k=600):
 
 def draw_F(ax, manifold, bounds=None, k=600):
     """Fill ``F`` light grey."""
-    b = _bounds_of(ax) if bounds is None else np.asarray(bounds, dtype=float)
-    X1, X2, P = mesh(b, k)
+    b, (X1, X2, P) = _grid(ax, bounds, k)
     inF = manifold.F_contains(P)
     if manifold.F_kind == "X":
         Z = np.where(inF, 1.0, -1.0)
@@ -236,8 +230,7 @@ def draw_F(ax, manifold, bounds=None, k=600):
 
 def draw_U(ax, energy, bounds=None, k=600):
     """Fill ``U = {W0 <= 0}`` light blue."""
-    b = _bounds_of(ax) if bounds is None else np.asarray(bounds, dtype=float)
-    X1, X2, P = mesh(b, k)
+    b, (X1, X2, P) = _grid(ax, bounds, k)
     W = energy.numeric("W0")(P)
     fill = ax.contourf(X1, X2, W, levels=[float(W.min()) - 1.0, 0.0], colors=[EXTRA_COLORS["U"]], zorder=0.4)
     return _tag(fill, "U")
@@ -245,8 +238,7 @@ def draw_U(ax, energy, bounds=None, k=600):
 
 def draw_g0_zero(ax, manifold, bounds=None, k=600):
     """The curve ``{g0 = 0}`` (single input: ``g0`` is a scalar), dash-dotted orange."""
-    b = _bounds_of(ax) if bounds is None else np.asarray(bounds, dtype=float)
-    X1, X2, P = mesh(b, k)
+    b, (X1, X2, P) = _grid(ax, bounds, k)
     G = manifold.numeric("g0")(P).reshape(X1.shape)
     cs = ax.contour(X1, X2, G, levels=[0.0], colors=[EXTRA_COLORS["g0_zero"]], linewidths=1.2,
                     linestyles=["-."], zorder=3.2)
@@ -305,13 +297,9 @@ def scene(ax, example, bounds, k=500, manifold_part=None, X_minus_F=False, dD0=F
 
 # --------------------------------------------------------------------------- Figure 1
 def figure1(example, design, classical, smc, robust, bounds=((-0.5, 4.0), (-2.0, 2.0)), k=500):
-    """Figure 1: (a) a classical linear manifold piercing ``D`` and a unit-control trajectory that
-    slides through ``D``; (b) the safe sliding manifold with SMC without ``phi`` (green) and the
-    robust controller with ``phi`` (blue) from one initial state.
-
-    ``design`` is an :class:`ssmc.book.construction.LinearManifoldDesign`; ``classical``, ``smc`` and
-    ``robust`` are trajectories.
-    """
+    """Figure 1: (a) a classical linear manifold (``design``) piercing ``D`` and the unit control
+    sliding through ``D``; (b) the safe sliding manifold with SMC without ``phi`` (green) and the
+    robust controller with ``phi`` (blue) from one initial state."""
     fig, (a, b) = new_figure(1, 2, figsize=(8.6, 4.4))
     h = scene(a, example, bounds, k)
     draw_line(a, design.c, bounds)
@@ -330,21 +318,6 @@ def figure1(example, design, classical, smc, robust, bounds=((-0.5, 4.0), (-2.0,
     b.set_title("(b) safe sliding manifold")
     legend_below(b, h)
     return fig
-
-
-def fig1(example=None, **kw):
-    """Figure 1 with its default simulations (:func:`ssmc.book.construction.figure1_runs`)."""
-    from .. import construction as analysis
-
-    runs = analysis.figure1_runs(example, **kw)
-    ex = _example2() if example is None else example
-    return figure1(ex, runs["design"], runs["classical"], runs["smc"], runs["robust"])
-
-
-def _example2():
-    from ... import examples
-
-    return examples.get("example2")
 
 
 # --------------------------------------------------------------------------- Figure 2
@@ -477,21 +450,16 @@ def g0_figure(example, singular, bounds=((0.95, 1.5), (-1.05, 1.05)), k=700):
 
 
 # --------------------------------------------------------------------------- chapter 5: time plots
-def _mark_tf(ax, tf, label=True):
+def _mark_tf(ax, tf):
     ln = ax.axvline(tf, color="0.35", ls="--", lw=0.9, zorder=0.5)
     _tag(ln, "tf")
     return ln
 
 
 def lemma1_figure(runs, nominal=None, bands=None, gain=True):
-    """Lemma 1 and Theorem 1 for several initial states (one column each).
-
-    Rows: ``sigma`` (blue) and ``phi`` (grey dashed); ``|sigma - phi|`` (log scale); ``W0``
-    (robust blue, nominal red when given); and, if ``gain``, the gain ``k(t)`` of Lemma 1.
-    ``t_f`` is the vertical dashed line.  ``runs`` is a list of ``(x0, trajectory)``;
-    ``nominal`` a list of trajectories or ``None``; ``bands`` a list of Euler bands
-    (:func:`ssmc.metrics.euler_band`), drawn grey in the second row.
-    """
+    """Lemma 1 and Theorem 1 along ``runs`` (``[(x0, trajectory)]``, one column each): ``sigma``
+    and ``phi``; ``|sigma - phi|`` (log scale, with the Euler ``bands``); ``W0`` (robust, and the
+    ``nominal`` trajectories); and, if ``gain``, Lemma 1's gain ``k(t)``; ``t_f`` dashed."""
     ncol = len(runs)
     nrow = 4 if gain else 3
     fig, axes = new_figure(nrow, ncol, figsize=(2.9 * ncol, 2.2 * nrow), sharex="col")
@@ -538,12 +506,8 @@ def lemma1_figure(runs, nominal=None, bands=None, gain=True):
 
 
 def beta_figure(example, scans, runs, bounds=((0.5, 4.0), (-2.0, 2.0)), k=500):
-    """(a) reaching-phase barrier margin against ``beta`` (one curve per ``x0``, the paper's
-    ``beta`` marked); (b) robust trajectories from one ``x0`` for a few ``beta`` over ``[0, t_f]``.
-
-    ``scans``: list of ``(x0, design)`` with ``design`` an :class:`ssmc.design.TransientDesign`;
-    ``runs``: list of ``(beta, trajectory)``.
-    """
+    """(a) the reaching-phase margin against ``beta`` (``scans``: ``[(x0, TransientDesign)]``, the
+    paper's ``beta`` marked); (b) the reaching phases of ``runs`` (``[(beta, trajectory)]``)."""
     fig, (a, b) = new_figure(1, 2, figsize=(8.8, 4.2))
     # one qualitative palette (tab10), skipping the colours the book reserves (nominal red, SMC
     # green, D yellow), split in two disjoint halves: colour and marker mean x0 in (a), beta in (b)
