@@ -1,33 +1,16 @@
 """The studies behind the chapters on the construction (chapters 2-5).
 
-What the chapters on the problem, ``W0``, the safe manifold and the transient compute beyond one
-call of the library:
+What the chapters on the problem, ``W0``, the safe manifold and the transient need beyond the
+library's public API and their own visible cells, and the layout of their tables:
 
-* :func:`linear_sliding_manifold` -- a *classical* linear sliding manifold ``c1 x1 + x2 = 0``
-  designed by eigenvalue placement (python-control) on the regular form of the linearisation,
-  wrapped as a :class:`~ssmc.manifold.SafeManifold` so that :func:`ssmc.simulation.simulate` runs
-  the unit control on it (Figure 1a), and :func:`figure1_runs`;
-* :func:`manifold_branches` and :func:`eta_window` -- the pieces of ``{sigma = 0}`` inside ``X``
-  and the range of ``eta`` for which ``F = {W0 > -eta}`` would separate them;
-* :func:`connectivity_cells` -- the grid test of Assumption 2 with the cells of every component;
-* :func:`F_visits` -- when, where and how deep a trajectory enters ``F``;
-* :func:`item4_along` -- Assumption 1, item 4, along a nominal run;
-* :func:`beta_runs`, :func:`phi_rows`, :func:`unknown_initial_condition` -- the transient ``phi``.
-
-The chapters' studies, one per section, return a :class:`Study` (what the cell prints, the
-tables it displays and the values the prose cites, for :func:`ssmc.book.glue_all`) or, where a
-section only glues, the dict of glued values:
-
-* chapter 2: :func:`bounds_study`, :func:`unsafe_set_numbers`, :func:`linear_design_study`,
-  :func:`figure1_study`;
-* chapter 3: :func:`energy_formulas`, :func:`constants_numbers` (with :data:`ENERGY_CHECK_IDS`),
-  :func:`sets_numbers`, :func:`cbf_conditions_table`, :func:`assumption1_table`,
-  :func:`item4_study`;
-* chapter 4: :func:`paper_sigma`, :func:`branches_numbers`, :func:`eta_study`,
-  :func:`connectivity_report`, :func:`eta_window_report`, :func:`F_visits_study`,
-  :func:`connectivity_table`, :func:`g0_report`;
-* chapter 5: :func:`designed_transients`, :func:`phi_design_study`, :func:`lemma1_study`,
-  :func:`beta_study`, :func:`unknown_ic_study`.
+* chapter 2: :func:`linearization` and :func:`linear_sliding_manifold`, a *classical* linear
+  sliding manifold placed by python-control on the regular form and wrapped as a
+  :class:`~ssmc.manifold.SafeManifold` (Figure 1a); :func:`figure1_runs` and :func:`figure1_study`;
+* chapter 3: :func:`constants_numbers` and the tables of the checks, the CBF conditions,
+  Assumption 1 and item 4;
+* chapter 4: :func:`manifold_branches` (the curves of ``{sigma = 0}`` in ``X``),
+  :func:`eta_window`, :func:`unsafe_branch_outside_F`, :func:`F_visits_by_phase` and tables;
+* chapter 5: :func:`phi_rows`, :func:`band_ratio` and the tables of ``phi``, Lemma 1 and ``beta``.
 
 Nothing here draws; :mod:`ssmc.book.plots.construction_figures` draws what these return.
 """
@@ -39,13 +22,12 @@ from dataclasses import dataclass, field
 import numpy as np
 import sympy as sp
 
-from .. import manifold_checks, metrics, tables, zero_set
+from .. import manifold_checks, metrics, tables
 from ..tables import fmt_point
 from ..energy import EnergyFunction
 from ..manifold import SafeManifold
 from ..systems import UncertainSystem
-from ..transient import TrigTransient
-from . import Table, captured, markdown
+from . import Table
 
 #: The weight of the barrier in the "classical" energy of Figure 1a.  The classical design knows
 #: nothing about ``D``; ``EnergyFunction`` needs a positive ``lambda``, so the barrier is kept
@@ -63,13 +45,8 @@ def linearization(system: UncertainSystem):
 
 @dataclass
 class LinearManifoldDesign:
-    """A linear sliding manifold ``sigma = c . x = 0`` designed by eigenvalue placement.
-
-    ``A, B`` is the linearisation at the origin; in regular form the first ``n - 1`` states obey
-    ``x1' = A11 x1 + A12 x_n`` and ``x_n`` acts as their input.  Placing the eigenvalues of
-    ``A11 - A12 K`` at ``poles`` gives ``c = (K, 1)``: on ``sigma = 0``, ``x_n = -K x1`` and the
-    reduced dynamics is ``x1' = (A11 - A12 K) x1``.
-    """
+    """A linear sliding manifold ``sigma = c . x = 0``, ``c = (K, 1)``, where ``K`` places the
+    eigenvalues of the reduced dynamics ``x1' = (A11 - A12 K) x1`` at ``poles``."""
 
     poles: np.ndarray
     K: np.ndarray
@@ -81,21 +58,16 @@ class LinearManifoldDesign:
     manifold: SafeManifold
     chord: dict = field(default_factory=dict)
 
-    def sigma(self, points):
-        """``c . x`` at points (..., n)."""
-        return np.asarray(points, dtype=float) @ self.c
-
 
 def _line_chord(unsafe, c, samples=20001):
-    """The segment of ``{c . x = 0}`` (2-D) inside ``D``: entry, exit, length and deepest point."""
+    """The segment of ``{c . x = 0}`` (2-D) inside ``D``: entry, exit and length."""
     b = unsafe.region.bounds_float()
     x1 = np.linspace(b[0, 0], b[0, 1], samples)
     pts = np.column_stack([x1, -c[0] * x1 / c[1]])
     lev = unsafe.level_value(pts)
     inside = np.flatnonzero(lev < 0)
     if len(inside) == 0:
-        return {"pierces": False, "length": 0.0, "entry": None, "exit": None, "deepest": None,
-                "min_level": float(np.min(lev[np.isfinite(lev)])) if np.any(np.isfinite(lev)) else None}
+        return {"pierces": False, "length": 0.0, "entry": None, "exit": None}
 
     def refine(i_out, i_in):
         lo, hi = x1[i_out], x1[i_in]          # lo outside, hi inside
@@ -110,43 +82,7 @@ def _line_chord(unsafe, c, samples=20001):
         return np.array([m, -c[0] * m / c[1]])
     entry = refine(inside[0] - 1, inside[0])
     exit_ = refine(inside[-1] + 1, inside[-1])
-    j = inside[int(np.argmin(lev[inside]))]
-    return {"pierces": True, "length": float(np.linalg.norm(exit_ - entry)), "entry": entry, "exit": exit_,
-            "deepest": pts[j], "min_level": float(lev[j])}
-
-
-def piercing_pole_range(unsafe, count=4000):
-    """Poles ``p`` for which the line ``x2 = p x1`` (2-D, through the origin) crosses ``D``.
-
-    A line through the origin meets ``D`` iff its slope lies between the smallest and largest
-    slope ``x2/x1`` over ``dD`` (``D`` lies in ``x1 > 0``).  The classical design of
-    :func:`linear_sliding_manifold` with one pole ``p`` gives exactly the line ``x2 = p x1``, so
-    this is the range of poles whose manifold pierces ``D``; only ``p < 0`` is a stable design.
-    Returns ``(slope_min, slope_max)``.
-    """
-    pts = unsafe.boundary_points(count)
-    if np.any(pts[:, 0] <= 0):
-        raise ValueError("D: expected D in the half-plane x1 > 0")
-    slopes = pts[:, 1] / pts[:, 0]
-    return float(slopes.min()), float(slopes.max())
-
-
-def regular_form_gain(A, poles, method="place"):
-    """The gain ``K`` that places the eigenvalues of ``A11 - A12 K`` at ``poles``.
-
-    ``A11 = A[:-1, :-1]`` and ``A12 = A[:-1, -1:]`` are the blocks of the regular form (the last
-    state acts as the input of the others); ``method`` is ``"place"`` (``control.place``) or
-    ``"acker"`` (``control.acker``).  Returns ``K`` as a 2-D array.
-    """
-    import control
-
-    A = np.asarray(A, dtype=float)
-    A11, A12 = A[:-1, :-1], A[:-1, -1:]
-    if method == "place":
-        return np.atleast_2d(control.place(A11, A12, poles))
-    if method == "acker":
-        return np.atleast_2d(control.acker(A11, A12, poles))
-    raise ValueError(f"method: expected 'place' or 'acker', got {method!r}")
+    return {"pierces": True, "length": float(np.linalg.norm(exit_ - entry)), "entry": entry, "exit": exit_}
 
 
 def linear_sliding_manifold(example, poles, method="place"):
@@ -172,8 +108,12 @@ def linear_sliding_manifold(example, poles, method="place"):
         raise ValueError(f"poles: expected {n - 1} eigenvalues for the sliding dynamics, got {len(poles)}")
     if np.any(poles >= 0):
         raise ValueError(f"poles: the sliding dynamics must be stable, got {poles.tolist()}")
+    if method not in ("place", "acker"):
+        raise ValueError(f"method: expected 'place' or 'acker', got {method!r}")
+    import control
+
     A11, A12 = A[:-1, :-1], A[:-1, -1:]
-    K = regular_form_gain(A, poles, method)
+    K = np.atleast_2d(getattr(control, method)(A11, A12, poles))
     reduced = np.linalg.eigvals(A11 - A12 @ K)
     c = np.r_[K.ravel(), 1.0]
     xs = sp.Matrix(system.states)
@@ -186,35 +126,20 @@ def linear_sliding_manifold(example, poles, method="place"):
                                 V=sp.expand(V), manifold=manifold, chord=chord)
 
 
-#: The defaults of Figure 1: the sliding pole of the classical design and the two initial states.
-FIGURE1_DEFAULTS = {"pole": -0.25, "x0_classical": (3.5, 1.5), "x0_safe": (2.0, 1.0), "horizon": 15.0}
-
-
-def figure1_runs(example=None, pole=None, x0_classical=None, x0_safe=None, horizon=None, record_every=10):
-    """The three simulations of Figure 1 (Example 2's system, the paper's ``q``).
-
-    (a) unit SMC on the classical linear manifold placed at ``pole`` from ``x0_classical``;
-    (b) SMC without ``phi`` and the robust controller with the example's ``phi``, both on the
-    safe manifold, from ``x0_safe``.  Defaults: :data:`FIGURE1_DEFAULTS`.  Returns a dict with
-    the design, the three trajectories and the parameters used.
-    """
-    from .. import examples
+def figure1_runs(ex, pole=-0.25, x0_classical=(3.5, 1.5), x0_safe=(2.0, 1.0), horizon=15.0, record_every=10):
+    """The three simulations of Figure 1: (a) unit SMC on the classical linear manifold placed at
+    ``pole`` from ``x0_classical``; (b) SMC without ``phi`` and the robust controller with the
+    example's ``phi``, on the safe manifold from ``x0_safe``."""
     from ..control import RobustController, UnitSMC
     from ..simulation import simulate
 
-    ex = examples.get("example2") if example is None else example
-    d = FIGURE1_DEFAULTS
-    pole = d["pole"] if pole is None else pole
-    xa = d["x0_classical"] if x0_classical is None else tuple(x0_classical)
-    xb = d["x0_safe"] if x0_safe is None else tuple(x0_safe)
-    hz = d["horizon"] if horizon is None else horizon
+    kw = {"record_every": record_every, "step_check": False}
     design = linear_sliding_manifold(ex, [pole])
-    classical = simulate(design.manifold, UnitSMC(ex.q, gamma=ex.gamma), xa, hz, record_every=record_every, step_check=False)
-    smc = simulate(ex.manifold, UnitSMC(ex.q, gamma=ex.gamma), xb, hz, record_every=record_every, step_check=False)
-    phi = ex.default_transient(xb)
-    robust = simulate(ex.manifold, RobustController(phi, ex.q, gamma=ex.gamma), xb, hz, record_every=record_every, step_check=False)
-    return {"design": design, "classical": classical, "smc": smc, "robust": robust, "phi": phi,
-            "pole": pole, "x0_classical": xa, "x0_safe": xb, "horizon": hz}
+    phi = ex.default_transient(x0_safe)
+    return {"design": design, "phi": phi, "pole": pole, "horizon": horizon,
+            "classical": simulate(design.manifold, UnitSMC(ex.q, gamma=ex.gamma), x0_classical, horizon, **kw),
+            "smc": simulate(ex.manifold, UnitSMC(ex.q, gamma=ex.gamma), x0_safe, horizon, **kw),
+            "robust": simulate(ex.manifold, RobustController(phi, ex.q, gamma=ex.gamma), x0_safe, horizon, **kw)}
 
 
 @dataclass
@@ -236,10 +161,6 @@ class Branch:
     in_F: np.ndarray
     g0: np.ndarray
     manifold: object = field(default=None, repr=False, compare=False)
-
-    @property
-    def W0_range(self):
-        return float(self.W0.min()), float(self.W0.max())
 
     def length(self, mask=None):
         """Arc length of the polyline, or of its segments whose two ends both satisfy ``mask``."""
@@ -363,27 +284,10 @@ def unsafe_branch_outside_F(manifold: SafeManifold, branches=None):
     return arcs
 
 
-def connectivity_cells(manifold: SafeManifold, bounds=None, k=None):
-    """:func:`ssmc.manifold_checks.connectivity` plus what is needed to draw its cells.
-
-    Adds ``cells`` (per component, the cell centres; the same as ``points``) and
-    ``cell_size`` (the grid spacing along each axis).
-    """
-    result = manifold_checks.connectivity(manifold, bounds=bounds, k=k)
-    b = np.asarray(result["bounds"], dtype=float)
-    result["cells"] = result["points"]
-    result["cell_size"] = ((b[:, 1] - b[:, 0]) / (result["grid"] - 1)).tolist()
-    return result
-
-
 def F_visits(manifold: SafeManifold, trajectory, tf=None):
-    """The time intervals a recorded trajectory spends in ``F``.
-
-    For each visit: start and end time, duration (from the recorded samples), the largest
-    ``W0 + eta`` reached (how deep into ``F``; ``eta = 0`` for ``F = D0``), the state there, the
-    phase (``"reaching"`` if it starts before ``tf``, else ``"sliding"``) and the smallest signed
-    distance to ``dD`` during the visit.
-    """
+    """The visits of a recorded trajectory to ``F``: start, end, duration, the largest ``W0 + eta``
+    (how deep; ``eta = 0`` for ``F = D0``) and the state there, the phase (``"reaching"`` if
+    it starts before ``tf``, else ``"sliding"``) and the smallest signed distance to ``dD``."""
     t = np.asarray(trajectory.t)
     x = np.asarray(trajectory.x)
     tf = trajectory.summary.tf if tf is None else tf
@@ -425,47 +329,9 @@ def run_rows(items, unsafe):
     return rows
 
 
-def item4_along(energy, trajectory, exclude_radius=1e-3, gamma=2.0):
-    """Assumption 1, item 4, along a recorded *nominal* run, two ways.
-
-    * ``formula``: :meth:`EnergyFunction.assumption1`'s check along the samples (the identity
-      ``dW0/dt = -sqrt(a^2 + gamma b^4)`` where ``b != 0``, and ``a`` where ``b`` changes sign,
-      i.e. where the nominal motion slides on ``{b = 0}``);
-    * ``observed``: the largest increase of ``W0`` between consecutive samples that are both
-      outside ``D0`` and away from the origin, with the time and state where it happens, and
-      ``a = grad W0 . f`` there.
-
-    A rise with ``a > 0`` at its place is a genuine failure of item 4 (the run chatters across
-    ``{b = 0}`` where ``a > 0``); a tiny rise with ``a < 0`` is a ripple of the Euler step.
-    """
-    x = np.asarray(trajectory.x)
-    t = np.asarray(trajectory.t)
-    W = np.asarray(trajectory.W0)
-    inD0 = energy.region.contains(x) & (W > 0)
-    near0 = np.linalg.norm(x, axis=1) <= exclude_radius
-    ok = ~inD0[:-1] & ~inD0[1:] & ~near0[:-1] & ~near0[1:]
-    d = np.diff(W)
-    d = np.where(ok, d, -np.inf)
-    i = int(np.argmax(d))
-    item = energy.assumption1(trajectory=x, gamma=gamma)["4"]
-    a_f = energy.grad.map(lambda G: G * energy.system.f)
-    from ..symbolic import SplitFunction
-
-    a_at = float(SplitFunction(a_f, energy.states, energy.region)(x[i]).reshape(-1)[0])
-    return {"formula_max_W0dot": item.get("max_W0dot_along_trajectory"), "formula_holds": item["holds"],
-            "observed_max_rise": float(d[i]), "observed_t": float(t[i]), "observed_x": x[i],
-            "a_there": a_at, "observed_holds": bool(d[i] <= 0), "entered_D0": bool(inD0.any()),
-            "entered_D": trajectory.summary.entered_unsafe}
-
-
 def F_visits_by_phase(manifold: SafeManifold, trajectory, tf=None):
-    """:func:`F_visits` aggregated per phase: count, total time, deepest point, closest approach to ``dD``.
-
-    Returns one dict per phase that has visits (``"reaching"`` before ``t_f``, ``"sliding"``
-    after), with ``visits``, ``first``/``last`` start times, ``total_time``, ``max_depth``, the
-    state at the deepest visit ``x_at_max`` and ``min_margin`` (smallest signed distance to
-    ``dD`` while in ``F``).
-    """
+    """:func:`F_visits` per phase that has visits: their number, ``first`` and ``last`` times,
+    ``total_time``, the deepest (``max_depth`` at ``x_at_max``) and ``min_margin``."""
     visits = F_visits(manifold, trajectory, tf)
     out = []
     for phase in ("reaching", "sliding"):
@@ -479,29 +345,6 @@ def F_visits_by_phase(manifold: SafeManifold, trajectory, tf=None):
     return out
 
 
-def beta_runs(example, x0, betas, alpha=None, q=None):
-    """Robust runs over the reaching phase with ``phi = alpha + alpha cos t + beta sin t``.
-
-    ``alpha`` defaults to ``sigma(x0)/2`` (so P.2 holds).  Each run lasts ``t_f + 1``.  Returns
-    ``[(beta, trajectory, margin_on_[0, t_f])]``.  The scan over ``beta`` itself is
-    :func:`ssmc.design.auto_transient` (its ``scanned`` array).
-    """
-    from ..control import RobustController
-    from ..simulation import simulate
-
-    s0 = float(example.manifold.sigma_at(x0)[0])
-    alpha = s0 / 2 if alpha is None else float(alpha)
-    q = example.q if q is None else q
-    unsafe = example.energy.cbf.unsafe
-    out = []
-    for beta in np.asarray(betas, dtype=float):
-        phi = TrigTransient.paper_family(alpha, float(beta))
-        tr = simulate(example.manifold, RobustController(phi, q), x0, phi.tf + 1.0, check_phi=False, step_check=False)
-        reach = tr.t <= phi.tf
-        out.append((float(beta), tr, float(metrics.min_margin(unsafe, tr.x[reach])[0])))
-    return out
-
-
 def paper_family_tf(alpha, beta):
     """Closed form of the first zero of ``alpha + alpha cos t + beta sin t``.
 
@@ -511,28 +354,6 @@ def paper_family_tf(alpha, beta):
     if beta != 0 and alpha / beta < 0:
         return 2 * math.atan(-alpha / beta)
     return math.pi
-
-
-def unknown_initial_condition(example, x0, phi, trajectory):
-    """The remark on ``phi(0) != sigma(0)``: the reaching time bound ``T`` and what happened.
-
-    ``T_paper = ||sigma(0) - phi(0)|| / (q sqrt(2) sqrt(lambda_min(g0 g0^T)))`` as printed,
-    ``T_comparison = ||sigma(0) - phi(0)|| / (q sqrt(lambda_min))`` from the comparison lemma on
-    ``dV/dt <= -q sqrt(2 lambda_min) sqrt(V)``, ``V = ||sigma - phi||^2 / 2``; ``g0`` at ``x0``.
-    The observed time is the trajectory's ``reach_time``.
-    """
-    s0 = example.manifold.sigma_at(x0)
-    p0 = phi(0.0)
-    e0 = float(np.linalg.norm(s0 - p0))
-    g0 = np.atleast_2d(example.manifold.numeric("g0")(np.asarray(x0, dtype=float)).reshape(
-        example.system.m, example.system.m))
-    lmin = float(np.linalg.eigvalsh(g0 @ g0.T).min())
-    q = example.q
-    return {"sigma0": s0.tolist(), "phi0": p0.tolist(), "mismatch": e0, "g0": g0.tolist(), "lambda_min": lmin,
-            "T_paper": e0 / (q * math.sqrt(2) * math.sqrt(lmin)), "T_comparison": e0 / (q * math.sqrt(lmin)),
-            "reach_time": trajectory.summary.reach_time, "tf": phi.tf,
-            "entered_unsafe": trajectory.summary.entered_unsafe,
-            "min_margin": trajectory.summary.min_barrier_margin}
 
 
 def band_ratio(manifold: SafeManifold, trajectory, after=None, band_factor=4.0):
@@ -574,17 +395,10 @@ def phi_rows(example, transients=None):
 # --------------------------------------------------------------------------- the chapters' studies
 @dataclass
 class Study:
-    """What one section of a chapter computes, ready to show and to glue.
-
-    ``glued`` maps every glue name the prose cites to its value, exactly as it is glued (rounded
-    with :func:`ssmc.tables.sig` where the chapter rounds); ``glue_all(study.glued)`` glues them
-    (:func:`ssmc.book.glue_all`).  ``report`` is the text the cell prints (``""`` if none),
-    ``shown`` the objects it displays in order (Markdown tables, Math), and ``data`` the objects
-    that later cells or a figure reuse (trajectories, branches, ...).
-    """
+    """What a section computes: ``glued`` (name -> value, for :func:`ssmc.book.glue_all`), the
+    tables it displays (``shown``) and what later cells reuse (``data``)."""
 
     glued: dict = field(default_factory=dict)
-    report: str = ""
     shown: tuple = ()
     data: dict = field(default_factory=dict)
 
@@ -599,64 +413,7 @@ def fixed4(x):
     return fmt_point(x, ".4f")
 
 
-def _sigma0(manifold, x0):
-    """``sigma(x0)`` of a scalar sliding variable, as a float."""
-    return float(manifold.sigma_at(x0)[0])
-
-
 # ---- chapter 2: problem and preliminaries
-def bounds_study(example, period, samples=2001):
-    """The bounds (eq-bounds) of the uncertainty over one period of ``t``, at the origin.
-
-    The disturbance of the paper's 2-D system does not depend on the state, so the check of
-    :meth:`~ssmc.systems.UncertainSystem.check_bounds` at one state over ``samples`` times of
-    ``[0, period]`` covers all ``(t, x)``.  ``report``: one line per bound (holds, and its
-    numbers to 4 significant digits); glued: ``rho``, ``eps``, ``mu``.
-    """
-    system = example.system
-    bounds = system.check_bounds(np.zeros((1, len(system.states))), np.linspace(0.0, period, samples))
-    lines = []
-    for name, item in bounds.items():
-        values = ", ".join(f"{k}={v:.4g}" for k, v in item.items() if k != "holds")
-        lines.append(f"{name:18s} holds={item['holds']}  {values}")
-    return Study(glued={"rho": float(system.rho), "eps": system.eps, "mu": system.mu},
-                 report="\n".join(lines), data={"bounds": bounds})
-
-
-def unsafe_set_numbers(unsafe, count=4000):
-    """Where the 2-D unsafe set ``D`` sits: glued ``D_c1``, ``D_c2`` (the minimiser of its level
-    function ``h``, rounded to 6 decimals) and ``D_half`` (the largest ``|x2|`` on ``dD`` over
-    ``count`` boundary points)."""
-    centre = np.round(unsafe.center, 6) + 0.0          # + 0.0 turns a -0.0 into 0.0
-    half = np.abs(unsafe.boundary_points(count)[:, 1]).max()
-    return {"D_c1": centre[0], "D_c2": centre[1], "D_half": half}
-
-
-def linear_design_study(example, pole):
-    """The classical design of Figure 1a: the linearisation and the gain that places ``pole``.
-
-    ``report`` prints ``A``, ``B`` (:func:`linearization`) and ``K`` (:func:`regular_form_gain`);
-    glued: ``pole``, ``K`` and ``slope_lo``, the lower end of :func:`piercing_pole_range` (the
-    stable poles in ``(slope_lo, 0)`` give a line that crosses ``D``).
-    """
-    A, B = linearization(example.system)
-    K = regular_form_gain(A, [pole])
-    slope_lo, slope_hi = piercing_pole_range(example.energy.cbf.unsafe)
-    report = (f"A = {A.tolist()}   B = {B.ravel().tolist()}\n"
-              f"K = place(A11, A12, [pole]) = {K.ravel().tolist()}")
-    return Study(glued={"pole": pole, "K": K[0, 0], "slope_lo": slope_lo},
-                 report=report, data={"A": A, "B": B, "K": K, "slope_hi": slope_hi})
-
-
-#: The columns of the table of Figure 1's runs (:func:`figure1_study`).
-RUN_COLUMNS = [("label", "run"), ("x0", "$x_0$"), ("entered", "enters $\\mathcal{D}$"),
-               ("first_unsafe_time", "first time in $\\mathcal{D}$ [s]"),
-               ("time_in_D", "time in $\\mathcal{D}$ [s]"), ("min_margin", "min. margin"),
-               ("reach_time", "reaching time [s]"), ("final_norm", "$\\lVert x(t_{end}) \\rVert$")]
-RUN_FORMATS = {"entered": yes_no, "first_unsafe_time": ".4f", "time_in_D": ".3f", "min_margin": ".4f",
-               "reach_time": ".4f", "final_norm": ".4f", "x0": tables.fmt_x0}
-
-
 def figure1_study(runs, unsafe):
     """The three runs of Figure 1 (:func:`figure1_runs`) with respect to ``D``.
 
@@ -674,34 +431,19 @@ def figure1_study(runs, unsafe):
     glued = {"chord_len": ch["length"], "chord_in1": ch["entry"][0], "chord_out1": ch["exit"][0],
              "a_reach": a["reach_time"], "a_enter": a["first_unsafe_time"], "a_time": a["time_in_D"],
              "a_depth": -a["min_margin"], "b_enter": b["first_unsafe_time"], "b_depth": -b["min_margin"],
-             "b_time": b["time_in_D"], "b_end1": b["final_state"][0], "b_end2": b["final_state"][1],
+             "b_end1": b["final_state"][0], "b_end2": b["final_state"][1],
              "b_entered": "yes" if b["entered"] else "no",
              "c_margin": c["min_margin"], "c_final": c["final_norm"]}
-    glued = {k: v for k, v in glued.items()}
     glued["horizon"] = runs["horizon"]
-    table = Table(rows, RUN_COLUMNS, RUN_FORMATS, key="shown_figure1_runs")
+    table = Table(rows, [("label", "run"), ("x0", "$x_0$"), ("entered", "enters $\\mathcal{D}$"),
+                         ("first_unsafe_time", "first time in $\\mathcal{D}$ [s]"),
+                         ("time_in_D", "time in $\\mathcal{D}$ [s]"), ("min_margin", "min. margin"),
+                         ("reach_time", "reaching time [s]"), ("final_norm", "$\\lVert x(t_{end}) \\rVert$")],
+                  {"entered": yes_no, "x0": tables.fmt_x0}, key="shown_figure1_runs")
     return Study(glued=glued, shown=(table,), data={"rows": rows})
 
 
 # ---- chapter 3: from a CLF and a CBF to W0
-def energy_formulas(energy, outer_gradient=True):
-    """LaTeX of ``W0`` on both pieces (in ``X`` and outside) and of its gradient.
-
-    Returns the equations in the order the chapter shows them: ``W0`` in ``X``, ``W0`` outside,
-    then for each state ``dW0/dx_i`` in ``X`` (and outside, with ``outer_gradient``).
-    """
-    n = len(energy.states)
-    inside, outside = r"\big|_{\mathcal{X}}", r"\big|_{\mathbb{R}^" + str(n) + r" \setminus \mathcal{X}}"
-    out = [r"W_0(x)" + inside + " = " + sp.latex(energy.split.inner),
-           r"W_0(x)" + outside + " = " + sp.latex(energy.split.outer)]
-    for i in range(n):
-        d = rf"\frac{{\partial W_0}}{{\partial x_{i + 1}}}"
-        out.append(d + inside + " = " + sp.latex(energy.grad.inner[i]))
-        if outer_gradient:
-            out.append(d + outside + " = " + sp.latex(energy.grad.outer[i]))
-    return out
-
-
 #: The rows of the reproduction table (:func:`ssmc.paper.check_rows`) on the construction of W0.
 ENERGY_CHECK_IDS = ["ex2.c1", "ex2.c2", "ex2.c3", "ex2.c4", "ex2.kappa", "ex2.lambda",
                     "ex3.c1", "ex3.c2", "ex3.c3", "ex3.c4", "ex3.c4_origin", "ex3.kappa",
@@ -722,8 +464,8 @@ def constants_numbers(ex2, ex3, checks):
     """
     glued = {}
     k2, k3 = ex2.energy.constants(), ex3.energy.constants()
-    for name, k in (("k2", k2), ("k3", k3)):
-        for c in ("c1", "c2", "c3", "c4", "lam_bound", "kappa"):
+    for name, k, cs in (("k2", k2, ("c1", "c2", "c3", "c4")), ("k3", k3, ("c1", "c4"))):
+        for c in cs + ("lam_bound", "kappa"):
             glued[f"{name}_{c}"] = getattr(k, c)
     i1 = ex3.energy.assumption1()["1"]
     eps = k3.eps
@@ -741,10 +483,8 @@ def constants_numbers(ex2, ex3, checks):
 
 
 def check_verdicts(checks, ids, key="shown_check_verdicts"):
-    """A short table of the check rows ``ids`` (``checks``: id -> row): id, the paper's value as
-    printed (:func:`ssmc.paper.paper_shown`), the computed one (a number's digits chosen by the
-    digits study) and the verdict in words (:func:`ssmc.paper.verdict`: a reconstruction
-    "reproduces", never "agrees"; the negative word in bold)."""
+    """The check rows ``ids`` (``checks``: id -> row): the paper's value as printed, the computed
+    one and the verdict in words (:func:`ssmc.paper.verdict`; the negative word in bold)."""
     from .. import paper
 
     def computed(v):
@@ -759,49 +499,9 @@ def check_verdicts(checks, ids, key="shown_check_verdicts"):
     return Table(rows, [("id", "row"), ("paper", "paper"), ("computed", "computed"), ("verdict", "verdict")], key=key)
 
 
-def sets_numbers(example):
-    """The numbers behind the sets ``U``, ``D0``, ``D`` of Assumption 1 (items 1-3).
-
-    Glued: ``W0_origin`` (item 2), ``W0_dX_max`` (item 3), ``W0_dD_min`` (item 1; sampled or
-    closed form, ``W0_dD_source`` says which) and ``W0_dD_bound`` (the closed-form bound
-    ``c1 c4 + kappa``), from :meth:`EnergyFunction.assumption1`, and ``U_level = lambda eps - kappa``: outside ``X``,
-    ``U`` is the sublevel set ``V <= U_level``; and the numbers of :func:`start_outside_U_numbers`.
-    """
-    e = example.energy
-    items = e.assumption1()
-    return {"W0_origin": items["2"]["W0_at_origin"], "W0_dX_max": items["3"]["max_W0_on_dX"],
-            "W0_dD_min": items["1"]["min_W0_on_dD"],
-            "W0_dD_source": items["1"]["min_W0_on_dD_source"],
-            "W0_dD_bound": items["1"]["min_W0_on_dD_closed_form"],
-            "U_level": float(e.lam * e.cbf.eps - e.kappa), **start_outside_U_numbers(example)}
-
-
-def start_outside_U_numbers(example):
-    """Figure 4's start ``x0 = (3.5, 1.5)`` (the example's first initial condition) against the
-    sets of Assumption 1: the numbers of the check row ``ex2.W0_x0``
-    (:func:`ssmc.paper.start_outside_U`, the one computation behind both).
-
-    Glued: ``x0U_W0 = W0(x0)`` (positive: ``x0`` is outside ``U``); ``x0U_dD_min``, the smallest
-    ``W0`` over ``x0U_dD_samples`` points of ``dD``, and ``x0U_inD_W0``, ``W0`` at a point of ``D``
-    next to that minimiser (both below ``W0(x0)``: ``{W0 <= W0(x0)}`` meets ``D``).  Item 3,
-    ``W0 < 0`` on ``dX`` (``W0_dX_max`` of :func:`sets_numbers`), is what separates ``x0``'s set
-    ``R^n \\ (D0 u U)`` from ``[D0]``.
-    """
-    from .. import paper
-
-    s = paper.start_outside_U(example)
-    return {"x0U_W0": s["W0_x0"], "x0U_dD_min": s["dD_min"], "x0U_dD_samples": s["dD_samples"],
-            "x0U_inD_W0": s["inD_W0"]}
-
-
 def cbf_conditions_table(conditions, key="shown_cbf_conditions"):
-    """The three conditions of a CBF as a Markdown table, one row per ``name -> result`` of
-    ``conditions``.
-
-    A result is what :meth:`ControlBarrierFunction.check_conditions` returns: (i) ``B > 0`` on
-    the grid points of ``D``, (ii) ``grad B . f <= 0`` at the zeros of ``grad B . g`` off ``D``
-    (both divided by ``||grad B||``), (iii) ``B(0) <= 0``.
-    """
+    """The three conditions of a CBF, one row per ``name ->`` result of
+    :meth:`ControlBarrierFunction.check_conditions`."""
     rows = []
     for name, r in conditions.items():
         i, ii, iii = r["i_B_positive_on_D"], r["ii_LgB_zero_implies_LfB_nonpositive"], r["iii_sublevel_nonempty"]
@@ -813,17 +513,13 @@ def cbf_conditions_table(conditions, key="shown_cbf_conditions"):
         ("ii", "(ii) holds"), ("zeros", "zeros of $\\nabla\\mathcal{B}\\cdot g$ tested"),
         ("lf", "max $\\nabla\\mathcal{B}\\cdot f/\\|\\nabla\\mathcal{B}\\|$ there"),
         ("iii", "(iii) holds"), ("B0", "$\\mathcal{B}(0)$")],
-        {"i": yes_no, "ii": yes_no, "iii": yes_no, "min_B": ".3g", "lf": ".3g", "B0": ".6g"}, key=key)
+        {"i": yes_no, "ii": yes_no, "iii": yes_no}, key=key)
 
 
 def assumption1_table(items, key="shown_assumption1"):
-    """Assumption 1 item by item as a Markdown table, one row per item and ``name -> result``
-    of ``items`` (what :meth:`EnergyFunction.assumption1` returns).
-
-    Items 1-3 with their evidence (min ``W0`` on ``dD``, ``W0(0)``, max ``W0`` on ``dX``) and
-    item 4 *everywhere*: the largest ``a = grad W0 . f`` on ``{b = 0}`` off ``D0`` and a
-    counterexample where it is positive.
-    """
+    """Assumption 1 item by item, one row per item and ``name ->`` result of
+    :meth:`EnergyFunction.assumption1`, with the evidence (item 4 *everywhere*: the largest
+    ``a = grad W0 . f`` on ``{b = 0}`` off ``D0``, and a counterexample where it is positive)."""
     rows = []
     for name, a1 in items.items():
         item4 = a1["4"]
@@ -839,421 +535,76 @@ def assumption1_table(items, key="shown_assumption1"):
                     ("4 (everywhere)", item4["holds_everywhere"],
                      f"max a on b = 0, off D0: {item4['max_a_on_b_zero']:.4g}" + where)]
         rows += [{"example": name, "item": i, "holds": h, "evidence": e} for i, h, e in evidence]
-    return Table(rows, [("example", ""), ("item", "item"), ("holds", "holds"),
-                                                 ("evidence", "evidence")], {"holds": yes_no}, key=key)
+    return Table(rows, [("example", ""), ("item", "item"), ("holds", "holds"), ("evidence", "evidence")],
+                 {"holds": yes_no}, key=key)
 
 
-def item4_study(example):
-    """Assumption 1, item 4, along the nominal runs from the example's initial conditions.
-
-    Each run lasts the example's horizon and is recorded at every Euler step
-    (:func:`ssmc.book.example_runs.run`); :func:`item4_along` reads it two ways.  ``shown``: the
-    table (without whether the run enters ``D0`` or ``D``: for two of these runs that changes
-    with the Euler step, chapter 6's step study); glued ``rise{i}`` (largest one-step rise of ``W0``) and ``a{i}`` (``a`` there) for the
-    ``i``-th initial condition.
-    """
-    from .example_runs import run
-
-    along = [{"x0": x0, **item4_along(example.energy, run(example, x0, "nominal").trajectory)}
-             for x0 in example.initial_conditions]
-    table = Table(along, [
-        ("x0", "$x_0$"), ("formula_holds", "item 4 (package check)"),
-        ("observed_max_rise", "largest one-step rise of $W_0$"), ("observed_x", "at $x$"), ("a_there", "$a$ there")],
-        {"formula_holds": yes_no, "formula_max_W0dot": ".3g",
-         "observed_max_rise": ".4g", "observed_t": ".4f", "a_there": ".4g", "observed_x": fixed4,
-         "x0": tables.fmt_x0}, key="shown_item4_along")
-    glued = {}
-    for i, r in enumerate(along):
-        glued[f"rise{i}"] = r["observed_max_rise"]
-        glued[f"a{i}"] = r["a_there"]
-    return Study(glued=glued, shown=(table,), data={"rows": along})
+def item4_table(rows):
+    """Item 4 along the nominal runs (chapter 3): one row per ``x0`` with the package's check, the
+    largest one-step rise of ``W0`` off ``D0``, where, and ``a = grad W0 . f`` there."""
+    return Table(rows, [("x0", "$x_0$"), ("formula_holds", "item 4 (package check)"),
+                        ("observed_max_rise", "largest one-step rise of $W_0$"), ("observed_x", "at $x$"),
+                        ("a_there", "$a$ there")],
+                 {"formula_holds": yes_no, "observed_x": fixed4, "x0": tables.fmt_x0}, key="shown_item4_along")
 
 
 # ---- chapter 4: the safe sliding manifold
-def paper_sigma(example):
-    """The sliding variable of Example 2 as the paper prints it: ``(inner, outer)``.
-
-    ``sigma = x1 + 2 x2 - 2 lambda x2 exp(-h) / (x2^2 - 1)^2`` in ``X`` and ``x1 + 2 x2`` outside
-    (the paper's Example 2), with the example's ``h`` and ``lambda``.
-    """
-    x1, x2 = example.states
-    h, lam = example.notes["h"], example.energy.lam
-    return x1 + 2 * x2 - 2 * lam * x2 * sp.exp(-h) / (x2 ** 2 - 1) ** 2, x1 + 2 * x2
-
-
-def branches_numbers(branches):
-    """Glued ``n_branches`` (curves of ``{sigma = 0}`` in ``X``, :func:`manifold_branches`) and
-    ``inD_frac``, the percentage of the unsafe branches' length that lies in ``D``."""
-    unsafe_br = [b for b in branches if b.kind == "unsafe"]
-    inD_frac = sum(b.length(b.in_D) for b in unsafe_br) / sum(b.length() for b in unsafe_br)
-    return {"n_branches": len(branches), "inD_frac": 100 * inD_frac}
-
-
-def eta_study(example, corner=(2, -1)):
-    """``eta`` of ``F = {W0 > -eta}`` from the crossings of the outer line with ``dX``, step by step.
-
-    ``report``: each crossing with ``sigma_outer`` and ``W0`` there, and ``eta = -max W0``
-    (:meth:`SafeManifold.eta_from_crossings`).  Glued: ``eta``, ``W0_c1``, ``W0_c2`` (at the two
-    crossings), ``V_corner`` (``V`` at ``corner``, the crossing on the bottom edge) and
-    ``lam_eps = lambda eps`` (``W0 = V - lambda eps + kappa`` on ``dX``).
-    """
-    m, e = example.manifold, example.energy
-    info = m.eta_from_crossings()
-    lines = [f"crossing {fmt_point(p, '.4f')}:  sigma_outer = {_sigma0(m, p):+.1e},  W0 = {w:.6f}"
-             for p, w in zip(info["points"], info["W0"])]
-    lines.append(f"eta = -max W0 over the crossings = {info['eta']:.6f}")
-    glued = {"eta": info["eta"], "W0_c1": info["W0"][0], "W0_c2": info["W0"][1],
-             "V_corner": float(e.V.subs(dict(zip(example.states, corner)))),
-             "lam_eps": float(e.lam * e.cbf.eps)}
-    return Study(glued=glued, report="\n".join(lines), data={"info": info})
-
-
-def connectivity_report(con):
-    """What the grid test of Assumption 2 (:func:`connectivity_cells`) found.
-
-    ``report``: the grid, the components with their sizes and the box of each.  Glued:
-    ``n_comp`` and, for the components without the origin, their mean cell
-    (``small{i}_x1`` to 3 and ``small{i}_x2`` to 2 significant digits).
-    """
-    bx = np.asarray(con["bounds"])
-    lines = [f"grid {con['grid']}^2 on [{bx[0, 0]:.1f}, {bx[0, 1]:.1f}]^2, cell {con['cell_size'][0]:.4f}",
-             f"components: {con['components']}, sizes (cells): {con['sizes']}, "
-             f"origin in component {con['origin_component']}"]
-    for i, cells in enumerate(con["cells"], start=1):
-        lo, hi = cells.min(axis=0), cells.max(axis=0)
-        lines.append(f"  component {i}: x1 in [{lo[0]:.3f}, {hi[0]:.3f}], x2 in [{lo[1]:.3f}, {hi[1]:.3f}]")
-    glued = {"n_comp": con["components"]}
-    small = [c.mean(axis=0) for i, c in enumerate(con["cells"], start=1) if i != con["origin_component"]]
-    for i, c in enumerate(small):
-        glued[f"small{i}_x1"] = c[0]
-        glued[f"small{i}_x2"] = c[1]
-    return Study(glued=glued, report="\n".join(lines))
-
-
-def components_study(manifold, con):
-    """Assumption 2 from the traced curve (:func:`ssmc.zero_set.zero_set_arcs`), against the grid
-    test ``con`` (:func:`connectivity_cells`).
-
-    ``report``: each traced component (ends, length, whether it holds the origin) and the grid
-    test's count.  Glued: ``n_comp`` (traced), ``n_cells_comp`` (grid components), the ends of the
-    isolated arc (``arc_x1a``, ``arc_x2a``, ``arc_x1b``, ``arc_x2b``, lower end first) and the
-    maximum of ``a = grad W0 . f`` on it with the ``x2`` where it is attained (``arc_amax``,
-    ``arc_amax_x2``; :func:`ssmc.zero_set.spurious_arcs`, the value of row ``ex2.dW0_on_Ssf``).
-    """
-    arcs = zero_set.zero_set_arcs(manifold)
-    lines = [f"traced curve sigma = 0 outside F: {len(arcs)} components"]
-    for a in arcs:
-        lines.append(f"  {'origin' if a['contains_origin'] else 'isolated'}: {fmt_point(a['start'], '.4f')} to "
-                     f"{fmt_point(a['end'], '.4f')}, ends {'/'.join(a['ends'])}, length {a['length']:.4f}")
-    lines.append(f"grid-cell test ({con['grid']}^2 cells): {con['components']} components")
-    (iso,) = [a for a in zero_set.spurious_arcs(manifold) if a["in_X"]]
-    lo, hi = sorted([iso["start"], iso["end"]], key=lambda p: p[1])
-    glued = {"n_comp": len(arcs), "n_cells_comp": con["components"],
-             "arc_x1a": lo[0], "arc_x2a": lo[1],
-             "arc_x1b": hi[0], "arc_x2b": hi[1],
-             "arc_amax": iso["a_max"]["value"], "arc_amax_x2": iso["a_max"]["point"][1]}
-    return Study(glued=glued, report="\n".join(lines), data={"arcs": arcs, "isolated": iso})
-
-
-def eta_window_report(window, arcs):
-    """Why no level ``eta`` separates the branches: :func:`eta_window` and the arcs of
-    :func:`unsafe_branch_outside_F`, as text.
-
-    Glued: ``eta_lower``, ``eta_upper`` (the window, empty here) and, for the first arc,
-    ``arc_x1`` (its ``x1``) and ``arc_a``, ``arc_b`` (the ``x2`` of its ends).
-    """
-    win = window
-    lines = [f"safe branch:   sup W0 = {win['sup_W0_safe']:.6f} (approached at the corner (2, -1))",
-             f"unsafe branch: min W0 = {-win['eta_lower']:.6f} at {fmt_point(win['argmin_W0_unsafe'], '.4f')}",
-             f"F = {{W0 > -eta}} contains the unsafe branch iff eta > {win['eta_lower']:.6f}",
-             f"F misses the safe branch iff eta <= {win['eta_upper']:.6f}",
-             f"an eta doing both exists: {win['exists']}"]
-    # the arcs' ends are printed from the traced S_sf (components_study), not from these polylines
-    for a in arcs:
-        lines.append(f"arc of the unsafe branch outside F: min W0 + eta = {a['min_W0_plus_eta']:.4f}, "
-                     f"in D: {a['in_D']}")
-    glued = {"eta_lower": win["eta_lower"], "eta_upper": win["eta_upper"],
-             "arc_x1": arcs[0]["start"][0], "arc_a": arcs[0]["start"][1],
-             "arc_b": arcs[0]["end"][1]}
-    return Study(glued=glued, report="\n".join(lines))
-
-
-def F_visits_study(example, corner_x0=(3.5, 1.5)):
-    """The visits to ``F`` (and to ``X``) of the robust runs from the example's initial conditions.
-
-    Each run uses the example's transient and horizon and is recorded at every Euler step
-    (:func:`ssmc.book.example_runs.run`; the warning that P.2 fails for the paper's pair at
-    ``(3.5, 1.5)`` is recorded, not shown: chapter 5 prints it).  ``shown``: the table of
-    :func:`F_visits_by_phase` for ``F`` and for ``F = X`` (where ``max_depth`` means nothing).
-    Glued: the visits of the run from ``corner_x0`` at the corner (``corner_*``: number, total
-    time in ms, depth, first time, margin; ``corner_visits_half``, ``corner_time_half``: the same
-    run at half the step ``corner_dt``) and the range of the sliding times in ``X``
-    (``slide_X_min``, ``slide_X_max``).  ``data``: ``runs`` (``x0 -> trajectory``), ``mX``
-    (the manifold with ``F = X``) and ``corner_run``.
-    """
-    from .example_runs import run
-
-    m = example.manifold
-    runs = {x0: run(example, x0, "robust").trajectory for x0 in example.initial_conditions}
-    mX = SafeManifold(example.energy, F="X")
-    rows = []
-    for x0, tr in runs.items():
-        rows += [{"x0": x0, "set": "F", **r} for r in F_visits_by_phase(m, tr)]
-        rows += [{"x0": x0, "set": "X", **r, "max_depth": None, "x_at_max": None}
-                 for r in F_visits_by_phase(mX, tr, tf=tr.summary.tf)]
-    table = Table(rows, [
+def F_visits_table(rows):
+    """The visits to ``F`` and to ``X`` by phase (chapter 4), rows of :func:`F_visits_by_phase`
+    with ``x0`` and ``set``; for ``X`` ``max_depth`` means nothing and is left empty."""
+    return Table(rows, [
         ("x0", "$x_0$"), ("set", "set"), ("phase", "phase"), ("visits", "visits"), ("first", "first entry [s]"),
         ("total_time", "time inside [s]"), ("max_depth", "max $W_0 + \\eta$ in $\\mathcal{F}$"),
         ("x_at_max", "at"), ("min_margin", "min. margin meanwhile")],
-        {"x0": tables.fmt_x0, "first": ".4f", "last": ".4f", "total_time": ".4f", "max_depth": ".4g",
-         "x_at_max": fixed4, "min_margin": ".4f"}, key="shown_F_visits")
-    tr1 = runs[tuple(corner_x0)]
-    v1 = F_visits_by_phase(m, tr1)[0]
-    # the count of visits is a chattering artefact: it changes with the Euler step
-    half = run(example, tuple(corner_x0), "robust", dt=example.dt / 2).trajectory
-    v_half = F_visits_by_phase(m, half)[0]
-    slide_X = [r["total_time"] for r in rows if r["set"] == "X" and r["phase"] == "sliding"]
-    glued = {"corner_visits": v1["visits"], "corner_time": 1000 * v1["total_time"],
-             "corner_visits_half": v_half["visits"], "corner_time_half": 1000 * v_half["total_time"],
-             "corner_dt": example.dt,
-             "corner_depth": v1["max_depth"], "corner_t": v1["first"],
-             "corner_margin": v1["min_margin"],
-             "slide_X_min": min(slide_X), "slide_X_max": max(slide_X)}
-    return Study(glued=glued, shown=(table,), data={"runs": runs, "mX": mX, "corner_run": tr1, "rows": rows})
+        {"x0": tables.fmt_x0, "x_at_max": fixed4}, key="shown_F_visits")
 
 
 def connectivity_table(choices, key="shown_connectivity"):
-    """Assumption 2 for several choices of ``F``: one row per ``(name, manifold)`` with the number
-    of components of the traced curve (:func:`ssmc.manifold_checks.components`) and of the grid test
-    (:func:`ssmc.manifold_checks.connectivity`, whose cells can split a thin arc), the grid
-    components' sizes in cells and whether one holds the origin."""
+    """Assumption 2 for several choices of ``F``, one row per ``(name, manifold)``: the components
+    of the traced curve and of the grid test (whose cells can split a thin arc), the grid
+    components' sizes and whether one holds the origin."""
     rows = []
     for name, mm in choices:
         c = manifold_checks.connectivity(mm)
         rows.append({"F": name, "traced": manifold_checks.components(mm)["components"], "components": c["components"],
                      "sizes": c["sizes"], "origin": c["contains_origin"]})
     return Table(rows, [("F", "choice of $\\mathcal{F}$"), ("traced", "components (traced)"),
-                                                 ("components", "components (grid cells)"),
-                                                 ("sizes", "cells per grid component"), ("origin", "contains the origin")],
-                                          {"origin": yes_no}, key=key)
-
-
-def g0_report(singular, branches, manifold=None):
-    """Where ``g0`` is singular (:func:`ssmc.manifold_checks.g0_singularity`) and its range on the safe branch.
-
-    ``report``: the grid cells outside ``F`` where ``g0`` changes sign and their box, and the
-    range of ``g0`` along the safe branch of :func:`manifold_branches`: its minimum and maximum
-    are optimised along the traced branch (:func:`ssmc.zero_set.minimise_on_arc` and
-    :func:`~ssmc.zero_set.maximise_on_arc` on ``manifold``, default the branch's own: a bounded
-    scalar search in arc length next to the best vertex, each point projected onto
-    ``{sigma = 0}``), not read off the polyline's vertices, which lie only near the curve.
-    Glued: ``g0_count``, ``g0_min_safe``, ``g0_max_safe``, ``g0_argmin_x1``, ``g0_argmin_x2``
-    (the minimiser) and ``g0_min_sampled`` (the smallest vertex value, for comparison).
-    """
-    pts = singular["singular_points"]
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    safe = next(b for b in branches if b.kind == "safe")
-    m = safe.manifold if manifold is None else manifold
-    if m is None:
-        raise ValueError("g0_report: the safe branch carries no manifold; pass manifold=")
-    G = m.numeric("g0")
-
-    def g0(P):
-        return G(np.asarray(P, dtype=float)).reshape(len(P))
-    lo_g0 = zero_set.minimise_on_arc(m, safe.points, g0)
-    hi_g0 = zero_set.maximise_on_arc(m, safe.points, g0)
-    report = (f"grid {singular['grid']}^2: {singular['count']} cells outside F where g0 changes sign\n"
-              f"  x1 in [{lo[0]:.3f}, {hi[0]:.3f}], x2 in [{lo[1]:.3f}, {hi[1]:.3f}]\n"
-              f"on the safe branch (minimised and maximised along the traced branch): g0 in "
-              f"[{lo_g0['value']:.5f}, {hi_g0['value']:.4f}], smallest at {fmt_point(lo_g0['point'], '.5f')} "
-              f"(the polyline's vertices give {lo_g0['min_sampled']:.5f})")
-    glued = {"g0_count": singular["count"], "g0_min_safe": float(lo_g0["value"]),
-             "g0_max_safe": float(hi_g0["value"]), "g0_argmin_x1": float(lo_g0["point"][0]),
-             "g0_argmin_x2": float(lo_g0["point"][1]), "g0_min_sampled": float(lo_g0["min_sampled"])}
-    return Study(glued=glued, report=report, data={"min": lo_g0, "max": hi_g0})
+                        ("components", "components (grid cells)"), ("sizes", "cells per grid component"),
+                        ("origin", "contains the origin")], {"origin": yes_no}, key=key)
 
 
 # ---- chapter 5: the robust controller and the transient phi
-def designed_transients(example, x0, beta):
-    """The transients of the chapter: the paper's, except at ``x0`` where ``alpha = sigma(x0)/2``
-    (so that P.2 holds) with the given ``beta``; ``{x0: phi}`` in the order of the example's
-    initial conditions."""
-    x0 = tuple(x0)
-    return {ic: (TrigTransient.paper_family(_sigma0(example.manifold, x0) / 2, float(beta)) if tuple(ic) == x0
-                 else example.transients[ic]) for ic in example.initial_conditions}
-
-
-def phi_design_study(example, x0, beta):
-    """The paper's transients and the redesign at ``x0`` (:func:`designed_transients`).
-
-    ``shown``: the table of :func:`phi_rows` for the paper's ``phi`` at ``x0`` and then each
-    designed one (``sigma(x0)``, ``alpha``, ``beta``, ``t_f`` computed, closed form and printed,
-    P.1 / P.2 / P.3).  Glued: ``tf_paper_first`` (``t_f`` of the paper's ``phi`` at ``x0``),
-    ``tf_printed_first`` and ``tf_printed_jump`` (the printed ``t_f`` and ``|phi|`` there: the jump
-    of ``phi`` cut to zero at the printed ``t_f``, so P.3 fails),
-    ``tf_design_first`` and ``alpha_first`` (of the redesign).  ``data``: ``designed``.
-    """
-    x0 = tuple(x0)
-    designed = designed_transients(example, x0, beta)
-    rows = phi_rows(example, [(x0, example.transients[x0])] + list(designed.items()))
-    labels = ["paper"] + ["alpha = sigma(0)/2" if tuple(ic) == x0 else "paper" for ic in designed]
+def phi_table(rows, labels):
+    """The rows of :func:`phi_rows` (chapter 5) as a table, each labelled with its ``phi``."""
     for r, lab in zip(rows, labels):
         r["which"] = lab
         r["P"] = " / ".join("yes" if r[k] else "no" for k in ("P1", "P2", "P3"))
     columns = [("x0", "$x_0$"), ("which", "$\\phi$"), ("sigma0", "$\\sigma(x_0)$"), ("alpha", "$\\alpha$"),
                ("beta", "$\\beta$"), ("tf", "$t_f$ computed"), ("tf_closed", "closed form"),
                ("tf_paper", "paper"), ("P", "P.1 / P.2 / P.3")]
-    formats = {"x0": tables.fmt_x0, "sigma0": lambda v: f"{v[0]:g}", "alpha": "g", "beta": "g", "tf": ".6f",
-               "tf_closed": ".6f"}
-    mine = 1 + list(designed).index(x0)
-    printed_tf = float(example.notes["paper_tf"][x0])
-    ph = example.transients[x0]
-    jump = float(np.linalg.norm(ph.a + ph.b * np.cos(printed_tf) + ph.c * np.sin(printed_tf)))
-    glued = {"tf_paper_first": rows[0]["tf"], "tf_design_first": rows[mine]["tf"],
-             "alpha_first": rows[mine]["alpha"], "tf_printed_first": printed_tf,
-             "tf_printed_jump": jump}
-    return Study(glued=glued, shown=(Table(rows, columns, formats, key="shown_phi_design"),),
-                 data={"designed": designed, "rows": rows})
+    return Table(rows, columns, {"x0": tables.fmt_x0, "sigma0": lambda v: f"{v[0]:g}"}, key="shown_phi_design")
 
 
-def lemma1_study(example, transients, horizon=8.0, record_every=10):
-    """Lemma 1 and Theorem 1 along robust runs with the given transients, against the nominal law.
-
-    For each ``x0 -> phi`` of ``transients``: the robust run and the nominal run over
-    ``horizon`` (recorded every ``record_every`` steps).  ``shown``: the table for Lemma 1
-    (``t_f``, reaching time, largest tracking error over the Euler band after it
-    (:func:`band_ratio`), ``k(0)``, max ``k``) and the one for Theorem 1 (largest one-step change
-    of ``W0`` after ``t_f``, entry into ``D``, margin, final norm; not whether the nominal run
-    enters ``D``, which changes with the Euler step, chapter 6's step study).
-    Glued: the extremes over the runs (``max_ratio``, ``max_rise``, ``min_margin_rob``,
-    ``kmax_all``), where the first run's gain peaks (``kmax_t``, ``kmax_x1``, ``kmax_x2``,
-    ``kmax_g0``), ``rho_q = rho + q`` and ``lemma_horizon``; for the paper's own run from the first
-    ``x0`` over the example's horizon (chapter 6's run): ``paper_alpha``, ``paper_horizon`` and
-    ``paper_rise``, its largest one-step change of ``W0`` after ``t_f`` (``first_rise``: the same
-    for this chapter's run).  ``data``: ``runs`` (``[(x0, trajectory)]``), ``noms``
-    and ``bands`` (:func:`ssmc.metrics.euler_band`), what :func:`~ssmc.book.plots.
-    construction_figures.lemma1_figure` draws.
-    """
-    from ..control import RobustController
-    from ..simulation import simulate
-    from .example_runs import run
-
-    m = example.manifold
-    runs = [(x0, simulate(m, RobustController(phi, example.q, gamma=example.gamma), x0, horizon,
-                          record_every=record_every, step_check=False)) for x0, phi in transients.items()]
-    noms = [run(example, x0, "nominal", horizon=horizon, record_every=record_every).trajectory for x0 in transients]
-    bands = [metrics.euler_band(m, tr) for _, tr in runs]
-    res = []
-    for (x0, tr), nom in zip(runs, noms):
-        s = tr.summary
-        res.append({"x0": x0, "tf": s.tf, "reach": s.reach_time, "ratio": band_ratio(m, tr),
-                    "rise": s.max_W0_rise_after_tf, "k0": float(tr.gain[0]), "kmax": float(tr.gain.max()),
-                    "entered": s.entered_unsafe, "margin": s.min_barrier_margin, "final": s.final_norm,
-                    "nom_entered": nom.summary.entered_unsafe})
+def lemma1_tables(rows, horizon):
+    """The tables for Lemma 1 (``t_f``, reaching time, largest tracking error over the Euler band
+    after it, ``k(0)``, max ``k``) and for Theorem 1 (largest one-step change of ``W0`` after
+    ``t_f``, entry into ``D``, margin, final norm) of the robust runs of chapter 5."""
     lemma_cols = [("x0", "$x_0$"), ("tf", "$t_f$ [s]"), ("reach", "reaching time [s]"),
                   ("ratio", "max error / band after it"), ("k0", "$k(0)$"), ("kmax", "max $k$")]
     theorem_cols = [("x0", "$x_0$"), ("rise", "max one-step change of $W_0$ after $t_f$"),
                     ("entered", "robust enters $\\mathcal{D}$"), ("margin", "min. margin"),
                     ("final", f"$\\lVert x({horizon:g}) \\rVert$")]
-    formats = {"x0": tables.fmt_x0, "tf": ".4f", "reach": ".4f", "ratio": ".3f", "rise": ".2e", "k0": ".4g",
-               "kmax": ".4g", "entered": yes_no, "margin": ".4f", "final": ".2e", "nom_entered": yes_no}
-    tr0 = runs[0][1]
-    i_k = int(np.argmax(tr0.gain))
-    glued = {"max_ratio": max(r["ratio"] for r in res),
-             "max_rise": max(r["rise"] for r in res),
-             "min_margin_rob": min(r["margin"] for r in res),
-             "kmax_all": max(r["kmax"] for r in res),
-             "kmax_t": tr0.t[i_k], "kmax_x1": tr0.x[i_k, 0],
-             "kmax_x2": tr0.x[i_k, 1],
-             "kmax_g0": float(m.numeric("g0")(tr0.x[i_k]).ravel()[0]),
-             "rho_q": float(example.system.rho) + example.q, "lemma_horizon": float(horizon)}
-    # chapter 6 runs the paper's phi from the first x0 over the example's horizon: W0 after t_f there
-    x_first = next(iter(transients))
-    paper_run = run(example, x_first, "robust").trajectory
-    glued.update({"paper_alpha": float(example.transients[x_first].a[0]) if hasattr(example.transients[x_first], "a")
-                  else None, "paper_horizon": float(example.horizon),
-                  "paper_rise": paper_run.summary.max_W0_rise_after_tf,
-                  "first_rise": res[0]["rise"]})
-    shown = (Table(res, lemma_cols, formats, key="shown_lemma1_runs"),
-             Table(res, theorem_cols, formats, key="shown_theorem1_runs"))
-    return Study(glued=glued, shown=shown, data={"runs": runs, "noms": noms, "bands": bands, "rows": res})
+    formats = {"x0": tables.fmt_x0, "entered": yes_no}
+    return (Table(rows, lemma_cols, formats, key="shown_lemma1_runs"),
+            Table(rows, theorem_cols, formats, key="shown_theorem1_runs"))
 
 
-def beta_study(example, x0, prefix="b21", **design_kw):
-    """How ``beta`` changes the clearance of the reaching phase (:func:`ssmc.design.auto_transient`).
-
-    For each initial condition, the scan over ``beta`` with ``alpha = sigma(x0)/2`` (the warning
-    that the paper's pair at ``(3.5, 1.5)`` violates P.2 is recorded, not shown); ``design_kw``
-    go to :func:`~ssmc.design.auto_transient` (the chapter uses its defaults: 41 values of
-    ``beta`` in ``[-10, 10]``).  ``shown``: the
-    table (worst and best margin over the scan and their ``beta``, the distance of ``x0`` to
-    ``dD``, the paper's ``beta`` and margin).  Glued: ``worst_all`` (the smallest margin over all
-    scans) and, for the scan from ``x0``, ``{prefix}_worst``, ``{prefix}_worst_beta``,
-    ``{prefix}_dist0``, ``{prefix}_paper_margin``, ``{prefix}_best``.  ``data``: ``scans``
-    (``[(x0, design)]``), ``beta_runs``, the reaching phases from ``x0`` for the worst
-    ``beta``, ``0`` and the paper's (:func:`beta_runs`), and ``reaching_runs``, the same as
-    ``[(beta, trajectory)]`` for :func:`~ssmc.book.plots.construction_figures.beta_figure`.
-    """
-    from .. import design
-
-    unsafe = example.energy.cbf.unsafe
-    scans = [(ic, captured(design.auto_transient, example, ic, **design_kw)[0]) for ic in example.initial_conditions]
-    rows = []
-    for ic, d in scans:
-        rows.append({"x0": ic, "worst": float(d.scanned[:, 1].min()),
-                     "worst_beta": float(d.scanned[np.argmin(d.scanned[:, 1]), 0]),
-                     "best": d.margin, "best_beta": float(d.beta[0]),
-                     "dist0": float(metrics.min_margin(unsafe, np.array([ic]))[0]),
-                     "paper_beta": d.paper_beta, "paper_margin": d.paper_margin})
-    table = Table(rows, [
+def beta_table(rows):
+    """The scans over ``beta`` of chapter 5, one row per ``x0``: worst and best margin and their
+    ``beta``, the distance of ``x0`` to ``dD``, the paper's ``beta`` and margin."""
+    return Table(rows, [
         ("x0", "$x_0$"), ("worst", "smallest margin over the scan"), ("worst_beta", "at $\\beta$"),
         ("best", "largest margin"), ("best_beta", "at $\\beta$ (auto design)"),
         ("dist0", "distance of $x_0$ to $\\partial\\mathcal{D}$"),
         ("paper_beta", "paper's $\\beta$"), ("paper_margin", "margin with the paper's $\\phi$")],
-        {"x0": tables.fmt_x0, "worst": ".4f", "worst_beta": "g", "best": ".4f", "best_beta": "g", "dist0": ".4f",
-         "paper_beta": "g", "paper_margin": ".4f"}, key="shown_beta_scan")
-    r = next(r for r in rows if np.allclose(r["x0"], x0))
-    runs = beta_runs(example, tuple(x0), [r["worst_beta"], 0.0, r["paper_beta"]])
-    glued = {"worst_all": min(row["worst"] for row in rows),
-             f"{prefix}_worst": r["worst"], f"{prefix}_worst_beta": r["worst_beta"],
-             f"{prefix}_dist0": r["dist0"], f"{prefix}_paper_margin": r["paper_margin"],
-             f"{prefix}_best": r["best"]}
-    return Study(glued=glued, shown=(table,), data={"scans": scans, "beta_runs": runs, "rows": rows,
-                                                   "reaching_runs": [(b, tr) for b, tr, _ in runs]})
-
-
-#: What :func:`unknown_ic_study` prints of :func:`unknown_initial_condition`, in order.
-UNKNOWN_IC_KEYS = ("sigma0", "phi0", "mismatch", "lambda_min", "T_paper", "T_comparison", "reach_time", "tf",
-                   "entered_unsafe", "min_margin")
-
-
-def unknown_ic_study(example, x0, horizon=4.0):
-    """The remark on ``phi(0) != sigma(0)`` with the paper's transient at ``x0``.
-
-    The robust run over ``horizon`` (:func:`ssmc.book.example_runs.run`) and
-    :func:`unknown_initial_condition`.  ``report``: the package's warning (wrapped at 88
-    columns, printed on purpose) and the numbers of :data:`UNKNOWN_IC_KEYS`.  Glued:
-    ``uic_T_paper``, ``uic_T_comparison``, ``uic_reach_time``, ``uic_min_margin``,
-    ``uic_mismatch``, ``uic_k0`` (the gain at ``t = 0``) and ``uic_g0 = sqrt(lambda_min)``.
-    ``data``: ``trajectory`` and ``info``.
-    """
-    import textwrap
-
-    from ..errors import SSMCWarning
-    from .example_runs import run
-
-    r = run(example, x0, "robust", horizon=horizon)
-    tr = r.trajectory
-    info = unknown_initial_condition(example, x0, example.default_transient(x0), tr)
-    lines = [textwrap.fill(f"{SSMCWarning.__name__}: {msg}", 88) for msg in r.warnings]
-    for key in UNKNOWN_IC_KEYS:
-        v = info[key]
-        # 6 significant digits, a list's entries too (a repr would print the last bits)
-        shown = (v if isinstance(v, bool) else "[" + ", ".join(format(e, ".6g") for e in v) + "]"
-                 if isinstance(v, list) else format(v, ".6g"))
-        lines.append(f"{key:15s} {shown}")
-    glued = {f"uic_{key}": info[key]
-             for key in ("T_paper", "T_comparison", "reach_time", "min_margin", "mismatch")}
-    glued["uic_k0"] = float(tr.gain[0])
-    glued["uic_g0"] = float(np.sqrt(info["lambda_min"]))
-    return Study(glued=glued, report="\n".join(lines), data={"trajectory": tr, "info": info})
+        {"x0": tables.fmt_x0}, key="shown_beta_scan")

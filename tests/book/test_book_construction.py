@@ -8,6 +8,7 @@ import sympy as sp
 
 from ssmc import examples
 from ssmc.control import RobustController, UnitSMC
+from ssmc.manifold import SafeManifold
 from ssmc.simulation import simulate
 from ssmc.errors import SSMCWarning
 from ssmc.transient import TrigTransient
@@ -36,7 +37,7 @@ def test_linear_manifold_places_the_sliding_pole(ex, method):
     assert d.reduced_eigenvalues == pytest.approx([-0.25])
     # sigma of the wrapped manifold is c . x everywhere, and g0 = 1
     pts = np.array([[3.5, 1.5], [2.0, 0.0], [-1.0, 2.0]])
-    assert d.manifold.numeric("sigma")(pts).reshape(-1) == pytest.approx(d.sigma(pts))
+    assert d.manifold.numeric("sigma")(pts).reshape(-1) == pytest.approx(pts @ d.c)
     assert d.manifold.numeric("g0")(pts).reshape(-1) == pytest.approx([1.0, 1.0, 1.0])
     # the line x2 = -x1/4 crosses D; its chord ends lie on dD
     ch = d.chord
@@ -88,14 +89,6 @@ def test_no_eta_separates_the_branches(ex):
     assert all(a["min_W0_plus_eta"] < 0 for a in arcs)
 
 
-def test_connectivity_cells_agree_with_the_manifold(ex):
-    c = construction.connectivity_cells(ex.manifold)
-    ref = manifold_checks.connectivity(ex.manifold)
-    assert c["components"] == ref["components"] and c["sizes"] == ref["sizes"]
-    assert [len(x) for x in c["cells"]] == c["sizes"]
-    assert c["cell_size"] == pytest.approx([9.6 / 800] * 2)
-
-
 def test_F_visits_and_euler_band(ex):
     x0 = (3.5, 1.5)
     with warnings.catch_warnings():
@@ -117,24 +110,34 @@ def test_paper_family_tf_matches_the_transient():
     assert construction.paper_family_tf(3, -1) == pytest.approx(2 * math.atan(3))
 
 
-def test_unknown_initial_condition_numbers(ex):
+def test_remark2_reaching_time_from_an_unknown_initial_condition(ex):
+    from ssmc.book.example_runs import run
+
     x0 = (3.5, 1.5)
-    phi = TrigTransient.paper_family(3, -1)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", SSMCWarning)
-        tr = simulate(ex.manifold, RobustController(phi, ex.q), x0, 1.0)
-    info = construction.unknown_initial_condition(ex, x0, phi, tr)
-    assert info["mismatch"] == pytest.approx(0.5)
-    assert info["lambda_min"] == pytest.approx(4.0)          # g0 = 2 outside X
-    assert info["T_comparison"] == pytest.approx(0.5)
-    assert info["T_paper"] == pytest.approx(0.5 / math.sqrt(2))
-    assert info["reach_time"] <= info["T_comparison"]
+    r = run(ex, x0, "robust", horizon=1.0)
+    # the package says phi(0) != sigma(0); chapter 5 prints the warning
+    assert r.warnings[0].startswith("phi(0) = [6.0] differs from sigma(x0) = [6.5]")
+    phi = ex.default_transient(x0)
+    e0 = float(np.linalg.norm(ex.manifold.sigma_at(x0) - phi(0.0)))
+    g0 = ex.manifold.numeric("g0")(np.asarray(x0, dtype=float)).reshape(1, 1)
+    lmin = float(np.linalg.eigvalsh(g0 @ g0.T).min())
+    assert e0 == 0.5 and lmin == pytest.approx(4.0)          # g0 = 2 outside X
+    T_comparison, T_paper = e0 / (ex.q * math.sqrt(lmin)), e0 / (ex.q * math.sqrt(2) * math.sqrt(lmin))
+    assert T_comparison == pytest.approx(0.5) and T_paper == pytest.approx(0.5 / math.sqrt(2))
+    s = r.trajectory.summary
+    assert 0 < s.reach_time <= T_comparison and s.min_barrier_margin > 0
 
 
-def test_beta_runs(ex):
-    runs = construction.beta_runs(ex, (2.0, 1.0), [2.0])
-    beta, tr, margin = runs[0]
-    assert beta == 2.0 and margin > 0 and tr.t[-1] == pytest.approx(math.pi + 1.0, abs=1e-3)
+def _reaching_run(ex, x0, beta):
+    """Chapter 5's reaching phase from x0 with phi = alpha + alpha cos t + beta sin t, alpha = sigma(x0)/2."""
+    phi = TrigTransient.paper_family(float(ex.manifold.sigma_at(x0)[0]) / 2, beta)
+    return simulate(ex.manifold, RobustController(phi, ex.q), x0, phi.tf + 1.0, check_phi=False, step_check=False)
+
+
+def test_a_reaching_run_lasts_tf_plus_one_and_clears_D(ex):
+    tr = _reaching_run(ex, (2.0, 1.0), 2.0)
+    assert tr.t[-1] == pytest.approx(math.pi + 1.0, abs=1e-3)
+    assert metrics.min_margin(ex.energy.cbf.unsafe, tr.x[tr.t <= math.pi])[0] > 0
 
 
 def test_markdown_table():
@@ -143,23 +146,30 @@ def test_markdown_table():
     assert md.splitlines() == ["| A | B |", "|---|---|", "| 1.23 | x\\|y |", "|  | z |"]
 
 
-def test_piercing_pole_range_brackets_the_design(ex):
-    lo, hi = construction.piercing_pole_range(ex.energy.cbf.unsafe)
+def _slopes_on_dD(ex):
+    """The slopes x2/x1 over dD (chapter 2): the line x2 = p x1 crosses D iff p lies between."""
+    edge = ex.energy.cbf.unsafe.boundary_points(4000)
+    assert np.all(edge[:, 0] > 0)
+    return edge[:, 1] / edge[:, 0]
+
+
+def test_the_slopes_on_dD_bracket_the_piercing_designs(ex):
+    lo, hi = _slopes_on_dD(ex).min(), _slopes_on_dD(ex).max()
     assert lo < -0.25 < 0 < hi and lo == pytest.approx(-hi, rel=1e-6)     # D is symmetric in x2
     assert construction.linear_sliding_manifold(ex, [0.5 * lo]).chord["pierces"]
     assert not construction.linear_sliding_manifold(ex, [1.05 * lo]).chord["pierces"]
 
 
-def test_run_rows_and_item4_along(ex):
+def test_run_rows_and_item4_along_a_nominal_run(ex):
     from ssmc.control import NominalController
 
     tr = simulate(ex.manifold, NominalController(), (2.0, 1.0), 0.2)
     (row,) = construction.run_rows([("nominal", tr)], ex.energy.cbf.unsafe)
     assert row["entered"] and row["time_in_D"] > 0 and row["min_margin"] < 0
-    r = construction.item4_along(ex.energy, tr)
-    # W0 jumps where a > 0: the run slides on {b = 0} where item 4 fails; the package check agrees
-    assert not r["observed_holds"] and r["a_there"] > 0 and r["entered_D0"]
-    assert not r["formula_holds"] and r["formula_max_W0dot"] > 0
+    # the run slides on {b = 0} where item 4 fails: the package check along it says so
+    item = ex.energy.assumption1(trajectory=tr.x, gamma=2.0)["4"]
+    assert not item["holds"] and item["max_W0dot_along_trajectory"] > 0
+    assert np.diff(tr.W0).max() > 0
 
 
 def test_phi_rows_and_band_ratio(ex):
@@ -205,34 +215,28 @@ def test_formats():
     assert tables.fmt_point((2, 1), ".1f") == "(2.0, 1.0)" and tables.fmt_point((2.5, 1e-5)) == "(2.5, 1e-05)"
 
 
-def test_bounds_study_of_example2(ex):
-    s = construction.bounds_study(ex, period=2 * np.pi / 10)
-    assert s.glued == {"rho": 5.0, "eps": 0, "mu": 0}
-    lines = s.report.splitlines()
-    assert len(lines) == 3 and all("holds=True" in line for line in lines)
-    assert lines[0].startswith("delta_le_rho       holds=True")
+def test_the_bounds_of_example2_hold_over_one_period(ex):
+    bounds = ex.system.check_bounds(np.zeros((1, 2)), np.linspace(0.0, 2 * np.pi / 10, 2001))
+    assert list(bounds)[0] == "delta_le_rho" and len(bounds) == 3
+    assert all(item["holds"] for item in bounds.values())
+    assert (float(ex.system.rho), ex.system.eps, ex.system.mu) == (5.0, 0, 0)
 
 
-def test_unsafe_set_numbers(ex):
-    d = construction.unsafe_set_numbers(ex.energy.cbf.unsafe)
-    assert d["D_c1"] == 2.0 and d["D_c2"] == 0.0 and str(d["D_c2"]) == "0.0"      # no -0.0
+def test_where_D_sits(ex):
+    unsafe = ex.energy.cbf.unsafe
+    assert np.round(unsafe.center, 6) + 0.0 == pytest.approx([2.0, 0.0])
     # on x1 = 2, h = 1 + 1/(1 - x2^2) = 4 at |x2| = sqrt(2/3)
-    assert d["D_half"] == pytest.approx(math.sqrt(2 / 3), abs=1e-3)
+    half = np.abs(unsafe.boundary_points(4000)[:, 1]).max()
+    assert half == pytest.approx(math.sqrt(2 / 3), abs=1e-3)
 
 
-def test_regular_form_gain_and_linear_design(ex):
+def test_the_classical_gain_places_the_pole(ex):
+    import control
+
     A, _ = construction.linearization(ex.system)
-    for method in ("place", "acker"):
-        K = construction.regular_form_gain(A, [-0.25], method)
-        assert K.shape == (1, 1) and np.linalg.eigvals(A[:1, :1] - A[:1, 1:] @ K) == pytest.approx([-0.25])
-    with pytest.raises(ValueError, match="method"):
-        construction.regular_form_gain(A, [-0.25], "lqr")
-    s = construction.linear_design_study(ex, -0.25)
-    assert s.glued["pole"] == -0.25 and s.glued["K"] == 0.25
-    lo, _ = construction.piercing_pole_range(ex.energy.cbf.unsafe)
-    assert s.glued["slope_lo"] == lo and lo < -0.25
-    assert s.report.splitlines() == ["A = [[0.0, 1.0], [-1.0, -11.0]]   B = [0.0, 1.0]",
-                                     "K = place(A11, A12, [pole]) = [0.25]"]
+    K = control.place(A[:-1, :-1], A[:-1, -1:], [-0.25])
+    assert K.shape == (1, 1) and K[0, 0] == pytest.approx(0.25)
+    assert _slopes_on_dD(ex).min() < -0.25
 
 
 def test_figure1_study(ex):
@@ -248,17 +252,6 @@ def test_figure1_study(ex):
     assert body[2].split(" | ")[2] == "no"
 
 
-def test_energy_formulas(ex, ex3):
-    f2 = construction.energy_formulas(ex.energy)
-    assert len(f2) == 2 + 2 * 2
-    assert f2[0].startswith(r"W_0(x)\big|_{\mathcal{X}} = ")
-    assert f2[1].startswith(r"W_0(x)\big|_{\mathbb{R}^2 \setminus \mathcal{X}} = ")
-    assert f2[3].startswith(r"\frac{\partial W_0}{\partial x_1}\big|_{\mathbb{R}^2 \setminus \mathcal{X}} = ")
-    f3 = construction.energy_formulas(ex3.energy, outer_gradient=False)
-    assert len(f3) == 2 + 3 and r"\mathbb{R}^3" in f3[1]
-    assert f3[4].startswith(r"\frac{\partial W_0}{\partial x_3}\big|_{\mathcal{X}} = ")
-
-
 def test_constants_numbers(ex, ex3):
     from types import SimpleNamespace
 
@@ -267,7 +260,7 @@ def test_constants_numbers(ex, ex3):
               "ex3.corrected_pair": SimpleNamespace(computed=(528.1290838282491, -4.0)),
               "ex3.lambda": SimpleNamespace(computed=518.1290838282491)}
     g = construction.constants_numbers(ex, ex3, checks)
-    assert g["k2_c1"] == 0.5 and g["k2_c2"] == 1.5 and g["k3_c1"] == g["k3_c2"] == 0.5
+    assert g["k2_c1"] == 0.5 and g["k2_c2"] == 1.5 and g["k3_c1"] == ex3.energy.constants().c2 == 0.5
     assert g["k2_c4"] == pytest.approx(g["k2_c4_closed"], rel=1e-5)           # c4 = (2 - sqrt(2/3))^2
     assert g["k2_kappa"] == pytest.approx(-g["k2_c1"] * g["k2_c4"], rel=1e-5)
     assert g["k2_lam_bound"] < 1000                                            # the paper's lambda clears it
@@ -285,20 +278,25 @@ def test_constants_numbers(ex, ex3):
     assert set(construction.ENERGY_CHECK_IDS) >= {"ex2.c4", "ex3.D_in_D0", "ex3.corrected_pair"}
 
 
-def test_sets_numbers(ex):
-    g = construction.sets_numbers(ex)
+def test_the_sets_of_assumption1(ex):
+    from ssmc import paper
+
+    e = ex.energy
+    items = e.assumption1()
     lam_eps = 1000 * math.exp(-4)
-    assert g["W0_origin"] == pytest.approx(-lam_eps - 0.7, abs=1e-4)           # W0(0) = -lambda eps + kappa
-    assert g["U_level"] == pytest.approx(-g["W0_origin"], abs=1e-4)
-    assert g["W0_dX_max"] < 0 < g["W0_dD_min"]
+    assert items["2"]["W0_at_origin"] == pytest.approx(-lam_eps - 0.7, abs=1e-4)     # W0(0) = -lambda eps + kappa
+    assert float(e.lam * e.cbf.eps - e.kappa) == pytest.approx(-items["2"]["W0_at_origin"], abs=1e-4)
+    assert items["3"]["max_W0_on_dX"] < 0 < items["1"]["min_W0_on_dD"]
     # Example 2 has c1 < c2: the closed form c1 c4 + kappa is a lower bound only, below the samples
-    assert g["W0_dD_source"] == "samples" and 0 < g["W0_dD_bound"] < g["W0_dD_min"]
+    assert items["1"]["min_W0_on_dD_source"] == "samples"
+    assert 0 < items["1"]["min_W0_on_dD_closed_form"] < items["1"]["min_W0_on_dD"]
     # Figure 4's start (3.5, 1.5), outside X: W0 = 19.75 - lambda e^-4 + kappa > 0, outside U
+    s = paper.start_outside_U(ex)
     w0 = 3.5 ** 2 + 3.5 * 1.5 + 1.5 ** 2 - lam_eps - 0.7
-    assert g["x0U_W0"] == pytest.approx(w0, abs=1e-12) and w0 > 0
+    assert s["W0_x0"] == pytest.approx(w0, abs=1e-12) and w0 > 0
     # {W0 <= W0(x0)} meets D: the sampled minimum on dD (an upper bound of the true one, 0.406746)
     # and a point of D next to it are below W0(x0)
-    assert 0.406746 - 1e-6 <= g["x0U_dD_min"] < g["x0U_inD_W0"] < w0 and g["x0U_dD_samples"] == 2000
+    assert 0.406746 - 1e-6 <= s["dD_min"] < s["inD_W0"] < w0 and s["dD_samples"] == 2000
 
 
 def test_cbf_and_assumption1_tables(ex, ex3):
@@ -314,49 +312,45 @@ def test_cbf_and_assumption1_tables(ex, ex3):
     assert ("Example 2", "1", "yes") in verdict and ("Example 2", "3", "yes") in verdict
 
 
-def test_item4_study(ex):
-    s = construction.item4_study(ex)
-    g = s.glued
-    # from (3.5, 1.5) a ripple where a < 0; from (2, 1) and (2.5, 1.25) a jump where a > 0
-    assert g["a0"] < 0 < g["rise0"] < 1e-2
-    assert g["rise1"] > 1 and g["a1"] > 0 and g["rise2"] > 0 and g["a2"] > 0
-    body = s.shown[0].data.splitlines()[2:]
-    assert body[0].startswith("| (3.5, 1.5) | yes |") and body[1].startswith("| (2, 1) | no |")
+def test_item4_table_does_not_say_whether_a_run_enters_D():
+    rows = [{"x0": (2.0, 1.0), "formula_holds": False, "observed_max_rise": 2.5, "observed_x": np.array([1.1, 0.0]),
+             "a_there": 3.0}]
+    md = construction.item4_table(rows).data.splitlines()
+    assert md[2].startswith("| (2, 1) | no | 2.5 | (1.1000, 0.0000) | 3")
     # whether a nominal run enters D0 or D changes with the Euler step (chapter 6): not in this table
-    assert "enters" not in s.shown[0].data and len(s.shown[0].data.splitlines()[0].split("|")) == 2 + 5
+    assert "enters" not in md[0] and len(md[0].split("|")) == 2 + 5
 
 
 def test_paper_sigma_matches_the_package(ex):
-    inner, outer = construction.paper_sigma(ex)
+    # Example 2 as the paper prints it: x1 + 2 x2 - 2 lambda x2 exp(-h) / (x2^2 - 1)^2 in X, x1 + 2 x2 outside
+    x1, x2 = ex.states
+    inner = x1 + 2 * x2 - 2 * ex.energy.lam * x2 * sp.exp(-ex.notes["h"]) / (x2 ** 2 - 1) ** 2
     fi = sp.lambdify(ex.states, inner)
     m = ex.manifold
     for p in ([1.5, 0.3], [2.2, -0.7], [2.9, 0.95]):
         assert fi(*p) == pytest.approx(float(m.sigma_at(p)[0]), rel=1e-9)
-    assert sp.simplify(m.sigma.outer[0] - outer) == 0
+    assert sp.simplify(m.sigma.outer[0] - (x1 + 2 * x2)) == 0
 
 
-def test_branches_numbers(branches):
-    g = construction.branches_numbers(branches)
-    assert g["n_branches"] == 2 and 0 < g["inD_frac"] < 100
+def test_branches_of_example2_lie_partly_in_D(branches):
+    closed = [b for b in branches if b.kind == "unsafe"]
+    assert len(branches) == 2 and 0 < sum(b.length(b.in_D) for b in closed) < sum(b.length() for b in closed)
 
 
-def test_eta_study(ex):
-    s = construction.eta_study(ex)
-    g = s.glued
-    assert g["eta"] == ex.manifold.eta and g["eta"] == pytest.approx(16.0156, abs=1e-4)
-    assert g["V_corner"] == 3.0 and g["W0_c1"] == -g["eta"] and g["W0_c2"] < g["W0_c1"]
-    # on dX the barrier is -eps: W0 = V - lambda eps + kappa
-    assert g["W0_c1"] == pytest.approx(g["V_corner"] - g["lam_eps"] - 0.7, abs=1e-4)
-    lines = s.report.splitlines()
-    assert lines[0].startswith("crossing (2.0000, -1.0000):") and lines[-1].startswith("eta = -max W0")
+def test_eta_from_the_crossings(ex):
+    info = ex.manifold.eta_from_crossings()
+    e = ex.energy
+    eta, (w1, w2) = info["eta"], info["W0"]
+    assert eta == ex.manifold.eta and eta == pytest.approx(16.0156, abs=1e-4)
+    assert np.allclose(info["points"], [[2, -1], [1, -0.5]]) and w1 == -eta and w2 < w1
+    # on dX the barrier is -eps: W0 = V - lambda eps + kappa, with V(2, -1) = 3
+    V_corner = float(e.V.subs(dict(zip(ex.states, (2, -1)))))
+    assert V_corner == 3.0 and w1 == pytest.approx(V_corner - float(e.lam * e.cbf.eps) - 0.7, abs=1e-4)
 
 
-def test_connectivity_report_and_table(ex):
-    con = construction.connectivity_cells(ex.manifold)
-    s = construction.connectivity_report(con)
-    assert s.glued["n_comp"] == con["components"] == 3
-    assert 1.0 < s.glued["small0_x1"] < 1.2 and 0.6 < s.glued["small0_x2"] < 0.9    # left of the closed branch
-    assert len(s.report.splitlines()) == 2 + 3
+def test_connectivity_table(ex):
+    con = manifold_checks.connectivity(ex.manifold)
+    assert con["components"] == 3 and [len(x) for x in con["points"]] == con["sizes"]
     md = construction.connectivity_table([("paper", ex.manifold)]).data.splitlines()
     # the traced curve has 2 components, the grid test 3: its cells split the thin arc
     assert "components (traced)" in md[0] and "components (grid cells)" in md[0]
@@ -364,14 +358,12 @@ def test_connectivity_report_and_table(ex):
     assert md[2] == f"| paper | 2 | 3 | {con['sizes']} | yes |"
 
 
-def test_eta_window_report(ex, branches):
+def test_no_eta_window_and_the_arcs_outside_F(ex, branches):
     win = construction.eta_window(ex.manifold, branches)
-    arcs = construction.unsafe_branch_outside_F(ex.manifold, branches)
-    s = construction.eta_window_report(win, arcs)
-    g = s.glued
-    assert g["eta_upper"] == pytest.approx(ex.manifold.eta, abs=1e-4) and g["eta_lower"] > g["eta_upper"]
-    assert g["arc_a"] < g["arc_b"] and "an eta doing both exists: False" in s.report
-    assert s.report.count("arc of the unsafe branch outside F") == len(arcs)
+    assert win["eta_upper"] == pytest.approx(ex.manifold.eta, abs=1e-4) and win["eta_lower"] > win["eta_upper"]
+    assert not win["exists"]
+    (arc,) = construction.unsafe_branch_outside_F(ex.manifold, branches)
+    assert arc["start"][1] < arc["end"][1] and arc["min_W0_plus_eta"] < 0 and not arc["in_D"]
 
 
 def test_eta_window_keeps_a_converged_point_that_slsqp_calls_a_failure(ex, branches, monkeypatch):
@@ -395,19 +387,21 @@ def test_eta_window_keeps_a_converged_point_that_slsqp_calls_a_failure(ex, branc
 
 
 @pytest.mark.slow
-def test_F_visits_study(ex):
-    s = construction.F_visits_study(ex)
-    g = s.glued
-    assert g["corner_visits"] >= 1 and 3.0 < g["corner_t"] < 3.2 and g["corner_margin"] > 0
-    assert 0 < g["corner_depth"] < 0.01 and 0 < g["slide_X_min"] <= g["slide_X_max"]
-    # the sliding times through X differ in the 4th digit: 4 significant digits tell them apart
-    assert f"{g['slide_X_min']:.4g}" != f"{g['slide_X_max']:.4g}" and 1.10 < g["slide_X_min"] < g["slide_X_max"] < 1.11
-    assert s.data["mX"].F_kind == "X" and list(s.data["runs"]) == ex.initial_conditions
-    first = s.shown[0].data.splitlines()[2]
-    assert first.startswith("| (3.5, 1.5) | F | sliding |")
+def test_F_visits_at_the_corner(ex):
+    from ssmc.book.example_runs import run
+
+    tr = run(ex, (3.5, 1.5), "robust").trajectory
+    (v,) = construction.F_visits_by_phase(ex.manifold, tr)[:1]
+    assert v["phase"] == "sliding" and v["visits"] >= 1 and 3.0 < v["first"] < 3.2 and v["min_margin"] > 0
+    assert 0 < v["max_depth"] < 0.01
     # the count of visits at the corner is a chattering artefact: it changes with the step
-    assert g["corner_dt"] == ex.dt and g["corner_visits_half"] >= 1
-    assert (g["corner_visits"], g["corner_time"]) != (g["corner_visits_half"], g["corner_time_half"])
+    (w,) = construction.F_visits_by_phase(ex.manifold, run(ex, (3.5, 1.5), "robust", dt=ex.dt / 2).trajectory)[:1]
+    assert w["visits"] >= 1 and (v["visits"], v["total_time"]) != (w["visits"], w["total_time"])
+    # the sliding times through X differ in the 4th digit: 4 significant digits tell them apart
+    mX = SafeManifold(ex.energy, F="X")
+    slide = [r["total_time"] for x0 in ex.initial_conditions
+             for r in construction.F_visits_by_phase(mX, run(ex, x0, "robust").trajectory) if r["phase"] == "sliding"]
+    assert len(slide) == 3 and 1.10 < min(slide) < max(slide) < 1.11 and f"{min(slide):.4g}" != f"{max(slide):.4g}"
 
 
 def _g0_min_on_the_safe_branch():
@@ -435,92 +429,88 @@ def _g0_min_on_the_safe_branch():
 
 
 @pytest.mark.slow
-def test_g0_report(ex, branches):
+def test_g0_on_the_safe_branch(ex, branches):
+    from ssmc import zero_set
+
     sing = manifold_checks.g0_singularity(ex.manifold)
-    s = construction.g0_report(sing, branches)
-    g = s.glued
-    assert g["g0_count"] == sing["count"] > 0 and 0 < g["g0_min_safe"] < g["g0_max_safe"]
-    assert 1.0 < g["g0_argmin_x1"] < 1.2 and g["g0_argmin_x2"] < 0            # where the safe branch turns
-    assert s.report.splitlines()[2].startswith("on the safe branch (minimised and maximised along the traced "
-                                               "branch): g0 in [")
+    assert sing["count"] > 0
+    safe = branches[0]
+    assert safe.kind == "safe"
+    G = ex.manifold.numeric("g0")
+
+    def g0(P):
+        return G(np.asarray(P, dtype=float)).reshape(len(P))
+    lo = zero_set.minimise_on_arc(ex.manifold, safe.points, g0)
+    hi = zero_set.maximise_on_arc(ex.manifold, safe.points, g0)
+    assert 0 < lo["value"] < hi["value"] and 1.0 < lo["point"][0] < 1.2 and lo["point"][1] < 0
     # the minimum is a minimisation along the branch, not a vertex of the polyline: it agrees with an
     # independent minimisation along the branch as a graph x1(x2), and lies below the vertices' best
     gmin, (a, b), sampled = _g0_min_on_the_safe_branch()
     assert gmin == pytest.approx(1.46371, abs=5e-6) and (round(a, 5), round(b, 5)) == (1.06605, -0.67845)
-    assert g["g0_min_safe"] == pytest.approx(gmin, abs=1e-9)
-    assert (g["g0_argmin_x1"], g["g0_argmin_x2"]) == pytest.approx((a, b), abs=1e-6)
-    assert g["g0_min_safe"] < g["g0_min_sampled"] and sampled >= gmin
+    assert lo["value"] == pytest.approx(gmin, abs=1e-9) and tuple(lo["point"]) == pytest.approx((a, b), abs=1e-6)
+    assert lo["value"] < lo["min_sampled"] and sampled >= gmin
     # the maximum, too, is at least the vertices' best
-    assert g["g0_max_safe"] >= float(branches[0].g0.max()) and branches[0].kind == "safe"
-    assert s.data["min"]["value"] == g["g0_min_safe"] and s.data["max"]["value"] == g["g0_max_safe"]
+    assert hi["value"] >= float(safe.g0.max())
 
 
-def test_phi_design_study(ex):
-    s = construction.phi_design_study(ex, (3.5, 1.5), beta=-1.0)
-    designed = s.data["designed"]
-    assert list(designed) == ex.initial_conditions
-    assert designed[(2.0, 1.0)] is ex.transients[(2.0, 1.0)]
-    g = s.glued
-    assert g["alpha_first"] == 3.25                                  # sigma(3.5, 1.5) / 2 = 6.5 / 2
+def test_phi_table_of_the_redesign(ex):
+    x0 = (3.5, 1.5)
+    alpha = float(ex.manifold.sigma_at(x0)[0]) / 2
+    assert alpha == 3.25                                              # sigma(3.5, 1.5) / 2 = 6.5 / 2
+    designed = {ic: TrigTransient.paper_family(alpha, -1.0) if ic == x0 else ex.transients[ic]
+                for ic in ex.initial_conditions}
+    rows = construction.phi_rows(ex, [(x0, ex.transients[x0]), *designed.items()])
     # the closed forms 2 atan(-alpha/beta), to rounding (the digits rule prints them)
-    assert g["tf_paper_first"] == pytest.approx(2 * math.atan(3), rel=1e-13)
-    assert g["tf_design_first"] == pytest.approx(2 * math.atan(3.25), rel=1e-13)
+    assert rows[0]["tf"] == pytest.approx(2 * math.atan(3), rel=1e-13)
+    assert rows[1]["tf"] == pytest.approx(2 * math.atan(3.25), rel=1e-13) and rows[1]["alpha"] == 3.25
     # the printed t_f = 2.5 is not a zero of the paper's phi = 3 + 3 cos t - sin t: P.3 fails
-    assert g["tf_printed_first"] == 2.5
-    assert g["tf_printed_jump"] == pytest.approx(abs(3 + 3 * math.cos(2.5) - math.sin(2.5)), rel=1e-12)
-    assert f"{g['tf_printed_jump']:.2g}" == "0.0019"
-    body = s.shown[0].data.splitlines()[2:]
+    assert float(ex.notes["paper_tf"][x0]) == 2.5 and f"{abs(3 + 3 * math.cos(2.5) - math.sin(2.5)):.2g}" == "0.0019"
+    body = construction.phi_table(rows, ["paper", "redesign", "paper", "paper"]).data.splitlines()[2:]
     assert len(body) == 4 and body[0].endswith("| yes / no / yes |") and body[1].endswith("| yes / yes / yes |")
 
 
 @pytest.mark.slow
-def test_lemma1_study(ex):
-    designed = construction.designed_transients(ex, (3.5, 1.5), -1.0)
-    s = construction.lemma1_study(ex, designed, horizon=8.0)
-    g = s.glued
-    assert g["max_ratio"] <= 1.0 and g["max_rise"] < 0 and g["min_margin_rob"] > 0
-    assert g["rho_q"] == 5.5 and g["kmax_all"] >= g["rho_q"] and g["kmax_g0"] > 0
-    assert [x0 for x0, _ in s.data["runs"]] == ex.initial_conditions and len(s.data["bands"]) == 3
-    assert r"$\lVert x(8) \rVert$" in s.shown[1].data
+def test_lemma1_and_theorem1_along_the_robust_runs(ex):
+    from ssmc.book.example_runs import run
+
+    x0 = (3.5, 1.5)
+    phi = TrigTransient.paper_family(3.25, -1.0)
+    tr = simulate(ex.manifold, RobustController(phi, ex.q, gamma=ex.gamma), x0, 8.0, record_every=10,
+                  step_check=False)
+    s = tr.summary
+    assert construction.band_ratio(ex.manifold, tr) <= 1.0 and s.max_W0_rise_after_tf < 0
+    assert s.min_barrier_margin > 0 and float(tr.gain.max()) >= float(ex.system.rho) + ex.q == 5.5
+    rows = [{"x0": x0, "rise": s.max_W0_rise_after_tf, "entered": s.entered_unsafe, "margin": 0.1, "final": 0.0}]
+    theorem = construction.lemma1_tables(rows, 8.0)[1].data
+    assert r"$\lVert x(8) \rVert$" in theorem
     # the nominal runs' entry into D depends on the Euler step (chapter 6): not in the table
-    assert "nominal" not in s.shown[1].data and "robust enters" in s.shown[1].data
+    assert "nominal" not in theorem and "robust enters" in theorem
     # chapter 5's run is not chapter 6's: there the paper's alpha = 3 over 15 s, where W0 rises after t_f
-    assert g["lemma_horizon"] == 8.0 and g["paper_alpha"] == 3.0 and g["paper_horizon"] == 15.0
-    assert g["first_rise"] < 0 < g["paper_rise"] and g["paper_rise"] == pytest.approx(1.1e-6, abs=1e-7)
+    assert float(ex.transients[x0].a[0]) == 3.0 and ex.horizon == 15.0
+    paper_rise = run(ex, x0, "robust").trajectory.summary.max_W0_rise_after_tf
+    assert paper_rise == pytest.approx(1.1e-6, abs=1e-7)
 
 
 @pytest.mark.slow
-def test_beta_study_small_scan(ex):
-    s = construction.beta_study(ex, (2.0, 1.0), scan=5)
-    g = s.glued
-    assert sorted(g) == sorted(["worst_all", "b21_worst", "b21_worst_beta", "b21_dist0", "b21_paper_margin",
-                                "b21_best"])
-    assert 0 < g["worst_all"] <= g["b21_worst"] <= g["b21_best"] <= g["b21_dist0"] + 1e-9
-    betas = [b for b, _ in s.data["reaching_runs"]]
-    assert betas == [g["b21_worst_beta"], 0.0, 2.0]
-    assert len(s.shown[0].data.splitlines()) == 2 + 3
+def test_beta_scan_from_2_1(ex):
+    from ssmc import design
+    from ssmc.book import captured
+
+    d = captured(design.auto_transient, ex, (2.0, 1.0), scan=5)[0]
+    dist0 = float(metrics.min_margin(ex.energy.cbf.unsafe, np.array([(2.0, 1.0)]))[0])
+    assert 0 < float(d.scanned[:, 1].min()) <= d.margin <= dist0 + 1e-9 and d.paper_beta == 2.0
+    assert len(construction.beta_table([{"x0": (2.0, 1.0), "worst": 0.1}]).data.splitlines()) == 2 + 1
 
 
-def test_unknown_ic_study(ex):
-    s = construction.unknown_ic_study(ex, (3.5, 1.5), horizon=1.0)
-    lines = s.report.splitlines()
-    assert lines[0].startswith("SSMCWarning: phi(0) = [6.0] differs from sigma(x0) = [6.5]")
-    assert all(len(line) <= 88 for line in lines)
-    assert any(line.startswith("mismatch        0.5") for line in lines)
-    g = s.glued
-    assert g["uic_mismatch"] == 0.5 and g["uic_g0"] == 2.0 and g["uic_T_comparison"] == 0.5
-    assert g["uic_T_paper"] == pytest.approx(0.5 / math.sqrt(2), abs=1e-4)
-    assert 0 < g["uic_reach_time"] <= g["uic_T_comparison"] and g["uic_min_margin"] > 0
+def test_the_isolated_arc_of_S_sf(ex):
+    from ssmc import zero_set
 
-
-def test_components_study(ex):
-    con = construction.connectivity_cells(ex.manifold)
-    s = construction.components_study(ex.manifold, con)
-    g = s.glued
-    assert (g["n_comp"], g["n_cells_comp"]) == (2, 3)          # traced vs grid cells
-    assert (g["arc_x1a"], g["arc_x2a"], g["arc_x1b"], g["arc_x2b"]) == pytest.approx((1.0939, 0.5969, 1.0992, 0.8566), abs=1e-4)
-    assert g["arc_amax"] == pytest.approx(28.4506, abs=1e-4) and g["arc_amax_x2"] == pytest.approx(0.5969, abs=1e-4)   # at the lower end
-    assert s.report.splitlines()[0] == "traced curve sigma = 0 outside F: 2 components"
+    assert len(zero_set.zero_set_arcs(ex.manifold)) == 2 == manifold_checks.components(ex.manifold)["components"]
+    (iso,) = [a for a in zero_set.spurious_arcs(ex.manifold) if a["in_X"]]
+    lo, hi = sorted([iso["start"], iso["end"]], key=lambda p: p[1])
+    assert (*lo, *hi) == pytest.approx((1.0939, 0.5969, 1.0992, 0.8566), abs=1e-4)
+    # a = grad W0 . f > 0 on it (Section IV claims < 0), largest at the lower end
+    assert iso["a_max"]["value"] == pytest.approx(28.4506, abs=1e-4) and iso["a_max"]["point"][1] == pytest.approx(0.5969, abs=1e-4)
 
 
 def test_check_verdicts():
