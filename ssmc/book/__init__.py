@@ -4,24 +4,13 @@ The library (:mod:`ssmc`) is what a user of safe sliding mode control calls on t
 system.  This package holds the chapters' studies, tables and figures; it may import the
 library, the library never imports it (a test walks the imports).
 
-=====================================  ==========================================================
-module                                 what it holds
-=====================================  ==========================================================
-:mod:`ssmc.book.overview`              the paper's seven figures and where the book rebuilds them
-:mod:`ssmc.book.construction`          chapters 2-5: the classical manifold of Figure 1, the
-                                       branches of ``{sigma = 0}``, ``F`` visits, ``phi`` studies
-:mod:`ssmc.book.example_runs`          chapters 6-8: the runs of Examples 2 and 3, the nominal
-                                       law's zero set, Example 3's channels and surfaces
-:mod:`ssmc.book.errata`                chapter 8: the entries of every check row, the errata's
-                                       own computations, the complete check table
-:mod:`ssmc.book.map_studies`           chapter 9: safety maps of three controllers, their counts,
-                                       the zoom on ``X``, single runs, transient designs
-:mod:`ssmc.book.robustness_studies`    chapter 10: uncertainty, step, boundary-layer and
-                                       variable-step studies; chapter 11's own system
-:mod:`ssmc.book.status`                the status page: pinned versions, how outputs are verified
-:mod:`ssmc.book.plots`                 the figures of those chapters (chapter 8's in
-                                       ``errata_figures``)
-=====================================  ==========================================================
+Modules: :mod:`~ssmc.book.overview` (chapter 1: the paper's figures and where the book
+rebuilds them), :mod:`~ssmc.book.construction` (chapters 2-5), :mod:`~ssmc.book.example_runs`
+(chapters 6-8: Examples 2 and 3), :mod:`~ssmc.book.errata` (chapter 8: the check table),
+:mod:`~ssmc.book.map_studies` (chapter 9: safety maps), :mod:`~ssmc.book.robustness_studies`
+(chapters 10 and 11: robustness, your own system), :mod:`~ssmc.book.status` (the status page)
+and :mod:`~ssmc.book.plots` (their figures).  This module glues: every glued number is printed
+with the digits the digits study (``dev/digits_study.py``) found stable (:func:`glue_all`).
 """
 from __future__ import annotations
 
@@ -38,9 +27,8 @@ from ..errors import SSMCError, SSMCWarning
 
 
 def captured(fn, *args, **kwargs):
-    """``fn(*args, **kwargs)`` with the package's :class:`~ssmc.errors.SSMCWarning` recorded,
-    not shown: returns ``(result, messages)``.  The chapters print the messages deliberately
-    (a warning on stderr fails the strict build); any other warning is passed on."""
+    """``(fn(*args, **kwargs), messages)``: the package's :class:`~ssmc.errors.SSMCWarning` recorded,
+    not shown (a warning on stderr fails the strict build); any other warning is passed on."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", SSMCWarning)
         result = fn(*args, **kwargs)
@@ -53,9 +41,8 @@ def captured(fn, *args, **kwargs):
     return result, msgs
 
 
-#: The committed result of the digits study (``dev/digits_study.py``): for every glued key, the
-#: range of its value over the perturbed runs in both floating-point environments and the text
-#: it prints as (:mod:`ssmc.digits`).
+#: The committed result of the digits study (``dev/digits_study.py``): for every glued key, its
+#: range over the perturbed runs in both floating-point environments and the text it prints as.
 DIGITS_FILE = Path(__file__).with_name("digits.json")
 #: Set by the digits study: every glued value is also appended to this file, one JSON line each.
 RECORD_ENV = "SSMC_DIGITS_RECORD"
@@ -74,8 +61,7 @@ def digits_table():
 
 
 def _table_markdown(text):
-    """A rendered :class:`Table`: Markdown whose every cell went through :func:`portable_value`
-    (so the study judges its cells, not the whole text)."""
+    """A rendered :class:`Table` (the study judges its cells, not the whole text)."""
     from IPython.display import Markdown
 
     class TableMarkdown(Markdown):
@@ -85,16 +71,9 @@ def _table_markdown(text):
 
 
 class CellCount(str):
-    """A count of a map's cells that carries its sensitive ones (``"87, 84 of them sensitive"``,
-    ``"1812 (4 sensitive)"``): the phrases of :mod:`ssmc.book.map_studies`.
-
-    It is derived from what the digits study judges cell by cell: which cells are sensitive
-    (:func:`sensitive_cells`) and the reference verdict each sensitive cell is counted by.
-    Given those, it is the same in every perturbed run, so it is glued as computed; the study
-    records it (kind ``"derived"``) but does not judge it as a text.  (Judged as a text, a count
-    recorded while the study was still finding sensitive cells would read "sensitive: both
-    28, all of them sensitive and 29, ...", though every run of the final chapter prints one.)
-    """
+    """A count of a map's cells with its sensitive ones (``"87, 84 of them sensitive"``), derived
+    from what the digits study judges cell by cell (:func:`sensitive_cells`): the same in every
+    perturbed run, so glued as computed, recorded (kind ``"derived"``) but not judged as a text."""
 
 
 def value_kind(value):
@@ -136,28 +115,24 @@ def _record(key, kind, value):
 
 
 def portable_value(key, value):
-    """What is glued under ``key`` for ``value``: the digits the study chose (a string), by the
-    one rule of :func:`ssmc.digits.shown`, for a number; the value itself for a verdict, a word or
-    a table that was the same in every perturbed run; the phrase of
-    :func:`ssmc.digits.sensitive_text` for a verdict that was not.
-
-    Raises :class:`~ssmc.errors.SSMCError` for a number with no entry in :data:`DIGITS_FILE`
-    (the study has not seen it) or whose text here differs from the study's.
-    """
+    """What is glued under ``key`` for ``value``: for a number, the digits the study chose (by
+    :func:`ssmc.digits.shown`; refused if the study has no entry for it or printed it otherwise);
+    a verdict, a word or a table as it is, or as :func:`ssmc.digits.sensitive_text` if the study
+    saw it change."""
     kind = value_kind(value)
     recording = _record(key, kind, value)
     entry = digits_table().get(key)
     if kind in ("float", "int"):
-        if entry is None or recording:
-            if recording:      # the study chooses the digits afterwards: no check against an old entry
-                return digits.shown(value, integer=(kind == "int"))
+        if recording:      # the study chooses the digits afterwards: no check against an old entry
+            return digits.shown(value, integer=(kind == "int"))
+        if entry is None:
             raise SSMCError(f"glue {key!r}: no entry in {DIGITS_FILE.name}; run dev/digits_study.py to choose "
                             "its digits")
         if entry.get("lo") is None and len(entry.get("values", ())) > 1:
             return entry["text"]      # finite in some runs, not in others: sensitive
         spread = digits.Spread(entry["lo"], entry["hi"], entry["runs"]) if entry.get("lo") is not None else None
         text = digits.shown(value, spread, integer=(entry["kind"] == "int"))
-        if not recording and text != entry["text"]:
+        if text != entry["text"]:
             raise SSMCError(f"glue {key!r}: prints {text!r} here but {entry['text']!r} in the digits study; "
                             "rerun dev/digits_study.py")
         return text
@@ -185,8 +160,7 @@ class Shown:
 
     @property
     def data(self):
-        """The Markdown with a number at :data:`ssmc.digits.MAX_DIGITS` significant digits (no
-        study consulted), like :attr:`Table.data`; the book glues the study's digits."""
+        """The Markdown with a number at :data:`ssmc.digits.MAX_DIGITS` digits, like :attr:`Table.data`."""
         v = self.value
         if isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_)):
             v = digits.format_sig(v, digits.MAX_DIGITS)
@@ -194,14 +168,10 @@ class Shown:
 
 
 class Table:
-    """A Markdown table of a chapter whose every cell is shown by the digits rule.
-
-    Built like :func:`ssmc.tables.markdown_table` (``rows``, ``columns`` as ``(key, header)`` or
-    ``(key, header, fmt)``, ``formats``, ``missing``, ``css_class``), but rendered only where it
-    is glued (:func:`glue_all`) or displayed (with ``key=``): a number in a cell is shown by
-    :func:`portable_value` under the key ``<table key>[<row>].<column>`` (a column's numeric
-    format spec is not used: the digits study decides), a callable format is applied first and
-    its text treated as a verdict (printed as is if the same in every run, else as sensitive).
+    """A Markdown table whose every cell is shown by the digits rule: built like
+    :func:`ssmc.tables.markdown_table`, rendered where it is glued (:func:`glue_all`) or displayed
+    (with ``key=``), a number in a cell by :func:`portable_value` under ``<key>[<row>].<column>``
+    (a numeric format spec is not used: the study decides), a callable format's text as a verdict.
     """
 
     def __init__(self, rows, columns, formats=None, *, missing="", css_class=None, key=None):
@@ -216,59 +186,53 @@ class Table:
         self.rows = list(rows)
         self.missing, self.css_class, self.key = missing, css_class, key
 
-    def cells(self, key):
-        """The rows as ``{column: shown text or None}``, each cell through :func:`portable_value`."""
+    def _texts(self, key=None):
+        """The rows as ``{column: text or None}``: each cell through :func:`portable_value` under
+        ``<key>[<row>].<column>``, or, without ``key``, a number at :data:`ssmc.digits.MAX_DIGITS`
+        significant digits (:attr:`data`)."""
         out = []
         for i, r in enumerate(self.rows):
             row = {}
             for k, _, f in self.columns:
                 v = r.get(k) if isinstance(r, dict) else getattr(r, k)
+                tmpl, f = (f, None) if isinstance(f, Template) else (None, f)
                 if v is None:
                     row[k] = None
                     continue
-                if callable(f) and not isinstance(f, Template):
+                if callable(f):
                     v = f(v)
                 elif isinstance(v, (bool, np.bool_)):
                     v = "yes" if v else "no"
                 elif isinstance(v, (int, float, np.integer, np.floating)):
-                    pass                      # the digits rule, below
-                elif isinstance(v, (list, tuple, np.ndarray)):
+                    v = v if key is not None else digits.format_sig(v, digits.MAX_DIGITS)   # else: the digits rule
+                elif key is not None and isinstance(v, (list, tuple, np.ndarray)):
                     v = str(np.asarray(v).tolist() if isinstance(v, np.ndarray) else v)   # a text the study judges
-                elif f and not isinstance(f, Template):
+                elif f:
                     v = format(v, f)
-                row[k] = portable_value(f"{key}[{i}].{k}", v)
-                if isinstance(f, Template):
-                    row[k] = f.format(row[k].data if hasattr(row[k], "data") else row[k])
+                if key is not None:
+                    v = portable_value(f"{key}[{i}].{k}", v)
+                row[k] = tmpl.format(v.data if hasattr(v, "data") else v) if tmpl else v
             out.append(row)
         return out
 
+    def cells(self, key):
+        """The rows as ``{column: shown text or None}``, each cell through :func:`portable_value`."""
+        return self._texts(key)
+
     def render(self, key):
         """The table as ``IPython.display.Markdown``, its cells shown under ``key``."""
-        from ..tables import markdown_table
-
-        return _table_markdown(markdown_table(self.cells(key), [(k, h) for k, h, _ in self.columns],
-                                              missing=self.missing, css_class=self.css_class))
+        return _table_markdown(self._markdown(self._texts(key)))
 
     @property
     def data(self):
         """The table's Markdown with every number at :data:`ssmc.digits.MAX_DIGITS` significant
         digits (no study consulted): what one run supports, for tests and interactive use; the
         book glues :meth:`render`."""
+        return self._markdown(self._texts())
+
+    def _markdown(self, rows):
         from ..tables import markdown_table
 
-        rows = []
-        for r in self.rows:
-            row = {}
-            for k, _, f in self.columns:
-                v = r.get(k) if isinstance(r, dict) else getattr(r, k)
-                tmpl = f if isinstance(f, Template) else None
-                f = None if tmpl else f
-                row[k] = (None if v is None else f(v) if callable(f) else ("yes" if v else "no")
-                          if isinstance(v, (bool, np.bool_)) else digits.format_sig(v, digits.MAX_DIGITS)
-                          if isinstance(v, (int, float, np.integer, np.floating)) else format(v, f) if f else v)
-                if tmpl and row[k] is not None:
-                    row[k] = tmpl.format(row[k])
-            rows.append(row)
         return markdown_table(rows, [(k, h) for k, h, _ in self.columns], missing=self.missing,
                               css_class=self.css_class)
 
@@ -292,14 +256,9 @@ class Table:
 
 
 def sensitive_cells(key, verdicts):
-    """The cells of a map whose verdict is sensitive: a boolean mask, ``True`` where the digits
-    study saw more than one verdict under 1e-12 perturbations of the initial states (in either
-    floating-point environment).
-
-    ``verdicts`` is this run's per-cell verdict array (integers, any shape; recorded under
-    ``key`` while the study runs).  Raises :class:`~ssmc.errors.SSMCError` when the study has
-    not seen ``key`` or saw another number of cells.
-    """
+    """A boolean mask of ``verdicts`` (this run's per-cell verdicts, integers, any shape): ``True``
+    where the digits study saw more than one verdict under 1e-12 perturbations of the initial
+    states.  Refused when the study has not seen ``key`` or saw another number of cells."""
     v = np.asarray(verdicts)
     path = os.environ.get(RECORD_ENV)
     if path:
@@ -319,10 +278,8 @@ def sensitive_cells(key, verdicts):
 
 
 class Exact:
-    """A glued text that describes the study itself or the environment (the digits study's own
-    counts, package pins): glued as it is.  The digits study neither records it nor chooses its
-    text, since it is not a result of the chapter's computation.  ``value`` is a string or a
-    :func:`markdown` object."""
+    """A glued text (a string or :func:`markdown`) about the study itself or the environment (its
+    counts, package pins): glued as it is, neither recorded nor judged by the digits study."""
 
     def __init__(self, value):
         from IPython.display import Markdown
@@ -334,17 +291,11 @@ class Exact:
 
 
 def glue_all(results, prefix=""):
-    """Glue every named result of a chapter's study, in one call.
-
-    ``results`` is a mapping (or a dataclass) ``name -> value``; each value is glued under
-    ``prefix + name`` with ``display=False``, as ``myst_nb.glue`` stores it (the prose cites it
-    with ``{glue:text}`` / ``{glue:md}`` / ``{glue:}``, never with a numeric format spec).  A
-    number is glued as the text it prints as (:func:`portable_value`: the digits that survive a
-    relative 1e-12 perturbation of the inputs in both floating-point environments), never as a
-    float.  A value to be rendered as Markdown (a table, a phrase with math) must be an
-    ``IPython.display.Markdown``; :func:`markdown` wraps a string.  Returns ``None`` (so a cell
-    ending in the call shows nothing, under nbval too, which runs cells without history and
-    ignores a trailing ``;``).
+    """Glue every value of ``results`` (a mapping or a dataclass) under ``prefix + name``, with
+    ``display=False``.  A number is glued as the text it prints as (:func:`portable_value`: the
+    digits that survive a relative 1e-12 perturbation of the inputs in both floating-point
+    environments), never as a float; Markdown (a table, a phrase with math) must be an
+    ``IPython.display.Markdown`` (:func:`markdown`).  Returns ``None``, so the cell shows nothing.
     """
     import dataclasses
 

@@ -1,12 +1,9 @@
 """Chapter 1's overview: the check table's counts, the paper's seven figures and where the book
 rebuilds them.
 
-* :func:`check_counts` -- how many rows of :func:`ssmc.paper.check_rows` there are and how many
-  agree, per kind (never pooled: a reconstruction of a wrong number or a package check of an
-  unprinted value is not an agreement with the paper);
-* :func:`book_documents` -- the documents of the book's table of contents;
-* :func:`figure_rows`, :func:`figure_table` -- the status of each paper figure, as rows and as
-  the chapter's Markdown table.
+The counts are per kind (:func:`check_counts`, :func:`kind_summary`), never pooled: a
+reconstruction of a wrong number or a package check of an unprinted value is not an agreement
+with the paper.
 """
 from __future__ import annotations
 
@@ -36,41 +33,28 @@ PAPER_FIGURES = (
 
 
 def figure_rows(check_rows, available=None):
-    """The status of each paper figure, from the check table.
-
-    ``available`` is the set of book documents that exist (e.g. read from ``_toc.yml``); a
-    figure whose chapter is missing is reported as not rebuilt yet.  ``status`` lists the ids of
-    the related check rows that do not agree with the paper, or says that all of them agree.
-    """
+    """The status of each paper figure, from the check table: ``built`` when its chapter is among
+    the book documents ``available`` (all, if ``None``), and ``status``, the ids of the related
+    check rows that do not agree with the paper, or that all of them agree."""
     by_id = {r.id: r for r in check_rows}
     out = []
     for f in PAPER_FIGURES:
         rel = [by_id[i] for i in f["checks"] if i in by_id]
         bad = [r.id for r in rel if not r.agrees]
         built = available is None or f["chapter"] in available
-        if not built:
-            status = "not rebuilt yet"
-        elif bad:
-            status = "rebuilt; related disagreements: " + ", ".join(f"`{i}`" for i in bad)
-        elif rel:
-            status = "rebuilt; the related checks agree (" + ", ".join(f"`{r.id}`" for r in rel) + ")"
-        else:
-            status = "rebuilt"
+        status = ("not rebuilt yet" if not built else
+                  "rebuilt; related disagreements: " + ", ".join(f"`{i}`" for i in bad) if bad else
+                  "rebuilt; the related checks agree (" + ", ".join(f"`{r.id}`" for r in rel) + ")" if rel else
+                  "rebuilt")
         out.append({"number": f["number"], "label": f["label"], "shows": f["shows"], "chapter": f["chapter"],
                     "built": built, "status": status})
     return out
 
 
-
 def check_counts(rows):
-    """The counts of the check rows ``rows``.
-
-    ``n_rows`` over all rows, then, for each kind of :data:`ssmc.paper.KINDS` (from
-    :func:`ssmc.paper.counts_by_kind`), ``n_<kind>_rows``, ``n_<kind>_agree`` and
-    ``n_<kind>_disagree`` with the kind's spaces written ``_`` (``n_not_printed_rows``).  There is
-    no count of agreements over all kinds: ``agree`` means a different thing per kind
-    (:data:`ssmc.paper.VERDICT_WORDS`).  All values are ints.
-    """
+    """``n_rows``, and ``n_<kind>_rows``, ``n_<kind>_agree``, ``n_<kind>_disagree`` for each kind of
+    :func:`ssmc.paper.counts_by_kind` (spaces written ``_``); never a count of agreements over all
+    kinds, since ``agree`` means a different thing per kind (:data:`ssmc.paper.VERDICT_WORDS`)."""
     rows = list(rows)
     out = {"n_rows": len(rows)}
     for kind, counts in paper.counts_by_kind(rows).items():
@@ -80,9 +64,8 @@ def check_counts(rows):
 
 
 def book_documents(toc_path):
-    """The names (without folder and extension) of the root and every document listed in the
-    book's ``_toc.yml`` at ``toc_path`` (chapters at the top level or in ``parts``, and their
-    ``sections``)."""
+    """The names (no folder, no extension) of the root and of every document of the book's
+    ``_toc.yml`` at ``toc_path`` (chapters at the top level or in ``parts``, and their sections)."""
     import yaml
 
     with open(toc_path) as fh:
@@ -102,11 +85,10 @@ def book_documents(toc_path):
 
 
 def figure_table(check_rows, available=None):
-    """The Markdown table of chapter 1: each paper figure, what it shows, the chapter that
-    rebuilds it (a ``{doc}`` link, or "(not in the book yet)") and its status (:func:`figure_rows`)."""
-    rows = figure_rows(check_rows, available)
-    for r in rows:
-        r["where"] = f"{{doc}}`{r['chapter']}`" if r["built"] else "(not in the book yet)"
+    """Chapter 1's table of the paper's figures (:func:`figure_rows`), with a ``{doc}`` link to
+    the chapter that rebuilds each, or "(not in the book yet)"."""
+    rows = [r | {"where": f"{{doc}}`{r['chapter']}`" if r["built"] else "(not in the book yet)"}
+            for r in figure_rows(check_rows, available)]
     return markdown_table(rows, [("number", "Figure"), ("shows", "what it shows"),
                                  ("where", "rebuilt in"), ("status", "status")])
 
@@ -123,21 +105,14 @@ KIND_TEXT = {
 
 
 def kind_summary(rows, errata_doc="08_errata"):
-    """Chapter 1's summary of the check table, per kind of :data:`ssmc.paper.KINDS` (never one
-    pooled count): the glued counts ``n_<kind>_rows``, ``n_<kind>_agree``, ``n_<kind>_disagree``
-    (:func:`ssmc.paper.counts_by_kind`) and ``tab_kinds``, a Markdown table with a ``{doc}`` link
-    to the errata chapter ``errata_doc``, where the full table is."""
-    from . import markdown
-
-    counts = paper.counts_by_kind(list(rows))
-    out, table = {}, []
-    for kind, c in counts.items():
-        key = kind.replace(" ", "_")
-        for what, n in c.items():
-            out[f"n_{key}_{what}"] = n
-        table.append({"kind": kind, "what": KIND_TEXT[kind], "rows": c["rows"], "agree": c["agree"],
-                      "disagree": c["disagree"], "where": f"{{doc}}`the errata chapter <{errata_doc}>`"})
+    """The counts of :func:`check_counts` per kind (not ``n_rows``) and ``tab_kinds``, their table,
+    with a ``{doc}`` link to the errata chapter ``errata_doc``, where the full table is."""
+    rows = list(rows)
+    out = check_counts(rows)
+    del out["n_rows"]
+    table = [{"kind": kind, "what": KIND_TEXT[kind], **c, "where": f"{{doc}}`the errata chapter <{errata_doc}>`"}
+             for kind, c in paper.counts_by_kind(rows).items()]
     out["tab_kinds"] = Table(table, key="tab_kinds", columns=[("kind", "kind"), ("what", "what the rows are"),
-                                                       ("rows", "rows"), ("agree", "agree"),
-                                                       ("disagree", "disagree"), ("where", "full table")])
+                                                               ("rows", "rows"), ("agree", "agree"),
+                                                               ("disagree", "disagree"), ("where", "full table")])
     return out

@@ -1,16 +1,9 @@
 """The status page: what the book was built with, and how its stored outputs are verified.
 
-* :func:`pinned_packages` -- the exact pins of ``requirements.txt`` and, for each, whether the
-  running environment has that version;
-* :func:`pins_table` -- the same as the page's Markdown table;
-* :func:`key_versions` -- the versions of the packages the book's results depend on most;
-* :func:`python_floor` -- the oldest Python the pins install on (their highest
-  ``Requires-Python`` lower bound) and the package's own ``requires-python``;
-* :func:`nbval_flags` -- the flags ``make nbval`` passes to pytest, read from the ``Makefile``
-  (the page quotes them rather than retyping them).
-
-Everything is read from the repository's own files, so the page cannot drift from them; nbval
-compares the page's stored outputs with a fresh run like any chapter's.
+The exact pins of ``requirements.txt`` (:func:`pinned_packages`, :func:`pins_table`,
+:func:`key_versions`), the oldest Python they install on (:func:`python_floor`), the flags of
+``make nbval`` (:func:`nbval_flags`) and the counts of the digits study (:func:`digits_study`):
+everything is read from the repository's own files, so the page cannot drift from them.
 """
 from __future__ import annotations
 
@@ -32,10 +25,8 @@ def _canonical(name):
 
 def pinned_packages(requirements=None):
     """``[(name, pinned version, installed version or None)]`` for every ``name==version`` line
-    of ``requirements`` (default: the repository's ``requirements.txt``), in file order.
-
-    A line that is neither a pin, a comment, blank nor ``-e .`` is refused (:class:`SSMCError`):
-    the book promises exact pins."""
+    of ``requirements`` (default: the repository's ``requirements.txt``), in file order.  A line
+    that is neither a pin, a comment, blank nor ``-e .`` is refused: the book promises exact pins."""
     path = Path(requirements) if requirements is not None else ROOT / "requirements.txt"
     out = []
     for no, raw in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
@@ -56,8 +47,7 @@ def pinned_packages(requirements=None):
 
 def pins_table(pins=None, columns=2):
     """The pins as a Markdown table of ``columns`` (package, version) pairs per row, and the
-    list of packages whose installed version differs from its pin (empty when the environment
-    is exactly the pinned one)."""
+    packages whose installed version differs from its pin (empty in the pinned environment)."""
     pins = pinned_packages() if pins is None else pins
     differ = [f"{n} (pinned {p}, installed {i or 'none'})" for n, p, i in pins
               if i is None or _canonical(i) != _canonical(p)]
@@ -104,21 +94,15 @@ def _lower_bound(spec):
 
 
 def python_floor(pins=None, pyproject=None):
-    """``(version, packages)``: the highest ``Requires-Python`` lower bound among the installed
-    pinned packages (``"3.11.5"``) and the packages that set it -- the oldest Python on which
-    ``pip install -r requirements.txt`` succeeds -- and ``requires_python``, the package's own
-    bound from ``pyproject.toml``, which must not promise less (refused otherwise)."""
+    """``(version, packages, requires_python)``: the highest ``Requires-Python`` lower bound of the
+    installed pins, the packages that set it, and ``pyproject.toml``'s, refused if it is lower."""
     pins = pinned_packages() if pins is None else pins
     best, who = (0,), []
     for name, _, installed in pins:
-        if installed is None:
-            continue
-        b = _lower_bound(metadata.metadata(name).get("Requires-Python"))
-        if b is None:
-            continue
-        if b > best:
+        b = None if installed is None else _lower_bound(metadata.metadata(name).get("Requires-Python"))
+        if b is not None and b > best:
             best, who = b, [name]
-        elif b == best:
+        elif b is not None and b == best:
             who.append(name)
     text = Path(pyproject or ROOT / "pyproject.toml").read_text(encoding="utf-8")
     m = re.search(r'^requires-python\s*=\s*"([^"]+)"', text, re.M)
@@ -130,14 +114,10 @@ def python_floor(pins=None, pyproject=None):
 
 
 def digits_study(path=None):
-    """What the status page says of the digits study (``ssmc/book/digits.json``): the
-    environments and seeds it ran, how many glued keys it chose digits for, and how many of them
-    print as a range, as "about", or as a sensitive verdict, and how many map cells are
-    sensitive.  The counts are exact (counts of a committed file), returned as
-    :class:`~ssmc.book.Exact` texts: they describe the study's result, so the study neither
-    records nor chooses them.  ``dg_seeds`` is the number of perturbed runs per environment, or
-    its range over the notebooks when some were run with more seeds (``"4 to 6"``)."""
-    from . import DIGITS_FILE, Exact
+    """The status page's counts of the digits study (``ssmc/book/digits.json``): keys, numbers,
+    ranges, "about"s, sensitive verdicts and cells, seeds (``dg_seeds``, a range if notebooks
+    differ) and environments (``dg_envs``), as :class:`~ssmc.book.Exact` texts of the file."""
+    from . import DIGITS_FILE, Exact, markdown
 
     doc = json.loads(Path(path or DIGITS_FILE).read_text(encoding="utf-8"))
     meta, keys = doc["study"], doc["keys"]
@@ -151,13 +131,9 @@ def digits_study(path=None):
               "dg_cells": sum(len(e["sensitive"]) for e in keys.values() if e["kind"] == "cells")}
     out = {k: Exact(str(int(v))) for k, v in counts.items()}
     per_nb = meta.get("per_notebook")
-    if per_nb:
-        n = [len(seeds) for runs in per_nb.values() for seeds in runs.values()]
-        out["dg_seeds"] = Exact(str(min(n)) if min(n) == max(n) else f"{min(n)} to {max(n)}")
-    else:
-        out["dg_seeds"] = Exact(str(int(meta["seeds_per_environment"])))
-    from . import markdown
-
+    n = [len(seeds) for runs in per_nb.values() for seeds in runs.values()] if per_nb else \
+        [int(meta["seeds_per_environment"])]
+    out["dg_seeds"] = Exact(str(min(n)) if min(n) == max(n) else f"{min(n)} to {max(n)}")
     # the environments every notebook ran in, then those only some did, naming them
     ran = {nb: set(runs) for nb, runs in (per_nb or {}).items()} or {"all": set(envs)}
     common = [e for e in envs if all(e in r for r in ran.values())]
@@ -165,15 +141,12 @@ def digits_study(path=None):
     for e in envs:
         if e not in common:
             nbs = sorted(nb for nb, r in ran.items() if e in r)
-            phrase += (", and for " + " and ".join(f"`{nb}`" for nb in nbs) + " also "
-                       + markdown_env({e: envs[e]}))
+            phrase += ", and for " + " and ".join(f"`{nb}`" for nb in nbs) + " also " + markdown_env({e: envs[e]})
     return out | {"dg_envs": Exact(markdown(phrase))}
 
 
 def markdown_env(envs):
     """The study's environments as one phrase: ``default`` and the variables of the others."""
-    parts = []
-    for name, variables in envs.items():
-        parts.append(name if not variables else
-                     f"{name} (" + ", ".join(f"`{k}={v}`" for k, v in sorted(variables.items())) + ")")
-    return " and ".join(parts)
+    return " and ".join(name if not variables else
+                        f"{name} (" + ", ".join(f"`{k}={v}`" for k, v in sorted(variables.items())) + ")"
+                        for name, variables in envs.items())
