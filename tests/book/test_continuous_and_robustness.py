@@ -21,8 +21,8 @@ from ssmc.control import NominalController, RobustController, UnitSMC
 from ssmc.simulation import simulate
 from ssmc.systems import t
 from ssmc.errors import SSMCWarning
-from ssmc import continuous
-from ssmc.book import robustness_studies
+from ssmc import continuous, nominal_law, sliding
+from ssmc.book import captured, robustness_studies
 
 from figure_checks import assert_axes_legends_clear, draw
 
@@ -37,6 +37,49 @@ def _steps(manifold, ctrl, x0, dt, steps=2, disturbance=True):
         tr = simulate(manifold, ctrl, x0, steps * dt, dt=dt, disturbance=disturbance)
     assert len(tr.t) == steps + 1
     return tr
+
+
+def _robust_run(ex, x0, dt=1e-4, layer=0.0, record_every=None, horizon=None):
+    """Chapter 10's robust run: the example's phi for x0, recorded every 1e-4 s, and its metrics."""
+    ctrl = ex.controller("robust", x0=x0, boundary_layer=layer)
+    tr, _ = captured(simulate, ex.manifold, ctrl, x0, horizon or ex.horizon, dt,
+                     record_every=record_every or max(1, round(1e-4 / dt)), step_check=False)
+    return robustness_studies.sliding_metrics(ex.manifold, tr) | {"trajectory": tr}
+
+
+def _uncertainty(ex, cases, x0s, dt=1e-4, horizon=None):
+    """Chapter 10's uncertainty study: ``{case label: [robust run per x0]}``."""
+    built = [(case.label, case.build(ex)) for case in cases]
+    return {label: [_robust_run(exc, x0, dt, horizon=horizon) for x0 in x0s] for label, exc in built}
+
+
+def _variable_step(ex, solvers, budget, x0=(2.0, 1.0), horizon=0.5):
+    """Chapter 10's variable-step study: the solvers' runs and Euler at 1e-4 and 1e-5 s."""
+    ctrl = ex.controller("robust", x0=x0)
+    ref = continuous.sliding_reference(ex.manifold, ctrl.phi, x0, horizon)
+    runs = [continuous.variable_step_run(ex.manifold, ctrl, x0, horizon, m, rtol=r, budget=budget, reference=ref)
+            for m, r in solvers]
+    euler = []
+    for dt in (1e-4, 1e-5):
+        tr, _ = captured(simulate, ex.manifold, ctrl, x0, horizon, dt, step_check=False)
+        euler.append({"dt": dt, "nfev": tr.summary.steps, "t_end": float(tr.t[-1]), "safe": tr.summary.safe,
+                      "state_err": sliding.state_error(tr, ref)})
+    return {"reference": ref, "runs": runs, "euler": euler}
+
+
+def _layer_ratio(ex, tr, bl):
+    """``dt k ||g0||^2 / b_l`` along ``tr``: one Euler step of the linear feedback inside the layer
+    is stable only where it is below 2."""
+    g0 = ex.manifold.numeric("g0")(tr.x).reshape(len(tr.t), -1)
+    return tr.summary.dt * tr.gain * np.sum(g0 ** 2, axis=1) / bl
+
+
+def _first_b_crossing(ex, tr):
+    """The first sample where ``b = grad W0 . g`` changes sign along ``tr``: ``(t, a)`` there."""
+    fields = nominal_law.nominal_fields(ex, tr.x)
+    b = fields["b"][:, 0]
+    i = int(np.flatnonzero(np.sign(b[1:]) * np.sign(b[:-1]) < 0)[0]) + 1
+    return float(tr.t[i]), float(fields["a"][i])
 
 
 def _controllers(ex, x0):
@@ -91,7 +134,7 @@ def test_rhs_counts_and_validates(ex2):
 
 # ============================================================================= rebuilt examples
 def test_rebuild_keeps_the_construction(ex2):
-    mod = robustness_studies.rebuild(ex2, delta=robustness_studies.sine_disturbance(8), rho=12)
+    mod = robustness_studies.Case("A = 8", delta=robustness_studies.sine_disturbance(8), rho=12).build(ex2)
     assert mod.energy.lam == ex2.energy.lam and mod.energy.kappa == ex2.energy.kappa
     assert mod.manifold.F_kind == ex2.manifold.F_kind and mod.manifold.eta == ex2.manifold.eta
     assert mod.manifold.sigma_from == ex2.manifold.sigma_from
@@ -102,7 +145,7 @@ def test_rebuild_keeps_the_construction(ex2):
 
 def test_rebuild_with_the_same_uncertainty_reproduces_the_run(ex2, sim):
     same = robustness_studies.Case("A = 5", delta=robustness_studies.sine_disturbance(5)).build(ex2)
-    row = robustness_studies.run_robust(same, (2.0, 1.0), record_every=1)
+    row = _robust_run(same, (2.0, 1.0), record_every=1)
     ref = sim("example2", "robust", (2.0, 1.0))
     assert np.array_equal(row["trajectory"].x, ref.x)
     assert robustness_studies.Case("unchanged").build(ex2) is ex2
@@ -113,8 +156,11 @@ def test_rebuild_with_the_same_uncertainty_reproduces_the_run(ex2, sim):
 def step_rows(ex2):
     x0 = (2.0, 1.0)
     ref = {x0: continuous.sliding_reference(ex2.manifold, ex2.default_transient(x0), x0, 3.0)}
-    return robustness_studies.euler_step_study(ex2, [1e-3, 5e-4, 2e-4, 1e-4, 5e-5, 2e-5, 1e-5], [x0], horizon=3.0, references=ref,
-                        nominal=False)
+    rows = []
+    for dt in [1e-3, 5e-4, 2e-4, 1e-4, 5e-5, 2e-5, 1e-5]:
+        row = _robust_run(ex2, x0, dt, horizon=3.0)
+        rows.append(row | {"state_err": sliding.state_error(row.pop("trajectory"), ref[x0])})
+    return rows
 
 
 def test_chattering_decreases_with_dt(step_rows):
@@ -126,7 +172,7 @@ def test_chattering_decreases_with_dt(step_rows):
 def test_chattering_is_first_order_in_dt(step_rows):
     small = [r for r in step_rows if r["dt"] <= 1e-4]
     for key in ("err_max", "err_rms", "state_err"):
-        slope = robustness_studies.loglog_slope([r["dt"] for r in small], [r[key] for r in small])
+        slope = np.polyfit(np.log([r["dt"] for r in small]), np.log([r[key] for r in small]), 1)[0]
         assert 0.85 < slope < 1.15, (key, slope)
     at = {r["dt"]: r for r in step_rows}
     assert at[1e-4]["err_rms"] == pytest.approx(2.107e-3, rel=0.02)     # 3 s from (2, 1)
@@ -157,7 +203,7 @@ def test_sliding_reference_stays_on_phi(ex2):
 # ============================================================================= boundary layer
 @pytest.fixture(scope="module")
 def bl_study(ex2):
-    return robustness_studies.boundary_layer_study(ex2, [(2.0, 1.0)], [0.0, 0.01, 0.1, 1.0])
+    return {b: [_robust_run(ex2, (2.0, 1.0), layer=b, record_every=1)] for b in [0.0, 0.01, 0.1, 1.0]}
 
 
 def test_boundary_layer_trades_switching_for_tracking(ex2, bl_study):
@@ -171,28 +217,21 @@ def test_boundary_layer_trades_switching_for_tracking(ex2, bl_study):
     assert plain["err_rms"] < thin["err_rms"] < thick["err_rms"]
     assert plain["final_norm"] < thin["final_norm"] < thick["final_norm"]
     # where the sliding motion runs along the steep part of S_sf the layer is too thin for the step
-    ratio = robustness_studies.layer_ratio(ex2.manifold, thin["trajectory"], 0.1)
+    ratio = _layer_ratio(ex2, thin["trajectory"], 0.1)
     inX = ex2.energy.region.contains(thin["trajectory"].x)
     assert ratio[~inX].max() < 2 < ratio.max()
-    with pytest.raises(ValueError):
-        robustness_studies.layer_ratio(ex2.manifold, thin["trajectory"], 0.0)
 
 
 # ============================================================================= beyond the bounds
-def test_excess_fraction():
-    assert robustness_studies.excess_fraction(5, 5, 0.5) == 0.0
-    assert robustness_studies.excess_fraction(8, 5, 0.5) == pytest.approx(1 - 2 / math.pi * math.asin(5.5 / 8))
-    assert 0 < robustness_studies.excess_fraction(8, 5, 0.5) < robustness_studies.excess_fraction(12, 5, 0.5) < 1
-
-
 @pytest.mark.slow
 def test_disturbance_beyond_rho_loses_the_sliding_mode(ex2, sim):
     x0 = (2.0, 1.0)
-    out = robustness_studies.uncertainty_study(ex2, [robustness_studies.Case("A = 8", delta=robustness_studies.sine_disturbance(8)),
-                                    robustness_studies.Case("A = 12, declared", delta=robustness_studies.sine_disturbance(12), rho=12)], [x0])
+    out = _uncertainty(ex2, [robustness_studies.Case("A = 8", delta=robustness_studies.sine_disturbance(8)),
+                             robustness_studies.Case("A = 12, declared", delta=robustness_studies.sine_disturbance(12),
+                                                     rho=12)], [x0])
     beyond, declared = out["A = 8"][0], out["A = 12, declared"][0]
     paper = sim("example2", "robust", x0).summary
-    assert beyond["frac_out"] > robustness_studies.excess_fraction(8, 5, 0.5) * 0.9
+    assert beyond["frac_out"] > 0.9 * (1 - 2 / math.pi * math.asin(5.5 / 8))   # the time |8 sin 10t| > rho + q
     assert beyond["final_norm"] > 10 * paper.final_norm
     assert declared["frac_out"] == 0.0 and declared["safe"]
     assert declared["final_norm"] < 2 * paper.final_norm
@@ -201,8 +240,8 @@ def test_disturbance_beyond_rho_loses_the_sliding_mode(ex2, sim):
 def test_undeclared_loss_of_authority_is_unsafe(ex2):
     x0 = (2.0, 1.0)
     loss = [[-sp.Rational(9, 10)]]
-    out = robustness_studies.uncertainty_study(ex2, [robustness_studies.Case("undeclared", Delta_g=loss),
-                                    robustness_studies.Case("declared", Delta_g=loss, eps=0.9, mu=-0.9)], [x0])
+    out = _uncertainty(ex2, [robustness_studies.Case("undeclared", Delta_g=loss),
+                             robustness_studies.Case("declared", Delta_g=loss, eps=0.9, mu=-0.9)], [x0])
     assert not out["undeclared"][0]["safe"]
     assert out["declared"][0]["safe"] and out["declared"][0]["frac_out"] == 0.0
 
@@ -210,7 +249,7 @@ def test_undeclared_loss_of_authority_is_unsafe(ex2):
 # ============================================================================= variable-step solvers
 def test_variable_step_budget_and_rows(ex2):
     x0 = (2.0, 1.0)
-    ctrl = robustness_studies.robust_controller(ex2, x0)
+    ctrl = ex2.controller("robust", x0=x0)
     ref = continuous.sliding_reference(ex2.manifold, ctrl.phi, x0, 0.05)
     run = continuous.variable_step_run(ex2.manifold, ctrl, x0, 0.05, "RK45", rtol=1e-6, budget=3000, reference=ref)
     assert run["status"] == "budget" and run["nfev"] >= 3000 and run["t_end"] < 0.05
@@ -221,48 +260,35 @@ def test_variable_step_budget_and_rows(ex2):
 
 def test_first_sign_change_of_b(ex2, sim):
     tr = sim("example2", "nominal", (2.0, 1.0))
-    hit = robustness_studies.first_sign_change_of_b(ex2, tr)
-    assert hit is not None and hit["a"] > 0 and hit["t"] < 1.0
+    t_b0, a = _first_b_crossing(ex2, tr)
+    assert a > 0 and t_b0 < 1.0
 
 
-# ============================================================================= chapter 10's named results
+# ============================================================================= chapter 10's tables
 def _fake_rows(**kw):
-    """Two rows of run_robust's shape (the keys worst_case reads), ``kw`` added to both."""
-    base = {"safe": True, "min_margin": 0.2, "err_max": 0.1, "err_rms": 0.01, "err_max_after_tf": 0.1,
-            "frac_out": 0.0, "final_norm": 1e-3, "max_abs_u": 10.0, "u_tv": 1.0, "u_tv_outside_X": None}
+    """Two rows of sliding_metrics' shape (the keys worst_case reads), ``kw`` added to both."""
+    base = {"safe": True, "min_margin": 0.2, "err_max": 0.1, "err_rms": 0.01, "frac_out": 0.0,
+            "final_norm": 1e-3, "max_abs_u": 10.0, "u_tv": 1.0, "u_tv_outside_X": None}
     return [base | kw, base | kw | {"min_margin": 0.1, "err_max": 0.3, "final_norm": 2e-3}]
 
 
-def test_declared_bound_results(ex2):
-    r = robustness_studies.declared_bound_results(ex2, amplitudes=(8, 12))
-    assert list(r) == ["rb_rho", "rb_q", "rb_frac8", "rb_frac12"]
-    assert r["rb_rho"] == 5.0 and r["rb_q"] == 0.5
-    assert r["rb_frac8"] == pytest.approx(51.741626, abs=1e-6)        # the chapter's 52 %
-    assert r["rb_frac12"] == pytest.approx(69.689319, abs=1e-6)       # and 70 %
-
-
-def test_uncertainty_table_and_disturbance_results():
-    labels = ["A = 2", "A = 5", "A = 8", "A = 12", "A = 12, declared"]
-    study = {lab: _fake_rows(err_max=0.1 * (i + 1), frac_out=0.1 * i) for i, lab in enumerate(labels)}
-    r = robustness_studies.disturbance_results(study)
-    assert r["rb_d2_err"] == pytest.approx(0.3) and r["rb_d8_frac"] == pytest.approx(20.0)   # the worst of the two rows
-    assert r["rb_d5_final"] == 2e-3 and r["rb_d12_margin"] == 0.1
-    text = r["tab_rb_dist"].data
+def test_worst_case_and_uncertainty_table():
+    w = robustness_studies.worst_case(_fake_rows(err_max=0.1, frac_out=0.4))
+    assert w["err_max"] == 0.3 and w["min_margin"] == 0.1 and w["final_norm"] == 2e-3 and w["runs"] == 2
+    assert w["u_tv_outside_X"] is None
+    labels = ["A = 2", "A = 5", "A = 8"]
+    study = {lab: _fake_rows(err_max=0.1 * (i + 1), frac_out=0.2 * i) for i, lab in enumerate(labels)}
+    text = robustness_studies.uncertainty_table(study).data
     assert len(text.splitlines()) == 2 + len(labels) and all(lab in text for lab in labels)
     assert "| 40 |" in text                                    # frac_out 0.4 shown in per cent, unpadded
-    with pytest.raises(ValueError, match="expected 5 cases"):
-        robustness_studies.disturbance_results({lab: study[lab] for lab in labels[:4]})
 
 
-def test_step_table_and_results():
+def test_step_table_and_phrases():
     x0s = [(3.5, 1.5), (2.0, 1.0)]
     dts = [1e-3, 1e-4, 1e-5]
     by_dt = [{"dt": dt, "safe": True, "min_margin": 0.14 + dt, "err_max": 1e3 * dt, "err_rms": 1e2 * dt,
               "state_err": 80 * dt, "nominal": (True, dt < 5e-4)} for dt in dts]
-    r = robustness_studies.step_results(by_dt, x0s)
-    assert r["rb_slope_rms"] == pytest.approx(1.0) and r["rb_slope_max"] == pytest.approx(1.0)
-    assert r["rb_ratio_1e3"] == pytest.approx(10.0) and r["rb_err_1e5"] == pytest.approx(1e-2)
-    assert r["rb_steps_mlo"] == pytest.approx(0.14001) and r["rb_steps_mhi"] == pytest.approx(0.141)
+    r = robustness_studies.step_phrases(by_dt, x0s)
     assert r["rb_steps_allsafe"].data == "all safe"
     assert r["rb_nom0"].data == "safe at every step" and r["rb_nom_flip"].data == "$(2, 1)$"
     table = robustness_studies.step_table(by_dt, x0s).data
@@ -271,44 +297,42 @@ def test_step_table_and_results():
     assert robustness_studies.nominal_verdicts([True, False]) == "safe, enters $\\mathcal{D}$"
 
 
-def test_ideal_sliding_references_where_P2_holds(ex2):
-    refs = robustness_studies.ideal_sliding_references(ex2, horizon=0.1)
-    assert sorted(refs) == [(2.0, 1.0), (2.5, 1.25)]           # not (3.5, 1.5): phi(0) != sigma(x0)
-    assert np.allclose(refs[(2.0, 1.0)](np.array([0.0]))[0], (2.0, 1.0))
+def test_P2_holds_from_two_of_the_three_starts(ex2):
+    """The ideal sliding motion starts on phi (sigma(x0) = phi(0)) from (2, 1) and (2.5, 1.25) only."""
+    on_phi = [x0 for x0 in ex2.initial_conditions
+              if np.allclose(ex2.manifold.sigma_at(x0), ex2.default_transient(x0)(0.0))]
+    assert on_phi == [(2.0, 1.0), (2.5, 1.25)]
 
 
-def test_boundary_layer_results(ex2, bl_study):
-    r = robustness_studies.boundary_layer_results(ex2, bl_study, x0=(2.0, 1.0))
-    # the layer ratio dt k |g0|^2 / b_l for b_l = 0.1 from (2, 1), as chapter 10 reports it
-    assert r["rb_bl_bad_lo"] == pytest.approx(3.6738) and r["rb_bl_bad_hi"] == pytest.approx(4.522)
-    assert r["rb_bl_ratio_out"] == pytest.approx(0.05687, rel=1e-3)
-    assert r["rb_bl_ratio_out"] < 2 < r["rb_bl_ratio_max"]
-    assert r["rb_bl_g0max"] == pytest.approx(131.508, rel=1e-4)
+def test_boundary_layer_ratio_and_g0(ex2, bl_study):
+    """The layer ratio dt k |g0|^2 / b_l for b_l = 0.1 from (2, 1), as chapter 10 reports it."""
+    tr = bl_study[0.1][0]["trajectory"]
+    ratio = _layer_ratio(ex2, tr, 0.1)
+    bad = tr.t[ratio > 2]
+    assert bad.min() == pytest.approx(3.6738) and bad.max() == pytest.approx(4.522)
+    assert ratio[~ex2.energy.region.contains(tr.x)].max() == pytest.approx(0.05687, rel=1e-3)
+    g0 = np.abs(ex2.manifold.numeric("g0")(tr.x).reshape(-1))
+    i = int(np.argmax(g0))
+    assert g0[i] == pytest.approx(131.508, rel=1e-4) and bad.min() <= tr.t[i] <= bad.max()
     # the largest |g0| is met off S_sf (sigma != 0), inside X, not on the safe manifold of chapter 4
-    x = np.array([r["rb_bl_g0max_x1"], r["rb_bl_g0max_x2"]])
+    x = tr.x[i]
     assert bool(ex2.energy.region.contains(x[None])[0]) and not bool(ex2.manifold.F_contains(x[None])[0])
-    assert abs(r["rb_bl_g0max_sigma"]) > 0.05
-    assert abs(ex2.manifold.numeric("g0")(x).reshape(-1)[0]) == pytest.approx(r["rb_bl_g0max"], rel=1e-4)
-    assert r["rb_bl_bad_lo"] <= r["rb_bl_g0max_t"] <= r["rb_bl_bad_hi"]
-    assert r["rb_bl_dist_tv"] == pytest.approx(100 / math.pi)   # TV of 5 sin 10t per second
-    assert r["rb_bl001_tv"] < r["rb_bl0_tv"] / 100 and r["rb_bl0_rms"] < r["rb_bl01_rms"] < r["rb_bl1_rms"]
-    assert r["rb_bl_mlo"] <= r["rb_bl_mhi"]
+    assert abs(ex2.manifold.sigma_at(x)[0]) > 0.05
     table = robustness_studies.boundary_layer_table(bl_study).data
     assert len(table.splitlines()) == 2 + 4
-    with pytest.raises(ValueError, match="no run starts"):
-        robustness_studies.boundary_layer_results(ex2, bl_study, x0=(3.5, 1.5))
 
 
-def test_variable_step_results(ex2):
-    vs = robustness_studies.variable_step_study(ex2, (2.0, 1.0), 0.5, [("RK45", 1e-3), ("RK45", 1e-6), ("LSODA", 1e-3),
-                                                                      ("LSODA", 1e-6)], budget=4000)
-    r = robustness_studies.variable_step_results(ex2, vs)
+def test_variable_step_study(ex2):
+    vs = _variable_step(ex2, [("RK45", 1e-3), ("RK45", 1e-6), ("LSODA", 1e-3), ("LSODA", 1e-6)], budget=4000)
+    rk3, rk6 = vs["runs"][0], vs["runs"][1]
+    eu4, eu5 = vs["euler"]
     # the reaching of D by RK45 at rtol 1e-3 (before the budget matters) and Euler, as chapter 10 reports
-    assert r["rb_vs_rk3_tin"] == pytest.approx(0.206892, abs=1e-6)
-    assert r["rb_vs_rk3_early"] == 1112 and r["rb_vs_rk3_hmax"] == pytest.approx(0.0370423, rel=1e-5)
-    assert r["rb_vs_eu4_nfev"] == 5000 and r["rb_vs_ref_nfev"] == 47
-    assert r["rb_vs_eu5_err"] < r["rb_vs_eu4_err"] / 9
-    assert r["rb_vs_rk3_nfev"] >= 4000 and r["rb_vs_rk6_t"] < 0.5
+    i_in = int(np.flatnonzero(ex2.energy.cbf.unsafe.contains(rk3["x"]))[0])
+    assert rk3["t"][i_in] == pytest.approx(0.206892, abs=1e-6)
+    assert rk3["nfev_cum"][i_in] == 1112 and rk3["h"][:i_in].max() == pytest.approx(0.0370423, rel=1e-5)
+    assert eu4["nfev"] == 5000 and vs["reference"].nfev == 47
+    assert eu5["state_err"] < eu4["state_err"] / 9
+    assert rk3["nfev"] >= 4000 and rk6["t_end"] < 0.5
     table = robustness_studies.variable_step_table(vs).data
     assert "(budget)" in table and "Euler, dt 1e-05" in table
 
@@ -340,8 +364,8 @@ def test_uncertainty_verdicts_at_half_the_step(ex2):
 
     cases = [robustness_studies.Case("A = 12", delta=robustness_studies.sine_disturbance(12)),
              robustness_studies.Case("loss", Delta_g=[[-sp.Rational(9, 10)]])]
-    full = robustness_studies.unsafe_counts(robustness_studies.uncertainty_study(ex2, cases))
-    half = robustness_studies.unsafe_counts(robustness_studies.uncertainty_study(ex2, cases, dt=5e-5))
+    full, half = ({label: sum(not r["safe"] for r in rows) for label, rows in study.items()}
+                  for study in (_uncertainty(ex2, cases, ex2.initial_conditions, dt) for dt in (1e-4, 5e-5)))
     assert full["A = 12"] == half["A = 12"] == 0
     assert full["loss"] > 0 and half["loss"] > 0 and full["loss"] != half["loss"]
 
@@ -350,7 +374,7 @@ def test_variable_step_figure_legends_cover_no_data(ex2):
     """Every legend of the variable-step figure lies outside all three panels (so over no data)."""
     from ssmc.book.plots import robustness_figures
 
-    vs = robustness_studies.variable_step_study(ex2, (2.0, 1.0), 0.5, [("RK45", 1e-3), ("LSODA", 1e-3)], budget=20000)
+    vs = _variable_step(ex2, [("RK45", 1e-3), ("LSODA", 1e-3)], budget=20000)
     fig = robustness_figures.variable_step_figure(ex2.manifold, vs)
     assert_axes_legends_clear(fig, 3)
 
@@ -361,7 +385,7 @@ def test_disturbance_figure_tells_the_runs_apart(ex2):
     from ssmc.book.plots import robustness_figures
 
     cases = [robustness_studies.Case(f"A = {a}", delta=robustness_studies.sine_disturbance(a)) for a in (2, 8, 12)]
-    study = robustness_studies.uncertainty_study(ex2, cases, [(2.0, 1.0)], horizon=1.0)
+    study = _uncertainty(ex2, cases, [(2.0, 1.0)], horizon=1.0)
     fig = robustness_figures.disturbance_figure(ex2.manifold, [study[c.label][0] for c in cases],
                                                 [c.label for c in cases])
     for ax in fig.axes:
@@ -369,16 +393,6 @@ def test_disturbance_figure_tells_the_runs_apart(ex2):
         assert len(runs) == 3
         assert len({ln.get_color() for ln in runs}) == 3 and len({ln.get_marker() for ln in runs}) == 3
     assert_axes_legends_clear(fig, 2)
-
-
-def test_count_phrases_agree_with_the_count():
-    assert [robustness_studies.runs_enter_phrase(k, 3) for k in range(4)] == [
-        "none of the three runs enters", "one of the three runs enters", "two of the three runs enter",
-        "all three runs enter"]
-    assert robustness_studies.runs_enter_phrase(2, 2) == "both runs enter"
-    assert robustness_studies.count_words(3, 3) == "all three" and robustness_studies.count_words(0, 3) == "none"
-    with pytest.raises(ValueError):
-        robustness_studies.count_words(4, 3)
 
 
 # --------------------------------------------------------------------------- the Filippov solution

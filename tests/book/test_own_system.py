@@ -17,7 +17,7 @@ import pytest
 
 from ssmc.control import NominalController, RobustController, UnitSMC
 from ssmc.simulation import simulate
-from ssmc import continuous, manifold_checks
+from ssmc import continuous, manifold_checks, nominal_law
 from ssmc.book import robustness_studies
 
 #: Every test here builds or reads a study at the chapter's size, or starts processes.
@@ -86,8 +86,11 @@ def test_nominal_run_crosses_D_between_steps_and_does_not_reject_delta(own):
     assert half.entered_unsafe and not half.entered_between_steps
     assert min(s.min_barrier_margin, half.min_barrier_margin) < 0.1
     assert s.final_norm > 0.05
-    hit = robustness_studies.first_sign_change_of_b(own["problem"], own["runs"]["nominal"])
-    assert hit["a"] > 0 and hit["t"] < 0.2
+    fields = nominal_law.nominal_fields(own["problem"], own["runs"]["nominal"].x)
+    b = fields["b"][:, 0]
+    i = int(np.flatnonzero(np.sign(b[1:]) * np.sign(b[:-1]) < 0)[0]) + 1    # where it first meets {b = 0}
+    assert fields["a"][i] > 0                                # item 4 fails there: u_nom is unbounded
+    assert own["runs"]["nominal"].t[i] == pytest.approx(0.0666, abs=5e-4)
 
 
 def test_verdicts_hold_at_half_the_step(own):
@@ -141,50 +144,37 @@ def test_rhs_euler_steps_equal_simulate(own, kind):
         assert np.allclose(x, tr.x[k + 1], rtol=0, atol=1e-12)
 
 
-# ============================================================================= the chapter's named results
-def test_own_constants_results(own):
-    r = robustness_studies.own_constants_results(own["P"], own["energy"])
-    assert r["own_P11"] == pytest.approx(np.sqrt(3)) and r["own_P12"] == pytest.approx(1.0)   # LQR, Q = I, R = 1
-    assert r["own_line"] == pytest.approx(np.sqrt(3))
-    assert r["own_lam"] == pytest.approx(1.25 * r["own_lam_bound"])
-    assert r["own_kappa"] == pytest.approx(-3.49019, rel=1e-5)
-    text = r["tab_own_constants"].data
+# ============================================================================= the chapter's tables and phrases
+def test_own_constants(own):
+    P, energy = own["P"], own["energy"]
+    assert P[0, 0] == pytest.approx(np.sqrt(3)) and P[0, 1] == pytest.approx(1.0)   # LQR, Q = I, R = 1
+    assert P[1, 1] / P[0, 1] == pytest.approx(np.sqrt(3))                          # the LQR line
+    assert float(energy.kappa) == pytest.approx(-3.49019, rel=1e-5)
+    text = robustness_studies.own_constants_table(energy).data
     assert len(text.splitlines()) == 2 + 6 and "| 17 | (4, -1) |" in text    # c3 at a vertex of X
 
 
-def test_own_evidence_results(own):
+def test_own_evidence(own):
     a1 = own["energy"].assumption1(trajectory=own["runs"]["nominal"].x)
-    along_robust = own["energy"].item4_along(own["runs"]["robust"].x[::10])
-    r = robustness_studies.own_evidence_results(a1, manifold_checks.g0_singularity(own["manifold"]), along_robust)
-    assert r["own_a_max"] > 0                                   # item 4 fails on {b = 0}
-    assert own["energy"].region.contains(np.array([[r["own_cex1"], r["own_cex2"]]]))[0]
-    assert r["own_item4_nom"].data == "fails" and r["own_wdot"] > 0 and r["own_nom_crossings"] > 0
-    assert r["own_item4_rob"].data == "holds" and r["own_wdot_rob"] <= 0
-    assert r["own_minW0_dD"] > 0 and r["own_maxW0_dX"] < 0
-    assert r["own_g0det"] == pytest.approx(2 * np.sqrt(3))
-    assert "own_wdot_rob" not in robustness_studies.own_evidence_results(a1, manifold_checks.g0_singularity(own["manifold"]))
+    item4 = a1["4"]
+    assert item4["max_a_on_b_zero"] > 0                                   # item 4 fails on {b = 0}
+    assert own["energy"].region.contains(np.array([item4["counterexample"][:2]], dtype=float))[0]
+    assert a1["1"]["min_W0_on_dD"] > 0 and a1["3"]["max_W0_on_dX"] < 0
 
 
-def test_own_runs_results(own):
-    r = robustness_studies.own_runs_results(own["problem"], own["runs"], own["design"], own["horizon"], own["half"])
-    assert r["own_beta"] == 7.5 and r["own_tf"] == pytest.approx(np.pi) and r["own_horizon"] == 20.0
-    assert r["own_alpha"] == pytest.approx(own["manifold"].sigma_at(own["x0"])[0] / 2)
-    assert r["own_smc_tin"] == pytest.approx(0.119, abs=5e-3) and r["own_smc_margin"] < -0.5
-    assert r["own_rob_inX"].data == "never enters" and r["own_rob_margin"] == pytest.approx(0.5269, abs=2e-3)
-    assert r["own_smc_depth"] == pytest.approx(-r["own_smc_margin"]) and r["own_smc_depth"] > 0.5   # a depth is positive
+def test_own_runs_table_and_phrases(own):
+    runs, half = own["runs"], own["half"]
+    assert float(own["design"].phi.a[0]) == pytest.approx(own["manifold"].sigma_at(own["x0"])[0] / 2)
     # the nominal verdict is stated with both steps, and how each run entered D
-    assert r["own_nom_verdict_changes"] is False
-    v = r["own_nom_verdict"].data
+    phrases = robustness_studies.nominal_phrases(runs["nominal"].summary, half["nominal"].summary)
+    v = phrases["own_nom_verdict"].data
     assert v.startswith("enters $\\mathcal{D}$ between two steps outside it at $dt = 10^{-4}$")
     assert "enters $\\mathcal{D}$ at $dt/2$" in v
-    assert "a single Euler step" in r["own_nom_step"].data
-    assert r["own_nom_b0_a"] > 0 and r["own_nom_umax"] > 1e5 > r["own_rob_unom"]
-    assert r["own_nom_b0_t"] == pytest.approx(0.0666, abs=5e-4)      # where item 4 fails along the nominal run
-    assert r["own_smc_tin2"] == pytest.approx(r["own_smc_tin"], abs=5e-3)
-    text = r["tab_own_runs"].data
+    assert "a single Euler step" in phrases["own_nom_step"].data
+    assert runs["nominal"].summary.max_abs_u > 1e5 > abs(runs["robust"].u_nom).max()
+    assert half["smc"].summary.first_unsafe_time == pytest.approx(runs["smc"].summary.first_unsafe_time, abs=5e-3)
+    text = robustness_studies.own_runs_table(runs, half).data
     assert all(name in text for name in robustness_studies.OWN_CONTROLLER_NAMES.values())
     assert "at $dt$ / $dt/2$" in text
     rows = {line.split(" | ")[0].lstrip("| "): line.split(" | ")[1] for line in text.splitlines()[2:]}
     assert rows == {"$u_{nom} + u_{rob}$ (safe SMC)": "no / no", "SMC without $\\phi$": "yes / yes", "$u_{nom}$": "yes / yes"}
-    single = robustness_studies.own_runs_results(own["problem"], own["runs"], own["design"], own["horizon"])
-    assert "own_smc_tin2" not in single and "dt/2" not in single["own_nom_verdict"].data

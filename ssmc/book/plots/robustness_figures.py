@@ -1,10 +1,8 @@
 """Figures of the robustness chapter and of the own-system chapter.
 
-Every function takes results computed by :mod:`ssmc.book.robustness_studies` (or runs of
-:func:`ssmc.simulation.simulate`) and returns a :class:`matplotlib.figure.Figure` built without
-``pyplot``; nothing here simulates.  Colours follow :mod:`ssmc.plotting`: robust runs blue
-(several robust runs in shades of blue), nominal red, SMC without ``phi`` green, ``D`` yellow.
-"""
+Every function draws the runs and rows the chapters' cells compute; nothing here simulates.
+Colours follow :mod:`ssmc.plotting`: robust runs blue, nominal red, SMC without
+``phi`` green, ``D`` yellow; several runs of one controller get a qualitative palette."""
 from __future__ import annotations
 
 import numpy as np
@@ -18,8 +16,7 @@ from .construction_figures import (draw_D, draw_manifold, draw_origin, draw_traj
 
 
 #: Line colours of the variable-step solvers (not controller colours: all runs are robust).
-SOLVER_COLORS = {"RK45": "#8e44ad", "LSODA": "#d35400", "DOP853": "#16a085", "Radau": "#7f8c8d",
-                 "BDF": "#2c3e50", "RK23": "#b03a2e"}
+SOLVER_COLORS = {"RK45": "#8e44ad", "LSODA": "#d35400"}
 
 
 def mosaic(layout, figsize, **kw):
@@ -61,13 +58,8 @@ def _scene(ax, manifold, bounds, k=500, manifold_label=None):
 
 # --------------------------------------------------------------------------- chapter 10
 def disturbance_figure(manifold, runs, labels, bounds=((0.8, 3.6), (-1.4, 1.6)), k=500):
-    """Robust runs from one ``x0`` under several disturbances.
-
-    ``runs``: rows of :func:`ssmc.book.robustness_studies.run_robust` (with ``trajectory``), ``labels``: their
-    legend entries.  (a) ``||sigma - phi||`` (per-bin maximum, log scale), (b) ``||x(t)||``,
-    (c) the phase plane; one colour (:data:`LAYER_COLORS`) and one marker per run, legends under
-    the panels.
-    """
+    """Robust runs (rows with a ``trajectory``) from one ``x0`` under several disturbances:
+    (a) ``||sigma - phi||`` (per-bin maximum), (b) ``||x(t)||``, (c) the phase plane."""
     fig, axd = mosaic([["a", "c"], ["b", "c"]], (9.0, 6.6), width_ratios=[1.15, 1.0])
     fig.set_layout_engine("constrained")       # room for the legends under the panels
     a, b, c = axd["a"], axd["b"], axd["c"]
@@ -101,19 +93,13 @@ def disturbance_figure(manifold, runs, labels, bounds=((0.8, 3.6), (-1.4, 1.6)),
 
 
 def steps_figure(rows, paper_dt=1e-4):
-    """Step-size study on log-log axes.
-
-    ``rows``: :func:`ssmc.book.robustness_studies.euler_step_study` rows.  Per ``x0``: (a) the largest and (b) the
-    RMS ``||sigma - phi||`` after reaching, (c) the largest state error against the ideal sliding
-    motion (where available), against ``dt``, with a slope-1 guide through the paper's step;
-    (d) the three errors divided by ``dt`` for the last ``x0`` (flat: first order).
-    """
+    """The Euler-step study (one row per run, with ``x0`` and ``dt``) on log-log axes: per ``x0``,
+    (a) the largest and (b) the RMS ``||sigma - phi||`` after reaching, (c) the state error
+    against the ideal sliding motion, with a slope-1 guide through the paper's step; (d) the
+    three errors divided by ``dt`` for the last ``x0`` (flat: first order)."""
     fig, axd = mosaic([["a", "b"], ["c", "d"]], (9.0, 6.4), sharex=True)
     axs = [axd["a"], axd["b"], axd["c"]]
-    x0s = []
-    for r in rows:
-        if r["x0"] not in x0s:
-            x0s.append(r["x0"])
+    x0s = list(dict.fromkeys(r["x0"] for r in rows))
     markers = ("o", "s", "^", "D")
     styles = ("-", "--", ":", "-.")
     panels = [("err_max", r"$\max_{t \geq t_r} \|\sigma - \phi\|$", "(a) chattering amplitude"),
@@ -158,14 +144,9 @@ def steps_figure(rows, paper_dt=1e-4):
 
 
 def boundary_layer_figure(rows_by_bl, window=(6.0, 6.02), bin_width=0.5):
-    """The saturated unit control.
-
-    ``rows_by_bl``: ``{bl: row}`` (one ``x0``; rows of :func:`ssmc.book.robustness_studies.run_robust` with
-    every step recorded).  (a) ``u(t)`` and (b) ``sigma(t)`` over a short ``window`` of the
-    sliding phase; (c) the total variation of ``u`` per second in bins of ``bin_width`` s.  One
-    colour (:data:`LAYER_COLORS`) and one marker (:data:`LAYER_MARKERS`) per layer; the legend
-    sits under the panels.
-    """
+    """The saturated unit control, ``{bl: row}`` from one ``x0`` (every step recorded): (a) ``u``
+    and (b) ``sigma`` over a short ``window`` of the sliding phase; (c) the total variation of
+    ``u`` per second in bins of ``bin_width`` s; one legend under the panels."""
     from ..robustness_studies import tv_profile
 
     fig, axd = mosaic([["a", "b"], ["c", "c"]], (9.0, 6.8))
@@ -202,13 +183,10 @@ def boundary_layer_figure(rows_by_bl, window=(6.0, 6.02), bin_width=0.5):
 
 
 def variable_step_figure(manifold, study, bounds=((1.5, 3.1), (-0.45, 1.35)), k=500):
-    """Variable-step solvers on the robust loop.
-
-    ``study``: the dict of :func:`ssmc.book.robustness_studies.variable_step_study`.  (a) the accepted step
-    sizes of the loosest-tolerance run of each method against ``t``; (b) the cumulative number of
-    right-hand-side evaluations against ``t`` for every run, with Euler's (one per step);
-    (c) the accepted points in the ``(x_1, x_2)`` plane with the ideal sliding motion.
-    """
+    """Variable-step solvers on the robust loop (``study``: ``reference``, ``runs`` of
+    :func:`ssmc.variable_step_run`, ``euler`` rows): (a) the accepted steps of the loosest
+    tolerance of each method, (b) the evaluations spent up to ``t``, with Euler's (one per
+    step), (c) the accepted points with the ideal sliding motion."""
     fig, axd = mosaic([["a", "c"], ["b", "c"]], (9.5, 7.6), width_ratios=[1.2, 1.0])
     fig.set_layout_engine("constrained")       # room for the legends under the panels
     a, b, c = axd["a"], axd["b"], axd["c"]
@@ -227,8 +205,7 @@ def variable_step_figure(manifold, study, bounds=((1.5, 3.1), (-0.45, 1.35)), k=
         if r["status"] == "budget":
             b.plot([r["t_end"]], [r["nfev_cum"][-1]], "x", color=col, ms=6)
     for e in study["euler"]:
-        for ax in (a,):
-            ax.axhline(e["dt"], color=COLORS["robust"], lw=1.0, ls="--")
+        a.axhline(e["dt"], color=COLORS["robust"], lw=1.0, ls="--")
         tt = np.array([e["dt"], e["t_end"]])
         b.plot(tt, tt / e["dt"], color=COLORS["robust"], lw=1.0, ls="--")
         b.annotate(f"Euler, $dt = {fmt_tex(e['dt'])}$", (e["t_end"], e["t_end"] / e["dt"]), ha="right", va="bottom",
@@ -265,11 +242,7 @@ def variable_step_figure(manifold, study, bounds=((1.5, 3.1), (-0.45, 1.35)), k=
 
 # --------------------------------------------------------------------------- chapter 11
 def own_system_phase_figure(manifold, runs, bounds, zoom=None, k=600):
-    """Runs of a 2-D system in the plane.
-
-    ``runs``: list of ``(trajectory, role, label)`` with ``role`` in ``robust``, ``nominal``,
-    ``smc``.  ``zoom``: optional second panel bounds around ``D``.
-    """
+    """Runs ``(trajectory, role, label)`` of a 2-D system in the plane, and a zoom (bounds) on ``D``."""
     if zoom is not None:
         aspect = [np.ptp(np.asarray(bb, dtype=float)[0]) / np.ptp(np.asarray(bb, dtype=float)[1]) for bb in (bounds, zoom)]
         fig, axs = new_figure(1, 2, figsize=(9.5, 4.6), gridspec_kw={"width_ratios": aspect})
@@ -289,8 +262,7 @@ def own_system_phase_figure(manifold, runs, bounds, zoom=None, k=600):
 
 
 def own_system_time_figure(robust, others=(), tf=None):
-    """(a) ``||x(t)||``, (b) ``sigma`` and ``phi``, (c) ``u`` of the robust run; ``others`` are
-    ``(trajectory, role, label)`` drawn in (a) too."""
+    """(a) ``||x(t)||`` of the runs, (b) ``sigma`` and ``phi``, (c) ``u`` of the robust run."""
     fig, axd = mosaic([["a", "a"], ["b", "c"]], (9.0, 6.0))
     a, b, c = axd["a"], axd["b"], axd["c"]
     for tr, role, lab in [(robust, "robust", r"$u_{nom} + u_{rob}$")] + list(others):
