@@ -4,8 +4,8 @@ own-system chapter (chapter 11).
 The chapters run the studies in visible cells; this module holds what they compute with:
 
 * :class:`Case`, :func:`sine_disturbance` -- Example 2 with another uncertainty;
-* :func:`sliding_metrics`, :func:`worst_case`, :func:`by_step` -- the chattering and tracking
-  numbers of a run, the worst case over runs, per Euler step;
+* :func:`sliding_metrics`, :func:`worst_case` -- the chattering and tracking numbers of a run,
+  the worst case over runs;
 * :func:`tv_profile` -- the switching activity of a run, per time bin;
 * ``*_table``, ``*_phrases``, :func:`bound_warnings` -- table layout and the verdicts as words.
 
@@ -90,21 +90,6 @@ def worst_case(rows):
             | {"u_tv_outside_X": max(tv_out, default=None)})
 
 
-def by_step(rows):
-    """The runs of the Euler-step study grouped by ``dt`` (largest first): the worst case over the
-    initial states, the largest ``state_err`` and ``nominal``, the nominal verdicts (True: safe)."""
-    out = []
-    for dt in sorted({r["dt"] for r in rows}, reverse=True):
-        rs = [r for r in rows if r["dt"] == dt]
-        row = {"dt": dt} | worst_case(rs)
-        errs = [r["state_err"] for r in rs if r.get("state_err") is not None]
-        row["state_err"] = max(errs) if errs else None
-        if all("nominal_safe" in r for r in rs):
-            row["nominal"] = tuple(bool(r["nominal_safe"]) for r in rs)
-        out.append(row)
-    return out
-
-
 def tv_profile(tr, bin_width=0.5):
     """Total variation of ``u`` per second in consecutive bins of ``bin_width`` s: ``(mids, tv)``."""
     du = np.linalg.norm(np.diff(tr.u, axis=0), axis=1)
@@ -137,7 +122,7 @@ def nominal_verdicts(flags):
 
 
 def step_table(by_dt, x0s):
-    """The table of the Euler-step study (rows of :func:`by_step`): the robust worst case and the
+    """The table of the Euler-step study (one row per step): the robust worst case and the
     nominal verdict from each ``x0`` in ``x0s``, per step."""
     rows = [r | {"nominal_text": nominal_verdicts(r["nominal"])} for r in by_dt]
     return Table(rows, [
@@ -149,7 +134,7 @@ def step_table(by_dt, x0s):
 
 
 def step_phrases(by_dt, x0s):
-    """The verdicts of the Euler-step study (rows of :func:`by_step`) as the prose words them:
+    """The verdicts of the Euler-step study (one row per step) as the prose words them:
     ``rb_steps_allsafe`` (the robust runs), ``rb_nom0`` (the nominal run from the first ``x0``)
     and ``rb_nom_flip``, the initial states whose nominal verdict depends on the step."""
     flips = [tables.fmt_x0(x) for j, x in enumerate(x0s) if len({r["nominal"][j] for r in by_dt}) > 1]
