@@ -6,7 +6,7 @@ wall time, peak resident set size, and what the run did (steps, the verdict, one
 step in k).  The first case (``--horizon 1``) is the process's baseline: the interpreter,
 sympy, numba and the compiled loop, which the budget does not cover.  The budget
 (``--max-memory``, default 2 GiB) bounds what the run itself allocates: the time series and the
-summary's working memory (:func:`ssmc.simulation.plan_records`).
+summary's working memory (:func:`ssmc.records.plan_records`).
 
 ``--long`` adds ``--horizon 2e5`` (2e9 Euler steps, several minutes).  This is a measurement,
 not a test: nothing is asserted.

@@ -27,11 +27,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import codegen, sampling, verdict
+from . import loop_codes, sampling, verdict
 from .batch_cluster import run_on_cluster
 from .batch_job import batch_bytes, between_steps, check_batch_memory, prepare, run_local
 from .manifold import SafeManifold
-from .simulation import fractional_step_time, step_time
+from .steps import fractional_step_time, step_time
 from .errors import SSMCError, SSMCWarning
 from .transient import TrigTransient
 
@@ -139,7 +139,7 @@ def assemble(job, STATS, XF, XR, LR):
     job : BatchJob
         The prepared batch (:func:`ssmc.batch_job.prepare`).
     STATS : numpy.ndarray
-        One row of the loop's statistics (:data:`ssmc.codegen.STATS`) per run.
+        One row of the loop's statistics (:data:`ssmc.loop_codes.STATS`) per run.
     XF : numpy.ndarray
         The final states, one row per run.
     XR, LR : numpy.ndarray
@@ -152,7 +152,7 @@ def assemble(job, STATS, XF, XR, LR):
     """
     X0 = job.rows["X0"]
     dt, mode, region = job.dt, job.mode, job.manifold.region
-    st = {name: STATS[:, i] for i, name in enumerate(codegen.STATS)}
+    st = {name: STATS[:, i] for i, name in enumerate(loop_codes.STATS)}
     steps = st["steps"].astype(np.int64)
     nsteps, dt_last = job.scalars[1], job.scalars[2]
     crossing = between_steps(job, STATS, XF, XR, LR)
@@ -165,7 +165,7 @@ def assemble(job, STATS, XF, XR, LR):
     first = np.where(st["entered"] > 0, at(st["first_unsafe_step"]), np.nan)
     for r in np.flatnonzero(between):
         first[r] = fractional_step_time(float(crossing[r]), dt, nsteps, dt_last)
-    reach = np.where((mode != codegen.MODE_NOMINAL) & (last_out < steps), at(last_out + 1), np.nan)
+    reach = np.where((mode != loop_codes.MODE_NOMINAL) & (last_out < steps), at(last_out + 1), np.nan)
     return BatchResult(x0=X0.copy(), entered_unsafe=entered, first_unsafe_time=first, entered_between_steps=between,
                        min_level=np.where(between, -np.inf, st["min_level"]), final_norm=st["final_norm"], final_x=XF,
                        steps=steps, status=st["status"].astype(int), reach_time=reach, dt=dt, horizon=job.horizon,
@@ -288,7 +288,7 @@ def simulate_batch(manifold: SafeManifold, controller, X0, horizon, dt=1e-4, *, 
     progress : callable or bool, optional
         See :func:`run_jobs`.
     max_memory : int, optional
-        The memory budget in bytes (default :data:`ssmc.simulation.DEFAULT_MAX_MEMORY`).
+        The memory budget in bytes (default :data:`ssmc.records.DEFAULT_MAX_MEMORY`).
 
     Returns
     -------
@@ -302,7 +302,7 @@ def simulate_batch(manifold: SafeManifold, controller, X0, horizon, dt=1e-4, *, 
         (:func:`ssmc.batch_job.batch_bytes`) is larger than ``max_memory`` (refused before
         anything is allocated), bad arguments, or a Dask cluster that cannot finish.
     """
-    from .simulation import DEFAULT_MAX_MEMORY
+    from .records import DEFAULT_MAX_MEMORY
 
     X0 = np.asarray(X0, dtype=float)
     if isinstance(manifold, SafeManifold) and X0.ndim == 2:

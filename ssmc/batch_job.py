@@ -14,10 +14,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import codegen, digits, metrics, verdict
+from . import codegen, loop_codes, digits, metrics, verdict
 from .control import loop_args
 from .manifold import SafeManifold
-from .simulation import validate_step
+from .steps import validate_step
 from .errors import SSMCError, check_finite_vector, check_number
 from .transient import TrigTransient
 
@@ -26,7 +26,7 @@ def _phi_arrays(controller, args, phis, k, m):
     """One row of (a, b, c) and one t_f per initial condition (zeros unless robust)."""
     PA, PB, PC = np.zeros((k, m)), np.zeros((k, m)), np.zeros((k, m))
     TF = np.zeros(k)
-    if args.mode != codegen.MODE_ROBUST:
+    if args.mode != loop_codes.MODE_ROBUST:
         return PA, PB, PC, TF
     if phis is None:
         phis = [controller.phi] * k
@@ -64,15 +64,15 @@ def batch_bytes(rows, n, m):
     steps reads them), and the result's arrays.  ``tests/application/test_faults.py`` checks measured peaks
     against it (:func:`ssmc.maps.map_bytes`)."""
     rec = records_for(rows, n)
-    per_row = 2 * rec * (n + 1) + len(codegen.STATS) + 4 * n + 3 * m + 1 + 32
+    per_row = 2 * rec * (n + 1) + len(loop_codes.STATS) + 4 * n + 3 * m + 1 + 32
     return int(rows) * 8 * per_row
 
 
 def check_batch_memory(need, max_memory, what, *, fix, name="max_memory"):
     """Refuse (:class:`SSMCError`) a computation of ``what`` that needs ``need`` bytes over the
-    budget ``max_memory`` (:func:`ssmc.simulation.check_max_memory`), before anything is allocated;
+    budget ``max_memory`` (:func:`ssmc.records.check_max_memory`), before anything is allocated;
     ``fix`` says what to change."""
-    from .simulation import check_max_memory, fmt_bytes
+    from .records import check_max_memory, fmt_bytes
 
     budget = check_max_memory(max_memory, name)
     if need > budget:
@@ -177,7 +177,7 @@ def prepare(manifold: SafeManifold, controller, X0, horizon, dt=1e-4, *, phis=No
 
 def execute(run_batch, scalars, rows, records=RECORDS):
     """Run the compiled driver ``run_batch`` on ``rows`` (a dict of :data:`ROW_ARRAYS`, any number
-    of rows); returns the arrays ``STATS`` (rows x ``len(codegen.STATS)``), ``XF`` (rows x n),
+    of rows); returns the arrays ``STATS`` (rows x ``len(loop_codes.STATS)``), ``XF`` (rows x n),
     and the states kept of every run ``XR`` (rows x kept x n) with their path lengths ``LR``
     (rows x kept; :func:`record_spacing` of ``records``, the job's :attr:`BatchJob.records`).
 
@@ -189,7 +189,7 @@ def execute(run_batch, scalars, rows, records=RECORDS):
     X0, PA, PB, PC, TF, DLO, DHI = (rows[name] for name in ROW_ARRAYS)
     dt, nsteps, dt_last, mode, q, gamma, eps, mu, dist_scale, bl, band_factor, stop_unsafe, conv_tol = scalars
     rec, nrec = record_spacing(nsteps, records)
-    STATS = np.zeros((len(X0), len(codegen.STATS)))
+    STATS = np.zeros((len(X0), len(loop_codes.STATS)))
     XF = np.zeros((len(X0), X0.shape[1]))
     XR = np.zeros((len(X0), nrec, X0.shape[1]))
     LR = np.zeros((len(X0), nrec))
@@ -217,7 +217,7 @@ def between_steps(job, STATS, XF, XR, LR):
     n, m = manifold.system.n, manifold.system.m
     dt, nsteps, dt_last, mode, q, gamma, eps, mu, dist_scale, bl, band_factor, stop_unsafe, conv_tol = job.scalars
     rec, _ = record_spacing(nsteps, job.records)
-    st_index = {name: i for i, name in enumerate(codegen.STATS)}
+    st_index = {name: i for i, name in enumerate(loop_codes.STATS)}
     out = np.full(len(STATS), np.nan)
     # the runs with no step in D, and of those the ones with a stretch between two kept states that
     # could reach D (its Lipschitz bound below the slack of the sampled distances): only these are

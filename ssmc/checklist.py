@@ -21,7 +21,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from . import codegen, manifold_checks, sampling
+from . import loop_codes, manifold_checks, sampling
 from .digits import rounded
 from .tables import fmt_number, fmt_point
 
@@ -429,7 +429,7 @@ def _g0_along_record(g0, s):
 
 def _item4_along(s):
     tr = s.trajectory
-    if s.mode != codegen.MODE_NOMINAL or tr is None or len(tr.x) <= 1:
+    if s.mode != loop_codes.MODE_NOMINAL or tr is None or len(tr.x) <= 1:
         return None
     return s.manifold.energy.item4_along(tr.x, gamma=s.controller.gamma)
 

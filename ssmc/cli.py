@@ -37,7 +37,7 @@ def _fmt(v):
 
 
 def cmd_check(args):
-    from . import paper
+    from . import paper, paper_row
 
     rows = paper.check_rows()
     if args.json:
@@ -45,14 +45,14 @@ def cmd_check(args):
         return 0
     wid = max(len(r.id) for r in rows)
     wwh = min(28, max(len(r.where) for r in rows))
-    wk = max(len(k) for k in paper.KINDS)
-    wv = max(len(w) for pair in paper.VERDICT_WORDS.values() for w in pair)
+    wk = max(len(k) for k in paper_row.KINDS)
+    wv = max(len(w) for pair in paper_row.VERDICT_WORDS.values() for w in pair)
     print(f"{'id':<{wid}}  {'where':<{wwh}}  {'kind':<{wk}}  {'paper':>14}  {'computed':>14}  {'verdict':<{wv}}  note")
     for r in rows:
         # the paper's value as it prints it (487.5263, π/2); the verdict in the row's own words
         # (a reconstruction "reproduces", a value the paper never prints "passes")
-        word = paper.verdict(r)
-        print(f"{r.id:<{wid}}  {r.where[:wwh]:<{wwh}}  {r.kind:<{wk}}  {paper.paper_shown(r, 6, missing='-'):>14}  "
+        word = paper_row.verdict(r)
+        print(f"{r.id:<{wid}}  {r.where[:wwh]:<{wwh}}  {r.kind:<{wk}}  {paper_row.paper_shown(r, 6, missing='-'):>14}  "
               f"{_fmt(r.computed):>14}  {word if r.agrees else word.upper():<{wv}}  {r.note}")
     counts = paper.counts_by_kind(rows)
     parts = [f"{k} {c['rows']} ({c['agree']} agree, {c['disagree']} disagree)" for k, c in counts.items()]

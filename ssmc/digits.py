@@ -32,8 +32,8 @@ generator seeded by ``seed`` (so a perturbed run is reproducible on one machine)
 calls it on
 
 * the initial state of every run: :func:`ssmc.simulation.simulate`, batches and maps, and the
-  continuous-time solvers (:func:`ssmc.continuous.nominal_filippov`,
-  :func:`~ssmc.continuous.variable_step_run`, :func:`~ssmc.continuous.sliding_reference`);
+  continuous-time solvers (:func:`ssmc.filippov.nominal_filippov`,
+  :func:`~ssmc.continuous.variable_step_run`, :func:`~ssmc.sliding.sliding_reference`);
 * the start points of the optimisers behind the design numbers: the centre of ``D``
   (Nelder-Mead), ``c4`` (SLSQP from the nearest boundary samples), the critical points of the
   barrier (a root finder), the singular points of ``g0`` (Nelder-Mead), and the bracket of the

@@ -111,7 +111,7 @@ def example3(lam=487.5263, kappa=-8.7462, channel="first"):
 
     Notes
     -----
-    Eq. (13) of the paper gives this ``f`` and ``g``.
+    Eq. (13) of the paper gives this ``f`` and ``g`` of Example 3 (the unicycle with drift).
     """
     if channel not in EXAMPLE3_CHANNELS:
         raise SSMCError(f"channel: expected one of {sorted(EXAMPLE3_CHANNELS)}, got {channel!r}")

@@ -31,7 +31,7 @@ MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
 def _runs(runs):
     """``runs`` as ``[(trajectory, label, color, marker)]``: a Trajectory, or ``(trajectory, label)``
     or ``(trajectory, label, role)`` with ``role`` a key of :data:`COLORS`."""
-    from .simulation import Trajectory
+    from .trajectory import Trajectory
 
     if isinstance(runs, Trajectory):
         runs = [runs]

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from . import codegen, sampling
+from . import loop_codes, sampling
 from .checklist import CHECKS, Subject
 
 
@@ -123,7 +123,7 @@ def run_hypotheses(manifold, controller, x0, trajectory=None):
         One per check of the run that applies and gives a result.
     """
     mode = controller.loop_args(manifold.system.m).mode
-    robust = mode == codegen.MODE_ROBUST
+    robust = mode == loop_codes.MODE_ROBUST
     subject = Subject(manifold, x0=x0, phi=controller.phi if robust else None, controller=controller, mode=mode,
                       trajectory=trajectory)
     out = []

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import codegen, metrics
+from . import loop_codes, metrics
 from .errors import SSMCError
 
 #: A stretch of a run that could hold the minimum is repeated recording every step if it has
@@ -32,7 +32,7 @@ def polygon_end(code, steps, x_end, path_tail, X, rec):
     at its last state ``x_end``, unless that is not finite or escaped the divergence box (the
     escaping step is not followed); then at its last recorded state, ``X[-1]`` (``X`` recorded
     every ``rec``-th step)."""
-    if np.all(np.isfinite(x_end)) and code != codegen.STATUS_DIVERGED:
+    if np.all(np.isfinite(x_end)) and code != loop_codes.STATUS_DIVERGED:
         return steps, np.asarray(x_end, dtype=float), float(path_tail)
     return (len(X) - 1) * rec, X[-1], 0.0
 

@@ -11,7 +11,7 @@ import os
 
 import numpy as np
 
-from . import codegen, metrics
+from . import loop_codes, metrics
 from .errors import check_count, SSMCError
 from .polygon import FINE, SEARCH_BYTES
 
@@ -127,7 +127,7 @@ def kept_records(code, steps, rec):
     """How many recorded states a run of ``steps`` steps with loop status ``code``, recorded
     every ``rec``-th step, keeps: those up to its last step, or, for a run that failed, up to the
     step before (its last state is not a state of the run)."""
-    return max(1, (steps - 1) // rec + 1) if code in codegen.FAILED_STATUSES else steps // rec + 1
+    return max(1, (steps - 1) // rec + 1) if code in loop_codes.FAILED_STATUSES else steps // rec + 1
 
 
 def repeat_steps(mod, loop, k_start, x_start, count, rec, dt, nsteps, dt_last, div_lo, div_hi, n, m):
@@ -137,9 +137,9 @@ def repeat_steps(mod, loop, k_start, x_start, count, rec, dt, nsteps, dt_last, d
     record.  A repeat that ends where its run failed records up to the step before."""
     rows = count // rec + 1
     arrays = record_arrays(rows, n, m)
-    st2 = np.zeros(len(codegen.STATS))
+    st2 = np.zeros(len(loop_codes.STATS))
     last = dt_last if k_start + count == nsteps else dt
     xe = mod.run(np.array(x_start), k_start, dt, count, last, *loop, rec, False, 0.0, div_lo, div_hi, *arrays, st2)
-    rows = min(rows, kept_records(int(st2[codegen.STATS.index("status")]), int(st2[codegen.STATS.index("steps")]), rec))
-    return arrays[0][:rows], arrays[-1][:rows], xe, float(st2[codegen.STATS.index("path_since_record")])
+    rows = min(rows, kept_records(int(st2[loop_codes.STATS.index("status")]), int(st2[loop_codes.STATS.index("steps")]), rec))
+    return arrays[0][:rows], arrays[-1][:rows], xe, float(st2[loop_codes.STATS.index("path_since_record")])
 

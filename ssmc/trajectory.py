@@ -11,13 +11,13 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from . import codegen, metrics, verdict
+from . import loop_codes, metrics, verdict
 from .tables import fmt_point
 
 #: The loop's stop reasons (``Summary.status``).
-STATUS_NAMES = {codegen.STATUS_OK: "horizon reached", codegen.STATUS_NONFINITE: "nonfinite state",
-                codegen.STATUS_SINGULAR: "singular g0", codegen.STATUS_CONVERGED: "converged (early stop)",
-                codegen.STATUS_UNSAFE_STOP: "stopped in D", codegen.STATUS_DIVERGED: "escaped (diverged)"}
+STATUS_NAMES = {loop_codes.STATUS_OK: "horizon reached", loop_codes.STATUS_NONFINITE: "nonfinite state",
+                loop_codes.STATUS_SINGULAR: "singular g0", loop_codes.STATUS_CONVERGED: "converged (early stop)",
+                loop_codes.STATUS_UNSAFE_STOP: "stopped in D", loop_codes.STATUS_DIVERGED: "escaped (diverged)"}
 
 
 @dataclass
@@ -226,11 +226,11 @@ def g0_along(st, at, mode, tvec, X):
     Parameters
     ----------
     st : dict
-        The loop's statistics (:data:`ssmc.codegen.STATS`, by name).
+        The loop's statistics (:data:`ssmc.loop_codes.STATS`, by name).
     at : callable
         The time of a step.
     mode : int
-        The law (:data:`ssmc.codegen.MODE_NOMINAL`, ...).
+        The law (:data:`ssmc.loop_codes.MODE_NOMINAL`, ...).
     tvec, X : ndarray
         The recorded times and states: the state at a step is the recorded one nearest in time.
 
@@ -240,7 +240,7 @@ def g0_along(st, at, mode, tvec, X):
         ``None`` for the nominal law (or when the loop recorded nothing), else as
         :class:`Summary` says.
     """
-    if mode == codegen.MODE_NOMINAL or not st["min_abs_det_g0_step"] >= 0:
+    if mode == loop_codes.MODE_NOMINAL or not st["min_abs_det_g0_step"] >= 0:
         return None
 
     def state(k):
@@ -262,7 +262,7 @@ def bound_report(st, at):
     Parameters
     ----------
     st : dict
-        The loop's statistics (:data:`ssmc.codegen.STATS`, by name).
+        The loop's statistics (:data:`ssmc.loop_codes.STATS`, by name).
     at : callable
         The time of a step.
 
@@ -307,11 +307,11 @@ def verdict_reason(v, s, code, final, radius, tr):
                     f"t = {s.first_unsafe_time:.6g} s (deepest: {-s.min_barrier_margin:.4g} inside dD)")
         return f"entered D at t = {s.first_unsafe_time:.6g} s (deepest: {-s.min_barrier_margin:.4g} inside dD)"
     if v == verdict.NUMERICAL_FAILURE:
-        what = "the state became non-finite" if code == codegen.STATUS_NONFINITE else \
+        what = "the state became non-finite" if code == loop_codes.STATUS_NONFINITE else \
             "g0 became singular (the unit control needs its inverse)"
         return f"{what} at t = {s.final_time:.6g} s, near x = {fmt_point(tr.x[-1])}"
     if v == verdict.DIVERGED:
-        if code == codegen.STATUS_DIVERGED:
+        if code == loop_codes.STATUS_DIVERGED:
             return (f"the state escaped ({verdict.ESCAPE_FACTOR:g} times the box around X, x0 and 0) at "
                     f"t = {s.final_time:.6g} s, ||x|| = {s.final_norm:.4g}")
         return (f"the run ended outside the divergence box ({verdict.DIVERGENCE_FACTOR:g} times the box around "

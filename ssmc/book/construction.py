@@ -484,17 +484,17 @@ def constants_numbers(ex2, ex3, checks):
 
 def check_verdicts(checks, ids, key="shown_check_verdicts"):
     """The check rows ``ids`` (``checks``: id -> row): the paper's value as printed, the computed
-    one and the verdict in words (:func:`ssmc.paper.verdict`; the negative word in bold)."""
-    from .. import paper
+    one and the verdict in words (:func:`ssmc.paper_row.verdict`; the negative word in bold)."""
+    from .. import paper_row
 
     def computed(v):
         if isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_)):
             return v
         return tables.format_value(v, 7)
 
-    rows = [{"id": f"`{i}`", "paper": paper.paper_shown(checks[i], 10, "not printed"),
+    rows = [{"id": f"`{i}`", "paper": paper_row.paper_shown(checks[i], 10, "not printed"),
              "computed": computed(checks[i].computed),
-             "verdict": paper.verdict(checks[i]) if checks[i].agrees else f"**{paper.verdict(checks[i])}**"}
+             "verdict": paper_row.verdict(checks[i]) if checks[i].agrees else f"**{paper_row.verdict(checks[i])}**"}
             for i in ids]
     return Table(rows, [("id", "row"), ("paper", "paper"), ("computed", "computed"), ("verdict", "verdict")], key=key)
 

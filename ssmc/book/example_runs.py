@@ -24,7 +24,8 @@ import numpy as np
 from .. import examples, metrics
 from ..general_plots import unsafe_projection
 from ..nominal_law import lie_splits, nominal_fields
-from ..simulation import Trajectory, simulate
+from ..simulation import simulate
+from ..trajectory import Trajectory
 from ..symbolic import SplitFunction, lambdify
 from ..systems import t as t_symbol
 from ..tables import fmt_x0

@@ -54,7 +54,7 @@ def figure_rows(check_rows, available=None):
 def check_counts(rows):
     """``n_rows``, and ``n_<kind>_rows``, ``n_<kind>_agree``, ``n_<kind>_disagree`` for each kind of
     :func:`ssmc.paper.counts_by_kind` (spaces written ``_``); never a count of agreements over all
-    kinds, since ``agree`` means a different thing per kind (:data:`ssmc.paper.VERDICT_WORDS`)."""
+    kinds, since ``agree`` means a different thing per kind (:data:`ssmc.paper_row.VERDICT_WORDS`)."""
     rows = list(rows)
     out = {"n_rows": len(rows)}
     for kind, counts in paper.counts_by_kind(rows).items():

@@ -30,7 +30,7 @@ def test_check_json_contract(tmp_path):
     import os
 
     from ssmc.codegen import cache_dir
-    from ssmc.paper import KINDS
+    from ssmc.paper_row import KINDS
 
     blocker = tmp_path / "file"
     blocker.write_text("x")
@@ -53,7 +53,7 @@ def test_check_json_contract(tmp_path):
 
 
 def test_check_table(cli_main):
-    from ssmc import paper
+    from ssmc import paper, paper_row
 
     rc, out, err = cli_main("check")
     assert rc == 0 and err == "", err
@@ -71,7 +71,7 @@ def test_check_table(cli_main):
     by_id = {ln.split()[0]: ln for ln in lines[1:1 + len(rows)]}
     assert " 487.5263 " in by_id["ex3.lambda"] and " π/2 " in by_id["ex3.tf"]
     for r in rows:
-        word = paper.verdict(r)
+        word = paper_row.verdict(r)
         assert f"  {word if r.agrees else word.upper()}  " in by_id[r.id], r.id
 
 

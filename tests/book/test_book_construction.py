@@ -184,7 +184,7 @@ def test_phi_rows_and_band_ratio(ex):
 
 
 def test_figure_table_rows():
-    from ssmc.paper import Row
+    from ssmc.paper_row import Row
 
     rows = [Row("a.x", "Sec. 1", 1.0, 1.00001, True, "fine", "computed"),
             Row("fig3.caption_W", "Fig. 3", "W", "W0", False, "typo", "editorial"),
@@ -279,7 +279,7 @@ def test_constants_numbers(ex, ex3):
 
 
 def test_the_sets_of_assumption1(ex):
-    from ssmc import paper
+    from ssmc import paper_example2
 
     e = ex.energy
     items = e.assumption1()
@@ -291,7 +291,7 @@ def test_the_sets_of_assumption1(ex):
     assert items["1"]["min_W0_on_dD_source"] == "samples"
     assert 0 < items["1"]["min_W0_on_dD_closed_form"] < items["1"]["min_W0_on_dD"]
     # Figure 4's start (3.5, 1.5), outside X: W0 = 19.75 - lambda e^-4 + kappa > 0, outside U
-    s = paper.start_outside_U(ex)
+    s = paper_example2.start_outside_U(ex)
     w0 = 3.5 ** 2 + 3.5 * 1.5 + 1.5 ** 2 - lam_eps - 0.7
     assert s["W0_x0"] == pytest.approx(w0, abs=1e-12) and w0 > 0
     # {W0 <= W0(x0)} meets D: the sampled minimum on dD (an upper bound of the true one, 0.406746)
@@ -538,7 +538,7 @@ def test_check_verdicts():
 
 
 def test_kind_summary():
-    from ssmc import paper
+    from ssmc import paper, paper_row
     from ssmc.book import overview
 
     rows = paper.check_rows()
@@ -548,5 +548,5 @@ def test_kind_summary():
         for what in ("rows", "agree", "disagree"):
             assert out[f"n_{kind.replace(' ', '_')}_{what}"] == c[what]
     table = out["tab_kinds"].data
-    assert table.count("{doc}`the errata chapter <08_errata>`") == len(paper.KINDS) == 4
+    assert table.count("{doc}`the errata chapter <08_errata>`") == len(paper_row.KINDS) == 4
     assert "| reconstruction |" in table and "reproduces the printed number" in table

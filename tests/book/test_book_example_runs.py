@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from ssmc import examples
-from ssmc import continuous
+from ssmc import filippov, nominal_law
 from ssmc.book import example_runs
 
 HALF = 5e-5              # half the paper's Euler step
@@ -129,7 +129,7 @@ def test_example2_nominal_filippov_safe_but_W0_rises(ex2, x0):
     attracting arc of {b = 0, a > 0} with dW0/dt = a > 0, so item 4 of Assumption 1 fails along
     the trajectory, with and without delta; and it stays out of D."""
     for dist in (True, False):
-        fr = continuous.nominal_filippov(ex2, x0, 3.0, disturbance=dist)
+        fr = filippov.nominal_filippov(ex2, x0, 3.0, disturbance=dist)
         assert fr.finished and fr.t_end == fr.t[-1] == 3.0
         assert fr.safe and fr.min_margin > 0.05
         assert fr.sliding_intervals and fr.max_W0_rise > 1.0
@@ -139,7 +139,7 @@ def test_example2_nominal_filippov_completes_to_the_horizon(ex2):
     """Chapter 6: from (2, 1) the Filippov solution is computed over the whole horizon (15 s)
     without an exception: it arrives on {b = 0} where that attracts, slides on the upper arc
     (x2 > 0) with b = 0, a > 0 and W0 rising, leaves it where a = 0, and stays out of D."""
-    fr = continuous.nominal_filippov(ex2, (2.0, 1.0))
+    fr = filippov.nominal_filippov(ex2, (2.0, 1.0))
     assert fr.status == "finished" and fr.stop_reason is None
     assert fr.t_end == fr.t[-1] == ex2.horizon == 15.0
     assert np.all(np.diff(fr.t) > 0)
@@ -150,7 +150,7 @@ def test_example2_nominal_filippov_completes_to_the_horizon(ex2):
     on = fr.sliding
     assert fr.t[on].min() == t0 and fr.t[on].max() == t1
     assert np.all(fr.x[on, 1] > 0.8)                      # the upper arc
-    nf = continuous.nominal_fields(ex2, fr.x[on])
+    nf = nominal_law.nominal_fields(ex2, fr.x[on])
     assert np.abs(nf["b"]).max() < 1e-7 and np.all(nf["a"][:-1] > 0)
     assert np.all(np.diff(fr.W0[on]) > 0) and fr.max_W0_rise == pytest.approx(fr.W0[on][-1] - fr.W0[on][0])
     assert fr.max_W0_rise > 4.0
@@ -159,20 +159,20 @@ def test_example2_nominal_filippov_completes_to_the_horizon(ex2):
 
 def test_example2_nominal_filippov_first_ic_never_slides(ex2):
     """Chapter 6: from (3.5, 1.5) the nominal solution only crosses {b = 0} where a <= 0."""
-    fr = continuous.nominal_filippov(ex2, (3.5, 1.5), 5.0)
+    fr = filippov.nominal_filippov(ex2, (3.5, 1.5), 5.0)
     assert fr.finished and fr.safe and not fr.sliding_intervals
     crossings = [e for e in fr.events if e[1].startswith("crosses b = 0")]
     assert crossings and len(crossings) == len(fr.events)
-    nf = continuous.nominal_fields(ex2, np.array([e[2] for e in crossings]))
+    nf = nominal_law.nominal_fields(ex2, np.array([e[2] for e in crossings]))
     assert np.abs(nf["b"]).max() < 1e-8 and np.all(nf["a"] <= 0)
 
 
 def test_example2_regularized_nominal_converges_to_filippov(ex2):
     """Chapter 6: the bounded law b/(b^2 + eps^2) approaches the Filippov reference as eps -> 0."""
-    fr = continuous.nominal_filippov(ex2, (2.0, 1.0), 1.0)
+    fr = filippov.nominal_filippov(ex2, (2.0, 1.0), 1.0)
     devs = []
     for eps in (1e-1, 1e-2):
-        tt, xx = continuous.nominal_regularized(ex2, (2.0, 1.0), 1.0, eps)
+        tt, xx = nominal_law.nominal_regularized(ex2, (2.0, 1.0), 1.0, eps)
         ref = np.column_stack([np.interp(tt, fr.t, fr.x[:, i]) for i in range(2)])
         devs.append(np.abs(xx - ref).max())
     assert devs[1] < devs[0] < 1e-2
@@ -311,7 +311,7 @@ def test_example2_step_study_short_horizon(ex2):
 
 
 def test_example2_filippov_slides_on_the_upper_arc(ex2):
-    fil = {(x0, dist): continuous.nominal_filippov(ex2, x0, 1.0, disturbance=dist)
+    fil = {(x0, dist): filippov.nominal_filippov(ex2, x0, 1.0, disturbance=dist)
            for dist in (True, False) for x0 in ex2.initial_conditions}
     f21 = fil[((2.0, 1.0), True)]
     (t0, t1), = f21.sliding_intervals

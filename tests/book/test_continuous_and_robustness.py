@@ -21,7 +21,7 @@ from ssmc.control import NominalController, RobustController, UnitSMC
 from ssmc.simulation import simulate
 from ssmc.systems import t
 from ssmc.errors import SSMCWarning
-from ssmc import continuous, nominal_law, sliding
+from ssmc import continuous, filippov, nominal_law, sliding
 from ssmc.book import captured, robustness_studies
 
 from figure_checks import assert_axes_legends_clear, draw
@@ -56,7 +56,7 @@ def _uncertainty(ex, cases, x0s, dt=1e-4, horizon=None):
 def _variable_step(ex, solvers, budget, x0=(2.0, 1.0), horizon=0.5):
     """Chapter 10's variable-step study: the solvers' runs and Euler at 1e-4 and 1e-5 s."""
     ctrl = ex.controller("robust", x0=x0)
-    ref = continuous.sliding_reference(ex.manifold, ctrl.phi, x0, horizon)
+    ref = sliding.sliding_reference(ex.manifold, ctrl.phi, x0, horizon)
     runs = [continuous.variable_step_run(ex.manifold, ctrl, x0, horizon, m, rtol=r, budget=budget, reference=ref)
             for m, r in solvers]
     euler = []
@@ -155,7 +155,7 @@ def test_rebuild_with_the_same_uncertainty_reproduces_the_run(ex2, sim):
 @pytest.fixture(scope="module")
 def step_rows(ex2):
     x0 = (2.0, 1.0)
-    ref = {x0: continuous.sliding_reference(ex2.manifold, ex2.default_transient(x0), x0, 3.0)}
+    ref = {x0: sliding.sliding_reference(ex2.manifold, ex2.default_transient(x0), x0, 3.0)}
     rows = []
     for dt in [1e-3, 5e-4, 2e-4, 1e-4, 5e-5, 2e-5, 1e-5]:
         row = _robust_run(ex2, x0, dt, horizon=3.0)
@@ -188,13 +188,13 @@ def test_robust_verdicts_agree_at_dt_and_half(sim, x0):
 
 def test_sliding_reference_needs_P2(ex2):
     with pytest.raises(ValueError, match="P.2"):
-        continuous.sliding_reference(ex2.manifold, ex2.default_transient((3.5, 1.5)), (3.5, 1.5), 1.0)
+        sliding.sliding_reference(ex2.manifold, ex2.default_transient((3.5, 1.5)), (3.5, 1.5), 1.0)
 
 
 def test_sliding_reference_stays_on_phi(ex2):
     x0 = (2.5, 1.25)
     phi = ex2.default_transient(x0)
-    ref = continuous.sliding_reference(ex2.manifold, phi, x0, 5.0)
+    ref = sliding.sliding_reference(ex2.manifold, phi, x0, 5.0)
     ts = np.linspace(0, 5.0, 101)
     sig = ex2.manifold.numeric("sigma")(ref(ts)).reshape(len(ts), -1)[:, 0]
     assert np.max(np.abs(sig - phi(ts)[:, 0])) < 1e-7
@@ -250,7 +250,7 @@ def test_undeclared_loss_of_authority_is_unsafe(ex2):
 def test_variable_step_budget_and_rows(ex2):
     x0 = (2.0, 1.0)
     ctrl = ex2.controller("robust", x0=x0)
-    ref = continuous.sliding_reference(ex2.manifold, ctrl.phi, x0, 0.05)
+    ref = sliding.sliding_reference(ex2.manifold, ctrl.phi, x0, 0.05)
     run = continuous.variable_step_run(ex2.manifold, ctrl, x0, 0.05, "RK45", rtol=1e-6, budget=3000, reference=ref)
     assert run["status"] == "budget" and run["nfev"] >= 3000 and run["t_end"] < 0.05
     assert np.all(np.diff(run["nfev_cum"]) > 0) and run["state_err"] < 1e-3
@@ -408,7 +408,7 @@ try:                                  # numpy's dispatch table (None where numpy
     v3 = bool(cpu.get("X86_V3"))
 except ImportError:
     v3 = None
-fr = continuous.nominal_filippov(examples.get("example2"), (2.5, 1.25), 1.0)
+fr = filippov.nominal_filippov(examples.get("example2"), (2.5, 1.25), 1.0)
 print(json.dumps({"status": fr.status, "safe": fr.safe, "intervals": fr.sliding_intervals, "rise": fr.max_W0_rise,
                   "margin": fr.min_margin, "x": fr.events[0][2].tolist(), "x86_v3": v3}))
 """
@@ -428,7 +428,7 @@ def test_filippov_agrees_in_a_second_floating_point_environment(ex2):
     assert p.returncode == 0, p.stderr
     other = json.loads(p.stdout.strip().splitlines()[-1])
     assert not other["x86_v3"]                     # numpy dispatches no X86_V3 (AVX2, FMA) loops there
-    fr = continuous.nominal_filippov(ex2, (2.5, 1.25), 1.0)
+    fr = filippov.nominal_filippov(ex2, (2.5, 1.25), 1.0)
     assert fr.status == other["status"] == "finished"
     assert fr.safe and other["safe"]
     assert len(fr.sliding_intervals) == len(other["intervals"]) == 1
@@ -442,7 +442,7 @@ def test_filippov_stop_is_recorded_not_raised(ex2):
     """Where the solution cannot be continued, nominal_filippov returns what it computed with
     status "stopped", the phase, the time and the reason, and its verdict covers that part."""
     # more phases than allowed: stopped at the arrival on {b = 0}, before the sliding phase
-    fr = continuous.nominal_filippov(ex2, (2.0, 1.0), 1.0, max_phases=1)
+    fr = filippov.nominal_filippov(ex2, (2.0, 1.0), 1.0, max_phases=1)
     assert fr.status == "stopped" and not fr.finished
     assert fr.stop_phase == "sliding" and "max_phases = 1" in fr.stop_reason
     assert fr.t_end == fr.t[-1] == fr.events[0][0] == pytest.approx(0.00716, abs=1e-5)
@@ -451,6 +451,6 @@ def test_filippov_stop_is_recorded_not_raised(ex2):
     # a vector field that is not finite (W0 overflows): stopped at t = 0 in the regular phase
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        fr = continuous.nominal_filippov(ex2, (1e200, 1e200), 1.0)
+        fr = filippov.nominal_filippov(ex2, (1e200, 1e200), 1.0)
     assert fr.status == "stopped" and fr.stop_phase == "regular" and fr.t_end == 0.0
     assert "not finite" in fr.stop_reason and len(fr.t) == 1

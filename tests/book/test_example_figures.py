@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ssmc import continuous, examples
+from ssmc import examples, filippov
 from ssmc.book import example_runs
 from ssmc.book.plots import example_figures
 from ssmc.plotting import use_style
@@ -90,7 +90,7 @@ def test_nominal_map_colour_bar_and_legend_overlap_nothing(ex2):
     curves = example_runs.zero_set_curves(ex2, box, k=201)
     x0 = ex2.initial_conditions[1]
     eul = [example_runs.run(ex2, x0, "nominal", dt=dt, horizon=0.1) for dt in (1e-4, 5e-5)]
-    fil = continuous.nominal_filippov(ex2, x0, 0.1)
+    fil = filippov.nominal_filippov(ex2, x0, 0.1)
     fig = example_figures.fig_nominal_map(ex2, nmap, curves, eul, fil)
     r = draw(fig)
     panels = [ax for ax in fig.axes if ax.get_label() != "<colorbar>"]

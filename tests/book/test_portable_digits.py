@@ -138,16 +138,16 @@ def test_perturbation_is_relative_1e12_reproducible_and_off_by_default():
 def test_the_continuous_solvers_start_from_the_perturbed_state(ex2):
     """The digits study perturbs the start of every continuous-time solution, as it does for
     ``simulate``: within 1e-12 of x0, and exactly x0 with no perturbation."""
-    from ssmc import continuous
+    from ssmc import continuous, filippov, sliding
     from ssmc.control import RobustController
 
     x0 = np.array([2.5, 1.25])
     ctrl = RobustController(ex2.default_transient(tuple(x0)), ex2.q)
     runs = {
         "variable_step_run": lambda: continuous.variable_step_run(ex2.manifold, ctrl, x0, 1e-3, budget=200)["x"][0],
-        "sliding_reference": lambda: continuous.sliding_reference(ex2.manifold, ex2.default_transient(tuple(x0)), x0,
+        "sliding_reference": lambda: sliding.sliding_reference(ex2.manifold, ex2.default_transient(tuple(x0)), x0,
                                                                    1e-3).sols[0].y[:, 0],
-        "nominal_filippov": lambda: continuous.nominal_filippov(ex2, x0, 1e-3).x[0],
+        "nominal_filippov": lambda: filippov.nominal_filippov(ex2, x0, 1e-3).x[0],
     }
     for name, start in runs.items():
         assert np.array_equal(start(), x0), name

@@ -5,7 +5,7 @@ import warnings
 import numpy as np
 import pytest
 
-from ssmc import batch, codegen, examples
+from ssmc import batch, loop_codes, examples
 from ssmc.control import NominalController, RobustController, UnitSMC
 from ssmc.design import DesignError, auto_transient
 from ssmc.simulation import simulate
@@ -60,12 +60,12 @@ def test_batch_other_controllers_match(ex2, ctrl):
 def test_batch_early_stop_and_verdicts(ex3):
     x0 = np.array([ex3.initial_conditions[0]])
     res = batch.simulate_batch(ex3.manifold, UnitSMC(q=ex3.q), x0, 5.0, stop_on_unsafe=True)
-    assert res.entered_unsafe[0] and res.status[0] == codegen.STATUS_UNSAFE_STOP
+    assert res.entered_unsafe[0] and res.status[0] == loop_codes.STATUS_UNSAFE_STOP
     assert res.first_unsafe_time[0] == pytest.approx(0.0304, abs=2e-3)
     assert res.steps[0] < 1000 and res.verdict()[0] == 1
     phi = ex3.default_transient(x0[0])
     res = batch.simulate_batch(ex3.manifold, RobustController(phi, q=ex3.q), x0, 10.0, conv_tol=0.05)
-    assert not res.entered_unsafe[0] and res.status[0] == codegen.STATUS_CONVERGED
+    assert not res.entered_unsafe[0] and res.status[0] == loop_codes.STATUS_CONVERGED
     assert res.final_norm[0] < 0.05 and res.verdict()[0] == 0
 
 

@@ -14,7 +14,7 @@ import pytest
 import sympy as sp
 
 import ssmc
-from ssmc import batch, codegen, codegen_runtime, loop_template
+from ssmc import batch, codegen, loop_codes, codegen_runtime, loop_template
 from ssmc.control import LoopArgs, NominalController, RobustController, UnitSMC, loop_args
 from ssmc.simulation import simulate
 from ssmc.systems import t
@@ -126,15 +126,15 @@ def test_sontag_formula_is_written_once():
 def test_loop_args_of_each_controller():
     phi = TrigTransient.cosine([1.0, -2.0])
     la = loop_args(NominalController(gamma=3.0), 2)
-    assert isinstance(la, LoopArgs) and la.mode == codegen.MODE_NOMINAL == 0
+    assert isinstance(la, LoopArgs) and la.mode == loop_codes.MODE_NOMINAL == 0
     assert (la.q, la.gamma, la.boundary_layer, la.tf) == (1.0, 3.0, 0.0, 0.0)
     assert all(np.array_equal(v, np.zeros(2)) for v in (la.pa, la.pb, la.pc))
     la = RobustController(phi, q=0.5, gamma=2.0, boundary_layer=0.1).loop_args(2)
-    assert la.mode == codegen.MODE_ROBUST == 1 and (la.q, la.gamma, la.boundary_layer) == (0.5, 2.0, 0.1)
+    assert la.mode == loop_codes.MODE_ROBUST == 1 and (la.q, la.gamma, la.boundary_layer) == (0.5, 2.0, 0.1)
     a, b, c, tf = phi.as_arrays()
     assert np.array_equal(la.pa, a) and np.array_equal(la.pb, b) and np.array_equal(la.pc, c) and la.tf == tf > 0
     la = loop_args(UnitSMC(q=2.0, boundary_layer=0.2), 3)
-    assert la.mode == codegen.MODE_SMC == 2 and (la.q, la.gamma, la.boundary_layer, la.tf) == (2.0, 2.0, 0.2, 0.0)
+    assert la.mode == loop_codes.MODE_SMC == 2 and (la.q, la.gamma, la.boundary_layer, la.tf) == (2.0, 2.0, 0.2, 0.0)
     assert all(v.shape == (3,) and not v.any() for v in (la.pa, la.pb, la.pc))
     with pytest.raises(AttributeError):
         la.mode = 0                                                    # immutable

@@ -248,7 +248,7 @@ def test_filippov_margins_agree_under_perturbed_x0(x0, disturbance):
     """The Filippov solution of Example 2's nominal loop (horizon 1 s, which holds the minimum):
     its margin under 8 perturbations of x0 by a relative 1e-12 agrees to 1e-9 (the sampled
     fallback made it read 0.1316866924 or 0.1316876578 from (2.5, 1.25))."""
-    from ssmc.continuous import nominal_filippov
+    from ssmc.filippov import nominal_filippov
 
     ex = examples.get("example2")
     margins = []

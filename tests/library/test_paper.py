@@ -1,6 +1,6 @@
 """The `check` table: every paper number recomputed, and each verdict pinned with its reason.
 
-Rows come in four kinds (:data:`ssmc.paper.KINDS`).  Only ``"computed"`` rows count as computed
+Rows come in four kinds (:data:`ssmc.paper_row.KINDS`).  Only ``"computed"`` rows count as computed
 findings, and their verdicts are not read from ``agrees``: each computed row's comparison with the
 paper is redone here from its ``paper`` and ``computed`` values (see ``COMPARE``), and ``agrees``
 must match it.  ``"reconstruction"`` rows recompute how a wrong printed number arises; whether
@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from ssmc import paper
+from ssmc import paper, paper_row
 
 
 @pytest.fixture(scope="module")
@@ -281,9 +281,9 @@ def test_ids_unique_and_fields_complete():
 
 
 def test_every_kind_is_in_KINDS(rows):
-    assert paper.KINDS == ("computed", "reconstruction", "editorial", "not printed")
-    assert all(r.kind in paper.KINDS for r in rows.values())
-    assert {r.kind for r in rows.values()} == set(paper.KINDS)
+    assert paper_row.KINDS == ("computed", "reconstruction", "editorial", "not printed")
+    assert all(r.kind in paper_row.KINDS for r in rows.values())
+    assert {r.kind for r in rows.values()} == set(paper_row.KINDS)
 
 
 def test_the_kind_of_each_row(rows):
@@ -296,7 +296,7 @@ def test_the_kind_of_each_row(rows):
 
 def test_row_rejects_an_unknown_kind():
     with pytest.raises(ValueError, match="kind"):
-        paper.Row("a.x", "Sec. 1", 1.0, 1.0, True, "fine", kind="typed")
+        paper_row.Row("a.x", "Sec. 1", 1.0, 1.0, True, "fine", kind="typed")
 
 
 def test_not_printed_rows_and_only_they_have_no_paper_value(rows):
@@ -327,7 +327,7 @@ def test_reconstruction_verdict_is_recomputed(rows, rid):
     assert r.kind == "reconstruction" and r.note.startswith("a reconstruction")
     assert RECONSTRUCT[rid](r) == r.agrees, r
     assert r.agrees                      # each reproduces the printed number ...
-    assert paper.verdict(r) == "reproduces"
+    assert paper_row.verdict(r) == "reproduces"
 
 
 def test_reconstructions_reproduce_wrong_numbers_and_are_not_agreements(rows):
@@ -344,7 +344,7 @@ def test_reconstructions_reproduce_wrong_numbers_and_are_not_agreements(rows):
 def test_a_slip_never_agrees(rows, rid):
     r = rows[rid]
     assert r.agrees is False and r.note.startswith("a slip"), r
-    assert paper.verdict(r) == "disagrees"
+    assert paper_row.verdict(r) == "disagrees"
 
 
 def test_the_slips_intended_values_are_right(rows):
@@ -360,7 +360,7 @@ def test_the_slips_intended_values_are_right(rows):
 def test_counts_by_kind(rows):
     rs = paper.check_rows()
     counts = paper.counts_by_kind()
-    assert list(counts) == list(paper.KINDS)
+    assert list(counts) == list(paper_row.KINDS)
     assert counts == paper.counts_by_kind(rs)
     assert sum(c["rows"] for c in counts.values()) == len(rs)
     for kind, c in counts.items():
@@ -372,7 +372,7 @@ def test_counts_by_kind(rows):
     assert counts["computed"]["disagree"] == sum(not COMPARE[r.id](r) for r in comp)
     assert counts["not printed"]["disagree"] == 0
     # a hand-made table
-    mk = lambda i, ok, kind: paper.Row(i, "w", 1.0, 1.0, ok, "n", kind=kind)
+    mk = lambda i, ok, kind: paper_row.Row(i, "w", 1.0, 1.0, ok, "n", kind=kind)
     small = [mk("a", True, "computed"), mk("b", False, "computed"), mk("c", False, "editorial"),
              mk("d", True, "reconstruction")]
     assert paper.counts_by_kind(small) == {"computed": {"rows": 2, "agree": 1, "disagree": 1},
@@ -380,7 +380,7 @@ def test_counts_by_kind(rows):
                                            "editorial": {"rows": 1, "agree": 0, "disagree": 1},
                                            "not printed": {"rows": 0, "agree": 0, "disagree": 0}}
     with pytest.raises(ValueError):
-        paper.counts_by_kind([paper.Row("d", "w", 1.0, 1.0, True, "n")])
+        paper.counts_by_kind([paper_row.Row("d", "w", 1.0, 1.0, True, "n")])
 
 
 def test_many_inconsistencies_found(rows):
@@ -459,7 +459,7 @@ def test_json_serialisable():
 
     text = json.dumps([r.as_dict() for r in paper.check_rows()], default=paper.jsonable)
     data = json.loads(text)
-    assert all(isinstance(d["agrees"], bool) and d["kind"] in paper.KINDS for d in data)
+    assert all(isinstance(d["agrees"], bool) and d["kind"] in paper_row.KINDS for d in data)
     assert np.isfinite([d["computed"] for d in data if isinstance(d["computed"], float)]).all()
 
 
@@ -593,10 +593,10 @@ def test_printed_text_as_the_paper_prints_it(rows):
                                          "ex3.lambda_sec4_paper_consts")} == {"487.5263"}
     assert rows["ex2.tf[2,1]"].paper_text == rows["ex2.tf[2.5,1.25]"].paper_text == "π"
     assert rows["ex3.tf"].paper_text == "π/2" and rows["ex2.tf[3.5,1.5]"].paper_text == "2.5"
-    assert paper.paper_shown(rows["ex3.lambda"]) == "487.5263" and paper.paper_shown(rows["ex3.tf"]) == "π/2"
-    assert paper.paper_shown(rows["ex2.c1"]) == "not printed"
+    assert paper_row.paper_shown(rows["ex3.lambda"]) == "487.5263" and paper_row.paper_shown(rows["ex3.tf"]) == "π/2"
+    assert paper_row.paper_shown(rows["ex2.c1"]) == "not printed"
     with pytest.raises(ValueError):
-        paper.Row("a.x", "w", None, 1.0, True, "n", kind="not printed", paper_text="1")
+        paper_row.Row("a.x", "w", None, 1.0, True, "n", kind="not printed", paper_text="1")
 
 
 @pytest.mark.skipif(TEX is None, reason="the paper's LaTeX source is not beside the repository")

@@ -264,7 +264,7 @@ def fig_nominal_map(ex, nmap, curves, euler_runs, filippov, xlim=(0.9, 3.1), yli
     Left: ``log10 |u_nom|`` on a grid with ``{b = 0}`` split by the sign of ``a`` and of
     ``grad b . g``, its colour bar underneath.  Right: the nominal run from the Filippov
     reference's ``x0`` -- Euler runs at the given steps and the Filippov reference
-    (:func:`ssmc.continuous.nominal_filippov`).  One legend, below both panels.
+    (:func:`ssmc.filippov.nominal_filippov`).  One legend, below both panels.
     """
     fig = figure(figsize=(8.8, 5.4), layout="constrained")
     ax1, ax2 = fig.subplots(1, 2, sharey=True)
