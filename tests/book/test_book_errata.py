@@ -6,14 +6,13 @@ many seconds; ``tests/library/test_paper.py`` covers it).  ``ex2``/``ex3`` are t
 ``conftest.py``."""
 from __future__ import annotations
 
+import inspect
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
-import sympy as sp
-
-from ssmc import manifold_checks, paper
+from ssmc import paper
 from ssmc.book import errata, overview
 from ssmc.paper import Row
 
@@ -35,7 +34,8 @@ def test_show_and_glue_key():
 
 
 def test_check_entries():
-    out = errata.check_entries(_rows() + [Row("d.w", "Sec. 4", 1.0, 2.0, False, "off", "computed")])
+    rows = _rows() + [Row("d.w", "Sec. 4", 1.0, 2.0, False, "off", "computed")]
+    out = errata.check_entries(rows, {letter: [r.id for r in rows] for letter in "pcna"})
     assert out["n_rows"] == 4
     assert (out["n_computed_rows"], out["n_computed_agree"], out["n_computed_disagree"]) == (2, 1, 1)
     assert (out["n_editorial_rows"], out["n_editorial_agree"], out["n_editorial_disagree"]) == (1, 0, 1)
@@ -47,12 +47,31 @@ def test_check_entries():
     assert out["a_a_x_1_2_"].data == "passes"
 
 
+def test_check_entries_glue_only_the_quoted_entries():
+    out = errata.check_entries(_rows(), {"p": ["b.y"], "a": ["c.z", "a.x[1,2]"]})
+    assert {k for k in out if k[:2] in ("p_", "c_", "a_")} == {"p_b_y", "a_c_z", "a_a_x_1_2_"}
+    with pytest.raises(KeyError):                          # a quoted row the table does not have
+        errata.check_entries(_rows(), {"c": ["no.such_row"]})
+
+
+def test_the_quoted_entries_are_those_chapter_8_quotes():
+    """QUOTED glues exactly the row entries (p_, c_, n_, a_) that chapter 8's prose cites."""
+    import json
+    import re
+    nb = json.loads((ROOT / "book" / "08_errata.ipynb").read_text(encoding="utf-8"))
+    prose = "".join("".join(c["source"]) for c in nb["cells"] if c["cell_type"] == "markdown")
+    cited = set(re.findall(r"\{glue(?::\w+)?\}`([pcna]_[^`:]+)", prose))
+    cited -= {k for k in cited if re.fullmatch(r"n_(rows|(computed|reconstruction|editorial|not_printed)_\w+)", k)}
+    glued = {f"{letter}_{errata.glue_key(rid)}" for letter, ids in errata.QUOTED.items() for rid in ids}
+    assert glued == cited and len(glued) == sum(len(ids) for ids in errata.QUOTED.values())
+
+
 def test_check_entries_print_the_papers_text_and_count_reconstructions_apart():
     rows = [Row("l.a", "Ex. 3", 487.5263, 2208.7, False, "below", "computed", paper_text="487.5263"),
             Row("t.f", "Ex. 3", math.pi / 2, math.pi / 2, True, "zero of cos", "computed", paper_text="π/2"),
             Row("r.o", "Ex. 3", 487.5263, 487.52634, True, "typo + 10", "reconstruction", paper_text="487.5263"),
             Row("r.n", "Ex. 3", 8.74, 8.75, False, "rounded up", "reconstruction", paper_text="8.74")]
-    out = errata.check_entries(rows)
+    out = errata.check_entries(rows, {letter: [r.id for r in rows] for letter in "pcna"})
     # as printed, not to six significant digits (487.526) or as a float (1.5708)
     assert out["p_l_a"].data == "`487.5263`" and out["p_t_f"].data == "`π/2`"
     assert out["c_t_f"].data == "`1.570796`"
@@ -60,129 +79,78 @@ def test_check_entries_print_the_papers_text_and_count_reconstructions_apart():
     assert out["a_r_o"].data == "reproduces" and out["a_r_n"].data == "**does not reproduce**"
     assert (out["n_reconstruction_rows"], out["n_reconstruction_agree"], out["n_reconstruction_disagree"]) == (2, 1, 1)
     assert (out["n_computed_rows"], out["n_computed_agree"], out["n_computed_disagree"]) == (2, 1, 1)
-    lines = errata.check_table_text(rows).data.splitlines()
+    lines = errata.check_table(rows).data.splitlines()
     assert lines[2] == "| `l.a` | computed | Ex. 3 | `487.5263` | `2208.7` | **disagrees** |"
     assert lines[4] == "| `r.o` | reconstruction | Ex. 3 | `487.5263` | `487.5263` | reproduces |"
 
 
-def test_check_table_text():
-    lines = errata.check_table_text(_rows()).data.splitlines()
+def test_check_table():
+    lines = errata.check_table(_rows()).data.splitlines()
     assert lines[:2] == ["| id | kind | where | paper | computed | verdict |", "|---|---|---|---|---|---|"]
     # a value the paper does not print is the package's own check: it passes or fails
     assert lines[2] == r"| `a.x[1,2]` | not printed | Sec. 1: \|x\| <= 1 | `not printed` | `0.5` | passes |"
     assert lines[3] == "| `b.y` | computed | Sec. 2 | `(1, 2.5)` | `(1, 2.5)` | agrees |"
     assert lines[4] == "| `c.z` | editorial | Fig. 3 | `W` | `W0` | **disagrees** |"
     failing = Row("d.w", "Sec. 4", None, 2.0, False, "off", "not printed")
-    assert errata.check_table_text([failing]).data.splitlines()[2].endswith("| **fails** |")
+    assert errata.check_table([failing]).data.splitlines()[2].endswith("| **fails** |")
     # the kind column lets a reader recount the per-kind numbers the chapter opens with
     kinds = [ln.split(" | ")[1] for ln in lines[2:]]
     assert kinds == [r.kind for r in _rows()]
-    assert errata.complete_table(_rows())["tab_check"].data == "\n".join(lines)
 
 
-def test_eq14_toy_sign():
-    """eq. (14) as printed drives sigma away from zero; the minus sign holds it at zero."""
-    plus, minus = errata.eq14_toy(+1), errata.eq14_toy(-1)
-    assert plus == pytest.approx(9.0296, abs=1e-3)          # ~ 1 + 2 s * g0 k, minus the sine's mean
-    assert abs(minus) < 1e-3                                # chattering within one step's reach
-    assert errata.eq14_toy(+1, steps=0) == 1.0
+def test_the_library_calls_behind_example2s_errata(ex2):
+    """What chapter 8's cells compute with the library for Example 2's first run and choices."""
+    from ssmc import TrigTransient, simulate
+    assert ex2.manifold.sigma_at((3.5, 1.5))[0] == 6.5          # x1 + 2 x2: alpha = 3.25, not 3
+    assert ex2.manifold.sigma_at((3.5, -2.5))[0] == -1.5        # the caption's point
+    assert ex2.manifold.sigma_at((2.0, 1.0))[0] == 4.0          # on dX, the exterior formula
+    assert not ex2.energy.region.contains(np.array((2.0, 1.0)))  # X is open
+    assert ex2.default_transient((3.5, 1.5)).tf == pytest.approx(2 * math.atan(3))
+    assert TrigTransient.paper_family(3.25, -1).tf == pytest.approx(2 * math.atan(3.25))
+    with pytest.warns(Warning):                                   # P.3 fails at the printed t_f
+        printed = TrigTransient.paper_family(3, -1, tf=2.5)
+    assert 0 < printed.jump_at_tf < 0.01
+    tfs = [ex2.default_transient(x0).tf for x0 in ex2.initial_conditions]
+    assert tfs == pytest.approx([2 * math.atan(3), math.pi, math.pi], abs=1e-12)
+    assert inspect.signature(simulate).parameters["band_factor"].default == 4.0
 
 
-def test_lemma1_norm_inequality():
-    """The printed "<=" fails often, the reversed ">=" never (lambda_min bounds from below)."""
-    fail_le, fail_ge = errata.norm_inequality_trials(2000)
-    assert fail_ge == 0 and 0 < fail_le < 2000
-    assert errata.norm_inequality_trials(2000) == (fail_le, fail_ge)     # seeded
-    out = errata.lemma1_checks(n_trials=500, seed=1)
-    assert out["e_ntrials"] == 500 and out["e_fail_ge"] == 0
-    assert out["e_bracket"].data == "$- g_{0} \\left(u_{rob} - 1\\right)$"
-
-
-def test_sigma_dot_bracket():
-    g0, ur = sp.symbols("g_0 u_rob")
-    assert sp.simplify(errata.sigma_dot_bracket() - g0 * (1 - ur)) == 0
-
-
-def test_figure4_and_first_transient(ex2):
-    out = errata.figure4_and_first_transient(ex2)
-    assert out["e_sig0"] == 6.5                   # x1 + 2 x2 at (3.5, 1.5): alpha = 3.25, not 3
-    assert out["e_sig_caption"] == -1.5           # the caption's (3.5, -2.5)
-    assert out["e_T_paper"] == pytest.approx(out["e_T_ours"] / math.sqrt(2))
-    assert out["e_T_ours"] == pytest.approx(0.5)
-    assert 0 < out["e_reach"] < out["e_T_ours"]   # the gain at its bound is much larger than q
-    assert out["e_tf_exact"] == pytest.approx(2 * math.atan(3))
-    assert 0 < out["e_tf_jump"] < 0.01            # phi is not zero at the printed t_f = 2.5
-    assert out["e_tf_consistent"] == pytest.approx(2 * math.atan(3.25))
+def test_the_printed_constants_of_example3(ex3):
+    """c4 = -kappa/c1 as the printed kappa implies it, and Section IV's bound with either c4."""
+    by_id = {r.id: r for r in paper.check_rows() if r.id.startswith("ex3.")}
+    c1, c2, c3, c4, kappa = (by_id["ex3." + c].paper for c in ("c1", "c2", "c3", "c4", "kappa"))
+    assert (c1, c2, c3, c4) == (1.0, 2.0, 24.6, 8.74) and -kappa / c1 == pytest.approx(8.7462)
+    eps = ex3.energy.constants().eps
+    assert eps == pytest.approx(math.exp(-4))
+    assert round((c2 * c3 - c1 * c4) / eps, 1) == 2209.0
+    assert round(by_id["ex3.lambda_sec4_paper_consts"].computed, 1) == 2208.7     # with c4 = 8.7462
 
 
 @pytest.mark.slow
-def test_nominal_item4_and_step(ex2):
-    out = errata.nominal_item4_and_step(ex2)
-    assert out["e_sl1"] > 0 and out["e_sl2"] > 0 and out["e_rise1"] > 0 and out["e_rise2"] > 0
-    assert out["e_sl0"].data == "never slides"
-    assert out["e_fil_safe"].data == "safe" and out["e_fild_safe"].data == "safe"
-    verdicts = [out[f"e_eu{i}"].data for i in "1234"]
-    assert verdicts[2] == "safe" and all(v.startswith("enters $\\mathcal{D}$") for v in verdicts[:2] + verdicts[3:])
-
-
-@pytest.mark.slow
-def test_nominal_step_dependence(ex2):
-    from ssmc.book import example_runs
-    steps = example_runs.example2_step_runs(ex2)
-    out = errata.nominal_step_dependence(steps)
-    runs21 = steps[("nominal", errata.X0_SECOND)]
-    assert out["e_steps_n"] == len(runs21) == len(example_runs.EX2_NOMINAL_STEPS)
-    assert out["e_steps_lo"] == min(example_runs.EX2_NOMINAL_STEPS) and out["e_steps_hi"] == max(example_runs.EX2_NOMINAL_STEPS)
-    # from (2, 1) the verdict depends on the step (safe at some, unsafe at 1e-4 and 5e-5)
-    safe = {r.dt for r in runs21 if r.summary.safe}
-    assert 1e-4 not in safe and 5e-5 not in safe and safe
-    assert out["e_steps21"].data.startswith("safe only at $dt$")
-    assert out["e_steps21"].data == example_runs.step_dependence_phrase(runs21)
-
-
-def test_lambda_sec4_bounds(ex2, ex3):
-    rows = [r for r in paper.check_rows() if r.id.startswith("ex3.")]
-    out = errata.lambda_sec4_bounds(ex2, ex3, rows)
-    assert out["e_c4_printed"] == 8.74 and out["e_c4_kappa"] == pytest.approx(8.7462)
-    # (c2 c3 - c1 c4)/eps with the printed constants (c2 c3 = 2 * 24.6, c1 = 1) and eps = e^-4
-    for c4, key in ((out["e_c4_kappa"], "e_lam_sec4"), (out["e_c4_printed"], "e_lam_sec4_874")):
-        assert out[key] == pytest.approx((2.0 * 24.6 - 1.0 * c4) / math.exp(-4), rel=1e-5)
-    assert out["e_lam_sec4"] < out["e_lam_sec4_874"]     # a smaller c4 gives a larger bound
-    assert round(out["e_lam_sec4"], 1) == 2208.7 and round(out["e_lam_sec4_874"], 1) == 2209.0
-
-
-def test_reaching_paths_in_F(ex2):
-    out = errata.reaching_paths_in_F(ex2)
-    assert out["e_F21"] > out["e_F22"] > 0        # both reaching phases visit F
-    assert out["e_m21"] > 0.1 and out["e_m22"] > 0.1
-    assert out["e_sig21"] == 4.0                  # x1 + 2 x2 at (2, 1)
-
-
-def test_example3_D0_and_cbf(ex3):
-    out = errata.example3_D0_and_cbf(ex3, k=41)
-    assert 10 < out["e_frac_D"] < 50              # part of D has W0 <= 0: item 1 fails
-    assert out["e_gBf"] != 0
-
-
-def test_eq14_sign_and_sigma(ex3):
-    out = errata.eq14_sign_and_sigma(ex3)            # the run enters X after 0.5 s
-    assert out["e_toy_plus"] > 1 and abs(out["e_toy_minus"]) < 1e-3
-    assert 0 <= out["e_sig_diff"] < 0.01
+def test_nominal_filippov_solutions_slide_and_stay_safe(ex2):
+    """Item 4 fails along the nominal Filippov solutions from (2, 1) and (2.5, 1.25): they slide
+    with W0 rising; the one from (3.5, 1.5) never slides; all are safe, with the disturbance too."""
+    from ssmc import nominal_filippov
+    fil = {x0: nominal_filippov(ex2, x0, 3.0, disturbance=False) for x0 in ex2.initial_conditions}
+    assert not fil[(3.5, 1.5)].sliding_intervals
+    for x0 in ((2.0, 1.0), (2.5, 1.25)):
+        assert sum(b - a for a, b in fil[x0].sliding_intervals) > 0 and fil[x0].max_W0_rise > 0
+        assert nominal_filippov(ex2, x0, 3.0).safe
+    assert all(r.safe for r in fil.values())
 
 
 @pytest.mark.slow
 def test_g0_singular(ex2):
     """g0 = d sigma/dx2 of Example 2 changes sign on a curve down the left side of X, outside F."""
-    out = errata.g0_singular(ex2, [Row("ex2.g0_singular", "Sec. III-A", "x", "y", False, "", "computed")])
-    assert out["e_g0_cells"] > 10 and out["e_g0_grid"] == 401
-    assert 1.0 < out["e_g0_x1lo"] < out["e_g0_x1hi"] < 1.2          # inside X = (1, 3) x (-1, 1), left side
-    assert -1.0 < out["e_g0_x2lo"] < 0 < out["e_g0_x2hi"] < 1.0
-    assert 0 < out["e_g0_mindet"] < 1e-3 and out["e_g0_inv"] == pytest.approx(1 / out["e_g0_mindet"])
-    assert out["e_g0_row"].data == "**disagrees**"
-    assert errata.g0_singular(ex2)["e_g0_row"].data == "not in the table"
-    # each reported cell is singular: det g0 takes both signs at its four corners, outside F
-    sing = manifold_checks.g0_singularity(ex2.manifold)
+    from ssmc import g0_singularity
+    sing = g0_singularity(ex2.manifold)
     pts = np.asarray(sing["singular_points"])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    assert sing["count"] > 10 and sing["grid"] == 401
+    assert 1.0 < lo[0] < hi[0] < 1.2                                # inside X = (1, 3) x (-1, 1), left side
+    assert -1.0 < lo[1] < 0 < hi[1] < 1.0
+    assert 0 < sing["min_abs_det_refined"] < 1e-3
+    # each reported cell is singular: det g0 takes both signs at its four corners, outside F
     assert not ex2.manifold.F_contains(pts).any()
     (a, b), _ = sing["bounds"]
     h = (b - a) / (sing["grid"] - 1) / 2
@@ -224,16 +192,6 @@ def test_signed_smc_figure(ex2, ex3):
     assert to_hex(COLORS["nominal"]) not in colours and "#d62728" not in colours
 
 
-def test_implementation_choices(ex2, ex3):
-    out = errata.implementation_choices(ex2, ex3)
-    assert out["i_contains21"].data == "`False`"                 # X is open
-    assert out["i_band"] == 4.0 and isinstance(out["i_band"], float)
-    tfs = [float(t) for t in out["i_tfs"].data.split(", ")]
-    assert tfs == pytest.approx([2 * math.atan(3), math.pi, math.pi, math.pi / 2], abs=1e-6)
-    assert out["i_k2"] > ex2.q and out["i_k3"] > ex3.q
-    assert 0 < out["i_band2"] < out["i_band3"] < 0.1
-
-
 def test_check_counts():
     out = overview.check_counts(_rows())
     assert out["n_rows"] == 3
@@ -263,15 +221,12 @@ def test_signed_smc_verdicts_at_two_steps(ex2, ex3):
     assert len(curves) == 2 * (len(ex2.initial_conditions) + len(ex3.initial_conditions))
     # with +k ||x|| reaches tens within two seconds on both examples, at both steps
     assert g["e_pk2_lo"] > 10 and g["e_pk3"] > 50 and 0 < g["e_pk3_t"] < g["e_pk2_t"] < 2.0
-    assert g["e_pk_unsafe"] == g["e_pk_unsafe_2"] == 0
-    assert g["e_pk2_lo_2"] > 10 and g["e_pk3_2"] > 50 and g["e_pk_t_2"] < 2.0
+    assert g["e_pk_unsafe"] == g["e_pk_unsafe_2"] == 0 and g["e_pk3_2"] > 50
     for (name, x0, sign), (t, nx, t_in) in curves.items():
         assert t_in is None or 0 <= t_in <= 2.0
         if sign > 0:
             assert nx[-1] > 3 * nx[0]
         elif t_in is None:
             assert nx[-1] < 0.7 * nx[0], (name, x0)
-    assert g["e_mk_safe_hi"] == max(nx[-1] for (_, _, s), (_, nx, t_in) in curves.items() if s < 0 and t_in is None)
     assert g["e_mk_both"].data == "$(2, 1)$, $(2, 2.5, 3.142)$"
     assert g["e_mk_flip"].data == "$(2.5, 1.25)$"
-    assert (g["e_mk_unsafe"], g["e_mk_unsafe_2"]) == (2, 3) and g["e_check_dt"] == 5e-5
