@@ -114,16 +114,11 @@ def check_table(rows):
 
 
 def signed_smc_run(ex, x0, sign, horizon, *, dt=None, stop=1e3):
-    """Forward Euler on the controller without ``phi`` (eq. (14)) with ``u_nom + sign k s/||s||``,
-    ``s = g0^T sigma``, from ``x0`` over ``horizon`` s.
-
-    ``sign = -1`` is :class:`~ssmc.control.UnitSMC` (its Euler step is the generated loop's,
-    bit for bit); ``sign = +1`` is the paper's printed eq. (14).  The closed loop is affine in
-    ``u``, so the ``+k`` field is ``2 F_nom - F_smc`` with ``F_nom`` and ``F_smc`` the generated
-    vector fields (:class:`ssmc.continuous.ClosedLoop`) of the nominal law and of ``UnitSMC``
-    (same ``u_nom``, same disturbance).  The run stops at the horizon, at a singular ``g0`` or
-    when ``||x|| > stop``.  Returns ``(t, x, status)`` with ``status`` one of ``"horizon"``,
-    ``"g0 singular"``, ``"diverged"``.
+    """Forward Euler on eq. (14), ``u_nom + sign k s/||s||`` with ``s = g0^T sigma``, from ``x0``
+    over ``horizon`` s: ``sign = -1`` is :class:`~ssmc.control.UnitSMC` (the generated loop's
+    step, bit for bit), ``+1`` the printed sign, whose field is ``2 F_nom - F_smc`` (the loop is
+    affine in ``u``).  Stops at a singular ``g0`` or at ``||x|| > stop``.  Returns ``(t, x,
+    status)``, ``status`` one of ``"horizon"``, ``"g0 singular"``, ``"diverged"``.
     """
     if sign not in (-1, 1):
         raise SSMCError(f"sign: expected +1 or -1, got {sign!r}")

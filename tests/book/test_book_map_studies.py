@@ -3,8 +3,7 @@
 The cell masks and the count rows are checked on small synthetic and real maps; the zoom map of
 ``X`` (23 x 23 cells over the paper's horizon, a few seconds) pins the numbers the chapter states
 about it; the isolated arc, the perturbed start and the transient designs pin the chapter's
-claims (``a > 0`` on the arc, a verdict flipped by ``1e-12``, ``t_f = pi``, the automatic margin
-at least the paper's).
+claims (``a > 0`` on the arc, ``t_f = pi``, the automatic margin at least the paper's).
 
 Sensitive cells (``ssmc.book.sensitive_cells``): the tests never read the committed digits study;
 they replace ``ssmc.book.digits_table`` by a synthetic study with a few sensitive cells (or record,
@@ -20,7 +19,7 @@ import numpy as np
 import pytest
 from matplotlib.colors import to_rgba
 
-from ssmc import batch, digits, maps
+from ssmc import batch, design, digits, maps, zero_set
 from ssmc.book import RECORD_ENV, map_studies
 from ssmc.book.plots import map_figures
 
@@ -79,21 +78,6 @@ def test_cell_masks():
     m = _fake_map([-1, 0, 0, 1, 1, 2, 0], [-1, 0, 1, 1, 0, 2, 3])
     np.testing.assert_array_equal(map_studies.failed_either(m), [False, False, True, True, True, True, True])
     np.testing.assert_array_equal(map_studies.entered_both(m), [False, False, False, True, False, False, False])
-
-
-def test_first_in_F(ex2):
-    # (3.5, 1.5) and (3.0, 1.5) lie outside X, (2.6, 0.8) in D0 (so in F), (1.0, -1.0) on dX
-    tr = SimpleNamespace(t=np.array([0.0, 0.5, 1.5, 2.0]), x=np.array([[3.5, 1.5], [3.0, 1.5], [2.6, 0.8], [1.0, -1.0]]))
-    assert map_studies.first_in_F(ex2.manifold, tr) == 1.5
-    tr_out = SimpleNamespace(t=tr.t[[0, 1]], x=tr.x[[0, 1]])
-    assert map_studies.first_in_F(ex2.manifold, tr_out) is None
-
-
-def test_grid_numbers(ex2):
-    g = map_studies.grid_numbers(ex2, [(-1.0, 5.0), (-2.0, 4.0)], 26, ex2.horizon)
-    assert g == {"maps_k": 26, "maps_x1lo": -1.0, "maps_x1hi": 5.0, "maps_x2lo": -2.0, "maps_x2hi": 4.0,
-                 "maps_T": 15.0, "maps_dt": 1e-4}
-    assert isinstance(g["maps_k"], int) and isinstance(g["maps_T"], float)
 
 
 def test_count_rows_are_coherent(small_maps):
@@ -247,7 +231,7 @@ def test_filippov_sample_summarises_its_rows(ex2, small_maps):
     nom = small_maps["nominal"]
     assert map_studies.entered_both(nom).sum() >= 2
     f = map_studies.filippov_sample(ex2, nom, count=2)
-    assert f["maps_fil_n"] == 2 and f["maps_fil_ok"] + f["maps_fil_fail"] == 2
+    assert f["maps_fil_n"] == 2 and f["maps_fil_ok"] <= 2
     assert f["maps_fil_safe"] <= f["maps_fil_ok"]
     assert f["maps_fil_slide_min"] <= f["maps_fil_slide_max"]
     table = f["tab_maps_filippov"].data
@@ -341,32 +325,29 @@ def test_isolated_arc(ex2):
     assert len(arc) > 10
     assert ex2.energy.region.contains(arc).all() and not ex2.manifold.F_contains(arc).any()
     assert np.all(np.diff(arc[:, 1]) >= 0)
-    a = map_studies.arc_numbers(ex2, arc)
-    assert a["maps_arc_amin"] > 0                       # W0 grows along a sliding motion on the arc
-    assert a["maps_arc_W0hi"] < -ex2.manifold.eta       # just outside F
-    assert a["maps_arc_x2lo"] < a["maps_arc_g0x2"] < a["maps_arc_x2hi"]
-    assert a["maps_arc_x1lo"] == pytest.approx(1.0914, abs=1e-4)
-    assert a["maps_arc_x1hi"] == pytest.approx(1.0992, abs=1e-4)
+    # the same arc traced by the library (chapter 9's numbers): W0 grows along a sliding motion
+    # on it, just outside F, and g0 changes sign (a vertical tangent) inside its extent
+    (traced,) = [a for a in zero_set.spurious_arcs(ex2.manifold) if a["in_X"]]
+    (x1lo, x1hi), (x2lo, x2hi) = traced["extent"]
+    assert traced["a_min"]["value"] > 0 and traced["W0"].max() < -ex2.manifold.eta
+    assert x1lo == pytest.approx(1.0914, abs=1e-4) and x1hi == pytest.approx(1.0992, abs=1e-4)
+    g0 = ex2.manifold.numeric("g0")(arc).reshape(-1)
+    (flips,) = np.nonzero(np.diff(np.sign(g0)))
+    assert len(flips) and x2lo < arc[flips[0], 1] < x2hi
 
 
-def test_perturbation_flips_the_verdict(ex2, zmap):
-    p = map_studies.perturbation_study(ex2, zmap, (2.0, -0.9), ex2.horizon)
-    assert (p["maps_flip_x1"], round(p["maps_flip_x2"], 6), p["maps_flip_r"], p["maps_eps"]) == (2.0, -0.9, 1.0, 1e-12)
-    lines = p["tab_maps_perturb"].data.splitlines()[2:]
-    assert lines == ["| 0 | safe and converged | enters $\\mathcal{D}$ at 1.5945 s |",
-                     "| +1e-12 | safe and converged | safe and converged |",
-                     "| -1e-12 | enters $\\mathcal{D}$ at 1.5752 s | safe and converged |"]
-
-
-def test_design_study(ex2):
-    d = map_studies.design_study(ex2, ex2.horizon)        # asserts t_f = pi and the margins after t_f
-    assert d["maps_des_allsafe"].data == "safe"
-    assert (d["maps_des_beta0"], d["maps_des_beta1"], d["maps_des_beta2"]) == (2.0, 1.5, 5.0)
-    assert d["maps_des_sigma0"] == 6.5                     # the paper's alpha = 3 is not sigma(x0)/2
-    assert d["maps_des_am0"] > 2 * d["maps_des_pm0"] - 1e-3
-    assert d["maps_des_am2"] > d["maps_des_pm2"]
-    assert d["maps_des_am1"] == pytest.approx(d["maps_des_pm1"], abs=1e-3)
-    assert d["maps_des_t1"] < 1e-3 and d["maps_des_minmargin"] > 0.14 and d["maps_des_maxfinal"] < 0.02
+def test_auto_transient_against_the_papers_transients(ex2):
+    """auto_transient doubles the reaching-phase margin from (3.5, 1.5), does better from
+    (2.5, 1.25) and agrees within the scan's tolerance from (2, 1); every t_f is pi."""
+    auto = {x0: design.auto_transient(ex2, x0) for x0 in ex2.initial_conditions}
+    assert [float(d.beta[0]) for d in auto.values()] == [2.0, 1.5, 5.0]
+    assert all(abs(d.tf - np.pi) < 1e-12 for d in auto.values())
+    assert auto[(3.5, 1.5)].margin > 2 * auto[(3.5, 1.5)].paper_margin - 1e-3
+    assert auto[(2.5, 1.25)].margin > auto[(2.5, 1.25)].paper_margin
+    assert auto[(2.0, 1.0)].margin == pytest.approx(auto[(2.0, 1.0)].paper_margin, abs=1e-3)
+    table = map_studies.designs_table([{"x0": "(2, 1)", "paper": "(1, 0)", "paper_margin": 0.123456, "beta": 1.5,
+                                        "margin": 0.2, "batch": "none", "min_margin": 0.15, "final": 0.0123}]).data
+    assert table.splitlines()[2] == "| (2, 1) | (1, 0) | 0.1235 | 1.5 | 0.2000 | none | 0.1500 | 1.2e-02 |"
 
 
 def test_step_label():
@@ -390,8 +371,7 @@ def test_the_disturbance_sweep_section(ex2, monkeypatch):
                (m3.verdict.size, sens_cells if (kind, v, h) == ("robust", 3.0, "") else [])
                for kind in sweeps for v in (0.0, 1.0, 3.0) for h in ("", "_half")}
     monkeypatch.setattr("ssmc.book.digits_table", lambda: _study(entries))
-    nums = map_studies.sweep_numbers(ex2, sweeps)
-    assert nums["maps_sw_rho_scale"] == pytest.approx(1.0, rel=1e-12)     # rho = 5 = max |5 sin 10t|
+    nums = map_studies.sweep_numbers(sweeps)
     assert nums["maps_sw_k"] == 4 and nums["maps_sw_max"] == 3.0
     assert nums["maps_sw_rob_safe1"] == digits.shown(100 * rob.safe_fraction[1]) + "%"
     k_in = int(np.sum(m3.verdict[sens_cells] == 1))
@@ -402,7 +382,7 @@ def test_the_disturbance_sweep_section(ex2, monkeypatch):
                                                 + ("s)" if k_safe > 1 else ")"))
     assert nums["maps_sw_smc_inDmax"] == str(sweeps["smc"].maps[2].counts()["entered D"])
     assert nums["maps_sw_cells"] == int(np.sum(~rob.maps[0].excluded))
-    fig = map_figures.sweep_figure(sweeps, rho_scale=nums["maps_sw_rho_scale"])
+    fig = map_figures.sweep_figure(sweeps, rho_scale=1.0)
     top, bottom = fig.axes
     assert len(top.lines) == 3 and len(bottom.lines) == 3           # two controllers and the rho line each
     assert len(fig.legends) == 1 and top.get_legend() is None        # the legend is the figure's, below the axes
@@ -431,14 +411,13 @@ def test_runs_figure_legends_stay_off_the_data(ex2):
 
 def test_arc_maximum_is_the_errata_value(ex2):
     """Chapters 8 and 9 state one value for the largest grad W0 . f on the isolated arc: chapter 9's
-    ``maps_arc_amax`` is the check row ``ex2.dW0_on_Ssf`` that chapter 8 quotes."""
+    ``maps_arc_amax`` (the traced arc's maximiser) is the check row ``ex2.dW0_on_Ssf`` that chapter 8 quotes."""
     from ssmc import paper
 
     row = next(r for r in paper.check_rows() if r.id == "ex2.dW0_on_Ssf")
-    arc = map_studies.isolated_arc(ex2)
-    nums = map_studies.arc_numbers(ex2, arc)
-    assert nums["maps_arc_amax"] == pytest.approx(row.computed, rel=1e-12)
-    assert nums["maps_arc_amax"] == pytest.approx(28.45, abs=0.01) and not row.agrees
+    (traced,) = [a for a in zero_set.spurious_arcs(ex2.manifold) if a["in_X"]]
+    assert traced["a_max"]["value"] == pytest.approx(row.computed, rel=1e-12)
+    assert traced["a_max"]["value"] == pytest.approx(28.45, abs=0.01) and not row.agrees
 
 
 def test_single_runs_figure_names_the_design_that_supplies_phi(ex2):

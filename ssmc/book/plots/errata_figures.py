@@ -1,10 +1,6 @@
 """The figures of the errata chapter (chapter 8).
 
-* :func:`signed_smc_figure` -- ``||x(t)||`` of the controller without ``phi`` (eq. (14)) with the
-  printed ``+k`` and with ``-k``, Example 2 and Example 3 side by side.
-
-Like the other figure modules, nothing here simulates, and every function returns a
-pyplot-free :class:`matplotlib.figure.Figure`.
+:func:`signed_smc_figure`: ``||x(t)||`` under eq. (14) with ``+k`` and ``-k``; nothing here simulates.
 """
 from __future__ import annotations
 
@@ -22,10 +18,9 @@ _SIGN_STYLE = {1: "-", -1: "--"}
 
 
 def signed_smc_figure(curves, titles=None):
-    """``curves``: ``{(example name, x0, sign): (t, ||x||, t_D)}`` as returned by
-    :func:`ssmc.book.errata.signed_smc_study`.  One panel per example (log ``||x||`` against
-    ``t``); colour per initial condition, solid ``+k`` (as printed), dashed ``-k``, a black triangle at the first step in ``D``.  The legend
-    sits under the panels."""
+    """``curves`` of :func:`ssmc.book.errata.signed_smc_study`: one panel per example (log ``||x||``
+    against ``t``), a colour per initial condition, solid ``+k``, dashed ``-k``, a triangle at
+    the first step in ``D``; the legend under the panels."""
     names = list(dict.fromkeys(k[0] for k in curves))
     titles = titles or {}
     fig, axes = theory.new_figure(1, len(names), figsize=(4.6 * len(names), 4.2), sharey=True)

@@ -1,28 +1,11 @@
 """Safety and convergence maps (:mod:`ssmc.maps`) and the single runs that explain them.
 
-A map is drawn cell by cell with a small discrete colour scale, one colour per verdict code of
-:data:`ssmc.batch.VERDICTS`:
-
-* light grey: safe and converged,
-* orange: entered ``D``,
-* purple: safe, not converged within the horizon,
-* black: numerical failure (non-finite state or singular ``g0``),
-* dark red: diverged (:mod:`ssmc.verdict`);
-
-and one more colour, cyan, for a cell whose verdict is sensitive: it changed under relative
-``1e-12`` perturbations of the starts in the digits study, at ``dt`` or at ``dt/2``
-(:func:`ssmc.book.sensitive_cells`; the masks come from :mod:`ssmc.book.map_studies`).  Such a
-cell is drawn in cyan whatever its verdict in this run, so the image is the same in every run.
-
-Cells whose verdict changes when the Euler step is halved carry a black ``x`` (not a sensitive
-one: its cyan says more); for safe SMC,
-cells where the batch design found no safe ratio (they were run with ``phi = 0``) carry a small
-open circle.  Cells in the closure of ``D`` are not simulated and left blank under the yellow
-``D``.  Over the cells: ``dX`` dashed, ``dD0`` red, the safe sliding manifold ``S_sf`` black, and
-optionally the paper's initial conditions (white stars).
-
-Like the other figure modules, nothing here simulates, and every function returns a
-pyplot-free :class:`matplotlib.figure.Figure`.
+A map is drawn cell by cell, one colour per verdict code of :data:`ssmc.batch.VERDICTS`
+(:data:`VERDICT_COLORS`), cyan for a sensitive cell (its verdict changed under 1e-12
+perturbations of the starts in the digits study; masks from :mod:`ssmc.book.map_studies`), so
+the image is the same in every run.  Marks: ``x`` where the verdict changes at ``dt/2``, a
+small circle where the batch design found no safe ratio; cells in the closure of ``D`` are left
+blank.  Nothing here simulates; every function returns a pyplot-free Figure.
 """
 from __future__ import annotations
 
@@ -120,12 +103,11 @@ def draw_starts(ax, starts):
     return ln
 
 
-def draw_map(ax, example, smap, *, bounds=None, starts=None, title=None, k=500, dF=False, sensitive=None):
-    """One map with ``D``, ``dX``, ``dD0``, ``S_sf``, the cell marks and ``starts`` (and ``dF``);
-    ``sensitive``: the boolean mask of its cells with a sensitive verdict (drawn cyan)."""
-    b = np.array([[a[0], a[-1]] for a in smap.axes]) if bounds is None else np.asarray(bounds, dtype=float)
+def draw_map(ax, example, smap, *, starts=None, title=None, k=500, dF=False, sensitive=None):
+    """One map with ``D``, ``dX``, ``dD0``, ``S_sf``, the cell marks and ``starts`` (and ``dF``),
+    over its cells and half a cell more; ``sensitive``: the mask of its sensitive cells (cyan)."""
     pad = np.array([(a[1] - a[0]) / 2 for a in smap.axes])
-    b = b + np.column_stack([-pad, pad]) if bounds is None else b
+    b = np.array([[a[0], a[-1]] for a in smap.axes]) + np.column_stack([-pad, pad])
     draw_verdicts(ax, smap, sensitive)
     theory.draw_D(ax, example.energy.cbf.unsafe, b, k)
     theory.draw_X_boundary(ax, example.energy.region)
@@ -174,9 +156,8 @@ def legend_handles(maps, starts=True, dF=False, sensitive=None):
 
 
 def maps_figure(example, maps, starts=None, k=500, sensitive=None):
-    """The maps in the order given, two per row, with the legend in the last free panel (or below).
-
-    ``sensitive``: per map, the boolean mask of its cells with a sensitive verdict (or ``None``)."""
+    """The maps in the order given, two per row, the legend in the last free panel (or below);
+    ``sensitive``: per map, the mask of its sensitive cells (or ``None``)."""
     sensitive = [None] * len(maps) if sensitive is None else list(sensitive)
     n = len(maps)
     ncol = 2 if n > 1 else 1
@@ -199,36 +180,22 @@ def maps_figure(example, maps, starts=None, k=500, sensitive=None):
     return fig
 
 
-def zoom_figure(example, smap, runs=(), starts=None, k=600, dF=True, sensitive=None):
-    """A map near ``X`` with single runs drawn over it.
-
-    ``runs``: ``(trajectory, label, linestyle)``; every run is safe SMC, so every line is blue.
-    ``sensitive``: the boolean mask of the cells with a sensitive verdict (or ``None``).
-    """
+def zoom_figure(example, smap, starts=None, k=600, dF=True, sensitive=None):
+    """A map near ``X`` with ``dF``; ``sensitive``: the mask of the sensitive cells (or ``None``)."""
     fig, ax = theory.new_figure(1, 1, figsize=(6.2, 6.4))
     draw_map(ax, example, smap, starts=starts, title=TITLES.get(smap.kind, smap.kind), k=k, dF=dF,
              sensitive=sensitive)
     h = legend_handles([smap], starts is not None, dF=dF, sensitive=[sensitive])
-    for tr, label, ls in runs:
-        x = np.asarray(tr.x)
-        (ln,) = ax.plot(x[:, 0], x[:, 1], color=COLORS["robust"], ls=ls, lw=1.1, zorder=5)
-        ln.set_gid("run")
-        ax.plot([x[0, 0]], [x[0, 1]], "o", color=COLORS["robust"], ms=3.5, zorder=6)
-        h.append(Line2D([], [], color=COLORS["robust"], ls=ls, lw=1.1, label=label))
     theory.legend_below(ax, h, ncol=3, bbox_to_anchor=(0.5, -0.1))
     return fig
 
 
 def runs_figure(example, trap, steps, *, eta=None, trap_bounds=((1.0, 1.45), (-0.1, 1.0)),
                 steps_bounds=((0.9, 3.1), (-1.1, 1.7)), k=600):
-    """Two single-run studies, one per row: phase plane (left) and ``W0(x(t))`` (right).
-
-    ``trap``: ``(trajectory, label)`` pairs of safe-SMC runs that reach ``{sigma = 0}`` off the
-    branch through the origin (drawn with ``{sigma = 0}`` inside ``F`` grey dotted and ``X \\ F``
-    green); ``steps``: ``(trajectory, label)`` pairs of one start at several Euler steps.
-    ``eta``: draw ``W0 = -eta`` (the level that bounds ``F``) in the ``W0`` panels.  Each
-    panel's legend sits under it.
-    """
+    """Two single-run studies, one per row: phase plane (left) and ``W0(x(t))`` (right), each
+    panel's legend under it.  ``trap``: ``(trajectory, label)`` pairs of runs that reach
+    ``{sigma = 0}`` off the branch through the origin; ``steps``: one start at several steps;
+    ``eta``: draw ``W0 = -eta`` (the level bounding ``F``)."""
     fig, axes = theory.new_figure(2, 2, figsize=(8.6, 10.2))
     fig.set_layout_engine("constrained")       # room for the legends under the panels
     styles = ["-", "--", ":", "-."]
@@ -275,10 +242,9 @@ def step_label(dt, base_dt):
 
 
 def single_runs_figure(example, runs, eta=None):
-    """:func:`runs_figure` of the chapter's single runs (a :class:`ssmc.book.map_studies.SingleRuns`):
-    top, from the isolated arc (``phi = 0``) and from the cell beside it (the ``phi`` of
-    :func:`ssmc.design.reaching_design`, since ``auto_transient`` refuses this start in ``F``, and
-    the map's ``phi = 0``); bottom, the step-dependent cell at each step."""
+    """:func:`runs_figure` of the chapter's :class:`~ssmc.book.map_studies.SingleRuns`: top, from
+    the arc and from the cell beside it (``phi`` of ``reaching_design``, and ``phi = 0``);
+    bottom, the step-dependent cell at each step."""
     return runs_figure(
         example,
         [(runs.on_arc[example.dt], r"from the arc, $\phi = 0$"),
@@ -288,9 +254,8 @@ def single_runs_figure(example, runs, eta=None):
 
 
 def sweep_figure(sweeps, rho_scale=None):
-    """Safe-and-converged fraction of the map cells against the swept parameter, one line per
-    controller (``{kind: Sweep}``), with the cells entering ``D`` below; a dotted line marks
-    where ``||delta|| = rho`` (``rho_scale``).  The legend sits below the axes."""
+    """The safe-and-converged share of the cells (top) and those entering ``D`` (bottom) against
+    the swept parameter, per controller (``{kind: Sweep}``); dotted where ``||delta|| = rho``."""
     from ...plotting import figure
 
     fig = figure(figsize=(7.0, 4.6), layout="constrained")
