@@ -2,8 +2,8 @@
 
 The cell masks and the count rows are checked on small synthetic and real maps; the zoom map of
 ``X`` (23 x 23 cells over the paper's horizon, a few seconds) pins the numbers the chapter states
-about it; the isolated arc, the perturbed start and the transient designs pin the chapter's
-claims (``a > 0`` on the arc, ``t_f = pi``, the automatic margin at least the paper's).
+about it; the isolated arc and the transient designs pin the chapter's claims (``a > 0`` on the
+arc, ``t_f = pi``, the automatic margin at least the paper's).
 
 Sensitive cells (``ssmc.book.sensitive_cells``): the tests never read the committed digits study;
 they replace ``ssmc.book.digits_table`` by a synthetic study with a few sensitive cells (or record,
