@@ -2,8 +2,7 @@
 
 The Euler loop of :mod:`ssmc.simulation` is one discretisation of a discontinuous closed loop.
 This module gives the others, all from the same generated module (:mod:`ssmc.codegen`) or the
-same sympy expressions; it holds the first, and the others are reached here from their homes
-(:data:`__all__`):
+same sympy expressions; it holds the first, and the others have their own homes:
 
 * :class:`ClosedLoop` / :func:`closed_loop_rhs` -- the closed-loop vector field ``x' = F(t, x)``
   of the generated loop (its ``closed_loop`` function: one Euler step of ``run`` is
@@ -25,19 +24,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import codegen, digits
+from . import codegen, digits, loop_codes
 from .control import loop_args
-from .filippov import FilippovRun, nominal_filippov
-from .filippov_solver import FILIPPOV_BAND, FILIPPOV_FALLBACK
 from .manifold import SafeManifold
-from .nominal_law import lie_splits, nominal_fields, nominal_regularized
 from .errors import check_finite_vector, SSMCError
-from .sliding import sliding_reference, state_error
 
-#: The vector field and its runs, held here, and the reference solutions, reached here.
-__all__ = ["ClosedLoop", "closed_loop_rhs", "variable_step_run", "sliding_reference", "state_error",
-           "lie_splits", "nominal_fields", "nominal_regularized", "FilippovRun", "nominal_filippov",
-           "FILIPPOV_BAND", "FILIPPOV_FALLBACK"]
+#: The vector field and its runs.
+__all__ = ["ClosedLoop", "closed_loop_rhs", "variable_step_run"]
 
 
 # --------------------------------------------------------------------------- the vector field
@@ -114,7 +107,7 @@ class ClosedLoop:
         xdot, u, un, sigma, phi, aux = (np.zeros_like(v) for v in self._out)
         rc = self._mod.closed_loop(float(t), x, a.mode, a.pa, a.pb, a.pc, a.tf, a.q, a.gamma, self._eps, self._mu,
                                    1.0 if self.disturbance else 0.0, a.boundary_layer, xdot, u, un, sigma, phi, aux)
-        if rc == codegen.STATUS_SINGULAR:
+        if rc == loop_codes.STATUS_SINGULAR:
             raise SSMCError(f"g0 is singular at t = {float(t)}, x = {x.tolist()}")
         return {"xdot": xdot, "u": u, "u_nom": un, "sigma": sigma, "phi": phi, "gain": float(aux[0]),
                 "err": float(aux[1])}
@@ -149,7 +142,7 @@ class ClosedLoop:
         _, u, un, sigma, phi, aux = self._out
         rc = self._mod.closed_loop(float(t), x, a.mode, a.pa, a.pb, a.pc, a.tf, a.q, a.gamma, self._eps, self._mu,
                                    1.0 if self.disturbance else 0.0, a.boundary_layer, out, u, un, sigma, phi, aux)
-        if rc == codegen.STATUS_SINGULAR:
+        if rc == loop_codes.STATUS_SINGULAR:
             raise SSMCError(f"g0 is singular at t = {float(t)}, x = {np.asarray(x).tolist()}")
         self.nfev += 1
         return out

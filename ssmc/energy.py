@@ -19,14 +19,14 @@ import numpy as np
 import sympy as sp
 
 from . import digits, sampling
-from .barrier import ControlBarrierFunction, UnsafeSet
+from .barrier import ControlBarrierFunction
 from .smoothness import classical, require as require_smooth
 from .projection import project_to_zero_set
 from .symbolic import Split, SplitFunction, lambdify
 from .systems import UncertainSystem
 from .errors import SSMCError, as_real, check_symbols
 
-__all__ = ["ControlBarrierFunction", "EnergyConstants", "EnergyFunction", "UnsafeSet", "quadratic_form_bounds"]
+__all__ = ["EnergyConstants", "EnergyFunction", "quadratic_form_bounds"]
 
 
 def quadratic_form_bounds(V, states):

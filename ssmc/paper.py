@@ -36,12 +36,10 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import SSMCError
-from .paper_example2 import start_outside_U
-from .paper_row import KINDS, VERDICT_WORDS, Row, paper_shown, verdict
+from .paper_row import KINDS, Row
 
-#: The public names: the book and the command line reach the record's names here.
-__all__ = ["EQUATIONS", "EQUATIONS_BY_NUMBER", "KINDS", "Row", "VERDICT_WORDS", "check_rows", "counts_by_kind",
-           "eq", "jsonable", "paper_shown", "start_outside_U", "verdict"]
+#: The public names (a row and its verdict words live in :mod:`ssmc.paper_row`).
+__all__ = ["EQUATIONS", "EQUATIONS_BY_NUMBER", "check_rows", "counts_by_kind", "eq", "jsonable"]
 
 
 #: The paper's numbered equations, as its LaTeX source numbers them: label -> (number, content).

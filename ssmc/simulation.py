@@ -8,8 +8,7 @@ The driver puts a run's parts together, each in its own home: the steps and thei
 (:mod:`ssmc.steps`), what the run records within its memory budget (:mod:`ssmc.records`), the
 margin and the crossings over the whole Euler polygon (:mod:`ssmc.polygon`), and the result,
 a :class:`~ssmc.trajectory.Trajectory` and its :class:`~ssmc.trajectory.Summary`
-(:mod:`ssmc.trajectory`).  The public names of those parts are reached here too
-(:data:`__all__`).
+(:mod:`ssmc.trajectory`).  Each name has one home: import it from there.
 """
 from __future__ import annotations
 
@@ -19,24 +18,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import codegen, digits, verdict
+from . import codegen, digits, loop_codes, verdict
 from .control import loop_args
 from .errors import check_count, check_finite_vector, check_number, SSMCError, SSMCWarning
 from .hypotheses import failed_hypotheses
 from .manifold import SafeManifold
-from .polygon import FINE, SEARCH_BYTES, SPLIT, margin_every_step, margin_from_records, polygon_end
-from .records import (DEFAULT_MAX_MEMORY, MIN_RECORDS, check_max_memory, fmt_bytes, kept_records, machine_memory,
-                      plan_records, record_arrays, record_bytes, repeat_steps, row_bytes, summary_bytes)
-from .steps import MAX_STEPS, euler_stability, fractional_step_time, step_time, validate_step
-from .trajectory import (BOUND_TOL, NEAR_SINGULAR, STATUS_NAMES, Summary, Trajectory, bound_report, g0_along,
-                         verdict_reason)
+from .polygon import margin_every_step, margin_from_records, polygon_end
+from .records import DEFAULT_MAX_MEMORY, check_max_memory, kept_records, plan_records, record_arrays, repeat_steps
+from .steps import euler_stability, fractional_step_time, step_time, validate_step
+from .trajectory import BOUND_TOL, STATUS_NAMES, Summary, Trajectory, bound_report, g0_along, verdict_reason
 
-#: The driver, and the public names of a run's parts, reached here as from their homes.
-__all__ = ["simulate", "validate_x0", "Summary", "Trajectory", "STATUS_NAMES", "BOUND_TOL", "NEAR_SINGULAR",
-           "MAX_STEPS", "validate_step", "step_time", "fractional_step_time", "euler_stability",
-           "DEFAULT_MAX_MEMORY", "MIN_RECORDS", "record_bytes", "row_bytes", "summary_bytes", "fmt_bytes",
-           "machine_memory", "check_max_memory", "plan_records", "record_arrays", "kept_records", "repeat_steps",
-           "FINE", "SPLIT", "SEARCH_BYTES", "margin_every_step", "polygon_end"]
+#: The driver and the validation of a start.
+__all__ = ["simulate", "validate_x0"]
 
 
 def validate_x0(manifold: SafeManifold, x0):
@@ -213,7 +206,7 @@ def _prepare(manifold, controller, x0, horizon, dt, *, disturbance, record_every
     record_every, nrec, record_note = plan_records(nsteps, record_every, n, m, max_memory)
     args = loop_args(controller, m)
     mode, tf = args.mode, args.tf
-    if mode == codegen.MODE_ROBUST and check_phi:
+    if mode == loop_codes.MODE_ROBUST and check_phi:
         controller.phi.check(manifold, x0, warn=True)
     W0x0 = float(manifold.energy.numeric("W0")(x0))
     if manifold.region.contains(x0) and W0x0 > 0:
@@ -240,19 +233,19 @@ def _execute(run, stop_on_unsafe):
     arrays kept)``; a loop that reports an impossible run is refused."""
     mod, nsteps, record_every, dt, dt_last = run.mod, run.nsteps, run.record_every, run.dt, run.dt_last
     X, U, UN, S, P, W, Bv, K, Lp = record_arrays(run.nrec, run.n, run.m)
-    stats = np.zeros(len(codegen.STATS))
+    stats = np.zeros(len(loop_codes.STATS))
     x_end = codegen.call_compiled(mod.run, run.x0, 0, dt, nsteps, dt_last, *run.loop, record_every,
                                   bool(stop_on_unsafe), float(run.conv_tol), run.div_lo, run.div_hi, X, U, UN, S, P,
                                   W, Bv, K, Lp, stats)
-    st = dict(zip(codegen.STATS, stats.tolist()))
+    st = dict(zip(loop_codes.STATS, stats.tolist()))
     steps = int(st["steps"])
     code = int(st["status"])
     keep = kept_records(code, steps, record_every)
-    if code not in STATUS_NAMES or not 0 <= steps <= nsteps or (code == codegen.STATUS_OK and steps != nsteps):
+    if code not in STATUS_NAMES or not 0 <= steps <= nsteps or (code == loop_codes.STATUS_OK and steps != nsteps):
         raise SSMCError(f"simulate: the loop of {getattr(mod, '__file__', mod.__name__)} reported {steps} steps "
                         f"and status {code} for a run of {nsteps} steps; the module is not the one generated "
                         f"for this problem: delete it (or the cache directory {codegen.cache_dir()}) and run again")
-    if code in codegen.FAILED_STATUSES:
+    if code in loop_codes.FAILED_STATUSES:
         warnings.warn(f"simulation stopped at t = {step_time(steps, dt, nsteps, dt_last):.6g}: {STATUS_NAMES[code]}",
                       SSMCWarning, stacklevel=3)
     tvec = np.arange(keep, dtype=float)   # (k * record_every) * dt, as before, in one array
@@ -298,7 +291,7 @@ def _summarise(run, controller, st, x_end, tvec, X, Lp):
     first_time = (fractional_step_time(crossing, dt, nsteps, dt_last) if between else
                   (step_time(st["first_unsafe_step"], dt, nsteps, dt_last) if st["entered"] else None))
     last_out = int(st["last_outside_band"])
-    if mode == codegen.MODE_NOMINAL or code in codegen.FAILED_STATUSES:
+    if mode == loop_codes.MODE_NOMINAL or code in loop_codes.FAILED_STATUSES:
         reach = None   # no reaching time for the nominal law, nor for a run that failed
     elif last_out >= steps:
         reach = None
@@ -323,7 +316,7 @@ def _summarise(run, controller, st, x_end, tvec, X, Lp):
         status=STATUS_NAMES[code],
         entered_F_time=(at(st["first_F_step"]) if st["first_F_step"] >= 0 else None), final_time=at(steps),
         max_W0_rise_after_tf=(st["max_W0_increase_after_tf"] if np.isfinite(st["max_W0_increase_after_tf"]) else None),
-        tf=(run.tf if mode == codegen.MODE_ROBUST else None), x0=run.x0.tolist(),
+        tf=(run.tf if mode == loop_codes.MODE_ROBUST else None), x0=run.x0.tolist(),
         recorded_every=run.record_every,
         verdict=verdict.VERDICTS[v], converged=(v == verdict.SAFE_CONVERGED), convergence_radius=run.radius,
         final_state=final.tolist(), bounds=bounds, notes=[record_note] if record_note else [],

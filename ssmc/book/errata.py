@@ -13,7 +13,8 @@ import numpy as np
 
 from .. import continuous
 from ..control import NominalController, UnitSMC
-from ..paper import counts_by_kind, paper_shown, verdict
+from ..paper import counts_by_kind
+from ..paper_row import paper_shown, verdict
 from ..errors import SSMCError
 from ..tables import fmt_point, format_value
 from . import Shown, Table, Template, markdown
@@ -59,13 +60,13 @@ def glue_key(rid):
 
 
 def paper_text(row):
-    """The paper's value of a check row as printed (:func:`ssmc.paper.paper_shown`: ``487.5263``,
+    """The paper's value of a check row as printed (:func:`ssmc.paper_row.paper_shown`: ``487.5263``,
     ``π/2``), else :func:`show`."""
     return paper_shown(row, 6, missing="not printed")
 
 
 def verdict_text(row):
-    """The verdict of a check row (:func:`ssmc.paper.verdict`: ``agrees``, ``reproduces`` for a
+    """The verdict of a check row (:func:`ssmc.paper_row.verdict`: ``agrees``, ``reproduces`` for a
     reconstruction, ``passes`` for a value the paper does not print), the negative one in bold."""
     word = verdict(row)
     return word if row.agrees else f"**{word}**"
@@ -88,7 +89,7 @@ def check_entries(rows, quoted=QUOTED):
     For each letter of ``quoted`` (:data:`QUOTED`) and each row id under it, with ``k`` its
     :func:`glue_key`: ``p_k`` the paper's value (:func:`paper_text`), ``c_k`` the recomputed one,
     both Markdown code, ``n_k`` the note (``*`` escaped), ``a_k`` the verdict (:func:`verdict_text`).
-    Then ``n_rows`` and, per kind of :data:`ssmc.paper.KINDS` (``not printed`` as ``not_printed``),
+    Then ``n_rows`` and, per kind of :data:`ssmc.paper_row.KINDS` (``not printed`` as ``not_printed``),
     ``n_<kind>_rows``, ``n_<kind>_agree``, ``n_<kind>_disagree`` (:func:`ssmc.paper.counts_by_kind`).
     There is deliberately no count of agreements over all kinds.
     """

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import batch, continuous, design, digits, maps, tables
+from .. import batch, design, digits, filippov, maps, tables
 from .. import book as _book        # digits_table / sensitive_cells, looked up at call time
 from ..control import RobustController, UnitSMC
 from ..simulation import simulate
@@ -302,7 +302,7 @@ def filippov_starts(candidates, size, count):
 
 
 def filippov_sample(ex, nom, horizon=3.0, count=6, sensitivity=None):
-    """Nominal Filippov solutions (:func:`ssmc.continuous.nominal_filippov`) from ``count`` cells
+    """Nominal Filippov solutions (:func:`ssmc.filippov.nominal_filippov`) from ``count`` cells
     of the nominal map ``nom`` that enter ``D`` at both steps by the reference verdicts of
     ``sensitivity`` (sensitive ones included, so every run of the digits study samples the same
     cells; ``maps_fil_sens`` counts those).  ``tab_maps_filippov``: per start, safe, smallest
@@ -317,7 +317,7 @@ def filippov_sample(ex, nom, horizon=3.0, count=6, sensitivity=None):
     rows = []
     for i in sample:
         x0 = tuple(float(v) for v in nom.points[i])
-        fr = continuous.nominal_filippov(ex, x0, horizon)
+        fr = filippov.nominal_filippov(ex, x0, horizon)
         if fr.finished:
             rows.append({"x0": f"({x0[0]:.3f}, {x0[1]:.3f})", "safe": fr.safe, "margin": fr.min_margin,
                          "rise": fr.max_W0_rise, "sliding": sum(b - a for a, b in fr.sliding_intervals)})

@@ -19,7 +19,7 @@ part of the loop (signatures, initialisation, the loop skeleton, the stop logic,
 statistics, the helpers ``evaluate`` and ``solve``, the parallel driver ``run_batch`` of
 :mod:`ssmc.batch`, and the Sontag-like law :func:`~ssmc.loop_template.sontag_numerator`) is
 the template's Python text.  The codes of controller mode and run status the loop and its
-readers share are :mod:`ssmc.loop_codes` (re-exported here).
+readers share are :mod:`ssmc.loop_codes`.
 
 How the loop is written (performance; the numbers are in docs/performance.md): ``run()`` is
 straight-line scalar code -- every vector of the step (``f``, ``g``, ``W0`` and its gradient,
@@ -36,13 +36,9 @@ vector field (for other integrators), made of the same template block.
 """
 from __future__ import annotations
 
-from ..loop_codes import (FAILED_STATUSES, MODE_NOMINAL, MODE_ROBUST, MODE_SMC, STATS, STATUS_CONVERGED,
-                          STATUS_DIVERGED, STATUS_NONFINITE, STATUS_OK, STATUS_SINGULAR, STATUS_UNSAFE_STOP)
 from .fill import fill_template, generate_source
 from .store import (ModuleCache, cache, cache_dir, call_compiled, install, load, model_key, module_text, notice,
                     verified, write_sealed)
 
-__all__ = ["FAILED_STATUSES", "MODE_NOMINAL", "MODE_ROBUST", "MODE_SMC", "STATS", "STATUS_CONVERGED",
-           "STATUS_DIVERGED", "STATUS_NONFINITE", "STATUS_OK", "STATUS_SINGULAR", "STATUS_UNSAFE_STOP",
-           "ModuleCache", "cache", "cache_dir", "call_compiled", "fill_template", "generate_source", "install",
+__all__ = ["ModuleCache", "cache", "cache_dir", "call_compiled", "fill_template", "generate_source", "install",
            "load", "model_key", "module_text", "notice", "verified", "write_sealed"]

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from ssmc import paper
 from ssmc.book import errata, overview
-from ssmc.paper import Row
+from ssmc.paper_row import Row
 
 ROOT = Path(__file__).resolve().parents[2]
 

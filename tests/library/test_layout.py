@@ -214,3 +214,35 @@ def test_the_private_name_walk_finds_a_reach(tmp_path):
                     "def f(unsafe):\n    return unsafe._cache, metrics._tree(unsafe), self._own\n")
     found = [text for _, text in private_reaches(fake)]
     assert found == ["from ssmc.codegen import _thing", "unsafe._cache", "metrics._tree"]
+
+
+def second_paths(path):
+    """The names a module's ``__all__`` lists that it imports from another module of the package:
+    a second path to a name whose home is elsewhere.  A package's ``__init__`` may list the names
+    of its own submodules (``ssmc.codegen``: one home, the package)."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    listed = []
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and any(getattr(t, "id", None) == "__all__" for t in node.targets):
+            listed = [e.value for e in node.value.elts]
+    own_package = path.name == "__init__.py"
+    imported = {}
+    for node in tree.body:
+        if isinstance(node, ast.ImportFrom) and node.level and not (own_package and node.level == 1):
+            for a in node.names:
+                imported[a.asname or a.name] = f"{'.' * node.level}{node.module}"
+    return {name: imported[name] for name in listed if name in imported}
+
+
+@pytest.mark.parametrize("path", sorted(p for p in (ROOT / "ssmc").rglob("*.py") if "book" not in p.parts),
+                         ids=lambda p: str(p.relative_to(ROOT)))
+def test_every_public_name_has_one_home(path):
+    if path == ROOT / "ssmc" / "__init__.py":
+        return                          # the lazy top-level API: every name resolves to its home module
+    assert second_paths(path) == {}
+
+
+def test_the_second_path_walk_finds_a_reexport(tmp_path):
+    p = tmp_path / "facade.py"
+    p.write_text('from .trajectory import Trajectory\n__all__ = ["simulate", "Trajectory"]\n')
+    assert second_paths(p) == {"Trajectory": ".trajectory"}
