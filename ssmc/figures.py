@@ -46,10 +46,19 @@ def _check_args(formats, horizon_scale):
     return list(dict.fromkeys(formats)), s
 
 
-def _fig1_horizon(scale):
-    from .book.construction import FIGURE1_DEFAULTS
+def _fig1(scale):
+    """Figure 1 from its three runs (:func:`ssmc.book.construction.figure1_runs`, its horizon times
+    ``scale``)."""
+    import inspect
 
-    return float(FIGURE1_DEFAULTS["horizon"]) * scale
+    from . import examples
+    from .book import construction
+    from .book.plots import construction_figures
+
+    ex = examples.get("example2")
+    horizon = inspect.signature(construction.figure1_runs).parameters["horizon"].default * scale
+    runs = construction.figure1_runs(ex, horizon=horizon)
+    return construction_figures.figure1(ex, runs["design"], runs["classical"], runs["smc"], runs["robust"])
 
 
 def figure_builders(horizon_scale=1.0):
@@ -86,7 +95,7 @@ def figure_builders(horizon_scale=1.0):
     ex2 = lambda: examples.get("example2")  # noqa: E731
     ex3 = lambda: examples.get("example3")  # noqa: E731
     return [
-        ("fig1", lambda: theory.fig1(horizon=_fig1_horizon(horizon_scale))),
+        ("fig1", lambda: _fig1(horizon_scale)),
         ("fig2", lambda: theory.figure2(ex2())),
         ("fig3", lambda: theory.figure3(ex2())),
         ("fig4", lambda: pe.fig4(ex2(), data("ex2")["robust"][0], data("ex2")["nominal"][0])),

@@ -402,7 +402,7 @@ SECOND_FP_ENV = {"GLIBC_TUNABLES": "glibc.cpu.hwcaps=-AVX2,-FMA,-AVX", "NPY_DISA
 #: The Filippov solution from (2.5, 1.25) over 1 s (its sliding phase is [0.032, 0.411]), as JSON.
 _FILIPPOV_SCRIPT = """
 import json
-from ssmc import continuous, examples
+from ssmc import examples, filippov
 try:                                  # numpy's dispatch table (None where numpy does not expose it)
     from numpy._core._multiarray_umath import __cpu_features__ as cpu
     v3 = bool(cpu.get("X86_V3"))
