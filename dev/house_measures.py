@@ -1,6 +1,7 @@
 """The house's measures, reproducibly: ``python dev/house_measures.py [--json] [--root DIR]``.
 
-* module sizes: lines of every module of ``ssmc`` outside ``ssmc.book``, and those over 450;
+* module sizes: lines of every module of ``ssmc`` outside ``ssmc.book``, and those over 450,
+  with and without their docstrings (numpydoc on every public function grows the former);
 * function sizes: code lines (no docstring, comments or blank lines) of every function, and
   those over 60;
 * import cycles among the package's modules, function-level imports included, and uses of
@@ -54,9 +55,20 @@ def code_lines(source, node):
     return len(lines)
 
 
+def docstring_lines(source):
+    """Lines of the module's, its classes' and its functions' docstrings."""
+    n = 0
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)) and \
+                ast.get_docstring(node, clean=False) is not None:
+            n += node.body[0].end_lineno - node.body[0].lineno + 1
+    return n
+
+
 def measures():
     lib = {p: p.read_text(encoding="utf-8") for p in sorted((ROOT / "ssmc").rglob("*.py")) if "book" not in p.parts}
     sizes = {str(p.relative_to(ROOT)): len(t.splitlines()) for p, t in lib.items()}
+    undocumented = {str(p.relative_to(ROOT)): len(t.splitlines()) - docstring_lines(t) for p, t in lib.items()}
     funcs = {}
     for p, text in lib.items():
         for node in ast.walk(ast.parse(text)):
@@ -88,6 +100,8 @@ def measures():
     return {
         "largest_module": max(sizes.items(), key=lambda kv: kv[1]),
         "modules_over_450_lines": sorted(k for k, v in sizes.items() if v > 450),
+        "largest_module_without_docstrings": max(undocumented.items(), key=lambda kv: kv[1]),
+        "modules_over_450_lines_without_docstrings": sorted(k for k, v in undocumented.items() if v > 450),
         "largest_function": max(funcs.items(), key=lambda kv: kv[1]),
         "functions_over_60_code_lines": len([v for v in funcs.values() if v > 60]),
         "import_cycles": layout.import_cycles(layout.import_graph(layout.package_modules(ROOT))),
