@@ -419,13 +419,18 @@ def test_a_signal_during_a_write_ends_in_one_line_and_leaves_no_cut_file(tmp_pat
         os.kill(os.getpid(), sig)
         return n
     monkeypatch.setattr(files.os, "write", write)
-    before = (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGHUP))
-    rc, out, err = cli_main("map", "example2", "--controller", "nominal", "--grid", "3", "--horizon", "0.05",
-                            "--no-progress", "--out", str(target))
+    # as a terminal starts us: under nohup SIGHUP is ignored, and the command line keeps it so
+    inherited = signal.signal(sig, signal.default_int_handler if sig == signal.SIGINT else signal.SIG_DFL)
+    try:
+        before = (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGHUP))
+        rc, out, err = cli_main("map", "example2", "--controller", "nominal", "--grid", "3", "--horizon", "0.05",
+                                "--no-progress", "--out", str(target))
+        after = (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGHUP))
+    finally:
+        signal.signal(sig, inherited)
     assert rc == status and err.strip().splitlines()[-1].startswith(f"ssmc: interrupted ({sig.name})"), err
     assert "Traceback" not in err and target.read_bytes() == b"<svg/>\n" and _tmp_leftovers(tmp_path) == []
-    assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM),
-            signal.getsignal(signal.SIGHUP)) == before   # handlers restored
+    assert after == before   # handlers restored
 
 
 @pytest.mark.slow
@@ -605,3 +610,25 @@ def test_a_stamp_that_is_a_directory_is_one_line(tmp_path):
                            text=True, timeout=60)
         assert p.returncode == 2 and p.stdout == "" and p.stderr.count("\n") == 1, (action, p.stderr)
         assert "_build/.nbval-verified is not a file" in p.stderr
+
+
+@pytest.mark.skipif(not hasattr(signal, "SIGHUP"), reason="no SIGHUP on this platform")
+def test_a_hangup_ignored_by_who_started_us_stays_ignored(tmp_path, cli_main, monkeypatch):
+    # under nohup SIGHUP is ignored when the command starts: a hangup during the write changes nothing
+    target = tmp_path / "map.svg"
+    real_write = os.write
+
+    def write(fd, data):
+        n = real_write(fd, data)
+        os.kill(os.getpid(), signal.SIGHUP)
+        return n
+    monkeypatch.setattr(files.os, "write", write)
+    inherited = signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    try:
+        rc, out, err = cli_main("map", "example2", "--controller", "nominal", "--grid", "3", "--horizon", "0.05",
+                                "--no-progress", "--out", str(target))
+        still = signal.getsignal(signal.SIGHUP)
+    finally:
+        signal.signal(signal.SIGHUP, inherited)
+    assert rc == 0 and still is signal.SIG_IGN and "interrupted" not in err, err
+    assert target.read_bytes().rstrip().endswith(b"</svg>") and _tmp_leftovers(tmp_path) == []
