@@ -14,7 +14,7 @@ from ssmc.errors import SSMCWarning
 from ssmc.transient import TrigTransient
 from ssmc import manifold_checks, metrics
 from ssmc.book import construction
-from ssmc.book.plots import construction_figures
+from ssmc.book.plots import construction_figures, drawing
 
 
 @pytest.fixture(scope="module")
@@ -52,8 +52,8 @@ def _near(paths, point, tol):
 
 # --------------------------------------------------------------------------- primitives
 def test_draw_D_fills_the_unsafe_set_yellow(ex):
-    fig, ax = construction_figures.new_figure()
-    fill = construction_figures.draw_D(ax, ex.energy.cbf.unsafe, bounds=[[0.5, 3.5], [-1.5, 1.5]], k=300)
+    fig, ax = drawing.new_figure()
+    fill = drawing.draw_D(ax, ex.energy.cbf.unsafe, bounds=[[0.5, 3.5], [-1.5, 1.5]], k=300)
     assert fill.get_gid() == "D"
     assert np.allclose(fill.get_facecolor()[0][:3], np.array([int(COLORS["D"][i:i + 2], 16) for i in (1, 3, 5)]) / 255)
     assert _filled_contains(fill, (2.0, 0.0))          # the centre of D
@@ -62,21 +62,21 @@ def test_draw_D_fills_the_unsafe_set_yellow(ex):
 
 
 def test_draw_D_returns_none_where_D_is_not_in_view(ex):
-    fig, ax = construction_figures.new_figure()
-    assert construction_figures.draw_D(ax, ex.energy.cbf.unsafe, bounds=[[-3, -1], [-1, 1]], k=50) is None
+    fig, ax = drawing.new_figure()
+    assert drawing.draw_D(ax, ex.energy.cbf.unsafe, bounds=[[-3, -1], [-1, 1]], k=50) is None
 
 
 def test_dX_is_a_dashed_black_rectangle(ex):
-    fig, ax = construction_figures.new_figure()
-    rect = construction_figures.draw_X_boundary(ax, ex.energy.region)
+    fig, ax = drawing.new_figure()
+    rect = drawing.draw_X_boundary(ax, ex.energy.region)
     assert rect.get_gid() == "dX"
     assert rect.get_linestyle() == "--"
     assert (rect.get_x(), rect.get_y(), rect.get_width(), rect.get_height()) == (1.0, -1.0, 2.0, 2.0)
 
 
 def test_manifold_contour_passes_through_the_crossings(ex):
-    fig, ax = construction_figures.new_figure()
-    cs = construction_figures.draw_manifold(ax, ex.manifold, bounds=[[-3, 4], [-2.5, 2.5]], k=500)
+    fig, ax = drawing.new_figure()
+    cs = drawing.draw_manifold(ax, ex.manifold, bounds=[[-3, 4], [-2.5, 2.5]], k=500)
     paths = _paths(cs)
     for p in ([2.0, -1.0], [1.0, -0.5], [0.0, 0.0], [-2.0, 1.0]):   # on x1 + 2 x2 = 0, or its ends on dX
         assert _near(paths, p, 0.02), p
@@ -85,26 +85,57 @@ def test_manifold_contour_passes_through_the_crossings(ex):
 
 
 def test_manifold_outside_F_drops_the_branch_through_D(ex):
-    fig, ax = construction_figures.new_figure()
-    cs = construction_figures.draw_manifold(ax, ex.manifold, bounds=[[-3, 4], [-2.5, 2.5]], k=500, part="outside_F")
+    fig, ax = drawing.new_figure()
+    cs = drawing.draw_manifold(ax, ex.manifold, bounds=[[-3, 4], [-2.5, 2.5]], k=500, part="outside_F")
     paths = _paths(cs)
     assert _near(paths, [0.0, 0.0], 0.02)
     assert not _near(paths, [2.0, 0.0074], 0.05)
-    cs_in = construction_figures.draw_manifold(ax, ex.manifold, bounds=[[-3, 4], [-2.5, 2.5]], k=500, part="inside_F")
+    cs_in = drawing.draw_manifold(ax, ex.manifold, bounds=[[-3, 4], [-2.5, 2.5]], k=500, part="inside_F")
     assert cs_in.get_gid() == "manifold_in_F"
     assert _near(_paths(cs_in), [2.0, 0.0074], 0.02)
     with pytest.raises(ValueError, match="part"):
-        construction_figures.draw_manifold(ax, ex.manifold, part="some")
+        drawing.draw_manifold(ax, ex.manifold, part="some")
+
+
+def test_scene_outside_F_draws_S_sf_and_returns_its_handles(ex):
+    fig, ax = drawing.new_figure()
+    h = drawing.scene(ax, ex.manifold, [[0.5, 3.5], [-1.5, 1.5]], k=200, manifold_part="outside_F",
+                      manifold_label="S")
+    assert [x.get_label() for x in h] == [r"$\mathcal{D}$", r"$\partial\mathcal{X}$", "S"]
+    assert len(drawing.find(ax, "manifold")) == 1 and not drawing.find(ax, "manifold_in_F")
+    assert [len(drawing.find(ax, g)) for g in ("D", "dX", "origin")] == [1, 1, 1]
+
+
+def test_draw_signal_bins_as_mean_and_band_or_as_maximum():
+    fig, ax = drawing.new_figure()
+    t = np.linspace(0.0, 1.0, 10_000)
+    switching = np.where(np.arange(10_000) % 2, 1.0, -1.0)
+    (mean,) = drawing.draw_signal(ax, t, switching, "C0", bins=100)
+    assert len(mean.get_xdata()) == 100 and np.allclose(mean.get_ydata(), 0.0)   # the local average
+    assert len(ax.collections) == 1                                              # its min-max band
+    (top,) = drawing.draw_signal(ax, t, t, "C1", bins=100, band=False)
+    assert np.array_equal(top.get_xdata(), t[::100]) and np.array_equal(top.get_ydata(), t[99::100])
+    (raw,) = drawing.draw_signal(ax, t[:150], t[:150], "C2", bins=100, band=False)   # short: as it is
+    assert len(raw.get_xdata()) == 150 and len(ax.collections) == 1
+
+
+def test_new_figure_by_name_with_a_constrained_layout():
+    from matplotlib.layout_engine import ConstrainedLayoutEngine
+
+    fig, axd = drawing.new_figure(mosaic=[["a", "b"]], figsize=(4, 2), constrained=True)
+    assert sorted(axd) == ["a", "b"] and isinstance(fig.get_layout_engine(), ConstrainedLayoutEngine)
+    ln = drawing.mark_tf(axd["a"], 0.5, "tf")
+    assert ln.get_gid() == "tf" and tuple(ln.get_xdata()) == (0.5, 0.5)
 
 
 def test_X_minus_F_and_dD0(ex):
-    fig, ax = construction_figures.new_figure()
+    fig, ax = drawing.new_figure()
     b = [[0.95, 3.05], [-1.05, 1.05]]
-    green = construction_figures.draw_X_minus_F(ax, ex.manifold, b, k=400)
+    green = drawing.draw_X_minus_F(ax, ex.manifold, b, k=400)
     assert green.get_gid() == "XminusF"
     assert _filled_contains(green, (1.02, 0.0))       # the strip along x1 = 1 is outside F
     assert not _filled_contains(green, (2.0, 0.0))
-    red = construction_figures.draw_D0_boundary(ax, ex.energy, b, k=400)
+    red = drawing.draw_D0_boundary(ax, ex.energy, b, k=400)
     assert red.get_gid() == "dD0"
     W = ex.energy.numeric("W0")
     verts = np.concatenate(_paths(red))
@@ -117,23 +148,23 @@ def test_figure1_has_both_manifolds_and_the_three_trajectories(ex, design, runs)
     fig = construction_figures.figure1(ex, design, *runs, k=200)
     assert isinstance(fig, Figure) and len(fig.axes) == 2
     a, b = fig.axes
-    assert construction_figures.find(a, "D") and construction_figures.find(b, "D")
-    assert construction_figures.find(a, "classical") and not construction_figures.find(a, "manifold")
-    assert construction_figures.find(a, "trajectory:smc")
-    assert construction_figures.find(b, "manifold") and construction_figures.find(b, "manifold_in_F")
-    assert construction_figures.find(b, "trajectory:smc") and construction_figures.find(b, "trajectory:robust")
-    line = construction_figures.find(a, "classical")[0]
+    assert drawing.find(a, "D") and drawing.find(b, "D")
+    assert drawing.find(a, "classical") and not drawing.find(a, "manifold")
+    assert drawing.find(a, "trajectory:smc")
+    assert drawing.find(b, "manifold") and drawing.find(b, "manifold_in_F")
+    assert drawing.find(b, "trajectory:smc") and drawing.find(b, "trajectory:robust")
+    line = drawing.find(a, "classical")[0]
     x, y = line.get_data()
     assert np.allclose(y, -design.c[0] * x)
-    assert construction_figures.find(b, "trajectory:robust")[0].get_color() == COLORS["robust"]
+    assert drawing.find(b, "trajectory:robust")[0].get_color() == COLORS["robust"]
 
 
 def test_figure2_draws_the_nested_sets(ex):
     fig = construction_figures.figure2(ex, k=250)
     ax = fig.axes[0]
     for gid in ("XminusF", "F", "D0", "dD0", "D", "dX"):
-        assert construction_figures.find(ax, gid), gid
-    F, D0, D = (construction_figures.find(ax, g)[0] for g in ("F", "D0", "D"))
+        assert drawing.find(ax, gid), gid
+    F, D0, D = (drawing.find(ax, g)[0] for g in ("F", "D0", "D"))
     assert _filled_contains(D, (2.0, 0.0)) and _filled_contains(D0, (2.0, 0.0)) and _filled_contains(F, (2.0, 0.0))
     # a point of D0 outside D, and a point of F outside D0
     assert _filled_contains(D0, (2.0, 0.83)) and not _filled_contains(D, (2.0, 0.83))
@@ -143,18 +174,18 @@ def test_figure2_draws_the_nested_sets(ex):
 def test_figure3_left_and_zoom(ex):
     fig = construction_figures.figure3(ex, k=250)
     a, b = fig.axes[:2]
-    assert construction_figures.find(a, "D") and construction_figures.find(a, "dX") and construction_figures.find(a, "manifold")
-    assert not construction_figures.find(a, "XminusF")
-    assert construction_figures.find(b, "XminusF") and construction_figures.find(b, "dD0") and construction_figures.find(b, "manifold")
+    assert drawing.find(a, "D") and drawing.find(a, "dX") and drawing.find(a, "manifold")
+    assert not drawing.find(a, "XminusF")
+    assert drawing.find(b, "XminusF") and drawing.find(b, "dD0") and drawing.find(b, "manifold")
     assert b.get_xlim() == pytest.approx((0.95, 3.05))
 
 
 def test_sets_and_g0_figures(ex):
     fig = construction_figures.sets_figure(ex, k=200)
-    assert all(construction_figures.find(ax, "U") and construction_figures.find(ax, "D0") for ax in fig.axes[:2])
+    assert all(drawing.find(ax, "U") and drawing.find(ax, "D0") for ax in fig.axes[:2])
     sing = manifold_checks.g0_singularity(ex.manifold)
     fig = construction_figures.g0_figure(ex, sing, k=200)
-    assert construction_figures.find(fig, "g0_zero") and construction_figures.find(fig, "singular_cells")
+    assert drawing.find(fig, "g0_zero") and drawing.find(fig, "singular_cells")
 
 
 def test_corner_figure_marks_the_arc_and_the_F_steps(ex):
@@ -165,8 +196,8 @@ def test_corner_figure_marks_the_arc_and_the_F_steps(ex):
         tr = simulate(ex.manifold, RobustController(ex.default_transient((3.5, 1.5)), ex.q), (3.5, 1.5), 3.2)
     fig = construction_figures.corner_figure(ex, conn, arcs, tr, k=200)
     a, b = fig.axes[:2]
-    assert construction_figures.find(a, "arc_outside_F") and construction_figures.find(a, "extra_component")
-    marks = construction_figures.find(b, "samples_in_F")[0]
+    assert drawing.find(a, "arc_outside_F") and drawing.find(a, "extra_component")
+    marks = drawing.find(b, "samples_in_F")[0]
     assert len(marks.get_xdata()) == int(ex.manifold.F_contains(tr.x).sum()) > 0
 
 
@@ -175,15 +206,15 @@ def test_time_figures(ex):
     tr = simulate(ex.manifold, RobustController(ex.default_transient(x0), ex.q), x0, 4.0, record_every=20)
     band = metrics.euler_band(ex.manifold, tr)
     fig = construction_figures.lemma1_figure([(x0, tr)], bands=[band])
-    assert construction_figures.find(fig, "sigma") and construction_figures.find(fig, "phi") and construction_figures.find(fig, "euler_band")
-    assert construction_figures.find(fig, "gain")
-    assert len(construction_figures.find(fig, "tf")) == 4
+    assert drawing.find(fig, "sigma") and drawing.find(fig, "phi") and drawing.find(fig, "euler_band")
+    assert drawing.find(fig, "gain")
+    assert len(drawing.find(fig, "tf")) == 4
     assert fig.axes[3].get_xlabel() == r"$t$ [s]"
     fig = construction_figures.lemma1_figure([(x0, tr)], gain=False)
-    assert len(fig.axes) == 3 and not construction_figures.find(fig, "gain")
+    assert len(fig.axes) == 3 and not drawing.find(fig, "gain")
     info = {"T_paper": 0.35, "T_comparison": 0.5, "reach_time": tr.summary.reach_time}
     fig = construction_figures.unknown_ic_figure(tr, info)
-    assert construction_figures.find(fig, "T_paper") and construction_figures.find(fig, "T_comparison")
+    assert drawing.find(fig, "T_paper") and drawing.find(fig, "T_comparison")
 
 
 # --------------------------------------------------------------------------- determinism
@@ -217,9 +248,9 @@ def test_beta_figure(ex):
     runs = _reaching_runs(ex, [2.0])
     fig = construction_figures.beta_figure(ex, [((2.0, 1.0), scan)], runs, k=150)
     a, b = fig.axes[:2]
-    (line,) = construction_figures.find(a, "margin_scan")
+    (line,) = drawing.find(a, "margin_scan")
     assert np.allclose(line.get_ydata(), [0.1, 0.15, 0.2])
-    assert construction_figures.find(a, "paper_beta") and construction_figures.find(b, "trajectory:robust") and construction_figures.find(b, "D")
+    assert drawing.find(a, "paper_beta") and drawing.find(b, "trajectory:robust") and drawing.find(b, "D")
 
 
 def test_beta_figure_curves_are_told_apart(ex):
@@ -237,7 +268,7 @@ def test_beta_figure_curves_are_told_apart(ex):
     a, b = fig.axes[:2]
     tab10 = {to_rgba(matplotlib.colormaps["tab10"](j)) for j in range(10)}
     for ax, tag in ((a, "margin_scan"), (b, "trajectory:robust")):
-        lines = construction_figures.find(ax, tag)
+        lines = drawing.find(ax, tag)
         assert len(lines) == 3
         colours = [to_rgba(ln.get_color()) for ln in lines]
         assert len(set(colours)) == 3 and set(colours) <= tab10
@@ -247,6 +278,6 @@ def test_beta_figure_curves_are_told_apart(ex):
         box, axbox = leg.get_window_extent(), ax.get_window_extent()
         assert box.y1 <= axbox.y0 + 1           # below the axes
     # x0 in (a) and beta in (b) share no colour and no marker
-    la, lb = construction_figures.find(a, "margin_scan"), construction_figures.find(b, "trajectory:robust")
+    la, lb = drawing.find(a, "margin_scan"), drawing.find(b, "trajectory:robust")
     assert not {to_rgba(ln.get_color()) for ln in la} & {to_rgba(ln.get_color()) for ln in lb}
     assert not {ln.get_marker() for ln in la} & {ln.get_marker() for ln in lb}

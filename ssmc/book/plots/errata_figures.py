@@ -9,7 +9,7 @@ from matplotlib.lines import Line2D
 
 from ...plotting import LABELS
 from ...tables import fmt_point
-from . import construction_figures as theory
+from .drawing import new_figure
 
 #: One colour per initial condition (tab10, a qualitative palette), without its red: the book
 #: reserves red for the nominal law (:data:`ssmc.plotting.COLORS`).
@@ -23,8 +23,7 @@ def signed_smc_figure(curves, titles=None):
     the first step in ``D``; the legend under the panels."""
     names = list(dict.fromkeys(k[0] for k in curves))
     titles = titles or {}
-    fig, axes = theory.new_figure(1, len(names), figsize=(4.6 * len(names), 4.2), sharey=True)
-    fig.set_layout_engine("constrained")       # room for the legend under the panels
+    fig, axes = new_figure(1, len(names), figsize=(4.6 * len(names), 4.2), sharey=True, constrained=True)
     axes = list(axes) if len(names) > 1 else [axes]
     handles, n = [], 0
     for ax, name in zip(axes, names):

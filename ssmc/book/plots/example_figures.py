@@ -1,12 +1,8 @@
 """Figures 4-7 of the paper (Examples 2 and 3) and the book's extra figures for those chapters.
 
-Every function takes runs computed by the chapters (:mod:`ssmc.book.example_runs`) and returns a
-:class:`matplotlib.figure.Figure`; nothing here simulates.  The book chapters and
-``python -m ssmc figures`` call the same functions with the same data.
-
-Long signals are drawn by :func:`draw_signal`, each bin of samples as its min-max band and its
-mean: for a chattering signal the band is the range the control sweeps and the mean the local
-average (the equivalent control in sliding mode).
+Every function draws runs of :mod:`ssmc.book.example_runs`; the chapters and ``python -m ssmc
+figures`` call the same functions with the same data.  Long signals are binned
+(:func:`.drawing.draw_signal`).
 """
 from __future__ import annotations
 
@@ -18,35 +14,13 @@ from ... import metrics
 from ...general_plots import unsafe_projection
 from ...plotting import COLORS, LABELS, LINESTYLES, figure
 from ...tables import fmt_x0
+from .drawing import RUN_STYLES, draw_manifold, draw_signal, mark_tf, set_limits
 
 #: Line styles for the three initial conditions of Example 2 (colour encodes the controller).
 IC_STYLES = ("-", "--", ":")
 
 
 # --------------------------------------------------------------------------- helpers
-def draw_signal(ax, t, y, color, label=None, bins=1500, lw=None, alpha=0.3, min_per_bin=50, **kw):
-    """Plot ``y(t)`` as per-bin mean with a min-max band (see module docstring).
-
-    At most ``bins`` bins, each of at least ``min_per_bin`` samples (so that the mean of a
-    signal switching every step is a local average, not an artefact of the bin's parity).
-    """
-    t = np.asarray(t, dtype=float)
-    y = np.asarray(y, dtype=float)
-    n = len(t)
-    bins = min(bins, n // min_per_bin)
-    if bins < 50:
-        return ax.plot(t, y, color=color, label=label, lw=lw, **kw)
-    edges = np.linspace(0, n, bins + 1).astype(int)
-    idx = edges[:-1]
-    lo = np.minimum.reduceat(y, idx)
-    hi = np.maximum.reduceat(y, idx)
-    cnt = np.diff(edges)
-    mean = np.add.reduceat(y, idx) / cnt
-    tm = np.add.reduceat(t, idx) / cnt
-    ax.fill_between(tm, lo, hi, color=color, alpha=alpha, lw=0)
-    return ax.plot(tm, mean, color=color, label=label, lw=lw, **kw)
-
-
 def _stride(n, target):
     return max(1, int(np.ceil(n / target)))
 
@@ -58,39 +32,36 @@ def _path(x, target=20000):
     return x[idx]
 
 
-def draw_unsafe_2d(ax, ex, k=801, label=r"$\mathcal{D}$"):
-    """Fill ``D`` (yellow) and draw ``dX`` (dashed) for a 2-D example."""
-    b = ex.energy.region.bounds_float()
-    G1, G2, lev = unsafe_projection(ex.energy.cbf.unsafe, (0, 1), b, k=k)
+def _draw_shadow(ax, G1, G2, lev, b, pair=(0, 1), lw=0.9):
+    """``{lev < 0}`` (``D`` or its shadow) yellow and the box ``b`` projected on ``pair`` dashed.
+
+    Not :func:`.drawing.draw_D`: the level comes from :func:`ssmc.general_plots.unsafe_projection`
+    and the artists carry no gid (they would change the SVG files of Figures 5 and 7).
+    """
+    i, j = pair
     ax.contourf(G1, G2, lev, levels=[-1e9, 0.0], colors=[COLORS["D"]], zorder=1)
     ax.contour(G1, G2, lev, levels=[0.0], colors=[COLORS["D_edge"]], linewidths=0.8, zorder=1)
-    ax.plot([b[0, 0], b[0, 1], b[0, 1], b[0, 0], b[0, 0]], [b[1, 0], b[1, 0], b[1, 1], b[1, 1], b[1, 0]],
-            ls=LINESTYLES["X"], color=COLORS["X"], lw=0.9, zorder=2)
+    ax.plot([b[i, 0], b[i, 1], b[i, 1], b[i, 0], b[i, 0]], [b[j, 0], b[j, 0], b[j, 1], b[j, 1], b[j, 0]],
+            ls=LINESTYLES["X"], color=COLORS["X"], lw=lw, zorder=2)
+
+
+def draw_unsafe_2d(ax, ex, k=801, label=r"$\mathcal{D}$"):
+    """Fill ``D`` (yellow) and draw ``dX`` (dashed) for a 2-D example; returns their handles."""
+    b = ex.energy.region.bounds_float()
+    _draw_shadow(ax, *unsafe_projection(ex.energy.cbf.unsafe, (0, 1), b, k=k), b)
     return [Patch(facecolor=COLORS["D"], edgecolor=COLORS["D_edge"], label=label),
             Line2D([], [], ls=LINESTYLES["X"], color=COLORS["X"], lw=0.9, label=r"$\partial\mathcal{X}$")]
 
 
-def draw_safe_manifold_2d(ax, ex, xlim, ylim, k=1201, whole=False):
-    """The safe sliding manifold ``S_sf = {x not in F : sigma(x) = 0}`` (black line).
-
-    With ``whole=True`` the rest of ``{sigma = 0}`` (its points in ``F``, the closed branch
-    around ``D``) is drawn too, thin grey, under ``S_sf``; the handles of both are returned.
-    """
-    m = ex.manifold
-    g1 = np.linspace(xlim[0], xlim[1], k)
-    g2 = np.linspace(ylim[0], ylim[1], k)
-    G1, G2 = np.meshgrid(g1, g2, indexing="xy")
-    P = np.stack([G1, G2], axis=-1)
-    S_all = m.numeric("sigma")(P).reshape(G1.shape + (-1,))[..., 0]
-    S = np.where(m.F_contains(P), np.nan, S_all)
-    handles = []
-    if whole:
-        ax.contour(G1, G2, S_all, levels=[0.0], colors=[SIGMA_IN_F["color"]], linewidths=SIGMA_IN_F["lw"],
-                   linestyles=[SIGMA_IN_F["ls"]], zorder=2)
-        handles.append(Line2D([], [], label=r"$\{\sigma = 0\} \cap \mathcal{F}$", **SIGMA_IN_F))
-    ax.contour(G1, G2, S, levels=[0.0], colors=[COLORS["manifold"]], linewidths=1.0, zorder=2.1)
-    handles.insert(0, Line2D([], [], color=COLORS["manifold"], lw=1.0, label=r"$\mathcal{S}_{\mathrm{sf}}$"))
-    return handles if whole else handles[0]
+def draw_safe_manifold_2d(ax, ex, xlim, ylim, k=1201):
+    """``{sigma = 0}`` thin grey under ``S_sf`` (black, thinner than :func:`.drawing.scene`'s; no
+    gids); returns the handles of both."""
+    bounds = (xlim, ylim)
+    draw_manifold(ax, ex.manifold, bounds, k, tag=False, colors=[SIGMA_IN_F["color"]],
+                  linewidths=SIGMA_IN_F["lw"], linestyles=[SIGMA_IN_F["ls"]], zorder=2)
+    draw_manifold(ax, ex.manifold, bounds, k, part="outside_F", tag=False, linewidths=1.0, zorder=2.1)
+    return [Line2D([], [], color=COLORS["manifold"], lw=1.0, label=r"$\mathcal{S}_{\mathrm{sf}}$"),
+            Line2D([], [], label=r"$\{\sigma = 0\} \cap \mathcal{F}$", **SIGMA_IN_F)]
 
 
 #: How the part of ``{sigma = 0}`` inside ``F`` (not in ``S_sf``) is drawn.
@@ -113,7 +84,7 @@ def _tf_mark(axs, tf):
     first-row panels (``axs[0]``), above the data and below the title."""
     for row_i, row in enumerate(axs):
         for ax in row:
-            ax.axvline(tf, color="0.4", lw=0.8, ls=":", zorder=0)
+            mark_tf(ax, tf)
             if row_i == 0:
                 top = ax.secondary_xaxis("top")
                 top.set_xticks([tf], [r"$t_f$"])
@@ -125,7 +96,7 @@ def _time_panels(fig, robust, nominal, *, sigma_names, u_names, tf):
     axs = fig.subplots(2, 2, sharex=True)
     tr_r, tr_n = robust.trajectory, nominal.trajectory
     (a, b), (c, d) = axs
-    m_inputs = tr_r.sigma.shape[1]
+    m = tr_r.sigma.shape[1]
     draw_signal(a, tr_r.t, tr_r.norm, COLORS["robust"], r"$u_{nom}+u_{rob}$")
     draw_signal(a, tr_n.t, tr_n.norm, COLORS["nominal"], r"$u_{nom}$")
     a.set_ylabel(LABELS["norm"])
@@ -135,8 +106,7 @@ def _time_panels(fig, robust, nominal, *, sigma_names, u_names, tf):
     draw_signal(b, tr_n.t, tr_n.W0, COLORS["nominal"], r"$u_{nom}$")
     b.set_ylabel(LABELS["W0"])
     b.set_title(r"(b) $t \mapsto W_0(x(t))$")
-    _tf_mark([[a, b], [c] + ([d] if m_inputs == 1 else [])], tf)
-    m = tr_r.sigma.shape[1]
+    _tf_mark([[a, b], [c] + ([d] if m == 1 else [])], tf)
     shades = [COLORS["robust"], "#5dade2"]
     for j in range(m):
         draw_signal(c, tr_r.t, tr_r.sigma[:, j], shades[j % 2], sigma_names[j])
@@ -159,7 +129,7 @@ def _time_panels(fig, robust, nominal, *, sigma_names, u_names, tf):
             dj = fig.add_subplot(sub[j, 0], sharex=a)
             draw_signal(dj, tr_r.t, tr_r.u[:, j], shades[j % 2], u_names[j])
             dj.set_ylabel(u_names[j])
-            dj.axvline(tf, color="0.4", lw=0.8, ls=":", zorder=0)
+            mark_tf(dj, tf)
             if j < m - 1:
                 dj.tick_params(labelbottom=False)
             dax.append(dj)
@@ -193,30 +163,23 @@ IC_MARKERS = ("o", "s", "^")
 
 
 def phase_plane(ax, ex, runs, color, xlim, ylim, title=None):
-    """One panel of Figure 5: ``D``, ``dX``, the whole of ``{sigma = 0}`` (``S_sf`` black, its
-    part in ``F`` grey) and every path of ``runs``, each start with its own marker.  Returns the
-    legend handles (the figure places the legend outside the panels)."""
+    """One panel of Figure 5: ``D``, ``dX``, ``{sigma = 0}`` and the paths of ``runs``; returns the
+    legend handles."""
     handles = draw_unsafe_2d(ax, ex)
-    handles += draw_safe_manifold_2d(ax, ex, xlim, ylim, whole=True)
+    handles += draw_safe_manifold_2d(ax, ex, xlim, ylim)
     for r, ls, mk in zip(runs, IC_STYLES, IC_MARKERS):
         p = _path(r.trajectory.x)
         ax.plot(p[:, 0], p[:, 1], color=color, ls=ls, lw=1.2, zorder=3)
         ax.plot(*r.x0, marker=mk, ms=7, color=color, mec="white", mew=0.7, ls="none", zorder=4)
-    ax.set_xlim(xlim)
-    ax.set_ylim(ylim)
-    ax.set_xlabel(LABELS["x1"])
-    ax.set_ylabel(LABELS["x2"])
+    set_limits(ax, (xlim, ylim), equal=False)
     if title:
         ax.set_title(title)
     return handles
 
 
 def fig5(ex, robust_runs, nominal_runs, xlim=None, ylim=None, margin=0.04):
-    """Figure 5: phase planes, robust (left) and nominal (right), for each initial condition.
-
-    The limits (shared by both panels) default to the smallest box holding every path and
-    ``X``, widened by ``margin`` of its span: no path is clipped.
-    """
+    """Figure 5: phase planes, robust (left) and nominal (right); the shared limits default to the
+    box holding every path and ``X``, widened by ``margin``."""
     if xlim is None or ylim is None:
         box = [tuple(v) for v in ex.energy.region.bounds_float()]
         lx, ly = data_limits([r.trajectory.x for r in list(robust_runs) + list(nominal_runs)], [box], margin)
@@ -259,13 +222,8 @@ def draw_zero_set(ax, curves, alpha=1.0, labels=True):
 
 
 def fig_nominal_map(ex, nmap, curves, euler_runs, filippov, xlim=(0.9, 3.1), ylim=(-1.1, 1.1)):
-    """Where ``u_nom`` is unbounded, and what the Euler runs make of it.
-
-    Left: ``log10 |u_nom|`` on a grid with ``{b = 0}`` split by the sign of ``a`` and of
-    ``grad b . g``, its colour bar underneath.  Right: the nominal run from the Filippov
-    reference's ``x0`` -- Euler runs at the given steps and the Filippov reference
-    (:func:`ssmc.filippov.nominal_filippov`).  One legend, below both panels.
-    """
+    """Where ``u_nom`` is unbounded (left: ``log10 |u_nom|`` and ``{b = 0}`` by the signs of ``a`` and
+    ``grad b . g``), and the nominal Euler runs against the Filippov reference (right)."""
     fig = figure(figsize=(8.8, 5.4), layout="constrained")
     ax1, ax2 = fig.subplots(1, 2, sharey=True)
     X1, X2 = np.meshgrid(nmap["x1"], nmap["x2"], indexing="xy")
@@ -278,8 +236,7 @@ def fig_nominal_map(ex, nmap, curves, euler_runs, filippov, xlim=(0.9, 3.1), yli
     ax1.set_title(r"$|u_{nom}|$ and the set $b = \nabla W_0\cdot g = 0$")
     draw_unsafe_2d(ax2, ex)
     draw_zero_set(ax2, curves, alpha=0.45, labels=False)
-    styles = ("-", "--", ":", "-.")
-    for r, ls in zip(euler_runs, styles):
+    for r, ls in zip(euler_runs, RUN_STYLES):
         p = _path(r.trajectory.x, 40000)
         ax2.plot(p[:, 0], p[:, 1], color=COLORS["nominal"], lw=0.6, ls=ls, zorder=3)
         hd.append(Line2D([], [], color=COLORS["nominal"], lw=0.8, ls=ls, label=f"Euler, dt = {r.dt:g} (right)"))
@@ -288,26 +245,18 @@ def fig_nominal_map(ex, nmap, curves, euler_runs, filippov, xlim=(0.9, 3.1), yli
     ax2.plot(*filippov.x0, marker="o", ms=4, color="black", zorder=5)
     ax2.set_title(r"nominal run from $x_0 = $" + fmt_x0(filippov.x0))
     for a_ in (ax1, ax2):
-        a_.set_xlim(xlim)
-        a_.set_ylim(ylim)
-        a_.set_xlabel(LABELS["x1"])
-        a_.set_ylabel(LABELS["x2"])
+        set_limits(a_, (xlim, ylim), equal=False)
     fig.legend(handles=hd, loc="outside lower center", ncol=3, fontsize=7.5, frameon=False)
     return fig
 
 
 def fig_nominal_time(ex, euler_runs, filippov, tmax=1.5, W0_lim=(-20.0, 10.0), u_lim=(1e-3, 1e6)):
-    """``W0(x(t))`` and ``|u_nom(t)|`` of the nominal run: Euler runs against the Filippov reference.
-
-    The axes are clipped to ``W0_lim`` and ``u_lim`` so that the Filippov reference stays
-    readable; the Euler spikes go beyond (the chapter states their extent).  The legend sits
-    below the panels.
-    """
+    """``W0(x(t))`` and ``|u_nom(t)|`` of the nominal Euler runs and the Filippov reference, clipped to
+    ``W0_lim`` and ``u_lim`` (the Euler spikes go beyond; the chapter states their extent)."""
     fig = figure(figsize=(8.4, 3.6), layout="constrained")
     ax1, ax2 = fig.subplots(1, 2, sharex=True)
-    styles = ("-", "--", ":", "-.")
     handles = []
-    for r, ls in zip(euler_runs, styles):
+    for r, ls in zip(euler_runs, RUN_STYLES):
         tr = r.trajectory
         k = tr.t <= tmax
         draw_signal(ax1, tr.t[k], tr.W0[k], COLORS["nominal"], ls=ls, lw=0.8)
@@ -362,14 +311,8 @@ TITLE_Y_3D = 0.93
 
 
 def fig7(ex, runs, surf, projections, zoom=None):
-    """Figure 7: 3-D trajectories (nominal red, robust blue, SMC without phi green) with ``D``.
-
-    Top: the whole trajectories and a zoom on ``X`` (with ``D`` inside it); bottom: the projections on the
-    coordinate planes with the shadow of ``D`` (the set of points whose line along the missing
-    axis meets ``D``).  ``runs`` maps ``"nominal"``, ``"robust"``, ``"smc"`` to
-    :class:`~ssmc.book.example_runs.Run`; ``surf`` is :func:`ssmc.book.example_runs.surface_grid`;
-    ``projections`` is :func:`ssmc.book.example_runs.projection_shadows`.
-    """
+    """Figure 7: the 3-D runs (``{kind: Run}``) with ``D`` (``surf``), whole and zoomed on ``X``; below,
+    their projections on the coordinate planes with the shadow of ``D`` (``projections``)."""
     fig = figure(figsize=(10.0, 7.8), layout="constrained")
     gs = fig.add_gridspec(2, 6, height_ratios=[1.5, 1.0])
     ax3 = fig.add_subplot(gs[0, 0:3], projection="3d")
@@ -382,7 +325,7 @@ def fig7(ex, runs, surf, projections, zoom=None):
     b = ex.energy.region.bounds_float()
     unsafe = ex.energy.cbf.unsafe
     if zoom is None:
-        zoom = np.array([[b[0, 0] - 0.3, b[0, 1] + 0.3], [b[1, 0] - 0.3, b[1, 1] + 0.5], [b[2, 0] - 0.2, b[2, 1] + 0.9]])
+        zoom = b + np.array([[-0.3, 0.3], [-0.3, 0.5], [-0.2, 0.9]])
     for ax in (ax3, axz):
         _draw_D_surface(ax, surf)
         _box_edges(ax, b, color=COLORS["X"], ls=LINESTYLES["X"], lw=0.6)
@@ -427,11 +370,7 @@ def fig7(ex, runs, surf, projections, zoom=None):
     names = (LABELS["x1"], LABELS["x2"], LABELS["x3"])
     for k_, axp_ in enumerate(axp):
         i, j = ((0, 1), (0, 2), (1, 2))[k_]
-        G, H, L = projections[(i, j)]
-        axp_.contourf(G, H, L, levels=[-1e9, 0.0], colors=[COLORS["D"]], zorder=1)
-        axp_.contour(G, H, L, levels=[0.0], colors=[COLORS["D_edge"]], linewidths=0.8, zorder=1)
-        axp_.plot([b[i, 0], b[i, 1], b[i, 1], b[i, 0], b[i, 0]], [b[j, 0], b[j, 0], b[j, 1], b[j, 1], b[j, 0]],
-                  ls=LINESTYLES["X"], color=COLORS["X"], lw=0.8, zorder=2)
+        _draw_shadow(axp_, *projections[(i, j)], b, (i, j), lw=0.8)
         axp_.plot(x0[i], x0[j], marker="o", ms=3.5, color="black", zorder=5)
         axp_.set_xlabel(names[i])
         axp_.set_ylabel(names[j])

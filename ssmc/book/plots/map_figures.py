@@ -1,11 +1,8 @@
 """Safety and convergence maps (:mod:`ssmc.maps`) and the single runs that explain them.
 
-A map is drawn cell by cell, one colour per verdict code of :data:`ssmc.batch.VERDICTS`
-(:data:`VERDICT_COLORS`), cyan for a sensitive cell (its verdict changed under 1e-12
-perturbations of the starts in the digits study; masks from :mod:`ssmc.book.map_studies`), so
-the image is the same in every run.  Marks: ``x`` where the verdict changes at ``dt/2``, a
-small circle where the batch design found no safe ratio; cells in the closure of ``D`` are left
-blank.  Nothing here simulates; every function returns a pyplot-free Figure.
+A map is drawn cell by cell, one colour per verdict code (:data:`VERDICT_COLORS`), cyan for a
+cell whose verdict changed under 1e-12 perturbations of the starts (masks from
+:mod:`ssmc.book.map_studies`), so the image is the same in every run.  Nothing here simulates.
 """
 from __future__ import annotations
 
@@ -15,7 +12,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from ...plotting import COLORS, LABELS
-from . import construction_figures as theory
+from . import drawing
 
 #: One colour per verdict code (index = code of :data:`ssmc.batch.VERDICTS`).
 VERDICT_COLORS = ("#e5e7e9", "#e67e22", "#a569bd", "#17202a", "#922b21")
@@ -87,7 +84,7 @@ def draw_F_boundary(ax, manifold, bounds, k=600):
     """``dF`` inside ``X`` (``F = {x in X : W0 > -eta}``) as a thin green line."""
     if manifold.F_kind != "eta":
         return None
-    X1, X2, P = theory.mesh(bounds, k)
+    X1, X2, P = drawing.mesh(bounds, k)
     W = manifold.energy.numeric("W0")(P)
     Z = np.where(manifold.region.contains(P), W + manifold.eta, -1.0)
     cs = ax.contour(X1, X2, Z, levels=[0.0], colors=[COLORS["smc"]], linewidths=0.9, zorder=2.4)
@@ -109,17 +106,17 @@ def draw_map(ax, example, smap, *, starts=None, title=None, k=500, dF=False, sen
     pad = np.array([(a[1] - a[0]) / 2 for a in smap.axes])
     b = np.array([[a[0], a[-1]] for a in smap.axes]) + np.column_stack([-pad, pad])
     draw_verdicts(ax, smap, sensitive)
-    theory.draw_D(ax, example.energy.cbf.unsafe, b, k)
-    theory.draw_X_boundary(ax, example.energy.region)
-    theory.draw_D0_boundary(ax, example.energy, b, k)
+    drawing.draw_D(ax, example.energy.cbf.unsafe, b, k)
+    drawing.draw_X_boundary(ax, example.energy.region)
+    drawing.draw_D0_boundary(ax, example.energy, b, k)
     if dF:
         draw_F_boundary(ax, example.manifold, b, k)
-    theory.draw_manifold(ax, example.manifold, b, k, part="outside_F", linewidths=1.2)
+    drawing.draw_manifold(ax, example.manifold, b, k, part="outside_F", linewidths=1.2)
     mark_cells(ax, smap, sensitive)
     if starts is not None:
         draw_starts(ax, starts)
-    theory.draw_origin(ax)
-    theory.set_limits(ax, b)
+    drawing.draw_origin(ax)
+    drawing.set_limits(ax, b)
     ax.grid(False)
     if title:
         ax.set_title(title)
@@ -148,10 +145,10 @@ def legend_handles(maps, starts=True, dF=False, sensitive=None):
         h.append(Line2D([], [], label=r"no safe $\phi$ in the batch design", **_MARK["no_design"]))
     if starts:
         h.append(Line2D([], [], label="the paper's $x_0$", **_MARK["start"]))
-    h += [theory.handle("D"), theory.handle("dX"), theory.handle("dD0")]
+    h += [drawing.handle("D"), drawing.handle("dX"), drawing.handle("dD0")]
     if dF:
         h.append(Line2D([], [], color=COLORS["smc"], lw=0.9, label=r"$\partial\mathcal{F}$ ($W_0 = -\eta$)"))
-    h.append(theory.handle("ssm", label=r"$\mathcal{S}_{\mathrm{sf}}$"))
+    h.append(drawing.handle("ssm", label=r"$\mathcal{S}_{\mathrm{sf}}$"))
     return h
 
 
@@ -163,7 +160,7 @@ def maps_figure(example, maps, starts=None, k=500, sensitive=None):
     ncol = 2 if n > 1 else 1
     nrow = (n + 1) // ncol if n % ncol else n // ncol
     spare = nrow * ncol > n
-    fig, axes = theory.new_figure(nrow, ncol, figsize=(4.3 * ncol, 4.2 * nrow), sharey=True)
+    fig, axes = drawing.new_figure(nrow, ncol, figsize=(4.3 * ncol, 4.2 * nrow), sharey=True)
     axes = np.atleast_1d(axes).ravel()
     for ax, m, sm in zip(axes, maps, sensitive):
         draw_map(ax, example, m, starts=starts, title=TITLES.get(m.kind, m.kind), k=k, sensitive=sm)
@@ -182,11 +179,11 @@ def maps_figure(example, maps, starts=None, k=500, sensitive=None):
 
 def zoom_figure(example, smap, starts=None, k=600, dF=True, sensitive=None):
     """A map near ``X`` with ``dF``; ``sensitive``: the mask of the sensitive cells (or ``None``)."""
-    fig, ax = theory.new_figure(1, 1, figsize=(6.2, 6.4))
+    fig, ax = drawing.new_figure(1, 1, figsize=(6.2, 6.4))
     draw_map(ax, example, smap, starts=starts, title=TITLES.get(smap.kind, smap.kind), k=k, dF=dF,
              sensitive=sensitive)
     h = legend_handles([smap], starts is not None, dF=dF, sensitive=[sensitive])
-    theory.legend_below(ax, h, ncol=3, bbox_to_anchor=(0.5, -0.1))
+    drawing.legend_below(ax, h, ncol=3, bbox_to_anchor=(0.5, -0.1))
     return fig
 
 
@@ -196,16 +193,14 @@ def runs_figure(example, trap, steps, *, eta=None, trap_bounds=((1.0, 1.45), (-0
     panel's legend under it.  ``trap``: ``(trajectory, label)`` pairs of runs that reach
     ``{sigma = 0}`` off the branch through the origin; ``steps``: one start at several steps;
     ``eta``: draw ``W0 = -eta`` (the level bounding ``F``)."""
-    fig, axes = theory.new_figure(2, 2, figsize=(8.6, 10.2))
-    fig.set_layout_engine("constrained")       # room for the legends under the panels
-    styles = ["-", "--", ":", "-."]
+    fig, axes = drawing.new_figure(2, 2, figsize=(8.6, 10.2), constrained=True)
     for row, (runs, bnd) in enumerate(((trap, trap_bounds), (steps, steps_bounds))):
         a, b = axes[row]
-        h = theory.scene(a, example, bnd, k, manifold_part="split", X_minus_F=(row == 0), dD0=True)
+        h = drawing.scene(a, example.manifold, bnd, k, manifold_part="split", X_minus_F=(row == 0), dD0=True)
         a.set_aspect("auto")
         for j, (tr, label) in enumerate(runs):
             x = np.asarray(tr.x)
-            ls = styles[j % len(styles)]
+            ls = drawing.RUN_STYLES[j % len(drawing.RUN_STYLES)]
             (ln,) = a.plot(x[:, 0], x[:, 1], color=COLORS["robust"], ls=ls, lw=1.1, zorder=5)
             ln.set_gid("run")
             a.plot([x[0, 0]], [x[0, 1]], "o", color=COLORS["robust"], ms=3.5, zorder=6)
@@ -216,7 +211,7 @@ def runs_figure(example, trap, steps, *, eta=None, trap_bounds=((1.0, 1.45), (-0
                 a.plot([x[i, 0]], [x[i, 1]], marker="v", color="black", ms=5, zorder=7)
                 b.plot([tr.t[i]], [tr.W0[i]], marker="v", color="black", ms=5, zorder=7)
             if s.tf:
-                b.axvline(s.tf, color=COLORS["phi"], ls=":", lw=0.9)
+                drawing.mark_tf(b, s.tf, color=COLORS["phi"], lw=0.9, zorder=2)
         if eta is not None:
             b.axhline(-eta, color=COLORS["XminusF"], lw=1.2, ls="-")
         b.set_xlabel(LABELS["t"])
@@ -226,9 +221,9 @@ def runs_figure(example, trap, steps, *, eta=None, trap_bounds=((1.0, 1.45), (-0
         if eta is not None:
             extra.append(Line2D([], [], color=COLORS["XminusF"], lw=1.2, label=r"$W_0 = -\eta$"))
         # legends under their panels, never over the runs
-        theory.legend_below(b, b.get_legend_handles_labels()[0] + extra, ncol=2, fontsize=7,
+        drawing.legend_below(b, b.get_legend_handles_labels()[0] + extra, ncol=2, fontsize=7,
                             bbox_to_anchor=(0.5, -0.13))
-        theory.legend_below(a, h, ncol=2, fontsize=7, bbox_to_anchor=(0.5, -0.13))
+        drawing.legend_below(a, h, ncol=2, fontsize=7, bbox_to_anchor=(0.5, -0.13))
     return fig
 
 

@@ -9,20 +9,13 @@ import numpy as np
 from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
 
-from ...plotting import COLORS, LABELS, LINESTYLES, figure
+from ...plotting import COLORS, LABELS, LINESTYLES
 from ...tables import fmt_tex, fmt_x0
-from .construction_figures import (draw_D, draw_manifold, draw_origin, draw_trajectory, draw_X_boundary, handle,
-                     legend_below, new_figure)
+from .drawing import RUN_STYLES, draw_signal, draw_trajectory, legend_below, mark_tf, new_figure, scene
 
 
 #: Line colours of the variable-step solvers (not controller colours: all runs are robust).
 SOLVER_COLORS = {"RK45": "#8e44ad", "LSODA": "#d35400"}
-
-
-def mosaic(layout, figsize, **kw):
-    """A pyplot-free figure and its axes by name (``Figure.subplot_mosaic``)."""
-    fig = figure(figsize=figsize)
-    return fig, fig.subplot_mosaic(layout, **kw)
 
 
 #: The boundary-layer figure's lines: one qualitative palette (tab10) and one marker per layer.
@@ -30,38 +23,12 @@ LAYER_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b"
 LAYER_MARKERS = ("o", "s", "^", "D", "v", "P")
 
 
-def _envelope(ax, t, y, color, label=None, bins=1200, **kw):
-    """``y(t)`` as the per-bin maximum (for non-negative error signals on a log axis)."""
-    t = np.asarray(t, dtype=float)
-    y = np.asarray(y, dtype=float)
-    if len(t) > 2 * bins:
-        edges = np.linspace(0, len(t), bins + 1).astype(int)[:-1]
-        t = t[edges]
-        y = np.maximum.reduceat(y, edges)
-    return ax.plot(t, y, color=color, label=label, **kw)
-
-
-def _scene(ax, manifold, bounds, k=500, manifold_label=None):
-    """``D``, ``dX``, ``{sigma = 0}`` outside ``F`` and the origin, within ``bounds``."""
-    b = np.asarray(bounds, dtype=float)
-    ax.set_xlim(*b[0])
-    ax.set_ylim(*b[1])
-    ax.set_aspect("equal", adjustable="box")
-    ax.set_xlabel(LABELS["x1"])
-    ax.set_ylabel(LABELS["x2"])
-    draw_D(ax, manifold.energy.cbf.unsafe, b, k)
-    draw_X_boundary(ax, manifold.region)
-    draw_manifold(ax, manifold, b, k, part="outside_F")
-    draw_origin(ax)
-    return [handle("D"), handle("dX"), handle("ssm", label=manifold_label)]
-
-
 # --------------------------------------------------------------------------- chapter 10
 def disturbance_figure(manifold, runs, labels, bounds=((0.8, 3.6), (-1.4, 1.6)), k=500):
     """Robust runs (rows with a ``trajectory``) from one ``x0`` under several disturbances:
     (a) ``||sigma - phi||`` (per-bin maximum), (b) ``||x(t)||``, (c) the phase plane."""
-    fig, axd = mosaic([["a", "c"], ["b", "c"]], (9.0, 6.6), width_ratios=[1.15, 1.0])
-    fig.set_layout_engine("constrained")       # room for the legends under the panels
+    fig, axd = new_figure(mosaic=[["a", "c"], ["b", "c"]], figsize=(9.0, 6.6), width_ratios=[1.15, 1.0],
+                          constrained=True)
     a, b, c = axd["a"], axd["b"], axd["c"]
     handles_runs = []
     for j, (r, lab) in enumerate(zip(runs, labels)):
@@ -69,8 +36,8 @@ def disturbance_figure(manifold, runs, labels, bounds=((0.8, 3.6), (-1.4, 1.6)),
         style = dict(marker=mk, ms=4, mfc="white", mew=0.9)
         tr = r["trajectory"]
         err = np.linalg.norm(tr.sigma - tr.phi, axis=1)
-        _envelope(a, tr.t, np.maximum(err, 1e-12), col, lab, lw=1.0, markevery=(15 * j, 120), **style)
-        _envelope(b, tr.t, tr.norm, col, lab, lw=1.0, markevery=(15 * j, 120), **style)
+        for ax, y in ((a, np.maximum(err, 1e-12)), (b, tr.norm)):
+            draw_signal(ax, tr.t, y, col, lab, bins=1200, band=False, lw=1.0, markevery=(15 * j, 120), **style)
         c.plot(tr.x[:, 0], tr.x[:, 1], color=col, lw=0.9, label=lab, zorder=5 + j,
                markevery=(j * len(tr.t) // (12 * len(runs)), max(1, len(tr.t) // 12)), **style)
         handles_runs.append(Line2D([], [], color=col, lw=1.0, label=lab, **style))
@@ -78,14 +45,14 @@ def disturbance_figure(manifold, runs, labels, bounds=((0.8, 3.6), (-1.4, 1.6)),
     for ax in (a, b):
         ax.set_yscale("log")
         ax.set_xlabel(LABELS["t"])
-        ax.axvline(tf, color="0.4", lw=0.8, ls=":", zorder=0)
+        mark_tf(ax, tf)
     a.set_ylim(1e-4, None)
     a.set_ylabel(r"$\|\sigma(t) - \phi(t)\|$ (max per bin)")
     a.set_title(r"(a) distance to the planned $\phi$")
     b.set_ylabel(LABELS["norm"])
     b.set_title(r"(b) $\|x(t)\|$")
     legend_below(b, handles_runs, ncol=len(handles_runs), fontsize=7, bbox_to_anchor=(0.5, -0.2))
-    handles = _scene(c, manifold, bounds, k)
+    handles = scene(c, manifold, bounds, k, manifold_part="outside_F")
     c.plot([runs[0]["trajectory"].x[0, 0]], [runs[0]["trajectory"].x[0, 1]], "o", color="black", ms=3.5, zorder=9)
     c.set_title(r"(c) the runs in the $(x_1, x_2)$ plane")
     legend_below(c, handles, ncol=3)
@@ -97,11 +64,10 @@ def steps_figure(rows, paper_dt=1e-4):
     (a) the largest and (b) the RMS ``||sigma - phi||`` after reaching, (c) the state error
     against the ideal sliding motion, with a slope-1 guide through the paper's step; (d) the
     three errors divided by ``dt`` for the last ``x0`` (flat: first order)."""
-    fig, axd = mosaic([["a", "b"], ["c", "d"]], (9.0, 6.4), sharex=True)
+    fig, axd = new_figure(mosaic=[["a", "b"], ["c", "d"]], figsize=(9.0, 6.4), sharex=True)
     axs = [axd["a"], axd["b"], axd["c"]]
     x0s = list(dict.fromkeys(r["x0"] for r in rows))
     markers = ("o", "s", "^", "D")
-    styles = ("-", "--", ":", "-.")
     panels = [("err_max", r"$\max_{t \geq t_r} \|\sigma - \phi\|$", "(a) chattering amplitude"),
               ("err_rms", r"RMS$_{t \geq t_r} \|\sigma - \phi\|$", "(b) RMS tracking error"),
               ("state_err", r"$\max_t \|x_{dt}(t) - x_{\mathrm{ref}}(t)\|$", "(c) state error vs ideal sliding")]
@@ -112,7 +78,7 @@ def steps_figure(rows, paper_dt=1e-4):
                 continue
             dts = np.array([r["dt"] for r in rs])
             ys = np.array([r[key] for r in rs])
-            ax.plot(dts, ys, marker=markers[j % 4], ls=styles[j % 4], ms=4, color=COLORS["robust"],
+            ax.plot(dts, ys, marker=markers[j % 4], ls=RUN_STYLES[j % 4], ms=4, color=COLORS["robust"],
                     label=r"$x_0 = $" + fmt_x0(x0))
             if j == 0:
                 ref = [r[key] for r in rs if r["dt"] == paper_dt]
@@ -149,8 +115,7 @@ def boundary_layer_figure(rows_by_bl, window=(6.0, 6.02), bin_width=0.5):
     ``u`` per second in bins of ``bin_width`` s; one legend under the panels."""
     from ..robustness_studies import tv_profile
 
-    fig, axd = mosaic([["a", "b"], ["c", "c"]], (9.0, 6.8))
-    fig.set_layout_engine("constrained")       # room for the legend under the panels
+    fig, axd = new_figure(mosaic=[["a", "b"], ["c", "c"]], figsize=(9.0, 6.8), constrained=True)
     a, b, c = axd["a"], axd["b"], axd["c"]
     bls = sorted(rows_by_bl)
     handles = []
@@ -187,8 +152,8 @@ def variable_step_figure(manifold, study, bounds=((1.5, 3.1), (-0.45, 1.35)), k=
     :func:`ssmc.variable_step_run`, ``euler`` rows): (a) the accepted steps of the loosest
     tolerance of each method, (b) the evaluations spent up to ``t``, with Euler's (one per
     step), (c) the accepted points with the ideal sliding motion."""
-    fig, axd = mosaic([["a", "c"], ["b", "c"]], (9.5, 7.6), width_ratios=[1.2, 1.0])
-    fig.set_layout_engine("constrained")       # room for the legends under the panels
+    fig, axd = new_figure(mosaic=[["a", "c"], ["b", "c"]], figsize=(9.5, 7.6), width_ratios=[1.2, 1.0],
+                          constrained=True)
     a, b, c = axd["a"], axd["b"], axd["c"]
     runs = study["runs"]
     loosest = {}
@@ -223,7 +188,7 @@ def variable_step_figure(manifold, study, bounds=((1.5, 3.1), (-0.45, 1.35)), k=
     b.set_ylabel("right-hand-side evaluations up to $t$")
     b.set_title(r"(b) work (x: evaluation budget exhausted)", fontsize=9)
     legend_below(b, b.get_legend_handles_labels()[0], ncol=2, fontsize=7, bbox_to_anchor=(0.5, -0.2))
-    handles = _scene(c, manifold, bounds, k)
+    handles = scene(c, manifold, bounds, k, manifold_part="outside_F")
     ref = study["reference"]
     tt = np.linspace(0.0, ref.t_end, 400)
     xr = ref(tt)
@@ -244,13 +209,14 @@ def variable_step_figure(manifold, study, bounds=((1.5, 3.1), (-0.45, 1.35)), k=
 def own_system_phase_figure(manifold, runs, bounds, zoom=None, k=600):
     """Runs ``(trajectory, role, label)`` of a 2-D system in the plane, and a zoom (bounds) on ``D``."""
     if zoom is not None:
-        aspect = [np.ptp(np.asarray(bb, dtype=float)[0]) / np.ptp(np.asarray(bb, dtype=float)[1]) for bb in (bounds, zoom)]
+        boxes = [np.asarray(bb, dtype=float) for bb in (bounds, zoom)]
+        aspect = [np.ptp(bb[0]) / np.ptp(bb[1]) for bb in boxes]
         fig, axs = new_figure(1, 2, figsize=(9.5, 4.6), gridspec_kw={"width_ratios": aspect})
     else:
         fig, axs = new_figure(1, 1, figsize=(6.0, 4.8))
     axs = np.atleast_1d(axs)
     for ax, bb in zip(axs, [bounds] + ([zoom] if zoom is not None else [])):
-        handles = _scene(ax, manifold, bb, k)
+        handles = scene(ax, manifold, bb, k, manifold_part="outside_F")
         for tr, role, lab in runs:
             draw_trajectory(ax, tr, role, label=lab)
             handles.append(Line2D([], [], color=COLORS[role], lw=1.4, label=lab))
@@ -263,7 +229,7 @@ def own_system_phase_figure(manifold, runs, bounds, zoom=None, k=600):
 
 def own_system_time_figure(robust, others=(), tf=None):
     """(a) ``||x(t)||`` of the runs, (b) ``sigma`` and ``phi``, (c) ``u`` of the robust run."""
-    fig, axd = mosaic([["a", "a"], ["b", "c"]], (9.0, 6.0))
+    fig, axd = new_figure(mosaic=[["a", "a"], ["b", "c"]], figsize=(9.0, 6.0))
     a, b, c = axd["a"], axd["b"], axd["c"]
     for tr, role, lab in [(robust, "robust", r"$u_{nom} + u_{rob}$")] + list(others):
         a.plot(tr.t, tr.norm, color=COLORS[role], lw=1.1, label=lab)
@@ -282,7 +248,7 @@ def own_system_time_figure(robust, others=(), tf=None):
     for ax in (a, b, c):
         ax.set_xlabel(LABELS["t"])
         if tf is not None:
-            ax.axvline(tf, color="0.4", lw=0.8, ls=":", zorder=0)
+            mark_tf(ax, tf)
     return fig
 
 
