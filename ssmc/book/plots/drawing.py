@@ -153,11 +153,8 @@ def draw_X_boundary(ax, region):
 
 
 def draw_manifold(ax, manifold, bounds=None, k=600, part="all", tag=True, **kw):
-    """The zero set of ``sigma`` (black contour; ``kw`` override its style).
-
-    ``part``: ``"all"``; ``"outside_F"`` (the safe sliding manifold ``S_sf``); ``"inside_F"``
-    (grey dotted).  ``tag=False`` leaves the contour without a gid.
-    """
+    """The zero set of ``sigma``, black (``part``: ``"all"``, ``"outside_F"`` = ``S_sf``, or
+    ``"inside_F"``, grey dotted); ``kw`` override the style; ``tag=False``: no gid."""
     b, (X1, X2, P) = _grid(ax, bounds, k)
     S = manifold.numeric("sigma")(P).reshape(X1.shape)
     if part == "all":

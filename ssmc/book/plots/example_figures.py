@@ -33,11 +33,8 @@ def _path(x, target=20000):
 
 
 def _draw_shadow(ax, G1, G2, lev, b, pair=(0, 1), lw=0.9):
-    """``{lev < 0}`` (``D`` or its shadow) yellow and the box ``b`` projected on ``pair`` dashed.
-
-    Not :func:`.drawing.draw_D`: the level comes from :func:`ssmc.general_plots.unsafe_projection`
-    and the artists carry no gid (they would change the SVG files of Figures 5 and 7).
-    """
+    """``{lev < 0}`` (``D`` or its shadow) yellow, the box ``b`` on ``pair`` dashed.  Not
+    :func:`.drawing.draw_D`: other grid and levels, and no gids (the SVGs of Figures 5 and 7)."""
     i, j = pair
     ax.contourf(G1, G2, lev, levels=[-1e9, 0.0], colors=[COLORS["D"]], zorder=1)
     ax.contour(G1, G2, lev, levels=[0.0], colors=[COLORS["D_edge"]], linewidths=0.8, zorder=1)

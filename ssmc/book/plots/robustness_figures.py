@@ -1,8 +1,7 @@
 """Figures of the robustness chapter and of the own-system chapter.
 
 Every function draws the runs and rows the chapters' cells compute; nothing here simulates.
-Colours follow :mod:`ssmc.plotting`: robust runs blue, nominal red, SMC without
-``phi`` green, ``D`` yellow; several runs of one controller get a qualitative palette."""
+Several runs of one controller get a qualitative palette."""
 from __future__ import annotations
 
 import numpy as np
@@ -16,8 +15,6 @@ from .drawing import RUN_STYLES, draw_signal, draw_trajectory, legend_below, mar
 
 #: Line colours of the variable-step solvers (not controller colours: all runs are robust).
 SOLVER_COLORS = {"RK45": "#8e44ad", "LSODA": "#d35400"}
-
-
 #: The boundary-layer figure's lines: one qualitative palette (tab10) and one marker per layer.
 LAYER_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b")
 LAYER_MARKERS = ("o", "s", "^", "D", "v", "P")
