@@ -60,23 +60,19 @@ def draw_verdicts(ax, smap, sensitive=None):
     e1, e2 = (_edges(a) for a in smap.axes)
     mesh = ax.pcolormesh(e1, e2, V.T, cmap=VERDICT_CMAP, norm=VERDICT_NORM, shading="flat", zorder=0.2,
                          edgecolors="white", linewidth=0.15)
-    mesh.set_gid("verdicts")
-    return mesh
+    return drawing.tagged(mesh, "verdicts")
 
 
 def mark_cells(ax, smap, sensitive=None):
     """``x`` on the cells whose verdict changes at ``dt/2`` (but the ``sensitive`` ones); ``o`` on
     safe-SMC cells without a safe design."""
-    out = []
     bad = ~smap.consistent & ~smap.excluded & ~_sensitive(smap, sensitive)
     (ln,) = ax.plot(smap.points[bad, 0], smap.points[bad, 1], zorder=6, **_MARK["inconsistent"])
-    ln.set_gid("inconsistent")
-    out.append(ln)
+    out = [drawing.tagged(ln, "inconsistent")]
     if smap.ratio is not None:
         nod = ~np.isfinite(smap.full(smap.ratio, fill=0.0))
         (lo,) = ax.plot(smap.points[nod, 0], smap.points[nod, 1], zorder=6, **_MARK["no_design"])
-        lo.set_gid("no_design")
-        out.append(lo)
+        out.append(drawing.tagged(lo, "no_design"))
     return out
 
 
@@ -88,16 +84,13 @@ def draw_F_boundary(ax, manifold, bounds, k=600):
     W = manifold.energy.numeric("W0")(P)
     Z = np.where(manifold.region.contains(P), W + manifold.eta, -1.0)
     cs = ax.contour(X1, X2, Z, levels=[0.0], colors=[COLORS["smc"]], linewidths=0.9, zorder=2.4)
-    cs.set_gid("dF")
-    return cs
+    return drawing.tagged(cs, "dF")
 
 
 def draw_starts(ax, starts):
     """The given initial conditions as white stars."""
     P = np.asarray(starts, dtype=float).reshape(-1, 2)
-    (ln,) = ax.plot(P[:, 0], P[:, 1], zorder=7, **_MARK["start"])
-    ln.set_gid("starts")
-    return ln
+    return drawing.tagged(ax.plot(P[:, 0], P[:, 1], zorder=7, **_MARK["start"])[0], "starts")
 
 
 def draw_map(ax, example, smap, *, starts=None, title=None, k=500, dF=False, sensitive=None):
