@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import numpy as np
 import sympy as sp
-from scipy import optimize
 
 from . import digits, sampling
 from .digits import rounded
@@ -112,6 +111,7 @@ class UnsafeSet:
         if "center" not in self._cache:
             b = self.region.bounds_float() if self.region.is_box else None
             x0 = b.mean(axis=1) if b is not None else np.zeros(len(self.states))
+            from scipy import optimize
             res = optimize.minimize(lambda x: float(self.level_value(x)), digits.perturbed(x0), method="Nelder-Mead",
                                     options={"xatol": 1e-12, "fatol": 1e-14, "maxiter": 20000})
             if not res.fun < 0:
@@ -214,6 +214,7 @@ class UnsafeSet:
         sq = np.sum(samples ** 2, axis=1)
         starts = samples[np.argsort(sq)[:5]]
         best = None
+        from scipy import optimize
         for s in starts:
             res = optimize.minimize(lambda x: float(x @ x), digits.perturbed(s), jac=lambda x: 2 * x, method="SLSQP",
                                     constraints=[{"type": "eq", "fun": lambda x: float(self.level_raw(x)),

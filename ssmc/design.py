@@ -19,7 +19,6 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import optimize
 
 from .control import RobustController
 from .simulation import simulate
@@ -169,6 +168,7 @@ def reaching_design(example, x0, *, beta_range=(-10.0, 10.0), scan=41, dt=None, 
     best_b, best_m = grid[i], vals[i]
     if len(near) == 1:
         a, c = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
+        from scipy import optimize
         res = optimize.minimize_scalar(lambda b: -margin_of(b), bounds=(a, c), method="bounded",
                                        options={"xatol": tol})
         if -res.fun > best_m:
@@ -321,6 +321,7 @@ def _scan_candidates(bgrid, vals, beta_of, margin_of, tol):
     i = int(near[np.argmin(np.abs(bgrid[near]))])
     if len(near) == 1:
         a, c = bgrid[max(i - 1, 0)], bgrid[min(i + 1, len(bgrid) - 1)]
+        from scipy import optimize
         res = optimize.minimize_scalar(lambda b: -margin_of(beta_of(b)), bounds=(a, c), method="bounded",
                                        options={"xatol": tol})
         if -res.fun > vals[i]:

@@ -14,8 +14,6 @@ from typing import NamedTuple
 
 import numpy as np
 import sympy as sp
-from scipy import optimize
-from scipy.spatial import cKDTree
 
 from .symbolic import lambdify
 
@@ -119,6 +117,7 @@ def sample_tree(unsafe):
     """
     key = "kdtree"
     if key not in derived(unsafe):
+        from scipy.spatial import cKDTree
         derived(unsafe)[key] = cKDTree(boundary_samples(unsafe))
     return derived(unsafe)[key]
 
@@ -267,6 +266,7 @@ def _slsqp(unsafe, p, start):
     """The least-distance problem by SLSQP (the fallback): its point if it lies on ``dD`` to
     ``1e-9`` and in ``X``, whatever SLSQP's ``success`` flag says (it often stops on its
     iteration limit at a converged point), else ``None``."""
+    from scipy import optimize
     res = optimize.minimize(lambda y: float((y - p) @ (y - p)), start, jac=lambda y: 2 * (y - p),
                             method="SLSQP",
                             constraints=[{"type": "eq", "fun": lambda y: float(unsafe.level_raw(y)),

@@ -9,8 +9,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.integrate import RK45
-from scipy.optimize import brentq
 
 from .loop_template import sontag_numerator
 from .nominal_law import Branches, lie_splits
@@ -32,6 +30,7 @@ def root(fun, lo, hi):
     f_lo, f_hi = fun(lo), fun(hi)
     if f_lo * f_hi > 0 or not (math.isfinite(f_lo) and math.isfinite(f_hi)):
         return lo if abs(f_lo) < abs(f_hi) else hi
+    from scipy.optimize import brentq
     return float(brentq(fun, lo, hi, xtol=4 * np.finfo(float).eps * max(1.0, abs(hi))))
 
 
@@ -189,6 +188,7 @@ class FilippovSolver:
         (the sliding motion has just left that point)."""
         parts, dot, h, max_step = self.parts, self.dot, self.h, self.max_step
         try:
+            from scipy.integrate import RK45
             solver = RK45(self.rhs_regular, t0, y0, self.horizon, rtol=self.rtol, atol=self.atol, max_step=max_step)
         except NotFinite as e:
             return "failed", t0, y0, str(e)
@@ -214,6 +214,7 @@ class FilippovSolver:
                 if redone > 60:
                     return "failed", t_old, y_old, "the steps keep jumping over b = 0 where it attracts"
                 limit = 0.25 * (t1 - t_old)
+                from scipy.integrate import RK45
                 solver = RK45(self.rhs_regular, t_old, y_old, self.horizon, rtol=self.rtol, atol=self.atol,
                               max_step=limit)
                 continue
@@ -250,6 +251,7 @@ class FilippovSolver:
         step's dense output): ("ends" | "finished" | "failed", t, y, detail)."""
         a_and_lg, T, X, SL, dense = self.a_and_lg, self.T, self.X, self.SL, self.dense
         try:
+            from scipy.integrate import RK45
             solver = RK45(self.rhs_sliding, t0, y0, self.horizon, rtol=self.rtol, atol=self.atol,
                           max_step=self.max_step)
         except NotFinite as e:

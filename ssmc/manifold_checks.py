@@ -11,7 +11,6 @@ Every function takes the :class:`~ssmc.manifold.SafeManifold` it checks:
 from __future__ import annotations
 
 import numpy as np
-from scipy import ndimage
 
 from . import digits, sampling
 from .digits import rounded
@@ -70,6 +69,7 @@ def connectivity(manifold, bounds=None, k=None, budget=None):
     centres = np.stack(np.meshgrid(*[(a[:-1] + a[1:]) / 2 for a in axes], indexing="ij"), axis=-1)
     inF = manifold.F_contains(centres.reshape(-1, n)).reshape(crossing.shape)
     cells = crossing & ~inF
+    from scipy import ndimage
     labels, count = ndimage.label(cells, structure=np.ones((3,) * n))
     idx = tuple(int(np.clip(np.searchsorted(a, 0.0) - 1, 0, len(a) - 2)) for a in axes)
     origin_label = int(labels[idx])

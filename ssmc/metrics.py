@@ -12,7 +12,6 @@ the smallest over its steps (:func:`min_margin`) and over the Euler polygon betw
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .distance import boundary_distance, boundary_samples, derived, refine, sample_tree
 
@@ -264,6 +263,7 @@ def sample_gap(unsafe):
             U = U / np.linalg.norm(U, axis=1, keepdims=True)
         U = np.where(np.isfinite(U), U, 0.0)
         k = min(len(S), 3 if n <= 2 else 2 * n + 1)
+        from scipy.spatial import cKDTree
         _, J = cKDTree(U).query(U, k=k)
         edges = np.linalg.norm(S[:, None, :] - S[np.asarray(J)[:, 1:]], axis=2)
         d, _ = sample_tree(unsafe).query(S, k=2)

@@ -10,7 +10,6 @@ import math
 
 import numpy as np
 import sympy as sp
-from scipy.integrate import solve_ivp
 
 from .loop_template import sontag_numerator
 from .symbolic import Split, SplitFunction, lambdify
@@ -178,6 +177,7 @@ def nominal_regularized(ex, x0, horizon, eps, *, disturbance=True, rtol=1e-8, at
         f, g = ff(*x), gf(*x)
         return [f[i] + g[i] * u for i in range(S.n)]
 
+    from scipy.integrate import solve_ivp
     sol = solve_ivp(rhs, (0.0, float(horizon)), np.asarray(x0, dtype=float), method="Radau", rtol=rtol, atol=atol,
                     dense_output=True)
     if sol.status != 0:

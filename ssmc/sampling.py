@@ -19,7 +19,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.stats import qmc
 
 from .errors import SSMCError, check_number
 
@@ -222,6 +221,7 @@ def points(bounds, k, budget=None, *, interior=False):
         pts, _ = grid(b, k, interior=interior)
         return pts, {"kind": "grid", "points": int(len(pts)), "side": int(k)}
     m = 2 ** int(math.floor(math.log2(budget)))
+    from scipy.stats import qmc
     s = qmc.Sobol(n, scramble=True, seed=_SEED).random(m)
     pts = qmc.scale(s, b[:, 0], b[:, 1])
     return pts, {"kind": "sobol", "points": int(len(pts)), "side": None}

@@ -6,7 +6,6 @@ the generated module's ``dyn`` and ``evaluate``; :func:`state_error` measures a 
 from __future__ import annotations
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from . import codegen, digits
 from .errors import check_finite_vector, SSMCError
@@ -73,6 +72,7 @@ def sliding_reference(manifold, phi, x0, horizon, *, rtol=1e-11, atol=1e-12, met
     sols = []
     y = x0
     for a, b in pieces:
+        from scipy.integrate import solve_ivp
         sol = solve_ivp(field, (a, b), y, method=method, rtol=rtol, atol=atol, dense_output=True)
         if sol.status != 0:
             raise RuntimeError(f"sliding reference: {sol.message}")

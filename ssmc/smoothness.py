@@ -25,7 +25,6 @@ import warnings
 
 import numpy as np
 import sympy as sp
-from scipy.stats import qmc
 
 from .digits import rounded
 from .errors import SSMCError, SSMCWarning
@@ -106,6 +105,7 @@ def _on_set(phi, states, box, samples=2048, seed=7):
     n = len(states)
     fphi = _numeric([phi], states)
     fgrad = _numeric([classical(sp.diff(phi, s)) for s in states], states)
+    from scipy.stats import qmc
     P = qmc.scale(qmc.Sobol(n, scramble=True, seed=seed).random(samples), box[:, 0], box[:, 1])
     v0 = fphi(P)[:, 0]
     changes = bool(np.nanmin(v0) < 0 < np.nanmax(v0)) or bool(np.any(v0 == 0))
