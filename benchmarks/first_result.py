@@ -15,12 +15,15 @@ Cases:
   a robust run of 15 s from ``(3.5, 1.5)``;
 * ``four-states``: the 4-state double integrator with two inputs round a box
   (``tests/library/test_verdicts.py::four_state_manifold``), a robust run of 5 s;
+* ``three-states``: a 3-state system with two inputs (a double integrator and a stable third
+  state) round a box-shaped obstacle, written as a user would, a robust run of 5 s;
+* ``six-states``: three double integrators (6 states, 3 inputs) round a box-shaped obstacle,
+  like ``four-states`` one dimension pair further, a robust run of 3 s;
 * ``numpy-2d``: the same 2-D closed loop as ``readme-2d``'s run, written by hand with numpy
   (Euler at ``dt = 1e-4``, the paper's ``u_nom + u_rob`` evaluated from lambdified
   expressions), for the ratio a user would compute.
 
-This is a measurement, not a test: nothing is asserted.  (The issue's 3-state and 6-state,
-3-input systems are not cases yet.)
+This is a measurement, not a test: nothing is asserted.
 """
 from __future__ import annotations
 
@@ -71,6 +74,49 @@ mark("run")
 result = run.summary.verdict
 """
 
+_THREE_STATES = """
+import sympy as sp
+import ssmc
+x = sp.symbols("x1:4", real=True)
+system = ssmc.UncertainSystem(x, f=[x[1], 0, -x[2]], g=[[0, 0], [1, 0], [0, 1]],
+                              delta=[sp.sin(ssmc.t) / 2, 0], rho=1)
+X = ssmc.Region.box(x, [(1, 4), (-1.5, 1.5), (-1.5, 1.5)])
+h = 1 / (1 - ((x[0] - 2.5) / 1.5) ** 2) + 1 / (1 - (x[1] / 1.5) ** 2) + 1 / (1 - (x[2] / 1.5) ** 2)
+cbf = ssmc.ControlBarrierFunction(x, sp.exp(-h) - sp.exp(-6), X, eps=sp.exp(-6), unsafe_level=h - 6)
+energy = ssmc.EnergyFunction(system, x[0]**2 + x[1]**2 + x[2]**2 + x[0]*x[1], cbf)
+manifold = ssmc.SafeManifold(energy, F="X")
+mark("build")
+table = ssmc.check_design(manifold)
+mark("check")
+x0 = (4.5, 1.0, 0.5)                      # outside X, so outside D
+phi = ssmc.TrigTransient.cosine(manifold.sigma_at(x0))
+run = ssmc.simulate(manifold, ssmc.RobustController(phi, q=0.5), x0, 5.0)
+mark("run")
+result = run.summary.verdict
+"""
+
+_SIX_STATES = """
+import sympy as sp
+import ssmc
+y = sp.symbols("y1:7", real=True)
+system = ssmc.UncertainSystem(y, f=[y[1], 0, y[3], 0, y[5], 0],
+                              g=[[0, 0, 0], [1, 0, 0], [0, 0, 0], [0, 1, 0], [0, 0, 0], [0, 0, 1]],
+                              delta=[sp.sin(ssmc.t) / 2, 0, 0], rho=1)
+X = ssmc.Region.box(y, [(1, 4)] + [(-1.5, 1.5)] * 5)
+h = sum(1 / (1 - ((yi - ci) / 1.5) ** 2) for yi, ci in zip(y, (2.5, 0, 0, 0, 0, 0)))
+cbf = ssmc.ControlBarrierFunction(y, sp.exp(-h) - sp.exp(-12), X, eps=sp.exp(-12), unsafe_level=h - 12)
+V = sum(yi ** 2 for yi in y) + y[0] * y[1] + y[2] * y[3] + y[4] * y[5]
+manifold = ssmc.SafeManifold(ssmc.EnergyFunction(system, V, cbf), F="X")
+mark("build")
+table = ssmc.check_design(manifold)
+mark("check")
+x0 = (4.5, 1.0, 0.5, 0.0, 0.0, 0.0)       # outside X, so outside D
+phi = ssmc.TrigTransient.cosine(manifold.sigma_at(x0))
+run = ssmc.simulate(manifold, ssmc.RobustController(phi, q=0.5), x0, 3.0)
+mark("run")
+result = run.summary.verdict
+"""
+
 # the README's closed loop by hand: the same expressions, lambdified, and an Euler loop in numpy
 _NUMPY_2D = """
 import numpy as np
@@ -107,7 +153,8 @@ print(json.dumps({"build_s": marks["build"] - t0, "check_s": marks["check"] - ma
                   "run_s": marks["run"] - marks["check"], "peak_rss_bytes": rss, "result": str(result)}))
 """
 
-CASES = {"readme-2d": _README_2D, "four-states": _FOUR_STATES, "numpy-2d": _NUMPY_2D}
+CASES = {"readme-2d": _README_2D, "three-states": _THREE_STATES, "four-states": _FOUR_STATES,
+         "six-states": _SIX_STATES, "numpy-2d": _NUMPY_2D}
 
 
 def one(code, env):
