@@ -273,6 +273,17 @@ class ControlBarrierFunction:
         When the construction cannot take it, naming the fault: ``X`` not a box or its closure
         containing the origin, ``D`` reaching ``dX``, ``B_in`` not ``C^2`` or not meeting ``-eps``
         smoothly, ``eps`` not a positive constant, or symbols other than the states.
+
+    Attributes
+    ----------
+    join : dict
+        The worst ``|B_in + eps|``, entry of ``|grad B_in|`` and entry of ``|Hessian of B_in|`` at the
+        join's sample of ``dX`` moved inside by ``1e-6`` of the box's width (all 0 for a barrier
+        that joins ``-eps`` smoothly, e.g. ``exp(-h) - exp(-c)``).
+    join_sample : dict
+        How many points of ``dX`` the join was checked at: ``kind`` (``"grid"``, a 41-per-axis grid
+        of each face, or ``"sobol"``, quasi-random points of each face beyond the point budget),
+        ``points`` (over all faces, each at both insets ``1e-4`` and ``1e-6``) and ``per_face``.
     """
 
     def __init__(self, states, inner, region: Region, eps, unsafe_level):
@@ -304,11 +315,12 @@ class ControlBarrierFunction:
             raise SSMCError(f"{reg.name}: its closure {reg!r} contains the origin; the construction needs the "
                             "origin outside [X] (B is constant outside X, so grad W0(0) = 0 only then). "
                             "Choose X around D and away from the origin")
-        faces = _face_samples(b, budget)
+        faces, _ = _face_samples(b, budget)
         fd = lambdify([self.states], self.unsafe.level, "numpy")
-        self._check_D_sampled(faces, fd)
-        self._check_D_optimised(faces, fd, b)
-        self._check_join(faces, b)
+        near = _at_faces(faces, fd, 1e-6)
+        self._check_D_sampled(faces, fd, near)
+        self._check_D_optimised(faces, fd, b, near)
+        self._check_join(b, budget)
 
     def _not_inside(self, value, q, how):
         """Refuse a ``D`` that reaches ``dX``: its level ``d = value <= 0`` at ``q``, found ``how``."""
@@ -317,23 +329,23 @@ class ControlBarrierFunction:
                         f"next to d{reg.name} ({how}); the part of D outside {reg.name} would count as safe. "
                         f"Shrink D or enlarge {reg.name} so that d > 0 as d{reg.name} is approached")
 
-    def _check_D_sampled(self, faces, fd):
+    def _check_D_sampled(self, faces, fd, near):
         """``D`` inside ``X``, sampled: ``d > 0`` on every face of ``X`` moved inside by a small and
-        a tiny inset."""
+        a tiny inset (``near``: :func:`_at_faces` at the tiny one)."""
         for inset in (1e-3, 1e-6):
-            for v, Q in _at_faces(faces, fd, inset):
+            for v, Q in (_at_faces(faces, fd, inset) if inset != 1e-6 else near):
                 bad = np.isfinite(v) & (v <= 0)
                 if np.any(bad):
                     self._not_inside(float(v[bad][0]), Q[int(np.argmax(bad))], f"sampled: {len(Q)} points of the face")
 
-    def _check_D_optimised(self, faces, fd, b):
+    def _check_D_optimised(self, faces, fd, b, near):
         """``D`` inside ``X``, optimised: a sample can pass beside a thin ``D`` that pokes out of
         ``X``, so ``d`` is minimised over each face (just inside it), from the 4 lowest samples of
-        the face (multistart)."""
+        the face (multistart; ``near``: the samples' values, :func:`_at_faces` at ``1e-6``)."""
         from scipy import optimize
 
         n = len(b)
-        for (v, Q), (P, direction) in zip(_at_faces(faces, fd, 1e-6), faces):
+        for (v, Q), (P, direction) in zip(near, faces):
             i = int(np.flatnonzero(direction)[0])
             free = [j for j in range(n) if j != i]
             if not free:
@@ -355,37 +367,57 @@ class ControlBarrierFunction:
                     self._not_inside(float(res.fun), z, f"optimised: the minimum of d over the face {self.states[i]} = "
                                      f"{b[i, 0 if direction[i] > 0 else 1]:g}, from its 4 lowest samples")
 
-    def _check_join(self, faces, b):
+    def _check_join(self, b, budget=None):
         """``B_in`` C^2 inside ``X``, meeting ``B = -eps`` with zero first and second derivatives on
-        ``dX`` (the join is C^2): the worst value of each at the faces' samples is :attr:`join`."""
+        ``dX`` (the join is C^2): the worst value of each at the join's sample of the faces
+        (:func:`_face_samples`, sized so that every number evaluated counts against the point
+        budget) is :attr:`join`, the sample :attr:`join_sample`."""
         reg = self.region
         # B_in must be C^2 inside X ...
         require_smooth(self.inner, self.states, b, refused=f"CBF: B_in is not C^2 in {reg.name} (W0 must be two "
                        "times continuously differentiable, Assumption 1)",
                        undecided="CBF: could not decide whether B_in is C^2", fix="use a smooth expression",
                        stacklevel=4)
-        # ... and meet B = -eps with zero first and second derivatives on dX (the join is C^2)
+        # ... and meet B = -eps with zero first and second derivatives on dX (the join is C^2):
+        # the value, the gradient and the Hessian's upper triangle (it is symmetric: B_in is C^2),
+        # one function of all their entries, evaluated once per inset on all faces at once
+        n = len(self.states)
         grad = [classical(sp.diff(self.inner, x)) for x in self.states]
-        hess = [classical(sp.diff(g, x)) for g in grad for x in self.states]
+        hess = [classical(sp.diff(grad[i], self.states[j])) for i in range(n) for j in range(i, n)]
+        parts = [("value B_in + eps", 1), ("gradient", n), ("Hessian", len(hess))]
+        entries = [self.inner + self.eps] + grad + hess
+        fun = lambdify([self.states], entries, "numpy", cse=True)
+        faces, self.join_sample = _face_samples(b, budget, values=2 * len(entries))
+        P = np.concatenate([P for P, _ in faces])
+        inward = np.concatenate([np.broadcast_to(direction, P.shape) for P, direction in faces])
+        worst = {label: [] for label, _ in parts}
+        for inset in (1e-4, 1e-6):
+            Q = P + inset * inward
+            with np.errstate(all="ignore"):
+                vals = fun(Q.T)
+            start = 0
+            for label, size in parts:
+                # per point the largest |entry| (nan if any entry is nan, then counted as 0)
+                v = np.max([np.abs(np.broadcast_to(np.asarray(e, dtype=float), (len(Q),)))
+                            for e in vals[start:start + size]], axis=0)
+                v = np.nan_to_num(v, nan=0.0)
+                start += size
+                k = int(np.argmax(v))
+                worst[label].append((float(v[k]), Q[k]))
         eps = float(self.eps)
-        funs = [("value B_in + eps", lambdify([self.states], self.inner + self.eps, "numpy")),
-                ("gradient", lambdify([self.states], grad, "numpy")),
-                ("Hessian", lambdify([self.states], hess, "numpy"))]
+        js = self.join_sample
+        seen = (f"{'a grid of ' if js['kind'] == 'grid' else ''}{js['per_face']}"
+                f"{' quasi-random' if js['kind'] != 'grid' else ''} points on each of its {len(faces)} faces, "
+                "moved inside by 1e-4 and 1e-6 of the width")
         self.join = {}
-        for label, fun in funs:
-            worst = []
-            for inset in (1e-4, 1e-6):
-                vals = [np.abs(np.atleast_2d(v.T if v.ndim > 1 else v[:, None])) for v, _ in _at_faces(faces, fun, inset)]
-                allv = np.concatenate([np.nan_to_num(np.max(v, axis=1), nan=0.0) for v in vals])
-                pts = np.concatenate([Q for _, Q in _at_faces(faces, fun, inset)])
-                worst.append((float(allv.max()), pts[int(np.argmax(allv))]))
-            (big, _), (small, q) = worst
+        for label, _ in parts:
+            (big, _), (small, q) = worst[label]
             self.join[label] = small
             scale = 1e-9 * max(1.0, eps)
             if small > scale and small > 0.2 * big:
                 raise SSMCError(f"CBF: B_in does not join B = -eps = {-eps:.6g} smoothly on d{reg.name}: its "
                                 f"{label} is {small:.4g} (not vanishing) at x = {rounded(q, 6)}, just "
-                                f"inside d{reg.name}; W0 must be C^2 across d{reg.name}. Use a barrier that tends "
+                                f"inside d{reg.name} (the worst of {seen}); W0 must be C^2 across d{reg.name}. Use a barrier that tends "
                                 f"to -eps with its first two derivatives, e.g. exp(-h) - exp(-c) with h -> oo on "
                                 f"d{reg.name}")
 
@@ -476,20 +508,36 @@ class ControlBarrierFunction:
         }
 
 
-def _face_samples(b, budget=None):
+def _face_samples(b, budget=None, values=None):
     """Samples of every face of the box ``b`` (n, 2): ``(points, inward)`` per face, ``inward`` the
-    face's inward normal times the box's width across it."""
+    face's inward normal times the box's width across it, and how many they are.
+
+    Without ``values``, the finest grid of each face within the point budget (41 interior values
+    per axis at most; the faces share half the budget, for the two insets of the ``D`` checks).
+    With ``values``, the number of values evaluated at each point (over both insets), the faces
+    share ``budget // values``: each face gets its 41-per-axis grid if it fits, else quasi-random
+    points (:func:`ssmc.sampling.face_points`).  Returns ``(faces, info)``, ``info`` as for
+    :func:`ssmc.sampling.points` with ``points`` counted over all faces and ``per_face``."""
     n = len(b)
     width = b[:, 1] - b[:, 0]
-    side = sampling.grid_side(41, n - 1, sampling.resolve_budget(budget) // (4 * n)) if n > 1 else 1
-    faces = []
+    budget = sampling.resolve_budget(budget)
+    if values is None:
+        side = sampling.grid_side(41, n - 1, budget // (4 * n)) if n > 1 else 1
+    faces, kinds = [], set()
     for i in range(n):
         for s_ in (0, 1):
-            P = sampling.face_grid(b, i, s_, side, interior=True)
+            if values is None:
+                P = sampling.face_grid(b, i, s_, side, interior=True)
+                kinds.add("grid")
+            else:
+                P, info = sampling.face_points(b, i, s_, 41, max(1000, budget // (2 * n * values)))
+                kinds.add(info["kind"])
             inward = np.zeros(n)
             inward[i] = 1.0 if s_ == 0 else -1.0
             faces.append((P, inward * width[i]))
-    return faces
+    per_face = len(faces[0][0])
+    return faces, {"kind": kinds.pop() if len(kinds) == 1 else "mixed", "points": per_face * len(faces),
+                   "per_face": per_face}
 
 
 def _at_faces(faces, fun, inset):

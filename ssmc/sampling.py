@@ -184,6 +184,51 @@ def face_grid(bounds, i, side, k, *, interior=False):
     return P
 
 
+def face_points(bounds, i, side, k, budget=None):
+    """Sample points strictly inside the face ``x_i = bounds[i][side]`` of a box: its
+    :func:`face_grid` of ``k`` interior values per other axis if that grid fits the budget, else
+    quasi-random points of the face (as :func:`points` does for a box).
+
+    Parameters
+    ----------
+    bounds : array_like
+        The box, shape (n, 2).
+    i : int
+        The axis normal to the face.
+    side : {0, 1}
+        The lower or the upper face.
+    k : int
+        The grid's values per other axis.
+    budget : int, optional
+        The number of points this face may have (:func:`resolve_budget`).
+
+    Returns
+    -------
+    points : numpy.ndarray
+        Shape (count, n), coordinate ``i`` the face's: the grid (C order of the other axes), or
+        the largest power of 2 of scrambled Sobol points (fixed seed) within the budget.
+    info : dict
+        As for :func:`points`.
+
+    Raises
+    ------
+    SSMCError
+        When the budget is refused (:func:`resolve_budget`).
+    """
+    b = np.asarray(bounds, dtype=float)
+    n = len(b)
+    budget = resolve_budget(budget)
+    if k ** (n - 1) <= budget:
+        P = face_grid(b, i, side, k, interior=True)
+        return P, {"kind": "grid", "points": int(len(P)), "side": int(k)}
+    others = [j for j in range(n) if j != i]
+    P, _ = points(b[others], k, budget, interior=True)          # k**(n-1) > budget: Sobol points
+    out = np.empty((len(P), n))
+    out[:, others] = P
+    out[:, i] = b[i, side]
+    return out, {"kind": "sobol", "points": int(len(out)), "side": None}
+
+
 def points(bounds, k, budget=None, *, interior=False):
     """Sample points of the box ``bounds`` (n x 2): the ``k^n`` grid if it fits the budget, else
     quasi-random points.  ``interior`` drops the grid's outer layer (for open sets).

@@ -21,7 +21,7 @@ import sympy as sp
 from . import digits
 
 
-def lambdify(args, expr, modules="numpy"):
+def lambdify(args, expr, modules="numpy", *, cse=False):
     """``sympy.lambdify(args, expr, modules)`` of ``expr`` with the problem's numbers perturbed
     by :func:`ssmc.digits.perturbed_expr` (the identity unless a digits study perturbs inputs).
     Every numeric function the package makes of an expression is made here.
@@ -34,12 +34,16 @@ def lambdify(args, expr, modules="numpy"):
         The expression.
     modules : str, optional
         As for ``sympy.lambdify`` (default ``"numpy"``).
+    cse : bool, optional
+        Evaluate common subexpressions once (``sympy.lambdify(..., cse=True)``; default False).
+        Faster for many related entries (a Hessian), but the rounding may differ from the
+        expressions evaluated one by one in the last bits.
 
     Returns
     -------
     callable
     """
-    return sp.lambdify(args, digits.perturbed_expr(expr), modules)
+    return sp.lambdify(args, digits.perturbed_expr(expr), modules, cse=cse)
 
 
 @dataclass(frozen=True)

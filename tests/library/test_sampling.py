@@ -46,3 +46,15 @@ def test_points_use_the_grid_within_the_budget_and_quasi_random_points_beyond():
     pts, info = sampling.points(BOX, 11, budget=1000)
     assert info["kind"] == "sobol" and len(pts) == info["points"] == 512
     assert np.all((pts >= BOX[:, 0]) & (pts <= BOX[:, 1]))
+
+
+def test_face_points_are_the_interior_face_grid_within_the_budget_and_quasi_random_beyond():
+    P, info = sampling.face_points(BOX, 1, 0, 8, budget=1000)
+    assert info == {"kind": "grid", "points": 64, "side": 8}
+    assert np.array_equal(P, sampling.face_grid(BOX, 1, 0, 8, interior=True))
+    # 41^2 > 1000: the largest power of 2 of quasi-random points of the face, strictly inside it
+    P, info = sampling.face_points(BOX, 2, 1, 41, budget=1000)
+    assert info == {"kind": "sobol", "points": 512, "side": None} and P.shape == (512, 3)
+    assert np.all(P[:, 2] == BOX[2, 1])
+    assert np.all((P[:, :2] > BOX[:2, 0]) & (P[:, :2] < BOX[:2, 1]))
+    assert np.array_equal(P, sampling.face_points(BOX, 2, 1, 41, budget=1000)[0])     # deterministic

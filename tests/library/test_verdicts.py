@@ -331,3 +331,36 @@ def test_auto_transient_refuses_when_every_reaching_phase_enters_D(monkeypatch):
     monkeypatch.setattr(design, "reaching_margin", lambda *a, **k: -0.25)
     with pytest.raises(DesignError, match=r"best reaching margin -0.25 at beta = "):
         design.auto_transient(examples.get("example2"), (3.5, 1.5), scan=3)
+
+
+def _box_barrier(n, inner):
+    """A barrier on X = (1, 4) x (-1.5, 1.5)^(n-1) round the ball of radius 0.6 at (2.5, 0, ...);
+    ``inner(xs, lo, hi)`` gives B_in + eps."""
+    xs = sp.symbols(f"z1:{n + 1}", real=True)
+    lo, hi = [1] + [-1.5] * (n - 1), [4] + [1.5] * (n - 1)
+    r2 = (xs[0] - 2.5) ** 2 + sum(x ** 2 for x in xs[1:])
+    return ControlBarrierFunction(xs, inner(xs, lo, hi) - 1, Region.box(xs, list(zip(lo, hi))), eps=1,
+                                  unsafe_level=r2 - 0.36)
+
+
+@pytest.mark.parametrize("n, seen", [(2, "a grid of 41 points on each of its 4 faces"),
+                                     (4, "8192 quasi-random points on each of its 8 faces"),
+                                     (6, "2048 quasi-random points on each of its 12 faces")])
+def test_a_join_whose_hessian_does_not_vanish_is_refused_and_says_what_it_sampled(n, seen):
+    # (x - lo)^2 (hi - x)^2 on every axis: the value and the gradient vanish on dX, the Hessian does not
+    def inner(xs, lo, hi):
+        return sp.Mul(*[((x - a) * (b - x)) ** 2 for x, a, b in zip(xs, lo, hi)])
+    with pytest.raises(SSMCError, match=rf"^CBF: B_in does not join .*: its Hessian is .* \(the worst of {seen}, "):
+        _box_barrier(n, inner)
+
+
+@pytest.mark.parametrize("n", [4, 6])
+def test_the_join_sample_fits_the_point_budget_counting_every_entry(n):
+    def inner(xs, lo, hi):
+        return sp.exp(-sum(1 / ((x - a) * (b - x)) for x, a, b in zip(xs, lo, hi)))
+    cbf = _box_barrier(n, inner)
+    assert cbf.join == {"value B_in + eps": 0.0, "gradient": 0.0, "Hessian": 0.0}
+    js = cbf.join_sample
+    entries = 1 + n + n * (n + 1) // 2                       # the value, the gradient, the Hessian's triangle
+    assert js["kind"] == "sobol" and js["points"] == 2 * n * js["per_face"]
+    assert 2 * js["points"] * entries <= sampling.POINT_BUDGET < 4 * js["points"] * entries   # both insets
