@@ -12,7 +12,9 @@ the crossings of ``{sigma = 0}`` with ``dX``) chooses its resolution from a budg
 
 Each check reports how many points it used.  Every grid of a check is built here: :func:`axes`,
 :func:`grid` (a box) and :func:`face_grid` (a face of a box), whose points come in C order of
-the axes.
+the axes; :func:`points` (a box) and :func:`face_points` (a face) give the grid or, beyond the
+budget, quasi-random points.  A check that evaluates several numbers at each point (the join of
+the barrier on ``dX``: its value, gradient and Hessian) counts each of them against the budget.
 """
 from __future__ import annotations
 
