@@ -1,4 +1,4 @@
-"""What a new user waits for: ``python benchmarks/first_result.py [--json] [--repeat K] [--case NAME ...]``.
+"""What a new user waits for: ``python benchmarks/first_result.py [--json] [--repeat K] [--case NAME ...] [--build-only]``.
 
 Each case is a whole process, ``python -c ...``, as a user's first program runs: the imports, the
 build of one design, one ``ssmc.check_design`` and one ``ssmc.simulate``.  Measured per process:
@@ -8,6 +8,8 @@ set size (``ru_maxrss``).
 * **cold**: new, empty ``SSMC_CACHE_DIR`` and ``NUMBA_CACHE_DIR`` (nothing generated or compiled
   yet), as on a user's first try;
 * **warm**: ``--repeat`` more processes on the same directories (median reported).
+
+With ``--build-only`` each process stops after the build (imports and design; no check, no run).
 
 Cases:
 
@@ -170,12 +172,19 @@ def one(code, env):
     return row
 
 
-def measure(name, repeat):
+def build_only(code):
+    """The case's code up to its build, then nothing more (the check and the run marked at once)."""
+    head = code.split('mark("build")')[0]
+    return head + 'mark("build")\nmark("check")\nmark("run")\nresult = "built"\n'
+
+
+def measure(name, repeat, build=False):
     with tempfile.TemporaryDirectory(prefix=f"ssmc-bench-{name}-") as tmp:
         env = dict(os.environ, SSMC_CACHE_DIR=os.path.join(tmp, "ssmc"), NUMBA_CACHE_DIR=os.path.join(tmp, "numba"),
                    MPLCONFIGDIR=os.path.join(tmp, "mpl"))
-        cold = one(CASES[name], env)
-        warm = [one(CASES[name], env) for _ in range(repeat)]
+        code = build_only(CASES[name]) if build else CASES[name]
+        cold = one(code, env)
+        warm = [one(code, env) for _ in range(repeat)]
     ok = [w for w in warm if w["exit"] == 0]
     return {"cold": cold, "warm": warm,
             "warm_wall_median_s": statistics.median(w["wall_s"] for w in ok) if ok else None,
@@ -187,11 +196,13 @@ def main(argv=None):
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--repeat", type=int, default=5, help="warm processes per case (median reported)")
     ap.add_argument("--case", nargs="+", choices=sorted(CASES), default=list(CASES), help="the cases to run")
+    ap.add_argument("--build-only", action="store_true", help="stop each process after the build")
     args = ap.parse_args(argv)
     if args.repeat < 1:
         ap.error(f"--repeat: needs K >= 1, got {args.repeat}")
     out = {"cpus": os.cpu_count(), "load_1min": round(os.getloadavg()[0], 2), "python": sys.version.split()[0],
-           "cases": {name: measure(name, args.repeat) for name in args.case}}
+           "build_only": args.build_only,
+           "cases": {name: measure(name, args.repeat, args.build_only) for name in args.case}}
     if args.json:
         print(json.dumps(out, indent=1))
         return 0
