@@ -69,6 +69,16 @@ class UnsafeSet:
         self.level_grad = lambdify([self.states], [sp.diff(self.level, s) for s in self.states], "numpy")
         self._cache = {}
 
+    def canonical_inputs(self):
+        """The inputs this set was built from, for :func:`ssmc.memo.canonical` (results computed
+        from it are kept on disk under their exact text).
+
+        Returns
+        -------
+        tuple
+        """
+        return tuple(self.states), self.level, self.region, self.name
+
     def level_value(self, points):
         """``d`` at points (..., n); ``+inf`` outside ``X`` (where ``d`` has no meaning).
 
@@ -292,7 +302,22 @@ class ControlBarrierFunction:
         digits.protect(self.inner, self.eps, unsafe_level)   # the geometry stays exact (ssmc.digits)
         self.unsafe = UnsafeSet(states, unsafe_level, region)
         self.split = Split(self.inner, -self.eps)
-        self._check_construction()
+        # the construction's refusals depend on the barrier's inputs alone: decided once per
+        # barrier and code, then read from disk (ssmc.memo), refusals included
+        from . import memo
+
+        outcome = memo.cached("barrier.construction", self._construction_outcome, memo.canonical(self))
+        if outcome["refused"] is not None:
+            raise SSMCError(outcome["refused"])
+        self.join = outcome["join"]
+
+    def _construction_outcome(self):
+        """:meth:`_check_construction` as plain data: its refusal's message, or the worst join values."""
+        try:
+            self._check_construction()
+        except SSMCError as exc:
+            return {"refused": str(exc), "join": None}
+        return {"refused": None, "join": dict(self.join)}
 
     def _check_construction(self, budget=None):
         """The refusals of the construction (Section IV): ``X`` a box whose closure excludes the
@@ -362,8 +387,7 @@ class ControlBarrierFunction:
         # B_in must be C^2 inside X ...
         require_smooth(self.inner, self.states, b, refused=f"CBF: B_in is not C^2 in {reg.name} (W0 must be two "
                        "times continuously differentiable, Assumption 1)",
-                       undecided="CBF: could not decide whether B_in is C^2", fix="use a smooth expression",
-                       stacklevel=4)
+                       undecided="CBF: could not decide whether B_in is C^2", fix="use a smooth expression")
         # ... and meet B = -eps with zero first and second derivatives on dX (the join is C^2)
         grad = [classical(sp.diff(self.inner, x)) for x in self.states]
         hess = [classical(sp.diff(g, x)) for g in grad for x in self.states]
@@ -388,6 +412,16 @@ class ControlBarrierFunction:
                                 f"inside d{reg.name}; W0 must be C^2 across d{reg.name}. Use a barrier that tends "
                                 f"to -eps with its first two derivatives, e.g. exp(-h) - exp(-c) with h -> oo on "
                                 f"d{reg.name}")
+
+    def canonical_inputs(self):
+        """The inputs this barrier was built from, for :func:`ssmc.memo.canonical` (results computed
+        from it are kept on disk under their exact text).
+
+        Returns
+        -------
+        tuple
+        """
+        return tuple(self.states), self.inner, self.region, self.eps, self.unsafe
 
     @property
     def expr(self):

@@ -134,8 +134,15 @@ def check_design(manifold, transients=None, *, budget=None, horizon=None):
     """
     if horizon is not None:
         horizon = check_number("check_design: horizon", horizon, positive=True)
+    from . import memo, sampling
+
+    # the design's rows depend on the design, the budget and the horizon only: kept on disk
+    # (ssmc.memo, keyed by the design's inputs and the package's code), so a later process that
+    # builds the same design reads them
     subject = Subject(manifold, budget=budget, horizon=horizon)
-    rows = CheckTable(_rows(subject, "design"))
+    stored = memo.cached("checks.design", lambda: [r.as_dict() for r in _rows(subject, "design")],
+                         memo.canonical(manifold), f"budget {sampling.resolve_budget(budget)}", f"horizon {horizon!r}")
+    rows = CheckTable(CheckRow(**d) for d in stored)
     for x0, phi in (transients or {}).items():
         rows.extend(_rows(Subject(manifold, budget=budget, horizon=horizon, x0=x0, phi=phi), "start"))
     return rows

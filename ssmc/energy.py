@@ -103,6 +103,12 @@ class EnergyConstants:
     notes: dict = field(default_factory=dict)
 
 
+def _min_norm_sq(unsafe):
+    """:meth:`ssmc.barrier.UnsafeSet.min_norm_sq` as plain numbers (what :mod:`ssmc.memo` stores)."""
+    c4, x, cert = unsafe.min_norm_sq()
+    return float(c4), [float(v) for v in x], cert
+
+
 class EnergyFunction:
     """``W0 = V + lambda B + kappa`` (Section IV; Assumption 1's function).
 
@@ -165,6 +171,16 @@ class EnergyFunction:
             raise SSMCError(f"lam: must be positive, got {lam}")
         self.split = Split(self.V + self.lam * cbf.inner + self.kappa, self.V - self.lam * cbf.eps + self.kappa)
         self.grad = self.split.map(lambda e: sp.Matrix([e]).jacobian(self.states))
+
+    def canonical_inputs(self):
+        """The inputs this energy function was built from, for :func:`ssmc.memo.canonical` (results computed
+        from it are kept on disk under their exact text).
+
+        Returns
+        -------
+        tuple
+        """
+        return self.system, self.V, self.cbf, self.lam, self.kappa, self._c12
 
     @property
     def region(self):
@@ -235,7 +251,12 @@ class EnergyFunction:
             verts = reg.vertices()
             sq = np.sum(verts ** 2, axis=1)
             c3, c3_arg = float(sq.max()), verts[int(np.argmax(sq))]
-            c4, x4, cert = self.cbf.unsafe.min_norm_sq()
+            # an optimisation of the barrier alone, kept on disk per barrier and code (ssmc.memo)
+            from . import memo
+
+            c4, x4, cert = memo.cached("energy.c4", lambda: _min_norm_sq(self.cbf.unsafe),
+                                       memo.canonical(self.cbf.unsafe))
+            x4 = np.array(x4, dtype=float)
             eps = float(self.cbf.eps)
             self._constants = EnergyConstants(c1=c1, c2=c2, c3=c3, c4=c4, c3_argmax=c3_arg, c4_argmin=x4,
                                               c4_certificate=cert, eps=eps,

@@ -25,6 +25,38 @@ class SSMCWarning(UserWarning):
     """A warning about a paper assumption or property that does not hold as stated."""
 
 
+def warn(message, category=SSMCWarning):
+    """Warn ``message`` as raised from the user's line: the first frame of the stack outside the
+    ``ssmc`` package (however deep inside the package the warning arises, and also when it is
+    given again from a stored result, which has no stack of its own).
+
+    Parameters
+    ----------
+    message : str or Warning
+        The warning.
+    category : type, optional
+        Its class (default :class:`SSMCWarning`).
+    """
+    import os
+    import sys
+    import warnings
+
+    package = os.path.dirname(os.path.abspath(__file__)) + os.sep
+
+    def inside(frame):       # the package's files, and code it generates (a dataclass's __init__)
+        name = frame.f_globals.get("__name__") or ""
+        return frame.f_code.co_filename.startswith(package) or name == "ssmc" or name.startswith("ssmc.")
+    f = sys._getframe(1)
+    while f is not None and inside(f):
+        f = f.f_back
+    if f is None:
+        warnings.warn(message, category, stacklevel=2)
+        return
+    g = f.f_globals
+    warnings.warn_explicit(message, category, f.f_code.co_filename, f.f_lineno, g.get("__name__", "__main__"),
+                           g.setdefault("__warningregistry__", {}), g)
+
+
 def check_number(name, value, *, positive=False, nonnegative=False):
     """``value`` as a finite float, or a ``ValueError`` naming ``name`` and showing the value.
 

@@ -163,9 +163,5 @@ def get(name, **kwargs):
         raise SSMCError(f"example: unknown example {name!r}; expected one of {', '.join(NAMES)}")
     key = (name, tuple(sorted(kwargs.items())))
     if key not in _CACHE:
-        problem = builders[name](**kwargs)
-        # what built it: results that depend on the manifold alone may be kept on disk under it
-        # (ssmc.memo; hypotheses.design_hypotheses)
-        problem.manifold.__dict__["_made_by"] = f"examples.get({key!r})"
-        _CACHE[key] = problem
+        _CACHE[key] = builders[name](**kwargs)
     return _CACHE[key]

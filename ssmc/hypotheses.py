@@ -74,22 +74,16 @@ def design_hypotheses(manifold):
     -------
     list of Hypothesis
         Each with its statement, whether it holds, its evidence and how it was obtained; cached
-        on the manifold (and, for the built-in examples, on disk by :mod:`ssmc.memo`).
+        on the manifold, and on disk by :mod:`ssmc.memo`, keyed by the design's inputs
+        (:func:`ssmc.memo.canonical`), the point budget and the package's code.
     """
     cache = manifold.__dict__.setdefault("_hypotheses", {})
-    if "design" in cache:
-        return cache["design"]
-    # A built-in example is a function of the package's code alone, so its design hypotheses are
-    # kept on disk (ssmc.memo: keyed on the code, the machine and what built the example).
-    made_by = manifold.__dict__.get("_made_by")
-    if made_by is not None:
+    if "design" not in cache:
         from . import memo
 
         stored = memo.cached("hypotheses.design", lambda: [h.as_dict() for h in _design_hypotheses(manifold)],
-                             made_by, f"point budget {sampling.POINT_BUDGET}")
+                             memo.canonical(manifold), f"point budget {sampling.POINT_BUDGET}")
         cache["design"] = [Hypothesis(**d) for d in stored]
-    else:
-        cache["design"] = _design_hypotheses(manifold)
     return cache["design"]
 
 

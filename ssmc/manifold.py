@@ -87,6 +87,16 @@ class SafeManifold:
             self._num[which] = SplitFunction(getattr(self, which), self.states, self.region)
         return self._num[which]
 
+    def canonical_inputs(self):
+        """The inputs this manifold was built from, for :func:`ssmc.memo.canonical` (results computed
+        from it are kept on disk under their exact text).
+
+        Returns
+        -------
+        tuple
+        """
+        return self.energy, self.F_kind, self.eta, self.sigma_from
+
     def sigma_at(self, x):
         """The sliding variable ``sigma`` at one state.
 

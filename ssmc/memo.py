@@ -1,8 +1,10 @@
-"""A disk cache of results that depend only on the package and the machine (``ssmc.memo``).
+"""A disk cache of results that depend only on the package, the machine and a design's inputs (``ssmc.memo``).
 
 Some results are the same in every process that computes them: :func:`ssmc.paper.check_rows`
 (60 rows, about half a minute of optimisation and simulation) has no input but the package's
-code.  :func:`cached` stores such a result once, in :func:`ssmc.codegen.cache_dir` ``/memo``,
+code, and a design's checks (:func:`ssmc.checks.check_design`, the design hypotheses of every
+run, ``c4``, the refusals of a barrier's construction, the smoothness of an expression with kinks)
+have no input but the design.  :func:`cached` stores such a result once, in :func:`ssmc.codegen.cache_dir` ``/memo``,
 under a key that is a hash of everything the result can depend on:
 
 * the text of every ``.py`` file of the package (as it is when this module is imported);
@@ -12,14 +14,21 @@ under a key that is a hash of everything the result can depend on:
   ``OPENBLAS_CORETYPE``), and a probe -- a hash of the last bits of libm's and numpy's
   results at fixed points and of a matrix product, which differ where their code paths do.
 
+A result of a user's design is keyed, besides, by :func:`canonical` of the objects it is computed
+from (sympy's exact ``srepr`` of every expression and the numbers the objects were built with), so
+two processes that build the same design share its results and a design that differs in one
+input never reads another's.
+
 So a stored result is what this code computes on this machine (a bit-for-bit claim on one
 machine, which is what the project allows), and a second floating-point environment reads and
 writes its own entries.  A result is never read or written while a digits perturbation is active
 (:func:`ssmc.digits.active_seed`): the study must see the perturbed computation.
 
-Files are sealed like the generated modules (a first line with the hash of the rest) and
-written atomically, so a damaged or cut file is detected, named in a one-line notice and
-recomputed.  ``SSMC_MEMO=off`` switches the cache off for a process.
+Files are sealed like the generated modules (a first line with the hash of the rest), hold the
+full key they were stored under (a file copied or renamed onto another key is refused), and are
+written atomically, so a damaged, cut or misplaced file is detected, named in a one-line notice
+and recomputed.  The warnings a computation gave are stored with its value and given again when
+it is read back.  ``SSMC_MEMO=off`` switches the cache off for a process.
 """
 from __future__ import annotations
 
@@ -29,9 +38,10 @@ import math
 import os
 import platform
 import sys
+import warnings
 from pathlib import Path
 
-__all__ = ["cached", "stored", "key", "enabled", "fingerprint", "describe_machine"]
+__all__ = ["cached", "stored", "key", "canonical", "enabled", "fingerprint", "describe_machine"]
 
 _PACKAGE = Path(__file__).resolve().parent
 
@@ -157,8 +167,66 @@ def key(name, *parts):
     str
         24 hexadecimal digits.
     """
+    return _full_key(name, parts)[:24]
+
+
+def _full_key(name, parts):
     text = "\x00".join([name, _PACKAGE_HASH, _machine(), *map(str, parts)])
-    return hashlib.sha256(text.encode()).hexdigest()[:24]
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def canonical(*objects):
+    """A text that determines ``objects`` exactly: what a result computed from them is keyed by.
+
+    Sympy expressions and matrices are written by ``sympy.srepr`` (exact: symbols with their
+    assumptions, rationals as fractions, floats with all their digits); numbers by ``repr``; arrays
+    by their dtype, shape and values; sequences and dicts element by element; the package's
+    objects (systems, regions, barriers, energy functions, manifolds) by the inputs they were built
+    from.  Two objects built from the same inputs give the same text in any process.
+
+    Parameters
+    ----------
+    *objects : object
+        Sympy objects, numbers, strings, None, numpy arrays, lists, tuples, dicts of these, and
+        objects with a ``canonical_inputs()`` method (the package's regions, systems, barriers,
+        energy functions and manifolds: the inputs they were built from).
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    TypeError
+        For an object of another type: a result is never keyed by an object's identity.
+    """
+    return "(" + ",".join(_canonical(o) for o in objects) + ")"
+
+
+def _canonical(o):
+    import numpy as np
+    import sympy as sp
+
+    if o is None or isinstance(o, (bool, str)):
+        return repr(o)
+    if isinstance(o, (np.integer, np.floating, np.bool_)):
+        return f"{type(o).__name__}:{o!r}"
+    if isinstance(o, (int, float)):
+        return repr(o)
+    if isinstance(o, (sp.Basic, sp.MatrixBase)):
+        return sp.srepr(o)
+    if isinstance(o, np.ndarray):
+        return f"array({o.dtype.str},{o.shape},{o.tolist()!r})"
+    if isinstance(o, (list, tuple)):
+        inner = ",".join(map(_canonical, o))
+        return f"[{inner}]" if isinstance(o, list) else f"({inner})"
+    if isinstance(o, dict):
+        items = sorted(o.items(), key=lambda kv: repr(kv[0]))
+        return "{" + ",".join(f"{_canonical(k)}:{_canonical(v)}" for k, v in items) + "}"
+    inputs = getattr(o, "canonical_inputs", None)     # the package's objects: what they were built from
+    if callable(inputs):
+        return type(o).__name__ + canonical(*inputs())
+    raise TypeError(f"memo.canonical: no canonical text for a {type(o).__name__}")
 
 
 def enabled():
@@ -228,8 +296,9 @@ SEAL = "ssmc-memo-sha256: "
 _KEEP = 12   # entries kept per name (older ones, of earlier code, are removed)
 
 
-def _read(path):
-    """The stored value at ``path``, or ``(False, reason)`` when it is missing or damaged."""
+def _read(path, full_key):
+    """``(True, (value, warnings))`` stored at ``path`` under ``full_key``, or ``(False, reason)``
+    when it is missing, damaged or stored under another key."""
     try:
         text = path.read_text()
     except (FileNotFoundError, NotADirectoryError):
@@ -240,15 +309,21 @@ def _read(path):
     if not (head.startswith(SEAL) and head[len(SEAL):] == hashlib.sha256(body.encode()).hexdigest()):
         return False, "failed verification (damaged or incomplete)"
     try:
-        return True, _decode(json.loads(body))
+        entry = json.loads(body)
+        if not (isinstance(entry, dict) and set(entry) == {"key", "value", "warnings"}):
+            return False, "is not an entry of this cache"
+        if entry["key"] != full_key:
+            return False, "was stored under another key (copied or renamed)"
+        return True, (_decode(entry["value"]), [tuple(w) for w in entry["warnings"]])
     except (ValueError, TypeError, AttributeError) as exc:
         return False, f"did not decode ({type(exc).__name__})"
 
 
-def _write(path, value):
+def _write(path, full_key, value, caught=()):
     from .codegen import notice
 
-    body = json.dumps(_encode(value), allow_nan=False, separators=(",", ":"))
+    body = json.dumps({"key": full_key, "value": _encode(value), "warnings": [list(w) for w in caught]},
+                      allow_nan=False, separators=(",", ":"))
     from .files import write_atomic
 
     try:
@@ -274,7 +349,23 @@ def _write(path, value):
 def _path(name, parts):
     from .codegen import cache_dir
 
-    return Path(cache_dir()) / "memo" / f"{name}-{key(name, *parts)}.json"
+    full = _full_key(name, parts)
+    return Path(cache_dir()) / "memo" / f"{name}-{full[:24]}.json", full
+
+
+#: The warning categories a stored computation's warnings are given again with (others are
+#: given again as UserWarning).
+def _category(name):
+    from .errors import SSMCWarning
+
+    return {"SSMCWarning": SSMCWarning, "RuntimeWarning": RuntimeWarning}.get(name, UserWarning)
+
+
+def _replay(caught):
+    from .errors import warn
+
+    for category, message in caught:
+        warn(message, _category(category))
 
 
 def stored(name, *parts, default=None):
@@ -301,8 +392,8 @@ def stored(name, *parts, default=None):
     """
     if not enabled():
         return default
-    ok, value = _read(_path(name, parts))
-    return value if ok else default
+    ok, value = _read(*_path(name, parts))
+    return value[0] if ok else default
 
 
 def cached(name, compute, *parts, refresh=False):
@@ -324,19 +415,29 @@ def cached(name, compute, *parts, refresh=False):
     Returns
     -------
     value
-        Equal to ``compute()``'s value, tuples and lists as they were.
+        Equal to ``compute()``'s value, tuples and lists as they were.  The warnings ``compute()``
+        gave are given again when the value is read back.
     """
     if not enabled():
         return compute()
     from .codegen import notice
 
-    path = _path(name, parts)
+    path, full = _path(name, parts)
     if not refresh:
-        ok, value = _read(path)
+        ok, value = _read(path, full)
         if ok:
-            return value
+            _replay(value[1])
+            return value[0]
         if value is not None:
             notice(f"cached result {path.name} {value}; recomputed")
-    value = compute()
-    _write(path, value)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        value = compute()
+    kept = [(type(w.message).__name__ if isinstance(w.message, Warning) else w.category.__name__, str(w.message))
+            for w in caught]
+    _write(path, full, value, kept)
+    from .errors import warn
+
+    for w in caught:      # given to the caller as they came, from the caller's line
+        warn(w.message, w.category)
     return value

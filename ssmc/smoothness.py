@@ -21,13 +21,11 @@ not smooth enough) or a warning (undecided), for ``V``, ``B_in``, ``f`` and ``g`
 """
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 import sympy as sp
 
 from .digits import rounded
-from .errors import SSMCError, SSMCWarning
+from .errors import SSMCError, warn
 from .symbolic import lambdify
 
 #: The derivative orders, as the refusals name them.
@@ -157,11 +155,21 @@ def smoothness(expr, states, box, order=2, lipschitz=False):
         ``holds`` (True, False or ``"undecided"``), the ``kink_sets``, the failing kink set
         (``where``), a ``point`` of it, the derivative ``order_failed`` (0: the value jumps; 1, 2: a
         derivative; ``"lipschitz"``: the first derivative grows without bound) and the ``jump``
-        seen.
+        seen.  Kept on disk per expression, box and code (:func:`ssmc.memo.cached`): a design
+        built again in another process is not sampled again.
     """
     exprs = [sp.sympify(e) for e in (expr if isinstance(expr, (list, tuple, sp.MatrixBase)) else [expr])]
     states = list(states)
     box = np.asarray(box, dtype=float)
+    if not any(kink_sets(e) for e in exprs):      # smooth wherever finite: nothing to sample
+        return _smoothness(exprs, states, box, order, lipschitz)
+    from . import memo
+
+    return memo.cached("smoothness", lambda: _smoothness(exprs, states, box, order, lipschitz),
+                       memo.canonical(exprs, states, box, int(order), bool(lipschitz)))
+
+
+def _smoothness(exprs, states, box, order, lipschitz):
     kinks = [k for e in exprs for k in kink_sets(e)]
     result = {"holds": True, "kink_sets": [str(k) for k in kinks], "where": None, "point": None,
               "order_failed": None, "jump": None}
@@ -228,8 +236,6 @@ def require(expr, states, box, *, refused, undecided, fix, order=2, lipschitz=Fa
         whether V is C^2"``); the kink sets follow it.
     fix : str
         What to do instead, the end of the refusal.
-    stacklevel : int, optional
-        The warning's stack level, counted from the caller of this function.
 
     Returns
     -------
@@ -251,5 +257,5 @@ def require(expr, states, box, *, refused, undecided, fix, order=2, lipschitz=Fa
         raise SSMCError(f"{refused}: {failure} across {{{r['where']} = 0}}, e.g. at x = {rounded(r['point'], 6)}; "
                         f"{fix}")
     if r["holds"] == "undecided":
-        warnings.warn(f"{undecided} across {r['kink_sets']}", SSMCWarning, stacklevel=stacklevel + 1)
+        warn(f"{undecided} across {r['kink_sets']}")     # from the user's line that built the object
     return r

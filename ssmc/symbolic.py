@@ -20,6 +20,9 @@ import sympy as sp
 
 from . import digits
 
+#: The time symbol shared by every time-varying expression of the package (``ssmc.t``).
+t = sp.Symbol("t", real=True)
+
 
 def lambdify(args, expr, modules="numpy"):
     """``sympy.lambdify(args, expr, modules)`` of ``expr`` with the problem's numbers perturbed

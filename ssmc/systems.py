@@ -21,10 +21,7 @@ import sympy as sp
 from . import digits
 from .errors import SSMCError, as_real, check_symbols, real_states
 from .smoothness import require as require_smooth
-from .symbolic import lambdify
-
-#: The time symbol shared by every time-varying expression of the package.
-t = sp.Symbol("t", real=True)
+from .symbolic import lambdify, t   # t: the time symbol of every expression in (t, x)
 
 
 def _matrix(value, shape, name):
@@ -108,6 +105,16 @@ class Region:
     def condition(self):
         """The sympy condition ``x in region`` (strict inequalities)."""
         return sp.And(*[c < 0 for c in self.constraints])
+
+    def canonical_inputs(self):
+        """The inputs this region was built from, for :func:`ssmc.memo.canonical` (results computed
+        from it are kept on disk under their exact text).
+
+        Returns
+        -------
+        tuple
+        """
+        return tuple(self.states), self.constraints, self.bounds, self.name
 
     def require_box(self, purpose):
         """The bounds (n x 2 floats) of a box region, or an :class:`SSMCError` saying that
@@ -258,6 +265,17 @@ class UncertainSystem:
         if any(sp.simplify(v) != 0 for v in f0):
             raise SSMCError(f"f: the paper needs f(0) = 0, got f(0) = {list(f0)}")
 
+    def canonical_inputs(self):
+        """The inputs this system was built from, for :func:`ssmc.memo.canonical` (results computed
+        from it are kept on disk under their exact text).
+
+        Returns
+        -------
+        tuple
+        """
+        return (tuple(self.states), self.f, self.g, self.delta, self.Delta_g, self.rho, self.eps, self.mu,
+                self.name)
+
     def _check_lipschitz(self, half_width=10.0):
         """Refuse an ``f`` or ``g`` that is not locally Lipschitz (Section II), judged from its
         derivatives on the box ``[-half_width, half_width]^n`` (:mod:`ssmc.smoothness`)."""
@@ -268,8 +286,7 @@ class UncertainSystem:
             require_smooth(expr, self.states, box, order=0, lipschitz=True,
                            refused=f"{name}: not locally Lipschitz, as the paper requires (Section II)",
                            undecided=f"{name}: could not decide whether it is locally Lipschitz",
-                           fix="use a Lipschitz expression (e.g. a saturation tanh(k s) instead of sign(s))",
-                           stacklevel=4)     # (this method, __post_init__, the dataclass's __init__, the caller)
+                           fix="use a Lipschitz expression (e.g. a saturation tanh(k s) instead of sign(s))")
 
     @property
     def n(self):

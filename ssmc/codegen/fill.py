@@ -15,7 +15,7 @@ from pathlib import Path
 import sympy as sp
 
 from ..errors import SSMCError
-from ..systems import t as t_symbol
+from ..symbolic import t as t_symbol
 from .snippets import template_snippets
 
 #: The template the generated module is written from, as it was when this module was imported

@@ -473,6 +473,8 @@ def test_every_smoothness_check_warns_when_it_cannot_decide(monkeypatch):
 
     monkeypatch.setattr(smoothness, "smoothness",
                         lambda expr, states, box, **kw: {"holds": "undecided", "kink_sets": ["Abs(x1 - 2)"]})
+    # the injection is not the package's code: nothing may be read from or kept in ssmc.memo
+    monkeypatch.setenv("SSMC_MEMO", "off")
     x1, x2 = sp.symbols("x1 x2", real=True)
     with pytest.warns(SSMCWarning) as caught:
         plant = UncertainSystem((x1, x2), f=[x2, 0], g=[[0], [1]])
