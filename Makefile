@@ -96,9 +96,15 @@ else
 endif
 
 # Writes $(NBVAL_STAMP) only if nbval passed (and no input changed while it ran).
+# nbval and test-portable start on an empty results cache (ssmc.memo, SSMC_MEMO_DIR): the
+# notebooks' outputs are computed in the run, shared between its notebooks, never read from an
+# earlier run.  (The compiled modules of ~/.cache/ssmc are verified code and are reused.)
+NBVAL_MEMO    := $(BUILD_DIR)/memo-nbval
+PORTABLE_MEMO := $(BUILD_DIR)/memo-portable
 nbval: $(ENV_READY)
 ifneq ($(strip $(NOTEBOOKS)),)
-	@$(VERIFY) run -- $(BIN)/python -m pytest $(NBVAL_FLAGS) $(NOTEBOOKS)
+	@rm -rf $(NBVAL_MEMO)
+	@SSMC_MEMO_DIR=$(abspath $(NBVAL_MEMO)) $(VERIFY) run -- $(BIN)/python -m pytest $(NBVAL_FLAGS) $(NOTEBOOKS)
 else
 	@echo "nbval: no book/*.ipynb yet -- skipping nbval"
 endif
@@ -110,7 +116,8 @@ endif
 test-portable: $(ENV_READY)
 	@$(FP_PROBE)
 ifneq ($(strip $(NOTEBOOKS)),)
-	env $(PORTABLE_ENV) SSMC_NBVAL_PORTABLE=1 $(BIN)/python -m pytest $(NBVAL_FLAGS) $(NOTEBOOKS)
+	@rm -rf $(PORTABLE_MEMO)
+	env $(PORTABLE_ENV) SSMC_NBVAL_PORTABLE=1 SSMC_MEMO_DIR=$(abspath $(PORTABLE_MEMO)) $(BIN)/python -m pytest $(NBVAL_FLAGS) $(NOTEBOOKS)
 else
 	@echo "test-portable: no book/*.ipynb yet -- skipping nbval"
 endif
@@ -126,7 +133,8 @@ unit-test-portable: $(ENV_READY)
 # unverified outputs (refuses at once if nbval already failed on exactly these files).
 book: $(ENV_READY)
 ifneq ($(strip $(NOTEBOOKS)),)
-	@$(VERIFY) ensure -- $(BIN)/python -m pytest $(NBVAL_FLAGS) $(NOTEBOOKS)
+	@rm -rf $(NBVAL_MEMO)
+	@SSMC_MEMO_DIR=$(abspath $(NBVAL_MEMO)) $(VERIFY) ensure -- $(BIN)/python -m pytest $(NBVAL_FLAGS) $(NOTEBOOKS)
 endif
 	$(BIN)/jupyter-book build . $(JB_FLAGS)
 

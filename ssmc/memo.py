@@ -4,8 +4,9 @@ Some results are the same in every process that computes them: :func:`ssmc.paper
 (60 rows, about half a minute of optimisation and simulation) has no input but the package's
 code, and a design's checks (:func:`ssmc.checks.check_design`, the design hypotheses of every
 run, ``c4``, the refusals of a barrier's construction, the smoothness of an expression with kinks)
-have no input but the design.  :func:`cached` stores such a result once, in :func:`ssmc.codegen.cache_dir` ``/memo``,
-under a key that is a hash of everything the result can depend on:
+have no input but the design.  :func:`cached` stores such a result once, in :func:`directory`
+(``$SSMC_MEMO_DIR``, else :func:`ssmc.codegen.cache_dir` ``/memo``), under a key that is a hash
+of everything the result can depend on:
 
 * the text of every ``.py`` file of the package (as it is when this module is imported);
 * the versions of Python, numpy, scipy, sympy and numba;
@@ -41,7 +42,7 @@ import sys
 import warnings
 from pathlib import Path
 
-__all__ = ["cached", "stored", "key", "canonical", "enabled", "fingerprint", "describe_machine"]
+__all__ = ["cached", "stored", "key", "canonical", "directory", "enabled", "fingerprint", "describe_machine"]
 
 _PACKAGE = Path(__file__).resolve().parent
 
@@ -346,11 +347,26 @@ def _write(path, full_key, value, caught=()):
             pass
 
 
-def _path(name, parts):
+def directory():
+    """Where the results are kept: ``$SSMC_MEMO_DIR`` when set (``make nbval`` and ``make
+    test-portable`` start each run on an empty one, so the notebooks' outputs are computed, not
+    read), else ``memo`` in :func:`ssmc.codegen.cache_dir`.
+
+    Returns
+    -------
+    pathlib.Path
+    """
+    own = os.environ.get("SSMC_MEMO_DIR", "").strip()
+    if own:
+        return Path(own)
     from .codegen import cache_dir
 
+    return Path(cache_dir()) / "memo"
+
+
+def _path(name, parts):
     full = _full_key(name, parts)
-    return Path(cache_dir()) / "memo" / f"{name}-{full[:24]}.json", full
+    return directory() / f"{name}-{full[:24]}.json", full
 
 
 #: The warning categories a stored computation's warnings are given again with (others are

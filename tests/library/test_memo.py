@@ -161,3 +161,12 @@ def test_design_hypotheses_of_an_example_equal_a_fresh_computation(name):
     fresh = hypotheses.design_hypotheses(getattr(examples, name)().manifold)
     assert hypotheses.design_hypotheses(examples.get(name).manifold) == fresh
     assert len(fresh) == 6 and all(isinstance(h.holds, bool) for h in fresh)
+
+
+def test_ssmc_memo_dir_moves_the_results_and_only_them(cache, tmp_path, monkeypatch):
+    own = tmp_path / "fresh-results"
+    monkeypatch.setenv("SSMC_MEMO_DIR", str(own))
+    compute, calls = _counting(2.5)
+    assert memo.cached("test.m", compute) == 2.5 and memo.cached("test.m", compute) == 2.5
+    assert len(calls) == 1 and memo.directory() == own
+    assert [p.name.split("-")[0] for p in own.iterdir()] == ["test.m"] and not (cache / "memo").exists()
