@@ -184,8 +184,12 @@ def execute(run_batch, scalars, rows, records=RECORDS):
     The one call of the driver, for the whole batch (:func:`ssmc.simulate_batch`) and for each
     chunk of it on a Dask worker (:func:`ssmc.batch_cluster.run_on_cluster`).  ``run_batch`` is
     the generated module's (:mod:`ssmc.loop_template`): if numba's cache of that module does not
-    load, it is dropped and the driver recompiled (:func:`ssmc.codegen.call_compiled`).
+    load, it is dropped and the driver recompiled (:func:`ssmc.codegen.call_compiled`).  The
+    driver deals the rows to numba's threads in turn (``numba.get_num_threads()``, passed in:
+    a cached function cannot read it); the arrays do not depend on the thread count.
     """
+    from numba import get_num_threads
+
     X0, PA, PB, PC, TF, DLO, DHI = (rows[name] for name in ROW_ARRAYS)
     dt, nsteps, dt_last, mode, q, gamma, eps, mu, dist_scale, bl, band_factor, stop_unsafe, conv_tol = scalars
     rec, nrec = record_spacing(nsteps, records)
@@ -194,7 +198,7 @@ def execute(run_batch, scalars, rows, records=RECORDS):
     XR = np.zeros((len(X0), nrec, X0.shape[1]))
     LR = np.zeros((len(X0), nrec))
     codegen.call_compiled(run_batch, X0, dt, nsteps, dt_last, mode, PA, PB, PC, TF, q, gamma, eps, mu, dist_scale, bl,
-                          band_factor, stop_unsafe, conv_tol, DLO, DHI, rec, STATS, XF, XR, LR)
+                          band_factor, stop_unsafe, conv_tol, DLO, DHI, rec, get_num_threads(), STATS, XF, XR, LR)
     return STATS, XF, XR, LR
 
 

@@ -407,32 +407,41 @@ def closed_loop(_t, x, mode, pa, pb, pc, tf, q, gamma, eps, mu, dist_scale, bl, 
 
 @jit_parallel
 def run_batch(X0, dt, nsteps, dt_last, mode, PA, PB, PC, TF, q, gamma, eps, mu, dist_scale, bl, band_factor,
-              stop_unsafe, conv_tol, DLO, DHI, rec_every, STATS, XF, XR, LR):
+              stop_unsafe, conv_tol, DLO, DHI, rec_every, threads, STATS, XF, XR, LR):
     """run() from every row of X0, in parallel over the cores (the driver of ssmc.batch).
 
     Row r runs with the transient PA[r], PB[r], PC[r], TF[r] and the divergence box DLO[r],
     DHI[r]; its statistics go to STATS[r], its final state to XF[r], and the states it records
-    (every rec_every-th step) and their path lengths to XR[r] and LR[r]."""
+    (every rec_every-th step) and their path lengths to XR[r] and LR[r].
+
+    The rows are dealt to the T = threads (numba's thread count) in turn, row r to thread
+    r mod T, not split into T blocks of consecutive rows (prange's static split): neighbouring
+    starts stop early at similar lengths, so blocks of them leave one thread idle while the
+    other finishes, and dealt rows do not.  Every row is independent, so the results do not
+    depend on T."""
     nrec = XR.shape[1]
-    for r in prange(X0.shape[0]):
-        X_rec = np.zeros((nrec, N))
-        U_rec = np.zeros((nrec, M))
-        UN_rec = np.zeros((nrec, M))
-        S_rec = np.zeros((nrec, M))
-        P_rec = np.zeros((nrec, M))
-        W_rec = np.zeros(nrec)
-        B_rec = np.zeros(nrec)
-        K_rec = np.zeros(nrec)
-        L_rec = np.zeros(nrec)
-        st = np.zeros(STATS.shape[1])
-        xf = run(X0[r], 0, dt, nsteps, dt_last, mode, PA[r], PB[r], PC[r], TF[r], q, gamma, eps, mu, dist_scale, bl,
-                 band_factor, rec_every, stop_unsafe, conv_tol, DLO[r], DHI[r], X_rec, U_rec, UN_rec, S_rec, P_rec,
-                 W_rec, B_rec, K_rec, L_rec, st)
-        for j in range(STATS.shape[1]):
-            STATS[r, j] = st[j]
-        for i in range(N):
-            XF[r, i] = xf[i]
-        for k in range(nrec):
-            LR[r, k] = L_rec[k]
+    rows = X0.shape[0]
+    T = max(1, min(threads, rows))
+    for t in prange(T):
+        for r in range(t, rows, T):
+            X_rec = np.zeros((nrec, N))
+            U_rec = np.zeros((nrec, M))
+            UN_rec = np.zeros((nrec, M))
+            S_rec = np.zeros((nrec, M))
+            P_rec = np.zeros((nrec, M))
+            W_rec = np.zeros(nrec)
+            B_rec = np.zeros(nrec)
+            K_rec = np.zeros(nrec)
+            L_rec = np.zeros(nrec)
+            st = np.zeros(STATS.shape[1])
+            xf = run(X0[r], 0, dt, nsteps, dt_last, mode, PA[r], PB[r], PC[r], TF[r], q, gamma, eps, mu, dist_scale, bl,
+                     band_factor, rec_every, stop_unsafe, conv_tol, DLO[r], DHI[r], X_rec, U_rec, UN_rec, S_rec, P_rec,
+                     W_rec, B_rec, K_rec, L_rec, st)
+            for j in range(STATS.shape[1]):
+                STATS[r, j] = st[j]
             for i in range(N):
-                XR[r, k, i] = X_rec[k, i]
+                XF[r, i] = xf[i]
+            for k in range(nrec):
+                LR[r, k] = L_rec[k]
+                for i in range(N):
+                    XR[r, k, i] = X_rec[k, i]

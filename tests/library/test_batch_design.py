@@ -80,6 +80,47 @@ def test_batch_is_deterministic(ex2):
         assert np.array_equal(getattr(a, f), getattr(b, f))
 
 
+def _result_arrays(res):
+    return {k: v for k, v in vars(res).items() if isinstance(v, np.ndarray)}
+
+
+def test_batch_does_not_depend_on_the_thread_count_and_early_stops_are_simulate_s(ex2):
+    # runs of unequal lengths (early stops on entering D and at ||x|| < 0.5), dealt to the threads in
+    # turn: on one thread every array of the result is the same bit for bit, and each row is the run
+    # simulate() makes with the same stops
+    import numba
+
+    pts, _ = batch.grid([(-1, 5), (-2.5, 2.5)], 7)
+    pts = pts[ex2.energy.cbf.unsafe.level_value(pts) > 0]
+    phis = batch.default_transients(ex2, pts)
+    ctrl = RobustController(next(p for p in phis if p is not None), q=ex2.q)
+    kw = dict(phis=phis, stop_on_unsafe=True, conv_tol=0.5)
+    many = _quiet(batch.simulate_batch, ex2.manifold, ctrl, pts, 2.0, **kw)
+    assert len(set(many.steps.tolist())) > 5 and np.any(many.entered_unsafe)
+    threads = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        one = _quiet(batch.simulate_batch, ex2.manifold, ctrl, pts, 2.0, **kw)
+    finally:
+        numba.set_num_threads(threads)
+    a, b = _result_arrays(many), _result_arrays(one)
+    assert a.keys() == b.keys()
+    for name in a:
+        assert np.array_equal(a[name], b[name], equal_nan=a[name].dtype.kind == "f"), name
+    planned = np.array([p is not None for p in phis])
+    steps = np.where(planned, many.steps, -1)
+    rows = {int(np.argmax(steps)), int(np.argmin(np.where(planned, many.steps, 10 ** 9))),
+            int(np.flatnonzero(many.entered_unsafe & planned)[0]), int(np.flatnonzero(planned)[len(pts) // 2])}
+    for i in rows:
+        tr = _quiet(simulate, ex2.manifold, RobustController(phis[i], q=ex2.q), pts[i], 2.0, stop_on_unsafe=True,
+                    conv_tol=0.5)
+        assert np.array_equal(many.final_x[i], tr.x[-1])
+        assert many.steps[i] == tr.summary.steps
+        assert many.final_norm[i] == tr.summary.final_norm
+        assert many.entered_unsafe[i] == tr.summary.entered_unsafe
+        assert batch.VERDICTS[many.verdict()[i]] == tr.summary.verdict
+
+
 @pytest.mark.parametrize("kw,fragment", [
     (dict(X0=np.zeros((2, 3))), "X0: expected shape"),
     (dict(X0=np.array([[2.0, 0.0]])), "X0: row 0"),
