@@ -14,9 +14,14 @@ and interleaved (best and median of ``--repeat`` calls each):
 * ``inlined_all_cores``: ``2 x cores`` copies of it in a ``numba.prange`` loop, as the batch
   spreads its runs: the aggregate rate the hardware allows for this arithmetic (the batch's
   ceiling);
+* ``inlined_path`` and ``inlined_path_all_cores``: the same two with the one piece of
+  bookkeeping every step of every run must do, the batch's included: the length of the Euler
+  path (``h ||x'||``, a square root per step), which bounds the distance to ``D`` between the
+  kept states (the search between steps of ``ssmc.simulate`` and ``ssmc.batch`` needs it); the
+  second ceiling of the batch (``benchmarks/batch.py`` reads its rate against both);
 
 and prints the ratios, and whether the hand-inlined loop ends at the package's final state bit
-for bit (it must: the same arithmetic in the same order).  The transcendental calls every step
+for bit (it must: the same arithmetic in the same order), path length included.  The transcendental calls every step
 (tanh, exp twice, sin, and cos/sin of phi while reaching; glibc's, which numba calls) are the
 same in both, so the ratio shows what the package's bookkeeping costs on top of the arithmetic.
 This is a measurement, not a test: nothing is asserted.
@@ -37,9 +42,11 @@ from numba import njit, prange
 
 
 @njit(cache=False, nogil=True, error_model="numpy")
-def inlined(x0, dt, nsteps, pa, pb, pc, tf, q, gamma, eps, mu, bl):
-    """Euler on Example 2's robust closed loop; only the state is kept (see the module doc)."""
+def inlined(x0, dt, nsteps, pa, pb, pc, tf, q, gamma, eps, mu, bl, path=False):
+    """Euler on Example 2's robust closed loop; only the state is kept (see the module doc), and
+    with ``path`` the length of the Euler path.  Returns ``[x0, x1, path length]`` (0 without)."""
     _x0, _x1 = x0[0], x0[1]
+    _path = 0.0
     _ci1 = math.exp(-4)
     for k in range(nsteps):
         _t = k * dt
@@ -95,27 +102,27 @@ def inlined(x0, dt, nsteps, pa, pb, pc, tf, q, gamma, eps, mu, bl):
         _den = _qs if _qs > bl else bl
         _u0 = _un0 - gain * _s0 / _den if _den > 0.0 else _un0
         _tmp0 = _u0 + _dl0 + 0.0 * _u0
-        _x0 = _x0 + dt * (_f0 + 0.0 * _tmp0)
-        _x1 = _x1 + dt * (_f1 + 1.0 * _tmp0)
-    return np.array([_x0, _x1])
+        _xd0 = _f0 + 0.0 * _tmp0
+        _xd1 = _f1 + 1.0 * _tmp0
+        _x0 = _x0 + dt * _xd0
+        _x1 = _x1 + dt * _xd1
+        if path:
+            _path += dt * math.sqrt(0.0 + _xd0 * _xd0 + _xd1 * _xd1)
+    return np.array([_x0, _x1, _path])
 
 
 @njit(cache=False, parallel=True)
-def inlined_parallel(x0, dt, nsteps, pa, pb, pc, tf, q, gamma, eps, mu, bl, runs):
+def inlined_parallel(x0, dt, nsteps, pa, pb, pc, tf, q, gamma, eps, mu, bl, runs, path=False):
     """``runs`` copies of :func:`inlined` spread over the cores (numba prange): the batch's ceiling."""
-    out = np.empty((runs, 2))
+    out = np.empty((runs, 3))
     for r in prange(runs):
-        out[r] = inlined(x0, dt, nsteps, pa, pb, pc, tf, q, gamma, eps, mu, bl)
+        out[r] = inlined(x0, dt, nsteps, pa, pb, pc, tf, q, gamma, eps, mu, bl, path)
     return out
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--json", action="store_true")
-    ap.add_argument("--repeat", type=int, default=15)
-    a = ap.parse_args(argv)
-    if a.repeat < 1:
-        ap.error(f"--repeat must be at least 1, got {a.repeat}")
+def loop_arguments():
+    """The generated module of Example 2, the arguments of its ``run()`` for the ceiling's run
+    (captured from ``simulate``), and those of :func:`inlined` (without ``path``)."""
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     import simulate as bench            # benchmarks/simulate.py: the timer that captures run()'s arguments
     from ssmc import codegen, examples
@@ -131,6 +138,36 @@ def main(argv=None):
     (x_0, _k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, scale, bl) = args[:16]
     if not (dt_last == dt and mode == 1 and scale == 1.0 and len(pa) == 1):
         raise SystemExit("ceiling.py: unexpected loop arguments; the hand-inlined loop is Example 2's robust loop")
+    return mod, args, (x_0, dt, nsteps, pa[0], pb[0], pc[0], tf, q, gamma, eps, mu, bl)
+
+
+def all_cores(inl, path, runs=None):
+    """One timed call of :func:`inlined_parallel` (``runs`` copies, default ``2 x cores``), with or
+    without the path length: its aggregate rate in Euler steps per second."""
+    runs = runs or 2 * (os.cpu_count() or 1)
+    t = time.perf_counter()
+    inlined_parallel(*inl, runs, path)
+    return runs * inl[2] / (time.perf_counter() - t)
+
+
+def compile_all_cores(inl):
+    """Compile :func:`inlined` and :func:`inlined_parallel` (both values of ``path``) on a short run."""
+    short = inl[:2] + (10,) + inl[3:]
+    for path in (False, True):
+        inlined(*short, path)
+        inlined_parallel(*short, 2, path)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--repeat", type=int, default=15)
+    a = ap.parse_args(argv)
+    if a.repeat < 1:
+        ap.error(f"--repeat must be at least 1, got {a.repeat}")
+    mod, args, inl = loop_arguments()
+    from ssmc import loop_codes
+    nsteps = inl[2]
 
     def fresh(rec_all):
         b = [v.copy() if isinstance(v, np.ndarray) else v for v in args]
@@ -139,35 +176,44 @@ def main(argv=None):
         return b
 
     ref = mod.run(*fresh(True))
-    xi = inlined(x_0, dt, nsteps, pa[0], pb[0], pc[0], tf, q, gamma, eps, mu, bl)
+    b = fresh(False)
+    mod.run(*b)
+    path_ref = b[31][loop_codes.STATS.index("path_since_record")]   # after the record of step 0 only: the whole path
+    xi = inlined(*inl, True)
     runs = 2 * (os.cpu_count() or 1)
-    inlined_parallel(x_0, dt, 10, pa[0], pb[0], pc[0], tf, q, gamma, eps, mu, bl, runs)     # compile
-    times = {"package": [], "package_norec": [], "inlined": [], "inlined_all_cores": []}
+    compile_all_cores(inl)
+    names = ("package", "package_norec", "inlined", "inlined_path", "inlined_all_cores", "inlined_path_all_cores")
+    times = {name: [] for name in names}
     for _ in range(a.repeat):
         for name in times:
             b = fresh(name == "package")
+            path = "path" in name
             t = time.perf_counter()
-            if name == "inlined":
-                inlined(x_0, dt, nsteps, pa[0], pb[0], pc[0], tf, q, gamma, eps, mu, bl)
-            elif name == "inlined_all_cores":
-                inlined_parallel(x_0, dt, nsteps, pa[0], pb[0], pc[0], tf, q, gamma, eps, mu, bl, runs)
+            if name.startswith("inlined") and name.endswith("all_cores"):
+                inlined_parallel(*inl, runs, path)
+            elif name.startswith("inlined"):
+                inlined(*inl, path)
             else:
                 mod.run(*b)
             times[name].append(time.perf_counter() - t)
-    per = {k: nsteps * (runs if k == "inlined_all_cores" else 1) for k in times}
+    per = {k: nsteps * (runs if k.endswith("all_cores") else 1) for k in times}
     rate = {k: {"best": per[k] / min(v), "median": per[k] / statistics.median(v)} for k, v in times.items()}
     out = {"steps": int(nsteps), "repeat": a.repeat, "cpus": os.cpu_count(), "load": os.getloadavg()[0],
-           "steps_per_s": rate, "same_final_state": bool(np.array_equal(ref, xi)),
+           "steps_per_s": rate, "same_final_state": bool(np.array_equal(ref, xi[:2])),
+           "same_path_length": bool(path_ref == xi[2]),
            "package_over_inlined_best": rate["package"]["best"] / rate["inlined"]["best"],
-           "norec_over_inlined_best": rate["package_norec"]["best"] / rate["inlined"]["best"]}
+           "norec_over_inlined_best": rate["package_norec"]["best"] / rate["inlined"]["best"],
+           "norec_over_inlined_path_best": rate["package_norec"]["best"] / rate["inlined_path"]["best"]}
     if a.json:
         print(json.dumps(out, indent=1))
         return 0
     print(f"Example 2, robust, {nsteps:,} Euler steps; {out['cpus']} CPUs, load {out['load']:.2f}; best / median of {a.repeat}")
     for k, v in rate.items():
-        print(f"  {k:14s} {v['best'] / 1e6:6.2f} / {v['median'] / 1e6:6.2f} M steps/s")
+        print(f"  {k:22s} {v['best'] / 1e6:6.2f} / {v['median'] / 1e6:6.2f} M steps/s")
     print(f"  package / inlined (best): {out['package_over_inlined_best']:.3f}; without recording "
-          f"{out['norec_over_inlined_best']:.3f}; same final state bit for bit: {out['same_final_state']}")
+          f"{out['norec_over_inlined_best']:.3f} (against the ceiling with the path length "
+          f"{out['norec_over_inlined_path_best']:.3f}); same final state bit for bit: {out['same_final_state']}, "
+          f"same path length: {out['same_path_length']}")
     return 0
 
 
