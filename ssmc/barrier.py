@@ -58,6 +58,14 @@ class UnsafeSet:
         The name in messages (default ``"D"``).
     """
 
+    #: Samples of ``d`` along each ray of :meth:`boundary_points` (the scan that brackets its
+    #: crossing of ``dD`` and checks that there is only one).
+    RAY_SAMPLES = 200
+
+    #: Bytes of ray points :meth:`boundary_points` holds at a time (its working memory is a
+    #: small multiple of this, whatever the number of rays and the dimension).
+    RAY_BYTES = 2 ** 23
+
     def __init__(self, states, level, region: Region, name="D"):
         self.states, sub = real_states(states)
         self.level = as_real(sp.sympify(level), sub)
@@ -154,22 +162,31 @@ class UnsafeSet:
         c = self.center
         U = _fibonacci_directions(n, count)
         rmax = (self._exit_radii(c, U) if self.region.is_box else np.full(len(U), 10.0)) * (1 - 1e-12)
-        k = 200
+        k = self.RAY_SAMPLES
         frac = np.linspace(0, 1, k)
-        R = rmax[:, None] * frac[None, :]                       # (count, k) radii
-        P = c[None, None, :] + R[..., None] * U[:, None, :]      # (count, k, n) points
-        vals = self.level_value(P)
-        vals = np.where(np.isfinite(vals), vals, 1.0)
-        neg = vals < 0
-        changes = np.diff(neg.astype(int), axis=1) != 0
-        nchange = changes.sum(axis=1)
-        if np.any(nchange > 1):
-            bad = int(np.flatnonzero(nchange > 1)[0])
-            raise SSMCError(f"{self.name}: not star-shaped about {c.tolist()}; ray {U[bad].tolist()} crosses dD {int(nchange[bad])} times")
-        first = np.argmax(changes, axis=1)
-        lo = R[np.arange(count), first]
-        hi = R[np.arange(count), first + 1]
-        reaches = nchange == 0                                   # D extends to dX along this ray
+        lo, hi = np.empty(count), np.empty(count)
+        reaches = np.empty(count, dtype=bool)                    # D extends to dX along this ray
+        # the scan of d along the rays, a bounded number of rays at a time (each ray on its own:
+        # the same numbers whatever the chunk)
+        step = max(1, self.RAY_BYTES // (8 * k * max(n, 1)))
+        for a in range(0, count, step):
+            b = min(count, a + step)
+            R = rmax[a:b, None] * frac[None, :]                  # (rays, k) radii
+            P = c[None, None, :] + R[..., None] * U[a:b, None, :]    # (rays, k, n) points
+            vals = self.level_value(P)
+            del P
+            vals = np.where(np.isfinite(vals), vals, 1.0)
+            changes = np.diff((vals < 0).astype(int), axis=1) != 0
+            del vals
+            nchange = changes.sum(axis=1)
+            if np.any(nchange > 1):
+                bad = a + int(np.flatnonzero(nchange > 1)[0])
+                raise SSMCError(f"{self.name}: not star-shaped about {c.tolist()}; ray {U[bad].tolist()} crosses dD "
+                                f"{int(nchange[bad - a])} times")
+            first = np.argmax(changes, axis=1)
+            lo[a:b] = R[np.arange(b - a), first]
+            hi[a:b] = R[np.arange(b - a), first + 1]
+            reaches[a:b] = nchange == 0
         for _ in range(60):                                      # vectorised bisection on d(c + r u)
             mid = 0.5 * (lo + hi)
             vm = self.level_value(c[None, :] + mid[:, None] * U)
