@@ -278,6 +278,14 @@ def _slsqp(unsafe, p, start):
     return y if ok else None
 
 
+#: Rows whose refined distance :func:`refine` keeps per unsafe set (then it starts afresh): a
+#: run's margin search measures the same states more than once (a state is a row of one level
+#: and an end of a segment of the next).
+MEMO_ROWS = 2 ** 17
+
+_METHODS = ("refined", "approximate", "sampled")
+
+
 def refine(unsafe, P):
     """The fields of :class:`BoundaryDistance` for each row of ``P``, as four arrays or lists.
 
@@ -293,8 +301,40 @@ def refine(unsafe, P):
     values, feet, methods, sampled
         The signed distances, the feet on ``dD``, the methods and the sampled distances (see
         :func:`boundary_distance`).
+
+    Notes
+    -----
+    Each row is refined on its own (its numbers do not depend on the other rows), so the
+    results of the last :data:`MEMO_ROWS` distinct rows are kept and looked up, byte for byte.
     """
     P = np.atleast_2d(np.asarray(P, dtype=float))
+    m, n = P.shape
+    memo = derived(unsafe).setdefault("refined", {})
+    slots = {}                      # row bytes -> the rows of P with them, for the rows not kept
+    got = [None] * m
+    for r in range(m):
+        key = P[r].tobytes()
+        got[r] = memo.get(key)
+        if got[r] is None:
+            slots.setdefault(key, []).append(r)
+    if slots:
+        first = [rows[0] for rows in slots.values()]
+        v, f, meth, smp = _refine(unsafe, P[first])
+        if len(memo) + len(first) > MEMO_ROWS:
+            memo.clear()
+        for q, key in enumerate(slots):
+            entry = (float(v[q]), f[q].copy(), _METHODS.index(meth[q]), float(smp[q]))
+            if len(first) <= MEMO_ROWS:
+                memo[key] = entry
+            for r in slots[key]:
+                got[r] = entry
+    values = np.array([e[0] for e in got])
+    feet = np.array([e[1] for e in got]).reshape(m, n)
+    return values, feet, [_METHODS[e[2]] for e in got], np.array([e[3] for e in got])
+
+
+def _refine(unsafe, P):
+    """:func:`refine` of the rows of ``P``, computed."""
     m, n = P.shape
     samples = boundary_samples(unsafe)
     k = min(STARTS, len(samples))
