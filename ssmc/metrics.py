@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from .distance import boundary_distance, boundary_samples, derived, refine, sample_tree
+from .errors import SSMCError
 
 #: Points refined together (the Newton batch holds ``STARTS`` times as many systems).
 BATCH = 128
@@ -75,10 +76,17 @@ def min_margin(unsafe, points):
     Notes
     -----
     Not only the row nearest the samples is refined: a row's exact signed distance lies within
-    :func:`sample_gap` of its sampled one (:func:`margin_bounds`), so every row whose lower
+    :func:`sample_gap` of its sampled one (:func:`margin_bounds`), so only the rows whose lower
     bound is not above the smallest upper bound, and then not above the smallest refined value
-    found so far, is refined, the most promising first (:data:`BATCH` rows at a time).  The rows are taken
-    :data:`CHUNK` at a time, so the working memory does not grow with the number of rows.
+    found so far, can hold the minimum.  They are refined :data:`BATCH` at a time: the most
+    promising (the smallest sampled distance) and the others spread evenly over the rows, in
+    order.  The exact signed distance is 1-Lipschitz, so a refined value ``v`` at ``p`` bounds
+    it below by ``v - ||q - p||`` at every other row ``q``: a row that this bound (from the
+    nearest refined rows of each batch) puts above the smallest value found is not refined.
+    Along a run the rows far from its closest approach are ruled out by a few refined rows
+    near them, so the refinements gather where the minimum can be (the search is sized by the
+    need, not by the rows within the sample gap).  The rows are taken :data:`CHUNK` at a time,
+    so the working memory does not grow with the number of rows.
     """
     pts = np.atleast_2d(np.asarray(points, dtype=float))
     best, i = np.inf, None          # the smallest refined value so far and its row
@@ -94,20 +102,103 @@ def min_margin(unsafe, points):
         # the exact margin is at most the upper bound at the smallest sampled value (the bounds
         # grow with it); only the rows whose lower bound is not above that are refined
         bound = min(best, float(margin_bounds(unsafe, sd[j:j + 1])[1][0]))
-        order = np.flatnonzero(sd <= bound + sample_gap(unsafe))
-        order = order[np.argsort(sd[order], kind="stable")]         # the most promising first
-        lb = margin_bounds(unsafe, sd[order])[0]
-        while len(order):
-            keep = lb <= bound
-            order, lb = order[keep], lb[keep]
-            batch, order, lb = order[:BATCH], order[BATCH:], lb[BATCH:]
-            for r, v in zip(batch, refine(unsafe, part[batch])[0]):
-                if v < best or (v == best and lo + int(r) < i):
-                    best, i = float(v), lo + int(r)
-            bound = min(bound, best)
+        _, best, i = _search(unsafe, part, sd, bound, lo, best, i)
     if i is None:                    # no row close enough to refine (the distance overflows)
         return s_best, s_i
     return boundary_distance(unsafe, pts[i]).value, i
+
+
+def lower_bounds(unsafe, points, sampled, target):
+    """Lower bounds of the exact signed distances to ``dD`` of the rows of ``points``, refined
+    where they are not above ``target``.
+
+    The search of :func:`min_margin` below ``target``: every row whose bound (from its sampled
+    distance, :func:`margin_bounds`, or from the refined values of the rows near it, the exact
+    signed distance being 1-Lipschitz) is not above ``target`` nor above the smallest exact
+    value found among the rows is refined, and its bound is then its exact value.
+
+    Parameters
+    ----------
+    unsafe : UnsafeSet
+        The unsafe set.
+    points : array_like
+        Shape (k, n).
+    sampled : array_like
+        Their sampled signed distances (:func:`signed_distances`), shape (k,).
+    target : float
+        Rows whose bound is above it are not refined (``-inf``: none is, and the bounds are
+        those of :func:`margin_bounds`).
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (k,): a lower bound of each row's exact signed distance; the exact value (as
+        :func:`ssmc.distance.boundary_distance` gives it, method ``"refined"``) at the rows
+        refined, and above ``min(target, smallest exact value of the rows)`` at the others
+        (or their sampled lower bound, where they were not refined to ``"refined"``).
+    """
+    pts = np.atleast_2d(np.asarray(points, dtype=float))
+    sd = np.asarray(sampled, dtype=float).reshape(-1)
+    if len(sd) != len(pts):
+        raise SSMCError(f"lower_bounds: {len(pts)} points but {len(sd)} sampled distances")
+    out = np.empty(len(pts))
+    best, i = np.inf, None
+    for lo in range(0, len(pts), CHUNK):
+        out[lo:lo + CHUNK], best, i = _search(unsafe, pts[lo:lo + CHUNK], sd[lo:lo + CHUNK], min(float(target), best),
+                                              lo, best, i)
+    return out
+
+
+def _search(unsafe, part, sd, bound, lo, best, i):
+    """Refine the rows of ``part`` (sampled distances ``sd``, numbered from ``lo``) whose lower
+    bound is not above ``bound`` nor above the smallest value found (see :func:`min_margin`).
+    Returns the lower bounds of all rows (the exact values where refined), and the smallest
+    value with its first row, starting from ``best``, ``i``."""
+    low_all = np.array(margin_bounds(unsafe, sd)[0], dtype=float)
+    bound = min(bound, best)
+    cand = np.flatnonzero(low_all <= bound)                      # in row order
+    low = low_all[cand]
+    while True:
+        keep = low <= bound
+        cand, low = cand[keep], low[keep]
+        if not len(cand):
+            break
+        # the most promising row and rows spread evenly over the others
+        take = np.unique(np.append(np.linspace(0, len(cand) - 1, min(BATCH - 1, len(cand))).round().astype(int),
+                                   np.argmin(sd[cand])))
+        batch = cand[take]
+        v, _, methods, _ = refine(unsafe, part[batch])
+        for r, val in zip(batch, v):
+            if val < best or (val == best and lo + int(r) < i):
+                best, i = float(val), lo + int(r)
+        bound = min(bound, best)
+        exact = np.array([m == "refined" for m in methods], dtype=bool)
+        low_all[batch[exact]] = v[exact]
+        rest = np.ones(len(cand), dtype=bool)
+        rest[take] = False
+        cand, low = cand[rest], low[rest]
+        low = np.maximum(low, _lipschitz_bounds(part[batch], v, methods, part[cand], bound))
+        low_all[cand] = low
+    return low_all, best, i
+
+
+def _lipschitz_bounds(anchors, values, methods, rows, bound):
+    """Lower bounds ``v - ||q - p||`` of the exact signed distances at ``rows`` from the refined
+    values ``v`` at ``anchors`` (its four nearest within reach of ``bound``; ``-inf`` where none)."""
+    ok = np.array([m == "refined" for m in methods], dtype=bool) & np.isfinite(values)
+    out = np.full(len(rows), -np.inf)
+    if not len(rows) or not ok.any():
+        return out
+    A, va = anchors[ok], np.asarray(values, dtype=float)[ok]
+    reach = float(va.max()) - bound          # an anchor farther than this bounds nothing above ``bound``
+    if not reach > 0:
+        return out
+    from scipy.spatial import cKDTree
+    k = min(4, len(A))
+    dist, J = cKDTree(A).query(rows, k=k, distance_upper_bound=reach)
+    dist, J = dist.reshape(len(rows), k), J.reshape(len(rows), k)
+    found = J < len(A)
+    return np.max(np.where(found, va[np.where(found, J, 0)] - dist, -np.inf), axis=1)
 
 
 def margin_bounds(unsafe, sampled):

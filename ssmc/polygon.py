@@ -61,8 +61,9 @@ class _Search:
         if not len(one):
             return
         a, b = xx[one], xx[one + 1]
-        # lower bounds from the sampled distances (Lipschitz and concavity, ssmc.metrics)
-        lower = metrics.margin_bounds(unsafe, ssd)[0]
+        # lower bounds of the rows (from their sampled distances, refined where they could be below
+        # the best), then of the segments (Lipschitz and concavity, ssmc.metrics)
+        lower = metrics.lower_bounds(unsafe, xx, ssd, best[0] if margin else -np.inf)
         low, _ = metrics.piece_bounds(a, b, lower[one], lower[one + 1])
         c_min = (low < best[0]) if margin else np.zeros(len(one), dtype=bool)
         c_in = (low <= 0) & (kk[one] < entry[1]) & (ssd[one] > 0) & (ssd[one + 1] > 0)
