@@ -110,7 +110,7 @@ def min_margin(unsafe, points):
 
 def lower_bounds(unsafe, points, sampled, target):
     """Lower bounds of the exact signed distances to ``dD`` of the rows of ``points``, refined
-    where they are not above ``target``.
+    where they could be below ``target`` and below the smallest distance of the rows.
 
     The search of :func:`min_margin` below ``target``: every row whose bound (from its sampled
     distance, :func:`margin_bounds`, or from the refined values of the rows near it, the exact
