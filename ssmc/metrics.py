@@ -19,6 +19,10 @@ from .errors import SSMCError
 #: Points refined together (the Newton batch holds ``STARTS`` times as many systems).
 BATCH = 128
 
+#: Rows :func:`min_margin` refines in its first round (then twice as many each round, up to
+#: :data:`BATCH`): a few refined rows spread over a stretch of a run rule out most of it.
+FIRST_BATCH = 16
+
 
 def signed_distances(unsafe, points):
     """Signed distance of each row of ``points`` to ``dD`` (sample-based, not refined), taken
@@ -78,9 +82,9 @@ def min_margin(unsafe, points):
     Not only the row nearest the samples is refined: a row's exact signed distance lies within
     :func:`sample_gap` of its sampled one (:func:`margin_bounds`), so only the rows whose lower
     bound is not above the smallest upper bound, and then not above the smallest refined value
-    found so far, can hold the minimum.  They are refined :data:`BATCH` at a time: the most
-    promising (the smallest sampled distance) and the others spread evenly over the rows, in
-    order.  The exact signed distance is 1-Lipschitz, so a refined value ``v`` at ``p`` bounds
+    found so far, can hold the minimum.  They are refined in rounds of :data:`FIRST_BATCH`,
+    then twice as many up to :data:`BATCH` rows: the most promising (the smallest sampled
+    distance) and the others spread evenly over the rows, in order.  The exact signed distance is 1-Lipschitz, so a refined value ``v`` at ``p`` bounds
     it below by ``v - ||q - p||`` at every other row ``q``: a row that this bound (from the
     nearest refined rows of each batch) puts above the smallest value found is not refined.
     Along a run the rows far from its closest approach are ruled out by a few refined rows
@@ -158,14 +162,16 @@ def _search(unsafe, part, sd, bound, lo, best, i):
     bound = min(bound, best)
     cand = np.flatnonzero(low_all <= bound)                      # in row order
     low = low_all[cand]
+    size = FIRST_BATCH
     while True:
         keep = low <= bound
         cand, low = cand[keep], low[keep]
         if not len(cand):
             break
-        # the most promising row and rows spread evenly over the others
-        take = np.unique(np.append(np.linspace(0, len(cand) - 1, min(BATCH - 1, len(cand))).round().astype(int),
+        # the most promising row and rows spread evenly over the others, more at every round
+        take = np.unique(np.append(np.linspace(0, len(cand) - 1, min(size - 1, len(cand))).round().astype(int),
                                    np.argmin(sd[cand])))
+        size = min(BATCH, 2 * size)
         batch = cand[take]
         v, _, methods, _ = refine(unsafe, part[batch])
         for r, val in zip(batch, v):
