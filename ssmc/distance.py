@@ -278,10 +278,10 @@ def _slsqp(unsafe, p, start):
     return y if ok else None
 
 
-#: Rows whose refined distance :func:`refine` keeps per unsafe set (then it starts afresh): a
-#: run's margin search measures the same states more than once (a state is a row of one level
-#: and an end of a segment of the next).
-MEMO_ROWS = 2 ** 17
+#: Rows whose refined distance :func:`refine` keeps per unsafe set (then it starts afresh;
+#: about 500 bytes a row, so at most about 32 MiB): a run's margin search measures the
+#: same states more than once (a state is a row of one level and an end of a segment of the next).
+MEMO_ROWS = 2 ** 16
 
 _METHODS = ("refined", "approximate", "sampled")
 
