@@ -4,8 +4,9 @@ Each case is a whole process on the current caches (run it once first to fill th
 one design, then one ``ssmc.simulate`` (a robust run of 5 s, with its ``dt/2`` re-run), whose time
 is mostly the margin's search of ``dD`` (the ray casting of :meth:`ssmc.barrier.UnsafeSet.boundary_points`,
 the refinements of :mod:`ssmc.distance` and the polygon search).  Measured per process: the build
-and the run (from inside), the peak resident set size after the build and at the end
-(``ru_maxrss``), and the margin, so that a change of speed can be checked to leave it unchanged.
+and the run (from inside; the run also as CPU time, which a loaded host disturbs less), the peak
+resident set size after the build and at the end (``ru_maxrss``), and the margin, so that a
+change of speed can be checked to leave it unchanged.
 
 Cases:
 
@@ -57,13 +58,13 @@ x0 = (4.5, 1.0, 0.5, 0.0, 0.3, 0.0)
 """
 
 _TAIL = """
-t1 = time.perf_counter()
+t1, c1 = time.perf_counter(), time.process_time()
 rss_build = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 phi = ssmc.TrigTransient.cosine(manifold.sigma_at(x0))
 run = ssmc.simulate(manifold, ssmc.RobustController(phi, q=0.5), x0, 5.0)
-t2 = time.perf_counter()
+t2, c2 = time.perf_counter(), time.process_time()
 k = 1 if sys.platform == "darwin" else 1024          # ru_maxrss: KiB on Linux, bytes on macOS
-print(json.dumps({"build_s": t1 - t0, "run_s": t2 - t1, "rss_build_MiB": rss_build * k / 2 ** 20,
+print(json.dumps({"build_s": t1 - t0, "run_s": t2 - t1, "run_cpu_s": c2 - c1, "rss_build_MiB": rss_build * k / 2 ** 20,
                   "rss_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * k / 2 ** 20,
                   "margin": repr(run.summary.min_barrier_margin), "verdict": run.summary.verdict}))
 """
@@ -88,6 +89,7 @@ def main(argv=None):
     for name in args.case or sorted(CASES):
         runs = [one(CASES[name]) for _ in range(max(1, args.repeat))]
         res[name] = {"runs": runs, "run_s_median": statistics.median(r["run_s"] for r in runs),
+                     "run_cpu_s_median": statistics.median(r["run_cpu_s"] for r in runs),
                      "rss_MiB_max": max(r["rss_MiB"] for r in runs), "margins": sorted({r["margin"] for r in runs})}
     res["load_after"] = os.getloadavg()
     if args.json:
@@ -96,7 +98,8 @@ def main(argv=None):
     print(f"load {res['load'][0]:.2f} before, {res['load_after'][0]:.2f} after")
     for name in args.case or sorted(CASES):
         r = res[name]
-        print(f"{name}: run {r['run_s_median']:.2f} s (median of {len(r['runs'])}), peak RSS {r['rss_MiB_max']:.0f} MiB "
+        print(f"{name}: run {r['run_s_median']:.2f} s wall, {r['run_cpu_s_median']:.2f} s CPU (medians of "
+              f"{len(r['runs'])}), peak RSS {r['rss_MiB_max']:.0f} MiB "
               f"(after the build {max(x['rss_build_MiB'] for x in r['runs']):.0f} MiB), margin {', '.join(r['margins'])}")
 
 
