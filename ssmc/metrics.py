@@ -140,6 +140,11 @@ def lower_bounds(unsafe, points, sampled, target):
         :func:`ssmc.distance.boundary_distance` gives it, method ``"refined"``) at the rows
         refined, and above ``min(target, smallest exact value of the rows)`` at the others
         (or their sampled lower bound, where they were not refined to ``"refined"``).
+
+    Raises
+    ------
+    SSMCError
+        When ``sampled`` does not have one value per row of ``points``.
     """
     pts = np.atleast_2d(np.asarray(points, dtype=float))
     sd = np.asarray(sampled, dtype=float).reshape(-1)
