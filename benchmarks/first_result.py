@@ -187,7 +187,7 @@ def measure(name, repeat, build=False):
         warm = [one(code, env) for _ in range(repeat)]
     ok = [w for w in warm if w["exit"] == 0]
     return {"cold": cold, "warm": warm,
-            "warm_wall_median_s": statistics.median(w["wall_s"] for w in ok) if ok else None,
+            "warm_wall_median_s": round(statistics.median(w["wall_s"] for w in ok), 2) if ok else None,
             "warm_peak_rss_max_MiB": max(w["peak_rss_MiB"] for w in ok) if ok else None}
 
 
