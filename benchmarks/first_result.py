@@ -1,4 +1,4 @@
-"""What a new user waits for: ``python benchmarks/first_result.py [--json] [--repeat K] [--case NAME ...]``.
+"""What a new user waits for: ``python benchmarks/first_result.py [--json] [--repeat K] [--case NAME ...] [--build-only]``.
 
 Each case is a whole process, ``python -c ...``, as a user's first program runs: the imports, the
 build of one design, one ``ssmc.check_design`` and one ``ssmc.simulate``.  Measured per process:
@@ -9,18 +9,23 @@ set size (``ru_maxrss``).
   yet), as on a user's first try;
 * **warm**: ``--repeat`` more processes on the same directories (median reported).
 
+With ``--build-only`` each process stops after the build (imports and design; no check, no run).
+
 Cases:
 
 * ``readme-2d``: the README's example (Example 2's system with the construction's own ``lambda``),
   a robust run of 15 s from ``(3.5, 1.5)``;
 * ``four-states``: the 4-state double integrator with two inputs round a box
   (``tests/library/test_verdicts.py::four_state_manifold``), a robust run of 5 s;
+* ``three-states``: a 3-state system with two inputs (a double integrator and a stable third
+  state) round a box-shaped obstacle, written as a user would, a robust run of 5 s;
+* ``six-states``: three double integrators (6 states, 3 inputs) round a box-shaped obstacle,
+  like ``four-states`` one dimension pair further, a robust run of 3 s;
 * ``numpy-2d``: the same 2-D closed loop as ``readme-2d``'s run, written by hand with numpy
   (Euler at ``dt = 1e-4``, the paper's ``u_nom + u_rob`` evaluated from lambdified
   expressions), for the ratio a user would compute.
 
-This is a measurement, not a test: nothing is asserted.  (The issue's 3-state and 6-state,
-3-input systems are not cases yet.)
+This is a measurement, not a test: nothing is asserted.
 """
 from __future__ import annotations
 
@@ -71,6 +76,49 @@ mark("run")
 result = run.summary.verdict
 """
 
+_THREE_STATES = """
+import sympy as sp
+import ssmc
+x = sp.symbols("x1:4", real=True)
+system = ssmc.UncertainSystem(x, f=[x[1], 0, -x[2]], g=[[0, 0], [1, 0], [0, 1]],
+                              delta=[sp.sin(ssmc.t) / 2, 0], rho=1)
+X = ssmc.Region.box(x, [(1, 4), (-1.5, 1.5), (-1.5, 1.5)])
+h = 1 / (1 - ((x[0] - 2.5) / 1.5) ** 2) + 1 / (1 - (x[1] / 1.5) ** 2) + 1 / (1 - (x[2] / 1.5) ** 2)
+cbf = ssmc.ControlBarrierFunction(x, sp.exp(-h) - sp.exp(-6), X, eps=sp.exp(-6), unsafe_level=h - 6)
+energy = ssmc.EnergyFunction(system, x[0]**2 + x[1]**2 + x[2]**2 + x[0]*x[1], cbf)
+manifold = ssmc.SafeManifold(energy, F="X")
+mark("build")
+table = ssmc.check_design(manifold)
+mark("check")
+x0 = (4.5, 1.0, 0.5)                      # outside X, so outside D
+phi = ssmc.TrigTransient.cosine(manifold.sigma_at(x0))
+run = ssmc.simulate(manifold, ssmc.RobustController(phi, q=0.5), x0, 5.0)
+mark("run")
+result = run.summary.verdict
+"""
+
+_SIX_STATES = """
+import sympy as sp
+import ssmc
+y = sp.symbols("y1:7", real=True)
+system = ssmc.UncertainSystem(y, f=[y[1], 0, y[3], 0, y[5], 0],
+                              g=[[0, 0, 0], [1, 0, 0], [0, 0, 0], [0, 1, 0], [0, 0, 0], [0, 0, 1]],
+                              delta=[sp.sin(ssmc.t) / 2, 0, 0], rho=1)
+X = ssmc.Region.box(y, [(1, 4)] + [(-1.5, 1.5)] * 5)
+h = sum(1 / (1 - ((yi - ci) / 1.5) ** 2) for yi, ci in zip(y, (2.5, 0, 0, 0, 0, 0)))
+cbf = ssmc.ControlBarrierFunction(y, sp.exp(-h) - sp.exp(-12), X, eps=sp.exp(-12), unsafe_level=h - 12)
+V = sum(yi ** 2 for yi in y) + y[0] * y[1] + y[2] * y[3] + y[4] * y[5]
+manifold = ssmc.SafeManifold(ssmc.EnergyFunction(system, V, cbf), F="X")
+mark("build")
+table = ssmc.check_design(manifold)
+mark("check")
+x0 = (4.5, 1.0, 0.5, 0.0, 0.0, 0.0)       # outside X, so outside D
+phi = ssmc.TrigTransient.cosine(manifold.sigma_at(x0))
+run = ssmc.simulate(manifold, ssmc.RobustController(phi, q=0.5), x0, 3.0)
+mark("run")
+result = run.summary.verdict
+"""
+
 # the README's closed loop by hand: the same expressions, lambdified, and an Euler loop in numpy
 _NUMPY_2D = """
 import numpy as np
@@ -107,7 +155,8 @@ print(json.dumps({"build_s": marks["build"] - t0, "check_s": marks["check"] - ma
                   "run_s": marks["run"] - marks["check"], "peak_rss_bytes": rss, "result": str(result)}))
 """
 
-CASES = {"readme-2d": _README_2D, "four-states": _FOUR_STATES, "numpy-2d": _NUMPY_2D}
+CASES = {"readme-2d": _README_2D, "three-states": _THREE_STATES, "four-states": _FOUR_STATES,
+         "six-states": _SIX_STATES, "numpy-2d": _NUMPY_2D}
 
 
 def one(code, env):
@@ -123,15 +172,22 @@ def one(code, env):
     return row
 
 
-def measure(name, repeat):
+def build_only(code):
+    """The case's code up to its build, then nothing more (the check and the run marked at once)."""
+    head = code.split('mark("build")')[0]
+    return head + 'mark("build")\nmark("check")\nmark("run")\nresult = "built"\n'
+
+
+def measure(name, repeat, build=False):
     with tempfile.TemporaryDirectory(prefix=f"ssmc-bench-{name}-") as tmp:
         env = dict(os.environ, SSMC_CACHE_DIR=os.path.join(tmp, "ssmc"), NUMBA_CACHE_DIR=os.path.join(tmp, "numba"),
                    MPLCONFIGDIR=os.path.join(tmp, "mpl"))
-        cold = one(CASES[name], env)
-        warm = [one(CASES[name], env) for _ in range(repeat)]
+        code = build_only(CASES[name]) if build else CASES[name]
+        cold = one(code, env)
+        warm = [one(code, env) for _ in range(repeat)]
     ok = [w for w in warm if w["exit"] == 0]
     return {"cold": cold, "warm": warm,
-            "warm_wall_median_s": statistics.median(w["wall_s"] for w in ok) if ok else None,
+            "warm_wall_median_s": round(statistics.median(w["wall_s"] for w in ok), 2) if ok else None,
             "warm_peak_rss_max_MiB": max(w["peak_rss_MiB"] for w in ok) if ok else None}
 
 
@@ -140,11 +196,13 @@ def main(argv=None):
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--repeat", type=int, default=5, help="warm processes per case (median reported)")
     ap.add_argument("--case", nargs="+", choices=sorted(CASES), default=list(CASES), help="the cases to run")
+    ap.add_argument("--build-only", action="store_true", help="stop each process after the build")
     args = ap.parse_args(argv)
     if args.repeat < 1:
         ap.error(f"--repeat: needs K >= 1, got {args.repeat}")
     out = {"cpus": os.cpu_count(), "load_1min": round(os.getloadavg()[0], 2), "python": sys.version.split()[0],
-           "cases": {name: measure(name, args.repeat) for name in args.case}}
+           "build_only": args.build_only,
+           "cases": {name: measure(name, args.repeat, args.build_only) for name in args.case}}
     if args.json:
         print(json.dumps(out, indent=1))
         return 0
