@@ -36,6 +36,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import numbers
 import os
 import platform
 import sys
@@ -214,6 +215,8 @@ def _canonical(o):
         return f"{type(o).__name__}:{o!r}"
     if isinstance(o, (int, float)):
         return repr(o)
+    if isinstance(o, numbers.Number) and not isinstance(o, sp.Basic):   # Fraction, Decimal, complex
+        return f"{type(o).__module__}.{type(o).__qualname__}:{o!r}"
     if isinstance(o, (sp.Basic, sp.MatrixBase)):
         return sp.srepr(o)
     if isinstance(o, np.ndarray):

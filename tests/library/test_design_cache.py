@@ -125,5 +125,8 @@ def test_canonical_texts_are_exact_and_refuse_what_they_cannot_describe():
     assert memo.canonical(design()) != memo.canonical(design(rho=2))
     assert memo.canonical(sp.Float(0.1)) != memo.canonical(sp.Rational(1, 10))
     assert memo.canonical(np.array([0.1])) != memo.canonical(np.array([0.1], dtype=np.float32))
+    from fractions import Fraction
+
+    assert memo.canonical(Fraction(1, 10)) != memo.canonical(0.1) and memo.canonical(1) != memo.canonical(1.0)
     with pytest.raises(TypeError, match="no canonical text for a object"):
         memo.canonical(object())
