@@ -23,7 +23,8 @@ Cases:
   like ``four-states`` one dimension pair further, a robust run of 3 s;
 * ``numpy-2d``: the same 2-D closed loop as ``readme-2d``'s run, written by hand with numpy
   (Euler at ``dt = 1e-4``, the paper's ``u_nom + u_rob`` evaluated from lambdified
-  expressions), for the ratio a user would compute.
+  expressions), for the ratio a user would compute (``warm_ratio_to_hand_loop``: each case's warm
+  median over this one's, measured in the same run).
 
 This is a measurement, not a test: nothing is asserted.
 """
@@ -203,6 +204,11 @@ def main(argv=None):
     out = {"cpus": os.cpu_count(), "load_1min": round(os.getloadavg()[0], 2), "python": sys.version.split()[0],
            "build_only": args.build_only,
            "cases": {name: measure(name, args.repeat, args.build_only) for name in args.case}}
+    # each case's warm median over the hand-written numpy loop's, measured in the same run
+    hand = out["cases"].get("numpy-2d", {}).get("warm_wall_median_s")
+    out["warm_ratio_to_hand_loop"] = {name: round(m["warm_wall_median_s"] / hand, 2)
+                                      for name, m in out["cases"].items()
+                                      if hand and m["warm_wall_median_s"] and name != "numpy-2d"}
     if args.json:
         print(json.dumps(out, indent=1))
         return 0
@@ -216,6 +222,8 @@ def main(argv=None):
             print(f"{name:>12} {label:>5} {r['wall_s']:>7.1f} {r['build_s']:>8.1f} {r['check_s']:>8.1f} "
                   f"{r['run_s']:>6.1f} {r['peak_rss_MiB']:>13}  {r['result']}")
         print(f"{name:>12} warm median {m['warm_wall_median_s']} s, peak RSS {m['warm_peak_rss_max_MiB']} MiB")
+    for name, ratio in out["warm_ratio_to_hand_loop"].items():
+        print(f"{name:>12} warm median / the hand-written numpy loop's: {ratio}")
     return 0
 
 
