@@ -334,7 +334,8 @@ class ControlBarrierFunction:
         # barrier and code, then read from disk (ssmc.memo), refusals included
         from . import memo
 
-        outcome = memo.cached("barrier.construction", self._construction_outcome, memo.canonical(self))
+        outcome = memo.cached("barrier.construction", self._construction_outcome, memo.canonical(self),
+                              f"point budget {sampling.POINT_BUDGET}")      # its samples follow the budget
         if outcome["refused"] is not None:
             raise SSMCError(outcome["refused"])
         self.join = outcome["join"]

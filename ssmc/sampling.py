@@ -177,11 +177,15 @@ def face_grid(bounds, i, side, k, *, interior=False):
         Shape (k**(n-1), n).
     """
     b = np.asarray(bounds, dtype=float)
-    n = len(b)
-    others = [j for j in range(n) if j != i]
-    P = np.zeros((k ** len(others), n))
-    if others:
-        P[:, others] = grid(b[others], k, interior=interior)[0]
+    others = [j for j in range(len(b)) if j != i]
+    return _on_face(b, i, side, grid(b[others], k, interior=interior)[0] if others else np.zeros((1, 0)))
+
+
+def _on_face(b, i, side, Q):
+    """The rows ``Q`` of the axes other than ``i`` as rows of the full dimension, with coordinate
+    ``i`` set to the face's, ``b[i, side]``."""
+    P = np.empty((len(Q), len(b)))
+    P[:, [j for j in range(len(b)) if j != i]] = Q
     P[:, i] = b[i, side]
     return P
 
@@ -224,11 +228,8 @@ def face_points(bounds, i, side, k, budget=None):
         P = face_grid(b, i, side, k, interior=True)
         return P, {"kind": "grid", "points": int(len(P)), "side": int(k)}
     others = [j for j in range(n) if j != i]
-    P, _ = points(b[others], k, budget, interior=True)          # k**(n-1) > budget: Sobol points
-    out = np.empty((len(P), n))
-    out[:, others] = P
-    out[:, i] = b[i, side]
-    return out, {"kind": "sobol", "points": int(len(out)), "side": None}
+    P = _on_face(b, i, side, points(b[others], k, budget, interior=True)[0])   # k**(n-1) > budget: Sobol points
+    return P, {"kind": "sobol", "points": int(len(P)), "side": None}
 
 
 def points(bounds, k, budget=None, *, interior=False):

@@ -96,6 +96,18 @@ def test_a_damaged_or_misplaced_entry_is_named_and_recomputed(cache, fresh, capf
     assert memo.stored("checks.design", memo.canonical(design()), "budget 2000000", "horizon None") == fresh[0]
 
 
+def test_a_barrier_checked_with_another_point_budget_gets_its_own_entry(cache):
+    from ssmc import sampling
+
+    design()
+    old = sampling.set_point_budget(10 ** 5)
+    try:
+        design()
+    finally:
+        sampling.set_point_budget(old)
+    assert len(entries(cache, "barrier.construction")) == 2
+
+
 def test_a_refused_barrier_is_refused_again_with_the_same_message(cache):
     X = ssmc.Region.box((x1, x2), [(1, 3), (-1, 1)])
     h = 1 / (1 - (x1 - 2.5) ** 2) + 1 / (1 - x2 ** 2)          # D reaches the face x1 = 3 of X
