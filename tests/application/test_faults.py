@@ -436,8 +436,11 @@ def test_a_signal_during_a_write_ends_in_one_line_and_leaves_no_cut_file(tmp_pat
 @pytest.mark.slow
 def test_ctrl_c_during_a_run_is_one_line_and_status_130():
     # a whole process, its whole group signalled, as a terminal's Ctrl-C does
+    # SIGINT at its default, as in a terminal: a suite started in the background (`make test &`)
+    # passes SIGINT on ignored, and the command rightly keeps an inherited ignore (as for nohup)
     p = subprocess.Popen([sys.executable, "-m", "ssmc", "simulate", "example2", "--x0", "3.5", "1.5", "--horizon", "3000"],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         first = p.stderr.readline()          # the P.2 warning, printed before the loop starts
         assert first.startswith("warning: "), first
