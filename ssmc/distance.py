@@ -9,6 +9,8 @@ runs built on it are :mod:`ssmc.metrics`.
 """
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import weakref
 from typing import NamedTuple
 
@@ -278,10 +280,45 @@ def _slsqp(unsafe, p, start):
     return y if ok else None
 
 
-#: Rows whose refined distance :func:`refine` keeps per unsafe set (then it starts afresh;
-#: about 500 bytes a row, so at most about 32 MiB): a run's margin search measures the
-#: same states more than once (a state is a row of one level and an end of a segment of the next).
+#: At most this many rows whose refined distance :func:`refine` keeps within one
+#: :func:`remembering` scope (then it starts afresh): a run's margin search measures the same
+#: states more than once (a state is a row of one level and an end of a segment of the next).
 MEMO_ROWS = 2 ** 16
+
+def memo_row_bytes(n):
+    """An upper bound of the bytes :func:`refine` keeps per remembered row in ``n`` dimensions
+    (measured with ``tracemalloc`` for n = 2: about 335; the key and the foot grow with n)."""
+    return 400 + 16 * n
+
+
+_MEMO = contextvars.ContextVar("ssmc_refine_memo", default=None)
+
+
+@contextlib.contextmanager
+def remembering(unsafe, max_bytes):
+    """A scope in which :func:`refine` remembers the rows it refined for ``unsafe``, within
+    ``max_bytes`` (at most :data:`MEMO_ROWS` rows); what it kept is released on leaving it.
+
+    Parameters
+    ----------
+    unsafe : UnsafeSet
+        The unsafe set whose rows are remembered (others are not).
+    max_bytes : int
+        The memory the kept rows may take (:func:`memo_row_bytes` each); below one row's, no row
+        is kept.
+
+    Notes
+    -----
+    The scope belongs to the thread (and the context) that entered it.  Each row is refined on
+    its own, so a kept row gives the same numbers, byte for byte, as refining it again.
+    """
+    rows = min(MEMO_ROWS, max(0, int(max_bytes)) // memo_row_bytes(len(unsafe.states)))
+    token = _MEMO.set((unsafe, rows, {}))
+    try:
+        yield
+    finally:
+        _MEMO.reset(token)
+
 
 _METHODS = ("refined", "approximate", "sampled")
 
@@ -304,12 +341,17 @@ def refine(unsafe, P):
 
     Notes
     -----
-    Each row is refined on its own (its numbers do not depend on the other rows), so the
-    results of the last :data:`MEMO_ROWS` distinct rows are kept and looked up, byte for byte.
+    Each row is refined on its own (its numbers do not depend on the other rows), so within a
+    :func:`remembering` scope for ``unsafe`` the distinct rows refined are kept and looked up,
+    byte for byte; outside one, nothing is kept.
     """
     P = np.atleast_2d(np.asarray(P, dtype=float))
     m, n = P.shape
-    memo = derived(unsafe).setdefault("refined", {})
+    scope = _MEMO.get()
+    if scope is not None and scope[0] is unsafe:
+        _, capacity, memo = scope
+    else:
+        capacity, memo = 0, {}
     slots = {}                      # row bytes -> the rows of P with them, for the rows not kept
     got = [None] * m
     for r in range(m):
@@ -320,11 +362,11 @@ def refine(unsafe, P):
     if slots:
         first = [rows[0] for rows in slots.values()]
         v, f, meth, smp = _refine(unsafe, P[first])
-        if len(memo) + len(first) > MEMO_ROWS:
+        if len(memo) + len(first) > capacity:
             memo.clear()
         for q, key in enumerate(slots):
             entry = (float(v[q]), f[q].copy(), _METHODS.index(meth[q]), float(smp[q]))
-            if len(first) <= MEMO_ROWS:
+            if len(first) <= capacity:
                 memo[key] = entry
             for r in slots[key]:
                 got[r] = entry

@@ -116,6 +116,13 @@ def plan_records(nsteps, record_every, n, m, max_memory=DEFAULT_MAX_MEMORY):
     return k, rows, note
 
 
+def spare_bytes(rows, n, m, max_memory):
+    """What a run recording ``rows`` steps leaves of ``max_memory`` once its records, the
+    margin search and the summary are counted as in :func:`plan_records` (never negative): the
+    room of the margin search's remembered distances (:func:`ssmc.distance.remembering`)."""
+    return max(0, int(max_memory) - rows * (record_bytes(n, m) + SEARCH_BYTES) - summary_bytes(n, m, rows))
+
+
 def record_arrays(rows, n, m):
     """The loop's record arrays for ``rows`` recorded steps, in the order ``run`` takes them: the
     state (n), ``u``, ``u_nom``, ``sigma``, ``phi`` (m each), ``W0``, ``B``, the gain and the path

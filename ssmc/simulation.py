@@ -18,13 +18,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import codegen, digits, loop_codes, verdict
+from . import codegen, digits, distance, loop_codes, verdict
 from .control import loop_args
 from .errors import check_count, check_finite_vector, check_number, SSMCError, SSMCWarning
 from .hypotheses import failed_hypotheses
 from .manifold import SafeManifold
 from .polygon import margin_every_step, margin_from_records, polygon_end
-from .records import DEFAULT_MAX_MEMORY, check_max_memory, kept_records, plan_records, record_arrays, repeat_steps
+from .records import (DEFAULT_MAX_MEMORY, check_max_memory, kept_records, plan_records, record_arrays, repeat_steps,
+                      spare_bytes)
 from .steps import euler_stability, fractional_step_time, step_time, validate_step
 from .trajectory import BOUND_TOL, STATUS_NAMES, Summary, Trajectory, bound_report, g0_along, verdict_reason
 
@@ -266,6 +267,14 @@ def _margin(run, st, x_end, X, Lp):
     # step in D entered it; its first time in D is that step's)
     first_in = 0 if st["entered"] else steps + 1
     k_end, xe, tail = polygon_end(code, steps, x_end, st["path_since_record"], X, record_every)
+    # the states the search refines more than once are remembered in what the budget leaves
+    with distance.remembering(unsafe, spare_bytes(run.nrec, run.n, run.m, run.max_memory)):
+        return _search(run, unsafe, X, Lp, k_end, xe, tail, first_in)
+
+
+def _search(run, unsafe, X, Lp, k_end, xe, tail, first_in):
+    """:func:`_margin` once the polygon's end is known."""
+    record_every = run.record_every
     if record_every == 1:
         # every step recorded (a run that failed: up to its last finite state): the stretches are
         # looked up in the records instead of repeated

@@ -70,6 +70,41 @@ def test_a_row_is_refined_as_it_would_be_alone(make):
 
 
 @pytest.mark.parametrize("make", [_square, _cube])
+def test_remembered_rows_are_the_rows_refined_again_and_go_with_their_scope(make):
+    import tracemalloc
+
+    D = make()
+    n = len(D.states)
+    P = _path(n, 300)
+    v, f, m, s = distance.refine(D, P)                          # outside a scope: nothing kept
+    same = []
+
+    def measured(room):
+        """Refine P twice in a scope of ``room`` bytes: the memory kept in it and after it."""
+        base = tracemalloc.get_traced_memory()[0]
+        with distance.remembering(D, room):
+            for _ in range(2):                                  # the second time looked up
+                got = distance.refine(D, P)
+                same.append(np.array_equal(got[0], v) and np.array_equal(got[1], f) and got[2] == m
+                            and np.array_equal(got[3], s))
+                del got
+            inside = tracemalloc.get_traced_memory()[0] - base
+        return inside, tracemalloc.get_traced_memory()[0] - base
+
+    tracemalloc.start()
+    try:
+        kept, left = measured(10 ** 7)
+        small, _ = measured(10 * distance.memo_row_bytes(n))    # room for ten rows
+    finally:
+        tracemalloc.stop()
+    assert same == [True] * 4
+    # each kept row within its stated size; nothing kept once the scope ends; a small room keeps
+    # at most what fits
+    assert 150 * distance.memo_row_bytes(n) < kept <= 300 * distance.memo_row_bytes(n)
+    assert left < 5000 and small < 10 * distance.memo_row_bytes(n) + 5000
+
+
+@pytest.mark.parametrize("make", [_square, _cube])
 def test_min_margin_is_the_minimum_of_every_rows_exact_distance(make):
     D = make()
     P = _path(len(D.states))
