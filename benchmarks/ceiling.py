@@ -172,13 +172,13 @@ def main(argv=None):
     def fresh(rec_all):
         b = [v.copy() if isinstance(v, np.ndarray) else v for v in args]
         if not rec_all:
-            b[17] = nsteps + 1                        # rec_every: only step 0 recorded (the batch's way)
+            b[18] = nsteps + 1                        # rec_every: only step 0 recorded (the batch's way)
         return b
 
     ref = mod.run(*fresh(True))
     b = fresh(False)
     mod.run(*b)
-    path_ref = b[31][loop_codes.STATS.index("path_since_record")]   # after the record of step 0 only: the whole path
+    path_ref = b[32][loop_codes.STATS.index("path_since_record")]   # after the record of step 0 only: the whole path
     xi = inlined(*inl, True)
     runs = 2 * (os.cpu_count() or 1)
     compile_all_cores(inl)

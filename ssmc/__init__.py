@@ -40,6 +40,8 @@ _API = {
     "NominalController": "control",
     "RobustController": "control",
     "UnitSMC": "control",
+    # the mainstream beside them: CBF-QP, robust-CBF and ISSf safety filters
+    "SafetyFilter": "filters",
     # the checks of a design
     "check_design": "checks",
     "connectivity": "manifold_checks",

@@ -165,7 +165,10 @@ def assemble(job, STATS, XF, XR, LR):
     first = np.where(st["entered"] > 0, at(st["first_unsafe_step"]), np.nan)
     for r in np.flatnonzero(between):
         first[r] = fractional_step_time(float(crossing[r]), dt, nsteps, dt_last)
-    reach = np.where((mode != loop_codes.MODE_NOMINAL) & (last_out < steps), at(last_out + 1), np.nan)
+    # a reaching time for the laws with the unit term (the robust law, SMC, a filter's tier B)
+    unit = mode in (loop_codes.MODE_ROBUST, loop_codes.MODE_SMC) or (
+        mode >= loop_codes.MODE_CBF_QP and job.filter_params[loop_codes.FP_ROBUST_TERM] != 0.0)
+    reach = np.where(unit & (last_out < steps), at(last_out + 1), np.nan)
     return BatchResult(x0=X0.copy(), entered_unsafe=entered, first_unsafe_time=first, entered_between_steps=between,
                        min_level=np.where(between, -np.inf, st["min_level"]), final_norm=st["final_norm"], final_x=XF,
                        steps=steps, status=st["status"].astype(int), reach_time=reach, dt=dt, horizon=job.horizon,

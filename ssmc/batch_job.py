@@ -137,6 +137,11 @@ class BatchJob:
     def mode(self):
         return self.scalars[3]
 
+    @property
+    def filter_params(self):
+        """The safety filters' parameters of the loop (zeros for the paper's laws)."""
+        return self.scalars[10]
+
 
 def prepare(manifold: SafeManifold, controller, X0, horizon, dt=1e-4, *, phis=None, disturbance=True,
             stop_on_unsafe=True, conv_tol=None, band_factor=4.0, disturbance_scale=1.0):
@@ -169,7 +174,7 @@ def prepare(manifold: SafeManifold, controller, X0, horizon, dt=1e-4, *, phis=No
     sysm = manifold.system
     scale = check_number("disturbance_scale", disturbance_scale, nonnegative=True) if disturbance else 0.0
     scalars = (dt, nsteps, dt_last, args.mode, args.q, args.gamma, digits.parameter(sysm.eps), digits.parameter(sysm.mu), scale, args.boundary_layer,
-               float(band_factor), bool(stop_on_unsafe), conv_tol)
+               np.asarray(args.filter_params, dtype=float), float(band_factor), bool(stop_on_unsafe), conv_tol)
     rows = dict(X0=np.ascontiguousarray(X0.copy()), PA=PA, PB=PB, PC=PC, TF=TF, DLO=DLO, DHI=DHI)
     return BatchJob(manifold=manifold, rows=rows, scalars=scalars, horizon=float(horizon), conv_tol=conv_tol,
                     radius=radius, records=records_for(k, n))
@@ -191,14 +196,14 @@ def execute(run_batch, scalars, rows, records=RECORDS):
     from numba import get_num_threads
 
     X0, PA, PB, PC, TF, DLO, DHI = (rows[name] for name in ROW_ARRAYS)
-    dt, nsteps, dt_last, mode, q, gamma, eps, mu, dist_scale, bl, band_factor, stop_unsafe, conv_tol = scalars
+    dt, nsteps, dt_last, mode, q, gamma, eps, mu, dist_scale, bl, fp, band_factor, stop_unsafe, conv_tol = scalars
     rec, nrec = record_spacing(nsteps, records)
     STATS = np.zeros((len(X0), len(loop_codes.STATS)))
     XF = np.zeros((len(X0), X0.shape[1]))
     XR = np.zeros((len(X0), nrec, X0.shape[1]))
     LR = np.zeros((len(X0), nrec))
     codegen.call_compiled(run_batch, X0, dt, nsteps, dt_last, mode, PA, PB, PC, TF, q, gamma, eps, mu, dist_scale, bl,
-                          band_factor, stop_unsafe, conv_tol, DLO, DHI, rec, get_num_threads(), STATS, XF, XR, LR)
+                          fp, band_factor, stop_unsafe, conv_tol, DLO, DHI, rec, get_num_threads(), STATS, XF, XR, LR)
     return STATS, XF, XR, LR
 
 
@@ -219,7 +224,7 @@ def between_steps(job, STATS, XF, XR, LR):
     unsafe = manifold.energy.cbf.unsafe
     mod = codegen.load(manifold, "numba")
     n, m = manifold.system.n, manifold.system.m
-    dt, nsteps, dt_last, mode, q, gamma, eps, mu, dist_scale, bl, band_factor, stop_unsafe, conv_tol = job.scalars
+    dt, nsteps, dt_last, mode, q, gamma, eps, mu, dist_scale, bl, fp, band_factor, stop_unsafe, conv_tol = job.scalars
     rec, _ = record_spacing(nsteps, job.records)
     st_index = {name: i for i, name in enumerate(loop_codes.STATS)}
     out = np.full(len(STATS), np.nan)
@@ -247,7 +252,7 @@ def between_steps(job, STATS, XF, XR, LR):
         keep = int(keep_all[r])
         X, L = XR[r, :keep], LR[r, :keep]
         loop = (mode, job.rows["PA"][r], job.rows["PB"][r], job.rows["PC"][r], job.rows["TF"][r], q, gamma, eps, mu,
-                dist_scale, bl, band_factor)
+                dist_scale, bl, fp, band_factor)
         lo, hi = job.rows["DLO"][r], job.rows["DHI"][r]
 
         def segment(k_start, x_start, count, rr, loop=loop, lo=lo, hi=hi):

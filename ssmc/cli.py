@@ -12,7 +12,7 @@ import re
 import sys
 import warnings
 
-from .cli_common import dumps, parse_bytes
+from .cli_common import add_filter_options, dumps, filter_kwargs, parse_bytes
 from .errors import SSMCError
 
 
@@ -134,7 +134,17 @@ def _print_summary(args, s, ctrl, x0, horizon):
         if b["excess"] > BOUND_TOL:
             print(f"  bound {name} exceeded by up to {_fmt(b['excess'])} at t = {_fmt(b['t'])} s")
     hyp = s.hypotheses
-    if hyp:
+    if s.safety_filter is not None:
+        f = s.safety_filter
+        print(f"  filter: active at {f['active_steps']} steps; parameters {dumps(f['parameters'])}")
+        print("  the paper's hypotheses: not applicable (a safety filter, not safe SMC); the filter's assumptions:")
+        for h in hyp[1:]:
+            print(f"    {h['name']}: {'holds' if h['holds'] is True else h['holds'] if h['holds'] else 'FAILS'}"
+                  f" -- {h['evidence']}")
+        from .filters import guarantee
+
+        print(f"  what it guarantees: {guarantee(f['name'].split('+')[0])}")
+    elif hyp:
         print("  hypotheses of the paper that fail for this design and start:")
         for h in hyp:
             print(f"    {h['name']}: {h['statement']} -- {h['evidence']}")
@@ -150,8 +160,9 @@ def cmd_simulate(args):
     ex = examples.get(args.example)
     given = _simulate_checks(args, ex)
     x0 = tuple(args.x0)
+    fkw = filter_kwargs(args)
     phi = _simulate_transient(args, ex, x0, given)
-    ctrl = ex.controller(args.controller, phi)
+    ctrl = ex.controller(args.controller, phi, **fkw)
     horizon = ex.horizon if args.horizon is None else args.horizon
     max_memory = parse_bytes(args.max_memory)
     # the command line prints the summary, not the time series: it records only what the summary
@@ -197,7 +208,8 @@ def build_parser():
     s = sub.add_parser("simulate", help="one closed-loop run and its safety summary")
     s.add_argument("example", help="example2 or example3")
     s.add_argument("--x0", type=float, nargs="+", required=True, metavar="X", help="initial state")
-    s.add_argument("--controller", default="robust", help="nominal, robust or smc")
+    s.add_argument("--controller", default="robust",
+                   help="nominal, robust or smc (the paper's laws), or a safety filter: cbf-qp, robust-cbf, issf, tissf")
     s.add_argument("--alpha", type=float, help="phi = alpha + alpha cos t + beta sin t (example2)")
     s.add_argument("--beta", type=float)
     s.add_argument("--tf", type=float, help="end of the reaching phase (default: the exact first zero of phi)")
@@ -209,6 +221,7 @@ def build_parser():
     s.add_argument("--max-memory", default="2GiB", metavar="SIZE",
                    help="memory budget of the time series (default 2GiB); a longer run records every k-th step")
     s.add_argument("--json", action="store_true")
+    add_filter_options(s)
     s.set_defaults(func=cmd_simulate)
     f = sub.add_parser("figures", help="write fig1..fig7 from the book's code")
     f.add_argument("--out", required=True, help="output directory")

@@ -53,3 +53,47 @@ def parse_bytes(text):
     from .records import check_max_memory
 
     return check_max_memory(int(b), "--max-memory")
+
+
+#: The safety filters' options of ``simulate`` and ``map``: option, parameter of
+#: :class:`ssmc.filters.SafetyFilter`, and whether it must be positive (else: any finite number).
+FILTER_OPTIONS = (("--cbf-alpha", "cbf_alpha", True), ("--issf-eps", "issf_eps", True),
+                  ("--tissf-eps0", "tissf_eps0", True), ("--tissf-rate", "tissf_rate", False),
+                  ("--cbf-tol", "a_tol", None))
+
+
+def add_filter_options(p):
+    """The safety filters' options (:data:`FILTER_OPTIONS` and ``--robust-term``) on the parser ``p``."""
+    g = p.add_argument_group("safety filters (--controller cbf-qp, robust-cbf, issf or tissf)")
+    g.add_argument("--cbf-alpha", type=float, metavar="A", help="alpha > 0 of alpha(psi) = alpha psi (default 1)")
+    g.add_argument("--issf-eps", type=float, metavar="E", help="ISSf's eps > 0 (issf; default 1)")
+    g.add_argument("--tissf-eps0", type=float, metavar="E0", help="eps0 > 0 of eps(psi) = eps0 exp(rate psi) (tissf; default 1)")
+    g.add_argument("--tissf-rate", type=float, metavar="R", help="rate of eps(psi) = eps0 exp(rate psi) (tissf; default 1)")
+    g.add_argument("--cbf-tol", type=float, metavar="T",
+                   help="an active constraint with ||L_g psi|| <= T is infeasible (default 1e-9)")
+    g.add_argument("--robust-term", action="store_true",
+                   help="add the unit-vector robust term (no phi) to the CLF law before filtering (tier B)")
+
+
+def filter_kwargs(args):
+    """The safety filter's parameters given on the command line, checked (one line naming the
+    option for a bad value, or for a filter option given with another law)."""
+    from .errors import check_number
+    from .filters import FILTERS
+
+    out = {}
+    for option, name, positive in FILTER_OPTIONS:
+        v = getattr(args, name if name != "a_tol" else "cbf_tol")
+        if v is None:
+            continue
+        if positive is None:
+            out[name] = check_number(option, v, nonnegative=True)
+        else:
+            out[name] = check_number(option, v, positive=positive)
+    if args.robust_term:
+        out["robust_term"] = True
+    if out and args.controller not in FILTERS:
+        given = [o for o, n, _ in FILTER_OPTIONS if n in out] + (["--robust-term"] if args.robust_term else [])
+        raise SSMCError(f"{', '.join(given)}: options of a safety filter (--controller {', '.join(FILTERS)}), not of "
+                        f"--controller {args.controller}")
+    return out

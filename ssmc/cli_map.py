@@ -16,7 +16,7 @@ import os
 import sys
 import time
 
-from .cli_common import dumps, parse_bytes
+from .cli_common import add_filter_options, dumps, filter_kwargs, parse_bytes
 from .errors import SSMCError
 
 #: The figure formats ``--out`` accepts (by the file's extension).
@@ -30,8 +30,8 @@ def add_parser(subparsers):
         description="Verdicts of every cell of a K x K (x K) grid at dt and dt/2 (see ssmc.maps). "
                     "Without --scheduler or --workers it runs on this machine.")
     p.add_argument("example", metavar="{example2,example3}", help="the paper's example")
-    p.add_argument("--controller", required=True, metavar="{nominal,robust,smc}",
-                   help="nominal, robust (safe SMC with a designed phi per cell) or smc (no phi)")
+    p.add_argument("--controller", required=True, metavar="{nominal,robust,smc,cbf-qp,robust-cbf,issf,tissf}",
+                   help="nominal, robust (safe SMC with a designed phi per cell), smc (no phi), or a safety filter")
     p.add_argument("--grid", type=int, required=True, metavar="K", help="points per axis (K >= 2)")
     p.add_argument("--bounds", type=float, nargs="+", metavar="LO HI",
                    help="one LO HI pair per state (default: X widened by half its width on each side)")
@@ -46,6 +46,7 @@ def add_parser(subparsers):
                         "300 MiB, come on top); a larger grid is refused, naming the largest that fits")
     p.add_argument("--json", action="store_true", help="print the map as JSON (strict: no NaN or Infinity)")
     p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
+    add_filter_options(p)
     p.set_defaults(func=cmd_map)
     return p
 
@@ -141,6 +142,7 @@ def cmd_map(args):
     for h in (dt, dt / 2):   # both steps, before any cluster is started
         validate_step(h, horizon)
     max_memory = parse_bytes(args.max_memory)
+    fkw = filter_kwargs(args)
     maps.check_map(ex, args.controller, bounds, args.grid, max_memory=max_memory,
                    names=("--controller", "--bounds", "--grid", "--max-memory"))
     progress = None if args.no_progress else batch.print_progress
@@ -152,7 +154,7 @@ def cmd_map(args):
         else:
             backend = {"kind": "dask", "workers": len(client.nthreads()), "scheduler": client.scheduler.address}
         smap = maps.safety_map(ex, args.controller, bounds, args.grid, horizon=horizon, dt=dt, client=client,
-                               progress=progress, max_memory=max_memory)
+                               progress=progress, max_memory=max_memory, params=fkw or None)
     seconds = time.perf_counter() - t0
     grid = " x ".join([str(args.grid)] * n)
     # the result first: a figure that cannot be written must not lose the map

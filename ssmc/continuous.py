@@ -77,6 +77,7 @@ class ClosedLoop:
         self.disturbance = bool(disturbance)
         self._mod = codegen.load(manifold, "numba")
         self._eps, self._mu = digits.parameter(sys_.eps), digits.parameter(sys_.mu)
+        self._fp = np.asarray(self.args.filter_params, dtype=float)
         self._out = [np.zeros(self.n)] + [np.zeros(self.m) for _ in range(4)] + [np.zeros(2)]
         self.nfev = 0
 
@@ -106,7 +107,7 @@ class ClosedLoop:
         x = np.ascontiguousarray(x, dtype=float)
         xdot, u, un, sigma, phi, aux = (np.zeros_like(v) for v in self._out)
         rc = self._mod.closed_loop(float(t), x, a.mode, a.pa, a.pb, a.pc, a.tf, a.q, a.gamma, self._eps, self._mu,
-                                   1.0 if self.disturbance else 0.0, a.boundary_layer, xdot, u, un, sigma, phi, aux)
+                                   1.0 if self.disturbance else 0.0, a.boundary_layer, self._fp, xdot, u, un, sigma, phi, aux)
         if rc == loop_codes.STATUS_SINGULAR:
             raise SSMCError(f"g0 is singular at t = {float(t)}, x = {x.tolist()}")
         return {"xdot": xdot, "u": u, "u_nom": un, "sigma": sigma, "phi": phi, "gain": float(aux[0]),
@@ -141,7 +142,7 @@ class ClosedLoop:
         out = np.zeros(self.n) if out is None else out
         _, u, un, sigma, phi, aux = self._out
         rc = self._mod.closed_loop(float(t), x, a.mode, a.pa, a.pb, a.pc, a.tf, a.q, a.gamma, self._eps, self._mu,
-                                   1.0 if self.disturbance else 0.0, a.boundary_layer, out, u, un, sigma, phi, aux)
+                                   1.0 if self.disturbance else 0.0, a.boundary_layer, self._fp, out, u, un, sigma, phi, aux)
         if rc == loop_codes.STATUS_SINGULAR:
             raise SSMCError(f"g0 is singular at t = {float(t)}, x = {np.asarray(x).tolist()}")
         self.nfev += 1

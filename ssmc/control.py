@@ -1,4 +1,4 @@
-"""The three controllers of the paper.
+"""The three controllers of the paper (and the safety filters of :mod:`ssmc.filters`, beside them).
 
 * :class:`NominalController` -- the Sontag-like law of Section IV,
   ``u_nom = -(a + sqrt(a^2 + gamma |b|^4)) / (b b^T) b^T`` with ``a = grad W0 . f`` and
@@ -23,44 +23,13 @@ the parameters, and hand them to the loop as :class:`LoopArgs` (:func:`loop_args
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
-
 import numpy as np
 
 from . import digits
-from .loop_codes import MODE_NOMINAL, MODE_ROBUST, MODE_SMC
+from .loop_codes import LoopArgs, MODE_NOMINAL, MODE_ROBUST, MODE_SMC
 from .errors import check_number, SSMCError
+from .filters import FILTERS, SafetyFilter
 from .transient import TrigTransient
-
-
-class LoopArgs(NamedTuple):
-    """The controller's arguments of the generated ``run`` and ``closed_loop``.
-
-    Attributes
-    ----------
-    mode : int
-        :data:`ssmc.loop_codes.MODE_NOMINAL`, ``MODE_ROBUST`` or ``MODE_SMC`` (0, 1, 2).
-    q : float
-        The gain margin of Lemma 1 (1.0 for the nominal controller, where it is unused).
-    gamma : float
-        The ``gamma`` of ``u_nom``.
-    boundary_layer : float
-        The unit control's saturation (0.0: the paper's law).
-    pa, pb, pc : numpy.ndarray
-        Length ``m``: the planned transient ``phi(t) = pa + pb cos t + pc sin t`` (zeros unless
-        robust).
-    tf : float
-        ``phi`` applies for ``t < tf`` (0.0 unless robust).
-    """
-
-    mode: int
-    q: float
-    gamma: float
-    boundary_layer: float
-    pa: np.ndarray
-    pb: np.ndarray
-    pc: np.ndarray
-    tf: float
 
 
 def _no_transient(mode, q, gamma, boundary_layer, m):
@@ -229,10 +198,11 @@ class UnitSMC:
         return _no_transient(MODE_SMC, self.q, self.gamma, self.boundary_layer, m)
 
 
-CONTROLLERS = ("nominal", "robust", "smc")
+#: The laws by name: the paper's three and the safety filters (:mod:`ssmc.filters`).
+CONTROLLERS = ("nominal", "robust", "smc") + tuple(FILTERS)
 
 #: The controller classes the generated loop implements.
-CONTROLLER_TYPES = (NominalController, RobustController, UnitSMC)
+CONTROLLER_TYPES = (NominalController, RobustController, UnitSMC, SafetyFilter)
 
 
 def loop_args(controller, m):
@@ -240,7 +210,7 @@ def loop_args(controller, m):
 
     Parameters
     ----------
-    controller : NominalController, RobustController or UnitSMC
+    controller : NominalController, RobustController, UnitSMC or SafetyFilter
         The law.
     m : int
         The system's number of inputs.
@@ -256,6 +226,6 @@ def loop_args(controller, m):
         have ``m`` components.
     """
     if not isinstance(controller, CONTROLLER_TYPES):
-        raise SSMCError(f"controller: expected NominalController, RobustController or UnitSMC, "
+        raise SSMCError(f"controller: expected NominalController, RobustController, UnitSMC or SafetyFilter, "
                          f"got {type(controller).__name__}")
     return controller.loop_args(int(m))

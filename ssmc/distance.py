@@ -287,7 +287,17 @@ MEMO_ROWS = 2 ** 16
 
 def memo_row_bytes(n):
     """An upper bound of the bytes :func:`refine` keeps per remembered row in ``n`` dimensions
-    (measured with ``tracemalloc`` for n = 2: about 335; the key and the foot grow with n)."""
+    (measured with ``tracemalloc``: about 255 for n = 2 and 270 for n = 3).
+
+    Parameters
+    ----------
+    n : int
+        The dimension of the state.
+
+    Returns
+    -------
+    int
+    """
     return 400 + 16 * n
 
 
@@ -306,6 +316,11 @@ def remembering(unsafe, max_bytes):
     max_bytes : int
         The memory the kept rows may take (:func:`memo_row_bytes` each); below one row's, no row
         is kept.
+
+    Returns
+    -------
+    contextlib.AbstractContextManager
+        The scope (``with distance.remembering(unsafe, max_bytes): ...``).
 
     Notes
     -----

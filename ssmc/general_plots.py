@@ -303,11 +303,11 @@ def time_series(runs, *, tf=None, log_norm=True):
 
 #: One colour per verdict code (index = code of :data:`ssmc.verdict.VERDICTS`): safe and
 #: converged light grey, entered ``D`` orange, safe not converged purple, numerical failure
-#: black, diverged dark red.
-VERDICT_COLORS = ("#e5e7e9", "#e67e22", "#a569bd", "#17202a", "#922b21")
+#: black, diverged dark red, filter infeasible olive.
+VERDICT_COLORS = ("#e5e7e9", "#e67e22", "#a569bd", "#17202a", "#922b21", "#808000")
 #: Legend labels of the verdict codes (the text of :data:`ssmc.verdict.VERDICTS`, with symbols).
 VERDICT_LABELS = ("safe and converged", r"entered $\mathcal{D}$", "safe, not converged", "numerical failure",
-                  "diverged")
+                  "diverged", "filter infeasible")
 
 
 def _cell_edges(axis):

@@ -150,6 +150,10 @@ def failed_hypotheses(manifold, controller, x0, trajectory=None):
     list of dict
         ``name``, ``statement``, ``holds``, ``evidence`` and ``how`` of each failing hypothesis.
     """
+    from .filters import SafetyFilter
+
+    if isinstance(controller, SafetyFilter):
+        return filter_hypotheses(controller, trajectory)
     design = design_hypotheses(manifold)
     run = run_hypotheses(manifold, controller, x0, trajectory)
     # a reading along the run replaces the design's (item 4 along the nominal run, the paper's way)
@@ -157,3 +161,54 @@ def failed_hypotheses(manifold, controller, x0, trajectory=None):
     replaced = {check.replaces for check in CHECKS if check.replaces and check.name in names}
     design = [h for h in design if h.name not in replaced]
     return [h.as_dict() for h in design + run if not h.holds]
+
+
+def filter_hypotheses(controller, trajectory=None):
+    """What a safety filter's run assumes, in place of the paper's hypotheses (which are not
+    applicable to a filter): the paper's as one entry "not applicable", then each of the
+    filter's assumptions (:func:`ssmc.filters.assumptions`) with whether it held along the run.
+
+    Parameters
+    ----------
+    controller : SafetyFilter
+        The filter.
+    trajectory : Trajectory, optional
+        The run (its summary's ``safety_filter``, ``status`` and ``bounds``).
+
+    Returns
+    -------
+    list of dict
+        ``name``, ``statement``, ``holds`` (True, False, or ``"not applicable"``), ``evidence``
+        and ``how`` of each.
+    """
+    from .filters import assumptions
+    from .trajectory import BOUND_TOL
+
+    s = None if trajectory is None else trajectory.summary
+    out = [{"name": "the paper's hypotheses", "statement": "P.1-P.3, Assumptions 1-2, g0 non-singular",
+            "holds": "not applicable",
+            "evidence": f"{controller.name} is a safety filter on the CLF-only law, not safe SMC: the paper's "
+                        "guarantees do not cover it", "how": "by construction"}]
+    for name, statement in assumptions(controller.kind):
+        holds, evidence, how = True, "", "by construction"
+        if name == "relative degree one" and s is not None:
+            f = s.safety_filter or {}
+            infeasible = s.status == "filter infeasible"
+            holds = not infeasible
+            least = f.get("min_active_Lg_psi")
+            evidence = (f"active at {f.get('active_steps', 0)} of {s.steps + 1} steps"
+                        + ("" if least is None else f"; smallest ||L_g psi|| there {least:.4g}")
+                        + f" (tolerance {controller.a_tol:g})" + ("; infeasible where the run stopped" if infeasible else ""))
+            how = "along the run (every step)"
+        elif name == "a known rho" and s is not None:
+            if not s.bounds:
+                holds, evidence, how = "not applicable", "the run had no disturbance", "along the run"
+            else:
+                worst = {k: b["excess"] for k, b in s.bounds.items()}
+                holds = all(e <= BOUND_TOL for e in worst.values())
+                evidence = "; ".join(f"{k}: largest excess {e:.4g}" for k, e in worst.items())
+                how = "along the run (every step, with the disturbance on)"
+        elif name == "psi in C^1":
+            evidence = "the design's barrier is C^2 on X (checked when it was built)"
+        out.append({"name": name, "statement": statement, "holds": holds, "evidence": evidence, "how": how})
+    return out

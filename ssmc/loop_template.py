@@ -35,8 +35,9 @@ from numba import prange
 
 # the backend's decorators: the generator rewrites this import (numba.njit for the compiled loop)
 from ssmc.codegen_runtime import jit_python as jit, jit_parallel_python as jit_parallel
-from ssmc.loop_codes import (MODE_NOMINAL, MODE_ROBUST, STATUS_CONVERGED, STATUS_DIVERGED, STATUS_NONFINITE,
-                             STATUS_OK, STATUS_SINGULAR, STATUS_UNSAFE_STOP)
+from ssmc.loop_codes import (FP_ALPHA, FP_EPS, FP_EPS0, FP_RATE, FP_ROBUST_TERM, FP_TOL, MODE_CBF_QP, MODE_ISSF,
+                             MODE_NOMINAL, MODE_ROBUST, MODE_ROBUST_CBF, MODE_SMC, STATUS_CONVERGED, STATUS_DIVERGED,
+                             STATUS_INFEASIBLE, STATUS_NONFINITE, STATUS_OK, STATUS_SINGULAR, STATUS_UNSAFE_STOP)
 
 # placeholders: the generator writes the problem's values
 N = 0
@@ -75,6 +76,75 @@ def exact_reciprocal(v):
         if abs(mant) == 0.5:
             return True, 1.0 / v
     return False, 0.0
+
+
+@jit
+def filter_margin(mode, lf, au, na, aa, psi, rho, fp):
+    """The constraint value ``c = L_f psi + a.u - r + alpha psi`` of the safety filter ``mode``
+    (:mod:`ssmc.filters`) at ``u`` (``au = a.u``, ``na = ||a||``, ``aa = a a^T``): ``r = 0``
+    (CBF-QP), ``rho ||a||`` (robust CBF), ``||a||^2 / eps`` (ISSf) or
+    ``||a||^2 / (eps0 exp(rate psi))`` (tunable ISSf)."""
+    if mode == MODE_CBF_QP:
+        r = 0.0
+    elif mode == MODE_ROBUST_CBF:
+        r = rho * na
+    elif mode == MODE_ISSF:
+        r = aa / fp[FP_EPS]
+    else:
+        r = aa / (fp[FP_EPS0] * math.exp(fp[FP_RATE] * psi))
+    return lf + au - r + fp[FP_ALPHA] * psi
+
+
+@jit
+def cone_value(mu, u0, a, beta, c0, out):
+    """The robust constraint ``a.u - beta ||u|| + c0`` at ``u(mu)``, the minimiser of
+    ``||u - u0||^2 / 2 - mu (a.u - beta ||u|| + c0)``, written into ``out``: ``u(mu)`` is
+    ``w (||w|| - mu beta) / ||w||`` with ``w = u0 + mu a``, or 0 where ``||w|| <= mu beta``."""
+    ww = 0.0
+    for j in range(M):
+        out[j] = u0[j] + mu * a[j]
+        ww += out[j] * out[j]
+    nw = math.sqrt(ww)
+    r = nw - mu * beta
+    if not r > 0.0:
+        for j in range(M):
+            out[j] = 0.0
+        return c0
+    au = 0.0
+    for j in range(M):
+        out[j] = out[j] * (r / nw)
+        au += a[j] * out[j]
+    return au - beta * r + c0
+
+
+@jit
+def cone_project(u0, a, beta, c0, out, work):
+    """The nearest ``u`` to ``u0`` with ``a.u - beta ||u|| + c0 >= 0`` (a second-order cone: the
+    robust CBF's constraint under the input-gain bound ``||Delta_g|| <= eps``, ``beta = eps ||a||``),
+    written into ``out``; False when no multiplier up to 2^200 reaches the set (infeasible).
+
+    The constraint at the minimiser ``u(mu)`` (:func:`cone_value`) does not decrease with the
+    multiplier ``mu >= 0`` (the dual of a projection onto a convex set), so ``mu`` is bracketed
+    by doubling and bisected until the bracket stops shrinking; ``out`` is ``u`` at the bracket's
+    upper end, which satisfies the constraint."""
+    hi = 1.0
+    for _ in range(200):
+        if cone_value(hi, u0, a, beta, c0, out) >= 0.0:
+            break
+        hi *= 2.0
+    else:
+        return False
+    lo = 0.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if not lo < mid < hi:
+            break
+        if cone_value(mid, u0, a, beta, c0, work) >= 0.0:
+            hi = mid
+        else:
+            lo = mid
+    cone_value(hi, u0, a, beta, c0, out)
+    return True
 
 
 @jit
@@ -180,7 +250,7 @@ def det(A, a):
 
 
 @jit
-def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, dist_scale, bl, band_factor,
+def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, dist_scale, bl, fp, band_factor,
         rec_every, stop_unsafe, conv_tol, div_lo, div_hi, X_rec, U_rec, UN_rec, S_rec, P_rec, W_rec, B_rec, K_rec, L_rec,
         stats):
     """Forward Euler on the closed loop; see ssmc.simulate for the meaning of every argument.
@@ -232,6 +302,10 @@ def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, di
     g0_sign0 = 0.0
     g0_start = math.nan
     g0_flip = -1
+    # the safety filters (mode >= MODE_CBF_QP): the steps where the constraint was active, and the
+    # smallest ||L_g psi|| there
+    f_active = 0
+    f_min_a = math.inf
     for k in range(nsteps + 1):
         _t = (k0 + k) * dt if k < nsteps else _t_end
         _h = dt if k < nsteps - 1 else dt_last
@@ -281,10 +355,17 @@ def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, di
             if first_F < 0 and W0 > F_LEVEL:
                 first_F = k
         # @begin control
-        # Sontag-like nominal control (Section IV), in a cancellation-free form
-        # a = grad W0 . f; b = grad W0 . g (equal to sigma when the manifold is built from W0,
-        # not when from V); bb = b b^T
-        # @insert sontag_terms
+        # the unit-vector term: the robust law, plain SMC, and a filter on the CLF law plus that term
+        _unit = mode == MODE_ROBUST or mode == MODE_SMC or (mode >= MODE_CBF_QP and fp[FP_ROBUST_TERM] != 0.0)
+        if mode >= MODE_CBF_QP:
+            # the filters' nominal law: Sontag's on V alone (a = grad V . f, b = grad V . g), which
+            # knows nothing of D; grad B (for psi = -B) is 0 where the energy takes its outer branch
+            pass  # @insert filter_gradients
+        else:
+            # Sontag-like nominal control (Section IV), in a cancellation-free form
+            # a = grad W0 . f; b = grad W0 . g (equal to sigma when the manifold is built from W0,
+            # not when from V); bb = b b^T
+            pass  # @insert sontag_terms
         if _bb > 0.0:
             _num = sontag_numerator(_a, _bb, gamma)
             # @insert u_nom
@@ -293,7 +374,7 @@ def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, di
         gain = 0.0
         _err = 0.0
         # @insert u_is_u_nom
-        if mode != MODE_NOMINAL:
+        if _unit:
             # g0 = (d sigma/dx) g; s = g0^T (sigma - phi), the transpose of the paper's row vector
             # sigma_bar_sf; v = (d sigma/dx)(f + g u_nom)
             # @insert g0_s_v
@@ -322,9 +403,34 @@ def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, di
             _den = _qs if _qs > bl else bl
             if _den > 0.0:
                 pass  # @insert u_robust
+        if mode >= MODE_CBF_QP:
+            # the safety filter on psi = -B: a = L_g psi, c = L_f psi + a.u - r + alpha psi; u is kept
+            # where c >= 0, else moved to the constraint's boundary (ssmc.filters)
+            # @insert filter_terms
+            _psi = -_e1
+            _fc = filter_margin(mode, _lf, _au, _na, _aa, _psi, _rho, fp)
+            if mode == MODE_ROBUST_CBF and eps > 0.0:
+                # the input-gain bound ||Delta_g|| <= eps adds -eps ||a|| ||u||: a cone, not a half-space
+                _fc = _fc - eps * _na * _nu
+            if _fc < 0.0:
+                f_active += 1
+                if _na < f_min_a:
+                    f_min_a = _na
+                if not _na > fp[FP_TOL]:
+                    status = STATUS_INFEASIBLE
+                    steps = k
+                    break
+                if mode == MODE_ROBUST_CBF and eps > 0.0:
+                    # @insert filter_cone
+                    if not _cone_ok:
+                        status = STATUS_INFEASIBLE
+                        steps = k
+                        break
+                else:
+                    pass  # @insert filter_half_space
         # @end control
         # reaching: sigma - phi inside the band one Euler step can cross
-        if mode != MODE_NOMINAL and _err > band_factor * dt * math.sqrt(_ng) * gain:
+        if _unit and _err > band_factor * dt * math.sqrt(_ng) * gain:
             last_out = k
         # @insert max_u
         # Theorem 1: W0 decreases from t_f on (the largest one-step rise is recorded)
@@ -379,13 +485,14 @@ def run(x0, k0, dt, nsteps, dt_last, mode, pa, pb, pc, tf, q, gamma, eps, mu, di
 
 
 @jit
-def closed_loop(_t, x, mode, pa, pb, pc, tf, q, gamma, eps, mu, dist_scale, bl, xdot, u, u_nom, sigma, phi, aux):
+def closed_loop(_t, x, mode, pa, pb, pc, tf, q, gamma, eps, mu, dist_scale, bl, fp, xdot, u, u_nom, sigma, phi, aux):
     """The closed loop of run() at (t, x), for other integrators: one step of run's loop.
 
     Writes the vector field x' into xdot (N) and u, u_nom, sigma, phi into the arrays of
     length M; aux[0] = gain, aux[1] = ||sigma - phi|| (both 0 for the nominal controller,
-    MODE_NOMINAL).  Returns STATUS_OK, or STATUS_SINGULAR if g0 is singular (then nothing is
-    written)."""
+    MODE_NOMINAL and the filters without the robust term).  Returns STATUS_OK, STATUS_SINGULAR if
+    g0 is singular, or STATUS_INFEASIBLE if a filter's active constraint has ||L_g psi|| at most
+    its tolerance (then nothing is written)."""
     # @insert load
     _pow2, _inv_one_mu = exact_reciprocal(1.0 + mu)
     # @insert work_arrays
@@ -395,7 +502,10 @@ def closed_loop(_t, x, mode, pa, pb, pc, tf, q, gamma, eps, mu, dist_scale, bl, 
     g0_sign0 = 0.0
     g0_start = math.nan
     g0_flip = -1
-    for k in range(1):   # the body of run()'s loop, once: a singular g0 breaks out with STATUS_SINGULAR
+    f_active = 0
+    f_min_a = math.inf
+    steps = 0
+    for k in range(1):   # the body of run()'s loop, once: a singular g0 (an infeasible filter) breaks out
         # @insert evaluate
         # @insert control
         # @insert xdot
@@ -406,7 +516,7 @@ def closed_loop(_t, x, mode, pa, pb, pc, tf, q, gamma, eps, mu, dist_scale, bl, 
 
 
 @jit_parallel
-def run_batch(X0, dt, nsteps, dt_last, mode, PA, PB, PC, TF, q, gamma, eps, mu, dist_scale, bl, band_factor,
+def run_batch(X0, dt, nsteps, dt_last, mode, PA, PB, PC, TF, q, gamma, eps, mu, dist_scale, bl, fp, band_factor,
               stop_unsafe, conv_tol, DLO, DHI, rec_every, threads, STATS, XF, XR, LR):
     """run() from every row of X0, in parallel over the cores (the driver of ssmc.batch).
 
@@ -435,7 +545,7 @@ def run_batch(X0, dt, nsteps, dt_last, mode, PA, PB, PC, TF, q, gamma, eps, mu, 
             L_rec = np.zeros(nrec)
             st = np.zeros(STATS.shape[1])
             xf = run(X0[r], 0, dt, nsteps, dt_last, mode, PA[r], PB[r], PC[r], TF[r], q, gamma, eps, mu, dist_scale, bl,
-                     band_factor, rec_every, stop_unsafe, conv_tol, DLO[r], DHI[r], X_rec, U_rec, UN_rec, S_rec, P_rec,
+                     fp, band_factor, rec_every, stop_unsafe, conv_tol, DLO[r], DHI[r], X_rec, U_rec, UN_rec, S_rec, P_rec,
                      W_rec, B_rec, K_rec, L_rec, st)
             for j in range(STATS.shape[1]):
                 STATS[r, j] = st[j]

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .filters import FILTERS, SafetyFilter
 from . import batch, batch_job
 from .design import family
 from .simulation import simulate
@@ -29,7 +30,7 @@ from .transient import TrigTransient
 from .errors import SSMCError
 from .verdict import SAFE_CONVERGED
 
-KINDS = ("nominal", "robust", "smc")
+KINDS = ("nominal", "robust", "smc") + tuple(FILTERS)
 
 
 @dataclass
@@ -156,15 +157,19 @@ class SafetyMap:
             {"changes at dt/2": int(np.sum(~self.consistent[inc])), "cells": int(inc.sum())}
 
 
+#: The safety filters' parameters (:class:`ssmc.filters.SafetyFilter`), runtime arguments too.
+FILTER_PARAMS = ("cbf_alpha", "issf_eps", "tissf_eps0", "tissf_rate", "robust_term", "a_tol")
+
 #: Parameters of a map that are runtime arguments of the compiled loop (a sweep over them
 #: reuses one compiled module); ``lam`` and ``rho`` are compiled into it.
-RUNTIME_PARAMS = ("q", "gamma", "boundary_layer", "disturbance_scale")
+RUNTIME_PARAMS = ("q", "gamma", "boundary_layer", "disturbance_scale") + FILTER_PARAMS
 COMPILED_PARAMS = ("lam", "rho")
 
 
 def _params(example, params):
     """``params`` checked, over the example's defaults: q, gamma, boundary_layer, disturbance_scale."""
     out = {"q": example.q, "gamma": example.gamma, "boundary_layer": 0.0, "disturbance_scale": 1.0}
+    out |= {name: getattr(SafetyFilter("cbf-qp"), name) for name in FILTER_PARAMS}
     for key, value in (params or {}).items():
         if key not in RUNTIME_PARAMS:
             raise SSMCError(f"params: {key!r} is not a runtime parameter of the loop; expected one of "
@@ -175,6 +180,8 @@ def _params(example, params):
 
 def _controller(example, kind, p, phi=None):
     """:meth:`ssmc.problem.Problem.controller` with the runtime parameters ``p``."""
+    if kind in FILTERS:
+        return example.controller(kind, q=p["q"], gamma=p["gamma"], **{name: p[name] for name in FILTER_PARAMS})
     return example.controller(kind, phi, q=p["q"], gamma=p["gamma"], boundary_layer=p["boundary_layer"])
 
 

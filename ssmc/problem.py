@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .control import CONTROLLERS, NominalController, RobustController, UnitSMC
+from .filters import FILTERS, SafetyFilter
 from .energy import EnergyFunction
 from .errors import SSMCError, check_number
 from .manifold import SafeManifold
@@ -89,7 +90,7 @@ class Problem:
     def states(self):
         return self.system.states
 
-    def controller(self, kind, phi=None, *, x0=None, q=None, gamma=None, boundary_layer=0.0):
+    def controller(self, kind, phi=None, *, x0=None, q=None, gamma=None, boundary_layer=0.0, **filter_params):
         """The law ``kind`` with this problem's parameters: the one controller-by-name of the package.
 
         Parameters
@@ -106,10 +107,14 @@ class Problem:
             The controller's parameters (default: this problem's).
         boundary_layer : float, optional
             The unit control's saturation (robust and SMC laws; default 0, the paper's law).
+        **filter_params
+            For a safety filter (``kind`` one of :data:`ssmc.filters.FILTERS`): ``cbf_alpha``,
+            ``issf_eps``, ``tissf_eps0``, ``tissf_rate``, ``robust_term``, ``a_tol`` of
+            :class:`ssmc.filters.SafetyFilter` (its defaults where not given).
 
         Returns
         -------
-        NominalController, RobustController or UnitSMC
+        NominalController, RobustController, UnitSMC or SafetyFilter
 
         Raises
         ------
@@ -118,6 +123,11 @@ class Problem:
         """
         q = self.q if q is None else q
         gamma = self.gamma if gamma is None else gamma
+        if kind in FILTERS:
+            return SafetyFilter(kind, q=q, gamma=gamma, **filter_params)
+        if filter_params:
+            raise SSMCError(f"{', '.join(sorted(filter_params))}: parameters of a safety filter, not of the "
+                            f"{kind!r} law")
         if kind == "nominal":
             return NominalController(gamma=gamma)
         if kind == "smc":

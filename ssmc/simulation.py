@@ -220,7 +220,7 @@ def _prepare(manifold, controller, x0, horizon, dt, *, disturbance, record_every
     div_box = verdict.divergence_box(manifold.region, x0)
     div_lo, div_hi = verdict.divergence_box(manifold.region, x0, verdict.ESCAPE_FACTOR)
     loop = (mode, args.pa, args.pb, args.pc, tf, args.q, args.gamma, digits.parameter(sysm.eps), digits.parameter(sysm.mu), scale, args.boundary_layer,
-            float(band_factor))
+            np.asarray(args.filter_params, dtype=float), float(band_factor))
     # the interpreted loop's closed_loop (the same generated code, nothing to compile)
     note = euler_stability(codegen.load(manifold, "python"), loop, x0, dt, n, m)
     if note:
@@ -300,8 +300,10 @@ def _summarise(run, controller, st, x_end, tvec, X, Lp):
     first_time = (fractional_step_time(crossing, dt, nsteps, dt_last) if between else
                   (step_time(st["first_unsafe_step"], dt, nsteps, dt_last) if st["entered"] else None))
     last_out = int(st["last_outside_band"])
-    if mode == loop_codes.MODE_NOMINAL or code in loop_codes.FAILED_STATUSES:
-        reach = None   # no reaching time for the nominal law, nor for a run that failed
+    filtered = mode >= loop_codes.MODE_CBF_QP
+    unit = mode in (loop_codes.MODE_ROBUST, loop_codes.MODE_SMC) or (filtered and controller.robust_term)
+    if not unit or code in loop_codes.FAILED_STATUSES:
+        reach = None   # no reaching time for a law without the unit term, nor for a run that failed
     elif last_out >= steps:
         reach = None
     else:
@@ -329,8 +331,19 @@ def _summarise(run, controller, st, x_end, tvec, X, Lp):
         recorded_every=run.record_every,
         verdict=verdict.VERDICTS[v], converged=(v == verdict.SAFE_CONVERGED), convergence_radius=run.radius,
         final_state=final.tolist(), bounds=bounds, notes=[record_note] if record_note else [],
-        g0_along=g0_along(st, at, mode, tvec, X))
+        g0_along=g0_along(st, at, mode if unit else loop_codes.MODE_NOMINAL, tvec, X),
+        safety_filter=_filter_report(controller, st) if filtered else None)
     return v, summary
+
+
+def _filter_report(controller, st):
+    """:attr:`Summary.safety_filter` of a filter's run."""
+    active = int(st["filter_active_steps"])
+    return {"name": controller.name, "a_tol": controller.a_tol,
+            "parameters": {"cbf_alpha": controller.cbf_alpha, "issf_eps": controller.issf_eps,
+                           "tissf_eps0": controller.tissf_eps0, "tissf_rate": controller.tissf_rate,
+                           "robust_term": controller.robust_term, "q": controller.q, "gamma": controller.gamma},
+            "active_steps": active, "min_active_Lg_psi": float(st["min_active_Lg_psi"]) if active else None}
 
 
 def _half_step(manifold, controller, x0, horizon, dt, summary, kwargs):

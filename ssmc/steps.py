@@ -141,13 +141,13 @@ def euler_stability(mod, loop, x0, dt, n, m):
         The warning, or ``None`` when every stable mode stays stable, or the Jacobian cannot be
         taken (a singular ``g0`` or a value that is not finite near ``x0``).
     """
-    mode, pa, pb, pc, tf, q, gamma, eps, mu, scale, bl, band = loop
+    mode, pa, pb, pc, tf, q, gamma, eps, mu, scale, bl, fp, band = loop
     xdot = np.zeros(n)
     work = [np.zeros(m) for _ in range(4)]
     aux = np.zeros(2)
 
     def field(x):
-        st = mod.closed_loop(0.0, np.array(x, dtype=float), 0, pa, pb, pc, tf, q, gamma, eps, mu, 0.0, bl, xdot,
+        st = mod.closed_loop(0.0, np.array(x, dtype=float), 0, pa, pb, pc, tf, q, gamma, eps, mu, 0.0, bl, fp, xdot,
                              *work, aux)
         return xdot.copy() if st == 0 else None
 

@@ -17,7 +17,8 @@ from .tables import fmt_point
 #: The loop's stop reasons (``Summary.status``).
 STATUS_NAMES = {loop_codes.STATUS_OK: "horizon reached", loop_codes.STATUS_NONFINITE: "nonfinite state",
                 loop_codes.STATUS_SINGULAR: "singular g0", loop_codes.STATUS_CONVERGED: "converged (early stop)",
-                loop_codes.STATUS_UNSAFE_STOP: "stopped in D", loop_codes.STATUS_DIVERGED: "escaped (diverged)"}
+                loop_codes.STATUS_UNSAFE_STOP: "stopped in D", loop_codes.STATUS_DIVERGED: "escaped (diverged)",
+                loop_codes.STATUS_INFEASIBLE: "filter infeasible"}
 
 
 @dataclass
@@ -80,6 +81,11 @@ class Summary:
     notes : list of str
         What the run did differently from what was asked (recording thinned by the memory
         budget).
+    safety_filter : dict or None
+        A safety filter's run (:mod:`ssmc.filters`): its ``name``, ``parameters`` and
+        ``a_tol``, the steps where its constraint was active (``active_steps``) and the smallest
+        ``||L_g psi||`` there (``min_active_Lg_psi``, ``None`` if never active); ``None`` for the
+        paper's laws (and then left out of :meth:`as_dict`).
     """
 
     controller: str
@@ -111,6 +117,7 @@ class Summary:
     final_time: float | None = None
     g0_along: dict | None = None
     step_check: dict | None = None
+    safety_filter: dict | None = None
     _hypotheses: object = field(default=None, repr=False, compare=False)
 
     @property
@@ -126,7 +133,7 @@ class Summary:
         -------
         dict
         """
-        d = {k: v for k, v in asdict(self).items() if k != "_hypotheses"}
+        d = {k: v for k, v in asdict(self).items() if k != "_hypotheses" and not (k == "safety_filter" and v is None)}
         d["hypotheses"] = self.hypotheses
         d["how"] = self.how
         return d
@@ -156,7 +163,7 @@ class Summary:
                 "reach_time", "final_norm", "max_abs_u", "steps", "status", "margin_sampled_every", "margin_over",
                 "entered_between_steps", "how", "recorded_every", "bounds",
                 "hypotheses", "notes", "step_check")
-        return {k: d[k] for k in keys}
+        return {k: d[k] for k in keys + (("safety_filter",) if self.safety_filter is not None else ())}
 
 
 @dataclass
@@ -306,6 +313,11 @@ def verdict_reason(v, s, code, final, radius, tr):
             return (f"entered D between two steps outside it (a segment of the Euler polygon crosses D) at "
                     f"t = {s.first_unsafe_time:.6g} s (deepest: {-s.min_barrier_margin:.4g} inside dD)")
         return f"entered D at t = {s.first_unsafe_time:.6g} s (deepest: {-s.min_barrier_margin:.4g} inside dD)"
+    if v == verdict.FILTER_INFEASIBLE:
+        f = s.safety_filter or {}
+        return (f"the safety filter became infeasible at t = {s.final_time:.6g} s, near x = {fmt_point(final)}: its "
+                f"constraint was active (c < 0) with ||L_g psi|| at most its tolerance {f.get('a_tol', 0.0):g}, "
+                "so no input meets it; the run stops there (never a silent fallback to the nominal input)")
     if v == verdict.NUMERICAL_FAILURE:
         what = "the state became non-finite" if code == loop_codes.STATUS_NONFINITE else \
             "g0 became singular (the unit control needs its inverse)"

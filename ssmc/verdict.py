@@ -44,8 +44,11 @@ DIVERGENCE_FACTOR = 10.0
 ESCAPE_FACTOR = 1000.0
 
 #: The verdicts, by code (the codes of :meth:`ssmc.batch.BatchResult.verdict`).
-VERDICTS = ("safe and converged", "entered D", "safe, not converged", "numerical failure", "diverged")
-SAFE_CONVERGED, ENTERED_D, NOT_CONVERGED, NUMERICAL_FAILURE, DIVERGED = range(5)
+#: "filter infeasible": a safety filter's constraint was active where no input can meet it
+#: (:mod:`ssmc.filters`).
+VERDICTS = ("safe and converged", "entered D", "safe, not converged", "numerical failure", "diverged",
+            "filter infeasible")
+SAFE_CONVERGED, ENTERED_D, NOT_CONVERGED, NUMERICAL_FAILURE, DIVERGED, FILTER_INFEASIBLE = range(6)
 
 
 def convergence_radius(region):
@@ -192,5 +195,6 @@ def classify(status, entered, final_norm, radius, ended_outside=False, tail_move
     v = np.where((final_norm <= radius) & ~np.asarray(rest, dtype=bool), SAFE_CONVERGED, NOT_CONVERGED)
     v = np.where((status == loop_codes.STATUS_DIVERGED) | np.asarray(ended_outside, dtype=bool), DIVERGED, v)
     v = np.where((status == loop_codes.STATUS_NONFINITE) | (status == loop_codes.STATUS_SINGULAR), NUMERICAL_FAILURE, v)
+    v = np.where(status == loop_codes.STATUS_INFEASIBLE, FILTER_INFEASIBLE, v)
     v = np.where(entered, ENTERED_D, v)
     return v if v.ndim else int(v)

@@ -27,7 +27,7 @@ _STATS_LOCALS = {"entered": "entered", "first_unsafe_step": "first_unsafe", "las
                  "max_mu_excess": "max_mexc", "mu_excess_step": "mexc_step", "path_since_record": "_path",
                  "min_abs_det_g0": "g0_min", "min_abs_det_g0_step": "g0_min_step",
                  "det_g0_sign_change_step": "g0_flip", "abs_det_g0_start": "g0_start",
-                 "tail_moved": "tail_moved"}
+                 "tail_moved": "tail_moved", "filter_active_steps": "f_active", "min_active_Lg_psi": "f_min_a"}
 
 
 def functions(manifold, subs):
@@ -173,6 +173,41 @@ def _control_snippets(n, m):
     return S
 
 
+def _filter_snippets(manifold, subs):
+    """The safety filters (:mod:`ssmc.filters`): grad V and grad B, the CLF-only Sontag terms,
+    ``a = L_g psi`` and ``L_f psi`` for ``psi = -B``, and the two projections."""
+    import sympy as sp
+
+    e = manifold.energy
+    n, m = manifold.system.n, manifold.system.m
+    N, M = range(n), range(m)
+    g = [[f"_g{l}_{j}" for j in M] for l in N]
+    states = list(e.states)
+    gv = [sp.diff(e.V, s) for s in states]
+    gb = [sp.diff(e.cbf.inner, s) for s in states]
+    S = {}
+    L = scalar_block(gv, [f"_gv{i}" for i in N], subs, "v", "")
+    # grad B on X's inner branch, where the energy took it; 0 where B = -eps (outside X)
+    L += ["if _outer:"] + [f"    _gb{i} = 0.0" for i in N] + ["else:"]
+    L += ["    " + line for line in scalar_block(gb, [f"_gb{i}" for i in N], subs, "b", "")]
+    L += ["_a = " + sum0(f"_gv{i} * _f{i}" for i in N)]
+    L += [f"_b{j} = " + sum0(f"_gv{i} * {g[i][j]}" for i in N) for j in M]
+    L += ["_bb = " + sum0(f"_b{j} * _b{j}" for j in M)]
+    S["filter_gradients"] = L
+    T = [f"_la{j} = -(" + sum0(f"_gb{i} * {g[i][j]}" for i in N) + ")" for j in M]
+    T += ["_lf = -(" + sum0(f"_gb{i} * _f{i}" for i in N) + ")"]
+    T += ["_aa = " + sum0(f"_la{j} * _la{j}" for j in M), "_na = math.sqrt(_aa)"]
+    T += ["_au = " + sum0(f"_la{j} * _u{j}" for j in M)]
+    T += ["_nu = math.sqrt(" + sum0(f"_u{j} * _u{j}" for j in M) + ")"]
+    S["filter_terms"] = T
+    S["filter_half_space"] = [f"_u{j} = _u{j} - _fc * _la{j} / _aa" for j in M]
+    S["filter_cone"] = (["_fc0 = filter_margin(mode, _lf, 0.0, _na, _aa, _psi, _rho, fp)"]
+                        + [f"_fu0[{j}] = _u{j}; _fa[{j}] = _la{j}" for j in M]
+                        + ["_cone_ok = cone_project(_fu0, _fa, eps * _na, _fc0, _fout, _fwork)"]
+                        + [f"_u{j} = _fout[{j}]" for j in M])
+    return S
+
+
 def _g0_solves(m):
     """``(singular test and det g0, the solves w = g0^-1 v and z = g0^-1 dphi)``: closed forms
     for M <= :data:`CLOSED_FORM_M`, else Gaussian elimination on work arrays."""
@@ -201,6 +236,8 @@ def _g0_snippets(n, m):
     S["work_arrays"] = (["_A = np.zeros((M, M))", "_rhs = np.zeros(M)", "_sol = np.zeros(M)",
                          "_wa = np.zeros((M, M))", "_wr = np.zeros(M)", "_wd = np.zeros((M, M))"]
                         if m > CLOSED_FORM_M else [])
+    # the robust CBF's cone projection under the input-gain bound (ssmc.loop_template.cone_project)
+    S["work_arrays"] += ["_fu0 = np.zeros(M)", "_fa = np.zeros(M)", "_fout = np.zeros(M)", "_fwork = np.zeros(M)"]
     S["g0_singular"], L = _g0_solves(m)
     L += [f"_err += ({Sg[j]} - _phi{j}) ** 2" for j in M]
     for nm, v in (("w", "_w"), ("z", "_z"), ("un", "_un"), ("s", "_s")):
@@ -254,6 +291,6 @@ def template_snippets(manifold, subs):
     n, m = manifold.system.n, manifold.system.m
     S = {"functions": functions(manifold, subs)}
     for part in (_state_snippets(n, m), _dynamics_snippets(manifold, subs), _energy_snippets(manifold, subs),
-                 _control_snippets(n, m), _g0_snippets(n, m), _output_snippets(n, m)):
+                 _control_snippets(n, m), _g0_snippets(n, m), _output_snippets(n, m), _filter_snippets(manifold, subs)):
         S.update(part)
     return S

@@ -133,6 +133,15 @@ def test_simulate_alpha_beta_and_dt(cli_main):
     (("simulate", "example2", "--x0", "3.5", "1.5", "--phi-auto", "--alpha", "100"), "--phi-auto: chooses phi itself"),
     (("figures", "--out", "/etc/passwd/figs"), "--out: cannot write figures into /etc/passwd/figs (/etc/passwd is not a directory)"),
     (("bogus",), "invalid choice"),
+    (("simulate", "example2", "--x0", "2", "1", "--controller", "cbf-qp", "--cbf-alpha", "0"), "--cbf-alpha: must be > 0"),
+    (("simulate", "example2", "--x0", "2", "1", "--controller", "issf", "--issf-eps", "-1"), "--issf-eps: must be > 0"),
+    (("simulate", "example2", "--x0", "2", "1", "--controller", "tissf", "--tissf-eps0", "nan"), "--tissf-eps0"),
+    (("simulate", "example2", "--x0", "2", "1", "--controller", "issf", "--cbf-tol", "-1"), "--cbf-tol: must be >= 0"),
+    (("simulate", "example2", "--x0", "2", "1", "--controller", "robust", "--cbf-alpha", "1"),
+     "--cbf-alpha: options of a safety filter"),
+    (("simulate", "example2", "--x0", "2", "1", "--controller", "smc", "--robust-term"),
+     "--robust-term: options of a safety filter"),
+    (("map", "example2", "--controller", "issf", "--grid", "4", "--issf-eps", "0"), "--issf-eps: must be > 0"),
 ])
 def test_bad_input_one_line_status_2(cli_main, args, fragment):
     rc, out, err = cli_main(*args)
@@ -192,3 +201,19 @@ def test_the_cli_records_sparsely_but_its_margin_is_over_every_step(ex2, cli_mai
     rc, out, err = cli_main("simulate", "example2", "--x0", "3.5", "1.5", "--horizon", "1", "--controller", "nominal",
                        "--json")
     assert rc == 0 and json.loads(out)["recorded_every"] == 1    # item 4 is read along every step
+
+
+def test_a_safety_filter_from_the_command_line(cli_main):
+    rc, out, err = cli_main("simulate", "example2", "--x0", "2", "1", "--controller", "robust-cbf", "--cbf-alpha", "2",
+                            "--horizon", "1", "--json")
+    assert rc == 0, err
+    s = json.loads(out)
+    f = s["safety_filter"]
+    assert f["name"] == "robust-cbf" and f["parameters"]["cbf_alpha"] == 2.0 and f["active_steps"] > 0
+    hyp = {h["name"]: h["holds"] for h in s["hypotheses"]}
+    assert hyp["the paper's hypotheses"] == "not applicable" and hyp["relative degree one"] is True
+    assert s["reach_time"] is None and s["verdict"] in ("safe, not converged", "safe and converged")
+    rc, out, err = cli_main("simulate", "example2", "--x0", "2", "1", "--controller", "issf", "--horizon", "1")
+    assert rc == 0, err
+    assert "controller=issf" in out and "the paper's hypotheses: not applicable" in out
+    assert "what it guarantees: a larger set" in out

@@ -143,7 +143,7 @@ def test_loop_args_of_each_controller():
 def test_loop_args_errors(ex2):
     with pytest.raises(ValueError, match="phi: has 2 components, the system has m = 1 inputs"):
         RobustController(TrigTransient.cosine([1.0, 2.0]), q=1.0).loop_args(1)
-    msg = "controller: expected NominalController, RobustController or UnitSMC, got object"
+    msg = "controller: expected NominalController, RobustController, UnitSMC or SafetyFilter, got object"
     with pytest.raises(ValueError, match=msg):
         loop_args(object(), 1)
     with pytest.raises(ValueError, match=msg):
@@ -159,7 +159,8 @@ def _closed_loop(mod, t_, x, la, sys_, use_dist):
     n, m = sys_.n, sys_.m
     out = [np.zeros(n)] + [np.zeros(m) for _ in range(4)] + [np.zeros(2)]
     rc = mod.closed_loop(float(t_), np.ascontiguousarray(x, dtype=float), la.mode, la.pa, la.pb, la.pc, la.tf,
-                         la.q, la.gamma, sys_.eps, sys_.mu, use_dist, la.boundary_layer, *out)
+                         la.q, la.gamma, sys_.eps, sys_.mu, use_dist, la.boundary_layer,
+                         np.asarray(la.filter_params, dtype=float), *out)
     return rc, out
 
 

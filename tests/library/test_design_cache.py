@@ -31,6 +31,7 @@ def design(rho=1):
 def cache(tmp_path, monkeypatch):
     monkeypatch.setenv("SSMC_CACHE_DIR", str(tmp_path))
     monkeypatch.delenv("SSMC_MEMO", raising=False)
+    monkeypatch.delenv("SSMC_MEMO_DIR", raising=False)      # the results cache under this cache directory
     return tmp_path / "memo"
 
 

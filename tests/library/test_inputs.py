@@ -211,7 +211,7 @@ def test_unknown_example3_channel():
 
 @pytest.mark.parametrize("ctrl", ["robust", None, 3.0, object()])
 def test_controller_wrong_type(ex2, ctrl):
-    with pytest.raises(ValueError, match=r"^controller: expected NominalController, RobustController or UnitSMC"):
+    with pytest.raises(ValueError, match=r"^controller: expected NominalController, RobustController, UnitSMC or SafetyFilter"):
         simulate(ex2.manifold, ctrl, (2.0, 1.0), 1.0)
 
 
@@ -498,7 +498,7 @@ def test_problem_controller_is_the_one_controller_by_name(ex2):
     assert ex2.controller("robust", phi, q=0.25).q == 0.25
     with pytest.raises(SSMCError, match="^phi: the robust law needs its planned transient"):
         ex2.controller("robust")
-    with pytest.raises(SSMCError, match="^kind: expected one of nominal, robust, smc, got 'sliding'"):
+    with pytest.raises(SSMCError, match="^kind: expected one of nominal, robust, smc, cbf-qp, robust-cbf, issf, tissf, got 'sliding'"):
         ex2.controller("sliding")
 
 

@@ -39,6 +39,7 @@ def test_stored_check_rows_equal_a_fresh_computation(rows_stored_fresh_and_after
 def cache(tmp_path, monkeypatch):
     monkeypatch.setenv("SSMC_CACHE_DIR", str(tmp_path))
     monkeypatch.delenv("SSMC_MEMO", raising=False)
+    monkeypatch.delenv("SSMC_MEMO_DIR", raising=False)      # the results cache under this cache directory
     return tmp_path
 
 

@@ -15,7 +15,7 @@ from ...plotting import COLORS, LABELS
 from . import drawing
 
 #: One colour per verdict code (index = code of :data:`ssmc.batch.VERDICTS`).
-VERDICT_COLORS = ("#e5e7e9", "#e67e22", "#a569bd", "#17202a", "#922b21")
+VERDICT_COLORS = ("#e5e7e9", "#e67e22", "#a569bd", "#17202a", "#922b21", "#808000")
 #: The colour of a cell whose verdict is sensitive to 1e-12 perturbations, and its legend label.
 SENSITIVE_COLOR = "#17becf"
 SENSITIVE_LABEL = "sensitive under 1e-12 perturbations"
@@ -118,7 +118,7 @@ def draw_map(ax, example, smap, *, starts=None, title=None, k=500, dF=False, sen
 
 #: Legend labels of the verdict codes (the text of :data:`ssmc.batch.VERDICTS`, with symbols).
 VERDICT_LABELS = ("safe and converged", r"entered $\mathcal{D}$", "safe, not converged", "numerical failure",
-                  "diverged")
+                  "diverged", "filter infeasible")
 
 
 def legend_handles(maps, starts=True, dF=False, sensitive=None):
