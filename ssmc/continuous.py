@@ -101,7 +101,7 @@ class ClosedLoop:
         Raises
         ------
         SSMCError
-            Where ``g0`` is singular.
+            Where ``g0`` is singular, or a safety filter is infeasible.
         """
         a = self.args
         x = np.ascontiguousarray(x, dtype=float)
@@ -110,6 +110,9 @@ class ClosedLoop:
                                    1.0 if self.disturbance else 0.0, a.boundary_layer, self._fp, xdot, u, un, sigma, phi, aux)
         if rc == loop_codes.STATUS_SINGULAR:
             raise SSMCError(f"g0 is singular at t = {float(t)}, x = {x.tolist()}")
+        if rc == loop_codes.STATUS_INFEASIBLE:
+            raise SSMCError(f"the safety filter is infeasible at t = {float(t)}, x = {x.tolist()}: its constraint is "
+                            f"active with ||L_g psi|| at most its tolerance")
         return {"xdot": xdot, "u": u, "u_nom": un, "sigma": sigma, "phi": phi, "gain": float(aux[0]),
                 "err": float(aux[1])}
 
@@ -136,7 +139,7 @@ class ClosedLoop:
         Raises
         ------
         SSMCError
-            Where ``g0`` is singular.
+            Where ``g0`` is singular, or a safety filter is infeasible.
         """
         a = self.args
         out = np.zeros(self.n) if out is None else out
@@ -145,6 +148,9 @@ class ClosedLoop:
                                    1.0 if self.disturbance else 0.0, a.boundary_layer, self._fp, out, u, un, sigma, phi, aux)
         if rc == loop_codes.STATUS_SINGULAR:
             raise SSMCError(f"g0 is singular at t = {float(t)}, x = {np.asarray(x).tolist()}")
+        if rc == loop_codes.STATUS_INFEASIBLE:
+            raise SSMCError(f"the safety filter is infeasible at t = {float(t)}, x = {np.asarray(x).tolist()}: its "
+                            f"constraint is active with ||L_g psi|| at most its tolerance")
         self.nfev += 1
         return out
 

@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 
+from . import loop_codes
 from .errors import check_number, SSMCError
 
 #: At most this many Euler steps per run.
@@ -141,13 +142,17 @@ def euler_stability(mod, loop, x0, dt, n, m):
         The warning, or ``None`` when every stable mode stays stable, or the Jacobian cannot be
         taken (a singular ``g0`` or a value that is not finite near ``x0``).
     """
-    mode, pa, pb, pc, tf, q, gamma, eps, mu, scale, bl, fp, band = loop
+    mode, pa, pb, pc, tf, q, gamma, eps, mu, scale, bl, fparams, band = loop
     xdot = np.zeros(n)
     work = [np.zeros(m) for _ in range(4)]
     aux = np.zeros(2)
 
+    # the nominal law's field (the unit control is not differentiable); a safety filter's nominal
+    # law is its own CLF law, filtered
+    nominal = mode if mode >= loop_codes.MODE_CBF_QP else loop_codes.MODE_NOMINAL
+
     def field(x):
-        st = mod.closed_loop(0.0, np.array(x, dtype=float), 0, pa, pb, pc, tf, q, gamma, eps, mu, 0.0, bl, fp, xdot,
+        st = mod.closed_loop(0.0, np.array(x, dtype=float), nominal, pa, pb, pc, tf, q, gamma, eps, mu, 0.0, bl, fparams, xdot,
                              *work, aux)
         return xdot.copy() if st == 0 else None
 

@@ -225,3 +225,20 @@ def test_bad_filter_parameters_are_refused_by_name():
             filters.SafetyFilter("issf", **kw)
     with pytest.raises(SSMCError, match="kind: expected one of cbf-qp, robust-cbf, issf, tissf"):
         filters.SafetyFilter("cbf")
+
+
+def test_the_continuous_field_refuses_where_the_filter_is_infeasible(ex2):
+    import warnings
+
+    import ssmc
+
+    tight = filters.SafetyFilter("cbf-qp", a_tol=1e3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        s = simulate(ex2.manifold, tight, (2.0, 1.0), 0.1, step_check=False).summary
+    t, x = s.final_time, np.array(s.final_state)          # where the loop stopped as infeasible
+    assert s.verdict == "filter infeasible"
+    with pytest.raises(SSMCError, match=r"safety filter is infeasible at t = "):
+        ssmc.closed_loop_rhs(ex2.manifold, tight)(t, x)
+    ok = ssmc.closed_loop_rhs(ex2.manifold, filters.SafetyFilter("cbf-qp"))
+    assert np.all(np.isfinite(ok(t, x)))
