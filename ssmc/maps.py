@@ -476,7 +476,7 @@ def cell_controller(example, smap, i):
 
     Returns
     -------
-    NominalController, RobustController or UnitSMC
+    NominalController, RobustController, UnitSMC or SafetyFilter
         With the map's runtime parameters.
 
     Raises
@@ -487,7 +487,7 @@ def cell_controller(example, smap, i):
     if smap.excluded[i]:
         raise SSMCError(f"i: cell {i} at {smap.points[i].tolist()} lies in the closure of D; it was not simulated")
     p = _params(example, smap.notes.get("params"))
-    if smap.kind in ("nominal", "smc"):
+    if smap.kind != "robust":          # the nominal law, SMC and the safety filters: no phi per cell
         return _controller(example, smap.kind, p)
     r = smap.ratio[smap.row[i]]
     s = example.manifold.numeric("sigma")(smap.points[i][None, :]).reshape(-1)

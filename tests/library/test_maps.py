@@ -14,7 +14,7 @@ import warnings
 import numpy as np
 import pytest
 
-from ssmc import batch, design, maps
+from ssmc import batch, design, filters, maps
 from ssmc.control import NominalController, RobustController, UnitSMC
 from ssmc.simulation import simulate
 from ssmc.errors import SSMCWarning
@@ -68,6 +68,8 @@ def _independent_controller(ex, m, i):
         return NominalController(gamma=ex.gamma)
     if m.kind == "smc":
         return UnitSMC(ex.q, gamma=ex.gamma)
+    if m.kind in filters.FILTERS:
+        return filters.SafetyFilter(m.kind, q=ex.q, gamma=ex.gamma)
     r = m.ratio[m.row[i]]
     s0 = ex.manifold.sigma_at(m.points[i])
     if not np.isfinite(r):  # no safe ratio: the batch runs the cell with phi = 0
