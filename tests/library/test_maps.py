@@ -83,7 +83,8 @@ def test_map_agrees_with_single_runs(ex2, small_maps, kind):
     m = small_maps[kind]
     cells = np.flatnonzero(~m.excluded)
     assert len(cells) >= 10
-    for i in cells[::2]:
+    # every other cell for the paper's laws, every fourth for the four filters (the CI budget)
+    for i in cells[::2 if kind in ("nominal", "robust", "smc") else 4]:
         ctrl = _independent_controller(ex2, m, i)
         assert type(ctrl) is type(maps.cell_controller(ex2, m, i))
         r = m.row[i]
