@@ -323,6 +323,10 @@ def _read(path, full_key):
         return False, f"did not decode ({type(exc).__name__})"
 
 
+#: Memo directories that are files: said once per process, then not tried again.
+_UNWRITABLE = set()
+
+
 def _write(path, full_key, value, caught=()):
     from .codegen import notice
 
@@ -330,10 +334,17 @@ def _write(path, full_key, value, caught=()):
                       allow_nan=False, separators=(",", ":"))
     from .files import write_atomic
 
+    if path.parent in _UNWRITABLE:
+        return
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         write_atomic(path, SEAL + hashlib.sha256(body.encode()).hexdigest() + "\n" + body)
     except OSError as exc:   # a full or read-only disk: the result stands, it is just not kept
+        if path.parent.exists() and not path.parent.is_dir():
+            _UNWRITABLE.add(path.parent)    # said once: every later result would fail the same way
+            notice(f"could not store {path.name}: {path.parent} is not a directory (SSMC_MEMO_DIR, or the memo "
+                   f"directory of the cache); results are recomputed in every process until it is one")
+            return
         notice(f"could not store {path.name} in {path.parent} ({exc.strerror or exc}); "
                 "it will be recomputed next time")
         return

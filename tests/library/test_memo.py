@@ -108,7 +108,8 @@ def test_an_unwritable_memo_directory_still_gives_the_value(cache, capfd):
     assert memo.cached("test.w", compute) == 7.25
     assert len(calls) == 2
     err = capfd.readouterr().err.splitlines()
-    assert len(err) == 2 and all("could not store" in e and "test.w-" in e for e in err)
+    # one line for the directory (every later store would fail the same way), naming the fault
+    assert len(err) == 1 and "could not store test.w-" in err[0] and "memo is not a directory" in err[0]
 
 
 def test_nothing_is_read_or_written_under_a_perturbation(cache):
