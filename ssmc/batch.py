@@ -265,7 +265,7 @@ def simulate_batch(manifold: SafeManifold, controller, X0, horizon, dt=1e-4, *, 
     ----------
     manifold : SafeManifold
         The design.
-    controller : NominalController, RobustController or UnitSMC
+    controller : NominalController, RobustController, UnitSMC or SafetyFilter
         The law of every run.
     X0 : array_like, shape (k, n)
         One initial condition per row; rows inside the closure of ``D`` are refused.

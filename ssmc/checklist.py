@@ -106,7 +106,7 @@ class Subject:
         The start.
     phi : TrigTransient, optional
         Its planned transient.
-    controller : NominalController, RobustController or UnitSMC, optional
+    controller : NominalController, RobustController, UnitSMC or SafetyFilter, optional
         The run's law.
     mode : int, optional
         Its loop mode (:mod:`ssmc.codegen`).

@@ -96,4 +96,8 @@ def filter_kwargs(args):
         given = [o for o, n, _ in FILTER_OPTIONS if n in out] + (["--robust-term"] if args.robust_term else [])
         raise SSMCError(f"{', '.join(given)}: options of a safety filter (--controller {', '.join(FILTERS)}), not of "
                         f"--controller {args.controller}")
+    for option, name, owner in (("--issf-eps", "issf_eps", "issf"), ("--tissf-eps0", "tissf_eps0", "tissf"),
+                                ("--tissf-rate", "tissf_rate", "tissf")):
+        if name in out and args.controller != owner:
+            raise SSMCError(f"{option}: an option of --controller {owner}, not of --controller {args.controller}")
     return out

@@ -112,6 +112,7 @@ def map_dict(example, smap, bounds, backend):
     res = smap.result
     return {
         "example": example.name, "controller": smap.kind, "grid": len(smap.axes[0]),
+        "filter": _filter_of(example, smap),
         "bounds": [list(b) for b in bounds], "horizon": smap.horizon, "dt": smap.dt,
         "conv_tol": smap.notes["conv_tol"], "convergence_radius": res.convergence_radius,
         "backend": backend,
@@ -125,6 +126,19 @@ def map_dict(example, smap, bounds, backend):
         "steps": smap.full(res.steps, fill=-1).tolist(),
         "ratio": None if smap.ratio is None else smap.full(smap.ratio).tolist(),
     }
+
+
+def _filter_of(example, smap):
+    """A filter map's filter and the parameters it used (``None`` for the paper's laws)."""
+    import numpy as np
+
+    from . import maps
+    from .filters import FILTERS
+
+    if smap.kind not in FILTERS:
+        return None
+    flt = maps.cell_controller(example, smap, int(np.flatnonzero(~smap.excluded)[0]))
+    return {"name": flt.name, "parameters": flt.used_parameters(), "a_tol": flt.a_tol}
 
 
 def cmd_map(args):
@@ -165,6 +179,9 @@ def cmd_map(args):
         box = " x ".join(f"[{lo:g}, {hi:g}]" for lo, hi in bounds)
         print(f"{args.example}  controller={args.controller}  grid {grid} over {box}  horizon={horizon:g} s  "
               f"dt={dt:g} and dt/2")
+        flt = _filter_of(ex, smap)
+        if flt is not None:
+            print(f"  filter {flt['name']}: {dumps(flt['parameters'])}, tolerance on ||L_g psi|| {flt['a_tol']:g}")
         counts = smap.counts()
         print(f"  {counts['cells']} cells simulated ({int(smap.excluded.sum())} in the closure of D left out), "
               f"{where}, {seconds:.1f} s")
@@ -176,7 +193,10 @@ def cmd_map(args):
         from . import general_plots, plotting
 
         plotting.use_style()
-        fig = general_plots.plot_map(ex.manifold, smap, title=f"{args.example}, {args.controller}: {grid} grid")
+        flt = _filter_of(ex, smap)
+        used = "" if flt is None else "\n" + ", ".join(f"{k} = {v:g}" for k, v in flt["parameters"].items()
+                                                      if k != "gamma" and not isinstance(v, bool))
+        fig = general_plots.plot_map(ex.manifold, smap, title=f"{args.example}, {args.controller}: {grid} grid{used}")
         try:
             plotting.save(fig, args.out)
         except OSError as exc:

@@ -49,7 +49,7 @@ class ClosedLoop:
     ----------
     manifold : SafeManifold
         The design.
-    controller : NominalController, RobustController or UnitSMC
+    controller : NominalController, RobustController, UnitSMC or SafetyFilter
         The law.
     disturbance : bool, optional
         Apply ``delta`` and ``Delta_g`` (default True).
@@ -165,7 +165,7 @@ def closed_loop_rhs(manifold, controller, disturbance=True):
     ----------
     manifold : SafeManifold
         The design.
-    controller : NominalController, RobustController or UnitSMC
+    controller : NominalController, RobustController, UnitSMC or SafetyFilter
         The law.
     disturbance : bool, optional
         Apply ``delta`` and ``Delta_g`` (default True).

@@ -59,6 +59,9 @@ FILTERS = {"cbf-qp": loop_codes.MODE_CBF_QP, "robust-cbf": loop_codes.MODE_ROBUS
 #: The default tolerance on ``||L_g psi||`` below which an active constraint is infeasible.
 A_TOL = 1e-9
 
+#: The defaults of the parameters only one filter uses (given to another filter, they are refused).
+_DEFAULTS = {"issf_eps": 1.0, "tissf_eps0": 1.0, "tissf_rate": 1.0}
+
 
 def _positive(name, value):
     return digits.parameter(check_number(name, value, positive=True))
@@ -94,13 +97,19 @@ class SafetyFilter:
     Raises
     ------
     SSMCError
-        For an unknown ``kind``, or a parameter that is not finite and positive (``tissf_rate``:
-        not finite; ``a_tol``: negative).
+        For an unknown ``kind``; a parameter that is not finite and positive (``tissf_rate``:
+        not finite; ``a_tol``: not finite or negative); a parameter of another filter given a
+        value other than its default (``issf_eps`` to ``cbf-qp``, say).
 
     Notes
     -----
     A run of a filter lists the paper's hypotheses as not applicable, and the filter's own
-    assumptions instead (:func:`assumptions`).
+    assumptions instead (:func:`assumptions`).  A run records the CLF law as ``u_nom`` and the
+    applied input as ``u``; in tier B, ``u`` is the filtered sum of ``u_nom`` and the unit term.
+
+    ``a_tol`` catches a constraint with no authority left; near ``L_g psi = 0`` with ``c < 0`` the
+    closed form still exists but the input explodes (``c / ||a||``): ``Summary.max_abs_u`` and
+    ``Summary.safety_filter["min_active_Lg_psi"]`` report it.
     """
 
     kind: str
@@ -114,7 +123,7 @@ class SafetyFilter:
     a_tol: float = A_TOL
 
     def __post_init__(self):
-        if self.kind not in FILTERS:
+        if not isinstance(self.kind, str) or self.kind not in FILTERS:
             raise SSMCError(f"kind: expected one of {', '.join(FILTERS)}, got {self.kind!r}")
         for name in ("cbf_alpha", "issf_eps", "tissf_eps0", "q", "gamma"):
             object.__setattr__(self, name, _positive(name, getattr(self, name)))
@@ -123,6 +132,27 @@ class SafetyFilter:
         if not isinstance(self.robust_term, (bool, np.bool_)):
             raise SSMCError(f"robust_term: expected True or False, got {self.robust_term!r}")
         object.__setattr__(self, "robust_term", bool(self.robust_term))
+        for name, owner in (("issf_eps", "issf"), ("tissf_eps0", "tissf"), ("tissf_rate", "tissf")):
+            if self.kind != owner and getattr(self, name) != _DEFAULTS[name]:
+                raise SSMCError(f"{name}: a parameter of the {owner} filter, not of {self.kind}; leave it at its "
+                                f"default or use kind={owner!r}")
+
+    def used_parameters(self):
+        """The parameters this filter uses, by name (the others keep their defaults).
+
+        Returns
+        -------
+        dict
+        """
+        out = {"cbf_alpha": self.cbf_alpha}
+        if self.kind == "issf":
+            out["issf_eps"] = self.issf_eps
+        if self.kind == "tissf":
+            out |= {"tissf_eps0": self.tissf_eps0, "tissf_rate": self.tissf_rate}
+        out |= {"robust_term": self.robust_term, "gamma": self.gamma}
+        if self.robust_term:
+            out["q"] = self.q
+        return out
 
     @property
     def name(self):
@@ -166,7 +196,7 @@ class SafetyFilter:
         z = np.zeros(int(m))
         return loop_codes.LoopArgs(self.mode, self.q, self.gamma, 0.0, z, z.copy(), z.copy(), 0.0, self.params())
 
-    def r(self, a_norm, psi, rho=0.0):
+    def r(self, a_norm, psi, rho):
         """The filter's ``r(x)`` (the module's table).
 
         Parameters
@@ -175,8 +205,8 @@ class SafetyFilter:
             ``||L_g psi||``.
         psi : float or array_like
             ``psi = -B``.
-        rho : float, optional
-            The disturbance bound (robust CBF; default 0).
+        rho : float
+            The disturbance bound ``rho(t)`` (used by the robust CBF only).
 
         Returns
         -------
@@ -189,7 +219,9 @@ class SafetyFilter:
             return rho * a_norm
         if self.kind == "issf":
             return a_norm ** 2 / self.issf_eps
-        return a_norm ** 2 / (self.tissf_eps0 * np.exp(self.tissf_rate * psi))
+        z = self.tissf_rate * psi
+        with np.errstate(over="ignore"):
+            return np.where(z > 709.0, 0.0, a_norm ** 2 / (self.tissf_eps0 * np.exp(np.minimum(z, 709.0))))
 
 
 def filter_input(u0, a, lf, psi, alpha, r, *, a_tol=A_TOL):

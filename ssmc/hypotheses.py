@@ -104,7 +104,7 @@ def run_hypotheses(manifold, controller, x0, trajectory=None):
     ----------
     manifold : SafeManifold
         The design.
-    controller : NominalController, RobustController or UnitSMC
+    controller : NominalController, RobustController, UnitSMC or SafetyFilter
         The run's law; P.1-P.3 only for the robust one, with its ``phi``.
     x0 : array_like
         The run's start.
@@ -137,7 +137,7 @@ def failed_hypotheses(manifold, controller, x0, trajectory=None):
     ----------
     manifold : SafeManifold
         The design.
-    controller : NominalController, RobustController or UnitSMC
+    controller : NominalController, RobustController, UnitSMC or SafetyFilter
         The law of the run.
     x0 : array_like
         The start.

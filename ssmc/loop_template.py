@@ -91,7 +91,10 @@ def filter_margin(mode, lf, au, na, aa, psi, rho, fp):
     elif mode == MODE_ISSF:
         r = aa / fp[FP_EPS]
     else:
-        r = aa / (fp[FP_EPS0] * math.exp(fp[FP_RATE] * psi))
+        # eps(psi) = eps0 exp(rate psi); beyond exp's range eps is infinite and r is 0 (tested
+        # here, so that the interpreted loop does not raise where the compiled one gives inf)
+        z = fp[FP_RATE] * psi
+        r = 0.0 if z > 709.0 else aa / (fp[FP_EPS0] * math.exp(z))
     return lf + au - r + fp[FP_ALPHA] * psi
 
 

@@ -271,7 +271,7 @@ def map_bytes(n, m, kind, k, ratios=5):
     ----------
     n, m : int
         The system's states and inputs.
-    kind : {"nominal", "robust", "smc"}
+    kind : {"nominal", "robust", "smc", "cbf-qp", "robust-cbf", "issf", "tissf"}
         The law of the map.
     k : int
         Cells per axis.
@@ -304,7 +304,7 @@ def check_map(example, kind, bounds, k, *, ratios=5, max_memory=None,
     ----------
     example : Problem
         The problem.
-    kind : {"nominal", "robust", "smc"}
+    kind : {"nominal", "robust", "smc", "cbf-qp", "robust-cbf", "issf", "tissf"}
         The law of the map.
     bounds : sequence of (lo, hi)
         The box of the grid, one pair per state.
@@ -386,7 +386,7 @@ def safety_map(example, kind, bounds, k, horizon=10.0, dt=None, *, conv_tol=None
     ----------
     example : Problem
         The problem (its manifold, ``q``, ``gamma`` and ``dt``).
-    kind : {"nominal", "robust", "smc"}
+    kind : {"nominal", "robust", "smc", "cbf-qp", "robust-cbf", "issf", "tissf"}
         The law of every cell.
     bounds : sequence of (lo, hi)
         The box of the grid, one pair per state.
@@ -411,8 +411,11 @@ def safety_map(example, kind, bounds, k, horizon=10.0, dt=None, *, conv_tol=None
         default.
     params : dict, optional
         Values of :data:`RUNTIME_PARAMS` other than the example's (``q``, ``gamma``, a
-        ``boundary_layer`` of the unit control, a ``disturbance_scale`` multiplying ``delta``);
-        by default the example's ``q`` and ``gamma``, no boundary layer and scale 1.
+        ``boundary_layer`` of the unit control, a ``disturbance_scale`` multiplying ``delta``,
+        and a safety filter's parameters, :data:`FILTER_PARAMS`: ``cbf_alpha``, ``issf_eps``,
+        ``tissf_eps0``, ``tissf_rate``, ``robust_term``, ``a_tol``); by default the example's
+        ``q`` and ``gamma``, no boundary layer, scale 1 and :class:`ssmc.filters.SafetyFilter`'s
+        defaults.
     max_memory : int, optional
         The memory budget in bytes (default :data:`ssmc.records.DEFAULT_MAX_MEMORY`).
 
@@ -589,7 +592,7 @@ def sweep(example, kind, param, values, bounds, k, horizon=10.0, dt=None, *, con
     ----------
     example : Problem
         The problem at its default parameters.
-    kind : {"nominal", "robust", "smc"}
+    kind : {"nominal", "robust", "smc", "cbf-qp", "robust-cbf", "issf", "tissf"}
     param : str
         One of :data:`RUNTIME_PARAMS` (``q``, ``gamma``, ``boundary_layer``,
         ``disturbance_scale``): runtime arguments of the compiled loop, so every value runs on

@@ -95,9 +95,9 @@ class Problem:
 
         Parameters
         ----------
-        kind : {"nominal", "robust", "smc"}
-            The nominal law, safe SMC (``u_nom + u_rob`` with a planned transient) or SMC without
-            ``phi``.
+        kind : {"nominal", "robust", "smc", "cbf-qp", "robust-cbf", "issf", "tissf"}
+            The nominal law, safe SMC (``u_nom + u_rob`` with a planned transient), SMC without
+            ``phi``, or a safety filter (:mod:`ssmc.filters`).
         phi : TrigTransient, optional
             The robust law's planned transient.
         x0 : array_like, optional

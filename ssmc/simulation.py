@@ -71,8 +71,8 @@ def simulate(manifold: SafeManifold, controller, x0, horizon, dt=1e-4, *, distur
     Parameters
     ----------
     manifold : the :class:`~ssmc.manifold.SafeManifold` (system, ``W0``, ``F``).
-    controller : :class:`~ssmc.control.NominalController`, :class:`~ssmc.control.RobustController`
-        or :class:`~ssmc.control.UnitSMC`.
+    controller : :class:`~ssmc.control.NominalController`, :class:`~ssmc.control.RobustController`,
+        :class:`~ssmc.control.UnitSMC` or a safety filter, :class:`~ssmc.filters.SafetyFilter`.
     x0 : the initial state; it must lie outside the closure of ``D``.
     horizon, dt : final time and Euler step (both > 0).
     disturbance : apply the system's ``delta`` and ``Delta_g`` (False: the nominal plant).
@@ -340,9 +340,7 @@ def _filter_report(controller, st):
     """:attr:`Summary.safety_filter` of a filter's run."""
     active = int(st["filter_active_steps"])
     return {"name": controller.name, "a_tol": controller.a_tol,
-            "parameters": {"cbf_alpha": controller.cbf_alpha, "issf_eps": controller.issf_eps,
-                           "tissf_eps0": controller.tissf_eps0, "tissf_rate": controller.tissf_rate,
-                           "robust_term": controller.robust_term, "q": controller.q, "gamma": controller.gamma},
+            "parameters": controller.used_parameters(),
             "active_steps": active, "min_active_Lg_psi": float(st["min_active_Lg_psi"]) if active else None}
 
 

@@ -32,7 +32,8 @@ class Summary:
     ----------
     verdict : str
         One of :data:`ssmc.verdict.VERDICTS`: ``"safe and converged"``, ``"safe, not
-        converged"``, ``"entered D"``, ``"diverged"``, ``"numerical failure"``.
+        converged"``, ``"entered D"``, ``"diverged"``, ``"numerical failure"``, ``"filter
+        infeasible"`` (a safety filter's active constraint with no authority, :mod:`ssmc.filters`).
     reason : str
         Why, in words; it says whether the verdict depends on the step (``step_check``).
     how : str

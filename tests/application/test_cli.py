@@ -142,6 +142,10 @@ def test_simulate_alpha_beta_and_dt(cli_main):
     (("simulate", "example2", "--x0", "2", "1", "--controller", "smc", "--robust-term"),
      "--robust-term: options of a safety filter"),
     (("map", "example2", "--controller", "issf", "--grid", "4", "--issf-eps", "0"), "--issf-eps: must be > 0"),
+    (("simulate", "example2", "--x0", "2", "1", "--controller", "cbf-qp", "--issf-eps", "2"),
+     "--issf-eps: an option of --controller issf, not of --controller cbf-qp"),
+    (("simulate", "example2", "--x0", "2", "1", "--controller", "issf", "--tissf-rate", "2"),
+     "--tissf-rate: an option of --controller tissf"),
 ])
 def test_bad_input_one_line_status_2(cli_main, args, fragment):
     rc, out, err = cli_main(*args)
@@ -217,3 +221,16 @@ def test_a_safety_filter_from_the_command_line(cli_main):
     assert rc == 0, err
     assert "controller=issf" in out and "the paper's hypotheses: not applicable" in out
     assert "what it guarantees: a larger set" in out
+
+
+def test_a_filter_map_records_its_filter(cli_main):
+    rc, out, err = cli_main("map", "example2", "--controller", "issf", "--issf-eps", "0.5", "--grid", "3",
+                            "--horizon", "0.5", "--no-progress", "--json")
+    assert rc == 0, err
+    d = json.loads(out)
+    assert d["filter"] == {"name": "issf", "a_tol": 1e-9, "parameters": {"cbf_alpha": 1.0, "issf_eps": 0.5,
+                                                                          "robust_term": False, "gamma": 2.0}}
+    assert "filter infeasible" in d["counts"]
+    rc, out, err = cli_main("map", "example2", "--controller", "robust", "--grid", "3", "--horizon", "0.5",
+                            "--no-progress", "--json")
+    assert rc == 0 and json.loads(out)["filter"] is None

@@ -25,6 +25,8 @@ qpsolvers = pytest.importorskip("qpsolvers")
 clarabel = pytest.importorskip("clarabel")
 
 KINDS = tuple(filters.FILTERS)
+#: Each filter's own parameters, away from their defaults.
+OWN = {"cbf-qp": {}, "robust-cbf": {}, "issf": {"issf_eps": 0.5}, "tissf": {"tissf_eps0": 0.5, "tissf_rate": 3.0}}
 
 
 _NUMERIC = {}
@@ -95,7 +97,7 @@ def _clarabel_cone(u0, a, beta, c0):
 @pytest.mark.parametrize("kind", KINDS)
 def test_the_closed_form_is_the_qp_solution(name, kind, request):
     ex = request.getfixturevalue("ex2" if name == "example2" else "ex3")
-    flt = filters.SafetyFilter(kind, cbf_alpha=2.0, issf_eps=0.5, tissf_eps0=0.5, tissf_rate=3.0)
+    flt = filters.SafetyFilter(kind, cbf_alpha=2.0, **OWN[kind])
     rng = np.random.default_rng(7)
     X = _states(ex, rng, 1000)
     rho, eps = float(ex.system.rho), float(ex.system.eps)
@@ -156,7 +158,7 @@ def _loop_outputs(ex, flt, x, t=0.3):
 @pytest.mark.parametrize("kind", KINDS)
 def test_the_loop_filters_its_clf_law_as_the_closed_form_does(name, kind, request):
     ex = request.getfixturevalue("ex2" if name == "example2" else "ex3")
-    flt = filters.SafetyFilter(kind, cbf_alpha=2.0, issf_eps=0.5, tissf_eps0=0.5, tissf_rate=3.0, gamma=2.0)
+    flt = filters.SafetyFilter(kind, cbf_alpha=2.0, gamma=2.0, **OWN[kind])
     _, _, f, g, gv = _numeric(ex)
     rho, eps = float(ex.system.rho), float(ex.system.eps)
     rng = np.random.default_rng(11)
@@ -225,6 +227,24 @@ def test_bad_filter_parameters_are_refused_by_name():
             filters.SafetyFilter("issf", **kw)
     with pytest.raises(SSMCError, match="kind: expected one of cbf-qp, robust-cbf, issf, tissf"):
         filters.SafetyFilter("cbf")
+    with pytest.raises(SSMCError, match="kind: expected one of"):
+        filters.SafetyFilter(["cbf-qp"])
+    # a parameter of another filter is refused, not ignored
+    with pytest.raises(SSMCError, match="issf_eps: a parameter of the issf filter, not of cbf-qp"):
+        filters.SafetyFilter("cbf-qp", issf_eps=0.1)
+    with pytest.raises(SSMCError, match="tissf_rate: a parameter of the tissf filter, not of issf"):
+        filters.SafetyFilter("issf", tissf_rate=3.0)
+
+
+def test_a_tunable_issf_rate_beyond_exps_range_gives_the_same_run_on_both_backends(ex2):
+    # eps(psi) = eps0 exp(rate psi) overflows: r = 0, the interpreted loop as the compiled one
+    flt = filters.SafetyFilter("tissf", tissf_rate=1e300)
+    a = simulate(ex2.manifold, flt, (2.0, 1.0), 0.05, step_check=False)
+    b = simulate(ex2.manifold, flt, (2.0, 1.0), 0.05, step_check=False, backend="python")
+    c = simulate(ex2.manifold, filters.SafetyFilter("cbf-qp"), (2.0, 1.0), 0.05, step_check=False)
+    assert np.array_equal(a.x, b.x) and a.summary.verdict == b.summary.verdict
+    # the constraint of a filter with r = 0 is CBF-QP's: the same run as CBF-QP where psi > 0
+    assert a.summary.safety_filter["active_steps"] == c.summary.safety_filter["active_steps"]
 
 
 def test_the_continuous_field_refuses_where_the_filter_is_infeasible(ex2):
