@@ -198,7 +198,8 @@ def filter_hypotheses(controller, trajectory=None):
             least = f.get("min_active_Lg_psi")
             evidence = (f"active at {f.get('active_steps', 0)} of {s.steps + 1} steps"
                         + ("" if least is None else f"; smallest ||L_g psi|| there {least:.4g}")
-                        + f" (tolerance {controller.a_tol:g})" + ("; infeasible where the run stopped" if infeasible else ""))
+                        + f" (tolerance {controller.a_tol:g}); max |u| {s.max_abs_u:.4g}"
+                        + ("; infeasible where the run stopped" if infeasible else ""))
             how = "along the run (every step)"
         elif name == "a known rho" and s is not None:
             if not s.bounds:
