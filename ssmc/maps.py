@@ -433,6 +433,12 @@ def safety_map(example, kind, bounds, k, horizon=10.0, dt=None, *, conv_tol=None
         raise SSMCError("ratios: safe SMC designs phi per cell from at least one ratio r (beta = -r alpha); "
                         "give one, e.g. (0.0,), or use kind='smc' for no phi")
     pts, axes, excluded = check_map(example, kind, bounds, k, ratios=len(ratios), max_memory=max_memory)
+    return _run_map(example, kind, pts, axes, excluded, horizon, dt, conv_tol=conv_tol, ratios=ratios,
+                    client=client, progress=progress, params=params)
+
+
+def _run_map(example, kind, pts, axes, excluded, horizon, dt, *, conv_tol, ratios, client, progress, params):
+    """The verdicts of ``kind`` from the rows ``pts`` (``excluded``: in the closure of ``D``)."""
     if client is not None:
         from .cluster import check_client
 
@@ -456,6 +462,90 @@ def safety_map(example, kind, bounds, k, horizon=10.0, dt=None, *, conv_tol=None
     return SafetyMap(kind=kind, axes=axes, points=pts, excluded=excluded, verdict=v, verdict_half=vh,
                      result=runs[dt], result_half=runs[dt / 2], dt=dt, horizon=float(horizon), ratio=ratio,
                      notes={"conv_tol": runs[dt].conv_tol, "ratios": tuple(ratios), "params": p})
+
+
+def slice_map(example, kind, bounds, k, fixed, horizon=10.0, dt=None, *, conv_tol=None,
+              ratios=(-1.0, -0.3, 0.0, 0.3, 1.0), client=None, progress=None, params=None, max_memory=None):
+    """The map of ``kind`` on a plane slice of the state space: a ``k x k`` grid over two states,
+    the others held at the values ``fixed``.
+
+    The same runs as :func:`safety_map` (at ``dt`` and ``dt/2``, the same verdicts), from starts
+    on the slice only: the map of a system with more than two states that a figure can show.
+
+    Parameters
+    ----------
+    example : Problem
+        The problem.
+    kind : str
+        As for :func:`safety_map`.
+    bounds : sequence of two (lo, hi)
+        The box of the two free states, in their order.
+    k : int
+        Cells per free axis (``k**2`` in all).
+    fixed : dict
+        ``{index: value}`` for every other state (0-based indices), e.g. ``{2: np.pi}``.
+    horizon, dt, conv_tol, ratios, client, progress, params, max_memory
+        As for :func:`safety_map`.
+
+    Returns
+    -------
+    SafetyMap
+        Two :attr:`~SafetyMap.axes` (the free states'), :attr:`~SafetyMap.points` with all ``n``
+        coordinates, and ``notes["slice"]``: the fixed states.
+
+    Raises
+    ------
+    SSMCError
+        For ``fixed`` that does not leave exactly two free states, a fixed value that is not
+        finite, or what :func:`safety_map` refuses.
+    """
+    n = example.system.n
+    try:
+        fixed = {int(i): float(v) for i, v in dict(fixed).items()}
+    except (TypeError, ValueError):
+        raise SSMCError(f"fixed: expected {{index: value}}, got {fixed!r:.80}") from None
+    free = [i for i in range(n) if i not in fixed]
+    if any(not 0 <= i < n for i in fixed) or len(free) != 2:
+        raise SSMCError(f"fixed: {example.name} has {n} states; fix all but two of them (indices 0..{n - 1}), "
+                        f"got {sorted(fixed)}")
+    if not all(math.isfinite(v) for v in fixed.values()):
+        raise SSMCError(f"fixed: the values must be finite, got {fixed}")
+    if len(list(bounds)) != 2:
+        raise SSMCError(f"bounds: give one (lo, hi) pair for each of the two free states, got {bounds!r:.80}")
+    box = [None] * n
+    for i, b in zip(free, bounds):
+        box[i] = b
+    for i, v in fixed.items():
+        box[i] = (v - 1.0, v + 1.0)      # checked, then replaced by the value
+    ratios = tuple(ratios)
+    if kind == "robust" and not ratios:
+        raise SSMCError("ratios: safe SMC designs phi per cell from at least one ratio r (beta = -r alpha); "
+                        "give one, e.g. (0.0,), or use kind='smc' for no phi")
+    check_map(example, kind, [box[i] for i in free] + [(0.0, 1.0)] * (n - 2), 2, ratios=len(ratios),
+              max_memory=max_memory)
+    plane, axes = batch.grid([box[i] for i in free], int(k))
+    pts = np.empty((len(plane), n))
+    pts[:, free] = plane
+    for i, v in fixed.items():
+        pts[:, i] = v
+    from .records import DEFAULT_MAX_MEMORY, check_max_memory, fmt_bytes
+
+    budget = check_max_memory(DEFAULT_MAX_MEMORY if max_memory is None else max_memory, "max_memory")
+    cells, m = int(k) ** 2, example.system.m
+    need = cells * 8 * (3 * n + 8) + 2 * batch_job.batch_bytes(cells, n, m)
+    if kind == "robust":
+        need += len(ratios) * (batch_job.batch_bytes(cells, n, m) + cells * PHI_BYTES) + cells * PHI_BYTES
+    if need > budget:
+        raise SSMCError(f"k: a {k} x {k} slice of {example.name} ({kind}) needs about {fmt_bytes(need)}, more than "
+                        f"the memory budget of {fmt_bytes(budget)}; give a smaller k or a larger max_memory")
+    excluded = example.energy.cbf.unsafe.level_value(pts) <= 0
+    if excluded.all():
+        raise SSMCError(f"bounds: all {len(pts)} points of the slice lie in the closure of D, so there is nothing "
+                        "to run; give bounds that reach outside D")
+    out = _run_map(example, kind, pts, axes, excluded, horizon, dt, conv_tol=conv_tol, ratios=ratios,
+                   client=client, progress=progress, params=params)
+    out.notes["slice"] = dict(fixed)
+    return out
 
 
 def cell_controller(example, smap, i):

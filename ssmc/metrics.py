@@ -601,3 +601,71 @@ def polygon_entry(unsafe, A, B, vA, vB, fA, fB):
             if first is None or cand < first:
                 first = cand
     return first
+
+
+def input_measures(trajectory, tail=2.0):
+    """What a run's input costs and how it chatters, and where its state ends up.
+
+    The input ``u_k`` recorded at ``t_k`` is the one applied over ``[t_k, t_{k+1})`` (forward
+    Euler), so the integral is the rectangle rule over the recorded steps; it is Euler's exact
+    sum for a run recorded at every step (``record_every=1``), and an approximation otherwise.
+
+    Parameters
+    ----------
+    trajectory : Trajectory
+        A run of :func:`ssmc.simulate` (or any object with ``t`` (k,), ``x`` (k, n) and ``u``
+        (k, m) or (k,) arrays, ``k >= 2``).
+    tail : float, optional
+        The ultimate bound is the largest ``||x||`` over the last ``tail`` seconds (default 2).
+
+    Returns
+    -------
+    dict
+        ``effort``: the integral of ``||u||^2 dt``, ``sum_k ||u_k||^2 (t_{k+1} - t_k)``;
+        ``max_u``: the largest ``||u_k||``; ``total_variation``: ``sum_k ||u_{k+1} - u_k||``;
+        ``sign_switches``: the number of sign changes of the components of ``u`` between
+        consecutive recorded samples, zeros skipped, summed over the components;
+        ``ultimate_bound``: the largest ``||x_k||`` with ``t_k >= t_end - tail``.
+
+    Raises
+    ------
+    SSMCError
+        For fewer than two samples, times that do not increase, arrays of other lengths or
+        non-finite values, or a ``tail`` that is not positive.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from types import SimpleNamespace
+    >>> run = SimpleNamespace(t=np.array([0.0, 0.5, 1.0]), x=np.array([[2.0], [1.0], [0.5]]),
+    ...                       u=np.array([1.0, -1.0, 3.0]))
+    >>> m = input_measures(run, tail=0.5)
+    >>> m["effort"], m["total_variation"], m["sign_switches"], m["ultimate_bound"]
+    (1.0, 6.0, 2, 1.0)
+    """
+    t = np.asarray(trajectory.t, dtype=float).reshape(-1)
+    k = len(t)
+    u = np.asarray(trajectory.u, dtype=float).reshape(k, -1) if k else np.zeros((0, 1))
+    x = np.asarray(trajectory.x, dtype=float).reshape(k, -1) if k else np.zeros((0, 1))
+    if k < 2:
+        raise SSMCError(f"trajectory: needs at least two samples, got {k}")
+    if not (np.all(np.isfinite(t)) and np.all(np.diff(t) > 0)):
+        raise SSMCError("trajectory: the times must be finite and increasing")
+    if not (np.all(np.isfinite(u)) and np.all(np.isfinite(x))):
+        raise SSMCError("trajectory: u and x must be finite")
+    tail = float(tail)
+    if not (np.isfinite(tail) and tail > 0):
+        raise SSMCError(f"tail: expected a positive number of seconds, got {tail!r}")
+    norm_u = np.sqrt(np.sum(u * u, axis=1))
+    switches = 0
+    for j in range(u.shape[1]):
+        s = np.sign(u[:, j])
+        s = s[s != 0]
+        switches += int(np.count_nonzero(s[1:] != s[:-1]))
+    du = np.diff(u, axis=0)
+    last = t >= t[-1] - tail
+    return {"effort": float(np.sum(norm_u[:-1] ** 2 * np.diff(t))),
+            "max_u": float(norm_u.max()),
+            "total_variation": float(np.sum(np.sqrt(np.sum(du * du, axis=1)))),
+            "sign_switches": switches,
+            "ultimate_bound": float(np.sqrt(np.sum(x[last] ** 2, axis=1)).max())}
