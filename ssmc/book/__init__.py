@@ -8,7 +8,8 @@ Modules: :mod:`~ssmc.book.overview` (chapter 1: the paper's figures and where th
 rebuilds them), :mod:`~ssmc.book.construction` (chapters 2-5), :mod:`~ssmc.book.example_runs`
 (chapters 6-8: Examples 2 and 3), :mod:`~ssmc.book.errata` (chapter 8: the check table),
 :mod:`~ssmc.book.map_studies` (chapter 9: safety maps), :mod:`~ssmc.book.robustness_studies`
-(chapters 10 and 11: robustness, your own system), :mod:`~ssmc.book.status` (the status page)
+(chapters 10 and 11: robustness, your own system), :mod:`~ssmc.book.filter_studies` (chapter 12:
+safe SMC against the safety filters), :mod:`~ssmc.book.status` (the status page)
 and :mod:`~ssmc.book.plots` (their figures).  This module glues: every glued number is printed
 with the digits the digits study (``dev/digits_study.py``) found stable (:func:`glue_all`).
 """
