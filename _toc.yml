@@ -21,6 +21,7 @@ parts:
       - file: book/09_maps
       - file: book/10_robustness
       - file: book/11_own_system
+      - file: book/12_filters
   - caption: About this book
     chapters:
       - file: book/status

@@ -44,6 +44,8 @@ PORTABLE_IMAGE_EXCLUSIONS = {
                          "the last bits",
     "fig_maps_runs": "chapter 9: single runs from a cell whose verdict changes with the step; their "
                      "chattering paths follow the last bits",
+    "fig_fl_inputs": "chapter 12: the inputs of safe SMC and of the CBF-QP with the unit-vector term "
+                     "chatter; their switching instants follow the last bits",
 }
 
 
