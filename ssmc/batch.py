@@ -29,6 +29,7 @@ import numpy as np
 
 from . import loop_codes, sampling, verdict
 from .batch_cluster import run_on_cluster
+from .filters import has_unit_term
 from .batch_job import batch_bytes, between_steps, check_batch_memory, prepare, run_local
 from .manifold import SafeManifold
 from .steps import fractional_step_time, step_time
@@ -166,8 +167,7 @@ def assemble(job, STATS, XF, XR, LR):
     for r in np.flatnonzero(between):
         first[r] = fractional_step_time(float(crossing[r]), dt, nsteps, dt_last)
     # a reaching time for the laws with the unit term (the robust law, SMC, a filter's tier B)
-    unit = mode in (loop_codes.MODE_ROBUST, loop_codes.MODE_SMC) or (
-        mode >= loop_codes.MODE_CBF_QP and job.filter_params[loop_codes.FP_ROBUST_TERM] != 0.0)
+    unit = has_unit_term(mode, job.filter_params)
     reach = np.where(unit & (last_out < steps), at(last_out + 1), np.nan)
     return BatchResult(x0=X0.copy(), entered_unsafe=entered, first_unsafe_time=first, entered_between_steps=between,
                        min_level=np.where(between, -np.inf, st["min_level"]), final_norm=st["final_norm"], final_x=XF,

@@ -104,15 +104,16 @@ def _check_args(args):
         check_out(args.out)
 
 
-def map_dict(example, smap, bounds, backend):
-    """The JSON of a map: its set-up, the counts, and per point the verdicts and a few numbers
-    (``null`` for a cell in the closure of ``D``, a time that did not happen, or a level never seen)."""
+def map_dict(example, smap, bounds, backend, flt):
+    """The JSON of a map: its set-up (``flt``: its filter, :func:`_filter_of`), the counts, and per
+    point the verdicts and a few numbers (``null`` for a cell in the closure of ``D``, a time that
+    did not happen, or a level never seen)."""
     from . import batch
 
     res = smap.result
     return {
         "example": example.name, "controller": smap.kind, "grid": len(smap.axes[0]),
-        "filter": _filter_of(example, smap),
+        "filter": flt,
         "bounds": [list(b) for b in bounds], "horizon": smap.horizon, "dt": smap.dt,
         "conv_tol": smap.notes["conv_tol"], "convergence_radius": res.convergence_radius,
         "backend": backend,
@@ -171,15 +172,15 @@ def cmd_map(args):
                                progress=progress, max_memory=max_memory, params=fkw or None)
     seconds = time.perf_counter() - t0
     grid = " x ".join([str(args.grid)] * n)
+    flt = _filter_of(ex, smap)
     # the result first: a figure that cannot be written must not lose the map
     if args.json:
-        print(dumps(map_dict(ex, smap, bounds, backend)))
+        print(dumps(map_dict(ex, smap, bounds, backend, flt)))
     else:
         where = "locally" if client is None else f"on {backend['workers']} Dask workers at {backend['scheduler']}"
         box = " x ".join(f"[{lo:g}, {hi:g}]" for lo, hi in bounds)
         print(f"{args.example}  controller={args.controller}  grid {grid} over {box}  horizon={horizon:g} s  "
               f"dt={dt:g} and dt/2")
-        flt = _filter_of(ex, smap)
         if flt is not None:
             print(f"  filter {flt['name']}: {dumps(flt['parameters'])}, tolerance on ||L_g psi|| {flt['a_tol']:g}")
         counts = smap.counts()
@@ -193,7 +194,6 @@ def cmd_map(args):
         from . import general_plots, plotting
 
         plotting.use_style()
-        flt = _filter_of(ex, smap)
         used = "" if flt is None else "\n" + ", ".join(f"{k} = {v:g}" for k, v in flt["parameters"].items()
                                                       if k != "gamma" and not isinstance(v, bool))
         fig = general_plots.plot_map(ex.manifold, smap, title=f"{args.example}, {args.controller}: {grid} grid{used}")

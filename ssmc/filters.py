@@ -45,7 +45,7 @@ closed forms in numpy (:func:`filter_input`) for tests and for readers.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -58,9 +58,6 @@ FILTERS = {"cbf-qp": loop_codes.MODE_CBF_QP, "robust-cbf": loop_codes.MODE_ROBUS
 
 #: The default tolerance on ``||L_g psi||`` below which an active constraint is infeasible.
 A_TOL = 1e-9
-
-#: The defaults of the parameters only one filter uses (given to another filter, they are refused).
-_DEFAULTS = {"issf_eps": 1.0, "tissf_eps0": 1.0, "tissf_rate": 1.0}
 
 
 def _positive(name, value):
@@ -133,7 +130,7 @@ class SafetyFilter:
             raise SSMCError(f"robust_term: expected True or False, got {self.robust_term!r}")
         object.__setattr__(self, "robust_term", bool(self.robust_term))
         for name, owner in (("issf_eps", "issf"), ("tissf_eps0", "tissf"), ("tissf_rate", "tissf")):
-            if self.kind != owner and getattr(self, name) != _DEFAULTS[name]:
+            if self.kind != owner and getattr(self, name) != defaults()[name]:
                 raise SSMCError(f"{name}: a parameter of the {owner} filter, not of {self.kind}; leave it at its "
                                 f"default or use kind={owner!r}")
 
@@ -222,6 +219,35 @@ class SafetyFilter:
         z = self.tissf_rate * psi
         with np.errstate(over="ignore"):
             return np.where(z > 709.0, 0.0, a_norm ** 2 / (self.tissf_eps0 * np.exp(np.minimum(z, 709.0))))
+
+
+def defaults():
+    """The default of every parameter of :class:`SafetyFilter` but ``kind``, by name.
+
+    Returns
+    -------
+    dict
+    """
+    return {f.name: f.default for f in fields(SafetyFilter) if f.name != "kind"}
+
+
+def has_unit_term(mode, params):
+    """Whether the loop's law of ``mode`` (with the filters' parameter array ``params``) has the
+    unit-vector term: the robust law, plain SMC and a filter's tier B (then it has a reaching time).
+
+    Parameters
+    ----------
+    mode : int
+        The loop's mode (:mod:`ssmc.loop_codes`).
+    params : array_like
+        ``LoopArgs.filter_params``.
+
+    Returns
+    -------
+    bool
+    """
+    return mode in (loop_codes.MODE_ROBUST, loop_codes.MODE_SMC) or (
+        mode >= loop_codes.MODE_CBF_QP and params[loop_codes.FP_ROBUST_TERM] != 0.0)
 
 
 def filter_input(u0, a, lf, psi, alpha, r, *, a_tol=A_TOL):

@@ -22,8 +22,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .filters import FILTERS, SafetyFilter
-from . import batch, batch_job
+from . import batch, batch_job, filters
+from .filters import FILTERS
 from .design import family
 from .simulation import simulate
 from .transient import TrigTransient
@@ -169,7 +169,7 @@ COMPILED_PARAMS = ("lam", "rho")
 def _params(example, params):
     """``params`` checked, over the example's defaults: q, gamma, boundary_layer, disturbance_scale."""
     out = {"q": example.q, "gamma": example.gamma, "boundary_layer": 0.0, "disturbance_scale": 1.0}
-    out |= {name: getattr(SafetyFilter("cbf-qp"), name) for name in FILTER_PARAMS}
+    out |= {name: filters.defaults()[name] for name in FILTER_PARAMS}
     for key, value in (params or {}).items():
         if key not in RUNTIME_PARAMS:
             raise SSMCError(f"params: {key!r} is not a runtime parameter of the loop; expected one of "

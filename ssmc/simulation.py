@@ -20,6 +20,7 @@ import numpy as np
 
 from . import codegen, digits, distance, loop_codes, verdict
 from .control import loop_args
+from .filters import has_unit_term
 from .errors import check_count, check_finite_vector, check_number, SSMCError, SSMCWarning
 from .hypotheses import failed_hypotheses
 from .manifold import SafeManifold
@@ -301,7 +302,7 @@ def _summarise(run, controller, st, x_end, tvec, X, Lp):
                   (step_time(st["first_unsafe_step"], dt, nsteps, dt_last) if st["entered"] else None))
     last_out = int(st["last_outside_band"])
     filtered = mode >= loop_codes.MODE_CBF_QP
-    unit = mode in (loop_codes.MODE_ROBUST, loop_codes.MODE_SMC) or (filtered and controller.robust_term)
+    unit = has_unit_term(mode, loop_args(controller, run.m).filter_params)
     if not unit or code in loop_codes.FAILED_STATUSES:
         reach = None   # no reaching time for a law without the unit term, nor for a run that failed
     elif last_out >= steps:
