@@ -173,17 +173,26 @@ _GENERATOR_SOURCE = "\x00".join(p.read_text() for p in sorted(Path(__file__).par
 def model_key(manifold):
     """A hash of everything the generated module depends on: the expressions, ``F``, the
     generator's files and the template (:mod:`ssmc.loop_template`)."""
-    sys_ = manifold.system
-    e = manifold.energy
     parts = [_GENERATOR_SOURCE, fill.TEMPLATE_SOURCE, TEMPLATE_VERSION, repr(snippets.CLOSED_FORM_M)]
-    parts += [sp.srepr(v) for v in (sys_.f, sys_.g, sys_.delta, sys_.Delta_g, sys_.rho, tuple(sys_.states))]
-    parts += [sp.srepr(v) for v in (e.split.inner, e.split.outer, e.cbf.split.inner, e.cbf.split.outer,
-                                    e.cbf.unsafe.level, tuple(manifold.region.constraints))]
-    parts += [manifold.F_kind, repr(manifold.eta), manifold.sigma_from, sp.srepr(manifold.sigma.inner),
-              sp.srepr(manifold.sigma.outer)]
+    parts += _design_parts(manifold)
     if digits.active_seed() is not None:     # the module's numbers are perturbed (ssmc.digits)
         parts.append(f"perturbed by seed {digits.active_seed()}")
     return hashlib.sha256("\x00".join(parts).encode()).hexdigest()[:20]
+
+
+def _design_parts(manifold):
+    """The design's part of :func:`model_key`: sympy's exact text of its expressions, kept on the
+    manifold (they are immutable, and every batch chunk and map asks for the key)."""
+    parts = manifold.__dict__.get("_model_key_parts")
+    if parts is None:
+        sys_, e = manifold.system, manifold.energy
+        parts = [sp.srepr(v) for v in (sys_.f, sys_.g, sys_.delta, sys_.Delta_g, sys_.rho, tuple(sys_.states))]
+        parts += [sp.srepr(v) for v in (e.split.inner, e.split.outer, e.cbf.split.inner, e.cbf.split.outer,
+                                        e.cbf.unsafe.level, tuple(manifold.region.constraints))]
+        parts += [manifold.F_kind, repr(manifold.eta), manifold.sigma_from, sp.srepr(manifold.sigma.inner),
+                  sp.srepr(manifold.sigma.outer)]
+        manifold.__dict__["_model_key_parts"] = parts
+    return parts
 
 
 def _module_name(digest, backend):

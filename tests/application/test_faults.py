@@ -300,7 +300,10 @@ def test_a_damaged_module_is_regenerated_for_a_batch(private_cache, capfd):
     (path,) = sorted(private_cache.glob("ssmc_model_*_numba.py"))
     text = path.read_bytes()
     capfd.readouterr()
-    for label, content in (("truncated", text[: len(text) // 2]), ("empty", b""), ("garbage", b"\x00(" * 50)):
+    # one fault: every kind of damage goes through the same seal check, which
+    # test_damaged_modules_are_regenerated drives through 15 of them; each repair here costs a
+    # numba compilation of the batch driver
+    for label, content in (("truncated", text[: len(text) // 2]),):
         path.write_bytes(content)
         codegen.cache.clear()
         sys.modules.pop(path.stem, None)

@@ -88,10 +88,11 @@ def test_simulate_batch_any_chunk_size(ex2, client, chunks):
 
 @pytest.mark.slow
 def test_workers_build_the_loop_from_the_shipped_source(ex2, tmp_path):
-    """Workers whose cache is empty (their own SSMC_CACHE_DIR) write, verify and compile the module."""
+    """A worker whose cache is empty (its own SSMC_CACHE_DIR) writes, verifies and compiles the
+    module (one worker: the compilation is the cost, and two workers are the fixture's)."""
     wcache = tmp_path / "worker-cache"
     local = maps.safety_map(ex2, "smc", SMALL, 4, horizon=0.5)
-    with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=":0",
+    with distributed.LocalCluster(n_workers=1, processes=True, threads_per_worker=1, dashboard_address=":0",
                                   env={"SSMC_CACHE_DIR": str(wcache)}) as lc, distributed.Client(lc) as c:
         dist = maps.safety_map(ex2, "smc", SMALL, 4, horizon=0.5, client=c)
         dirs = set(c.run(lambda: __import__("ssmc.codegen").codegen.cache_dir()).values())
