@@ -266,9 +266,9 @@ def sensitive_cells(key, verdicts):
         with open(path, "a", encoding="utf-8") as fh:
             fh.write(json.dumps({"key": key, "kind": "cells", "value": v.ravel().astype(int).tolist()}) + "\n")
     entry = digits_table().get(key)
+    if path and (entry is None or entry["cells"] != v.size):   # the study measures this map anew
+        return np.zeros(v.shape, dtype=bool)
     if entry is None:
-        if path:
-            return np.zeros(v.shape, dtype=bool)
         raise SSMCError(f"sensitive_cells {key!r}: no entry in {DIGITS_FILE.name}; run dev/digits_study.py")
     if entry["cells"] != v.size:
         raise SSMCError(f"sensitive_cells {key!r}: the study saw {entry['cells']} cells, this map has {v.size}; "

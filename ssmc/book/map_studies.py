@@ -77,7 +77,7 @@ def _reference_verdicts(key, verdicts, mask):
     if key is None:
         return ref, True
     entry = _book.digits_table().get(key)
-    if entry is None:               # a study pass that has not seen the map yet
+    if entry is None or entry["cells"] != ref.size:   # a study pass that has not seen this map yet
         return ref, False
     idx = np.flatnonzero(np.ravel(mask))
     base = entry.get("base") or {}

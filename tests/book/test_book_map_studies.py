@@ -21,6 +21,7 @@ from matplotlib.colors import to_rgba
 
 from ssmc import batch, design, digits, maps, zero_set
 from ssmc.book import RECORD_ENV, map_studies
+from ssmc.errors import SSMCError
 from ssmc.book.plots import map_figures
 
 from figure_checks import draw
@@ -178,6 +179,22 @@ def test_a_count_is_glued_as_computed_and_recorded_as_derived(monkeypatch, tmp_p
     monkeypatch.setenv(RECORD_ENV, str(rec))
     portable_value("maps_y", map_studies.count_cell(1812, 4))
     assert json.loads(rec.read_text()) == {"key": "maps_y", "kind": "derived", "value": "1812 (4 sensitive)"}
+
+
+def test_a_map_resized_since_the_study_is_measured_anew_by_it_and_refused_outside_it(small_maps, monkeypatch,
+                                                                                     tmp_path):
+    """A study of another grid (the chapter changed its size): while the study records, the map has
+    no sensitive cell and no known reference verdicts, so the study measures it anew; outside the
+    study the map is refused, naming both sizes."""
+    m = small_maps["robust"]
+    key = map_studies.overview_key("robust")
+    _use_study(monkeypatch, _study({key: (m.verdict.size + 5, [0, 1]), key + "_half": (m.verdict.size + 5, [2])}))
+    monkeypatch.setenv(RECORD_ENV, str(tmp_path / "record.jsonl"))
+    sens = map_studies.map_sensitivity(m, key)
+    assert not sens.either.any() and not sens.reference
+    monkeypatch.delenv(RECORD_ENV)
+    with pytest.raises(SSMCError, match=f"saw {m.verdict.size + 5} cells, this map has {m.verdict.size}"):
+        map_studies.map_sensitivity(m, key)
 
 
 def test_recording_returns_no_sensitive_cell_and_records_the_verdicts(small_maps, monkeypatch, tmp_path):
