@@ -24,8 +24,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from .checklist import CHECKS, Subject
-from .errors import check_number
+from .errors import SSMCError, check_number
 from .tables import markdown_table
 
 
@@ -35,9 +37,11 @@ class CheckRow:
     where it fails (points or a phrase; empty when it holds), and how it was obtained.
 
     ``how`` begins with ``"sampled"`` (N points, and where), ``"optimised"`` (from how many
-    starts, and whether the optimum is certified), ``"at a point"`` or ``"closed form"``.  Nothing
-    here is proved over a whole set: a sampled or optimised "holds" is true at the points it
-    looked at.
+    starts, and whether the optimum is certified), ``"at a point"`` or ``"closed form"``.  By
+    default nothing here is proved over a whole set: a sampled or optimised "holds" is true at
+    the points it looked at.  With ``check_design(..., certify=True)`` the rows the certifier
+    covers (:mod:`ssmc.certify`) begin with ``"proved"``, ``"refuted"`` (at a verified point) or
+    ``"undecided"`` (the boxes left, and the sampled reading).
 
     Attributes
     ----------
@@ -108,7 +112,11 @@ class CheckTable(list):
         return self.markdown()
 
 
-def check_design(manifold, transients=None, *, budget=None, horizon=None):
+#: The words a certified row's ``how`` begins with (:mod:`ssmc.certify`).
+CERTIFIED = ("proved", "refuted", "undecided")
+
+
+def check_design(manifold, transients=None, *, budget=None, horizon=None, certify=False, certify_budget=None):
     """Every check of a design, as one table: what holds, on what evidence, and where it fails.
 
     Parameters
@@ -122,6 +130,15 @@ def check_design(manifold, transients=None, *, budget=None, horizon=None):
     horizon : float, optional
         The runs' length in seconds, when known: the time-dependent bounds of Section II are
         then sampled over ``[0, horizon]`` (else over one period, ``[0, 2 pi]``).
+    certify : bool, optional
+        Also certify, by interval arithmetic (:func:`ssmc.certify.certify_design`), the rows that
+        are inequalities over sets: their ``how`` becomes ``"proved ..."``, ``"refuted ..."`` (with
+        the verified point) or ``"undecided ..."`` (with the boxes left, the sampled verdict kept),
+        and rows for ``D`` inside ``X``, ``c3`` and the ``lambda`` bound are added.  Default False:
+        the sampled table only.
+    certify_budget : float, optional
+        The certifier's total time budget in seconds (default
+        :data:`ssmc.certify.DEFAULT_SECONDS`); only with ``certify``.
 
     Returns
     -------
@@ -134,6 +151,10 @@ def check_design(manifold, transients=None, *, budget=None, horizon=None):
     """
     if horizon is not None:
         horizon = check_number("check_design: horizon", horizon, positive=True)
+    if not isinstance(certify, (bool, np.bool_)):
+        raise SSMCError(f"check_design: certify must be True or False, got {certify!r}")
+    if certify_budget is not None and not certify:
+        raise SSMCError("check_design: certify_budget is the certifier's time budget; pass certify=True with it")
     from . import memo, sampling
 
     # the design's rows depend on the design, the budget and the horizon only: kept on disk
@@ -143,6 +164,8 @@ def check_design(manifold, transients=None, *, budget=None, horizon=None):
     stored = memo.cached("checks.design", lambda: [r.as_dict() for r in _rows(subject, "design")],
                          memo.canonical(manifold), f"budget {sampling.resolve_budget(budget)}", f"horizon {horizon!r}")
     rows = CheckTable(CheckRow(**d) for d in stored)
+    if certify:
+        rows = _certified(rows, manifold, certify_budget)
     for x0, phi in (transients or {}).items():
         rows.extend(_rows(Subject(manifold, budget=budget, horizon=horizon, x0=x0, phi=phi), "start"))
     return rows
@@ -153,3 +176,63 @@ def _rows(subject, scope):
     ``subject``, in the list's order."""
     return [CheckRow(check.table_name(subject), **check.row(check.evaluate(subject), subject))
             for check in CHECKS if check.scope == scope and check.row is not None]
+
+
+#: The design rows the certifier covers: the check's name in :data:`ssmc.checklist.CHECKS`.
+CERTIFIED_CHECKS = ("CBF (i)", "CBF (ii)", "c4", "Assumption 1, item 1", "Assumption 1, item 2",
+                    "Assumption 1, item 3", "g0 non-singular")
+
+#: The rows a certified table adds after the design's rows, with their names.
+CERTIFIED_EXTRA = (("D inside X", "D inside X (closure of D inside the open X)"),
+                   ("c3", "c3 = max ||x||^2 on dX (closed form)"),
+                   ("lambda bound", "lambda > (c2 c3 - c1 c4) / eps"))
+
+
+def _certified(rows, manifold, seconds):
+    """The design rows with the certifier's verdicts (:func:`ssmc.certify.certify_design`).
+
+    The certificates are kept on disk (:mod:`ssmc.memo`) under the design and the time budget: a
+    proof read back is still a proof."""
+    from . import certify, memo
+
+    seconds = certify.DEFAULT_SECONDS if seconds is None else certify.check_budget("check_design: certify_budget",
+                                                                                   seconds)
+    stored = memo.cached("certify.design",
+                         lambda: {k: v.as_dict() for k, v in certify.certify_design(manifold, seconds).items()},
+                         memo.canonical(manifold), f"certify True, seconds {seconds!r}")
+    certs = {k: certify.Certificate.from_dict(v) for k, v in stored.items()}
+    label = {c.label: c.name for c in CHECKS if c.scope == "design" and c.label}
+    out = CheckTable()
+    for r in rows:
+        cert = certs.get(label.get(r.name)) if label.get(r.name) in CERTIFIED_CHECKS else None
+        out.append(r if cert is None else _certified_row(r, cert))
+    for key, name in CERTIFIED_EXTRA:
+        if key in certs:
+            out.append(_certified_row(CheckRow(name, "inconclusive", "", how="closed form"), certs[key]))
+    return out
+
+
+def _cost(cert):
+    return f"{cert.boxes} boxes, {cert.seconds:.2g} s"
+
+
+def _certified_row(row, cert):
+    """``row`` with the certificate ``cert``: proved, refuted (where: the point) or undecided
+    (the sampled verdict kept, the boxes left named)."""
+    from .certify import outward
+
+    ev = [cert.statement]
+    if cert.enclosure is not None:
+        ev.append(f"enclosure {outward(*cert.enclosure)}")
+    ev.extend(cert.notes)
+    evidence = (row.evidence + "; certified: " if row.evidence else "") + "; ".join(ev)
+    if cert.status == "proved":
+        return CheckRow(row.name, True, evidence, "", f"{cert.how} ({_cost(cert)})")
+    if cert.status == "refuted":
+        pt = "(" + ", ".join(f"{v:.9g}" for v in cert.point) + ")" if cert.point is not None else "-"
+        return CheckRow(row.name, False, evidence, f"at x = {pt}", f"{cert.how}, at x = {pt} ({_cost(cert)})")
+    rem = cert.remaining
+    left = (f"; {rem['count']} boxes left (volume {rem['volume']:.3g}, largest width {rem['largest_width']:.3g}) inside "
+            + " x ".join(f"[{a:.6g}, {b:.6g}]" for a, b in rem["bounding_box"])) if rem else ""
+    return CheckRow(row.name, row.holds, evidence, row.where,
+                    f"{cert.how}{left} ({_cost(cert)}); sampled: {row.how or '-'}")

@@ -39,6 +39,11 @@ def _fmt(v):
 def cmd_check(args):
     from . import paper, paper_row
 
+    if args.certify:
+        return _cmd_certify(args)
+    for option, value in (("--example", args.example), ("--budget", args.budget)):
+        if value is not None:
+            raise SSMCError(f"{option}: an option of check --certify; add --certify or drop it")
     rows = paper.check_rows()
     if args.json:
         print(dumps([r.as_dict() for r in rows], indent=1, default=paper.jsonable))
@@ -57,6 +62,35 @@ def cmd_check(args):
     counts = paper.counts_by_kind(rows)
     parts = [f"{k} {c['rows']} ({c['agree']} agree, {c['disagree']} disagree)" for k, c in counts.items()]
     print(f"\n{len(rows)} rows: " + "; ".join(parts))
+    return 0
+
+
+def _cmd_certify(args):
+    """``check --certify``: the design table of one example with the certifier's verdicts, and a
+    closing note of what it proves, refutes and leaves undecided."""
+    from . import certify, examples
+    from .checks import check_design
+
+    name = args.example or "example2"
+    if name not in examples.NAMES:
+        raise SSMCError(f"--example: expected one of {', '.join(examples.NAMES)}, got {name!r}")
+    budget = certify.check_budget("--budget", certify.DEFAULT_SECONDS if args.budget is None else args.budget)
+    ex = examples.get(name)
+    rows = check_design(ex.manifold, budget=None, horizon=ex.horizon, certify=True, certify_budget=budget)
+    if args.json:
+        print(dumps([r.as_dict() for r in rows], indent=1))
+        return 0
+    print(rows)
+    words = {}
+    for r in rows:
+        first = (r.how or "").split(" ", 1)[0]
+        if first in ("proved", "refuted", "undecided"):
+            words.setdefault(first, []).append(r.name.split(":")[0])
+    print(f"\n{name}, certified within {budget:g} s by interval arithmetic (codac): "
+          + "; ".join(f"{w} {len(words.get(w, []))} ({', '.join(words.get(w, [])) or '-'})"
+                      for w in ("proved", "refuted", "undecided"))
+          + ". The other rows are sampled, optimised or at a point; a thin wall crossed between two Euler steps "
+            "(a run) and Delta_g outside X (an unbounded set) are not certified.")
     return 0
 
 
@@ -204,6 +238,10 @@ def build_parser():
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     c = sub.add_parser("check", help="every number the paper states, recomputed")
     c.add_argument("--json", action="store_true", help="print a JSON list of rows")
+    c.add_argument("--certify", action="store_true",
+                   help="the design table of one example, proved, refuted or undecided by interval arithmetic")
+    c.add_argument("--example", help="with --certify: example2 (default) or example3")
+    c.add_argument("--budget", type=float, metavar="SECONDS", help="with --certify: the time budget (default 60)")
     c.set_defaults(func=cmd_check)
     s = sub.add_parser("simulate", help="one closed-loop run and its safety summary")
     s.add_argument("example", help="example2 or example3")

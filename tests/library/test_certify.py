@@ -1,0 +1,231 @@
+"""ssmc.certify: interval enclosures (cross-checked against mpmath.iv and point values), the
+c4 enclosures of both examples, refutations at verified points, a needle of D through dX, the
+README's own system, and the refusals of bad budgets."""
+from fractions import Fraction
+
+import mpmath
+import numpy as np
+import pytest
+import sympy as sp
+from mpmath import iv
+
+import ssmc
+from ssmc import certify
+from ssmc.errors import SSMCError
+
+x1, x2, x3 = sp.symbols("x1 x2 x3", real=True)
+
+
+def _iv_eval(e, env):
+    """mpmath.iv's enclosure of a sympy expression (an independent evaluator for the cross-check)."""
+    if e in env:
+        return env[e]
+    if e.is_Integer:
+        return iv.mpf(int(e))
+    if e.is_Rational:
+        return iv.mpf(int(e.p)) / int(e.q)
+    if e is sp.pi:
+        return iv.pi
+    if e.is_Add:
+        out = iv.mpf(0)
+        for a in e.args:
+            out = out + _iv_eval(a, env)
+        return out
+    if e.is_Mul:
+        out = iv.mpf(1)
+        for a in e.args:
+            out = out * _iv_eval(a, env)
+        return out
+    if e.is_Pow:
+        b = _iv_eval(e.base, env)
+        if e.exp == sp.Rational(1, 2):
+            return iv.sqrt(b)
+        assert e.exp.is_Integer
+        k = int(e.exp)
+        return b ** k if k > 0 else 1 / b ** (-k)
+    a = _iv_eval(e.args[0], env)
+    if isinstance(e, sp.exp):
+        return iv.exp(a)
+    if isinstance(e, sp.log):
+        return iv.log(a)
+    if isinstance(e, sp.sin):
+        return iv.sin(a)
+    if isinstance(e, sp.cos):
+        return iv.cos(a)
+    if isinstance(e, sp.Abs):
+        return abs(a)
+    if isinstance(e, sp.tanh):          # mpmath.iv has no tanh: 1 - 2 / (exp(2a) + 1)
+        return 1 - 2 / (iv.exp(2 * a) + 1)
+    raise AssertionError(f"no iv rule for {e}")
+
+
+EXPRS = [
+    1 / (1 - (x1 - 2) ** 2) + 1 / (1 - x2 ** 2) - 4,
+    (sp.Rational(4, 5) + sp.Rational(1, 5) * sp.exp(-100 * sp.Abs(x2))) * sp.tanh(10 * x2) + x2,
+    sp.exp(-(1 / (1 - (x1 - 2) ** 2))) * sp.sin(x1 * x2) + sp.cos(3 * x2) ** 3,
+    sp.sqrt(x1 ** 2 + x2 ** 2) + sp.log(x1) - sp.pi * x2 / 7,
+]
+
+
+@pytest.mark.parametrize("k", range(len(EXPRS)))
+def test_codac_enclosures_agree_with_mpmath_iv_and_contain_point_values(k):
+    e = EXPRS[k]
+    fun = certify.interval_function([e], (x1, x2))
+    num = sp.lambdify((x1, x2), e, "math")
+    rng = np.random.default_rng(k)
+    for _ in range(40):
+        c = np.array([rng.uniform(1.2, 2.8), rng.uniform(-0.8, 0.8)])
+        w = rng.uniform(1e-6, 1e-2, size=2)
+        box = [(c[0] - w[0], c[0] + w[0]), (c[1] - w[1], c[1] + w[1])]
+        enc = fun(box)[0]
+        ref = _iv_eval(e, {x1: iv.mpf(list(box[0])), x2: iv.mpf(list(box[1]))})
+        # both enclose the same range: they overlap, codac holds mpmath's midpoint, and neither is
+        # much wider than the other (no gross overestimation on a small box)
+        assert enc.lb() <= float(ref.b) and float(ref.a) <= enc.ub()
+        assert enc.lb() <= float(ref.mid) <= enc.ub()
+        assert enc.diam() <= 4 * float(ref.delta) + 1e-12
+        for _ in range(5):                         # float values at points of the box
+            p = [rng.uniform(*box[0]), rng.uniform(*box[1])]
+            assert enc.lb() <= num(*p) <= enc.ub()
+
+
+def test_exact_numbers_become_intervals_holding_the_exact_value():
+    third = certify.exact_interval(sp.Rational(1, 3))
+    assert third.diam() > 0 and Fraction(third.lb()) < Fraction(1, 3) < Fraction(third.ub())
+    pi = certify.exact_interval(sp.pi)
+    with mpmath.workdps(50):
+        assert pi.diam() > 0 and mpmath.mpf(pi.lb()) < mpmath.pi < mpmath.mpf(pi.ub())
+        e4 = certify.exact_interval(sp.exp(-4))
+        assert mpmath.mpf(e4.lb()) < mpmath.exp(-4) < mpmath.mpf(e4.ub())
+        r2 = certify.exact_interval(sp.sqrt(2) + sp.pi / 2)
+        assert mpmath.mpf(r2.lb()) < mpmath.sqrt(2) + mpmath.pi / 2 < mpmath.mpf(r2.ub())
+    # the generated code holds no float literal: every constant is an interval kept aside
+    fun = certify.interval_function([sp.pi * x1 + sp.Rational(1, 3)], (x1,))
+    assert "3.14" not in fun.source and "0.333" not in fun.source
+    with pytest.raises(SSMCError, match="not a state"):
+        certify.interval_function([x1 + x2], (x1,))
+    with pytest.raises(SSMCError, match="cannot enclose"):
+        certify.interval_function([sp.Piecewise((x1, x1 > 0), (0, True))], (x1,))
+
+
+@pytest.mark.parametrize("name, tol", [("example2", 1e-6), ("example3", 1e-3)])
+def test_c4_enclosure_holds_the_optimisers_value(name, tol):
+    """Example 2: c4 in [1.400680, 1.400681] (width <= 1e-6); Example 3: in [5.628263, 5.629264]
+    (width <= 1e-3), the book's erratum c4 = 5.629..., not 8.74."""
+    m = ssmc.examples.get(name).manifold
+    cbf = m.energy.cbf
+    states = tuple(m.states)
+    _, R = certify.certify_D_inside_X(cbf.unsafe.level, states, m.region.bounds, seconds=5)
+    k = m.energy.constants()
+    x4, ctr = np.asarray(k.c4_argmin), np.asarray(cbf.unsafe.center)
+    cert = certify.enclose_minimum(sum(s ** 2 for s in states), states, R, where=[cbf.unsafe.level],
+                                   feasible=[x4 + 1e-9 * (ctr - x4)], tol=tol, seconds=20)
+    L, U = cert.enclosure
+    assert cert.status == "proved" and U - L <= tol
+    # the optimiser's value (an upper bound from a feasible point) is above the certified lower
+    # bound and within the tolerance of it
+    assert L <= k.c4 <= L + tol + 1e-9
+    assert L <= U and U >= k.c4 - 1e-9
+    assert {"example2": 1.4006, "example3": 5.628}[name] < L < {"example2": 1.4007, "example3": 5.6293}[name]
+
+
+def _verify_refuted(cert, expr, states, where=(), strict=True):
+    """The refuting point, evaluated again on the degenerate box: the negation holds there."""
+    assert cert.status == "refuted" and cert.point is not None
+    vals = certify.interval_function([expr, *where], states)([(v, v) for v in cert.point])
+    assert (vals[0].ub() <= 0) if strict else (vals[0].ub() < 0)
+    assert all(w.ub() < 0 for w in vals[1:])
+
+
+def test_refuted_comes_with_a_verified_point():
+    # a broken design: Example 2 with kappa = -5, far below -c1 c4: W0 <= 0 inside D (item 1)
+    m = ssmc.examples.example2(kappa=-5).manifold
+    d = m.energy.cbf.unsafe.level
+    W = m.energy.split.inner
+    cert = certify.prove(W, tuple(m.states), m.region.bounds, where=[d], set_name="D", seconds=5)
+    _verify_refuted(cert, W, tuple(m.states), [d])
+    # a barrier/CLF pair violating CBF (i): B = d (positive outside D, not inside)
+    cert = certify.prove(d, (x1, x2), [(1, 3), (-1, 1)], where=[d + sp.Rational(1, 100)], seconds=5)
+    _verify_refuted(cert, d, (x1, x2), [d + sp.Rational(1, 100)])
+    # and a statement that holds is proved, never refuted
+    ok = certify.prove(x1 ** 2 + x2 ** 2 - 1, (x1, x2), [(1.5, 3), (-1, 1)], seconds=5)
+    assert ok.status == "proved" and ok.bound > 0
+
+
+def test_a_needle_of_D_through_dX_is_caught():
+    # D: a disc of radius 1/2 about (2, 0) with a needle of width ~0.003 along x2 = 0 that reaches
+    # both faces x1 = 1 and x1 = 3 of X = (1, 3) x (-1, 1); a 41-per-axis sample passes beside it
+    needle = (x1 - 2) ** 2 + x2 ** 2 - sp.Rational(1, 4) - 3 * sp.exp(-(x2 / sp.Rational(3, 1000)) ** 2)
+    grid = np.linspace(-1, 1, 42)[1:-1]                 # a sample of the face x1 = 1 misses the needle
+    assert np.all(1 + grid ** 2 - 0.25 - 3 * np.exp(-(grid / 0.003) ** 2) > 0)
+    cert, box = certify.certify_D_inside_X(needle, (x1, x2), [(1, 3), (-1, 1)], seconds=10)
+    _verify_refuted(cert, needle, (x1, x2), strict=False)
+    p = cert.point
+    assert abs(p[1]) < 0.01 and (p[0] < 1.05 or p[0] > 2.95)         # in the collar, on the needle
+    # without the needle the same statement is proved (the symbolic reduction: a box inside X)
+    disc = (x1 - 2) ** 2 + x2 ** 2 - sp.Rational(1, 4)
+    cert, box = certify.certify_D_inside_X(disc, (x1, x2), [(1, 3), (-1, 1)], seconds=10)
+    assert cert.status == "proved" and "symbolically" in cert.how
+
+
+def test_the_readme_system_is_certified():
+    """The README's own 2-D system (f = (x2, 0), g = (0, 1), the barrier of Example 2, lambda and
+    kappa from the construction, F = eta): D inside X, c4 (to 1e-6), c3, the lambda bound,
+    CBF (i) and (ii), Assumption 1 items 2 and 3 are proved; item 1 is proved on D away from dD
+    ({d <= -1e-3}); g0 outside F is proved outside X and, inside X, left undecided only next to
+    dX, where the barrier's derivatives have poles."""
+    system = ssmc.UncertainSystem((x1, x2), f=[x2, 0], g=[[0], [1]], delta=[sp.sin(ssmc.t)], rho=1)
+    X = ssmc.Region.box((x1, x2), [(1, 3), (-1, 1)])
+    h = 1 / (1 - (x1 - 2) ** 2) + 1 / (1 - x2 ** 2)
+    cbf = ssmc.ControlBarrierFunction((x1, x2), sp.exp(-h) - sp.exp(-4), X, eps=sp.exp(-4), unsafe_level=h - 4)
+    energy = ssmc.EnergyFunction(system, x1 ** 2 + x1 * x2 + x2 ** 2, cbf)
+    manifold = ssmc.SafeManifold(energy, F="eta")
+    res = certify.certify_design(manifold, 12)
+    for key in ("D inside X", "c4", "c3", "lambda bound", "CBF (i)", "CBF (ii)", "Assumption 1, item 1",
+                "Assumption 1, item 2", "Assumption 1, item 3"):
+        assert res[key].status == "proved", (key, str(res[key]))
+    L, U = res["c4"].enclosure
+    assert U - L <= 1e-6 and L <= energy.constants().c4 <= U + 1e-9
+    assert res["g0 non-singular"].status in ("proved", "undecided")
+    if res["g0 non-singular"].status == "undecided":
+        lo, hi = np.array(res["g0 non-singular"].remaining["bounding_box"]).T
+        assert np.all(lo >= [1, -1]) and np.all(hi <= [3, 1])           # inside X, never outside it
+
+
+def test_check_design_certify_rows_say_how():
+    m = ssmc.examples.get("example2").manifold
+    rows = ssmc.check_design(m, budget=20000, certify=True, certify_budget=8)
+    how = {r.name.split(":")[0]: r.how for r in rows}
+    for name in ("CBF (i)", "CBF (ii)", "c4 = min ||x||^2 on dD", "Assumption 1, item 2", "Assumption 1, item 3"):
+        assert how[name].startswith("proved"), (name, how[name])
+    assert any(r.name.startswith("D inside X") and r.holds is True for r in rows)
+    for r in rows:
+        first = r.how.split(" ", 1)[0]
+        assert first in ("proved", "refuted", "undecided", "sampled", "optimised", "at", "closed"), r.how
+
+
+@pytest.mark.parametrize("bad", [0, -1, float("nan"), float("inf"), "10", True, None])
+def test_bad_budgets_are_refused(bad):
+    with pytest.raises(SSMCError, match="seconds|boxes"):
+        certify.check_budget("certify_design: seconds", bad)
+    m = ssmc.examples.get("example2").manifold
+    with pytest.raises(SSMCError, match="certify_design: seconds"):
+        certify.certify_design(m, bad)
+    with pytest.raises(SSMCError, match="prove: seconds"):
+        certify.prove(x1, (x1,), [(1, 2)], seconds=bad)
+
+
+def test_check_design_refuses_bad_certify_arguments():
+    m = ssmc.examples.get("example2").manifold
+    with pytest.raises(SSMCError, match="certify must be True or False"):
+        ssmc.check_design(m, certify="yes")
+    with pytest.raises(SSMCError, match="pass certify=True"):
+        ssmc.check_design(m, certify_budget=5)
+    with pytest.raises(SSMCError, match="certify_budget"):
+        ssmc.check_design(m, certify=True, certify_budget=float("nan"))
+
+
+def test_outward_printing_rounds_down_then_up():
+    assert certify.outward(1.40067954, 1.40068051) == "[1.400679, 1.400681]"
+    assert certify.outward(-1.40068051, -1.40067954) == "[-1.400681, -1.400679]"
+    assert certify.outward(2.0, 2.0) == "[2, 2]"
