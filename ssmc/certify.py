@@ -186,6 +186,9 @@ class _Emitter:
         for fun, name in self.FUNCS.items():
             if isinstance(e, fun):
                 return f"_f.{name}({self.emit(e.args[0])})"
+        if isinstance(e, _Phi):
+            a, b, t = e.args
+            return f"_f.phi({int(a)}, {int(b)}, {self.emit(t)})"
         if isinstance(e, (sp.Max, sp.Min)):
             name = "max" if isinstance(e, sp.Max) else "min"
             out = self.emit(e.args[0])
@@ -326,6 +329,8 @@ class Certificate:
         The certified margin: the smallest lower bound of the expression over the discharged boxes.
     notes : list of str
         What else the result rests on (a symbolic reduction, a part that is not proved).
+    segment : list or None
+        For a refuted ``!= 0``: the two ends, inside the set, where the signs were verified opposite.
     """
 
     statement: str
@@ -339,6 +344,7 @@ class Certificate:
     enclosure: object = None
     bound: object = None
     notes: list = field(default_factory=list)
+    segment: object = None
 
     def as_dict(self):
         """The certificate as plain data (for :mod:`ssmc.memo` and JSON).
@@ -350,7 +356,7 @@ class Certificate:
         return {"statement": self.statement, "status": self.status, "how": self.how, "boxes": self.boxes,
                 "seconds": self.seconds, "point": self.point, "point_value": self.point_value,
                 "remaining": self.remaining, "enclosure": self.enclosure, "bound": self.bound,
-                "notes": list(self.notes)}
+                "notes": list(self.notes), "segment": self.segment}
 
     @classmethod
     def from_dict(cls, d):
@@ -486,6 +492,7 @@ def prove(expr, states, box, *, above=0.0, strict=True, where=(), open_box=None,
     """
     seconds = check_budget("prove: seconds", seconds)
     max_boxes = check_budget("prove: max_boxes", max_boxes, integer=True)
+    c = _codac()
     t0 = time.monotonic()
     fixed = set(fixed)
     fun = fun or interval_function([expr, *where], states)
@@ -515,7 +522,7 @@ def prove(expr, states, box, *, above=0.0, strict=True, where=(), open_box=None,
         _, _, b = heapq.heappop(heap)
         vals = fun(b)
         count += 1
-        if any(w.lb() > 0 for w in vals[1:]):
+        if any(v.is_empty() for v in vals) or any(w.lb() > 0 for w in vals[1:]):
             continue
         if discharged(vals[0]):
             bound = min(bound, mig(vals[0]))
@@ -537,6 +544,24 @@ def prove(expr, states, box, *, above=0.0, strict=True, where=(), open_box=None,
                                    f"refuted by interval evaluation at a point of {set_name} (expr in "
                                    f"[{pv[0].lb():.9g}, {pv[0].ub():.9g}], not {rel} {above:g}), after {count} boxes",
                                    count, time.monotonic() - t0, [q.mid() for q in p], (pv[0].lb(), pv[0].ub()))
+        if two_sided and vals[0].lb() <= 0 <= vals[0].ub() and all(w.ub() < 0 for w in vals[1:]):
+            # the box lies inside S: opposite signs verified at two corners give a zero on the
+            # diagonal between them (intermediate values; the diagonal is inside the box)
+            lo_c = [iv if j in fixed else c.Interval(iv.lb()) for j, iv in enumerate(b)]
+            hi_c = [iv if j in fixed else c.Interval(iv.ub()) for j, iv in enumerate(b)]
+            a_, b_ = fun(lo_c)[0], fun(hi_c)[0]
+            inside = all(lo < q.lb() and q.ub() < hi for q, (lo, hi), j in
+                         zip(b, inner, itertools.count()) if j not in fixed)
+            if inside and ((a_.ub() < -above and b_.lb() > above) or (a_.lb() > above and b_.ub() < -above)):
+                ends = [[q.mid() for q in lo_c], [q.mid() for q in hi_c]]
+                return Certificate(statement, "refuted",
+                                   f"refuted by interval evaluation: a zero of the expression on the segment from "
+                                   f"({', '.join(f'{v:.9g}' for v in ends[0])}) to "
+                                   f"({', '.join(f'{v:.9g}' for v in ends[1])}) inside {set_name}: its signs at the "
+                                   f"two ends verified opposite by interval evaluation ([{a_.lb():.3g}, {a_.ub():.3g}] "
+                                   f"and [{b_.lb():.3g}, {b_.ub():.3g}]), the whole box inside the set, after {count} "
+                                   "boxes", count, time.monotonic() - t0, [0.5 * (u + v) for u, v in zip(*ends)],
+                                   segment=ends)
         free_w = [iv.diam() for j, iv in enumerate(b) if j not in fixed]
         if min_width and max(free_w or [0.0]) < min_width:
             left.append(b)
@@ -816,7 +841,8 @@ def _join(certs, statement, set_name):
     bad = [c for c in certs if c.status == "refuted"]
     if bad:
         c = bad[0]
-        return Certificate(statement, "refuted", c.how, boxes, secs, c.point, c.point_value, notes=c.notes)
+        return Certificate(statement, "refuted", c.how, boxes, secs, c.point, c.point_value, notes=c.notes,
+                           segment=c.segment)
     und = [c for c in certs if c.status == "undecided"]
     bounds = [c.bound for c in certs if c.bound is not None]
     if not und:
@@ -1150,13 +1176,154 @@ def _certify_g0(manifold, bounds, states, clock):
         level = 0.0 if kind == "D0" else -float(manifold.eta)
         W_in = manifold.energy.split.inner
         det_in = _det(g0.inner)
-        # X minus F = {x in X : W0 <= level}
-        parts.append(prove(det_in, states, bounds, where=[W_in - sp.Float(level)], open_box=bounds,
-                           set_name=f"X minus F = {{W0 <= {level:.6g}}}", seconds=clock.left() * 0.9, min_width=1e-6,
-                           two_sided=True))
+        # X minus F = {x in X : W0 <= level}; next to dX the barrier's derivatives have poles,
+        # enclosed whole as t^a exp(-b t) where the barrier allows it (_pole_form)
+        exprs = [det_in, W_in - sp.Float(level)]
+        pf = _pole_form(exprs, states, manifold.energy.cbf.unsafe.level, bounds)
+        fun = None if pf is None else _PoleFunction(pf[0], states, pf[1], pf[2])
+        cert = prove(det_in, states, bounds, where=exprs[1:], open_box=bounds, fun=fun,
+                     set_name=f"X minus F = {{W0 <= {level:.6g}}}", seconds=clock.left() * 0.9, min_width=1e-6,
+                     two_sided=True)
+        cert.notes.append("next to dX, t_i = 1/q_i enclosed with t^a exp(-b t) whole" if fun is not None else
+                          "no pole-aware form: boxes touching dX may stay undecided")
+        parts.append(cert)
         setname += " and inside X minus F"
     cert = _join(parts, "det g0 != 0 outside F", setname)
     if cert.status == "proved" and cert.bound is not None:
         cert.statement = f"|det g0| >= {cert.bound:.6g} > 0 outside F"
         cert.how += f": |det g0| >= m = {cert.bound:.6g}"
     return cert
+
+
+# --- the poles of the barrier on dX: exp(-t) t^a, enclosed by its shape ----------------------
+
+class _Phi(sp.Function):
+    """``_Phi(a, b, t) = t^a exp(-b t)`` (``a >= 0``, ``b > 0``), kept whole for its enclosure."""
+
+    nargs = 3
+
+
+def _phi_interval(a, b, t):
+    """An enclosure of ``t^a exp(-b t)`` over the interval ``t`` (``t >= 0``): it rises up to
+    ``t* = a / b`` and falls after, so its range is spanned by the ends and, inside, by ``t*``."""
+    c = _codac()
+    lo, hi = max(t.lb(), 0.0), t.ub()
+
+    def at(v):
+        if v == math.inf:
+            return c.Interval(0.0)
+        iv = c.Interval(v)
+        return c.pow(iv, a) * c.exp(-b * iv) if a else c.exp(-b * iv)
+    ends = [at(lo), at(hi)]
+    lb = min(e.lb() for e in ends)
+    ub = max(e.ub() for e in ends)
+    if a and lo < a / b < hi:
+        ub = max(ub, at(a / b).ub() * (1 + 1e-15) + 1e-300)
+    return c.Interval(max(lb, 0.0), ub)
+
+
+class _PoleFunction:
+    """Expressions of the states whose poles on ``dX`` come as ``t_i = 1/q_i(x_i)`` inside
+    ``exp(-sum t_i)``: rewritten in ``(x, t)`` with every ``t_i^a exp(-b t_i)`` kept whole
+    (:func:`_phi_interval`), so a box touching ``dX`` (``t_i`` up to infinity) still gets a finite
+    enclosure.  ``t_i``'s enclosure is ``1 / q_i`` over the box, with ``q_i > 0`` on the open
+    ``X`` proved by sympy (so ``t_i`` is positive and unbounded only at ``dX``)."""
+
+    def __init__(self, exprs, states, qs, tsyms):
+        self.states, self.qs, self.tsyms = tuple(states), qs, tsyms
+        self.q_fun = interval_function([q for q in qs.values()], self.states)
+        self.order = list(qs)
+        self.fun = interval_function(exprs, self.states + tuple(tsyms[i] for i in self.order))
+        # the emitter's _f namespace gets _Phi
+        self.fun._fun.__globals__["_f"] = _PhiNamespace()
+
+    def __call__(self, box):
+        c = _codac()
+        box = [b if isinstance(b, c.Interval) else c.Interval(float(b[0]), float(b[1])) for b in box]
+        ts = []
+        for q in self.q_fun(box):
+            if q.ub() <= 0:
+                return [c.Interval.empty()] * len(self.fun.exprs)
+            ts.append(c.Interval(1.0 / q.ub() * (1 - 1e-15), math.inf) if q.lb() <= 0 else
+                      c.Interval(1.0) / q)
+        return self.fun._fun(box + ts)
+
+
+class _PhiNamespace:
+    """codac's functions, and ``phi`` for :class:`_Phi`."""
+
+    def __getattr__(self, name):
+        return getattr(_codac(), name)
+
+    @staticmethod
+    def phi(a, b, t):
+        return _phi_interval(a, b, t)
+
+
+def _pole_form(exprs, states, level, bounds):
+    """``exprs`` rewritten for :class:`_PoleFunction`, or ``None`` when the rewriting does not apply.
+
+    The level ``d = c0 + sum_i 1/q_i(x_i)`` (the paper's barriers) gives ``t_i = 1/q_i``; every
+    ``q_i`` is replaced by ``1/t_i``, the exponentials split (``exp(-t_1 - t_2) = exp(-t_1)
+    exp(-t_2)``), and each product ``t_i^a exp(-b t_i)`` of the expanded sum becomes
+    ``_Phi(a, b, t_i)``.  Anything left with a pole (a power of ``t_i`` without its exponential,
+    a negative power of a state's expression) refuses the rewriting."""
+    sep = _separable_terms(level, states)
+    if sep is None:
+        return None
+    qs, tsyms = {}, {}
+    for i, T in sep[1].items():
+        if not (T.is_Pow and T.exp == -1):
+            return None
+        q = T.base
+        sol = sp.solve_univariate_inequality(q > 0, states[i], relational=False)
+        if not sp.Interval.open(*bounds[i]).is_subset(sol):
+            return None
+        qs[i], tsyms[i] = q, sp.Symbol(f"_pole_t{i}", positive=True)
+    out = []
+    for e in exprs:
+        f = e
+        for i, q in qs.items():
+            f = f.subs(q, 1 / tsyms[i])
+        f = sp.expand(f, power_exp=True)
+        terms = []
+        for term in sp.Add.make_args(f):
+            factors, powers, rates = [], {i: 0 for i in qs}, {i: 0 for i in qs}
+            for fac in sp.Mul.make_args(term):
+                base, k = fac.as_base_exp()
+                hit = [i for i in qs if base == tsyms[i]]
+                if hit and k.is_Integer:
+                    powers[hit[0]] += int(k)
+                    continue
+                if isinstance(fac, sp.exp) or base is sp.E:
+                    arg = fac.args[0] if isinstance(fac, sp.exp) else k
+                    hit = [i for i in qs if arg.has(tsyms[i])]
+                    if len(hit) == 1:
+                        rate = -sp.expand(arg).coeff(tsyms[hit[0]])
+                        rest = sp.expand(arg + rate * tsyms[hit[0]])
+                        if rate.is_number and not rest.has(tsyms[hit[0]]):
+                            rates[hit[0]] += rate
+                            factors.append(sp.exp(rest))
+                            continue
+                    if hit:
+                        return None
+                if any(fac.has(tsyms[i]) for i in qs):
+                    return None
+                factors.append(fac)
+            for i in qs:
+                a, b = powers[i], rates[i]
+                if a < 0:
+                    return None
+                if a == 0 and b == 0:
+                    continue
+                if not (b.is_Integer and b > 0):
+                    return None
+                factors.append(_Phi(a, b, tsyms[i]))
+            terms.append(sp.Mul(*factors))
+        g = sp.Add(*terms)
+        # no pole left: every negative power is of a base that does not vanish on the box (a number)
+        for p in g.atoms(sp.Pow):
+            if p.exp.is_negative and p.base.free_symbols & set(states):
+                return None
+        out.append(g)
+    return out, qs, tsyms

@@ -165,7 +165,7 @@ def check_design(manifold, transients=None, *, budget=None, horizon=None, certif
                          memo.canonical(manifold), f"budget {sampling.resolve_budget(budget)}", f"horizon {horizon!r}")
     rows = CheckTable(CheckRow(**d) for d in stored)
     if certify:
-        rows = _certified(rows, manifold, certify_budget)
+        rows = certify_rows(rows, manifold, certify_budget)
     for x0, phi in (transients or {}).items():
         rows.extend(_rows(Subject(manifold, budget=budget, horizon=horizon, x0=x0, phi=phi), "start"))
     return rows
@@ -188,11 +188,32 @@ CERTIFIED_EXTRA = (("D inside X", "D inside X (closure of D inside the open X)")
                    ("lambda bound", "lambda > (c2 c3 - c1 c4) / eps"))
 
 
-def _certified(rows, manifold, seconds):
-    """The design rows with the certifier's verdicts (:func:`ssmc.certify.certify_design`).
+def certify_rows(rows, manifold, seconds=None):
+    """The design rows of :func:`check_design` with the certifier's verdicts (:func:`ssmc.certify.certify_design`).
 
     The certificates are kept on disk (:mod:`ssmc.memo`) under the design and the time budget: a
-    proof read back is still a proof."""
+    proof read back is still a proof.
+
+    Parameters
+    ----------
+    rows : CheckTable
+        The design's sampled rows (``check_design(manifold)``).
+    manifold : SafeManifold
+        The design.
+    seconds : float, optional
+        The certifier's time budget (default :data:`ssmc.certify.DEFAULT_SECONDS`).
+
+    Returns
+    -------
+    CheckTable
+        The rows the certifier covers with their certified ``how`` (proved, refuted or undecided),
+        the others as they were, then the rows of :data:`CERTIFIED_EXTRA`.
+
+    Raises
+    ------
+    SSMCError
+        For a bad budget.
+    """
     from . import certify, memo
 
     seconds = certify.DEFAULT_SECONDS if seconds is None else certify.check_budget("check_design: certify_budget",

@@ -10,6 +10,7 @@ import contextlib
 import math
 import re
 import sys
+import time
 import warnings
 
 from .cli_common import add_filter_options, dumps, filter_kwargs, parse_bytes
@@ -69,14 +70,23 @@ def _cmd_certify(args):
     """``check --certify``: the design table of one example with the certifier's verdicts, and a
     closing note of what it proves, refutes and leaves undecided."""
     from . import certify, examples
-    from .checks import check_design
+    from .checks import certify_rows, check_design
 
     name = args.example or "example2"
     if name not in examples.NAMES:
         raise SSMCError(f"--example: expected one of {', '.join(examples.NAMES)}, got {name!r}")
     budget = certify.check_budget("--budget", certify.DEFAULT_SECONDS if args.budget is None else args.budget)
+    # --budget is the command's: the certifier gets what building the example and the sampled
+    # table leave of it (9/10 of that, for the printing and the margin)
+    t0 = time.monotonic()
     ex = examples.get(name)
-    rows = check_design(ex.manifold, budget=None, horizon=ex.horizon, certify=True, certify_budget=budget)
+    rows = check_design(ex.manifold, horizon=ex.horizon)
+    left = budget - (time.monotonic() - t0)
+    if left <= 0.05 * budget:
+        raise SSMCError(f"--budget: {budget:g} s is used up by the sampled table ({budget - left:.3g} s) before the "
+                        "certifier starts; give a larger budget")
+    seconds = max(1.0, math.floor(0.9 * left))       # whole seconds: a later run reads the same certificates
+    rows = certify_rows(rows, ex.manifold, seconds)
     if args.json:
         print(dumps([r.as_dict() for r in rows], indent=1))
         return 0
@@ -86,7 +96,7 @@ def _cmd_certify(args):
         first = (r.how or "").split(" ", 1)[0]
         if first in ("proved", "refuted", "undecided"):
             words.setdefault(first, []).append(r.name.split(":")[0])
-    print(f"\n{name}, certified within {budget:g} s by interval arithmetic (codac): "
+    print(f"\n{name}, certified by interval arithmetic (codac) in {seconds:g} s of the {budget:g} s budget: "
           + "; ".join(f"{w} {len(words.get(w, []))} ({', '.join(words.get(w, [])) or '-'})"
                       for w in ("proved", "refuted", "undecided"))
           + ". The other rows are sampled, optimised or at a point; a thin wall crossed between two Euler steps "

@@ -124,7 +124,7 @@ def test_c4_enclosure_holds_the_optimisers_value(name, tol):
     assert cert.status == "proved" and U - L <= tol
     # the optimiser's value (an upper bound from a feasible point) is above the certified lower
     # bound and within the tolerance of it
-    assert L <= k.c4 <= L + tol + 1e-9
+    assert L - 1e-9 <= k.c4 <= L + tol + 1e-9       # SLSQP's point is on dD to 1e-9 only
     assert L <= U and U >= k.c4 - 1e-9
     assert {"example2": 1.4006, "example3": 5.628}[name] < L < {"example2": 1.4007, "example3": 5.6293}[name]
 
@@ -172,8 +172,8 @@ def test_the_readme_system_is_certified():
     """The README's own 2-D system (f = (x2, 0), g = (0, 1), the barrier of Example 2, lambda and
     kappa from the construction, F = eta): D inside X, c4 (to 1e-6), c3, the lambda bound,
     CBF (i) and (ii), Assumption 1 items 2 and 3 are proved; item 1 is proved on D away from dD
-    ({d <= -1e-3}); g0 outside F is proved outside X and, inside X, left undecided only next to
-    dX, where the barrier's derivatives have poles."""
+    ({d <= -1e-3}); g0 outside F is refuted: det g0 has a verified zero in X minus F (W0 <= -eta),
+    where the sampled row of check_design finds zeros as well."""
     system = ssmc.UncertainSystem((x1, x2), f=[x2, 0], g=[[0], [1]], delta=[sp.sin(ssmc.t)], rho=1)
     X = ssmc.Region.box((x1, x2), [(1, 3), (-1, 1)])
     h = 1 / (1 - (x1 - 2) ** 2) + 1 / (1 - x2 ** 2)
@@ -185,23 +185,73 @@ def test_the_readme_system_is_certified():
                 "Assumption 1, item 2", "Assumption 1, item 3"):
         assert res[key].status == "proved", (key, str(res[key]))
     L, U = res["c4"].enclosure
-    assert U - L <= 1e-6 and L <= energy.constants().c4 <= U + 1e-9
-    assert res["g0 non-singular"].status in ("proved", "undecided")
-    if res["g0 non-singular"].status == "undecided":
-        lo, hi = np.array(res["g0 non-singular"].remaining["bounding_box"]).T
-        assert np.all(lo >= [1, -1]) and np.all(hi <= [3, 1])           # inside X, never outside it
+    # the optimiser's point is on dD only to its constraint tolerance (1e-9): its value may lie
+    # below the certified lower bound by rounding (1e-13 here), never by more
+    assert U - L <= 1e-6 and L - 1e-9 <= energy.constants().c4 <= U + 1e-9
+    # det g0 vanishes in X minus F = {W0 <= -eta}: a verified zero (the sampled row finds them too)
+    _verify_zero(res["g0 non-singular"], manifold)
 
 
-def test_check_design_certify_rows_say_how():
+def _verify_zero(cert, m):
+    """A refuted ``det g0 != 0`` of a one-input design: opposite signs of ``det g0`` verified at the
+    two ends of the segment, and the segment's box inside ``X minus F = {W0 <= -eta}``."""
+    assert cert.status == "refuted" and cert.segment is not None
+    f = certify.interval_function([m.g0.inner[0, 0], m.energy.split.inner + m.eta], tuple(m.states))
+    p, q = cert.segment
+    a, b = f([(v, v) for v in p])[0], f([(v, v) for v in q])[0]
+    assert (a.ub() < 0 < b.lb()) or (b.ub() < 0 < a.lb())
+    assert f([(min(u, v), max(u, v)) for u, v in zip(p, q)])[1].ub() < 0
+    assert all(1 < v < 3 for v in (p[0], q[0])) and all(-1 < v < 1 for v in (p[1], q[1]))
+
+
+@pytest.mark.filterwarnings("ignore:The balance properties of Sobol")
+def test_example2_certified_and_its_table():
+    """Example 2 in 8 s: D inside X, c4, CBF (i) and (ii), Assumption 1 items 1-3 proved; g0
+    refuted outside F (a zero of det g0 in X minus F = {W0 <= -eta}, as the sampled row finds)."""
     m = ssmc.examples.get("example2").manifold
+    res = certify.certify_design(m, 8)
+    for key in ("D inside X", "c4", "CBF (i)", "CBF (ii)", "Assumption 1, item 1", "Assumption 1, item 2",
+                "Assumption 1, item 3", "lambda bound"):
+        assert res[key].status == "proved", (key, str(res[key]))
+    _verify_zero(res["g0 non-singular"], m)
+    # the table: the certified rows say how, the others keep theirs
     rows = ssmc.check_design(m, budget=20000, certify=True, certify_budget=8)
-    how = {r.name.split(":")[0]: r.how for r in rows}
+    how = {r.name.split(":")[0]: r for r in rows}
     for name in ("CBF (i)", "CBF (ii)", "c4 = min ||x||^2 on dD", "Assumption 1, item 2", "Assumption 1, item 3"):
-        assert how[name].startswith("proved"), (name, how[name])
+        assert how[name].how.startswith("proved") and how[name].holds is True, (name, how[name].how)
+    assert how["g0 non-singular outside F"].how.startswith("refuted") and how["g0 non-singular outside F"].holds is False
+    assert how["g0 non-singular outside F"].where.startswith("at x = (")
     assert any(r.name.startswith("D inside X") and r.holds is True for r in rows)
     for r in rows:
         first = r.how.split(" ", 1)[0]
         assert first in ("proved", "refuted", "undecided", "sampled", "optimised", "at", "closed"), r.how
+    # without certify the table is the sampled one, row for row
+    plain = ssmc.check_design(m, budget=20000)
+    assert [r.name for r in plain] == [r.name for r in rows[:len(plain)]]
+    assert not any(r.how.split(" ", 1)[0] in ("proved", "refuted", "undecided") for r in plain)
+
+
+def test_pole_aware_enclosures_contain_point_values_next_to_dX():
+    # det g0 of Example 2 inside X: the barrier's second derivatives, with poles on dX
+    m = ssmc.examples.get("example2").manifold
+    states = tuple(m.states)
+    det = m.g0.inner[0, 0]
+    pf = certify._pole_form([det], states, m.energy.cbf.unsafe.level, [tuple(b) for b in m.region.bounds])
+    assert pf is not None
+    fun = certify._PoleFunction(pf[0], states, pf[1], pf[2])
+    num = sp.lambdify(states, det, "math")
+    rng = np.random.default_rng(7)
+    for _ in range(300):
+        c = [rng.uniform(1.0, 3.0), rng.uniform(-1.0, 1.0)]
+        w = rng.uniform(1e-6, 3e-2, size=2)
+        box = [(max(1.0, c[0] - w[0]), min(3.0, c[0] + w[0])), (max(-1.0, c[1] - w[1]), min(1.0, c[1] + w[1]))]
+        enc = fun(box)[0]
+        assert np.isfinite(enc.lb()) and np.isfinite(enc.ub())
+        for _ in range(3):
+            p = [rng.uniform(*box[0]), rng.uniform(*box[1])]
+            if 1 < p[0] < 3 and -1 < p[1] < 1:
+                v = num(*p)
+                assert enc.lb() <= v <= enc.ub(), (box, p, v, enc)
 
 
 @pytest.mark.parametrize("bad", [0, -1, float("nan"), float("inf"), "10", True, None])
