@@ -36,7 +36,8 @@ import sympy as sp
 from .errors import SSMCError
 
 __all__ = ["Certificate", "IntervalFunction", "interval_function", "exact_interval", "prove", "enclose_minimum",
-           "reduce_to_unsafe_box", "certify_D_inside_X", "certify_design", "check_budget", "outward"]
+           "reduce_to_unsafe_box", "certify_D_inside_X", "certify_design", "check_budget", "outward",
+           "pole_aware_function"]
 
 #: The default time budget of :func:`certify_design`, in seconds.
 DEFAULT_SECONDS = 60.0
@@ -588,7 +589,7 @@ def enclose_minimum(expr, states, box, *, where=(), feasible=None, tol=1e-6, sec
     """Enclose ``min expr`` over ``S = {x in box : w(x) <= 0}``: ``[L, U]`` with ``L <= min <= U``.
 
     ``L`` is the lowest enclosure over the boxes not yet discarded (best first); ``U`` is
-    ``expr``'s upper bound at a feasible point verified by interval evaluation (``feasible``,
+    ``expr``'s upper bound at a point verified by interval evaluation to satisfy every ``w < 0`` (``feasible``,
     and the midpoints of the boxes as they are split).  Stops when ``U - L <= tol``.
 
     Parameters
@@ -625,7 +626,8 @@ def enclose_minimum(expr, states, box, *, where=(), feasible=None, tol=1e-6, sec
     def try_point(p):
         nonlocal U, argU
         v = fun(p)
-        if all(w.ub() <= 0 for w in v[1:]) and all(s.lb() <= q.lb() and q.ub() <= s.ub() for q, s in zip(p, start)) \
+        # strictly inside (w < 0: a point of the open set, never a touching point of {w = 0})
+        if all(w.ub() < 0 for w in v[1:]) and all(s.lb() <= q.lb() and q.ub() <= s.ub() for q, s in zip(p, start)) \
                 and v[0].ub() < U:
             U, argU = v[0].ub(), [q.mid() for q in p]
     for p in feasible or ():
@@ -946,16 +948,15 @@ def _cbf_ii(Lg, Lf, states, bounds, d, clock, depth=0, notes=None):
             continue
         for r, f in roots:
             if r is None:
-                # this factor must not vanish on X minus D: prove |f| > 0 by its sign at the centre
-                mid = [sp.Rational(1, 2) * (a + b) for a, b in bounds]
-                try:
-                    sgn = 1 if float(f.subs(dict(zip(states, mid)))) >= 0 else -1
-                except (TypeError, ValueError):
-                    sgn = 1
-                cert = prove(sgn * f, states, bounds, where=[-d], set_name=f"X minus D ({_where_text(bounds, states)})",
-                             statement=f"{f} != 0", seconds=clock.share(0.3), min_width=1e-9)
+                # this factor must not vanish on X minus D: |f| > 0 by branch and bound.  A zero of it
+                # (refuted) is a zero of grad B . g where grad B . f is not known: undecided there
+                cert = prove(f, states, bounds, where=[-d], set_name=f"X minus D ({_where_text(bounds, states)})",
+                             statement=f"{f} != 0", seconds=clock.share(0.3), min_width=1e-9, two_sided=True)
+                if cert.status != "proved":
+                    cert = Certificate(cert.statement, "undecided", f"undecided on a set of measure zero: the factor "
+                                       f"{f} of grad B . g is not proved nonzero ({cert.how})", cert.boxes, cert.seconds)
                 certs.append(cert)
-                notes.append(f"the factor {f} of grad B . g: {cert.status} nonzero")
+                notes.append(f"the factor {f} of grad B . g: {'nonzero, proved' if cert.status == 'proved' else 'undecided'}")
                 continue
             i, value = r
             lo, hi = bounds[i]
@@ -966,15 +967,18 @@ def _cbf_ii(Lg, Lf, states, bounds, d, clock, depth=0, notes=None):
             sub = {states[i]: value}
             nb = [tuple(p) for p in bounds]
             nb[i] = (value, value)
-            notes.append(f"grad B . g vanishes where {states[i]} = {value}: there")
+            notes.append(f"grad B . g vanishes where {states[i]} = {value}")
             rest = [gg.subs(sub) for k, gg in enumerate(Lg) if k != j]
             lf = Lf.subs(sub)
             if _zero(lf):
-                notes.append(f"grad B . f = 0 identically on {states[i]} = {value} (symbolic)")
+                notes.append("there grad B . f = 0 identically (symbolic)")
                 continue
             if depth < 3 and rest:
                 more, _ = _cbf_ii(rest, lf, states, nb, d.subs(sub), clock, depth + 1, notes)
                 certs.extend(more)
+            elif rest:
+                certs.append(Certificate("CBF (ii)", "undecided", "undecided on a set of measure zero: too many "
+                                         "components of grad B . g to follow", 0, 0.0))
             else:
                 cert = prove(-lf, states, nb, strict=False, where=[-d.subs(sub)], fixed=[i],
                              set_name=f"{states[i]} = {value} off D", statement="grad B . f <= 0",
@@ -997,11 +1001,11 @@ def _quadratic_eigen(V, states):
         return None
     try:
         ev = list(P.eigenvals(multiple=True))
-        ivs = [exact_interval(e) for e in ev]
-    except (SSMCError, NotImplementedError):
+        ivs = sorted((exact_interval(e) for e in ev), key=lambda i: i.mid())
+    except (SSMCError, NotImplementedError, TypeError):
         return None
-    c = _codac()
-    return c.Interval(min(i.lb() for i in ivs)), c.Interval(max(i.ub() for i in ivs))  # noqa (hull below)
+    # the enclosures of the smallest and the largest eigenvalue
+    return ivs[0], ivs[-1]
 
 
 def certify_design(manifold, seconds=DEFAULT_SECONDS, *, c4_tol=None):
@@ -1086,7 +1090,7 @@ def certify_design(manifold, seconds=DEFAULT_SECONDS, *, c4_tol=None):
         st = "proved" if lam.lb() > lb.ub() else ("refuted" if lam.ub() <= lb.lb() else "undecided")
         out["lambda bound"] = Certificate(
             f"lambda = {float(energy.lam):.10g} > (c2 c3 - c1 c4) / eps", st,
-            f"{st} from the closed forms c1 = {c1.lb():.10g}, c2 = {c2.ub():.10g} (sympy's exact eigenvalues of V's "
+            f"{st} from the closed forms c1 = {c1.mid():.10g}, c2 = {c2.mid():.10g} (sympy's exact eigenvalues of V's "
             "matrix), c3 (a vertex of X) and the certified enclosure of c4, in interval arithmetic", 0, 0.0,
             enclosure=(lb.lb(), lb.ub()))
 
@@ -1179,8 +1183,7 @@ def _certify_g0(manifold, bounds, states, clock):
         # X minus F = {x in X : W0 <= level}; next to dX the barrier's derivatives have poles,
         # enclosed whole as t^a exp(-b t) where the barrier allows it (_pole_form)
         exprs = [det_in, W_in - sp.Float(level)]
-        pf = _pole_form(exprs, states, manifold.energy.cbf.unsafe.level, bounds)
-        fun = None if pf is None else _PoleFunction(pf[0], states, pf[1], pf[2])
+        fun = pole_aware_function(exprs, states, manifold.energy.cbf.unsafe.level, bounds)
         cert = prove(det_in, states, bounds, where=exprs[1:], open_box=bounds, fun=fun,
                      set_name=f"X minus F = {{W0 <= {level:.6g}}}", seconds=clock.left() * 0.9, min_width=1e-6,
                      two_sided=True)
@@ -1327,3 +1330,31 @@ def _pole_form(exprs, states, level, bounds):
                 return None
         out.append(g)
     return out, qs, tsyms
+
+
+def pole_aware_function(exprs, states, level, bounds):
+    """An interval function of ``exprs`` that stays finite on boxes touching ``dX``, or ``None``.
+
+    For a barrier ``exp(-h)`` with ``h = d - c0 = sum_i 1/q_i(x_i)`` (the paper's), the
+    derivatives of ``B`` have poles on ``dX`` that plain interval arithmetic turns into
+    ``[0, inf] * [.., inf]``.  Rewritten in ``t_i = 1/q_i``, each product ``t_i^a exp(-b t_i)`` is
+    enclosed whole, by its shape (it rises up to ``a / b``, then falls to 0), and ``t_i`` over a
+    box touching ``dX`` is ``[1/max q_i, inf]``, with ``q_i > 0`` on the open ``X`` proved by sympy.
+
+    Parameters
+    ----------
+    exprs : sequence of sympy expressions
+    states : sequence of sympy.Symbol
+    level : sympy expression
+        ``d``, the level of ``D``.
+    bounds : sequence of (lo, hi)
+        ``X``'s exact bounds.
+
+    Returns
+    -------
+    callable or None
+        ``f(box)``, a list of intervals like :class:`IntervalFunction`'s (empty intervals for a box
+        outside ``X``); ``None`` when ``d`` is not of that form or a pole is left after the rewriting.
+    """
+    pf = _pole_form(list(exprs), tuple(states), level, [tuple(sp.sympify(v) for v in b) for b in bounds])
+    return None if pf is None else _PoleFunction(pf[0], tuple(states), pf[1], pf[2])

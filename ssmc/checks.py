@@ -155,6 +155,10 @@ def check_design(manifold, transients=None, *, budget=None, horizon=None, certif
         raise SSMCError(f"check_design: certify must be True or False, got {certify!r}")
     if certify_budget is not None and not certify:
         raise SSMCError("check_design: certify_budget is the certifier's time budget; pass certify=True with it")
+    if certify_budget is not None:
+        from .certify import check_budget
+
+        certify_budget = check_budget("check_design: certify_budget", certify_budget)
     from . import memo, sampling
 
     # the design's rows depend on the design, the budget and the horizon only: kept on disk
@@ -244,13 +248,15 @@ def _certified_row(row, cert):
 
     ev = [cert.statement]
     if cert.enclosure is not None:
-        ev.append(f"enclosure {outward(*cert.enclosure)}")
+        ev.append(f"enclosure {outward(*cert.enclosure, 10)}")
     ev.extend(cert.notes)
     evidence = (row.evidence + "; certified: " if row.evidence else "") + "; ".join(ev)
     if cert.status == "proved":
         return CheckRow(row.name, True, evidence, "", f"{cert.how} ({_cost(cert)})")
     if cert.status == "refuted":
-        pt = "(" + ", ".join(f"{v:.9g}" for v in cert.point) + ")" if cert.point is not None else "-"
+        if cert.point is None:      # a numeric inequality (the lambda bound): no point to give
+            return CheckRow(row.name, False, evidence, "the enclosures themselves", f"{cert.how} ({_cost(cert)})")
+        pt = "(" + ", ".join(f"{v:.9g}" for v in cert.point) + ")"
         return CheckRow(row.name, False, evidence, f"at x = {pt}", f"{cert.how}, at x = {pt} ({_cost(cert)})")
     rem = cert.remaining
     left = (f"; {rem['count']} boxes left (volume {rem['volume']:.3g}, largest width {rem['largest_width']:.3g}) inside "

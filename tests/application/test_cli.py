@@ -146,6 +146,12 @@ def test_simulate_alpha_beta_and_dt(cli_main):
      "--issf-eps: an option of --controller issf, not of --controller cbf-qp"),
     (("simulate", "example2", "--x0", "2", "1", "--controller", "issf", "--tissf-rate", "2"),
      "--tissf-rate: an option of --controller tissf"),
+    (("check", "--certify", "--budget", "0"), "--budget: must be a positive finite number, got 0.0"),
+    (("check", "--certify", "--budget", "nan"), "--budget: must be a positive finite number, got nan"),
+    (("check", "--certify", "--budget", "ten"), "--budget: invalid float value"),
+    (("check", "--budget", "5"), "--budget: an option of check --certify"),
+    (("check", "--example", "example3"), "--example: an option of check --certify"),
+    (("check", "--certify", "--example", "example9"), "example9"),
 ])
 def test_bad_input_one_line_status_2(cli_main, args, fragment):
     rc, out, err = cli_main(*args)
@@ -155,6 +161,18 @@ def test_bad_input_one_line_status_2(cli_main, args, fragment):
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert len(lines) == 1 and lines[0].startswith("ssmc: error: "), err
     assert fragment in lines[0]
+
+
+@pytest.mark.slow
+def test_check_certify_example2(cli_main):
+    """``check --certify`` within its budget: Example 2's table with proved rows and the closing note."""
+    rc, out, err = cli_main("check", "--certify", "--budget", "40")
+    assert rc == 0 and "Traceback" not in err, err
+    assert "example2, certified by interval arithmetic (codac)" in out
+    note = out.strip().splitlines()[-1]
+    for name in ("CBF (i)", "D inside X", "c4 = min ||x||^2 on dD"):
+        assert name in note.split("refuted")[0], note
+    assert "refuted 1 (g0 non-singular outside F)" in note
 
 
 def _strict_loads(text):

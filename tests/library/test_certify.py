@@ -236,9 +236,11 @@ def test_pole_aware_enclosures_contain_point_values_next_to_dX():
     m = ssmc.examples.get("example2").manifold
     states = tuple(m.states)
     det = m.g0.inner[0, 0]
-    pf = certify._pole_form([det], states, m.energy.cbf.unsafe.level, [tuple(b) for b in m.region.bounds])
-    assert pf is not None
-    fun = certify._PoleFunction(pf[0], states, pf[1], pf[2])
+    fun = certify.pole_aware_function([det], states, m.energy.cbf.unsafe.level, m.region.bounds)
+    assert fun is not None
+    plain = certify.interval_function([det], states)
+    touching = [(2.9, 3.0), (0.95, 1.0)]                     # a box on the corner of X
+    assert np.isfinite(fun(touching)[0].diam()) and not np.isfinite(plain(touching)[0].diam())
     num = sp.lambdify(states, det, "math")
     rng = np.random.default_rng(7)
     for _ in range(300):
