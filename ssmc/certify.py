@@ -295,7 +295,9 @@ def outward(lo, hi, digits=7):
             return "0"
         d = Decimal(v)
         q = Decimal(1).scaleb(d.adjusted() - digits + 1)
-        return f"{d.quantize(q, rounding=rounding).normalize():f}"
+        r = d.quantize(q, rounding=rounding)
+        # plain digits for ordinary magnitudes, an exponent for tiny or huge ones (never re-rounded)
+        return f"{r.normalize():f}" if -5 <= r.adjusted() <= 15 else f"{r:g}"
     return f"[{one(lo, ROUND_FLOOR)}, {one(hi, ROUND_CEILING)}]"
 
 
@@ -1102,10 +1104,10 @@ def certify_design(manifold, seconds=DEFAULT_SECONDS, *, c4_tol=None):
     if len(consts) == 1 and (-consts[0]).is_positive:
         kk = -sp.log(-consts[0])
         if _zero(B - (sp.exp(-(d + kk)) - sp.exp(-kk))):
-            notes.append(f"on all of D, symbolically: B = exp(-(d + {kk})) - exp(-{kk}) > 0 exactly where d < 0")
+            notes.append(f"on all of D: B = exp(-(d + {kk})) - exp(-{kk}) > 0 exactly where d < 0")
     ci = prove(B, states, R, where=[d + 10 * dl if notes else d + dl], open_box=bounds,
-               set_name=f"{{d <= -{10 * dl if notes else dl:g}}} in {Rname}", statement="B > 0 on D",
-               seconds=clock.share(0.1))
+               set_name=f"{{d <= -{10 * dl if notes else dl:g}}} in {Rname}",
+               statement=f"B > 0 on D away from dD (on d <= -{10 * dl if notes else dl:g})", seconds=clock.share(0.1))
     if notes:
         # the symbolic argument covers all of D; the branch and bound is a cross-check away from dD
         ci = Certificate("B > 0 on D", "proved" if ci.status != "refuted" else "refuted",
@@ -1140,11 +1142,25 @@ def certify_design(manifold, seconds=DEFAULT_SECONDS, *, c4_tol=None):
 
     # Assumption 1
     W_in, W_out = energy.split.inner, energy.split.outer
-    out["Assumption 1, item 1"] = prove(W_in, states, R, where=[d + dl], open_box=bounds,
-                                        set_name=f"{{d <= -{dl:g}}} in {Rname}", statement="W0 > 0 on D",
-                                        seconds=clock.share(0.1))
-    out["Assumption 1, item 1"].notes.append(f"not proved on -{dl:g} < d < 0, next to dD, where W0 tends to "
-                                             "V + kappa, zero margin at the minimiser of c4")
+    item1 = prove(W_in, states, R, where=[d + dl], open_box=bounds, set_name=f"{{d <= -{dl:g}}} in {Rname}",
+                  statement=f"W0 > 0 on D away from dD (on d <= -{dl:g})", seconds=clock.share(0.1))
+    # on all of D, in closed form: W0 = V + lambda B + kappa > c1 ||x||^2 + kappa >= c1 c4 + kappa
+    # (B > 0 on D, proved symbolically above; V >= c1 ||x||^2, c1 the smallest eigenvalue of V's
+    # matrix; ||x||^2 >= c4 >= L on D), so a positive c1 L + kappa proves item 1 everywhere on D
+    closed = None
+    if notes and eig is not None and c4.status == "proved" and float(energy.lam) > 0:
+        closed = eig[0] * cc.Interval(L4) + exact_interval(energy.kappa)
+    if closed is not None and closed.lb() > 0 and item1.status != "refuted":
+        item1 = Certificate("W0 > 0 on D", "proved", "proved in closed form on all of D: W0 = V + lambda B + kappa > "
+                            f"c1 ||x||^2 + kappa >= c1 L + kappa in {outward(closed.lb(), closed.ub(), 6)} > 0 (B > 0 "
+                            "on D symbolically, V >= c1 ||x||^2 with c1 the smallest eigenvalue of V's matrix, "
+                            f"||x||^2 >= c4 >= L = {L4:.12g} certified); cross-check: {item1.how}",
+                            item1.boxes, item1.seconds)
+    elif item1.status != "refuted":
+        item1.notes.append(f"not proved on -{dl:g} < d < 0, next to dD, where W0 tends to V + kappa"
+                           + ("" if closed is None else f" (c1 L + kappa in {outward(closed.lb(), closed.ub(), 6)}, "
+                              "not positive: zero margin)"))
+    out["Assumption 1, item 1"] = item1
     w0 = interval_function([W_out], states)([cc.Interval(0.0)] * n)[0]
     st = "proved" if w0.ub() <= 0 else ("refuted" if w0.lb() > 0 else "undecided")
     out["Assumption 1, item 2"] = Certificate("W0(0) <= 0", st, f"{st} by interval evaluation at the origin: W0(0) "

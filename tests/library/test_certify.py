@@ -172,7 +172,8 @@ def test_the_readme_system_is_certified():
     """The README's own 2-D system (f = (x2, 0), g = (0, 1), the barrier of Example 2, lambda and
     kappa from the construction, F = eta): D inside X, c4 (to 1e-6), c3, the lambda bound,
     CBF (i) and (ii), Assumption 1 items 2 and 3 are proved; item 1 is proved on D away from dD
-    ({d <= -1e-3}); g0 outside F is refuted: det g0 has a verified zero in X minus F (W0 <= -eta),
+    ({d <= -1e-3}: the construction's kappa = -c1 c4 leaves c1 L + kappa at zero margin, so the
+    closed form does not cover dD's neighbourhood); g0 outside F is refuted: det g0 has a verified zero in X minus F (W0 <= -eta),
     where the sampled row of check_design finds zeros as well."""
     system = ssmc.UncertainSystem((x1, x2), f=[x2, 0], g=[[0], [1]], delta=[sp.sin(ssmc.t)], rho=1)
     X = ssmc.Region.box((x1, x2), [(1, 3), (-1, 1)])
@@ -184,6 +185,7 @@ def test_the_readme_system_is_certified():
     for key in ("D inside X", "c4", "c3", "lambda bound", "CBF (i)", "CBF (ii)", "Assumption 1, item 1",
                 "Assumption 1, item 2", "Assumption 1, item 3"):
         assert res[key].status == "proved", (key, str(res[key]))
+    assert "away from dD" in res["Assumption 1, item 1"].statement
     L, U = res["c4"].enclosure
     # the optimiser's point is on dD only to its constraint tolerance (1e-9): its value may lie
     # below the certified lower bound by rounding (1e-13 here), never by more
@@ -206,13 +208,18 @@ def _verify_zero(cert, m):
 
 @pytest.mark.filterwarnings("ignore:The balance properties of Sobol")
 def test_example2_certified_and_its_table():
-    """Example 2 in 8 s: D inside X, c4, CBF (i) and (ii), Assumption 1 items 1-3 proved; g0
+    """Example 2 in 8 s: D inside X, c4 (to 1e-6), CBF (i) and (ii), Assumption 1 items 1-3 proved; g0
     refuted outside F (a zero of det g0 in X minus F = {W0 <= -eta}, as the sampled row finds)."""
     m = ssmc.examples.get("example2").manifold
     res = certify.certify_design(m, 8)
     for key in ("D inside X", "c4", "CBF (i)", "CBF (ii)", "Assumption 1, item 1", "Assumption 1, item 2",
                 "Assumption 1, item 3", "lambda bound"):
         assert res[key].status == "proved", (key, str(res[key]))
+    # the paper's kappa = -0.7 leaves c1 L + kappa = 3.4e-4 > 0: item 1 on all of D, in closed form
+    assert res["Assumption 1, item 1"].how.startswith("proved in closed form on all of D")
+    assert res["CBF (i)"].how.startswith("proved symbolically on all of D")
+    L, U = res["c4"].enclosure
+    assert U - L <= 1e-6
     _verify_zero(res["g0 non-singular"], m)
     # the table: the certified rows say how, the others keep theirs
     rows = ssmc.check_design(m, budget=20000, certify=True, certify_budget=8)
@@ -281,3 +288,4 @@ def test_outward_printing_rounds_down_then_up():
     assert certify.outward(1.40067954, 1.40068051) == "[1.400679, 1.400681]"
     assert certify.outward(-1.40068051, -1.40067954) == "[-1.400681, -1.400679]"
     assert certify.outward(2.0, 2.0) == "[2, 2]"
+    assert certify.outward(-1.23456789e-17, 4.9e-14, 6) == "[-1.23457e-17, 4.90000e-14]"
