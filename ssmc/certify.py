@@ -37,7 +37,7 @@ from .errors import SSMCError
 
 __all__ = ["Certificate", "IntervalFunction", "interval_function", "exact_interval", "prove", "enclose_minimum",
            "reduce_to_unsafe_box", "certify_D_inside_X", "certify_design", "check_budget", "outward",
-           "pole_aware_function"]
+           "pole_aware_function", "krawczyk_kkt", "tighten_c4"]
 
 #: The default time budget of :func:`certify_design`, in seconds.
 DEFAULT_SECONDS = 60.0
@@ -665,6 +665,7 @@ def enclose_minimum(expr, states, box, *, where=(), feasible=None, tol=1e-6, sec
            + ("" if done else f" (width {U - L:.3g} > {tol:g} when the budget ran out)"))
     cert = Certificate(statement, "proved" if done else "undecided", how, count, took, enclosure=(float(L), float(U)),
                        point=argU)
+    cert.live = [b for _, _, b in heap]        # the boxes that may hold the minimiser (not part of as_dict)
     if not done:
         cert.remaining = _remaining([b for _, _, b in sorted(heap, key=lambda e: e[0])])
     return cert
@@ -1074,6 +1075,8 @@ def certify_design(manifold, seconds=DEFAULT_SECONDS, *, c4_tol=None):
     feas = [x4 + t * (ctr - x4) for t in (1e-10, 1e-9, 1e-8, 1e-6, 1e-4)]
     c4 = enclose_minimum(sq, states, R, where=[d], feasible=feas, tol=c4_tol, seconds=clock.share(0.35),
                          set_name=f"{{d <= 0}} in {Rname}", statement="c4 = min ||x||^2 over dD")
+    if c4.status == "proved" and c4.enclosure[1] - c4.enclosure[0] > 1e-9:
+        c4 = tighten_c4(c4, d, states, x4, seconds=clock.share(0.1))
     c4.notes.append(f"the optimiser's c4 = {k.c4:.12g} (SLSQP)")
     out["c4"] = c4
     L4, U4 = c4.enclosure
@@ -1105,17 +1108,23 @@ def certify_design(manifold, seconds=DEFAULT_SECONDS, *, c4_tol=None):
         kk = -sp.log(-consts[0])
         if _zero(B - (sp.exp(-(d + kk)) - sp.exp(-kk))):
             notes.append(f"on all of D: B = exp(-(d + {kk})) - exp(-{kk}) > 0 exactly where d < 0")
-    ci = prove(B, states, R, where=[d + 10 * dl if notes else d + dl], open_box=bounds,
-               set_name=f"{{d <= -{10 * dl if notes else dl:g}}} in {Rname}",
-               statement=f"B > 0 on D away from dD (on d <= -{10 * dl if notes else dl:g})", seconds=clock.share(0.1))
-    if notes:
-        # the symbolic argument covers all of D; the branch and bound is a cross-check away from dD
-        ci = Certificate("B > 0 on D", "proved" if ci.status != "refuted" else "refuted",
-                         f"proved symbolically {notes[0]}; cross-check: {ci.status}, {ci.how}", ci.boxes, ci.seconds,
-                         ci.point, ci.point_value)
-    elif ci.status == "proved":
-        ci.notes.append(f"not proved on the neighbourhood -{dl:g} < d < 0 of dD (B = 0 on dD)")
-    out["CBF (i)"] = ci
+    def cbf_i():
+        ci = prove(B, states, R, where=[d + 10 * dl if notes else d + dl], open_box=bounds,
+                   set_name=f"{{d <= -{10 * dl if notes else dl:g}}} in {Rname}",
+                   statement=f"B > 0 on D away from dD (on d <= -{10 * dl if notes else dl:g})",
+                   seconds=clock.share(0.1 if not notes else 0.9))
+        if notes:
+            # the symbolic argument covers all of D; the branch and bound is a cross-check away from dD
+            ci = Certificate("B > 0 on D", "proved" if ci.status != "refuted" else "refuted",
+                             f"proved symbolically {notes[0]}; cross-check: {ci.status}, {ci.how}", ci.boxes,
+                             ci.seconds, ci.point, ci.point_value)
+        elif ci.status == "proved":
+            ci.notes.append(f"not proved on the neighbourhood -{dl:g} < d < 0 of dD (B = 0 on dD)")
+        out["CBF (i)"] = ci
+    if not notes:
+        cbf_i()
+    else:
+        out["CBF (i)"] = None        # proved symbolically: the cross-check runs last, on what time is left
 
     # CBF (ii): grad B . g = 0 => grad B . f <= 0 off D (outside X grad B = 0: it holds with equality)
     sys_ = manifold.system
@@ -1172,7 +1181,9 @@ def certify_design(manifold, seconds=DEFAULT_SECONDS, *, c4_tol=None):
     out["Assumption 1, item 3"] = _join(faces, "W0 < 0 on dX", "the 2n faces of X (W0 = V - lambda eps + kappa there)")
 
     # g0 non-singular outside F, on the checks' box
-    out["g0 non-singular"] = _certify_g0(manifold, bounds, states, clock)
+    out["g0 non-singular"] = _certify_g0(manifold, bounds, states, clock, share=0.6 if notes else 0.9)
+    if notes:
+        cbf_i()
     return out
 
 
@@ -1180,7 +1191,7 @@ def _det(M):
     return M[0, 0] if M.shape == (1, 1) else M.det()
 
 
-def _certify_g0(manifold, bounds, states, clock):
+def _certify_g0(manifold, bounds, states, clock, share=0.9):
     n = len(states)
     box = manifold.default_bounds()
     big = [(sp.Rational(float(a)), sp.Rational(float(b))) for a, b in box]
@@ -1201,7 +1212,7 @@ def _certify_g0(manifold, bounds, states, clock):
         exprs = [det_in, W_in - sp.Float(level)]
         fun = pole_aware_function(exprs, states, manifold.energy.cbf.unsafe.level, bounds)
         cert = prove(det_in, states, bounds, where=exprs[1:], open_box=bounds, fun=fun,
-                     set_name=f"X minus F = {{W0 <= {level:.6g}}}", seconds=clock.left() * 0.9, min_width=1e-6,
+                     set_name=f"X minus F = {{W0 <= {level:.6g}}}", seconds=clock.share(share), min_width=1e-6,
                      two_sided=True)
         cert.notes.append("next to dX, t_i = 1/q_i enclosed with t^a exp(-b t) whole" if fun is not None else
                           "no pole-aware form: boxes touching dX may stay undecided")
@@ -1374,3 +1385,185 @@ def pole_aware_function(exprs, states, level, bounds):
     """
     pf = _pole_form(list(exprs), tuple(states), level, [tuple(sp.sympify(v) for v in b) for b in bounds])
     return None if pf is None else _PoleFunction(pf[0], tuple(states), pf[1], pf[2])
+
+
+
+# --- Krawczyk: the KKT point of c4, unique in a box ------------------------------------------
+
+def krawczyk_kkt(level, states, x0, radius=1e-6, iterations=8):
+    """Verify a KKT point of ``min ||x||^2`` on ``{d = 0}`` by the Krawczyk test: unique in a box.
+
+    ``F(x, nu) = (2 x - nu grad d(x), d(x))``; around the point ``z = (x0, nu0)`` (refined by a
+    few Newton steps in floats), with ``Y`` the inverse of ``F``'s Jacobian at ``z``, the Krawczyk
+    operator ``K(Z) = z - Y F(z) + (I - Y J(Z)) (Z - z)`` over ``Z = z +- radius`` is evaluated
+    in interval arithmetic.  ``K(Z)`` inside the interior of ``Z`` proves that ``Z`` holds exactly
+    one zero of ``F`` (a KKT point), inside ``K(Z)``.
+
+    Parameters
+    ----------
+    level : sympy expression
+        ``d``.
+    states : sequence of sympy.Symbol
+    x0 : array_like
+        The optimiser's minimiser.
+    radius : float, optional
+        The half-width of ``Z`` (default ``1e-6``).
+    iterations : int, optional
+        The float Newton steps before the test.
+
+    Returns
+    -------
+    dict or None
+        ``box`` (``Z``, a list of intervals: ``x`` then ``nu``), ``K`` (``K(Z)``) and ``value``
+        (the enclosure of ``||x||^2`` over ``K``'s ``x``); ``None`` when the test fails.
+    """
+    c = _codac()
+    states = tuple(states)
+    n = len(states)
+    nu = sp.Symbol("_kkt_nu")
+    grad = [sp.diff(level, s) for s in states]
+    F = [2 * s - nu * g for s, g in zip(states, grad)] + [level]
+    J = [[sp.diff(f, v) for v in states + (nu,)] for f in F]
+    fF = interval_function(F, states + (nu,))
+    fJ = interval_function([e for row in J for e in row], states + (nu,))
+    nF = sp.lambdify(states + (nu,), F, "math")
+    nJ = sp.lambdify(states + (nu,), J, "math")
+    x = np.asarray(x0, dtype=float)
+    gd = np.asarray([float(g.subs(dict(zip(states, x)))) for g in grad])
+    z = np.append(x, 2 * x @ gd / (gd @ gd))
+    try:
+        for _ in range(iterations):
+            z = z - np.linalg.solve(np.array(nJ(*z), dtype=float), np.array(nF(*z), dtype=float))
+        Y = np.linalg.inv(np.array(nJ(*z), dtype=float))
+    except (np.linalg.LinAlgError, ValueError, ZeroDivisionError, OverflowError):
+        return None
+    m = n + 1
+
+    def krawczyk(Z):
+        zc = [Zi.mid() for Zi in Z]
+        Fz = fF([c.Interval(v) for v in zc])
+        JZ = fJ(Z)
+        K = []
+        for i in range(m):
+            acc = c.Interval(float(zc[i]))
+            for k in range(m):
+                acc = acc - c.Interval(float(Y[i, k])) * Fz[k]
+            for j in range(m):
+                # (I - Y J(Z))_ij
+                e = c.Interval(1.0 if i == j else 0.0)
+                for k in range(m):
+                    e = e - c.Interval(float(Y[i, k])) * JZ[k * m + j]
+                acc = acc + e * (Z[j] - c.Interval(float(zc[j])))
+            K.append(acc)
+        return K
+    Z0 = [c.Interval(v - radius, v + radius) for v in z]
+    K = krawczyk(Z0)
+    if not all(Zi.lb() < Ki.lb() and Ki.ub() < Zi.ub() for Ki, Zi in zip(K, Z0)):
+        return None
+    # unique in Z0; K holds it, and so does every K(K) intersected with it (tighter)
+    for _ in range(6):
+        K2 = krawczyk(K)
+        K = [a & b for a, b in zip(K, K2)]
+        if any(k.is_empty() for k in K):
+            return None
+    value = sum((c.sqr(K[i]) for i in range(n)), c.Interval(0.0))
+    return {"box": Z0, "K": K, "value": value, "point": [float(v) for v in z]}
+
+
+def _kkt_excluded(box, level, states, fun_cache):
+    """No KKT point of ``min ||x||^2`` on ``{d = 0}`` in ``box``: ``d`` excludes 0, or the
+    stationarity residual ``2 x - nu grad d`` with ``nu = 2 x . grad d / |grad d|^2`` excludes 0
+    in some component (``fun_cache``: the compiled functions)."""
+    if "f" not in fun_cache:
+        grad = [sp.diff(level, s) for s in states]
+        g2 = sum(g ** 2 for g in grad)
+        nu = 2 * sum(s * g for s, g in zip(states, grad)) / g2
+        fun_cache["f"] = interval_function([level, g2] + [2 * s - nu * g for s, g in zip(states, grad)], states)
+    v = fun_cache["f"](box)
+    if v[0].lb() > 0 or v[0].ub() < 0:
+        return True
+    if v[1].lb() <= 0:
+        return False
+    return any(r.lb() > 0 or r.ub() < 0 for r in v[2:])
+
+
+def tighten_c4(cert, level, states, x0, seconds=30.0):
+    """A tighter ``c4``: the Krawczyk-verified KKT point (:func:`krawczyk_kkt`) when every box
+    the branch and bound left either holds no KKT point or lies inside the Krawczyk box.
+
+    The minimiser of ``||x||^2`` over ``closure(D)`` lies on ``dD`` in one of the live boxes.  A
+    live box either holds no KKT point (``d`` or the stationarity residual excludes 0 on it), or
+    lies inside the Krawczyk box ``Z`` with its multiplier ``2 x . grad d / |grad d|^2`` inside
+    ``Z``'s (split until one of the two holds).  In ``Z`` every Jacobian is non-singular (the
+    Krawczyk test proves it), so ``grad d != 0`` and the minimiser there is a KKT point: the
+    unique one.
+
+    Parameters
+    ----------
+    cert : Certificate
+        :func:`enclose_minimum`'s, with its live boxes.
+    level : sympy expression
+    states : sequence of sympy.Symbol
+    x0 : array_like
+        The optimiser's minimiser.
+    seconds : float, optional
+        The time budget of the splitting (default 30).
+
+    Returns
+    -------
+    Certificate
+        ``cert`` with the tighter enclosure and the argument in ``how``, or ``cert`` unchanged.
+    """
+    seconds = check_budget("tighten_c4: seconds", seconds)
+    live = getattr(cert, "live", None)
+    if not live or cert.enclosure is None:
+        return cert
+    t0 = time.monotonic()
+    states = tuple(states)
+    n = len(states)
+    cache = {}
+    kept = [b for b in live if not _kkt_excluded(b, level, states, cache)]
+    L, U = cert.enclosure
+    for radius in (0.05, 0.03, 0.02, 0.015, 0.012, 1e-2, 3e-3, 1e-3, 1e-4, 1e-6):
+        kr = krawczyk_kkt(level, states, x0, radius)
+        if kr is None:
+            continue
+        Zx = kr["box"][:n]
+
+        Znu = kr["box"][n]
+        grad = [sp.diff(level, st) for st in states]
+        fnu = cache.setdefault("nu", interval_function([2 * sum(a * g for a, g in zip(states, grad))
+                                                         / sum(g ** 2 for g in grad)], states))
+
+        def inside(b):
+            # inside Z: x in Z's x and the multiplier nu = 2 x . grad d / |grad d|^2 in Z's nu, so
+            # a KKT point in b is a zero of F in Z (the unique one)
+            if not all(Zi.lb() <= b[i].lb() and b[i].ub() <= Zi.ub() for i, Zi in enumerate(Zx)):
+                return False
+            v = fnu(b)[0]
+            return Znu.lb() <= v.lb() and v.ub() <= Znu.ub()
+        # a live box reaching out of Z is split until each part is inside Z or holds no KKT point
+        work, covered = [(b, 0) for b in kept], True
+        w0 = [max(iv.diam(), 1e-300) for iv in kept[0]] if kept else []
+        while work and covered:
+            b, depth = work.pop()
+            if inside(b) or _kkt_excluded(b, level, states, cache):
+                continue
+            parts = _split(b, w0, ()) if depth < 4 * n + 8 else None
+            if parts is None or time.monotonic() - t0 > seconds:
+                covered = False
+                break
+            work.extend((p, depth + 1) for p in parts)
+        if covered:
+            v = kr["value"]
+            lo, hi = min(v.lb(), U), min(v.ub(), U)
+            out = Certificate(cert.statement, "proved", cert.how + f"; then the Krawczyk test (interval Newton) proved "
+                              f"one KKT point in a box of radius {radius:g} around the optimiser's, holding every one "
+                              f"of the {len(kept)} live boxes that are not excluded by the KKT conditions "
+                              f"({len(live) - len(kept)} are): c4 is its ||x||^2", cert.boxes,
+                              cert.seconds + time.monotonic() - t0, enclosure=(float(lo), float(hi)), point=cert.point,
+                              notes=list(cert.notes))
+            return out
+    cert.notes.append(f"the Krawczyk test did not cover the {len(kept)} live boxes: the enclosure is the branch "
+                      "and bound's")
+    return cert

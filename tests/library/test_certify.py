@@ -111,7 +111,8 @@ def test_exact_numbers_become_intervals_holding_the_exact_value():
 @pytest.mark.parametrize("name, tol", [("example2", 1e-6), ("example3", 1e-3)])
 def test_c4_enclosure_holds_the_optimisers_value(name, tol):
     """Example 2: c4 in [1.400680, 1.400681] (width <= 1e-6); Example 3: in [5.628263, 5.629264]
-    (width <= 1e-3), the book's erratum c4 = 5.629..., not 8.74."""
+    (width <= 1e-3), then [5.6292633595, 5.6292633596] by the Krawczyk test: the book's erratum
+    c4 = 5.629..., not 8.74."""
     m = ssmc.examples.get(name).manifold
     cbf = m.energy.cbf
     states = tuple(m.states)
@@ -127,6 +128,15 @@ def test_c4_enclosure_holds_the_optimisers_value(name, tol):
     assert L - 1e-9 <= k.c4 <= L + tol + 1e-9       # SLSQP's point is on dD to 1e-9 only
     assert L <= U and U >= k.c4 - 1e-9
     assert {"example2": 1.4006, "example3": 5.628}[name] < L < {"example2": 1.4007, "example3": 5.6293}[name]
+    # the Krawczyk test: one KKT point in a box around the optimiser's holds every live box that
+    # may hold the minimiser, so c4 is its ||x||^2, to rounding
+    tight = certify.tighten_c4(cert, cbf.unsafe.level, states, x4, seconds=20)
+    lo, hi = tight.enclosure
+    assert L <= lo <= hi <= U
+    if name == "example3":
+        assert "Krawczyk" in tight.how and hi - lo < 1e-10 and abs(k.c4 - lo) < 1e-9
+    kr = certify.krawczyk_kkt(cbf.unsafe.level, states, x4, 1e-3)
+    assert kr is not None and kr["value"].lb() <= k.c4 + 1e-9 and k.c4 - 1e-9 <= kr["value"].ub()
 
 
 def _verify_refuted(cert, expr, states, where=(), strict=True):
@@ -208,10 +218,10 @@ def _verify_zero(cert, m):
 
 @pytest.mark.filterwarnings("ignore:The balance properties of Sobol")
 def test_example2_certified_and_its_table():
-    """Example 2 in 8 s: D inside X, c4 (to 1e-6), CBF (i) and (ii), Assumption 1 items 1-3 proved; g0
+    """Example 2 within 20 s: D inside X, c4 (to 1e-6), CBF (i) and (ii), Assumption 1 items 1-3 proved; g0
     refuted outside F (a zero of det g0 in X minus F = {W0 <= -eta}, as the sampled row finds)."""
     m = ssmc.examples.get("example2").manifold
-    res = certify.certify_design(m, 8)
+    res = certify.certify_design(m, 20)
     for key in ("D inside X", "c4", "CBF (i)", "CBF (ii)", "Assumption 1, item 1", "Assumption 1, item 2",
                 "Assumption 1, item 3", "lambda bound"):
         assert res[key].status == "proved", (key, str(res[key]))
@@ -222,7 +232,7 @@ def test_example2_certified_and_its_table():
     assert U - L <= 1e-6
     _verify_zero(res["g0 non-singular"], m)
     # the table: the certified rows say how, the others keep theirs
-    rows = ssmc.check_design(m, budget=20000, certify=True, certify_budget=8)
+    rows = ssmc.check_design(m, budget=20000, certify=True, certify_budget=20)
     how = {r.name.split(":")[0]: r for r in rows}
     for name in ("CBF (i)", "CBF (ii)", "c4 = min ||x||^2 on dD", "Assumption 1, item 2", "Assumption 1, item 3"):
         assert how[name].how.startswith("proved") and how[name].holds is True, (name, how[name].how)
