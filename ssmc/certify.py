@@ -13,7 +13,9 @@ arithmetic of ``codac`` (a C++ library of the IBEX lineage):
   negation holds, verified again by interval evaluation on the degenerate box) or
   ``"undecided"`` (the boxes left: their count, volume, largest width and location);
 * :func:`enclose_minimum` encloses ``min e`` over such a set (``c4``): a lower bound from the
-  live boxes, an upper bound from a verified feasible point;
+  live boxes, an upper bound from a verified feasible point; :func:`krawczyk_kkt` and
+  :func:`tighten_c4` then prove the optimiser's KKT point unique in a box holding every live box
+  that may hold the minimiser, which encloses ``c4`` to rounding;
 * :func:`certify_design` certifies the statements of :func:`ssmc.checks.check_design` that are
   inequalities over sets, on the same sets: the CBF conditions (i) and (ii), ``c4`` with ``c3``
   and the ``lambda`` bound, Assumption 1 items 1-3, ``g0`` non-singular outside ``F`` and ``D``
@@ -1112,7 +1114,7 @@ def certify_design(manifold, seconds=DEFAULT_SECONDS, *, c4_tol=None):
         ci = prove(B, states, R, where=[d + 10 * dl if notes else d + dl], open_box=bounds,
                    set_name=f"{{d <= -{10 * dl if notes else dl:g}}} in {Rname}",
                    statement=f"B > 0 on D away from dD (on d <= -{10 * dl if notes else dl:g})",
-                   seconds=clock.share(0.1 if not notes else 0.9))
+                   seconds=clock.share(0.1 if not notes else 0.5))
         if notes:
             # the symbolic argument covers all of D; the branch and bound is a cross-check away from dD
             ci = Certificate("B > 0 on D", "proved" if ci.status != "refuted" else "refuted",

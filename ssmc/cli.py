@@ -77,7 +77,7 @@ def _cmd_certify(args):
         raise SSMCError(f"--example: expected one of {', '.join(examples.NAMES)}, got {name!r}")
     budget = certify.check_budget("--budget", certify.DEFAULT_SECONDS if args.budget is None else args.budget)
     # --budget is the command's: the certifier gets what building the example and the sampled
-    # table leave of it (9/10 of that, for the printing and the margin)
+    # table leave of it (8/10 of that, less a second)
     t0 = time.monotonic()
     ex = examples.get(name)
     rows = check_design(ex.manifold, horizon=ex.horizon)
@@ -85,7 +85,9 @@ def _cmd_certify(args):
     if left <= 0.05 * budget:
         raise SSMCError(f"--budget: {budget:g} s is used up by the sampled table ({budget - left:.3g} s) before the "
                         "certifier starts; give a larger budget")
-    seconds = max(1.0, math.floor(0.9 * left))       # whole seconds: a later run reads the same certificates
+    # whole seconds (a later run reads the same certificates), with a margin for the statements'
+    # symbolic steps and the printing
+    seconds = max(1.0, math.floor(0.8 * left) - 1)
     rows = certify_rows(rows, ex.manifold, seconds)
     if args.json:
         print(dumps([r.as_dict() for r in rows], indent=1))
