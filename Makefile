@@ -23,7 +23,7 @@ JB_FLAGS ?= --all -W -n --keep-going
 # would not compare (unexecuted, NBVAL_SKIP / NBVAL_IGNORE_OUTPUT): the book shows them.
 NBVAL_FLAGS ?= --nbval --nbval-current-env \
                --nbval-sanitize-with tests/nbval_sanitize.cfg -p tests.nbval_strict \
-               -p xdist -n 2 --dist loadfile
+               -p xdist -n 2 --dist loadfile --no-loadscope-reorder
 
 # Unit tests on both cores.  loadgroup: the tests sharing a module-scoped fixture run on one
 # worker (tests/conftest.py groups them), the rest are spread one by one.
@@ -48,6 +48,12 @@ FP_PROBE     := $(BIN)/python .ci/fp_probe.py --env "$(PORTABLE_ENV)"
 PORTABLE_UNIT_ARGS ?= tests
 
 NOTEBOOKS  = $(wildcard book/*.ipynb)
+# nbval's order: the longest notebooks first (measured), so that the two workers end together;
+# --no-loadscope-reorder keeps it (xdist would sort by number of cells).  A notebook not listed
+# runs after these.
+NBVAL_FIRST = book/09_maps.ipynb book/12_filters.ipynb book/10_robustness.ipynb book/07_example3.ipynb \
+              book/06_example2.ipynb book/08_errata.ipynb
+NBVAL_NOTEBOOKS = $(filter $(NBVAL_FIRST),$(NOTEBOOKS)) $(filter-out $(NBVAL_FIRST),$(NOTEBOOKS))
 UNIT_TESTS = $(wildcard tests/test_*.py tests/*_test.py tests/*/test_*.py tests/*/*_test.py)
 
 .PHONY: help venv test test-fast unit-test nbval test-portable unit-test-portable book check-html figures \
@@ -104,7 +110,7 @@ PORTABLE_MEMO := $(BUILD_DIR)/memo-portable
 nbval: $(ENV_READY)
 ifneq ($(strip $(NOTEBOOKS)),)
 	@rm -rf $(NBVAL_MEMO)
-	@SSMC_MEMO_DIR=$(abspath $(NBVAL_MEMO)) $(VERIFY) run -- $(BIN)/python -m pytest $(NBVAL_FLAGS) $(NOTEBOOKS)
+	@SSMC_MEMO_DIR=$(abspath $(NBVAL_MEMO)) $(VERIFY) run -- $(BIN)/python -m pytest $(NBVAL_FLAGS) $(NBVAL_NOTEBOOKS)
 else
 	@echo "nbval: no book/*.ipynb yet -- skipping nbval"
 endif
@@ -117,7 +123,7 @@ test-portable: $(ENV_READY)
 	@$(FP_PROBE)
 ifneq ($(strip $(NOTEBOOKS)),)
 	@rm -rf $(PORTABLE_MEMO)
-	env $(PORTABLE_ENV) SSMC_NBVAL_PORTABLE=1 SSMC_MEMO_DIR=$(abspath $(PORTABLE_MEMO)) $(BIN)/python -m pytest $(NBVAL_FLAGS) $(NOTEBOOKS)
+	env $(PORTABLE_ENV) SSMC_NBVAL_PORTABLE=1 SSMC_MEMO_DIR=$(abspath $(PORTABLE_MEMO)) $(BIN)/python -m pytest $(NBVAL_FLAGS) $(NBVAL_NOTEBOOKS)
 else
 	@echo "test-portable: no book/*.ipynb yet -- skipping nbval"
 endif
@@ -134,7 +140,7 @@ unit-test-portable: $(ENV_READY)
 book: $(ENV_READY)
 ifneq ($(strip $(NOTEBOOKS)),)
 	@rm -rf $(NBVAL_MEMO)
-	@SSMC_MEMO_DIR=$(abspath $(NBVAL_MEMO)) $(VERIFY) ensure -- $(BIN)/python -m pytest $(NBVAL_FLAGS) $(NOTEBOOKS)
+	@SSMC_MEMO_DIR=$(abspath $(NBVAL_MEMO)) $(VERIFY) ensure -- $(BIN)/python -m pytest $(NBVAL_FLAGS) $(NBVAL_NOTEBOOKS)
 endif
 	$(BIN)/jupyter-book build . $(JB_FLAGS)
 
