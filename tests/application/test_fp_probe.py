@@ -134,7 +134,7 @@ def test_the_makefile_runs_the_probe_then_nbval_and_leaves_the_stamp_alone():
     # the probe, then nbval on an empty results cache (ssmc.memo): the outputs are computed here
     assert (recipe.index("$(FP_PROBE)") < recipe.index("rm -rf $(PORTABLE_MEMO)")
             < recipe.index("env $(PORTABLE_ENV) SSMC_NBVAL_PORTABLE=1 SSMC_MEMO_DIR=$(abspath $(PORTABLE_MEMO)) "
-                           "$(BIN)/python -m pytest $(NBVAL_FLAGS) $(NOTEBOOKS)"))
+                           "$(BIN)/python -m pytest $(NBVAL_FLAGS) $(NBVAL_NOTEBOOKS)"))
     assert "verify_stamp" not in recipe and "VERIFY" not in recipe and "NBVAL_STAMP" not in recipe
     unit = make.split("\nunit-test-portable:", 1)[1].split("\n\n", 1)[0]
     assert "$(FP_PROBE)" in unit and "env $(PORTABLE_ENV) $(BIN)/python -m pytest $(UNIT_FLAGS)" in unit

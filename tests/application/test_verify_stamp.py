@@ -161,7 +161,7 @@ def test_the_makefile_builds_the_book_through_the_stamp():
     book = make.split("\nbook:", 1)[1].split("\n\n", 1)[0]
     assert "verify_stamp.py" in make and "ensure --" in book
     assert book.index("ensure --") < book.index("jupyter-book build")
-    assert "run -- $(BIN)/python -m pytest $(NBVAL_FLAGS) $(NOTEBOOKS)" in make
+    assert "run -- $(BIN)/python -m pytest $(NBVAL_FLAGS) $(NBVAL_NOTEBOOKS)" in make
     assert "-p tests.nbval_strict" in make
     config = (REPO / "_config.yml").read_text()
     assert 'execute_notebooks: "off"' in config
