@@ -48,10 +48,82 @@ DEFAULT_SECONDS = 60.0
 STATUSES = ("proved", "refuted", "undecided")
 
 
-def _codac():
-    import codac
+# --- the rounding mode ---------------------------------------------------------------------
+# codac's interval arithmetic (gaol underneath) needs the processor's rounding mode set upward,
+# sets it so when imported, and leaves it so: a float computation after it in the same thread
+# (numpy, numba, CPython's own arithmetic) would round upward and differ in its last bits from
+# the same computation before it.  So codac is imported, and every function of this module runs,
+# with the mode codac sets, and the caller's mode is restored on the way out.  Arithmetic on codac
+# objects outside these functions runs in the caller's mode, where codac's results are not
+# outward rounded: use them through this module.
 
-    return codac
+_FENV = []          # [(fegetround, fesetround)] once found
+_CODAC = []         # [(module, the rounding mode it needs)] once imported
+
+
+def _fenv():
+    """The C library's ``fegetround`` and ``fesetround``, or an :class:`SSMCError`."""
+    if not _FENV:
+        import ctypes
+        import ctypes.util
+
+        for name in (ctypes.util.find_library("m"), ctypes.util.find_library("c"), "ucrtbase", "msvcrt"):
+            if not name:
+                continue
+            try:
+                lib = ctypes.CDLL(name)
+                get, put = lib.fegetround, lib.fesetround
+            except (OSError, AttributeError):
+                continue
+            get.restype, put.restype, put.argtypes = ctypes.c_int, ctypes.c_int, [ctypes.c_int]
+            _FENV.append((get, put))
+            break
+        else:
+            raise SSMCError("ssmc.certify: cannot read and restore the processor's rounding mode here (no "
+                            "fegetround/fesetround in the C library); codac changes it, and the package's "
+                            "other results would change with it, so certification is refused on this platform")
+    return _FENV[0]
+
+
+def _codac():
+    if not _CODAC:
+        get, put = _fenv()
+        before = get()
+        try:
+            import codac
+        except ImportError as exc:
+            raise SSMCError(f"ssmc.certify needs codac ({exc}); install the pinned requirements "
+                            "(pip install -r requirements.txt)") from None
+        finally:
+            needed = get()
+            put(before)
+        _CODAC.append((codac, needed))
+    return _CODAC[0][0]
+
+
+class _IntervalMode:
+    """A context that runs its body in the rounding mode codac needs and restores the caller's."""
+
+    def __enter__(self):
+        _codac()
+        get, put = _fenv()
+        self._saved = get()
+        put(_CODAC[0][1])
+        return self
+
+    def __exit__(self, *exc):
+        _fenv()[1](self._saved)
+        return False
+
+
+def _in_interval_mode(fun):
+    import functools
+
+    @functools.wraps(fun)
+    def wrapper(*args, **kwargs):
+        with _IntervalMode():
+            return fun(*args, **kwargs)
+    return wrapper
 
 
 def check_budget(name, value, *, integer=False):
@@ -1569,3 +1641,15 @@ def tighten_c4(cert, level, states, x0, seconds=30.0):
     cert.notes.append(f"the Krawczyk test did not cover the {len(kept)} live boxes: the enclosure is the branch "
                       "and bound's")
     return cert
+
+
+# every public function, and the interval functions' evaluation, run in codac's rounding mode
+for _name in ("interval_function", "exact_interval", "prove", "enclose_minimum", "reduce_to_unsafe_box",
+              "certify_D_inside_X", "certify_design", "pole_aware_function", "krawczyk_kkt", "tighten_c4"):
+    globals()[_name] = _in_interval_mode(globals()[_name])
+for _cls in (IntervalFunction, _PoleFunction):
+    for _meth in ("__init__", "__call__"):
+        if _meth in _cls.__dict__:
+            setattr(_cls, _meth, _in_interval_mode(_cls.__dict__[_meth]))
+del _name, _cls, _meth
+

@@ -148,6 +148,12 @@ def check_design(manifold, transients=None, *, budget=None, horizon=None, certif
         bounds of Section II and P.1-P.3.  Every row says how it was obtained (``how``: sampled,
         with its points, optimised, at a point or closed form) and names the set and the number
         of points it looked at; a check that looked at no point is "inconclusive", never "holds".
+
+    Raises
+    ------
+    SSMCError
+        For a horizon that is not a positive number, a ``certify`` that is not True or False, a
+        ``certify_budget`` without ``certify``, or a budget that is not a positive finite number.
     """
     if horizon is not None:
         horizon = check_number("check_design: horizon", horizon, positive=True)

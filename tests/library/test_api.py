@@ -67,7 +67,7 @@ def test_every_public_name_has_numpydoc_sections(name):
 
 #: The library's modules a user calls: every public function and class they define has numpydoc sections.
 USER_MODULES = [
-    "barrier", "batch", "checklist", "checks", "cluster", "continuous", "control", "design", "digits", "distance",
+    "barrier", "batch", "certify", "checklist", "checks", "cluster", "continuous", "control", "design", "digits", "distance",
     "energy", "errors", "examples", "filippov", "filters", "general_plots", "hypotheses", "manifold", "manifold_checks", "maps",
     "memo", "metrics", "nominal_law", "paper", "paper_example2", "paper_example3", "paper_row", "paper_statements",
     "plotting", "problem", "projection", "sampling", "simulation", "sliding", "smoothness", "steps", "symbolic",

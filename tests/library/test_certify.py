@@ -195,7 +195,12 @@ def test_the_readme_system_is_certified():
     for key in ("D inside X", "c4", "c3", "lambda bound", "CBF (i)", "CBF (ii)", "Assumption 1, item 1",
                 "Assumption 1, item 2", "Assumption 1, item 3"):
         assert res[key].status == "proved", (key, str(res[key]))
-    assert "away from dD" in res["Assumption 1, item 1"].statement
+    # kappa = -c1 c4 with the optimiser's c4, which lies within 1e-9 of the certified bound L on
+    # either side depending on the machine's last bits: with c1 L + kappa > 0 the closed form
+    # proves item 1 on all of D, else the branch and bound proves it away from dD
+    item1 = res["Assumption 1, item 1"]
+    assert item1.statement in ("W0 > 0 on D", "W0 > 0 on D away from dD (on d <= -0.001)"), item1.statement
+    assert ("closed form" in item1.how) == (item1.statement == "W0 > 0 on D")
     L, U = res["c4"].enclosure
     # the optimiser's point is on dD only to its constraint tolerance (1e-9): its value may lie
     # below the certified lower bound by rounding (1e-13 here), never by more
@@ -299,3 +304,52 @@ def test_outward_printing_rounds_down_then_up():
     assert certify.outward(-1.40068051, -1.40067954) == "[-1.400681, -1.400679]"
     assert certify.outward(2.0, 2.0) == "[2, 2]"
     assert certify.outward(-1.23456789e-17, 4.9e-14, 6) == "[-1.23457e-17, 4.90000e-14]"
+
+
+ROUNDING_SCRIPT = r'''
+import ctypes, ctypes.util, json, warnings
+import sympy as sp
+import ssmc
+from ssmc import certify, examples
+from ssmc.errors import SSMCWarning
+
+libm = ctypes.CDLL(ctypes.util.find_library("m"))
+warnings.simplefilter("ignore", SSMCWarning)
+ex = examples.get("example2")
+
+def run():
+    ctrl = ssmc.RobustController(ex.default_transient((3.5, 1.5)), ex.q, gamma=ex.gamma)
+    s = ssmc.simulate(ex.manifold, ctrl, (3.5, 1.5), 0.5).summary
+    return [repr(s.min_barrier_margin), repr(s.final_norm), repr(0.1 + 0.2 / 3.0)]
+
+x = sp.symbols("x", real=True)
+before, mode0 = run(), libm.fegetround()
+third = certify.interval_function([sp.Integer(1) / (3 * x)], (x,))([(1.0, 1.0)])[0]
+cert = certify.prove(x ** 2 + 1, (x,), [(-1.0, 1.0)], above=0.5)
+mode1 = libm.fegetround()
+after = run()
+import codac                      # already imported: codac's own import does not run again
+print(json.dumps({"same": before == after, "modes": [mode0, mode1], "width": third.ub() - third.lb(),
+                  "status": cert.status}))
+'''
+
+
+def test_certification_leaves_the_rounding_mode_and_other_results_alone():
+    """codac sets the processor's rounding mode upward when imported and leaves it so; through
+    ssmc.certify it runs in that mode and the caller's is restored: in a fresh process a run is
+    bit for bit the same before and after a certification, and 1/3 is still enclosed outward."""
+    import json
+    import subprocess
+    import sys
+
+    p = subprocess.run([sys.executable, "-c", ROUNDING_SCRIPT], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    assert out["modes"][0] == out["modes"][1] and out["same"] is True
+    assert out["width"] > 0 and out["status"] == "proved"
+    # the hazard is real: a bare import of codac changes the mode
+    q = subprocess.run([sys.executable, "-c", "import ctypes, ctypes.util; m = ctypes.CDLL(ctypes.util.find_library('m'));"
+                        " a = m.fegetround(); import codac; print(a, m.fegetround())"],
+                       capture_output=True, text=True, timeout=120)
+    a, b = map(int, q.stdout.split())
+    assert a != b
