@@ -37,7 +37,7 @@ import sympy as sp
 
 from .errors import SSMCError
 
-__all__ = ["Certificate", "IntervalFunction", "interval_function", "exact_interval", "prove", "enclose_minimum",
+__all__ = ["interval_mode", "Certificate", "IntervalFunction", "interval_function", "exact_interval", "prove", "enclose_minimum",
            "reduce_to_unsafe_box", "certify_D_inside_X", "certify_design", "check_budget", "outward",
            "pole_aware_function", "krawczyk_kkt", "tighten_c4"]
 
@@ -48,21 +48,24 @@ DEFAULT_SECONDS = 60.0
 STATUSES = ("proved", "refuted", "undecided")
 
 
-# --- the rounding mode ---------------------------------------------------------------------
+# --- the floating-point environment --------------------------------------------------------
 # codac's interval arithmetic (gaol underneath) needs the processor's rounding mode set upward,
-# sets it so when imported, and leaves it so: a float computation after it in the same thread
-# (numpy, numba, CPython's own arithmetic) would round upward and differ in its last bits from
-# the same computation before it.  So codac is imported, and every function of this module runs,
-# with the mode codac sets, and the caller's mode is restored on the way out.  Arithmetic on codac
-# objects outside these functions runs in the caller's mode, where codac's results are not
-# outward rounded: use them through this module.
+# and sets it so when imported, with the x87 unit's precision cut to 53 bits, and leaves both so:
+# a float computation after it in the same thread (numpy, numba, libm, CPython's own arithmetic)
+# would round upward, or lose the extended precision libm uses inside, and differ in its last
+# bits from the same computation before it.  So codac is imported, and every function of this
+# module runs, in the environment codac sets, and the caller's whole floating-point environment
+# (fegetenv/fesetenv: rounding, precision, the SSE control register) is restored on the way out.
+# Arithmetic on codac objects outside these functions runs in the caller's environment, where
+# codac's results are not outward rounded: use them through this module.
 
-_FENV = []          # [(fegetround, fesetround)] once found
-_CODAC = []         # [(module, the rounding mode it needs)] once imported
+_FENV = []          # [(fegetenv, fesetenv)] once found
+_CODAC = []         # [(module, the environment it needs)] once imported
+_ENV_BYTES = 256    # more than any platform's fenv_t (glibc x86-64: 32 bytes)
 
 
 def _fenv():
-    """The C library's ``fegetround`` and ``fesetround``, or an :class:`SSMCError`."""
+    """The C library's ``fegetenv`` and ``fesetenv``, or an :class:`SSMCError`."""
     if not _FENV:
         import ctypes
         import ctypes.util
@@ -72,48 +75,84 @@ def _fenv():
                 continue
             try:
                 lib = ctypes.CDLL(name)
-                get, put = lib.fegetround, lib.fesetround
+                get, put = lib.fegetenv, lib.fesetenv
             except (OSError, AttributeError):
                 continue
-            get.restype, put.restype, put.argtypes = ctypes.c_int, ctypes.c_int, [ctypes.c_int]
+            get.restype = put.restype = ctypes.c_int
             _FENV.append((get, put))
             break
         else:
-            raise SSMCError("ssmc.certify: cannot read and restore the processor's rounding mode here (no "
-                            "fegetround/fesetround in the C library); codac changes it, and the package's "
+            raise SSMCError("ssmc.certify: cannot save and restore the processor's floating-point environment "
+                            "here (no fegetenv/fesetenv in the C library); codac changes it, and the package's "
                             "other results would change with it, so certification is refused on this platform")
     return _FENV[0]
 
 
+def _saved_env():
+    import ctypes
+
+    get, _ = _fenv()
+    buf = ctypes.create_string_buffer(_ENV_BYTES)
+    if get(buf) != 0:
+        raise SSMCError("ssmc.certify: fegetenv failed; certification is refused (codac would change the "
+                        "floating-point environment of the rest of the process)")
+    return buf
+
+
+def _restore_env(buf):
+    if _fenv()[1](buf) != 0:
+        raise SSMCError("ssmc.certify: fesetenv failed to restore the floating-point environment; the "
+                        "process's later float results may differ in their last bits: restart it")
+
+
 def _codac():
     if not _CODAC:
-        get, put = _fenv()
-        before = get()
+        before = _saved_env()
         try:
             import codac
         except ImportError as exc:
             raise SSMCError(f"ssmc.certify needs codac ({exc}); install the pinned requirements "
                             "(pip install -r requirements.txt)") from None
         finally:
-            needed = get()
-            put(before)
+            needed = _saved_env()
+            _restore_env(before)
         _CODAC.append((codac, needed))
     return _CODAC[0][0]
 
 
 class _IntervalMode:
-    """A context that runs its body in the rounding mode codac needs and restores the caller's."""
+    """A context that runs its body in the floating-point environment codac needs and restores
+    the caller's."""
 
     def __enter__(self):
         _codac()
-        get, put = _fenv()
-        self._saved = get()
-        put(_CODAC[0][1])
+        self._saved = _saved_env()
+        _restore_env(_CODAC[0][1])
         return self
 
     def __exit__(self, *exc):
-        _fenv()[1](self._saved)
+        _restore_env(self._saved)
         return False
+
+
+def interval_mode():
+    """A context for using codac objects this module returned (their methods, arithmetic): inside
+    it codac's floating-point environment is set, and the caller's is restored on exit.
+
+    codac's methods set the rounding mode upward themselves (``Interval.diam``, arithmetic) and
+    leave it so; outside this context they would change the last bits of the process's later
+    float computations, and arithmetic would not be outward rounded.
+
+    Returns
+    -------
+    context manager
+
+    Raises
+    ------
+    SSMCError
+        Where the C library cannot save and restore the floating-point environment.
+    """
+    return _IntervalMode()
 
 
 def _in_interval_mode(fun):

@@ -16,6 +16,28 @@ from ssmc.errors import SSMCError
 x1, x2, x3 = sp.symbols("x1 x2 x3", real=True)
 
 
+def _fp_env():
+    import ctypes
+    import ctypes.util
+    import struct
+
+    m = ctypes.CDLL(ctypes.util.find_library("m"))
+    buf = ctypes.create_string_buffer(256)
+    m.fegetenv(buf)
+    # the control bits only: MXCSR's low six bits are exception flags any computation may raise
+    return struct.unpack_from("<H", buf.raw, 0)[0], struct.unpack_from("<I", buf.raw, 28)[0] & ~0x3F
+
+
+@pytest.fixture(autouse=True)
+def _the_floating_point_environment_is_left_alone():
+    """Every test here leaves the process's floating-point environment (rounding mode, x87
+    precision, the SSE control register) as it found it: codac changes it, ssmc.certify restores
+    it.  (glibc x86-64's fenv_t layout: the x87 control word first, MXCSR at byte 28.)"""
+    before = _fp_env()
+    yield
+    assert _fp_env() == before
+
+
 def _iv_eval(e, env):
     """mpmath.iv's enclosure of a sympy expression (an independent evaluator for the cross-check)."""
     if e in env:
@@ -83,7 +105,9 @@ def test_codac_enclosures_agree_with_mpmath_iv_and_contain_point_values(k):
         # much wider than the other (no gross overestimation on a small box)
         assert enc.lb() <= float(ref.b) and float(ref.a) <= enc.ub()
         assert enc.lb() <= float(ref.mid) <= enc.ub()
-        assert enc.diam() <= 4 * float(ref.delta) + 1e-12
+        with certify.interval_mode():              # codac's diam sets the rounding mode
+            diam = enc.diam()
+        assert diam <= 4 * float(ref.delta) + 1e-12
         for _ in range(5):                         # float values at points of the box
             p = [rng.uniform(*box[0]), rng.uniform(*box[1])]
             assert enc.lb() <= num(*p) <= enc.ub()
@@ -91,10 +115,10 @@ def test_codac_enclosures_agree_with_mpmath_iv_and_contain_point_values(k):
 
 def test_exact_numbers_become_intervals_holding_the_exact_value():
     third = certify.exact_interval(sp.Rational(1, 3))
-    assert third.diam() > 0 and Fraction(third.lb()) < Fraction(1, 3) < Fraction(third.ub())
+    assert third.ub() > third.lb() and Fraction(third.lb()) < Fraction(1, 3) < Fraction(third.ub())
     pi = certify.exact_interval(sp.pi)
     with mpmath.workdps(50):
-        assert pi.diam() > 0 and mpmath.mpf(pi.lb()) < mpmath.pi < mpmath.mpf(pi.ub())
+        assert pi.ub() > pi.lb() and mpmath.mpf(pi.lb()) < mpmath.pi < mpmath.mpf(pi.ub())
         e4 = certify.exact_interval(sp.exp(-4))
         assert mpmath.mpf(e4.lb()) < mpmath.exp(-4) < mpmath.mpf(e4.ub())
         r2 = certify.exact_interval(sp.sqrt(2) + sp.pi / 2)
@@ -262,7 +286,8 @@ def test_pole_aware_enclosures_contain_point_values_next_to_dX():
     assert fun is not None
     plain = certify.interval_function([det], states)
     touching = [(2.9, 3.0), (0.95, 1.0)]                     # a box on the corner of X
-    assert np.isfinite(fun(touching)[0].diam()) and not np.isfinite(plain(touching)[0].diam())
+    a, b = fun(touching)[0], plain(touching)[0]
+    assert np.isfinite(a.ub() - a.lb()) and not np.isfinite(b.ub() - b.lb())
     num = sp.lambdify(states, det, "math")
     rng = np.random.default_rng(7)
     for _ in range(300):
