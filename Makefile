@@ -53,7 +53,8 @@ NOTEBOOKS  = $(wildcard book/*.ipynb)
 # runs after these.
 NBVAL_FIRST = book/09_maps.ipynb book/12_filters.ipynb book/10_robustness.ipynb book/07_example3.ipynb \
               book/06_example2.ipynb book/08_errata.ipynb
-NBVAL_NOTEBOOKS = $(filter $(NBVAL_FIRST),$(NOTEBOOKS)) $(filter-out $(NBVAL_FIRST),$(NOTEBOOKS))
+# (foreach keeps NBVAL_FIRST's order; a plain filter would keep the alphabetical one.)
+NBVAL_NOTEBOOKS = $(foreach nb,$(NBVAL_FIRST),$(filter $(nb),$(NOTEBOOKS))) $(filter-out $(NBVAL_FIRST),$(NOTEBOOKS))
 UNIT_TESTS = $(wildcard tests/test_*.py tests/*_test.py tests/*/test_*.py tests/*/*_test.py)
 
 .PHONY: help venv test test-fast unit-test nbval test-portable unit-test-portable book check-html figures \

@@ -10,6 +10,12 @@ import sys
 import pytest
 
 
+def _env(cache):
+    # numba's own NUMBA_CACHE_DIR would move its files out of the cache this test damages
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    return dict(env, SSMC_CACHE_DIR=str(cache))
+
+
 _SIMULATE = [sys.executable, "-m", "ssmc", "simulate", "example2", "--x0", "3.5", "1.5", "--horizon", "0.3", "--json"]
 
 
@@ -18,7 +24,7 @@ def cold_runs(tmp_path_factory):
     """Three processes started together on an empty cache (each may compile the loop); the cache
     they leave and their outputs serve the damaged-cache test too (one cold start, not two)."""
     cache = tmp_path_factory.mktemp("cold") / "cache"
-    env = dict(os.environ, SSMC_CACHE_DIR=str(cache))
+    env = _env(cache)
     procs = [subprocess.Popen(_SIMULATE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
              for _ in range(3)]
     outs = [p.communicate(timeout=900) for p in procs]
@@ -50,7 +56,7 @@ def test_damaged_numba_cache_files_are_recompiled(cold_runs, tmp_path):
         for f in files:
             f.write_bytes(content)
         p = subprocess.run(_SIMULATE, capture_output=True, text=True, timeout=600,
-                           env=dict(os.environ, SSMC_CACHE_DIR=str(damaged)))
+                           env=_env(damaged))
         assert p.returncode == 0 and p.stdout == clean, p.stderr
         notes = [ln for ln in p.stderr.splitlines() if ln.startswith("ssmc:")]
         assert len(notes) == 1 and "did not load" in notes[0] and "recompiled" in notes[0], p.stderr
