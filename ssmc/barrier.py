@@ -168,6 +168,21 @@ class UnsafeSet:
         key = ("boundary", count)
         if key in self._cache:
             return self._cache[key]
+        if count >= 1000:
+            # the rays of a large sample are cast once per set, count and code, then read from
+            # disk (ssmc.memo; floats are kept exactly)
+            from . import memo
+
+            pts = memo.cached("barrier.boundary_points", lambda: self._cast_rays(count).tolist(),
+                              memo.canonical(self), f"count {int(count)}", f"ray samples {self.RAY_SAMPLES}")
+            out = np.array(pts, dtype=float).reshape(int(count), len(self.states))
+        else:
+            out = self._cast_rays(count)
+        self._cache[key] = out
+        return out
+
+    def _cast_rays(self, count):
+        """:meth:`boundary_points` computed: ``count`` rays from the center, scanned, then bisected."""
         n = len(self.states)
         c = self.center
         U = _fibonacci_directions(n, count)
@@ -205,9 +220,7 @@ class UnsafeSet:
             hi = np.where(inside, hi, mid)
         r = np.where(reaches, rmax, 0.5 * (lo + hi))
         pts = c[None, :] + r[:, None] * U
-        out = np.array(pts)
-        self._cache[key] = out
-        return out
+        return np.array(pts)
 
     def min_norm_sq(self, count=400):
         """``c4 = min over dD of ||x||^2``, by SLSQP from the best boundary samples.

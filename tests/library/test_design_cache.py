@@ -54,8 +54,9 @@ def entries(cache, name):
 def test_a_design_built_again_reads_its_results_and_they_equal_a_fresh_computation(cache, fresh):
     rows, k = fresh
     first = [r.as_dict() for r in ssmc.check_design(design())]
-    assert [p.name.split("-")[0] for p in sorted(cache.iterdir())] == ["barrier.construction", "checks.design",
-                                                                        "energy.c4"]
+    # the rays cast on dD (c4's optimiser starts from them), the barrier's construction, the checks, c4
+    assert [p.name.split("-")[0] for p in sorted(cache.iterdir())] == ["barrier.boundary_points", "barrier.construction",
+                                                                        "checks.design", "energy.c4"]
     again = design()                          # new objects, the same inputs: one entry each still
     assert [r.as_dict() for r in ssmc.check_design(again)] == first == rows
     assert len(entries(cache, "checks.design")) == 1
@@ -143,3 +144,17 @@ def test_canonical_texts_are_exact_and_refuse_what_they_cannot_describe():
     assert memo.canonical(Fraction(1, 10)) != memo.canonical(0.1) and memo.canonical(1) != memo.canonical(1.0)
     with pytest.raises(TypeError, match="no canonical text for a object"):
         memo.canonical(object())
+
+
+def test_the_rays_cast_on_dD_are_read_back_bit_for_bit(cache, monkeypatch):
+    """The 4 000 samples of dD the margin's distances start from are cast once, stored, and read
+    back by a new object with the same inputs as the same floats a fresh computation gives."""
+    unsafe = design().energy.cbf.unsafe
+    before = len(entries(cache, "barrier.boundary_points"))
+    first = unsafe.boundary_points(4000)
+    assert len(entries(cache, "barrier.boundary_points")) == before + 1
+    again = design().energy.cbf.unsafe.boundary_points(4000)      # a new object: read from disk
+    assert len(entries(cache, "barrier.boundary_points")) == before + 1
+    monkeypatch.setenv("SSMC_MEMO", "off")
+    fresh = design().energy.cbf.unsafe.boundary_points(4000)
+    assert again.shape == (4000, 2) and again.tobytes() == first.tobytes() == fresh.tobytes()
