@@ -167,6 +167,21 @@ def test_the_makefile_builds_the_book_through_the_stamp():
     assert 'execute_notebooks: "off"' in config
 
 
+def test_nbval_verifies_every_notebook_once_the_longest_first():
+    """NBVAL_NOTEBOOKS, the list nbval and test-portable run: every book/*.ipynb exactly once,
+    NBVAL_FIRST first and in its own order (the longest notebook starts on a worker at once)."""
+    import subprocess
+
+    def var(name):
+        out = subprocess.run(["make", "-s", "--no-print-directory", "--eval", f"print-var: ; @echo $({name})",
+                              "print-var"], cwd=REPO, capture_output=True, text=True, check=True)
+        return out.stdout.split()
+
+    first, listed = var("NBVAL_FIRST"), var("NBVAL_NOTEBOOKS")
+    assert sorted(listed) == sorted(str(p.relative_to(REPO)) for p in (REPO / "book").glob("*.ipynb"))
+    assert listed[:len(first)] == first and first[0] == "book/09_maps.ipynb"
+
+
 # ---------------------------------------------------------------------------
 # tests/nbval_strict.py
 
