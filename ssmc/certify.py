@@ -866,7 +866,7 @@ def reduce_to_unsafe_box(level, states, bounds):
     return {"box": box, "inside_X": inside, "derivation": words}
 
 
-def certify_D_inside_X(level, states, bounds, *, seconds=10.0, shrink=sp.Rational(1, 50)):
+def certify_D_inside_X(level, states, bounds, *, seconds=10.0, shrink=sp.Rational(1, 50), max_boxes=None):
     """Certify that ``D = {x in X : d(x) < 0}`` stays inside the open box ``X``: its closure misses ``dX``.
 
     First the symbolic reduction :func:`reduce_to_unsafe_box`: a box ``R`` holding ``D`` whose
@@ -886,6 +886,9 @@ def certify_D_inside_X(level, states, bounds, *, seconds=10.0, shrink=sp.Rationa
         The time budget of the collar's branch and bound (default 10).
     shrink : number, optional
         The collar's width, as a fraction of each side (default 1/50).
+    max_boxes : int, optional
+        The box budget of the collar's branch and bound, shared by its ``2 n`` slabs (default:
+        :func:`prove`'s per slab).
 
     Returns
     -------
@@ -899,6 +902,8 @@ def certify_D_inside_X(level, states, bounds, *, seconds=10.0, shrink=sp.Rationa
         For a bad budget.
     """
     seconds = check_budget("certify_D_inside_X: seconds", seconds)
+    per_slab = 10 ** 6 if max_boxes is None else max(
+        1, check_budget("certify_D_inside_X: max_boxes", max_boxes, integer=True) // (2 * len(states)))
     t0 = time.monotonic()
     bounds = [tuple(sp.sympify(v) for v in b) for b in bounds]
     n = len(states)
@@ -911,7 +916,7 @@ def certify_D_inside_X(level, states, bounds, *, seconds=10.0, shrink=sp.Rationa
     parts = []
     for slab in _collar(bounds, inner):
         parts.append(prove(level, states, slab, open_box=bounds, set_name="the collar", seconds=left / (2 * n),
-                           min_width=1e-9))
+                           min_width=1e-9, max_boxes=per_slab))
         if parts[-1].status == "refuted":
             break
     name = (f"the collar [X] minus X shrunk by {shrink} of each side, " + " x ".join(f"({a}, {b})" for a, b in inner))
@@ -979,16 +984,22 @@ def _join(certs, statement, set_name):
 
 
 class _Clock:
-    """The time left of a total budget, shared by the statements."""
+    """The time left of a total budget, shared by the statements, and an optional total box
+    budget, of which each statement gets a fixed share (not a share of what is left, so the
+    shares do not depend on the machine's speed)."""
 
-    def __init__(self, seconds):
-        self.t0, self.total = time.monotonic(), seconds
+    def __init__(self, seconds, max_boxes=None):
+        self.t0, self.total, self.max_boxes = time.monotonic(), seconds, max_boxes
 
     def left(self):
         return max(self.total - (time.monotonic() - self.t0), 1e-3)
 
     def share(self, fraction):
         return max(self.left() * fraction, 1e-3)
+
+    def boxes(self, fraction, default=10 ** 6):
+        """``fraction`` of the box budget (at least 1 box), or ``default`` without one."""
+        return default if self.max_boxes is None else max(1, int(self.max_boxes * fraction))
 
 
 def _never_zero(f):
@@ -1067,7 +1078,8 @@ def _cbf_ii(Lg, Lf, states, bounds, d, clock, depth=0, notes=None):
                 # this factor must not vanish on X minus D: |f| > 0 by branch and bound.  A zero of it
                 # (refuted) is a zero of grad B . g where grad B . f is not known: undecided there
                 cert = prove(f, states, bounds, where=[-d], set_name=f"X minus D ({_where_text(bounds, states)})",
-                             statement=f"{f} != 0", seconds=clock.share(0.3), min_width=1e-9, two_sided=True)
+                             statement=f"{f} != 0", seconds=clock.share(0.3), min_width=1e-9, two_sided=True,
+                             max_boxes=clock.boxes(0.05))
                 if cert.status != "proved":
                     cert = Certificate(cert.statement, "undecided", f"undecided on a set of measure zero: the factor "
                                        f"{f} of grad B . g is not proved nonzero ({cert.how})", cert.boxes, cert.seconds)
@@ -1098,7 +1110,7 @@ def _cbf_ii(Lg, Lf, states, bounds, d, clock, depth=0, notes=None):
             else:
                 cert = prove(-lf, states, nb, strict=False, where=[-d.subs(sub)], fixed=[i],
                              set_name=f"{states[i]} = {value} off D", statement="grad B . f <= 0",
-                             seconds=clock.share(0.3), min_width=1e-9)
+                             seconds=clock.share(0.3), min_width=1e-9, max_boxes=clock.boxes(0.05))
                 certs.append(cert)
         return certs, notes
     certs.append(Certificate("CBF (ii)", "undecided", f"undecided on a set of measure zero: no factor of grad B . g "
@@ -1124,7 +1136,7 @@ def _quadratic_eigen(V, states):
     return ivs[0], ivs[-1]
 
 
-def certify_design(manifold, seconds=DEFAULT_SECONDS, *, c4_tol=None):
+def certify_design(manifold, seconds=DEFAULT_SECONDS, *, c4_tol=None, max_boxes=None):
     """Certify the design statements of :func:`ssmc.checks.check_design` that are inequalities over sets.
 
     Each statement gets a share of the time budget (what one leaves is passed on):
@@ -1149,6 +1161,12 @@ def certify_design(manifold, seconds=DEFAULT_SECONDS, *, c4_tol=None):
         The total time budget (default :data:`DEFAULT_SECONDS`).
     c4_tol : float, optional
         The width asked of ``c4``'s enclosure.
+    max_boxes : int, optional
+        A total box budget, of which each statement's branch and bound gets a fixed share (``c4``
+        half, CBF (i)'s cross-check 20 %, Assumption 1's item 1 and ``g0`` 10 %
+        each, ``D inside X`` 5 %, ...).  With it, and ``seconds`` large enough not to run out, the verdicts and
+        enclosures do not depend on the machine's speed; without it (the default) only the
+        time budget bounds the work, and a slower machine may leave more undecided.
 
     Returns
     -------
@@ -1162,7 +1180,9 @@ def certify_design(manifold, seconds=DEFAULT_SECONDS, *, c4_tol=None):
         For a bad budget, or a region that is not a box.
     """
     seconds = check_budget("certify_design: seconds", seconds)
-    clock = _Clock(seconds)
+    if max_boxes is not None:
+        max_boxes = check_budget("certify_design: max_boxes", max_boxes, integer=True)
+    clock = _Clock(seconds, max_boxes)
     energy = manifold.energy
     cbf = energy.cbf
     states = tuple(manifold.states)
@@ -1177,7 +1197,8 @@ def certify_design(manifold, seconds=DEFAULT_SECONDS, *, c4_tol=None):
     cc = _codac()
 
     # D inside X, and the box R that holds D (the poles of d on dX lie outside it)
-    out["D inside X"], R = certify_D_inside_X(d, states, bounds, seconds=clock.share(0.1))
+    out["D inside X"], R = certify_D_inside_X(d, states, bounds, seconds=clock.share(0.1),
+                                                 max_boxes=clock.boxes(0.05))
     Rname = "R = " + " x ".join(f"[{a}, {b}]" for a, b in R)
 
     # c4 = min ||x||^2 over dD = min over {d <= 0} (the origin is outside [X], so outside [D])
@@ -1187,6 +1208,7 @@ def certify_design(manifold, seconds=DEFAULT_SECONDS, *, c4_tol=None):
     ctr = np.asarray(cbf.unsafe.center, dtype=float)
     feas = [x4 + t * (ctr - x4) for t in (1e-10, 1e-9, 1e-8, 1e-6, 1e-4)]
     c4 = enclose_minimum(sq, states, R, where=[d], feasible=feas, tol=c4_tol, seconds=clock.share(0.35),
+                         max_boxes=clock.boxes(0.5, 10 ** 7),
                          set_name=f"{{d <= 0}} in {Rname}", statement="c4 = min ||x||^2 over dD")
     if c4.status == "proved" and c4.enclosure[1] - c4.enclosure[0] > 1e-9:
         c4 = tighten_c4(c4, d, states, x4, seconds=clock.share(0.1))
@@ -1225,7 +1247,7 @@ def certify_design(manifold, seconds=DEFAULT_SECONDS, *, c4_tol=None):
         ci = prove(B, states, R, where=[d + 10 * dl if notes else d + dl], open_box=bounds,
                    set_name=f"{{d <= -{10 * dl if notes else dl:g}}} in {Rname}",
                    statement=f"B > 0 on D away from dD (on d <= -{10 * dl if notes else dl:g})",
-                   seconds=clock.share(0.1 if not notes else 0.5))
+                   seconds=clock.share(0.1 if not notes else 0.5), max_boxes=clock.boxes(0.2))
         if notes:
             # the symbolic argument covers all of D; the branch and bound is a cross-check away from dD
             ci = Certificate("B > 0 on D", "proved" if ci.status != "refuted" else "refuted",
@@ -1265,7 +1287,8 @@ def certify_design(manifold, seconds=DEFAULT_SECONDS, *, c4_tol=None):
     # Assumption 1
     W_in, W_out = energy.split.inner, energy.split.outer
     item1 = prove(W_in, states, R, where=[d + dl], open_box=bounds, set_name=f"{{d <= -{dl:g}}} in {Rname}",
-                  statement=f"W0 > 0 on D away from dD (on d <= -{dl:g})", seconds=clock.share(0.1))
+                  statement=f"W0 > 0 on D away from dD (on d <= -{dl:g})", seconds=clock.share(0.1),
+                  max_boxes=clock.boxes(0.1))
     # on all of D, in closed form: W0 = V + lambda B + kappa > c1 ||x||^2 + kappa >= c1 c4 + kappa
     # (B > 0 on D, proved symbolically above; V >= c1 ||x||^2, c1 the smallest eigenvalue of V's
     # matrix; ||x||^2 >= c4 >= L on D), so a positive c1 L + kappa proves item 1 everywhere on D
@@ -1289,7 +1312,8 @@ def certify_design(manifold, seconds=DEFAULT_SECONDS, *, c4_tol=None):
                                               f"in {outward(w0.lb(), w0.ub(), 8)}", 1, 0.0,
                                               point=[0.0] * n if st == "refuted" else None)
     faces = [prove(-W_out, states, fb, fixed=[i], open_box=[(lo, hi) for lo, hi in fb],
-                   set_name=f"the face {states[i]} = {fb[i][0]}", seconds=clock.share(0.1) / (2 * n), min_width=1e-9)
+                   set_name=f"the face {states[i]} = {fb[i][0]}", seconds=clock.share(0.1) / (2 * n), min_width=1e-9,
+                   max_boxes=clock.boxes(0.05 / (2 * n)))
              for fb, i in _faces(bounds)]
     out["Assumption 1, item 3"] = _join(faces, "W0 < 0 on dX", "the 2n faces of X (W0 = V - lambda eps + kappa there)")
 
@@ -1313,7 +1337,7 @@ def _certify_g0(manifold, bounds, states, clock, share=0.9):
     parts = []
     for slab in _collar(big, bounds):
         parts.append(prove(det_out, states, slab, set_name="outside X", seconds=clock.share(0.15) / (2 * n),
-                           min_width=1e-9, two_sided=True))
+                           min_width=1e-9, two_sided=True, max_boxes=clock.boxes(0.05 / (2 * n))))
     setname = f"the checks' box {_box_text(box)} outside X"
     kind = manifold.F_kind
     if kind != "X":
@@ -1326,7 +1350,7 @@ def _certify_g0(manifold, bounds, states, clock, share=0.9):
         fun = pole_aware_function(exprs, states, manifold.energy.cbf.unsafe.level, bounds)
         cert = prove(det_in, states, bounds, where=exprs[1:], open_box=bounds, fun=fun,
                      set_name=f"X minus F = {{W0 <= {level:.6g}}}", seconds=clock.share(share), min_width=1e-6,
-                     two_sided=True)
+                     two_sided=True, max_boxes=clock.boxes(0.1))
         cert.notes.append("next to dX, t_i = 1/q_i enclosed with t^a exp(-b t) whole" if fun is not None else
                           "no pole-aware form: boxes touching dX may stay undecided")
         parts.append(cert)

@@ -378,3 +378,53 @@ def test_certification_leaves_the_rounding_mode_and_other_results_alone():
                        capture_output=True, text=True, timeout=120)
     a, b = map(int, q.stdout.split())
     assert a != b
+
+
+@pytest.mark.filterwarnings("ignore:The balance properties of Sobol")
+def test_a_box_budget_gives_the_same_certificates_whatever_the_time():
+    """With max_boxes, every statement gets a fixed share of the boxes, not a share of the time
+    left: two certifications of Example 2 with a generous time agree box for box; in Example 3 a
+    budget of 1 000 boxes (500 for c4, which needs about 77 000) leaves c4 undecided and says the
+    budget ran out, as a slow machine would leave it too."""
+    m = ssmc.examples.get("example2").manifold
+    a = certify.certify_design(m, 600, max_boxes=50000)
+    b = certify.certify_design(m, 600, max_boxes=50000)
+    assert {k: (c.status, c.boxes, c.enclosure) for k, c in a.items()} == \
+        {k: (c.status, c.boxes, c.enclosure) for k, c in b.items()}
+    assert a["c4"].status == "proved" and a["g0 non-singular"].status == "refuted"
+    # CBF (i)'s cross-check gets 20 % of the boxes, and uses them all when it is not decided
+    assert a["CBF (i)"].status == "proved" and a["CBF (i)"].boxes <= 10000
+    small = certify.certify_design(ssmc.examples.get("example3").manifold, 600, max_boxes=1000)
+    assert small["c4"].status == "undecided" and "budget ran out" in small["c4"].how, small["c4"].how
+    assert 500 <= small["c4"].boxes < 500 + 8          # the last box popped is split into 2^3
+
+
+@pytest.mark.parametrize("bad", [0, -1, 2.5, float("nan"), "10", True])
+def test_a_bad_box_budget_is_refused(bad):
+    m = ssmc.examples.get("example2").manifold
+    with pytest.raises(SSMCError, match="certify_design: max_boxes"):
+        certify.certify_design(m, 10, max_boxes=bad)
+
+
+@pytest.mark.filterwarnings("ignore:The balance properties of Sobol")
+def test_example3_at_the_chapters_box_budget_proves_the_errata():
+    """Chapter 13's budget (200 000 boxes): c4 = 5.6292633596 (the paper's 8.74 is wrong), so the
+    paper's lambda = 487.5263 is below the bound (c2 c3 - c1 c4) / eps = 518.129 (refuted), and
+    item 1 of Assumption 1 fails at a point of D where W0 < 0 (checked again here in floats);
+    |det g0| >= 0.0964 outside X is proved."""
+    m = ssmc.examples.get("example3").manifold
+    res = certify.certify_design(m, 600, max_boxes=200_000)
+    L, U = res["c4"].enclosure
+    assert res["c4"].status == "proved" and 5.6292633595 < L <= U < 5.6292633596
+    lam = res["lambda bound"]
+    assert lam.status == "refuted" and 518.12 < lam.enclosure[0] <= lam.enclosure[1] < 518.14
+    assert float(m.energy.lam) == pytest.approx(487.5263)
+    item1 = res["Assumption 1, item 1"]
+    assert item1.status == "refuted"
+    states = tuple(m.states)
+    W0 = sp.lambdify(states, m.energy.split.inner, "math")(*item1.point)
+    d = sp.lambdify(states, m.energy.cbf.unsafe.level, "math")(*item1.point)
+    assert d < 0 and W0 < -2
+    g0 = res["g0 non-singular"]
+    assert g0.status == "proved" and g0.bound > 0.09
+    assert res["D inside X"].status == res["CBF (ii)"].status == "proved"
