@@ -39,7 +39,7 @@ from .errors import SSMCError
 
 __all__ = ["interval_mode", "Certificate", "IntervalFunction", "interval_function", "exact_interval", "prove", "enclose_minimum",
            "reduce_to_unsafe_box", "certify_D_inside_X", "certify_design", "check_budget", "outward",
-           "pole_aware_function", "krawczyk_kkt", "tighten_c4"]
+           "pole_aware_function", "krawczyk_kkt", "krawczyk_critical", "tighten_c4"]
 
 #: The default time budget of :func:`certify_design`, in seconds.
 DEFAULT_SECONDS = 60.0
@@ -1153,6 +1153,9 @@ def certify_design(manifold, seconds=DEFAULT_SECONDS, *, c4_tol=None, max_boxes=
       origin), item 3 (``W0 < 0`` on every face of ``X``);
     * ``g0 non-singular``: ``|det g0| > 0`` on the checks' box (:meth:`SafeManifold.default_bounds`)
       outside ``F``, with its certified lower bound ``m``.
+    * ``no spurious local minimum of W0``: each critical point the sampled search lists
+      (:meth:`~ssmc.energy.EnergyFunction.critical_points`) verified by :func:`krawczyk_critical`;
+      a verified minimum refutes it, otherwise it stays undecided (nothing excludes others).
 
     Parameters
     ----------
@@ -1319,9 +1322,45 @@ def certify_design(manifold, seconds=DEFAULT_SECONDS, *, c4_tol=None, max_boxes=
 
     # g0 non-singular outside F, on the checks' box
     out["g0 non-singular"] = _certify_g0(manifold, bounds, states, clock, share=0.6 if notes else 0.9)
+    out["no spurious local minimum of W0"] = _certify_critical(manifold, states)
     if notes:
         cbf_i()
     return out
+
+
+def _pt(x):
+    return "(" + ", ".join(f"{v:.9g}" for v in x) + ")"
+
+
+def _certify_critical(manifold, states):
+    """The critical points of ``W0`` the sampled search lists (other than the origin), each
+    verified by :func:`krawczyk_critical`: a verified minimum refutes "no spurious local minimum";
+    otherwise the statement stays undecided, since no search excludes other critical points."""
+    t0 = time.monotonic()
+    cp = manifold.energy.critical_points()
+    W = manifold.energy.split.inner
+    statement = "no local minimum of W0 in X outside [D] other than the origin"
+    verified, failed = [], []
+    for p in cp["points"]:
+        kr = krawczyk_critical(W, states, p["x"])
+        (verified if kr is not None and kr["kind"] == p["kind"] else failed).append((p, kr))
+    notes = [f"{p['kind']} at x = {_pt(kr['point'])}: the Krawczyk test proves one critical point in the box of "
+             f"radius 1e-6 around it, and the interval Hessian there its kind; W0 in "
+             f"{outward(kr['value'].lb(), kr['value'].ub(), 8)}" for p, kr in verified]
+    notes += [f"{p['kind']} at x = {_pt(p['x'])}: not verified by the Krawczyk test" for p, _ in failed]
+    listed = (f"the sampled search lists {len(cp['points'])} critical point(s) other than 0 ({cp['samples']} points, "
+              f"{cp['seeds']} solves)")
+    took = time.monotonic() - t0
+    minima = [(p, kr) for p, kr in verified if kr["kind"] == "minimum"]
+    if minima:
+        p, kr = minima[0]
+        return Certificate(statement, "refuted", f"refuted by the Krawczyk test: a unique critical point of W0 in a box "
+                           f"of radius 1e-6 around x = {_pt(kr['point'])}, a minimum (the interval Hessian's leading "
+                           f"minors are positive there); {listed}", 0, took, point=kr["point"],
+                           point_value=(kr["value"].lb(), kr["value"].ub()), notes=notes)
+    return Certificate(statement, "undecided", f"undecided by the Krawczyk test of the listed points ({listed}): "
+                       f"{len(verified)} of them verified, none a minimum; no search excludes other critical points",
+                       0, took, notes=notes)
 
 
 def _det(M):
@@ -1554,27 +1593,42 @@ def krawczyk_kkt(level, states, x0, radius=1e-6, iterations=8):
         ``box`` (``Z``, a list of intervals: ``x`` then ``nu``), ``K`` (``K(Z)``) and ``value``
         (the enclosure of ``||x||^2`` over ``K``'s ``x``); ``None`` when the test fails.
     """
-    c = _codac()
     states = tuple(states)
     n = len(states)
     nu = sp.Symbol("_kkt_nu")
     grad = [sp.diff(level, s) for s in states]
     F = [2 * s - nu * g for s, g in zip(states, grad)] + [level]
-    J = [[sp.diff(f, v) for v in states + (nu,)] for f in F]
-    fF = interval_function(F, states + (nu,))
-    fJ = interval_function([e for row in J for e in row], states + (nu,))
-    nF = sp.lambdify(states + (nu,), F, "math")
-    nJ = sp.lambdify(states + (nu,), J, "math")
     x = np.asarray(x0, dtype=float)
     gd = np.asarray([float(g.subs(dict(zip(states, x)))) for g in grad])
     z = np.append(x, 2 * x @ gd / (gd @ gd))
+    out = _krawczyk(F, states + (nu,), z, radius, iterations)
+    if out is None:
+        return None
+    c = _codac()
+    K = out["K"]
+    value = sum((c.sqr(K[i]) for i in range(n)), c.Interval(0.0))
+    return {"box": out["box"], "K": K, "value": value, "point": out["point"]}
+
+
+def _krawczyk(F, variables, z, radius, iterations):
+    """The Krawczyk test of ``F = 0`` (sympy expressions of ``variables``) around the float start
+    ``z``, refined first by ``iterations`` Newton steps: ``{"box": Z, "K": K(Z) narrowed, "point":
+    the refined z}`` when ``Z = z +- radius`` holds exactly one zero (inside ``K``), else ``None``."""
+    c = _codac()
+    variables = tuple(variables)
+    J = [[sp.diff(f, v) for v in variables] for f in F]
+    fF = interval_function(F, variables)
+    fJ = interval_function([e for row in J for e in row], variables)
+    nF = sp.lambdify(variables, F, "math")
+    nJ = sp.lambdify(variables, J, "math")
+    z = np.asarray(z, dtype=float)
     try:
         for _ in range(iterations):
             z = z - np.linalg.solve(np.array(nJ(*z), dtype=float), np.array(nF(*z), dtype=float))
         Y = np.linalg.inv(np.array(nJ(*z), dtype=float))
     except (np.linalg.LinAlgError, ValueError, ZeroDivisionError, OverflowError):
         return None
-    m = n + 1
+    m = len(variables)
 
     def krawczyk(Z):
         zc = [Zi.mid() for Zi in Z]
@@ -1603,8 +1657,71 @@ def krawczyk_kkt(level, states, x0, radius=1e-6, iterations=8):
         K = [a & b for a, b in zip(K, K2)]
         if any(k.is_empty() for k in K):
             return None
-    value = sum((c.sqr(K[i]) for i in range(n)), c.Interval(0.0))
-    return {"box": Z0, "K": K, "value": value, "point": [float(v) for v in z]}
+    return {"box": Z0, "K": K, "point": [float(v) for v in z]}
+
+
+def _interval_det(M):
+    """The determinant of a small square matrix of intervals (cofactor expansion): an enclosure."""
+    if len(M) == 1:
+        return M[0][0]
+    acc = None
+    for j in range(len(M)):
+        term = M[0][j] * _interval_det([row[:j] + row[j + 1:] for row in M[1:]])
+        acc = term if acc is None else (acc - term if j % 2 else acc + term)
+    return acc
+
+
+def krawczyk_critical(expr, states, x0, radius=1e-6, iterations=8):
+    """Verify a critical point of ``expr`` (``grad expr = 0``) near ``x0`` by the Krawczyk test,
+    and its kind from the interval Hessian over the box that holds it.
+
+    Parameters
+    ----------
+    expr : sympy expression
+        ``W0`` (its part inside ``X``), smooth near ``x0``.
+    states : sequence of sympy.Symbol
+    x0 : array_like
+        The float critical point (e.g. of :meth:`ssmc.energy.EnergyFunction.critical_points`).
+    radius : float, optional
+        The half-width of the box tested (default ``1e-6``).
+    iterations : int, optional
+        The float Newton steps before the test.
+
+    Returns
+    -------
+    dict or None
+        ``box`` (the box tested), ``K`` (a box inside it holding the unique critical point),
+        ``kind`` (``"minimum"``, ``"maximum"`` or ``"saddle"`` when the interval Hessian over ``K``
+        proves it: definite by its leading minors; indefinite by a negative principal 2 x 2 minor
+        or diagonal entries of both signs, and non-singular; ``None`` when it does not) and ``value`` (``expr``'s enclosure over
+        ``K``); ``None`` when the test fails.
+    """
+    c = _codac()
+    states = tuple(states)
+    n = len(states)
+    grad = [sp.diff(expr, s) for s in states]
+    out = _krawczyk(grad, states, np.asarray(x0, dtype=float), radius, iterations)
+    if out is None:
+        return None
+    K = out["K"]
+    h = interval_function(list(sp.hessian(expr, states)), states)(K)
+    # the leading minors of the interval Hessian, by cofactor expansion in interval arithmetic
+    minors = [_interval_det([[h[i * n + j] for j in range(k)] for i in range(k)]) for k in range(1, n + 1)]
+    kind = None
+    if all(mk.lb() > 0 for mk in minors):
+        kind = "minimum"
+    elif all((mk.ub() < 0) if k % 2 == 1 else (mk.lb() > 0) for k, mk in enumerate(minors, start=1)):
+        kind = "maximum"
+    else:
+        # indefinite: a principal 2 x 2 minor below 0, or diagonal entries of both signs (a semidefinite
+        # matrix has neither); non-degenerate: its determinant excludes 0
+        pair = any((h[i * n + i] * h[j * n + j] - c.sqr(h[i * n + j])).ub() < 0
+                   for i in range(n) for j in range(i + 1, n))
+        signs = any(h[i * n + i].lb() > 0 for i in range(n)) and any(h[i * n + i].ub() < 0 for i in range(n))
+        if (pair or signs) and (minors[-1].lb() > 0 or minors[-1].ub() < 0):
+            kind = "saddle"
+    value = interval_function([expr], states)(K)[0]
+    return {"box": out["box"], "K": K, "kind": kind, "value": value, "point": out["point"]}
 
 
 def _kkt_excluded(box, level, states, fun_cache):
@@ -1708,7 +1825,8 @@ def tighten_c4(cert, level, states, x0, seconds=30.0):
 
 # every public function, and the interval functions' evaluation, run in codac's rounding mode
 for _name in ("interval_function", "exact_interval", "prove", "enclose_minimum", "reduce_to_unsafe_box",
-              "certify_D_inside_X", "certify_design", "pole_aware_function", "krawczyk_kkt", "tighten_c4"):
+              "certify_D_inside_X", "certify_design", "pole_aware_function", "krawczyk_kkt", "krawczyk_critical",
+              "tighten_c4"):
     globals()[_name] = _in_interval_mode(globals()[_name])
 for _cls in (IntervalFunction, _PoleFunction):
     for _meth in ("__init__", "__call__"):

@@ -190,7 +190,7 @@ def _rows(subject, scope):
 
 #: The design rows the certifier covers: the check's name in :data:`ssmc.checklist.CHECKS`.
 CERTIFIED_CHECKS = ("CBF (i)", "CBF (ii)", "c4", "Assumption 1, item 1", "Assumption 1, item 2",
-                    "Assumption 1, item 3", "g0 non-singular")
+                    "Assumption 1, item 3", "g0 non-singular", "no spurious local minimum of W0")
 
 #: The rows a certified table adds after the design's rows, with their names.
 CERTIFIED_EXTRA = (("D inside X", "D inside X (closure of D inside the open X)"),

@@ -428,3 +428,46 @@ def test_example3_at_the_chapters_box_budget_proves_the_errata():
     g0 = res["g0 non-singular"]
     assert g0.status == "proved" and g0.bound > 0.09
     assert res["D inside X"].status == res["CBF (ii)"].status == "proved"
+
+
+@pytest.mark.parametrize("expr, x0, kind", [
+    (x1 ** 2 + x1 * x2 + x2 ** 2, (1e-3, -2e-3), "minimum"),
+    (-(x1 ** 2) - 2 * x2 ** 2 + x1 * x2, (2e-3, 1e-3), "maximum"),
+    (x1 ** 2 - x2 ** 2, (1e-3, 1e-3), "saddle"),
+    # positive diagonal, indefinite: a negative 2 x 2 minor proves the saddle
+    (x1 ** 2 + x2 ** 2 + x3 ** 2 + 4 * x1 * x2, (1e-3, 1e-3, 1e-3), "saddle"),
+    (x1 ** 2 + sp.exp(x2) - x2, (0.01, 0.02), "minimum"),
+])
+def test_krawczyk_verifies_a_critical_point_and_its_kind(expr, x0, kind):
+    states = (x1, x2, x3)[:len(x0)]
+    kr = certify.krawczyk_critical(expr, states, x0)
+    assert kr is not None and kr["kind"] == kind
+    with certify.interval_mode():
+        assert all(K.lb() <= 0 <= K.ub() and K.diam() < 2e-6 for K in kr["K"])   # the critical point is 0
+
+
+def test_a_degenerate_critical_point_is_not_verified():
+    # x1^4 + x2^2: the Hessian is singular at the origin, so the Krawczyk test cannot isolate it
+    kr = certify.krawczyk_critical(x1 ** 4 + x2 ** 2, (x1, x2), (1e-3, 1e-3))
+    assert kr is None or kr["kind"] is None
+
+
+@pytest.mark.filterwarnings("ignore:The balance properties of Sobol")
+def test_a_spurious_minimum_is_refuted_and_the_examples_saddles_verified():
+    """A single integrator round a disc obstacle has a spurious local minimum of W0 behind it (the
+    sampled check fails there): the Krawczyk test verifies it, which refutes "no spurious local
+    minimum".  Example 2's one saddle is verified, which leaves the statement undecided: nothing
+    excludes other critical points."""
+    S = (x1, x2)
+    h = 1 / (1 - ((x1 + 2.5) / 1.5) ** 2) + 1 / (1 - (x2 / 1.5) ** 2)
+    cbf = ssmc.ControlBarrierFunction(S, sp.exp(-h) - sp.exp(-4), ssmc.Region.box(S, ((-4, -1), (-1.5, 1.5))),
+                                      eps=sp.exp(-4), unsafe_level=h - 4)
+    system = ssmc.UncertainSystem(S, f=[0, 0], g=[[1, 0], [0, 1]], delta=[sp.sin(ssmc.t) / 2, 0], rho=1)
+    m = ssmc.SafeManifold(ssmc.EnergyFunction(system, x1 ** 2 + x2 ** 2, cbf), F="X")
+    res = certify.certify_design(m, 60, max_boxes=20000)["no spurious local minimum of W0"]
+    assert res.status == "refuted" and "a minimum" in res.how
+    assert abs(res.point[0] + 3.9088) < 2e-3 and abs(res.point[1]) < 1e-6
+    ex2 = certify.certify_design(ssmc.examples.get("example2").manifold, 60, max_boxes=20000)
+    crit = ex2["no spurious local minimum of W0"]
+    assert crit.status == "undecided" and "1 of them verified" in crit.how
+    assert crit.notes[0].startswith("saddle at x = (2.887")
