@@ -22,6 +22,7 @@ parts:
       - file: book/10_robustness
       - file: book/11_own_system
       - file: book/12_filters
+      - file: book/13_certified
   - caption: About this book
     chapters:
       - file: book/status
