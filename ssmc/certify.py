@@ -36,6 +36,7 @@ import numpy as np
 import sympy as sp
 
 from .errors import SSMCError
+from .tables import fmt_point
 
 __all__ = ["interval_mode", "Certificate", "IntervalFunction", "interval_function", "exact_interval", "prove", "enclose_minimum",
            "reduce_to_unsafe_box", "certify_D_inside_X", "certify_design", "check_budget", "outward",
@@ -497,7 +498,7 @@ class Certificate:
         if self.enclosure is not None:
             out += f"; enclosure {outward(*self.enclosure)}"
         if self.point is not None:
-            out += f"; at x = ({', '.join(f'{v:.9g}' for v in self.point)})"
+            out += f"; at x = {fmt_point(self.point, '.9g')}"
         if self.remaining:
             r = self.remaining
             out += (f"; {r['count']} boxes left, volume {r['volume']:.3g}, largest width {r['largest_width']:.3g}, "
@@ -672,8 +673,8 @@ def prove(expr, states, box, *, above=0.0, strict=True, where=(), open_box=None,
                 ends = [[q.mid() for q in lo_c], [q.mid() for q in hi_c]]
                 return Certificate(statement, "refuted",
                                    f"refuted by interval evaluation: a zero of the expression on the segment from "
-                                   f"({', '.join(f'{v:.9g}' for v in ends[0])}) to "
-                                   f"({', '.join(f'{v:.9g}' for v in ends[1])}) inside {set_name}: its signs at the "
+                                   f"{fmt_point(ends[0], '.9g')} to "
+                                   f"{fmt_point(ends[1], '.9g')} inside {set_name}: its signs at the "
                                    f"two ends verified opposite by interval evaluation ([{a_.lb():.3g}, {a_.ub():.3g}] "
                                    f"and [{b_.lb():.3g}, {b_.ub():.3g}]), the whole box inside the set, after {count} "
                                    "boxes", count, time.monotonic() - t0, [0.5 * (u + v) for u, v in zip(*ends)],
@@ -1328,10 +1329,6 @@ def certify_design(manifold, seconds=DEFAULT_SECONDS, *, c4_tol=None, max_boxes=
     return out
 
 
-def _pt(x):
-    return "(" + ", ".join(f"{v:.9g}" for v in x) + ")"
-
-
 def _certify_critical(manifold, states):
     """The critical points of ``W0`` the sampled search lists (other than the origin), each
     verified by :func:`krawczyk_critical`: a verified minimum refutes "no spurious local minimum";
@@ -1344,10 +1341,10 @@ def _certify_critical(manifold, states):
     for p in cp["points"]:
         kr = krawczyk_critical(W, states, p["x"])
         (verified if kr is not None and kr["kind"] == p["kind"] else failed).append((p, kr))
-    notes = [f"{p['kind']} at x = {_pt(kr['point'])}: the Krawczyk test proves one critical point in the box of "
-             f"radius 1e-6 around it, and the interval Hessian there its kind; W0 in "
+    notes = [f"{p['kind']} at x = {fmt_point(kr['point'], '.9g')}: the Krawczyk test proves one critical point in "
+             f"the box of radius 1e-6 around it, and the interval Hessian there its kind; W0 in "
              f"{outward(kr['value'].lb(), kr['value'].ub(), 8)}" for p, kr in verified]
-    notes += [f"{p['kind']} at x = {_pt(p['x'])}: not verified by the Krawczyk test" for p, _ in failed]
+    notes += [f"{p['kind']} at x = {fmt_point(p['x'], '.9g')}: not verified by the Krawczyk test" for p, _ in failed]
     listed = (f"the sampled search lists {len(cp['points'])} critical point(s) other than 0 ({cp['samples']} points, "
               f"{cp['seeds']} solves)")
     took = time.monotonic() - t0
@@ -1355,8 +1352,8 @@ def _certify_critical(manifold, states):
     if minima:
         p, kr = minima[0]
         return Certificate(statement, "refuted", f"refuted by the Krawczyk test: a unique critical point of W0 in a box "
-                           f"of radius 1e-6 around x = {_pt(kr['point'])}, a minimum (the interval Hessian's leading "
-                           f"minors are positive there); {listed}", 0, took, point=kr["point"],
+                           f"of radius 1e-6 around x = {fmt_point(kr['point'], '.9g')}, a minimum (the interval "
+                           f"Hessian's leading minors are positive there); {listed}", 0, took, point=kr["point"],
                            point_value=(kr["value"].lb(), kr["value"].ub()), notes=notes)
     return Certificate(statement, "undecided", f"undecided by the Krawczyk test of the listed points ({listed}): "
                        f"{len(verified)} of them verified, none a minimum; no search excludes other critical points",

@@ -262,7 +262,9 @@ def _certified_row(row, cert):
     if cert.status == "refuted":
         if cert.point is None:      # a numeric inequality (the lambda bound): no point to give
             return CheckRow(row.name, False, evidence, "the enclosures themselves", f"{cert.how} ({_cost(cert)})")
-        pt = "(" + ", ".join(f"{v:.9g}" for v in cert.point) + ")"
+        from .tables import fmt_point
+
+        pt = fmt_point(cert.point, ".9g")
         return CheckRow(row.name, False, evidence, f"at x = {pt}", f"{cert.how}, at x = {pt} ({_cost(cert)})")
     rem = cert.remaining
     left = (f"; {rem['count']} boxes left (volume {rem['volume']:.3g}, largest width {rem['largest_width']:.3g}) inside "
